@@ -1,0 +1,1 @@
+"""Gain tables: offline design (Riccati, Lyapunov factorizations), file format, loading."""

@@ -1,0 +1,147 @@
+"""The gain table: everything the θ-D law precomputes offline, in one file the flight code boots from.
+
+Per cycle k of the flight grid (t_k = k·dt, k = 0 … N−1; T0 also at t_N = tf):
+
+====================  ===================  ==================================================
+array                 shape                meaning
+====================  ===================  ==================================================
+``t_ns``              (N+1,) int64         grid times, integer nanoseconds
+``T0``                (N+1, n, n)          Riccati solution T0(t_k) (seed eq. 2.19)
+``lyap_v``            (N, n, n) complex    eigenvectors V of Acl(t_k) = A0 − G0 T0(t_k)
+``lyap_w``            (N, n, n) complex    V⁻¹
+``lyap_m``            (N, n, n) complex    1/(λ_i + λ_j) (zero on unusable cycles)
+``lyap_cond``         (N,)                 condition number of T ↦ T Acl + Aclᵀ T
+``lyap_kappa_v``      (N,)                 condition number of V
+``usable``            (N,) bool            False: the series terms are disabled on this cycle
+``eps``               (N, n_terms−1)       D-term factors ε_n(t_k), n = 1 … n_terms−1
+``a0``, ``g0``        (n, n), (n, m)       the constant split
+``r_inv``             (m, m)               R⁻¹
+``q``, ``s_f``        (n, n)               weights (for the FSDRE law and the cost)
+====================  ===================  ==================================================
+
+plus ``meta``: the design inputs (JSON). The file is a NumPy ``.npz``; its content hash (SHA-256
+over the metadata and every array's name, dtype, shape and bytes) is stored with it and checked
+on load.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fsw.errors import GainTableError
+
+FORMAT_VERSION = 1
+
+ARRAY_NAMES = ("t_ns", "T0", "lyap_v", "lyap_w", "lyap_m", "lyap_cond", "lyap_kappa_v", "usable",
+               "eps", "a0", "g0", "r_inv", "q", "s_f")
+
+
+@dataclass(frozen=True)
+class GainTable:
+    """A designed gain table. See the module docstring for the arrays."""
+
+    meta: dict[str, Any]
+    arrays: dict[str, np.ndarray]
+    content_hash: str = field(default="")
+
+    def __post_init__(self) -> None:
+        missing = [name for name in ARRAY_NAMES if name not in self.arrays]
+        if missing:
+            raise GainTableError(f"gain table is missing arrays {missing}")
+        if not self.content_hash:
+            object.__setattr__(self, "content_hash", compute_hash(self.meta, self.arrays))
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        arrays = self.__dict__.get("arrays")
+        if arrays is not None and name in arrays:
+            return arrays[name]
+        raise AttributeError(name)
+
+    @property
+    def cycles(self) -> int:
+        """Number of control cycles N."""
+        return int(self.arrays["t_ns"].shape[0] - 1)
+
+    @property
+    def dt_ns(self) -> int:
+        """Cycle period, nanoseconds."""
+        return int(self.meta["dt_ns"])
+
+    @property
+    def tf_ns(self) -> int:
+        """Horizon end tf, nanoseconds."""
+        return int(self.meta["tf_ns"])
+
+    @property
+    def n_terms(self) -> int:
+        """Number of series terms the table was designed for (T0 included)."""
+        return int(self.meta["n_terms"])
+
+
+def compute_hash(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> str:
+    """SHA-256 (hex) over the canonical JSON of ``meta`` and every array in :data:`ARRAY_NAMES`."""
+    digest = hashlib.sha256()
+    digest.update(json.dumps(meta, sort_keys=True, separators=(",", ":")).encode())
+    for name in ARRAY_NAMES:
+        arr = np.ascontiguousarray(arrays[name])
+        digest.update(f"{name}|{arr.dtype.str}|{arr.shape}|".encode())
+        digest.update(arr.tobytes())
+    return digest.hexdigest()
+
+
+def save(table: GainTable, path: str | os.PathLike[str]) -> Path:
+    """Write ``table`` to ``path`` (.npz) atomically (write to a sibling, then rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    payload = {name: table.arrays[name] for name in ARRAY_NAMES}
+    payload["meta_json"] = np.array(json.dumps(table.meta, sort_keys=True))
+    payload["content_hash"] = np.array(table.content_hash)
+    with open(tmp, "wb") as fh:
+        np.savez(fh, **payload)
+    os.replace(tmp, path)
+    return path
+
+
+def load(path: str | os.PathLike[str], expected_hash: str | None = None) -> GainTable:
+    """Read a gain table and check its content hash.
+
+    Parameters
+    ----------
+    path : path-like
+        An ``.npz`` written by :func:`save`.
+    expected_hash : str, optional
+        When given, the table's hash must equal it (replay refuses a different table).
+
+    Raises
+    ------
+    GainTableError
+        When the file is unreadable or incomplete, its stored hash does not match its content, or
+        it differs from ``expected_hash``.
+    """
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {name: data[name] for name in ARRAY_NAMES}
+            meta = json.loads(str(data["meta_json"]))
+            stored = str(data["content_hash"])
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile) as exc:
+        raise GainTableError(f"gain table '{path}': unreadable ({type(exc).__name__}: {exc})") from exc
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise GainTableError(f"gain table '{path}': format_version {meta.get('format_version')!r}, "
+                             f"expected {FORMAT_VERSION}")
+    actual = compute_hash(meta, arrays)
+    if actual != stored:
+        raise GainTableError(f"gain table '{path}': content hash {actual[:16]}… does not match the "
+                             f"stored {stored[:16]}… (file altered or damaged)")
+    if expected_hash is not None and actual != expected_hash:
+        raise GainTableError(f"gain table '{path}': hash {actual[:16]}… differs from the expected "
+                             f"{expected_hash[:16]}…")
+    return GainTable(meta=meta, arrays=arrays, content_hash=actual)

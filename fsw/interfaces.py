@@ -1,0 +1,48 @@
+"""The flight/truth boundary: what the flight software receives and what it returns.
+
+Small frozen dataclasses, the only things that cross between ``sim`` and ``fsw``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class SensorFrame:
+    """One measurement delivered to the flight software.
+
+    Attributes
+    ----------
+    t_ns : int
+        Measurement time, integer nanoseconds since the start of the run.
+    x : (n,) array
+        Measured state, in the plant's state units and frame.
+    valid : bool
+        False when the sensor flags the frame as bad (dropout); the state is then not used.
+    """
+
+    t_ns: int
+    x: np.ndarray
+    valid: bool = True
+
+
+@dataclass(frozen=True)
+class ActuatorCommand:
+    """One command returned by the flight software, held until the next one (zero-order hold).
+
+    Attributes
+    ----------
+    t_ns : int
+        Time the command applies from, integer nanoseconds.
+    u : (m,) array
+        Command, in the plant's control units.
+    cycle : int
+        Flight cycle number that produced it.
+    """
+
+    t_ns: int
+    u: np.ndarray
+    cycle: int

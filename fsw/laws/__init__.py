@@ -1,0 +1,1 @@
+"""Control laws behind one interface: the θ-D law and the FSDRE baseline."""

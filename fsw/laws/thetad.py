@@ -1,0 +1,163 @@
+"""The finite-time θ-D law: the online step (spec/method.md, seed eqs. 2.19–2.29).
+
+At cycle k, with T0 = T0(t_k) and the factorized Lyapunov operator L_k(T) = T Acl + Aclᵀ T from the
+gain table, and ΔA = (A(x) − A0)/θ, Δg = (B(x) − g0)/θ:
+
+    G0 = g0 R⁻¹ g0ᵀ,  G1 = g0 R⁻¹ Δgᵀ + Δg R⁻¹ g0ᵀ,  G2 = Δg R⁻¹ Δgᵀ
+    RHS1 = −(T0 ΔA + ΔAᵀ T0) + T0 G1 T0
+    RHSn = −(T(n−1) ΔA + ΔAᵀ T(n−1)) + Σ_{j=1}^{n−1} Tj G0 T(n−j)
+           + Σ_{j=0}^{n−1} Tj G1 T(n−1−j) + Σ_{j=0}^{n−2} Tj G2 T(n−2−j)
+    Tn = L_k⁻¹(εn(t_k) · RHSn)
+    u  = −R⁻¹ B(x)ᵀ Σ_n θⁿ Tn x
+
+θ is bookkeeping: θⁿ Tn does not depend on θ (up to rounding). Online work is small matrix
+products only: no Riccati solve, no inverse, no factorization.
+
+Runtime guard (``guard``), tested on ‖θⁿ Tn‖_F against ‖θⁿ⁻¹ Tn−1‖_F and on finiteness:
+
+* ``"truncate"`` (default): drop the first term that grows (or is not finite) and all later
+  terms, on this cycle only;
+* ``"hold"``: on the first trip, latch the last good total gain Σ θⁿ Tn and use it for the rest of
+  the run (kept for comparison; it can be dangerous, see docs/method.md);
+* ``"off"``: no guard (the seed's behaviour).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fsw.errors import ConfigError
+from fsw.gains.lyapunov import solve as lyapunov_solve
+from fsw.gains.table import GainTable
+from fsw.laws.base import (GUARD_HELD, GUARD_NONE, GUARD_TRUNCATED, GUARD_UNUSABLE,
+                           StepResult)
+from fsw.plant import Plant
+
+GUARD_POLICIES = ("truncate", "hold", "off")
+
+
+@dataclass(frozen=True)
+class ThetaDSettings:
+    """Online settings of the θ-D law.
+
+    Attributes
+    ----------
+    n_terms : int
+        Terms T0 … T(n_terms−1) (≥ 1, ≤ the table's n_terms). The seed's default is 3.
+    theta : float
+        The bookkeeping parameter θ ≠ 0.
+    guard : str
+        Runtime guard policy, one of :data:`GUARD_POLICIES`.
+    """
+
+    n_terms: int = 3
+    theta: float = 1.0
+    guard: str = "truncate"
+
+    def validate(self, table_terms: int) -> None:
+        """Raise :class:`ConfigError` naming the bad setting."""
+        if isinstance(self.n_terms, bool) or not isinstance(self.n_terms, int) or self.n_terms < 1:
+            raise ConfigError(f"key 'n_terms': expected an integer >= 1, got {self.n_terms!r}")
+        if self.n_terms > table_terms:
+            raise ConfigError(f"key 'n_terms': {self.n_terms} exceeds the gain table's "
+                              f"{table_terms} terms")
+        if not np.isfinite(self.theta) or self.theta == 0.0:
+            raise ConfigError(f"key 'theta': expected a finite non-zero number, got {self.theta!r}")
+        if self.guard not in GUARD_POLICIES:
+            raise ConfigError(f"key 'guard': {self.guard!r}, expected one of {list(GUARD_POLICIES)}")
+
+
+class ThetaDLaw:
+    """The θ-D law over a gain table. Implements :class:`fsw.laws.base.ControlLaw`."""
+
+    name = "thetad"
+
+    def __init__(self, plant: Plant, table: GainTable, settings: ThetaDSettings) -> None:
+        settings.validate(table.n_terms)
+        self.plant = plant
+        self.table = table
+        self.settings = settings
+        self.n_terms = settings.n_terms
+        n, m = plant.n, plant.m
+        self._a0 = table.a0
+        self._g0 = table.g0
+        self._r_inv = table.r_inv
+        self._g0_weight = self._g0 @ self._r_inv @ self._g0.T
+        self._theta_pow = settings.theta ** np.arange(self.n_terms)
+        self._terms = np.zeros((self.n_terms, n, n))
+        self._held: np.ndarray | None = None
+        self._zero_m = np.zeros(m)
+
+    def reset(self) -> None:
+        self._held = None
+
+    def step(self, k: int, x: np.ndarray, max_terms: int | None = None) -> StepResult:
+        """θ-D command at cycle ``k`` and state ``x``.
+
+        Parameters
+        ----------
+        k : int
+            Cycle index into the gain table, 0 ≤ k < N.
+        x : (n,) array
+            Measured state, state units.
+        max_terms : int, optional
+            Evaluate at most this many terms (an anytime budget); T0 is always evaluated.
+        """
+        tab = self.table.arrays
+        theta = self.settings.theta
+        n_req = self.n_terms if max_terms is None else max(1, min(self.n_terms, max_terms))
+        b = self.plant.B(x)
+        rb = self._r_inv @ b.T                       # R⁻¹ B(x)ᵀ, (m, n)
+        contributions = np.zeros((self.n_terms, self.plant.m))
+        norms = np.zeros(self.n_terms)
+
+        if self._held is not None:                   # "hold" policy latched earlier
+            contributions[0] = -(rb @ (self._held @ x))
+            return StepResult(contributions[0].copy(), contributions, 1, norms, GUARD_HELD)
+
+        terms = self._terms
+        terms[0] = tab["T0"][k]
+        norms[0] = np.linalg.norm(terms[0])
+        contributions[0] = -(rb @ (terms[0] @ x))
+        guard = GUARD_NONE
+        used = 1
+        if n_req > 1 and not tab["usable"][k]:
+            guard = GUARD_UNUSABLE
+            n_req = 1
+        if n_req > 1:
+            d_a = (self.plant.A(x) - self._a0) / theta
+            d_g = (b - self._g0) / theta
+            has_dg = bool(np.any(d_g))
+            if has_dg:
+                g1 = self._g0 @ self._r_inv @ d_g.T
+                g1 = g1 + g1.T                       # g0 R⁻¹ Δgᵀ + Δg R⁻¹ g0ᵀ
+                g2 = d_g @ self._r_inv @ d_g.T
+            v, w, mm = tab["lyap_v"][k], tab["lyap_w"][k], tab["lyap_m"][k]
+            eps = tab["eps"][k]
+            for i in range(1, n_req):
+                prev = terms[i - 1]
+                rhs = -(prev @ d_a + d_a.T @ prev)
+                for j in range(1, i):
+                    rhs += terms[j] @ self._g0_weight @ terms[i - j]
+                if has_dg:
+                    for j in range(i):
+                        rhs += terms[j] @ g1 @ terms[i - 1 - j]
+                    for j in range(i - 1):
+                        rhs += terms[j] @ g2 @ terms[i - 2 - j]
+                terms[i] = lyapunov_solve(v, w, mm, eps[i - 1] * rhs)
+                norms[i] = self._theta_pow[i] * np.linalg.norm(terms[i])
+                if self.settings.guard != "off" and not (norms[i] <= norms[i - 1]):
+                    norms[i] = norms[i] if np.isfinite(norms[i]) else np.inf
+                    guard = GUARD_TRUNCATED
+                    break
+                contributions[i] = -(rb @ ((self._theta_pow[i] * terms[i]) @ x))
+                used = i + 1
+            if guard == GUARD_TRUNCATED and self.settings.guard == "hold":
+                self._held = np.einsum("i,ijk->jk", self._theta_pow[:used], terms[:used])
+                guard = GUARD_HELD
+        u = contributions[0].copy()
+        for i in range(1, used):
+            u += contributions[i]
+        return StepResult(u, contributions, used, norms, guard)

@@ -1,0 +1,183 @@
+"""The plant API: a nonlinear system in state-dependent-coefficient (SDC) form.
+
+A plant is written once, in one Python file, as a subclass of :class:`Plant`:
+
+* ``f(x)``: the plant's own drift dynamics, ẋ = f(x) + B(x) u (used by the truth simulator of
+  plants that have no separate truth model, and by the factorization check);
+* ``A(x)``, ``B(x)``: the SDC factorization, f(x) = A(x) x;
+* optionally ``A0()``, ``g0()``: a declared constant split A(x) = A0 + ΔA(x), B(x) = g0 + Δg(x);
+  without one, Algorithm 1 of the seed takes A0 = A(x_initial), g0 = B(x_initial);
+* names and units of states and controls, and ``defaults``: the scenario values (x0, weights
+  Q, R, S_f, horizon tf, cycle dt) that a run uses unless the scenario overrides them.
+
+Removable singularities of A(x) (tan γ / γ at γ = 0, say) must be evaluated by their limits.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar, Mapping
+
+import numpy as np
+
+from fsw.errors import ConfigError
+
+
+class Plant:
+    """Base class of a plant in SDC form ẋ = A(x) x + B(x) u.
+
+    Subclasses set the class attributes and implement :meth:`f`, :meth:`A` and :meth:`B`.
+    All arrays are float64; ``x`` has shape (n,), ``A(x)`` (n, n), ``B(x)`` (n, m).
+
+    Attributes
+    ----------
+    name : str
+        Short identifier, used in logs and summaries.
+    state_names, state_units : tuple of str
+        One entry per state (n).
+    control_names, control_units : tuple of str
+        One entry per control (m).
+    params : Mapping
+        Physical parameters with their default values; a scenario may override them.
+    defaults : Mapping
+        Scenario defaults: ``x0`` (list, state units), ``Q``, ``R``, ``S_f`` (matrices or
+        diagonals), ``tf`` and ``dt`` (seconds).
+    """
+
+    name: ClassVar[str] = "plant"
+    state_names: ClassVar[tuple[str, ...]] = ()
+    state_units: ClassVar[tuple[str, ...]] = ()
+    control_names: ClassVar[tuple[str, ...]] = ()
+    control_units: ClassVar[tuple[str, ...]] = ()
+    params: ClassVar[Mapping[str, float]] = {}
+    defaults: ClassVar[Mapping[str, Any]] = {}
+
+    def __init__(self, **params: float) -> None:
+        unknown = sorted(set(params) - set(self.params))
+        if unknown:
+            raise ConfigError(
+                f"plant '{self.name}': unknown parameter(s) {unknown}; "
+                f"known: {sorted(self.params)}"
+            )
+        merged = dict(self.params)
+        for key, value in params.items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ConfigError(
+                    f"plant '{self.name}': parameter '{key}' must be a number, got {value!r}"
+                )
+            merged[key] = float(value)
+        self.p: dict[str, float] = merged
+
+    @property
+    def n(self) -> int:
+        """Number of states."""
+        return len(self.state_names)
+
+    @property
+    def m(self) -> int:
+        """Number of controls."""
+        return len(self.control_names)
+
+    # --- to be implemented by each plant -------------------------------------------------
+    def f(self, x: np.ndarray) -> np.ndarray:
+        """Drift dynamics f(x), shape (n,), in state units per second."""
+        raise NotImplementedError
+
+    def A(self, x: np.ndarray) -> np.ndarray:
+        """SDC matrix A(x), shape (n, n), with A(x) x = f(x)."""
+        raise NotImplementedError
+
+    def B(self, x: np.ndarray) -> np.ndarray:
+        """Input matrix B(x), shape (n, m)."""
+        raise NotImplementedError
+
+    def A0(self) -> np.ndarray | None:
+        """Declared constant part of A(x), or None to use A(x_initial) (Algorithm 1)."""
+        return None
+
+    def g0(self) -> np.ndarray | None:
+        """Declared constant part of B(x), or None to use B(x_initial) (Algorithm 1)."""
+        return None
+
+
+def _as_matrix(value: Any, shape: tuple[int, ...], where: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: expected a numeric array of shape {shape}, got {value!r}") from exc
+    if arr.shape != shape:
+        raise ConfigError(f"{where}: expected shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(f"{where}: contains a non-finite entry: {arr.tolist()}")
+    return arr
+
+
+def evaluate_checked(plant: Plant, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Evaluate f(x), A(x), B(x) and check their shapes and finiteness.
+
+    Raises
+    ------
+    ConfigError
+        When a method raises, or returns an array of the wrong shape or with NaN/inf, naming
+        the plant, the method and the state.
+    """
+    n, m = plant.n, plant.m
+    out = []
+    for method, shape in (("f", (n,)), ("A", (n, n)), ("B", (n, m))):
+        where = f"plant '{plant.name}': {method}(x) at x={np.asarray(x).tolist()}"
+        try:
+            value = getattr(plant, method)(np.asarray(x, dtype=float))
+        except ConfigError:
+            raise
+        except Exception as exc:  # a user's plant file may raise anything
+            raise ConfigError(f"{where} raised {type(exc).__name__}: {exc}") from exc
+        out.append(_as_matrix(value, shape, where))
+    return out[0], out[1], out[2]
+
+
+def validate_plant_class(plant: Plant) -> None:
+    """Check the declared names/units and the optional constant split of a plant.
+
+    Raises
+    ------
+    ConfigError
+        On empty or mismatched name/unit tuples, or a declared A0/g0 of the wrong shape.
+    """
+    if plant.n == 0 or plant.m == 0:
+        raise ConfigError(f"plant '{plant.name}': state_names and control_names must be non-empty")
+    if len(plant.state_units) != plant.n:
+        raise ConfigError(
+            f"plant '{plant.name}': {len(plant.state_units)} state_units for {plant.n} states"
+        )
+    if len(plant.control_units) != plant.m:
+        raise ConfigError(
+            f"plant '{plant.name}': {len(plant.control_units)} control_units for {plant.m} controls"
+        )
+    a0, g0 = plant.A0(), plant.g0()
+    if a0 is not None:
+        _as_matrix(a0, (plant.n, plant.n), f"plant '{plant.name}': A0()")
+    if g0 is not None:
+        _as_matrix(g0, (plant.n, plant.m), f"plant '{plant.name}': g0()")
+
+
+def constant_split(plant: Plant, x_initial: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The constant pair (A0, g0): the plant's declared split, else A(x_initial), B(x_initial)."""
+    _, a_init, b_init = evaluate_checked(plant, x_initial)
+    a0 = plant.A0()
+    g0 = plant.g0()
+    a0 = a_init if a0 is None else np.asarray(a0, dtype=float)
+    g0 = b_init if g0 is None else np.asarray(g0, dtype=float)
+    return a0.copy(), g0.copy()
+
+
+def factorization_residual(plant: Plant, x: np.ndarray, u: np.ndarray) -> float:
+    """Relative residual of the SDC factorization at (x, u).
+
+    Returns ``|A(x) x + B(x) u − (f(x) + B(x) u)| / max(1, |f(x) + B(x) u|)`` (2-norms): zero
+    for an exact factorization, up to rounding.
+    """
+    f, a, b = evaluate_checked(plant, x)
+    x = np.asarray(x, dtype=float)
+    u = np.asarray(u, dtype=float)
+    truth = f + b @ u
+    sdc = a @ x + b @ u
+    return float(np.linalg.norm(sdc - truth) / max(1.0, float(np.linalg.norm(truth))))

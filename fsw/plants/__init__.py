@@ -1,0 +1,1 @@
+"""Flight models of the built-in scenarios (SDC factorizations)."""

@@ -1,0 +1,51 @@
+"""The seed's two-dimensional benchmark (section 2.4, eqs. 2.86–2.87).
+
+    ẋ1 = x1 − x1³ + x2 + u1
+    ẋ2 = x1 + x1² x2 − x2 + u2
+
+SDC: A(x) = A0 + ΔA(x), A0 = [[1, 1], [1, −1]], ΔA = diag(−x1², x1²); B = g0 = I.
+States and controls are dimensionless (the seed gives no units).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fsw.plant import Plant
+
+
+class Benchmark2D(Plant):
+    """The 2-D benchmark of seed section 2.4, with its declared constant split."""
+
+    name = "benchmark2d"
+    state_names = ("x1", "x2")
+    state_units = ("1", "1")
+    control_names = ("u1", "u2")
+    control_units = ("1/s", "1/s")
+    defaults = {
+        "x0": [1.0, -1.0],
+        "Q": [1.0, 1.0],
+        "R": [2.0, 2.0],
+        "S_f": [5.0, 5.0],
+        "tf": 4.0,
+        "dt": 0.001,
+    }
+
+    _A0 = np.array([[1.0, 1.0], [1.0, -1.0]])
+    _B = np.eye(2)
+
+    def f(self, x: np.ndarray) -> np.ndarray:
+        return np.array([x[0] - x[0] ** 3 + x[1], x[0] + x[0] ** 2 * x[1] - x[1]])
+
+    def A(self, x: np.ndarray) -> np.ndarray:
+        s = x[0] * x[0]
+        return np.array([[1.0 - s, 1.0], [1.0, -1.0 + s]])
+
+    def B(self, x: np.ndarray) -> np.ndarray:
+        return self._B
+
+    def A0(self) -> np.ndarray:
+        return self._A0
+
+    def g0(self) -> np.ndarray:
+        return self._B

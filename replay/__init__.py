@@ -1,0 +1,1 @@
+"""Reading logs back: inspect, re-stream, re-execute and compare (see the replay issue)."""

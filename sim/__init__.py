@@ -1,0 +1,1 @@
+"""Truth models and the harness that runs flight software against them."""

@@ -1,0 +1,110 @@
+"""The ``thetad`` command line.
+
+``thetad run SCENARIO [--controller thetad|fsdre] [--set KEY=VALUE ...] [--json]``
+``thetad design SCENARIO --out gains.npz [--set ...]``
+``thetad scenarios``
+
+Exit codes: 0 success, 2 bad input (configuration, plant file, gain table), 1 anything else.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any, Sequence
+
+from fsw.blas import pin_single_thread
+from fsw.errors import ConfigError, GainTableError
+
+EXIT_OK = 0
+EXIT_BAD_INPUT = 2
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="thetad", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="run a scenario: flight software against the truth")
+    run.add_argument("scenario", help="built-in name (see 'thetad scenarios'), a .toml or a plant .py")
+    run.add_argument("--controller", choices=("thetad", "fsdre"), help="control law (default: scenario's)")
+    run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a scenario key; VALUE is TOML (repeatable)")
+    run.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
+    run.add_argument("--gains", type=Path, help="boot from this gain table instead of designing one")
+    run.add_argument("--out-dir", type=Path, default=None,
+                     help="where run products go (default: runs/<scenario>-<controller>)")
+
+    design = sub.add_parser("design", help="design a gain table offline and write it")
+    design.add_argument("scenario")
+    design.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    design.add_argument("--out", type=Path, required=True, help="gain table file (.npz)")
+
+    sub.add_parser("scenarios", help="list the built-in scenarios")
+    return parser
+
+
+def _overrides(items: Sequence[str], controller: str | None) -> dict[str, Any]:
+    from sim.scenario import parse_override
+
+    out = dict(parse_override(item) for item in items)
+    if controller is not None:
+        out["controller"] = controller
+    return out
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from sim.harness import run_scenario
+    from sim.scenario import load_scenario
+    from sim.summary import format_text, summarize
+    from telemetry.jsonsafe import dumps
+
+    scenario = load_scenario(args.scenario, _overrides(args.overrides, args.controller))
+    out_dir = args.out_dir or Path("runs") / f"{scenario['scenario']}-{scenario['controller']}"
+    if args.gains is not None:
+        result = run_scenario(scenario, args.gains, design=False)
+    else:
+        result = run_scenario(scenario, out_dir / "gains.npz", design=True)
+    summary = summarize(result)
+    if args.json:
+        print(dumps(summary))
+    else:
+        print(format_text(summary))
+    return EXIT_OK
+
+
+def _cmd_design(args: argparse.Namespace) -> int:
+    from fsw.gains.table import save
+    from sim.harness import design_for
+    from sim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario, _overrides(args.overrides, None))
+    table = design_for(scenario)
+    save(table, args.out)
+    print(f"{args.out}: {table.cycles} cycles, {table.meta['unusable_cycles']} unusable, "
+          f"hash {table.content_hash}")
+    return EXIT_OK
+
+
+def _cmd_scenarios(_args: argparse.Namespace) -> int:
+    from sim.scenario import builtin_names
+
+    for name in builtin_names():
+        print(name)
+    return EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``thetad`` console script; returns the exit code."""
+    args = _parser().parse_args(argv)
+    pin_single_thread()
+    handlers = {"run": _cmd_run, "design": _cmd_design, "scenarios": _cmd_scenarios}
+    try:
+        return handlers[args.command](args)
+    except (ConfigError, GainTableError) as exc:
+        print(f"thetad: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,183 @@
+"""The harness: runs flight software against a truth simulator through a narrow interface.
+
+Per cycle k (t_k = k·dt, integer ns): the sensor turns the truth state into a
+:class:`~fsw.interfaces.SensorFrame`; the flight software returns an
+:class:`~fsw.interfaces.ActuatorCommand`; the truth integrates over [t_k, t_k+1] with the command
+held. The flight software boots from the gain-table file the design step wrote; it never sees
+the truth object.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from fsw.errors import ConfigError
+from fsw.flight_software import CycleRecord, FlightSoftware
+from fsw.gains import table as gain_table
+from fsw.gains.design import DesignInputs, design_gain_table
+from fsw.gains.table import GainTable
+from fsw.laws.thetad import ThetaDSettings
+from fsw.plant import constant_split, evaluate_checked
+from fsw.weights import Weights
+from sim.scenario import Scenario
+from sim.sensors import IdealSensor
+from sim.truth.plant_truth import PlantTruth
+
+
+@dataclass
+class RunResult:
+    """Everything one run produced, as arrays over cycles.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    table_hash : str
+        Content hash of the gain table the flight software booted from.
+    t_ns : (N+1,) int64
+        Cycle times, nanoseconds (the last is tf).
+    x : (N+1, n)
+        Truth state at each cycle start and at tf.
+    u : (N, m)
+        Commands.
+    contributions : (N, n_terms, m)
+        Per-term shares of each command.
+    terms_used : (N,) int
+    guard : list of str
+        Guard code of each cycle.
+    events : list of str
+        Flight-software event code of each cycle.
+    step_ns : (N,) int64
+        Measured control-step time per cycle.
+    state_cost, control_cost, terminal_cost : float
+        ½∫xᵀQx dt, ½∫uᵀRu dt, ½ x(tf)ᵀ S_f x(tf).
+    """
+
+    scenario: Scenario
+    table_hash: str
+    table_meta: dict
+    t_ns: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    contributions: np.ndarray
+    terms_used: np.ndarray
+    guard: list[str]
+    events: list[str]
+    step_ns: np.ndarray
+    state_cost: float
+    control_cost: float
+    terminal_cost: float
+    lyap_cond_max: float
+
+    @property
+    def cost(self) -> float:
+        """J = ½ x(tf)ᵀ S_f x(tf) + ½ ∫ (xᵀ Q x + uᵀ R u) dt."""
+        return self.terminal_cost + self.state_cost + self.control_cost
+
+
+def weights_of(scenario: Scenario) -> Weights:
+    """The validated cost weights of a scenario."""
+    p = scenario.plant
+    return Weights.from_config(scenario["Q"], scenario["R"], scenario["S_f"], p.n, p.m)
+
+
+def design_inputs_of(scenario: Scenario) -> DesignInputs:
+    """The gain-table design inputs of a scenario (constant split per its ``split`` key)."""
+    plant = scenario.plant
+    x0 = scenario.x0
+    evaluate_checked(plant, x0)
+    if scenario["split"] == "declared":
+        a0, g0 = constant_split(plant, x0)
+    else:
+        _, a0, g0 = evaluate_checked(plant, x0)
+    return DesignInputs(
+        plant_name=plant.name, plant_params=dict(plant.p), a0=a0, g0=g0,
+        weights=weights_of(scenario), dt_ns=scenario.dt_ns, tf_ns=scenario.tf_ns,
+        n_terms=scenario["n_terms"], d_terms=scenario["d_terms"], d_k=scenario["d_k"],
+        d_l=float(scenario["d_l"]), cond_max=float(scenario["cond_max"]),
+        kappa_max=float(scenario["kappa_max"]), ill_conditioned=scenario["ill_conditioned"])
+
+
+def design_for(scenario: Scenario) -> GainTable:
+    """Design the scenario's gain table (offline)."""
+    return design_gain_table(design_inputs_of(scenario))
+
+
+def settings_of(scenario: Scenario) -> ThetaDSettings:
+    """Online θ-D settings of a scenario."""
+    return ThetaDSettings(n_terms=scenario["n_terms"], theta=float(scenario["theta"]),
+                          guard=scenario["guard"])
+
+
+def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
+                 design: bool = True,
+                 progress: Callable[[int, int], None] | None = None) -> RunResult:
+    """Run one scenario end to end.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    gains_path : path-like
+        Where the gain table is written (``design=True``) or read from (``design=False``).
+        The flight software always boots from this file.
+    design : bool
+        Design the table and write it first.
+    progress : callable, optional
+        Called as ``progress(done_cycles, total_cycles)`` now and then.
+    """
+    plant = scenario.plant
+    if design:
+        gain_table.save(design_for(scenario), gains_path)
+    fsw = FlightSoftware.boot(plant, Path(gains_path), scenario["controller"], settings_of(scenario))
+    table = fsw.table
+    if table.dt_ns != scenario.dt_ns or table.tf_ns != scenario.tf_ns:
+        raise ConfigError(f"gain table '{gains_path}': grid dt={table.dt_ns} ns, tf={table.tf_ns} ns "
+                          f"does not match the scenario's dt={scenario.dt_ns} ns, tf={scenario.tf_ns} ns")
+    w = weights_of(scenario)
+    truth = PlantTruth(plant, scenario.x0, scenario["truth_substeps"], w.Q, w.R)
+    sensor = IdealSensor()
+
+    cycles = table.cycles
+    n, m = plant.n, plant.m
+    t_ns = table.t_ns.copy()
+    xs = np.zeros((cycles + 1, n))
+    us = np.zeros((cycles, m))
+    contributions = np.zeros((cycles, fsw.law.n_terms, m))
+    terms_used = np.zeros(cycles, dtype=np.int64)
+    step_ns = np.zeros(cycles, dtype=np.int64)
+    guards: list[str] = []
+    events: list[str] = []
+    every = max(1, cycles // 100)
+    for k in range(cycles):
+        x_true = truth.x
+        xs[k] = x_true
+        command, record = fsw.on_sensor(sensor.measure(int(t_ns[k]), x_true))
+        _store(record, k, us, contributions, terms_used, step_ns, guards, events)
+        truth.propagate(command.u, table.dt_ns)
+        if progress is not None and (k % every == 0 or k == cycles - 1):
+            progress(k + 1, cycles)
+    xs[cycles] = truth.x
+    x_f = xs[cycles]
+    terminal = 0.5 * float(x_f @ w.S_f @ x_f)
+    finite_cond = table.lyap_cond[np.isfinite(table.lyap_cond)]
+    return RunResult(
+        scenario=scenario, table_hash=table.content_hash, table_meta=dict(table.meta), t_ns=t_ns,
+        x=xs, u=us, contributions=contributions, terms_used=terms_used, guard=guards,
+        events=events, step_ns=step_ns, state_cost=truth.state_cost,
+        control_cost=truth.control_cost, terminal_cost=terminal,
+        lyap_cond_max=float(finite_cond.max()) if finite_cond.size else float("inf"))
+
+
+def _store(record: CycleRecord, k: int, us: np.ndarray, contributions: np.ndarray,
+           terms_used: np.ndarray, step_ns: np.ndarray, guards: list[str],
+           events: list[str]) -> None:
+    us[k] = record.step.u
+    contributions[k] = record.step.contributions
+    terms_used[k] = record.step.terms_used
+    step_ns[k] = record.step_ns
+    guards.append(record.step.guard)
+    events.append(record.event)

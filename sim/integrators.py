@@ -1,0 +1,21 @@
+"""Fixed-step integrators for the truth (deterministic: same inputs, same bits)."""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+Derivative = Callable[[np.ndarray], np.ndarray]
+
+
+def rk4_step(deriv: Derivative, y: np.ndarray, h: float) -> np.ndarray:
+    """One classical fourth-order Runge–Kutta step of size ``h`` for the autonomous ẏ = deriv(y).
+
+    Local error O(h⁵), global error O(h⁴) (measured in tests/test_truth.py).
+    """
+    k1 = deriv(y)
+    k2 = deriv(y + (0.5 * h) * k1)
+    k3 = deriv(y + (0.5 * h) * k2)
+    k4 = deriv(y + h * k3)
+    return y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)

@@ -1,0 +1,321 @@
+"""Scenarios: a plant plus data (TOML), resolved with command-line overrides and validated.
+
+A scenario is either a built-in name (a TOML file in ``sim/scenarios``) or the path of a Python
+file defining a :class:`fsw.plant.Plant` subclass (``PLANT = MyPlant``, or the only subclass in
+the file). Values resolve in this order, later winning: the plant's ``defaults``, the scenario
+TOML, then ``--set KEY=VALUE`` overrides (VALUE parsed as TOML).
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+import importlib.util
+import inspect
+import re
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from types import ModuleType
+from typing import Any, Callable
+
+import numpy as np
+
+from fsw.errors import ConfigError
+from fsw.gains.design import ILL_CONDITIONED_POLICIES
+from fsw.laws.factory import CONTROLLERS
+from fsw.laws.thetad import GUARD_POLICIES
+from fsw.plant import Plant, validate_plant_class
+
+NS_PER_S = 1_000_000_000
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _is_numeric_array(v: Any) -> bool:
+    if _is_number(v):
+        return True
+    if isinstance(v, list):
+        return all(_is_numeric_array(e) for e in v)
+    return False
+
+
+def _choice(options: tuple[str, ...]) -> tuple[Callable[[Any], bool], str]:
+    return (lambda v: v in options), f"one of {list(options)}"
+
+
+# key -> (check, expectation, default); default None means "from the plant" or required.
+_KEYS: dict[str, tuple[Callable[[Any], bool], str, Any]] = {
+    "scenario": (lambda v: isinstance(v, str) and bool(v), "a non-empty string", None),
+    "description": (lambda v: isinstance(v, str), "a string", ""),
+    "plant": (lambda v: isinstance(v, str) and bool(v), "'module:Class' or a .py path", None),
+    "plant_params": (lambda v: isinstance(v, dict), "a table of numbers", {}),
+    "x0": (lambda v: isinstance(v, list) and _is_numeric_array(v), "a list of numbers", None),
+    "Q": (_is_numeric_array, "a number, a diagonal list or a matrix", None),
+    "R": (_is_numeric_array, "a number, a diagonal list or a matrix", None),
+    "S_f": (_is_numeric_array, "a number, a diagonal list or a matrix", None),
+    "tf": (lambda v: _is_number(v) and v > 0, "a positive number of seconds", None),
+    "dt": (lambda v: _is_number(v) and v > 0, "a positive number of seconds", None),
+    "controller": (*_choice(CONTROLLERS), "thetad"),
+    "n_terms": (lambda v: _is_int(v) and v >= 1, "an integer >= 1", 3),
+    "theta": (lambda v: _is_number(v) and v != 0 and np.isfinite(v), "a finite non-zero number", 1.0),
+    "guard": (*_choice(GUARD_POLICIES), "truncate"),
+    "d_terms": (lambda v: isinstance(v, bool), "true or false", False),
+    "d_k": (lambda v: v == "auto" or (_is_number(v) and 0 <= v < 1), "\"auto\" or a number in [0, 1)",
+            "auto"),
+    "d_l": (lambda v: _is_number(v) and v >= 0, "a number >= 0 (1/s)", 0.1),
+    "split": (*_choice(("declared", "initial")), "declared"),
+    "cond_max": (lambda v: _is_number(v) and v > 1, "a number > 1", 1e10),
+    "kappa_max": (lambda v: _is_number(v) and v >= 1, "a number >= 1", 1e8),
+    "ill_conditioned": (*_choice(ILL_CONDITIONED_POLICIES), "t0_only"),
+    "truth_substeps": (lambda v: _is_int(v) and v >= 1, "an integer >= 1", 4),
+}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A resolved, validated scenario.
+
+    Attributes
+    ----------
+    values : dict
+        Every key of the configuration with its resolved value (plain TOML types).
+    plant : Plant
+        The instantiated plant.
+    source : str
+        Where the scenario came from (built-in TOML path or plant file).
+    """
+
+    values: dict[str, Any]
+    plant: Plant
+    source: str
+    overrides: dict[str, Any] = field(default_factory=dict)
+
+    def __getitem__(self, key: str) -> Any:
+        return self.values[key]
+
+    @property
+    def dt_ns(self) -> int:
+        """Flight cycle period, integer nanoseconds."""
+        return _seconds_to_ns(self.values["dt"], "dt")
+
+    @property
+    def tf_ns(self) -> int:
+        """Horizon, integer nanoseconds."""
+        return _seconds_to_ns(self.values["tf"], "tf")
+
+    @property
+    def x0(self) -> np.ndarray:
+        """Initial state (n,), state units."""
+        return np.asarray(self.values["x0"], dtype=float)
+
+
+def _seconds_to_ns(value: float, key: str) -> int:
+    ns = int(round(float(value) * NS_PER_S))
+    if ns <= 0:
+        raise ConfigError(f"key '{key}': {value!r} s rounds to {ns} ns; expected > 0")
+    return ns
+
+
+def builtin_names() -> list[str]:
+    """Names of the built-in scenarios."""
+    pkg = resources.files("sim.scenarios")
+    return sorted(p.name[:-5] for p in pkg.iterdir() if p.name.endswith(".toml"))
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Parse one ``KEY=VALUE`` override; VALUE is TOML (a bare word is taken as a string).
+
+    Raises
+    ------
+    ConfigError
+        When there is no ``=`` or the value is not valid TOML.
+    """
+    if "=" not in text:
+        raise ConfigError(f"--set {text!r}: expected KEY=VALUE")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_.]*", key):
+        raise ConfigError(f"--set {text!r}: bad key {key!r}")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_\-]*", raw.strip()):
+            value = raw.strip()
+        else:
+            raise ConfigError(f"--set {key}: value {raw!r} is not valid TOML") from None
+    return key, value
+
+
+def _load_module_from_file(path: Path) -> ModuleType:
+    spec = importlib.util.spec_from_file_location(f"thetad_user_plant_{path.stem}", path)
+    if spec is None or spec.loader is None:
+        raise ConfigError(f"plant file '{path}': cannot be imported")
+    module = importlib.util.module_from_spec(spec)
+    try:
+        spec.loader.exec_module(module)
+    except Exception as exc:
+        raise ConfigError(f"plant file '{path}': raised {type(exc).__name__} on import: {exc}") from exc
+    return module
+
+
+def _plant_class_from_module(module: ModuleType, where: str, class_name: str | None) -> type[Plant]:
+    if class_name is not None:
+        cls = getattr(module, class_name, None)
+    else:
+        cls = getattr(module, "PLANT", None)
+        if cls is None:
+            found = [obj for _, obj in inspect.getmembers(module, inspect.isclass)
+                     if issubclass(obj, Plant) and obj is not Plant
+                     and obj.__module__ == module.__name__]
+            if len(found) != 1:
+                raise ConfigError(f"{where}: define PLANT = <your Plant subclass> (found "
+                                  f"{len(found)} Plant subclasses)")
+            cls = found[0]
+    if isinstance(cls, Plant):
+        cls = type(cls)
+    if not (inspect.isclass(cls) and issubclass(cls, Plant)):
+        raise ConfigError(f"{where}: {class_name or 'PLANT'} is not a fsw.plant.Plant subclass")
+    return cls
+
+
+def resolve_plant_class(spec: str, base_dir: Path | None = None) -> type[Plant]:
+    """The Plant subclass named by ``spec``: ``package.module:Class`` or ``path/to/file.py[:Class]``."""
+    path_part, _, class_name = spec.partition(":") if not spec.endswith(".py") else (spec, "", "")
+    if path_part.endswith(".py"):
+        path = Path(path_part)
+        if not path.is_absolute() and base_dir is not None and not path.exists():
+            path = base_dir / path
+        if not path.is_file():
+            raise ConfigError(f"key 'plant': file '{path_part}' not found")
+        return _plant_class_from_module(_load_module_from_file(path), f"plant file '{path}'",
+                                        class_name or None)
+    try:
+        module = importlib.import_module(path_part)
+    except ImportError as exc:
+        raise ConfigError(f"key 'plant': cannot import module '{path_part}': {exc}") from exc
+    return _plant_class_from_module(module, f"plant module '{path_part}'", class_name or None)
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"scenario file '{path}': invalid TOML: {exc}") from exc
+    except OSError as exc:
+        raise ConfigError(f"scenario file '{path}': unreadable: {exc}") from exc
+
+
+def load_scenario(name_or_path: str, overrides: dict[str, Any] | None = None) -> Scenario:
+    """Resolve and validate a scenario.
+
+    Parameters
+    ----------
+    name_or_path : str
+        A built-in scenario name, a scenario ``.toml`` file, or a plant ``.py`` file.
+    overrides : dict, optional
+        ``--set`` values, already parsed.
+
+    Raises
+    ------
+    ConfigError
+        Naming the bad key or value and where it came from.
+    """
+    overrides = _fold_dotted(dict(overrides or {}))
+    base_values: dict[str, Any]
+    if name_or_path.endswith(".py"):
+        path = Path(name_or_path)
+        if not path.is_file():
+            raise ConfigError(f"scenario '{name_or_path}': plant file not found")
+        source = str(path)
+        base_values = {"scenario": path.stem, "plant": str(path)}
+        base_dir = path.parent
+    elif name_or_path.endswith(".toml"):
+        path = Path(name_or_path)
+        source = str(path)
+        base_values = _read_toml(path)
+        base_dir = path.parent
+    else:
+        names = builtin_names()
+        if name_or_path not in names:
+            hint = difflib.get_close_matches(name_or_path, names, n=1)
+            raise ConfigError(f"scenario '{name_or_path}': unknown; built-in scenarios are {names}"
+                              + (f" (did you mean '{hint[0]}'?)" if hint else "")
+                              + ", or give a plant .py file")
+        res = resources.files("sim.scenarios") / f"{name_or_path}.toml"
+        source = f"{name_or_path}.toml"
+        base_values = tomllib.loads(res.read_text())
+        base_dir = None
+    _check_keys(base_values, source)
+    _check_keys(overrides, "--set")
+
+    plant_spec = overrides.get("plant", base_values.get("plant"))
+    if plant_spec is None:
+        raise ConfigError(f"{source}: key 'plant' is required")
+    plant_cls = resolve_plant_class(plant_spec, base_dir)
+
+    values: dict[str, Any] = {k: v[2] for k, v in _KEYS.items()}
+    values.update({k: v for k, v in plant_cls.defaults.items()})
+    values.update(base_values)
+    params = {**values.get("plant_params", {}), **overrides.get("plant_params", {})}
+    values.update(overrides)
+    values["plant_params"] = params
+    values.setdefault("scenario", plant_cls.name)
+    if values["scenario"] is None:
+        values["scenario"] = plant_cls.name
+    for key, (check, expect, _) in _KEYS.items():
+        value = values.get(key)
+        if value is None:
+            raise ConfigError(f"{source}: key '{key}' is required ({expect}); the plant "
+                              f"'{plant_cls.name}' gives no default")
+        origin = "--set" if key in overrides else source
+        if not check(value):
+            raise ConfigError(f"{origin}: key '{key}': expected {expect}, got {value!r}")
+
+    try:
+        plant = plant_cls(**values["plant_params"])
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: key 'plant_params': {exc}") from exc
+    validate_plant_class(plant)
+    x0 = values["x0"]
+    if len(x0) != plant.n or any(isinstance(e, list) for e in x0):
+        raise ConfigError(f"key 'x0': {len(x0)} entries {x0}, expected {plant.n} "
+                          f"({', '.join(plant.state_names)})")
+    scenario = Scenario(values=values, plant=plant, source=source, overrides=overrides)
+    dt_ns, tf_ns = scenario.dt_ns, scenario.tf_ns
+    if tf_ns % dt_ns:
+        raise ConfigError(f"keys 'tf'/'dt': dt = {values['dt']} s does not divide tf = "
+                          f"{values['tf']} s (in integer nanoseconds: {tf_ns} % {dt_ns} != 0)")
+    return scenario
+
+
+def _fold_dotted(overrides: dict[str, Any]) -> dict[str, Any]:
+    """``plant_params.mu = 2`` → ``plant_params = {mu = 2}``; other dotted keys are refused."""
+    out: dict[str, Any] = {}
+    for key, value in overrides.items():
+        head, dot, tail = key.partition(".")
+        if not dot:
+            out[key] = value
+        elif head == "plant_params" and tail and "." not in tail:
+            out.setdefault("plant_params", {})[tail] = value
+        else:
+            raise ConfigError(f"--set: unknown key '{key}' (only plant_params.NAME is dotted)")
+    return out
+
+
+def _check_keys(values: dict[str, Any], where: str) -> None:
+    unknown = [k for k in values if k not in _KEYS]
+    if unknown:
+        key = unknown[0]
+        hint = difflib.get_close_matches(key, list(_KEYS), n=1)
+        raise ConfigError(f"{where}: unknown key '{key}'"
+                          + (f" (did you mean '{hint[0]}'?)" if hint else "")
+                          + f"; known keys: {', '.join(sorted(_KEYS))}")

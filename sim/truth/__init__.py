@@ -1,0 +1,1 @@
+"""Truth simulators: they integrate the real dynamics between flight cycles."""

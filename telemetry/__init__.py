@@ -1,0 +1,1 @@
+"""Telemetry: message encoding and sinks. Depends on neither ``fsw`` nor ``sim``."""

@@ -1,0 +1,36 @@
+"""Convert values to strict JSON: numpy scalars and arrays to Python types, NaN/±inf to null.
+
+Convention (also for the MCAP messages): a non-finite float is written as ``null``; the caller
+that needs to tell NaN from inf adds a flag field next to it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+import numpy as np
+
+
+def to_jsonable(value: Any) -> Any:
+    """A structure of dict/list/str/int/float/bool/None equal to ``value``, non-finite → None."""
+    if isinstance(value, dict):
+        return {str(k): to_jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return to_jsonable(value.tolist())
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        f = float(value)
+        return f if math.isfinite(f) else None
+    return value
+
+
+def dumps(value: Any, **kwargs: Any) -> str:
+    """Strict JSON text of ``value`` (``allow_nan=False`` after :func:`to_jsonable`)."""
+    return json.dumps(to_jsonable(value), allow_nan=False, **kwargs)

@@ -1,0 +1,105 @@
+"""The command line: the JSON summary contract, plant files, and bad input (exit code 2)."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from sim.cli import main
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_json_summary_has_the_public_keys(capsys, tmp_path):
+    code, out, _ = _run(capsys, "run", "benchmark2d", "--json", "--set", "tf=0.2",
+                        "--out-dir", str(tmp_path))
+    assert code == 0
+    summary = json.loads(out)               # exactly one JSON object on stdout
+    for key in ("scenario", "controller", "n_terms", "cycles", "dt", "cost", "final_state",
+                "u0", "u_max_abs", "timing"):
+        assert key in summary, key
+    assert summary["scenario"] == "benchmark2d" and summary["controller"] == "thetad"
+    assert summary["cycles"] == 200 and summary["dt"] == 0.001
+    assert set(summary["final_state"]) == {"x1", "x2"}
+    assert len(summary["u0"]) == 2 and len(summary["u_max_abs"]) == 2
+    assert set(summary["timing"]) >= {"median_us", "p99_us", "max_us"}
+    assert (tmp_path / "gains.npz").is_file()
+
+
+def test_set_values_are_toml_and_the_switch_changes_the_law(capsys, tmp_path):
+    code, out, _ = _run(capsys, "run", "benchmark2d", "--json", "--controller", "fsdre",
+                        "--set", "x0=[0.5, 0.5]", "--set", "n_terms=5", "--set", "theta=0.5",
+                        "--set", "d_terms=true", "--set", "tf=0.1", "--out-dir", str(tmp_path))
+    assert code == 0
+    summary = json.loads(out)
+    assert summary["controller"] == "fsdre"
+    assert summary["config"]["x0"] == [0.5, 0.5] and summary["config"]["theta"] == 0.5
+
+
+def test_text_summary_is_readable(capsys, tmp_path):
+    code, out, _ = _run(capsys, "run", "benchmark2d", "--set", "tf=0.1", "--out-dir", str(tmp_path))
+    assert code == 0 and "cost J" in out and "step time" in out
+
+
+def test_a_plant_file_runs(capsys, tmp_path):
+    code, out, _ = _run(capsys, "run", str(REPO / "scenarios" / "van_der_pol.py"), "--json",
+                        "--set", "plant_params.mu=0.5", "--out-dir", str(tmp_path))
+    assert code == 0
+    summary = json.loads(out)
+    assert summary["scenario"] == "van_der_pol"
+    assert abs(summary["final_state"]["position"]) < 0.05
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["--set", "n_terms=0"], "n_terms"),
+    (["--set", "nterms=3"], "unknown key 'nterms' (did you mean 'n_terms'?)"),
+    (["--set", "x0=[1,2,3]"], "x0"),
+    (["--set", "Q=[[1,2],[0,1]]"], "not symmetric"),
+    (["--set", "Q=[-1,1]"], "not positive semidefinite"),
+    (["--set", "R=[0,1]"], "'R': not positive definite"),
+    (["--set", "dt=0.0007"], "does not divide"),
+    (["--set", "tf=-1"], "tf"),
+    (["--set", "guard=maybe"], "guard"),
+    (["--set", "x0=[1,"], "not valid TOML"),
+    (["--set", "plant_params.mass=2"], "unknown parameter"),
+])
+def test_bad_input_is_one_line_naming_it_with_exit_2(capsys, tmp_path, argv, fragment):
+    code, out, err = _run(capsys, "run", "benchmark2d", *argv, "--out-dir", str(tmp_path))
+    assert code == 2
+    assert out == ""
+    assert err.count("\n") == 1 and fragment in err, err
+
+
+def test_unknown_scenario_and_bad_plant_files(capsys, tmp_path):
+    code, _, err = _run(capsys, "run", "benchmark2", "--out-dir", str(tmp_path))
+    assert code == 2 and "did you mean 'benchmark2d'" in err
+    raising = tmp_path / "raising.py"
+    raising.write_text("raise RuntimeError('boom')\n")
+    code, _, err = _run(capsys, "run", str(raising), "--out-dir", str(tmp_path))
+    assert code == 2 and "boom" in err
+    wrong = tmp_path / "wrong_shape.py"
+    wrong.write_text(
+        "import numpy as np\nfrom fsw.plant import Plant\n"
+        "class W(Plant):\n"
+        "    name='w'; state_names=('a','b'); state_units=('1','1')\n"
+        "    control_names=('u',); control_units=('1',)\n"
+        "    defaults={'x0':[1.0,0.0],'Q':1.0,'R':1.0,'S_f':1.0,'tf':1.0,'dt':0.1}\n"
+        "    def f(self, x): return -x\n"
+        "    def A(self, x): return -np.eye(3)\n"
+        "    def B(self, x): return np.array([[0.0],[1.0]])\n")
+    code, _, err = _run(capsys, "run", str(wrong), "--out-dir", str(tmp_path))
+    assert code == 2 and "A(x)" in err and "expected shape (2, 2)" in err
+
+
+def test_console_script_entry_point(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "sim.cli", "scenarios"], capture_output=True,
+                          text=True, cwd=tmp_path, check=False)
+    assert proc.returncode == 0 and "benchmark2d" in proc.stdout.split()

@@ -1,0 +1,40 @@
+"""The per-cycle Lyapunov factorization against scipy, and its conditioning."""
+
+import numpy as np
+import scipy.linalg as sla
+
+from fsw.gains import lyapunov
+
+
+def _random_stable(rng, n):
+    a = rng.standard_normal((n, n))
+    shift = np.max(np.linalg.eigvals(a).real) + 0.5
+    return a - shift * np.eye(n)
+
+
+def test_solution_matches_scipy_on_random_stable_systems(rng):
+    for n in (2, 3, 6, 9):
+        for _ in range(10):
+            a_cl = _random_stable(rng, n)
+            c = rng.standard_normal((n, n))
+            c = c + c.T
+            fac = lyapunov.factorize(a_cl)
+            t = lyapunov.solve(fac.v, fac.w, fac.m, c)
+            # scipy solves A X + X Aᴴ = Q; ours is T Acl + Aclᵀ T = C, i.e. A = Aclᵀ.
+            ref = sla.solve_continuous_lyapunov(a_cl.T, c)
+            assert np.linalg.norm(t - ref) <= 1e-10 * fac.kappa_v ** 2 * np.linalg.norm(ref)
+            residual = t @ a_cl + a_cl.T @ t - c
+            assert np.linalg.norm(residual) <= 1e-10 * fac.cond * np.linalg.norm(c)
+
+
+def test_condition_number_is_that_of_the_kronecker_form(rng):
+    a_cl = _random_stable(rng, 4)
+    fac = lyapunov.factorize(a_cl)
+    assert np.isclose(fac.cond, np.linalg.cond(lyapunov.kronecker_form(a_cl)), rtol=1e-9)
+
+
+def test_singular_operator_is_detected():
+    # eigenvalues +1 and -1: lambda_1 + lambda_2 = 0, the operator is singular
+    fac = lyapunov.factorize(np.diag([1.0, -1.0]))
+    assert fac.cond > 1e15
+    assert np.all(np.isfinite(fac.m))
