@@ -61,8 +61,16 @@ class FlightSoftware:
         self.table = table
         self.controller = controller
         self.law = make_law(controller, plant, table, settings)
+        self._warm_up()
         self._cycle = 0
         self._last_u = np.zeros(plant.m)
+
+    def _warm_up(self) -> None:
+        """One throw-away step at boot, so that the first flight cycle pays no compilation or
+        first-call cost; the law is reset afterwards."""
+        x = np.asarray(self.plant.defaults.get("x0", np.ones(self.plant.n)), dtype=float)
+        self.law.step(0, x if x.shape == (self.plant.n,) else np.ones(self.plant.n))
+        self.law.reset()
 
     @classmethod
     def boot(cls, plant: Plant, table_path: str | os.PathLike[str], controller: str,

@@ -110,7 +110,7 @@ def design_for(scenario: Scenario) -> GainTable:
 def settings_of(scenario: Scenario) -> ThetaDSettings:
     """Online θ-D settings of a scenario."""
     return ThetaDSettings(n_terms=scenario["n_terms"], theta=float(scenario["theta"]),
-                          guard=scenario["guard"])
+                          guard=scenario["guard"], kernel=scenario["kernel"])
 
 
 def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],

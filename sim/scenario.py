@@ -25,7 +25,7 @@ import numpy as np
 from fsw.errors import ConfigError
 from fsw.gains.design import ILL_CONDITIONED_POLICIES
 from fsw.laws.factory import CONTROLLERS
-from fsw.laws.thetad import GUARD_POLICIES
+from fsw.laws.thetad import GUARD_POLICIES, KERNELS
 from fsw.plant import Plant, validate_plant_class
 
 NS_PER_S = 1_000_000_000
@@ -67,6 +67,7 @@ _KEYS: dict[str, tuple[Callable[[Any], bool], str, Any]] = {
     "n_terms": (lambda v: _is_int(v) and v >= 1, "an integer >= 1", 3),
     "theta": (lambda v: _is_number(v) and v != 0 and np.isfinite(v), "a finite non-zero number", 1.0),
     "guard": (*_choice(GUARD_POLICIES), "truncate"),
+    "kernel": (*_choice(KERNELS), "numba"),
     "d_terms": (lambda v: isinstance(v, bool), "true or false", False),
     "d_k": (lambda v: v == "auto" or (_is_number(v) and 0 <= v < 1), "\"auto\" or a number in [0, 1)",
             "auto"),

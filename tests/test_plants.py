@@ -5,11 +5,13 @@ import pytest
 
 from fsw.plant import factorization_residual
 from fsw.plants.benchmark2d import Benchmark2D
+from fsw.plants.two_body import TwoBody
 from sim.scenario import resolve_plant_class
 from tests.conftest import LinearPlant, StateDependentB
 
 PLANTS = {
     "benchmark2d": Benchmark2D,
+    "two_body": TwoBody,
     "van_der_pol": resolve_plant_class("scenarios/van_der_pol.py"),
     "linear_test": LinearPlant,
     "sdb_test": StateDependentB,
@@ -23,7 +25,11 @@ SINGULAR_POINTS = {"sdb_test": [np.array([0.0, 0.3]), np.array([0.0, 0.0])]}
 def test_factorization_is_exact(name, rng):
     plant = PLANTS[name]()
     states = [rng.uniform(-3, 3, plant.n) for _ in range(200)]
-    states += [np.zeros(plant.n)] + SINGULAR_POINTS.get(name, [])
+    if name == "two_body":                      # |r| > 0: keep away from the centre
+        states = [np.concatenate([s[:3] / np.linalg.norm(s[:3]) * 1.2, s[3:]]) for s in states]
+    if name != "two_body":
+        states += [np.zeros(plant.n)]
+    states += SINGULAR_POINTS.get(name, [])
     worst = 0.0
     for x in states:
         u = rng.uniform(-2, 2, plant.m)

@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -15,9 +14,8 @@ GUARD_UNUSABLE = "unusable"    # the gain table marks this cycle ill-conditioned
 GUARD_SOLVE_FAILED = "solve_failed"  # the per-cycle solve failed; last command held
 
 
-@dataclass(frozen=True)
-class StepResult:
-    """One control step's output.
+class StepResult(NamedTuple):
+    """One control step's output (a NamedTuple: cheap to build on the flight path).
 
     Attributes
     ----------

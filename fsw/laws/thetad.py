@@ -36,6 +36,7 @@ from fsw.laws.base import (GUARD_HELD, GUARD_NONE, GUARD_TRUNCATED, GUARD_UNUSAB
 from fsw.plant import Plant
 
 GUARD_POLICIES = ("truncate", "hold", "off")
+KERNELS = ("numba", "numpy")
 
 
 @dataclass(frozen=True)
@@ -50,11 +51,14 @@ class ThetaDSettings:
         The bookkeeping parameter θ ≠ 0.
     guard : str
         Runtime guard policy, one of :data:`GUARD_POLICIES`.
+    kernel : str
+        "numba" (compiled, default) or "numpy" (reference path); see :data:`KERNELS`.
     """
 
     n_terms: int = 3
     theta: float = 1.0
     guard: str = "truncate"
+    kernel: str = "numba"
 
     def validate(self, table_terms: int) -> None:
         """Raise :class:`ConfigError` naming the bad setting."""
@@ -65,12 +69,18 @@ class ThetaDSettings:
                               f"{table_terms} terms")
         if not np.isfinite(self.theta) or self.theta == 0.0:
             raise ConfigError(f"key 'theta': expected a finite non-zero number, got {self.theta!r}")
+        if self.kernel not in KERNELS:
+            raise ConfigError(f"key 'kernel': {self.kernel!r}, expected one of {list(KERNELS)}")
         if self.guard not in GUARD_POLICIES:
             raise ConfigError(f"key 'guard': {self.guard!r}, expected one of {list(GUARD_POLICIES)}")
 
 
 class ThetaDLaw:
-    """The θ-D law over a gain table. Implements :class:`fsw.laws.base.ControlLaw`."""
+    """The θ-D law over a gain table. Implements :class:`fsw.laws.base.ControlLaw`.
+
+    Two interchangeable evaluations of the series: ``kernel="numba"`` (compiled, the flight
+    default) and ``kernel="numpy"`` (the readable reference, line by line with spec/method.md).
+    """
 
     name = "thetad"
 
@@ -81,14 +91,33 @@ class ThetaDLaw:
         self.settings = settings
         self.n_terms = settings.n_terms
         n, m = plant.n, plant.m
-        self._a0 = table.a0
-        self._g0 = table.g0
-        self._r_inv = table.r_inv
-        self._g0_weight = self._g0 @ self._r_inv @ self._g0.T
-        self._theta_pow = settings.theta ** np.arange(self.n_terms)
-        self._terms = np.zeros((self.n_terms, n, n))
+        tab = table.arrays
+        self._tab = tab
+        self._a0 = np.ascontiguousarray(tab["a0"])
+        self._g0 = np.ascontiguousarray(tab["g0"])
+        self._r_inv = np.ascontiguousarray(tab["r_inv"])
+        self._g0r = self._g0 @ self._r_inv
+        self._g0_weight = self._g0r @ self._g0.T
+        self._theta_pow = settings.theta ** np.arange(self.n_terms, dtype=float)
         self._held: np.ndarray | None = None
-        self._zero_m = np.zeros(m)
+        self._terms = np.zeros((self.n_terms, n, n))
+        self._norms = np.zeros(self.n_terms)
+        self._contrib = np.zeros((self.n_terms, m))
+        if settings.kernel == "numba":
+            from fsw.laws import thetad_kernel
+
+            self._kernel = thetad_kernel.thetad_series
+            try:
+                self._packed = thetad_kernel.pack_table(tab, m)
+            except ValueError as exc:
+                raise ConfigError(f"key 'kernel': {exc}") from exc
+            self._terms, self._out, self._work, self._cwork = thetad_kernel.make_buffers(
+                n, self.n_terms, m)
+            self._contrib = self._out[:, :m]
+            self._norms = self._out[:, m]
+            self._series = self._series_numba
+        else:
+            self._series = self._series_numpy
 
     def reset(self) -> None:
         self._held = None
@@ -105,22 +134,42 @@ class ThetaDLaw:
         max_terms : int, optional
             Evaluate at most this many terms (an anytime budget); T0 is always evaluated.
         """
-        tab = self.table.arrays
-        theta = self.settings.theta
-        n_req = self.n_terms if max_terms is None else max(1, min(self.n_terms, max_terms))
         b = self.plant.B(x)
-        rb = self._r_inv @ b.T                       # R⁻¹ B(x)ᵀ, (m, n)
-        contributions = np.zeros((self.n_terms, self.plant.m))
-        norms = np.zeros(self.n_terms)
-
         if self._held is not None:                   # "hold" policy latched earlier
-            contributions[0] = -(rb @ (self._held @ x))
-            return StepResult(contributions[0].copy(), contributions, 1, norms, GUARD_HELD)
+            contributions = np.zeros_like(self._contrib)
+            contributions[0] = -(self._r_inv @ (b.T @ (self._held @ x)))
+            return StepResult(contributions[0].copy(), contributions, 1,
+                              np.zeros(self.n_terms), GUARD_HELD)
+        n_req = self.n_terms if max_terms is None else max(1, min(self.n_terms, max_terms))
+        used, guard = self._series(k, x, b, n_req)
+        if guard == GUARD_TRUNCATED and self.settings.guard == "hold":
+            self._held = np.einsum("i,ijk->jk", self._theta_pow[:used], self._terms[:used])
+            guard = GUARD_HELD
+        contributions = self._contrib.copy()
+        u = contributions[0].copy()
+        for i in range(1, used):
+            u += contributions[i]
+        return StepResult(u, contributions, used, self._norms.copy(), guard)
 
-        terms = self._terms
+    def _series_numba(self, k: int, x: np.ndarray, b: np.ndarray, n_req: int) -> tuple[int, str]:
+        a_x = self.plant.A(x) if n_req > 1 else self._a0
+        lyap, cyc, mats = self._packed
+        used, code = self._kernel(k, x, a_x, b, self._tab["T0"], lyap, cyc, mats,
+                                  self.settings.theta, self._theta_pow, n_req,
+                                  self.settings.guard != "off", self._terms, self._out,
+                                  self._work, self._cwork)
+        return used, _GUARD_OF_CODE[code]
+
+    def _series_numpy(self, k: int, x: np.ndarray, b: np.ndarray, n_req: int) -> tuple[int, str]:
+        """Reference evaluation of the series (spec/method.md, term by term)."""
+        tab = self._tab
+        theta = self.settings.theta
+        terms, norms, contributions = self._terms, self._norms, self._contrib
+        norms[:] = 0.0
+        contributions[:] = 0.0
+        rb = self._r_inv @ b.T                       # R⁻¹ B(x)ᵀ, (m, n)
         terms[0] = tab["T0"][k]
         norms[0] = np.linalg.norm(terms[0])
-        contributions[0] = -(rb @ (terms[0] @ x))
         guard = GUARD_NONE
         used = 1
         if n_req > 1 and not tab["usable"][k]:
@@ -131,7 +180,7 @@ class ThetaDLaw:
             d_g = (b - self._g0) / theta
             has_dg = bool(np.any(d_g))
             if has_dg:
-                g1 = self._g0 @ self._r_inv @ d_g.T
+                g1 = self._g0r @ d_g.T
                 g1 = g1 + g1.T                       # g0 R⁻¹ Δgᵀ + Δg R⁻¹ g0ᵀ
                 g2 = d_g @ self._r_inv @ d_g.T
             v, w, mm = tab["lyap_v"][k], tab["lyap_w"][k], tab["lyap_m"][k]
@@ -149,15 +198,12 @@ class ThetaDLaw:
                 terms[i] = lyapunov_solve(v, w, mm, eps[i - 1] * rhs)
                 norms[i] = self._theta_pow[i] * np.linalg.norm(terms[i])
                 if self.settings.guard != "off" and not (norms[i] <= norms[i - 1]):
-                    norms[i] = norms[i] if np.isfinite(norms[i]) else np.inf
                     guard = GUARD_TRUNCATED
                     break
-                contributions[i] = -(rb @ ((self._theta_pow[i] * terms[i]) @ x))
                 used = i + 1
-            if guard == GUARD_TRUNCATED and self.settings.guard == "hold":
-                self._held = np.einsum("i,ijk->jk", self._theta_pow[:used], terms[:used])
-                guard = GUARD_HELD
-        u = contributions[0].copy()
-        for i in range(1, used):
-            u += contributions[i]
-        return StepResult(u, contributions, used, norms, guard)
+        for i in range(used):
+            contributions[i] = -(rb @ (self._theta_pow[i] * (terms[i] @ x)))
+        return used, guard
+
+
+_GUARD_OF_CODE = {0: GUARD_NONE, 1: GUARD_TRUNCATED, 2: GUARD_UNUSABLE}

@@ -1,0 +1,224 @@
+"""Compiled (numba) kernel of the θ-D online step: the same recursion as
+:meth:`fsw.laws.thetad.ThetaDLaw._series_numpy`, in explicit loops over preallocated buffers.
+
+Why: for n ≤ 10 the numpy path is dominated by per-call overhead (~1 µs per small product, ~40
+products a step). The kernel does the same arithmetic with no allocation and no Python dispatch
+inside the step. Its loops sum in a fixed order, so it is deterministic (same inputs, same bits),
+but that order differs from BLAS's: kernel and numpy results agree to ~1e-15 relative, not
+bit for bit (tests/test_thetad_kernel.py measures it; docs/method.md states it).
+
+Guard codes returned: 0 none, 1 truncated (series stopped decreasing or not finite),
+2 cycle unusable (T0 only).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+GUARD_CODE_NONE = 0
+GUARD_CODE_TRUNCATED = 1
+GUARD_CODE_UNUSABLE = 2
+
+
+@njit(cache=True, fastmath=False)
+def _mm(a, b, out):  # out = a @ b (real)
+    n, p = a.shape
+    q = b.shape[1]
+    for i in range(n):
+        for j in range(q):
+            s = 0.0
+            for l in range(p):
+                s += a[i, l] * b[l, j]
+            out[i, j] = s
+
+
+@njit(cache=True, fastmath=False)
+def _add_mmm(a, b, c, tmp, acc):  # acc += a @ b @ c (real, square)
+    _mm(a, b, tmp)
+    n = a.shape[0]
+    for i in range(n):
+        for j in range(n):
+            s = 0.0
+            for l in range(n):
+                s += tmp[i, l] * c[l, j]
+            acc[i, j] += s
+
+
+@njit(cache=True, fastmath=False)
+def _lyap_solve(v, w, m, c, ctmp, ctmp2, out):
+    """out = Re(Wᵀ ((Vᵀ C V) ∘ M) W) for real C."""
+    n = c.shape[0]
+    for i in range(n):            # ctmp = Vᵀ C
+        for j in range(n):
+            s = 0j
+            for l in range(n):
+                s += v[l, i] * c[l, j]
+            ctmp[i, j] = s
+    for i in range(n):            # ctmp2 = (ctmp V) ∘ M
+        for j in range(n):
+            s = 0j
+            for l in range(n):
+                s += ctmp[i, l] * v[l, j]
+            ctmp2[i, j] = s * m[i, j]
+    for i in range(n):            # ctmp = Wᵀ ctmp2
+        for j in range(n):
+            s = 0j
+            for l in range(n):
+                s += w[l, i] * ctmp2[l, j]
+            ctmp[i, j] = s
+    for i in range(n):            # out = Re(ctmp W)
+        for j in range(n):
+            s = 0.0
+            for l in range(n):
+                s += ctmp[i, l].real * w[l, j].real - ctmp[i, l].imag * w[l, j].imag
+            out[i, j] = s
+
+
+@njit(cache=True, fastmath=False)
+def _fro(a):
+    s = 0.0
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            s += a[i, j] * a[i, j]
+    return np.sqrt(s)
+
+
+def pack_table(tab: dict, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Repack gain-table arrays for the kernel (once, at law construction).
+
+    Numba pays ~80 ns per array argument on each call, so the kernel takes few, packed arrays:
+
+    * ``lyap`` (N, 3, n, n) complex: V, W, M of each cycle, adjacent in memory;
+    * ``cyc`` (N, 1 + n_terms−1): column 0 = usable (1.0/0.0), then ε_1 … ε_(n_terms−1);
+    * ``mats`` (5, n, n): A0, g0, R⁻¹, g0R⁻¹, G0, zero-padded to n×n (m ≤ n is required).
+    """
+    t0 = tab["T0"]
+    n = t0.shape[1]
+    if m > n:
+        raise ValueError(f"the compiled kernel needs m <= n (m = {m}, n = {n}); use kernel='numpy'")
+    lyap = np.ascontiguousarray(np.stack([tab["lyap_v"], tab["lyap_w"], tab["lyap_m"]], axis=1))
+    cyc = np.ascontiguousarray(np.column_stack([tab["usable"].astype(float), tab["eps"]]))
+    mats = np.zeros((5, n, n))
+    g0, r_inv = tab["g0"], tab["r_inv"]
+    mats[0] = tab["a0"]
+    mats[1, :, :m] = g0
+    mats[2, :m, :m] = r_inv
+    mats[3, :, :m] = g0 @ r_inv
+    mats[4] = g0 @ r_inv @ g0.T
+    return lyap, cyc, mats
+
+
+def make_buffers(n: int, n_terms: int, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Caller-owned buffers: terms (n_terms, n, n), out (n_terms, m+1) = [contributions | norms],
+    real work (8, n, n), complex work (2, n, n)."""
+    return (np.zeros((n_terms, n, n)), np.zeros((n_terms, m + 1)), np.zeros((8, n, n)),
+            np.zeros((2, n, n), dtype=complex))
+
+
+@njit(cache=True, fastmath=False)
+def thetad_series(k, x, a_x, b_x, t0_all, lyap, cyc, mats, theta, theta_pow, n_req, guard_on,
+                  terms, out, work, cwork):
+    """Evaluate the θ-D series at cycle k (arrays as :func:`pack_table`, :func:`make_buffers`).
+
+    Fills ``terms`` and ``out`` (θⁱ-scaled shares of u in columns 0…m−1, θⁱ-scaled Frobenius
+    norms in column m). Returns (terms_used, guard_code). No allocation.
+    """
+    n = x.shape[0]
+    mdim = b_x.shape[1]
+    a0 = mats[0]
+    g0 = mats[1]
+    r_inv = mats[2]
+    g0r = mats[3]
+    g0w = mats[4]
+    rb = work[0]
+    d_a = work[1]
+    d_g = work[2]
+    g1 = work[3]
+    g2 = work[4]
+    rhs = work[5]
+    tmp = work[6]
+    tx = work[7, 0]
+    for i in range(mdim):                         # rb = R⁻¹ B(x)ᵀ
+        for j in range(n):
+            s = 0.0
+            for l in range(mdim):
+                s += r_inv[i, l] * b_x[j, l]
+            rb[i, j] = s
+    for i in range(out.shape[0]):
+        for j in range(mdim + 1):
+            out[i, j] = 0.0
+    t0 = t0_all[k]
+    for i in range(n):
+        for j in range(n):
+            terms[0, i, j] = t0[i, j]
+    out[0, mdim] = _fro(terms[0])
+    used = 1
+    code = GUARD_CODE_NONE
+    if n_req > 1 and cyc[k, 0] == 0.0:
+        code = GUARD_CODE_UNUSABLE
+        n_req = 1
+    has_dg = False
+    if n_req > 1:
+        for i in range(n):
+            for j in range(n):
+                d_a[i, j] = (a_x[i, j] - a0[i, j]) / theta
+            for j in range(mdim):
+                d_g[i, j] = (b_x[i, j] - g0[i, j]) / theta
+                if d_g[i, j] != 0.0:
+                    has_dg = True
+        if has_dg:
+            for i in range(n):                    # G1 = g0R⁻¹Δgᵀ + (·)ᵀ, G2 = ΔgR⁻¹Δgᵀ
+                for j in range(n):
+                    s1 = 0.0
+                    for l in range(mdim):
+                        s1 += g0r[i, l] * d_g[j, l]
+                    tmp[i, j] = s1
+            for i in range(n):
+                for j in range(n):
+                    g1[i, j] = tmp[i, j] + tmp[j, i]
+                    s2 = 0.0
+                    for l in range(mdim):
+                        s3 = 0.0
+                        for p in range(mdim):
+                            s3 += d_g[i, p] * r_inv[p, l]
+                        s2 += s3 * d_g[j, l]
+                    g2[i, j] = s2
+    v = lyap[k, 0]
+    w = lyap[k, 1]
+    mm = lyap[k, 2]
+    for t in range(1, n_req):
+        prev = terms[t - 1]
+        _mm(prev, d_a, tmp)                       # rhs = −(T(t−1) ΔA + ΔAᵀ T(t−1))
+        for i in range(n):
+            for j in range(n):
+                rhs[i, j] = -(tmp[i, j] + tmp[j, i])
+        for j in range(1, t):
+            _add_mmm(terms[j], g0w, terms[t - j], tmp, rhs)
+        if has_dg:
+            for j in range(t):
+                _add_mmm(terms[j], g1, terms[t - 1 - j], tmp, rhs)
+            for j in range(t - 1):
+                _add_mmm(terms[j], g2, terms[t - 2 - j], tmp, rhs)
+        e = cyc[k, t]
+        for i in range(n):
+            for j in range(n):
+                rhs[i, j] *= e
+        _lyap_solve(v, w, mm, rhs, cwork[0], cwork[1], terms[t])
+        out[t, mdim] = theta_pow[t] * _fro(terms[t])
+        if guard_on and not (out[t, mdim] <= out[t - 1, mdim]):
+            code = GUARD_CODE_TRUNCATED
+            break
+        used = t + 1
+    for t in range(used):                          # out[t, :m] = −R⁻¹Bᵀ (θᵗ Tt) x
+        for i in range(n):
+            s = 0.0
+            for j in range(n):
+                s += terms[t, i, j] * x[j]
+            tx[i] = theta_pow[t] * s
+        for i in range(mdim):
+            s = 0.0
+            for j in range(n):
+                s += rb[i, j] * tx[j]
+            out[t, i] = -s
+    return used, code
