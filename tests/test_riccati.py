@@ -8,7 +8,7 @@ from fsw.gains.riccati import frozen_finite_horizon_riccati, integrate_backward_
 
 
 def _dre_reference(a, b, q, r, s_f, tau):
-    """Independent backward integration of the DRE (Radau, tight tolerances)."""
+    """Independent backward integration of the DRE (DOP853, tight tolerances)."""
     n = a.shape[0]
     s = b @ np.linalg.solve(r, b.T)
 
@@ -16,7 +16,7 @@ def _dre_reference(a, b, q, r, s_f, tau):
         p = y.reshape(n, n)
         return (p @ a + a.T @ p - p @ s @ p + q).ravel()   # dP/dτ in time-to-go
 
-    sol = solve_ivp(rhs, (0.0, tau), s_f.ravel(), method="Radau", rtol=1e-13, atol=1e-14)
+    sol = solve_ivp(rhs, (0.0, tau), s_f.ravel(), method="DOP853", rtol=1e-12, atol=1e-13)
     return sol.y[:, -1].reshape(n, n)
 
 
@@ -55,13 +55,15 @@ def test_frozen_solution_matches_integrated_dre(rng):
             assert np.linalg.norm(ours - ref) <= 1e-9 * scale, (label, tau)
 
 
-def test_textbook_form_fails_where_ours_does_not():
-    """Documents why the inverse-free form is used: (S_f - P+)⁻¹ does not exist here."""
+def test_textbook_form_breaks_where_ours_does_not():
+    """Why the inverse-free form: the textbook P+ + [e^{−Acl τ}((S_f − P+)⁻¹ − D)e^{−Aclᵀ τ} + D]⁻¹
+    needs (S_f − P+)⁻¹, which does not exist when S_f − P+ is singular."""
     a = np.array([[0.0, 1.0], [2.0, -0.5]])
     b = np.array([[0.0], [1.0]])
     q, r = np.eye(2), np.array([[0.5]])
     p_plus = sla.solve_continuous_are(a, b, q, r)
-    delta = p_plus + np.diag([0.0, 1.0]) - p_plus      # singular S_f − P+
-    assert abs(np.linalg.det(delta)) < 1e-12
-    ours = frozen_finite_horizon_riccati(a, b, q, r, p_plus + delta, 1.0)
-    assert np.all(np.isfinite(ours))
+    s_f = p_plus + 3.0 * np.outer([1.0, 2.0], [1.0, 2.0])     # S_f − P+ has rank one
+    assert np.linalg.cond(s_f - p_plus) > 1e12                 # numerically singular
+    ours = frozen_finite_horizon_riccati(a, b, q, r, s_f, 1.0)
+    ref = _dre_reference(a, b, q, r, s_f, 1.0)
+    assert np.linalg.norm(ours - ref) <= 1e-9 * np.linalg.norm(ref)
