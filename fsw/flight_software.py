@@ -14,10 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fsw.budget import CycleBudget
 from fsw.gains import table as gain_table
 from fsw.gains.table import GainTable
 from fsw.interfaces import ActuatorCommand, SensorFrame
-from fsw.laws.base import StepResult
+from fsw.laws.base import ControlLaw, StepResult
 from fsw.laws.factory import make_law
 from fsw.laws.thetad import ThetaDSettings
 from fsw.plant import Plant
@@ -25,6 +26,7 @@ from fsw.plant import Plant
 EVENT_NONE = "none"
 EVENT_INVALID_INPUT = "invalid_input"        # frame flagged invalid or state not finite
 EVENT_NONFINITE_COMMAND = "nonfinite_command"  # the law returned NaN/inf
+EVENT_OVERRUN_HOLD = "overrun_hold"          # the step slipped; the late command was discarded
 
 
 @dataclass(frozen=True)
@@ -50,17 +52,20 @@ class CycleRecord:
     step: StepResult
     step_ns: int
     event: str
+    terms_planned: int = 0
 
 
 class FlightSoftware:
     """One flight-software instance running one control law over one gain table."""
 
     def __init__(self, plant: Plant, table: GainTable, controller: str,
-                 settings: ThetaDSettings) -> None:
+                 settings: ThetaDSettings, budget: CycleBudget | None = None,
+                 law: ControlLaw | None = None) -> None:
         self.plant = plant
         self.table = table
         self.controller = controller
-        self.law = make_law(controller, plant, table, settings)
+        self.law = law if law is not None else make_law(controller, plant, table, settings)
+        self.budget = budget
         self._warm_up()
         self._cycle = 0
         self._last_u = np.zeros(plant.m)
@@ -69,7 +74,31 @@ class FlightSoftware:
         """One throw-away step at boot, so that the first flight cycle pays no compilation or
         first-call cost; the law is reset afterwards."""
         x = np.asarray(self.plant.defaults.get("x0", np.ones(self.plant.n)), dtype=float)
-        self.law.step(0, x if x.shape == (self.plant.n,) else np.ones(self.plant.n))
+        x = x if x.shape == (self.plant.n,) else np.ones(self.plant.n)
+        self.law.step(0, x)
+        self.law.reset()
+        b = self.budget
+        if (b is not None and b.overrun == "anytime" and self.law.n_terms > 1
+                and b.base_ns == 0 and b.per_term_ns == 0):
+            self._calibrate(x)                      # explicit estimates, when given, win
+
+    def _calibrate(self, x: np.ndarray, repeats: int = 15) -> None:
+        """Measure the step with T0 alone and with every term (medians of ``repeats``) to seed
+        the anytime plan: base = T0-only time, per-term = the rest divided by the extra terms."""
+        n = self.law.n_terms
+
+        def median_ns(max_terms: int) -> int:
+            samples = []
+            for _ in range(repeats):
+                t0 = time.perf_counter_ns()
+                self.law.step(0, x, max_terms=max_terms)
+                samples.append(time.perf_counter_ns() - t0)
+            return int(np.median(samples))
+
+        base = median_ns(1)
+        full = median_ns(n)
+        self.budget.base_ns = base
+        self.budget.per_term_ns = max(1, (full - base) // (n - 1))
         self.law.reset()
 
     @classmethod
@@ -90,14 +119,19 @@ class FlightSoftware:
             step = _hold(self._last_u, self.law.n_terms)
             record = CycleRecord(self._cycle, k, step, 0, EVENT_INVALID_INPUT)
         else:
+            n_terms = self.law.n_terms
+            planned = n_terms if self.budget is None else self.budget.plan_terms(n_terms)
             t_start = time.perf_counter_ns()
-            step = self.law.step(k, x)
+            step = self.law.step(k, x, max_terms=planned)
             step_ns = time.perf_counter_ns() - t_start
             event = EVENT_NONE
+            if self.budget is not None and self.budget.record(self._cycle, step_ns, planned, n_terms):
+                step = _hold(self._last_u, n_terms)
+                event = EVENT_OVERRUN_HOLD
             if not np.all(np.isfinite(step.u)):
-                step = _hold(self._last_u, self.law.n_terms)
+                step = _hold(self._last_u, n_terms)
                 event = EVENT_NONFINITE_COMMAND
-            record = CycleRecord(self._cycle, k, step, step_ns, event)
+            record = CycleRecord(self._cycle, k, step, step_ns, event, planned)
         self._last_u = step.u
         command = ActuatorCommand(frame.t_ns, step.u, self._cycle)
         self._cycle += 1

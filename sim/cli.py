@@ -31,6 +31,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a scenario key; VALUE is TOML (repeatable)")
     run.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
+    run.add_argument("--rate", type=float, metavar="HZ", help="flight cycle rate (sets dt = 1/HZ)")
+    run.add_argument("--budget-us", type=float, metavar="N",
+                     help="control-step budget per cycle, µs (default: the cycle period)")
     run.add_argument("--gains", type=Path, help="boot from this gain table instead of designing one")
     run.add_argument("--out-dir", type=Path, default=None,
                      help="where run products go (default: runs/<scenario>-<controller>)")
@@ -44,12 +47,25 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _overrides(items: Sequence[str], controller: str | None) -> dict[str, Any]:
+def _overrides(items: Sequence[str], controller: str | None = None, rate_hz: float | None = None,
+               budget_us: float | None = None) -> dict[str, Any]:
     from sim.scenario import parse_override
 
     out = dict(parse_override(item) for item in items)
     if controller is not None:
         out["controller"] = controller
+    if rate_hz is not None:
+        if not rate_hz > 0:
+            raise ConfigError(f"--rate {rate_hz:g}: expected a positive rate in Hz")
+        period_ns = 1e9 / rate_hz
+        if abs(period_ns - round(period_ns)) > 1e-6:
+            raise ConfigError(f"--rate {rate_hz:g}: period {period_ns} ns is not a whole number "
+                              f"of nanoseconds")
+        out["dt"] = round(period_ns) / 1e9
+    if budget_us is not None:
+        if not budget_us > 0:
+            raise ConfigError(f"--budget-us {budget_us:g}: expected a positive number of µs")
+        out["budget_us"] = budget_us
     return out
 
 
@@ -59,7 +75,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from sim.summary import format_text, summarize
     from telemetry.jsonsafe import dumps
 
-    scenario = load_scenario(args.scenario, _overrides(args.overrides, args.controller))
+    scenario = load_scenario(args.scenario, _overrides(args.overrides, args.controller, args.rate,
+                                                       args.budget_us))
     out_dir = args.out_dir or Path("runs") / f"{scenario['scenario']}-{scenario['controller']}"
     if args.gains is not None:
         result = run_scenario(scenario, args.gains, design=False)
@@ -78,7 +95,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
     from sim.harness import design_for
     from sim.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario, _overrides(args.overrides, None))
+    scenario = load_scenario(args.scenario, _overrides(args.overrides))
     table = design_for(scenario)
     save(table, args.out)
     print(f"{args.out}: {table.cycles} cycles, {table.meta['unusable_cycles']} unusable, "

@@ -16,6 +16,7 @@ from typing import Callable
 
 import numpy as np
 
+from fsw.budget import BudgetCounters, BudgetEvent, CycleBudget
 from fsw.errors import ConfigError
 from fsw.flight_software import CycleRecord, FlightSoftware
 from fsw.gains import table as gain_table
@@ -72,6 +73,10 @@ class RunResult:
     control_cost: float
     terminal_cost: float
     lyap_cond_max: float
+    budget_ns: int = 0
+    budget_counters: BudgetCounters | None = None
+    budget_events: list[BudgetEvent] | None = None
+    terms_planned: np.ndarray | None = None
 
     @property
     def cost(self) -> float:
@@ -132,8 +137,9 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
     plant = scenario.plant
     if design:
         gain_table.save(design_for(scenario), gains_path)
-    fsw = FlightSoftware.boot(plant, Path(gains_path), scenario["controller"], settings_of(scenario))
-    table = fsw.table
+    table = gain_table.load(Path(gains_path))
+    budget = CycleBudget(scenario.budget_ns, scenario["overrun"])
+    fsw = FlightSoftware(plant, table, scenario["controller"], settings_of(scenario), budget=budget)
     if table.dt_ns != scenario.dt_ns or table.tf_ns != scenario.tf_ns:
         raise ConfigError(f"gain table '{gains_path}': grid dt={table.dt_ns} ns, tf={table.tf_ns} ns "
                           f"does not match the scenario's dt={scenario.dt_ns} ns, tf={scenario.tf_ns} ns")
@@ -149,6 +155,7 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
     contributions = np.zeros((cycles, fsw.law.n_terms, m))
     terms_used = np.zeros(cycles, dtype=np.int64)
     step_ns = np.zeros(cycles, dtype=np.int64)
+    terms_planned = np.zeros(cycles, dtype=np.int64)
     guards: list[str] = []
     events: list[str] = []
     every = max(1, cycles // 100)
@@ -157,6 +164,7 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
         xs[k] = x_true
         command, record = fsw.on_sensor(sensor.measure(int(t_ns[k]), x_true))
         _store(record, k, us, contributions, terms_used, step_ns, guards, events)
+        terms_planned[k] = record.terms_planned
         truth.propagate(command.u, table.dt_ns)
         if progress is not None and (k % every == 0 or k == cycles - 1):
             progress(k + 1, cycles)
@@ -169,7 +177,9 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
         x=xs, u=us, contributions=contributions, terms_used=terms_used, guard=guards,
         events=events, step_ns=step_ns, state_cost=truth.state_cost,
         control_cost=truth.control_cost, terminal_cost=terminal,
-        lyap_cond_max=float(finite_cond.max()) if finite_cond.size else float("inf"))
+        lyap_cond_max=float(finite_cond.max()) if finite_cond.size else float("inf"),
+        budget_ns=budget.budget_ns, budget_counters=budget.counters, budget_events=budget.events,
+        terms_planned=terms_planned)
 
 
 def _store(record: CycleRecord, k: int, us: np.ndarray, contributions: np.ndarray,

@@ -22,6 +22,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from fsw.budget import OVERRUN_POLICIES
 from fsw.errors import ConfigError
 from fsw.gains.design import ILL_CONDITIONED_POLICIES
 from fsw.laws.factory import CONTROLLERS
@@ -77,6 +78,9 @@ _KEYS: dict[str, tuple[Callable[[Any], bool], str, Any]] = {
     "kappa_max": (lambda v: _is_number(v) and v >= 1, "a number >= 1", 1e8),
     "ill_conditioned": (*_choice(ILL_CONDITIONED_POLICIES), "t0_only"),
     "truth_substeps": (lambda v: _is_int(v) and v >= 1, "an integer >= 1", 4),
+    "budget_us": (lambda v: _is_number(v) and v >= 0, "a number of microseconds >= 0 "
+                  "(0: the cycle period)", 0),
+    "overrun": (*_choice(OVERRUN_POLICIES), "anytime"),
 }
 
 
@@ -111,6 +115,12 @@ class Scenario:
     def tf_ns(self) -> int:
         """Horizon, integer nanoseconds."""
         return _seconds_to_ns(self.values["tf"], "tf")
+
+    @property
+    def budget_ns(self) -> int:
+        """Control-step budget per cycle, integer ns (``budget_us``; 0 means the cycle period)."""
+        us = self.values["budget_us"]
+        return self.dt_ns if us == 0 else max(1, int(round(us * 1000)))
 
     @property
     def x0(self) -> np.ndarray:

@@ -46,6 +46,10 @@ def summarize(result: RunResult) -> dict[str, Any]:
             "median_us": float(np.median(timed)),
             "p99_us": float(np.percentile(timed, 99)),
             "max_us": float(np.max(timed)),
+            "budget_us": result.budget_ns / 1e3,
+            "slips": int(result.budget_counters.slips) if result.budget_counters else 0,
+            "degraded_cycles": (int(result.budget_counters.degraded_cycles)
+                                if result.budget_counters else 0),
         },
         "guard": dict(sorted(Counter(result.guard).items())),
         "events": dict(sorted(Counter(result.events).items())),
@@ -70,7 +74,8 @@ def format_text(summary: dict[str, Any]) -> str:
         f"final x    {fs}  (|x| = {summary['final_state_norm']:.3g})",
         f"u(0)       {[float(f'{v:.5g}') for v in summary['u0']]}",
         f"max |u|    {[float(f'{v:.5g}') for v in summary['u_max_abs']]}",
-        f"step time  median {t['median_us']:.1f} us, p99 {t['p99_us']:.1f} us, max {t['max_us']:.1f} us",
+        f"step time  median {t['median_us']:.1f} us, p99 {t['p99_us']:.1f} us, max {t['max_us']:.1f} us"
+        f"  (budget {t['budget_us']:g} us: {t['slips']} slips, {t['degraded_cycles']} degraded)",
         f"guard      {summary['guard']}",
         f"gains      {summary['gain_table']['hash'][:16]}  unusable cycles "
         f"{summary['gain_table']['unusable_cycles']}, max operator cond "

@@ -103,3 +103,24 @@ def test_console_script_entry_point(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "sim.cli", "scenarios"], capture_output=True,
                           text=True, cwd=tmp_path, check=False)
     assert proc.returncode == 0 and "benchmark2d" in proc.stdout.split()
+
+
+def test_rate_and_budget_flags_reach_the_summary(capsys, tmp_path):
+    code, out, _ = _run(capsys, "run", "benchmark2d", "--json", "--rate", "500", "--budget-us",
+                        "0.001", "--set", "tf=0.1", "--out-dir", str(tmp_path))
+    assert code == 0
+    summary = json.loads(out)
+    assert summary["dt"] == 0.002 and summary["cycles"] == 50
+    timing = summary["timing"]
+    assert timing["budget_us"] == 0.001
+    # a 1 ns budget cannot be met: every cycle slips, and the anytime policy drops T1, T2
+    assert timing["slips"] == 50 and timing["degraded_cycles"] == 50
+    assert summary["terms_evaluated_max"] == 1
+
+
+@pytest.mark.parametrize("argv, fragment", [(["--rate", "300"], "not a whole number"),
+                                            (["--rate", "0"], "positive rate"),
+                                            (["--budget-us", "-5"], "--budget-us")])
+def test_bad_rate_or_budget_exit_2(capsys, tmp_path, argv, fragment):
+    code, _, err = _run(capsys, "run", "benchmark2d", *argv, "--out-dir", str(tmp_path))
+    assert code == 2 and fragment in err

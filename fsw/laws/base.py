@@ -45,8 +45,9 @@ class ControlLaw(Protocol):
     name: str
     n_terms: int
 
-    def step(self, k: int, x: np.ndarray) -> StepResult:
-        """Command for cycle ``k`` (0 ≤ k < N) at the measured state ``x`` (n,)."""
+    def step(self, k: int, x: np.ndarray, max_terms: int | None = None) -> StepResult:
+        """Command for cycle ``k`` (0 ≤ k < N) at the measured state ``x`` (n,), evaluating at
+        most ``max_terms`` series terms (an anytime budget; laws with one term ignore it)."""
         ...
 
     def reset(self) -> None:

@@ -1,0 +1,130 @@
+"""Per-cycle compute budget: counters, throttled slip events, and the overrun policy's plan.
+
+Counters (telemetry, like F Prime's ``RgCycleSlips``): cycles, slips (control-step time over the
+budget), degraded cycles, max and last step time, cycles since the last slip, and a window of
+recent step times. A slip raises a ``slip`` warning event, throttled: at most one every
+``warn_every`` cycles, each carrying how many slips it stands for, so a storm of slips does not
+flood the log.
+
+Overrun policies (``overrun``):
+
+* ``anytime``: evaluate the θ-D series as an anytime computation: before each step, plan the
+  number of terms whose predicted time fits the budget (T0 alone is always allowed); the
+  prediction is base + (terms − 1)·per_term, from a boot-time calibration, scaled up after a slip.
+* ``hold``: compute in full; when the step slipped, discard the late command and hold the last one.
+* ``none``: compute in full and only count.
+
+Every degraded cycle (fewer terms than configured, or a held command) is recorded with what was
+dropped.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+from fsw.errors import ConfigError
+
+OVERRUN_POLICIES = ("anytime", "hold", "none")
+
+
+@dataclass(frozen=True)
+class BudgetEvent:
+    """A budget event (telemetry). ``kind`` is ``slip`` or ``degraded``."""
+
+    cycle: int
+    kind: str
+    step_ns: int
+    detail: str
+    suppressed: int = 0
+
+
+@dataclass
+class BudgetCounters:
+    """Budget telemetry counters."""
+
+    cycles: int = 0
+    slips: int = 0
+    degraded_cycles: int = 0
+    max_ns: int = 0
+    last_ns: int = 0
+    cycles_since_slip: int = 0
+    recent_ns: deque = field(default_factory=lambda: deque(maxlen=64))
+
+
+class CycleBudget:
+    """Budget bookkeeping for one flight-software instance.
+
+    Parameters
+    ----------
+    budget_ns : int
+        Control-step budget per cycle, nanoseconds (> 0).
+    overrun : str
+        One of :data:`OVERRUN_POLICIES`.
+    warn_every : int
+        Minimum number of cycles between two slip warning events.
+    base_ns, per_term_ns : int
+        Predicted cost of a T0-only step and of each further term (the ``anytime`` plan).
+    """
+
+    def __init__(self, budget_ns: int, overrun: str = "anytime", warn_every: int = 100,
+                 base_ns: int = 0, per_term_ns: int = 0) -> None:
+        if isinstance(budget_ns, bool) or not isinstance(budget_ns, int) or budget_ns <= 0:
+            raise ConfigError(f"key 'budget_us': budget {budget_ns!r} ns, expected a positive integer")
+        if overrun not in OVERRUN_POLICIES:
+            raise ConfigError(f"key 'overrun': {overrun!r}, expected one of {list(OVERRUN_POLICIES)}")
+        self.budget_ns = budget_ns
+        self.overrun = overrun
+        self.warn_every = max(1, int(warn_every))
+        self.base_ns = int(base_ns)
+        self.per_term_ns = int(per_term_ns)
+        self.counters = BudgetCounters()
+        self.events: list[BudgetEvent] = []
+        self._last_warning_cycle: int | None = None
+        self._suppressed = 0
+
+    def plan_terms(self, n_terms: int) -> int:
+        """Terms to evaluate this cycle (``anytime``: those that fit; otherwise all)."""
+        if self.overrun != "anytime" or self.per_term_ns <= 0:
+            return n_terms
+        room = self.budget_ns - self.base_ns
+        if room <= 0:
+            return 1
+        return max(1, min(n_terms, 1 + room // self.per_term_ns))
+
+    def record(self, cycle: int, step_ns: int, terms_planned: int, terms_configured: int) -> bool:
+        """Account for one cycle; returns True when the command must be held (``hold`` policy)."""
+        c = self.counters
+        c.cycles += 1
+        c.last_ns = int(step_ns)
+        c.max_ns = max(c.max_ns, int(step_ns))
+        c.recent_ns.append(int(step_ns))
+        slipped = step_ns > self.budget_ns
+        hold = slipped and self.overrun == "hold"
+        if slipped:
+            c.slips += 1
+            c.cycles_since_slip = 0
+            self._warn(cycle, int(step_ns))
+            if self.overrun == "anytime" and self.base_ns + self.per_term_ns > 0:
+                scale = step_ns / max(1, self.base_ns + (terms_planned - 1) * self.per_term_ns)
+                self.base_ns = int(self.base_ns * max(1.0, scale))
+                self.per_term_ns = int(self.per_term_ns * max(1.0, scale))
+        else:
+            c.cycles_since_slip += 1
+        if terms_planned < terms_configured or hold:
+            c.degraded_cycles += 1
+            dropped = (f"held last command (step {step_ns} ns > budget {self.budget_ns} ns)" if hold
+                       else f"terms {terms_planned}..{terms_configured - 1} dropped")
+            self.events.append(BudgetEvent(cycle, "degraded", int(step_ns), dropped))
+        return hold
+
+    def _warn(self, cycle: int, step_ns: int) -> None:
+        last = self._last_warning_cycle
+        if last is not None and cycle - last < self.warn_every:
+            self._suppressed += 1
+            return
+        self.events.append(BudgetEvent(cycle, "slip", step_ns,
+                                       f"step {step_ns} ns > budget {self.budget_ns} ns",
+                                       suppressed=self._suppressed))
+        self._last_warning_cycle = cycle
+        self._suppressed = 0

@@ -1,0 +1,130 @@
+"""A fixed-rate scheduler on an integer-nanosecond clock: a base tick and rate groups.
+
+Like F Prime's rate groups: one base tick of ``base_tick_ns``; each rate group runs every
+``divisor`` ticks (its period is ``divisor · base_tick_ns``), at tick offsets 0, divisor, 2·divisor…
+Groups run in their declared order within a tick, and tasks in their declared order within a
+group; :meth:`Scheduler.execution_order` lists that order for inspection.
+
+Rates that do not divide the base rate are rejected with a clear error.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from fractions import Fraction
+from typing import Callable
+
+from fsw.errors import ConfigError
+
+NS_PER_S = 1_000_000_000
+
+Task = Callable[[int, int], None]   # task(tick, t_ns)
+
+
+@dataclass
+class RateGroup:
+    """Tasks that run together every ``divisor`` base ticks.
+
+    Attributes
+    ----------
+    name : str
+    divisor : int
+        Runs on ticks where ``tick % divisor == 0`` (≥ 1).
+    tasks : list of (name, callable)
+        Each callable is called as ``task(tick, t_ns)``.
+    """
+
+    name: str
+    divisor: int
+    tasks: list[tuple[str, Task]] = field(default_factory=list)
+
+    def add(self, name: str, task: Task) -> "RateGroup":
+        """Append a task; returns the group (for chaining)."""
+        self.tasks.append((name, task))
+        return self
+
+
+class Scheduler:
+    """Runs rate groups off one base tick.
+
+    Parameters
+    ----------
+    base_tick_ns : int
+        Base tick period, integer nanoseconds (> 0).
+    groups : list of RateGroup
+        In execution order. Names must be unique; divisors integers ≥ 1.
+    """
+
+    def __init__(self, base_tick_ns: int, groups: list[RateGroup]) -> None:
+        if isinstance(base_tick_ns, bool) or not isinstance(base_tick_ns, int) or base_tick_ns <= 0:
+            raise ConfigError(f"scheduler: base tick {base_tick_ns!r} ns, expected a positive integer")
+        names = [g.name for g in groups]
+        if len(set(names)) != len(names):
+            raise ConfigError(f"scheduler: duplicate rate-group names in {names}")
+        for g in groups:
+            if isinstance(g.divisor, bool) or not isinstance(g.divisor, int) or g.divisor < 1:
+                raise ConfigError(f"scheduler: rate group '{g.name}' divisor {g.divisor!r}, "
+                                  f"expected an integer >= 1")
+        self.base_tick_ns = base_tick_ns
+        self.groups = list(groups)
+        self.tick = 0
+
+    @classmethod
+    def from_rates(cls, base_rate_hz: float, rates_hz: dict[str, float]) -> "Scheduler":
+        """Scheduler with empty groups at the given rates (declared order kept).
+
+        Raises
+        ------
+        ConfigError
+            When the base period is not a whole number of nanoseconds, or a rate does not
+            divide the base rate (naming the rate and the base).
+        """
+        base = Fraction(str(base_rate_hz))
+        if base <= 0:
+            raise ConfigError(f"scheduler: base rate {base_rate_hz!r} Hz, expected > 0")
+        tick = Fraction(NS_PER_S) / base
+        if tick.denominator != 1:
+            raise ConfigError(f"scheduler: base rate {base_rate_hz} Hz has a period of {float(tick)} "
+                              f"ns, not a whole number of nanoseconds")
+        groups = []
+        for name, rate in rates_hz.items():
+            r = Fraction(str(rate))
+            if r <= 0:
+                raise ConfigError(f"scheduler: rate group '{name}' rate {rate!r} Hz, expected > 0")
+            div = base / r
+            if div.denominator != 1:
+                raise ConfigError(f"scheduler: rate group '{name}' at {rate} Hz does not divide the "
+                                  f"base rate {base_rate_hz} Hz (ratio {float(div):.6g})")
+            groups.append(RateGroup(name, int(div)))
+        return cls(int(tick), groups)
+
+    def group(self, name: str) -> RateGroup:
+        """The rate group called ``name``."""
+        for g in self.groups:
+            if g.name == name:
+                return g
+        raise KeyError(name)
+
+    def period_ns(self, name: str) -> int:
+        """Period of a rate group, nanoseconds."""
+        return self.group(name).divisor * self.base_tick_ns
+
+    def execution_order(self, ticks: int | None = None) -> list[tuple[int, str, str]]:
+        """(tick, group, task) in the order they run, over one hyperperiod (or ``ticks`` ticks)."""
+        if ticks is None:
+            ticks = math.lcm(*(g.divisor for g in self.groups)) if self.groups else 1
+        return [(t, g.name, name) for t in range(ticks) for g in self.groups
+                if t % g.divisor == 0 for name, _ in g.tasks]
+
+    def run_tick(self) -> int:
+        """Run every group due on the current tick, in order; advance the tick. Returns the tick run."""
+        t = self.tick
+        t_ns = t * self.base_tick_ns
+        for g in self.groups:
+            if t % g.divisor == 0:
+                for _, task in g.tasks:
+                    task(t, t_ns)
+        self.tick = t + 1
+        return t
+

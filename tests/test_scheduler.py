@@ -1,0 +1,47 @@
+"""The fixed-rate scheduler: divisor validation and execution order."""
+
+import pytest
+
+from fsw.errors import ConfigError
+from fsw.scheduler import RateGroup, Scheduler
+
+
+def test_rates_become_divisors_of_the_base_tick():
+    sched = Scheduler.from_rates(1000, {"control": 1000, "telemetry": 100, "modes": 10})
+    assert sched.base_tick_ns == 1_000_000
+    assert [g.divisor for g in sched.groups] == [1, 10, 100]
+    assert sched.period_ns("telemetry") == 10_000_000
+
+
+@pytest.mark.parametrize("base, rates, fragment", [
+    (1000, {"control": 300}, "does not divide the base rate 1000 Hz"),
+    (1000, {"control": 2000}, "does not divide"),
+    (1000, {"control": 0}, "expected > 0"),
+    (3, {"control": 1}, "not a whole number of nanoseconds"),
+])
+def test_rates_that_do_not_divide_are_rejected(base, rates, fragment):
+    with pytest.raises(ConfigError, match=fragment):
+        Scheduler.from_rates(base, rates)
+
+
+def test_bad_divisors_and_duplicate_names_are_rejected():
+    with pytest.raises(ConfigError, match="divisor"):
+        Scheduler(1000, [RateGroup("a", 0)])
+    with pytest.raises(ConfigError, match="duplicate"):
+        Scheduler(1000, [RateGroup("a", 1), RateGroup("a", 2)])
+    with pytest.raises(ConfigError, match="base tick"):
+        Scheduler(0, [])
+
+
+def test_execution_order_is_fixed_and_what_runs():
+    sched = Scheduler.from_rates(100, {"control": 100, "telemetry": 50})
+    ran = []
+    sched.group("control").add("law", lambda t, ns: ran.append((t, "control", "law")))
+    sched.group("control").add("actuate", lambda t, ns: ran.append((t, "control", "actuate")))
+    sched.group("telemetry").add("publish", lambda t, ns: ran.append((t, "telemetry", "publish")))
+    order = sched.execution_order()
+    assert order == [(0, "control", "law"), (0, "control", "actuate"),
+                     (0, "telemetry", "publish"), (1, "control", "law"), (1, "control", "actuate")]
+    for _ in range(4):
+        sched.run_tick()
+    assert ran == sched.execution_order(ticks=4)
