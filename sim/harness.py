@@ -26,7 +26,8 @@ from fsw.laws.thetad import ThetaDSettings
 from fsw.plant import constant_split, evaluate_checked
 from fsw.weights import Weights
 from sim.scenario import Scenario
-from sim.sensors import IdealSensor
+from sim.actuators import ActuatorModel
+from sim.sensors import SensorModel
 from sim.truth.plant_truth import PlantTruth
 
 
@@ -44,7 +45,9 @@ class RunResult:
     x : (N+1, n)
         Truth state at each cycle start and at tf.
     u : (N, m)
-        Commands.
+        Commands (as the flight software issued them).
+    u_applied : (N, m)
+        Inputs the truth integrated (after the actuator model).
     contributions : (N, n_terms, m)
         Per-term shares of each command.
     terms_used : (N,) int
@@ -77,6 +80,7 @@ class RunResult:
     budget_counters: BudgetCounters | None = None
     budget_events: list[BudgetEvent] | None = None
     terms_planned: np.ndarray | None = None
+    u_applied: np.ndarray | None = None
 
     @property
     def cost(self) -> float:
@@ -145,13 +149,15 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
                           f"does not match the scenario's dt={scenario.dt_ns} ns, tf={scenario.tf_ns} ns")
     w = weights_of(scenario)
     truth = PlantTruth(plant, scenario.x0, scenario["truth_substeps"], w.Q, w.R)
-    sensor = IdealSensor()
+    sensor = SensorModel.from_config(plant.n, scenario["sensor"])
+    actuator = ActuatorModel.from_config(plant.m, scenario["actuator"])
 
     cycles = table.cycles
     n, m = plant.n, plant.m
     t_ns = table.t_ns.copy()
     xs = np.zeros((cycles + 1, n))
     us = np.zeros((cycles, m))
+    u_applied = np.zeros((cycles, m))
     contributions = np.zeros((cycles, fsw.law.n_terms, m))
     terms_used = np.zeros(cycles, dtype=np.int64)
     step_ns = np.zeros(cycles, dtype=np.int64)
@@ -165,7 +171,8 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
         command, record = fsw.on_sensor(sensor.measure(int(t_ns[k]), x_true))
         _store(record, k, us, contributions, terms_used, step_ns, guards, events)
         terms_planned[k] = record.terms_planned
-        truth.propagate(command.u, table.dt_ns)
+        u_applied[k] = actuator.apply(command.u, table.dt_ns)
+        truth.propagate(u_applied[k], table.dt_ns)
         if progress is not None and (k % every == 0 or k == cycles - 1):
             progress(k + 1, cycles)
     xs[cycles] = truth.x
@@ -179,7 +186,7 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
         control_cost=truth.control_cost, terminal_cost=terminal,
         lyap_cond_max=float(finite_cond.max()) if finite_cond.size else float("inf"),
         budget_ns=budget.budget_ns, budget_counters=budget.counters, budget_events=budget.events,
-        terms_planned=terms_planned)
+        terms_planned=terms_planned, u_applied=u_applied)
 
 
 def _store(record: CycleRecord, k: int, us: np.ndarray, contributions: np.ndarray,

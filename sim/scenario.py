@@ -81,6 +81,9 @@ _KEYS: dict[str, tuple[Callable[[Any], bool], str, Any]] = {
     "budget_us": (lambda v: _is_number(v) and v >= 0, "a number of microseconds >= 0 "
                   "(0: the cycle period)", 0),
     "overrun": (*_choice(OVERRUN_POLICIES), "anytime"),
+    "sensor": (lambda v: isinstance(v, dict), "a table (noise_std, bias, delay_cycles, dropout, "
+               "seed)", {}),
+    "actuator": (lambda v: isinstance(v, dict), "a table (saturation, rate_limit)", {}),
 }
 
 

@@ -1,15 +1,84 @@
-"""Sensor models: how the truth state becomes the frame the flight software sees."""
+"""Sensor models: how the truth state becomes the frame the flight software sees.
+
+:class:`SensorModel` (ideal by default) applies, in order: a delay of ``delay_cycles`` cycles (the
+frame carries the truth state of k cycles earlier; no frame is valid before k states exist), a
+constant ``bias`` and seeded white Gaussian noise of standard deviation ``noise_std`` (both per
+state, state units), and dropout with probability ``dropout`` per frame (the frame is flagged
+invalid). Noise and dropout draw from one seeded PCG64 generator: same seed, same frames.
+"""
 
 from __future__ import annotations
 
+from collections import deque
+from typing import Any
+
 import numpy as np
 
+from fsw.errors import ConfigError
 from fsw.interfaces import SensorFrame
 
+SENSOR_KEYS = ("noise_std", "bias", "delay_cycles", "dropout", "seed")
 
-class IdealSensor:
-    """Measures the full state exactly, every cycle, always valid."""
+
+def _per_state(value: Any, n: int, key: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+        raise ConfigError(f"key 'sensor.{key}': expected a number or {n} finite numbers, got {value!r}")
+    return arr
+
+
+class SensorModel:
+    """A full-state sensor with delay, bias, noise and dropout.
+
+    Parameters
+    ----------
+    n : int
+        Number of states.
+    noise_std, bias : float or (n,) array
+        State units; default 0.
+    delay_cycles : int
+        Whole flight cycles of delay (≥ 0).
+    dropout : float
+        Probability in [0, 1) that a frame is flagged invalid.
+    seed : int
+        Seed of the noise and dropout generator.
+    """
+
+    def __init__(self, n: int, noise_std: Any = 0.0, bias: Any = 0.0, delay_cycles: int = 0,
+                 dropout: float = 0.0, seed: int = 0) -> None:
+        self.noise_std = _per_state(noise_std, n, "noise_std")
+        if np.any(self.noise_std < 0):
+            raise ConfigError(f"key 'sensor.noise_std': negative entry in {self.noise_std.tolist()}")
+        self.bias = _per_state(bias, n, "bias")
+        if isinstance(delay_cycles, bool) or not isinstance(delay_cycles, int) or delay_cycles < 0:
+            raise ConfigError(f"key 'sensor.delay_cycles': expected an integer >= 0, got {delay_cycles!r}")
+        if not (isinstance(dropout, (int, float)) and 0.0 <= dropout < 1.0):
+            raise ConfigError(f"key 'sensor.dropout': expected a probability in [0, 1), got {dropout!r}")
+        if isinstance(seed, bool) or not isinstance(seed, int):
+            raise ConfigError(f"key 'sensor.seed': expected an integer, got {seed!r}")
+        self.delay_cycles = delay_cycles
+        self.dropout = float(dropout)
+        self._rng = np.random.Generator(np.random.PCG64(seed))
+        self._history: deque[np.ndarray] = deque(maxlen=delay_cycles + 1)
+        self._noisy = bool(np.any(self.noise_std > 0))
+
+    @classmethod
+    def from_config(cls, n: int, table: dict[str, Any]) -> "SensorModel":
+        """Build from a scenario's ``sensor`` table (keys :data:`SENSOR_KEYS`)."""
+        unknown = sorted(set(table) - set(SENSOR_KEYS))
+        if unknown:
+            raise ConfigError(f"key 'sensor': unknown entries {unknown}; known: {list(SENSOR_KEYS)}")
+        return cls(n, **table)
 
     def measure(self, t_ns: int, x_true: np.ndarray) -> SensorFrame:
-        """The frame at ``t_ns`` (ns) for the truth state ``x_true`` (copied)."""
-        return SensorFrame(t_ns=int(t_ns), x=np.array(x_true, dtype=float), valid=True)
+        """The frame delivered at ``t_ns`` (ns) when the truth state is ``x_true``."""
+        self._history.append(np.array(x_true, dtype=float))
+        valid = len(self._history) > self.delay_cycles
+        x = self._history[0] + self.bias
+        if self._noisy:
+            x = x + self.noise_std * self._rng.standard_normal(x.shape[0])
+        if self.dropout > 0.0 and self._rng.random() < self.dropout:
+            valid = False
+        return SensorFrame(t_ns=int(t_ns), x=x, valid=valid)
