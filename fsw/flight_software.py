@@ -10,14 +10,14 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from fsw.budget import CycleBudget
 from fsw.gains import table as gain_table
 from fsw.gains.table import GainTable
-from fsw.interfaces import ActuatorCommand, SensorFrame
+from fsw.interfaces import ActuatorCommand, SensorFrame, all_finite
 from fsw.laws.base import ControlLaw, StepResult
 from fsw.laws.factory import make_law
 from fsw.laws.thetad import ThetaDSettings
@@ -29,9 +29,8 @@ EVENT_NONFINITE_COMMAND = "nonfinite_command"  # the law returned NaN/inf
 EVENT_OVERRUN_HOLD = "overrun_hold"          # the step slipped; the late command was discarded
 
 
-@dataclass(frozen=True)
-class CycleRecord:
-    """What one flight cycle did (telemetry).
+class CycleRecord(NamedTuple):
+    """What one flight cycle did (telemetry; a NamedTuple, cheap on the flight path).
 
     Attributes
     ----------
@@ -111,33 +110,49 @@ class FlightSoftware:
         """Gain-table row for time ``t_ns``: floor(t / dt), clamped to the last cycle."""
         return min(max(int(t_ns) // self.table.dt_ns, 0), self.table.cycles - 1)
 
-    def on_sensor(self, frame: SensorFrame) -> tuple[ActuatorCommand, CycleRecord]:
-        """Run one cycle on ``frame``; return the command and the cycle's record."""
+    def on_sensor(self, frame: SensorFrame, cycle_start_ns: int | None = None,
+                  cycle: int | None = None) -> tuple[ActuatorCommand, CycleRecord]:
+        """Run one cycle on ``frame``; return the command and the cycle's record.
+
+        ``cycle_start_ns`` is the ``perf_counter_ns`` reading at the start of the cycle (the
+        executive passes its tick start); the step time is measured from it to the command being
+        ready, so it includes everything the cycle did before the command. Default: now.
+        ``cycle`` is the cycle number (default: one more than the previous call's).
+        """
+        if cycle is not None:
+            self._cycle = int(cycle)
+        t_start = time.perf_counter_ns() if cycle_start_ns is None else cycle_start_ns
         k = self.gain_cycle(frame.t_ns)
         x = frame.x
-        if not frame.valid or not np.all(np.isfinite(x)):
-            step = _hold(self._last_u, self.law.n_terms)
-            record = CycleRecord(self._cycle, k, step, 0, EVENT_INVALID_INPUT)
+        n_terms = self.law.n_terms
+        planned = 0
+        if not frame.valid or not all_finite(x):
+            step = hold_step(self._last_u, n_terms)
+            event = EVENT_INVALID_INPUT
         else:
-            n_terms = self.law.n_terms
             planned = n_terms if self.budget is None else self.budget.plan_terms(n_terms)
-            t_start = time.perf_counter_ns()
             step = self.law.step(k, x, max_terms=planned)
-            step_ns = time.perf_counter_ns() - t_start
             event = EVENT_NONE
-            if self.budget is not None and self.budget.record(self._cycle, step_ns, planned, n_terms):
-                step = _hold(self._last_u, n_terms)
-                event = EVENT_OVERRUN_HOLD
-            if not np.all(np.isfinite(step.u)):
-                step = _hold(self._last_u, n_terms)
+            if not all_finite(step.u):
+                step = hold_step(self._last_u, n_terms)
                 event = EVENT_NONFINITE_COMMAND
-            record = CycleRecord(self._cycle, k, step, step_ns, event, planned)
+        step_ns = time.perf_counter_ns() - t_start
+        if self.budget is not None and self.budget.record(self._cycle, step_ns, planned or n_terms,
+                                                          n_terms):
+            step = hold_step(self._last_u, n_terms)
+            event = EVENT_OVERRUN_HOLD
+        record = CycleRecord(self._cycle, k, step, step_ns, event, planned)
         self._last_u = step.u
         command = ActuatorCommand(frame.t_ns, step.u, self._cycle)
         self._cycle += 1
         return command, record
 
+    def safe_command(self) -> np.ndarray:
+        """The command of the SAFE mode: zero (no actuation), control units."""
+        return np.zeros(self.plant.m)
 
-def _hold(u: np.ndarray, n_terms: int) -> StepResult:
+
+def hold_step(u: np.ndarray, n_terms: int) -> StepResult:
+    """A step result that holds the command ``u`` without running the law (zero terms used)."""
     contributions = np.zeros((n_terms, u.shape[0]))
     return StepResult(u.copy(), contributions, 0, np.zeros(n_terms), "held_last_command")

@@ -87,17 +87,29 @@ class Scheduler:
         if tick.denominator != 1:
             raise ConfigError(f"scheduler: base rate {base_rate_hz} Hz has a period of {float(tick)} "
                               f"ns, not a whole number of nanoseconds")
+        return cls.from_tick(int(tick), rates_hz)
+
+    @classmethod
+    def from_tick(cls, base_tick_ns: int, rates_hz: dict[str, float | None]) -> "Scheduler":
+        """Scheduler on a base tick of ``base_tick_ns`` with groups at ``rates_hz`` (None: the
+        base rate). Each rate must divide the base rate 10⁹/base_tick_ns exactly."""
+        if isinstance(base_tick_ns, bool) or not isinstance(base_tick_ns, int) or base_tick_ns <= 0:
+            raise ConfigError(f"scheduler: base tick {base_tick_ns!r} ns, expected a positive integer")
+        base = Fraction(NS_PER_S, base_tick_ns)
         groups = []
         for name, rate in rates_hz.items():
+            if rate is None:
+                groups.append(RateGroup(name, 1))
+                continue
             r = Fraction(str(rate))
             if r <= 0:
                 raise ConfigError(f"scheduler: rate group '{name}' rate {rate!r} Hz, expected > 0")
             div = base / r
             if div.denominator != 1:
                 raise ConfigError(f"scheduler: rate group '{name}' at {rate} Hz does not divide the "
-                                  f"base rate {base_rate_hz} Hz (ratio {float(div):.6g})")
+                                  f"base rate {float(base):g} Hz (ratio {float(div):.6g})")
             groups.append(RateGroup(name, int(div)))
-        return cls(int(tick), groups)
+        return cls(base_tick_ns, groups)
 
     def group(self, name: str) -> RateGroup:
         """The rate group called ``name``."""

@@ -4,7 +4,8 @@
 ``thetad design SCENARIO --out gains.npz [--set ...]``
 ``thetad scenarios``
 
-Exit codes: 0 success, 2 bad input (configuration, plant file, gain table), 1 anything else.
+Exit codes: 0 success, 2 bad input (configuration, plant file, gain table), 3 run aborted by a
+fault (a lockstep peer that stopped answering), 1 anything else.
 """
 
 from __future__ import annotations
@@ -16,9 +17,11 @@ from typing import Any, Sequence
 
 from fsw.blas import pin_single_thread
 from fsw.errors import ConfigError, GainTableError
+from sim.lockstep import LockstepTimeout
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
+EXIT_RUN_ABORTED = 3
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -34,6 +37,10 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--rate", type=float, metavar="HZ", help="flight cycle rate (sets dt = 1/HZ)")
     run.add_argument("--budget-us", type=float, metavar="N",
                      help="control-step budget per cycle, µs (default: the cycle period)")
+    run.add_argument("--pacing", choices=("fast", "realtime", "lockstep"),
+                     help="fast (default, deterministic), realtime (wall clock), lockstep")
+    run.add_argument("--accel", type=float, metavar="X",
+                     help="realtime acceleration: simulated seconds per wall second")
     run.add_argument("--gains", type=Path, help="boot from this gain table instead of designing one")
     run.add_argument("--out-dir", type=Path, default=None,
                      help="where run products go (default: runs/<scenario>-<controller>)")
@@ -48,7 +55,8 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _overrides(items: Sequence[str], controller: str | None = None, rate_hz: float | None = None,
-               budget_us: float | None = None) -> dict[str, Any]:
+               budget_us: float | None = None, pacing: str | None = None,
+               accel: float | None = None) -> dict[str, Any]:
     from sim.scenario import parse_override
 
     out = dict(parse_override(item) for item in items)
@@ -66,22 +74,34 @@ def _overrides(items: Sequence[str], controller: str | None = None, rate_hz: flo
         if not budget_us > 0:
             raise ConfigError(f"--budget-us {budget_us:g}: expected a positive number of µs")
         out["budget_us"] = budget_us
+    if pacing is not None:
+        out["pacing"] = pacing
+    if accel is not None:
+        if not accel > 0:
+            raise ConfigError(f"--accel {accel:g}: expected a positive factor")
+        out["accel"] = accel
     return out
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from sim.harness import run_scenario
+    from sim.progress import LazyProgress
     from sim.scenario import load_scenario
     from sim.summary import format_text, summarize
     from telemetry.jsonsafe import dumps
 
     scenario = load_scenario(args.scenario, _overrides(args.overrides, args.controller, args.rate,
-                                                       args.budget_us))
+                                                       args.budget_us, args.pacing, args.accel))
     out_dir = args.out_dir or Path("runs") / f"{scenario['scenario']}-{scenario['controller']}"
-    if args.gains is not None:
-        result = run_scenario(scenario, args.gains, design=False)
-    else:
-        result = run_scenario(scenario, out_dir / "gains.npz", design=True)
+    progress = None if args.json else LazyProgress(f"{scenario['scenario']}")
+    try:
+        if args.gains is not None:
+            result = run_scenario(scenario, args.gains, design=False, progress=progress)
+        else:
+            result = run_scenario(scenario, out_dir / "gains.npz", design=True, progress=progress)
+    finally:
+        if progress is not None:
+            progress.close()
     summary = summarize(result)
     if args.json:
         print(dumps(summary))
@@ -121,6 +141,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ConfigError, GainTableError) as exc:
         print(f"thetad: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except LockstepTimeout as exc:
+        print(f"thetad: run aborted: {exc}", file=sys.stderr)
+        return EXIT_RUN_ABORTED
 
 
 if __name__ == "__main__":

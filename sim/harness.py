@@ -10,7 +10,8 @@ the truth object.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from fractions import Fraction
 from pathlib import Path
 from typing import Callable
 
@@ -18,15 +19,19 @@ import numpy as np
 
 from fsw.budget import BudgetCounters, BudgetEvent, CycleBudget
 from fsw.errors import ConfigError
-from fsw.flight_software import CycleRecord, FlightSoftware
+from fsw.executive import FlightExecutive, TelemetrySample
+from fsw.flight_software import FlightSoftware
 from fsw.gains import table as gain_table
 from fsw.gains.design import DesignInputs, design_gain_table
 from fsw.gains.table import GainTable
 from fsw.laws.thetad import ThetaDSettings
+from fsw.modes import ModeChange
 from fsw.plant import constant_split, evaluate_checked
 from fsw.weights import Weights
 from sim.scenario import Scenario
 from sim.actuators import ActuatorModel
+from sim.lockstep import ThreadLockstep
+from sim.pacing import Pacer
 from sim.sensors import SensorModel
 from sim.truth.plant_truth import PlantTruth
 
@@ -81,6 +86,11 @@ class RunResult:
     budget_events: list[BudgetEvent] | None = None
     terms_planned: np.ndarray | None = None
     u_applied: np.ndarray | None = None
+    pacing: str = "fast"
+    pacing_stats: dict = field(default_factory=dict)
+    mode_changes: list[ModeChange] = field(default_factory=list)
+    telemetry: list[TelemetrySample] = field(default_factory=list)
+    truth_substeps: int = 1
 
     @property
     def cost(self) -> float:
@@ -122,6 +132,23 @@ def settings_of(scenario: Scenario) -> ThetaDSettings:
                           guard=scenario["guard"], kernel=scenario["kernel"])
 
 
+def truth_substeps_of(scenario: Scenario) -> int:
+    """RK4 steps of the truth per flight cycle: ``truth_rate`` / flight rate when a truth rate is
+    given (it must be an integer multiple of the flight rate), else ``truth_substeps``."""
+    rate = scenario["truth_rate"]
+    if rate == 0:
+        return int(scenario["truth_substeps"])
+    ratio = Fraction(str(rate)) * Fraction(scenario.dt_ns, 10**9)
+    if ratio.denominator != 1 or ratio < 1:
+        raise ConfigError(f"key 'truth_rate': {rate} Hz is not an integer multiple of the flight "
+                          f"rate {1e9 / scenario.dt_ns:g} Hz")
+    return int(ratio)
+
+
+def _optional_rate(scenario: Scenario, key: str) -> float | None:
+    return None if scenario[key] == 0 else float(scenario[key])
+
+
 def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
                  design: bool = True,
                  progress: Callable[[int, int], None] | None = None) -> RunResult:
@@ -137,64 +164,73 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
         Design the table and write it first.
     progress : callable, optional
         Called as ``progress(done_cycles, total_cycles)`` now and then.
+
+    Raises
+    ------
+    ConfigError
+        Bad configuration (before the run starts).
+    LockstepTimeout
+        In lockstep pacing, when the flight side does not answer in time (the run is aborted).
     """
     plant = scenario.plant
+    substeps = truth_substeps_of(scenario)
     if design:
         gain_table.save(design_for(scenario), gains_path)
     table = gain_table.load(Path(gains_path))
-    budget = CycleBudget(scenario.budget_ns, scenario["overrun"])
-    fsw = FlightSoftware(plant, table, scenario["controller"], settings_of(scenario), budget=budget)
     if table.dt_ns != scenario.dt_ns or table.tf_ns != scenario.tf_ns:
         raise ConfigError(f"gain table '{gains_path}': grid dt={table.dt_ns} ns, tf={table.tf_ns} ns "
                           f"does not match the scenario's dt={scenario.dt_ns} ns, tf={scenario.tf_ns} ns")
+    budget = CycleBudget(scenario.budget_ns, scenario["overrun"])
+    fsw = FlightSoftware(plant, table, scenario["controller"], settings_of(scenario), budget=budget)
+    executive = FlightExecutive(fsw, _optional_rate(scenario, "telemetry_rate"),
+                                _optional_rate(scenario, "mode_rate"),
+                                scenario["safe_after_invalid"])
     w = weights_of(scenario)
-    truth = PlantTruth(plant, scenario.x0, scenario["truth_substeps"], w.Q, w.R)
+    truth = PlantTruth(plant, scenario.x0, substeps, w.Q, w.R)
     sensor = SensorModel.from_config(plant.n, scenario["sensor"])
     actuator = ActuatorModel.from_config(plant.m, scenario["actuator"])
-
     cycles = table.cycles
-    n, m = plant.n, plant.m
+    pacer = Pacer(scenario["pacing"], table.dt_ns, float(scenario["accel"]),
+                  float(scenario["late_fraction"]), cycles)
+    link = (ThreadLockstep(executive, float(scenario["lockstep_timeout_s"]))
+            if scenario["pacing"] == "lockstep" else None)
+
     t_ns = table.t_ns.copy()
-    xs = np.zeros((cycles + 1, n))
-    us = np.zeros((cycles, m))
-    u_applied = np.zeros((cycles, m))
-    contributions = np.zeros((cycles, fsw.law.n_terms, m))
-    terms_used = np.zeros(cycles, dtype=np.int64)
-    step_ns = np.zeros(cycles, dtype=np.int64)
-    terms_planned = np.zeros(cycles, dtype=np.int64)
-    guards: list[str] = []
-    events: list[str] = []
-    every = max(1, cycles // 100)
-    for k in range(cycles):
-        x_true = truth.x
-        xs[k] = x_true
-        command, record = fsw.on_sensor(sensor.measure(int(t_ns[k]), x_true))
-        _store(record, k, us, contributions, terms_used, step_ns, guards, events)
-        terms_planned[k] = record.terms_planned
-        u_applied[k] = actuator.apply(command.u, table.dt_ns)
-        truth.propagate(u_applied[k], table.dt_ns)
-        if progress is not None and (k % every == 0 or k == cycles - 1):
-            progress(k + 1, cycles)
+    xs = np.zeros((cycles + 1, plant.n))
+    u_applied = np.zeros((cycles, plant.m))
+    every = max(1, cycles // 200)
+    pacer.start()
+    try:
+        for k in range(cycles):
+            pacer.wait(k)
+            x_true = truth.x
+            xs[k] = x_true
+            frame = sensor.measure(int(t_ns[k]), x_true)
+            command = executive.tick(frame) if link is None else link.exchange(frame, k)
+            u_applied[k] = actuator.apply(command.u, table.dt_ns)
+            truth.propagate(u_applied[k], table.dt_ns)
+            if progress is not None and (k % every == 0 or k == cycles - 1):
+                progress(k + 1, cycles)
+    finally:
+        if link is not None:
+            link.close()
     xs[cycles] = truth.x
     x_f = xs[cycles]
-    terminal = 0.5 * float(x_f @ w.S_f @ x_f)
+    records = executive.records
     finite_cond = table.lyap_cond[np.isfinite(table.lyap_cond)]
+    pacing_stats = {**pacer.stats(), **(link.stats() if link is not None else {})}
     return RunResult(
         scenario=scenario, table_hash=table.content_hash, table_meta=dict(table.meta), t_ns=t_ns,
-        x=xs, u=us, contributions=contributions, terms_used=terms_used, guard=guards,
-        events=events, step_ns=step_ns, state_cost=truth.state_cost,
-        control_cost=truth.control_cost, terminal_cost=terminal,
+        x=xs, u=np.array([r.step.u for r in records]),
+        contributions=np.array([r.step.contributions for r in records]),
+        terms_used=np.array([r.step.terms_used for r in records], dtype=np.int64),
+        guard=[r.step.guard for r in records], events=[r.event for r in records],
+        step_ns=np.array([r.step_ns for r in records], dtype=np.int64),
+        state_cost=truth.state_cost, control_cost=truth.control_cost,
+        terminal_cost=0.5 * float(x_f @ w.S_f @ x_f),
         lyap_cond_max=float(finite_cond.max()) if finite_cond.size else float("inf"),
         budget_ns=budget.budget_ns, budget_counters=budget.counters, budget_events=budget.events,
-        terms_planned=terms_planned, u_applied=u_applied)
-
-
-def _store(record: CycleRecord, k: int, us: np.ndarray, contributions: np.ndarray,
-           terms_used: np.ndarray, step_ns: np.ndarray, guards: list[str],
-           events: list[str]) -> None:
-    us[k] = record.step.u
-    contributions[k] = record.step.contributions
-    terms_used[k] = record.step.terms_used
-    step_ns[k] = record.step_ns
-    guards.append(record.step.guard)
-    events.append(record.event)
+        terms_planned=np.array([r.terms_planned for r in records], dtype=np.int64),
+        u_applied=u_applied, pacing=scenario["pacing"], pacing_stats=pacing_stats,
+        mode_changes=list(executive.modes.changes), telemetry=list(executive.telemetry),
+        truth_substeps=substeps)

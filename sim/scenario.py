@@ -23,6 +23,7 @@ from typing import Any, Callable
 import numpy as np
 
 from fsw.budget import OVERRUN_POLICIES
+from sim.pacing import PACING_MODES
 from fsw.errors import ConfigError
 from fsw.gains.design import ILL_CONDITIONED_POLICIES
 from fsw.laws.factory import CONTROLLERS
@@ -84,6 +85,14 @@ _KEYS: dict[str, tuple[Callable[[Any], bool], str, Any]] = {
     "sensor": (lambda v: isinstance(v, dict), "a table (noise_std, bias, delay_cycles, dropout, "
                "seed)", {}),
     "actuator": (lambda v: isinstance(v, dict), "a table (saturation, rate_limit)", {}),
+    "truth_rate": (lambda v: _is_number(v) and v >= 0, "a rate in Hz >= 0 (0: truth_substeps)", 0),
+    "pacing": (*_choice(PACING_MODES), "fast"),
+    "accel": (lambda v: _is_number(v) and v > 0, "a positive acceleration factor", 1.0),
+    "late_fraction": (lambda v: _is_number(v) and v > 0, "a positive fraction of the period", 0.1),
+    "lockstep_timeout_s": (lambda v: _is_number(v) and v > 0, "a positive number of seconds", 1.0),
+    "telemetry_rate": (lambda v: _is_number(v) and v >= 0, "a rate in Hz >= 0 (0: every cycle)", 0),
+    "mode_rate": (lambda v: _is_number(v) and v >= 0, "a rate in Hz >= 0 (0: every cycle)", 0),
+    "safe_after_invalid": (lambda v: _is_int(v) and v >= 1, "an integer >= 1", 10),
 }
 
 

@@ -9,6 +9,19 @@ import numpy as np
 
 from sim.harness import RunResult
 
+#: The summary lists every (throttled) slip event and at most this many degraded-cycle events
+#: (all are counted in ``timing``; the cycle log has every one).
+MAX_DEGRADED_EVENTS_IN_SUMMARY = 200
+
+
+def _budget_events(result: RunResult) -> list[dict[str, Any]]:
+    events = result.budget_events or []
+    degraded = [e for e in events if e.kind == "degraded"][:MAX_DEGRADED_EVENTS_IN_SUMMARY]
+    kept = sorted([e for e in events if e.kind != "degraded"] + degraded,
+                  key=lambda e: (e.cycle, e.kind))
+    return [{"cycle": e.cycle, "kind": e.kind, "step_us": e.step_ns / 1e3, "detail": e.detail,
+             "suppressed": e.suppressed} for e in kept]
+
 
 def summarize(result: RunResult) -> dict[str, Any]:
     """Summary of a run.
@@ -50,7 +63,14 @@ def summarize(result: RunResult) -> dict[str, Any]:
             "slips": int(result.budget_counters.slips) if result.budget_counters else 0,
             "degraded_cycles": (int(result.budget_counters.degraded_cycles)
                                 if result.budget_counters else 0),
+            "slip_events": sum(1 for e in (result.budget_events or []) if e.kind == "slip"),
+            "pacing": result.pacing,
+            **result.pacing_stats,
         },
+        "modes": [{"cycle": c.cycle, "t": c.t_ns / 1e9, "from": c.old, "to": c.new,
+                   "reason": c.reason} for c in result.mode_changes],
+        "truth_substeps": result.truth_substeps,
+        "budget_events": _budget_events(result),
         "guard": dict(sorted(Counter(result.guard).items())),
         "events": dict(sorted(Counter(result.events).items())),
         "gain_table": {"hash": result.table_hash,
@@ -62,23 +82,45 @@ def summarize(result: RunResult) -> dict[str, Any]:
 
 
 def format_text(summary: dict[str, Any]) -> str:
-    """A readable multi-line rendering of :func:`summarize`'s output."""
+    """A readable table of :func:`summarize`'s output (plain text, no colour codes)."""
+    import io
+
+    from rich.console import Console
+    from rich.table import Table
+
     t = summary["timing"]
+    table = Table(title=f"thetad run: {summary['scenario']} / {summary['controller']}",
+                  show_header=False, title_justify="left")
+    table.add_column("quantity", style="bold")
+    table.add_column("value")
     fs = ", ".join(f"{k} = {v:.6g}" for k, v in summary["final_state"].items())
-    lines = [
-        f"scenario   {summary['scenario']}  controller {summary['controller']}  "
-        f"terms {summary['n_terms']}",
-        f"cycles     {summary['cycles']} x {summary['dt'] * 1e3:g} ms (tf = {summary['tf']:g} s)",
-        f"cost J     {summary['cost']:.6g}  (terminal {summary['cost_terms']['terminal']:.4g}, "
-        f"state {summary['cost_terms']['state']:.4g}, control {summary['cost_terms']['control']:.4g})",
-        f"final x    {fs}  (|x| = {summary['final_state_norm']:.3g})",
-        f"u(0)       {[float(f'{v:.5g}') for v in summary['u0']]}",
-        f"max |u|    {[float(f'{v:.5g}') for v in summary['u_max_abs']]}",
-        f"step time  median {t['median_us']:.1f} us, p99 {t['p99_us']:.1f} us, max {t['max_us']:.1f} us"
-        f"  (budget {t['budget_us']:g} us: {t['slips']} slips, {t['degraded_cycles']} degraded)",
-        f"guard      {summary['guard']}",
-        f"gains      {summary['gain_table']['hash'][:16]}  unusable cycles "
-        f"{summary['gain_table']['unusable_cycles']}, max operator cond "
-        f"{summary['gain_table']['lyap_cond_max']:.3g}",
+    ct = summary["cost_terms"]
+    pacing = t["pacing"]
+    if "late_cycles" in t:
+        pacing += f" (late cycles {t['late_cycles']}, jitter p99 {t['jitter_p99_us']:.1f} us)"
+    if "lockstep_rtt_p99_us" in t:
+        pacing += f" (round trip p99 {t['lockstep_rtt_p99_us']:.1f} us)"
+    rows = [
+        ("terms", str(summary["n_terms"])),
+        ("cycles", f"{summary['cycles']} x {summary['dt'] * 1e3:g} ms (tf = {summary['tf']:g} s)"),
+        ("cost J", f"{summary['cost']:.6g} (terminal {ct['terminal']:.4g}, state {ct['state']:.4g}, "
+                   f"control {ct['control']:.4g})"),
+        ("final x", f"{fs} (|x| = {summary['final_state_norm']:.3g})"),
+        ("u(0)", str([float(f"{v:.5g}") for v in summary["u0"]])),
+        ("max |u|", str([float(f"{v:.5g}") for v in summary["u_max_abs"]])),
+        ("step time", f"median {t['median_us']:.1f} us, p99 {t['p99_us']:.1f} us, "
+                      f"max {t['max_us']:.1f} us"),
+        ("budget", f"{t['budget_us']:g} us: {t['slips']} slips, {t['degraded_cycles']} degraded"),
+        ("pacing", pacing),
+        ("guard", ", ".join(f"{k} {v}" for k, v in summary["guard"].items())),
+        ("modes", " -> ".join([summary["modes"][0]["from"]] + [m["to"] for m in summary["modes"]])
+         if summary["modes"] else "-"),
+        ("gain table", f"{summary['gain_table']['hash'][:16]}, unusable cycles "
+                       f"{summary['gain_table']['unusable_cycles']}, max operator cond "
+                       f"{summary['gain_table']['lyap_cond_max']:.3g}"),
     ]
-    return "\n".join(lines)
+    for key, value in rows:
+        table.add_row(key, value)
+    buf = io.StringIO()
+    Console(file=buf, width=110, no_color=True, highlight=False).print(table)
+    return buf.getvalue().rstrip("\n")

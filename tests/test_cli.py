@@ -124,3 +124,23 @@ def test_rate_and_budget_flags_reach_the_summary(capsys, tmp_path):
 def test_bad_rate_or_budget_exit_2(capsys, tmp_path, argv, fragment):
     code, _, err = _run(capsys, "run", "benchmark2d", *argv, "--out-dir", str(tmp_path))
     assert code == 2 and fragment in err
+
+
+def test_realtime_json_reports_lateness_and_jitter(capsys, tmp_path):
+    code, out, err = _run(capsys, "run", "benchmark2d", "--json", "--pacing", "realtime",
+                          "--accel", "10", "--set", "tf=0.5", "--out-dir", str(tmp_path))
+    assert code == 0 and err == ""                     # no progress bar with --json
+    timing = json.loads(out)["timing"]
+    assert timing["pacing"] == "realtime"
+    assert isinstance(timing["late_cycles"], int) and timing["jitter_p99_us"] >= 0.0
+
+
+def test_slow_budget_events_reach_the_json(capsys, tmp_path):
+    code, out, _ = _run(capsys, "run", "benchmark2d", "--json", "--budget-us", "0.001",
+                        "--set", "tf=0.3", "--out-dir", str(tmp_path))
+    summary = json.loads(out)
+    kinds = {e["kind"] for e in summary["budget_events"]}
+    assert kinds == {"slip", "degraded"}
+    slips = [e for e in summary["budget_events"] if e["kind"] == "slip"]
+    assert [e["cycle"] for e in slips] == [0, 100, 200]      # throttled: one per 100 cycles
+    assert slips[1]["suppressed"] == 99

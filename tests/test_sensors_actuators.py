@@ -68,5 +68,5 @@ def test_harness_runs_with_models_and_is_repeatable(tmp_path):
     ideal = run_scenario(load_scenario("benchmark2d", {"tf": 1.0}), tmp_path / "c.npz")
     assert np.array_equal(a.u, b.u) and np.array_equal(a.x, b.x)
     assert np.max(np.abs(a.u_applied)) <= 0.5
-    assert a.events[:2] == ["invalid_input", "invalid_input"]
+    assert a.events[:2] == ["mode_command", "mode_command"]      # boot: no valid frame yet
     assert not np.array_equal(a.x, ideal.x)

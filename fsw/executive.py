@@ -1,0 +1,112 @@
+"""The flight executive: the flight software's main loop, a scheduler with three rate groups.
+
+Per base tick (one control period), in this fixed order:
+
+1. ``modes`` (every ``mode_divisor`` ticks): the mode logic (:mod:`fsw.modes`) on the latest frame;
+2. ``control`` (every tick): the control law on the latest frame, or the mode's command; the
+   step time is measured from the tick's start to the command being ready, so it contains
+   neither telemetry nor mode work of later groups;
+3. ``telemetry`` (every ``telemetry_divisor`` ticks): a snapshot of the counters is published
+   (appended to :attr:`FlightExecutive.telemetry`; sinks serialize it off the flight path).
+
+The executive talks to the outside through two ports only: :meth:`tick` takes a sensor frame and
+returns the actuator command.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from fsw import modes
+from fsw.flight_software import CycleRecord, FlightSoftware, hold_step
+from fsw.interfaces import ActuatorCommand, SensorFrame, all_finite
+from fsw.scheduler import Scheduler
+
+EVENT_MODE_COMMAND = "mode_command"   # the mode (boot/safe/complete) set the command, law not run
+
+
+@dataclass(frozen=True)
+class TelemetrySample:
+    """Counters published by the telemetry rate group."""
+
+    cycle: int
+    t_ns: int
+    mode: str
+    cycles: int
+    slips: int
+    degraded_cycles: int
+    max_step_ns: int
+    last_step_ns: int
+    cycles_since_slip: int
+
+
+class FlightExecutive:
+    """Scheduler-driven flight software.
+
+    Parameters
+    ----------
+    fsw : FlightSoftware
+        The flight software (law, gain table, budget).
+    telemetry_rate_hz, mode_rate_hz : float or None
+        Rates of the telemetry and mode groups (None: every tick); each must divide the
+        control rate 10⁹/dt.
+    safe_after_invalid : int
+        Consecutive invalid frames before SAFE.
+    """
+
+    def __init__(self, fsw: FlightSoftware, telemetry_rate_hz: float | None = None,
+                 mode_rate_hz: float | None = None, safe_after_invalid: int = 10) -> None:
+        self.fsw = fsw
+        self.modes = modes.ModeManager(fsw.table.tf_ns, safe_after_invalid)
+        self.scheduler = Scheduler.from_tick(fsw.table.dt_ns, {
+            "modes": mode_rate_hz, "control": None, "telemetry": telemetry_rate_hz})
+        self.scheduler.group("modes").add("mode_logic", self._modes_task)
+        self.scheduler.group("control").add("control_law", self._control_task)
+        self.scheduler.group("telemetry").add("publish_counters", self._telemetry_task)
+        self.records: list[CycleRecord] = []
+        self.telemetry: list[TelemetrySample] = []
+        self._frame: SensorFrame | None = None
+        self._command: ActuatorCommand | None = None
+        self._tick_start_ns = 0
+        self._last_u = np.zeros(fsw.plant.m)
+
+    def tick(self, frame: SensorFrame) -> ActuatorCommand:
+        """Run one base tick on ``frame``; return the command for the next period."""
+        self._tick_start_ns = time.perf_counter_ns()
+        self._frame = frame
+        self.modes.observe_frame(bool(frame.valid) and all_finite(frame.x))
+        self.scheduler.run_tick()
+        assert self._command is not None
+        return self._command
+
+    def _modes_task(self, tick: int, _t_ns: int) -> None:
+        frame = self._frame
+        self.modes.update(tick, frame.t_ns, self.modes.invalid_streak == 0)
+
+    def _control_task(self, tick: int, _t_ns: int) -> None:
+        frame = self._frame
+        if self.modes.mode == modes.ACTIVE:
+            command, record = self.fsw.on_sensor(frame, cycle_start_ns=self._tick_start_ns,
+                                                 cycle=tick)
+        else:
+            u = np.zeros(self.fsw.plant.m) if self.modes.mode in (modes.BOOT, modes.SAFE) \
+                else self._last_u
+            step = hold_step(u, self.fsw.law.n_terms)
+            record = CycleRecord(tick, self.fsw.gain_cycle(frame.t_ns), step,
+                                 time.perf_counter_ns() - self._tick_start_ns, EVENT_MODE_COMMAND)
+            command = ActuatorCommand(frame.t_ns, step.u, tick)
+        self._last_u = command.u
+        self._command = command
+        self.records.append(record)
+
+    def _telemetry_task(self, tick: int, t_ns: int) -> None:
+        budget = self.fsw.budget
+        c = budget.counters if budget is not None else None
+        self.telemetry.append(TelemetrySample(
+            cycle=tick, t_ns=int(self._frame.t_ns), mode=self.modes.mode,
+            cycles=c.cycles if c else tick + 1, slips=c.slips if c else 0,
+            degraded_cycles=c.degraded_cycles if c else 0, max_step_ns=c.max_ns if c else 0,
+            last_step_ns=c.last_ns if c else 0, cycles_since_slip=c.cycles_since_slip if c else 0))

@@ -1,0 +1,76 @@
+"""Flight modes and the mode logic (run in its own rate group).
+
+=========  ======================================  =============================================
+mode       entered when                            the control task
+=========  ======================================  =============================================
+boot       start                                   holds a zero command until a valid frame
+active     first valid frame; frames valid again   runs the control law
+safe       ``safe_after_invalid`` consecutive      commands zero (no actuation), law not run
+           invalid frames
+complete   t ≥ tf (end of the horizon)             holds the last command
+=========  ======================================  =============================================
+
+Every change is a :class:`ModeChange` event (telemetry).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from fsw.errors import ConfigError
+
+BOOT, ACTIVE, SAFE, COMPLETE = "boot", "active", "safe", "complete"
+
+
+@dataclass(frozen=True)
+class ModeChange:
+    """A mode transition at flight cycle ``cycle`` (time ``t_ns``), with its reason."""
+
+    cycle: int
+    t_ns: int
+    old: str
+    new: str
+    reason: str
+
+
+class ModeManager:
+    """Mode logic.
+
+    Parameters
+    ----------
+    tf_ns : int
+        End of the horizon, ns.
+    safe_after_invalid : int
+        Consecutive invalid frames that send the flight software to SAFE (≥ 1).
+    """
+
+    def __init__(self, tf_ns: int, safe_after_invalid: int = 10) -> None:
+        if isinstance(safe_after_invalid, bool) or not isinstance(safe_after_invalid, int) \
+                or safe_after_invalid < 1:
+            raise ConfigError(f"key 'safe_after_invalid': expected an integer >= 1, got "
+                              f"{safe_after_invalid!r}")
+        self.tf_ns = int(tf_ns)
+        self.safe_after_invalid = safe_after_invalid
+        self.mode = BOOT
+        self.invalid_streak = 0
+        self.changes: list[ModeChange] = []
+
+    def observe_frame(self, valid: bool) -> None:
+        """Count consecutive invalid frames (called by the control task for every frame)."""
+        self.invalid_streak = 0 if valid else self.invalid_streak + 1
+
+    def update(self, cycle: int, t_ns: int, frame_valid: bool) -> str:
+        """Evaluate the transitions; returns the (possibly new) mode."""
+        new, reason = self.mode, ""
+        if t_ns >= self.tf_ns:
+            new, reason = COMPLETE, "end of horizon"
+        elif self.mode == BOOT and frame_valid:
+            new, reason = ACTIVE, "first valid frame"
+        elif self.mode == ACTIVE and self.invalid_streak >= self.safe_after_invalid:
+            new, reason = SAFE, f"{self.invalid_streak} consecutive invalid frames"
+        elif self.mode == SAFE and frame_valid:
+            new, reason = ACTIVE, "valid frames again"
+        if new != self.mode:
+            self.changes.append(ModeChange(cycle, int(t_ns), self.mode, new, reason))
+            self.mode = new
+        return self.mode

@@ -1,0 +1,43 @@
+"""A progress bar for long runs: it appears on stderr only once a run has taken 2 s."""
+
+from __future__ import annotations
+
+import time
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+
+class LazyProgress:
+    """Callable ``progress(done, total)`` for :func:`sim.harness.run_scenario`.
+
+    Parameters
+    ----------
+    label : str
+        Shown before the bar.
+    after_s : float
+        Seconds of run time before the bar appears (short runs stay silent).
+    """
+
+    def __init__(self, label: str, after_s: float = 2.0) -> None:
+        self.label = label
+        self.after_s = after_s
+        self._t0 = time.monotonic()
+        self._progress: Progress | None = None
+        self._task = None
+
+    def __call__(self, done: int, total: int) -> None:
+        if self._progress is None:
+            if time.monotonic() - self._t0 < self.after_s:
+                return
+            self._progress = Progress(TextColumn(self.label), BarColumn(), MofNCompleteColumn(),
+                                      TimeRemainingColumn(), console=Console(stderr=True),
+                                      transient=True)
+            self._progress.start()
+            self._task = self._progress.add_task(self.label, total=total)
+        self._progress.update(self._task, completed=done)
+
+    def close(self) -> None:
+        """Remove the bar (if it was shown)."""
+        if self._progress is not None:
+            self._progress.stop()
