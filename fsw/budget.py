@@ -10,7 +10,10 @@ Overrun policies (``overrun``):
 
 * ``anytime``: evaluate the θ-D series as an anytime computation: before each step, plan the
   number of terms whose predicted time fits the budget (T0 alone is always allowed); the
-  prediction is base + (terms − 1)·per_term, from a boot-time calibration, scaled up after a slip.
+  prediction is inflation·(base + (terms − 1)·per_term), from a boot-time calibration. A slip
+  raises the inflation to measured/predicted (at most :data:`MAX_INFLATION`); every cycle without
+  a slip decays it back toward 1 by :data:`INFLATION_DECAY`, so one preemption spike degrades a
+  few dozen cycles, not the rest of the run.
 * ``hold``: compute in full; when the step slipped, discard the late command and hold the last one.
 * ``none``: compute in full and only count.
 
@@ -26,6 +29,8 @@ from dataclasses import dataclass, field
 from fsw.errors import ConfigError
 
 OVERRUN_POLICIES = ("anytime", "hold", "none")
+MAX_INFLATION = 4.0
+INFLATION_DECAY = 0.9
 
 
 @dataclass(frozen=True)
@@ -82,15 +87,16 @@ class CycleBudget:
         self.events: list[BudgetEvent] = []
         self._last_warning_cycle: int | None = None
         self._suppressed = 0
+        self.inflation = 1.0
 
     def plan_terms(self, n_terms: int) -> int:
         """Terms to evaluate this cycle (``anytime``: those that fit; otherwise all)."""
         if self.overrun != "anytime" or self.per_term_ns <= 0:
             return n_terms
-        room = self.budget_ns - self.base_ns
+        room = self.budget_ns - self.inflation * self.base_ns
         if room <= 0:
             return 1
-        return max(1, min(n_terms, 1 + room // self.per_term_ns))
+        return max(1, min(n_terms, 1 + int(room // (self.inflation * self.per_term_ns))))
 
     def record(self, cycle: int, step_ns: int, terms_planned: int, terms_configured: int) -> bool:
         """Account for one cycle; returns True when the command must be held (``hold`` policy)."""
@@ -106,11 +112,12 @@ class CycleBudget:
             c.cycles_since_slip = 0
             self._warn(cycle, int(step_ns))
             if self.overrun == "anytime" and self.base_ns + self.per_term_ns > 0:
-                scale = step_ns / max(1, self.base_ns + (terms_planned - 1) * self.per_term_ns)
-                self.base_ns = int(self.base_ns * max(1.0, scale))
-                self.per_term_ns = int(self.per_term_ns * max(1.0, scale))
+                predicted = self.base_ns + (terms_planned - 1) * self.per_term_ns
+                ratio = step_ns / max(1, predicted)
+                self.inflation = min(MAX_INFLATION, max(self.inflation, ratio))
         else:
             c.cycles_since_slip += 1
+            self.inflation = 1.0 + (self.inflation - 1.0) * INFLATION_DECAY
         if terms_planned < terms_configured or hold:
             c.degraded_cycles += 1
             dropped = (f"held last command (step {step_ns} ns > budget {self.budget_ns} ns)" if hold

@@ -95,3 +95,17 @@ def test_anytime_always_keeps_t0():
 def test_bad_budget_settings_are_named(kwargs, key):
     with pytest.raises(ConfigError, match=key):
         CycleBudget(**kwargs)
+
+
+def test_one_spike_degrades_a_few_cycles_not_the_rest_of_the_run():
+    budget = CycleBudget(budget_ns=100_000, overrun="anytime", base_ns=10_000, per_term_ns=20_000)
+    assert budget.plan_terms(5) == 5
+    budget.record(0, 5_000_000, 5, 5)            # a 5 ms preemption spike
+    assert budget.inflation == 4.0 and budget.plan_terms(5) == 1
+    plans = []
+    for cycle in range(1, 60):
+        planned = budget.plan_terms(5)
+        plans.append(planned)
+        budget.record(cycle, 50_000, planned, 5)
+    # full series again once 1 + 3·0.9ⁿ ≤ 100/90, i.e. after n = 32 quiet cycles
+    assert plans[-1] == 5 and plans.index(5) == 32
