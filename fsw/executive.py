@@ -55,13 +55,18 @@ class FlightExecutive:
         control rate 10⁹/dt.
     safe_after_invalid : int
         Consecutive invalid frames before SAFE.
+    period_ns : int, optional
+        Control period (the base tick), ns; default the gain table's dt (time-scheduled plants).
     """
 
     def __init__(self, fsw: FlightSoftware, telemetry_rate_hz: float | None = None,
-                 mode_rate_hz: float | None = None, safe_after_invalid: int = 10) -> None:
+                 mode_rate_hz: float | None = None, safe_after_invalid: int = 10,
+                 period_ns: int | None = None) -> None:
         self.fsw = fsw
-        self.modes = modes.ModeManager(fsw.table.tf_ns, safe_after_invalid)
-        self.scheduler = Scheduler.from_tick(fsw.table.dt_ns, {
+        time_scheduled = fsw.table.meta.get("schedule", {}).get("variable", "t") == "t"
+        self.modes = modes.ModeManager(fsw.table.tf_ns if time_scheduled else 2**62,
+                                       safe_after_invalid)
+        self.scheduler = Scheduler.from_tick(period_ns or fsw.table.dt_ns, {
             "modes": mode_rate_hz, "control": None, "telemetry": telemetry_rate_hz})
         self.scheduler.group("modes").add("mode_logic", self._modes_task)
         self.scheduler.group("control").add("control_law", self._control_task)
@@ -95,7 +100,7 @@ class FlightExecutive:
             u = np.zeros(self.fsw.plant.m) if self.modes.mode in (modes.BOOT, modes.SAFE) \
                 else self._last_u
             step = hold_step(u, self.fsw.law.n_terms)
-            record = CycleRecord(tick, self.fsw.gain_cycle(frame.t_ns), step,
+            record = CycleRecord(tick, self.fsw.gain_cycle(frame), step,
                                  time.perf_counter_ns() - self._tick_start_ns, EVENT_MODE_COMMAND)
             command = ActuatorCommand(frame.t_ns, step.u, tick)
         self._last_u = command.u

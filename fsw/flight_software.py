@@ -106,9 +106,21 @@ class FlightSoftware:
         """Load the gain table from ``table_path`` (hash-checked) and build the flight software."""
         return cls(plant, gain_table.load(table_path, expected_hash), controller, settings)
 
-    def gain_cycle(self, t_ns: int) -> int:
-        """Gain-table row for time ``t_ns``: floor(t / dt), clamped to the last cycle."""
-        return min(max(int(t_ns) // self.table.dt_ns, 0), self.table.cycles - 1)
+    def gain_cycle(self, frame: SensorFrame) -> int:
+        """Gain-table row for a frame: the row nearest the schedule value s (the frame's time, or
+        its ``schedule`` value for plants scheduled on another variable), clamped to the grid.
+
+        Nearest, not floor: between rows, floor uses a gain designed for more time-to-go than is
+        left, a lag of up to one row; on the RLV (20-ft rows, 50 Hz loop) floor misses the
+        touchdown requirement with the five-state model (γ = −1.40°) and nearest meets it
+        (γ = −0.64°), and nearest is converged in the row size (docs/rlv.md). At grid points
+        (time-scheduled plants) both are the same row."""
+        dt = self.table.dt_ns
+        if frame.schedule is None:
+            k = (int(frame.t_ns) + dt // 2) // dt
+        else:
+            k = int(round(frame.schedule * 1e9 / dt))
+        return min(max(k, 0), self.table.cycles - 1)
 
     def on_sensor(self, frame: SensorFrame, cycle_start_ns: int | None = None,
                   cycle: int | None = None) -> tuple[ActuatorCommand, CycleRecord]:
@@ -122,7 +134,7 @@ class FlightSoftware:
         if cycle is not None:
             self._cycle = int(cycle)
         t_start = time.perf_counter_ns() if cycle_start_ns is None else cycle_start_ns
-        k = self.gain_cycle(frame.t_ns)
+        k = self.gain_cycle(frame)
         x = frame.x
         n_terms = self.law.n_terms
         planned = 0

@@ -32,11 +32,15 @@ class SensorFrame:
         Measured state, in the plant's state units and frame.
     valid : bool
         False when the sensor flags the frame as bad (dropout); the state is then not used.
+    schedule : float or None
+        Measured value of the gain-schedule variable, in its units (downrange X in ft for the
+        RLV), when the gain table is not scheduled on time; None for time-scheduled plants.
     """
 
     t_ns: int
     x: np.ndarray
     valid: bool = True
+    schedule: float | None = None
 
 
 @dataclass(frozen=True)

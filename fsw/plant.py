@@ -40,7 +40,9 @@ class Plant:
         Physical parameters with their default values; a scenario may override them.
     defaults : Mapping
         Scenario defaults: ``x0`` (list, state units), ``Q``, ``R``, ``S_f`` (matrices or
-        diagonals), ``tf`` and ``dt`` (seconds).
+        diagonals), ``tf`` and ``dt`` (in the schedule unit: seconds for time-scheduled plants).
+    schedule : (str, str)
+        Independent variable of the flight model and its unit.
     """
 
     name: ClassVar[str] = "plant"
@@ -50,6 +52,9 @@ class Plant:
     control_units: ClassVar[tuple[str, ...]] = ()
     params: ClassVar[Mapping[str, float]] = {}
     defaults: ClassVar[Mapping[str, Any]] = {}
+    #: The independent variable of the flight model and its unit: the gain table's grid runs
+    #: over it (``tf`` and ``dt`` are in this unit). ("t", "s") for time; the RLV uses ("X", "ft").
+    schedule: ClassVar[tuple[str, str]] = ("t", "s")
 
     def __init__(self, **params: float) -> None:
         unknown = sorted(set(params) - set(self.params))

@@ -34,7 +34,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a scenario key; VALUE is TOML (repeatable)")
     run.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
-    run.add_argument("--rate", type=float, metavar="HZ", help="flight cycle rate (sets dt = 1/HZ)")
+    run.add_argument("--rate", type=float, metavar="HZ",
+                     help="flight cycle rate (for time-scheduled plants it also sets dt = 1/HZ)")
     run.add_argument("--budget-us", type=float, metavar="N",
                      help="control-step budget per cycle, µs (default: the cycle period)")
     run.add_argument("--pacing", choices=("fast", "realtime", "lockstep"),
@@ -69,7 +70,7 @@ def _overrides(items: Sequence[str], controller: str | None = None, rate_hz: flo
         if abs(period_ns - round(period_ns)) > 1e-6:
             raise ConfigError(f"--rate {rate_hz:g}: period {period_ns} ns is not a whole number "
                               f"of nanoseconds")
-        out["dt"] = round(period_ns) / 1e9
+        out["rate"] = rate_hz
     if budget_us is not None:
         if not budget_us > 0:
             raise ConfigError(f"--budget-us {budget_us:g}: expected a positive number of µs")

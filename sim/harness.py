@@ -33,7 +33,7 @@ from sim.actuators import ActuatorModel
 from sim.lockstep import ThreadLockstep
 from sim.pacing import Pacer
 from sim.sensors import SensorModel
-from sim.truth.plant_truth import PlantTruth
+from sim.truth import truth_class
 
 
 @dataclass
@@ -91,6 +91,11 @@ class RunResult:
     mode_changes: list[ModeChange] = field(default_factory=list)
     telemetry: list[TelemetrySample] = field(default_factory=list)
     truth_substeps: int = 1
+    period_ns: int = 0
+    truth_state: np.ndarray | None = None
+    truth_state_names: tuple[str, ...] = ()
+    schedule: np.ndarray | None = None
+    outcome: dict = field(default_factory=dict)
 
     @property
     def cost(self) -> float:
@@ -118,7 +123,8 @@ def design_inputs_of(scenario: Scenario) -> DesignInputs:
         weights=weights_of(scenario), dt_ns=scenario.dt_ns, tf_ns=scenario.tf_ns,
         n_terms=scenario["n_terms"], d_terms=scenario["d_terms"], d_k=scenario["d_k"],
         d_l=float(scenario["d_l"]), cond_max=float(scenario["cond_max"]),
-        kappa_max=float(scenario["kappa_max"]), ill_conditioned=scenario["ill_conditioned"])
+        kappa_max=float(scenario["kappa_max"]), ill_conditioned=scenario["ill_conditioned"],
+        schedule=tuple(plant.schedule))
 
 
 def design_for(scenario: Scenario) -> GainTable:
@@ -129,7 +135,38 @@ def design_for(scenario: Scenario) -> GainTable:
 def settings_of(scenario: Scenario) -> ThetaDSettings:
     """Online θ-D settings of a scenario."""
     return ThetaDSettings(n_terms=scenario["n_terms"], theta=float(scenario["theta"]),
-                          guard=scenario["guard"], kernel=scenario["kernel"])
+                          guard=scenario["guard"], kernel=scenario["kernel"],
+                          guard_measure=scenario["guard_measure"], unusable=scenario["unusable"])
+
+
+def flight_period_ns(scenario: Scenario) -> int:
+    """The flight cycle period, integer ns: 1/``rate``, or the table's dt for time-scheduled
+    plants without a rate (then the two must agree)."""
+    rate = scenario["rate"]
+    time_scheduled = scenario.plant.schedule[0] == "t"
+    if rate == 0:
+        if not time_scheduled:
+            raise ConfigError(f"key 'rate': the plant '{scenario.plant.name}' is scheduled on "
+                              f"{scenario.plant.schedule[0]}; give the flight rate (--rate HZ)")
+        return scenario.dt_ns
+    period = Fraction(10**9) / Fraction(str(rate))
+    if period.denominator != 1:
+        raise ConfigError(f"key 'rate': {rate} Hz has a period of {float(period)} ns, not a whole "
+                          f"number of nanoseconds")
+    if time_scheduled and int(period) != scenario.dt_ns:
+        raise ConfigError(f"key 'rate': {rate} Hz does not match dt = {scenario['dt']} s of the "
+                          f"time-scheduled gain table")
+    return int(period)
+
+
+def max_cycles_of(scenario: Scenario, period_ns: int) -> int:
+    """Cycles to run at most: tf/dt for time-scheduled plants, else ``t_max``/period."""
+    if scenario.plant.schedule[0] == "t":
+        return scenario.tf_ns // period_ns
+    if scenario["t_max"] == 0:
+        raise ConfigError(f"key 't_max': the plant '{scenario.plant.name}' is scheduled on "
+                          f"{scenario.plant.schedule[0]}; give the longest run time in seconds")
+    return int(np.ceil(scenario["t_max"] * 1e9 / period_ns))
 
 
 def truth_substeps_of(scenario: Scenario) -> int:
@@ -138,10 +175,10 @@ def truth_substeps_of(scenario: Scenario) -> int:
     rate = scenario["truth_rate"]
     if rate == 0:
         return int(scenario["truth_substeps"])
-    ratio = Fraction(str(rate)) * Fraction(scenario.dt_ns, 10**9)
+    ratio = Fraction(str(rate)) * Fraction(flight_period_ns(scenario), 10**9)
     if ratio.denominator != 1 or ratio < 1:
         raise ConfigError(f"key 'truth_rate': {rate} Hz is not an integer multiple of the flight "
-                          f"rate {1e9 / scenario.dt_ns:g} Hz")
+                          f"rate {1e9 / flight_period_ns(scenario):g} Hz")
     return int(ratio)
 
 
@@ -173,55 +210,70 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
         In lockstep pacing, when the flight side does not answer in time (the run is aborted).
     """
     plant = scenario.plant
+    period_ns = flight_period_ns(scenario)
     substeps = truth_substeps_of(scenario)
     if design:
         gain_table.save(design_for(scenario), gains_path)
     table = gain_table.load(Path(gains_path))
     if table.dt_ns != scenario.dt_ns or table.tf_ns != scenario.tf_ns:
-        raise ConfigError(f"gain table '{gains_path}': grid dt={table.dt_ns} ns, tf={table.tf_ns} ns "
-                          f"does not match the scenario's dt={scenario.dt_ns} ns, tf={scenario.tf_ns} ns")
-    budget = CycleBudget(scenario.budget_ns, scenario["overrun"])
+        raise ConfigError(f"gain table '{gains_path}': grid dt={table.dt_ns}, tf={table.tf_ns} "
+                          f"(nano-units) does not match the scenario's dt={scenario.dt_ns}, "
+                          f"tf={scenario.tf_ns}")
+    budget = CycleBudget(scenario.budget_ns_for(period_ns), scenario["overrun"])
     fsw = FlightSoftware(plant, table, scenario["controller"], settings_of(scenario), budget=budget)
     executive = FlightExecutive(fsw, _optional_rate(scenario, "telemetry_rate"),
                                 _optional_rate(scenario, "mode_rate"),
-                                scenario["safe_after_invalid"])
+                                scenario["safe_after_invalid"], period_ns=period_ns)
     w = weights_of(scenario)
-    truth = PlantTruth(plant, scenario.x0, substeps, w.Q, w.R)
+    truth = truth_class(scenario["truth"]).from_scenario(
+        plant, scenario.x0, float(scenario["tf"]), substeps, w.Q, w.R, scenario["truth_params"])
     sensor = SensorModel.from_config(plant.n, scenario["sensor"])
     actuator = ActuatorModel.from_config(plant.m, scenario["actuator"])
-    cycles = table.cycles
-    pacer = Pacer(scenario["pacing"], table.dt_ns, float(scenario["accel"]),
-                  float(scenario["late_fraction"]), cycles)
+    max_cycles = max_cycles_of(scenario, period_ns)
+    pacer = Pacer(scenario["pacing"], period_ns, float(scenario["accel"]),
+                  float(scenario["late_fraction"]), max_cycles)
     link = (ThreadLockstep(executive, float(scenario["lockstep_timeout_s"]))
             if scenario["pacing"] == "lockstep" else None)
 
-    t_ns = table.t_ns.copy()
-    xs = np.zeros((cycles + 1, plant.n))
-    u_applied = np.zeros((cycles, plant.m))
-    every = max(1, cycles // 200)
+    t_ns: list[int] = []
+    xs: list[np.ndarray] = []
+    truth_states: list[np.ndarray] = []
+    schedules: list[float] = []
+    u_applied: list[np.ndarray] = []
+    every = max(1, max_cycles // 200)
     pacer.start()
+    k = 0
     try:
-        for k in range(cycles):
+        while k < max_cycles and not truth.done:
             pacer.wait(k)
-            x_true = truth.x
-            xs[k] = x_true
-            frame = sensor.measure(int(t_ns[k]), x_true)
+            x_meas, schedule = truth.measurement()
+            t_k = k * period_ns
+            t_ns.append(t_k)
+            xs.append(x_meas)
+            truth_states.append(truth.state)
+            schedules.append(np.nan if schedule is None else schedule)
+            frame = sensor.measure(t_k, x_meas, schedule)
             command = executive.tick(frame) if link is None else link.exchange(frame, k)
-            u_applied[k] = actuator.apply(command.u, table.dt_ns)
-            truth.propagate(u_applied[k], table.dt_ns)
-            if progress is not None and (k % every == 0 or k == cycles - 1):
-                progress(k + 1, cycles)
+            u_k = actuator.apply(command.u, period_ns)
+            u_applied.append(u_k)
+            truth.propagate(u_k, period_ns)
+            k += 1
+            if progress is not None and (k % every == 0 or truth.done or k == max_cycles):
+                progress(k, max_cycles)
     finally:
         if link is not None:
             link.close()
-    xs[cycles] = truth.x
-    x_f = xs[cycles]
+    x_f = truth.terminal_state()
+    t_ns.append(k * period_ns)
+    xs.append(x_f)
+    truth_states.append(truth.state)
     records = executive.records
     finite_cond = table.lyap_cond[np.isfinite(table.lyap_cond)]
-    pacing_stats = {**pacer.stats(), **(link.stats() if link is not None else {})}
+    pacing_stats = {**pacer.stats(k), **(link.stats() if link is not None else {})}
     return RunResult(
-        scenario=scenario, table_hash=table.content_hash, table_meta=dict(table.meta), t_ns=t_ns,
-        x=xs, u=np.array([r.step.u for r in records]),
+        scenario=scenario, table_hash=table.content_hash, table_meta=dict(table.meta),
+        t_ns=np.asarray(t_ns, dtype=np.int64), x=np.asarray(xs),
+        u=np.array([r.step.u for r in records]),
         contributions=np.array([r.step.contributions for r in records]),
         terms_used=np.array([r.step.terms_used for r in records], dtype=np.int64),
         guard=[r.step.guard for r in records], events=[r.event for r in records],
@@ -231,6 +283,8 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
         lyap_cond_max=float(finite_cond.max()) if finite_cond.size else float("inf"),
         budget_ns=budget.budget_ns, budget_counters=budget.counters, budget_events=budget.events,
         terms_planned=np.array([r.terms_planned for r in records], dtype=np.int64),
-        u_applied=u_applied, pacing=scenario["pacing"], pacing_stats=pacing_stats,
+        u_applied=np.asarray(u_applied), pacing=scenario["pacing"], pacing_stats=pacing_stats,
         mode_changes=list(executive.modes.changes), telemetry=list(executive.telemetry),
-        truth_substeps=substeps)
+        truth_substeps=substeps, period_ns=period_ns, truth_state=np.asarray(truth_states),
+        truth_state_names=tuple(truth.state_names), schedule=np.asarray(schedules),
+        outcome=truth.outcome())

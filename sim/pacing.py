@@ -71,11 +71,12 @@ class Pacer:
             self.lateness_ns[k] = late
         return late
 
-    def stats(self) -> dict[str, float | int]:
-        """``late_cycles`` and ``jitter_p99_us`` (99th percentile of start lateness, µs)."""
-        if self.mode != "realtime" or self.lateness_ns.size == 0:
+    def stats(self, cycles: int | None = None) -> dict[str, float | int]:
+        """``late_cycles`` and ``jitter_p99_us`` (99th percentile of start lateness, µs) over the
+        first ``cycles`` cycles (default: all)."""
+        lat = self.lateness_ns[:cycles]
+        if self.mode != "realtime" or lat.size == 0:
             return {}
-        lat = self.lateness_ns
         return {"late_cycles": int(np.count_nonzero(lat > self.late_threshold_ns)),
                 "jitter_p99_us": float(np.percentile(lat, 99) / 1e3),
                 "lateness_max_us": float(lat.max() / 1e3)}

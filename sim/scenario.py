@@ -27,7 +27,7 @@ from sim.pacing import PACING_MODES
 from fsw.errors import ConfigError
 from fsw.gains.design import ILL_CONDITIONED_POLICIES
 from fsw.laws.factory import CONTROLLERS
-from fsw.laws.thetad import GUARD_POLICIES, KERNELS
+from fsw.laws.thetad import GUARD_MEASURES, GUARD_POLICIES, KERNELS, UNUSABLE_POLICIES
 from fsw.plant import Plant, validate_plant_class
 
 NS_PER_S = 1_000_000_000
@@ -69,13 +69,15 @@ _KEYS: dict[str, tuple[Callable[[Any], bool], str, Any]] = {
     "n_terms": (lambda v: _is_int(v) and v >= 1, "an integer >= 1", 3),
     "theta": (lambda v: _is_number(v) and v != 0 and np.isfinite(v), "a finite non-zero number", 1.0),
     "guard": (*_choice(GUARD_POLICIES), "truncate"),
+    "guard_measure": (*_choice(GUARD_MEASURES), "matrix"),
+    "unusable": (*_choice(UNUSABLE_POLICIES), "t0_only"),
     "kernel": (*_choice(KERNELS), "numba"),
     "d_terms": (lambda v: isinstance(v, bool), "true or false", False),
     "d_k": (lambda v: v == "auto" or (_is_number(v) and 0 <= v < 1), "\"auto\" or a number in [0, 1)",
             "auto"),
     "d_l": (lambda v: _is_number(v) and v >= 0, "a number >= 0 (1/s)", 0.1),
     "split": (*_choice(("declared", "initial")), "declared"),
-    "cond_max": (lambda v: _is_number(v) and v > 1, "a number > 1", 1e10),
+    "cond_max": (lambda v: _is_number(v) and v > 1, "a number > 1", 1e12),
     "kappa_max": (lambda v: _is_number(v) and v >= 1, "a number >= 1", 1e8),
     "ill_conditioned": (*_choice(ILL_CONDITIONED_POLICIES), "t0_only"),
     "truth_substeps": (lambda v: _is_int(v) and v >= 1, "an integer >= 1", 4),
@@ -86,6 +88,10 @@ _KEYS: dict[str, tuple[Callable[[Any], bool], str, Any]] = {
                "seed)", {}),
     "actuator": (lambda v: isinstance(v, dict), "a table (saturation, rate_limit)", {}),
     "truth_rate": (lambda v: _is_number(v) and v >= 0, "a rate in Hz >= 0 (0: truth_substeps)", 0),
+    "rate": (lambda v: _is_number(v) and v >= 0, "a flight rate in Hz >= 0 (0: 1/dt)", 0),
+    "t_max": (lambda v: _is_number(v) and v >= 0, "a number of seconds >= 0", 0),
+    "truth": (lambda v: isinstance(v, str) and bool(v), "a truth model name", "plant"),
+    "truth_params": (lambda v: isinstance(v, dict), "a table of truth-model parameters", {}),
     "pacing": (*_choice(PACING_MODES), "fast"),
     "accel": (lambda v: _is_number(v) and v > 0, "a positive acceleration factor", 1.0),
     "late_fraction": (lambda v: _is_number(v) and v > 0, "a positive fraction of the period", 0.1),
@@ -128,11 +134,10 @@ class Scenario:
         """Horizon, integer nanoseconds."""
         return _seconds_to_ns(self.values["tf"], "tf")
 
-    @property
-    def budget_ns(self) -> int:
+    def budget_ns_for(self, period_ns: int) -> int:
         """Control-step budget per cycle, integer ns (``budget_us``; 0 means the cycle period)."""
         us = self.values["budget_us"]
-        return self.dt_ns if us == 0 else max(1, int(round(us * 1000)))
+        return period_ns if us == 0 else max(1, int(round(us * 1000)))
 
     @property
     def x0(self) -> np.ndarray:
@@ -312,6 +317,8 @@ def load_scenario(name_or_path: str, overrides: dict[str, Any] | None = None) ->
     if len(x0) != plant.n or any(isinstance(e, list) for e in x0):
         raise ConfigError(f"key 'x0': {len(x0)} entries {x0}, expected {plant.n} "
                           f"({', '.join(plant.state_names)})")
+    if plant.schedule[0] == "t" and values["rate"] != 0:
+        values["dt"] = 1.0 / float(values["rate"])      # time-scheduled: the grid is the flight rate
     scenario = Scenario(values=values, plant=plant, source=source, overrides=overrides)
     dt_ns, tf_ns = scenario.dt_ns, scenario.tf_ns
     if tf_ns % dt_ns:

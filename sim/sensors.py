@@ -61,7 +61,7 @@ class SensorModel:
         self.delay_cycles = delay_cycles
         self.dropout = float(dropout)
         self._rng = np.random.Generator(np.random.PCG64(seed))
-        self._history: deque[np.ndarray] = deque(maxlen=delay_cycles + 1)
+        self._history: deque[tuple[np.ndarray, float | None]] = deque(maxlen=delay_cycles + 1)
         self._noisy = bool(np.any(self.noise_std > 0))
 
     @classmethod
@@ -72,13 +72,15 @@ class SensorModel:
             raise ConfigError(f"key 'sensor': unknown entries {unknown}; known: {list(SENSOR_KEYS)}")
         return cls(n, **table)
 
-    def measure(self, t_ns: int, x_true: np.ndarray) -> SensorFrame:
-        """The frame delivered at ``t_ns`` (ns) when the truth state is ``x_true``."""
-        self._history.append(np.array(x_true, dtype=float))
+    def measure(self, t_ns: int, x_true: np.ndarray, schedule: float | None = None) -> SensorFrame:
+        """The frame delivered at ``t_ns`` (ns) for the true flight-model state ``x_true`` and
+        gain-schedule value ``schedule`` (delayed together; no noise on the schedule value)."""
+        self._history.append((np.array(x_true, dtype=float), schedule))
         valid = len(self._history) > self.delay_cycles
-        x = self._history[0] + self.bias
+        x_old, schedule = self._history[0]
+        x = x_old + self.bias
         if self._noisy:
             x = x + self.noise_std * self._rng.standard_normal(x.shape[0])
         if self.dropout > 0.0 and self._rng.random() < self.dropout:
             valid = False
-        return SensorFrame(t_ns=int(t_ns), x=x, valid=valid)
+        return SensorFrame(t_ns=int(t_ns), x=x, valid=valid, schedule=schedule)

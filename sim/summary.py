@@ -46,8 +46,12 @@ def summarize(result: RunResult) -> dict[str, Any]:
         "n_terms": int(sc["n_terms"]),
         "terms_evaluated_max": int(result.terms_used.max()) if result.terms_used.size else 0,
         "cycles": int(result.u.shape[0]),
-        "dt": sc.dt_ns / 1e9,
+        "dt": result.period_ns / 1e9,
         "tf": sc.tf_ns / 1e9,
+        "grid": {"variable": plant.schedule[0], "unit": plant.schedule[1],
+                 "step": sc.dt_ns / 1e9, "horizon": sc.tf_ns / 1e9,
+                 "rows": int(sc.tf_ns // sc.dt_ns)},
+        "sim_time_s": float(result.t_ns[-1]) / 1e9,
         "cost": result.cost,
         "cost_terms": {"terminal": result.terminal_cost, "state": result.state_cost,
                        "control": result.control_cost},
@@ -77,6 +81,7 @@ def summarize(result: RunResult) -> dict[str, Any]:
                        "unusable_cycles": int(result.table_meta.get("unusable_cycles", 0)),
                        "lyap_cond_max": result.lyap_cond_max,
                        "d_k": result.table_meta.get("d_k")},
+        **result.outcome,
         "config": sc.values,
     }
 

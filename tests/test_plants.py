@@ -5,6 +5,7 @@ import pytest
 
 from fsw.plant import factorization_residual
 from fsw.plants.benchmark2d import Benchmark2D
+from fsw.plants.rlv import RlvDownrange, RlvDownrange4
 from fsw.plants.two_body import TwoBody
 from sim.scenario import resolve_plant_class
 from tests.conftest import LinearPlant, StateDependentB
@@ -12,24 +13,41 @@ from tests.conftest import LinearPlant, StateDependentB
 PLANTS = {
     "benchmark2d": Benchmark2D,
     "two_body": TwoBody,
+    "rlv": RlvDownrange,
+    "rlv4": RlvDownrange4,
     "van_der_pol": resolve_plant_class("scenarios/van_der_pol.py"),
     "linear_test": LinearPlant,
     "sdb_test": StateDependentB,
 }
 
 # states where a coefficient is a removable singularity, per plant
-SINGULAR_POINTS = {"sdb_test": [np.array([0.0, 0.3]), np.array([0.0, 0.0])]}
+SINGULAR_POINTS = {
+    "sdb_test": [np.array([0.0, 0.3]), np.array([0.0, 0.0])],
+    # tan γ / γ at γ = 0 and (1 − e^{−h/H}) / h at h = 0, separately and together
+    "rlv": [np.array([300.0, 0.0, 5000.0, 10.0, 0.1]), np.array([300.0, -0.3, 0.0, 10.0, 0.1]),
+            np.array([250.0, 0.0, 0.0, 60.0, 0.2]), np.array([250.0, 1e-9, 1e-9, 60.0, 0.2])],
+    "rlv4": [np.array([300.0, 0.0, 5000.0, 0.1]), np.array([300.0, -0.3, 0.0, 0.1]),
+             np.array([250.0, 0.0, 0.0, 0.2]), np.array([250.0, 1e-9, 1e-9, 0.2])],
+}
+
+
+def _envelope_states(name, plant, rng):
+    """200 states inside each plant's envelope."""
+    if name.startswith("rlv"):
+        lo = np.array([100.0, -1.3, 0.0, 0.0, -0.3])
+        hi = np.array([450.0, 1.3, 15000.0, 120.0, 0.7])
+        keep = [0, 1, 2, 3, 4] if plant.n == 5 else [0, 1, 2, 4]
+        return [rng.uniform(lo, hi)[keep] for _ in range(200)]
+    states = [rng.uniform(-3, 3, plant.n) for _ in range(200)]
+    if name == "two_body":                      # |r| > 0: keep away from the centre
+        return [np.concatenate([s[:3] / np.linalg.norm(s[:3]) * 1.2, s[3:]]) for s in states]
+    return states + [np.zeros(plant.n)]
 
 
 @pytest.mark.parametrize("name", sorted(PLANTS))
 def test_factorization_is_exact(name, rng):
     plant = PLANTS[name]()
-    states = [rng.uniform(-3, 3, plant.n) for _ in range(200)]
-    if name == "two_body":                      # |r| > 0: keep away from the centre
-        states = [np.concatenate([s[:3] / np.linalg.norm(s[:3]) * 1.2, s[3:]]) for s in states]
-    if name != "two_body":
-        states += [np.zeros(plant.n)]
-    states += SINGULAR_POINTS.get(name, [])
+    states = _envelope_states(name, plant, rng) + SINGULAR_POINTS.get(name, [])
     worst = 0.0
     for x in states:
         u = rng.uniform(-2, 2, plant.m)

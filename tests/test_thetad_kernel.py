@@ -9,14 +9,17 @@ from tests.conftest import LinearPlant, StateDependentB, design_for_plant
 
 
 @pytest.mark.parametrize("plant_cls", [Benchmark2D, LinearPlant, StateDependentB])
-@pytest.mark.parametrize("guard", ["off", "truncate"])
-def test_kernel_matches_reference(plant_cls, guard, rng):
+@pytest.mark.parametrize("guard, measure", [("off", "matrix"), ("truncate", "matrix"),
+                                            ("truncate", "control")])
+def test_kernel_matches_reference(plant_cls, guard, measure, rng):
     plant = plant_cls()
     if plant_cls is Benchmark2D:
         plant.defaults = dict(plant.defaults, tf=1.0)
     table = design_for_plant(plant, n_terms=5)
-    fast = ThetaDLaw(plant, table, ThetaDSettings(n_terms=5, guard=guard, kernel="numba"))
-    ref = ThetaDLaw(plant, table, ThetaDSettings(n_terms=5, guard=guard, kernel="numpy"))
+    fast = ThetaDLaw(plant, table, ThetaDSettings(n_terms=5, guard=guard, kernel="numba",
+                                                  guard_measure=measure))
+    ref = ThetaDLaw(plant, table, ThetaDSettings(n_terms=5, guard=guard, kernel="numpy",
+                                                 guard_measure=measure))
     for _ in range(50):
         k = int(rng.integers(0, table.cycles))
         x = rng.uniform(-1.5, 1.5, plant.n)

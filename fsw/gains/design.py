@@ -37,9 +37,12 @@ class DesignInputs:
         Constant split of the SDC factorization.
     weights : Weights
     dt_ns, tf_ns : int
-        Cycle period and horizon, integer nanoseconds; dt divides tf.
+        Grid step and horizon in nano-units of the schedule variable (integer ns for time,
+        nano-feet for the RLV's downrange); dt divides tf.
     n_terms : int
         Series terms T0 … T(n_terms−1) the law will evaluate.
+    schedule : (str, str)
+        Independent variable and unit of the grid (recorded in the table's metadata).
     d_terms : bool
         Use the D terms ε_n(t) = 1 − k e^{−l t}; otherwise ε_n ≡ 1.
     d_k : float or "auto"
@@ -62,10 +65,11 @@ class DesignInputs:
     d_terms: bool = False
     d_k: float | str = "auto"
     d_l: float = 0.1
-    cond_max: float = 1e10
+    cond_max: float = 1e12
     kappa_max: float = 1e8
     ill_conditioned: str = "t0_only"
     plant_params: dict[str, Any] = field(default_factory=dict)
+    schedule: tuple[str, str] = ("t", "s")
 
 
 def check_stabilizable(a0: np.ndarray, g0: np.ndarray) -> None:
@@ -146,6 +150,7 @@ def design_gain_table(inputs: DesignInputs) -> GainTable:
         "format_version": FORMAT_VERSION,
         "plant": inputs.plant_name,
         "plant_params": dict(inputs.plant_params),
+        "schedule": {"variable": inputs.schedule[0], "unit": inputs.schedule[1]},
         "dt_ns": int(inputs.dt_ns),
         "tf_ns": int(inputs.tf_ns),
         "n": int(n),

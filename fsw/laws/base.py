@@ -11,6 +11,7 @@ GUARD_NONE = "none"            # every requested term used
 GUARD_TRUNCATED = "truncated"  # the series stopped decreasing; later terms dropped this cycle
 GUARD_HELD = "held"            # the law is holding the last good gain (latched)
 GUARD_UNUSABLE = "unusable"    # the gain table marks this cycle ill-conditioned: T0 alone
+GUARD_UNUSABLE_HELD = "unusable_held"  # ill-conditioned cycle: the last full-series gain held
 GUARD_SOLVE_FAILED = "solve_failed"  # the per-cycle solve failed; last command held
 
 

@@ -32,10 +32,13 @@ from fsw.errors import ConfigError
 from fsw.gains.lyapunov import solve as lyapunov_solve
 from fsw.gains.table import GainTable
 from fsw.laws.base import (GUARD_HELD, GUARD_NONE, GUARD_TRUNCATED, GUARD_UNUSABLE,
+                           GUARD_UNUSABLE_HELD,
                            StepResult)
 from fsw.plant import Plant
 
 GUARD_POLICIES = ("truncate", "hold", "off")
+GUARD_MEASURES = ("matrix", "control")
+UNUSABLE_POLICIES = ("t0_only", "hold_gain")
 KERNELS = ("numba", "numpy")
 
 
@@ -53,12 +56,20 @@ class ThetaDSettings:
         Runtime guard policy, one of :data:`GUARD_POLICIES`.
     kernel : str
         "numba" (compiled, default) or "numpy" (reference path); see :data:`KERNELS`.
+    guard_measure : str
+        Size of a term the guard compares: "matrix", ‖θⁿ Tn‖_F (default), or "control", its
+        share of the command ‖R⁻¹B(x)ᵀ θⁿ Tn x‖₂ (see docs/method.md for why it is not the default).
+    unusable : str
+        On cycles the gain table marks unusable: "t0_only" (T0 alone, default) or "hold_gain"
+        (the total gain Σ θⁿ Tn of the last cycle that used the full series, applied to B(x), x).
     """
 
     n_terms: int = 3
     theta: float = 1.0
     guard: str = "truncate"
     kernel: str = "numba"
+    guard_measure: str = "matrix"
+    unusable: str = "t0_only"
 
     def validate(self, table_terms: int) -> None:
         """Raise :class:`ConfigError` naming the bad setting."""
@@ -71,6 +82,12 @@ class ThetaDSettings:
             raise ConfigError(f"key 'theta': expected a finite non-zero number, got {self.theta!r}")
         if self.kernel not in KERNELS:
             raise ConfigError(f"key 'kernel': {self.kernel!r}, expected one of {list(KERNELS)}")
+        if self.unusable not in UNUSABLE_POLICIES:
+            raise ConfigError(f"key 'unusable': {self.unusable!r}, expected one of "
+                              f"{list(UNUSABLE_POLICIES)}")
+        if self.guard_measure not in GUARD_MEASURES:
+            raise ConfigError(f"key 'guard_measure': {self.guard_measure!r}, expected one of "
+                              f"{list(GUARD_MEASURES)}")
         if self.guard not in GUARD_POLICIES:
             raise ConfigError(f"key 'guard': {self.guard!r}, expected one of {list(GUARD_POLICIES)}")
 
@@ -99,7 +116,10 @@ class ThetaDLaw:
         self._g0r = self._g0 @ self._r_inv
         self._g0_weight = self._g0r @ self._g0.T
         self._theta_pow = settings.theta ** np.arange(self.n_terms, dtype=float)
+        self._guard_mode = 0 if settings.guard == "off" else (
+            2 if settings.guard_measure == "control" else 1)
         self._held: np.ndarray | None = None
+        self._last_good: np.ndarray | None = None
         self._terms = np.zeros((self.n_terms, n, n))
         self._norms = np.zeros(self.n_terms)
         self._contrib = np.zeros((self.n_terms, m))
@@ -121,6 +141,7 @@ class ThetaDLaw:
 
     def reset(self) -> None:
         self._held = None
+        self._last_good = None
 
     def step(self, k: int, x: np.ndarray, max_terms: int | None = None) -> StepResult:
         """θ-D command at cycle ``k`` and state ``x``.
@@ -135,30 +156,48 @@ class ThetaDLaw:
             Evaluate at most this many terms (an anytime budget); T0 is always evaluated.
         """
         b = self.plant.B(x)
-        if self._held is not None:                   # "hold" policy latched earlier
-            contributions = np.zeros_like(self._contrib)
-            contributions[0] = -(self._r_inv @ (b.T @ (self._held @ x)))
-            return StepResult(contributions[0].copy(), contributions, 1,
-                              np.zeros(self.n_terms), GUARD_HELD)
+        if self._held is not None:                   # "hold" guard latched earlier
+            return self._apply_gain(self._held, b, x, GUARD_HELD)
+        hold_gain = self.settings.unusable == "hold_gain"
+        if hold_gain and self._last_good is not None and not self._tab["usable"][k]:
+            return self._apply_gain(self._last_good, b, x, GUARD_UNUSABLE_HELD)
         n_req = self.n_terms if max_terms is None else max(1, min(self.n_terms, max_terms))
         used, guard = self._series(k, x, b, n_req)
         if guard == GUARD_TRUNCATED and self.settings.guard == "hold":
-            self._held = np.einsum("i,ijk->jk", self._theta_pow[:used], self._terms[:used])
+            self._held = self._total_gain(used)
             guard = GUARD_HELD
+        elif hold_gain and guard == GUARD_NONE and used == self.n_terms:
+            self._last_good = self._total_gain(used)
         contributions = self._contrib.copy()
         u = contributions[0].copy()
         for i in range(1, used):
             u += contributions[i]
         return StepResult(u, contributions, used, self._norms.copy(), guard)
 
+    def _total_gain(self, used: int) -> np.ndarray:
+        """Σ θⁿ Tn over the first ``used`` terms of the last evaluation."""
+        return np.einsum("i,ijk->jk", self._theta_pow[:used], self._terms[:used])
+
+    def _apply_gain(self, gain: np.ndarray, b: np.ndarray, x: np.ndarray, guard: str) -> StepResult:
+        """u = −R⁻¹ B(x)ᵀ gain x, reported as a single contribution."""
+        contributions = np.zeros_like(self._contrib)
+        contributions[0] = -(self._r_inv @ (b.T @ (gain @ x)))
+        return StepResult(contributions[0].copy(), contributions, 1, np.zeros(self.n_terms), guard)
+
     def _series_numba(self, k: int, x: np.ndarray, b: np.ndarray, n_req: int) -> tuple[int, str]:
         a_x = self.plant.A(x) if n_req > 1 else self._a0
         lyap, cyc, mats = self._packed
         used, code = self._kernel(k, x, a_x, b, self._tab["T0"], lyap, cyc, mats,
                                   self.settings.theta, self._theta_pow, n_req,
-                                  self.settings.guard != "off", self._terms, self._out,
+                                  self._guard_mode, self._terms, self._out,
                                   self._work, self._cwork)
         return used, _GUARD_OF_CODE[code]
+
+    def _measure(self, scaled_term: np.ndarray, contribution: np.ndarray) -> float:
+        """The guard's size of a term: ‖its share of u‖₂ ("control") or ‖θⁿTn‖_F ("matrix")."""
+        if self._guard_mode == 2:
+            return float(np.linalg.norm(contribution))
+        return float(np.linalg.norm(scaled_term))
 
     def _series_numpy(self, k: int, x: np.ndarray, b: np.ndarray, n_req: int) -> tuple[int, str]:
         """Reference evaluation of the series (spec/method.md, term by term)."""
@@ -169,7 +208,8 @@ class ThetaDLaw:
         contributions[:] = 0.0
         rb = self._r_inv @ b.T                       # R⁻¹ B(x)ᵀ, (m, n)
         terms[0] = tab["T0"][k]
-        norms[0] = np.linalg.norm(terms[0])
+        contributions[0] = -(rb @ (terms[0] @ x))
+        norms[0] = self._measure(terms[0], contributions[0])
         guard = GUARD_NONE
         used = 1
         if n_req > 1 and not tab["usable"][k]:
@@ -196,13 +236,13 @@ class ThetaDLaw:
                     for j in range(i - 1):
                         rhs += terms[j] @ g2 @ terms[i - 2 - j]
                 terms[i] = lyapunov_solve(v, w, mm, eps[i - 1] * rhs)
-                norms[i] = self._theta_pow[i] * np.linalg.norm(terms[i])
-                if self.settings.guard != "off" and not (norms[i] <= norms[i - 1]):
+                contributions[i] = -(rb @ (self._theta_pow[i] * (terms[i] @ x)))
+                norms[i] = self._measure(self._theta_pow[i] * terms[i], contributions[i])
+                if self._guard_mode != 0 and not (norms[i] <= norms[i - 1]):
+                    contributions[i] = 0.0
                     guard = GUARD_TRUNCATED
                     break
                 used = i + 1
-        for i in range(used):
-            contributions[i] = -(rb @ (self._theta_pow[i] * (terms[i] @ x)))
         return used, guard
 
 

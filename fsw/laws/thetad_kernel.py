@@ -76,6 +76,25 @@ def _lyap_solve(v, w, m, c, ctmp, ctmp2, out):
 
 
 @njit(cache=True, fastmath=False)
+def _contribute(term, scale, x, rb, tx, row):
+    """row = −R⁻¹Bᵀ (scale·term) x; returns ‖row‖₂ (the guard's "control" measure)."""
+    n = x.shape[0]
+    for i in range(n):
+        s = 0.0
+        for j in range(n):
+            s += term[i, j] * x[j]
+        tx[i] = scale * s
+    size = 0.0
+    for i in range(row.shape[0]):
+        s = 0.0
+        for j in range(n):
+            s += rb[i, j] * tx[j]
+        row[i] = -s
+        size += s * s
+    return np.sqrt(size)
+
+
+@njit(cache=True, fastmath=False)
 def _fro(a):
     s = 0.0
     for i in range(a.shape[0]):
@@ -117,12 +136,14 @@ def make_buffers(n: int, n_terms: int, m: int) -> tuple[np.ndarray, np.ndarray, 
 
 
 @njit(cache=True, fastmath=False)
-def thetad_series(k, x, a_x, b_x, t0_all, lyap, cyc, mats, theta, theta_pow, n_req, guard_on,
+def thetad_series(k, x, a_x, b_x, t0_all, lyap, cyc, mats, theta, theta_pow, n_req, guard_mode,
                   terms, out, work, cwork):
     """Evaluate the θ-D series at cycle k (arrays as :func:`pack_table`, :func:`make_buffers`).
 
-    Fills ``terms`` and ``out`` (θⁱ-scaled shares of u in columns 0…m−1, θⁱ-scaled Frobenius
-    norms in column m). Returns (terms_used, guard_code). No allocation.
+    ``guard_mode``: 0 off, 1 compare Frobenius norms ‖θⁱ Ti‖_F, 2 compare the terms' shares of
+    the command ‖R⁻¹Bᵀ θⁱ Ti x‖₂.
+    Fills ``terms`` and ``out`` (θⁱ-scaled shares of u in columns 0…m−1, the θⁱ-scaled guard
+    measure in column m). Returns (terms_used, guard_code). No allocation.
     """
     n = x.shape[0]
     mdim = b_x.shape[1]
@@ -152,7 +173,8 @@ def thetad_series(k, x, a_x, b_x, t0_all, lyap, cyc, mats, theta, theta_pow, n_r
     for i in range(n):
         for j in range(n):
             terms[0, i, j] = t0[i, j]
-    out[0, mdim] = _fro(terms[0])
+    c0 = _contribute(terms[0], 1.0, x, rb, tx, out[0, :mdim])
+    out[0, mdim] = c0 if guard_mode == 2 else _fro(terms[0])
     used = 1
     code = GUARD_CODE_NONE
     if n_req > 1 and cyc[k, 0] == 0.0:
@@ -205,20 +227,12 @@ def thetad_series(k, x, a_x, b_x, t0_all, lyap, cyc, mats, theta, theta_pow, n_r
             for j in range(n):
                 rhs[i, j] *= e
         _lyap_solve(v, w, mm, rhs, cwork[0], cwork[1], terms[t])
-        out[t, mdim] = theta_pow[t] * _fro(terms[t])
-        if guard_on and not (out[t, mdim] <= out[t - 1, mdim]):
+        ct = _contribute(terms[t], theta_pow[t], x, rb, tx, out[t, :mdim])
+        out[t, mdim] = ct if guard_mode == 2 else theta_pow[t] * _fro(terms[t])
+        if guard_mode != 0 and not (out[t, mdim] <= out[t - 1, mdim]):
+            for i in range(mdim):
+                out[t, i] = 0.0
             code = GUARD_CODE_TRUNCATED
             break
         used = t + 1
-    for t in range(used):                          # out[t, :m] = −R⁻¹Bᵀ (θᵗ Tt) x
-        for i in range(n):
-            s = 0.0
-            for j in range(n):
-                s += terms[t, i, j] * x[j]
-            tx[i] = theta_pow[t] * s
-        for i in range(mdim):
-            s = 0.0
-            for j in range(n):
-                s += rb[i, j] * tx[j]
-            out[t, i] = -s
     return used, code

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from fsw.errors import ConfigError
 from fsw.plant import Plant
 from sim.integrators import rk4_step
 
@@ -31,9 +32,13 @@ class PlantTruth:
     """
 
     def __init__(self, plant: Plant, x0: np.ndarray, substeps: int, q: np.ndarray,
-                 r: np.ndarray) -> None:
+                 r: np.ndarray, tf_s: float = float("inf")) -> None:
         self.plant = plant
+        self.state_names = plant.state_names
+        self.state_units = plant.state_units
         self.substeps = int(substeps)
+        self.t_ns = 0
+        self._tf_ns = tf_s * 1e9
         self._q = q
         self._r = r
         n = plant.n
@@ -41,10 +46,41 @@ class PlantTruth:
         self._y[:n] = x0
         self._n = n
 
+    @classmethod
+    def from_scenario(cls, plant: Plant, x0: np.ndarray, tf: float, substeps: int, q: np.ndarray,
+                      r: np.ndarray, params: dict) -> "PlantTruth":
+        """Build from a scenario; this truth takes no ``truth_params``."""
+        if params:
+            raise ConfigError(f"key 'truth_params': {sorted(params)} given, but the plant truth "
+                              f"takes none")
+        return cls(plant, x0, substeps, q, r, tf_s=tf)
+
     @property
     def x(self) -> np.ndarray:
         """Current truth state (copy), state units."""
         return self._y[: self._n].copy()
+
+    @property
+    def state(self) -> np.ndarray:
+        """Current truth state (copy), state units."""
+        return self.x
+
+    @property
+    def done(self) -> bool:
+        """True once t has reached tf."""
+        return self.t_ns >= self._tf_ns
+
+    def measurement(self) -> tuple[np.ndarray, None]:
+        """(the state, no schedule value: the plant is scheduled on time)."""
+        return self.x, None
+
+    def terminal_state(self) -> np.ndarray:
+        """State for the terminal cost: the current one."""
+        return self.x
+
+    def outcome(self) -> dict:
+        """Scenario outcomes: none for a plain plant."""
+        return {}
 
     @property
     def state_cost(self) -> float:
@@ -75,3 +111,4 @@ class PlantTruth:
         for _ in range(self.substeps):
             y = rk4_step(deriv, y, h)
         self._y = y
+        self.t_ns += int(dt_ns)
