@@ -2,6 +2,7 @@
 
 ``thetad run SCENARIO [--controller thetad|fsdre] [--set KEY=VALUE ...] [--json]``
 ``thetad design SCENARIO --out gains.npz [--set ...]``
+``thetad sweep SCENARIO --vary NAME=start:stop:count [...] [--out DIR] [--json]``
 ``thetad scenarios``
 
 Exit codes: 0 success, 2 bad input (configuration, plant file, gain table), 3 run aborted by a
@@ -50,6 +51,16 @@ def _parser() -> argparse.ArgumentParser:
     design.add_argument("scenario")
     design.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     design.add_argument("--out", type=Path, required=True, help="gain table file (.npz)")
+
+    sweep = sub.add_parser("sweep", help="run a scenario over a grid of initial conditions")
+    sweep.add_argument("scenario")
+    sweep.add_argument("--vary", action="append", required=True, metavar="NAME=start:stop:count",
+                       help="a swept quantity (repeatable: the full grid is run)")
+    sweep.add_argument("--controller", choices=("thetad", "fsdre"))
+    sweep.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    sweep.add_argument("--out", type=Path, default=None,
+                       help="output directory (default: runs/sweep-<scenario>)")
+    sweep.add_argument("--json", action="store_true", help="print the table as one JSON object")
 
     sub.add_parser("scenarios", help="list the built-in scenarios")
     return parser
@@ -124,6 +135,56 @@ def _cmd_design(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    import json as _json
+
+    from rich.console import Console
+    from rich.table import Table
+
+    from sim.progress import LazyProgress
+    from sim.scenario import load_scenario
+    from sim.sweep import outcome_columns, parse_vary, plot_sweep, run_sweep
+    from telemetry.jsonsafe import dumps, to_jsonable
+
+    overrides = _overrides(args.overrides, args.controller)
+    base = load_scenario(args.scenario, overrides)
+    axes = [parse_vary(text, base["sweep_aliases"]) for text in args.vary]
+    out_dir = args.out or Path("runs") / f"sweep-{base['scenario']}"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    progress = None if args.json else LazyProgress(f"sweep {base['scenario']}", after_s=0.0)
+    try:
+        cases = run_sweep(args.scenario, axes, overrides, out_dir, progress)
+    finally:
+        if progress is not None:
+            progress.close()
+    rows = [{**case.inputs, **outcome_columns(case.summary)} for case in cases]
+    plot_cfg = base["sweep_plot"]
+    figure = None
+    if plot_cfg:
+        figure = plot_sweep(cases, out_dir / "sweep.png", plot_cfg.get("x", "t"),
+                            list(plot_cfg.get("y", [])),
+                            f"{base['scenario']} / {base['controller']}: " +
+                            ", ".join(f"{a.name} swept" for a in axes))
+    report = {"scenario": base["scenario"], "controller": base["controller"],
+              "axes": [{"name": a.name, "key": a.key, "index": a.index, "unit": a.unit,
+                        "values": list(a.values)} for a in axes],
+              "cases": rows, "figure": str(figure) if figure else None,
+              "success_rate": (sum(bool(r.get("ok")) for r in rows) / len(rows)
+                               if rows and "ok" in rows[0] else None)}
+    (out_dir / "sweep.json").write_text(_json.dumps(to_jsonable(report), indent=1))
+    if args.json:
+        print(dumps(report))
+        return EXIT_OK
+    table = Table(title=f"sweep {base['scenario']} / {base['controller']} ({len(rows)} cases)")
+    for col in rows[0]:
+        table.add_column(col, justify="right")
+    for row in rows:
+        table.add_row(*(f"{v:.6g}" if isinstance(v, float) else str(v) for v in row.values()))
+    Console(highlight=False).print(table)
+    print(f"written: {out_dir / 'sweep.json'}" + (f", {figure}" if figure else ""))
+    return EXIT_OK
+
+
 def _cmd_scenarios(_args: argparse.Namespace) -> int:
     from sim.scenario import builtin_names
 
@@ -136,7 +197,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``thetad`` console script; returns the exit code."""
     args = _parser().parse_args(argv)
     pin_single_thread()
-    handlers = {"run": _cmd_run, "design": _cmd_design, "scenarios": _cmd_scenarios}
+    handlers = {"run": _cmd_run, "design": _cmd_design, "sweep": _cmd_sweep,
+                "scenarios": _cmd_scenarios}
     try:
         return handlers[args.command](args)
     except (ConfigError, GainTableError) as exc:

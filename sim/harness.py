@@ -94,6 +94,7 @@ class RunResult:
     period_ns: int = 0
     truth_state: np.ndarray | None = None
     truth_state_names: tuple[str, ...] = ()
+    truth_state_units: tuple[str, ...] = ()
     schedule: np.ndarray | None = None
     outcome: dict = field(default_factory=dict)
 
@@ -286,5 +287,6 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
         u_applied=np.asarray(u_applied), pacing=scenario["pacing"], pacing_stats=pacing_stats,
         mode_changes=list(executive.modes.changes), telemetry=list(executive.telemetry),
         truth_substeps=substeps, period_ns=period_ns, truth_state=np.asarray(truth_states),
-        truth_state_names=tuple(truth.state_names), schedule=np.asarray(schedules),
+        truth_state_names=tuple(truth.state_names), truth_state_units=tuple(truth.state_units),
+        schedule=np.asarray(schedules),
         outcome=truth.outcome())

@@ -92,6 +92,8 @@ _KEYS: dict[str, tuple[Callable[[Any], bool], str, Any]] = {
     "t_max": (lambda v: _is_number(v) and v >= 0, "a number of seconds >= 0", 0),
     "truth": (lambda v: isinstance(v, str) and bool(v), "a truth model name", "plant"),
     "truth_params": (lambda v: isinstance(v, dict), "a table of truth-model parameters", {}),
+    "sweep_aliases": (lambda v: isinstance(v, dict), "a table of sweep aliases", {}),
+    "sweep_plot": (lambda v: isinstance(v, dict), "a table {x = NAME, y = [NAMES]}", {}),
     "pacing": (*_choice(PACING_MODES), "fast"),
     "accel": (lambda v: _is_number(v) and v > 0, "a positive acceleration factor", 1.0),
     "late_fraction": (lambda v: _is_number(v) and v > 0, "a positive fraction of the period", 0.1),
