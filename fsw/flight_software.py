@@ -123,13 +123,16 @@ class FlightSoftware:
         return min(max(k, 0), self.table.cycles - 1)
 
     def on_sensor(self, frame: SensorFrame, cycle_start_ns: int | None = None,
-                  cycle: int | None = None) -> tuple[ActuatorCommand, CycleRecord]:
+                  cycle: int | None = None,
+                  feedback: np.ndarray | None = None) -> tuple[ActuatorCommand, CycleRecord]:
         """Run one cycle on ``frame``; return the command and the cycle's record.
 
         ``cycle_start_ns`` is the ``perf_counter_ns`` reading at the start of the cycle (the
         executive passes its tick start); the step time is measured from it to the command being
         ready, so it includes everything the cycle did before the command. Default: now.
-        ``cycle`` is the cycle number (default: one more than the previous call's).
+        ``cycle`` is the cycle number (default: one more than the previous call's). ``feedback``
+        is what the gain multiplies (default: the measured state; a consensus error for a
+        cooperative follower).
         """
         if cycle is not None:
             self._cycle = int(cycle)
@@ -143,7 +146,7 @@ class FlightSoftware:
             event = EVENT_INVALID_INPUT
         else:
             planned = n_terms if self.budget is None else self.budget.plan_terms(n_terms)
-            step = self.law.step(k, x, max_terms=planned)
+            step = self.law.step(k, x, max_terms=planned, feedback=feedback)
             event = EVENT_NONE
             if not all_finite(step.u):
                 step = hold_step(self._last_u, n_terms)

@@ -106,6 +106,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
                                                        args.budget_us, args.pacing, args.accel))
     out_dir = args.out_dir or Path("runs") / f"{scenario['scenario']}-{scenario['controller']}"
     progress = None if args.json else LazyProgress(f"{scenario['scenario']}")
+    if scenario["kind"] == "consensus":
+        from sim.consensus_harness import format_consensus_text, run_consensus, summarize_consensus
+
+        gains = args.gains or out_dir / "gains.npz"
+        try:
+            summary = summarize_consensus(run_consensus(scenario, gains, design=args.gains is None,
+                                                        progress=progress))
+        finally:
+            if progress is not None:
+                progress.close()
+        print(dumps(summary) if args.json else format_consensus_text(summary))
+        return EXIT_OK
     try:
         if args.gains is not None:
             result = run_scenario(scenario, args.gains, design=False, progress=progress)

@@ -93,6 +93,9 @@ _KEYS: dict[str, tuple[Callable[[Any], bool], str, Any]] = {
     "truth": (lambda v: isinstance(v, str) and bool(v), "a truth model name", "plant"),
     "truth_params": (lambda v: isinstance(v, dict), "a table of truth-model parameters", {}),
     "sweep_aliases": (lambda v: isinstance(v, dict), "a table of sweep aliases", {}),
+    "kind": (*_choice(("single", "consensus")), "single"),
+    "consensus": (lambda v: isinstance(v, dict), "a table (followers, names, adjacency, pinning, "
+                  "coupling, delay_cycles)", {}),
     "sweep_plot": (lambda v: isinstance(v, dict), "a table {x = NAME, y = [NAMES]}", {}),
     "pacing": (*_choice(PACING_MODES), "fast"),
     "accel": (lambda v: _is_number(v) and v > 0, "a positive acceleration factor", 1.0),
@@ -284,6 +287,7 @@ def load_scenario(name_or_path: str, overrides: dict[str, Any] | None = None) ->
         source = f"{name_or_path}.toml"
         base_values = tomllib.loads(res.read_text())
         base_dir = None
+    dotted = overrides.pop(_DOTTED, {})
     _check_keys(base_values, source)
     _check_keys(overrides, "--set")
 
@@ -295,9 +299,13 @@ def load_scenario(name_or_path: str, overrides: dict[str, Any] | None = None) ->
     values: dict[str, Any] = {k: v[2] for k, v in _KEYS.items()}
     values.update({k: v for k, v in plant_cls.defaults.items()})
     values.update(base_values)
-    params = {**values.get("plant_params", {}), **overrides.get("plant_params", {})}
     values.update(overrides)
-    values["plant_params"] = params
+    for head, entries in dotted.items():
+        current = values.get(head)
+        if not isinstance(current, dict):
+            raise ConfigError(f"--set {head}.{next(iter(entries))}: '{head}' is not a table here")
+        values[head] = {**current, **entries}
+        overrides.setdefault(head, values[head])
     values.setdefault("scenario", plant_cls.name)
     if values["scenario"] is None:
         values["scenario"] = plant_cls.name
@@ -329,18 +337,27 @@ def load_scenario(name_or_path: str, overrides: dict[str, Any] | None = None) ->
     return scenario
 
 
+#: Table-valued keys whose entries ``--set TABLE.NAME=VALUE`` may set one at a time.
+TABLE_KEYS = ("plant_params", "truth_params", "sensor", "actuator", "consensus")
+
+
 def _fold_dotted(overrides: dict[str, Any]) -> dict[str, Any]:
-    """``plant_params.mu = 2`` → ``plant_params = {mu = 2}``; other dotted keys are refused."""
+    """``plant_params.mu = 2`` → ``plant_params.__dotted__ = {mu = 2}``, merged later into the
+    resolved table (so one entry changes and the others keep their values)."""
     out: dict[str, Any] = {}
     for key, value in overrides.items():
         head, dot, tail = key.partition(".")
         if not dot:
             out[key] = value
-        elif head == "plant_params" and tail and "." not in tail:
-            out.setdefault("plant_params", {})[tail] = value
+        elif head in TABLE_KEYS and tail and "." not in tail:
+            out.setdefault(_DOTTED, {}).setdefault(head, {})[tail] = value
         else:
-            raise ConfigError(f"--set: unknown key '{key}' (only plant_params.NAME is dotted)")
+            raise ConfigError(f"--set: unknown key '{key}' (dotted keys: "
+                              f"{', '.join(k + '.NAME' for k in TABLE_KEYS)})")
     return out
+
+
+_DOTTED = "__dotted__"
 
 
 def _check_keys(values: dict[str, Any], where: str) -> None:

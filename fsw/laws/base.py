@@ -46,9 +46,11 @@ class ControlLaw(Protocol):
     name: str
     n_terms: int
 
-    def step(self, k: int, x: np.ndarray, max_terms: int | None = None) -> StepResult:
+    def step(self, k: int, x: np.ndarray, max_terms: int | None = None,
+             feedback: np.ndarray | None = None) -> StepResult:
         """Command for cycle ``k`` (0 ≤ k < N) at the measured state ``x`` (n,), evaluating at
-        most ``max_terms`` series terms (an anytime budget; laws with one term ignore it)."""
+        most ``max_terms`` series terms (an anytime budget; laws with one term ignore it). The
+        gain, evaluated at ``x``, multiplies ``feedback`` (default ``x``)."""
         ...
 
     def reset(self) -> None:

@@ -33,8 +33,10 @@ class FsdreLaw:
     def reset(self) -> None:
         self._last_u = np.zeros(self.plant.m)
 
-    def step(self, k: int, x: np.ndarray, max_terms: int | None = None) -> StepResult:
-        """FSDRE command at cycle ``k`` and state ``x`` (``max_terms`` is ignored: one term)."""
+    def step(self, k: int, x: np.ndarray, max_terms: int | None = None,
+             feedback: np.ndarray | None = None) -> StepResult:
+        """FSDRE command at cycle ``k`` and state ``x`` (``max_terms`` is ignored: one term);
+        the gain P(x) multiplies ``feedback`` (default ``x``)."""
         tab = self.table.arrays
         tau_s = (self.table.tf_ns - int(tab["t_ns"][k])) * 1e-9
         a = self.plant.A(x)
@@ -49,6 +51,6 @@ class FsdreLaw:
             u = self._last_u.copy()
             return StepResult(u, u[None, :].copy(), 0, norms, GUARD_SOLVE_FAILED)
         norms[0] = np.linalg.norm(p)
-        u = -(tab["r_inv"] @ (b.T @ (p @ x)))
+        u = -(tab["r_inv"] @ (b.T @ (p @ (x if feedback is None else feedback))))
         self._last_u = u
         return StepResult(u.copy(), u[None, :].copy(), 1, norms, GUARD_NONE)

@@ -143,7 +143,8 @@ class ThetaDLaw:
         self._held = None
         self._last_good = None
 
-    def step(self, k: int, x: np.ndarray, max_terms: int | None = None) -> StepResult:
+    def step(self, k: int, x: np.ndarray, max_terms: int | None = None,
+             feedback: np.ndarray | None = None) -> StepResult:
         """θ-D command at cycle ``k`` and state ``x``.
 
         Parameters
@@ -154,15 +155,19 @@ class ThetaDLaw:
             Measured state, state units.
         max_terms : int, optional
             Evaluate at most this many terms (an anytime budget); T0 is always evaluated.
+        feedback : (n,) array, optional
+            The vector the gain multiplies (default ``x``): u = −R⁻¹B(x)ᵀ Σ θⁿTn(x) · feedback,
+            e.g. a follower's consensus error (seed eq. 4.7).
         """
         b = self.plant.B(x)
+        y = x if feedback is None else feedback
         if self._held is not None:                   # "hold" guard latched earlier
-            return self._apply_gain(self._held, b, x, GUARD_HELD)
+            return self._apply_gain(self._held, b, y, GUARD_HELD)
         hold_gain = self.settings.unusable == "hold_gain"
         if hold_gain and self._last_good is not None and not self._tab["usable"][k]:
-            return self._apply_gain(self._last_good, b, x, GUARD_UNUSABLE_HELD)
+            return self._apply_gain(self._last_good, b, y, GUARD_UNUSABLE_HELD)
         n_req = self.n_terms if max_terms is None else max(1, min(self.n_terms, max_terms))
-        used, guard = self._series(k, x, b, n_req)
+        used, guard = self._series(k, x, y, b, n_req)
         if guard == GUARD_TRUNCATED and self.settings.guard == "hold":
             self._held = self._total_gain(used)
             guard = GUARD_HELD
@@ -178,16 +183,17 @@ class ThetaDLaw:
         """Σ θⁿ Tn over the first ``used`` terms of the last evaluation."""
         return np.einsum("i,ijk->jk", self._theta_pow[:used], self._terms[:used])
 
-    def _apply_gain(self, gain: np.ndarray, b: np.ndarray, x: np.ndarray, guard: str) -> StepResult:
-        """u = −R⁻¹ B(x)ᵀ gain x, reported as a single contribution."""
+    def _apply_gain(self, gain: np.ndarray, b: np.ndarray, y: np.ndarray, guard: str) -> StepResult:
+        """u = −R⁻¹ B(x)ᵀ gain y, reported as a single contribution."""
         contributions = np.zeros_like(self._contrib)
-        contributions[0] = -(self._r_inv @ (b.T @ (gain @ x)))
+        contributions[0] = -(self._r_inv @ (b.T @ (gain @ y)))
         return StepResult(contributions[0].copy(), contributions, 1, np.zeros(self.n_terms), guard)
 
-    def _series_numba(self, k: int, x: np.ndarray, b: np.ndarray, n_req: int) -> tuple[int, str]:
+    def _series_numba(self, k: int, x: np.ndarray, y: np.ndarray, b: np.ndarray,
+                      n_req: int) -> tuple[int, str]:
         a_x = self.plant.A(x) if n_req > 1 else self._a0
         lyap, cyc, mats = self._packed
-        used, code = self._kernel(k, x, a_x, b, self._tab["T0"], lyap, cyc, mats,
+        used, code = self._kernel(k, x, y, a_x, b, self._tab["T0"], lyap, cyc, mats,
                                   self.settings.theta, self._theta_pow, n_req,
                                   self._guard_mode, self._terms, self._out,
                                   self._work, self._cwork)
@@ -199,7 +205,8 @@ class ThetaDLaw:
             return float(np.linalg.norm(contribution))
         return float(np.linalg.norm(scaled_term))
 
-    def _series_numpy(self, k: int, x: np.ndarray, b: np.ndarray, n_req: int) -> tuple[int, str]:
+    def _series_numpy(self, k: int, x: np.ndarray, y: np.ndarray, b: np.ndarray,
+                      n_req: int) -> tuple[int, str]:
         """Reference evaluation of the series (spec/method.md, term by term)."""
         tab = self._tab
         theta = self.settings.theta
@@ -208,7 +215,7 @@ class ThetaDLaw:
         contributions[:] = 0.0
         rb = self._r_inv @ b.T                       # R⁻¹ B(x)ᵀ, (m, n)
         terms[0] = tab["T0"][k]
-        contributions[0] = -(rb @ (terms[0] @ x))
+        contributions[0] = -(rb @ (terms[0] @ y))
         norms[0] = self._measure(terms[0], contributions[0])
         guard = GUARD_NONE
         used = 1
@@ -236,7 +243,7 @@ class ThetaDLaw:
                     for j in range(i - 1):
                         rhs += terms[j] @ g2 @ terms[i - 2 - j]
                 terms[i] = lyapunov_solve(v, w, mm, eps[i - 1] * rhs)
-                contributions[i] = -(rb @ (self._theta_pow[i] * (terms[i] @ x)))
+                contributions[i] = -(rb @ (self._theta_pow[i] * (terms[i] @ y)))
                 norms[i] = self._measure(self._theta_pow[i] * terms[i], contributions[i])
                 if self._guard_mode != 0 and not (norms[i] <= norms[i - 1]):
                     contributions[i] = 0.0

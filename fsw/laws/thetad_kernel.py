@@ -136,12 +136,14 @@ def make_buffers(n: int, n_terms: int, m: int) -> tuple[np.ndarray, np.ndarray, 
 
 
 @njit(cache=True, fastmath=False)
-def thetad_series(k, x, a_x, b_x, t0_all, lyap, cyc, mats, theta, theta_pow, n_req, guard_mode,
-                  terms, out, work, cwork):
+def thetad_series(k, x, y, a_x, b_x, t0_all, lyap, cyc, mats, theta, theta_pow, n_req,
+                  guard_mode, terms, out, work, cwork):
     """Evaluate the θ-D series at cycle k (arrays as :func:`pack_table`, :func:`make_buffers`).
 
+    The terms are evaluated at the state ``x``; the gain multiplies ``y`` (= x for a regulator,
+    a consensus error for cooperative control): the shares of u are −R⁻¹B(x)ᵀ θⁱ Ti y.
     ``guard_mode``: 0 off, 1 compare Frobenius norms ‖θⁱ Ti‖_F, 2 compare the terms' shares of
-    the command ‖R⁻¹Bᵀ θⁱ Ti x‖₂.
+    the command ‖R⁻¹Bᵀ θⁱ Ti y‖₂.
     Fills ``terms`` and ``out`` (θⁱ-scaled shares of u in columns 0…m−1, the θⁱ-scaled guard
     measure in column m). Returns (terms_used, guard_code). No allocation.
     """
@@ -173,7 +175,7 @@ def thetad_series(k, x, a_x, b_x, t0_all, lyap, cyc, mats, theta, theta_pow, n_r
     for i in range(n):
         for j in range(n):
             terms[0, i, j] = t0[i, j]
-    c0 = _contribute(terms[0], 1.0, x, rb, tx, out[0, :mdim])
+    c0 = _contribute(terms[0], 1.0, y, rb, tx, out[0, :mdim])
     out[0, mdim] = c0 if guard_mode == 2 else _fro(terms[0])
     used = 1
     code = GUARD_CODE_NONE
@@ -227,7 +229,7 @@ def thetad_series(k, x, a_x, b_x, t0_all, lyap, cyc, mats, theta, theta_pow, n_r
             for j in range(n):
                 rhs[i, j] *= e
         _lyap_solve(v, w, mm, rhs, cwork[0], cwork[1], terms[t])
-        ct = _contribute(terms[t], theta_pow[t], x, rb, tx, out[t, :mdim])
+        ct = _contribute(terms[t], theta_pow[t], y, rb, tx, out[t, :mdim])
         out[t, mdim] = ct if guard_mode == 2 else theta_pow[t] * _fro(terms[t])
         if guard_mode != 0 and not (out[t, mdim] <= out[t - 1, mdim]):
             for i in range(mdim):

@@ -1,0 +1,109 @@
+"""Leader–follower consensus (seed 4.1): the communication graph and a follower's flight software.
+
+Followers i = 1 … N; the leader is node 0 and is not controlled. Follower i's consensus error
+(seed eq. 4.5) is
+
+    e_i = Σ_j w_ij (x_i − x_j) + g_i (x_i − x_0),
+
+with w_ij > 0 when follower i receives follower j's state (an edge j → i) and g_i > 0 when it
+receives the leader's (it is pinned). The command is u_i = −c K(x_i) e_i with
+K(x_i) = R⁻¹Bᵀ(T0 + T1(x_i) + T2(x_i)) (seed eq. 4.7): the law's gain evaluated at the follower's
+own state, applied to its error. Each follower runs its own law instance over the shared table.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from fsw.errors import ConfigError
+from fsw.flight_software import CycleRecord, FlightSoftware
+from fsw.interfaces import ActuatorCommand, SensorFrame
+
+
+@dataclass(frozen=True)
+class ConsensusGraph:
+    """Adjacency weights ``w`` (N, N), w[i, j] = weight of edge j → i, and pinning gains ``g`` (N)."""
+
+    w: np.ndarray
+    g: np.ndarray
+    names: tuple[str, ...]
+
+    @classmethod
+    def from_config(cls, adjacency: object, pinning: object, names: list[str]) -> "ConsensusGraph":
+        """Validate the graph: square non-negative weights with a zero diagonal, non-negative
+        pinning, and a spanning tree rooted at the leader.
+
+        Raises
+        ------
+        ConfigError
+            Naming the bad entry, or the followers the leader's information cannot reach.
+        """
+        n = len(names)
+        try:
+            w = np.asarray(adjacency, dtype=float)
+            g = np.asarray(pinning, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"key 'consensus': adjacency and pinning must be numeric: {exc}") from exc
+        if w.shape != (n, n):
+            raise ConfigError(f"key 'consensus.adjacency': shape {w.shape}, expected ({n}, {n}) "
+                              f"for followers {names}")
+        if g.shape != (n,):
+            raise ConfigError(f"key 'consensus.pinning': shape {g.shape}, expected ({n},)")
+        if np.any(w < 0) or np.any(g < 0) or not np.all(np.isfinite(w)) or not np.all(np.isfinite(g)):
+            raise ConfigError("key 'consensus': weights and pinning gains must be finite and >= 0")
+        if np.any(np.diag(w) != 0):
+            raise ConfigError(f"key 'consensus.adjacency': self loops on the diagonal "
+                              f"{np.diag(w).tolist()} (expected zeros)")
+        reached = set(np.flatnonzero(g > 0).tolist())
+        frontier = list(reached)
+        while frontier:
+            j = frontier.pop()
+            for i in np.flatnonzero(w[:, j] > 0).tolist():
+                if i not in reached:
+                    reached.add(i)
+                    frontier.append(i)
+        missing = [names[i] for i in range(n) if i not in reached]
+        if missing:
+            raise ConfigError(f"key 'consensus': the graph has no spanning tree rooted at the leader: "
+                              f"{missing} cannot receive the leader's information")
+        return cls(w, g, tuple(names))
+
+    def error(self, i: int, x_i: np.ndarray, peers: dict[int, np.ndarray],
+              x_leader: np.ndarray | None) -> np.ndarray:
+        """Consensus error e_i from follower i's state, its neighbours' and (if pinned) the leader's."""
+        e = np.zeros_like(x_i)
+        for j in np.flatnonzero(self.w[i] > 0):
+            e += self.w[i, j] * (x_i - peers[int(j)])
+        if self.g[i] > 0:
+            e += self.g[i] * (x_i - x_leader)
+        return e
+
+
+class ConsensusFollower:
+    """Flight software of follower ``index``: receives its own frame and its neighbours' broadcast
+    states (optionally delayed by ``delay_cycles``), computes e_i and commands u_i = −c K(x_i) e_i."""
+
+    def __init__(self, index: int, graph: ConsensusGraph, fsw: FlightSoftware, coupling: float,
+                 delay_cycles: int = 0) -> None:
+        if not coupling > 0:
+            raise ConfigError(f"key 'consensus.coupling': {coupling!r}, expected > 0")
+        if isinstance(delay_cycles, bool) or not isinstance(delay_cycles, int) or delay_cycles < 0:
+            raise ConfigError(f"key 'consensus.delay_cycles': {delay_cycles!r}, expected an integer >= 0")
+        self.index = index
+        self.graph = graph
+        self.fsw = fsw
+        self.coupling = float(coupling)
+        self._inbox: deque[tuple[dict[int, np.ndarray], np.ndarray | None]] = deque(
+            maxlen=delay_cycles + 1)
+
+    def on_frames(self, own: SensorFrame, peers: dict[int, np.ndarray],
+                  leader: np.ndarray | None) -> tuple[ActuatorCommand, CycleRecord, np.ndarray]:
+        """One cycle: returns the command, the record and the consensus error used."""
+        self._inbox.append((peers, leader))
+        peers_used, leader_used = self._inbox[0]
+        e = self.graph.error(self.index, own.x, peers_used, leader_used)
+        command, record = self.fsw.on_sensor(own, feedback=self.coupling * e)
+        return command, record, e
