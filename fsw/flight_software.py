@@ -146,7 +146,11 @@ class FlightSoftware:
             event = EVENT_INVALID_INPUT
         else:
             planned = n_terms if self.budget is None else self.budget.plan_terms(n_terms)
+            x = self.plant.prepare(frame)
             step = self.law.step(k, x, max_terms=planned, feedback=feedback)
+            u_ff = self.plant.feedforward()
+            if u_ff is not None:                     # u = Σ contributions + feed-forward
+                step = step._replace(u=step.u + u_ff)
             event = EVENT_NONE
             if not all_finite(step.u):
                 step = hold_step(self._last_u, n_terms)

@@ -20,6 +20,7 @@ from typing import Any, ClassVar, Mapping
 import numpy as np
 
 from fsw.errors import ConfigError
+from fsw.interfaces import SensorFrame
 
 
 class Plant:
@@ -55,6 +56,8 @@ class Plant:
     #: The independent variable of the flight model and its unit: the gain table's grid runs
     #: over it (``tf`` and ``dt`` are in this unit). ("t", "s") for time; the RLV uses ("X", "ft").
     schedule: ClassVar[tuple[str, str]] = ("t", "s")
+    #: Length of the measured vector when it differs from the state (see :meth:`prepare`).
+    measurement_size: ClassVar[int | None] = None
 
     def __init__(self, **params: float) -> None:
         unknown = sorted(set(params) - set(self.params))
@@ -97,6 +100,17 @@ class Plant:
 
     def A0(self) -> np.ndarray | None:
         """Declared constant part of A(x), or None to use A(x_initial) (Algorithm 1)."""
+        return None
+
+    def prepare(self, frame: SensorFrame) -> np.ndarray:
+        """The flight-model state for a sensor frame (default: the measured vector itself).
+
+        Plants whose model has context (a reference trajectory, the chief's orbit) override this
+        to update it from the frame and return the state the law uses."""
+        return frame.x
+
+    def feedforward(self) -> np.ndarray | None:
+        """A known input added to the law's command (default: none), control units."""
         return None
 
     def g0(self) -> np.ndarray | None:

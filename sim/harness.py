@@ -24,6 +24,7 @@ from fsw.flight_software import FlightSoftware
 from fsw.gains import table as gain_table
 from fsw.gains.design import DesignInputs, design_gain_table
 from fsw.gains.table import GainTable
+from fsw.interfaces import SensorFrame
 from fsw.laws.thetad import ThetaDSettings
 from fsw.modes import ModeChange
 from fsw.plant import constant_split, evaluate_checked
@@ -47,8 +48,11 @@ class RunResult:
         Content hash of the gain table the flight software booted from.
     t_ns : (N+1,) int64
         Cycle times, nanoseconds (the last is tf).
-    x : (N+1, n)
-        Truth state at each cycle start and at tf.
+    x : (N+1, n_meas)
+        What the sensor measured, noise-free (the flight-model state for most plants), at each
+        cycle start and at the end.
+    x_final : (n,)
+        The flight-model state at the end (touchdown for the RLV), for the terminal cost.
     u : (N, m)
         Commands (as the flight software issued them).
     u_applied : (N, m)
@@ -97,6 +101,7 @@ class RunResult:
     truth_state_units: tuple[str, ...] = ()
     schedule: np.ndarray | None = None
     outcome: dict = field(default_factory=dict)
+    x_final: np.ndarray | None = None
 
     @property
     def cost(self) -> float:
@@ -110,10 +115,28 @@ def weights_of(scenario: Scenario) -> Weights:
     return Weights.from_config(scenario["Q"], scenario["R"], scenario["S_f"], p.n, p.m)
 
 
+def make_truth(scenario: Scenario, substeps: int | None = None):
+    """The scenario's truth model, built from its configuration."""
+    w = weights_of(scenario)
+    return truth_class(scenario["truth"]).from_scenario(
+        scenario.plant, scenario.x0, float(scenario["tf"]),
+        truth_substeps_of(scenario) if substeps is None else substeps, w.Q, w.R,
+        scenario["truth_params"])
+
+
+def initial_state(scenario: Scenario) -> np.ndarray:
+    """x0 of the flight model: the configured one, or (``x0 = "measured"``) the plant's state for
+    the truth's first, noise-free measurement (what Algorithm 1's x_initial is at t0)."""
+    if scenario.x0 is not None:
+        return scenario.x0
+    measured, schedule = make_truth(scenario, substeps=1).measurement()
+    return np.asarray(scenario.plant.prepare(SensorFrame(0, measured, True, schedule)), dtype=float)
+
+
 def design_inputs_of(scenario: Scenario) -> DesignInputs:
     """The gain-table design inputs of a scenario (constant split per its ``split`` key)."""
     plant = scenario.plant
-    x0 = scenario.x0
+    x0 = initial_state(scenario)
     evaluate_checked(plant, x0)
     if scenario["split"] == "declared":
         a0, g0 = constant_split(plant, x0)
@@ -226,9 +249,8 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
                                 _optional_rate(scenario, "mode_rate"),
                                 scenario["safe_after_invalid"], period_ns=period_ns)
     w = weights_of(scenario)
-    truth = truth_class(scenario["truth"]).from_scenario(
-        plant, scenario.x0, float(scenario["tf"]), substeps, w.Q, w.R, scenario["truth_params"])
-    sensor = SensorModel.from_config(plant.n, scenario["sensor"])
+    truth = make_truth(scenario, substeps)
+    sensor = SensorModel.from_config(plant.measurement_size or plant.n, scenario["sensor"])
     actuator = ActuatorModel.from_config(plant.m, scenario["actuator"])
     max_cycles = max_cycles_of(scenario, period_ns)
     pacer = Pacer(scenario["pacing"], period_ns, float(scenario["accel"]),
@@ -266,7 +288,7 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
             link.close()
     x_f = truth.terminal_state()
     t_ns.append(k * period_ns)
-    xs.append(x_f)
+    xs.append(truth.measurement()[0])
     truth_states.append(truth.state)
     records = executive.records
     finite_cond = table.lyap_cond[np.isfinite(table.lyap_cond)]
@@ -289,4 +311,4 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
         truth_substeps=substeps, period_ns=period_ns, truth_state=np.asarray(truth_states),
         truth_state_names=tuple(truth.state_names), truth_state_units=tuple(truth.state_units),
         schedule=np.asarray(schedules),
-        outcome=truth.outcome())
+        outcome=truth.outcome(), x_final=np.asarray(x_f))

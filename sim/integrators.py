@@ -19,3 +19,13 @@ def rk4_step(deriv: Derivative, y: np.ndarray, h: float) -> np.ndarray:
     k3 = deriv(y + (0.5 * h) * k2)
     k4 = deriv(y + h * k3)
     return y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def rk4_step_t(deriv: Callable[[float, np.ndarray], np.ndarray], t: float, y: np.ndarray,
+               h: float) -> np.ndarray:
+    """One classical RK4 step of size ``h`` from time ``t`` for the non-autonomous ẏ = deriv(t, y)."""
+    k1 = deriv(t, y)
+    k2 = deriv(t + 0.5 * h, y + (0.5 * h) * k1)
+    k3 = deriv(t + 0.5 * h, y + (0.5 * h) * k2)
+    k4 = deriv(t + h, y + h * k3)
+    return y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)

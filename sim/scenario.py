@@ -59,7 +59,10 @@ _KEYS: dict[str, tuple[Callable[[Any], bool], str, Any]] = {
     "description": (lambda v: isinstance(v, str), "a string", ""),
     "plant": (lambda v: isinstance(v, str) and bool(v), "'module:Class' or a .py path", None),
     "plant_params": (lambda v: isinstance(v, dict), "a table of numbers", {}),
-    "x0": (lambda v: isinstance(v, list) and _is_numeric_array(v), "a list of numbers", None),
+    "x0": (lambda v: v == "measured" or (isinstance(v, list) and _is_numeric_array(v)),
+           "a list of numbers, or \"measured\" (the first measurement, via the plant)", None),
+    "horizon": (lambda v: isinstance(v, str) and (v == "" or re.fullmatch(r"([0-9]*\.?[0-9]+)?T", v)),
+                "\"\" or a multiple of the reference period such as \"0.6T\"", ""),
     "Q": (_is_numeric_array, "a number, a diagonal list or a matrix", None),
     "R": (_is_numeric_array, "a number, a diagonal list or a matrix", None),
     "S_f": (_is_numeric_array, "a number, a diagonal list or a matrix", None),
@@ -145,8 +148,11 @@ class Scenario:
         return period_ns if us == 0 else max(1, int(round(us * 1000)))
 
     @property
-    def x0(self) -> np.ndarray:
-        """Initial state (n,), state units."""
+    def x0(self) -> np.ndarray | None:
+        """Initial state (n,), state units; None when ``x0 = "measured"`` (see
+        :func:`sim.harness.initial_state`)."""
+        if self.values["x0"] == "measured":
+            return None
         return np.asarray(self.values["x0"], dtype=float)
 
 
@@ -324,9 +330,16 @@ def load_scenario(name_or_path: str, overrides: dict[str, Any] | None = None) ->
         raise ConfigError(f"{source}: key 'plant_params': {exc}") from exc
     validate_plant_class(plant)
     x0 = values["x0"]
-    if len(x0) != plant.n or any(isinstance(e, list) for e in x0):
+    if x0 != "measured" and (len(x0) != plant.n or any(isinstance(e, list) for e in x0)):
         raise ConfigError(f"key 'x0': {len(x0)} entries {x0}, expected {plant.n} "
                           f"({', '.join(plant.state_names)})")
+    if values["horizon"]:
+        period = getattr(plant, "reference_period_s", None)
+        if period is None:
+            raise ConfigError(f"key 'horizon': the plant '{plant.name}' has no reference period")
+        dt = float(values["dt"]) if values["rate"] == 0 else 1.0 / float(values["rate"])
+        factor = float(values["horizon"][:-1] or 1.0)
+        values["tf"] = round(factor * period / dt) * dt
     if plant.schedule[0] == "t" and values["rate"] != 0:
         values["dt"] = 1.0 / float(values["rate"])      # time-scheduled: the grid is the flight rate
     scenario = Scenario(values=values, plant=plant, source=source, overrides=overrides)

@@ -39,7 +39,7 @@ def summarize(result: RunResult) -> dict[str, Any]:
     timed = step_us[np.asarray(result.events) == "none"] if len(step_us) else step_us
     if timed.size == 0:
         timed = np.zeros(1)
-    x_f = result.x[-1]
+    x_f = result.x_final if result.x_final is not None else result.x[-1]
     return {
         "scenario": sc["scenario"],
         "controller": sc["controller"],
@@ -124,6 +124,15 @@ def format_text(summary: dict[str, Any]) -> str:
                        f"{summary['gain_table']['unusable_cycles']}, max operator cond "
                        f"{summary['gain_table']['lyap_cond_max']:.3g}"),
     ]
+    td = summary.get("touchdown")
+    if td:
+        rows.insert(4, ("touchdown", f"{'OK' if td['ok'] else 'NOT OK'}: h {td['h_ft']:.3g} ft, "
+                                     f"gamma {td['gamma_deg']:.3g} deg, sink {td['sink_rate_ftps']:.3g} "
+                                     f"ft/s at X = {td['downrange_ft']:.6g} ft, t = {td['time_s']:.2f} s"))
+    tr = summary.get("tracking")
+    if tr:
+        rows.insert(4, ("tracking", f"position error {tr['position_error_m'] * 1e3:.3g} mm, velocity "
+                                    f"error {tr['velocity_error_mps']:.3g} m/s at t = {tr['t_s']:g} s"))
     for key, value in rows:
         table.add_row(key, value)
     buf = io.StringIO()

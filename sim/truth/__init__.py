@@ -24,11 +24,12 @@ from fsw.errors import ConfigError
 
 
 def truth_class(name: str):
-    """The truth model called ``name`` (``plant``: the plant's own f(x); ``rlv``)."""
+    """The truth model called ``name`` (``plant``: the plant's own f(x); ``rlv``; ``formation``)."""
+    from sim.truth.formation import FormationTruth
     from sim.truth.plant_truth import PlantTruth
     from sim.truth.rlv import RlvTruth
 
-    models = {"plant": PlantTruth, "rlv": RlvTruth}
+    models = {"plant": PlantTruth, "rlv": RlvTruth, "formation": FormationTruth}
     if name not in models:
         raise ConfigError(f"key 'truth': {name!r}, expected one of {sorted(models)}")
     return models[name]

@@ -1,0 +1,122 @@
+"""Formation maneuver with J2 (seed 4.2): tracking-error dynamics of a deputy about a projected
+circular orbit (PCO) reference, in the chief's LVLH frame, with the Xu–Wang J2 model.
+
+Measurement (what the sensor delivers): [ρ (km), ρ̇ (km/s), chief r, v_x, h, Ω, i, θ] (12 values:
+the deputy's LVLH relative state and the chief's Xu–Wang parameters). :meth:`J2Tracking.prepare`
+turns it into the flight-model state, the tracking error e = [ρ − ρ_d(t), ρ̇ − ρ̇_d(t)] (km, km/s),
+and keeps the chief parameters and t as the context of A(e).
+
+Reference (spec/orbits.md): ψ = n t + φ_d, ρ_d = [(r_d/2) sin ψ, r_d cos ψ, r_d sin ψ], n the
+chief's mean motion. Error dynamics (u in km/s², LVLH):
+
+    ė = A(e) e + B u_fb,   A(e) = [[0, I], [K + Γ(e_ρ), −2[ω×]]],   B = [0; I],
+    K = −[α×] − [ω×]²,     Γ(e_ρ) e_ρ = g(P_d + e_ρ) − g(P_d),   P_d = r x̂ + ρ_d,
+
+with g the point-mass + J2 gravity in LVLH. Factorizations of Γ (``rank_one`` parameter):
+
+* 0 (default): the mean-value form Γ = ∫₀¹ ∂g/∂ρ (P_d + s e_ρ) ds, by 8-point Gauss–Legendre
+  (exact to rounding for |e_ρ| ≪ r: the integrand is analytic over the segment);
+* 1: the seed's rank-one form Γ = [g(P_d + e_ρ) − g(P_d)] e_ρᵀ / |e_ρ|² (Γ = ∂g/∂ρ(P_d) at e_ρ = 0).
+
+The PCO is a Clohessy–Wiltshire solution, not a Xu–Wang one: its residual
+ρ̈_d − a_XW(ρ_d, ρ̇_d) is known and fed forward (:meth:`feedforward`), so u = u_fb + u_ff.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fsw.interfaces import SensorFrame
+from fsw.orbital import (MU_KM3_S2, cross_matrix, frame_rates, gravity, gravity_gradient,
+                         lvlh_polar_axis, mean_gravity_gradient, relative_acceleration)
+from fsw.plant import Plant
+
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(8)
+_GL_S = 0.5 * (_GL_NODES + 1.0)          # nodes on [0, 1]
+_GL_W = 0.5 * _GL_WEIGHTS
+
+
+class J2Tracking(Plant):
+    """Tracking error of a deputy about a PCO reference, Xu–Wang J2 relative dynamics."""
+
+    name = "j2formation"
+    state_names = ("ex", "ey", "ez", "evx", "evy", "evz")
+    state_units = ("km", "km", "km", "km/s", "km/s", "km/s")
+    control_names = ("ux", "uy", "uz")
+    control_units = ("km/s^2",) * 3
+    params = {"r_d_km": 50.0, "phi_d_deg": 120.0, "chief_a_km": 6952.0, "rank_one": 0.0}
+    defaults = {"Q": [1e-11, 1e-12, 1e-12, 0.0, 0.0, 0.0], "R": [1.0, 1.0, 1.0],
+                "S_f": [10.0, 10.0, 10.0, 0.0, 0.0, 0.0], "dt": 10.0,
+                "tf": 5770.0}   # one chief period at 10 s cycles; `horizon` overrides it
+    measurement_size = 12
+
+    def __init__(self, **params: float) -> None:
+        super().__init__(**params)
+        self.mean_motion = math.sqrt(MU_KM3_S2 / self.p["chief_a_km"] ** 3)   # rad/s
+        self.chief = np.array([self.p["chief_a_km"], 0.0, math.sqrt(MU_KM3_S2 * self.p["chief_a_km"]),
+                               0.0, 0.5 * math.pi, 0.0])
+        self.t_s = 0.0
+        self.reference_period_s = 2.0 * math.pi / self.mean_motion    # the chief's T, s
+
+    # --- reference ---------------------------------------------------------------------
+    def reference(self, t_s: float) -> np.ndarray:
+        """PCO reference [ρ_d, ρ̇_d] (km, km/s) at t (s)."""
+        rd, n = self.p["r_d_km"], self.mean_motion
+        psi = n * t_s + math.radians(self.p["phi_d_deg"])
+        s, c = math.sin(psi), math.cos(psi)
+        return np.array([0.5 * rd * s, rd * c, rd * s, 0.5 * rd * n * c, -rd * n * s, rd * n * c])
+
+    def reference_accel(self, t_s: float) -> np.ndarray:
+        """ρ̈_d (km/s²) of the PCO."""
+        return -self.mean_motion ** 2 * self.reference(t_s)[:3]
+
+    # --- flight-side hooks -------------------------------------------------------------
+    def prepare(self, frame: SensorFrame) -> np.ndarray:
+        """Tracking error from a 12-value measurement; keeps the chief parameters and t."""
+        self.t_s = frame.t_ns * 1e-9
+        self.chief = np.asarray(frame.x[6:12], dtype=float)
+        return np.asarray(frame.x[:6], dtype=float) - self.reference(self.t_s)
+
+    def feedforward(self) -> np.ndarray:
+        """u_ff = ρ̈_d − a_XW(ρ_d, ρ̇_d): the acceleration that keeps the deputy on the reference."""
+        ref = self.reference(self.t_s)
+        return self.reference_accel(self.t_s) - relative_acceleration(self.chief, ref[:3], ref[3:])
+
+    # --- the SDC model ------------------------------------------------------------------
+    def _context(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        omega, alpha = frame_rates(self.chief)
+        zax = lvlh_polar_axis(self.chief[4], self.chief[5])
+        p_d = np.array([self.chief[0], 0.0, 0.0]) + self.reference(self.t_s)[:3]
+        wx = cross_matrix(omega)
+        k = -cross_matrix(alpha) - wx @ wx
+        return k, wx, zax, p_d
+
+    def _gamma(self, e_rho: np.ndarray, zax: np.ndarray, p_d: np.ndarray) -> np.ndarray:
+        if self.p["rank_one"] != 0.0:
+            n2 = float(e_rho @ e_rho)
+            if n2 == 0.0:
+                return gravity_gradient(p_d, zax)
+            dg = gravity(p_d + e_rho, zax) - gravity(p_d, zax)
+            return np.outer(dg, e_rho) / n2
+        return mean_gravity_gradient(p_d, e_rho, zax, _GL_S, _GL_W)
+
+    def f(self, x: np.ndarray) -> np.ndarray:
+        k, wx, zax, p_d = self._context()
+        e_rho, e_v = x[:3], x[3:]
+        out = np.empty(6)
+        out[:3] = e_v
+        out[3:] = k @ e_rho - 2.0 * wx @ e_v + gravity(p_d + e_rho, zax) - gravity(p_d, zax)
+        return out
+
+    def A(self, x: np.ndarray) -> np.ndarray:
+        k, wx, zax, p_d = self._context()
+        a = np.zeros((6, 6))
+        a[0:3, 3:6] = np.eye(3)
+        a[3:6, 0:3] = k + self._gamma(np.asarray(x[:3], dtype=float), zax, p_d)
+        a[3:6, 3:6] = -2.0 * wx
+        return a
+
+    def B(self, x: np.ndarray) -> np.ndarray:
+        return np.vstack([np.zeros((3, 3)), np.eye(3)])

@@ -1,0 +1,134 @@
+"""Formation truth: chief and deputy in ECI under point mass + J2 (spec/orbits.md).
+
+State: [R_c, V_c, R_d, V_d] (km, km/s, ECI), integrated by RK4 at ``substeps`` steps per flight
+cycle; the deputy's control acceleration is held constant in the chief's LVLH frame over the
+cycle and rotated to ECI at every derivative evaluation. Accuracy: ≤ 1 m over one orbit against
+DOP853 at rtol 1e-12 at 1 s steps (tests/test_j2formation.py).
+
+The sensor measures [ρ, ρ̇] of the deputy in LVLH (converted from the two ECI states) and the
+chief's Xu–Wang parameters [r, v_x, h, Ω, i, θ]: the flight software never sees the ECI states.
+The cost J of the tracking error e = [ρ − ρ_d, ρ̇ − ρ̇_d] is integrated alongside, with the
+reference of the flight model (an evaluation, not something the flight software receives).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable
+
+import numpy as np
+
+from fsw.errors import ConfigError
+from fsw.orbital import gravity
+from sim.integrators import rk4_step_t
+from sim.orbit_frames import chief_parameters, elements_to_eci, lvlh_basis, relative_lvlh
+
+_Z = np.array([0.0, 0.0, 1.0])
+BODY_STATE_NAMES = tuple(f"{body}_{q}" for body in ("chief", "deputy")
+                         for q in ("rx", "ry", "rz", "vx", "vy", "vz"))
+FORMATION_KEYS = ("chief", "deputy")
+ELEMENT_KEYS = ("a_km", "e", "i_deg", "raan_deg", "argp_deg", "f_deg")
+
+
+def _elements(table: Any, which: str) -> tuple[np.ndarray, np.ndarray]:
+    if not isinstance(table, dict) or sorted(table) != sorted(ELEMENT_KEYS):
+        raise ConfigError(f"key 'truth_params.{which}': expected a table with {list(ELEMENT_KEYS)}, "
+                          f"got {table!r}")
+    d = math.radians
+    return elements_to_eci(float(table["a_km"]), float(table["e"]), d(table["i_deg"]),
+                           d(table["raan_deg"]), d(table["argp_deg"]), d(table["f_deg"]))
+
+
+class FormationTruth:
+    """Chief and deputy in ECI with J2; the deputy thrusts in the chief's LVLH frame."""
+
+    state_names = BODY_STATE_NAMES
+    state_units = ("km", "km", "km", "km/s", "km/s", "km/s") * 2
+
+    def __init__(self, r_c: np.ndarray, v_c: np.ndarray, r_d: np.ndarray, v_d: np.ndarray,
+                 tf_s: float, substeps: int, q: np.ndarray, r: np.ndarray,
+                 reference: Callable[[float], np.ndarray]) -> None:
+        self._y = np.concatenate([r_c, v_c, r_d, v_d, [0.0, 0.0]])
+        self.t_ns = 0
+        self._tf_ns = tf_s * 1e9
+        self.substeps = int(substeps)
+        self._q, self._r = q, r
+        self._reference = reference
+
+    @classmethod
+    def from_scenario(cls, plant: Any, x0: Any, tf: float, substeps: int, q: np.ndarray,
+                      r: np.ndarray, params: dict[str, Any]) -> "FormationTruth":
+        """Build from ``truth_params`` = {chief = {elements}, deputy = {elements}}."""
+        unknown = sorted(set(params) - set(FORMATION_KEYS))
+        if unknown or set(params) != set(FORMATION_KEYS):
+            raise ConfigError(f"key 'truth_params': expected {list(FORMATION_KEYS)} element tables, "
+                              f"got {sorted(params)}")
+        r_c, v_c = _elements(params["chief"], "chief")
+        r_d, v_d = _elements(params["deputy"], "deputy")
+        return cls(r_c, v_c, r_d, v_d, tf, substeps, q, r, plant.reference)
+
+    # --- dynamics -----------------------------------------------------------------------
+    def _relative(self, y: np.ndarray) -> np.ndarray:
+        return relative_lvlh(y[0:3], y[3:6], gravity(y[0:3], _Z), y[6:9], y[9:12])
+
+    def _deriv(self, y: np.ndarray, u_lvlh: np.ndarray, half_uru: float, t_s: float) -> np.ndarray:
+        c = lvlh_basis(y[0:3], y[3:6])
+        out = np.empty(14)
+        out[0:3] = y[3:6]
+        out[3:6] = gravity(y[0:3], _Z)
+        out[6:9] = y[9:12]
+        out[9:12] = gravity(y[6:9], _Z) + c.T @ u_lvlh
+        e = self._relative(y) - self._reference(t_s)
+        out[12] = 0.5 * float(e @ self._q @ e)
+        out[13] = half_uru
+        return out
+
+    def propagate(self, u: np.ndarray, dt_ns: int) -> None:
+        """Advance one flight cycle with the LVLH command ``u`` (km/s²) held."""
+        h = dt_ns * 1e-9 / self.substeps
+        half_uru = 0.5 * float(u @ self._r @ u)
+        y = self._y
+        t0_s = self.t_ns * 1e-9
+
+        def deriv(t_s: float, yy: np.ndarray) -> np.ndarray:
+            return self._deriv(yy, u, half_uru, t_s)
+
+        for i in range(self.substeps):
+            y = rk4_step_t(deriv, t0_s + i * h, y, h)
+        self._y = y
+        self.t_ns += int(dt_ns)
+
+    # --- the truth interface -------------------------------------------------------------
+    @property
+    def state(self) -> np.ndarray:
+        """ECI states of both bodies [R_c, V_c, R_d, V_d] (km, km/s)."""
+        return self._y[:12].copy()
+
+    @property
+    def done(self) -> bool:
+        return self.t_ns >= self._tf_ns
+
+    def measurement(self) -> tuple[np.ndarray, None]:
+        """([ρ, ρ̇, chief r, v_x, h, Ω, i, θ], no schedule value)."""
+        y = self._y
+        return np.concatenate([self._relative(y), chief_parameters(y[0:3], y[3:6])]), None
+
+    @property
+    def state_cost(self) -> float:
+        return float(self._y[12])
+
+    @property
+    def control_cost(self) -> float:
+        return float(self._y[13])
+
+    def terminal_state(self) -> np.ndarray:
+        """Tracking error at the current time (for the terminal cost)."""
+        return self._relative(self._y) - self._reference(self.t_ns * 1e-9)
+
+    def outcome(self) -> dict[str, Any]:
+        """``tracking``: position and velocity error at the current time, measured in the truth."""
+        e = self.terminal_state()
+        return {"tracking": {"position_error_m": float(np.linalg.norm(e[:3]) * 1e3),
+                             "velocity_error_mps": float(np.linalg.norm(e[3:]) * 1e3),
+                             "t_s": self.t_ns * 1e-9}}
+
