@@ -6,7 +6,7 @@ the flight software's share (the sum of the measured control-step times), the pe
 and p99 of the control step; and the FSDRE/θ-D ratios of both totals. Issue goal: ≥ 50× (the
 seed shows 5–15× on whole runs).
 
-Usage: python bench/bench_scenarios.py [--scenarios benchmark2d,rlv,rlv5,consensus]
+Usage: python bench/bench_scenarios.py [--scenarios benchmark2d,rlv,rlv5,consensus,j2formation]
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ def _one(name: str, controller: str, gains: Path) -> tuple[float, np.ndarray, in
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--scenarios", default="benchmark2d,rlv,rlv5,consensus")
+    parser.add_argument("--scenarios", default="benchmark2d,rlv,rlv5,consensus,j2formation")
     args = parser.parse_args()
     pin_single_thread()
     print(f"{'scenario':<12} {'n':>2} {'law':<7} {'run wall s':>10} {'fsw total s':>11} "
