@@ -46,6 +46,11 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--gains", type=Path, help="boot from this gain table instead of designing one")
     run.add_argument("--out-dir", type=Path, default=None,
                      help="where run products go (default: runs/<scenario>-<controller>)")
+    run.add_argument("--out", type=Path, default=None, metavar="RUN.mcap",
+                     help="MCAP log of every cycle (default: <out-dir>/run.mcap)")
+    run.add_argument("--no-log", action="store_true", help="do not write the MCAP log")
+    run.add_argument("--flush-every", type=int, default=100, metavar="N",
+                     help="close an MCAP chunk every N cycles (a crash loses at most N)")
 
     design = sub.add_parser("design", help="design a gain table offline and write it")
     design.add_argument("scenario")
@@ -118,11 +123,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 progress.close()
         print(dumps(summary) if args.json else format_consensus_text(summary))
         return EXIT_OK
+    log_path = None if args.no_log else (args.out or out_dir / "run.mcap")
+    if log_path is not None:
+        _check_writable(log_path)
+    if args.flush_every < 1:
+        raise ConfigError(f"--flush-every {args.flush_every}: expected an integer >= 1")
     try:
         if args.gains is not None:
-            result = run_scenario(scenario, args.gains, design=False, progress=progress)
+            result = run_scenario(scenario, args.gains, design=False, progress=progress,
+                                  log_path=log_path, flush_every=args.flush_every)
         else:
-            result = run_scenario(scenario, out_dir / "gains.npz", design=True, progress=progress)
+            result = run_scenario(scenario, out_dir / "gains.npz", design=True, progress=progress,
+                                  log_path=log_path, flush_every=args.flush_every)
     finally:
         if progress is not None:
             progress.close()
@@ -132,6 +144,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
     else:
         print(format_text(summary))
     return EXIT_OK
+
+
+def _check_writable(path: Path) -> None:
+    """Refuse an output path that cannot be written, before the run starts."""
+    import os
+
+    parent = path.parent if str(path.parent) else Path(".")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"--out {path}: cannot create the folder '{parent}': {exc.strerror}") from exc
+    if path.is_dir() or not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise ConfigError(f"--out {path}: not a writable file path")
 
 
 def _cmd_design(args: argparse.Namespace) -> int:

@@ -31,6 +31,8 @@ from fsw.plant import constant_split, evaluate_checked
 from fsw.weights import Weights
 from sim.scenario import Scenario
 from sim.actuators import ActuatorModel
+from sim.telemetry_publisher import CyclePublisher
+from telemetry.mcap_sink import McapSink
 from sim.lockstep import ThreadLockstep
 from sim.pacing import Pacer
 from sim.sensors import SensorModel
@@ -102,6 +104,7 @@ class RunResult:
     schedule: np.ndarray | None = None
     outcome: dict = field(default_factory=dict)
     x_final: np.ndarray | None = None
+    log: dict = field(default_factory=dict)
 
     @property
     def cost(self) -> float:
@@ -210,9 +213,36 @@ def _optional_rate(scenario: Scenario, key: str) -> float | None:
     return None if scenario[key] == 0 else float(scenario[key])
 
 
+def run_metadata(scenario: Scenario, table: GainTable) -> dict[str, dict[str, str]]:
+    """MCAP metadata records of a run: configuration, gain table, versions, seeds, command line."""
+    import json
+    import subprocess
+    import sys
+
+    import fsw
+
+    try:
+        revision = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                                  cwd=Path(__file__).resolve().parent, timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        revision = ""
+    from telemetry.jsonsafe import dumps
+    return {
+        "run": {"scenario": scenario["scenario"], "controller": scenario["controller"],
+                "config": dumps(scenario.values, sort_keys=True),
+                "gain_table_hash": table.content_hash,
+                "gain_table_meta": json.dumps(table.meta, sort_keys=True),
+                "package_version": fsw.__version__, "source_revision": revision or "unknown",
+                "command_line": " ".join(sys.argv),
+                "sensor_seed": str(scenario["sensor"].get("seed", 0))},
+    }
+
+
 def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
                  design: bool = True,
-                 progress: Callable[[int, int], None] | None = None) -> RunResult:
+                 progress: Callable[[int, int], None] | None = None,
+                 log_path: str | os.PathLike[str] | None = None,
+                 flush_every: int = 100) -> RunResult:
     """Run one scenario end to end.
 
     Parameters
@@ -225,6 +255,8 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
         Design the table and write it first.
     progress : callable, optional
         Called as ``progress(done_cycles, total_cycles)`` now and then.
+    log_path : path-like, optional
+        Write every cycle to this MCAP file (flushed every ``flush_every`` cycles).
 
     Raises
     ------
@@ -258,6 +290,13 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
     link = (ThreadLockstep(executive, float(scenario["lockstep_timeout_s"]))
             if scenario["pacing"] == "lockstep" else None)
 
+    sink = publisher = None
+    if log_path is not None:
+        sink = McapSink(log_path, run_metadata(scenario, table), flush_every)
+        publisher = CyclePublisher(
+            sink, plant.state_names, tuple(truth.state_names),
+            tuple(getattr(plant, "measurement_names", None) or plant.state_names),
+            plant.control_names, getattr(truth, "frame", "plant"), budget.budget_ns)
     t_ns: list[int] = []
     xs: list[np.ndarray] = []
     truth_states: list[np.ndarray] = []
@@ -280,12 +319,25 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
             u_k = actuator.apply(command.u, period_ns)
             u_applied.append(u_k)
             truth.propagate(u_k, period_ns)
+            if publisher is not None:
+                publisher.cycle(k, t_k, truth_states[-1], frame, command, u_k,
+                                executive.records[-1], truth.state_cost, truth.control_cost)
             k += 1
             if progress is not None and (k % every == 0 or truth.done or k == max_cycles):
                 progress(k, max_cycles)
+        if publisher is not None:
+            for e in budget.events:
+                publisher.event(e.cycle, e.cycle * period_ns, e.kind, e.detail)
+            for c in executive.modes.changes:
+                publisher.event(c.cycle, c.t_ns, "mode", f"{c.old} -> {c.new}: {c.reason}")
+            publisher.outcome(k, k * period_ns, {**truth.outcome(),
+                                                 "state_cost": truth.state_cost,
+                                                 "control_cost": truth.control_cost})
     finally:
         if link is not None:
             link.close()
+        if sink is not None:
+            sink.close()
     x_f = truth.terminal_state()
     t_ns.append(k * period_ns)
     xs.append(truth.measurement()[0])
@@ -311,4 +363,6 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
         truth_substeps=substeps, period_ns=period_ns, truth_state=np.asarray(truth_states),
         truth_state_names=tuple(truth.state_names), truth_state_units=tuple(truth.state_units),
         schedule=np.asarray(schedules),
-        outcome=truth.outcome(), x_final=np.asarray(x_f))
+        outcome=truth.outcome(), x_final=np.asarray(x_f),
+        log={"path": str(log_path), "messages": sink.messages,
+             "bytes": Path(log_path).stat().st_size} if sink is not None else {})

@@ -82,6 +82,7 @@ def summarize(result: RunResult) -> dict[str, Any]:
                        "lyap_cond_max": result.lyap_cond_max,
                        "d_k": result.table_meta.get("d_k")},
         **result.outcome,
+        "log": result.log,
         "config": sc.values,
     }
 

@@ -34,3 +34,33 @@ def to_jsonable(value: Any) -> Any:
 def dumps(value: Any, **kwargs: Any) -> str:
     """Strict JSON text of ``value`` (``allow_nan=False`` after :func:`to_jsonable`)."""
     return json.dumps(to_jsonable(value), allow_nan=False, **kwargs)
+
+
+def _walk(value: Any, path: str, bad: list[str]) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _walk(v, f"{path}.{k}" if path else str(k), bad) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_walk(v, f"{path}[{i}]", bad) for i, v in enumerate(value)]
+    if isinstance(value, np.ndarray):
+        return _walk(value.tolist(), path, bad)
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        f = float(value)
+        if math.isfinite(f):
+            return f
+        bad.append(path)
+        return None
+    return value
+
+
+def encode_message(payload: dict[str, Any]) -> bytes:
+    """Strict JSON bytes of a telemetry message; non-finite floats become null and their paths
+    are listed under ``_nonfinite``."""
+    bad: list[str] = []
+    obj = _walk(payload, "", bad)
+    if bad:
+        obj["_nonfinite"] = bad
+    return json.dumps(obj, allow_nan=False, separators=(",", ":")).encode()

@@ -51,6 +51,8 @@ class J2Tracking(Plant):
                 "S_f": [10.0, 10.0, 10.0, 0.0, 0.0, 0.0], "dt": 10.0,
                 "tf": 5770.0}   # one chief period at 10 s cycles; `horizon` overrides it
     measurement_size = 12
+    measurement_names = ("rho_x", "rho_y", "rho_z", "rho_dot_x", "rho_dot_y", "rho_dot_z",
+                         "chief_r", "chief_vx", "chief_h", "chief_raan", "chief_i", "chief_theta")
 
     def __init__(self, **params: float) -> None:
         super().__init__(**params)

@@ -57,6 +57,7 @@ class RlvTruth:
         Initial downrange, ft.
     """
 
+    frame = "vertical plane, flat Earth"
     state_names = TRUTH_STATE_NAMES
     state_units = TRUTH_STATE_UNITS
 

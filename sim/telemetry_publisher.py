@@ -1,0 +1,57 @@
+"""Publishes a run's per-cycle data to a telemetry sink (MCAP), from the harness thread, after the
+flight step: nothing here is inside the measured control step."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fsw.flight_software import CycleRecord
+from fsw.interfaces import ActuatorCommand, SensorFrame
+from telemetry import messages as msg
+from telemetry.mcap_sink import McapSink
+
+
+class CyclePublisher:
+    """Turns one cycle's objects into telemetry messages on ``sink``."""
+
+    def __init__(self, sink: McapSink, state_names: tuple[str, ...], truth_names: tuple[str, ...],
+                 measurement_names: tuple[str, ...], control_names: tuple[str, ...],
+                 truth_frame: str, budget_ns: int) -> None:
+        self.sink = sink
+        self._state_names = state_names
+        self._truth_names = truth_names
+        self._meas_names = measurement_names
+        self._u_names = control_names
+        self._truth_frame = truth_frame
+        self._budget_ns = budget_ns
+
+    def cycle(self, k: int, t_ns: int, truth_state: np.ndarray, frame: SensorFrame,
+              command: ActuatorCommand, u_applied: np.ndarray, record: CycleRecord,
+              state_cost: float, control_cost: float) -> None:
+        """Publish the truth state, the sensor frame, the command, the terms, timing and cost."""
+        pub = self.sink.publish
+        pub(msg.TRUTH_STATE, k, t_ns, {"frame": self._truth_frame,
+                                       "state": dict(zip(self._truth_names, truth_state.tolist()))})
+        pub(msg.SENSOR_FRAME, k, t_ns, {"valid": bool(frame.valid),
+                                        "x": dict(zip(self._meas_names, frame.x.tolist())),
+                                        "schedule": frame.schedule})
+        pub(msg.COMMAND, k, t_ns, {"u": dict(zip(self._u_names, command.u.tolist())),
+                                   "u_applied": dict(zip(self._u_names, u_applied.tolist()))})
+        step = record.step
+        pub(msg.THETAD_TERMS, k, t_ns, {"gain_cycle": record.gain_cycle,
+                                        "terms_used": step.terms_used,
+                                        "terms_planned": record.terms_planned,
+                                        "guard": step.guard,
+                                        "contributions": step.contributions.tolist(),
+                                        "term_norms": step.term_norms.tolist()})
+        pub(msg.TIMING, k, t_ns, {"step_ns": record.step_ns, "budget_ns": self._budget_ns,
+                                  "event": record.event})
+        pub(msg.COST, k, t_ns, {"state": state_cost, "control": control_cost})
+
+    def event(self, cycle: int, t_ns: int, kind: str, detail: str) -> None:
+        """Publish one event (slip, degradation, mode change)."""
+        self.sink.publish(msg.EVENT, cycle, t_ns, {"kind": kind, "detail": detail})
+
+    def outcome(self, cycle: int, t_ns: int, summary: dict) -> None:
+        """Publish the run's summary and outcomes (once, at the end)."""
+        self.sink.publish(msg.OUTCOME, cycle, t_ns, {"summary": summary})

@@ -1,0 +1,72 @@
+"""MCAP sink: every telemetry message to a zstd-chunked MCAP file, written off the flight path.
+
+Messages are serialized (strict JSON, :mod:`telemetry.jsonsafe`) and written by the caller's
+thread *after* the cycle's control step, never inside it. A writer thread was tried first: with
+the GIL it preempts the control step and doubled its measured median on the 2-D benchmark
+(11.5 → 25 µs), so writing happens in the cycle's slack instead. The file is flushed (the current
+chunk closed) every ``flush_every`` cycles, so a hard crash loses at most that window.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+from mcap.writer import CompressionType, Writer
+
+from telemetry.jsonsafe import encode_message
+from telemetry.messages import ALL_TYPES, SCHEMA_VERSION, MessageType
+
+class McapSink:
+    """Write telemetry messages to ``path``.
+
+    Parameters
+    ----------
+    path : path-like
+        Output file; its folder must be writable (checked at construction, before any run).
+    metadata : dict of str → dict of str
+        MCAP metadata records (e.g. ``run`` = configuration, gain-table hash, version …).
+    flush_every : int
+        Close the current chunk every this many cycles (≥ 1).
+    """
+
+    def __init__(self, path: str | os.PathLike[str], metadata: dict[str, dict[str, str]],
+                 flush_every: int = 100) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh = open(self.path, "wb")
+        self._writer = Writer(self._fh, compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library="thetad")
+        self._channels: dict[str, int] = {}
+        for mtype in ALL_TYPES:
+            schema_id = self._writer.register_schema(mtype.name, "jsonschema", mtype.schema_json())
+            self._channels[mtype.topic] = self._writer.register_channel(
+                mtype.topic, "json", schema_id, {"schema_version": str(SCHEMA_VERSION)})
+        for name, record in metadata.items():
+            self._writer.add_metadata(name, {k: str(v) for k, v in record.items()})
+        self.flush_every = max(1, int(flush_every))
+        self.messages = 0
+        self._last_flush_cycle = 0
+        self._closed = False
+
+    def publish(self, mtype: MessageType, cycle: int, t_ns: int, payload: dict[str, Any]) -> None:
+        """Serialize and write one message (log time = ``t_ns``, sequence = ``cycle``)."""
+        data = encode_message({"cycle": int(cycle), "t_ns": int(t_ns), **payload})
+        self._writer.add_message(self._channels[mtype.topic], log_time=int(t_ns), data=data,
+                                 publish_time=int(t_ns), sequence=int(cycle))
+        self.messages += 1
+        if cycle - self._last_flush_cycle >= self.flush_every:
+            self._writer.flush()
+            self._fh.flush()
+            self._last_flush_cycle = int(cycle)
+
+    def close(self) -> None:
+        """Write the summary section and close the file (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._writer.finish()
+        finally:
+            self._fh.close()
