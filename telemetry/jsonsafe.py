@@ -58,7 +58,14 @@ def _walk(value: Any, path: str, bad: list[str]) -> Any:
 
 def encode_message(payload: dict[str, Any]) -> bytes:
     """Strict JSON bytes of a telemetry message; non-finite floats become null and their paths
-    are listed under ``_nonfinite``."""
+    are listed under ``_nonfinite``.
+
+    Fast path: a payload of plain Python values with finite floats goes straight to
+    ``json.dumps``; only a payload it refuses (NaN/inf, numpy integers, arrays) is walked."""
+    try:
+        return json.dumps(payload, allow_nan=False, separators=(",", ":")).encode()
+    except (ValueError, TypeError):
+        pass
     bad: list[str] = []
     obj = _walk(payload, "", bad)
     if bad:
