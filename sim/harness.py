@@ -31,6 +31,7 @@ from fsw.plant import constant_split, evaluate_checked
 from fsw.weights import Weights
 from sim.scenario import Scenario
 from sim.actuators import ActuatorModel
+from sim.faults import FaultPlan
 from sim.telemetry_publisher import CyclePublisher
 from telemetry.mcap_sink import McapSink
 from sim.lockstep import ThreadLockstep
@@ -297,6 +298,7 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
             sink, plant.state_names, tuple(truth.state_names),
             tuple(getattr(plant, "measurement_names", None) or plant.state_names),
             plant.control_names, getattr(truth, "frame", "plant"), budget.budget_ns)
+    faults = FaultPlan(scenario["faults"])
     t_ns: list[int] = []
     xs: list[np.ndarray] = []
     truth_states: list[np.ndarray] = []
@@ -322,6 +324,7 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
             if publisher is not None:
                 publisher.cycle(k, t_k, truth_states[-1], frame, command, u_k,
                                 executive.records[-1], truth.state_cost, truth.control_cost)
+            faults.after_cycle(k)
             k += 1
             if progress is not None and (k % every == 0 or truth.done or k == max_cycles):
                 progress(k, max_cycles)

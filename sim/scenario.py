@@ -97,6 +97,8 @@ _KEYS: dict[str, tuple[Callable[[Any], bool], str, Any]] = {
     "truth_params": (lambda v: isinstance(v, dict), "a table of truth-model parameters", {}),
     "sweep_aliases": (lambda v: isinstance(v, dict), "a table of sweep aliases", {}),
     "kind": (*_choice(("single", "consensus")), "single"),
+    "faults": (lambda v: isinstance(v, list) and all(isinstance(f, dict) for f in v),
+               "a list of fault tables", []),
     "consensus": (lambda v: isinstance(v, dict), "a table (followers, names, adjacency, pinning, "
                   "coupling, delay_cycles)", {}),
     "sweep_plot": (lambda v: isinstance(v, dict), "a table {x = NAME, y = [NAMES]}", {}),
