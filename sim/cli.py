@@ -49,6 +49,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, default=None, metavar="RUN.mcap",
                      help="MCAP log of every cycle (default: <out-dir>/run.mcap)")
     run.add_argument("--no-log", action="store_true", help="do not write the MCAP log")
+    run.add_argument("--mavlink", metavar="tlog:PATH",
+                     help="frame every command as MAVLink 2 HIL_ACTUATOR_CONTROLS into a .tlog")
     run.add_argument("--flush-every", type=int, default=100, metavar="N",
                      help="close an MCAP chunk every N cycles (a crash loses at most N)")
 
@@ -128,13 +130,23 @@ def _cmd_run(args: argparse.Namespace) -> int:
         _check_writable(log_path)
     if args.flush_every < 1:
         raise ConfigError(f"--flush-every {args.flush_every}: expected an integer >= 1")
+    tlog_path = None
+    if args.mavlink is not None:
+        kind, _, target = args.mavlink.partition(":")
+        if kind != "tlog" or not target:
+            raise ConfigError(f"--mavlink {args.mavlink!r}: expected tlog:PATH (udp: is not "
+                              f"available yet)")
+        tlog_path = Path(target)
+        _check_writable(tlog_path)
     try:
         if args.gains is not None:
             result = run_scenario(scenario, args.gains, design=False, progress=progress,
-                                  log_path=log_path, flush_every=args.flush_every)
+                                  log_path=log_path, flush_every=args.flush_every,
+                                  mavlink_tlog=tlog_path)
         else:
             result = run_scenario(scenario, out_dir / "gains.npz", design=True, progress=progress,
-                                  log_path=log_path, flush_every=args.flush_every)
+                                  log_path=log_path, flush_every=args.flush_every,
+                                  mavlink_tlog=tlog_path)
     finally:
         if progress is not None:
             progress.close()

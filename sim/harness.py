@@ -33,6 +33,7 @@ from sim.scenario import Scenario
 from sim.actuators import ActuatorModel
 from sim.faults import FaultPlan
 from sim.telemetry_publisher import CyclePublisher
+from telemetry.mavlink_tlog import MavlinkTlog
 from telemetry.mcap_sink import McapSink
 from sim.lockstep import ThreadLockstep
 from sim.pacing import Pacer
@@ -243,7 +244,8 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
                  design: bool = True,
                  progress: Callable[[int, int], None] | None = None,
                  log_path: str | os.PathLike[str] | None = None,
-                 flush_every: int = 100) -> RunResult:
+                 flush_every: int = 100,
+                 mavlink_tlog: str | os.PathLike[str] | None = None) -> RunResult:
     """Run one scenario end to end.
 
     Parameters
@@ -258,6 +260,8 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
         Called as ``progress(done_cycles, total_cycles)`` now and then.
     log_path : path-like, optional
         Write every cycle to this MCAP file (flushed every ``flush_every`` cycles).
+    mavlink_tlog : path-like, optional
+        Frame every command as MAVLink 2 HIL_ACTUATOR_CONTROLS into this .tlog.
 
     Raises
     ------
@@ -299,6 +303,8 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
             tuple(getattr(plant, "measurement_names", None) or plant.state_names),
             plant.control_names, getattr(truth, "frame", "plant"), budget.budget_ns)
     faults = FaultPlan(scenario["faults"])
+    tlog = (MavlinkTlog(mavlink_tlog, lockstep=scenario["pacing"] == "lockstep")
+            if mavlink_tlog is not None else None)
     t_ns: list[int] = []
     xs: list[np.ndarray] = []
     truth_states: list[np.ndarray] = []
@@ -318,6 +324,8 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
             schedules.append(np.nan if schedule is None else schedule)
             frame = sensor.measure(t_k, x_meas, schedule)
             command = executive.tick(frame) if link is None else link.exchange(frame, k)
+            if tlog is not None:
+                tlog.command(t_k, command.u)
             u_k = actuator.apply(command.u, period_ns)
             u_applied.append(u_k)
             truth.propagate(u_k, period_ns)
@@ -341,6 +349,8 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
             link.close()
         if sink is not None:
             sink.close()
+        if tlog is not None:
+            tlog.close()
     x_f = truth.terminal_state()
     t_ns.append(k * period_ns)
     xs.append(truth.measurement()[0])
