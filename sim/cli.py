@@ -49,6 +49,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, default=None, metavar="RUN.mcap",
                      help="MCAP log of every cycle (default: <out-dir>/run.mcap)")
     run.add_argument("--no-log", action="store_true", help="do not write the MCAP log")
+    run.add_argument("--rrd", type=Path, metavar="RUN.rrd",
+                     help="save a Rerun recording of the run with a default blueprint")
     run.add_argument("--mavlink", metavar="tlog:PATH",
                      help="frame every command as MAVLink 2 HIL_ACTUATOR_CONTROLS into a .tlog")
     run.add_argument("--flush-every", type=int, default=100, metavar="N",
@@ -138,6 +140,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
                               f"available yet)")
         tlog_path = Path(target)
         _check_writable(tlog_path)
+    if args.rrd is not None:
+        _check_writable(args.rrd)
     try:
         if args.gains is not None:
             result = run_scenario(scenario, args.gains, design=False, progress=progress,
@@ -150,7 +154,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     finally:
         if progress is not None:
             progress.close()
+    if args.rrd is not None:
+        from sim.recording import save_recording
+
+        save_recording(result, args.rrd)
     summary = summarize(result)
+    if args.rrd is not None:
+        summary["rrd"] = {"path": str(args.rrd), "bytes": args.rrd.stat().st_size}
     if args.json:
         print(dumps(summary))
     else:
