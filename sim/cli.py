@@ -6,7 +6,8 @@
 ``thetad scenarios``
 
 Exit codes: 0 success, 2 bad input (configuration, plant file, gain table), 3 run aborted by a
-fault (a lockstep peer that stopped answering), 1 anything else.
+fault (a lockstep peer that stopped answering), 4 verify found a differing command, 5 inspect
+read a damaged or truncated log (what was complete is reported), 1 anything else.
 """
 
 from __future__ import annotations
@@ -18,11 +19,14 @@ from typing import Any, Sequence
 
 from fsw.blas import pin_single_thread
 from fsw.errors import ConfigError, GainTableError
+from replay.log_reader import LogError
 from sim.lockstep import LockstepTimeout
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
 EXIT_RUN_ABORTED = 3
+EXIT_VERIFY_MISMATCH = 4
+EXIT_LOG_DAMAGED = 5
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -70,6 +74,14 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--out", type=Path, default=None,
                        help="output directory (default: runs/sweep-<scenario>)")
     sweep.add_argument("--json", action="store_true", help="print the table as one JSON object")
+
+    insp = sub.add_parser("inspect", help="what a run log holds (channels, timing, outcomes)")
+    insp.add_argument("log", type=Path)
+    insp.add_argument("--json", action="store_true")
+
+    ver = sub.add_parser("verify", help="re-execute a run from its log and compare every command")
+    ver.add_argument("log", type=Path)
+    ver.add_argument("--json", action="store_true")
 
     sub.add_parser("scenarios", help="list the built-in scenarios")
     return parser
@@ -244,6 +256,41 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_inspect(args: argparse.Namespace) -> int:
+    from replay.inspect_log import format_inspect, inspect_log
+    from replay.log_reader import read_log
+    from telemetry.jsonsafe import dumps
+
+    log = read_log(args.log)
+    summary = inspect_log(log)
+    print(dumps(summary) if args.json else format_inspect(summary))
+    return EXIT_OK if log.complete else EXIT_LOG_DAMAGED
+
+
+def _cmd_verify(args: argparse.Namespace) -> int:
+    from replay.log_reader import read_log
+    from replay.verify import verify_log
+    from telemetry.jsonsafe import dumps
+
+    t0 = __import__("time").perf_counter()
+    compared, mismatch, _ = verify_log(read_log(args.log))
+    seconds = __import__("time").perf_counter() - t0
+    report = {"log": str(args.log), "cycles_compared": compared, "ok": mismatch is None,
+              "cycles_per_second": compared / seconds if seconds > 0 else None,
+              "first_mismatch": None if mismatch is None else {
+                  "cycle": mismatch.cycle, "field": mismatch.field, "logged": mismatch.logged,
+                  "replayed": mismatch.replayed}}
+    if args.json:
+        print(dumps(report))
+    elif mismatch is None:
+        print(f"verified: {compared} commands identical, bit for bit "
+              f"({report['cycles_per_second']:.0f} cycles/s)")
+    else:
+        print(f"MISMATCH at cycle {mismatch.cycle}, {mismatch.field}: logged {mismatch.logged!r}, "
+              f"replayed {mismatch.replayed!r}")
+    return EXIT_OK if mismatch is None else EXIT_VERIFY_MISMATCH
+
+
 def _cmd_scenarios(_args: argparse.Namespace) -> int:
     from sim.scenario import builtin_names
 
@@ -257,10 +304,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     pin_single_thread()
     handlers = {"run": _cmd_run, "design": _cmd_design, "sweep": _cmd_sweep,
-                "scenarios": _cmd_scenarios}
+                "inspect": _cmd_inspect, "verify": _cmd_verify, "scenarios": _cmd_scenarios}
     try:
         return handlers[args.command](args)
-    except (ConfigError, GainTableError) as exc:
+    except (ConfigError, GainTableError, LogError) as exc:
         print(f"thetad: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except LockstepTimeout as exc:

@@ -231,6 +231,7 @@ def run_metadata(scenario: Scenario, table: GainTable) -> dict[str, dict[str, st
     from telemetry.jsonsafe import dumps
     return {
         "run": {"scenario": scenario["scenario"], "controller": scenario["controller"],
+                "source": scenario.source,
                 "config": dumps(scenario.values, sort_keys=True),
                 "gain_table_hash": table.content_hash,
                 "gain_table_meta": json.dumps(table.meta, sort_keys=True),
@@ -298,6 +299,7 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
     sink = publisher = None
     if log_path is not None:
         sink = McapSink(log_path, run_metadata(scenario, table), flush_every)
+        sink.attach("gains.npz", Path(gains_path).read_bytes())
         publisher = CyclePublisher(
             sink, plant.state_names, tuple(truth.state_names),
             tuple(getattr(plant, "measurement_names", None) or plant.state_names),

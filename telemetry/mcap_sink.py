@@ -50,6 +50,11 @@ class McapSink:
         self._last_flush_cycle = 0
         self._closed = False
 
+    def attach(self, name: str, data: bytes, media_type: str = "application/octet-stream") -> None:
+        """Store a file (e.g. the gain table the flight software booted from) in the log."""
+        self._writer.add_attachment(create_time=0, log_time=0, name=name, media_type=media_type,
+                                    data=data)
+
     def publish(self, mtype: MessageType, cycle: int, t_ns: int, payload: dict[str, Any]) -> None:
         """Serialize and write one message (log time = ``t_ns``, sequence = ``cycle``)."""
         data = encode_message({"cycle": int(cycle), "t_ns": int(t_ns), **payload})

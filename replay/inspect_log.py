@@ -1,0 +1,81 @@
+"""``thetad inspect LOG``: what a log holds, with the same keys as ``thetad run --json`` where
+they overlap (``scenario``, ``controller``, ``cycles``, ``dt``, ``timing``, ``cost``,
+``touchdown`` / ``tracking``, ``gain_table``, ``config``)."""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from typing import Any
+
+import numpy as np
+
+from replay.log_reader import RunLog
+
+
+def inspect_log(log: RunLog) -> dict[str, Any]:
+    """Summary of a log (works on a recovered, incomplete one too)."""
+    run = log.run
+    config = json.loads(run["config"]) if "config" in run else {}
+    timing = log.messages.get("/fsw/timing", [])
+    commands = log.messages.get("/fsw/command", [])
+    step_us = np.array([m["step_ns"] for m in timing if m.get("event") == "none"], dtype=float) / 1e3
+    events = Counter(m["kind"] for m in log.messages.get("/fsw/events", []))
+    times = [m["t_ns"] for msgs in log.messages.values() for m in msgs]
+    outcome = (log.messages.get("/sim/outcome") or [{}])[-1].get("summary", {})
+    cost_msgs = log.messages.get("/sim/cost", [])
+    cycles = len(commands)
+    dt = (commands[1]["t_ns"] - commands[0]["t_ns"]) / 1e9 if cycles > 1 else None
+    summary: dict[str, Any] = {
+        "log": {"path": str(log.path), "complete": log.complete, "messages": log.count(),
+                "recovered_cycles": cycles, "error": log.error or None},
+        "channels": {topic: {"schema": log.schemas.get(topic, ""), "messages": len(msgs)}
+                     for topic, msgs in sorted(log.messages.items())},
+        "time_range_ns": [min(times), max(times)] if times else None,
+        "scenario": run.get("scenario"),
+        "controller": run.get("controller"),
+        "cycles": cycles,
+        "dt": dt,
+        "timing": {
+            "median_us": float(np.median(step_us)) if step_us.size else None,
+            "p99_us": float(np.percentile(step_us, 99)) if step_us.size else None,
+            "max_us": float(step_us.max()) if step_us.size else None,
+            "slips": sum(1 for m in timing if m["step_ns"] > m["budget_ns"]),
+            "degraded_cycles": events.get("degraded", 0),
+        },
+        "events": dict(events),
+        "gain_table": {"hash": run.get("gain_table_hash")},
+        "config": config,
+    }
+    if outcome:
+        for key in ("touchdown", "tracking"):
+            if key in outcome:
+                summary[key] = outcome[key]
+        summary["cost_terms"] = {"state": outcome.get("state_cost"),
+                                 "control": outcome.get("control_cost")}
+    elif cost_msgs:
+        summary["cost_terms"] = {"state": cost_msgs[-1]["state"], "control": cost_msgs[-1]["control"]}
+    return summary
+
+
+def format_inspect(summary: dict[str, Any]) -> str:
+    """A readable rendering of :func:`inspect_log`."""
+    lines = [f"log        {summary['log']['path']} "
+             f"({'complete' if summary['log']['complete'] else 'INCOMPLETE: recovered'}, "
+             f"{summary['log']['messages']} messages, {summary['cycles']} cycles)",
+             f"run        {summary['scenario']} / {summary['controller']}, gain table "
+             f"{(summary['gain_table']['hash'] or '?')[:16]}"]
+    for topic, info in summary["channels"].items():
+        lines.append(f"  {topic:<14} {info['schema']:<22} {info['messages']:>7} messages")
+    t = summary["timing"]
+    if t["median_us"] is not None:
+        lines.append(f"step time  median {t['median_us']:.1f} us, p99 {t['p99_us']:.1f} us, "
+                     f"max {t['max_us']:.1f} us; slips {t['slips']}, degraded {t['degraded_cycles']}")
+    for key in ("touchdown", "tracking"):
+        if key in summary:
+            lines.append(f"{key:<10} " + ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
+                                                   for k, v in summary[key].items()
+                                                   if not isinstance(v, dict)))
+    if summary["log"]["error"]:
+        lines.append(f"stopped at: {summary['log']['error']}")
+    return "\n".join(lines)

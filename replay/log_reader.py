@@ -1,0 +1,97 @@
+"""Read a thetad MCAP log back, complete or damaged.
+
+A complete file is read with the seeking reader (summary and attachments included). A truncated
+or damaged one is read with the non-seeking reader, which yields every complete record and stops
+at the torn one; :attr:`RunLog.complete` tells which case it was.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import struct
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mcap.exceptions import McapError
+from mcap.reader import NonSeekingReader, make_reader
+
+
+class LogError(ValueError):
+    """The file is not a readable thetad log (not MCAP, or no thetad run metadata)."""
+
+
+@dataclass
+class RunLog:
+    """A run's log: metadata, attachments, and messages by topic (in file order)."""
+
+    path: Path
+    metadata: dict[str, dict[str, str]]
+    attachments: dict[str, bytes]
+    messages: dict[str, list[dict[str, Any]]] = field(default_factory=lambda: defaultdict(list))
+    schemas: dict[str, str] = field(default_factory=dict)
+    complete: bool = True
+    error: str = ""
+
+    @property
+    def run(self) -> dict[str, str]:
+        """The ``run`` metadata record (configuration, gain-table hash, versions …)."""
+        return self.metadata.get("run", {})
+
+    def count(self) -> int:
+        """Number of messages read."""
+        return sum(len(v) for v in self.messages.values())
+
+
+def read_log(path: str | os.PathLike[str]) -> RunLog:
+    """Read every complete record of ``path`` (see the module docstring).
+
+    Raises
+    ------
+    LogError
+        When nothing of the file can be read as MCAP.
+    """
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            reader = make_reader(fh)
+            metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+            attachments = {a.name: bytes(a.data) for a in reader.iter_attachments()}
+            log = RunLog(path, metadata, attachments)
+            for schema, channel, message in reader.iter_messages(log_time_order=False):
+                log.schemas[channel.topic] = schema.name if schema else ""
+                log.messages[channel.topic].append(json.loads(message.data))
+            return log
+    except OSError as exc:
+        raise LogError(f"log '{path}': unreadable: {exc.strerror}") from exc
+    except (McapError, struct.error, ValueError, KeyError):
+        pass
+    return _recover(path)
+
+
+def _recover(path: Path) -> RunLog:
+    log = RunLog(path, {}, {}, complete=False)
+
+    def scan(method: str, keep) -> None:
+        with open(path, "rb") as fh:
+            try:
+                for item in getattr(NonSeekingReader(fh), method)(**(
+                        {"log_time_order": False} if method == "iter_messages" else {})):
+                    keep(item)
+            except (McapError, struct.error, ValueError) as exc:
+                log.error = log.error or f"{type(exc).__name__}: {exc}"
+
+    scan("iter_metadata", lambda m: log.metadata.__setitem__(m.name, dict(m.metadata)))
+    scan("iter_attachments", lambda a: log.attachments.__setitem__(a.name, bytes(a.data)))
+
+    def keep_message(item) -> None:
+        schema, channel, message = item
+        log.schemas[channel.topic] = schema.name if schema else ""
+        log.messages[channel.topic].append(json.loads(message.data))
+
+    scan("iter_messages", keep_message)
+    if not log.messages and not log.metadata:
+        raise LogError(f"log '{path}': no readable MCAP record ({log.error or 'empty'})")
+    return log

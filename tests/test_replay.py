@@ -1,0 +1,109 @@
+"""Replay: inspect (complete and truncated logs) and bit-for-bit verification."""
+
+import json
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap.writer import Writer
+
+from sim.cli import main
+
+
+def _run(capsys, tmp_path, scenario, *extra, name=None):
+    log = tmp_path / f"{name or scenario}.mcap"
+    code = main(["run", scenario, "--json", "--out", str(log), "--out-dir", str(tmp_path), *extra])
+    assert code == 0
+    return log, json.loads(capsys.readouterr().out)
+
+
+def _copy_with(src, dst, change_cycle=None, attachment=None):
+    """Rewrite a log, changing the command of one cycle or the attached gain table."""
+    with open(src, "rb") as fh, open(dst, "wb") as out:
+        reader = make_reader(fh)
+        w = Writer(out)
+        w.start()
+        schemas, channels = {}, {}
+        for m in reader.iter_metadata():
+            w.add_metadata(m.name, m.metadata)
+        for a in reader.iter_attachments():
+            w.add_attachment(0, 0, a.name, a.media_type, attachment if attachment else a.data)
+        for schema, channel, msg in reader.iter_messages(log_time_order=False):
+            if schema.id not in schemas:
+                schemas[schema.id] = w.register_schema(schema.name, schema.encoding, schema.data)
+            if channel.id not in channels:
+                channels[channel.id] = w.register_channel(channel.topic, channel.message_encoding,
+                                                          schemas[schema.id])
+            data = msg.data
+            if change_cycle is not None and channel.topic == "/fsw/command" and msg.sequence == change_cycle:
+                body = json.loads(data)
+                first = next(iter(body["u"]))
+                body["u"][first] = np.nextafter(body["u"][first], np.inf)   # one ulp
+                data = json.dumps(body).encode()
+            w.add_message(channels[channel.id], msg.log_time, data, msg.publish_time, msg.sequence)
+        w.finish()
+
+
+@pytest.mark.parametrize("scenario, extra", [
+    ("benchmark2d", ["--set", "tf=1.0", "--set", "sensor={noise_std=0.01, seed=2}"]),
+    ("benchmark2d", ["--set", "tf=0.5", "--controller", "fsdre"]),
+    ("rlv", ["--set", "t_max=10.0"]),
+    ("j2formation", ["--set", 'horizon="0.1T"']),
+])
+def test_verify_reproduces_every_command(capsys, tmp_path, scenario, extra):
+    log, summary = _run(capsys, tmp_path, scenario, *extra)
+    assert main(["verify", str(log), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["ok"] and report["cycles_compared"] == summary["cycles"]
+
+
+def test_an_altered_command_is_found_and_named(capsys, tmp_path):
+    log, _ = _run(capsys, tmp_path, "benchmark2d", "--set", "tf=0.3")
+    bad = tmp_path / "altered.mcap"
+    _copy_with(log, bad, change_cycle=123)
+    assert main(["verify", str(bad), "--json"]) == 4
+    mismatch = json.loads(capsys.readouterr().out)["first_mismatch"]
+    assert mismatch["cycle"] == 123 and mismatch["field"] == "u.u1"
+    assert mismatch["logged"] != mismatch["replayed"]
+
+
+def test_a_different_gain_table_is_refused(capsys, tmp_path):
+    log, _ = _run(capsys, tmp_path, "benchmark2d", "--set", "tf=0.3")
+    other, _ = _run(capsys, tmp_path, "benchmark2d", "--set", "tf=0.3", "--set", "n_terms=4",
+                    name="other")
+    with open(other, "rb") as fh:
+        gains = next(make_reader(fh).iter_attachments()).data
+    swapped = tmp_path / "swapped.mcap"
+    _copy_with(log, swapped, attachment=gains)
+    assert main(["verify", str(swapped)]) == 2
+    assert "differs from the expected" in capsys.readouterr().err
+
+
+def test_inspect_matches_the_run_summary_keys(capsys, tmp_path):
+    log, summary = _run(capsys, tmp_path, "benchmark2d", "--set", "tf=0.5")
+    assert main(["inspect", str(log), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    for key in ("scenario", "controller", "cycles", "dt"):
+        assert info[key] == summary[key], key
+    assert info["gain_table"]["hash"] == summary["gain_table"]["hash"]
+    assert info["channels"]["/fsw/command"]["messages"] == summary["cycles"]
+    assert info["timing"]["median_us"] == pytest.approx(summary["timing"]["median_us"])
+
+
+def test_inspect_recovers_a_truncated_log_with_a_distinct_exit_code(capsys, tmp_path):
+    log, summary = _run(capsys, tmp_path, "benchmark2d", "--set", "tf=1.0", "--flush-every", "50")
+    data = log.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 2])
+    assert main(["inspect", str(cut), "--json"]) == 5
+    info = json.loads(capsys.readouterr().out)
+    assert info["log"]["complete"] is False
+    assert 0 < info["log"]["recovered_cycles"] < summary["cycles"]
+    assert info["scenario"] == "benchmark2d"
+
+
+def test_inspect_of_garbage_is_a_clear_error(capsys, tmp_path):
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"not an mcap file at all")
+    assert main(["inspect", str(junk)]) == 2
+    assert "no readable MCAP record" in capsys.readouterr().err
