@@ -83,6 +83,21 @@ def _parser() -> argparse.ArgumentParser:
     ver.add_argument("log", type=Path)
     ver.add_argument("--json", action="store_true")
 
+    plot = sub.add_parser("plot", help="PNG figures of one or more logs (and their differences)")
+    plot.add_argument("logs", type=Path, nargs="+")
+    plot.add_argument("--out", type=Path, required=True, help="output directory")
+
+    cmp_ = sub.add_parser("compare", help="side-by-side table of two logs")
+    cmp_.add_argument("log_a", type=Path)
+    cmp_.add_argument("log_b", type=Path)
+    cmp_.add_argument("--plot", type=Path, metavar="DIR", help="also plot the differences into DIR")
+    cmp_.add_argument("--json", action="store_true")
+
+    exp = sub.add_parser("export", help="one table per channel of a log (CSV or Parquet)")
+    exp.add_argument("log", type=Path)
+    exp.add_argument("--format", choices=("csv", "parquet"), default="csv")
+    exp.add_argument("--out", type=Path, required=True, help="output directory")
+
     sub.add_parser("scenarios", help="list the built-in scenarios")
     return parser
 
@@ -291,6 +306,44 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     return EXIT_OK if mismatch is None else EXIT_VERIFY_MISMATCH
 
 
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from replay.log_reader import read_log
+    from replay.plots import plot_logs
+
+    for path in plot_logs([read_log(p) for p in args.logs], args.out):
+        print(path)
+    return EXIT_OK
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from replay.compare import compare_logs, format_compare
+    from replay.log_reader import read_log
+    from telemetry.jsonsafe import dumps
+
+    a, b = read_log(args.log_a), read_log(args.log_b)
+    rows = compare_logs(a, b)
+    if args.json:
+        print(dumps({"a": str(args.log_a), "b": str(args.log_b),
+                     "rows": [{"quantity": k, "a": va, "b": vb} for k, va, vb in rows]}))
+    else:
+        print(format_compare(rows, (args.log_a.name, args.log_b.name)))
+    if args.plot is not None:
+        from replay.plots import plot_logs
+
+        plot_logs([a, b], args.plot)
+    return EXIT_OK
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from replay.export import export_log
+    from replay.log_reader import read_log
+
+    log = read_log(args.log)
+    for path in export_log(log, args.out, args.format):
+        print(path)
+    return EXIT_OK if log.complete else EXIT_LOG_DAMAGED
+
+
 def _cmd_scenarios(_args: argparse.Namespace) -> int:
     from sim.scenario import builtin_names
 
@@ -304,7 +357,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     pin_single_thread()
     handlers = {"run": _cmd_run, "design": _cmd_design, "sweep": _cmd_sweep,
-                "inspect": _cmd_inspect, "verify": _cmd_verify, "scenarios": _cmd_scenarios}
+                "inspect": _cmd_inspect, "verify": _cmd_verify, "export": _cmd_export,
+                "plot": _cmd_plot, "compare": _cmd_compare,
+                "scenarios": _cmd_scenarios}
     try:
         return handlers[args.command](args)
     except (ConfigError, GainTableError, LogError) as exc:

@@ -107,3 +107,52 @@ def test_inspect_of_garbage_is_a_clear_error(capsys, tmp_path):
     junk.write_bytes(b"not an mcap file at all")
     assert main(["inspect", str(junk)]) == 2
     assert "no readable MCAP record" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("fmt", ["csv", "parquet"])
+def test_export_round_trips_the_numbers(capsys, tmp_path, fmt):
+    log, summary = _run(capsys, tmp_path, "benchmark2d", "--set", "tf=0.2")
+    out = tmp_path / "export"
+    assert main(["export", str(log), "--format", fmt, "--out", str(out)]) == 0
+    capsys.readouterr()
+    with open(log, "rb") as fh:
+        logged = sorted((m.sequence, json.loads(m.data)["u"]["u1"])
+                        for _, ch, m in make_reader(fh).iter_messages() if ch.topic == "/fsw/command")
+    if fmt == "csv":
+        import csv
+        with open(out / "fsw_command.csv") as fh:
+            rows = list(csv.DictReader(fh))
+        exported = [(int(r["cycle"]), float(r["u.u1"])) for r in rows]
+    else:
+        import pyarrow.parquet as pq
+        t = pq.read_table(out / "fsw_command.parquet").to_pydict()
+        exported = list(zip(t["cycle"], t["u.u1"]))
+    assert exported == logged and len(exported) == summary["cycles"]
+    assert (out / f"truth_state.{fmt}").is_file() and (out / f"fsw_terms.{fmt}").is_file()
+
+
+def test_plot_and_compare_produce_figures_and_a_table(capsys, tmp_path):
+    a, _ = _run(capsys, tmp_path, "benchmark2d", "--set", "tf=0.5", name="a")
+    b, _ = _run(capsys, tmp_path, "benchmark2d", "--set", "tf=0.5", "--controller", "fsdre", name="b")
+    out = tmp_path / "plots"
+    assert main(["plot", str(a), str(b), "--out", str(out)]) == 0
+    pngs = sorted(p.name for p in out.glob("*.png"))
+    # per log: states+commands and timing; θ-D also its terms; plus one difference figure
+    assert len(pngs) == 2 + 1 + 2 + 1 and "diff_1_vs_0.png" in pngs
+    assert all((out / p).stat().st_size > 10_000 for p in pngs)
+    capsys.readouterr()
+    assert main(["compare", str(a), str(b), "--json"]) == 0
+    rows = {r["quantity"]: (r["a"], r["b"]) for r in json.loads(capsys.readouterr().out)["rows"]}
+    assert rows["controller"] == ("thetad", "fsdre")
+    assert rows["timing.median_us"][1] > rows["timing.median_us"][0]
+
+
+@pytest.mark.slow
+def test_plots_for_the_aerospace_scenarios(capsys, tmp_path):
+    rlv, _ = _run(capsys, tmp_path, "rlv", "--set", "t_max=5.0")
+    j2, _ = _run(capsys, tmp_path, "j2formation", "--set", 'horizon="0.1T"')
+    out = tmp_path / "plots"
+    assert main(["plot", str(rlv), str(j2), "--out", str(out)]) == 0
+    names = {p.name for p in out.glob("*.png")}
+    assert any(n.endswith("_trajectory.png") for n in names)
+    assert any(n.endswith("_orbits.png") for n in names)

@@ -1,0 +1,124 @@
+"""``thetad plot LOG [LOG2 ...] --out DIR``: PNG figures like the seed's, headless (Agg).
+
+Per log: truth states over time (the RLV: altitude and flight-path angle over downrange; orbits:
+both bodies in 3-D), commands, each θ-D term's share of the command, and the control-step time.
+With several logs of the same plant: the differences of commands and states against the first
+(e.g. θ-D − FSDRE).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from replay.export import channel_tables
+from replay.log_reader import RunLog
+
+
+def _series(log: RunLog, topic: str, field: str) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    rows = sorted(log.messages.get(topic, []), key=lambda m: m["cycle"])
+    t = np.array([m["t_ns"] for m in rows], dtype=float) / 1e9
+    names = list(rows[0][field]) if rows else []
+    return t, {n: np.array([np.nan if m[field][n] is None else m[field][n] for m in rows]) for n in names}
+
+
+def _label(log: RunLog) -> str:
+    run = log.run
+    return f"{run.get('scenario', '?')} / {run.get('controller', '?')}"
+
+
+def plot_logs(logs: list[RunLog], out_dir: Path) -> list[Path]:
+    """Write the figures; returns their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+
+    def save(fig, name: str) -> None:
+        path = out_dir / name
+        fig.tight_layout()
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        written.append(path)
+
+    for i, log in enumerate(logs):
+        tag = f"{i}_{log.run.get('scenario', 'run')}_{log.run.get('controller', '')}"
+        label = _label(log)
+        t, states = _series(log, "/truth/state", "state")
+        _, commands = _series(log, "/fsw/command", "u")
+        if "X" in states and "h" in states:                     # RLV: the seed's Figures 3.2–3.4
+            fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+            axes[0].plot(states["X"], states["h"], label=label)
+            axes[0].set(xlabel="downrange X [ft]", ylabel="altitude h [ft]", title="altitude")
+            axes[1].plot(states["X"], np.degrees(states["gamma"]), label=label)
+            axes[1].set(xlabel="downrange X [ft]", ylabel="flight-path angle [deg]",
+                        title="flight-path angle")
+            for ax in axes:
+                ax.grid(alpha=0.3)
+                ax.legend()
+            save(fig, f"{tag}_trajectory.png")
+        if "chief_rx" in states:                                # orbits in 3-D (ECI, km)
+            fig = plt.figure(figsize=(6, 6))
+            ax = fig.add_subplot(projection="3d")
+            for body in ("chief", "deputy"):
+                ax.plot(states[f"{body}_rx"], states[f"{body}_ry"], states[f"{body}_rz"], label=body)
+            ax.set(xlabel="X [km]", ylabel="Y [km]", zlabel="Z [km]", title=f"{label}: ECI orbits")
+            ax.legend()
+            save(fig, f"{tag}_orbits.png")
+        fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+        for name, values in states.items():
+            axes[0].plot(t, values, label=name)
+        axes[0].set(ylabel="truth state [state units]", title=f"{label}: states")
+        for name, values in commands.items():
+            axes[1].plot(t, values, label=name)
+        axes[1].set(xlabel="simulation time [s]", ylabel="command [control units]", title="commands")
+        for ax in axes:
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7, ncol=3)
+        save(fig, f"{tag}_states_commands.png")
+        rows = sorted(log.messages.get("/fsw/terms", []), key=lambda m: m["cycle"])
+        if rows and len(rows[0]["contributions"]) > 1:
+            contrib = np.array([m["contributions"] for m in rows], dtype=float)   # (K, terms, m)
+            fig, ax = plt.subplots(figsize=(9, 4))
+            for n in range(contrib.shape[1]):
+                ax.plot(t[: len(contrib)], contrib[:, n, 0], label=f"T{n} share of u[0]")
+            ax.set(xlabel="simulation time [s]", ylabel="control units",
+                   title=f"{label}: θ-D terms' shares of the first command")
+            ax.grid(alpha=0.3)
+            ax.legend()
+            save(fig, f"{tag}_terms.png")
+        timing = sorted(log.messages.get("/fsw/timing", []), key=lambda m: m["cycle"])
+        if timing:
+            fig, ax = plt.subplots(figsize=(9, 3.5))
+            ax.plot([m["step_ns"] / 1e3 for m in timing], lw=0.6, label="control step")
+            ax.axhline(timing[0]["budget_ns"] / 1e3, color="r", ls="--", label="budget")
+            ax.set(xlabel="cycle", ylabel="µs", yscale="log", title=f"{label}: control-step time")
+            ax.legend()
+            save(fig, f"{tag}_timing.png")
+    if len(logs) > 1:
+        base_t, base_u = _series(logs[0], "/fsw/command", "u")
+        _, base_x = _series(logs[0], "/truth/state", "state")
+        for j, other in enumerate(logs[1:], start=1):
+            _, u = _series(other, "/fsw/command", "u")
+            _, x = _series(other, "/truth/state", "state")
+            if set(u) != set(base_u):                 # different plants: nothing to subtract
+                continue
+            n = min(len(base_t), *(len(v) for v in u.values()))
+            fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+            for name in base_u:
+                axes[0].plot(base_t[:n], u[name][:n] - base_u[name][:n], label=name)
+            for name in base_x:
+                if name in x:
+                    axes[1].plot(base_t[:n], x[name][:n] - base_x[name][:n], label=name)
+            axes[0].set(ylabel="command difference", title=f"{_label(other)} − {_label(logs[0])}")
+            axes[1].set(xlabel="simulation time [s]", ylabel="state difference")
+            for ax in axes:
+                ax.grid(alpha=0.3)
+                ax.legend(fontsize=7, ncol=3)
+            save(fig, f"diff_{j}_vs_0.png")
+    return written
