@@ -166,10 +166,6 @@ class FlightSoftware:
         self._cycle += 1
         return command, record
 
-    def safe_command(self) -> np.ndarray:
-        """The command of the SAFE mode: zero (no actuation), control units."""
-        return np.zeros(self.plant.m)
-
 
 def hold_step(u: np.ndarray, n_terms: int) -> StepResult:
     """A step result that holds the command ``u`` without running the law (zero terms used)."""

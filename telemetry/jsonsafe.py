@@ -15,20 +15,7 @@ import numpy as np
 
 def to_jsonable(value: Any) -> Any:
     """A structure of dict/list/str/int/float/bool/None equal to ``value``, non-finite → None."""
-    if isinstance(value, dict):
-        return {str(k): to_jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [to_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return to_jsonable(value.tolist())
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        f = float(value)
-        return f if math.isfinite(f) else None
-    return value
+    return _walk(value, "", [])
 
 
 def dumps(value: Any, **kwargs: Any) -> str:

@@ -45,9 +45,8 @@ class FsdreLaw:
         try:
             p = frozen_finite_horizon_riccati(a, b, tab["q"], self._r, tab["s_f"], tau_s)
         except (np.linalg.LinAlgError, ValueError):
-            u = self._last_u.copy()
-            return StepResult(u, u[None, :].copy(), 0, norms, GUARD_SOLVE_FAILED)
-        if not np.all(np.isfinite(p)):
+            p = None
+        if p is None or not np.all(np.isfinite(p)):
             u = self._last_u.copy()
             return StepResult(u, u[None, :].copy(), 0, norms, GUARD_SOLVE_FAILED)
         norms[0] = np.linalg.norm(p)
