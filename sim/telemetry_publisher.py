@@ -24,6 +24,12 @@ class CyclePublisher:
         self._u_names = control_names
         self._truth_frame = truth_frame
         self._budget_ns = budget_ns
+        # orbit scenarios: every body as foxglove.PoseInFrame and foxglove.FrameTransform (ECI)
+        self._bodies = [name[:-3] for name in truth_names if name.endswith("_rx")]
+        if self._bodies:
+            sink.add_foreign_channel(msg.FRAME_TRANSFORM, "/tf")
+            for body in self._bodies:
+                sink.add_foreign_channel(msg.POSE_IN_FRAME, f"/poses/{body}")
 
     def cycle(self, k: int, t_ns: int, truth_state: np.ndarray, frame: SensorFrame,
               command: ActuatorCommand, u_applied: np.ndarray, record: CycleRecord,
@@ -47,6 +53,21 @@ class CyclePublisher:
         pub(msg.TIMING, k, t_ns, {"step_ns": record.step_ns, "budget_ns": self._budget_ns,
                                   "event": record.event})
         pub(msg.COST, k, t_ns, {"state": state_cost, "control": control_cost})
+        if self._bodies:
+            self._poses(k, t_ns, truth_state)
+
+    def _poses(self, k: int, t_ns: int, truth_state: np.ndarray) -> None:
+        stamp = msg.foxglove_time(t_ns)
+        unit = {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
+        for body in self._bodies:
+            i = self._truth_names.index(f"{body}_rx")
+            pos = dict(zip("xyz", truth_state[i:i + 3].tolist()))
+            self.sink.publish_raw("/tf", k, t_ns, {"timestamp": stamp, "parent_frame_id": "eci",
+                                                   "child_frame_id": body, "translation": pos,
+                                                   "rotation": unit})
+            self.sink.publish_raw(f"/poses/{body}", k, t_ns, {
+                "timestamp": stamp, "frame_id": "eci",
+                "pose": {"position": pos, "orientation": unit}})
 
     def event(self, cycle: int, t_ns: int, kind: str, detail: str) -> None:
         """Publish one event (slip, degradation, mode change)."""

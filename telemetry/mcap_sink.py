@@ -39,6 +39,7 @@ class McapSink:
         self._writer = Writer(self._fh, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library="thetad")
         self._channels: dict[str, int] = {}
+        self._foreign_schemas: dict[str, int] = {}
         for mtype in ALL_TYPES:
             schema_id = self._writer.register_schema(mtype.name, "jsonschema", mtype.schema_json())
             self._channels[mtype.topic] = self._writer.register_channel(
@@ -49,6 +50,20 @@ class McapSink:
         self.messages = 0
         self._last_flush_cycle = 0
         self._closed = False
+
+    def add_foreign_channel(self, ftype, topic: str) -> None:
+        """Register a channel with a well-known (Foxglove) schema under ``topic``."""
+        if ftype.name not in self._foreign_schemas:
+            self._foreign_schemas[ftype.name] = self._writer.register_schema(
+                ftype.name, "jsonschema", ftype.schema_json())
+        self._channels[topic] = self._writer.register_channel(
+            topic, "json", self._foreign_schemas[ftype.name])
+
+    def publish_raw(self, topic: str, cycle: int, t_ns: int, payload: dict[str, Any]) -> None:
+        """Write a message on a foreign-schema channel exactly as given (no cycle/t_ns fields)."""
+        self._writer.add_message(self._channels[topic], log_time=int(t_ns), data=encode_message(payload),
+                                 publish_time=int(t_ns), sequence=int(cycle))
+        self.messages += 1
 
     def attach(self, name: str, data: bytes, media_type: str = "application/octet-stream") -> None:
         """Store a file (e.g. the gain table the flight software booted from) in the log."""

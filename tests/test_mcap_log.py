@@ -68,3 +68,17 @@ def test_the_cli_logs_by_default_and_reports_it(capsys, tmp_path):
     log = json.loads(capsys.readouterr().out)["log"]
     assert code == 0 and log["path"].endswith("run.mcap") and log["messages"] >= 600
     assert (tmp_path / "run.mcap").stat().st_size == log["bytes"]
+
+
+def test_orbit_runs_carry_foxglove_poses_and_transforms(tmp_path):
+    scenario = load_scenario("j2formation", {"horizon": "0.05T"})
+    res = run_scenario(scenario, tmp_path / "g.npz", log_path=tmp_path / "run.mcap")
+    _, messages = _read(tmp_path / "run.mcap")
+    schemas = {topic: name for topic, name, *_ in messages}
+    assert schemas["/tf"] == "foxglove.FrameTransform"
+    assert schemas["/poses/chief"] == schemas["/poses/deputy"] == "foxglove.PoseInFrame"
+    poses = [b for topic, _, _, _, b in messages if topic == "/poses/deputy"]
+    assert len(poses) == res.u.shape[0]
+    first = poses[0]["pose"]["position"]
+    i = res.truth_state_names.index("deputy_rx")
+    assert [first["x"], first["y"], first["z"]] == res.truth_state[0, i:i + 3].tolist()
