@@ -314,7 +314,6 @@ def load_scenario(name_or_path: str, overrides: dict[str, Any] | None = None) ->
             raise ConfigError(f"--set {head}.{next(iter(entries))}: '{head}' is not a table here")
         values[head] = {**current, **entries}
         overrides.setdefault(head, values[head])
-    values.setdefault("scenario", plant_cls.name)
     if values["scenario"] is None:
         values["scenario"] = plant_cls.name
     for key, (check, expect, _) in _KEYS.items():

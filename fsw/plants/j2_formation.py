@@ -59,8 +59,8 @@ class J2Tracking(Plant):
         self.mean_motion = math.sqrt(MU_KM3_S2 / self.p["chief_a_km"] ** 3)   # rad/s
         self.chief = np.array([self.p["chief_a_km"], 0.0, math.sqrt(MU_KM3_S2 * self.p["chief_a_km"]),
                                0.0, 0.5 * math.pi, 0.0])
-        self.t_s = 0.0
         self.reference_period_s = 2.0 * math.pi / self.mean_motion    # the chief's T, s
+        self._set_context(np.array(self.chief), 0.0)
 
     # --- reference ---------------------------------------------------------------------
     def reference(self, t_s: float) -> np.ndarray:
@@ -70,30 +70,32 @@ class J2Tracking(Plant):
         s, c = math.sin(psi), math.cos(psi)
         return np.array([0.5 * rd * s, rd * c, rd * s, 0.5 * rd * n * c, -rd * n * s, rd * n * c])
 
-    def reference_accel(self, t_s: float) -> np.ndarray:
-        """ρ̈_d (km/s²) of the PCO."""
-        return -self.mean_motion ** 2 * self.reference(t_s)[:3]
-
     # --- flight-side hooks -------------------------------------------------------------
     def prepare(self, frame: SensorFrame) -> np.ndarray:
         """Tracking error from a 12-value measurement; keeps the chief parameters and t."""
-        self.t_s = frame.t_ns * 1e-9
-        self.chief = np.asarray(frame.x[6:12], dtype=float)
-        return np.asarray(frame.x[:6], dtype=float) - self.reference(self.t_s)
+        self._set_context(np.asarray(frame.x[6:12], dtype=float), frame.t_ns * 1e-9)
+        return np.asarray(frame.x[:6], dtype=float) - self._ref
 
     def feedforward(self) -> np.ndarray:
-        """u_ff = ρ̈_d − a_XW(ρ_d, ρ̇_d): the acceleration that keeps the deputy on the reference."""
-        ref = self.reference(self.t_s)
-        return self.reference_accel(self.t_s) - relative_acceleration(self.chief, ref[:3], ref[3:])
+        """u_ff = ρ̈_d − a_XW(ρ_d, ρ̇_d): the acceleration that keeps the deputy on the reference
+        (the PCO's ρ̈_d = −n² ρ_d)."""
+        ref = self._ref
+        return -self.mean_motion ** 2 * ref[:3] - relative_acceleration(self.chief, ref[:3], ref[3:])
 
     # --- the SDC model ------------------------------------------------------------------
-    def _context(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        omega, alpha = frame_rates(self.chief)
-        zax = lvlh_polar_axis(self.chief[4], self.chief[5])
-        p_d = np.array([self.chief[0], 0.0, 0.0]) + self.reference(self.t_s)[:3]
+    def _set_context(self, chief: np.ndarray, t_s: float) -> None:
+        """Everything A(e) and f(e) need that depends on the chief and t, not on e: computed once
+        per cycle (by :meth:`prepare`), not once per call."""
+        self.chief, self.t_s = chief, t_s
+        self._ref = self.reference(t_s)
+        omega, alpha = frame_rates(chief)
         wx = cross_matrix(omega)
-        k = -cross_matrix(alpha) - wx @ wx
-        return k, wx, zax, p_d
+        self._ctx = (-cross_matrix(alpha) - wx @ wx, wx, lvlh_polar_axis(chief[4], chief[5]),
+                     np.array([chief[0], 0.0, 0.0]) + self._ref[:3])
+
+    def _context(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(K, [ω×], polar axis in LVLH, P_d) for the current chief and t."""
+        return self._ctx
 
     def _gamma(self, e_rho: np.ndarray, zax: np.ndarray, p_d: np.ndarray) -> np.ndarray:
         if self.p["rank_one"] != 0.0:
