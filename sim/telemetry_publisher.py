@@ -38,9 +38,10 @@ class CyclePublisher:
         pub = self.sink.publish
         pub(msg.TRUTH_STATE, k, t_ns, {"frame": self._truth_frame,
                                        "state": dict(zip(self._truth_names, truth_state.tolist()))})
-        pub(msg.SENSOR_FRAME, k, t_ns, {"valid": bool(frame.valid),
-                                        "x": dict(zip(self._meas_names, frame.x.tolist())),
-                                        "schedule": frame.schedule})
+        sensed = {"valid": bool(frame.valid), "x": dict(zip(self._meas_names, frame.x.tolist()))}
+        if frame.schedule is not None:      # absent for time-scheduled plants (keeps the fast path)
+            sensed["schedule"] = frame.schedule
+        pub(msg.SENSOR_FRAME, k, t_ns, sensed)
         pub(msg.COMMAND, k, t_ns, {"u": dict(zip(self._u_names, command.u.tolist())),
                                    "u_applied": dict(zip(self._u_names, u_applied.tolist()))})
         step = record.step

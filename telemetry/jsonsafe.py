@@ -11,6 +11,7 @@ import math
 from typing import Any
 
 import numpy as np
+import orjson
 
 
 def to_jsonable(value: Any) -> Any:
@@ -47,14 +48,15 @@ def encode_message(payload: dict[str, Any]) -> bytes:
     """Strict JSON bytes of a telemetry message; non-finite floats become null and their paths
     are listed under ``_nonfinite``.
 
-    Fast path: a payload of plain Python values with finite floats goes straight to
-    ``json.dumps``; only a payload it refuses (NaN/inf, numpy integers, arrays) is walked."""
-    try:
-        return json.dumps(payload, allow_nan=False, separators=(",", ":")).encode()
-    except (ValueError, TypeError):
-        pass
+    Fast path: orjson (shortest round-trip float text, numpy arrays and scalars natively). orjson
+    writes NaN/inf as ``null`` without telling, so an output that contains ``null`` at all is
+    re-encoded through the walk, which records the paths of the non-finite floats (a genuine
+    ``None`` in the payload takes the slow path too, and gets no flag)."""
+    data = orjson.dumps(payload, option=orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS)
+    if b"null" not in data:
+        return data
     bad: list[str] = []
     obj = _walk(payload, "", bad)
     if bad:
         obj["_nonfinite"] = bad
-    return json.dumps(obj, allow_nan=False, separators=(",", ":")).encode()
+    return orjson.dumps(obj)

@@ -56,7 +56,8 @@ SENSOR_FRAME = MessageType("thetad.SensorFrame", "/fsw/sensor",
                            {"valid": {"type": "boolean"},
                             "x": _named("measured vector by name, measurement units"),
                             "schedule": {"type": ["number", "null"],
-                                         "description": "gain-schedule value (RLV: downrange, ft)"}})
+                                         "description": "gain-schedule value (RLV: downrange, ft); "
+                                                        "absent for time-scheduled plants"}})
 COMMAND = MessageType("thetad.Command", "/fsw/command", "actuator command issued and applied",
                       {"u": _named("command as issued, control units"),
                        "u_applied": _named("input the truth integrated (after the actuator model)")})
