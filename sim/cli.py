@@ -55,8 +55,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--no-log", action="store_true", help="do not write the MCAP log")
     run.add_argument("--rrd", type=Path, metavar="RUN.rrd",
                      help="save a Rerun recording of the run with a default blueprint")
-    run.add_argument("--mavlink", metavar="tlog:PATH",
-                     help="frame every command as MAVLink 2 HIL_ACTUATOR_CONTROLS into a .tlog")
+    run.add_argument("--mavlink", metavar="tlog:PATH|udp:HOST:PORT",
+                     help="frame every command as MAVLink 2 HIL_ACTUATOR_CONTROLS into a .tlog "
+                          "or to a UDP peer (non-blocking, drops counted)")
     run.add_argument("--flush-every", type=int, default=100, metavar="N",
                      help="close an MCAP chunk every N cycles (a crash loses at most N)")
 
@@ -159,25 +160,27 @@ def _cmd_run(args: argparse.Namespace) -> int:
         _check_writable(log_path)
     if args.flush_every < 1:
         raise ConfigError(f"--flush-every {args.flush_every}: expected an integer >= 1")
-    tlog_path = None
-    if args.mavlink is not None:
-        kind, _, target = args.mavlink.partition(":")
-        if kind != "tlog" or not target:
-            raise ConfigError(f"--mavlink {args.mavlink!r}: expected tlog:PATH (udp: is not "
-                              f"available yet)")
-        tlog_path = Path(target)
-        _check_writable(tlog_path)
+    mavlink = args.mavlink
+    if mavlink is not None:
+        from telemetry.mavlink_commands import parse_output
+
+        try:
+            kind, target = parse_output(mavlink)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+        if kind == "tlog":
+            _check_writable(Path(target))
     if args.rrd is not None:
         _check_writable(args.rrd)
     try:
         if args.gains is not None:
             result = run_scenario(scenario, args.gains, design=False, progress=progress,
                                   log_path=log_path, flush_every=args.flush_every,
-                                  mavlink_tlog=tlog_path)
+                                  mavlink=mavlink)
         else:
             result = run_scenario(scenario, out_dir / "gains.npz", design=True, progress=progress,
                                   log_path=log_path, flush_every=args.flush_every,
-                                  mavlink_tlog=tlog_path)
+                                  mavlink=mavlink)
     finally:
         if progress is not None:
             progress.close()

@@ -33,7 +33,7 @@ from sim.scenario import Scenario
 from sim.actuators import ActuatorModel
 from sim.faults import FaultPlan
 from sim.telemetry_publisher import CyclePublisher
-from telemetry.mavlink_tlog import MavlinkTlog
+from telemetry.mavlink_commands import CommandFramer
 from telemetry.mcap_sink import McapSink
 from sim.lockstep import ThreadLockstep
 from sim.pacing import Pacer
@@ -241,12 +241,35 @@ def run_metadata(scenario: Scenario, table: GainTable) -> dict[str, dict[str, st
     }
 
 
+def load_table_for(scenario: Scenario, gains_path: str | os.PathLike[str]) -> GainTable:
+    """Load the gain table the flight software boots from; its grid must be the scenario's."""
+    table = gain_table.load(Path(gains_path))
+    if table.dt_ns != scenario.dt_ns or table.tf_ns != scenario.tf_ns:
+        raise ConfigError(f"gain table '{gains_path}': grid dt={table.dt_ns}, tf={table.tf_ns} "
+                          f"(nano-units) does not match the scenario's dt={scenario.dt_ns}, "
+                          f"tf={scenario.tf_ns}")
+    return table
+
+
+def build_executive(scenario: Scenario, table: GainTable) -> FlightExecutive:
+    """The flight side of a run: flight software (law, budget) under its executive, built from
+    the scenario's configuration and the loaded gain table. Used in-process and by ``hil-fsw``."""
+    period_ns = flight_period_ns(scenario)
+    budget = CycleBudget(scenario.budget_ns_for(period_ns), scenario["overrun"])
+    fsw = FlightSoftware(scenario.plant, table, scenario["controller"], settings_of(scenario),
+                         budget=budget)
+    return FlightExecutive(fsw, _optional_rate(scenario, "telemetry_rate"),
+                           _optional_rate(scenario, "mode_rate"),
+                           scenario["safe_after_invalid"], period_ns=period_ns)
+
+
 def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
                  design: bool = True,
                  progress: Callable[[int, int], None] | None = None,
                  log_path: str | os.PathLike[str] | None = None,
                  flush_every: int = 100,
-                 mavlink_tlog: str | os.PathLike[str] | None = None) -> RunResult:
+                 mavlink_tlog: str | os.PathLike[str] | None = None,
+                 mavlink: str | None = None) -> RunResult:
     """Run one scenario end to end.
 
     Parameters
@@ -263,6 +286,8 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
         Write every cycle to this MCAP file (flushed every ``flush_every`` cycles).
     mavlink_tlog : path-like, optional
         Frame every command as MAVLink 2 HIL_ACTUATOR_CONTROLS into this .tlog.
+    mavlink : str, optional
+        The same onto ``"tlog:PATH"`` or ``"udp:HOST:PORT"`` (non-blocking; drops counted).
 
     Raises
     ------
@@ -276,16 +301,9 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
     substeps = truth_substeps_of(scenario)
     if design:
         gain_table.save(design_for(scenario), gains_path)
-    table = gain_table.load(Path(gains_path))
-    if table.dt_ns != scenario.dt_ns or table.tf_ns != scenario.tf_ns:
-        raise ConfigError(f"gain table '{gains_path}': grid dt={table.dt_ns}, tf={table.tf_ns} "
-                          f"(nano-units) does not match the scenario's dt={scenario.dt_ns}, "
-                          f"tf={scenario.tf_ns}")
-    budget = CycleBudget(scenario.budget_ns_for(period_ns), scenario["overrun"])
-    fsw = FlightSoftware(plant, table, scenario["controller"], settings_of(scenario), budget=budget)
-    executive = FlightExecutive(fsw, _optional_rate(scenario, "telemetry_rate"),
-                                _optional_rate(scenario, "mode_rate"),
-                                scenario["safe_after_invalid"], period_ns=period_ns)
+    table = load_table_for(scenario, gains_path)
+    executive = build_executive(scenario, table)
+    budget = executive.fsw.budget
     w = weights_of(scenario)
     truth = make_truth(scenario, substeps)
     sensor = SensorModel.from_config(plant.measurement_size or plant.n, scenario["sensor"])
@@ -305,8 +323,14 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
             tuple(getattr(plant, "measurement_names", None) or plant.state_names),
             plant.control_names, getattr(truth, "frame", "plant"), budget.budget_ns)
     faults = FaultPlan(scenario["faults"])
-    tlog = (MavlinkTlog(mavlink_tlog, lockstep=scenario["pacing"] == "lockstep")
-            if mavlink_tlog is not None else None)
+    if mavlink_tlog is not None:
+        mavlink = f"tlog:{mavlink_tlog}"
+    framer = None
+    if mavlink is not None:
+        try:
+            framer = CommandFramer.open(mavlink, lockstep=scenario["pacing"] == "lockstep")
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
     t_ns: list[int] = []
     xs: list[np.ndarray] = []
     truth_states: list[np.ndarray] = []
@@ -326,8 +350,8 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
             schedules.append(np.nan if schedule is None else schedule)
             frame = sensor.measure(t_k, x_meas, schedule)
             command = executive.tick(frame) if link is None else link.exchange(frame, k)
-            if tlog is not None:
-                tlog.command(t_k, command.u)
+            if framer is not None:
+                framer.command(t_k, command.u)
             u_k = actuator.apply(command.u, period_ns)
             u_applied.append(u_k)
             truth.propagate(u_k, period_ns)
@@ -351,8 +375,8 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
             link.close()
         if sink is not None:
             sink.close()
-        if tlog is not None:
-            tlog.close()
+        if framer is not None:
+            framer.close()
     x_f = truth.terminal_state()
     t_ns.append(k * period_ns)
     xs.append(truth.measurement()[0])
@@ -379,5 +403,7 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
         truth_state_names=tuple(truth.state_names), truth_state_units=tuple(truth.state_units),
         schedule=np.asarray(schedules),
         outcome=truth.outcome(), x_final=np.asarray(x_f),
-        log={"path": str(log_path), "messages": sink.messages,
-             "bytes": Path(log_path).stat().st_size} if sink is not None else {})
+        log={**({"path": str(log_path), "messages": sink.messages,
+                 "bytes": Path(log_path).stat().st_size} if sink is not None else {}),
+             **({"mavlink": {"target": mavlink, "frames": framer.frames,
+                             "dropped": framer.dropped}} if framer is not None else {})})

@@ -8,7 +8,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from sim.harness import run_scenario
 from sim.scenario import load_scenario
-from telemetry.mavlink_tlog import LOCKSTEP_FLAG
+from telemetry.mavlink_commands import LOCKSTEP_FLAG
 
 
 def _records(path):
@@ -66,3 +66,51 @@ def test_a_corrupted_frame_is_rejected_by_crc_and_counted(tmp_path):
     decoded = [m for m in parser.parse_buffer(stream) or [] if m.get_type() != "BAD_DATA"]
     assert len(decoded) == len(records) - 1
     assert parser.total_receive_errors >= 1
+
+
+def test_commands_stream_to_a_udp_peer(tmp_path):
+    import socket
+
+    peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    peer.bind(("127.0.0.1", 0))
+    peer.settimeout(2.0)
+    peer.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+    port = peer.getsockname()[1]
+    scenario = load_scenario("benchmark2d", {"tf": 0.2})
+    res = run_scenario(scenario, tmp_path / "g.npz", mavlink=f"udp:127.0.0.1:{port}")
+    parser = mavlink2.MAVLink(None)
+    controls = []
+    try:
+        while len(controls) < res.u.shape[0]:
+            for msg in parser.parse_buffer(peer.recv(4096)) or []:
+                if msg.get_type() == "HIL_ACTUATOR_CONTROLS":
+                    controls.append(msg.controls[:2])
+    finally:
+        peer.close()
+    assert res.log["mavlink"] == {"target": f"udp:127.0.0.1:{port}",
+                                  "frames": res.u.shape[0] + 1, "dropped": 0}   # + 1 heartbeat
+    assert np.array_equal(np.array(controls), res.u.astype(np.float32).astype(float))
+
+
+def test_a_udp_peer_that_is_not_there_costs_drops_not_a_stall(tmp_path):
+    import socket
+
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()                                           # nobody listens: ICMP port unreachable
+    res = run_scenario(load_scenario("benchmark2d", {"tf": 0.2}), tmp_path / "g.npz",
+                       mavlink=f"udp:127.0.0.1:{port}")
+    m = res.log["mavlink"]
+    assert m["frames"] + m["dropped"] == res.u.shape[0] + 1 and res.u.shape[0] == 200
+
+
+def test_a_bad_mavlink_target_is_refused_naming_it():
+    import pytest
+
+    from telemetry.mavlink_commands import parse_output
+
+    for bad in ("udp:localhost", "udp:host:99999", "serial:/dev/x", "tlog:"):
+        with pytest.raises(ValueError, match="expected tlog:PATH or udp:HOST:PORT"):
+            parse_output(bad)
+    assert parse_output("udp:127.0.0.1:14550") == ("udp", ("127.0.0.1", 14550))
