@@ -99,6 +99,33 @@ def _parser() -> argparse.ArgumentParser:
     exp.add_argument("--format", choices=("csv", "parquet"), default="csv")
     exp.add_argument("--out", type=Path, required=True, help="output directory")
 
+    hil_fsw = sub.add_parser("hil-fsw", help="HIL flight process: answer MAVLink frames over UDP")
+    hil_fsw.add_argument("scenario")
+    hil_fsw.add_argument("--gains", type=Path, required=True, help="gain table to boot from")
+    hil_fsw.add_argument("--listen", default="127.0.0.1:14560", metavar="HOST:PORT",
+                         help="UDP address to bind (port 0: a free one, printed on stdout)")
+    hil_fsw.add_argument("--idle-timeout", type=float, default=10.0, metavar="S",
+                         help="abort when no frame arrives for S seconds")
+    hil_sim = sub.add_parser("hil-sim", help="HIL truth process: drive a hil-fsw over UDP in lockstep")
+    hil_sim.add_argument("scenario")
+    hil_sim.add_argument("--connect", default="127.0.0.1:14560", metavar="HOST:PORT",
+                         help="the hil-fsw's UDP address")
+    hil_demo = sub.add_parser("hil", help="demo: start hil-fsw and hil-sim on loopback, one command")
+    hil_demo.add_argument("scenario")
+    hil_demo.add_argument("--out-dir", type=Path, default=None,
+                          help="where the gain table goes (default: runs/<scenario>-<controller>-hil)")
+    hil_demo.add_argument("--compare", action="store_true",
+                          help="also run in-process and report the differences")
+    for p in (hil_fsw, hil_sim, hil_demo):
+        p.add_argument("--controller", choices=("thetad", "fsdre"))
+        p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+        p.add_argument("--json", action="store_true", help="print one JSON summary object")
+    for p in (hil_sim, hil_demo):
+        p.add_argument("--timeout", type=float, default=1.0, metavar="S",
+                       help="lockstep: wait S seconds for each command before re-sending")
+        p.add_argument("--retries", type=int, default=3, metavar="N",
+                       help="re-send a frame N times before aborting the run")
+
     sub.add_parser("scenarios", help="list the built-in scenarios")
     return parser
 
@@ -209,6 +236,90 @@ def _check_writable(path: Path) -> None:
         raise ConfigError(f"--out {path}: cannot create the folder '{parent}': {exc.strerror}") from exc
     if path.is_dir() or not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
         raise ConfigError(f"--out {path}: not a writable file path")
+
+
+def _host_port(flag: str, value: str) -> tuple[str, int]:
+    host, _, port = value.rpartition(":")
+    if not host or not port.isdigit() or int(port) > 65535:
+        raise ConfigError(f"{flag} {value!r}: expected HOST:PORT (port 0-65535)")
+    return host, int(port)
+
+
+def _check_link_times(args: argparse.Namespace) -> None:
+    if not args.timeout > 0:
+        raise ConfigError(f"--timeout {args.timeout:g}: expected a positive number of seconds")
+    if args.retries < 0:
+        raise ConfigError(f"--retries {args.retries}: expected an integer >= 0")
+
+
+def _hil_output(args: argparse.Namespace, summary: dict) -> int:
+    from telemetry.jsonsafe import dumps
+
+    if args.json:
+        print(dumps(summary))
+    else:
+        h = summary["hil"]
+        print(f"hil {summary['scenario']} / {summary['controller']}: {h['cycles']} cycles, "
+              f"J = {summary['cost']:.6g}, {h['cycles_per_s']:.0f} cycles/s, round trip median "
+              f"{h['rtt_median_us']:.0f} us (p99 {h['rtt_p99_us']:.0f}, max {h['rtt_max_us']:.0f}), "
+              f"{h['retransmits']} re-sends")
+        for key in ("touchdown", "tracking"):
+            if key in summary:
+                print(f"  {key}: {summary[key]}")
+        if "vs_in_process" in summary:
+            print(f"  vs in-process: {summary['vs_in_process']}")
+    return EXIT_OK
+
+
+def _cmd_hil_fsw(args: argparse.Namespace) -> int:
+    from sim.hil import serve_flight
+    from sim.scenario import load_scenario
+    from telemetry.jsonsafe import dumps
+
+    host, port = _host_port("--listen", args.listen)
+    if not args.idle_timeout > 0:
+        raise ConfigError(f"--idle-timeout {args.idle_timeout:g}: expected a positive number of s")
+    scenario = load_scenario(args.scenario, _overrides(args.overrides, args.controller))
+    stats = serve_flight(scenario, args.gains, host, port, args.idle_timeout,
+                         ready=lambda p: print(f"listening on {host}:{p}", flush=True))
+    print(dumps(stats) if args.json else f"hil-fsw: {stats}", flush=True)
+    return EXIT_OK
+
+
+def _cmd_hil_sim(args: argparse.Namespace) -> int:
+    from sim.hil import UdpLink, run_truth, summarize_hil
+    from sim.scenario import load_scenario
+
+    host, port = _host_port("--connect", args.connect)
+    _check_link_times(args)
+    scenario = load_scenario(args.scenario, _overrides(args.overrides, args.controller))
+    link = UdpLink(host, port)
+    try:
+        run = run_truth(scenario, link, args.timeout, args.retries)
+    finally:
+        link.close()
+    return _hil_output(args, summarize_hil(scenario, run))
+
+
+def _cmd_hil(args: argparse.Namespace) -> int:
+    from sim.harness import design_for, run_scenario
+    from sim.hil import check_hil_scenario, compare_in_process, run_two_process, summarize_hil
+    from sim.scenario import load_scenario
+    from fsw.gains.table import save
+
+    _check_link_times(args)
+    scenario = load_scenario(args.scenario, _overrides(args.overrides, args.controller))
+    check_hil_scenario(scenario)
+    out_dir = args.out_dir or Path("runs") / f"{scenario['scenario']}-{scenario['controller']}-hil"
+    gains = out_dir / "gains.npz"
+    _check_writable(gains)
+    save(design_for(scenario), gains)
+    overrides = list(args.overrides) + ([f'controller="{args.controller}"'] if args.controller else [])
+    run = run_two_process(scenario, args.scenario, gains, overrides, args.timeout, args.retries)
+    summary = summarize_hil(scenario, run)
+    if args.compare:
+        summary["vs_in_process"] = compare_in_process(run, run_scenario(scenario, gains, design=False))
+    return _hil_output(args, summary)
 
 
 def _cmd_design(args: argparse.Namespace) -> int:
@@ -361,7 +472,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     pin_single_thread()
     handlers = {"run": _cmd_run, "design": _cmd_design, "sweep": _cmd_sweep,
                 "inspect": _cmd_inspect, "verify": _cmd_verify, "export": _cmd_export,
-                "plot": _cmd_plot, "compare": _cmd_compare,
+                "plot": _cmd_plot, "compare": _cmd_compare, "hil-fsw": _cmd_hil_fsw,
+                "hil-sim": _cmd_hil_sim, "hil": _cmd_hil,
                 "scenarios": _cmd_scenarios}
     try:
         return handlers[args.command](args)

@@ -1,0 +1,393 @@
+"""The two-process HIL-style mode: truth and flight software in separate processes, MAVLink over UDP.
+
+The truth side (``thetad hil-sim``) owns the truth, sensor and actuator models. Each cycle it
+sends the sensor frame as one datagram (:mod:`telemetry.mavlink_hil`) and waits, in lockstep, for
+the command that answers that frame's time; a missing answer is re-requested by re-sending the
+same frame (up to ``retries`` times, each waiting ``timeout_s``), then the run is aborted with
+:class:`~sim.lockstep.LockstepTimeout`. The flight side (``thetad hil-fsw``) boots its flight
+software from the gain-table file, answers every new frame with one command, answers a repeated
+frame with the command it already computed (it never steps twice for one frame), ignores frames
+older than the last, and stops on the truth's POWEROFF heartbeat or after ``idle_timeout_s``
+without a frame. Everything crossing the link is float32.
+
+:class:`FlightServer` is the flight side without its socket, so that the same exchange runs
+in-process (:class:`LoopbackLink`, the float32 reference of a two-process run) and over UDP
+(:class:`UdpLink`).
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from fsw.errors import ConfigError
+from fsw.executive import FlightExecutive
+from fsw.interfaces import SensorFrame
+from sim.actuators import ActuatorModel
+from sim.harness import (build_executive, flight_period_ns, load_table_for, make_truth,
+                         max_cycles_of, truth_substeps_of, weights_of)
+from sim.lockstep import LockstepTimeout
+from sim.scenario import Scenario
+from sim.sensors import SensorModel
+from telemetry.mavlink_hil import (FSW_SYSTEM_ID, MAX_STATE, SIM_SYSTEM_ID, HilCodec,
+                                   is_poweroff)
+
+
+class FlightServer:
+    """The flight side of the link: one datagram in, at most one datagram out.
+
+    Parameters
+    ----------
+    executive : FlightExecutive
+    n_measured : int
+        Length of the measured vector the plant expects.
+    """
+
+    def __init__(self, executive: FlightExecutive, n_measured: int) -> None:
+        self.executive = executive
+        self.n = n_measured
+        self.codec = HilCodec(FSW_SYSTEM_ID)
+        self.finished = False
+        self.counts: Counter[str] = Counter()
+        self._last_t_usec = -1
+        self._last_reply = b""
+
+    def handle(self, datagram: bytes) -> bytes | None:
+        """Process one datagram from the truth; return the reply to send (or None)."""
+        messages = self.codec.parse(datagram)
+        if any(is_poweroff(m) for m in messages):
+            self.finished = True
+            return None
+        state = self.codec.decode_state(messages, self.n)
+        if state is None:
+            if any(m.get_type() == "HEARTBEAT" for m in messages):
+                self.counts["heartbeats"] += 1
+                return self.codec.heartbeat()
+            return None
+        if state.t_usec == self._last_t_usec:
+            self.counts["repeated_frames"] += 1
+            return self._last_reply
+        if state.t_usec < self._last_t_usec:
+            self.counts["stale_frames"] += 1
+            return None
+        frame = SensorFrame(state.t_usec * 1000, state.x, state.valid, state.schedule)
+        command = self.executive.tick(frame)
+        self.counts["cycles"] += 1
+        self._last_t_usec = state.t_usec
+        self._last_reply = self.codec.command(state.t_usec, command.u)
+        return self._last_reply
+
+    def stats(self) -> dict:
+        """Counters and the control step's timing on the flight side."""
+        step_us = np.array([r.step_ns for r in self.executive.records], dtype=float) / 1e3
+        timing = ({"step_median_us": float(np.median(step_us)),
+                   "step_p99_us": float(np.percentile(step_us, 99)),
+                   "step_max_us": float(step_us.max())} if step_us.size else {})
+        return {"cycles": self.counts["cycles"], "repeated_frames": self.counts["repeated_frames"],
+                "stale_frames": self.counts["stale_frames"], "bad_frames": self.codec.bad_frames,
+                "unexpected_messages": self.codec.unexpected, **timing}
+
+
+class LoopbackLink:
+    """The truth's side of the link to a :class:`FlightServer` in this process (no socket)."""
+
+    def __init__(self, server: FlightServer) -> None:
+        self.server = server
+        self._reply: bytes | None = None
+
+    def send(self, datagram: bytes) -> None:
+        self._reply = self.server.handle(datagram)
+
+    def recv(self, timeout_s: float) -> bytes | None:
+        reply, self._reply = self._reply, None
+        return reply
+
+    def close(self) -> None:
+        pass
+
+
+class UdpLink:
+    """The truth's side of the link to a flight process at ``(host, port)``."""
+
+    def __init__(self, host: str, port: int) -> None:
+        self.address = (host, int(port))
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.connect(self.address)
+
+    def send(self, datagram: bytes) -> None:
+        try:
+            self._sock.send(datagram)
+        except OSError:                 # the peer's port is closed (ICMP): like a lost datagram
+            pass
+
+    def recv(self, timeout_s: float) -> bytes | None:
+        self._sock.settimeout(max(timeout_s, 1e-6))
+        try:
+            return self._sock.recv(65536)
+        except (socket.timeout, ConnectionRefusedError):
+            return None
+
+    def close(self) -> None:
+        self._sock.close()
+
+
+@dataclass
+class HilRun:
+    """What the truth side of a HIL run measured (arrays over cycles)."""
+
+    t_ns: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    state_cost: float
+    control_cost: float
+    terminal_cost: float
+    outcome: dict
+    x_final: np.ndarray
+    wall_s: float
+    rtt_ns: np.ndarray
+    retransmits: int
+    bad_frames: int
+    flight: dict = field(default_factory=dict)
+
+    @property
+    def cost(self) -> float:
+        return self.terminal_cost + self.state_cost + self.control_cost
+
+    def link_stats(self) -> dict:
+        """``cycles_per_s``, round-trip ``rtt_median_us``/``rtt_p99_us``/``rtt_max_us``, …"""
+        rtt = self.rtt_ns.astype(float) / 1e3
+        cycles = int(self.u.shape[0])
+        return {"cycles": cycles, "wall_s": self.wall_s,
+                "cycles_per_s": cycles / self.wall_s if self.wall_s > 0 else 0.0,
+                "rtt_median_us": float(np.median(rtt)) if rtt.size else 0.0,
+                "rtt_p99_us": float(np.percentile(rtt, 99)) if rtt.size else 0.0,
+                "rtt_max_us": float(rtt.max()) if rtt.size else 0.0,
+                "retransmits": self.retransmits, "bad_frames": self.bad_frames}
+
+
+def check_hil_scenario(scenario: Scenario) -> None:
+    """Refuse, before anything starts, a scenario the HIL link cannot carry."""
+    if scenario["kind"] == "consensus":
+        raise ConfigError(f"scenario '{scenario['scenario']}': the HIL mode runs one vehicle; "
+                          f"consensus runs are in-process only")
+    n = scenario.plant.measurement_size or scenario.plant.n
+    if n > MAX_STATE:
+        raise ConfigError(f"scenario '{scenario['scenario']}': {n} measured values do not fit "
+                          f"one ODOMETRY message (at most {MAX_STATE}); the HIL mode is for "
+                          f"plants with at most {MAX_STATE}")
+    period_ns = flight_period_ns(scenario)
+    if period_ns % 1000:
+        raise ConfigError(f"key 'rate': a period of {period_ns} ns is not a whole number of µs, "
+                          f"which MAVLink time stamps need")
+
+
+def run_truth(scenario: Scenario, link, timeout_s: float = 1.0, retries: int = 3,
+              handshake_s: float = 10.0) -> HilRun:
+    """The truth side: run the scenario against the flight side behind ``link``.
+
+    Raises
+    ------
+    LockstepTimeout
+        No heartbeat from the flight side within ``handshake_s``, or no command for a frame
+        after ``retries`` re-sends of ``timeout_s`` each. The link is told to power off first.
+    """
+    check_hil_scenario(scenario)
+    plant = scenario.plant
+    period_ns = flight_period_ns(scenario)
+    truth = make_truth(scenario, truth_substeps_of(scenario))
+    sensor = SensorModel.from_config(plant.measurement_size or plant.n, scenario["sensor"])
+    actuator = ActuatorModel.from_config(plant.m, scenario["actuator"])
+    max_cycles = max_cycles_of(scenario, period_ns)
+    codec = HilCodec(SIM_SYSTEM_ID)
+    t_ns: list[int] = []
+    xs: list[np.ndarray] = []
+    us: list[np.ndarray] = []
+    rtt: list[int] = []
+    retransmits = 0
+    try:
+        _handshake(link, codec, handshake_s)
+        t_start = time.perf_counter()
+        k = 0
+        while k < max_cycles and not truth.done:
+            x_meas, schedule = truth.measurement()
+            t_k = k * period_ns
+            frame = sensor.measure(t_k, x_meas, schedule)
+            datagram = codec.state(t_k, k, frame.x, frame.valid, frame.schedule)
+            t0 = time.perf_counter_ns()
+            for attempt in range(retries + 1):
+                link.send(datagram)
+                u = _await_command(link, codec, t_k // 1000, plant.m, timeout_s)
+                if u is not None:
+                    break
+                retransmits += 1
+            else:
+                raise LockstepTimeout(f"hil-sim: no command for cycle {k} (t = {t_k} ns) after "
+                                      f"{retries + 1} sends, {timeout_s:g} s each")
+            rtt.append(time.perf_counter_ns() - t0)
+            t_ns.append(t_k)
+            xs.append(x_meas)
+            us.append(u)
+            truth.propagate(actuator.apply(u, period_ns), period_ns)
+            k += 1
+        wall_s = time.perf_counter() - t_start
+    finally:
+        for _ in range(3):
+            link.send(codec.heartbeat(running=False))
+    x_f = truth.terminal_state()
+    w = weights_of(scenario)
+    return HilRun(t_ns=np.asarray(t_ns, dtype=np.int64), x=np.asarray(xs), u=np.asarray(us),
+                  state_cost=truth.state_cost, control_cost=truth.control_cost,
+                  terminal_cost=0.5 * float(x_f @ w.S_f @ x_f), outcome=truth.outcome(),
+                  x_final=np.asarray(x_f), wall_s=wall_s, rtt_ns=np.asarray(rtt, dtype=np.int64),
+                  retransmits=retransmits, bad_frames=codec.bad_frames)
+
+
+def _handshake(link, codec: HilCodec, handshake_s: float) -> None:
+    deadline = time.monotonic() + handshake_s
+    while time.monotonic() < deadline:
+        link.send(codec.heartbeat())
+        reply = link.recv(0.1)
+        if reply and any(m.get_type() == "HEARTBEAT" for m in codec.parse(reply)):
+            return
+    raise LockstepTimeout(f"hil-sim: no heartbeat from the flight side within {handshake_s:g} s")
+
+
+def _await_command(link, codec: HilCodec, t_usec: int, m: int, timeout_s: float):
+    """The command answering time ``t_usec`` (older answers are skipped), or None on timeout."""
+    deadline = time.monotonic() + timeout_s
+    while (left := deadline - time.monotonic()) > 0:
+        reply = link.recv(left)
+        if reply is None:
+            return None
+        for msg in codec.parse(reply):
+            if msg.get_type() == "HIL_ACTUATOR_CONTROLS" and msg.time_usec == t_usec:
+                return np.array(msg.controls[:m], dtype=float)
+    return None
+
+
+def loopback_flight(scenario: Scenario, gains_path: str | os.PathLike[str]) -> FlightServer:
+    """A flight server in this process, booted from ``gains_path``."""
+    check_hil_scenario(scenario)
+    executive = build_executive(scenario, load_table_for(scenario, gains_path))
+    return FlightServer(executive, scenario.plant.measurement_size or scenario.plant.n)
+
+
+def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: str = "127.0.0.1",
+                 port: int = 0, idle_timeout_s: float = 10.0, ready=None) -> dict:
+    """The flight process: answer frames on ``(host, port)`` until the truth powers off.
+
+    ``ready(port)`` is called once the socket is bound (``port = 0`` picks a free one).
+
+    Raises
+    ------
+    LockstepTimeout
+        No datagram for ``idle_timeout_s`` (the truth disappeared).
+    """
+    server = loopback_flight(scenario, gains_path)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.bind((host, int(port)))
+        if ready is not None:
+            ready(sock.getsockname()[1])
+        sock.settimeout(idle_timeout_s)
+        while not server.finished:
+            try:
+                datagram, peer = sock.recvfrom(65536)
+            except socket.timeout:
+                raise LockstepTimeout(f"hil-fsw: no frame from the truth within "
+                                      f"{idle_timeout_s:g} s after {server.counts['cycles']} "
+                                      f"cycles") from None
+            reply = server.handle(datagram)
+            if reply:
+                sock.sendto(reply, peer)
+    finally:
+        sock.close()
+    return server.stats()
+
+
+def run_two_process(scenario: Scenario, scenario_arg: str, gains_path: Path,
+                    overrides: Sequence[str],
+                    timeout_s: float = 1.0, retries: int = 3, startup_s: float = 60.0) -> HilRun:
+    """The demo: start ``thetad hil-fsw`` as a child process, run the truth here against it over
+    UDP on loopback, and collect the flight side's statistics. The child is killed if anything
+    fails."""
+    check_hil_scenario(scenario)
+    cmd = [sys.executable, "-m", "sim.cli", "hil-fsw", scenario_arg, "--gains",
+           str(gains_path), "--listen", "127.0.0.1:0", "--json"]
+    for item in overrides:
+        cmd += ["--set", item]
+    child = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    link = None
+    try:
+        port = _read_port(child, startup_s)
+        link = UdpLink("127.0.0.1", port)
+        run = run_truth(scenario, link, timeout_s, retries, handshake_s=startup_s)
+        out, err = child.communicate(timeout=max(10.0, 5 * timeout_s))
+        if child.returncode != 0:
+            raise RuntimeError(f"hil-fsw exited with {child.returncode}: {err.strip()}")
+        import json
+
+        run.flight = json.loads(out.strip().splitlines()[-1])
+        return run
+    finally:
+        if link is not None:
+            link.close()
+        if child.poll() is None:
+            child.kill()
+            child.wait(timeout=10)
+
+
+def _read_port(child: subprocess.Popen, startup_s: float) -> int:
+    """The port the flight process printed (``listening on HOST:PORT``) on its first line."""
+    import selectors
+
+    sel = selectors.DefaultSelector()
+    sel.register(child.stdout, selectors.EVENT_READ)
+    if not sel.select(timeout=startup_s):
+        raise LockstepTimeout(f"hil-fsw did not start within {startup_s:g} s")
+    line = child.stdout.readline()
+    if not line.startswith("listening on "):
+        err = child.stderr.read() if child.poll() is not None else ""
+        raise RuntimeError(f"hil-fsw did not start: {line.strip()} {err.strip()}")
+    return int(line.rsplit(":", 1)[1])
+
+
+def summarize_hil(scenario: Scenario, run: HilRun) -> dict:
+    """The JSON summary of a HIL run (keys shared with ``thetad run --json`` mean the same)."""
+    plant = scenario.plant
+    return {
+        "scenario": scenario["scenario"], "controller": scenario["controller"],
+        "n_terms": int(scenario["n_terms"]), "cycles": int(run.u.shape[0]),
+        "dt": flight_period_ns(scenario) / 1e9, "cost": run.cost,
+        "cost_terms": {"terminal": run.terminal_cost, "state": run.state_cost,
+                       "control": run.control_cost},
+        "final_state": {n: float(v) for n, v in zip(plant.state_names, run.x_final)},
+        "final_state_norm": float(np.linalg.norm(run.x_final)),
+        "u0": run.u[0].tolist() if run.u.size else [],
+        "u_max_abs": np.max(np.abs(run.u), axis=0).tolist() if run.u.size else [],
+        **run.outcome,
+        "hil": run.link_stats(),
+        "flight": run.flight,
+        "config": scenario.values,
+    }
+
+
+def compare_in_process(run: HilRun, reference) -> dict:
+    """How far a HIL run is from the in-process float64 run (``reference``: a RunResult)."""
+    k = min(run.u.shape[0], reference.u.shape[0])
+    du = np.abs(run.u[:k] - reference.u[:k])
+    scale = np.maximum(np.abs(reference.u[:k]), 1e-300)
+    return {"cycles": int(reference.u.shape[0]), "cost": reference.cost,
+            "cost_rel_diff": abs(run.cost - reference.cost) / max(abs(reference.cost), 1e-300),
+            "u_max_abs_diff": float(du.max()) if du.size else 0.0,
+            "u_max_rel_diff": float((du / scale).max()) if du.size else 0.0,
+            "final_state_max_abs_diff": float(np.max(np.abs(run.x_final - reference.x_final)))}

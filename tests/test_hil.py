@@ -1,0 +1,124 @@
+"""The two-process HIL mode: MAVLink over UDP on loopback, lockstep, timeouts, float32 framing."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fsw.gains import table as gain_table
+from sim.cli import EXIT_BAD_INPUT, EXIT_RUN_ABORTED, main
+from sim.harness import design_for, run_scenario
+from sim.hil import (FlightServer, LoopbackLink, UdpLink, compare_in_process, loopback_flight,
+                     run_truth, run_two_process)
+from sim.lockstep import LockstepTimeout
+from sim.scenario import load_scenario
+from telemetry.mavlink_hil import SIM_SYSTEM_ID, HilCodec
+
+SHORT = ["tf = 0.3"]
+
+
+@pytest.fixture
+def short_run(tmp_path):
+    scenario = load_scenario("benchmark2d", {"tf": 0.3})
+    gains = tmp_path / "g.npz"
+    gain_table.save(design_for(scenario), gains)
+    return scenario, gains
+
+
+def test_loopback_run_is_the_in_process_run_within_float32(short_run):
+    scenario, gains = short_run
+    run = run_truth(scenario, LoopbackLink(loopback_flight(scenario, gains)))
+    ref = run_scenario(scenario, gains, design=False)
+    diff = compare_in_process(run, ref)
+    assert run.u.shape == ref.u.shape == (300, 2)
+    assert np.array_equal(run.u, run.u.astype(np.float32).astype(float))   # framed as float32
+    assert diff["u_max_abs_diff"] <= 2.0 ** -22 * np.abs(ref.u).max()       # a few float32 ulps
+    assert diff["cost_rel_diff"] < 1e-6
+    assert diff["u_max_abs_diff"] > 0                                       # not the float64 run
+
+
+@pytest.mark.slow
+def test_two_processes_over_udp_give_the_loopback_bits(short_run):
+    scenario, gains = short_run
+    reference = run_truth(scenario, LoopbackLink(loopback_flight(scenario, gains)))
+    run = run_two_process(scenario, "benchmark2d", gains, SHORT, timeout_s=2.0)
+    assert np.array_equal(run.u, reference.u) and run.cost == reference.cost
+    stats = run.link_stats()
+    assert stats["cycles"] == 300 and stats["cycles_per_s"] > 0 and stats["rtt_median_us"] > 0
+    assert run.flight["cycles"] == 300 and run.flight["bad_frames"] == 0
+
+
+def test_repeated_stale_and_corrupted_frames_have_defined_answers(short_run):
+    scenario, gains = short_run
+    server = loopback_flight(scenario, gains)
+    codec = HilCodec(SIM_SYSTEM_ID)
+    first = codec.state(0, 0, np.array([10.0, 10.0]), True, None)
+    second = codec.state(1_000_000, 1, np.array([9.9, 9.9]), True, None)
+    reply = server.handle(first)
+    assert server.handle(first) == reply                   # the same answer, not a second step
+    assert server.handle(second) != reply
+    assert server.handle(first) is None                    # older than the last: ignored
+    bad = bytearray(second)
+    bad[-3] ^= 0xFF                                         # payload byte: the CRC fails
+    assert server.handle(bytes(bad)) is None
+    other = codec._mav.command_long_encode(1, 1, 400, 0, 0, 0, 0, 0, 0, 0, 0).pack(codec._mav)
+    assert server.handle(bytes(other) + second) == server.handle(second)
+    s = server.stats()
+    assert (s["cycles"], s["repeated_frames"], s["stale_frames"]) == (2, 3, 1)
+    assert s["bad_frames"] == 1 and s["unexpected_messages"] == 1
+    assert len(server.executive.records) == 2
+
+
+class _DiesAfter(LoopbackLink):
+    """A flight side that stops answering after ``n`` commands (a peer that disappears)."""
+
+    def __init__(self, server: FlightServer, n: int) -> None:
+        super().__init__(server)
+        self.n = n
+        self.sent: list[bytes] = []
+
+    def send(self, datagram: bytes) -> None:
+        self.sent.append(datagram)
+        if self.server.counts["cycles"] < self.n:
+            super().send(datagram)
+
+
+def test_a_flight_side_that_disappears_aborts_the_run_cleanly(short_run):
+    scenario, gains = short_run
+    link = _DiesAfter(loopback_flight(scenario, gains), 5)
+    with pytest.raises(LockstepTimeout, match="no command for cycle 5"):
+        run_truth(scenario, link, timeout_s=0.05, retries=2)
+    codec = HilCodec(2)
+    last = codec.parse(link.sent[-1])
+    assert last[0].get_type() == "HEARTBEAT" and last[0].system_status == 7    # POWEROFF sent
+
+
+def test_no_flight_process_at_all_is_a_handshake_timeout(short_run):
+    import socket
+
+    scenario, _ = short_run
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    link = UdpLink("127.0.0.1", port)
+    try:
+        with pytest.raises(LockstepTimeout, match="no heartbeat"):
+            run_truth(scenario, link, handshake_s=0.3)
+    finally:
+        link.close()
+
+
+def test_hil_fsw_without_a_truth_exits_aborted(short_run, capsys):
+    _, gains = short_run
+    rc = main(["hil-fsw", "benchmark2d", "--gains", str(gains), "--listen", "127.0.0.1:0",
+               "--idle-timeout", "0.2", "--set", "tf = 0.3"])
+    assert rc == EXIT_RUN_ABORTED
+    assert "no frame from the truth within 0.2 s" in capsys.readouterr().err
+
+
+def test_hil_refuses_plants_that_do_not_fit_odometry(capsys):
+    assert main(["hil", "j2formation"]) == EXIT_BAD_INPUT
+    assert "12 measured values do not fit one ODOMETRY" in capsys.readouterr().err
+    assert main(["hil-sim", "benchmark2d", "--connect", "nowhere"]) == EXIT_BAD_INPUT
+    assert "--connect 'nowhere': expected HOST:PORT" in capsys.readouterr().err
