@@ -55,6 +55,11 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--no-log", action="store_true", help="do not write the MCAP log")
     run.add_argument("--rrd", type=Path, metavar="RUN.rrd",
                      help="save a Rerun recording of the run with a default blueprint")
+    run.add_argument("--rerun-connect", metavar="URL",
+                     help="stream live to a running Rerun viewer, e.g. "
+                          "rerun+http://127.0.0.1:9876/proxy (never stalls the loop: drops counted)")
+    run.add_argument("--rerun-every", type=int, default=1, metavar="N",
+                     help="decimation: stream every N-th cycle (default 1)")
     run.add_argument("--mavlink", metavar="tlog:PATH|udp:HOST:PORT",
                      help="frame every command as MAVLink 2 HIL_ACTUATOR_CONTROLS into a .tlog "
                           "or to a UDP peer (non-blocking, drops counted)")
@@ -199,15 +204,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
             _check_writable(Path(target))
     if args.rrd is not None:
         _check_writable(args.rrd)
+    if args.rerun_every < 1:
+        raise ConfigError(f"--rerun-every {args.rerun_every}: expected an integer >= 1")
     try:
         if args.gains is not None:
             result = run_scenario(scenario, args.gains, design=False, progress=progress,
                                   log_path=log_path, flush_every=args.flush_every,
-                                  mavlink=mavlink)
+                                  mavlink=mavlink, rerun_connect=args.rerun_connect,
+                                  rerun_every=args.rerun_every)
         else:
             result = run_scenario(scenario, out_dir / "gains.npz", design=True, progress=progress,
                                   log_path=log_path, flush_every=args.flush_every,
-                                  mavlink=mavlink)
+                                  mavlink=mavlink, rerun_connect=args.rerun_connect,
+                                  rerun_every=args.rerun_every)
     finally:
         if progress is not None:
             progress.close()

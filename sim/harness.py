@@ -269,7 +269,9 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
                  log_path: str | os.PathLike[str] | None = None,
                  flush_every: int = 100,
                  mavlink_tlog: str | os.PathLike[str] | None = None,
-                 mavlink: str | None = None) -> RunResult:
+                 mavlink: str | None = None,
+                 rerun_connect: str | None = None,
+                 rerun_every: int = 1) -> RunResult:
     """Run one scenario end to end.
 
     Parameters
@@ -288,6 +290,9 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
         Frame every command as MAVLink 2 HIL_ACTUATOR_CONTROLS into this .tlog.
     mavlink : str, optional
         The same onto ``"tlog:PATH"`` or ``"udp:HOST:PORT"`` (non-blocking; drops counted).
+    rerun_connect : str, optional
+        Stream every ``rerun_every``-th cycle live to the Rerun viewer at this gRPC URL, from a
+        background thread (rows it cannot take are dropped and counted, never waited for).
 
     Raises
     ------
@@ -322,6 +327,18 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
             sink, plant.state_names, tuple(truth.state_names),
             tuple(getattr(plant, "measurement_names", None) or plant.state_names),
             plant.control_names, getattr(truth, "frame", "plant"), budget.budget_ns)
+    live = None
+    if rerun_connect is not None:
+        from sim.recording import layout_for, model_names_of, row_of
+        from telemetry.rerun_sink import LiveStream
+
+        model_names = model_names_of(plant, tuple(truth.state_names))
+        try:
+            live = LiveStream(rerun_connect, layout_for(truth.state_names, plant.control_names,
+                                                        model_names), every=rerun_every,
+                              recording_id=table.content_hash[:16])
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
     faults = FaultPlan(scenario["faults"])
     if mavlink_tlog is not None:
         mavlink = f"tlog:{mavlink_tlog}"
@@ -358,6 +375,9 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
             if publisher is not None:
                 publisher.cycle(k, t_k, truth_states[-1], frame, command, u_k,
                                 executive.records[-1], truth.state_cost, truth.control_cost)
+            if live is not None:
+                live.offer(k, t_k, row_of(truth_states[-1], command.u, executive.records[-1].step_ns,
+                                          x_meas, len(model_names)))
             faults.after_cycle(k)
             k += 1
             if progress is not None and (k % every == 0 or truth.done or k == max_cycles):
@@ -377,6 +397,7 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
             sink.close()
         if framer is not None:
             framer.close()
+        live_stats = live.close() if live is not None else None
     x_f = truth.terminal_state()
     t_ns.append(k * period_ns)
     xs.append(truth.measurement()[0])
@@ -406,4 +427,5 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
         log={**({"path": str(log_path), "messages": sink.messages,
                  "bytes": Path(log_path).stat().st_size} if sink is not None else {}),
              **({"mavlink": {"target": mavlink, "frames": framer.frames,
-                             "dropped": framer.dropped}} if framer is not None else {})})
+                             "dropped": framer.dropped}} if framer is not None else {}),
+             **({"rerun_live": live_stats} if live_stats is not None else {})})

@@ -1,64 +1,205 @@
-"""Rerun recordings (.rrd) of a run, from plain arrays, with a default blueprint.
+"""Rerun output of a run: saved recordings (.rrd) and live streaming, one layout and blueprint.
 
-Timelines: ``cycle`` (sequence = the cycle number) and ``sim_time`` (exact integer-ns durations).
-Data are sent as columns (``send_columns``): no wall-clock timeline is added to the file.
-Entity paths mirror the data: ``state/<name>``, ``command/<name>``, ``error/<name>``,
-``timing/step_us``; optional static 2-D line plots (``plots/<name>``, e.g. the RLV's altitude over
-downrange) and 3-D trajectories (``orbits/<body>``, with the body's moving point).
+A run is a table of rows, one per cycle (float64 columns); a :class:`Layout` says which column
+goes to which entity. Timelines: ``cycle`` (sequence = the cycle number) and ``sim_time`` (exact
+integer-ns durations). Data are sent as columns (``send_columns``): no wall-clock timeline is
+added. Entity paths: ``state/<name>``, ``command/<name>``, ``model/<name>``, ``timing/step_us``;
+2-D trajectories ``plots/<name>`` (e.g. the RLV's altitude over downrange) and 3-D orbits
+``orbits/<body>/now`` (the moving point) and, in saved files, ``orbits/<body>/path``.
+
+Live streaming (:class:`LiveStream`) never stalls the caller: rows go into a bounded queue that a
+background thread sends in batches; a row the queue cannot take is dropped and counted, and a
+decimation factor keeps only every N-th cycle.
 """
 
 from __future__ import annotations
 
 import os
+import queue
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
 
 
-@dataclass
-class RecordingData:
-    """What a recording holds: per-cycle series and optional static plots/trajectories."""
+@dataclass(frozen=True)
+class Layout:
+    """Which row column feeds which entity.
 
-    cycles: np.ndarray                                      # (K,) int
-    sim_time_ns: np.ndarray                                 # (K,) int
-    series: dict[str, dict[str, np.ndarray]]                # group -> name -> (K,)
-    plots_2d: dict[str, np.ndarray] = field(default_factory=dict)      # name -> (P, 2)
-    trajectories_3d: dict[str, np.ndarray] = field(default_factory=dict)  # body -> (K, 3)
+    Attributes
+    ----------
+    series : group → name → column
+    plots_2d : name → (x column, y column)
+    bodies : body → column of its x position (y, z follow)
+    """
+
+    series: dict[str, dict[str, int]]
+    plots_2d: dict[str, tuple[int, int]] = field(default_factory=dict)
+    bodies: dict[str, int] = field(default_factory=dict)
 
 
-def _blueprint(data: RecordingData):
+def blueprint(layout: Layout):
+    """The default blueprint: a grid of time series per group, the 2-D and 3-D views."""
     import rerun.blueprint as rrb
 
-    views = [rrb.TimeSeriesView(origin=f"/{group}", name=group) for group in data.series]
+    views = [rrb.TimeSeriesView(origin=f"/{group}", name=group) for group in layout.series]
     extra = []
-    if data.plots_2d:
+    if layout.plots_2d:
         extra.append(rrb.Spatial2DView(origin="/plots", name="trajectory"))
-    if data.trajectories_3d:
+    if layout.bodies:
         extra.append(rrb.Spatial3DView(origin="/orbits", name="orbits"))
     return rrb.Blueprint(rrb.Horizontal(rrb.Grid(*views), *extra) if extra else rrb.Grid(*views),
                          collapse_panels=True)
 
 
-def write_rrd(path: str | os.PathLike[str], data: RecordingData, application_id: str = "thetad",
-              recording_id: str | None = None) -> None:
-    """Write ``data`` to an .rrd file at ``path`` with the default blueprint."""
+def _recording(application_id: str, recording_id: str | None):
     import rerun as rr
 
-    rec = rr.RecordingStream(application_id, recording_id=recording_id, send_properties=False)
-    rec.save(str(path), default_blueprint=_blueprint(data))
-    indexes = [rr.TimeColumn("cycle", sequence=np.asarray(data.cycles, dtype=np.int64)),
-               rr.TimeColumn("sim_time", duration=np.asarray(data.sim_time_ns, dtype=np.int64)
+    return rr.RecordingStream(application_id, recording_id=recording_id, send_properties=False)
+
+
+def send_rows(rec, layout: Layout, cycles: np.ndarray, sim_time_ns: np.ndarray,
+              rows: np.ndarray) -> None:
+    """Send ``rows`` (K, C) at ``cycles``/``sim_time_ns`` (K,) to ``rec``, one call per entity."""
+    import rerun as rr
+
+    rows = np.asarray(rows, dtype=float)
+    indexes = [rr.TimeColumn("cycle", sequence=np.asarray(cycles, dtype=np.int64)),
+               rr.TimeColumn("sim_time", duration=np.asarray(sim_time_ns, dtype=np.int64)
                              .astype("timedelta64[ns]"))]
-    for group, named in data.series.items():
-        for name, values in named.items():
+    for group, named in layout.series.items():
+        for name, col in named.items():
             rec.send_columns(f"{group}/{name}", indexes=indexes,
-                             columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=float)))
-    for name, xy in data.plots_2d.items():
-        rec.log(f"plots/{name}", rr.LineStrips2D([np.asarray(xy, dtype=float)]), static=True)
-    for body, xyz in data.trajectories_3d.items():
-        xyz = np.asarray(xyz, dtype=float)
-        rec.log(f"orbits/{body}/path", rr.LineStrips3D([xyz]), static=True)
+                             columns=rr.Scalars.columns(scalars=rows[:, col]))
+    ones = [1] * len(rows)
+    for name, (cx, cy) in layout.plots_2d.items():
+        rec.send_columns(f"plots/{name}", indexes=indexes,
+                         columns=rr.Points2D.columns(positions=rows[:, [cx, cy]]).partition(ones))
+    for body, c in layout.bodies.items():
         rec.send_columns(f"orbits/{body}/now", indexes=indexes,
-                         columns=rr.Points3D.columns(positions=xyz).partition([1] * len(xyz)))
+                         columns=rr.Points3D.columns(positions=rows[:, c:c + 3]).partition(ones))
+
+
+def write_rrd(path: str | os.PathLike[str], layout: Layout, cycles: np.ndarray,
+              sim_time_ns: np.ndarray, rows: np.ndarray, application_id: str = "thetad",
+              recording_id: str | None = None) -> None:
+    """Write a run to an .rrd file with the default blueprint (plus the static full paths)."""
+    import rerun as rr
+
+    rec = _recording(application_id, recording_id)
+    rec.save(str(path), default_blueprint=blueprint(layout))
+    rows = np.asarray(rows, dtype=float)
+    send_rows(rec, layout, cycles, sim_time_ns, rows)
+    for name, (cx, cy) in layout.plots_2d.items():
+        rec.log(f"plots/{name}/path", rr.LineStrips2D([rows[:, [cx, cy]]]), static=True)
+    for body, c in layout.bodies.items():
+        rec.log(f"orbits/{body}/path", rr.LineStrips3D([rows[:, c:c + 3]]), static=True)
     rec.flush()
     rec.disconnect()
+
+
+class LiveStream:
+    """Stream rows to a running Rerun viewer (gRPC ``url``) from a background thread.
+
+    Parameters
+    ----------
+    url : str
+        e.g. ``rerun+http://127.0.0.1:9876/proxy``.
+    layout : Layout
+    every : int
+        Keep every ``every``-th cycle (decimation, ≥ 1).
+    capacity : int
+        Rows the queue holds; beyond it, rows are dropped and counted.
+    """
+
+    _STOP = None
+
+    def __init__(self, url: str, layout: Layout, every: int = 1, capacity: int = 4096,
+                 application_id: str = "thetad", recording_id: str | None = None) -> None:
+        if every < 1:
+            raise ValueError(f"rerun decimation {every}: expected an integer >= 1")
+        self.url = url
+        self.layout = layout
+        self.every = int(every)
+        self.offered = self.sent = self.dropped = self.decimated = 0
+        self.error: str | None = None
+        self._queue: queue.Queue = queue.Queue(maxsize=capacity)
+        self._rec = _recording(application_id, recording_id)
+        self._connected = False
+        self._thread = threading.Thread(target=self._run, name="rerun-live", daemon=True)
+        self._thread.start()
+
+    def offer(self, cycle: int, t_ns: int, row: np.ndarray) -> None:
+        """Hand one cycle's row to the sender; never blocks."""
+        self.offered += 1
+        if cycle % self.every:
+            self.decimated += 1
+            return
+        try:
+            self._queue.put_nowait((cycle, t_ns, row))
+        except queue.Full:
+            self.dropped += 1
+
+    def _reachable(self) -> bool:
+        """Whether something accepts TCP connections at the URL's host and port (checked once,
+        in this thread, so that an absent viewer costs drops instead of the SDK's retries)."""
+        import socket
+        from urllib.parse import urlsplit
+
+        try:
+            parts = urlsplit(self.url.removeprefix("rerun+"))
+            with socket.create_connection((parts.hostname, parts.port or 9876), timeout=1.0):
+                return True
+        except (OSError, ValueError) as exc:
+            self.error = f"viewer at {self.url} unreachable: {exc}"
+            return False
+
+    def _run(self) -> None:
+        if self._reachable():
+            try:
+                self._rec.connect_grpc(self.url, default_blueprint=blueprint(self.layout))
+                self._connected = True
+            except Exception as exc:             # a bad URL: keep draining, count as dropped
+                self.error = f"{type(exc).__name__}: {exc}"
+        while True:
+            batch = [self._queue.get()]
+            while len(batch) < 1024:
+                try:
+                    batch.append(self._queue.get(timeout=0.02))
+                except queue.Empty:
+                    break
+            stop = batch[-1] is self._STOP
+            rows = [b for b in batch if b is not self._STOP]
+            if rows and self.error is None:
+                try:
+                    send_rows(self._rec, self.layout, np.array([r[0] for r in rows]),
+                              np.array([r[1] for r in rows]), np.array([r[2] for r in rows]))
+                    self.sent += len(rows)
+                except Exception as exc:
+                    self.error = f"{type(exc).__name__}: {exc}"
+                    self.dropped += len(rows)
+            elif rows:
+                self.dropped += len(rows)
+            if stop:
+                return
+
+    def close(self, timeout_s: float = 5.0) -> dict:
+        """Send what is queued (waiting at most ``timeout_s``), disconnect; return the counters."""
+        try:
+            self._queue.put(self._STOP, timeout=timeout_s)
+        except queue.Full:
+            pass
+        self._thread.join(timeout=timeout_s)
+        if self._connected:
+            try:
+                self._rec.flush(timeout_sec=timeout_s)
+                self._rec.disconnect()
+            except Exception as exc:             # a viewer gone mid-run: reported, not raised
+                self.error = self.error or f"{type(exc).__name__}: {exc}"
+        return self.stats()
+
+    def stats(self) -> dict:
+        """``offered``, ``sent`` (handed to the Rerun SDK), ``dropped``, ``decimated`` rows,
+        ``every``, ``error`` (None when the viewer took everything)."""
+        return {"url": self.url, "every": self.every, "offered": self.offered, "sent": self.sent,
+                "dropped": self.dropped, "decimated": self.decimated, "error": self.error}

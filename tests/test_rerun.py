@@ -44,3 +44,75 @@ def test_rlv_and_orbit_recordings_have_their_trajectory_views(tmp_path):
     save_recording(j2, tmp_path / "j2.rrd")
     entities, _ = _entities_and_timelines(tmp_path / "j2.rrd")
     assert {"/orbits/chief/path", "/orbits/deputy/now"} <= entities
+
+
+def _free_port():
+    import socket
+
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+@pytest.fixture
+def headless_viewer(tmp_path):
+    """The wheel's ``rerun`` as a headless gRPC server that saves what it receives to a file."""
+    import os
+    import time
+
+    port = _free_port()
+    out = tmp_path / "received.rrd"
+    rerun_cli = Path(sys.executable).parent / "rerun"
+    proc = subprocess.Popen([str(rerun_cli), "--port", str(port), "--save", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env={**os.environ, "RERUN_ANALYTICS": "0"})
+    try:
+        import socket
+
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
+                break
+            except OSError:
+                time.sleep(0.1)
+        yield f"rerun+http://127.0.0.1:{port}/proxy", out, proc
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")     # the viewer's --save stream
+def test_live_stream_reaches_a_viewer_decimated(tmp_path, headless_viewer):
+    import time
+
+    url, received, proc = headless_viewer
+    res = run_scenario(load_scenario("benchmark2d", {"tf": 0.5}), tmp_path / "g.npz",
+                       rerun_connect=url, rerun_every=5)
+    live = res.log["rerun_live"]
+    assert live == {"url": url, "every": 5, "offered": 500, "sent": 100, "dropped": 0,
+                    "decimated": 400, "error": None}
+    time.sleep(1.0)
+    proc.terminate()
+    proc.wait(timeout=20)
+    rows = {}
+    for chunk in RrdReader(str(received)).stream():
+        if str(chunk.entity_path) == "/command/u1":
+            rows["u1"] = rows.get("u1", 0) + chunk.to_record_batch().num_rows
+    assert rows == {"u1": 100}
+
+
+def test_an_unreachable_viewer_costs_drops_not_the_run(tmp_path):
+    import time
+
+    url = f"rerun+http://127.0.0.1:{_free_port()}/proxy"
+    t0 = time.perf_counter()
+    res = run_scenario(load_scenario("benchmark2d", {"tf": 0.3}), tmp_path / "g.npz",
+                       rerun_connect=url)
+    live = res.log["rerun_live"]
+    assert res.u.shape[0] == 300 and live["dropped"] == 300 and live["sent"] == 0
+    assert "unreachable" in live["error"] and url in live["error"]
+    assert time.perf_counter() - t0 < 30
