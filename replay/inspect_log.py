@@ -24,8 +24,9 @@ def inspect_log(log: RunLog) -> dict[str, Any]:
     times = [m["t_ns"] for msgs in log.messages.values() for m in msgs]
     outcome = (log.messages.get("/sim/outcome") or [{}])[-1].get("summary", {})
     cost_msgs = log.messages.get("/sim/cost", [])
-    cycles = len(commands)
-    dt = (commands[1]["t_ns"] - commands[0]["t_ns"]) / 1e9 if cycles > 1 else None
+    command_times = sorted({m["t_ns"] for m in commands})
+    cycles = len(command_times)
+    dt = (command_times[1] - command_times[0]) / 1e9 if cycles > 1 else None
     summary: dict[str, Any] = {
         "log": {"path": str(log.path), "complete": log.complete, "messages": log.count(),
                 "recovered_cycles": cycles, "error": log.error or None},
@@ -47,7 +48,17 @@ def inspect_log(log: RunLog) -> dict[str, Any]:
         "gain_table": {"hash": run.get("gain_table_hash")},
         "config": config,
     }
-    if outcome:
+    vehicle_outcomes = {m["vehicle"]: m.get("summary", {})
+                        for m in log.messages.get("/sim/outcome", []) if "vehicle" in m}
+    if vehicle_outcomes:                      # consensus: the run summary's per-follower lists
+        followers = list(vehicle_outcomes)
+        summary["followers"] = followers
+        summary["cost"] = [vehicle_outcomes[v].get("cost") for v in followers]
+        summary["cost_docking"] = [vehicle_outcomes[v].get("cost_docking") for v in followers]
+        keys = vehicle_outcomes[followers[0]].get("docking", {})
+        summary["docking"] = {k: [vehicle_outcomes[v]["docking"][k] for v in followers]
+                              for k in keys}
+    elif outcome:
         for key in ("touchdown", "tracking"):
             if key in outcome:
                 summary[key] = outcome[key]

@@ -17,8 +17,10 @@ from replay.export import channel_tables
 from replay.log_reader import RunLog
 
 
-def _series(log: RunLog, topic: str, field: str) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    rows = sorted(log.messages.get(topic, []), key=lambda m: m["cycle"])
+def _series(log: RunLog, topic: str, field: str,
+            vehicle: str | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    rows = sorted((m for m in log.messages.get(topic, []) if m.get("vehicle") == vehicle),
+                  key=lambda m: m["cycle"])
     t = np.array([m["t_ns"] for m in rows], dtype=float) / 1e9
     names = list(rows[0][field]) if rows else []
     return t, {n: np.array([np.nan if m[field][n] is None else m[field][n] for m in rows]) for n in names}
@@ -49,6 +51,11 @@ def plot_logs(logs: list[RunLog], out_dir: Path) -> list[Path]:
     for i, log in enumerate(logs):
         tag = f"{i}_{log.run.get('scenario', 'run')}_{log.run.get('controller', '')}"
         label = _label(log)
+        vehicles = _vehicles(log)
+        if vehicles:
+            for fig, name in _consensus_figures(log, vehicles, label, plt):
+                save(fig, f"{tag}_{name}.png")
+            continue
         t, states = _series(log, "/truth/state", "state")
         _, commands = _series(log, "/fsw/command", "u")
         if "X" in states and "h" in states:                     # RLV: the seed's Figures 3.2–3.4
@@ -122,3 +129,58 @@ def plot_logs(logs: list[RunLog], out_dir: Path) -> list[Path]:
                 ax.legend(fontsize=7, ncol=3)
             save(fig, f"diff_{j}_vs_0.png")
     return written
+
+
+def _vehicles(log: RunLog) -> list[str]:
+    """Vehicle names of a multi-vehicle log, leader first (empty for single-vehicle logs)."""
+    names = list(dict.fromkeys(m["vehicle"] for m in log.messages.get("/truth/state", [])
+                               if "vehicle" in m))
+    return sorted(names, key=lambda v: (v != "leader", names.index(v)))
+
+
+def _consensus_figures(log: RunLog, vehicles: list[str], label: str, plt):
+    """The seed's Figures 4.2–4.4 kind: trajectories in the orbital plane, each follower's
+    distance to the leader over time (log scale), commands, and the control-step time."""
+    states = {v: _series(log, "/truth/state", "state", v) for v in vehicles}
+    names = list(states[vehicles[0]][1])
+    px, py, pz = names[:3]
+    fig, ax = plt.subplots(figsize=(6.5, 6))
+    for v in vehicles:
+        ax.plot(states[v][1][px], states[v][1][py], label=v, lw=1.6 if v == "leader" else 1.0)
+    ax.set(xlabel=f"{px} [length units]", ylabel=f"{py} [length units]", aspect="equal",
+           title=f"{label}: trajectories")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    yield fig, "trajectories"
+    fig, ax = plt.subplots(figsize=(9, 4))
+    t0, lead = states["leader"]
+    for v in vehicles[1:]:
+        t, s = states[v]
+        n = min(len(t), len(t0))
+        dist = np.sqrt(sum((s[c][:n] - lead[c][:n]) ** 2 for c in (px, py, pz)))
+        ax.plot(t[:n], dist, label=v)
+    ax.set(xlabel="time [time units]", ylabel="|r_i − r_leader| [length units]", yscale="log",
+           title=f"{label}: docking error")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    yield fig, "docking_error"
+    fig, axes = plt.subplots(len(vehicles) - 1, 1, figsize=(9, 2.6 * (len(vehicles) - 1)),
+                             sharex=True, squeeze=False)
+    for ax, v in zip(axes[:, 0], vehicles[1:]):
+        t, u = _series(log, "/fsw/command", "u", v)
+        for name, values in u.items():
+            ax.plot(t, values, label=name)
+        ax.set(ylabel="command [control units]", title=f"{v}: commands")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=3)
+    axes[-1, 0].set(xlabel="time [time units]")
+    yield fig, "commands"
+    fig, ax = plt.subplots(figsize=(9, 3.5))
+    for v in vehicles[1:]:
+        timing = sorted((m for m in log.messages.get("/fsw/timing", []) if m.get("vehicle") == v),
+                        key=lambda m: m["cycle"])
+        ax.plot([m["step_ns"] / 1e3 for m in timing], lw=0.6, label=v)
+    ax.set(xlabel="cycle", ylabel="µs", yscale="log", title=f"{label}: control-step time")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    yield fig, "timing"

@@ -91,28 +91,73 @@ def verify_log(log: RunLog) -> tuple[int, Mismatch | None, dict[str, Any]]:
         path = Path(tmp) / "gains.npz"
         path.write_bytes(log.attachments["gains.npz"])
         table = gain_table.load(path, expected_hash=run["gain_table_hash"])
-    plant = scenario.plant
-    frames = sorted(log.messages["/fsw/sensor"], key=lambda m: m["cycle"])
-    commands = sorted(log.messages["/fsw/command"], key=lambda m: m["cycle"])
-    terms = sorted(log.messages["/fsw/terms"], key=lambda m: m["cycle"])
-    timing = sorted(log.messages["/fsw/timing"], key=lambda m: m["cycle"])
     period_ns = flight_period_ns(scenario)
-    budget = ReplayBudget(scenario.budget_ns_for(period_ns), [m["terms_planned"] for m in terms],
-                          [m["event"] == "overrun_hold" for m in timing])
-    fsw = FlightSoftware(plant, table, scenario["controller"], settings_of(scenario), budget=budget)
-    executive = FlightExecutive(fsw, _optional_rate(scenario, "telemetry_rate"),
-                                _optional_rate(scenario, "mode_rate"),
-                                scenario["safe_after_invalid"], period_ns=period_ns)
-    names = list(frames[0]["x"].keys())
-    u_names = list(plant.control_names)
-    n = min(len(frames), len(commands))
+    streams = _by_vehicle(log)
+    if scenario["kind"] == "consensus":
+        from sim.consensus_harness import build_followers, follower_names
+
+        names = follower_names(scenario)
+        budgets = [_replay_budget(scenario, period_ns, streams.get(name, {})) for name in names]
+        followers = build_followers(scenario, table, budgets)
+        pinned = [f.graph.g[i] > 0 for i, f in enumerate(followers)]
+
+        def step(i: int, frames: dict[str, SensorFrame]) -> dict[str, np.ndarray]:
+            peers = {j: frames[name].x for j, name in enumerate(names)}
+            out = {}
+            for j, (name, follower) in enumerate(zip(names, followers)):
+                leader = frames["leader"].x if pinned[j] else None
+                out[name] = follower.on_frames(frames[name], peers, leader)[0].u
+            return out
+        controlled, observed = names, ["leader", *names]
+    else:
+        budget = _replay_budget(scenario, period_ns, streams[None])
+        fsw = FlightSoftware(scenario.plant, table, scenario["controller"], settings_of(scenario),
+                             budget=budget)
+        executive = FlightExecutive(fsw, _optional_rate(scenario, "telemetry_rate"),
+                                    _optional_rate(scenario, "mode_rate"),
+                                    scenario["safe_after_invalid"], period_ns=period_ns)
+
+        def step(i: int, frames: dict[str, SensorFrame]) -> dict[str, np.ndarray]:
+            return {None: executive.tick(frames[None]).u}
+        controlled, observed = [None], [None]
+    u_names = list(scenario.plant.control_names)
+    n = min(min(len(streams.get(v, {}).get("/fsw/sensor", [])) for v in observed),
+            min(len(streams.get(v, {}).get("/fsw/command", [])) for v in controlled))
     for i in range(n):
-        f = frames[i]
-        x = np.array([np.nan if f["x"][k] is None else f["x"][k] for k in names], dtype=float)
-        frame = SensorFrame(int(f["t_ns"]), x, bool(f["valid"]), f.get("schedule"))
-        replayed = executive.tick(frame).u
-        for j, name in enumerate(u_names):
-            logged = commands[i]["u"][name]
-            if logged is None or np.float64(logged).tobytes() != np.float64(replayed[j]).tobytes():
-                return i, Mismatch(int(commands[i]["cycle"]), f"u.{name}", logged, float(replayed[j])), {}
-    return n, None, {"gain_table_hash": table.content_hash}
+        frames = {v: _frame(streams[v]["/fsw/sensor"][i]) for v in observed}
+        replayed = step(i, frames)
+        for v in controlled:
+            logged_msg = streams[v]["/fsw/command"][i]
+            for j, name in enumerate(u_names):
+                logged = logged_msg["u"][name]
+                if logged is None or (np.float64(logged).tobytes()
+                                      != np.float64(replayed[v][j]).tobytes()):
+                    field = f"u.{name}" if v is None else f"{v}.u.{name}"
+                    return i, Mismatch(int(logged_msg["cycle"]), field, logged,
+                                       float(replayed[v][j])), {}
+    return n, None, {"gain_table_hash": table.content_hash, "vehicles": len(controlled),
+                     "commands_compared": n * len(controlled)}
+
+
+def _by_vehicle(log: RunLog) -> dict[str | None, dict[str, list[dict[str, Any]]]]:
+    """Messages of the flight channels by vehicle (None for single-vehicle runs), cycle order."""
+    out: dict[str | None, dict[str, list[dict[str, Any]]]] = {}
+    for topic in ("/fsw/sensor", "/fsw/command", "/fsw/terms", "/fsw/timing"):
+        for m in log.messages.get(topic, []):
+            out.setdefault(m.get("vehicle"), {}).setdefault(topic, []).append(m)
+    for streams in out.values():
+        for msgs in streams.values():
+            msgs.sort(key=lambda m: m["cycle"])
+    return out
+
+
+def _replay_budget(scenario, period_ns: int, streams: dict[str, list[dict[str, Any]]]):
+    return ReplayBudget(scenario.budget_ns_for(period_ns),
+                        [m["terms_planned"] for m in streams.get("/fsw/terms", [])] or [0],
+                        [m["event"] == "overrun_hold" for m in streams.get("/fsw/timing", [])]
+                        or [False])
+
+
+def _frame(f: dict[str, Any]) -> SensorFrame:
+    x = np.array([np.nan if v is None else v for v in f["x"].values()], dtype=float)
+    return SensorFrame(int(f["t_ns"]), x, bool(f["valid"]), f.get("schedule"))

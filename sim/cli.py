@@ -175,23 +175,24 @@ def _cmd_run(args: argparse.Namespace) -> int:
                                                        args.budget_us, args.pacing, args.accel))
     out_dir = args.out_dir or Path("runs") / f"{scenario['scenario']}-{scenario['controller']}"
     progress = None if args.json else LazyProgress(f"{scenario['scenario']}")
+    log_path = None if args.no_log else (args.out or out_dir / "run.mcap")
+    if log_path is not None:
+        _check_writable(log_path)
+    if args.flush_every < 1:
+        raise ConfigError(f"--flush-every {args.flush_every}: expected an integer >= 1")
     if scenario["kind"] == "consensus":
         from sim.consensus_harness import format_consensus_text, run_consensus, summarize_consensus
 
         gains = args.gains or out_dir / "gains.npz"
         try:
             summary = summarize_consensus(run_consensus(scenario, gains, design=args.gains is None,
-                                                        progress=progress))
+                                                        progress=progress, log_path=log_path,
+                                                        flush_every=args.flush_every))
         finally:
             if progress is not None:
                 progress.close()
         print(dumps(summary) if args.json else format_consensus_text(summary))
         return EXIT_OK
-    log_path = None if args.no_log else (args.out or out_dir / "run.mcap")
-    if log_path is not None:
-        _check_writable(log_path)
-    if args.flush_every < 1:
-        raise ConfigError(f"--flush-every {args.flush_every}: expected an integer >= 1")
     mavlink = args.mavlink
     if mavlink is not None:
         from telemetry.mavlink_commands import parse_output
@@ -411,9 +412,10 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     from telemetry.jsonsafe import dumps
 
     t0 = __import__("time").perf_counter()
-    compared, mismatch, _ = verify_log(read_log(args.log))
+    compared, mismatch, details = verify_log(read_log(args.log))
     seconds = __import__("time").perf_counter() - t0
     report = {"log": str(args.log), "cycles_compared": compared, "ok": mismatch is None,
+              "commands_compared": details.get("commands_compared", compared),
               "cycles_per_second": compared / seconds if seconds > 0 else None,
               "first_mismatch": None if mismatch is None else {
                   "cycle": mismatch.cycle, "field": mismatch.field, "logged": mismatch.logged,
@@ -421,7 +423,8 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     if args.json:
         print(dumps(report))
     elif mismatch is None:
-        print(f"verified: {compared} commands identical, bit for bit "
+        print(f"verified: {report['commands_compared']} commands of {compared} cycles identical, "
+              f"bit for bit "
               f"({report['cycles_per_second']:.0f} cycles/s)")
     else:
         print(f"MISMATCH at cycle {mismatch.cycle}, {mismatch.field}: logged {mismatch.logged!r}, "

@@ -28,7 +28,9 @@ from fsw.consensus import ConsensusFollower, ConsensusGraph
 from fsw.errors import ConfigError
 from fsw.flight_software import CycleRecord, FlightSoftware
 from fsw.gains import table as gain_table
-from sim.harness import design_for, settings_of, weights_of
+from sim.harness import design_for, run_metadata, settings_of, weights_of
+from sim.telemetry_publisher import CyclePublisher
+from telemetry.mcap_sink import McapSink
 from sim.scenario import Scenario
 from sim.sensors import SensorModel
 from sim.actuators import ActuatorModel
@@ -70,13 +72,34 @@ def _config(scenario: Scenario) -> dict[str, Any]:
     return cfg
 
 
+def follower_names(scenario: Scenario) -> list[str]:
+    """The followers' names (``consensus.names``, default follower1 … followerN)."""
+    cfg = _config(scenario)
+    return list(cfg.get("names", [f"follower{i + 1}" for i in range(len(cfg["followers"]))]))
+
+
+def build_followers(scenario: Scenario, table, budgets: list[CycleBudget]) -> list[ConsensusFollower]:
+    """Every follower's flight software (one law instance each, all on ``table``), with its
+    budget; used by the run and by ``thetad verify``."""
+    cfg = _config(scenario)
+    names = follower_names(scenario)
+    graph = ConsensusGraph.from_config(cfg["adjacency"], cfg["pinning"], names)
+    return [ConsensusFollower(i, graph, FlightSoftware(scenario.plant, table, scenario["controller"],
+                                                       settings_of(scenario), budgets[i]),
+                              float(cfg["coupling"]), int(cfg.get("delay_cycles", 0)))
+            for i in range(len(names))]
+
+
 def run_consensus(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool = True,
-                  progress: Callable[[int, int], None] | None = None) -> ConsensusResult:
-    """Run the leader–follower scenario end to end (``fast`` pacing)."""
+                  progress: Callable[[int, int], None] | None = None,
+                  log_path: str | os.PathLike[str] | None = None,
+                  flush_every: int = 100) -> ConsensusResult:
+    """Run the leader–follower scenario end to end (``fast`` pacing); with ``log_path``, every
+    cycle of every vehicle goes to that MCAP file (messages carry ``vehicle``)."""
     cfg = _config(scenario)
     plant = scenario.plant
     followers0 = [np.asarray(f, dtype=float) for f in cfg["followers"]]
-    names = list(cfg.get("names", [f"follower{i + 1}" for i in range(len(followers0))]))
+    names = follower_names(scenario)
     if len(names) != len(followers0) or any(f.shape != (plant.n,) for f in followers0):
         raise ConfigError(f"key 'consensus.followers': expected {len(names)} states of {plant.n} "
                           f"entries")
@@ -93,12 +116,16 @@ def run_consensus(scenario: Scenario, gains_path: str | os.PathLike[str], design
     base_seed = int(sensor_cfg.pop("seed", 0))
     sensors = [SensorModel(plant.n, seed=base_seed + i, **sensor_cfg) for i in range(len(truths))]
     actuators = [ActuatorModel.from_config(plant.m, scenario["actuator"]) for _ in followers0]
-    flights = []
-    for i in range(len(followers0)):
-        budget = CycleBudget(scenario.budget_ns_for(dt_ns), scenario["overrun"])
-        fsw = FlightSoftware(plant, table, scenario["controller"], settings_of(scenario), budget)
-        flights.append(ConsensusFollower(i, graph, fsw, float(cfg["coupling"]),
-                                         int(cfg.get("delay_cycles", 0))))
+    budgets = [CycleBudget(scenario.budget_ns_for(dt_ns), scenario["overrun"]) for _ in names]
+    flights = build_followers(scenario, table, budgets)
+    sink = None
+    publishers: list[CyclePublisher] = []
+    if log_path is not None:
+        sink = McapSink(log_path, run_metadata(scenario, table), flush_every)
+        sink.attach("gains.npz", Path(gains_path).read_bytes())
+        publishers = [CyclePublisher(sink, plant.state_names, plant.state_names, plant.state_names,
+                                     plant.control_names, "plant", budgets[0].budget_ns, vehicle)
+                      for vehicle in ["leader", *names]]
     cycles = table.cycles
     n_f = len(followers0)
     xs = np.zeros((cycles + 1, n_f + 1, plant.n))
@@ -108,25 +135,43 @@ def run_consensus(scenario: Scenario, gains_path: str | os.PathLike[str], design
     zero_u = np.zeros(plant.m)
     every = max(1, cycles // 200)
     t_wall = time.perf_counter()
-    for k in range(cycles):
-        t_k = k * dt_ns
-        frames = [s.measure(t_k, tr.x) for s, tr in zip(sensors, truths)]
-        for j, tr in enumerate(truths):
-            xs[k, j] = tr.x
-        leader_msg = frames[0].x
-        peer_msgs = {i: frames[i + 1].x for i in range(n_f)}
-        for i, flight in enumerate(flights):
-            cmd, rec, e = flight.on_frames(frames[i + 1], peer_msgs,
-                                           leader_msg if graph.g[i] > 0 else None)
-            us[k, i] = cmd.u
-            errs[k, i] = e
-            records[i].append(rec)
-        truths[0].propagate(zero_u, dt_ns)
-        for i in range(n_f):
-            truths[i + 1].propagate(actuators[i].apply(us[k, i], dt_ns), dt_ns)
-        if progress is not None and (k % every == 0 or k == cycles - 1):
-            progress(k + 1, cycles)
-    wall_s = time.perf_counter() - t_wall
+    try:
+        for k in range(cycles):
+            t_k = k * dt_ns
+            frames = [s.measure(t_k, tr.x) for s, tr in zip(sensors, truths)]
+            for j, tr in enumerate(truths):
+                xs[k, j] = tr.x
+            leader_msg = frames[0].x
+            peer_msgs = {i: frames[i + 1].x for i in range(n_f)}
+            commands = []
+            for i, flight in enumerate(flights):
+                cmd, rec, e = flight.on_frames(frames[i + 1], peer_msgs,
+                                               leader_msg if graph.g[i] > 0 else None)
+                us[k, i] = cmd.u
+                errs[k, i] = e
+                records[i].append(rec)
+                commands.append(cmd)
+            truths[0].propagate(zero_u, dt_ns)
+            applied = [actuators[i].apply(us[k, i], dt_ns) for i in range(n_f)]
+            for i in range(n_f):
+                truths[i + 1].propagate(applied[i], dt_ns)
+            if publishers:
+                publishers[0].observed(k, t_k, xs[k, 0], frames[0])
+                for i in range(n_f):
+                    publishers[i + 1].cycle(k, t_k, xs[k, i + 1], frames[i + 1], commands[i],
+                                            applied[i], records[i][-1], truths[i + 1].state_cost,
+                                            truths[i + 1].control_cost)
+            if progress is not None and (k % every == 0 or k == cycles - 1):
+                progress(k + 1, cycles)
+        wall_s = time.perf_counter() - t_wall
+        if publishers:
+            for i, b in enumerate(budgets):
+                for ev in b.events:
+                    publishers[i + 1].event(ev.cycle, ev.cycle * dt_ns, ev.kind, ev.detail)
+    except BaseException:
+        if sink is not None:
+            sink.close()
+        raise
     for j, tr in enumerate(truths):
         xs[cycles, j] = tr.x
     t_ns = np.arange(cycles + 1, dtype=np.int64) * dt_ns
@@ -141,11 +186,24 @@ def run_consensus(scenario: Scenario, gains_path: str | os.PathLike[str], design
         integrand = 0.5 * np.einsum("ki,ij,kj->k", d, w.Q, d)
         state = float(np.sum(0.5 * (integrand[1:] + integrand[:-1])) * dt_s)
         docking.append(0.5 * float(d[-1] @ w.S_f @ d[-1]) + state + tr.control_cost)
-    return ConsensusResult(
+    result = ConsensusResult(
         scenario=scenario, names=tuple(names), t_ns=t_ns, x=xs, u=us, errors=errs,
         records=records, cost=costs, cost_terms=terms, cost_docking=docking,
         table_hash=table.content_hash, table_meta=dict(table.meta),
         length_km=float(cfg.get("length_km", 9000.0)), wall_s=wall_s)
+    if sink is not None:
+        try:
+            summary = summarize_consensus(result)
+            for i, name in enumerate(names):
+                publishers[i + 1].outcome(cycles, cycles * dt_ns, {
+                    "docking": {key: values[i] for key, values in summary["docking"].items()},
+                    "cost": costs[i], "cost_docking": docking[i],
+                    "state_cost": terms[i]["state"], "control_cost": terms[i]["control"]})
+        finally:
+            sink.close()
+        result.extra["log"] = {"path": str(log_path), "messages": sink.messages,
+                               "bytes": Path(log_path).stat().st_size}
+    return result
 
 
 def summarize_consensus(result: ConsensusResult) -> dict[str, Any]:
@@ -183,6 +241,7 @@ def summarize_consensus(result: ConsensusResult) -> dict[str, Any]:
         "guard": dict(sorted(guards.items())),
         "gain_table": {"hash": result.table_hash,
                        "unusable_cycles": int(result.table_meta.get("unusable_cycles", 0))},
+        "log": result.extra.get("log", {}),
         "config": sc.values,
     }
 

@@ -16,8 +16,9 @@ class CyclePublisher:
 
     def __init__(self, sink: McapSink, state_names: tuple[str, ...], truth_names: tuple[str, ...],
                  measurement_names: tuple[str, ...], control_names: tuple[str, ...],
-                 truth_frame: str, budget_ns: int) -> None:
+                 truth_frame: str, budget_ns: int, vehicle: str | None = None) -> None:
         self.sink = sink
+        self._vehicle = {"vehicle": vehicle} if vehicle is not None else {}
         self._state_names = state_names
         self._truth_names = truth_names
         self._meas_names = measurement_names
@@ -35,13 +36,8 @@ class CyclePublisher:
               command: ActuatorCommand, u_applied: np.ndarray, record: CycleRecord,
               state_cost: float, control_cost: float) -> None:
         """Publish the truth state, the sensor frame, the command, the terms, timing and cost."""
-        pub = self.sink.publish
-        pub(msg.TRUTH_STATE, k, t_ns, {"frame": self._truth_frame,
-                                       "state": dict(zip(self._truth_names, truth_state.tolist()))})
-        sensed = {"valid": bool(frame.valid), "x": dict(zip(self._meas_names, frame.x.tolist()))}
-        if frame.schedule is not None:      # absent for time-scheduled plants (keeps the fast path)
-            sensed["schedule"] = frame.schedule
-        pub(msg.SENSOR_FRAME, k, t_ns, sensed)
+        self.observed(k, t_ns, truth_state, frame)
+        pub = self._publish
         pub(msg.COMMAND, k, t_ns, {"u": dict(zip(self._u_names, command.u.tolist())),
                                    "u_applied": dict(zip(self._u_names, u_applied.tolist()))})
         step = record.step
@@ -56,6 +52,18 @@ class CyclePublisher:
         pub(msg.COST, k, t_ns, {"state": state_cost, "control": control_cost})
         if self._bodies:
             self._poses(k, t_ns, truth_state)
+
+    def _publish(self, mtype: msg.MessageType, k: int, t_ns: int, payload: dict) -> None:
+        self.sink.publish(mtype, k, t_ns, {**self._vehicle, **payload})
+
+    def observed(self, k: int, t_ns: int, truth_state: np.ndarray, frame: SensorFrame) -> None:
+        """Publish the truth state and the sensor frame only (an uncontrolled vehicle)."""
+        self._publish(msg.TRUTH_STATE, k, t_ns, {
+            "frame": self._truth_frame, "state": dict(zip(self._truth_names, truth_state.tolist()))})
+        sensed = {"valid": bool(frame.valid), "x": dict(zip(self._meas_names, frame.x.tolist()))}
+        if frame.schedule is not None:      # absent for time-scheduled plants (keeps the fast path)
+            sensed["schedule"] = frame.schedule
+        self._publish(msg.SENSOR_FRAME, k, t_ns, sensed)
 
     def _poses(self, k: int, t_ns: int, truth_state: np.ndarray) -> None:
         stamp = msg.foxglove_time(t_ns)
@@ -72,8 +80,8 @@ class CyclePublisher:
 
     def event(self, cycle: int, t_ns: int, kind: str, detail: str) -> None:
         """Publish one event (slip, degradation, mode change)."""
-        self.sink.publish(msg.EVENT, cycle, t_ns, {"kind": kind, "detail": detail})
+        self._publish(msg.EVENT, cycle, t_ns, {"kind": kind, "detail": detail})
 
     def outcome(self, cycle: int, t_ns: int, summary: dict) -> None:
         """Publish the run's summary and outcomes (once, at the end)."""
-        self.sink.publish(msg.OUTCOME, cycle, t_ns, {"summary": summary})
+        self._publish(msg.OUTCOME, cycle, t_ns, {"summary": summary})

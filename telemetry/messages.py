@@ -35,6 +35,8 @@ class MessageType:
             "properties": {
                 "cycle": {"type": "integer", "description": "flight cycle number"},
                 "t_ns": {"type": "integer", "description": "simulation time, ns"},
+                "vehicle": {"type": "string",
+                            "description": "which vehicle (multi-vehicle runs only: consensus)"},
                 "_nonfinite": {"type": "array", "items": {"type": "string"},
                                "description": "paths of fields that were NaN or inf (written null)"},
                 **self.properties,

@@ -48,13 +48,19 @@ def _copy_with(src, dst, change_cycle=None, attachment=None):
     ("benchmark2d", ["--set", "tf=1.0", "--set", "sensor={noise_std=0.01, seed=2}"]),
     ("benchmark2d", ["--set", "tf=0.5", "--controller", "fsdre"]),
     ("rlv", ["--set", "t_max=10.0"]),
+    ("rlv", ["--set", "t_max=5.0", "--controller", "fsdre"]),
+    ("rlv5", ["--set", "t_max=5.0"]),
     ("j2formation", ["--set", 'horizon="0.1T"']),
+    ("j2formation", ["--set", 'horizon="0.05T"', "--controller", "fsdre"]),
+    ("consensus", ["--set", "tf=0.5"]),
+    ("consensus", ["--set", "tf=0.25", "--controller", "fsdre"]),
 ])
 def test_verify_reproduces_every_command(capsys, tmp_path, scenario, extra):
     log, summary = _run(capsys, tmp_path, scenario, *extra)
     assert main(["verify", str(log), "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["ok"] and report["cycles_compared"] == summary["cycles"]
+    assert report["commands_compared"] == summary["cycles"] * len(summary.get("followers", [0]))
 
 
 def test_an_altered_command_is_found_and_named(capsys, tmp_path):
@@ -65,6 +71,17 @@ def test_an_altered_command_is_found_and_named(capsys, tmp_path):
     mismatch = json.loads(capsys.readouterr().out)["first_mismatch"]
     assert mismatch["cycle"] == 123 and mismatch["field"] == "u.u1"
     assert mismatch["logged"] != mismatch["replayed"]
+
+
+def test_an_altered_consensus_command_names_the_vehicle(capsys, tmp_path):
+    log, summary = _run(capsys, tmp_path, "consensus", "--set", "tf=0.25")
+    assert summary["log"]["messages"] > 0
+    bad = tmp_path / "altered.mcap"
+    _copy_with(log, bad, change_cycle=17)        # the first follower's command of cycle 17
+    assert main(["verify", str(bad), "--json"]) == 4
+    report = json.loads(capsys.readouterr().out)
+    assert report["first_mismatch"]["cycle"] == 17
+    assert report["first_mismatch"]["field"].startswith(summary["followers"][0] + ".u.")
 
 
 def test_a_different_gain_table_is_refused(capsys, tmp_path):
@@ -88,6 +105,27 @@ def test_inspect_matches_the_run_summary_keys(capsys, tmp_path):
     assert info["gain_table"]["hash"] == summary["gain_table"]["hash"]
     assert info["channels"]["/fsw/command"]["messages"] == summary["cycles"]
     assert info["timing"]["median_us"] == pytest.approx(summary["timing"]["median_us"])
+
+
+def test_inspect_of_a_consensus_log_has_the_run_summary_lists(capsys, tmp_path):
+    log, summary = _run(capsys, tmp_path, "consensus", "--set", "tf=0.25")
+    assert main(["inspect", str(log), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    for key in ("scenario", "controller", "cycles", "dt", "followers", "cost", "cost_docking",
+                "docking"):
+        assert info[key] == summary[key], key
+    n = len(summary["followers"])
+    assert info["channels"]["/fsw/command"]["messages"] == summary["cycles"] * n
+    assert info["channels"]["/truth/state"]["messages"] == summary["cycles"] * (n + 1)
+
+
+def test_plots_for_a_consensus_log(capsys, tmp_path):
+    log, _ = _run(capsys, tmp_path, "consensus", "--set", "tf=0.25")
+    assert main(["plot", str(log), "--out", str(tmp_path / "fig")]) == 0
+    names = sorted(p.name for p in (tmp_path / "fig").glob("*.png"))
+    assert names == [f"0_consensus_thetad_{n}.png"
+                     for n in ("commands", "docking_error", "timing", "trajectories")]
+    assert all((tmp_path / "fig" / n).stat().st_size > 10_000 for n in names)
 
 
 def test_inspect_recovers_a_truncated_log_with_a_distinct_exit_code(capsys, tmp_path):
