@@ -89,6 +89,17 @@ def _parser() -> argparse.ArgumentParser:
     ver.add_argument("log", type=Path)
     ver.add_argument("--json", action="store_true")
 
+    rep = sub.add_parser("replay", help="re-stream a log into Rerun (file or live viewer)")
+    rep.add_argument("log", type=Path)
+    rep.add_argument("--rrd", type=Path, metavar="OUT.rrd", help="write a Rerun recording")
+    rep.add_argument("--rerun-connect", metavar="URL",
+                     help="stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
+    rep.add_argument("--speed", type=float, default=1.0, metavar="X",
+                     help="live replay at X times simulated time (0: as fast as possible)")
+    rep.add_argument("--rerun-every", type=int, default=1, metavar="N",
+                     help="live replay: every N-th cycle")
+    rep.add_argument("--json", action="store_true")
+
     plot = sub.add_parser("plot", help="PNG figures of one or more logs (and their differences)")
     plot.add_argument("logs", type=Path, nargs="+")
     plot.add_argument("--out", type=Path, required=True, help="output directory")
@@ -180,7 +191,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
         _check_writable(log_path)
     if args.flush_every < 1:
         raise ConfigError(f"--flush-every {args.flush_every}: expected an integer >= 1")
+    if args.rrd is not None:
+        _check_writable(args.rrd)
     if scenario["kind"] == "consensus":
+        if args.rrd is not None and log_path is None:
+            raise ConfigError("--rrd with --no-log: a consensus run's recording is made from its "
+                              "MCAP log; drop --no-log")
+        if args.rerun_connect is not None:
+            raise ConfigError("--rerun-connect: consensus runs are not streamed live; use --rrd, "
+                              "or 'thetad replay LOG --rerun-connect URL' after the run")
         from sim.consensus_harness import format_consensus_text, run_consensus, summarize_consensus
 
         gains = args.gains or out_dir / "gains.npz"
@@ -191,6 +210,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
         finally:
             if progress is not None:
                 progress.close()
+        if args.rrd is not None:            # multi-vehicle: the recording is made from the log
+            from replay.log_reader import read_log
+            from replay.rerun_replay import replay_to_rrd
+
+            replay_to_rrd(read_log(log_path), args.rrd)
+            summary["rrd"] = {"path": str(args.rrd), "bytes": args.rrd.stat().st_size}
         print(dumps(summary) if args.json else format_consensus_text(summary))
         return EXIT_OK
     mavlink = args.mavlink
@@ -203,8 +228,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
             raise ConfigError(str(exc)) from None
         if kind == "tlog":
             _check_writable(Path(target))
-    if args.rrd is not None:
-        _check_writable(args.rrd)
     if args.rerun_every < 1:
         raise ConfigError(f"--rerun-every {args.rerun_every}: expected an integer >= 1")
     try:
@@ -432,6 +455,44 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     return EXIT_OK if mismatch is None else EXIT_VERIFY_MISMATCH
 
 
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from replay.log_reader import read_log
+    from replay.rerun_replay import replay_live, replay_to_rrd
+    from telemetry.jsonsafe import dumps
+
+    if args.rrd is None and args.rerun_connect is None:
+        raise ConfigError("replay: give --rrd OUT.rrd or --rerun-connect URL (or both)")
+    if args.rerun_every < 1:
+        raise ConfigError(f"--rerun-every {args.rerun_every}: expected an integer >= 1")
+    if not (args.speed >= 0):
+        raise ConfigError(f"--speed {args.speed:g}: expected a number >= 0 (0: as fast as possible)")
+    if args.rrd is not None:
+        _check_writable(args.rrd)
+    log = read_log(args.log)
+    report: dict[str, Any] = {"log": str(args.log), "complete": log.complete}
+    if args.rrd is not None:
+        t0 = __import__("time").perf_counter()
+        cycles = replay_to_rrd(log, args.rrd)
+        seconds = __import__("time").perf_counter() - t0
+        report["rrd"] = {"path": str(args.rrd), "cycles": cycles, "bytes": args.rrd.stat().st_size,
+                         "cycles_per_second": cycles / seconds if seconds > 0 else None}
+    if args.rerun_connect is not None:
+        report["live"] = replay_live(log, args.rerun_connect, args.speed, args.rerun_every)
+    if args.json:
+        print(dumps(report))
+    else:
+        if "rrd" in report:
+            r = report["rrd"]
+            print(f"{r['path']}: {r['cycles']} cycles, {r['bytes']} bytes "
+                  f"({r['cycles_per_second']:.0f} cycles/s)")
+        if "live" in report:
+            live = report["live"]
+            print(f"streamed to {live['url']}: {live['sent']} rows sent, {live['dropped']} dropped, "
+                  f"{live['decimated']} decimated in {live['wall_s']:.2f} s"
+                  + (f" ({live['error']})" if live["error"] else ""))
+    return EXIT_OK if log.complete else EXIT_LOG_DAMAGED
+
+
 def _cmd_plot(args: argparse.Namespace) -> int:
     from replay.log_reader import read_log
     from replay.plots import plot_logs
@@ -484,7 +545,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     pin_single_thread()
     handlers = {"run": _cmd_run, "design": _cmd_design, "sweep": _cmd_sweep,
                 "inspect": _cmd_inspect, "verify": _cmd_verify, "export": _cmd_export,
-                "plot": _cmd_plot, "compare": _cmd_compare, "hil-fsw": _cmd_hil_fsw,
+                "plot": _cmd_plot, "replay": _cmd_replay, "compare": _cmd_compare, "hil-fsw": _cmd_hil_fsw,
                 "hil-sim": _cmd_hil_sim, "hil": _cmd_hil,
                 "scenarios": _cmd_scenarios}
     try:

@@ -116,3 +116,57 @@ def test_an_unreachable_viewer_costs_drops_not_the_run(tmp_path):
     assert res.u.shape[0] == 300 and live["dropped"] == 300 and live["sent"] == 0
     assert "unreachable" in live["error"] and url in live["error"]
     assert time.perf_counter() - t0 < 30
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario, extra", [("rlv", ["--set", "t_max=3.0"]),
+                                             ("j2formation", ["--set", 'horizon="0.05T"'])])
+def test_replay_writes_the_live_runs_entities(tmp_path, scenario, extra):
+    from sim.cli import main
+
+    log, live, replayed = tmp_path / "run.mcap", tmp_path / "live.rrd", tmp_path / "replay.rrd"
+    assert main(["run", scenario, "--out", str(log), "--rrd", str(live), "--out-dir",
+                 str(tmp_path), "--json", *extra]) == 0
+    assert main(["replay", str(log), "--rrd", str(replayed), "--json"]) == 0
+    a, ta = _entities_and_timelines(live)
+    b, tb = _entities_and_timelines(replayed)
+    assert a == b and ta == tb == {"cycle", "sim_time"}
+
+
+def test_consensus_recordings_have_every_vehicle(tmp_path, capsys):
+    import json
+
+    from sim.cli import main
+
+    rrd = tmp_path / "c.rrd"
+    assert main(["run", "consensus", "--set", "tf=0.1", "--out-dir", str(tmp_path), "--rrd",
+                 str(rrd), "--json"]) == 0
+    followers = json.loads(capsys.readouterr().out)["followers"]
+    entities, _ = _entities_and_timelines(rrd)
+    for v in ["leader", *followers]:
+        assert f"/state/{v}/rx" in entities
+    assert f"/command/{followers[0]}/ax" in entities and "/command/leader/ax" not in entities
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")
+def test_live_replay_paced_by_speed(tmp_path, capsys, headless_viewer):
+    import json
+    import time
+
+    from sim.cli import main
+
+    url, received, proc = headless_viewer
+    log = tmp_path / "run.mcap"
+    assert main(["run", "benchmark2d", "--set", "tf=0.5", "--out", str(log), "--out-dir",
+                 str(tmp_path), "--json"]) == 0
+    capsys.readouterr()
+    assert main(["replay", str(log), "--rerun-connect", url, "--speed", "1", "--json"]) == 0
+    live = json.loads(capsys.readouterr().out)["live"]
+    assert live["sent"] == 500 and live["dropped"] == 0 and live["error"] is None
+    assert 0.45 <= live["wall_s"] < 10                     # paced at 1x the 0.5 s simulated
+    time.sleep(1.0)
+    proc.terminate()
+    proc.wait(timeout=20)
+    entities, _ = _entities_and_timelines(received)
+    assert {"/state/x1", "/command/u2", "/timing/step_us"} <= entities
