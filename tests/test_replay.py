@@ -50,6 +50,7 @@ def _copy_with(src, dst, change_cycle=None, attachment=None):
     ("rlv", ["--set", "t_max=10.0"]),
     ("rlv", ["--set", "t_max=5.0", "--controller", "fsdre"]),
     ("rlv5", ["--set", "t_max=5.0"]),
+    ("rlv5", ["--set", "t_max=3.0", "--controller", "fsdre"]),
     ("j2formation", ["--set", 'horizon="0.1T"']),
     ("j2formation", ["--set", 'horizon="0.05T"', "--controller", "fsdre"]),
     ("consensus", ["--set", "tf=0.5"]),
@@ -188,9 +189,15 @@ def test_plot_and_compare_produce_figures_and_a_table(capsys, tmp_path):
 @pytest.mark.slow
 def test_plots_for_the_aerospace_scenarios(capsys, tmp_path):
     rlv, _ = _run(capsys, tmp_path, "rlv", "--set", "t_max=5.0")
+    rlv5, _ = _run(capsys, tmp_path, "rlv5", "--set", "t_max=5.0")
     j2, _ = _run(capsys, tmp_path, "j2formation", "--set", 'horizon="0.1T"')
     out = tmp_path / "plots"
-    assert main(["plot", str(rlv), str(j2), "--out", str(out)]) == 0
-    names = {p.name for p in out.glob("*.png")}
-    assert any(n.endswith("_trajectory.png") for n in names)
-    assert any(n.endswith("_orbits.png") for n in names)
+    assert main(["plot", str(rlv), str(rlv5), str(j2), "--out", str(out)]) == 0
+    names = sorted(p.name for p in out.glob("*.png"))
+    per_log = ("states_commands", "terms", "timing")
+    expected = ([f"0_rlv_thetad_{n}.png" for n in per_log + ("trajectory",)]
+                + [f"1_rlv5_thetad_{n}.png" for n in per_log + ("trajectory",)]
+                + [f"2_j2formation_thetad_{n}.png" for n in per_log + ("orbits",)]
+                + ["diff_1_vs_0.png"])                    # rlv5 − rlv (same controls)
+    assert names == sorted(expected)
+    assert all((out / n).stat().st_size > 10_000 for n in names)
