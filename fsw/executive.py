@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from fsw import modes
-from fsw.flight_software import CycleRecord, FlightSoftware, hold_step
-from fsw.interfaces import ActuatorCommand, SensorFrame, all_finite
+from fsw.flight_software import EVENT_NONE, CycleRecord, FlightSoftware, hold_step
+from fsw.interfaces import ActuatorCommand, SensorFrame
 from fsw.scheduler import Scheduler
 
 EVENT_MODE_COMMAND = "mode_command"   # the mode (boot/safe/complete) set the command, law not run
@@ -82,7 +82,7 @@ class FlightExecutive:
         """Run one base tick on ``frame``; return the command for the next period."""
         self._tick_start_ns = time.perf_counter_ns()
         self._frame = frame
-        self.modes.observe_frame(bool(frame.valid) and all_finite(frame.x))
+        self.modes.observe_frame(self.fsw.frame_event(frame) == EVENT_NONE)
         self.scheduler.run_tick()
         assert self._command is not None
         return self._command

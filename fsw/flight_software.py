@@ -27,6 +27,7 @@ EVENT_NONE = "none"
 EVENT_INVALID_INPUT = "invalid_input"        # frame flagged invalid or state not finite
 EVENT_NONFINITE_COMMAND = "nonfinite_command"  # the law returned NaN/inf
 EVENT_OVERRUN_HOLD = "overrun_hold"          # the step slipped; the late command was discarded
+EVENT_STALE_INPUT = "stale_input"            # the frame is not newer than the last one seen
 
 
 class CycleRecord(NamedTuple):
@@ -68,6 +69,10 @@ class FlightSoftware:
         self._warm_up()
         self._cycle = 0
         self._last_u = np.zeros(plant.m)
+        self._last_frame_ns: int | None = None
+        #: Fault injection point (CPU overload): busy time added inside the measured step, ns.
+        #: Zero in flight; the harness sets it from the scenario's ``cpu_overload`` faults.
+        self.injected_load_ns = 0
 
     def _warm_up(self) -> None:
         """One throw-away step at boot, so that the first flight cycle pays no compilation or
@@ -122,6 +127,16 @@ class FlightSoftware:
             k = int(round(frame.schedule * 1e9 / dt))
         return min(max(k, 0), self.table.cycles - 1)
 
+    def frame_event(self, frame: SensorFrame) -> str:
+        """What the flight software makes of a frame before running the law: ``none`` (usable),
+        ``invalid_input`` (flagged invalid, or a non-finite value), ``stale_input`` (its time is
+        not after the last frame's: a repeated or reordered frame)."""
+        if not frame.valid or not all_finite(frame.x):
+            return EVENT_INVALID_INPUT
+        if self._last_frame_ns is not None and frame.t_ns <= self._last_frame_ns:
+            return EVENT_STALE_INPUT
+        return EVENT_NONE
+
     def on_sensor(self, frame: SensorFrame, cycle_start_ns: int | None = None,
                   cycle: int | None = None,
                   feedback: np.ndarray | None = None) -> tuple[ActuatorCommand, CycleRecord]:
@@ -141,10 +156,11 @@ class FlightSoftware:
         x = frame.x
         n_terms = self.law.n_terms
         planned = 0
-        if not frame.valid or not all_finite(x):
+        event = self.frame_event(frame)
+        if event != EVENT_NONE:
             step = hold_step(self._last_u, n_terms)
-            event = EVENT_INVALID_INPUT
         else:
+            self._last_frame_ns = int(frame.t_ns)
             planned = n_terms if self.budget is None else self.budget.plan_terms(n_terms)
             x = self.plant.prepare(frame)
             step = self.law.step(k, x, max_terms=planned, feedback=feedback)
@@ -155,6 +171,8 @@ class FlightSoftware:
             if not all_finite(step.u):
                 step = hold_step(self._last_u, n_terms)
                 event = EVENT_NONFINITE_COMMAND
+        if self.injected_load_ns:
+            _busy_wait(self.injected_load_ns)
         step_ns = time.perf_counter_ns() - t_start
         if self.budget is not None and self.budget.record(self._cycle, step_ns, planned or n_terms,
                                                           n_terms):
@@ -165,6 +183,13 @@ class FlightSoftware:
         command = ActuatorCommand(frame.t_ns, step.u, self._cycle)
         self._cycle += 1
         return command, record
+
+
+def _busy_wait(ns: int) -> None:
+    """Spin for ``ns`` nanoseconds (a CPU overload, not a sleep that would yield the core)."""
+    end = time.perf_counter_ns() + ns
+    while time.perf_counter_ns() < end:
+        pass
 
 
 def hold_step(u: np.ndarray, n_terms: int) -> StepResult:

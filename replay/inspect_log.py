@@ -21,6 +21,7 @@ def inspect_log(log: RunLog) -> dict[str, Any]:
     commands = log.messages.get("/fsw/command", [])
     step_us = np.array([m["step_ns"] for m in timing if m.get("event") == "none"], dtype=float) / 1e3
     events = Counter(m["kind"] for m in log.messages.get("/fsw/events", []))
+    cycle_events = Counter(m.get("event", "none") for m in timing)
     times = [m["t_ns"] for msgs in log.messages.values() for m in msgs]
     outcome = (log.messages.get("/sim/outcome") or [{}])[-1].get("summary", {})
     cost_msgs = log.messages.get("/sim/cost", [])
@@ -44,7 +45,10 @@ def inspect_log(log: RunLog) -> dict[str, Any]:
             "slips": sum(1 for m in timing if m["step_ns"] > m["budget_ns"]),
             "degraded_cycles": events.get("degraded", 0),
         },
-        "events": dict(events),
+        "events": dict(sorted(cycle_events.items())),
+        "event_log": dict(sorted(events.items())),
+        "fault_events": [{"cycle": m["cycle"], "t": m["t_ns"] / 1e9, "detail": m["detail"]}
+                         for m in log.messages.get("/fsw/events", []) if m["kind"] == "fault"],
         "gain_table": {"hash": run.get("gain_table_hash")},
         "config": config,
     }
@@ -87,6 +91,11 @@ def format_inspect(summary: dict[str, Any]) -> str:
             lines.append(f"{key:<10} " + ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
                                                    for k, v in summary[key].items()
                                                    if not isinstance(v, dict)))
+    flagged = {k: v for k, v in summary["events"].items() if k != "none"}
+    if flagged:
+        lines.append("cycles     " + ", ".join(f"{k} {v}" for k, v in flagged.items()))
+    for f in summary["fault_events"]:
+        lines.append(f"fault      cycle {f['cycle']} (t = {f['t']:.6g} s): {f['detail']}")
     if summary["log"]["error"]:
         lines.append(f"stopped at: {summary['log']['error']}")
     return "\n".join(lines)

@@ -107,6 +107,8 @@ class RunResult:
     outcome: dict = field(default_factory=dict)
     x_final: np.ndarray | None = None
     log: dict = field(default_factory=dict)
+    faults: list[dict] = field(default_factory=list)
+    fault_events: list[tuple[int, int, str]] = field(default_factory=list)
 
     @property
     def cost(self) -> float:
@@ -339,7 +341,8 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
                               recording_id=table.content_hash[:16])
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
-    faults = FaultPlan(scenario["faults"])
+    faults = FaultPlan(scenario["faults"], plant.measurement_size or plant.n)
+    fault_events: list[tuple[int, int, str]] = []
     if mavlink_tlog is not None:
         mavlink = f"tlog:{mavlink_tlog}"
     framer = None
@@ -365,11 +368,17 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
             xs.append(x_meas)
             truth_states.append(truth.state)
             schedules.append(np.nan if schedule is None else schedule)
-            frame = sensor.measure(t_k, x_meas, schedule)
+            for kind, edge in faults.transitions(t_k):
+                fault_events.append((k, t_k, f"{kind} {edge}"))
+                if publisher is not None:
+                    publisher.event(k, t_k, "fault", f"{kind} {edge}")
+            frame = faults.sensor(sensor.measure(t_k, x_meas, schedule))
+            executive.fsw.injected_load_ns = faults.load_ns(t_k)
             command = executive.tick(frame) if link is None else link.exchange(frame, k)
             if framer is not None:
                 framer.command(t_k, command.u)
-            u_k = actuator.apply(command.u, period_ns)
+            u_k = faults.actuator(t_k, actuator.apply(command.u, period_ns),
+                                  u_applied[-1] if u_applied else np.zeros(plant.m))
             u_applied.append(u_k)
             truth.propagate(u_k, period_ns)
             if publisher is not None:
@@ -424,6 +433,7 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
         truth_state_names=tuple(truth.state_names), truth_state_units=tuple(truth.state_units),
         schedule=np.asarray(schedules),
         outcome=truth.outcome(), x_final=np.asarray(x_f),
+        faults=faults.summary(), fault_events=fault_events,
         log={**({"path": str(log_path), "messages": sink.messages,
                  "bytes": Path(log_path).stat().st_size} if sink is not None else {}),
              **({"mavlink": {"target": mavlink, "frames": framer.frames,

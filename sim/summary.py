@@ -82,6 +82,8 @@ def summarize(result: RunResult) -> dict[str, Any]:
                        "lyap_cond_max": result.lyap_cond_max,
                        "d_k": result.table_meta.get("d_k")},
         **result.outcome,
+        "faults": result.faults,
+        "fault_events": [{"cycle": c, "t": t / 1e9, "detail": d} for c, t, d in result.fault_events],
         "log": result.log,
         "config": sc.values,
     }
