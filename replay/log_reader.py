@@ -9,13 +9,11 @@ from __future__ import annotations
 
 import json
 import os
-import struct
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
 
 
@@ -32,6 +30,7 @@ class RunLog:
     attachments: dict[str, bytes]
     messages: dict[str, list[dict[str, Any]]] = field(default_factory=lambda: defaultdict(list))
     schemas: dict[str, str] = field(default_factory=dict)
+    versions: dict[str, str] = field(default_factory=dict)
     complete: bool = True
     error: str = ""
 
@@ -61,14 +60,31 @@ def read_log(path: str | os.PathLike[str]) -> RunLog:
             attachments = {a.name: bytes(a.data) for a in reader.iter_attachments()}
             log = RunLog(path, metadata, attachments)
             for schema, channel, message in reader.iter_messages(log_time_order=False):
-                log.schemas[channel.topic] = schema.name if schema else ""
-                log.messages[channel.topic].append(json.loads(message.data))
-            return log
+                _keep(log, schema, channel, message)
     except OSError as exc:
         raise LogError(f"log '{path}': unreadable: {exc.strerror}") from exc
-    except (McapError, struct.error, ValueError, KeyError):
-        pass
-    return _recover(path)
+    except Exception:       # any damage (mcap, zstd, JSON, struct errors): recover what is whole
+        log = _recover(path)
+    return _checked(log)
+
+
+def _keep(log: RunLog, schema, channel, message) -> None:
+    if channel.topic not in log.schemas:
+        log.schemas[channel.topic] = schema.name if schema else ""
+        if schema is not None and schema.name.startswith("thetad."):
+            log.versions[channel.topic] = channel.metadata.get("schema_version", "")
+    log.messages[channel.topic].append(json.loads(message.data))
+
+
+def _checked(log: RunLog) -> RunLog:
+    """Refuse channels written with a schema version this reader does not know."""
+    from telemetry.messages import SCHEMA_VERSION
+
+    for topic, version in sorted(log.versions.items()):
+        if version != str(SCHEMA_VERSION):
+            raise LogError(f"log '{log.path}': channel {topic} has schema version {version!r}; "
+                           f"this thetad reads version {SCHEMA_VERSION}")
+    return log
 
 
 def _recover(path: Path) -> RunLog:
@@ -80,18 +96,13 @@ def _recover(path: Path) -> RunLog:
                 for item in getattr(NonSeekingReader(fh), method)(**(
                         {"log_time_order": False} if method == "iter_messages" else {})):
                     keep(item)
-            except (McapError, struct.error, ValueError) as exc:
+            except Exception as exc:        # the first damaged record ends the scan
                 log.error = log.error or f"{type(exc).__name__}: {exc}"
 
     scan("iter_metadata", lambda m: log.metadata.__setitem__(m.name, dict(m.metadata)))
     scan("iter_attachments", lambda a: log.attachments.__setitem__(a.name, bytes(a.data)))
 
-    def keep_message(item) -> None:
-        schema, channel, message = item
-        log.schemas[channel.topic] = schema.name if schema else ""
-        log.messages[channel.topic].append(json.loads(message.data))
-
-    scan("iter_messages", keep_message)
+    scan("iter_messages", lambda item: _keep(log, *item))
     if not log.messages and not log.metadata:
         raise LogError(f"log '{path}': no readable MCAP record ({log.error or 'empty'})")
     return log

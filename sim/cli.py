@@ -21,6 +21,7 @@ from fsw.blas import pin_single_thread
 from fsw.errors import ConfigError, GainTableError
 from replay.log_reader import LogError
 from sim.lockstep import LockstepTimeout
+from telemetry.mcap_sink import LogWriteError
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
@@ -553,7 +554,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ConfigError, GainTableError, LogError) as exc:
         print(f"thetad: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except LockstepTimeout as exc:
+    except (LockstepTimeout, LogWriteError) as exc:
         print(f"thetad: run aborted: {exc}", file=sys.stderr)
         return EXIT_RUN_ABORTED
 

@@ -18,6 +18,11 @@ from mcap.writer import CompressionType, Writer
 from telemetry.jsonsafe import encode_message
 from telemetry.messages import ALL_TYPES, SCHEMA_VERSION, MessageType
 
+class LogWriteError(RuntimeError):
+    """Writing the log failed mid-run (disk full, file too large, I/O error). The sink closes
+    the file without its summary section; everything flushed before reads back (recovery)."""
+
+
 class McapSink:
     """Write telemetry messages to ``path``.
 
@@ -59,27 +64,49 @@ class McapSink:
         self._channels[topic] = self._writer.register_channel(
             topic, "json", self._foreign_schemas[ftype.name])
 
+    def _failed(self, exc: OSError, cycle: int) -> LogWriteError:
+        self._closed = True
+        try:
+            self._fh.close()
+        except OSError:
+            pass
+        return LogWriteError(f"MCAP log '{self.path}': writing failed at cycle {cycle} "
+                             f"({exc.strerror or exc}); the run was stopped; the log reads back "
+                             f"up to cycle {self._last_flush_cycle} (the last flush)")
+
     def publish_raw(self, topic: str, cycle: int, t_ns: int, payload: dict[str, Any]) -> None:
         """Write a message on a foreign-schema channel exactly as given (no cycle/t_ns fields)."""
-        self._writer.add_message(self._channels[topic], log_time=int(t_ns), data=encode_message(payload),
-                                 publish_time=int(t_ns), sequence=int(cycle))
+        try:
+            self._writer.add_message(self._channels[topic], log_time=int(t_ns),
+                                     data=encode_message(payload), publish_time=int(t_ns),
+                                     sequence=int(cycle))
+        except OSError as exc:
+            raise self._failed(exc, cycle) from exc
         self.messages += 1
 
     def attach(self, name: str, data: bytes, media_type: str = "application/octet-stream") -> None:
         """Store a file (e.g. the gain table the flight software booted from) in the log."""
-        self._writer.add_attachment(create_time=0, log_time=0, name=name, media_type=media_type,
-                                    data=data)
+        try:
+            self._writer.add_attachment(create_time=0, log_time=0, name=name,
+                                        media_type=media_type, data=data)
+        except OSError as exc:
+            raise self._failed(exc, 0) from exc
 
     def publish(self, mtype: MessageType, cycle: int, t_ns: int, payload: dict[str, Any]) -> None:
         """Serialize and write one message (log time = ``t_ns``, sequence = ``cycle``)."""
+        if self._closed:
+            raise LogWriteError(f"MCAP log '{self.path}': already closed")
         data = encode_message({"cycle": int(cycle), "t_ns": int(t_ns), **payload})
-        self._writer.add_message(self._channels[mtype.topic], log_time=int(t_ns), data=data,
-                                 publish_time=int(t_ns), sequence=int(cycle))
-        self.messages += 1
-        if cycle - self._last_flush_cycle >= self.flush_every:
-            self._writer.flush()
-            self._fh.flush()
-            self._last_flush_cycle = int(cycle)
+        try:
+            self._writer.add_message(self._channels[mtype.topic], log_time=int(t_ns), data=data,
+                                     publish_time=int(t_ns), sequence=int(cycle))
+            self.messages += 1
+            if cycle - self._last_flush_cycle >= self.flush_every:
+                self._writer.flush()
+                self._fh.flush()
+                self._last_flush_cycle = int(cycle)
+        except OSError as exc:
+            raise self._failed(exc, cycle) from exc
 
     def close(self) -> None:
         """Write the summary section and close the file (idempotent)."""
@@ -88,5 +115,10 @@ class McapSink:
         self._closed = True
         try:
             self._writer.finish()
+        except OSError as exc:
+            raise self._failed(exc, self._last_flush_cycle) from exc
         finally:
-            self._fh.close()
+            try:
+                self._fh.close()
+            except OSError:
+                pass

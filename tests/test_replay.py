@@ -17,8 +17,9 @@ def _run(capsys, tmp_path, scenario, *extra, name=None):
     return log, json.loads(capsys.readouterr().out)
 
 
-def _copy_with(src, dst, change_cycle=None, attachment=None):
-    """Rewrite a log, changing the command of one cycle or the attached gain table."""
+def _copy_with(src, dst, change_cycle=None, attachment=None, schema_version=None, drop_topic=None):
+    """Rewrite a log, changing the command of one cycle, the attached gain table or the channels'
+    schema version, or dropping a channel."""
     with open(src, "rb") as fh, open(dst, "wb") as out:
         reader = make_reader(fh)
         w = Writer(out)
@@ -29,11 +30,16 @@ def _copy_with(src, dst, change_cycle=None, attachment=None):
         for a in reader.iter_attachments():
             w.add_attachment(0, 0, a.name, a.media_type, attachment if attachment else a.data)
         for schema, channel, msg in reader.iter_messages(log_time_order=False):
+            if channel.topic == drop_topic:
+                continue
             if schema.id not in schemas:
                 schemas[schema.id] = w.register_schema(schema.name, schema.encoding, schema.data)
             if channel.id not in channels:
+                metadata = dict(channel.metadata)
+                if schema_version is not None and "schema_version" in metadata:
+                    metadata["schema_version"] = schema_version
                 channels[channel.id] = w.register_channel(channel.topic, channel.message_encoding,
-                                                          schemas[schema.id])
+                                                          schemas[schema.id], metadata)
             data = msg.data
             if change_cycle is not None and channel.topic == "/fsw/command" and msg.sequence == change_cycle:
                 body = json.loads(data)
@@ -201,3 +207,40 @@ def test_plots_for_the_aerospace_scenarios(capsys, tmp_path):
                 + ["diff_1_vs_0.png"])                    # rlv5 − rlv (same controls)
     assert names == sorted(expected)
     assert all((out / n).stat().st_size > 10_000 for n in names)
+
+
+def test_an_unknown_schema_version_is_refused_naming_it(capsys, tmp_path):
+    log, _ = _run(capsys, tmp_path, "benchmark2d", "--set", "tf=0.1")
+    bad = tmp_path / "v2.mcap"
+    _copy_with(log, bad, schema_version="2")
+    for command in ("inspect", "verify", "replay"):
+        extra = ["--rrd", str(tmp_path / "r.rrd")] if command == "replay" else []
+        assert main([command, str(bad), *extra]) == 2
+        err = capsys.readouterr().err
+        assert "has schema version '2'; this thetad reads version 1" in err
+
+
+def test_a_missing_channel_is_named(capsys, tmp_path):
+    log, _ = _run(capsys, tmp_path, "benchmark2d", "--set", "tf=0.1")
+    bad = tmp_path / "nosensor.mcap"
+    _copy_with(log, bad, drop_topic="/fsw/sensor")
+    assert main(["verify", str(bad)]) == 2
+    assert "channel /fsw/sensor missing or empty" in capsys.readouterr().err
+    _copy_with(log, bad, drop_topic="/fsw/command")
+    assert main(["replay", str(bad), "--rrd", str(tmp_path / "r.rrd")]) == 2
+    assert "no /fsw/command messages to replay" in capsys.readouterr().err
+
+
+def test_a_corrupted_chunk_is_recovered_up_to_it(capsys, tmp_path):
+    log, summary = _run(capsys, tmp_path, "benchmark2d", "--set", "tf=1.0", "--flush-every", "100")
+    data = bytearray(log.read_bytes())
+    at = int(len(data) * 0.85)                 # inside the chunks (the gain table comes first)
+    data[at: at + 64] = bytes(64)
+    bad = tmp_path / "corrupt.mcap"
+    bad.write_bytes(bytes(data))
+    assert main(["inspect", str(bad), "--json"]) == 5
+    info = json.loads(capsys.readouterr().out)
+    assert info["log"]["complete"] is False and info["log"]["error"]
+    assert 0 < info["cycles"] < summary["cycles"]
+    assert main(["verify", str(bad), "--json"]) == 0        # what was recovered still verifies
+    assert json.loads(capsys.readouterr().out)["cycles_compared"] == info["cycles"]
