@@ -143,6 +143,13 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument("--retries", type=int, default=3, metavar="N",
                        help="re-send a frame N times before aborting the run")
 
+    camp = sub.add_parser("fault-campaign", help="a handful of faults x the scenarios: outcome table")
+    camp.add_argument("--scenarios", default="benchmark2d,rlv,j2formation,consensus")
+    camp.add_argument("--faults", default=None,
+                      help="comma-separated (default: all of none, sensor_dropout, sensor_nan, "
+                           "sensor_stale, sensor_bias, actuator_stuck, actuator_lost, cpu_overload)")
+    camp.add_argument("--json", action="store_true")
+
     sub.add_parser("scenarios", help="list the built-in scenarios")
     return parser
 
@@ -356,6 +363,34 @@ def _cmd_hil(args: argparse.Namespace) -> int:
     return _hil_output(args, summary)
 
 
+def _cmd_fault_campaign(args: argparse.Namespace) -> int:
+    from sim.fault_campaign import CAMPAIGN_FAULTS, run_campaign
+    from sim.scenario import builtin_names
+    from telemetry.jsonsafe import dumps
+
+    scenarios = [s for s in args.scenarios.split(",") if s]
+    faults = list(CAMPAIGN_FAULTS) if args.faults is None else [f for f in args.faults.split(",") if f]
+    for s in scenarios:
+        if s not in ("benchmark2d", "rlv", "j2formation", "consensus"):
+            raise ConfigError(f"--scenarios: {s!r}, expected some of benchmark2d, rlv, "
+                              f"j2formation, consensus")
+    for f in faults:
+        if f not in CAMPAIGN_FAULTS:
+            raise ConfigError(f"--faults: {f!r}, expected some of {list(CAMPAIGN_FAULTS)}")
+    progress = None if args.json else (lambda s, f: print(f"  running {s} / {f}", file=sys.stderr))
+    rows = run_campaign(scenarios, faults, progress)
+    if args.json:
+        print(dumps({"rows": rows}))
+        return EXIT_OK
+    print("| scenario | fault | window s | accepted | outcome | degradation (cycles) |")
+    print("|---|---|---|---|---|---|")
+    for r in rows:
+        window = "-" if not r["window_s"] else f"{r['window_s'][0]:g}–{r['window_s'][1]:g}"
+        print(f"| {r['scenario']} | {r['fault']} | {window} | {'yes' if r['accepted'] else 'NO'} "
+              f"| {r['outcome']} | {r['degradation']} |")
+    return EXIT_OK
+
+
 def _cmd_design(args: argparse.Namespace) -> int:
     from fsw.gains.table import save
     from sim.harness import design_for
@@ -547,7 +582,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     handlers = {"run": _cmd_run, "design": _cmd_design, "sweep": _cmd_sweep,
                 "inspect": _cmd_inspect, "verify": _cmd_verify, "export": _cmd_export,
                 "plot": _cmd_plot, "replay": _cmd_replay, "compare": _cmd_compare, "hil-fsw": _cmd_hil_fsw,
-                "hil-sim": _cmd_hil_sim, "hil": _cmd_hil,
+                "hil-sim": _cmd_hil_sim, "hil": _cmd_hil, "fault-campaign": _cmd_fault_campaign,
                 "scenarios": _cmd_scenarios}
     try:
         return handlers[args.command](args)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -28,9 +29,11 @@ from fsw.consensus import ConsensusFollower, ConsensusGraph
 from fsw.errors import ConfigError
 from fsw.flight_software import CycleRecord, FlightSoftware
 from fsw.gains import table as gain_table
+from sim.faults import FaultPlan
 from sim.harness import design_for, run_metadata, settings_of, weights_of
 from sim.telemetry_publisher import CyclePublisher
 from telemetry.mcap_sink import McapSink
+from telemetry.messages import EVENT
 from sim.scenario import Scenario
 from sim.sensors import SensorModel
 from sim.actuators import ActuatorModel
@@ -133,12 +136,22 @@ def run_consensus(scenario: Scenario, gains_path: str | os.PathLike[str], design
     errs = np.zeros((cycles, n_f, plant.n))
     records: list[list[CycleRecord]] = [[] for _ in followers0]
     zero_u = np.zeros(plant.m)
+    applied_before = [zero_u] * len(names)
     every = max(1, cycles // 200)
+    faults = FaultPlan(scenario["faults"], plant.n, names)
+    fault_events: list[tuple[int, int, str]] = []
     t_wall = time.perf_counter()
     try:
         for k in range(cycles):
             t_k = k * dt_ns
+            for kind, edge in faults.transitions(t_k):
+                fault_events.append((k, t_k, f"{kind} {edge}"))
+                if sink is not None:          # the run's event, not one vehicle's
+                    sink.publish(EVENT, k, t_k, {"kind": "fault", "detail": f"{kind} {edge}"})
             frames = [s.measure(t_k, tr.x) for s, tr in zip(sensors, truths)]
+            frames[1:] = [faults.sensor(f, name) for f, name in zip(frames[1:], names)]
+            for flight, name in zip(flights, names):
+                flight.fsw.injected_load_ns = faults.load_ns(t_k, name)
             for j, tr in enumerate(truths):
                 xs[k, j] = tr.x
             leader_msg = frames[0].x
@@ -152,7 +165,9 @@ def run_consensus(scenario: Scenario, gains_path: str | os.PathLike[str], design
                 records[i].append(rec)
                 commands.append(cmd)
             truths[0].propagate(zero_u, dt_ns)
-            applied = [actuators[i].apply(us[k, i], dt_ns) for i in range(n_f)]
+            applied = [faults.actuator(t_k, actuators[i].apply(us[k, i], dt_ns),
+                                       applied_before[i], names[i]) for i in range(n_f)]
+            applied_before = applied
             for i in range(n_f):
                 truths[i + 1].propagate(applied[i], dt_ns)
             if publishers:
@@ -190,7 +205,10 @@ def run_consensus(scenario: Scenario, gains_path: str | os.PathLike[str], design
         scenario=scenario, names=tuple(names), t_ns=t_ns, x=xs, u=us, errors=errs,
         records=records, cost=costs, cost_terms=terms, cost_docking=docking,
         table_hash=table.content_hash, table_meta=dict(table.meta),
-        length_km=float(cfg.get("length_km", 9000.0)), wall_s=wall_s)
+        length_km=float(cfg.get("length_km", 9000.0)), wall_s=wall_s,
+        extra={"faults": faults.summary(), "fault_events": fault_events,
+               "slips": sum(b.counters.slips for b in budgets),
+               "budget_us": budgets[0].budget_ns / 1e3})
     if sink is not None:
         try:
             summary = summarize_consensus(result)
@@ -237,10 +255,16 @@ def summarize_consensus(result: ConsensusResult) -> dict[str, Any]:
         "u_max_abs": np.max(np.abs(result.u), axis=(0, 2)).tolist(),
         "timing": {"median_us": float(np.median(step_us)), "p99_us": float(np.percentile(step_us, 99)),
                    "max_us": float(np.max(step_us)), "run_wall_s": result.wall_s,
+                   "slips": int(result.extra.get("slips", 0)),
+                   "budget_us": result.extra.get("budget_us"),
                    "pacing": "fast"},
         "guard": dict(sorted(guards.items())),
         "gain_table": {"hash": result.table_hash,
                        "unusable_cycles": int(result.table_meta.get("unusable_cycles", 0))},
+        "faults": result.extra.get("faults", []),
+        "fault_events": [{"cycle": c, "t": t / 1e9, "detail": d}
+                         for c, t, d in result.extra.get("fault_events", [])],
+        "events": dict(sorted(Counter(r.event for recs in result.records for r in recs).items())),
         "log": result.extra.get("log", {}),
         "config": sc.values,
     }

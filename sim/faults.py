@@ -14,6 +14,8 @@ Each fault is a table with ``kind`` and, for the windowed kinds, ``start_s`` (de
 | ``cpu_overload`` | ``extra_us`` (> 0) | the control step is made that much longer (a busy wait inside the measured step) |
 | ``kill`` | ``at_cycle`` | the process sends itself SIGKILL after that cycle (the crash test) |
 
+In consensus runs a windowed fault hits one follower: ``vehicle`` (default: the first).
+
 The harness applies the sensor faults to the frame the sensor model made, the actuator faults
 to the actuator model's output, and logs a ``fault`` event when each window opens and closes.
 """
@@ -35,6 +37,7 @@ WINDOWED = ("sensor_dropout", "sensor_bias", "sensor_nan", "sensor_stale", "actu
             "actuator_lost", "cpu_overload")
 FAULT_KINDS = WINDOWED + ("kill",)
 _EXTRA = {"sensor_bias": {"bias"}, "cpu_overload": {"extra_us"}, "kill": {"at_cycle"}}
+_VEHICLE = {"vehicle"}         # multi-vehicle runs: which follower (default: the first)
 
 
 @dataclass
@@ -48,6 +51,7 @@ class Fault:
     extra_ns: int = 0
     cycles: int = 0
     held: Any = None          # sensor_stale: the frame; actuator_stuck: the output
+    vehicle: str | None = None
 
     def active(self, t_ns: int) -> bool:
         return self.start_ns <= t_ns < self.end_ns
@@ -60,6 +64,8 @@ class Fault:
             out["bias"] = self.bias
         if self.kind == "cpu_overload":
             out["extra_us"] = self.extra_ns / 1e3
+        if self.vehicle is not None:
+            out["vehicle"] = self.vehicle
         return out
 
 
@@ -74,8 +80,10 @@ def _seconds(fault: dict[str, Any], i: int, key: str, default: float) -> float:
 class FaultPlan:
     """The faults of a run, applied by the harness each cycle."""
 
-    def __init__(self, faults: list[dict[str, Any]], n_measured: int | None = None) -> None:
+    def __init__(self, faults: list[dict[str, Any]], n_measured: int | None = None,
+                 vehicles: list[str] | None = None) -> None:
         self.kill_at: int | None = None
+        self.vehicles = vehicles
         self.faults: list[Fault] = []
         if not isinstance(faults, list):
             raise ConfigError(f"key 'faults': {faults!r}, expected a list of tables")
@@ -87,7 +95,8 @@ class FaultPlan:
                 raise ConfigError(f"key 'faults[{i}].kind': {kind!r}, expected one of "
                                   f"{list(FAULT_KINDS)}")
             allowed = {"kind"} | _EXTRA.get(kind, set()) | (
-                {"start_s", "end_s"} if kind in WINDOWED else set())
+                {"start_s", "end_s"} if kind in WINDOWED else set()) | (
+                _VEHICLE if vehicles and kind in WINDOWED else set())
             unknown = sorted(set(fault) - allowed)
             if unknown:
                 raise ConfigError(f"key 'faults[{i}]' ({kind}): unknown entries {unknown}; "
@@ -103,6 +112,11 @@ class FaultPlan:
             if not end > start:
                 raise ConfigError(f"key 'faults[{i}]': end_s = {end} is not after start_s = {start}")
             f = Fault(kind, round(start * 1e9), 2**62 if math.isinf(end) else round(end * 1e9))
+            if vehicles:
+                f.vehicle = fault.get("vehicle", vehicles[0])
+                if f.vehicle not in vehicles:
+                    raise ConfigError(f"key 'faults[{i}].vehicle': {f.vehicle!r}, expected one "
+                                      f"of the followers {vehicles}")
             if kind == "sensor_bias":
                 f.bias = self._bias(fault, i, n_measured)
             if kind == "cpu_overload":
@@ -132,19 +146,21 @@ class FaultPlan:
         return bias
 
     def transitions(self, t_ns: int) -> list[tuple[str, str]]:
-        """(kind, "start" | "end") of every window that opens or closes at this cycle."""
+        """(kind, "start" | "end") of every window that opens or closes at this cycle (the kind
+        is ``kind@vehicle`` in multi-vehicle runs)."""
         out = []
         for j, f in enumerate(self.faults):
             now = f.active(t_ns)
             if now != self._was_active[j]:
-                out.append((f.kind, "start" if now else "end"))
+                name = f.kind if f.vehicle is None else f"{f.kind}@{f.vehicle}"
+                out.append((name, "start" if now else "end"))
                 self._was_active[j] = now
         return out
 
-    def sensor(self, frame: SensorFrame) -> SensorFrame:
-        """The frame after the active sensor faults."""
+    def sensor(self, frame: SensorFrame, vehicle: str | None = None) -> SensorFrame:
+        """The frame (of ``vehicle``, in multi-vehicle runs) after the active sensor faults."""
         for f in self.faults:
-            if not f.kind.startswith("sensor_") or not f.active(frame.t_ns):
+            if not f.kind.startswith("sensor_") or not f.active(frame.t_ns) or f.vehicle != vehicle:
                 continue
             f.cycles += 1
             if f.kind == "sensor_dropout":
@@ -161,10 +177,11 @@ class FaultPlan:
                 frame = f.held
         return frame
 
-    def actuator(self, t_ns: int, u: np.ndarray, u_before: np.ndarray) -> np.ndarray:
+    def actuator(self, t_ns: int, u: np.ndarray, u_before: np.ndarray,
+                 vehicle: str | None = None) -> np.ndarray:
         """The actuator output after the active actuator faults (``u_before``: last cycle's)."""
         for f in self.faults:
-            if not f.kind.startswith("actuator_") or not f.active(t_ns):
+            if not f.kind.startswith("actuator_") or not f.active(t_ns) or f.vehicle != vehicle:
                 continue
             f.cycles += 1
             if f.kind == "actuator_lost":
@@ -175,11 +192,11 @@ class FaultPlan:
                 u = f.held.copy()
         return u
 
-    def load_ns(self, t_ns: int) -> int:
+    def load_ns(self, t_ns: int, vehicle: str | None = None) -> int:
         """Busy time to add to this cycle's control step (``cpu_overload``), ns."""
         total = 0
         for f in self.faults:
-            if f.kind == "cpu_overload" and f.active(t_ns):
+            if f.kind == "cpu_overload" and f.active(t_ns) and f.vehicle == vehicle:
                 f.cycles += 1
                 total += f.extra_ns
         return total

@@ -19,7 +19,7 @@ from typing import Any, Callable
 import numpy as np
 
 from fsw.errors import ConfigError
-from fsw.orbital import gravity
+from fsw.orbital import RE_KM, gravity
 from sim.integrators import rk4_step_t
 from sim.orbit_frames import chief_parameters, elements_to_eci, lvlh_basis, relative_lvlh
 
@@ -34,9 +34,18 @@ def _elements(table: Any, which: str) -> tuple[np.ndarray, np.ndarray]:
     if not isinstance(table, dict) or sorted(table) != sorted(ELEMENT_KEYS):
         raise ConfigError(f"key 'truth_params.{which}': expected a table with {list(ELEMENT_KEYS)}, "
                           f"got {table!r}")
+    for key in ELEMENT_KEYS:
+        value = table[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ConfigError(f"key 'truth_params.{which}.{key}': {value!r}, expected a finite number")
+    a, e = float(table["a_km"]), float(table["e"])
+    if not (0 <= e < 1) or a * (1 - e) <= RE_KM:
+        raise ConfigError(f"key 'truth_params.{which}': a = {a} km, e = {e}: the perigee "
+                          f"a(1 − e) = {a * (1 - e):.1f} km is not above the Earth's surface "
+                          f"(R_e = {RE_KM} km), or the orbit is not elliptic (0 <= e < 1)")
     d = math.radians
-    return elements_to_eci(float(table["a_km"]), float(table["e"]), d(table["i_deg"]),
-                           d(table["raan_deg"]), d(table["argp_deg"]), d(table["f_deg"]))
+    return elements_to_eci(a, e, d(table["i_deg"]), d(table["raan_deg"]), d(table["argp_deg"]),
+                           d(table["f_deg"]))
 
 
 class FormationTruth:
@@ -51,6 +60,7 @@ class FormationTruth:
                  reference: Callable[[float], np.ndarray]) -> None:
         self._y = np.concatenate([r_c, v_c, r_d, v_d, [0.0, 0.0]])
         self.t_ns = 0
+        self.envelope_exit = ""
         self._tf_ns = tf_s * 1e9
         self.substeps = int(substeps)
         self._q, self._r = q, r
@@ -98,6 +108,12 @@ class FormationTruth:
             y = rk4_step_t(deriv, t0_s + i * h, y, h)
         self._y = y
         self.t_ns += int(dt_ns)
+        for name, i in (("chief", 0), ("deputy", 6)):
+            radius = float(np.linalg.norm(y[i:i + 3]))
+            if radius <= RE_KM and not self.envelope_exit:
+                self.envelope_exit = (f"left the envelope at t = {self.t_ns * 1e-9:g} s: the "
+                                      f"{name} is at |r| = {radius:.1f} km, below the Earth's "
+                                      f"surface (R_e = {RE_KM} km)")
 
     # --- the truth interface -------------------------------------------------------------
     @property
@@ -107,7 +123,7 @@ class FormationTruth:
 
     @property
     def done(self) -> bool:
-        return self.t_ns >= self._tf_ns
+        return self.t_ns >= self._tf_ns or bool(self.envelope_exit)
 
     def measurement(self) -> tuple[np.ndarray, None]:
         """([ρ, ρ̇, chief r, v_x, h, Ω, i, θ], no schedule value)."""
@@ -131,5 +147,6 @@ class FormationTruth:
         e = self.terminal_state()
         return {"tracking": {"position_error_m": float(np.linalg.norm(e[:3]) * 1e3),
                              "velocity_error_mps": float(np.linalg.norm(e[3:]) * 1e3),
-                             "t_s": self.t_ns * 1e-9}}
+                             "t_s": self.t_ns * 1e-9},
+                "envelope_exit": self.envelope_exit or None}
 

@@ -17,7 +17,8 @@ downrange X, its gain-schedule variable. The cost J of the seed (eq. 3.14) is ov
 its running part is integrated here as ½(xᵀQx + uᵀRu)·(dX/dt) dt.
 
 Touchdown requirement (seed, after James 1988): h ≈ 0 at X_f (|h| ≤ ``h_tol_ft``, default 1 ft),
-|γ| < 1°, sink rate |v sin γ| < 9 ft/s. Leaving the envelope (v ≤ 0, |γ| ≥ 90°) ends the run
+|γ| < 1°, sink rate |v sin γ| < 9 ft/s. Leaving the envelope (v ≤ 0, |γ| ≥ 90°, or the ground:
+h below −h_tol_ft before X_f) ends the run
 with ``touchdown.ok = false`` and ``envelope_exit`` set.
 """
 
@@ -165,9 +166,11 @@ class RlvTruth:
                 break
             y = y_new
             self.h_min_ft = min(self.h_min_ft, float(y[2]))
-            if not (y[0] > 0.0 and abs(y[1]) < 0.5 * math.pi and np.all(np.isfinite(y))):
+            if not (y[0] > 0.0 and abs(y[1]) < 0.5 * math.pi and y[2] > -self.tol["h_ft"]
+                    and np.all(np.isfinite(y))):
                 self.envelope_exit = (f"left the envelope at t = {y[5]:.3f} s: v = {y[0]:.4g} ft/s, "
-                                      f"gamma = {math.degrees(y[1]):.4g} deg")
+                                      f"gamma = {math.degrees(y[1]):.4g} deg, h = {y[2]:.4g} ft "
+                                      f"at X = {y[3]:.6g} ft")
                 self._y = y
                 self.done = True
                 break
