@@ -260,9 +260,17 @@ def build_executive(scenario: Scenario, table: GainTable) -> FlightExecutive:
     budget = CycleBudget(scenario.budget_ns_for(period_ns), scenario["overrun"])
     fsw = FlightSoftware(scenario.plant, table, scenario["controller"], settings_of(scenario),
                          budget=budget)
-    return FlightExecutive(fsw, _optional_rate(scenario, "telemetry_rate"),
-                           _optional_rate(scenario, "mode_rate"),
-                           scenario["safe_after_invalid"], period_ns=period_ns)
+    try:
+        return FlightExecutive(fsw, _optional_rate(scenario, "telemetry_rate"),
+                               _optional_rate(scenario, "mode_rate"),
+                               scenario["safe_after_invalid"], period_ns=period_ns)
+    except ConfigError as exc:             # name the scenario key behind the rate group
+        text = str(exc).removeprefix("scheduler: ")
+        key = ("telemetry_rate" if "'telemetry'" in text else
+               "mode_rate" if "'modes'" in text else None)
+        if key is None:
+            raise
+        raise ConfigError(f"key '{key}': {text}") from None
 
 
 def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],

@@ -20,6 +20,9 @@ from fsw.errors import DesignError
 #: size of the data). Validated to ~1e-10 relative against the closed form (tests/test_riccati.py).
 DRE_RTOL = 1e-12
 DRE_ATOL_REL = 1e-13
+#: Right-hand-side evaluations after which the integration is refused as too stiff (a normal
+#: design of the shipped scenarios takes ~1e3–1e5).
+DRE_MAX_EVALS = 2_000_000
 
 
 def integrate_backward_dre(a0: np.ndarray, g0_weight: np.ndarray, q: np.ndarray, s_f: np.ndarray,
@@ -50,9 +53,24 @@ def integrate_backward_dre(a0: np.ndarray, g0_weight: np.ndarray, q: np.ndarray,
     n = a0.shape[0]
     scale = max(1.0, float(np.max(np.abs(s_f))), float(np.max(np.abs(q))))
 
-    def rhs(_t: float, y: np.ndarray) -> np.ndarray:
+    evals = [0]
+
+    def rhs(t: float, y: np.ndarray) -> np.ndarray:
+        evals[0] += 1
         t0 = y.reshape(n, n)
-        return -(t0 @ a0 + a0.T @ t0 - t0 @ g0_weight @ t0 + q).ravel()
+        with np.errstate(over="ignore", invalid="ignore"):      # checked just below
+            out = -(t0 @ a0 + a0.T @ t0 - t0 @ g0_weight @ t0 + q).ravel()
+        if not np.all(np.isfinite(out)):
+            raise DesignError(f"Riccati solution T0 is not finite at t = {t:.6g} s (the right-hand "
+                              f"side overflowed: are Q and S_f of a sensible size? max |S_f| = "
+                              f"{np.max(np.abs(s_f)):.3g}, max |Q| = {np.max(np.abs(q)):.3g})")
+        if evals[0] > DRE_MAX_EVALS:
+            raise DesignError(f"backward Riccati integration: more than {DRE_MAX_EVALS} "
+                              f"evaluations, stuck at t = {t:.6g} s (the equation is too stiff "
+                              f"there: max |S_f| = {np.max(np.abs(s_f)):.3g}, max |Q| = "
+                              f"{np.max(np.abs(q)):.3g}, max |G0| = "
+                              f"{np.max(np.abs(g0_weight)):.3g})")
+        return out
 
     t_f = float(t_grid_s[-1])
     t_start = float(t_grid_s[0])

@@ -1,0 +1,237 @@
+"""Every bad input has a defined outcome (docs/reliability.md): a clear error before the run, or a
+counted, logged degradation during it. One test (or one parameter) per row of the table."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from fsw.errors import DesignError
+from sim.cli import EXIT_BAD_INPUT, main
+from sim.harness import run_scenario
+from sim.scenario import load_scenario
+
+
+def _error(capsys, *argv) -> str:
+    assert main(list(argv)) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.startswith("thetad: error: ") and err.count("\n") == 1 and "Traceback" not in err
+    return err
+
+
+# --- configuration ------------------------------------------------------------------------
+
+CONFIG_CASES = {
+    "unknown key": (["--set", "bogus=1"], "unknown key 'bogus'"),
+    "wrong type": (["--set", 'tf="abc"'], "key 'tf': expected a positive number of seconds, got 'abc'"),
+    "wrong shape": (["--set", "x0=[1,2,3]"], "key 'x0': 3 entries [1, 2, 3], expected 2"),
+    "Q not symmetric": (["--set", "Q=[[1,2],[3,4]]"], "key 'Q': matrix is not symmetric"),
+    "Q not PSD": (["--set", "Q=[-1,1]"], "key 'Q': not positive semidefinite (smallest eigenvalue -1)"),
+    "S_f not PSD": (["--set", "S_f=[[1,0],[0,-1]]"], "key 'S_f': not positive semidefinite"),
+    "R not PD": (["--set", "R=[0,1]"], "key 'R': not positive definite (smallest eigenvalue 0)"),
+    "rate not dividing the base tick": (["--set", "telemetry_rate=7"],
+                                        "key 'telemetry_rate': rate group 'telemetry' at 7.0 Hz does not divide"),
+    "dt not dividing tf": (["--set", "dt=0.0003"], "dt = 0.0003 s does not divide tf = 4.0 s"),
+    "non-positive horizon": (["--set", "tf=0"], "key 'tf': expected a positive number of seconds, got 0"),
+    "negative horizon": (["--set", "tf=-1"], "key 'tf': expected a positive number of seconds, got -1"),
+    "non-finite initial state": (["--set", "x0=[1,nan]"], "f(x) at x=[1.0, nan]: contains a non-finite entry"),
+    "unknown fault kind": (["--set", 'faults=[{kind="meteor"}]'], "key 'faults[0].kind': 'meteor'"),
+    "fault window reversed": (["--set", 'faults=[{kind="sensor_nan", start_s=2, end_s=1}]'],
+                              "key 'faults[0]': end_s = 1.0 is not after start_s = 2.0"),
+    "fault bias of the wrong size": (["--set", 'faults=[{kind="sensor_bias", bias=[1,2,3]}]'],
+                                     "key 'faults[0].bias': [1, 2, 3], expected a finite number or 2"),
+    "bad MAVLink target": (["--mavlink", "udp:localhost"], "expected tlog:PATH or udp:HOST:PORT"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CONFIG_CASES))
+def test_configuration_errors_name_the_value_and_exit_2(capsys, tmp_path, case):
+    argv, expected = CONFIG_CASES[case]
+    err = _error(capsys, "run", "benchmark2d", "--no-log", "--out-dir", str(tmp_path), *argv)
+    assert expected in err, err
+
+
+def test_a_consensus_graph_without_spanning_tree_exits_2(capsys, tmp_path):
+    err = _error(capsys, "run", "consensus", "--no-log", "--out-dir", str(tmp_path),
+                 "--set", "consensus.adjacency=[[0,0,0],[0,0,0],[0,0,0]]",
+                 "--set", "consensus.pinning=[1,0,0]")
+    assert "no spanning tree rooted at the leader" in err and "'sat3', 'sat4'" in err
+
+
+@pytest.mark.parametrize("body, text", [
+    ("f", "raise RuntimeError('model blew up')"),
+    ("A", "return np.zeros((3, 3))"),
+])
+def test_a_plant_file_that_raises_or_returns_wrong_shapes_exits_2(capsys, tmp_path, body, text):
+    plant = tmp_path / "bad_plant.py"
+    plant.write_text(f'''
+import numpy as np
+from fsw.plant import Plant
+
+class Bad(Plant):
+    name = "bad"
+    state_names = ("a", "b")
+    state_units = ("1", "1")
+    control_names = ("u",)
+    control_units = ("1",)
+    defaults = {{"x0": [1.0, 0.0], "Q": [1.0, 1.0], "R": [1.0], "S_f": [1.0, 1.0], "tf": 1.0,
+                "dt": 0.01}}
+
+    def f(self, x):
+        {text if body == "f" else "return np.array([x[1], -x[0]])"}
+
+    def A(self, x):
+        {text if body == "A" else "return np.array([[0.0, 1.0], [-1.0, 0.0]])"}
+
+    def B(self, x):
+        return np.array([[0.0], [1.0]])
+''')
+    err = _error(capsys, "run", str(plant), "--no-log", "--out-dir", str(tmp_path))
+    assert ("model blew up" in err) if body == "f" else ("A(x) at x=[1.0, 0.0]: expected shape (2, 2), got (3, 3)" in err)
+
+
+def test_an_orbit_below_the_surface_is_refused_before_the_run(capsys, tmp_path):
+    err = _error(capsys, "run", "j2formation", "--no-log", "--out-dir", str(tmp_path), "--set",
+                 "truth_params.chief={a_km=6000.0, e=0.001, i_deg=97.7, raan_deg=0.0, "
+                 "argp_deg=0.0, f_deg=0.0}")
+    assert "truth_params.chief" in err and "not above the Earth's surface" in err
+
+
+# --- design time ----------------------------------------------------------------------------
+
+def test_a_riccati_solution_that_overflows_is_refused(capsys, tmp_path):
+    err = _error(capsys, "run", "benchmark2d", "--no-log", "--out-dir", str(tmp_path),
+                 "--set", "S_f=[1e308,1e308]")
+    assert "Riccati solution T0 is not finite" in err and "max |S_f| = 1e+308" in err
+
+
+def test_a_riccati_equation_too_stiff_to_integrate_is_refused(monkeypatch):
+    from fsw.gains import riccati
+
+    monkeypatch.setattr(riccati, "DRE_MAX_EVALS", 50)
+    a = np.array([[0.0, 1.0], [-1.0, 0.0]])
+    with pytest.raises(DesignError, match="more than 50 evaluations"):
+        riccati.integrate_backward_dre(a, np.eye(2), np.eye(2), np.eye(2) * 1e6,
+                                       np.linspace(0.0, 10.0, 101))
+
+
+# --- run time -------------------------------------------------------------------------------
+
+def _run(tmp_path, name="benchmark2d", **overrides):
+    return run_scenario(load_scenario(name, overrides), tmp_path / f"{name}.npz",
+                        log_path=tmp_path / f"{name}.mcap")
+
+
+def _inspect(capsys, path):
+    capsys.readouterr()
+    assert main(["inspect", str(path), "--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+@pytest.mark.parametrize("kind, event", [("sensor_nan", "invalid_input"),
+                                         ("sensor_dropout", "invalid_input"),
+                                         ("sensor_stale", "stale_input")])
+def test_bad_frames_are_held_counted_and_send_the_loop_to_safe(capsys, tmp_path, kind, event):
+    res = _run(tmp_path, tf=1.0, faults=[{"kind": kind, "start_s": 0.2, "end_s": 0.5}])
+    events = np.array(res.events)
+    a = 201 if kind == "sensor_stale" else 200     # stale: the window's first frame is fresh
+    assert np.all(np.isfinite(res.u))
+    # the first 9 bad frames hold the last command; the 10th sends the loop to SAFE (zero command)
+    assert list(events[a:a + 9]) == [event] * 9 and np.all(events[a + 9:500] == "mode_command")
+    assert np.all(res.u[a:a + 9] == res.u[a - 1]) and np.all(res.u[a + 9:500] == 0)
+    assert [c.new for c in res.mode_changes] == ["active", "safe", "active"]
+    assert np.all(events[501:] == "none")                       # back to normal after it
+    info = _inspect(capsys, tmp_path / "benchmark2d.mcap")
+    assert info["events"][event] == 9 and info["events"]["mode_command"] >= 290
+    assert [f["detail"] for f in info["fault_events"]] == [f"{kind} start", f"{kind} end"]
+
+
+def test_a_sensor_bias_window_is_applied_and_logged(capsys, tmp_path):
+    res = _run(tmp_path, tf=0.5, faults=[{"kind": "sensor_bias", "bias": [0.5, -1.0],
+                                          "start_s": 0.1, "end_s": 0.2}])
+    with_bias = np.array([m for m in _sensor_x(tmp_path)])
+    truth = res.x[:-1]
+    assert np.allclose(with_bias[100:200] - truth[100:200], [0.5, -1.0])
+    assert np.allclose(with_bias[:100], truth[:100]) and np.allclose(with_bias[200:], truth[200:])
+    assert res.faults[0]["cycles_affected"] == 100
+
+
+def _sensor_x(tmp_path):
+    from replay.log_reader import read_log
+
+    log = read_log(tmp_path / "benchmark2d.mcap")
+    return [list(m["x"].values()) for m in sorted(log.messages["/fsw/sensor"],
+                                                  key=lambda m: m["cycle"])]
+
+
+@pytest.mark.parametrize("kind", ["actuator_stuck", "actuator_lost"])
+def test_actuator_faults_change_what_the_truth_integrates(tmp_path, kind):
+    res = _run(tmp_path, tf=0.5, faults=[{"kind": kind, "start_s": 0.1, "end_s": 0.2}])
+    applied, issued = res.u_applied, res.u
+    expected = applied[99] if kind == "actuator_stuck" else np.zeros(2)
+    assert np.all(applied[100:200] == expected)
+    assert np.array_equal(applied[200:], issued[200:]) and np.array_equal(applied[:100], issued[:100])
+    assert not np.array_equal(issued[100:200], applied[100:200])     # the law kept commanding
+
+
+def test_cpu_overload_makes_slips_that_are_counted_and_logged(capsys, tmp_path):
+    res = _run(tmp_path, tf=0.3, budget_us=500.0,
+               faults=[{"kind": "cpu_overload", "start_s": 0.1, "end_s": 0.15, "extra_us": 800}])
+    slow = res.step_ns[100:150]
+    assert np.all(slow >= 800_000) and np.median(res.step_ns[:100]) < 500_000
+    assert res.budget_counters.slips >= 50
+    info = _inspect(capsys, tmp_path / "benchmark2d.mcap")
+    assert info["timing"]["slips"] >= 50
+    assert main(["verify", str(tmp_path / "benchmark2d.mcap")]) == 0    # decisions replayed
+
+
+def test_a_law_producing_a_non_finite_command_holds_the_last_one(tmp_path, monkeypatch):
+    from fsw.laws import thetad
+
+    original = thetad.ThetaDLaw.step
+
+    def poisoned(self, cycle, x, *args, **kwargs):
+        out = original(self, cycle, x, *args, **kwargs)
+        return out._replace(u=out.u * np.nan) if cycle == 50 else out
+
+    monkeypatch.setattr(thetad.ThetaDLaw, "step", poisoned)
+    res = run_scenario(load_scenario("benchmark2d", {"tf": 0.1}), tmp_path / "g.npz")
+    assert res.events[50] == "nonfinite_command" and np.array_equal(res.u[50], res.u[49])
+    assert res.events.count("nonfinite_command") == 1 and np.all(np.isfinite(res.u))
+
+
+def test_the_rlv_hitting_the_ground_before_x_final_ends_the_run(tmp_path):
+    res = _run(tmp_path, "rlv", faults=[{"kind": "sensor_bias", "bias": [0, 0, 20, 0]}])
+    td = res.outcome["touchdown"]
+    assert not td["ok"] and not td["reached_x_final"]
+    assert "left the envelope" in td["envelope_exit"] and td["h_ft"] < -1.0
+    assert td["downrange_ft"] < 20000.0
+
+
+def test_an_orbit_that_falls_below_the_surface_ends_the_run():
+    from fsw.orbital import RE_KM
+    from sim.truth.formation import FormationTruth
+
+    r = np.array([RE_KM + 1.0, 0.0, 0.0])
+    v = np.array([-2.0, 7.0, 0.0])                       # diving: below the surface within 1 s
+    far = np.array([7000.0, 0.0, 0.0]), np.array([0.0, 7.5, 0.0])
+    truth = FormationTruth(r, v, *far, 100.0, 4, np.eye(6), np.eye(3), lambda t: np.zeros(6))
+    truth.propagate(np.zeros(3), 1_000_000_000)
+    assert truth.done and "chief is at |r|" in truth.envelope_exit
+    assert truth.outcome()["envelope_exit"] == truth.envelope_exit
+
+
+# --- the campaign -------------------------------------------------------------------------
+
+def test_a_small_campaign_gives_one_row_per_pair_with_its_degradation():
+    from sim.fault_campaign import run_campaign
+
+    rows = run_campaign(["benchmark2d"], ["none", "sensor_dropout", "cpu_overload"])
+    assert [(r["scenario"], r["fault"]) for r in rows] == [
+        ("benchmark2d", "none"), ("benchmark2d", "sensor_dropout"), ("benchmark2d", "cpu_overload")]
+    assert all(r["accepted"] for r in rows)
+    assert rows[0]["degradation"] == "-"
+    assert rows[1]["degradation"] == "invalid_input 9, mode_command 391"
+    assert rows[2]["degradation"].startswith("slips ")
