@@ -28,6 +28,15 @@ from pymavlink.dialects.v20 import common as mavlink2
 LOCKSTEP_FLAG = mavlink2.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
 
 
+def float32_list(values, size: int) -> list[float]:
+    """``values`` padded with zeros to ``size`` and rounded to float32 (what a MAVLink float
+    field holds); beyond the float32 range a value becomes ±inf instead of failing to pack."""
+    out = np.zeros(size, dtype=np.float32)
+    with np.errstate(over="ignore"):
+        out[: min(len(values), size)] = np.asarray(values, dtype=np.float64)[:size]
+    return out.astype(np.float64).tolist()
+
+
 class TlogOutput:
     """Frames to a .tlog file, each prefixed by its timestamp (µs, big-endian)."""
 
@@ -118,10 +127,8 @@ class CommandFramer:
                 mavlink2.MAV_TYPE_GENERIC, mavlink2.MAV_AUTOPILOT_GENERIC,
                 mavlink2.MAV_MODE_FLAG_HIL_ENABLED, 0, mavlink2.MAV_STATE_ACTIVE))
             self._next_heartbeat_s = int(t_ns // 1_000_000_000) + 1
-        controls = [0.0] * 16
-        controls[: len(u)] = [float(v) for v in u[:16]]
         self._mav.send(self._mav.hil_actuator_controls_encode(
-            t_usec, controls, mavlink2.MAV_MODE_FLAG_HIL_ENABLED, self._flags))
+            t_usec, float32_list(u, 16), mavlink2.MAV_MODE_FLAG_HIL_ENABLED, self._flags))
 
     @property
     def frames(self) -> int:

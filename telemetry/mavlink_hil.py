@@ -14,7 +14,8 @@ command in ``controls[0:m]`` (physical units), the LOCKSTEP flag set.
 Both sides: HEARTBEAT (system status ACTIVE while running; POWEROFF from the truth ends the run).
 
 All payload floats are float32: the flight software computes on the float32-rounded state and the
-truth integrates the float32-rounded command (docs/telemetry.md gives the measured effect).
+truth integrates the float32-rounded command (docs/telemetry.md gives the measured effect); a
+value beyond the float32 range is sent as ±inf (the flight side then holds: invalid input).
 System ids: truth 1, flight 2 (component 1 on both).
 """
 
@@ -26,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from telemetry.mavlink_commands import LOCKSTEP_FLAG
+from telemetry.mavlink_commands import LOCKSTEP_FLAG, float32_list
 
 #: ODOMETRY fields that carry the measured vector, in order.
 STATE_FIELDS = ("x", "y", "z", "vx", "vy", "vz", "rollspeed", "pitchspeed", "yawspeed")
@@ -97,11 +98,10 @@ class HilCodec:
         if len(x) > MAX_STATE:
             raise ValueError(f"HIL state: {len(x)} measured values do not fit ODOMETRY "
                              f"(at most {MAX_STATE})")
-        values = [0.0] * MAX_STATE
-        values[: len(x)] = [float(v) for v in x]
+        values = float32_list(x, MAX_STATE)
         if schedule is not None:
             self._mav.send(self._mav.named_value_float_encode(
-                int(t_ns // 1_000_000) & 0xFFFFFFFF, SCHEDULE_NAME, float(schedule)))
+                int(t_ns // 1_000_000) & 0xFFFFFFFF, SCHEDULE_NAME, float32_list([schedule], 1)[0]))
         self._mav.send(self._mav.odometry_encode(
             int(t_ns) // 1000, mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_LOCAL_NED,
             values[0], values[1], values[2], [1.0, 0.0, 0.0, 0.0], values[3], values[4],
@@ -111,10 +111,8 @@ class HilCodec:
 
     def command(self, t_usec: int, u: np.ndarray) -> bytes:
         """The flight → truth datagram answering the state of time ``t_usec``."""
-        controls = [0.0] * 16
-        controls[: len(u)] = [float(v) for v in u[:16]]
         self._mav.send(self._mav.hil_actuator_controls_encode(
-            int(t_usec), controls, mavlink2.MAV_MODE_FLAG_HIL_ENABLED, LOCKSTEP_FLAG))
+            int(t_usec), float32_list(u, 16), mavlink2.MAV_MODE_FLAG_HIL_ENABLED, LOCKSTEP_FLAG))
         return self._take()
 
     def parse(self, datagram: bytes) -> list:
