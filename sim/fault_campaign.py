@@ -60,7 +60,7 @@ def _fault(name: str, scenario: str) -> list[dict[str, Any]]:
 def _outcome(scenario: str, summary: dict[str, Any]) -> tuple[bool, str]:
     if scenario == "benchmark2d":
         n = summary["final_state_norm"]
-        return n <= 0.1, f"|x(tf)| = {n:.3g}"
+        return n <= 0.1, f"‖x(tf)‖ = {n:.3g}"
     if scenario == "rlv":
         t = summary["touchdown"]
         note = (f"h {t['h_ft']:.3g} ft, γ {t['gamma_deg']:.3g}°, sink {t['sink_rate_ftps']:.3g} ft/s"
