@@ -210,6 +210,13 @@ def test_the_rlv_hitting_the_ground_before_x_final_ends_the_run(tmp_path):
     assert td["downrange_ft"] < 20000.0
 
 
+def test_the_rlv_pitching_through_vertical_ends_the_run(tmp_path):
+    res = _run(tmp_path, "rlv", faults=[{"kind": "actuator_stuck", "start_s": 5.0}])
+    td = res.outcome["touchdown"]
+    assert not td["ok"] and "gamma = -90" in td["envelope_exit"]
+    assert abs(td["gamma_deg"]) >= 90.0 and res.u.shape[0] < 3169
+
+
 def test_an_orbit_that_falls_below_the_surface_ends_the_run():
     from fsw.orbital import RE_KM
     from sim.truth.formation import FormationTruth
