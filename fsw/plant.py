@@ -102,6 +102,19 @@ class Plant:
         """Declared constant part of A(x), or None to use A(x_initial) (Algorithm 1)."""
         return None
 
+    # --- batched evaluation (K states at once; override with vectorized code for speed) ----
+    def f_batch(self, xs: np.ndarray) -> np.ndarray:
+        """f at each row of ``xs`` (K, n): (K, n). Default: one call of :meth:`f` per row."""
+        return np.stack([self.f(x) for x in xs])
+
+    def A_batch(self, xs: np.ndarray) -> np.ndarray:
+        """A at each row of ``xs`` (K, n): (K, n, n). Default: one call of :meth:`A` per row."""
+        return np.stack([self.A(x) for x in xs])
+
+    def B_batch(self, xs: np.ndarray) -> np.ndarray:
+        """B at each row of ``xs`` (K, n): (K, n, m). Default: one call of :meth:`B` per row."""
+        return np.stack([self.B(x) for x in xs])
+
     def prepare(self, frame: SensorFrame) -> np.ndarray:
         """The flight-model state for a sensor frame (default: the measured vector itself).
 

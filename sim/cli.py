@@ -143,6 +143,33 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument("--retries", type=int, default=3, metavar="N",
                        help="re-send a frame N times before aborting the run")
 
+    mc = sub.add_parser("campaign", help="Monte Carlo dispersion campaign: one table of N cases")
+    mc.add_argument("scenario")
+    mc.add_argument("--samples", type=int, required=True, metavar="N")
+    mc.add_argument("--seed", type=int, default=0, metavar="S", help="campaign seed (default 0)")
+    mc.add_argument("--disperse", action="append", default=[], metavar="KEY=DIST",
+                    help="uniform(lo,hi), normal(mean,std) or normal(mean,std,lo,hi) (repeatable)")
+    mc.add_argument("--workers", type=int, default=0, metavar="K",
+                    help="run on a local Dask cluster of K worker processes (0: in this process)")
+    mc.add_argument("--scheduler", metavar="ADDRESS",
+                    help="run on an existing Dask scheduler, e.g. tcp://10.0.0.5:8786")
+    mc.add_argument("--batch", type=int, default=1, metavar="K",
+                    help="run K cases at once on the batched fast path (time-scheduled plants "
+                         "with their own truth, no sensor/actuator models or faults)")
+    mc.add_argument("--design-per-case", action="store_true",
+                    help="design each case's own gain table (default: one nominal table)")
+    mc.add_argument("--controller", choices=("thetad", "fsdre"))
+    mc.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    mc.add_argument("--out", type=Path, default=None, help="output directory "
+                                                           "(default: runs/campaign-<scenario>)")
+    mc.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    mcc = sub.add_parser("campaign-case", help="re-run one campaign case with full logging")
+    mcc.add_argument("campaign_dir", type=Path)
+    mcc.add_argument("case", type=int)
+    mcc.add_argument("--out", type=Path, default=None, metavar="CASE.mcap",
+                     help="MCAP log (default: <campaign_dir>/case-<N>.mcap)")
+    mcc.add_argument("--json", action="store_true")
+
     camp = sub.add_parser("fault-campaign", help="a handful of faults x the scenarios: outcome table")
     camp.add_argument("--scenarios", default="benchmark2d,rlv,j2formation,consensus")
     camp.add_argument("--faults", default=None,
@@ -361,6 +388,53 @@ def _cmd_hil(args: argparse.Namespace) -> int:
     if args.compare:
         summary["vs_in_process"] = compare_in_process(run, run_scenario(scenario, gains, design=False))
     return _hil_output(args, summary)
+
+
+def _cmd_campaign(args: argparse.Namespace) -> int:
+    from sim.campaign import CampaignSpec, run_campaign, save_spec, summarize_campaign, write_products
+    from sim.progress import LazyProgress
+    from telemetry.jsonsafe import dumps
+
+    if args.workers < 0:
+        raise ConfigError(f"--workers {args.workers}: expected an integer >= 0")
+    if args.samples < 1:
+        raise ConfigError(f"--samples {args.samples}: expected an integer >= 1")
+    overrides = _overrides(args.overrides, args.controller)
+    spec = CampaignSpec(args.scenario, args.samples, args.seed, list(args.disperse), overrides,
+                        args.design_per_case)
+    out_dir = args.out or Path("runs") / f"campaign-{Path(args.scenario).stem}"
+    _check_writable(out_dir / "summary.json")
+    progress = None if args.json else LazyProgress(f"campaign {args.scenario}")
+    try:
+        rows = run_campaign(spec, args.workers, args.scheduler, progress, args.batch)
+    finally:
+        if progress is not None:
+            progress.close()
+    summary = summarize_campaign(spec, rows)
+    save_spec(out_dir, spec)
+    summary["products"] = [str(p) for p in write_products(out_dir, spec, rows, summary)]
+    if args.json:
+        print(dumps(summary))
+    else:
+        print(f"{summary['scenario']}: {summary['samples']} cases, {summary['accepted']} accepted "
+              f"({summary['success_rate']:.1%}), {summary['errors']} errors; failed cases: "
+              f"{summary['failed_cases'][:20]}{' ...' if len(summary['failed_cases']) > 20 else ''}")
+        for key, p in summary["percentiles"].items():
+            print(f"  {key:<12} " + "  ".join(f"{k} {v:.4g}" for k, v in p.items()))
+        print(f"  products in {out_dir}/")
+    return EXIT_OK
+
+
+def _cmd_campaign_case(args: argparse.Namespace) -> int:
+    from sim.campaign import rerun_case
+    from telemetry.jsonsafe import dumps
+
+    log = args.out or args.campaign_dir / f"case-{args.case}.mcap"
+    _check_writable(log)
+    row = rerun_case(args.campaign_dir, args.case, log)
+    row["log"] = str(log)
+    print(dumps(row) if args.json else "\n".join(f"{k}: {v}" for k, v in row.items()))
+    return EXIT_OK
 
 
 def _cmd_fault_campaign(args: argparse.Namespace) -> int:
@@ -583,6 +657,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 "inspect": _cmd_inspect, "verify": _cmd_verify, "export": _cmd_export,
                 "plot": _cmd_plot, "replay": _cmd_replay, "compare": _cmd_compare, "hil-fsw": _cmd_hil_fsw,
                 "hil-sim": _cmd_hil_sim, "hil": _cmd_hil, "fault-campaign": _cmd_fault_campaign,
+                "campaign": _cmd_campaign, "campaign-case": _cmd_campaign_case,
                 "scenarios": _cmd_scenarios}
     try:
         return handlers[args.command](args)

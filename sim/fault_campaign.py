@@ -1,14 +1,8 @@
 """A small fault campaign: a handful of faults × the four scenarios, one outcome table.
 
 Each fault's window opens at 25 % of the scenario's nominal run and lasts 10 % of it (the
-RLV's nominal run is its 63-s landing). The gain table is designed once per scenario. Acceptance per scenario (what the seed's figures show):
-
-| scenario | accepted when |
-|---|---|
-| benchmark2d | final ‖x‖ ≤ 0.1 |
-| rlv | touchdown ok (|h| ≤ 1 ft, |γ| < 1°, sink < 9 ft/s at X_f) |
-| j2formation | tracking position error at tf ≤ 1 cm |
-| consensus | every follower's docking position error ≤ 2e-3 length units (18 km) |
+RLV's nominal run is its 63-s landing). The gain table is designed once per scenario.
+Acceptance: :mod:`sim.outcomes`.
 """
 
 from __future__ import annotations
@@ -17,6 +11,7 @@ import tempfile
 from pathlib import Path
 from typing import Any, Callable
 
+from sim.outcomes import accepted, key_outcomes, run_summary
 from sim.scenario import load_scenario
 
 #: The faults tried (besides the fault-free baseline); windows are filled in per scenario.
@@ -57,20 +52,18 @@ def _fault(name: str, scenario: str) -> list[dict[str, Any]]:
     return [fault]
 
 
-def _outcome(scenario: str, summary: dict[str, Any]) -> tuple[bool, str]:
-    if scenario == "benchmark2d":
-        n = summary["final_state_norm"]
-        return n <= 0.1, f"‖x(tf)‖ = {n:.3g}"
-    if scenario == "rlv":
-        t = summary["touchdown"]
-        note = (f"h {t['h_ft']:.3g} ft, γ {t['gamma_deg']:.3g}°, sink {t['sink_rate_ftps']:.3g} ft/s"
-                + (" (left the envelope)" if t["envelope_exit"] else ""))
-        return bool(t["ok"]), note
-    if scenario == "j2formation":
-        e = summary["tracking"]["position_error_m"]
-        return e <= 0.01, f"tracking error {e * 1e3:.3g} mm"
-    errors = summary["docking"]["position_error"]
-    return max(errors) <= 2e-3, "docking errors " + ", ".join(f"{e:.2g}" for e in errors)
+def _outcome(summary: dict[str, Any]) -> tuple[bool, str]:
+    out = key_outcomes(summary)
+    if "sink_ftps" in out:
+        note = (f"h {out['h_ft']:.3g} ft, γ {out['gamma_deg']:.3g}°, sink {out['sink_ftps']:.3g} "
+                f"ft/s" + (" (left the envelope)" if summary["touchdown"]["envelope_exit"] else ""))
+    elif "tracking_mm" in out:
+        note = f"tracking error {out['tracking_mm']:.3g} mm"
+    elif "docking_max" in out:
+        note = "docking errors " + ", ".join(f"{e:.2g}" for e in summary["docking"]["position_error"])
+    else:
+        note = f"‖x(tf)‖ = {out['final_norm']:.3g}"
+    return accepted(summary), note
 
 
 def _degradation(summary: dict[str, Any]) -> str:
@@ -84,9 +77,7 @@ def run_campaign(scenarios: list[str], faults: list[str],
                  progress: Callable[[str, str], None] | None = None) -> list[dict[str, Any]]:
     """Run every (scenario, fault) pair; one row per pair."""
     from fsw.gains import table as gain_table
-    from sim.consensus_harness import run_consensus, summarize_consensus
-    from sim.harness import design_for, run_scenario
-    from sim.summary import summarize
+    from sim.harness import design_for
 
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -100,12 +91,8 @@ def run_campaign(scenarios: list[str], faults: list[str],
                 overrides: dict[str, Any] = {"faults": _fault(fault, name)}
                 if fault == "cpu_overload":
                     overrides["budget_us"] = OVERLOAD_BUDGET_US
-                scenario = load_scenario(name, overrides)
-                if scenario["kind"] == "consensus":
-                    summary = summarize_consensus(run_consensus(scenario, gains, design=False))
-                else:
-                    summary = summarize(run_scenario(scenario, gains, design=False))
-                ok, note = _outcome(name, summary)
+                summary = run_summary(load_scenario(name, overrides), gains)
+                ok, note = _outcome(summary)
                 rows.append({"scenario": name, "fault": fault,
                              "window_s": [f["start_s"] for f in _fault(fault, name)]
                              + [f["end_s"] for f in _fault(fault, name)],

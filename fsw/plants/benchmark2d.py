@@ -44,6 +44,22 @@ class Benchmark2D(Plant):
     def B(self, x: np.ndarray) -> np.ndarray:
         return self._B
 
+    def f_batch(self, xs: np.ndarray) -> np.ndarray:
+        x1, x2 = xs[:, 0], xs[:, 1]
+        return np.stack([x1 - x1 ** 3 + x2, x1 + x1 ** 2 * x2 - x2], axis=1)
+
+    def A_batch(self, xs: np.ndarray) -> np.ndarray:
+        s = xs[:, 0] * xs[:, 0]
+        out = np.empty((xs.shape[0], 2, 2))
+        out[:, 0, 0] = 1.0 - s
+        out[:, 0, 1] = 1.0
+        out[:, 1, 0] = 1.0
+        out[:, 1, 1] = -1.0 + s
+        return out
+
+    def B_batch(self, xs: np.ndarray) -> np.ndarray:
+        return np.broadcast_to(self._B, (xs.shape[0], 2, 2))
+
     def A0(self) -> np.ndarray:
         return self._A0
 

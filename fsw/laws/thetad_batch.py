@@ -1,0 +1,102 @@
+"""The θ-D step for K cases at once (a batch axis), for campaigns in fast pacing.
+
+Same series as :class:`fsw.laws.thetad.ThetaDLaw` (``_series_numpy``, spec/method.md), with
+every matrix carrying a leading batch axis: the gain-table rows are gathered per case (so plants
+scheduled on a state variable work too), the Lyapunov solves use each row's precomputed factor,
+and the guard truncates each case's series on its own. The hold guard and the anytime budget are
+not supported here (they are per-run, stateful decisions): the batched path refuses them.
+
+Results equal the one-case law's to rounding (the summation order of ``einsum`` differs from the
+matrix products'), tested to 1e-12 relative.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fsw.errors import ConfigError
+from fsw.gains.table import GainTable
+from fsw.laws.thetad import ThetaDSettings
+from fsw.plant import Plant
+
+
+class BatchedThetaD:
+    """θ-D commands for a batch of states.
+
+    Parameters
+    ----------
+    plant : Plant
+        Its ``A_batch``/``B_batch`` are used (vectorize them for speed).
+    table : GainTable
+    settings : ThetaDSettings
+        ``guard`` must be ``truncate`` or ``off``.
+    """
+
+    def __init__(self, plant: Plant, table: GainTable, settings: ThetaDSettings) -> None:
+        settings.validate(table.n_terms)
+        if settings.guard == "hold":
+            raise ConfigError("key 'guard': 'hold' latches per run; the batched path supports "
+                              "'truncate' and 'off'")
+        self.plant = plant
+        self.n_terms = settings.n_terms
+        tab = table.arrays
+        self._tab = tab
+        self._a0 = tab["a0"]
+        self._g0 = tab["g0"]
+        self._r_inv = tab["r_inv"]
+        self._g0r = self._g0 @ self._r_inv
+        self._g0_weight = self._g0r @ self._g0.T
+        self._theta = float(settings.theta)
+        self._theta_pow = self._theta ** np.arange(self.n_terms, dtype=float)
+        self._guard = 0 if settings.guard == "off" else (
+            2 if settings.guard_measure == "control" else 1)
+
+    def step(self, k: np.ndarray, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Commands (K, m) and terms used (K,) for gain rows ``k`` (K,) and states ``xs`` (K, n)."""
+        tab = self._tab
+        n_cases, n = xs.shape
+        b = self.plant.B_batch(xs)                                   # (K, n, m)
+        rb = np.einsum("ij,knj->kin", self._r_inv, b)                # R⁻¹ Bᵀ, (K, m, n)
+        terms = np.zeros((self.n_terms, n_cases, n, n))
+        terms[0] = tab["T0"][k]
+        contrib = -np.einsum("kin,knj,kj->ki", rb, terms[0], xs)
+        u = contrib.copy()
+        norms_prev = self._norm(terms[0], contrib)
+        alive = np.asarray(tab["usable"][k], dtype=bool) & (self.n_terms > 1)
+        used = np.ones(n_cases, dtype=np.int64)
+        if self.n_terms > 1 and alive.any():
+            d_a = (self.plant.A_batch(xs) - self._a0) / self._theta
+            d_g = (b - self._g0) / self._theta
+            has_dg = bool(np.any(d_g))
+            if has_dg:
+                g1 = np.einsum("ij,kpj->kip", self._g0r, d_g)
+                g1 = g1 + np.swapaxes(g1, 1, 2)
+                g2 = np.einsum("kij,jl,kpl->kip", d_g, self._r_inv, d_g)
+            v, w, mm = tab["lyap_v"][k], tab["lyap_w"][k], tab["lyap_m"][k]
+            eps = tab["eps"][k]
+            for i in range(1, self.n_terms):
+                prev = terms[i - 1]
+                rhs = -(prev @ d_a + np.swapaxes(d_a, 1, 2) @ prev)
+                for j in range(1, i):
+                    rhs += terms[j] @ self._g0_weight @ terms[i - j]
+                if has_dg:
+                    for j in range(i):
+                        rhs += terms[j] @ g1 @ terms[i - 1 - j]
+                    for j in range(i - 1):
+                        rhs += terms[j] @ g2 @ terms[i - 2 - j]
+                c = eps[:, i - 1, None, None] * rhs
+                c_tilde = np.swapaxes(v, 1, 2) @ c @ v
+                terms[i] = (np.swapaxes(w, 1, 2) @ (c_tilde * mm) @ w).real
+                share = -np.einsum("kin,knj,kj->ki", rb, self._theta_pow[i] * terms[i], xs)
+                norms = self._norm(self._theta_pow[i] * terms[i], share)
+                if self._guard:
+                    alive &= norms <= norms_prev
+                u += np.where(alive[:, None], share, 0.0)
+                used += alive
+                norms_prev = norms
+        return u, used
+
+    def _norm(self, scaled_terms: np.ndarray, shares: np.ndarray) -> np.ndarray:
+        if self._guard == 2:
+            return np.linalg.norm(shares, axis=1)
+        return np.linalg.norm(scaled_terms, axis=(1, 2))

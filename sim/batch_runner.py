@@ -1,0 +1,106 @@
+"""The batched fast path: K cases of one scenario run together, θ-D and truth vectorized.
+
+For campaigns in ``fast`` pacing with no per-case telemetry. Supported: single-vehicle scenarios
+with the plant's own truth (``truth = "plant"``), scheduled on time, the θ-D law with the
+``truncate`` or ``off`` guard, no sensor or actuator models and no faults — the cases may differ
+in their initial state only. Everything else is refused with the reason (the campaign then runs
+its cases one by one). Per cycle: the batched law (:mod:`fsw.laws.thetad_batch`) on every
+case's state, then one batched RK4 of the truth (the same formula as :func:`sim.integrators.rk4_step`).
+
+Without a sensor model the frame is the truth state and the flight executive's modes never
+leave ACTIVE, so the one-case path runs the law on every cycle too: the two agree to rounding
+(tested, 1e-10 relative).
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+
+from fsw.laws.thetad_batch import BatchedThetaD
+from sim.harness import (flight_period_ns, load_table_for, settings_of, truth_substeps_of,
+                         weights_of)
+from sim.scenario import Scenario
+
+
+def unsupported_reason(scenario: Scenario) -> str | None:
+    """Why ``scenario`` cannot take the batched path (None when it can)."""
+    plant = scenario.plant
+    checks = [
+        (scenario["kind"] == "single", "multi-vehicle (consensus) runs"),
+        (scenario["truth"] == "plant", f"truth '{scenario['truth']}' (only the plant's own)"),
+        (plant.schedule[0] == "t", f"plants scheduled on '{plant.schedule[0]}'"),
+        (scenario["controller"] == "thetad", f"controller '{scenario['controller']}'"),
+        (scenario["guard"] in ("truncate", "off"), f"guard '{scenario['guard']}'"),
+        (scenario["pacing"] == "fast", f"pacing '{scenario['pacing']}'"),
+        (not scenario["faults"], "faults"),
+        (not {k for k in scenario["sensor"] if k != "seed"}, "a sensor model"),
+        (not scenario["actuator"], "an actuator model"),
+        (type(plant).prepare is _base_prepare() and plant.feedforward() is None,
+         "plants with a flight-model context or feed-forward"),
+    ]
+    for ok, what in checks:
+        if not ok:
+            return f"the batched path does not take {what}"
+    return None
+
+
+def _base_prepare():
+    from fsw.plant import Plant
+
+    return Plant.prepare
+
+
+def run_batch(scenarios: list[Scenario], gains_path: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """Run the cases together; one summary per case with the keys the campaign reads
+    (``cost``, ``cost_terms``, ``u_max_abs``, ``final_state``, ``final_state_norm``)."""
+    first = scenarios[0]
+    reason = unsupported_reason(first)
+    if reason is not None:
+        raise ValueError(reason)
+    plant = first.plant
+    table = load_table_for(first, gains_path)
+    law = BatchedThetaD(plant, table, settings_of(first))
+    w = weights_of(first)
+    period_ns = flight_period_ns(first)
+    substeps = truth_substeps_of(first)
+    cycles = first.tf_ns // period_ns
+    n = plant.n
+    y = np.zeros((len(scenarios), n + 2))
+    y[:, :n] = np.stack([np.asarray(s.x0, dtype=float) for s in scenarios])
+    u_max = np.zeros((len(scenarios), plant.m))
+    h = period_ns * 1e-9 / substeps
+    rows = np.empty(len(scenarios), dtype=np.int64)
+    for k in range(cycles):
+        rows.fill(min(k, table.cycles - 1))
+        u, _ = law.step(rows, y[:, :n])
+        np.maximum(u_max, np.abs(u), out=u_max)
+        half_uru = 0.5 * np.einsum("ki,ij,kj->k", u, w.R, u)
+
+        def deriv(yy: np.ndarray) -> np.ndarray:
+            x = yy[:, :n]
+            out = np.empty_like(yy)
+            out[:, :n] = plant.f_batch(x) + np.einsum("kij,kj->ki", plant.B_batch(x), u)
+            out[:, n] = 0.5 * np.einsum("ki,ij,kj->k", x, w.Q, x)
+            out[:, n + 1] = half_uru
+            return out
+
+        for _ in range(substeps):
+            k1 = deriv(y)
+            k2 = deriv(y + (0.5 * h) * k1)
+            k3 = deriv(y + (0.5 * h) * k2)
+            k4 = deriv(y + h * k3)
+            y = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    out = []
+    for i in range(len(scenarios)):
+        x_f = y[i, :n]
+        terminal = 0.5 * float(x_f @ w.S_f @ x_f)
+        state, control = float(y[i, n]), float(y[i, n + 1])
+        out.append({"cost": terminal + state + control,
+                    "cost_terms": {"terminal": terminal, "state": state, "control": control},
+                    "u_max_abs": u_max[i].tolist(),
+                    "final_state": dict(zip(plant.state_names, x_f.tolist())),
+                    "final_state_norm": float(np.linalg.norm(x_f))})
+    return out

@@ -1,0 +1,390 @@
+"""Monte Carlo dispersion campaigns: N dispersed cases of a scenario, one outcome table.
+
+``thetad campaign rlv --samples 1000 --seed 7 --disperse h0=normal(10000,300)
+--disperse gamma0=uniform(-32,-28) --workers 2 --out runs/campaign-rlv``
+
+- Dispersions: ``KEY=uniform(lo,hi)``, ``KEY=normal(mean,std)`` or ``KEY=normal(mean,std,lo,hi)``
+  (truncated to [lo, hi] by redrawing). KEY is a scenario key with a number value, ``x0[i]``,
+  or one of the scenario's sweep aliases (RLV: ``v0``, ``gamma0`` in deg, ``h0``, ``X0``).
+- One seed per case: ``numpy.random.SeedSequence([seed, case])``; it draws the case's dispersed
+  values (in the order the ``--disperse`` options are given) and seeds its sensor noise. A case
+  depends on (scenario, dispersions, seed, case index) only, never on which worker ran it or
+  when, so the table is the same for any number of workers.
+- The gain table is designed once, from the nominal scenario, and every case boots from it (a
+  flight table is precomputed for the nominal trajectory; the dispersions are what the vehicle
+  meets in flight). ``design_per_case`` designs each case's own table instead (the seed's
+  Algorithm 1 from each case's initial state).
+- Execution: sequential in this process, or on Dask distributed (a LocalCluster with
+  ``workers`` single-threaded processes, or an existing scheduler at ``scheduler``).
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import os
+import re
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from fsw.errors import ConfigError
+from sim.scenario import load_scenario
+from sim.sweep import Axis, _apply, parse_vary
+
+_DIST = re.compile(r"^\s*(uniform|normal)\s*\(([^)]*)\)\s*$")
+
+
+@dataclass(frozen=True)
+class Dispersion:
+    """One dispersed quantity: where it goes (an :class:`~sim.sweep.Axis` without values) and
+    its distribution."""
+
+    axis: Axis
+    kind: str                     # "uniform" or "normal"
+    params: tuple[float, ...]     # (lo, hi) or (mean, std[, lo, hi])
+
+    def draw(self, rng: np.random.Generator) -> float:
+        if self.kind == "uniform":
+            return float(rng.uniform(self.params[0], self.params[1]))
+        mean, std = self.params[:2]
+        lo, hi = self.params[2:] if len(self.params) == 4 else (-math.inf, math.inf)
+        for _ in range(10_000):
+            value = float(rng.normal(mean, std))
+            if lo <= value <= hi:
+                return value
+        raise ConfigError(f"--disperse {self.axis.name}: no draw of normal({mean}, {std}) "
+                          f"fell in [{lo}, {hi}] in 10000 tries")
+
+
+def parse_dispersion(text: str, aliases: dict[str, Any]) -> Dispersion:
+    """``KEY=uniform(lo,hi)`` | ``KEY=normal(mean,std)`` | ``KEY=normal(mean,std,lo,hi)``.
+
+    Raises ConfigError naming the bad text and what is expected."""
+    expected = ("expected KEY=uniform(lo,hi), KEY=normal(mean,std) or "
+                "KEY=normal(mean,std,lo,hi)")
+    name, eq, spec = text.partition("=")
+    m = _DIST.match(spec) if eq else None
+    if not m or not name.strip():
+        raise ConfigError(f"--disperse {text!r}: {expected}")
+    kind = m.group(1)
+    try:
+        params = tuple(float(p) for p in m.group(2).split(","))
+    except ValueError:
+        raise ConfigError(f"--disperse {text!r}: {expected}") from None
+    if not all(math.isfinite(p) for p in params):
+        raise ConfigError(f"--disperse {text!r}: parameters must be finite numbers")
+    if kind == "uniform" and (len(params) != 2 or not params[0] < params[1]):
+        raise ConfigError(f"--disperse {text!r}: uniform(lo,hi) needs lo < hi")
+    if kind == "normal" and (len(params) not in (2, 4) or not params[1] > 0
+                             or (len(params) == 4 and not params[2] < params[3])):
+        raise ConfigError(f"--disperse {text!r}: normal(mean,std[,lo,hi]) needs std > 0 and "
+                          f"lo < hi")
+    axis = parse_vary(f"{name.strip()}=0", aliases)
+    return Dispersion(axis, kind, params)
+
+
+def case_seed(seed: int, case: int) -> np.random.SeedSequence:
+    """The seed sequence of one case (independent of every other case)."""
+    return np.random.SeedSequence([int(seed), int(case)])
+
+
+def case_inputs(dispersions: Sequence[Dispersion], seed: int, case: int) -> dict[str, float]:
+    """The dispersed values of one case, by name, in display units."""
+    rng = np.random.default_rng(case_seed(seed, case))
+    return {d.axis.name: d.draw(rng) for d in dispersions}
+
+
+def case_overrides(scenario_name: str, base_overrides: dict[str, Any],
+                   dispersions: Sequence[Dispersion], inputs: dict[str, float],
+                   sensor_seed: int) -> dict[str, Any]:
+    """The scenario overrides of one case (the dispersed values and the case's sensor seed)."""
+    base = load_scenario(scenario_name, base_overrides)
+    values = copy.deepcopy(base.overrides)
+    for d in dispersions:
+        head = d.axis.key.partition(".")[0]
+        if head not in base.values:
+            raise ConfigError(f"--disperse {d.axis.name}: unknown scenario key '{head}'")
+        values.setdefault(head, copy.deepcopy(base.values[head]))
+        _apply(values, d.axis, inputs[d.axis.name])
+    values["sensor"] = {**base.values["sensor"], "seed": sensor_seed}
+    return values
+
+
+@dataclass
+class CampaignSpec:
+    """What defines a campaign (and so every one of its cases)."""
+
+    scenario: str
+    samples: int
+    seed: int
+    dispersions: list[str]
+    overrides: dict[str, Any]
+    design_per_case: bool = False
+
+    def parsed(self) -> list[Dispersion]:
+        aliases = load_scenario(self.scenario, self.overrides)["sweep_aliases"]
+        return [parse_dispersion(d, aliases) for d in self.dispersions]
+
+
+def _case_row(spec: CampaignSpec, dispersions: Sequence[Dispersion],
+              case: int) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """The row of one case before its run (inputs, seed) and its overrides (None: refused)."""
+    inputs = case_inputs(dispersions, spec.seed, case)
+    sensor_seed = int(case_seed(spec.seed, case).generate_state(1)[0])
+    row: dict[str, Any] = {"case": case, "sensor_seed": sensor_seed, **inputs}
+    try:
+        overrides = case_overrides(spec.scenario, spec.overrides, dispersions, inputs, sensor_seed)
+    except ConfigError as exc:
+        row.update(accepted=False, error=f"ConfigError: {exc}")
+        return row, None
+    row["overrides"] = json.dumps(overrides, sort_keys=True, default=str)
+    return row, overrides
+
+
+def _finish(row: dict[str, Any], summary: dict[str, Any]) -> dict[str, Any]:
+    from sim.outcomes import accepted, key_outcomes
+
+    row.update(key_outcomes(summary))
+    row["accepted"] = accepted(summary)
+    row["error"] = ""
+    return row
+
+
+def run_case(spec: CampaignSpec, case: int, gains: bytes | None,
+             log_path: str | None = None) -> dict[str, Any]:
+    """Run case ``case`` of ``spec`` (booting from the nominal table ``gains`` unless the spec
+    designs per case); returns its row: ``case``, ``sensor_seed``, inputs, outcomes,
+    ``accepted``, ``error`` (a refused or failed case is a row too)."""
+    from fsw.blas import pin_single_thread
+    from sim.outcomes import run_summary
+
+    pin_single_thread()
+    row, overrides = _case_row(spec, spec.parsed(), case)
+    if overrides is None:
+        return row
+    try:
+        scenario = load_scenario(spec.scenario, overrides)
+        with tempfile.TemporaryDirectory() as tmp:
+            table = Path(tmp) / "gains.npz"
+            if gains is not None:
+                table.write_bytes(gains)
+            return _finish(row, run_summary(scenario, table, design=gains is None,
+                                            log_path=log_path))
+    except (ConfigError, ValueError, ArithmeticError) as exc:
+        row.update(accepted=False, error=f"{type(exc).__name__}: {exc}")
+        return row
+
+
+def run_batch_of_cases(spec: CampaignSpec, cases: Sequence[int], gains: bytes) -> list[dict[str, Any]]:
+    """Run ``cases`` together on the batched fast path (:mod:`sim.batch_runner`)."""
+    from fsw.blas import pin_single_thread
+    from sim.batch_runner import run_batch
+
+    pin_single_thread()
+    dispersions = spec.parsed()
+    prepared = [_case_row(spec, dispersions, c) for c in cases]
+    runnable = [(row, load_scenario(spec.scenario, o)) for row, o in prepared if o is not None]
+    with tempfile.TemporaryDirectory() as tmp:
+        table = Path(tmp) / "gains.npz"
+        table.write_bytes(gains)
+        summaries = run_batch([sc for _, sc in runnable], table) if runnable else []
+    for (row, _), summary in zip(runnable, summaries):
+        _finish(row, summary)
+    return [row for row, _ in prepared]
+
+
+def nominal_table(spec: CampaignSpec) -> bytes:
+    """The gain table every case boots from, designed from the nominal scenario."""
+    from fsw.gains import table as gain_table
+    from sim.harness import design_for
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "gains.npz"
+        gain_table.save(design_for(load_scenario(spec.scenario, spec.overrides)), path)
+        return path.read_bytes()
+
+
+def run_campaign(spec: CampaignSpec, workers: int = 0, scheduler: str | None = None,
+                 progress: Callable[[int, int], None] | None = None,
+                 batch: int = 1) -> list[dict[str, Any]]:
+    """Every case's row, in case order. ``workers = 0`` and no scheduler: in this process.
+    ``batch > 1``: groups of that many consecutive cases run together on the batched path."""
+    if spec.samples < 1:
+        raise ConfigError(f"--samples {spec.samples}: expected an integer >= 1")
+    if batch < 1:
+        raise ConfigError(f"--batch {batch}: expected an integer >= 1")
+    spec.parsed()                                           # refuse bad dispersions up front
+    if batch > 1:
+        from sim.batch_runner import unsupported_reason
+
+        if spec.design_per_case:
+            raise ConfigError("--batch with --design-per-case: batched cases share one table")
+        reason = unsupported_reason(load_scenario(spec.scenario, spec.overrides))
+        if reason is not None:
+            raise ConfigError(f"--batch {batch}: {reason}; run without --batch")
+    gains = None if spec.design_per_case else nominal_table(spec)
+    chunks = [list(range(i, min(i + batch, spec.samples))) for i in range(0, spec.samples, batch)]
+    if workers == 0 and scheduler is None:
+        rows: list[dict[str, Any]] = []
+        for chunk in chunks:
+            rows += (run_batch_of_cases(spec, chunk, gains) if batch > 1
+                     else [run_case(spec, chunk[0], gains)])
+            if progress is not None:
+                progress(len(rows), spec.samples)
+        return rows
+    return _run_on_dask(spec, gains, chunks, batch > 1, workers, scheduler, progress)
+
+
+def _run_chunk(spec: CampaignSpec, chunk: list[int], gains: bytes | None,
+               batched: bool) -> list[dict[str, Any]]:
+    if batched:
+        return run_batch_of_cases(spec, chunk, gains)
+    return [run_case(spec, c, gains) for c in chunk]
+
+
+def _run_on_dask(spec: CampaignSpec, gains: bytes | None, chunks: list[list[int]], batched: bool,
+                 workers: int, scheduler: str | None,
+                 progress: Callable[[int, int], None] | None) -> list[dict[str, Any]]:
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=":0", silence_logs=40)
+        client = Client(cluster)
+    else:
+        client = Client(scheduler)
+    try:
+        table = client.scatter(gains, broadcast=True) if gains is not None else None
+        futures = [client.submit(_run_chunk, spec, chunk, table, batched, pure=False)
+                   for chunk in chunks]
+        rows: dict[int, dict[str, Any]] = {}
+        for future in as_completed(futures):
+            for row in future.result():
+                rows[row["case"]] = row
+            if progress is not None:
+                progress(len(rows), spec.samples)
+        return [rows[i] for i in range(spec.samples)]
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+# --- the campaign's products ------------------------------------------------------------------
+
+#: Outcome columns summarized with percentiles, when present.
+KEY_OUTCOMES = ("sink_ftps", "h_ft", "gamma_deg", "tracking_mm", "docking_max", "final_norm",
+                "cost", "u_max")
+PERCENTILES = (5, 50, 95, 99)
+
+
+def summarize_campaign(spec: CampaignSpec, rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Success rate against the scenario's acceptance and percentiles of the key outcomes."""
+    ok = np.array([bool(r["accepted"]) for r in rows])
+    out: dict[str, Any] = {
+        "scenario": spec.scenario, "samples": len(rows), "seed": spec.seed,
+        "dispersions": spec.dispersions, "accepted": int(ok.sum()),
+        "success_rate": float(ok.mean()) if rows else 0.0,
+        "failed_cases": [r["case"] for r in rows if not r["accepted"]],
+        "errors": sum(1 for r in rows if r.get("error")),
+        "percentiles": {},
+    }
+    for key in KEY_OUTCOMES:
+        values = np.array([r[key] for r in rows if key in r and r[key] is not None], dtype=float)
+        values = values[np.isfinite(values)]
+        if values.size:
+            out["percentiles"][key] = {f"p{p}": float(np.percentile(values, p))
+                                       for p in PERCENTILES}
+            out["percentiles"][key]["max"] = float(values.max())
+    return out
+
+
+def write_products(out_dir: Path, spec: CampaignSpec, rows: list[dict[str, Any]],
+                   summary: dict[str, Any]) -> list[Path]:
+    """``cases.parquet`` (one row per case), ``summary.json``, and the figures."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    columns = list(dict.fromkeys(k for r in rows for k in r))
+    table = pa.table({c: [r.get(c) for r in rows] for c in columns})
+    pq.write_table(table, out_dir / "cases.parquet")
+    from telemetry.jsonsafe import dumps
+
+    (out_dir / "summary.json").write_text(dumps(summary, indent=1) + "\n")
+    return [out_dir / "cases.parquet", out_dir / "summary.json",
+            *plot_campaign(out_dir, spec, rows)]
+
+
+def plot_campaign(out_dir: Path, spec: CampaignSpec, rows: list[dict[str, Any]]) -> list[Path]:
+    """Histograms of the key outcomes and scatters of each outcome against each input."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    inputs = [d.axis for d in spec.parsed()]
+    outcomes = [k for k in KEY_OUTCOMES if any(k in r for r in rows)]
+    ok = np.array([bool(r["accepted"]) for r in rows])
+    written = []
+    fig, axes = plt.subplots(1, len(outcomes), figsize=(3.6 * len(outcomes), 3.4), squeeze=False)
+    for ax, key in zip(axes[0], outcomes):
+        values = np.array([r.get(key, np.nan) for r in rows], dtype=float)
+        ax.hist(values[np.isfinite(values)], bins=30, color="tab:blue")
+        ax.set(xlabel=key, ylabel="cases", title=key)
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"{spec.scenario}: {len(rows)} cases, {ok.mean():.1%} accepted")
+    fig.tight_layout()
+    path = out_dir / "histograms.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    written.append(path)
+    if inputs:
+        fig, axes = plt.subplots(len(outcomes), len(inputs),
+                                 figsize=(3.8 * len(inputs), 2.8 * len(outcomes)), squeeze=False)
+        for i, key in enumerate(outcomes):
+            y = np.array([r.get(key, np.nan) for r in rows], dtype=float)
+            for j, axis in enumerate(inputs):
+                x = np.array([r[axis.name] for r in rows], dtype=float)
+                ax = axes[i, j]
+                ax.scatter(x[ok], y[ok], s=6, label="accepted")
+                ax.scatter(x[~ok], y[~ok], s=10, color="tab:red", label="not accepted")
+                ax.set(xlabel=f"{axis.name} [{axis.unit}]" if axis.unit else axis.name, ylabel=key)
+                ax.grid(alpha=0.3)
+        axes[0, 0].legend(fontsize=7)
+        fig.tight_layout()
+        path = out_dir / "scatter.png"
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+def spec_of(out_dir: Path) -> CampaignSpec:
+    """The spec a campaign directory was made with (``campaign.json``)."""
+    path = out_dir / "campaign.json"
+    if not path.is_file():
+        raise ConfigError(f"'{out_dir}': no campaign.json (not a campaign output directory)")
+    return CampaignSpec(**json.loads(path.read_text()))
+
+
+def save_spec(out_dir: Path, spec: CampaignSpec) -> None:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    from dataclasses import asdict
+
+    (out_dir / "campaign.json").write_text(json.dumps(asdict(spec), indent=1, default=str) + "\n")
+
+
+def rerun_case(out_dir: Path, case: int, log_path: os.PathLike[str] | str) -> dict[str, Any]:
+    """Re-run one case of a campaign with full logging (MCAP at ``log_path``)."""
+    spec = spec_of(out_dir)
+    if not 0 <= case < spec.samples:
+        raise ConfigError(f"case {case}: the campaign has cases 0 to {spec.samples - 1}")
+    gains = None if spec.design_per_case else nominal_table(spec)
+    return run_case(spec, case, gains, log_path=str(log_path))

@@ -1,0 +1,134 @@
+"""Monte Carlo campaigns: dispersions, per-case seeds, determinism across workers, the batched
+fast path, the summary, the products and re-running one case."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from fsw.errors import ConfigError
+from sim.campaign import (CampaignSpec, case_inputs, parse_dispersion, run_campaign,
+                          summarize_campaign)
+from sim.cli import EXIT_BAD_INPUT, main
+
+DISPERSE = ["x0[0]=uniform(0.5,1.5)", "x0[1]=normal(-1,0.2,-1.3,-0.7)"]
+SHORT = {"tf": 0.3}
+
+
+def _spec(samples=6, seed=5, **kw):
+    return CampaignSpec("benchmark2d", samples, seed, DISPERSE, dict(SHORT), **kw)
+
+
+def test_dispersions_parse_and_draw_within_bounds():
+    d = parse_dispersion("x0[1]=normal(-1,0.2,-1.3,-0.7)", {})
+    rng = np.random.default_rng(0)
+    draws = np.array([d.draw(rng) for _ in range(2000)])
+    assert draws.min() >= -1.3 and draws.max() <= -0.7 and abs(draws.mean() + 1) < 0.02
+    u = parse_dispersion("h0=uniform(9000,11000)", {"h0": {"key": "x0", "index": 2}})
+    assert u.axis.key == "x0" and u.axis.index == 2 and u.params == (9000.0, 11000.0)
+
+
+@pytest.mark.parametrize("bad", ["x0[0]", "x0[0]=beta(1,2)", "x0[0]=uniform(2,1)",
+                                 "x0[0]=normal(0)", "x0[0]=normal(0,-1)", "x0[0]=uniform(a,b)",
+                                 "x0[0]=normal(0,1,2,1)", "=uniform(0,1)"])
+def test_bad_dispersions_are_named(bad):
+    with pytest.raises(ConfigError, match="--disperse"):
+        parse_dispersion(bad, {})
+
+
+def test_each_case_has_its_own_seed_independent_of_the_others():
+    d = [parse_dispersion(t, {}) for t in DISPERSE]
+    assert case_inputs(d, 5, 3) == case_inputs(d, 5, 3)
+    assert case_inputs(d, 5, 3) != case_inputs(d, 5, 4) != case_inputs(d, 6, 4)
+
+
+def test_the_summary_matches_a_direct_computation():
+    spec = _spec(samples=8)
+    rows = run_campaign(spec)
+    summary = summarize_campaign(spec, rows)
+    norms = np.array([r["final_norm"] for r in rows])
+    assert summary["accepted"] == int(np.sum(norms <= 0.1)) == sum(r["accepted"] for r in rows)
+    assert summary["success_rate"] == pytest.approx(np.mean(norms <= 0.1))
+    assert summary["failed_cases"] == [r["case"] for r in rows if r["final_norm"] > 0.1]
+    for key in ("final_norm", "cost", "u_max"):
+        values = np.array([r[key] for r in rows])
+        assert summary["percentiles"][key]["p50"] == np.percentile(values, 50)
+        assert summary["percentiles"][key]["p95"] == np.percentile(values, 95)
+        assert summary["percentiles"][key]["max"] == values.max()
+    # the rows are the one-case runs of the drawn inputs
+    from sim.harness import run_scenario
+    from sim.scenario import load_scenario
+    from sim.summary import summarize
+
+    r = rows[2]
+    direct = summarize(run_scenario(load_scenario("benchmark2d", json.loads(r["overrides"])),
+                                    _gains(spec), design=False))
+    assert direct["cost"] == r["cost"] and direct["final_state_norm"] == r["final_norm"]
+
+
+def _gains(spec):
+    import tempfile
+    from pathlib import Path
+
+    from sim.campaign import nominal_table
+
+    path = Path(tempfile.mkdtemp()) / "g.npz"
+    path.write_bytes(nominal_table(spec))
+    return path
+
+
+def test_the_batched_path_gives_the_sequential_rows():
+    spec = _spec(samples=10)
+    sequential = run_campaign(spec)
+    batched = run_campaign(spec, batch=4)                   # chunks 4, 4, 2
+    assert [r["case"] for r in batched] == list(range(10))
+    for a, b in zip(sequential, batched):
+        assert a["x0[0]"] == b["x0[0]"] and a["accepted"] == b["accepted"]
+        for key in ("cost", "final_norm", "u_max"):
+            assert b[key] == pytest.approx(a[key], rel=1e-12, abs=1e-15), key
+
+
+def test_the_batched_path_refuses_what_it_cannot_run(capsys):
+    for scenario, extra in (("rlv", []), ("benchmark2d", ["--controller", "fsdre"]),
+                            ("benchmark2d", ["--set", "sensor={noise_std=0.01}"])):
+        assert main(["campaign", scenario, "--samples", "2", "--batch", "2", "--disperse",
+                     "x0[0]=uniform(0.9,1.1)", *extra]) == EXIT_BAD_INPUT
+        assert "the batched path does not take" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_results_do_not_depend_on_the_number_of_workers():
+    spec = _spec(samples=6)
+    one = run_campaign(spec)
+    two = run_campaign(spec, workers=2)
+    assert one == two                                        # every row, bit for bit
+    assert run_campaign(spec, workers=2, batch=3) == run_campaign(spec, batch=3)
+
+
+@pytest.mark.slow
+def test_a_small_campaign_end_to_end_and_one_case_re_run_with_its_log(capsys, tmp_path):
+    out = tmp_path / "mc"
+    argv = ["campaign", "benchmark2d", "--samples", "5", "--seed", "9", "--out", str(out),
+            "--json", "--set", "tf=0.3"]
+    for d in DISPERSE:
+        argv += ["--disperse", d]
+    assert main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["samples"] == 5
+    table = pq.read_table(out / "cases.parquet").to_pylist()
+    assert [r["case"] for r in table] == list(range(5))
+    assert all((out / f).stat().st_size > 5_000 for f in ("histograms.png", "scatter.png"))
+    assert json.loads((out / "summary.json").read_text())["accepted"] == summary["accepted"]
+    assert main(["campaign-case", str(out), "3", "--json"]) == 0
+    rerun = json.loads(capsys.readouterr().out)
+    assert rerun["cost"] == table[3]["cost"] and rerun["x0[0]"] == table[3]["x0[0]"]
+    assert main(["inspect", rerun["log"]]) == 0                # the case's full MCAP log
+
+
+def test_a_case_that_cannot_be_built_is_a_row_with_its_error():
+    spec = CampaignSpec("benchmark2d", 2, 1, ["x0[7]=uniform(0,1)"], dict(SHORT))
+    rows = run_campaign(spec)
+    assert all(not r["accepted"] and "index 7 outside 'x0'" in r["error"] for r in rows)
