@@ -233,15 +233,8 @@ class ThetaDLaw:
             v, w, mm = tab["lyap_v"][k], tab["lyap_w"][k], tab["lyap_m"][k]
             eps = tab["eps"][k]
             for i in range(1, n_req):
-                prev = terms[i - 1]
-                rhs = -(prev @ d_a + d_a.T @ prev)
-                for j in range(1, i):
-                    rhs += terms[j] @ self._g0_weight @ terms[i - j]
-                if has_dg:
-                    for j in range(i):
-                        rhs += terms[j] @ g1 @ terms[i - 1 - j]
-                    for j in range(i - 1):
-                        rhs += terms[j] @ g2 @ terms[i - 2 - j]
+                rhs = series_rhs(terms, i, d_a, self._g0_weight,
+                                 g1 if has_dg else None, g2 if has_dg else None)
                 terms[i] = lyapunov_solve(v, w, mm, eps[i - 1] * rhs)
                 contributions[i] = -(rb @ (self._theta_pow[i] * (terms[i] @ y)))
                 norms[i] = self._measure(self._theta_pow[i] * terms[i], contributions[i])
@@ -254,3 +247,20 @@ class ThetaDLaw:
 
 
 _GUARD_OF_CODE = {0: GUARD_NONE, 1: GUARD_TRUNCATED, 2: GUARD_UNUSABLE}
+
+
+def series_rhs(terms: np.ndarray, i: int, d_a: np.ndarray, g0_weight: np.ndarray,
+               g1: np.ndarray | None, g2: np.ndarray | None) -> np.ndarray:
+    """Right-hand side C of term i's Lyapunov equation Ti Acl + Aclᵀ Ti = εi C (spec/method.md):
+    −(Ti−1 ΔA + ΔAᵀ Ti−1) + Σ Tj G0 Ti−j, plus the G1, G2 sums when Δg ≠ 0 (``g1``, ``g2`` not
+    None). Works on single matrices (n, n) and on batches (K, n, n) alike."""
+    prev = terms[i - 1]
+    rhs = -(prev @ d_a + np.swapaxes(d_a, -1, -2) @ prev)
+    for j in range(1, i):
+        rhs += terms[j] @ g0_weight @ terms[i - j]
+    if g1 is not None:
+        for j in range(i):
+            rhs += terms[j] @ g1 @ terms[i - 1 - j]
+        for j in range(i - 1):
+            rhs += terms[j] @ g2 @ terms[i - 2 - j]
+    return rhs

@@ -16,7 +16,7 @@ import numpy as np
 
 from fsw.errors import ConfigError
 from fsw.gains.table import GainTable
-from fsw.laws.thetad import ThetaDSettings
+from fsw.laws.thetad import ThetaDSettings, series_rhs
 from fsw.plant import Plant
 
 
@@ -75,15 +75,8 @@ class BatchedThetaD:
             v, w, mm = tab["lyap_v"][k], tab["lyap_w"][k], tab["lyap_m"][k]
             eps = tab["eps"][k]
             for i in range(1, self.n_terms):
-                prev = terms[i - 1]
-                rhs = -(prev @ d_a + np.swapaxes(d_a, 1, 2) @ prev)
-                for j in range(1, i):
-                    rhs += terms[j] @ self._g0_weight @ terms[i - j]
-                if has_dg:
-                    for j in range(i):
-                        rhs += terms[j] @ g1 @ terms[i - 1 - j]
-                    for j in range(i - 1):
-                        rhs += terms[j] @ g2 @ terms[i - 2 - j]
+                rhs = series_rhs(terms, i, d_a, self._g0_weight,
+                                 g1 if has_dg else None, g2 if has_dg else None)
                 c = eps[:, i - 1, None, None] * rhs
                 c_tilde = np.swapaxes(v, 1, 2) @ c @ v
                 terms[i] = (np.swapaxes(w, 1, 2) @ (c_tilde * mm) @ w).real
