@@ -67,7 +67,8 @@ def headless_viewer(tmp_path):
     rerun_cli = Path(sys.executable).parent / "rerun"
     proc = subprocess.Popen([str(rerun_cli), "--port", str(port), "--save", str(out)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            env={**os.environ, "RERUN_ANALYTICS": "0"})
+                            env={**os.environ, "RERUN_ANALYTICS": "0"},
+                            start_new_session=True)     # the wrapper starts the real binary
     try:
         import socket
 
@@ -78,10 +79,29 @@ def headless_viewer(tmp_path):
                 break
             except OSError:
                 time.sleep(0.1)
-        yield f"rerun+http://127.0.0.1:{port}/proxy", out, proc
+        yield f"rerun+http://127.0.0.1:{port}/proxy", out, _Group(proc)
     finally:
-        proc.terminate()
+        _Group(proc).terminate()
         proc.wait(timeout=20)
+
+
+class _Group:
+    """The viewer's whole process group (the wrapper script and the binary it starts)."""
+
+    def __init__(self, proc):
+        self.proc = proc
+
+    def terminate(self):
+        import os
+        import signal
+
+        try:
+            os.killpg(self.proc.pid, signal.SIGTERM)
+        except ProcessLookupError:
+            pass
+
+    def wait(self, timeout):
+        return self.proc.wait(timeout=timeout)
 
 
 @pytest.mark.slow
