@@ -74,6 +74,7 @@ class FlightExecutive:
         self.records: list[CycleRecord] = []
         self.telemetry: list[TelemetrySample] = []
         self._frame: SensorFrame | None = None
+        self._frame_event = EVENT_NONE
         self._command: ActuatorCommand | None = None
         self._tick_start_ns = 0
         self._last_u = np.zeros(fsw.plant.m)
@@ -82,7 +83,8 @@ class FlightExecutive:
         """Run one base tick on ``frame``; return the command for the next period."""
         self._tick_start_ns = time.perf_counter_ns()
         self._frame = frame
-        self.modes.observe_frame(self.fsw.frame_event(frame) == EVENT_NONE)
+        self._frame_event = self.fsw.frame_event(frame)
+        self.modes.observe_frame(self._frame_event == EVENT_NONE)
         self.scheduler.run_tick()
         assert self._command is not None
         return self._command
@@ -95,7 +97,7 @@ class FlightExecutive:
         frame = self._frame
         if self.modes.mode == modes.ACTIVE:
             command, record = self.fsw.on_sensor(frame, cycle_start_ns=self._tick_start_ns,
-                                                 cycle=tick)
+                                                 cycle=tick, event=self._frame_event)
         else:
             u = np.zeros(self.fsw.plant.m) if self.modes.mode in (modes.BOOT, modes.SAFE) \
                 else self._last_u

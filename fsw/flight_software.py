@@ -139,7 +139,8 @@ class FlightSoftware:
 
     def on_sensor(self, frame: SensorFrame, cycle_start_ns: int | None = None,
                   cycle: int | None = None,
-                  feedback: np.ndarray | None = None) -> tuple[ActuatorCommand, CycleRecord]:
+                  feedback: np.ndarray | None = None,
+                  event: str | None = None) -> tuple[ActuatorCommand, CycleRecord]:
         """Run one cycle on ``frame``; return the command and the cycle's record.
 
         ``cycle_start_ns`` is the ``perf_counter_ns`` reading at the start of the cycle (the
@@ -147,7 +148,8 @@ class FlightSoftware:
         ready, so it includes everything the cycle did before the command. Default: now.
         ``cycle`` is the cycle number (default: one more than the previous call's). ``feedback``
         is what the gain multiplies (default: the measured state; a consensus error for a
-        cooperative follower).
+        cooperative follower). ``event`` is :meth:`frame_event` of this frame when the caller
+        has classified it already (the executive does, for its modes).
         """
         if cycle is not None:
             self._cycle = int(cycle)
@@ -156,7 +158,8 @@ class FlightSoftware:
         x = frame.x
         n_terms = self.law.n_terms
         planned = 0
-        event = self.frame_event(frame)
+        if event is None:
+            event = self.frame_event(frame)
         if event != EVENT_NONE:
             step = hold_step(self._last_u, n_terms)
         else:
