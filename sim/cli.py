@@ -123,6 +123,8 @@ def _parser() -> argparse.ArgumentParser:
                          help="UDP address to bind (port 0: a free one, printed on stdout)")
     hil_fsw.add_argument("--idle-timeout", type=float, default=10.0, metavar="S",
                          help="abort when no frame arrives for S seconds")
+    hil_fsw.add_argument("--out", type=Path, default=None, metavar="FLIGHT.mcap",
+                         help="the flight process's own MCAP log (what it saw and did)")
     hil_sim = sub.add_parser("hil-sim", help="HIL truth process: drive a hil-fsw over UDP in lockstep")
     hil_sim.add_argument("scenario")
     hil_sim.add_argument("--connect", default="127.0.0.1:14560", metavar="HOST:PORT",
@@ -133,6 +135,8 @@ def _parser() -> argparse.ArgumentParser:
                           help="where the gain table goes (default: runs/<scenario>-<controller>-hil)")
     hil_demo.add_argument("--compare", action="store_true",
                           help="also run in-process and report the differences")
+    hil_demo.add_argument("--no-log", action="store_true",
+                          help="do not write the flight process's log (<out-dir>/flight.mcap)")
     for p in (hil_fsw, hil_sim, hil_demo):
         p.add_argument("--controller", choices=("thetad", "fsdre"))
         p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
@@ -348,8 +352,11 @@ def _cmd_hil_fsw(args: argparse.Namespace) -> int:
     if not args.idle_timeout > 0:
         raise ConfigError(f"--idle-timeout {args.idle_timeout:g}: expected a positive number of s")
     scenario = load_scenario(args.scenario, _overrides(args.overrides, args.controller))
+    if args.out is not None:
+        _check_writable(args.out)
     stats = serve_flight(scenario, args.gains, host, port, args.idle_timeout,
-                         ready=lambda p: print(f"listening on {host}:{p}", flush=True))
+                         ready=lambda p: print(f"listening on {host}:{p}", flush=True),
+                         log_path=args.out)
     print(dumps(stats) if args.json else f"hil-fsw: {stats}", flush=True)
     return EXIT_OK
 
@@ -383,7 +390,9 @@ def _cmd_hil(args: argparse.Namespace) -> int:
     _check_writable(gains)
     save(design_for(scenario), gains)
     overrides = list(args.overrides) + ([f'controller="{args.controller}"'] if args.controller else [])
-    run = run_two_process(scenario, args.scenario, gains, overrides, args.timeout, args.retries)
+    flight_log = None if args.no_log else out_dir / "flight.mcap"
+    run = run_two_process(scenario, args.scenario, gains, overrides, args.timeout, args.retries,
+                          flight_log=flight_log)
     summary = summarize_hil(scenario, run)
     if args.compare:
         summary["vs_in_process"] = compare_in_process(run, run_scenario(scenario, gains, design=False))

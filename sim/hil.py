@@ -52,9 +52,10 @@ class FlightServer:
         Length of the measured vector the plant expects.
     """
 
-    def __init__(self, executive: FlightExecutive, n_measured: int) -> None:
+    def __init__(self, executive: FlightExecutive, n_measured: int, publisher=None) -> None:
         self.executive = executive
         self.n = n_measured
+        self.publisher = publisher
         self.codec = HilCodec(FSW_SYSTEM_ID)
         self.finished = False
         self.counts: Counter[str] = Counter()
@@ -81,6 +82,10 @@ class FlightServer:
             return None
         frame = SensorFrame(state.t_usec * 1000, state.x, state.valid, state.schedule)
         command = self.executive.tick(frame)
+        if self.publisher is not None:          # the flight recorder: what it saw and did
+            record = self.executive.records[-1]
+            self.publisher.sensed(record.cycle, frame.t_ns, frame)
+            self.publisher.flight(record.cycle, frame.t_ns, command, record)
         self.counts["cycles"] += 1
         self._last_t_usec = state.t_usec
         self._last_reply = self.codec.command(state.t_usec, command.u)
@@ -282,10 +287,14 @@ def loopback_flight(scenario: Scenario, gains_path: str | os.PathLike[str]) -> F
 
 
 def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: str = "127.0.0.1",
-                 port: int = 0, idle_timeout_s: float = 10.0, ready=None) -> dict:
+                 port: int = 0, idle_timeout_s: float = 10.0, ready=None,
+                 log_path: str | os.PathLike[str] | None = None, flush_every: int = 100) -> dict:
     """The flight process: answer frames on ``(host, port)`` until the truth powers off.
 
-    ``ready(port)`` is called once the socket is bound (``port = 0`` picks a free one).
+    ``ready(port)`` is called once the socket is bound (``port = 0`` picks a free one). With
+    ``log_path`` the flight process logs every cycle it ran (sensor frame, command, terms,
+    timing, events; no truth: it has none) with the run metadata and the gain table, so that
+    ``thetad verify`` replays it.
 
     Raises
     ------
@@ -293,6 +302,19 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
         No datagram for ``idle_timeout_s`` (the truth disappeared).
     """
     server = loopback_flight(scenario, gains_path)
+    sink = None
+    if log_path is not None:
+        from sim.harness import run_metadata
+        from sim.telemetry_publisher import CyclePublisher
+        from telemetry.mcap_sink import McapSink
+
+        plant = scenario.plant
+        sink = McapSink(log_path, run_metadata(scenario, server.executive.fsw.table), flush_every)
+        sink.attach("gains.npz", Path(gains_path).read_bytes())
+        server.publisher = CyclePublisher(
+            sink, plant.state_names, (), tuple(getattr(plant, "measurement_names", None)
+                                               or plant.state_names),
+            plant.control_names, "none", server.executive.fsw.budget.budget_ns)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
         sock.bind((host, int(port)))
@@ -311,12 +333,25 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
                 sock.sendto(reply, peer)
     finally:
         sock.close()
-    return server.stats()
+        if sink is not None:
+            executive = server.executive
+            for e in executive.fsw.budget.events:
+                server.publisher.event(e.cycle, e.cycle * executive.scheduler.base_tick_ns, e.kind,
+                                       e.detail)
+            for c in executive.modes.changes:
+                server.publisher.event(c.cycle, c.t_ns, "mode", f"{c.old} -> {c.new}: {c.reason}")
+            sink.close()
+    stats = server.stats()
+    if sink is not None:
+        stats["log"] = {"path": str(log_path), "messages": sink.messages,
+                        "bytes": Path(log_path).stat().st_size}
+    return stats
 
 
 def run_two_process(scenario: Scenario, scenario_arg: str, gains_path: Path,
                     overrides: Sequence[str],
-                    timeout_s: float = 1.0, retries: int = 3, startup_s: float = 60.0) -> HilRun:
+                    timeout_s: float = 1.0, retries: int = 3, startup_s: float = 60.0,
+                    flight_log: Path | None = None) -> HilRun:
     """The demo: start ``thetad hil-fsw`` as a child process, run the truth here against it over
     UDP on loopback, and collect the flight side's statistics. The child is killed if anything
     fails."""
@@ -325,6 +360,8 @@ def run_two_process(scenario: Scenario, scenario_arg: str, gains_path: Path,
            str(gains_path), "--listen", "127.0.0.1:0", "--json"]
     for item in overrides:
         cmd += ["--set", item]
+    if flight_log is not None:
+        cmd += ["--out", str(flight_log)]
     child = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     link = None
     try:

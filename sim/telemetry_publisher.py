@@ -37,9 +37,21 @@ class CyclePublisher:
               state_cost: float, control_cost: float) -> None:
         """Publish the truth state, the sensor frame, the command, the terms, timing and cost."""
         self.observed(k, t_ns, truth_state, frame)
+        self.flight(k, t_ns, command, record, u_applied)
+        self._publish(msg.COST, k, t_ns, {"state": state_cost, "control": control_cost})
+        if self._bodies:
+            self._poses(k, t_ns, truth_state)
+
+    def flight(self, k: int, t_ns: int, command: ActuatorCommand, record: CycleRecord,
+               u_applied: np.ndarray | None = None) -> None:
+        """Publish what the flight software did: the command (and what the actuator applied,
+        when known), the terms and the timing. A flight process alone (``hil-fsw``) publishes
+        this and the sensor frame (:meth:`sensed`)."""
         pub = self._publish
-        pub(msg.COMMAND, k, t_ns, {"u": dict(zip(self._u_names, command.u.tolist())),
-                                   "u_applied": dict(zip(self._u_names, u_applied.tolist()))})
+        cmd = {"u": dict(zip(self._u_names, command.u.tolist()))}
+        if u_applied is not None:
+            cmd["u_applied"] = dict(zip(self._u_names, u_applied.tolist()))
+        pub(msg.COMMAND, k, t_ns, cmd)
         step = record.step
         pub(msg.THETAD_TERMS, k, t_ns, {"gain_cycle": record.gain_cycle,
                                         "terms_used": step.terms_used,
@@ -49,9 +61,6 @@ class CyclePublisher:
                                         "term_norms": step.term_norms.tolist()})
         pub(msg.TIMING, k, t_ns, {"step_ns": record.step_ns, "budget_ns": self._budget_ns,
                                   "event": record.event})
-        pub(msg.COST, k, t_ns, {"state": state_cost, "control": control_cost})
-        if self._bodies:
-            self._poses(k, t_ns, truth_state)
 
     def _publish(self, mtype: msg.MessageType, k: int, t_ns: int, payload: dict) -> None:
         self.sink.publish(mtype, k, t_ns, {**self._vehicle, **payload})
@@ -60,6 +69,10 @@ class CyclePublisher:
         """Publish the truth state and the sensor frame only (an uncontrolled vehicle)."""
         self._publish(msg.TRUTH_STATE, k, t_ns, {
             "frame": self._truth_frame, "state": dict(zip(self._truth_names, truth_state.tolist()))})
+        self.sensed(k, t_ns, frame)
+
+    def sensed(self, k: int, t_ns: int, frame: SensorFrame) -> None:
+        """Publish the sensor frame the flight software saw."""
         sensed = {"valid": bool(frame.valid), "x": dict(zip(self._meas_names, frame.x.tolist()))}
         if frame.schedule is not None:      # absent for time-scheduled plants (keeps the fast path)
             sensed["schedule"] = frame.schedule

@@ -41,11 +41,20 @@ def test_loopback_run_is_the_in_process_run_within_float32(short_run):
 def test_two_processes_over_udp_give_the_loopback_bits(short_run):
     scenario, gains = short_run
     reference = run_truth(scenario, LoopbackLink(loopback_flight(scenario, gains)))
-    run = run_two_process(scenario, "benchmark2d", gains, SHORT, timeout_s=2.0)
+    log = gains.parent / "flight.mcap"
+    run = run_two_process(scenario, "benchmark2d", gains, SHORT, timeout_s=2.0, flight_log=log)
     assert np.array_equal(run.u, reference.u) and run.cost == reference.cost
     stats = run.link_stats()
     assert stats["cycles"] == 300 and stats["cycles_per_s"] > 0 and stats["rtt_median_us"] > 0
     assert run.flight["cycles"] == 300 and run.flight["bad_frames"] == 0
+    # the flight process's own log replays bit for bit, and holds the float32 frames it saw
+    assert main(["verify", str(log)]) == 0
+    from replay.log_reader import read_log
+
+    frames = sorted(read_log(log).messages["/fsw/sensor"], key=lambda m: m["cycle"])
+    assert len(frames) == 300
+    x = np.array([list(f["x"].values()) for f in frames])
+    assert np.array_equal(x, x.astype(np.float32).astype(float))
 
 
 def test_repeated_stale_and_corrupted_frames_have_defined_answers(short_run):
