@@ -36,20 +36,23 @@ def _plant(log: RunLog):
 def log_rows(log: RunLog) -> tuple[Layout, np.ndarray, np.ndarray, np.ndarray]:
     """(layout, cycles, sim times ns, rows) of a log, one row per cycle with a command.
 
-    Raises LogError when the log has no commands or no truth states."""
+    Raises LogError when the log has no commands, or no states (truth or sensor)."""
     from sim.recording import layout_for, model_names_of
 
     vehicles = list(dict.fromkeys(m.get("vehicle") for m in log.messages.get("/fsw/command", [])))
     if not vehicles:
         raise LogError(f"log '{log.path}': no /fsw/command messages to replay")
     plant = _plant(log)
-    observed = ([v for v in dict.fromkeys(m.get("vehicle") for m in log.messages["/truth/state"])]
-                if log.messages.get("/truth/state") else [])
+    # the truth's state; a flight process's own log (hil-fsw) has none: its frames stand in
+    state_topic, field = (("/truth/state", "state") if log.messages.get("/truth/state")
+                          else ("/fsw/sensor", "x"))
+    observed = list(dict.fromkeys(m.get("vehicle") for m in log.messages.get(state_topic, [])))
     if not observed:
-        raise LogError(f"log '{log.path}': no /truth/state messages to replay")
+        raise LogError(f"log '{log.path}': no /truth/state or /fsw/sensor messages to replay")
     commands = {v: _by_cycle(log, "/fsw/command", v) for v in vehicles}
     cycles = sorted(set.intersection(*(set(c) for c in commands.values())))
-    truths = {v: _by_cycle(log, "/truth/state", v) for v in observed}
+    truths = {v: {k: {"state": m[field]} for k, m in _by_cycle(log, state_topic, v).items()}
+              for v in observed}
     cycles = [k for k in cycles if all(k in truths[v] for v in observed)]
     timing = _by_cycle(log, "/fsw/timing", vehicles[0])
     sensor = _by_cycle(log, "/fsw/sensor", vehicles[0])

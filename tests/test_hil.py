@@ -49,6 +49,7 @@ def test_two_processes_over_udp_give_the_loopback_bits(short_run):
     assert run.flight["cycles"] == 300 and run.flight["bad_frames"] == 0
     # the flight process's own log replays bit for bit, and holds the float32 frames it saw
     assert main(["verify", str(log)]) == 0
+    assert main(["replay", str(log), "--rrd", str(gains.parent / "flight.rrd")]) == 0
     from replay.log_reader import read_log
 
     frames = sorted(read_log(log).messages["/fsw/sensor"], key=lambda m: m["cycle"])
