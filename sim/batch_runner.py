@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from fsw.laws.thetad_batch import BatchedThetaD
+from fsw.plant import Plant
 from sim.harness import (flight_period_ns, load_table_for, settings_of, truth_substeps_of,
                          weights_of)
 from sim.scenario import Scenario
@@ -38,19 +39,13 @@ def unsupported_reason(scenario: Scenario) -> str | None:
         (not scenario["faults"], "faults"),
         (not {k for k in scenario["sensor"] if k != "seed"}, "a sensor model"),
         (not scenario["actuator"], "an actuator model"),
-        (type(plant).prepare is _base_prepare() and plant.feedforward() is None,
+        (type(plant).prepare is Plant.prepare and plant.feedforward() is None,
          "plants with a flight-model context or feed-forward"),
     ]
     for ok, what in checks:
         if not ok:
             return f"the batched path does not take {what}"
     return None
-
-
-def _base_prepare():
-    from fsw.plant import Plant
-
-    return Plant.prepare
 
 
 def run_batch(scenarios: list[Scenario], gains_path: str | os.PathLike[str]) -> list[dict[str, Any]]:

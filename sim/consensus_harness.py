@@ -139,15 +139,13 @@ def run_consensus(scenario: Scenario, gains_path: str | os.PathLike[str], design
     applied_before = [zero_u] * len(names)
     every = max(1, cycles // 200)
     faults = FaultPlan(scenario["faults"], plant.n, names)
-    fault_events: list[tuple[int, int, str]] = []
     t_wall = time.perf_counter()
     try:
         for k in range(cycles):
             t_k = k * dt_ns
-            for kind, edge in faults.transitions(t_k):
-                fault_events.append((k, t_k, f"{kind} {edge}"))
+            for detail in faults.transitions(k, t_k):
                 if sink is not None:          # the run's event, not one vehicle's
-                    sink.publish(EVENT, k, t_k, {"kind": "fault", "detail": f"{kind} {edge}"})
+                    sink.publish(EVENT, k, t_k, {"kind": "fault", "detail": detail})
             frames = [s.measure(t_k, tr.x) for s, tr in zip(sensors, truths)]
             frames[1:] = [faults.sensor(f, name) for f, name in zip(frames[1:], names)]
             for flight, name in zip(flights, names):
@@ -206,7 +204,7 @@ def run_consensus(scenario: Scenario, gains_path: str | os.PathLike[str], design
         records=records, cost=costs, cost_terms=terms, cost_docking=docking,
         table_hash=table.content_hash, table_meta=dict(table.meta),
         length_km=float(cfg.get("length_km", 9000.0)), wall_s=wall_s,
-        extra={"faults": faults.summary(), "fault_events": fault_events,
+        extra={"faults": faults.summary(), "fault_events": faults.events,
                "slips": sum(b.counters.slips for b in budgets),
                "budget_us": budgets[0].budget_ns / 1e3})
     if sink is not None:

@@ -128,6 +128,7 @@ class FaultPlan:
                 f.extra_ns = round(extra * 1e3)
             self.faults.append(f)
         self._was_active = [False] * len(self.faults)
+        self.events: list[tuple[int, int, str]] = []
 
     @staticmethod
     def _bias(fault: dict[str, Any], i: int, n: int | None):
@@ -145,16 +146,18 @@ class FaultPlan:
                               f"{n} finite numbers (one per measured value)")
         return bias
 
-    def transitions(self, t_ns: int) -> list[tuple[str, str]]:
-        """(kind, "start" | "end") of every window that opens or closes at this cycle (the kind
-        is ``kind@vehicle`` in multi-vehicle runs)."""
+    def transitions(self, cycle: int, t_ns: int) -> list[str]:
+        """``"kind start"`` / ``"kind end"`` for every window that opens or closes at this cycle
+        (``kind@vehicle`` in multi-vehicle runs); each is also kept in :attr:`events` as
+        (cycle, t_ns, detail)."""
         out = []
         for j, f in enumerate(self.faults):
             now = f.active(t_ns)
             if now != self._was_active[j]:
                 name = f.kind if f.vehicle is None else f"{f.kind}@{f.vehicle}"
-                out.append((name, "start" if now else "end"))
+                out.append(f"{name} {'start' if now else 'end'}")
                 self._was_active[j] = now
+        self.events += [(cycle, t_ns, detail) for detail in out]
         return out
 
     def sensor(self, frame: SensorFrame, vehicle: str | None = None) -> SensorFrame:

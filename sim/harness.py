@@ -329,28 +329,9 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
     link = (ThreadLockstep(executive, float(scenario["lockstep_timeout_s"]))
             if scenario["pacing"] == "lockstep" else None)
 
-    sink = publisher = None
-    if log_path is not None:
-        sink = McapSink(log_path, run_metadata(scenario, table), flush_every)
-        sink.attach("gains.npz", Path(gains_path).read_bytes())
-        publisher = CyclePublisher(
-            sink, plant.state_names, tuple(truth.state_names),
-            tuple(getattr(plant, "measurement_names", None) or plant.state_names),
-            plant.control_names, getattr(truth, "frame", "plant"), budget.budget_ns)
-    live = None
-    if rerun_connect is not None:
-        from sim.recording import layout_for, model_names_of, row_of
-        from telemetry.rerun_sink import LiveStream
-
-        model_names = model_names_of(plant, tuple(truth.state_names))
-        try:
-            live = LiveStream(rerun_connect, layout_for(truth.state_names, plant.control_names,
-                                                        model_names), every=rerun_every,
-                              recording_id=table.content_hash[:16])
-        except ValueError as exc:
-            raise ConfigError(str(exc)) from None
     faults = FaultPlan(scenario["faults"], plant.measurement_size or plant.n)
-    fault_events: list[tuple[int, int, str]] = []
+    if rerun_every < 1:                 # every check before the first file, socket or thread
+        raise ConfigError(f"rerun decimation {rerun_every}: expected an integer >= 1")
     if mavlink_tlog is not None:
         mavlink = f"tlog:{mavlink_tlog}"
     framer = None
@@ -359,6 +340,23 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
             framer = CommandFramer.open(mavlink, lockstep=scenario["pacing"] == "lockstep")
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
+    live = None
+    if rerun_connect is not None:
+        from sim.recording import layout_for, model_names_of, row_of
+        from telemetry.rerun_sink import LiveStream
+
+        model_names = model_names_of(plant, tuple(truth.state_names))
+        live = LiveStream(rerun_connect, layout_for(truth.state_names, plant.control_names,
+                                                    model_names), every=rerun_every,
+                          recording_id=table.content_hash[:16])
+    sink = publisher = None
+    if log_path is not None:
+        sink = McapSink(log_path, run_metadata(scenario, table), flush_every)
+        sink.attach("gains.npz", Path(gains_path).read_bytes())
+        publisher = CyclePublisher(
+            sink, plant.state_names, tuple(truth.state_names),
+            tuple(getattr(plant, "measurement_names", None) or plant.state_names),
+            plant.control_names, getattr(truth, "frame", "plant"), budget.budget_ns)
     t_ns: list[int] = []
     xs: list[np.ndarray] = []
     truth_states: list[np.ndarray] = []
@@ -376,10 +374,9 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
             xs.append(x_meas)
             truth_states.append(truth.state)
             schedules.append(np.nan if schedule is None else schedule)
-            for kind, edge in faults.transitions(t_k):
-                fault_events.append((k, t_k, f"{kind} {edge}"))
+            for detail in faults.transitions(k, t_k):
                 if publisher is not None:
-                    publisher.event(k, t_k, "fault", f"{kind} {edge}")
+                    publisher.event(k, t_k, "fault", detail)
             frame = faults.sensor(sensor.measure(t_k, x_meas, schedule))
             executive.fsw.injected_load_ns = faults.load_ns(t_k)
             command = executive.tick(frame) if link is None else link.exchange(frame, k)
@@ -441,7 +438,7 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
         truth_state_names=tuple(truth.state_names), truth_state_units=tuple(truth.state_units),
         schedule=np.asarray(schedules),
         outcome=truth.outcome(), x_final=np.asarray(x_f),
-        faults=faults.summary(), fault_events=fault_events,
+        faults=faults.summary(), fault_events=faults.events,
         log={**({"path": str(log_path), "messages": sink.messages,
                  "bytes": Path(log_path).stat().st_size} if sink is not None else {}),
              **({"mavlink": {"target": mavlink, "frames": framer.frames,
