@@ -12,7 +12,7 @@ import argparse
 import time
 
 from fsw.blas import pin_single_thread
-from sim.campaign import CampaignSpec, run_campaign
+from sim.studies.campaign import CampaignSpec, run_campaign
 
 DISPERSE = ["x0[0]=uniform(-1.5,1.5)", "x0[1]=uniform(-1.5,1.5)"]
 

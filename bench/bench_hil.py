@@ -13,9 +13,9 @@ from pathlib import Path
 
 from fsw.blas import pin_single_thread
 from fsw.gains import table as gain_table
-from sim.harness import design_for, run_scenario
-from sim.hil import compare_in_process, run_two_process
-from sim.scenario import load_scenario
+from sim.engine.run import design_for, run_scenario
+from sim.engine.hil import compare_in_process, run_two_process
+from config.scenario import load_scenario
 
 
 def main() -> None:

@@ -18,8 +18,8 @@ import numpy as np
 
 from fsw.blas import pin_single_thread
 from fsw.gains import table as gain_table
-from sim.harness import design_for, run_scenario
-from sim.scenario import load_scenario
+from sim.engine.run import design_for, run_scenario
+from config.scenario import load_scenario
 
 
 def main() -> None:

@@ -14,9 +14,9 @@ import tempfile
 from pathlib import Path
 
 from fsw.blas import pin_single_thread
-from sim.harness import run_scenario
-from sim.scenario import load_scenario
-from sim.summary import summarize
+from sim.engine.run import run_scenario
+from config.scenario import load_scenario
+from sim.engine.summary import summarize
 
 
 def main() -> None:

@@ -20,9 +20,9 @@ import numpy as np
 
 from fsw.blas import pin_single_thread
 from fsw.gains import table as gain_table
-from sim.consensus_harness import run_consensus
-from sim.harness import design_for, run_scenario
-from sim.scenario import load_scenario
+from sim.engine.formation_run import run_consensus
+from sim.engine.run import design_for, run_scenario
+from config.scenario import load_scenario
 
 
 def _one(name: str, controller: str, gains: Path) -> tuple[float, np.ndarray, int]:

@@ -20,8 +20,8 @@ import numpy as np
 from fsw.blas import pin_single_thread
 from fsw.laws.fsdre import FsdreLaw
 from fsw.laws.thetad import ThetaDLaw, ThetaDSettings
-from sim.harness import design_for
-from sim.scenario import load_scenario
+from sim.engine.run import design_for
+from config.scenario import load_scenario
 
 CASES = {
     2: ("benchmark2d", {}),

@@ -18,8 +18,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from typing import Mapping
+
 from fsw.errors import ConfigError
-from fsw.flight_software import CycleRecord, FlightSoftware
+from fsw.executive import FlightExecutive
+from fsw.flight_software import CycleRecord
 from fsw.interfaces import ActuatorCommand, SensorFrame
 
 
@@ -83,27 +86,56 @@ class ConsensusGraph:
 
 
 class ConsensusFollower:
-    """Flight software of follower ``index``: receives its own frame and its neighbours' broadcast
-    states (optionally delayed by ``delay_cycles``), computes e_i and commands u_i = −c K(x_i) e_i."""
+    """Flight software of follower ``index`` under its executive: receives its own frame and its
+    neighbours' broadcast states (optionally delayed by ``delay_cycles``), computes e_i and
+    commands u_i = −c K(x_i) e_i (the executive's modes, rate groups and budget apply)."""
 
-    def __init__(self, index: int, graph: ConsensusGraph, fsw: FlightSoftware, coupling: float,
-                 delay_cycles: int = 0) -> None:
+    def __init__(self, index: int, graph: ConsensusGraph, executive: FlightExecutive,
+                 coupling: float, delay_cycles: int = 0) -> None:
         if not coupling > 0:
             raise ConfigError(f"key 'consensus.coupling': {coupling!r}, expected > 0")
         if isinstance(delay_cycles, bool) or not isinstance(delay_cycles, int) or delay_cycles < 0:
             raise ConfigError(f"key 'consensus.delay_cycles': {delay_cycles!r}, expected an integer >= 0")
         self.index = index
+        self.name = graph.names[index]
         self.graph = graph
-        self.fsw = fsw
+        self.executive = executive
+        self.fsw = executive.fsw
         self.coupling = float(coupling)
+        self.pinned = bool(graph.g[index] > 0)
         self._inbox: deque[tuple[dict[int, np.ndarray], np.ndarray | None]] = deque(
             maxlen=delay_cycles + 1)
 
     def on_frames(self, own: SensorFrame, peers: dict[int, np.ndarray],
                   leader: np.ndarray | None) -> tuple[ActuatorCommand, CycleRecord, np.ndarray]:
         """One cycle: returns the command, the record and the consensus error used."""
-        self._inbox.append((peers, leader))
+        self._inbox.append((peers, leader if self.pinned else None))
         peers_used, leader_used = self._inbox[0]
         e = self.graph.error(self.index, own.x, peers_used, leader_used)
-        command, record = self.fsw.on_sensor(own, feedback=self.coupling * e)
-        return command, record, e
+        command = self.executive.tick(own, feedback=self.coupling * e)
+        return command, self.executive.records[-1], e
+
+
+class Formation:
+    """The flight segment of a leader–follower run (:class:`fsw.segment.FlightSegment`): the
+    leader is observed (its broadcast state), every follower is controlled. The states each
+    follower broadcasts are its measured states of the same cycle."""
+
+    def __init__(self, leader: str, followers: list[ConsensusFollower]) -> None:
+        self.leader = leader
+        self.followers = followers
+        self.controlled = tuple(f.name for f in followers)
+        self.observed = (leader, *self.controlled)
+        self.executives = {f.name: f.executive for f in followers}
+        #: Consensus error e_i used by each follower, per cycle (telemetry).
+        self.errors: list[list[np.ndarray]] = []
+
+    def step(self, frames: Mapping[str, SensorFrame]) -> dict[str, ActuatorCommand]:
+        peers = {i: frames[name].x for i, name in enumerate(self.controlled)}
+        leader = frames[self.leader].x
+        out, errors = {}, []
+        for f in self.followers:
+            out[f.name], _, e = f.on_frames(frames[f.name], peers, leader)
+            errors.append(e)
+        self.errors.append(errors)
+        return out

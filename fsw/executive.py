@@ -74,15 +74,19 @@ class FlightExecutive:
         self.records: list[CycleRecord] = []
         self.telemetry: list[TelemetrySample] = []
         self._frame: SensorFrame | None = None
+        self._feedback: np.ndarray | None = None
         self._frame_event = EVENT_NONE
         self._command: ActuatorCommand | None = None
         self._tick_start_ns = 0
         self._last_u = np.zeros(fsw.plant.m)
 
-    def tick(self, frame: SensorFrame) -> ActuatorCommand:
-        """Run one base tick on ``frame``; return the command for the next period."""
+    def tick(self, frame: SensorFrame, feedback: np.ndarray | None = None) -> ActuatorCommand:
+        """Run one base tick on ``frame``; return the command for the next period. ``feedback``
+        is what the law's gain multiplies (default the measured state; a consensus error for a
+        cooperative follower)."""
         self._tick_start_ns = time.perf_counter_ns()
         self._frame = frame
+        self._feedback = feedback
         self._frame_event = self.fsw.frame_event(frame)
         self.modes.observe_frame(self._frame_event == EVENT_NONE)
         self.scheduler.run_tick()
@@ -97,7 +101,8 @@ class FlightExecutive:
         frame = self._frame
         if self.modes.mode == modes.ACTIVE:
             command, record = self.fsw.on_sensor(frame, cycle_start_ns=self._tick_start_ns,
-                                                 cycle=tick, event=self._frame_event)
+                                                 cycle=tick, feedback=self._feedback,
+                                                 event=self._frame_event)
         else:
             u = np.zeros(self.fsw.plant.m) if self.modes.mode in (modes.BOOT, modes.SAFE) \
                 else self._last_u
@@ -117,3 +122,12 @@ class FlightExecutive:
             cycles=c.cycles if c else tick + 1, slips=c.slips if c else 0,
             degraded_cycles=c.degraded_cycles if c else 0, max_step_ns=c.max_ns if c else 0,
             last_step_ns=c.last_ns if c else 0, cycles_since_slip=c.cycles_since_slip if c else 0))
+
+    def events(self) -> list[tuple[int, int, str, str]]:
+        """The run's flight-software events as (cycle, t_ns, kind, detail): the budget's (slip,
+        degraded), then the mode changes (kind ``mode``). Every sink publishes these."""
+        period = self.scheduler.base_tick_ns
+        budget = self.fsw.budget.events if self.fsw.budget is not None else []
+        return ([(e.cycle, e.cycle * period, e.kind, e.detail) for e in budget]
+                + [(c.cycle, c.t_ns, "mode", f"{c.old} -> {c.new}: {c.reason}")
+                   for c in self.modes.changes])

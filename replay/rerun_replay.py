@@ -2,7 +2,7 @@
 
 The rows are rebuilt from the log's channels (truth state, command, step time; the flight-model
 group from the logged sensor frame, i.e. what the flight software saw) with the layout and
-blueprint of a live run (:mod:`sim.recording`). Multi-vehicle logs (consensus) get one entity per
+blueprint of a live run (:mod:`telemetry.rerun_layout`). Multi-vehicle logs (consensus) get one entity per
 vehicle and name: ``state/<vehicle>/<name>``, ``command/<vehicle>/<name>``.
 """
 
@@ -24,20 +24,20 @@ def _by_cycle(log: RunLog, topic: str, vehicle: str | None) -> dict[int, dict[st
 
 
 def _plant(log: RunLog):
-    from sim.scenario import load_scenario
-    from replay.verify import _scenario_source
+    from config.scenario import load_scenario
+    from replay.verify import scenario_source
 
     run = log.run
     if "config" not in run:
         raise LogError(f"log '{log.path}': run metadata has no 'config'")
-    return load_scenario(_scenario_source(run), json.loads(run["config"])).plant
+    return load_scenario(scenario_source(run), json.loads(run["config"])).plant
 
 
 def log_rows(log: RunLog) -> tuple[Layout, np.ndarray, np.ndarray, np.ndarray]:
     """(layout, cycles, sim times ns, rows) of a log, one row per cycle with a command.
 
     Raises LogError when the log has no commands, or no states (truth or sensor)."""
-    from sim.recording import layout_for, model_names_of
+    from telemetry.rerun_layout import layout_for, model_names_of
 
     vehicles = list(dict.fromkeys(m.get("vehicle") for m in log.messages.get("/fsw/command", [])))
     if not vehicles:
@@ -59,7 +59,7 @@ def log_rows(log: RunLog) -> tuple[Layout, np.ndarray, np.ndarray, np.ndarray]:
     first_truth = truths[observed[0]][cycles[0]]["state"]
     truth_names = list(first_truth)
     if vehicles == [None]:
-        model = model_names_of(plant, truth_names)
+        model = model_names_of(plant.state_names, truth_names)
         layout = layout_for(truth_names, plant.control_names, model)
         table = [_values(truths[None][k]["state"]) + _values(commands[None][k]["u"])
                  + [timing.get(k, {}).get("step_ns", np.nan) / 1e3]

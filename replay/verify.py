@@ -17,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
+from config.assembly import build_flight
+from config.scenario import builtin_names, load_scenario
 from fsw.budget import CycleBudget
-from fsw.executive import FlightExecutive
-from fsw.flight_software import FlightSoftware
 from fsw.gains import table as gain_table
 from fsw.interfaces import SensorFrame
 from replay.log_reader import LogError, RunLog
@@ -54,9 +54,8 @@ class ReplayBudget(CycleBudget):
         return held
 
 
-def _scenario_source(run: dict[str, str]) -> str:
-    from sim.scenario import builtin_names
-
+def scenario_source(run: dict[str, str]) -> str:
+    """The scenario argument that reproduces a logged run's ``source``."""
     source = run.get("source", "")
     if source.endswith(".toml") and "/" not in source and source[:-5] in builtin_names():
         return source[:-5]
@@ -73,9 +72,6 @@ def verify_log(log: RunLog) -> tuple[int, Mismatch | None, dict[str, Any]]:
     GainTableError
         When the attached gain table's hash differs from the logged one.
     """
-    from sim.harness import _optional_rate, flight_period_ns, settings_of
-    from sim.scenario import load_scenario
-
     run = log.run
     for key in ("config", "gain_table_hash"):
         if key not in run:
@@ -86,46 +82,21 @@ def verify_log(log: RunLog) -> tuple[int, Mismatch | None, dict[str, Any]]:
         if not log.messages.get(topic):
             raise LogError(f"log '{log.path}': channel {topic} missing or empty")
     config = json.loads(run["config"])
-    scenario = load_scenario(_scenario_source(run), config)
+    scenario = load_scenario(scenario_source(run), config)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "gains.npz"
         path.write_bytes(log.attachments["gains.npz"])
         table = gain_table.load(path, expected_hash=run["gain_table_hash"])
-    period_ns = flight_period_ns(scenario)
     streams = _by_vehicle(log)
-    if scenario["kind"] == "consensus":
-        from sim.consensus_harness import build_followers, follower_names
-
-        names = follower_names(scenario)
-        budgets = [_replay_budget(scenario, period_ns, streams.get(name, {})) for name in names]
-        followers = build_followers(scenario, table, budgets)
-        pinned = [f.graph.g[i] > 0 for i, f in enumerate(followers)]
-
-        def step(i: int, frames: dict[str, SensorFrame]) -> dict[str, np.ndarray]:
-            peers = {j: frames[name].x for j, name in enumerate(names)}
-            out = {}
-            for j, (name, follower) in enumerate(zip(names, followers)):
-                leader = frames["leader"].x if pinned[j] else None
-                out[name] = follower.on_frames(frames[name], peers, leader)[0].u
-            return out
-        controlled, observed = names, ["leader", *names]
-    else:
-        budget = _replay_budget(scenario, period_ns, streams[None])
-        fsw = FlightSoftware(scenario.plant, table, scenario["controller"], settings_of(scenario),
-                             budget=budget)
-        executive = FlightExecutive(fsw, _optional_rate(scenario, "telemetry_rate"),
-                                    _optional_rate(scenario, "mode_rate"),
-                                    scenario["safe_after_invalid"], period_ns=period_ns)
-
-        def step(i: int, frames: dict[str, SensorFrame]) -> dict[str, np.ndarray]:
-            return {None: executive.tick(frames[None]).u}
-        controlled, observed = [None], [None]
+    segment = build_flight(scenario, table, lambda vehicle, budget_ns: ReplayBudget(
+        budget_ns, *_replayed_decisions(streams.get(vehicle, {}))))
+    controlled, observed = list(segment.controlled), list(segment.observed)
     u_names = list(scenario.plant.control_names)
     n = min(min(len(streams.get(v, {}).get("/fsw/sensor", [])) for v in observed),
             min(len(streams.get(v, {}).get("/fsw/command", [])) for v in controlled))
     for i in range(n):
         frames = {v: _frame(streams[v]["/fsw/sensor"][i]) for v in observed}
-        replayed = step(i, frames)
+        replayed = {v: c.u for v, c in segment.step(frames).items()}
         for v in controlled:
             logged_msg = streams[v]["/fsw/command"][i]
             for j, name in enumerate(u_names):
@@ -151,11 +122,11 @@ def _by_vehicle(log: RunLog) -> dict[str | None, dict[str, list[dict[str, Any]]]
     return out
 
 
-def _replay_budget(scenario, period_ns: int, streams: dict[str, list[dict[str, Any]]]):
-    return ReplayBudget(scenario.budget_ns_for(period_ns),
-                        [m["terms_planned"] for m in streams.get("/fsw/terms", [])] or [0],
-                        [m["event"] == "overrun_hold" for m in streams.get("/fsw/timing", [])]
-                        or [False])
+def _replayed_decisions(streams: dict[str, list[dict[str, Any]]]
+                        ) -> tuple[list[int], list[bool]]:
+    """The logged anytime plan and overrun holds of one vehicle, cycle by cycle."""
+    return ([m["terms_planned"] for m in streams.get("/fsw/terms", [])] or [0],
+            [m["event"] == "overrun_hold" for m in streams.get("/fsw/timing", [])] or [False])
 
 
 def _frame(f: dict[str, Any]) -> SensorFrame:

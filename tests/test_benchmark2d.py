@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from sim.harness import run_scenario
-from sim.scenario import load_scenario
+from sim.engine.run import run_scenario
+from config.scenario import load_scenario
 
 
 _CACHE = {}

@@ -10,9 +10,9 @@ import pyarrow.parquet as pq
 import pytest
 
 from fsw.errors import ConfigError
-from sim.campaign import (CampaignSpec, case_inputs, parse_dispersion, run_campaign,
+from sim.studies.campaign import (CampaignSpec, case_inputs, parse_dispersion, run_campaign,
                           summarize_campaign)
-from sim.cli import EXIT_BAD_INPUT, main
+from sim.app.main import EXIT_BAD_INPUT, main
 
 DISPERSE = ["x0[0]=uniform(0.5,1.5)", "x0[1]=normal(-1,0.2,-1.3,-0.7)"]
 SHORT = {"tf": 0.3}
@@ -59,9 +59,9 @@ def test_the_summary_matches_a_direct_computation():
         assert summary["percentiles"][key]["p95"] == np.percentile(values, 95)
         assert summary["percentiles"][key]["max"] == values.max()
     # the rows are the one-case runs of the drawn inputs
-    from sim.harness import run_scenario
-    from sim.scenario import load_scenario
-    from sim.summary import summarize
+    from sim.engine.run import run_scenario
+    from config.scenario import load_scenario
+    from sim.engine.summary import summarize
 
     r = rows[2]
     direct = summarize(run_scenario(load_scenario("benchmark2d", json.loads(r["overrides"])),
@@ -73,7 +73,7 @@ def _gains(spec):
     import tempfile
     from pathlib import Path
 
-    from sim.campaign import nominal_table
+    from sim.studies.campaign import nominal_table
 
     path = Path(tempfile.mkdtemp()) / "g.npz"
     path.write_bytes(nominal_table(spec))

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from sim.cli import main
+from sim.app.main import main
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -100,7 +100,7 @@ def test_unknown_scenario_and_bad_plant_files(capsys, tmp_path):
 
 
 def test_console_script_entry_point(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "sim.cli", "scenarios"], capture_output=True,
+    proc = subprocess.run([sys.executable, "-m", "sim.app.main", "scenarios"], capture_output=True,
                           text=True, cwd=tmp_path, check=False)
     assert proc.returncode == 0 and "benchmark2d" in proc.stdout.split()
 

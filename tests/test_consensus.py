@@ -7,7 +7,7 @@ import pytest
 
 from fsw.consensus import ConsensusGraph
 from fsw.errors import ConfigError
-from sim.cli import main
+from sim.app.main import main
 
 NAMES = ["sat2", "sat3", "sat4"]
 

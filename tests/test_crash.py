@@ -28,7 +28,7 @@ def test_sigkill_mid_run_loses_at_most_one_flush_window(tmp_path):
     kill_at, flush = 1234, 100
     log = tmp_path / "run.mcap"
     proc = subprocess.run(
-        [sys.executable, "-m", "sim.cli", "run", "benchmark2d", "--json", "--out", str(log),
+        [sys.executable, "-m", "sim.app.main", "run", "benchmark2d", "--json", "--out", str(log),
          "--out-dir", str(tmp_path), "--flush-every", str(flush),
          "--set", f'faults=[{{kind="kill", at_cycle={kill_at}}}]'],
         capture_output=True, text=True, timeout=120, check=False)
@@ -44,7 +44,7 @@ def test_sigkill_mid_run_loses_at_most_one_flush_window(tmp_path):
 def _run_killed(tmp_path, name, kill_at=None, flush=50):
     log = tmp_path / f"{name}.mcap"
     faults = [] if kill_at is None else ["--set", f'faults=[{{kind="kill", at_cycle={kill_at}}}]']
-    cmd = [sys.executable, "-m", "sim.cli", "run", "benchmark2d", "--json", "--out", str(log),
+    cmd = [sys.executable, "-m", "sim.app.main", "run", "benchmark2d", "--json", "--out", str(log),
            "--out-dir", str(tmp_path), "--flush-every", str(flush), "--gains",
            str(tmp_path / "g.npz"), *faults]
     return log, cmd
@@ -52,7 +52,7 @@ def _run_killed(tmp_path, name, kill_at=None, flush=50):
 
 @pytest.fixture
 def gains(tmp_path):
-    from sim.cli import main
+    from sim.app.main import main
 
     assert main(["design", "benchmark2d", "--out", str(tmp_path / "g.npz")]) == 0
 

@@ -11,10 +11,10 @@ from fsw.executive import FlightExecutive
 from fsw.flight_software import FlightSoftware
 from fsw.interfaces import SensorFrame
 from fsw.laws.thetad import ThetaDSettings
-from sim.harness import run_scenario
-from sim.lockstep import LockstepTimeout, ThreadLockstep
-from sim.pacing import Pacer
-from sim.scenario import load_scenario
+from sim.engine.run import run_scenario
+from sim.engine.links import LockstepTimeout, ThreadLockstep
+from sim.engine.pacing import Pacer
+from config.scenario import load_scenario
 from tests.conftest import StateDependentB, design_for_plant
 
 
@@ -81,20 +81,20 @@ def test_realtime_and_lockstep_give_the_fast_bits(tmp_path):
 
 
 class _Stuck:
-    """A flight side that never answers."""
+    """A flight segment that never answers."""
 
-    def tick(self, frame):
+    def step(self, frames):
         time.sleep(10)
 
 
 def test_lockstep_times_out_cleanly():
     link = ThreadLockstep(_Stuck(), timeout_s=0.05)
     with pytest.raises(LockstepTimeout, match="no command for cycle 0"):
-        link.exchange(SensorFrame(0, np.zeros(2)), 0)
+        link.exchange({None: SensorFrame(0, np.zeros(2))}, 0)
 
 
 def test_truth_rate_must_be_a_multiple_of_the_flight_rate(tmp_path):
-    from sim.harness import truth_substeps_of
+    from config.assembly import truth_substeps_of
     assert truth_substeps_of(load_scenario("benchmark2d", {"truth_rate": 8000})) == 8
     with pytest.raises(ConfigError, match="not an integer multiple"):
         truth_substeps_of(load_scenario("benchmark2d", {"truth_rate": 1500}))

@@ -34,7 +34,7 @@ def test_golden_log_verifies_bit_for_bit(name):
 
 @pytest.mark.parametrize("name", list(RUNS))
 def test_golden_run_prints_the_same_numbers(name, tmp_path, capsys):
-    from sim.cli import main
+    from sim.app.main import main
 
     scenario, sets = RUNS[name]
     args = ["run", scenario, "--json", "--no-log", "--out-dir", str(tmp_path)]

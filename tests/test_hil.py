@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from fsw.gains import table as gain_table
-from sim.cli import EXIT_BAD_INPUT, EXIT_RUN_ABORTED, main
-from sim.harness import design_for, run_scenario
-from sim.hil import (FlightServer, LoopbackLink, UdpLink, compare_in_process, loopback_flight,
+from sim.app.main import EXIT_BAD_INPUT, EXIT_RUN_ABORTED, main
+from sim.engine.run import design_for, run_scenario
+from sim.engine.hil import (FlightServer, LoopbackLink, UdpLink, compare_in_process, loopback_flight,
                      run_truth, run_two_process)
-from sim.lockstep import LockstepTimeout
-from sim.scenario import load_scenario
+from sim.engine.links import LockstepTimeout
+from config.scenario import load_scenario
 from telemetry.mavlink_hil import SIM_SYSTEM_ID, HilCodec
 
 SHORT = ["tf = 0.3"]

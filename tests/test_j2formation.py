@@ -11,8 +11,8 @@ from fsw.interfaces import SensorFrame
 from fsw.orbital import chief_rates, gravity, gravity_gradient, relative_acceleration
 from fsw.plant import factorization_residual
 from fsw.plants.j2_formation import J2Tracking
-from sim.cli import main
-from sim.orbit_frames import chief_parameters, elements_to_eci, relative_lvlh
+from sim.app.main import main
+from sim.truth.orbit_frames import chief_parameters, elements_to_eci, relative_lvlh
 from sim.truth.formation import FormationTruth
 
 D = math.radians

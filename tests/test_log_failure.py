@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from sim.cli import EXIT_LOG_DAMAGED, EXIT_RUN_ABORTED, main
+from sim.app.main import EXIT_LOG_DAMAGED, EXIT_RUN_ABORTED, main
 
 
 def _limit_file_size(limit):
@@ -24,7 +24,7 @@ def test_a_log_that_cannot_grow_stops_the_run_cleanly_and_stays_readable(tmp_pat
     assert main(["design", "benchmark2d", "--out", str(gains)]) == 0
     capsys.readouterr()
     proc = subprocess.run(
-        [sys.executable, "-m", "sim.cli", "run", "benchmark2d", "--gains", str(gains), "--out",
+        [sys.executable, "-m", "sim.app.main", "run", "benchmark2d", "--gains", str(gains), "--out",
          str(log), "--json", "--flush-every", "50"],
         preexec_fn=_limit_file_size(1_600_000), capture_output=True, text=True, timeout=120)
     assert proc.returncode == EXIT_RUN_ABORTED, proc.stderr

@@ -6,8 +6,8 @@ import numpy as np
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
-from sim.harness import run_scenario
-from sim.scenario import load_scenario
+from sim.engine.run import run_scenario
+from config.scenario import load_scenario
 from telemetry.mavlink_commands import LOCKSTEP_FLAG
 
 

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from sim.cli import main
-from sim.harness import run_scenario
-from sim.scenario import load_scenario
+from sim.app.main import main
+from sim.engine.run import run_scenario
+from config.scenario import load_scenario
 from telemetry.jsonsafe import encode_message
 
 

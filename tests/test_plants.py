@@ -7,7 +7,7 @@ from fsw.plant import factorization_residual
 from fsw.plants.benchmark2d import Benchmark2D
 from fsw.plants.rlv import RlvDownrange, RlvDownrange4
 from fsw.plants.two_body import TwoBody
-from sim.scenario import resolve_plant_class
+from config.scenario import resolve_plant_class
 from tests.conftest import LinearPlant, StateDependentB
 
 PLANTS = {

@@ -133,8 +133,8 @@ def test_the_mcap_reader_on_arbitrary_bytes_raises_only_log_error(tmp_path_facto
 
 @pytest.fixture(scope="module")
 def small_log(tmp_path_factory):
-    from sim.harness import run_scenario
-    from sim.scenario import load_scenario
+    from sim.engine.run import run_scenario
+    from config.scenario import load_scenario
 
     d = tmp_path_factory.mktemp("log")
     run_scenario(load_scenario("benchmark2d", {"tf": 0.05}), d / "g.npz", log_path=d / "r.mcap",
@@ -168,9 +168,9 @@ def test_the_mcap_reader_on_damaged_logs_recovers_or_raises_log_error(tmp_path_f
 @pytest.fixture(scope="module")
 def flight_server(tmp_path_factory):
     from fsw.gains import table as gain_table
-    from sim.harness import design_for
-    from sim.hil import loopback_flight
-    from sim.scenario import load_scenario
+    from sim.engine.run import design_for
+    from sim.engine.hil import loopback_flight
+    from config.scenario import load_scenario
 
     scenario = load_scenario("benchmark2d", {"tf": 0.1})
     gains = tmp_path_factory.mktemp("hil") / "g.npz"

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from fsw.errors import DesignError
-from sim.cli import EXIT_BAD_INPUT, main
-from sim.harness import run_scenario
-from sim.scenario import load_scenario
+from sim.app.main import EXIT_BAD_INPUT, main
+from sim.engine.run import run_scenario
+from config.scenario import load_scenario
 
 
 def _error(capsys, *argv) -> str:
@@ -233,7 +233,7 @@ def test_an_orbit_that_falls_below_the_surface_ends_the_run():
 # --- the campaign -------------------------------------------------------------------------
 
 def test_a_small_campaign_gives_one_row_per_pair_with_its_degradation():
-    from sim.fault_campaign import run_campaign
+    from sim.studies.fault_campaign import run_campaign
 
     rows = run_campaign(["benchmark2d"], ["none", "sensor_dropout", "cpu_overload"])
     assert [(r["scenario"], r["fault"]) for r in rows] == [

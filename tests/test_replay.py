@@ -7,7 +7,7 @@ import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
-from sim.cli import main
+from sim.app.main import main
 
 
 def _run(capsys, tmp_path, scenario, *extra, name=None):

@@ -7,9 +7,8 @@ from pathlib import Path
 import pytest
 from rerun.chunk import RrdReader
 
-from sim.harness import run_scenario
-from sim.recording import save_recording
-from sim.scenario import load_scenario
+from sim.engine.run import run_scenario
+from config.scenario import load_scenario
 
 
 def _entities_and_timelines(path):
@@ -21,9 +20,8 @@ def _entities_and_timelines(path):
 
 
 def test_benchmark_recording_has_the_series_and_only_sim_timelines(tmp_path):
-    res = run_scenario(load_scenario("benchmark2d", {"tf": 0.2}), tmp_path / "g.npz")
     path = tmp_path / "run.rrd"
-    save_recording(res, path)
+    run_scenario(load_scenario("benchmark2d", {"tf": 0.2}), tmp_path / "g.npz", rrd_path=path)
     entities, timelines = _entities_and_timelines(path)
     assert {"/state/x1", "/state/x2", "/command/u1", "/command/u2", "/timing/step_us"} <= entities
     assert timelines == {"cycle", "sim_time"}                # no wall-clock timeline
@@ -36,12 +34,12 @@ def test_benchmark_recording_has_the_series_and_only_sim_timelines(tmp_path):
 
 @pytest.mark.slow
 def test_rlv_and_orbit_recordings_have_their_trajectory_views(tmp_path):
-    rlv = run_scenario(load_scenario("rlv", {"t_max": 5.0}), tmp_path / "g1.npz")
-    save_recording(rlv, tmp_path / "rlv.rrd")
+    run_scenario(load_scenario("rlv", {"t_max": 5.0}), tmp_path / "g1.npz",
+                 rrd_path=tmp_path / "rlv.rrd")
     entities, _ = _entities_and_timelines(tmp_path / "rlv.rrd")
     assert "/plots/altitude_over_downrange" in entities
-    j2 = run_scenario(load_scenario("j2formation", {"horizon": "0.1T"}), tmp_path / "g2.npz")
-    save_recording(j2, tmp_path / "j2.rrd")
+    run_scenario(load_scenario("j2formation", {"horizon": "0.1T"}), tmp_path / "g2.npz",
+                 rrd_path=tmp_path / "j2.rrd")
     entities, _ = _entities_and_timelines(tmp_path / "j2.rrd")
     assert {"/orbits/chief/path", "/orbits/deputy/now"} <= entities
 
@@ -142,7 +140,7 @@ def test_an_unreachable_viewer_costs_drops_not_the_run(tmp_path):
 @pytest.mark.parametrize("scenario, extra", [("rlv", ["--set", "t_max=3.0"]),
                                              ("j2formation", ["--set", 'horizon="0.05T"'])])
 def test_replay_writes_the_live_runs_entities(tmp_path, scenario, extra):
-    from sim.cli import main
+    from sim.app.main import main
 
     log, live, replayed = tmp_path / "run.mcap", tmp_path / "live.rrd", tmp_path / "replay.rrd"
     assert main(["run", scenario, "--out", str(log), "--rrd", str(live), "--out-dir",
@@ -156,7 +154,7 @@ def test_replay_writes_the_live_runs_entities(tmp_path, scenario, extra):
 def test_consensus_recordings_have_every_vehicle(tmp_path, capsys):
     import json
 
-    from sim.cli import main
+    from sim.app.main import main
 
     rrd = tmp_path / "c.rrd"
     assert main(["run", "consensus", "--set", "tf=0.1", "--out-dir", str(tmp_path), "--rrd",
@@ -174,7 +172,7 @@ def test_live_replay_paced_by_speed(tmp_path, capsys, headless_viewer):
     import json
     import time
 
-    from sim.cli import main
+    from sim.app.main import main
 
     url, received, proc = headless_viewer
     log = tmp_path / "run.mcap"

@@ -7,8 +7,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from fsw.plants.rlv import RlvDownrange, RlvDownrange4
-from sim.harness import design_for, run_scenario
-from sim.scenario import load_scenario
+from sim.engine.run import design_for, run_scenario
+from config.scenario import load_scenario
 from sim.truth.rlv import RlvTruth
 
 X0 = np.array([300.0, math.radians(-30.0), 10000.0, 0.0, math.radians(10.0)])

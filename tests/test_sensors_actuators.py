@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from fsw.errors import ConfigError
-from sim.actuators import ActuatorModel
-from sim.harness import run_scenario
-from sim.scenario import load_scenario
-from sim.sensors import SensorModel
+from sim.environment.actuators import ActuatorModel
+from sim.engine.run import run_scenario
+from config.scenario import load_scenario
+from sim.environment.sensors import SensorModel
 
 
 def test_noise_and_bias_statistics_with_a_fixed_seed():

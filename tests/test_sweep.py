@@ -5,8 +5,8 @@ import json
 import pytest
 
 from fsw.errors import ConfigError
-from sim.cli import main
-from sim.sweep import Axis, parse_vary
+from sim.app.main import main
+from sim.studies.sweep import Axis, parse_vary
 
 ALIASES = {"h0": {"key": "x0", "index": 2, "unit": "ft"},
            "gamma0": {"key": "x0", "index": 1, "scale": 0.5, "unit": "deg"}}

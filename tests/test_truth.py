@@ -5,7 +5,7 @@ import scipy.linalg as sla
 from scipy.integrate import solve_ivp
 
 from fsw.plants.benchmark2d import Benchmark2D
-from sim.integrators import rk4_step
+from sim.truth.integrators import rk4_step
 from sim.truth.plant_truth import PlantTruth
 
 

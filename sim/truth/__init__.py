@@ -1,6 +1,7 @@
 """Truth simulators: they integrate the real dynamics between flight cycles.
 
-Every truth model offers the same interface to the harness:
+Every truth model implements :class:`TruthModel` (the engine, sim/engine/loop.py, sees nothing
+else):
 
 ``from_scenario(plant, x0, tf, substeps, q, r, params)``
     build from a scenario (``params`` = its ``truth_params`` table);
@@ -20,7 +21,42 @@ Every truth model offers the same interface to the harness:
 
 from __future__ import annotations
 
+from typing import Any, Protocol
+
+import numpy as np
+
 from fsw.errors import ConfigError
+
+
+class TruthModel(Protocol):
+    """The truth interface (module docstring): state, measurement, propagation, costs, outcome."""
+
+    state_names: tuple[str, ...]
+    state_units: tuple[str, ...]
+
+    @classmethod
+    def from_scenario(cls, plant: Any, x0: np.ndarray | None, tf: float, substeps: int,
+                      q: np.ndarray, r: np.ndarray, params: dict) -> "TruthModel": ...
+
+    @property
+    def state(self) -> np.ndarray: ...
+
+    @property
+    def done(self) -> bool: ...
+
+    @property
+    def state_cost(self) -> float: ...
+
+    @property
+    def control_cost(self) -> float: ...
+
+    def measurement(self) -> tuple[np.ndarray, float | None]: ...
+
+    def propagate(self, u: np.ndarray, dt_ns: int) -> None: ...
+
+    def terminal_state(self) -> np.ndarray: ...
+
+    def outcome(self) -> dict[str, Any]: ...
 
 
 def truth_class(name: str):

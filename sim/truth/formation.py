@@ -20,8 +20,8 @@ import numpy as np
 
 from fsw.errors import ConfigError
 from fsw.orbital import RE_KM, gravity
-from sim.integrators import rk4_step_t
-from sim.orbit_frames import chief_parameters, elements_to_eci, lvlh_basis, relative_lvlh
+from sim.truth.integrators import rk4_step_t
+from sim.truth.orbit_frames import chief_parameters, elements_to_eci, lvlh_basis, relative_lvlh
 
 _Z = np.array([0.0, 0.0, 1.0])
 BODY_STATE_NAMES = tuple(f"{body}_{q}" for body in ("chief", "deputy")

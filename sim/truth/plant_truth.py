@@ -13,7 +13,7 @@ import numpy as np
 
 from fsw.errors import ConfigError
 from fsw.plant import Plant
-from sim.integrators import rk4_step
+from sim.truth.integrators import rk4_step
 
 
 class PlantTruth:
@@ -112,3 +112,63 @@ class PlantTruth:
             y = rk4_step(deriv, y, h)
         self._y = y
         self.t_ns += int(dt_ns)
+
+
+class PlantTruthBatch:
+    """K cases of :class:`PlantTruth` propagated together: the same ẏ (state, ½ xᵀQx, ½ uᵀRu)
+    and the same RK4 (:func:`sim.truth.integrators.rk4_step`), vectorized over the cases with
+    the plant's batched f and B (the campaign's fast path). Agrees with K one-case truths to
+    rounding (tests/test_campaign.py).
+
+    Parameters
+    ----------
+    plant : Plant
+        Provides ``f_batch`` and ``B_batch``.
+    x0 : (K, n) array
+    substeps : int
+    q, r : arrays (n, n), (m, m)
+    """
+
+    def __init__(self, plant: Plant, x0: np.ndarray, substeps: int, q: np.ndarray,
+                 r: np.ndarray) -> None:
+        self.plant = plant
+        self.substeps = int(substeps)
+        self._q, self._r = q, r
+        x0 = np.asarray(x0, dtype=float)
+        self._n = n = plant.n
+        self._y = np.zeros((x0.shape[0], n + 2))
+        self._y[:, :n] = x0
+
+    @property
+    def x(self) -> np.ndarray:
+        """(K, n) states (a copy)."""
+        return self._y[:, :self._n].copy()
+
+    @property
+    def state_cost(self) -> np.ndarray:
+        """(K,) ½ ∫ xᵀ Q x dt so far."""
+        return self._y[:, self._n].copy()
+
+    @property
+    def control_cost(self) -> np.ndarray:
+        """(K,) ½ ∫ uᵀ R u dt so far."""
+        return self._y[:, self._n + 1].copy()
+
+    def propagate(self, u: np.ndarray, dt_ns: int) -> None:
+        """Advance every case by one flight cycle with its command ``u[k]`` (K, m) held."""
+        n, plant, q = self._n, self.plant, self._q
+        half_uru = 0.5 * np.einsum("ki,ij,kj->k", u, self._r, u)
+
+        def deriv(y: np.ndarray) -> np.ndarray:
+            x = y[:, :n]
+            out = np.empty_like(y)
+            out[:, :n] = plant.f_batch(x) + np.einsum("kij,kj->ki", plant.B_batch(x), u)
+            out[:, n] = 0.5 * np.einsum("ki,ij,kj->k", x, q, x)
+            out[:, n + 1] = half_uru
+            return out
+
+        h = dt_ns * 1e-9 / self.substeps
+        y = self._y
+        for _ in range(self.substeps):
+            y = rk4_step(deriv, y, h)
+        self._y = y

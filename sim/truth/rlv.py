@@ -31,7 +31,7 @@ import numpy as np
 
 from fsw.errors import ConfigError
 from fsw.plant import Plant
-from sim.integrators import rk4_step
+from sim.truth.integrators import rk4_step
 
 TRUTH_STATE_NAMES = ("v", "gamma", "h", "X", "alpha")
 TRUTH_STATE_UNITS = ("ft/s", "rad", "ft", "ft", "rad")

@@ -43,7 +43,7 @@ def numbers_of(summary: dict) -> dict:
 
 
 def thetad(*args: str) -> str:
-    return subprocess.run([sys.executable, "-m", "sim.cli", *args], check=True,
+    return subprocess.run([sys.executable, "-m", "sim.app.main", *args], check=True,
                           capture_output=True, text=True).stdout
 
 

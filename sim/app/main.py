@@ -20,7 +20,7 @@ from typing import Any, Sequence
 from fsw.blas import pin_single_thread
 from fsw.errors import ConfigError, GainTableError
 from replay.log_reader import LogError
-from sim.lockstep import LockstepTimeout
+from sim.engine.links import LockstepTimeout
 from telemetry.mcap_sink import LogWriteError
 
 EXIT_OK = 0
@@ -188,7 +188,7 @@ def _parser() -> argparse.ArgumentParser:
 def _overrides(items: Sequence[str], controller: str | None = None, rate_hz: float | None = None,
                budget_us: float | None = None, pacing: str | None = None,
                accel: float | None = None) -> dict[str, Any]:
-    from sim.scenario import parse_override
+    from config.scenario import parse_override
 
     out = dict(parse_override(item) for item in items)
     if controller is not None:
@@ -215,16 +215,15 @@ def _overrides(items: Sequence[str], controller: str | None = None, rate_hz: flo
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from sim.harness import run_scenario
-    from sim.progress import LazyProgress
-    from sim.scenario import load_scenario
-    from sim.summary import format_text, summarize
+    from sim.app.progress import LazyProgress
+    from config.scenario import load_scenario
+    from sim.engine.kinds import format_summary, run_and_summarize
+    from sim.engine.run import outputs_of
     from telemetry.jsonsafe import dumps
 
     scenario = load_scenario(args.scenario, _overrides(args.overrides, args.controller, args.rate,
                                                        args.budget_us, args.pacing, args.accel))
     out_dir = args.out_dir or Path("runs") / f"{scenario['scenario']}-{scenario['controller']}"
-    progress = None if args.json else LazyProgress(f"{scenario['scenario']}")
     log_path = None if args.no_log else (args.out or out_dir / "run.mcap")
     if log_path is not None:
         _check_writable(log_path)
@@ -232,31 +231,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--flush-every {args.flush_every}: expected an integer >= 1")
     if args.rrd is not None:
         _check_writable(args.rrd)
-    if scenario["kind"] == "consensus":
-        if args.rrd is not None and log_path is None:
-            raise ConfigError("--rrd with --no-log: a consensus run's recording is made from its "
-                              "MCAP log; drop --no-log")
-        if args.rerun_connect is not None:
-            raise ConfigError("--rerun-connect: consensus runs are not streamed live; use --rrd, "
-                              "or 'thetad replay LOG --rerun-connect URL' after the run")
-        from sim.consensus_harness import format_consensus_text, run_consensus, summarize_consensus
-
-        gains = args.gains or out_dir / "gains.npz"
-        try:
-            summary = summarize_consensus(run_consensus(scenario, gains, design=args.gains is None,
-                                                        progress=progress, log_path=log_path,
-                                                        flush_every=args.flush_every))
-        finally:
-            if progress is not None:
-                progress.close()
-        if args.rrd is not None:            # multi-vehicle: the recording is made from the log
-            from replay.log_reader import read_log
-            from replay.rerun_replay import replay_to_rrd
-
-            replay_to_rrd(read_log(log_path), args.rrd)
-            summary["rrd"] = {"path": str(args.rrd), "bytes": args.rrd.stat().st_size}
-        print(dumps(summary) if args.json else format_consensus_text(summary))
-        return EXIT_OK
     mavlink = args.mavlink
     if mavlink is not None:
         from telemetry.mavlink_commands import parse_output
@@ -267,33 +241,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
             raise ConfigError(str(exc)) from None
         if kind == "tlog":
             _check_writable(Path(target))
-    if args.rerun_every < 1:
-        raise ConfigError(f"--rerun-every {args.rerun_every}: expected an integer >= 1")
+    outputs = outputs_of(log_path, args.flush_every, mavlink, args.rerun_connect,
+                         args.rerun_every, args.rrd)
+    gains = args.gains or out_dir / "gains.npz"
+    progress = None if args.json else LazyProgress(f"{scenario['scenario']}")
     try:
-        if args.gains is not None:
-            result = run_scenario(scenario, args.gains, design=False, progress=progress,
-                                  log_path=log_path, flush_every=args.flush_every,
-                                  mavlink=mavlink, rerun_connect=args.rerun_connect,
-                                  rerun_every=args.rerun_every)
-        else:
-            result = run_scenario(scenario, out_dir / "gains.npz", design=True, progress=progress,
-                                  log_path=log_path, flush_every=args.flush_every,
-                                  mavlink=mavlink, rerun_connect=args.rerun_connect,
-                                  rerun_every=args.rerun_every)
+        summary = run_and_summarize(scenario, gains, design=args.gains is None,
+                                    progress=progress, outputs=outputs)
     finally:
         if progress is not None:
             progress.close()
     if args.rrd is not None:
-        from sim.recording import save_recording
-
-        save_recording(result, args.rrd)
-    summary = summarize(result)
-    if args.rrd is not None:
         summary["rrd"] = {"path": str(args.rrd), "bytes": args.rrd.stat().st_size}
-    if args.json:
-        print(dumps(summary))
-    else:
-        print(format_text(summary))
+    print(dumps(summary) if args.json else format_summary(scenario, summary))
     return EXIT_OK
 
 
@@ -344,8 +304,8 @@ def _hil_output(args: argparse.Namespace, summary: dict) -> int:
 
 
 def _cmd_hil_fsw(args: argparse.Namespace) -> int:
-    from sim.hil import serve_flight
-    from sim.scenario import load_scenario
+    from sim.engine.hil import serve_flight
+    from config.scenario import load_scenario
     from telemetry.jsonsafe import dumps
 
     host, port = _host_port("--listen", args.listen)
@@ -362,8 +322,8 @@ def _cmd_hil_fsw(args: argparse.Namespace) -> int:
 
 
 def _cmd_hil_sim(args: argparse.Namespace) -> int:
-    from sim.hil import UdpLink, run_truth, summarize_hil
-    from sim.scenario import load_scenario
+    from sim.engine.hil import UdpLink, run_truth, summarize_hil
+    from config.scenario import load_scenario
 
     host, port = _host_port("--connect", args.connect)
     _check_link_times(args)
@@ -377,9 +337,9 @@ def _cmd_hil_sim(args: argparse.Namespace) -> int:
 
 
 def _cmd_hil(args: argparse.Namespace) -> int:
-    from sim.harness import design_for, run_scenario
-    from sim.hil import check_hil_scenario, compare_in_process, run_two_process, summarize_hil
-    from sim.scenario import load_scenario
+    from sim.engine.run import design_for, run_scenario
+    from sim.engine.hil import check_hil_scenario, compare_in_process, run_two_process, summarize_hil
+    from config.scenario import load_scenario
     from fsw.gains.table import save
 
     _check_link_times(args)
@@ -400,8 +360,8 @@ def _cmd_hil(args: argparse.Namespace) -> int:
 
 
 def _cmd_campaign(args: argparse.Namespace) -> int:
-    from sim.campaign import CampaignSpec, run_campaign, save_spec, summarize_campaign, write_products
-    from sim.progress import LazyProgress
+    from sim.studies.campaign import CampaignSpec, run_campaign, save_spec, summarize_campaign, write_products
+    from sim.app.progress import LazyProgress
     from telemetry.jsonsafe import dumps
 
     if args.workers < 0:
@@ -435,7 +395,7 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
 
 
 def _cmd_campaign_case(args: argparse.Namespace) -> int:
-    from sim.campaign import rerun_case
+    from sim.studies.campaign import rerun_case
     from telemetry.jsonsafe import dumps
 
     log = args.out or args.campaign_dir / f"case-{args.case}.mcap"
@@ -447,8 +407,8 @@ def _cmd_campaign_case(args: argparse.Namespace) -> int:
 
 
 def _cmd_fault_campaign(args: argparse.Namespace) -> int:
-    from sim.fault_campaign import CAMPAIGN_FAULTS, run_campaign
-    from sim.scenario import builtin_names
+    from sim.studies.fault_campaign import CAMPAIGN_FAULTS, run_campaign
+    from config.scenario import builtin_names
     from telemetry.jsonsafe import dumps
 
     scenarios = [s for s in args.scenarios.split(",") if s]
@@ -476,8 +436,8 @@ def _cmd_fault_campaign(args: argparse.Namespace) -> int:
 
 def _cmd_design(args: argparse.Namespace) -> int:
     from fsw.gains.table import save
-    from sim.harness import design_for
-    from sim.scenario import load_scenario
+    from sim.engine.run import design_for
+    from config.scenario import load_scenario
 
     scenario = load_scenario(args.scenario, _overrides(args.overrides))
     table = design_for(scenario)
@@ -493,9 +453,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from sim.progress import LazyProgress
-    from sim.scenario import load_scenario
-    from sim.sweep import outcome_columns, parse_vary, plot_sweep, run_sweep
+    from sim.app.progress import LazyProgress
+    from config.scenario import load_scenario
+    from sim.studies.sweep import outcome_columns, parse_vary, plot_sweep, run_sweep
     from telemetry.jsonsafe import dumps, to_jsonable
 
     overrides = _overrides(args.overrides, args.controller)
@@ -651,7 +611,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_scenarios(_args: argparse.Namespace) -> int:
-    from sim.scenario import builtin_names
+    from config.scenario import builtin_names
 
     for name in builtin_names():
         print(name)

@@ -2,7 +2,7 @@
 
 Each fault's window opens at 25 % of the scenario's nominal run and lasts 10 % of it (the
 RLV's nominal run is its 63-s landing). The gain table is designed once per scenario.
-Acceptance: :mod:`sim.outcomes`.
+Acceptance: :mod:`sim.studies.outcomes`.
 """
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ import tempfile
 from pathlib import Path
 from typing import Any, Callable
 
-from sim.outcomes import accepted, key_outcomes, run_summary
-from sim.scenario import load_scenario
+from sim.studies.outcomes import accepted, key_outcomes, run_summary
+from config.scenario import load_scenario
 
 #: The faults tried (besides the fault-free baseline); windows are filled in per scenario.
 CAMPAIGN_FAULTS: dict[str, dict[str, Any]] = {
@@ -77,7 +77,7 @@ def run_campaign(scenarios: list[str], faults: list[str],
                  progress: Callable[[str, str], None] | None = None) -> list[dict[str, Any]]:
     """Run every (scenario, fault) pair; one row per pair."""
     from fsw.gains import table as gain_table
-    from sim.harness import design_for
+    from sim.engine.run import design_for
 
     rows = []
     with tempfile.TemporaryDirectory() as tmp:

@@ -9,7 +9,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 
 class LazyProgress:
-    """Callable ``progress(done, total)`` for :func:`sim.harness.run_scenario`.
+    """Callable ``progress(done, total)`` for :func:`sim.engine.run.run_scenario`.
 
     Parameters
     ----------

@@ -33,15 +33,15 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from fsw.errors import ConfigError
-from sim.scenario import load_scenario
-from sim.sweep import Axis, _apply, parse_vary
+from config.scenario import load_scenario
+from sim.studies.sweep import Axis, apply_axis, parse_vary
 
 _DIST = re.compile(r"^\s*(uniform|normal)\s*\(([^)]*)\)\s*$")
 
 
 @dataclass(frozen=True)
 class Dispersion:
-    """One dispersed quantity: where it goes (an :class:`~sim.sweep.Axis` without values) and
+    """One dispersed quantity: where it goes (an :class:`~sim.studies.sweep.Axis` without values) and
     its distribution."""
 
     axis: Axis
@@ -110,7 +110,7 @@ def case_overrides(scenario_name: str, base_overrides: dict[str, Any],
         if head not in base.values:
             raise ConfigError(f"--disperse {d.axis.name}: unknown scenario key '{head}'")
         values.setdefault(head, copy.deepcopy(base.values[head]))
-        _apply(values, d.axis, inputs[d.axis.name])
+        apply_axis(values, d.axis, inputs[d.axis.name])
     values["sensor"] = {**base.values["sensor"], "seed": sensor_seed}
     return values
 
@@ -147,7 +147,7 @@ def _case_row(spec: CampaignSpec, dispersions: Sequence[Dispersion],
 
 
 def _finish(row: dict[str, Any], summary: dict[str, Any]) -> dict[str, Any]:
-    from sim.outcomes import accepted, key_outcomes
+    from sim.studies.outcomes import accepted, key_outcomes
 
     row.update(key_outcomes(summary))
     row["accepted"] = accepted(summary)
@@ -161,7 +161,7 @@ def run_case(spec: CampaignSpec, case: int, gains: bytes | None,
     designs per case); returns its row: ``case``, ``sensor_seed``, inputs, outcomes,
     ``accepted``, ``error`` (a refused or failed case is a row too)."""
     from fsw.blas import pin_single_thread
-    from sim.outcomes import run_summary
+    from sim.studies.outcomes import run_summary
 
     pin_single_thread()
     row, overrides = _case_row(spec, spec.parsed(), case)
@@ -181,9 +181,9 @@ def run_case(spec: CampaignSpec, case: int, gains: bytes | None,
 
 
 def run_batch_of_cases(spec: CampaignSpec, cases: Sequence[int], gains: bytes) -> list[dict[str, Any]]:
-    """Run ``cases`` together on the batched fast path (:mod:`sim.batch_runner`)."""
+    """Run ``cases`` together on the batched fast path (:mod:`sim.studies.batch`)."""
     from fsw.blas import pin_single_thread
-    from sim.batch_runner import run_batch
+    from sim.studies.batch import run_batch
 
     pin_single_thread()
     dispersions = spec.parsed()
@@ -201,7 +201,7 @@ def run_batch_of_cases(spec: CampaignSpec, cases: Sequence[int], gains: bytes) -
 def nominal_table(spec: CampaignSpec) -> bytes:
     """The gain table every case boots from, designed from the nominal scenario."""
     from fsw.gains import table as gain_table
-    from sim.harness import design_for
+    from sim.engine.run import design_for
 
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "gains.npz"
@@ -220,7 +220,7 @@ def run_campaign(spec: CampaignSpec, workers: int = 0, scheduler: str | None = N
         raise ConfigError(f"--batch {batch}: expected an integer >= 1")
     spec.parsed()                                           # refuse bad dispersions up front
     if batch > 1:
-        from sim.batch_runner import unsupported_reason
+        from sim.studies.batch import unsupported_reason
 
         if spec.design_per_case:
             raise ConfigError("--batch with --design-per-case: batched cases share one table")

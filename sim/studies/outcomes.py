@@ -50,11 +50,7 @@ def accepted(summary: dict[str, Any]) -> bool:
 
 def run_summary(scenario, gains_path, design: bool = False, log_path=None) -> dict[str, Any]:
     """Run one scenario (single vehicle or consensus) and return its JSON summary."""
-    from sim.consensus_harness import run_consensus, summarize_consensus
-    from sim.harness import run_scenario
-    from sim.summary import summarize
+    from sim.engine.kinds import run_and_summarize
+    from sim.engine.run import outputs_of
 
-    if scenario["kind"] == "consensus":
-        return summarize_consensus(run_consensus(scenario, gains_path, design=design,
-                                                 log_path=log_path))
-    return summarize(run_scenario(scenario, gains_path, design=design, log_path=log_path))
+    return run_and_summarize(scenario, gains_path, design=design, outputs=outputs_of(log_path))

@@ -6,7 +6,7 @@
   the start's delay past its scheduled instant, is measured every cycle; a cycle is *late* when
   its lateness exceeds ``late_fraction`` of the (accelerated) period. Like Basilisk's clock
   synchronisation, a late loop does not try to catch up by skipping: it runs every cycle, late.
-* ``lockstep``: no wall-clock pacing; the truth waits for each command (sim/lockstep.py).
+* ``lockstep``: no wall-clock pacing; the truth waits for each command (sim/engine/links.py).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import numpy as np
 
 from fsw.errors import ConfigError
 
-PACING_MODES = ("fast", "realtime", "lockstep")
+from config.scenario import PACING_MODES
 
 #: Sleep until this long before the target instant, then spin (ns).
 SPIN_NS = 300_000

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from sim.harness import RunResult
+from sim.engine.run import RunResult
 
 #: The summary lists every (throttled) slip event and at most this many degraded-cycle events
 #: (all are counted in ``timing``; the cycle log has every one).
@@ -69,6 +69,7 @@ def summarize(result: RunResult) -> dict[str, Any]:
                                 if result.budget_counters else 0),
             "slip_events": sum(1 for e in (result.budget_events or []) if e.kind == "slip"),
             "pacing": result.pacing,
+            "loop_wall_s": result.loop_wall_s,
             **result.pacing_stats,
         },
         "modes": [{"cycle": c.cycle, "t": c.t_ns / 1e9, "from": c.old, "to": c.new,

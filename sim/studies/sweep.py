@@ -23,9 +23,9 @@ from typing import Any, Callable
 import numpy as np
 
 from fsw.errors import ConfigError
-from sim.harness import RunResult, run_scenario
-from sim.scenario import load_scenario
-from sim.summary import summarize
+from sim.engine.run import RunResult, run_scenario
+from config.scenario import load_scenario
+from sim.engine.summary import summarize
 
 
 @dataclass(frozen=True)
@@ -75,7 +75,7 @@ def parse_vary(text: str, aliases: dict[str, Any]) -> Axis:
     return Axis(name, values, name)
 
 
-def _apply(values: dict[str, Any], axis: Axis, value: float) -> None:
+def apply_axis(values: dict[str, Any], axis: Axis, value: float) -> None:
     stored = value * axis.scale
     head, dot, tail = axis.key.partition(".")
     target, key = (values[head], tail) if dot else (values, head)
@@ -114,7 +114,7 @@ def run_sweep(scenario_name: str, axes: list[Axis], overrides: dict[str, Any], o
             if head not in base.values:
                 raise ConfigError(f"--vary {axis.name}: unknown scenario key '{head}'")
             values.setdefault(head, copy.deepcopy(base.values[head]))
-            _apply(values, axis, value)
+            apply_axis(values, axis, value)
         scenario = load_scenario(scenario_name, values)
         result = run_scenario(scenario, out_dir / f"gains-{i:04d}.npz")
         cases.append(SweepCase({a.name: v for a, v in zip(axes, combo)}, summarize(result), result))

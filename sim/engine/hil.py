@@ -4,7 +4,7 @@ The truth side (``thetad hil-sim``) owns the truth, sensor and actuator models. 
 sends the sensor frame as one datagram (:mod:`telemetry.mavlink_hil`) and waits, in lockstep, for
 the command that answers that frame's time; a missing answer is re-requested by re-sending the
 same frame (up to ``retries`` times, each waiting ``timeout_s``), then the run is aborted with
-:class:`~sim.lockstep.LockstepTimeout`. The flight side (``thetad hil-fsw``) boots its flight
+:class:`~sim.engine.links.LockstepTimeout`. The flight side (``thetad hil-fsw``) boots its flight
 software from the gain-table file, answers every new frame with one command, answers a repeated
 frame with the command it already computed (it never steps twice for one frame), ignores frames
 older than the last, and stops on the truth's POWEROFF heartbeat or after ``idle_timeout_s``
@@ -12,7 +12,9 @@ without a frame. Everything crossing the link is float32.
 
 :class:`FlightServer` is the flight side without its socket, so that the same exchange runs
 in-process (:class:`LoopbackLink`, the float32 reference of a two-process run) and over UDP
-(:class:`UdpLink`).
+(:class:`UdpLink`). On the truth side, :class:`MavlinkLink` is the engine's link
+(:class:`sim.engine.loop.Link`) over either transport: the HIL truth side is the one cycle
+engine with another link.
 """
 
 from __future__ import annotations
@@ -29,15 +31,18 @@ from typing import Sequence
 
 import numpy as np
 
+from config.assembly import (build_executive, flight_period_ns, load_table_for, max_cycles_of,
+                             measured_size, weights_of)
+from config.scenario import Scenario
 from fsw.errors import ConfigError
 from fsw.executive import FlightExecutive
-from fsw.interfaces import SensorFrame
-from sim.actuators import ActuatorModel
-from sim.harness import (build_executive, flight_period_ns, load_table_for, make_truth,
-                         max_cycles_of, truth_substeps_of, weights_of)
-from sim.lockstep import LockstepTimeout
-from sim.scenario import Scenario
-from sim.sensors import SensorModel
+from fsw.interfaces import ActuatorCommand, SensorFrame
+from sim.engine.costs import cost_terms_of
+from sim.engine.links import LockstepTimeout
+from sim.engine.loop import run_loop
+from sim.engine.pacing import Pacer
+from sim.engine.run import vehicles_of
+from sim.environment.faults import FaultPlan
 from telemetry.mavlink_hil import (FSW_SYSTEM_ID, MAX_STATE, SIM_SYSTEM_ID, HilCodec,
                                    is_poweroff)
 
@@ -184,20 +189,76 @@ def check_hil_scenario(scenario: Scenario) -> None:
     if scenario["kind"] == "consensus":
         raise ConfigError(f"scenario '{scenario['scenario']}': the HIL mode runs one vehicle; "
                           f"consensus runs are in-process only")
-    n = scenario.plant.measurement_size or scenario.plant.n
+    n = measured_size(scenario)
     if n > MAX_STATE:
         raise ConfigError(f"scenario '{scenario['scenario']}': {n} measured values do not fit "
                           f"one ODOMETRY message (at most {MAX_STATE}); the HIL mode is for "
                           f"plants with at most {MAX_STATE}")
+    if any(f.get("kind") == "cpu_overload" for f in scenario["faults"]):
+        raise ConfigError("key 'faults': cpu_overload cannot be injected into the flight "
+                          "process of a HIL run")
     period_ns = flight_period_ns(scenario)
     if period_ns % 1000:
         raise ConfigError(f"key 'rate': a period of {period_ns} ns is not a whole number of µs, "
                           f"which MAVLink time stamps need")
 
 
+class MavlinkLink:
+    """The engine's link to a flight side behind a datagram transport (:class:`LoopbackLink`
+    or :class:`UdpLink`): each cycle's frame goes out as ODOMETRY, the answering
+    HIL_ACTUATOR_CONTROLS comes back; a missing answer is re-requested by re-sending the same
+    frame ``retries`` times, ``timeout_s`` each, then the run is aborted."""
+
+    def __init__(self, transport, m: int, timeout_s: float = 1.0, retries: int = 3) -> None:
+        self.transport = transport
+        self.m = m
+        self.timeout_s = timeout_s
+        self.retries = retries
+        self.codec = HilCodec(SIM_SYSTEM_ID)
+        self.rtt_ns: list[int] = []
+        self.retransmits = 0
+
+    def handshake(self, handshake_s: float) -> None:
+        """Wait for the flight side's heartbeat (raises :class:`LockstepTimeout`)."""
+        _handshake(self.transport, self.codec, handshake_s)
+
+    def exchange(self, frames, k: int) -> dict:
+        frame = frames[None]
+        t_k = frame.t_ns
+        datagram = self.codec.state(t_k, k, frame.x, frame.valid, frame.schedule)
+        t0 = time.perf_counter_ns()
+        for _ in range(self.retries + 1):
+            self.transport.send(datagram)
+            u = _await_command(self.transport, self.codec, t_k // 1000, self.m, self.timeout_s)
+            if u is not None:
+                break
+            self.retransmits += 1
+        else:
+            raise LockstepTimeout(f"hil-sim: no command for cycle {k} (t = {t_k} ns) after "
+                                  f"{self.retries + 1} sends, {self.timeout_s:g} s each")
+        self.rtt_ns.append(time.perf_counter_ns() - t0)
+        return {None: ActuatorCommand(t_k, u, k)}
+
+    def record(self, vehicle) -> None:
+        return None                     # the flight software's records are in its process
+
+    def inject_load(self, vehicle, ns: int) -> None:
+        if ns:
+            raise ConfigError("faults: cpu_overload cannot be injected into another process")
+
+    def stats(self) -> dict:
+        return {}
+
+    def close(self) -> None:
+        """Tell the flight side to power off (three times: datagrams may be lost)."""
+        for _ in range(3):
+            self.transport.send(self.codec.heartbeat(running=False))
+
+
 def run_truth(scenario: Scenario, link, timeout_s: float = 1.0, retries: int = 3,
               handshake_s: float = 10.0) -> HilRun:
-    """The truth side: run the scenario against the flight side behind ``link``.
+    """The truth side: run the scenario through the cycle engine against the flight side
+    behind the transport ``link`` (:class:`LoopbackLink` or :class:`UdpLink`).
 
     Raises
     ------
@@ -206,54 +267,25 @@ def run_truth(scenario: Scenario, link, timeout_s: float = 1.0, retries: int = 3
         after ``retries`` re-sends of ``timeout_s`` each. The link is told to power off first.
     """
     check_hil_scenario(scenario)
-    plant = scenario.plant
     period_ns = flight_period_ns(scenario)
-    truth = make_truth(scenario, truth_substeps_of(scenario))
-    sensor = SensorModel.from_config(plant.measurement_size or plant.n, scenario["sensor"])
-    actuator = ActuatorModel.from_config(plant.m, scenario["actuator"])
-    max_cycles = max_cycles_of(scenario, period_ns)
-    codec = HilCodec(SIM_SYSTEM_ID)
-    t_ns: list[int] = []
-    xs: list[np.ndarray] = []
-    us: list[np.ndarray] = []
-    rtt: list[int] = []
-    retransmits = 0
+    vehicles = vehicles_of(scenario)
+    mav = MavlinkLink(link, scenario.plant.m, timeout_s, retries)
+    faults = FaultPlan(scenario["faults"], measured_size(scenario))
     try:
-        _handshake(link, codec, handshake_s)
-        t_start = time.perf_counter()
-        k = 0
-        while k < max_cycles and not truth.done:
-            x_meas, schedule = truth.measurement()
-            t_k = k * period_ns
-            frame = sensor.measure(t_k, x_meas, schedule)
-            datagram = codec.state(t_k, k, frame.x, frame.valid, frame.schedule)
-            t0 = time.perf_counter_ns()
-            for attempt in range(retries + 1):
-                link.send(datagram)
-                u = _await_command(link, codec, t_k // 1000, plant.m, timeout_s)
-                if u is not None:
-                    break
-                retransmits += 1
-            else:
-                raise LockstepTimeout(f"hil-sim: no command for cycle {k} (t = {t_k} ns) after "
-                                      f"{retries + 1} sends, {timeout_s:g} s each")
-            rtt.append(time.perf_counter_ns() - t0)
-            t_ns.append(t_k)
-            xs.append(x_meas)
-            us.append(u)
-            truth.propagate(actuator.apply(u, period_ns), period_ns)
-            k += 1
-        wall_s = time.perf_counter() - t_start
+        mav.handshake(handshake_s)
+        loop = run_loop(vehicles, mav, period_ns, max_cycles_of(scenario, period_ns), faults,
+                        Pacer("fast", period_ns))
     finally:
-        for _ in range(3):
-            link.send(codec.heartbeat(running=False))
-    x_f = truth.terminal_state()
-    w = weights_of(scenario)
-    return HilRun(t_ns=np.asarray(t_ns, dtype=np.int64), x=np.asarray(xs), u=np.asarray(us),
-                  state_cost=truth.state_cost, control_cost=truth.control_cost,
-                  terminal_cost=0.5 * float(x_f @ w.S_f @ x_f), outcome=truth.outcome(),
-                  x_final=np.asarray(x_f), wall_s=wall_s, rtt_ns=np.asarray(rtt, dtype=np.int64),
-                  retransmits=retransmits, bad_frames=codec.bad_frames)
+        mav.close()
+    truth = vehicles[0].truth
+    track = loop.tracks[None]
+    costs = cost_terms_of(truth, weights_of(scenario).S_f)
+    return HilRun(t_ns=np.asarray(track.t_ns[:-1], dtype=np.int64), x=np.asarray(track.x[:-1]),
+                  u=np.asarray(track.u), state_cost=costs.state, control_cost=costs.control,
+                  terminal_cost=costs.terminal, outcome=truth.outcome(),
+                  x_final=np.asarray(truth.terminal_state()), wall_s=loop.wall_s,
+                  rtt_ns=np.asarray(mav.rtt_ns, dtype=np.int64),
+                  retransmits=mav.retransmits, bad_frames=mav.codec.bad_frames)
 
 
 def _handshake(link, codec: HilCodec, handshake_s: float) -> None:
@@ -283,7 +315,7 @@ def loopback_flight(scenario: Scenario, gains_path: str | os.PathLike[str]) -> F
     """A flight server in this process, booted from ``gains_path``."""
     check_hil_scenario(scenario)
     executive = build_executive(scenario, load_table_for(scenario, gains_path))
-    return FlightServer(executive, scenario.plant.measurement_size or scenario.plant.n)
+    return FlightServer(executive, measured_size(scenario))
 
 
 def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: str = "127.0.0.1",
@@ -304,8 +336,8 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
     server = loopback_flight(scenario, gains_path)
     sink = None
     if log_path is not None:
-        from sim.harness import run_metadata
-        from sim.telemetry_publisher import CyclePublisher
+        from config.assembly import run_metadata
+        from sim.engine.mcap_publisher import CyclePublisher
         from telemetry.mcap_sink import McapSink
 
         plant = scenario.plant
@@ -334,12 +366,8 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
     finally:
         sock.close()
         if sink is not None:
-            executive = server.executive
-            for e in executive.fsw.budget.events:
-                server.publisher.event(e.cycle, e.cycle * executive.scheduler.base_tick_ns, e.kind,
-                                       e.detail)
-            for c in executive.modes.changes:
-                server.publisher.event(c.cycle, c.t_ns, "mode", f"{c.old} -> {c.new}: {c.reason}")
+            for cycle, t_ns, kind, detail in server.executive.events():
+                server.publisher.event(cycle, t_ns, kind, detail)
             sink.close()
     stats = server.stats()
     if sink is not None:
@@ -356,7 +384,7 @@ def run_two_process(scenario: Scenario, scenario_arg: str, gains_path: Path,
     UDP on loopback, and collect the flight side's statistics. The child is killed if anything
     fails."""
     check_hil_scenario(scenario)
-    cmd = [sys.executable, "-m", "sim.cli", "hil-fsw", scenario_arg, "--gains",
+    cmd = [sys.executable, "-m", "sim.app.main", "hil-fsw", scenario_arg, "--gains",
            str(gains_path), "--listen", "127.0.0.1:0", "--json"]
     for item in overrides:
         cmd += ["--set", item]

@@ -6,12 +6,11 @@ group is present only when the truth's state is not the flight model's (RLV, J2)
 
 from __future__ import annotations
 
-import os
 from typing import Sequence
 
 import numpy as np
 
-from telemetry.rerun_sink import Layout, write_rrd
+from telemetry.rerun_sink import Layout
 
 
 def layout_for(truth_names: Sequence[str], control_names: Sequence[str],
@@ -31,9 +30,9 @@ def layout_for(truth_names: Sequence[str], control_names: Sequence[str],
     return Layout(series, plots, bodies)
 
 
-def model_names_of(plant, truth_names: Sequence[str]) -> tuple[str, ...]:
+def model_names_of(model_names: Sequence[str], truth_names: Sequence[str]) -> tuple[str, ...]:
     """The flight-model names to show, or () when they are the truth's."""
-    return () if tuple(plant.state_names) == tuple(truth_names) else tuple(plant.state_names)
+    return () if tuple(model_names) == tuple(truth_names) else tuple(model_names)
 
 
 def row_of(truth_state: np.ndarray, u: np.ndarray, step_ns: int, x_model: np.ndarray | None,
@@ -43,23 +42,3 @@ def row_of(truth_state: np.ndarray, u: np.ndarray, step_ns: int, x_model: np.nda
     if n_model:
         parts.append(np.asarray(x_model, dtype=float)[:n_model])
     return np.concatenate(parts)
-
-
-def rows_of(result) -> tuple[Layout, np.ndarray]:
-    """Layout and (K, C) rows of a RunResult (K = cycles)."""
-    plant = result.scenario.plant
-    k = result.u.shape[0]
-    model = model_names_of(plant, result.truth_state_names)
-    if model and result.x.shape[1] < len(model):
-        model = model[: result.x.shape[1]]
-    layout = layout_for(result.truth_state_names, plant.control_names, model)
-    rows = np.column_stack([result.truth_state[:k], result.u, result.step_ns / 1e3]
-                           + ([result.x[:k, :len(model)]] if model else []))
-    return layout, rows
-
-
-def save_recording(result, path: str | os.PathLike[str]) -> None:
-    """Write the run's .rrd."""
-    layout, rows = rows_of(result)
-    write_rrd(path, layout, np.arange(rows.shape[0]), result.t_ns[: rows.shape[0]], rows,
-              recording_id=result.table_hash[:16])

@@ -5,7 +5,9 @@ with the plant's own truth (``truth = "plant"``), scheduled on time, the θ-D la
 ``truncate`` or ``off`` guard, no sensor or actuator models and no faults — the cases may differ
 in their initial state only. Everything else is refused with the reason (the campaign then runs
 its cases one by one). Per cycle: the batched law (:mod:`fsw.laws.thetad_batch`) on every
-case's state, then one batched RK4 of the truth (the same formula as :func:`sim.integrators.rk4_step`).
+case's state, then one step of the batched plant truth
+(:class:`sim.truth.plant_truth.PlantTruthBatch`: the one-case truth's ẏ and RK4, vectorized);
+the costs are assembled by :mod:`sim.engine.costs` as for every other run.
 
 Without a sensor model the frame is the truth state and the flight executive's modes never
 leave ACTIVE, so the one-case path runs the law on every cycle too: the two agree to rounding
@@ -19,11 +21,13 @@ from typing import Any
 
 import numpy as np
 
+from config.assembly import (flight_period_ns, load_table_for, settings_of, truth_substeps_of,
+                             weights_of)
+from config.scenario import Scenario
 from fsw.laws.thetad_batch import BatchedThetaD
 from fsw.plant import Plant
-from sim.harness import (flight_period_ns, load_table_for, settings_of, truth_substeps_of,
-                         weights_of)
-from sim.scenario import Scenario
+from sim.engine.costs import CostTerms, terminal_cost
+from sim.truth.plant_truth import PlantTruthBatch
 
 
 def unsupported_reason(scenario: Scenario) -> str | None:
@@ -62,39 +66,21 @@ def run_batch(scenarios: list[Scenario], gains_path: str | os.PathLike[str]) -> 
     period_ns = flight_period_ns(first)
     substeps = truth_substeps_of(first)
     cycles = first.tf_ns // period_ns
-    n = plant.n
-    y = np.zeros((len(scenarios), n + 2))
-    y[:, :n] = np.stack([np.asarray(s.x0, dtype=float) for s in scenarios])
+    truth = PlantTruthBatch(plant, np.stack([np.asarray(s.x0, dtype=float) for s in scenarios]),
+                            substeps, w.Q, w.R)
     u_max = np.zeros((len(scenarios), plant.m))
-    h = period_ns * 1e-9 / substeps
     rows = np.empty(len(scenarios), dtype=np.int64)
     for k in range(cycles):
         rows.fill(min(k, table.cycles - 1))
-        u, _ = law.step(rows, y[:, :n])
+        u, _ = law.step(rows, truth.x)
         np.maximum(u_max, np.abs(u), out=u_max)
-        half_uru = 0.5 * np.einsum("ki,ij,kj->k", u, w.R, u)
-
-        def deriv(yy: np.ndarray) -> np.ndarray:
-            x = yy[:, :n]
-            out = np.empty_like(yy)
-            out[:, :n] = plant.f_batch(x) + np.einsum("kij,kj->ki", plant.B_batch(x), u)
-            out[:, n] = 0.5 * np.einsum("ki,ij,kj->k", x, w.Q, x)
-            out[:, n + 1] = half_uru
-            return out
-
-        for _ in range(substeps):
-            k1 = deriv(y)
-            k2 = deriv(y + (0.5 * h) * k1)
-            k3 = deriv(y + (0.5 * h) * k2)
-            k4 = deriv(y + h * k3)
-            y = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        truth.propagate(u, period_ns)
+    x_end, state, control = truth.x, truth.state_cost, truth.control_cost
     out = []
     for i in range(len(scenarios)):
-        x_f = y[i, :n]
-        terminal = 0.5 * float(x_f @ w.S_f @ x_f)
-        state, control = float(y[i, n]), float(y[i, n + 1])
-        out.append({"cost": terminal + state + control,
-                    "cost_terms": {"terminal": terminal, "state": state, "control": control},
+        x_f = x_end[i]
+        costs = CostTerms(terminal_cost(w.S_f, x_f), float(state[i]), float(control[i]))
+        out.append({"cost": costs.total, "cost_terms": costs.as_dict(),
                     "u_max_abs": u_max[i].tolist(),
                     "final_state": dict(zip(plant.state_names, x_f.tolist())),
                     "final_state_norm": float(np.linalg.norm(x_f))})

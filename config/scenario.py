@@ -1,6 +1,6 @@
 """Scenarios: a plant plus data (TOML), resolved with command-line overrides and validated.
 
-A scenario is either a built-in name (a TOML file in ``sim/scenarios``) or the path of a Python
+A scenario is either a built-in name (a TOML file in ``config/scenarios``) or the path of a Python
 file defining a :class:`fsw.plant.Plant` subclass (``PLANT = MyPlant``, or the only subclass in
 the file). Values resolve in this order, later winning: the plant's ``defaults``, the scenario
 TOML, then ``--set KEY=VALUE`` overrides (VALUE parsed as TOML).
@@ -23,7 +23,7 @@ from typing import Any, Callable
 import numpy as np
 
 from fsw.budget import OVERRUN_POLICIES
-from sim.pacing import PACING_MODES
+
 from fsw.errors import ConfigError
 from fsw.gains.design import ILL_CONDITIONED_POLICIES
 from fsw.laws.factory import CONTROLLERS
@@ -31,6 +31,9 @@ from fsw.laws.thetad import GUARD_MEASURES, GUARD_POLICIES, KERNELS, UNUSABLE_PO
 from fsw.plant import Plant, validate_plant_class
 
 NS_PER_S = 1_000_000_000
+
+#: How simulated time relates to the wall clock (sim/engine/pacing.py).
+PACING_MODES = ("fast", "realtime", "lockstep")
 
 
 def _is_int(v: Any) -> bool:
@@ -152,7 +155,7 @@ class Scenario:
     @property
     def x0(self) -> np.ndarray | None:
         """Initial state (n,), state units; None when ``x0 = "measured"`` (see
-        :func:`sim.harness.initial_state`)."""
+        :func:`sim.engine.run.initial_state`)."""
         if self.values["x0"] == "measured":
             return None
         return np.asarray(self.values["x0"], dtype=float)
@@ -167,7 +170,7 @@ def _seconds_to_ns(value: float, key: str) -> int:
 
 def builtin_names() -> list[str]:
     """Names of the built-in scenarios."""
-    pkg = resources.files("sim.scenarios")
+    pkg = resources.files("config.scenarios")
     return sorted(p.name[:-5] for p in pkg.iterdir() if p.name.endswith(".toml"))
 
 
@@ -291,7 +294,7 @@ def load_scenario(name_or_path: str, overrides: dict[str, Any] | None = None) ->
             raise ConfigError(f"scenario '{name_or_path}': unknown; built-in scenarios are {names}"
                               + (f" (did you mean '{hint[0]}'?)" if hint else "")
                               + ", or give a plant .py file")
-        res = resources.files("sim.scenarios") / f"{name_or_path}.toml"
+        res = resources.files("config.scenarios") / f"{name_or_path}.toml"
         source = f"{name_or_path}.toml"
         base_values = tomllib.loads(res.read_text())
         base_dir = None

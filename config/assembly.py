@@ -1,0 +1,193 @@
+"""Assembling a run from a scenario: what both the simulator (``sim/``) and replay use.
+
+Everything here reads a validated :class:`~config.scenario.Scenario` and builds flight-side
+objects (weights, θ-D settings, the budget, the executive, the flight segment) or derives the
+run's clock (flight period, cycle count, truth sub-steps). Nothing here touches a truth model:
+that is the simulator's side.
+"""
+
+from __future__ import annotations
+
+import os
+from fractions import Fraction
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from config.scenario import Scenario
+from fsw.budget import CycleBudget
+from fsw.errors import ConfigError
+from fsw.executive import FlightExecutive
+from fsw.flight_software import FlightSoftware
+from fsw.gains import table as gain_table
+from fsw.gains.design import DesignInputs
+from fsw.gains.table import GainTable
+from fsw.laws.thetad import ThetaDSettings
+from fsw.plant import constant_split, evaluate_checked
+from fsw.segment import FlightSegment, SingleVehicle
+from fsw.weights import Weights
+
+#: Builds the budget of one vehicle's flight software: ``budget_for(vehicle, budget_ns)``.
+BudgetFactory = Callable[[str | None, int], CycleBudget]
+
+
+def weights_of(scenario: Scenario) -> Weights:
+    """The validated cost weights of a scenario."""
+    p = scenario.plant
+    return Weights.from_config(scenario["Q"], scenario["R"], scenario["S_f"], p.n, p.m)
+
+
+def settings_of(scenario: Scenario) -> ThetaDSettings:
+    """Online θ-D settings of a scenario."""
+    return ThetaDSettings(n_terms=scenario["n_terms"], theta=float(scenario["theta"]),
+                          guard=scenario["guard"], kernel=scenario["kernel"],
+                          guard_measure=scenario["guard_measure"], unusable=scenario["unusable"])
+
+
+def design_inputs_of(scenario: Scenario, x0: np.ndarray) -> DesignInputs:
+    """The gain-table design inputs of a scenario from the initial flight-model state ``x0``
+    (constant split per its ``split`` key)."""
+    plant = scenario.plant
+    evaluate_checked(plant, x0)
+    if scenario["split"] == "declared":
+        a0, g0 = constant_split(plant, x0)
+    else:
+        _, a0, g0 = evaluate_checked(plant, x0)
+    return DesignInputs(
+        plant_name=plant.name, plant_params=dict(plant.p), a0=a0, g0=g0,
+        weights=weights_of(scenario), dt_ns=scenario.dt_ns, tf_ns=scenario.tf_ns,
+        n_terms=scenario["n_terms"], d_terms=scenario["d_terms"], d_k=scenario["d_k"],
+        d_l=float(scenario["d_l"]), cond_max=float(scenario["cond_max"]),
+        kappa_max=float(scenario["kappa_max"]), ill_conditioned=scenario["ill_conditioned"],
+        schedule=tuple(plant.schedule))
+
+
+def flight_period_ns(scenario: Scenario) -> int:
+    """The flight cycle period, integer ns: 1/``rate``, or the table's dt for time-scheduled
+    plants without a rate (then the two must agree)."""
+    rate = scenario["rate"]
+    time_scheduled = scenario.plant.schedule[0] == "t"
+    if rate == 0:
+        if not time_scheduled:
+            raise ConfigError(f"key 'rate': the plant '{scenario.plant.name}' is scheduled on "
+                              f"{scenario.plant.schedule[0]}; give the flight rate (--rate HZ)")
+        return scenario.dt_ns
+    period = Fraction(10**9) / Fraction(str(rate))
+    if period.denominator != 1:
+        raise ConfigError(f"key 'rate': {rate} Hz has a period of {float(period)} ns, not a whole "
+                          f"number of nanoseconds")
+    if time_scheduled and int(period) != scenario.dt_ns:
+        raise ConfigError(f"key 'rate': {rate} Hz does not match dt = {scenario['dt']} s of the "
+                          f"time-scheduled gain table")
+    return int(period)
+
+
+def max_cycles_of(scenario: Scenario, period_ns: int) -> int:
+    """Cycles to run at most: tf/dt for time-scheduled plants, else ``t_max``/period."""
+    if scenario.plant.schedule[0] == "t":
+        return scenario.tf_ns // period_ns
+    if scenario["t_max"] == 0:
+        raise ConfigError(f"key 't_max': the plant '{scenario.plant.name}' is scheduled on "
+                          f"{scenario.plant.schedule[0]}; give the longest run time in seconds")
+    return int(np.ceil(scenario["t_max"] * 1e9 / period_ns))
+
+
+def truth_substeps_of(scenario: Scenario) -> int:
+    """RK4 steps of the truth per flight cycle: ``truth_rate`` / flight rate when a truth rate is
+    given (it must be an integer multiple of the flight rate), else ``truth_substeps``."""
+    rate = scenario["truth_rate"]
+    if rate == 0:
+        return int(scenario["truth_substeps"])
+    ratio = Fraction(str(rate)) * Fraction(flight_period_ns(scenario), 10**9)
+    if ratio.denominator != 1 or ratio < 1:
+        raise ConfigError(f"key 'truth_rate': {rate} Hz is not an integer multiple of the flight "
+                          f"rate {1e9 / flight_period_ns(scenario):g} Hz")
+    return int(ratio)
+
+
+def optional_rate(scenario: Scenario, key: str) -> float | None:
+    """A rate key in Hz, None for 0 (every cycle)."""
+    return None if scenario[key] == 0 else float(scenario[key])
+
+
+def run_metadata(scenario: Scenario, table: GainTable) -> dict[str, dict[str, str]]:
+    """MCAP metadata records of a run: configuration, gain table, versions, seeds, command line."""
+    import json
+    import subprocess
+    import sys
+
+    import fsw
+    from telemetry.jsonsafe import dumps
+
+    try:
+        revision = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                                  cwd=Path(__file__).resolve().parent, timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        revision = ""
+    return {
+        "run": {"scenario": scenario["scenario"], "controller": scenario["controller"],
+                "source": scenario.source,
+                "config": dumps(scenario.values, sort_keys=True),
+                "gain_table_hash": table.content_hash,
+                "gain_table_meta": json.dumps(table.meta, sort_keys=True),
+                "package_version": fsw.__version__, "source_revision": revision or "unknown",
+                "command_line": " ".join(sys.argv),
+                "sensor_seed": str(scenario["sensor"].get("seed", 0))},
+    }
+
+
+def load_table_for(scenario: Scenario, gains_path: str | os.PathLike[str]) -> GainTable:
+    """Load the gain table the flight software boots from; its grid must be the scenario's."""
+    table = gain_table.load(Path(gains_path))
+    if table.dt_ns != scenario.dt_ns or table.tf_ns != scenario.tf_ns:
+        raise ConfigError(f"gain table '{gains_path}': grid dt={table.dt_ns}, tf={table.tf_ns} "
+                          f"(nano-units) does not match the scenario's dt={scenario.dt_ns}, "
+                          f"tf={scenario.tf_ns}")
+    return table
+
+
+def measured_size(scenario: Scenario) -> int:
+    """Length of the measured vector the flight software receives."""
+    return scenario.plant.measurement_size or scenario.plant.n
+
+
+def _default_budget(scenario: Scenario) -> BudgetFactory:
+    return lambda _vehicle, budget_ns: CycleBudget(budget_ns, scenario["overrun"])
+
+
+def build_executive(scenario: Scenario, table: GainTable, budget: CycleBudget | None = None
+                    ) -> FlightExecutive:
+    """One vehicle's flight side: flight software (law, budget) under its executive, built from
+    the scenario's configuration and the loaded gain table (``budget``: default the scenario's)."""
+    period_ns = flight_period_ns(scenario)
+    if budget is None:
+        budget = CycleBudget(scenario.budget_ns_for(period_ns), scenario["overrun"])
+    fsw = FlightSoftware(scenario.plant, table, scenario["controller"], settings_of(scenario),
+                         budget=budget)
+    try:
+        return FlightExecutive(fsw, optional_rate(scenario, "telemetry_rate"),
+                               optional_rate(scenario, "mode_rate"),
+                               scenario["safe_after_invalid"], period_ns=period_ns)
+    except ConfigError as exc:             # name the scenario key behind the rate group
+        text = str(exc).removeprefix("scheduler: ")
+        key = ("telemetry_rate" if "'telemetry'" in text else
+               "mode_rate" if "'modes'" in text else None)
+        if key is None:
+            raise
+        raise ConfigError(f"key '{key}': {text}") from None
+
+
+def build_flight(scenario: Scenario, table: GainTable,
+                 budget_for: BudgetFactory | None = None) -> FlightSegment:
+    """The whole flight side of a run: one vehicle, or a formation (``kind = "consensus"``),
+    every vehicle's flight software under its own executive. ``budget_for(vehicle, budget_ns)``
+    builds each vehicle's budget (default: the scenario's); verify passes one that replays."""
+    budget_for = budget_for or _default_budget(scenario)
+    budget_ns = scenario.budget_ns_for(flight_period_ns(scenario))
+    if scenario["kind"] == "consensus":
+        from config.consensus import build_formation
+
+        return build_formation(scenario, lambda name: build_executive(
+            scenario, table, budget_for(name, budget_ns)))
+    return SingleVehicle(build_executive(scenario, table, budget_for(None, budget_ns)))

@@ -1,0 +1,194 @@
+"""A leader–follower (consensus) run (seed 4.1): a leader and N followers, each follower's
+flight software its own executive and law instance, all against their own truths, through the
+one cycle engine (:func:`sim.engine.run.execute`).
+
+Per cycle: every satellite's truth is measured by its own sensor (seeded per vehicle); each
+follower's flight software receives its own frame, the leader's broadcast state if it is pinned
+and its neighbours' broadcast states (their measured states of the same cycle, optionally
+delayed), and returns a command; the truths integrate with the commands held. The leader is
+uncontrolled. The gain table is designed once (A0 = the leader's A at t0, shared by all) and every
+follower boots from the same file. Modes, rate groups and the budget apply to every follower.
+
+Costs per follower: ``cost`` is the seed's eq. 4.6 on the follower's own state x_i (the reading
+that reproduces the seed's ~5.1e3); ``cost_docking`` is the same functional on the docking error
+x_i − x_0 (state part by the trapezoidal rule on the cycle samples, control part exact).
+"""
+
+from __future__ import annotations
+
+import os
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from config.assembly import weights_of
+from config.consensus import LEADER, consensus_config
+from config.scenario import Scenario
+from fsw.flight_software import CycleRecord
+from sim.engine.costs import cost_terms_of, terminal_cost
+from sim.engine.loop import LoopRun, VehicleModels
+from sim.engine.run import execute, outputs_of
+
+
+@dataclass
+class ConsensusResult:
+    """Arrays of a consensus run: index 0 of the satellite axis is the leader."""
+
+    scenario: Scenario
+    names: tuple[str, ...]
+    t_ns: np.ndarray                       # (K+1,)
+    x: np.ndarray                          # (K+1, N+1, n) truth states
+    u: np.ndarray                          # (K, N, m) follower commands
+    errors: np.ndarray                     # (K, N, n) consensus errors used
+    records: list[list[CycleRecord]]
+    cost: list[float]
+    cost_terms: list[dict[str, float]]
+    cost_docking: list[float]
+    table_hash: str
+    table_meta: dict
+    length_km: float
+    wall_s: float
+    extra: dict = field(default_factory=dict)
+
+
+def _docking(loop: LoopRun, vehicles: list[VehicleModels], scenario: Scenario
+             ) -> tuple[list[dict[str, float]], list[float], np.ndarray]:
+    """Per follower: J's parts (eq. 4.6 on x_i), J on the docking error x_i − x_0, and the
+    (K+1, N+1, n) states."""
+    w = weights_of(scenario)
+    xs = np.stack([np.asarray(loop.tracks[v.name].truth_state) for v in vehicles], axis=1)
+    dt_s = loop.period_ns * 1e-9
+    terms, docking = [], []
+    for i, v in enumerate(vehicles[1:]):
+        costs = cost_terms_of(v.truth, w.S_f)
+        terms.append(costs.as_dict())
+        d = xs[:, i + 1] - xs[:, 0]
+        integrand = 0.5 * np.einsum("ki,ij,kj->k", d, w.Q, d)
+        state = float(np.sum(0.5 * (integrand[1:] + integrand[:-1])) * dt_s)
+        docking.append(terminal_cost(w.S_f, d[-1]) + state + costs.control)
+    return terms, docking, xs
+
+
+def run_consensus(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool = True,
+                  progress: Callable[[int, int], None] | None = None,
+                  log_path: str | os.PathLike[str] | None = None,
+                  flush_every: int = 100,
+                  rrd_path: str | os.PathLike[str] | None = None,
+                  outputs: dict | None = None) -> ConsensusResult:
+    """Run the leader–follower scenario end to end; with ``log_path``, every cycle of every
+    vehicle goes to that MCAP file (messages carry ``vehicle``)."""
+    cfg = consensus_config(scenario)
+    length_km = float(cfg.get("length_km", 9000.0))
+
+    def outcomes(loop: LoopRun, vehicles: list[VehicleModels]) -> dict:
+        terms, docking, xs = _docking(loop, vehicles, scenario)
+        pos, vel = _docking_errors(xs[-1])
+        return {v.name: {"docking": {"position_error": pos[i], "velocity_error": vel[i],
+                                     "position_error_km": pos[i] * length_km},
+                         "cost": terms[i]["terminal"] + terms[i]["state"] + terms[i]["control"],
+                         "cost_docking": docking[i],
+                         "state_cost": terms[i]["state"], "control_cost": terms[i]["control"]}
+                for i, v in enumerate(vehicles[1:])}
+
+    if outputs is None:
+        outputs = outputs_of(log_path, flush_every, rrd_path=rrd_path)
+    run = execute(scenario, gains_path, design, progress, outputs, outcomes)
+    loop, segment = run.loop, run.segment
+    names = tuple(segment.controlled)
+    terms, docking, xs = _docking(loop, run.vehicles, scenario)
+    executives = [segment.executives[name] for name in names]
+    budgets = [e.fsw.budget for e in executives]
+    return ConsensusResult(
+        scenario=scenario, names=names, t_ns=np.asarray(loop.tracks[LEADER].t_ns, dtype=np.int64),
+        x=xs, u=np.stack([np.asarray(loop.tracks[name].u) for name in names], axis=1),
+        errors=np.asarray(segment.errors),
+        records=[list(e.records) for e in executives],
+        cost=[t["terminal"] + t["state"] + t["control"] for t in terms], cost_terms=terms,
+        cost_docking=docking, table_hash=run.table.content_hash, table_meta=dict(run.table.meta),
+        length_km=length_km, wall_s=loop.wall_s,
+        extra={"faults": run.faults.summary(), "fault_events": run.faults.events,
+               "slips": sum(b.counters.slips for b in budgets),
+               "budget_us": budgets[0].budget_ns / 1e3, "log": run.log,
+               "pacing": scenario["pacing"],
+               "modes": {name: list(e.modes.changes) for name, e in zip(names, executives)}})
+
+
+def _docking_errors(x_f: np.ndarray) -> tuple[list[float], list[float]]:
+    """‖r_i − r_0‖ and ‖v_i − v_0‖ of every follower at the end (length, velocity units)."""
+    pos = [float(np.linalg.norm(x_f[i, :3] - x_f[0, :3])) for i in range(1, x_f.shape[0])]
+    vel = [float(np.linalg.norm(x_f[i, 3:] - x_f[0, 3:])) for i in range(1, x_f.shape[0])]
+    return pos, vel
+
+
+def summarize_consensus(result: ConsensusResult) -> dict[str, Any]:
+    """The JSON summary of a consensus run (common keys as :func:`sim.engine.summary.summarize`)."""
+    sc = result.scenario
+    plant = sc.plant
+    x_f = result.x[-1]
+    pos_err, vel_err = _docking_errors(x_f)
+    step_us = np.array([r.step_ns for recs in result.records for r in recs], dtype=float) / 1e3
+    guards: dict[str, int] = {}
+    for recs in result.records:
+        for r in recs:
+            guards[r.step.guard] = guards.get(r.step.guard, 0) + 1
+    return {
+        "scenario": sc["scenario"],
+        "controller": sc["controller"],
+        "n_terms": int(sc["n_terms"]),
+        "cycles": int(result.u.shape[0]),
+        "dt": sc.dt_ns / 1e9,
+        "tf": sc.tf_ns / 1e9,
+        "followers": list(result.names),
+        "cost": result.cost,
+        "cost_terms": result.cost_terms,
+        "cost_docking": result.cost_docking,
+        "docking": {"position_error": pos_err, "velocity_error": vel_err,
+                    "position_error_km": [e * result.length_km for e in pos_err]},
+        "final_state": {name: dict(zip(plant.state_names, x_f[i + 1].tolist()))
+                        for i, name in enumerate(result.names)},
+        "u0": result.u[0].tolist(),
+        "u_max_abs": np.max(np.abs(result.u), axis=(0, 2)).tolist(),
+        "timing": {"median_us": float(np.median(step_us)), "p99_us": float(np.percentile(step_us, 99)),
+                   "max_us": float(np.max(step_us)), "run_wall_s": result.wall_s,
+                   "slips": int(result.extra.get("slips", 0)),
+                   "budget_us": result.extra.get("budget_us"),
+                   "loop_wall_s": result.wall_s,
+                   "pacing": result.extra.get("pacing", "fast")},
+        "guard": dict(sorted(guards.items())),
+        "gain_table": {"hash": result.table_hash,
+                       "unusable_cycles": int(result.table_meta.get("unusable_cycles", 0))},
+        "faults": result.extra.get("faults", []),
+        "fault_events": [{"cycle": c, "t": t / 1e9, "detail": d}
+                         for c, t, d in result.extra.get("fault_events", [])],
+        "events": dict(sorted(Counter(r.event for recs in result.records for r in recs).items())),
+        "log": result.extra.get("log", {}),
+        "config": sc.values,
+    }
+
+
+def format_consensus_text(summary: dict[str, Any]) -> str:
+    """A readable table of :func:`summarize_consensus`'s output."""
+    import io
+
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"thetad run: {summary['scenario']} / {summary['controller']} "
+                        f"({summary['cycles']} cycles x {summary['dt']:g} TU)", title_justify="left")
+    for col in ("follower", "cost J (eq. 4.6)", "J on docking error", "position error",
+                "position error km", "velocity error", "max |u|"):
+        table.add_column(col, justify="right")
+    d = summary["docking"]
+    for i, name in enumerate(summary["followers"]):
+        table.add_row(name, f"{summary['cost'][i]:.6g}", f"{summary['cost_docking'][i]:.6g}",
+                      f"{d['position_error'][i]:.3g}", f"{d['position_error_km'][i]:.3g}",
+                      f"{d['velocity_error'][i]:.3g}", f"{summary['u_max_abs'][i]:.4g}")
+    t = summary["timing"]
+    buf = io.StringIO()
+    console = Console(file=buf, width=120, no_color=True, highlight=False)
+    console.print(table)
+    console.print(f"step time median {t['median_us']:.1f} us, p99 {t['p99_us']:.1f} us; "
+                  f"run {t['run_wall_s']:.2f} s wall; guard {summary['guard']}")
+    return buf.getvalue().rstrip("\n")

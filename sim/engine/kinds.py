@@ -1,0 +1,41 @@
+"""Run kinds: how a scenario's ``kind`` is run, summarized and printed (the one place that
+tells single-vehicle runs from formations).
+
+| kind | runner | summary | text |
+|---|---|---|---|
+| ``single`` | :func:`sim.engine.run.run_scenario` | :func:`sim.engine.summary.summarize` | :func:`sim.engine.summary.format_text` |
+| ``consensus`` | :func:`sim.engine.formation_run.run_consensus` | :func:`sim.engine.formation_run.summarize_consensus` | :func:`sim.engine.formation_run.format_consensus_text` |
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any, Callable, Mapping
+
+from config.scenario import Scenario
+
+
+def run_and_summarize(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool = True,
+                      progress: Callable[[int, int], None] | None = None,
+                      outputs: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, Any]:
+    """Run the scenario with the observers ``outputs`` and return its JSON summary."""
+    run, summarize, _ = _kind(scenario)
+    return summarize(run(scenario, gains_path, design=design, progress=progress,
+                         outputs=dict(outputs or {})))
+
+
+def format_summary(scenario: Scenario, summary: dict[str, Any]) -> str:
+    """The human-readable table of a summary of this scenario's kind."""
+    return _kind(scenario)[2](summary)
+
+
+def _kind(scenario: Scenario):
+    if scenario["kind"] == "consensus":
+        from sim.engine.formation_run import (format_consensus_text, run_consensus,
+                                              summarize_consensus)
+
+        return run_consensus, summarize_consensus, format_consensus_text
+    from sim.engine.run import run_scenario
+    from sim.engine.summary import format_text, summarize
+
+    return run_scenario, summarize, format_text

@@ -1,0 +1,206 @@
+"""The cycle engine: the one loop every run mode goes through.
+
+Per cycle k (t_k = k·period, integer ns), for every vehicle in order:
+
+1. the pacer waits for cycle k's wall instant (``realtime``; nothing in ``fast``/``lockstep``);
+2. fault windows that open or close are announced to the observers;
+3. each vehicle's truth is measured and its sensor makes the frame (sensor faults applied to
+   controlled vehicles);
+4. the **link** hands the frames to the flight segment and returns its commands (a direct call,
+   a worker thread in lockstep, or MAVLink datagrams to another process);
+5. each controlled vehicle's actuator turns its command into the input the truth integrates
+   (actuator faults applied); an uncontrolled vehicle integrates zero input; every truth
+   advances one period;
+6. the **observers** (MCAP log, Rerun file or live stream, MAVLink framing …) are handed the
+   cycle, after the flight step: nothing they do is inside the measured control step.
+
+The run ends after ``max_cycles`` or when any truth is done (touchdown, envelope exit). The loop
+keeps, per vehicle, what the run summary needs (:class:`Track`); what the flight software did is
+in its executives' records.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping, Protocol, Sequence
+
+import numpy as np
+
+from fsw.flight_software import CycleRecord
+from fsw.interfaces import ActuatorCommand, SensorFrame
+from sim.engine.pacing import Pacer
+from sim.environment.actuators import ActuatorModel
+from sim.environment.faults import FaultPlan
+from sim.environment.sensors import SensorModel
+from sim.truth import TruthModel
+
+Vehicle = str | None
+
+
+@dataclass
+class VehicleModels:
+    """One vehicle's truth-side models. ``actuator`` None: the vehicle is not controlled (it
+    integrates a zero input of ``m`` entries)."""
+
+    name: Vehicle
+    truth: TruthModel
+    sensor: SensorModel
+    actuator: ActuatorModel | None
+    m: int
+
+
+@dataclass(frozen=True)
+class VehicleCycle:
+    """What one vehicle did in one cycle, as observers see it.
+
+    ``truth_state`` and ``x_measured`` are taken at the cycle's start (before propagation);
+    ``command``/``u_applied``/``record`` are None for an uncontrolled vehicle, and ``record`` is
+    None when the flight software runs behind a link that does not return it (another process).
+    """
+
+    name: Vehicle
+    truth: TruthModel
+    truth_state: np.ndarray
+    x_measured: np.ndarray
+    frame: SensorFrame
+    command: ActuatorCommand | None
+    u_applied: np.ndarray | None
+    record: CycleRecord | None
+
+
+class Link(Protocol):
+    """How the engine reaches the flight segment."""
+
+    def exchange(self, frames: Mapping[Vehicle, SensorFrame], k: int
+                 ) -> dict[Vehicle, ActuatorCommand]:
+        """The frames of cycle ``k`` in, the commands of the controlled vehicles out."""
+        ...
+
+    def record(self, vehicle: Vehicle) -> CycleRecord | None:
+        """The vehicle's latest cycle record, when the flight side is in this process."""
+        ...
+
+    def inject_load(self, vehicle: Vehicle, ns: int) -> None:
+        """Fault injection: busy time added inside the vehicle's measured step."""
+        ...
+
+    def stats(self) -> dict[str, Any]:
+        ...
+
+    def close(self) -> None:
+        ...
+
+
+class Observer(Protocol):
+    """A sink of the run's cycles (see sim/engine/observers)."""
+
+    def on_cycle(self, k: int, t_ns: int, cycle: Sequence[VehicleCycle]) -> None:
+        ...
+
+    def on_event(self, k: int, t_ns: int, kind: str, detail: str,
+                 vehicle: Vehicle = None) -> None:
+        ...
+
+    def finish(self, run: "LoopRun", outcomes: Mapping[Vehicle, dict]) -> dict[str, Any]:
+        """After the last cycle: publish the outcomes; returns what the summary's ``log`` gets."""
+        ...
+
+    def close(self) -> None:
+        """Release files, sockets and threads (always called, also after a failure)."""
+        ...
+
+
+@dataclass
+class Track:
+    """One vehicle over the run: cycle-start values (and the end as the last entry of the
+    state arrays), its commands and the inputs its truth integrated."""
+
+    t_ns: list[int] = field(default_factory=list)
+    x: list[np.ndarray] = field(default_factory=list)
+    truth_state: list[np.ndarray] = field(default_factory=list)
+    schedule: list[float] = field(default_factory=list)
+    u: list[np.ndarray] = field(default_factory=list)
+    u_applied: list[np.ndarray] = field(default_factory=list)
+
+
+@dataclass
+class LoopRun:
+    """What the loop measured."""
+
+    cycles: int
+    period_ns: int
+    tracks: dict[Vehicle, Track]
+    wall_s: float
+    pacing_stats: dict[str, Any]
+    link_stats: dict[str, Any]
+
+
+def run_loop(vehicles: Sequence[VehicleModels], link: Link, period_ns: int, max_cycles: int,
+             faults: FaultPlan, pacer: Pacer | None = None,
+             observers: Sequence[Observer] = (),
+             progress: Callable[[int, int], None] | None = None) -> LoopRun:
+    """Run the cycles (module docstring). Observers are not closed here (the caller owns them)."""
+    tracks = {v.name: Track() for v in vehicles}
+    zeros = {v.name: np.zeros(v.m) for v in vehicles}
+    every = max(1, max_cycles // 200)
+    if pacer is not None:
+        pacer.start()
+    t_start = time.perf_counter()
+    k = 0
+    while k < max_cycles and not any(v.truth.done for v in vehicles):
+        if pacer is not None:
+            pacer.wait(k)
+        t_k = k * period_ns
+        for detail in faults.transitions(k, t_k):
+            for obs in observers:
+                obs.on_event(k, t_k, "fault", detail)
+        frames: dict[Vehicle, SensorFrame] = {}
+        starts = []
+        for v in vehicles:
+            x_meas, schedule = v.truth.measurement()
+            state = v.truth.state
+            tr = tracks[v.name]
+            tr.t_ns.append(t_k)
+            tr.x.append(x_meas)
+            tr.truth_state.append(state)
+            tr.schedule.append(np.nan if schedule is None else schedule)
+            frame = v.sensor.measure(t_k, x_meas, schedule)
+            if v.actuator is not None:
+                frame = faults.sensor(frame, v.name)
+                link.inject_load(v.name, faults.load_ns(t_k, v.name))
+            frames[v.name] = frame
+            starts.append((state, x_meas))
+        commands = link.exchange(frames, k)
+        cycle = []
+        for v, (state, x_meas) in zip(vehicles, starts):
+            tr = tracks[v.name]
+            if v.actuator is None:
+                command = u_k = None
+                v.truth.propagate(zeros[v.name], period_ns)
+            else:
+                command = commands[v.name]
+                before = tr.u_applied[-1] if tr.u_applied else zeros[v.name]
+                u_k = faults.actuator(t_k, v.actuator.apply(command.u, period_ns), before, v.name)
+                tr.u.append(command.u)
+                tr.u_applied.append(u_k)
+                v.truth.propagate(u_k, period_ns)
+            cycle.append(VehicleCycle(v.name, v.truth, state, x_meas, frames[v.name], command, u_k,
+                                      link.record(v.name) if command is not None else None))
+        for obs in observers:
+            obs.on_cycle(k, t_k, cycle)
+        faults.after_cycle(k)
+        k += 1
+        if progress is not None and (k % every == 0 or k == max_cycles
+                                     or any(v.truth.done for v in vehicles)):
+            progress(k, max_cycles)
+    wall_s = time.perf_counter() - t_start
+    for v in vehicles:                       # the end state closes every track
+        tr = tracks[v.name]
+        tr.t_ns.append(k * period_ns)
+        tr.x.append(v.truth.measurement()[0])
+        tr.truth_state.append(v.truth.state)
+    return LoopRun(cycles=k, period_ns=period_ns, tracks=tracks, wall_s=wall_s,
+                   pacing_stats=pacer.stats(k) if pacer is not None else {},
+                   link_stats=link.stats())
+

@@ -1,0 +1,99 @@
+"""Observers: the sinks a run's cycles are handed to (:class:`sim.engine.loop.Observer`).
+
+Each observer is one file here and one line in :data:`OBSERVERS`. A run's ``outputs`` name the
+observers to attach and their settings, e.g. ``{"mcap": {"path": "run.mcap", "flush_every":
+100}, "rrd": {"path": "run.rrd"}}``. Every observer's :meth:`check` runs before the first one
+opens a file, socket or thread, so bad settings leave nothing half-written behind.
+
+| key | observer | settings |
+|---|---|---|
+| ``mcap`` | :class:`~sim.engine.observers.mcap.McapObserver` | ``path``, ``flush_every`` |
+| ``rrd`` | :class:`~sim.engine.observers.rerun_file.RrdObserver` | ``path`` |
+| ``rerun_live`` | :class:`~sim.engine.observers.rerun_live.RerunLiveObserver` | ``url``, ``every`` |
+| ``mavlink`` | :class:`~sim.engine.observers.mavlink.MavlinkObserver` | ``target`` |
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+from config.scenario import Scenario
+from fsw.errors import ConfigError
+from fsw.gains.table import GainTable
+from sim.engine.loop import Observer, Vehicle, VehicleModels
+
+
+@dataclass(frozen=True)
+class VehicleInfo:
+    """What an observer knows of one vehicle before the run."""
+
+    name: Vehicle
+    controlled: bool
+    truth_names: tuple[str, ...]
+    truth_frame: str
+
+
+@dataclass(frozen=True)
+class RunContext:
+    """What an observer is opened with."""
+
+    scenario: Scenario
+    table: GainTable
+    gains_path: Path
+    vehicles: tuple[VehicleInfo, ...]
+    budget_ns: int
+    outputs: Mapping[str, Mapping[str, Any]]
+
+    @property
+    def multi_vehicle(self) -> bool:
+        return len(self.vehicles) > 1
+
+    @classmethod
+    def of(cls, scenario: Scenario, table: GainTable, gains_path, vehicles: list[VehicleModels],
+           budget_ns: int, outputs: Mapping[str, Mapping[str, Any]]) -> "RunContext":
+        info = tuple(VehicleInfo(v.name, v.actuator is not None, tuple(v.truth.state_names),
+                                 getattr(v.truth, "frame", "plant")) for v in vehicles)
+        return cls(scenario, table, Path(gains_path), info, budget_ns, outputs)
+
+
+def _registry() -> dict[str, type]:
+    from sim.engine.observers.mavlink import MavlinkObserver
+    from sim.engine.observers.mcap import McapObserver
+    from sim.engine.observers.rerun_file import RrdObserver
+    from sim.engine.observers.rerun_live import RerunLiveObserver
+
+    # finish order: the MCAP log first (a multi-vehicle .rrd is made from it)
+    return {"mcap": McapObserver, "mavlink": MavlinkObserver, "rerun_live": RerunLiveObserver,
+            "rrd": RrdObserver}
+
+
+#: Observer keys, in the order they are opened and finished.
+OBSERVERS = ("mcap", "mavlink", "rerun_live", "rrd")
+
+
+def build_observers(ctx: RunContext) -> list[Observer]:
+    """Check every requested observer's settings, then open them in :data:`OBSERVERS` order.
+
+    Raises
+    ------
+    ConfigError
+        An unknown output key or bad settings (nothing has been opened then).
+    """
+    registry = _registry()
+    unknown = sorted(set(ctx.outputs) - set(registry))
+    if unknown:
+        raise ConfigError(f"outputs: unknown {unknown}; known: {list(OBSERVERS)}")
+    chosen = [(key, registry[key]) for key in OBSERVERS if key in ctx.outputs]
+    for key, cls in chosen:
+        cls.check(ctx.outputs[key], ctx)
+    opened: list[Observer] = []
+    try:
+        for key, cls in chosen:
+            opened.append(cls(ctx.outputs[key], ctx))
+    except BaseException:
+        for obs in opened:
+            obs.close()
+        raise
+    return opened

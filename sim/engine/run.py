@@ -1,0 +1,341 @@
+"""One run of a scenario: flight software against its truth, through the one cycle engine.
+
+Per cycle k (t_k = k·dt, integer ns): the sensor turns the truth state into a
+:class:`~fsw.interfaces.SensorFrame`; the flight software returns an
+:class:`~fsw.interfaces.ActuatorCommand`; the truth integrates over [t_k, t_k+1] with the command
+held (:mod:`sim.engine.loop`). The flight software boots from the gain-table file the design step
+wrote; it never sees the truth object. Single-vehicle and formation (consensus) runs both go
+through :func:`execute`; :func:`run_scenario` and :func:`sim.engine.formation_run.run_consensus`
+shape its result.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from config.assembly import (build_flight, design_inputs_of, flight_period_ns, load_table_for,
+                             max_cycles_of, measured_size, truth_substeps_of, weights_of)
+from config.scenario import Scenario
+from fsw.budget import BudgetCounters, BudgetEvent
+from fsw.errors import ConfigError
+from fsw.executive import TelemetrySample
+from fsw.gains import table as gain_table
+from fsw.gains.design import design_gain_table
+from fsw.gains.table import GainTable
+from fsw.interfaces import SensorFrame
+from fsw.modes import ModeChange
+from fsw.segment import FlightSegment
+from sim.engine.costs import cost_terms_of
+from sim.engine.links import DirectLink, ThreadLockstep
+from sim.engine.loop import LoopRun, VehicleModels, run_loop
+from sim.engine.observers import RunContext, build_observers
+from sim.engine.pacing import Pacer
+from sim.environment.actuators import ActuatorModel
+from sim.environment.faults import FaultPlan
+from sim.environment.sensors import SensorModel
+from sim.truth import truth_class
+
+@dataclass
+class RunResult:
+    """Everything one run produced, as arrays over cycles.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    table_hash : str
+        Content hash of the gain table the flight software booted from.
+    t_ns : (N+1,) int64
+        Cycle times, nanoseconds (the last is tf).
+    x : (N+1, n_meas)
+        What the sensor measured, noise-free (the flight-model state for most plants), at each
+        cycle start and at the end.
+    x_final : (n,)
+        The flight-model state at the end (touchdown for the RLV), for the terminal cost.
+    u : (N, m)
+        Commands (as the flight software issued them).
+    u_applied : (N, m)
+        Inputs the truth integrated (after the actuator model).
+    contributions : (N, n_terms, m)
+        Per-term shares of each command.
+    terms_used : (N,) int
+    guard : list of str
+        Guard code of each cycle.
+    events : list of str
+        Flight-software event code of each cycle.
+    step_ns : (N,) int64
+        Measured control-step time per cycle.
+    state_cost, control_cost, terminal_cost : float
+        ½∫xᵀQx dt, ½∫uᵀRu dt, ½ x(tf)ᵀ S_f x(tf).
+    """
+
+    scenario: Scenario
+    table_hash: str
+    table_meta: dict
+    t_ns: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    contributions: np.ndarray
+    terms_used: np.ndarray
+    guard: list[str]
+    events: list[str]
+    step_ns: np.ndarray
+    state_cost: float
+    control_cost: float
+    terminal_cost: float
+    lyap_cond_max: float
+    budget_ns: int = 0
+    budget_counters: BudgetCounters | None = None
+    budget_events: list[BudgetEvent] | None = None
+    terms_planned: np.ndarray | None = None
+    u_applied: np.ndarray | None = None
+    pacing: str = "fast"
+    pacing_stats: dict = field(default_factory=dict)
+    mode_changes: list[ModeChange] = field(default_factory=list)
+    telemetry: list[TelemetrySample] = field(default_factory=list)
+    truth_substeps: int = 1
+    period_ns: int = 0
+    truth_state: np.ndarray | None = None
+    truth_state_names: tuple[str, ...] = ()
+    truth_state_units: tuple[str, ...] = ()
+    schedule: np.ndarray | None = None
+    outcome: dict = field(default_factory=dict)
+    x_final: np.ndarray | None = None
+    log: dict = field(default_factory=dict)
+    faults: list[dict] = field(default_factory=list)
+    fault_events: list[tuple[int, int, str]] = field(default_factory=list)
+    loop_wall_s: float = 0.0
+
+    @property
+    def cost(self) -> float:
+        """J = ½ x(tf)ᵀ S_f x(tf) + ½ ∫ (xᵀ Q x + uᵀ R u) dt."""
+        return self.terminal_cost + self.state_cost + self.control_cost
+
+
+def make_truth(scenario: Scenario, substeps: int | None = None, x0: np.ndarray | None = None):
+    """The scenario's truth model, built from its configuration (``x0``: another initial state,
+    for a formation's followers)."""
+    w = weights_of(scenario)
+    return truth_class(scenario["truth"]).from_scenario(
+        scenario.plant, scenario.x0 if x0 is None else x0, float(scenario["tf"]),
+        truth_substeps_of(scenario) if substeps is None else substeps, w.Q, w.R,
+        scenario["truth_params"])
+
+
+def initial_state(scenario: Scenario) -> np.ndarray:
+    """x0 of the flight model: the configured one, or (``x0 = "measured"``) the plant's state for
+    the truth's first, noise-free measurement (what Algorithm 1's x_initial is at t0)."""
+    if scenario.x0 is not None:
+        return scenario.x0
+    measured, schedule = make_truth(scenario, substeps=1).measurement()
+    return np.asarray(scenario.plant.prepare(SensorFrame(0, measured, True, schedule)), dtype=float)
+
+
+def design_for(scenario: Scenario) -> GainTable:
+    """Design the scenario's gain table (offline)."""
+    return design_gain_table(design_inputs_of(scenario, initial_state(scenario)))
+
+
+def vehicles_of(scenario: Scenario) -> list[VehicleModels]:
+    """Every vehicle's truth, sensor and actuator: the one vehicle of a plant scenario, or the
+    leader (uncontrolled) and the followers of a formation. Sensor seeds are ``sensor.seed + i``
+    for vehicle i (the leader is 0)."""
+    plant = scenario.plant
+    substeps = truth_substeps_of(scenario)
+    sensor_cfg = dict(scenario["sensor"])
+    if scenario["kind"] != "consensus":
+        return [VehicleModels(None, make_truth(scenario, substeps),
+                              SensorModel.from_config(measured_size(scenario), sensor_cfg),
+                              ActuatorModel.from_config(plant.m, scenario["actuator"]), plant.m)]
+    from config.consensus import LEADER, follower_names, follower_states
+
+    seed = int(sensor_cfg.pop("seed", 0))
+    names = follower_names(scenario)
+    states = follower_states(scenario)
+    sensor = [SensorModel.from_config(plant.n, {**sensor_cfg, "seed": seed + i})
+              for i in range(len(names) + 1)]
+    return ([VehicleModels(LEADER, make_truth(scenario, substeps), sensor[0], None, plant.m)]
+            + [VehicleModels(name, make_truth(scenario, substeps, x), sensor[i + 1],
+                             ActuatorModel.from_config(plant.m, scenario["actuator"]), plant.m)
+               for i, (name, x) in enumerate(zip(names, states))])
+
+
+@dataclass
+class Execution:
+    """What :func:`execute` ran: the loop's tracks, the flight segment (its executives hold the
+    records), the truths, the faults and what each observer reported (``log``)."""
+
+    scenario: Scenario
+    table: GainTable
+    loop: LoopRun
+    segment: FlightSegment
+    vehicles: list[VehicleModels]
+    faults: FaultPlan
+    log: dict[str, Any]
+
+
+def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool = True,
+            progress: Callable[[int, int], None] | None = None,
+            outputs: Mapping[str, Mapping[str, Any]] | None = None,
+            outcomes: Callable[[LoopRun, list[VehicleModels]], dict] | None = None) -> Execution:
+    """Run a scenario through the engine: design (or load) the gain table, build the flight
+    segment, the vehicles, the link (per ``pacing``) and the observers (per ``outputs``), run
+    the cycles, publish the flight software's events and the ``outcomes(loop, vehicles)`` (by
+    vehicle), and close everything.
+
+    Raises
+    ------
+    ConfigError
+        Bad configuration (before the run starts: nothing is opened).
+    LockstepTimeout
+        In lockstep pacing, when the flight side does not answer in time (the run is aborted).
+    """
+    outputs = dict(outputs or {})
+    period_ns = flight_period_ns(scenario)
+    if design:
+        gain_table.save(design_for(scenario), gains_path)
+    table = load_table_for(scenario, gains_path)
+    segment = build_flight(scenario, table)
+    vehicles = vehicles_of(scenario)
+    max_cycles = max_cycles_of(scenario, period_ns)
+    pacer = Pacer(scenario["pacing"], period_ns, float(scenario["accel"]),
+                  float(scenario["late_fraction"]), max_cycles)
+    names = [v.name for v in vehicles if v.actuator is not None]
+    faults = FaultPlan(scenario["faults"], measured_size(scenario),
+                       names if scenario["kind"] == "consensus" else None)
+    ctx = RunContext.of(scenario, table, gains_path, vehicles,
+                        scenario.budget_ns_for(period_ns), outputs)
+    observers = build_observers(ctx)       # every check before the first file, socket or thread
+    link = (ThreadLockstep(segment, float(scenario["lockstep_timeout_s"]))
+            if scenario["pacing"] == "lockstep" else DirectLink(segment))
+    log: dict[str, Any] = {}
+    try:
+        loop = run_loop(vehicles, link, period_ns, max_cycles, faults, pacer, observers, progress)
+        for vehicle in segment.controlled:
+            for cycle, t_ns, kind, detail in segment.executives[vehicle].events():
+                for obs in observers:
+                    obs.on_event(cycle, t_ns, kind, detail, vehicle)
+        by_vehicle = outcomes(loop, vehicles) if outcomes is not None else {}
+        for obs in observers:
+            log.update(obs.finish(loop, by_vehicle))
+    finally:
+        link.close()
+        for obs in observers:
+            obs.close()
+    return Execution(scenario, table, loop, segment, vehicles, faults, log)
+
+
+def _single_outcome(loop: LoopRun, vehicles: list[VehicleModels]) -> dict:
+    truth = vehicles[0].truth
+    return {None: {**truth.outcome(), "state_cost": truth.state_cost,
+                   "control_cost": truth.control_cost}}
+
+
+def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
+                 design: bool = True,
+                 progress: Callable[[int, int], None] | None = None,
+                 log_path: str | os.PathLike[str] | None = None,
+                 flush_every: int = 100,
+                 mavlink_tlog: str | os.PathLike[str] | None = None,
+                 mavlink: str | None = None,
+                 rerun_connect: str | None = None,
+                 rerun_every: int = 1,
+                 rrd_path: str | os.PathLike[str] | None = None,
+                 outputs: Mapping[str, Mapping[str, Any]] | None = None) -> RunResult:
+    """Run one single-vehicle scenario end to end.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    gains_path : path-like
+        Where the gain table is written (``design=True``) or read from (``design=False``).
+        The flight software always boots from this file.
+    design : bool
+        Design the table and write it first.
+    progress : callable, optional
+        Called as ``progress(done_cycles, total_cycles)`` now and then.
+    log_path : path-like, optional
+        Write every cycle to this MCAP file (flushed every ``flush_every`` cycles).
+    mavlink_tlog : path-like, optional
+        Frame every command as MAVLink 2 HIL_ACTUATOR_CONTROLS into this .tlog.
+    mavlink : str, optional
+        The same onto ``"tlog:PATH"`` or ``"udp:HOST:PORT"`` (non-blocking; drops counted).
+    rerun_connect : str, optional
+        Stream every ``rerun_every``-th cycle live to the Rerun viewer at this gRPC URL, from a
+        background thread (rows it cannot take are dropped and counted, never waited for).
+    rrd_path : path-like, optional
+        Save a Rerun recording of the run.
+
+    outputs : mapping, optional
+        The observers to attach (:mod:`sim.engine.observers`); the keyword arguments above are
+        a shorthand for it (:func:`outputs_of`).
+
+    Raises
+    ------
+    ConfigError
+        Bad configuration (before the run starts).
+    LockstepTimeout
+        In lockstep pacing, when the flight side does not answer in time (the run is aborted).
+    """
+    if mavlink_tlog is not None:
+        mavlink = f"tlog:{mavlink_tlog}"
+    if outputs is None:
+        outputs = outputs_of(log_path, flush_every, mavlink, rerun_connect, rerun_every, rrd_path)
+    run = execute(scenario, gains_path, design, progress, outputs, _single_outcome)
+    return result_of(run)
+
+
+def outputs_of(log_path=None, flush_every: int = 100, mavlink: str | None = None,
+               rerun_connect: str | None = None, rerun_every: int = 1,
+               rrd_path=None) -> dict[str, dict[str, Any]]:
+    """The observers' configuration for these outputs (None: not attached)."""
+    if isinstance(rerun_every, bool) or not isinstance(rerun_every, int) or rerun_every < 1:
+        raise ConfigError(f"rerun decimation {rerun_every}: expected an integer >= 1")
+    outputs: dict[str, dict[str, Any]] = {}
+    if log_path is not None:
+        outputs["mcap"] = {"path": log_path, "flush_every": flush_every}
+    if mavlink is not None:
+        outputs["mavlink"] = {"target": mavlink}
+    if rerun_connect is not None:
+        outputs["rerun_live"] = {"url": rerun_connect, "every": rerun_every}
+    if rrd_path is not None:
+        outputs["rrd"] = {"path": rrd_path}
+    return outputs
+
+
+def result_of(run: Execution) -> RunResult:
+    """The :class:`RunResult` of a single-vehicle execution."""
+    scenario, table, loop = run.scenario, run.table, run.loop
+    executive = run.segment.executives[None]
+    budget = executive.fsw.budget
+    truth = run.vehicles[0].truth
+    track = loop.tracks[None]
+    records = executive.records
+    costs = cost_terms_of(truth, weights_of(scenario).S_f)
+    finite_cond = table.lyap_cond[np.isfinite(table.lyap_cond)]
+    return RunResult(
+        scenario=scenario, table_hash=table.content_hash, table_meta=dict(table.meta),
+        t_ns=np.asarray(track.t_ns, dtype=np.int64), x=np.asarray(track.x),
+        u=np.array([r.step.u for r in records]),
+        contributions=np.array([r.step.contributions for r in records]),
+        terms_used=np.array([r.step.terms_used for r in records], dtype=np.int64),
+        guard=[r.step.guard for r in records], events=[r.event for r in records],
+        step_ns=np.array([r.step_ns for r in records], dtype=np.int64),
+        state_cost=costs.state, control_cost=costs.control, terminal_cost=costs.terminal,
+        lyap_cond_max=float(finite_cond.max()) if finite_cond.size else float("inf"),
+        budget_ns=budget.budget_ns, budget_counters=budget.counters, budget_events=budget.events,
+        terms_planned=np.array([r.terms_planned for r in records], dtype=np.int64),
+        u_applied=np.asarray(track.u_applied), pacing=scenario["pacing"],
+        pacing_stats={**loop.pacing_stats, **loop.link_stats},
+        mode_changes=list(executive.modes.changes), telemetry=list(executive.telemetry),
+        truth_substeps=truth_substeps_of(scenario), period_ns=loop.period_ns,
+        truth_state=np.asarray(track.truth_state),
+        truth_state_names=tuple(truth.state_names), truth_state_units=tuple(truth.state_units),
+        schedule=np.asarray(track.schedule),
+        outcome=truth.outcome(), x_final=np.asarray(truth.terminal_state()),
+        faults=run.faults.summary(), fault_events=run.faults.events, log=run.log,
+        loop_wall_s=loop.wall_s)
