@@ -35,14 +35,14 @@ BudgetFactory = Callable[[str | None, int], CycleBudget]
 def weights_of(scenario: Scenario) -> Weights:
     """The validated cost weights of a scenario."""
     p = scenario.plant
-    return Weights.from_config(scenario["Q"], scenario["R"], scenario["S_f"], p.n, p.m)
+    return Weights.from_config(scenario.cfg.Q, scenario.cfg.R, scenario.cfg.S_f, p.n, p.m)
 
 
 def settings_of(scenario: Scenario) -> ThetaDSettings:
     """Online θ-D settings of a scenario."""
-    return ThetaDSettings(n_terms=scenario["n_terms"], theta=float(scenario["theta"]),
-                          guard=scenario["guard"], kernel=scenario["kernel"],
-                          guard_measure=scenario["guard_measure"], unusable=scenario["unusable"])
+    return ThetaDSettings(n_terms=scenario.cfg.n_terms, theta=float(scenario.cfg.theta),
+                          guard=scenario.cfg.guard, kernel=scenario.cfg.kernel,
+                          guard_measure=scenario.cfg.guard_measure, unusable=scenario.cfg.unusable)
 
 
 def design_inputs_of(scenario: Scenario, x0: np.ndarray) -> DesignInputs:
@@ -50,23 +50,23 @@ def design_inputs_of(scenario: Scenario, x0: np.ndarray) -> DesignInputs:
     (constant split per its ``split`` key)."""
     plant = scenario.plant
     evaluate_checked(plant, x0)
-    if scenario["split"] == "declared":
+    if scenario.cfg.split == "declared":
         a0, g0 = constant_split(plant, x0)
     else:
         _, a0, g0 = evaluate_checked(plant, x0)
     return DesignInputs(
         plant_name=plant.name, plant_params=dict(plant.p), a0=a0, g0=g0,
         weights=weights_of(scenario), dt_ns=scenario.dt_ns, tf_ns=scenario.tf_ns,
-        n_terms=scenario["n_terms"], d_terms=scenario["d_terms"], d_k=scenario["d_k"],
-        d_l=float(scenario["d_l"]), cond_max=float(scenario["cond_max"]),
-        kappa_max=float(scenario["kappa_max"]), ill_conditioned=scenario["ill_conditioned"],
+        n_terms=scenario.cfg.n_terms, d_terms=scenario.cfg.d_terms, d_k=scenario.cfg.d_k,
+        d_l=float(scenario.cfg.d_l), cond_max=float(scenario.cfg.cond_max),
+        kappa_max=float(scenario.cfg.kappa_max), ill_conditioned=scenario.cfg.ill_conditioned,
         schedule=tuple(plant.schedule))
 
 
 def flight_period_ns(scenario: Scenario) -> int:
     """The flight cycle period, integer ns: 1/``rate``, or the table's dt for time-scheduled
     plants without a rate (then the two must agree)."""
-    rate = scenario["rate"]
+    rate = scenario.cfg.rate
     time_scheduled = scenario.plant.schedule[0] == "t"
     if rate == 0:
         if not time_scheduled:
@@ -87,18 +87,18 @@ def max_cycles_of(scenario: Scenario, period_ns: int) -> int:
     """Cycles to run at most: tf/dt for time-scheduled plants, else ``t_max``/period."""
     if scenario.plant.schedule[0] == "t":
         return scenario.tf_ns // period_ns
-    if scenario["t_max"] == 0:
+    if scenario.cfg.t_max == 0:
         raise ConfigError(f"key 't_max': the plant '{scenario.plant.name}' is scheduled on "
                           f"{scenario.plant.schedule[0]}; give the longest run time in seconds")
-    return int(np.ceil(scenario["t_max"] * 1e9 / period_ns))
+    return int(np.ceil(scenario.cfg.t_max * 1e9 / period_ns))
 
 
 def truth_substeps_of(scenario: Scenario) -> int:
     """RK4 steps of the truth per flight cycle: ``truth_rate`` / flight rate when a truth rate is
     given (it must be an integer multiple of the flight rate), else ``truth_substeps``."""
-    rate = scenario["truth_rate"]
+    rate = scenario.cfg.truth_rate
     if rate == 0:
-        return int(scenario["truth_substeps"])
+        return int(scenario.cfg.truth_substeps)
     ratio = Fraction(str(rate)) * Fraction(flight_period_ns(scenario), 10**9)
     if ratio.denominator != 1 or ratio < 1:
         raise ConfigError(f"key 'truth_rate': {rate} Hz is not an integer multiple of the flight "
@@ -126,14 +126,14 @@ def run_metadata(scenario: Scenario, table: GainTable) -> dict[str, dict[str, st
     except (OSError, subprocess.SubprocessError):
         revision = ""
     return {
-        "run": {"scenario": scenario["scenario"], "controller": scenario["controller"],
+        "run": {"scenario": scenario.cfg.scenario, "controller": scenario.cfg.controller,
                 "source": scenario.source,
                 "config": dumps(scenario.values, sort_keys=True),
                 "gain_table_hash": table.content_hash,
                 "gain_table_meta": json.dumps(table.meta, sort_keys=True),
                 "package_version": fsw.__version__, "source_revision": revision or "unknown",
                 "command_line": " ".join(sys.argv),
-                "sensor_seed": str(scenario["sensor"].get("seed", 0))},
+                "sensor_seed": str(scenario.cfg.sensor.get("seed", 0))},
     }
 
 
@@ -153,7 +153,7 @@ def measured_size(scenario: Scenario) -> int:
 
 
 def _default_budget(scenario: Scenario) -> BudgetFactory:
-    return lambda _vehicle, budget_ns: CycleBudget(budget_ns, scenario["overrun"])
+    return lambda _vehicle, budget_ns: CycleBudget(budget_ns, scenario.cfg.overrun)
 
 
 def build_executive(scenario: Scenario, table: GainTable, budget: CycleBudget | None = None
@@ -162,13 +162,13 @@ def build_executive(scenario: Scenario, table: GainTable, budget: CycleBudget | 
     the scenario's configuration and the loaded gain table (``budget``: default the scenario's)."""
     period_ns = flight_period_ns(scenario)
     if budget is None:
-        budget = CycleBudget(scenario.budget_ns_for(period_ns), scenario["overrun"])
-    fsw = FlightSoftware(scenario.plant, table, scenario["controller"], settings_of(scenario),
+        budget = CycleBudget(scenario.budget_ns_for(period_ns), scenario.cfg.overrun)
+    fsw = FlightSoftware(scenario.plant, table, scenario.cfg.controller, settings_of(scenario),
                          budget=budget)
     try:
         return FlightExecutive(fsw, optional_rate(scenario, "telemetry_rate"),
                                optional_rate(scenario, "mode_rate"),
-                               scenario["safe_after_invalid"], period_ns=period_ns)
+                               scenario.cfg.safe_after_invalid, period_ns=period_ns)
     except ConfigError as exc:             # name the scenario key behind the rate group
         text = str(exc).removeprefix("scheduler: ")
         key = ("telemetry_rate" if "'telemetry'" in text else
@@ -185,7 +185,7 @@ def build_flight(scenario: Scenario, table: GainTable,
     builds each vehicle's budget (default: the scenario's); verify passes one that replays."""
     budget_for = budget_for or _default_budget(scenario)
     budget_ns = scenario.budget_ns_for(flight_period_ns(scenario))
-    if scenario["kind"] == "consensus":
+    if scenario.cfg.kind == "consensus":
         from config.consensus import build_formation
 
         return build_formation(scenario, lambda name: build_executive(

@@ -21,7 +21,7 @@ LEADER = "leader"
 
 def consensus_config(scenario: Scenario) -> dict[str, Any]:
     """The scenario's ``consensus`` table, its keys checked."""
-    cfg = scenario["consensus"]
+    cfg = scenario.cfg.consensus
     unknown = sorted(set(cfg) - set(CONSENSUS_KEYS))
     if unknown:
         raise ConfigError(f"key 'consensus': unknown entries {unknown}; known: {list(CONSENSUS_KEYS)}")

@@ -14,7 +14,7 @@ import importlib.util
 import inspect
 import re
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import MISSING, dataclass, field, fields
 from importlib import resources
 from pathlib import Path
 from types import ModuleType
@@ -56,63 +56,100 @@ def _choice(options: tuple[str, ...]) -> tuple[Callable[[Any], bool], str]:
     return (lambda v: v in options), f"one of {list(options)}"
 
 
-# key -> (check, expectation, default); default None means "from the plant" or required.
+#: The scenario keys: for each, its type, default and check (the one place defaults live).
+#: A default of None means "from the plant's defaults, or required".
+
+
+def _key(check_and_expect: tuple[Callable[[Any], bool], str] | Any, expect: str | None = None,
+         default: Any = None):
+    """A :class:`ScenarioConfig` field with its check and expectation (``_key(check, expect,
+    default)`` or ``_key(_choice(...), default=...)``)."""
+    if expect is None:
+        check, expect = check_and_expect
+    else:
+        check = check_and_expect
+    factory = (lambda d=default: type(d)(d)) if isinstance(default, (dict, list)) else None
+    meta = {"check": check, "expect": expect}
+    if factory is not None:
+        return field(default_factory=factory, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """Every scenario key, typed, with its default (plain TOML values: numbers, strings,
+    tables, lists). Built once by :func:`load_scenario` after validation; ``Scenario.cfg``."""
+    scenario: str = _key(lambda v: isinstance(v, str) and bool(v), "a non-empty string", None)
+    description: str = _key(lambda v: isinstance(v, str), "a string", "")
+    plant: str = _key(lambda v: isinstance(v, str) and bool(v), "'module:Class' or a .py path",
+                      None)
+    plant_params: dict = _key(lambda v: isinstance(v, dict), "a table of numbers", {})
+    x0: list | str = _key(
+        lambda v: v == "measured" or (isinstance(v, list) and _is_numeric_array(v)),
+        "a list of numbers, or \"measured\" (the first measurement, via the plant)", None)
+    horizon: str = _key(
+        lambda v: isinstance(v, str) and (v == "" or re.fullmatch(r"([0-9]*\.?[0-9]+)?T", v)),
+        "\"\" or a multiple of the reference period such as \"0.6T\"", "")
+    Q: float | list = _key(_is_numeric_array, "a number, a diagonal list or a matrix", None)
+    R: float | list = _key(_is_numeric_array, "a number, a diagonal list or a matrix", None)
+    S_f: float | list = _key(_is_numeric_array, "a number, a diagonal list or a matrix", None)
+    tf: float = _key(lambda v: _is_number(v) and v > 0, "a positive number of seconds", None)
+    dt: float = _key(lambda v: _is_number(v) and v > 0, "a positive number of seconds", None)
+    controller: str = _key(_choice(CONTROLLERS), default="thetad")
+    n_terms: int = _key(lambda v: _is_int(v) and v >= 1, "an integer >= 1", 3)
+    theta: float = _key(lambda v: _is_number(v) and v != 0 and np.isfinite(v),
+                        "a finite non-zero number", 1.0)
+    guard: str = _key(_choice(GUARD_POLICIES), default="truncate")
+    guard_measure: str = _key(_choice(GUARD_MEASURES), default="matrix")
+    unusable: str = _key(_choice(UNUSABLE_POLICIES), default="t0_only")
+    kernel: str = _key(_choice(KERNELS), default="numba")
+    d_terms: bool = _key(lambda v: isinstance(v, bool), "true or false", False)
+    d_k: str | float = _key(lambda v: v == "auto" or (_is_number(v) and 0 <= v < 1),
+                            "\"auto\" or a number in [0, 1)", "auto")
+    d_l: float = _key(lambda v: _is_number(v) and v >= 0, "a number >= 0 (1/s)", 0.1)
+    split: str = _key(_choice(("declared", "initial")), default="declared")
+    cond_max: float = _key(lambda v: _is_number(v) and v > 1, "a number > 1", 1e12)
+    kappa_max: float = _key(lambda v: _is_number(v) and v >= 1, "a number >= 1", 1e8)
+    ill_conditioned: str = _key(_choice(ILL_CONDITIONED_POLICIES), default="t0_only")
+    truth_substeps: int = _key(lambda v: _is_int(v) and v >= 1, "an integer >= 1", 4)
+    budget_us: float = _key(lambda v: _is_number(v) and v >= 0,
+                            "a number of microseconds >= 0 (0: the cycle period)", 0)
+    overrun: str = _key(_choice(OVERRUN_POLICIES), default="anytime")
+    sensor: dict = _key(lambda v: isinstance(v, dict),
+                        "a table (noise_std, bias, delay_cycles, dropout, seed)", {})
+    actuator: dict = _key(lambda v: isinstance(v, dict), "a table (saturation, rate_limit)", {})
+    truth_rate: float = _key(lambda v: _is_number(v) and v >= 0,
+                             "a rate in Hz >= 0 (0: truth_substeps)", 0)
+    rate: float = _key(lambda v: _is_number(v) and v >= 0, "a flight rate in Hz >= 0 (0: 1/dt)", 0)
+    t_max: float = _key(lambda v: _is_number(v) and v >= 0, "a number of seconds >= 0", 0)
+    truth: str = _key(lambda v: isinstance(v, str) and bool(v), "a truth model name", "plant")
+    truth_params: dict = _key(lambda v: isinstance(v, dict), "a table of truth-model parameters",
+                              {})
+    sweep_aliases: dict = _key(lambda v: isinstance(v, dict), "a table of sweep aliases", {})
+    kind: str = _key(_choice(("single", "consensus")), default="single")
+    faults: list = _key(lambda v: isinstance(v, list) and all(isinstance(f, dict) for f in v),
+                        "a list of fault tables", [])
+    consensus: dict = _key(lambda v: isinstance(v, dict), "a table (followers, names, "
+                           "adjacency, pinning, coupling, delay_cycles)", {})
+    sweep_plot: dict = _key(lambda v: isinstance(v, dict), "a table {x = NAME, y = [NAMES]}", {})
+    pacing: str = _key(_choice(PACING_MODES), default="fast")
+    accel: float = _key(lambda v: _is_number(v) and v > 0, "a positive acceleration factor", 1.0)
+    late_fraction: float = _key(lambda v: _is_number(v) and v > 0,
+                                "a positive fraction of the period", 0.1)
+    lockstep_timeout_s: float = _key(lambda v: _is_number(v) and v > 0,
+                                     "a positive number of seconds", 1.0)
+    telemetry_rate: float = _key(lambda v: _is_number(v) and v >= 0,
+                                 "a rate in Hz >= 0 (0: every cycle)", 0)
+    mode_rate: float = _key(lambda v: _is_number(v) and v >= 0,
+                            "a rate in Hz >= 0 (0: every cycle)", 0)
+    safe_after_invalid: int = _key(lambda v: _is_int(v) and v >= 1, "an integer >= 1", 10)
+
+
+#: key -> (check, expectation, default), derived from :class:`ScenarioConfig`.
 _KEYS: dict[str, tuple[Callable[[Any], bool], str, Any]] = {
-    "scenario": (lambda v: isinstance(v, str) and bool(v), "a non-empty string", None),
-    "description": (lambda v: isinstance(v, str), "a string", ""),
-    "plant": (lambda v: isinstance(v, str) and bool(v), "'module:Class' or a .py path", None),
-    "plant_params": (lambda v: isinstance(v, dict), "a table of numbers", {}),
-    "x0": (lambda v: v == "measured" or (isinstance(v, list) and _is_numeric_array(v)),
-           "a list of numbers, or \"measured\" (the first measurement, via the plant)", None),
-    "horizon": (lambda v: isinstance(v, str) and (v == "" or re.fullmatch(r"([0-9]*\.?[0-9]+)?T", v)),
-                "\"\" or a multiple of the reference period such as \"0.6T\"", ""),
-    "Q": (_is_numeric_array, "a number, a diagonal list or a matrix", None),
-    "R": (_is_numeric_array, "a number, a diagonal list or a matrix", None),
-    "S_f": (_is_numeric_array, "a number, a diagonal list or a matrix", None),
-    "tf": (lambda v: _is_number(v) and v > 0, "a positive number of seconds", None),
-    "dt": (lambda v: _is_number(v) and v > 0, "a positive number of seconds", None),
-    "controller": (*_choice(CONTROLLERS), "thetad"),
-    "n_terms": (lambda v: _is_int(v) and v >= 1, "an integer >= 1", 3),
-    "theta": (lambda v: _is_number(v) and v != 0 and np.isfinite(v), "a finite non-zero number", 1.0),
-    "guard": (*_choice(GUARD_POLICIES), "truncate"),
-    "guard_measure": (*_choice(GUARD_MEASURES), "matrix"),
-    "unusable": (*_choice(UNUSABLE_POLICIES), "t0_only"),
-    "kernel": (*_choice(KERNELS), "numba"),
-    "d_terms": (lambda v: isinstance(v, bool), "true or false", False),
-    "d_k": (lambda v: v == "auto" or (_is_number(v) and 0 <= v < 1), "\"auto\" or a number in [0, 1)",
-            "auto"),
-    "d_l": (lambda v: _is_number(v) and v >= 0, "a number >= 0 (1/s)", 0.1),
-    "split": (*_choice(("declared", "initial")), "declared"),
-    "cond_max": (lambda v: _is_number(v) and v > 1, "a number > 1", 1e12),
-    "kappa_max": (lambda v: _is_number(v) and v >= 1, "a number >= 1", 1e8),
-    "ill_conditioned": (*_choice(ILL_CONDITIONED_POLICIES), "t0_only"),
-    "truth_substeps": (lambda v: _is_int(v) and v >= 1, "an integer >= 1", 4),
-    "budget_us": (lambda v: _is_number(v) and v >= 0, "a number of microseconds >= 0 "
-                  "(0: the cycle period)", 0),
-    "overrun": (*_choice(OVERRUN_POLICIES), "anytime"),
-    "sensor": (lambda v: isinstance(v, dict), "a table (noise_std, bias, delay_cycles, dropout, "
-               "seed)", {}),
-    "actuator": (lambda v: isinstance(v, dict), "a table (saturation, rate_limit)", {}),
-    "truth_rate": (lambda v: _is_number(v) and v >= 0, "a rate in Hz >= 0 (0: truth_substeps)", 0),
-    "rate": (lambda v: _is_number(v) and v >= 0, "a flight rate in Hz >= 0 (0: 1/dt)", 0),
-    "t_max": (lambda v: _is_number(v) and v >= 0, "a number of seconds >= 0", 0),
-    "truth": (lambda v: isinstance(v, str) and bool(v), "a truth model name", "plant"),
-    "truth_params": (lambda v: isinstance(v, dict), "a table of truth-model parameters", {}),
-    "sweep_aliases": (lambda v: isinstance(v, dict), "a table of sweep aliases", {}),
-    "kind": (*_choice(("single", "consensus")), "single"),
-    "faults": (lambda v: isinstance(v, list) and all(isinstance(f, dict) for f in v),
-               "a list of fault tables", []),
-    "consensus": (lambda v: isinstance(v, dict), "a table (followers, names, adjacency, pinning, "
-                  "coupling, delay_cycles)", {}),
-    "sweep_plot": (lambda v: isinstance(v, dict), "a table {x = NAME, y = [NAMES]}", {}),
-    "pacing": (*_choice(PACING_MODES), "fast"),
-    "accel": (lambda v: _is_number(v) and v > 0, "a positive acceleration factor", 1.0),
-    "late_fraction": (lambda v: _is_number(v) and v > 0, "a positive fraction of the period", 0.1),
-    "lockstep_timeout_s": (lambda v: _is_number(v) and v > 0, "a positive number of seconds", 1.0),
-    "telemetry_rate": (lambda v: _is_number(v) and v >= 0, "a rate in Hz >= 0 (0: every cycle)", 0),
-    "mode_rate": (lambda v: _is_number(v) and v >= 0, "a rate in Hz >= 0 (0: every cycle)", 0),
-    "safe_after_invalid": (lambda v: _is_int(v) and v >= 1, "an integer >= 1", 10),
-}
+    f.name: (f.metadata["check"], f.metadata["expect"],
+             f.default_factory() if f.default_factory is not MISSING else f.default)
+    for f in fields(ScenarioConfig)}
 
 
 @dataclass(frozen=True)
@@ -122,7 +159,10 @@ class Scenario:
     Attributes
     ----------
     values : dict
-        Every key of the configuration with its resolved value (plain TOML types).
+        Every key of the configuration with its resolved value (plain TOML types; what logs and
+        summaries record).
+    cfg : ScenarioConfig
+        The same, as typed attributes (what the code reads).
     plant : Plant
         The instantiated plant.
     source : str
@@ -133,8 +173,14 @@ class Scenario:
     plant: Plant
     source: str
     overrides: dict[str, Any] = field(default_factory=dict)
+    #: The same values, typed (``scenario.cfg.n_terms``); built once from ``values``.
+    cfg: ScenarioConfig = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "cfg", ScenarioConfig(**self.values))
 
     def __getitem__(self, key: str) -> Any:
+        """``scenario.cfg.key``: the same as ``scenario.cfg.key`` (kept for scripts)."""
         return self.values[key]
 
     @property

@@ -8,16 +8,18 @@ from replay.export import flatten
 from replay.inspect_log import inspect_log
 from replay.log_reader import RunLog
 
-KEYS = ("scenario", "controller", "cycles", "dt", "cost_terms", "touchdown", "tracking", "timing")
+KEYS = ("scenario", "controller", "cycles", "dt", "cost_terms", "timing")
 
 
 def compare_logs(a: RunLog, b: RunLog) -> list[tuple[str, Any, Any]]:
     """Rows (quantity, value in A, value in B) over the comparable keys of both inspections."""
     ia, ib = inspect_log(a), inspect_log(b)
-    fa = flatten({k: ia[k] for k in KEYS if k in ia})
-    fb = flatten({k: ib[k] for k in KEYS if k in ib})
+    keys = [*KEYS[:5], *dict.fromkeys(ia.get("outcome_tables", []) + ib.get("outcome_tables", [])),
+            *KEYS[5:]]                      # the scenario's outcome tables before the timing
+    fa = flatten({k: ia[k] for k in keys if k in ia})
+    fb = flatten({k: ib[k] for k in keys if k in ib})
     return [(k, fa.get(k), fb.get(k)) for k in dict.fromkeys([*fa, *fb])
-            if not k.startswith("touchdown.requirement")]
+            if ".requirement" not in k]     # the requirement limits are the same in both
 
 
 def format_compare(rows: list[tuple[str, Any, Any]], names: tuple[str, str]) -> str:

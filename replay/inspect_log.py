@@ -63,9 +63,10 @@ def inspect_log(log: RunLog) -> dict[str, Any]:
         summary["docking"] = {k: [vehicle_outcomes[v]["docking"][k] for v in followers]
                               for k in keys}
     elif outcome:
-        for key in ("touchdown", "tracking"):
-            if key in outcome:
-                summary[key] = outcome[key]
+        tables = [key for key, value in outcome.items() if isinstance(value, dict)]
+        for key in tables:                  # the scenario's outcome (touchdown, tracking …)
+            summary[key] = outcome[key]
+        summary["outcome_tables"] = tables
         summary["cost_terms"] = {"state": outcome.get("state_cost"),
                                  "control": outcome.get("control_cost")}
     elif cost_msgs:
@@ -86,7 +87,7 @@ def format_inspect(summary: dict[str, Any]) -> str:
     if t["median_us"] is not None:
         lines.append(f"step time  median {t['median_us']:.1f} us, p99 {t['p99_us']:.1f} us, "
                      f"max {t['max_us']:.1f} us; slips {t['slips']}, degraded {t['degraded_cycles']}")
-    for key in ("touchdown", "tracking"):
+    for key in summary.get("outcome_tables", []):
         if key in summary:
             lines.append(f"{key:<10} " + ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
                                                    for k, v in summary[key].items()

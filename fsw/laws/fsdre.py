@@ -24,7 +24,7 @@ class FsdreLaw:
     name = "fsdre"
     n_terms = 1
 
-    def __init__(self, plant: Plant, table: GainTable) -> None:
+    def __init__(self, plant: Plant, table: GainTable, settings: object = None) -> None:
         self.plant = plant
         self.table = table
         self._r = np.linalg.inv(table.r_inv)

@@ -17,7 +17,6 @@ x_i − x_0 (state part by the trapezoidal rule on the cycle samples, control pa
 from __future__ import annotations
 
 import os
-from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -84,7 +83,7 @@ def run_consensus(scenario: Scenario, gains_path: str | os.PathLike[str], design
 
     def outcomes(loop: LoopRun, vehicles: list[VehicleModels]) -> dict:
         terms, docking, xs = _docking(loop, vehicles, scenario)
-        pos, vel = _docking_errors(xs[-1])
+        pos, vel = docking_errors(xs[-1])
         return {v.name: {"docking": {"position_error": pos[i], "velocity_error": vel[i],
                                      "position_error_km": pos[i] * length_km},
                          "cost": terms[i]["terminal"] + terms[i]["state"] + terms[i]["control"],
@@ -111,84 +110,12 @@ def run_consensus(scenario: Scenario, gains_path: str | os.PathLike[str], design
         extra={"faults": run.faults.summary(), "fault_events": run.faults.events,
                "slips": sum(b.counters.slips for b in budgets),
                "budget_us": budgets[0].budget_ns / 1e3, "log": run.log,
-               "pacing": scenario["pacing"],
+               "pacing": scenario.cfg.pacing,
                "modes": {name: list(e.modes.changes) for name, e in zip(names, executives)}})
 
 
-def _docking_errors(x_f: np.ndarray) -> tuple[list[float], list[float]]:
+def docking_errors(x_f: np.ndarray) -> tuple[list[float], list[float]]:
     """‖r_i − r_0‖ and ‖v_i − v_0‖ of every follower at the end (length, velocity units)."""
     pos = [float(np.linalg.norm(x_f[i, :3] - x_f[0, :3])) for i in range(1, x_f.shape[0])]
     vel = [float(np.linalg.norm(x_f[i, 3:] - x_f[0, 3:])) for i in range(1, x_f.shape[0])]
     return pos, vel
-
-
-def summarize_consensus(result: ConsensusResult) -> dict[str, Any]:
-    """The JSON summary of a consensus run (common keys as :func:`sim.engine.summary.summarize`)."""
-    sc = result.scenario
-    plant = sc.plant
-    x_f = result.x[-1]
-    pos_err, vel_err = _docking_errors(x_f)
-    step_us = np.array([r.step_ns for recs in result.records for r in recs], dtype=float) / 1e3
-    guards: dict[str, int] = {}
-    for recs in result.records:
-        for r in recs:
-            guards[r.step.guard] = guards.get(r.step.guard, 0) + 1
-    return {
-        "scenario": sc["scenario"],
-        "controller": sc["controller"],
-        "n_terms": int(sc["n_terms"]),
-        "cycles": int(result.u.shape[0]),
-        "dt": sc.dt_ns / 1e9,
-        "tf": sc.tf_ns / 1e9,
-        "followers": list(result.names),
-        "cost": result.cost,
-        "cost_terms": result.cost_terms,
-        "cost_docking": result.cost_docking,
-        "docking": {"position_error": pos_err, "velocity_error": vel_err,
-                    "position_error_km": [e * result.length_km for e in pos_err]},
-        "final_state": {name: dict(zip(plant.state_names, x_f[i + 1].tolist()))
-                        for i, name in enumerate(result.names)},
-        "u0": result.u[0].tolist(),
-        "u_max_abs": np.max(np.abs(result.u), axis=(0, 2)).tolist(),
-        "timing": {"median_us": float(np.median(step_us)), "p99_us": float(np.percentile(step_us, 99)),
-                   "max_us": float(np.max(step_us)), "run_wall_s": result.wall_s,
-                   "slips": int(result.extra.get("slips", 0)),
-                   "budget_us": result.extra.get("budget_us"),
-                   "loop_wall_s": result.wall_s,
-                   "pacing": result.extra.get("pacing", "fast")},
-        "guard": dict(sorted(guards.items())),
-        "gain_table": {"hash": result.table_hash,
-                       "unusable_cycles": int(result.table_meta.get("unusable_cycles", 0))},
-        "faults": result.extra.get("faults", []),
-        "fault_events": [{"cycle": c, "t": t / 1e9, "detail": d}
-                         for c, t, d in result.extra.get("fault_events", [])],
-        "events": dict(sorted(Counter(r.event for recs in result.records for r in recs).items())),
-        "log": result.extra.get("log", {}),
-        "config": sc.values,
-    }
-
-
-def format_consensus_text(summary: dict[str, Any]) -> str:
-    """A readable table of :func:`summarize_consensus`'s output."""
-    import io
-
-    from rich.console import Console
-    from rich.table import Table
-
-    table = Table(title=f"thetad run: {summary['scenario']} / {summary['controller']} "
-                        f"({summary['cycles']} cycles x {summary['dt']:g} TU)", title_justify="left")
-    for col in ("follower", "cost J (eq. 4.6)", "J on docking error", "position error",
-                "position error km", "velocity error", "max |u|"):
-        table.add_column(col, justify="right")
-    d = summary["docking"]
-    for i, name in enumerate(summary["followers"]):
-        table.add_row(name, f"{summary['cost'][i]:.6g}", f"{summary['cost_docking'][i]:.6g}",
-                      f"{d['position_error'][i]:.3g}", f"{d['position_error_km'][i]:.3g}",
-                      f"{d['velocity_error'][i]:.3g}", f"{summary['u_max_abs'][i]:.4g}")
-    t = summary["timing"]
-    buf = io.StringIO()
-    console = Console(file=buf, width=120, no_color=True, highlight=False)
-    console.print(table)
-    console.print(f"step time median {t['median_us']:.1f} us, p99 {t['p99_us']:.1f} us; "
-                  f"run {t['run_wall_s']:.2f} s wall; guard {summary['guard']}")
-    return buf.getvalue().rstrip("\n")

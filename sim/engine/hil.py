@@ -40,7 +40,6 @@ from fsw.interfaces import ActuatorCommand, SensorFrame
 from sim.engine.costs import cost_terms_of
 from sim.engine.links import LockstepTimeout
 from sim.engine.loop import run_loop
-from sim.engine.pacing import Pacer
 from sim.engine.run import vehicles_of
 from sim.environment.faults import FaultPlan
 from telemetry.mavlink_hil import (FSW_SYSTEM_ID, MAX_STATE, SIM_SYSTEM_ID, HilCodec,
@@ -167,6 +166,7 @@ class HilRun:
     retransmits: int
     bad_frames: int
     flight: dict = field(default_factory=dict)
+    outcome_kind: str = "final_state"
 
     @property
     def cost(self) -> float:
@@ -186,7 +186,7 @@ class HilRun:
 
 def check_hil_scenario(scenario: Scenario) -> None:
     """Refuse, before anything starts, a scenario the HIL link cannot carry."""
-    if scenario["kind"] == "consensus":
+    if scenario.cfg.kind == "consensus":
         raise ConfigError(f"scenario '{scenario['scenario']}': the HIL mode runs one vehicle; "
                           f"consensus runs are in-process only")
     n = measured_size(scenario)
@@ -194,7 +194,7 @@ def check_hil_scenario(scenario: Scenario) -> None:
         raise ConfigError(f"scenario '{scenario['scenario']}': {n} measured values do not fit "
                           f"one ODOMETRY message (at most {MAX_STATE}); the HIL mode is for "
                           f"plants with at most {MAX_STATE}")
-    if any(f.get("kind") == "cpu_overload" for f in scenario["faults"]):
+    if any(f.get("kind") == "cpu_overload" for f in scenario.cfg.faults):
         raise ConfigError("key 'faults': cpu_overload cannot be injected into the flight "
                           "process of a HIL run")
     period_ns = flight_period_ns(scenario)
@@ -270,11 +270,11 @@ def run_truth(scenario: Scenario, link, timeout_s: float = 1.0, retries: int = 3
     period_ns = flight_period_ns(scenario)
     vehicles = vehicles_of(scenario)
     mav = MavlinkLink(link, scenario.plant.m, timeout_s, retries)
-    faults = FaultPlan(scenario["faults"], measured_size(scenario))
+    faults = FaultPlan(scenario.cfg.faults, measured_size(scenario))
     try:
         mav.handshake(handshake_s)
         loop = run_loop(vehicles, mav, period_ns, max_cycles_of(scenario, period_ns), faults,
-                        Pacer("fast", period_ns))
+                        None)
     finally:
         mav.close()
     truth = vehicles[0].truth
@@ -285,7 +285,8 @@ def run_truth(scenario: Scenario, link, timeout_s: float = 1.0, retries: int = 3
                   terminal_cost=costs.terminal, outcome=truth.outcome(),
                   x_final=np.asarray(truth.terminal_state()), wall_s=loop.wall_s,
                   rtt_ns=np.asarray(mav.rtt_ns, dtype=np.int64),
-                  retransmits=mav.retransmits, bad_frames=mav.codec.bad_frames)
+                  retransmits=mav.retransmits, bad_frames=mav.codec.bad_frames,
+                  outcome_kind=truth.OUTCOME)
 
 
 def _handshake(link, codec: HilCodec, handshake_s: float) -> None:
@@ -424,26 +425,6 @@ def _read_port(child: subprocess.Popen, startup_s: float) -> int:
         err = child.stderr.read() if child.poll() is not None else ""
         raise RuntimeError(f"hil-fsw did not start: {line.strip()} {err.strip()}")
     return int(line.rsplit(":", 1)[1])
-
-
-def summarize_hil(scenario: Scenario, run: HilRun) -> dict:
-    """The JSON summary of a HIL run (keys shared with ``thetad run --json`` mean the same)."""
-    plant = scenario.plant
-    return {
-        "scenario": scenario["scenario"], "controller": scenario["controller"],
-        "n_terms": int(scenario["n_terms"]), "cycles": int(run.u.shape[0]),
-        "dt": flight_period_ns(scenario) / 1e9, "cost": run.cost,
-        "cost_terms": {"terminal": run.terminal_cost, "state": run.state_cost,
-                       "control": run.control_cost},
-        "final_state": {n: float(v) for n, v in zip(plant.state_names, run.x_final)},
-        "final_state_norm": float(np.linalg.norm(run.x_final)),
-        "u0": run.u[0].tolist() if run.u.size else [],
-        "u_max_abs": np.max(np.abs(run.u), axis=0).tolist() if run.u.size else [],
-        **run.outcome,
-        "hil": run.link_stats(),
-        "flight": run.flight,
-        "config": scenario.values,
-    }
 
 
 def compare_in_process(run: HilRun, reference) -> dict:

@@ -4,7 +4,7 @@ tells single-vehicle runs from formations).
 | kind | runner | summary | text |
 |---|---|---|---|
 | ``single`` | :func:`sim.engine.run.run_scenario` | :func:`sim.engine.summary.summarize` | :func:`sim.engine.summary.format_text` |
-| ``consensus`` | :func:`sim.engine.formation_run.run_consensus` | :func:`sim.engine.formation_run.summarize_consensus` | :func:`sim.engine.formation_run.format_consensus_text` |
+| ``consensus`` | :func:`sim.engine.formation_run.run_consensus` | :func:`sim.engine.summary.summarize_consensus` | :func:`sim.engine.summary.format_consensus_text` |
 """
 
 from __future__ import annotations
@@ -30,9 +30,9 @@ def format_summary(scenario: Scenario, summary: dict[str, Any]) -> str:
 
 
 def _kind(scenario: Scenario):
-    if scenario["kind"] == "consensus":
-        from sim.engine.formation_run import (format_consensus_text, run_consensus,
-                                              summarize_consensus)
+    if scenario.cfg.kind == "consensus":
+        from sim.engine.formation_run import run_consensus
+        from sim.engine.summary import format_consensus_text, summarize_consensus
 
         return run_consensus, summarize_consensus, format_consensus_text
     from sim.engine.run import run_scenario

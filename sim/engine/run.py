@@ -109,6 +109,7 @@ class RunResult:
     faults: list[dict] = field(default_factory=list)
     fault_events: list[tuple[int, int, str]] = field(default_factory=list)
     loop_wall_s: float = 0.0
+    outcome_kind: str = "final_state"
 
     @property
     def cost(self) -> float:
@@ -120,10 +121,10 @@ def make_truth(scenario: Scenario, substeps: int | None = None, x0: np.ndarray |
     """The scenario's truth model, built from its configuration (``x0``: another initial state,
     for a formation's followers)."""
     w = weights_of(scenario)
-    return truth_class(scenario["truth"]).from_scenario(
-        scenario.plant, scenario.x0 if x0 is None else x0, float(scenario["tf"]),
+    return truth_class(scenario.cfg.truth).from_scenario(
+        scenario.plant, scenario.x0 if x0 is None else x0, float(scenario.cfg.tf),
         truth_substeps_of(scenario) if substeps is None else substeps, w.Q, w.R,
-        scenario["truth_params"])
+        scenario.cfg.truth_params)
 
 
 def initial_state(scenario: Scenario) -> np.ndarray:
@@ -146,11 +147,11 @@ def vehicles_of(scenario: Scenario) -> list[VehicleModels]:
     for vehicle i (the leader is 0)."""
     plant = scenario.plant
     substeps = truth_substeps_of(scenario)
-    sensor_cfg = dict(scenario["sensor"])
-    if scenario["kind"] != "consensus":
+    sensor_cfg = dict(scenario.cfg.sensor)
+    if scenario.cfg.kind != "consensus":
         return [VehicleModels(None, make_truth(scenario, substeps),
                               SensorModel.from_config(measured_size(scenario), sensor_cfg),
-                              ActuatorModel.from_config(plant.m, scenario["actuator"]), plant.m)]
+                              ActuatorModel.from_config(plant.m, scenario.cfg.actuator), plant.m)]
     from config.consensus import LEADER, follower_names, follower_states
 
     seed = int(sensor_cfg.pop("seed", 0))
@@ -160,7 +161,7 @@ def vehicles_of(scenario: Scenario) -> list[VehicleModels]:
               for i in range(len(names) + 1)]
     return ([VehicleModels(LEADER, make_truth(scenario, substeps), sensor[0], None, plant.m)]
             + [VehicleModels(name, make_truth(scenario, substeps, x), sensor[i + 1],
-                             ActuatorModel.from_config(plant.m, scenario["actuator"]), plant.m)
+                             ActuatorModel.from_config(plant.m, scenario.cfg.actuator), plant.m)
                for i, (name, x) in enumerate(zip(names, states))])
 
 
@@ -202,16 +203,16 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
     segment = build_flight(scenario, table)
     vehicles = vehicles_of(scenario)
     max_cycles = max_cycles_of(scenario, period_ns)
-    pacer = Pacer(scenario["pacing"], period_ns, float(scenario["accel"]),
-                  float(scenario["late_fraction"]), max_cycles)
+    pacer = Pacer(scenario.cfg.pacing, period_ns, float(scenario.cfg.accel),
+                  float(scenario.cfg.late_fraction), max_cycles)
     names = [v.name for v in vehicles if v.actuator is not None]
-    faults = FaultPlan(scenario["faults"], measured_size(scenario),
-                       names if scenario["kind"] == "consensus" else None)
+    faults = FaultPlan(scenario.cfg.faults, measured_size(scenario),
+                       names if scenario.cfg.kind == "consensus" else None)
     ctx = RunContext.of(scenario, table, gains_path, vehicles,
                         scenario.budget_ns_for(period_ns), outputs)
     observers = build_observers(ctx)       # every check before the first file, socket or thread
-    link = (ThreadLockstep(segment, float(scenario["lockstep_timeout_s"]))
-            if scenario["pacing"] == "lockstep" else DirectLink(segment))
+    link = (ThreadLockstep(segment, float(scenario.cfg.lockstep_timeout_s))
+            if scenario.cfg.pacing == "lockstep" else DirectLink(segment))
     log: dict[str, Any] = {}
     try:
         loop = run_loop(vehicles, link, period_ns, max_cycles, faults, pacer, observers, progress)
@@ -329,13 +330,14 @@ def result_of(run: Execution) -> RunResult:
         lyap_cond_max=float(finite_cond.max()) if finite_cond.size else float("inf"),
         budget_ns=budget.budget_ns, budget_counters=budget.counters, budget_events=budget.events,
         terms_planned=np.array([r.terms_planned for r in records], dtype=np.int64),
-        u_applied=np.asarray(track.u_applied), pacing=scenario["pacing"],
+        u_applied=np.asarray(track.u_applied), pacing=scenario.cfg.pacing,
         pacing_stats={**loop.pacing_stats, **loop.link_stats},
         mode_changes=list(executive.modes.changes), telemetry=list(executive.telemetry),
         truth_substeps=truth_substeps_of(scenario), period_ns=loop.period_ns,
         truth_state=np.asarray(track.truth_state),
         truth_state_names=tuple(truth.state_names), truth_state_units=tuple(truth.state_units),
         schedule=np.asarray(track.schedule),
-        outcome=truth.outcome(), x_final=np.asarray(truth.terminal_state()),
+        outcome=truth.outcome(), outcome_kind=truth.OUTCOME,
+        x_final=np.asarray(truth.terminal_state()),
         faults=run.faults.summary(), fault_events=run.faults.events, log=run.log,
         loop_wall_s=loop.wall_s)

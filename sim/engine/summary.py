@@ -1,17 +1,50 @@
-"""The run summary: one JSON-ready dict (a public interface: keys are added, never renamed)."""
+"""Run summaries: one JSON-ready dict per run (a public interface: keys are added, never
+renamed), and their human-readable tables. Single-vehicle runs (:func:`summarize`), formations
+(:func:`summarize_consensus`) and HIL truth sides (:func:`summarize_hil`) share the common keys
+through the helpers here.""" 
 
 from __future__ import annotations
 
 from collections import Counter
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from sim.engine.run import RunResult
 
+if TYPE_CHECKING:
+    from config.scenario import Scenario
+    from sim.engine.formation_run import ConsensusResult
+    from sim.engine.hil import HilRun
+from sim.truth.outcomes import outcome_of
+
 #: The summary lists every (throttled) slip event and at most this many degraded-cycle events
 #: (all are counted in ``timing``; the cycle log has every one).
 MAX_DEGRADED_EVENTS_IN_SUMMARY = 200
+
+
+def _header(scenario: "Scenario", cycles: int, dt_s: float) -> dict[str, Any]:
+    """The keys every summary starts with."""
+    return {"scenario": scenario.cfg.scenario, "controller": scenario.cfg.controller,
+            "n_terms": int(scenario.cfg.n_terms), "cycles": int(cycles), "dt": dt_s}
+
+
+def _step_timing(step_us: np.ndarray) -> dict[str, float]:
+    """``median_us``, ``p99_us``, ``max_us`` of control-step times (µs)."""
+    return {"median_us": float(np.median(step_us)), "p99_us": float(np.percentile(step_us, 99)),
+            "max_us": float(np.max(step_us))}
+
+
+def _fault_keys(faults: list[dict], events: list[tuple[int, int, str]]) -> dict[str, Any]:
+    """``faults`` (the windows) and ``fault_events`` (each opening and closing)."""
+    return {"faults": faults,
+            "fault_events": [{"cycle": c, "t": t / 1e9, "detail": d} for c, t, d in events]}
+
+
+
+def _mode(c) -> dict[str, Any]:
+    """One mode change (:class:`fsw.modes.ModeChange`) as the summary lists it."""
+    return {"cycle": c.cycle, "t": c.t_ns / 1e9, "from": c.old, "to": c.new, "reason": c.reason}
 
 
 def _budget_events(result: RunResult) -> list[dict[str, Any]]:
@@ -41,12 +74,8 @@ def summarize(result: RunResult) -> dict[str, Any]:
         timed = np.zeros(1)
     x_f = result.x_final if result.x_final is not None else result.x[-1]
     return {
-        "scenario": sc["scenario"],
-        "controller": sc["controller"],
-        "n_terms": int(sc["n_terms"]),
+        **_header(sc, result.u.shape[0], result.period_ns / 1e9),
         "terms_evaluated_max": int(result.terms_used.max()) if result.terms_used.size else 0,
-        "cycles": int(result.u.shape[0]),
-        "dt": result.period_ns / 1e9,
         "tf": sc.tf_ns / 1e9,
         "grid": {"variable": plant.schedule[0], "unit": plant.schedule[1],
                  "step": sc.dt_ns / 1e9, "horizon": sc.tf_ns / 1e9,
@@ -60,9 +89,7 @@ def summarize(result: RunResult) -> dict[str, Any]:
         "u0": result.u[0].tolist(),
         "u_max_abs": np.max(np.abs(result.u), axis=0).tolist(),
         "timing": {
-            "median_us": float(np.median(timed)),
-            "p99_us": float(np.percentile(timed, 99)),
-            "max_us": float(np.max(timed)),
+            **_step_timing(timed),
             "budget_us": result.budget_ns / 1e3,
             "slips": int(result.budget_counters.slips) if result.budget_counters else 0,
             "degraded_cycles": (int(result.budget_counters.degraded_cycles)
@@ -72,8 +99,7 @@ def summarize(result: RunResult) -> dict[str, Any]:
             "loop_wall_s": result.loop_wall_s,
             **result.pacing_stats,
         },
-        "modes": [{"cycle": c.cycle, "t": c.t_ns / 1e9, "from": c.old, "to": c.new,
-                   "reason": c.reason} for c in result.mode_changes],
+        "modes": [_mode(c) for c in result.mode_changes],
         "truth_substeps": result.truth_substeps,
         "budget_events": _budget_events(result),
         "guard": dict(sorted(Counter(result.guard).items())),
@@ -83,8 +109,8 @@ def summarize(result: RunResult) -> dict[str, Any]:
                        "lyap_cond_max": result.lyap_cond_max,
                        "d_k": result.table_meta.get("d_k")},
         **result.outcome,
-        "faults": result.faults,
-        "fault_events": [{"cycle": c, "t": t / 1e9, "detail": d} for c, t, d in result.fault_events],
+        "outcome_kind": result.outcome_kind,
+        **_fault_keys(result.faults, result.fault_events),
         "log": result.log,
         "config": sc.values,
     }
@@ -128,17 +154,103 @@ def format_text(summary: dict[str, Any]) -> str:
                        f"{summary['gain_table']['unusable_cycles']}, max operator cond "
                        f"{summary['gain_table']['lyap_cond_max']:.3g}"),
     ]
-    td = summary.get("touchdown")
-    if td:
-        rows.insert(4, ("touchdown", f"{'OK' if td['ok'] else 'NOT OK'}: h {td['h_ft']:.3g} ft, "
-                                     f"gamma {td['gamma_deg']:.3g} deg, sink {td['sink_rate_ftps']:.3g} "
-                                     f"ft/s at X = {td['downrange_ft']:.6g} ft, t = {td['time_s']:.2f} s"))
-    tr = summary.get("tracking")
-    if tr:
-        rows.insert(4, ("tracking", f"position error {tr['position_error_m'] * 1e3:.3g} mm, velocity "
-                                    f"error {tr['velocity_error_mps']:.3g} m/s at t = {tr['t_s']:g} s"))
+    outcome_row = outcome_of(summary).text_row(summary)
+    if outcome_row is not None:
+        rows.insert(4, outcome_row)
     for key, value in rows:
         table.add_row(key, value)
     buf = io.StringIO()
     Console(file=buf, width=110, no_color=True, highlight=False).print(table)
     return buf.getvalue().rstrip("\n")
+
+
+def summarize_consensus(result: "ConsensusResult") -> dict[str, Any]:
+    """The JSON summary of a consensus run (common keys as :func:`summarize`)."""
+    sc = result.scenario
+    plant = sc.plant
+    from sim.engine.formation_run import docking_errors
+
+    x_f = result.x[-1]
+    pos_err, vel_err = docking_errors(x_f)
+    step_us = np.array([r.step_ns for recs in result.records for r in recs], dtype=float) / 1e3
+    guards: dict[str, int] = {}
+    for recs in result.records:
+        for r in recs:
+            guards[r.step.guard] = guards.get(r.step.guard, 0) + 1
+    return {
+        **_header(sc, result.u.shape[0], sc.dt_ns / 1e9),
+        "tf": sc.tf_ns / 1e9,
+        "followers": list(result.names),
+        "cost": result.cost,
+        "cost_terms": result.cost_terms,
+        "cost_docking": result.cost_docking,
+        "outcome_kind": "docking",
+        "docking": {"position_error": pos_err, "velocity_error": vel_err,
+                    "position_error_km": [e * result.length_km for e in pos_err]},
+        "final_state": {name: dict(zip(plant.state_names, x_f[i + 1].tolist()))
+                        for i, name in enumerate(result.names)},
+        "u0": result.u[0].tolist(),
+        "u_max_abs": np.max(np.abs(result.u), axis=(0, 2)).tolist(),
+        "timing": {**_step_timing(step_us), "run_wall_s": result.wall_s,
+                   "slips": int(result.extra.get("slips", 0)),
+                   "budget_us": result.extra.get("budget_us"),
+                   "loop_wall_s": result.wall_s,
+                   "pacing": result.extra.get("pacing", "fast")},
+        "guard": dict(sorted(guards.items())),
+        "gain_table": {"hash": result.table_hash,
+                       "unusable_cycles": int(result.table_meta.get("unusable_cycles", 0))},
+        **_fault_keys(result.extra.get("faults", []), result.extra.get("fault_events", [])),
+        "modes": {name: [_mode(c) for c in changes]
+                  for name, changes in result.extra.get("modes", {}).items()},
+        "events": dict(sorted(Counter(r.event for recs in result.records for r in recs).items())),
+        "log": result.extra.get("log", {}),
+        "config": sc.values,
+    }
+
+
+def format_consensus_text(summary: dict[str, Any]) -> str:
+    """A readable table of :func:`summarize_consensus`'s output."""
+    import io
+
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"thetad run: {summary['scenario']} / {summary['controller']} "
+                        f"({summary['cycles']} cycles x {summary['dt']:g} TU)", title_justify="left")
+    for col in ("follower", "cost J (eq. 4.6)", "J on docking error", "position error",
+                "position error km", "velocity error", "max |u|"):
+        table.add_column(col, justify="right")
+    d = summary["docking"]
+    for i, name in enumerate(summary["followers"]):
+        table.add_row(name, f"{summary['cost'][i]:.6g}", f"{summary['cost_docking'][i]:.6g}",
+                      f"{d['position_error'][i]:.3g}", f"{d['position_error_km'][i]:.3g}",
+                      f"{d['velocity_error'][i]:.3g}", f"{summary['u_max_abs'][i]:.4g}")
+    t = summary["timing"]
+    buf = io.StringIO()
+    console = Console(file=buf, width=120, no_color=True, highlight=False)
+    console.print(table)
+    console.print(f"step time median {t['median_us']:.1f} us, p99 {t['p99_us']:.1f} us; "
+                  f"run {t['run_wall_s']:.2f} s wall; guard {summary['guard']}")
+    return buf.getvalue().rstrip("\n")
+
+
+def summarize_hil(scenario: "Scenario", run: "HilRun") -> dict:
+    """The JSON summary of a HIL run (keys shared with ``thetad run --json`` mean the same)."""
+    from config.assembly import flight_period_ns
+
+    plant = scenario.plant
+    return {
+        **_header(scenario, run.u.shape[0], flight_period_ns(scenario) / 1e9),
+        "cost": run.cost,
+        "cost_terms": {"terminal": run.terminal_cost, "state": run.state_cost,
+                       "control": run.control_cost},
+        "final_state": {n: float(v) for n, v in zip(plant.state_names, run.x_final)},
+        "final_state_norm": float(np.linalg.norm(run.x_final)),
+        "u0": run.u[0].tolist() if run.u.size else [],
+        "u_max_abs": np.max(np.abs(run.u), axis=0).tolist() if run.u.size else [],
+        **run.outcome,
+        "outcome_kind": run.outcome_kind,
+        "hil": run.link_stats(),
+        "flight": run.flight,
+        "config": scenario.values,
+    }

@@ -34,15 +34,15 @@ def unsupported_reason(scenario: Scenario) -> str | None:
     """Why ``scenario`` cannot take the batched path (None when it can)."""
     plant = scenario.plant
     checks = [
-        (scenario["kind"] == "single", "multi-vehicle (consensus) runs"),
-        (scenario["truth"] == "plant", f"truth '{scenario['truth']}' (only the plant's own)"),
+        (scenario.cfg.kind == "single", "multi-vehicle (consensus) runs"),
+        (scenario.cfg.truth == "plant", f"truth '{scenario['truth']}' (only the plant's own)"),
         (plant.schedule[0] == "t", f"plants scheduled on '{plant.schedule[0]}'"),
-        (scenario["controller"] == "thetad", f"controller '{scenario['controller']}'"),
-        (scenario["guard"] in ("truncate", "off"), f"guard '{scenario['guard']}'"),
-        (scenario["pacing"] == "fast", f"pacing '{scenario['pacing']}'"),
-        (not scenario["faults"], "faults"),
-        (not {k for k in scenario["sensor"] if k != "seed"}, "a sensor model"),
-        (not scenario["actuator"], "an actuator model"),
+        (scenario.cfg.controller == "thetad", f"controller '{scenario['controller']}'"),
+        (scenario.cfg.guard in ("truncate", "off"), f"guard '{scenario['guard']}'"),
+        (scenario.cfg.pacing == "fast", f"pacing '{scenario['pacing']}'"),
+        (not scenario.cfg.faults, "faults"),
+        (not {k for k in scenario.cfg.sensor if k != "seed"}, "a sensor model"),
+        (not scenario.cfg.actuator, "an actuator model"),
         (type(plant).prepare is Plant.prepare and plant.feedforward() is None,
          "plants with a flight-model context or feed-forward"),
     ]

@@ -11,7 +11,8 @@ import tempfile
 from pathlib import Path
 from typing import Any, Callable
 
-from sim.studies.outcomes import accepted, key_outcomes, run_summary
+from sim.studies.outcomes import accepted, run_summary
+from sim.truth.outcomes import outcome_of
 from config.scenario import load_scenario
 
 #: The faults tried (besides the fault-free baseline); windows are filled in per scenario.
@@ -53,17 +54,7 @@ def _fault(name: str, scenario: str) -> list[dict[str, Any]]:
 
 
 def _outcome(summary: dict[str, Any]) -> tuple[bool, str]:
-    out = key_outcomes(summary)
-    if "sink_ftps" in out:
-        note = (f"h {out['h_ft']:.3g} ft, γ {out['gamma_deg']:.3g}°, sink {out['sink_ftps']:.3g} "
-                f"ft/s" + (" (left the envelope)" if summary["touchdown"]["envelope_exit"] else ""))
-    elif "tracking_mm" in out:
-        note = f"tracking error {out['tracking_mm']:.3g} mm"
-    elif "docking_max" in out:
-        note = "docking errors " + ", ".join(f"{e:.2g}" for e in summary["docking"]["position_error"])
-    else:
-        note = f"‖x(tf)‖ = {out['final_norm']:.3g}"
-    return accepted(summary), note
+    return accepted(summary), outcome_of(summary).note(summary)
 
 
 def _degradation(summary: dict[str, Any]) -> str:

@@ -125,15 +125,10 @@ def run_sweep(scenario_name: str, axes: list[Axis], overrides: dict[str, Any], o
 
 def outcome_columns(summary: dict[str, Any]) -> dict[str, Any]:
     """The flat outcome figures shown for one case."""
-    cols: dict[str, Any] = {"cost": summary["cost"]}
-    td = summary.get("touchdown")
-    if td:
-        cols.update({"h_ft": td["h_ft"], "gamma_deg": td["gamma_deg"],
-                     "sink_ftps": td["sink_rate_ftps"], "ok": td["ok"]})
-    else:
-        cols["final_norm"] = summary["final_state_norm"]
-    cols["u_max"] = max(summary["u_max_abs"])
-    return cols
+    from sim.truth.outcomes import outcome_of
+
+    return {"cost": summary["cost"], **outcome_of(summary).columns(summary),
+            "u_max": max(summary["u_max_abs"])}
 
 
 def plot_sweep(cases: list[SweepCase], path: Path, x_name: str, y_names: list[str],

@@ -16,7 +16,8 @@ else):
 ``state_cost``, ``control_cost``, ``terminal_state()``
     the running-cost integrals and the flight-model state for the terminal cost;
 ``outcome() -> dict``
-    scenario outcomes for the summary (``touchdown`` …).
+    scenario outcomes for the summary (``touchdown`` …), of the kind ``OUTCOME`` names
+    (:mod:`sim.truth.outcomes`: how generic code reads and accepts them).
 """
 
 from __future__ import annotations
@@ -33,6 +34,8 @@ class TruthModel(Protocol):
 
     state_names: tuple[str, ...]
     state_units: tuple[str, ...]
+    #: The outcome kind of its runs (a key of :data:`sim.truth.outcomes.OUTCOMES`).
+    OUTCOME: str
 
     @classmethod
     def from_scenario(cls, plant: Any, x0: np.ndarray | None, tf: float, substeps: int,

@@ -51,6 +51,9 @@ def _elements(table: Any, which: str) -> tuple[np.ndarray, np.ndarray]:
 class FormationTruth:
     """Chief and deputy in ECI with J2; the deputy thrusts in the chief's LVLH frame."""
 
+    #: Outcome kind of its runs (:mod:`sim.truth.outcomes`).
+    OUTCOME = "tracking"
+
     frame = "ECI"
     state_names = BODY_STATE_NAMES
     state_units = ("km", "km", "km", "km/s", "km/s", "km/s") * 2

@@ -31,6 +31,9 @@ class PlantTruth:
         Weights of the running cost.
     """
 
+    #: Outcome kind of its runs (:mod:`sim.truth.outcomes`).
+    OUTCOME = "final_state"
+
     def __init__(self, plant: Plant, x0: np.ndarray, substeps: int, q: np.ndarray,
                  r: np.ndarray, tf_s: float = float("inf")) -> None:
         self.plant = plant

@@ -58,6 +58,9 @@ class RlvTruth:
         Initial downrange, ft.
     """
 
+    #: Outcome kind of its runs (:mod:`sim.truth.outcomes`).
+    OUTCOME = "touchdown"
+
     frame = "vertical plane, flat Earth"
     state_names = TRUTH_STATE_NAMES
     state_units = TRUTH_STATE_UNITS

@@ -27,7 +27,7 @@ class MavlinkObserver:
         self.target = cfg["target"]
         try:
             self.framer = CommandFramer.open(self.target,
-                                             lockstep=ctx.scenario["pacing"] == "lockstep")
+                                             lockstep=ctx.scenario.cfg.pacing == "lockstep")
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
         self._closed = False

@@ -1,0 +1,1 @@
+"""The ``thetad`` command handlers, one module per job: run, studies, logs, hil."""

@@ -1,0 +1,88 @@
+"""Handlers of the hardware-in-the-loop commands: ``thetad hil-fsw``, ``hil-sim`` and ``hil``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from fsw.errors import ConfigError
+from sim.app.options import EXIT_OK, check_link_times, check_writable, host_port, overrides_of
+
+
+def _hil_output(args: argparse.Namespace, summary: dict) -> int:
+    from telemetry.jsonsafe import dumps
+
+    if args.json:
+        print(dumps(summary))
+    else:
+        h = summary["hil"]
+        print(f"hil {summary['scenario']} / {summary['controller']}: {h['cycles']} cycles, "
+              f"J = {summary['cost']:.6g}, {h['cycles_per_s']:.0f} cycles/s, round trip median "
+              f"{h['rtt_median_us']:.0f} us (p99 {h['rtt_p99_us']:.0f}, max {h['rtt_max_us']:.0f}), "
+              f"{h['retransmits']} re-sends")
+        from sim.truth.outcomes import outcome_of
+
+        row = outcome_of(summary).text_row(summary)
+        if row is not None:
+            print(f"  {row[0]}: {row[1]}")
+        if "vs_in_process" in summary:
+            print(f"  vs in-process: {summary['vs_in_process']}")
+    return EXIT_OK
+
+
+def cmd_hil_fsw(args: argparse.Namespace) -> int:
+    from sim.engine.hil import serve_flight
+    from config.scenario import load_scenario
+    from telemetry.jsonsafe import dumps
+
+    host, port = host_port("--listen", args.listen)
+    if not args.idle_timeout > 0:
+        raise ConfigError(f"--idle-timeout {args.idle_timeout:g}: expected a positive number of s")
+    scenario = load_scenario(args.scenario, overrides_of(args.overrides, args.controller))
+    if args.out is not None:
+        check_writable(args.out)
+    stats = serve_flight(scenario, args.gains, host, port, args.idle_timeout,
+                         ready=lambda p: print(f"listening on {host}:{p}", flush=True),
+                         log_path=args.out)
+    print(dumps(stats) if args.json else f"hil-fsw: {stats}", flush=True)
+    return EXIT_OK
+
+
+def cmd_hil_sim(args: argparse.Namespace) -> int:
+    from sim.engine.hil import UdpLink, run_truth
+    from sim.engine.summary import summarize_hil
+    from config.scenario import load_scenario
+
+    host, port = host_port("--connect", args.connect)
+    check_link_times(args)
+    scenario = load_scenario(args.scenario, overrides_of(args.overrides, args.controller))
+    link = UdpLink(host, port)
+    try:
+        run = run_truth(scenario, link, args.timeout, args.retries)
+    finally:
+        link.close()
+    return _hil_output(args, summarize_hil(scenario, run))
+
+
+def cmd_hil(args: argparse.Namespace) -> int:
+    from sim.engine.run import design_for, run_scenario
+    from sim.engine.hil import check_hil_scenario, compare_in_process, run_two_process
+    from sim.engine.summary import summarize_hil
+    from config.scenario import load_scenario
+    from fsw.gains.table import save
+
+    check_link_times(args)
+    scenario = load_scenario(args.scenario, overrides_of(args.overrides, args.controller))
+    check_hil_scenario(scenario)
+    out_dir = args.out_dir or Path("runs") / f"{scenario['scenario']}-{scenario['controller']}-hil"
+    gains = out_dir / "gains.npz"
+    check_writable(gains)
+    save(design_for(scenario), gains)
+    overrides = list(args.overrides) + ([f'controller="{args.controller}"'] if args.controller else [])
+    flight_log = None if args.no_log else out_dir / "flight.mcap"
+    run = run_two_process(scenario, args.scenario, gains, overrides, args.timeout, args.retries,
+                          flight_log=flight_log)
+    summary = summarize_hil(scenario, run)
+    if args.compare:
+        summary["vs_in_process"] = compare_in_process(run, run_scenario(scenario, gains, design=False))
+    return _hil_output(args, summary)

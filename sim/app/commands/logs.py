@@ -1,0 +1,123 @@
+"""Handlers of the log commands: ``thetad inspect``, ``verify``, ``replay``, ``plot``, ``compare``
+and ``export``."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from fsw.errors import ConfigError
+from sim.app.options import EXIT_LOG_DAMAGED, EXIT_OK, EXIT_VERIFY_MISMATCH, check_writable
+
+
+def cmd_inspect(args: argparse.Namespace) -> int:
+    from replay.inspect_log import format_inspect, inspect_log
+    from replay.log_reader import read_log
+    from telemetry.jsonsafe import dumps
+
+    log = read_log(args.log)
+    summary = inspect_log(log)
+    print(dumps(summary) if args.json else format_inspect(summary))
+    return EXIT_OK if log.complete else EXIT_LOG_DAMAGED
+
+
+def cmd_verify(args: argparse.Namespace) -> int:
+    from replay.log_reader import read_log
+    from replay.verify import verify_log
+    from telemetry.jsonsafe import dumps
+
+    t0 = __import__("time").perf_counter()
+    compared, mismatch, details = verify_log(read_log(args.log))
+    seconds = __import__("time").perf_counter() - t0
+    report = {"log": str(args.log), "cycles_compared": compared, "ok": mismatch is None,
+              "commands_compared": details.get("commands_compared", compared),
+              "cycles_per_second": compared / seconds if seconds > 0 else None,
+              "first_mismatch": None if mismatch is None else {
+                  "cycle": mismatch.cycle, "field": mismatch.field, "logged": mismatch.logged,
+                  "replayed": mismatch.replayed}}
+    if args.json:
+        print(dumps(report))
+    elif mismatch is None:
+        print(f"verified: {report['commands_compared']} commands of {compared} cycles identical, "
+              f"bit for bit "
+              f"({report['cycles_per_second']:.0f} cycles/s)")
+    else:
+        print(f"MISMATCH at cycle {mismatch.cycle}, {mismatch.field}: logged {mismatch.logged!r}, "
+              f"replayed {mismatch.replayed!r}")
+    return EXIT_OK if mismatch is None else EXIT_VERIFY_MISMATCH
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from replay.log_reader import read_log
+    from replay.rerun_replay import replay_live, replay_to_rrd
+    from telemetry.jsonsafe import dumps
+
+    if args.rrd is None and args.rerun_connect is None:
+        raise ConfigError("replay: give --rrd OUT.rrd or --rerun-connect URL (or both)")
+    if args.rerun_every < 1:
+        raise ConfigError(f"--rerun-every {args.rerun_every}: expected an integer >= 1")
+    if not (args.speed >= 0):
+        raise ConfigError(f"--speed {args.speed:g}: expected a number >= 0 (0: as fast as possible)")
+    if args.rrd is not None:
+        check_writable(args.rrd)
+    log = read_log(args.log)
+    report: dict[str, Any] = {"log": str(args.log), "complete": log.complete}
+    if args.rrd is not None:
+        t0 = __import__("time").perf_counter()
+        cycles = replay_to_rrd(log, args.rrd)
+        seconds = __import__("time").perf_counter() - t0
+        report["rrd"] = {"path": str(args.rrd), "cycles": cycles, "bytes": args.rrd.stat().st_size,
+                         "cycles_per_second": cycles / seconds if seconds > 0 else None}
+    if args.rerun_connect is not None:
+        report["live"] = replay_live(log, args.rerun_connect, args.speed, args.rerun_every)
+    if args.json:
+        print(dumps(report))
+    else:
+        if "rrd" in report:
+            r = report["rrd"]
+            print(f"{r['path']}: {r['cycles']} cycles, {r['bytes']} bytes "
+                  f"({r['cycles_per_second']:.0f} cycles/s)")
+        if "live" in report:
+            live = report["live"]
+            print(f"streamed to {live['url']}: {live['sent']} rows sent, {live['dropped']} dropped, "
+                  f"{live['decimated']} decimated in {live['wall_s']:.2f} s"
+                  + (f" ({live['error']})" if live["error"] else ""))
+    return EXIT_OK if log.complete else EXIT_LOG_DAMAGED
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from replay.log_reader import read_log
+    from replay.plots import plot_logs
+
+    for path in plot_logs([read_log(p) for p in args.logs], args.out):
+        print(path)
+    return EXIT_OK
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from replay.compare import compare_logs, format_compare
+    from replay.log_reader import read_log
+    from telemetry.jsonsafe import dumps
+
+    a, b = read_log(args.log_a), read_log(args.log_b)
+    rows = compare_logs(a, b)
+    if args.json:
+        print(dumps({"a": str(args.log_a), "b": str(args.log_b),
+                     "rows": [{"quantity": k, "a": va, "b": vb} for k, va, vb in rows]}))
+    else:
+        print(format_compare(rows, (args.log_a.name, args.log_b.name)))
+    if args.plot is not None:
+        from replay.plots import plot_logs
+
+        plot_logs([a, b], args.plot)
+    return EXIT_OK
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from replay.export import export_log
+    from replay.log_reader import read_log
+
+    log = read_log(args.log)
+    for path in export_log(log, args.out, args.format):
+        print(path)
+    return EXIT_OK if log.complete else EXIT_LOG_DAMAGED

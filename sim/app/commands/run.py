@@ -1,0 +1,73 @@
+"""Handlers of ``thetad run``, ``thetad design`` and ``thetad scenarios``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from fsw.errors import ConfigError
+from sim.app.options import EXIT_OK, check_writable, overrides_of
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from sim.app.progress import LazyProgress
+    from config.scenario import load_scenario
+    from sim.engine.kinds import format_summary, run_and_summarize
+    from sim.engine.run import outputs_of
+    from telemetry.jsonsafe import dumps
+
+    scenario = load_scenario(args.scenario, overrides_of(args.overrides, args.controller, args.rate,
+                                                         args.budget_us, args.pacing, args.accel))
+    out_dir = args.out_dir or Path("runs") / f"{scenario['scenario']}-{scenario['controller']}"
+    log_path = None if args.no_log else (args.out or out_dir / "run.mcap")
+    if log_path is not None:
+        check_writable(log_path)
+    if args.flush_every < 1:
+        raise ConfigError(f"--flush-every {args.flush_every}: expected an integer >= 1")
+    if args.rrd is not None:
+        check_writable(args.rrd)
+    mavlink = args.mavlink
+    if mavlink is not None:
+        from telemetry.mavlink_commands import parse_output
+
+        try:
+            kind, target = parse_output(mavlink)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+        if kind == "tlog":
+            check_writable(Path(target))
+    outputs = outputs_of(log_path, args.flush_every, mavlink, args.rerun_connect,
+                         args.rerun_every, args.rrd)
+    gains = args.gains or out_dir / "gains.npz"
+    progress = None if args.json else LazyProgress(f"{scenario['scenario']}")
+    try:
+        summary = run_and_summarize(scenario, gains, design=args.gains is None,
+                                    progress=progress, outputs=outputs)
+    finally:
+        if progress is not None:
+            progress.close()
+    if args.rrd is not None:
+        summary["rrd"] = {"path": str(args.rrd), "bytes": args.rrd.stat().st_size}
+    print(dumps(summary) if args.json else format_summary(scenario, summary))
+    return EXIT_OK
+
+
+def cmd_design(args: argparse.Namespace) -> int:
+    from fsw.gains.table import save
+    from sim.engine.run import design_for
+    from config.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario, overrides_of(args.overrides))
+    table = design_for(scenario)
+    save(table, args.out)
+    print(f"{args.out}: {table.cycles} cycles, {table.meta['unusable_cycles']} unusable, "
+          f"hash {table.content_hash}")
+    return EXIT_OK
+
+
+def cmd_scenarios(_args: argparse.Namespace) -> int:
+    from config.scenario import builtin_names
+
+    for name in builtin_names():
+        print(name)
+    return EXIT_OK

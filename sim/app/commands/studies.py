@@ -1,0 +1,135 @@
+"""Study handlers: ``thetad sweep``, ``campaign``, ``campaign-case`` and ``fault-campaign``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from fsw.errors import ConfigError
+from sim.app.options import EXIT_OK, check_writable, overrides_of
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    import json as _json
+
+    from rich.console import Console
+    from rich.table import Table
+
+    from sim.app.progress import LazyProgress
+    from config.scenario import load_scenario
+    from sim.studies.sweep import outcome_columns, parse_vary, plot_sweep, run_sweep
+    from telemetry.jsonsafe import dumps, to_jsonable
+
+    overrides = overrides_of(args.overrides, args.controller)
+    base = load_scenario(args.scenario, overrides)
+    axes = [parse_vary(text, base["sweep_aliases"]) for text in args.vary]
+    out_dir = args.out or Path("runs") / f"sweep-{base['scenario']}"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    progress = None if args.json else LazyProgress(f"sweep {base['scenario']}", after_s=0.0)
+    try:
+        cases = run_sweep(args.scenario, axes, overrides, out_dir, progress)
+    finally:
+        if progress is not None:
+            progress.close()
+    rows = [{**case.inputs, **outcome_columns(case.summary)} for case in cases]
+    plot_cfg = base["sweep_plot"]
+    figure = None
+    if plot_cfg:
+        figure = plot_sweep(cases, out_dir / "sweep.png", plot_cfg.get("x", "t"),
+                            list(plot_cfg.get("y", [])),
+                            f"{base['scenario']} / {base['controller']}: " +
+                            ", ".join(f"{a.name} swept" for a in axes))
+    report = {"scenario": base["scenario"], "controller": base["controller"],
+              "axes": [{"name": a.name, "key": a.key, "index": a.index, "unit": a.unit,
+                        "values": list(a.values)} for a in axes],
+              "cases": rows, "figure": str(figure) if figure else None,
+              "success_rate": (sum(bool(r.get("ok")) for r in rows) / len(rows)
+                               if rows and "ok" in rows[0] else None)}
+    (out_dir / "sweep.json").write_text(_json.dumps(to_jsonable(report), indent=1))
+    if args.json:
+        print(dumps(report))
+        return EXIT_OK
+    table = Table(title=f"sweep {base['scenario']} / {base['controller']} ({len(rows)} cases)")
+    for col in rows[0]:
+        table.add_column(col, justify="right")
+    for row in rows:
+        table.add_row(*(f"{v:.6g}" if isinstance(v, float) else str(v) for v in row.values()))
+    Console(highlight=False).print(table)
+    print(f"written: {out_dir / 'sweep.json'}" + (f", {figure}" if figure else ""))
+    return EXIT_OK
+
+
+def cmd_campaign(args: argparse.Namespace) -> int:
+    from sim.studies.campaign import CampaignSpec, run_campaign, save_spec, summarize_campaign, write_products
+    from sim.app.progress import LazyProgress
+    from telemetry.jsonsafe import dumps
+
+    if args.workers < 0:
+        raise ConfigError(f"--workers {args.workers}: expected an integer >= 0")
+    if args.samples < 1:
+        raise ConfigError(f"--samples {args.samples}: expected an integer >= 1")
+    overrides = overrides_of(args.overrides, args.controller)
+    spec = CampaignSpec(args.scenario, args.samples, args.seed, list(args.disperse), overrides,
+                        args.design_per_case)
+    out_dir = args.out or Path("runs") / f"campaign-{Path(args.scenario).stem}"
+    check_writable(out_dir / "summary.json")
+    progress = None if args.json else LazyProgress(f"campaign {args.scenario}")
+    try:
+        rows = run_campaign(spec, args.workers, args.scheduler, progress, args.batch)
+    finally:
+        if progress is not None:
+            progress.close()
+    summary = summarize_campaign(spec, rows)
+    save_spec(out_dir, spec)
+    summary["products"] = [str(p) for p in write_products(out_dir, spec, rows, summary)]
+    if args.json:
+        print(dumps(summary))
+    else:
+        print(f"{summary['scenario']}: {summary['samples']} cases, {summary['accepted']} accepted "
+              f"({summary['success_rate']:.1%}), {summary['errors']} errors; failed cases: "
+              f"{summary['failed_cases'][:20]}{' ...' if len(summary['failed_cases']) > 20 else ''}")
+        for key, p in summary["percentiles"].items():
+            print(f"  {key:<12} " + "  ".join(f"{k} {v:.4g}" for k, v in p.items()))
+        print(f"  products in {out_dir}/")
+    return EXIT_OK
+
+
+def cmd_campaign_case(args: argparse.Namespace) -> int:
+    from sim.studies.campaign import rerun_case
+    from telemetry.jsonsafe import dumps
+
+    log = args.out or args.campaign_dir / f"case-{args.case}.mcap"
+    check_writable(log)
+    row = rerun_case(args.campaign_dir, args.case, log)
+    row["log"] = str(log)
+    print(dumps(row) if args.json else "\n".join(f"{k}: {v}" for k, v in row.items()))
+    return EXIT_OK
+
+
+def cmd_fault_campaign(args: argparse.Namespace) -> int:
+    from sim.studies.fault_campaign import CAMPAIGN_FAULTS, run_campaign
+    from config.scenario import builtin_names
+    from telemetry.jsonsafe import dumps
+
+    scenarios = [s for s in args.scenarios.split(",") if s]
+    faults = list(CAMPAIGN_FAULTS) if args.faults is None else [f for f in args.faults.split(",") if f]
+    for s in scenarios:
+        if s not in ("benchmark2d", "rlv", "j2formation", "consensus"):
+            raise ConfigError(f"--scenarios: {s!r}, expected some of benchmark2d, rlv, "
+                              f"j2formation, consensus")
+    for f in faults:
+        if f not in CAMPAIGN_FAULTS:
+            raise ConfigError(f"--faults: {f!r}, expected some of {list(CAMPAIGN_FAULTS)}")
+    progress = None if args.json else (lambda s, f: print(f"  running {s} / {f}", file=sys.stderr))
+    rows = run_campaign(scenarios, faults, progress)
+    if args.json:
+        print(dumps({"rows": rows}))
+        return EXIT_OK
+    print("| scenario | fault | window s | accepted | outcome | degradation (cycles) |")
+    print("|---|---|---|---|---|---|")
+    for r in rows:
+        window = "-" if not r["window_s"] else f"{r['window_s'][0]:g}–{r['window_s'][1]:g}"
+        print(f"| {r['scenario']} | {r['fault']} | {window} | {'yes' if r['accepted'] else 'NO'} "
+              f"| {r['outcome']} | {r['degradation']} |")
+    return EXIT_OK

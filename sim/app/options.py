@@ -1,0 +1,71 @@
+"""Argument checks and helpers shared by the ``thetad`` command handlers, and the exit codes."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any, Sequence
+
+from fsw.errors import ConfigError
+
+EXIT_OK = 0
+EXIT_BAD_INPUT = 2
+EXIT_RUN_ABORTED = 3
+EXIT_VERIFY_MISMATCH = 4
+EXIT_LOG_DAMAGED = 5
+
+
+def overrides_of(items: Sequence[str], controller: str | None = None, rate_hz: float | None = None,
+                 budget_us: float | None = None, pacing: str | None = None,
+                 accel: float | None = None) -> dict[str, Any]:
+    from config.scenario import parse_override
+
+    out = dict(parse_override(item) for item in items)
+    if controller is not None:
+        out["controller"] = controller
+    if rate_hz is not None:
+        if not rate_hz > 0:
+            raise ConfigError(f"--rate {rate_hz:g}: expected a positive rate in Hz")
+        period_ns = 1e9 / rate_hz
+        if abs(period_ns - round(period_ns)) > 1e-6:
+            raise ConfigError(f"--rate {rate_hz:g}: period {period_ns} ns is not a whole number "
+                              f"of nanoseconds")
+        out["rate"] = rate_hz
+    if budget_us is not None:
+        if not budget_us > 0:
+            raise ConfigError(f"--budget-us {budget_us:g}: expected a positive number of µs")
+        out["budget_us"] = budget_us
+    if pacing is not None:
+        out["pacing"] = pacing
+    if accel is not None:
+        if not accel > 0:
+            raise ConfigError(f"--accel {accel:g}: expected a positive factor")
+        out["accel"] = accel
+    return out
+
+
+def check_writable(path: Path) -> None:
+    """Refuse an output path that cannot be written, before the run starts."""
+    import os
+
+    parent = path.parent if str(path.parent) else Path(".")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"--out {path}: cannot create the folder '{parent}': {exc.strerror}") from exc
+    if path.is_dir() or not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise ConfigError(f"--out {path}: not a writable file path")
+
+
+def host_port(flag: str, value: str) -> tuple[str, int]:
+    host, _, port = value.rpartition(":")
+    if not host or not port.isdigit() or int(port) > 65535:
+        raise ConfigError(f"{flag} {value!r}: expected HOST:PORT (port 0-65535)")
+    return host, int(port)
+
+
+def check_link_times(args: argparse.Namespace) -> None:
+    if not args.timeout > 0:
+        raise ConfigError(f"--timeout {args.timeout:g}: expected a positive number of seconds")
+    if args.retries < 0:
+        raise ConfigError(f"--retries {args.retries}: expected an integer >= 0")

@@ -1,0 +1,164 @@
+"""The argparse parser of the ``thetad`` command line (every command, flag and help text)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from fsw.laws.factory import CONTROLLERS
+
+
+def build_parser(description: str) -> argparse.ArgumentParser:
+    """The ``thetad`` parser; ``description`` is the first paragraph of the CLI's docstring."""
+    parser = argparse.ArgumentParser(prog="thetad", description=description)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="run a scenario: flight software against the truth")
+    run.add_argument("scenario", help="built-in name (see 'thetad scenarios'), a .toml or a plant .py")
+    run.add_argument("--controller", choices=CONTROLLERS, help="control law (default: scenario's)")
+    run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a scenario key; VALUE is TOML (repeatable)")
+    run.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
+    run.add_argument("--rate", type=float, metavar="HZ",
+                     help="flight cycle rate (for time-scheduled plants it also sets dt = 1/HZ)")
+    run.add_argument("--budget-us", type=float, metavar="N",
+                     help="control-step budget per cycle, µs (default: the cycle period)")
+    run.add_argument("--pacing", choices=("fast", "realtime", "lockstep"),
+                     help="fast (default, deterministic), realtime (wall clock), lockstep")
+    run.add_argument("--accel", type=float, metavar="X",
+                     help="realtime acceleration: simulated seconds per wall second")
+    run.add_argument("--gains", type=Path, help="boot from this gain table instead of designing one")
+    run.add_argument("--out-dir", type=Path, default=None,
+                     help="where run products go (default: runs/<scenario>-<controller>)")
+    run.add_argument("--out", type=Path, default=None, metavar="RUN.mcap",
+                     help="MCAP log of every cycle (default: <out-dir>/run.mcap)")
+    run.add_argument("--no-log", action="store_true", help="do not write the MCAP log")
+    run.add_argument("--rrd", type=Path, metavar="RUN.rrd",
+                     help="save a Rerun recording of the run with a default blueprint")
+    run.add_argument("--rerun-connect", metavar="URL",
+                     help="stream live to a running Rerun viewer, e.g. "
+                          "rerun+http://127.0.0.1:9876/proxy (never stalls the loop: drops counted)")
+    run.add_argument("--rerun-every", type=int, default=1, metavar="N",
+                     help="decimation: stream every N-th cycle (default 1)")
+    run.add_argument("--mavlink", metavar="tlog:PATH|udp:HOST:PORT",
+                     help="frame every command as MAVLink 2 HIL_ACTUATOR_CONTROLS into a .tlog "
+                          "or to a UDP peer (non-blocking, drops counted)")
+    run.add_argument("--flush-every", type=int, default=100, metavar="N",
+                     help="close an MCAP chunk every N cycles (a crash loses at most N)")
+
+    design = sub.add_parser("design", help="design a gain table offline and write it")
+    design.add_argument("scenario")
+    design.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    design.add_argument("--out", type=Path, required=True, help="gain table file (.npz)")
+
+    sweep = sub.add_parser("sweep", help="run a scenario over a grid of initial conditions")
+    sweep.add_argument("scenario")
+    sweep.add_argument("--vary", action="append", required=True, metavar="NAME=start:stop:count",
+                       help="a swept quantity (repeatable: the full grid is run)")
+    sweep.add_argument("--controller", choices=CONTROLLERS)
+    sweep.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    sweep.add_argument("--out", type=Path, default=None,
+                       help="output directory (default: runs/sweep-<scenario>)")
+    sweep.add_argument("--json", action="store_true", help="print the table as one JSON object")
+
+    insp = sub.add_parser("inspect", help="what a run log holds (channels, timing, outcomes)")
+    insp.add_argument("log", type=Path)
+    insp.add_argument("--json", action="store_true")
+
+    ver = sub.add_parser("verify", help="re-execute a run from its log and compare every command")
+    ver.add_argument("log", type=Path)
+    ver.add_argument("--json", action="store_true")
+
+    rep = sub.add_parser("replay", help="re-stream a log into Rerun (file or live viewer)")
+    rep.add_argument("log", type=Path)
+    rep.add_argument("--rrd", type=Path, metavar="OUT.rrd", help="write a Rerun recording")
+    rep.add_argument("--rerun-connect", metavar="URL",
+                     help="stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
+    rep.add_argument("--speed", type=float, default=1.0, metavar="X",
+                     help="live replay at X times simulated time (0: as fast as possible)")
+    rep.add_argument("--rerun-every", type=int, default=1, metavar="N",
+                     help="live replay: every N-th cycle")
+    rep.add_argument("--json", action="store_true")
+
+    plot = sub.add_parser("plot", help="PNG figures of one or more logs (and their differences)")
+    plot.add_argument("logs", type=Path, nargs="+")
+    plot.add_argument("--out", type=Path, required=True, help="output directory")
+
+    cmp_ = sub.add_parser("compare", help="side-by-side table of two logs")
+    cmp_.add_argument("log_a", type=Path)
+    cmp_.add_argument("log_b", type=Path)
+    cmp_.add_argument("--plot", type=Path, metavar="DIR", help="also plot the differences into DIR")
+    cmp_.add_argument("--json", action="store_true")
+
+    exp = sub.add_parser("export", help="one table per channel of a log (CSV or Parquet)")
+    exp.add_argument("log", type=Path)
+    exp.add_argument("--format", choices=("csv", "parquet"), default="csv")
+    exp.add_argument("--out", type=Path, required=True, help="output directory")
+
+    hil_fsw = sub.add_parser("hil-fsw", help="HIL flight process: answer MAVLink frames over UDP")
+    hil_fsw.add_argument("scenario")
+    hil_fsw.add_argument("--gains", type=Path, required=True, help="gain table to boot from")
+    hil_fsw.add_argument("--listen", default="127.0.0.1:14560", metavar="HOST:PORT",
+                         help="UDP address to bind (port 0: a free one, printed on stdout)")
+    hil_fsw.add_argument("--idle-timeout", type=float, default=10.0, metavar="S",
+                         help="abort when no frame arrives for S seconds")
+    hil_fsw.add_argument("--out", type=Path, default=None, metavar="FLIGHT.mcap",
+                         help="the flight process's own MCAP log (what it saw and did)")
+    hil_sim = sub.add_parser("hil-sim", help="HIL truth process: drive a hil-fsw over UDP in lockstep")
+    hil_sim.add_argument("scenario")
+    hil_sim.add_argument("--connect", default="127.0.0.1:14560", metavar="HOST:PORT",
+                         help="the hil-fsw's UDP address")
+    hil_demo = sub.add_parser("hil", help="demo: start hil-fsw and hil-sim on loopback, one command")
+    hil_demo.add_argument("scenario")
+    hil_demo.add_argument("--out-dir", type=Path, default=None,
+                          help="where the gain table goes (default: runs/<scenario>-<controller>-hil)")
+    hil_demo.add_argument("--compare", action="store_true",
+                          help="also run in-process and report the differences")
+    hil_demo.add_argument("--no-log", action="store_true",
+                          help="do not write the flight process's log (<out-dir>/flight.mcap)")
+    for p in (hil_fsw, hil_sim, hil_demo):
+        p.add_argument("--controller", choices=CONTROLLERS)
+        p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+        p.add_argument("--json", action="store_true", help="print one JSON summary object")
+    for p in (hil_sim, hil_demo):
+        p.add_argument("--timeout", type=float, default=1.0, metavar="S",
+                       help="lockstep: wait S seconds for each command before re-sending")
+        p.add_argument("--retries", type=int, default=3, metavar="N",
+                       help="re-send a frame N times before aborting the run")
+
+    mc = sub.add_parser("campaign", help="Monte Carlo dispersion campaign: one table of N cases")
+    mc.add_argument("scenario")
+    mc.add_argument("--samples", type=int, required=True, metavar="N")
+    mc.add_argument("--seed", type=int, default=0, metavar="S", help="campaign seed (default 0)")
+    mc.add_argument("--disperse", action="append", default=[], metavar="KEY=DIST",
+                    help="uniform(lo,hi), normal(mean,std) or normal(mean,std,lo,hi) (repeatable)")
+    mc.add_argument("--workers", type=int, default=0, metavar="K",
+                    help="run on a local Dask cluster of K worker processes (0: in this process)")
+    mc.add_argument("--scheduler", metavar="ADDRESS",
+                    help="run on an existing Dask scheduler, e.g. tcp://10.0.0.5:8786")
+    mc.add_argument("--batch", type=int, default=1, metavar="K",
+                    help="run K cases at once on the batched fast path (time-scheduled plants "
+                         "with their own truth, no sensor/actuator models or faults)")
+    mc.add_argument("--design-per-case", action="store_true",
+                    help="design each case's own gain table (default: one nominal table)")
+    mc.add_argument("--controller", choices=CONTROLLERS)
+    mc.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    mc.add_argument("--out", type=Path, default=None, help="output directory "
+                                                           "(default: runs/campaign-<scenario>)")
+    mc.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    mcc = sub.add_parser("campaign-case", help="re-run one campaign case with full logging")
+    mcc.add_argument("campaign_dir", type=Path)
+    mcc.add_argument("case", type=int)
+    mcc.add_argument("--out", type=Path, default=None, metavar="CASE.mcap",
+                     help="MCAP log (default: <campaign_dir>/case-<N>.mcap)")
+    mcc.add_argument("--json", action="store_true")
+
+    camp = sub.add_parser("fault-campaign", help="a handful of faults x the scenarios: outcome table")
+    camp.add_argument("--scenarios", default="benchmark2d,rlv,j2formation,consensus")
+    camp.add_argument("--faults", default=None,
+                      help="comma-separated (default: all of none, sensor_dropout, sensor_nan, "
+                           "sensor_stale, sensor_bias, actuator_stuck, actuator_lost, cpu_overload)")
+    camp.add_argument("--json", action="store_true")
+
+    sub.add_parser("scenarios", help="list the built-in scenarios")
+    return parser
