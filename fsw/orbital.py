@@ -1,4 +1,4 @@
-"""Orbital mechanics shared by the flight model and the truth (spec/orbits.md): constants, the
+"""Orbital mechanics shared by the flight model and the truth (docs/j2formation.md): constants, the
 point-mass + J2 gravity and its gradient, and the Xu–Wang frame rates of a chief orbit.
 
 Units: km, s, km/s, km/s². Frames: ECI (Earth-centred inertial, Z along the Earth's axis) and
@@ -74,7 +74,7 @@ def lvlh_polar_axis(incl: float, theta: float) -> np.ndarray:
 
 def frame_rates(chief: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """LVLH angular velocity ω and acceleration α (rad/s, rad/s²) from the chief's
-    [r km, v_x km/s, h km²/s, Ω rad, i rad, θ rad] (Xu–Wang, spec/orbits.md)."""
+    [r km, v_x km/s, h km²/s, Ω rad, i rad, θ rad] (Xu–Wang, docs/j2formation.md)."""
     r, vx, h, _raan, incl, theta = (float(c) for c in chief)
     k = K_J2
     s2i = math.sin(2.0 * incl)

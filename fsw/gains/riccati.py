@@ -3,7 +3,7 @@
 * :func:`integrate_backward_dre`: T0(t) on a time grid from the differential Riccati equation
   −Ṫ0 = T0 A0 + A0ᵀ T0 − T0 G0 T0 + Q, T0(tf) = S_f (seed eq. 2.19), integrated backward offline.
 * :func:`frozen_finite_horizon_riccati`: the exact solution of the same equation for a constant
-  (A, B) at time-to-go τ, in the inverse-free form of Heydari & Balakrishnan (spec/method.md):
+  (A, B) at time-to-go τ, in the inverse-free form of Heydari & Balakrishnan (docs/method.md):
   P(τ) = P+ + Φᵀ Δf (I + G Δf)⁻¹ Φ. It is the FSDRE law's per-cycle solve, and the closed form
   that validates the integrator for linear plants.
 """

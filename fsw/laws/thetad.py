@@ -1,4 +1,4 @@
-"""The finite-time θ-D law: the online step (spec/method.md, seed eqs. 2.19–2.29).
+"""The finite-time θ-D law: the online step (docs/method.md, seed eqs. 2.19–2.29).
 
 At cycle k, with T0 = T0(t_k) and the factorized Lyapunov operator L_k(T) = T Acl + Aclᵀ T from the
 gain table, and ΔA = (A(x) − A0)/θ, Δg = (B(x) − g0)/θ:
@@ -96,7 +96,7 @@ class ThetaDLaw:
     """The θ-D law over a gain table. Implements :class:`fsw.laws.base.ControlLaw`.
 
     Two interchangeable evaluations of the series: ``kernel="numba"`` (compiled, the flight
-    default) and ``kernel="numpy"`` (the readable reference, line by line with spec/method.md).
+    default) and ``kernel="numpy"`` (the readable reference, line by line with docs/method.md).
     """
 
     name = "thetad"
@@ -207,7 +207,7 @@ class ThetaDLaw:
 
     def _series_numpy(self, k: int, x: np.ndarray, y: np.ndarray, b: np.ndarray,
                       n_req: int) -> tuple[int, str]:
-        """Reference evaluation of the series (spec/method.md, term by term)."""
+        """Reference evaluation of the series (docs/method.md, term by term)."""
         tab = self._tab
         theta = self.settings.theta
         terms, norms, contributions = self._terms, self._norms, self._contrib
@@ -251,7 +251,7 @@ _GUARD_OF_CODE = {0: GUARD_NONE, 1: GUARD_TRUNCATED, 2: GUARD_UNUSABLE}
 
 def series_rhs(terms: np.ndarray, i: int, d_a: np.ndarray, g0_weight: np.ndarray,
                g1: np.ndarray | None, g2: np.ndarray | None) -> np.ndarray:
-    """Right-hand side C of term i's Lyapunov equation Ti Acl + Aclᵀ Ti = εi C (spec/method.md):
+    """Right-hand side C of term i's Lyapunov equation Ti Acl + Aclᵀ Ti = εi C (docs/method.md):
     −(Ti−1 ΔA + ΔAᵀ Ti−1) + Σ Tj G0 Ti−j, plus the G1, G2 sums when Δg ≠ 0 (``g1``, ``g2`` not
     None). Works on single matrices (n, n) and on batches (K, n, n) alike."""
     prev = terms[i - 1]

@@ -1,6 +1,6 @@
 """The θ-D step for K cases at once (a batch axis), for campaigns in fast pacing.
 
-Same series as :class:`fsw.laws.thetad.ThetaDLaw` (``_series_numpy``, spec/method.md), with
+Same series as :class:`fsw.laws.thetad.ThetaDLaw` (``_series_numpy``, docs/method.md), with
 every matrix carrying a leading batch axis: the gain-table rows are gathered per case (so plants
 scheduled on a state variable work too), the Lyapunov solves use each row's precomputed factor,
 and the guard truncates each case's series on its own. The hold guard and the anytime budget are

@@ -6,7 +6,7 @@ the deputy's LVLH relative state and the chief's Xu–Wang parameters). :meth:`J
 turns it into the flight-model state, the tracking error e = [ρ − ρ_d(t), ρ̇ − ρ̇_d(t)] (km, km/s),
 and keeps the chief parameters and t as the context of A(e).
 
-Reference (spec/orbits.md): ψ = n t + φ_d, ρ_d = [(r_d/2) sin ψ, r_d cos ψ, r_d sin ψ], n the
+Reference (docs/j2formation.md): ψ = n t + φ_d, ρ_d = [(r_d/2) sin ψ, r_d cos ψ, r_d sin ψ], n the
 chief's mean motion. Error dynamics (u in km/s², LVLH):
 
     ė = A(e) e + B u_fb,   A(e) = [[0, I], [K + Γ(e_ρ), −2[ω×]]],   B = [0; I],

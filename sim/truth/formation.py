@@ -1,4 +1,4 @@
-"""Formation truth: chief and deputy in ECI under point mass + J2 (spec/orbits.md).
+"""Formation truth: chief and deputy in ECI under point mass + J2 (docs/j2formation.md).
 
 State: [R_c, V_c, R_d, V_d] (km, km/s, ECI), integrated by RK4 at ``substeps`` steps per flight
 cycle; the deputy's control acceleration is held constant in the chief's LVLH frame over the

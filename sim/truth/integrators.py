@@ -21,6 +21,14 @@ def rk4_step(deriv: Derivative, y: np.ndarray, h: float) -> np.ndarray:
     return y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
+def rk4_cycle(deriv: Derivative, y: np.ndarray, dt_ns: int, substeps: int) -> np.ndarray:
+    """One flight cycle of ``dt_ns`` nanoseconds as ``substeps`` equal RK4 steps."""
+    h = dt_ns * 1e-9 / substeps
+    for _ in range(substeps):
+        y = rk4_step(deriv, y, h)
+    return y
+
+
 def rk4_step_t(deriv: Callable[[float, np.ndarray], np.ndarray], t: float, y: np.ndarray,
                h: float) -> np.ndarray:
     """One classical RK4 step of size ``h`` from time ``t`` for the non-autonomous ẏ = deriv(t, y)."""

@@ -1,4 +1,4 @@
-"""Truth-side orbital conversions (spec/orbits.md): classical elements to ECI, ECI to the chief's
+"""Truth-side orbital conversions (docs/j2formation.md): classical elements to ECI, ECI to the chief's
 LVLH relative state, and the chief's Xu–Wang parameters from its ECI state. km, km/s, rad."""
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ import numpy as np
 
 from fsw.errors import ConfigError
 from fsw.plant import Plant
-from sim.truth.integrators import rk4_step
+from sim.truth.integrators import rk4_cycle
 
 
 class PlantTruth:
@@ -109,17 +109,13 @@ class PlantTruth:
             out[n + 1] = half_uru
             return out
 
-        h = dt_ns * 1e-9 / self.substeps
-        y = self._y
-        for _ in range(self.substeps):
-            y = rk4_step(deriv, y, h)
-        self._y = y
+        self._y = rk4_cycle(deriv, self._y, dt_ns, self.substeps)
         self.t_ns += int(dt_ns)
 
 
 class PlantTruthBatch:
     """K cases of :class:`PlantTruth` propagated together: the same ẏ (state, ½ xᵀQx, ½ uᵀRu)
-    and the same RK4 (:func:`sim.truth.integrators.rk4_step`), vectorized over the cases with
+    and the same RK4 (:func:`sim.truth.integrators.rk4_cycle`), vectorized over the cases with
     the plant's batched f and B (the campaign's fast path). Agrees with K one-case truths to
     rounding (tests/test_campaign.py).
 
@@ -170,8 +166,4 @@ class PlantTruthBatch:
             out[:, n + 1] = half_uru
             return out
 
-        h = dt_ns * 1e-9 / self.substeps
-        y = self._y
-        for _ in range(self.substeps):
-            y = rk4_step(deriv, y, h)
-        self._y = y
+        self._y = rk4_cycle(deriv, self._y, dt_ns, self.substeps)

@@ -1,6 +1,7 @@
 """Observers: the sinks a run's cycles are handed to (:class:`sim.engine.loop.Observer`).
 
-Each observer is one file here and one line in :data:`OBSERVERS`. A run's ``outputs`` name the
+Each observer is one file here and one line in :data:`OBSERVERS` (or, from outside,
+:func:`register_observer`). A run's ``outputs`` name the
 observers to attach and their settings, e.g. ``{"mcap": {"path": "run.mcap", "flush_every":
 100}, "rrd": {"path": "run.rrd"}}``. Every observer's :meth:`check` runs before the first one
 opens a file, socket or thread, so bad settings leave nothing half-written behind.
@@ -58,19 +59,31 @@ class RunContext:
         return cls(scenario, table, Path(gains_path), info, budget_ns, outputs)
 
 
-def _registry() -> dict[str, type]:
-    from sim.engine.observers.mavlink import MavlinkObserver
-    from sim.engine.observers.mcap import McapObserver
-    from sim.engine.observers.rerun_file import RrdObserver
-    from sim.engine.observers.rerun_live import RerunLiveObserver
+#: Observer keys -> class ("module:Class", imported on first use), in the order observers are
+#: opened and finished: the MCAP log first (a multi-vehicle .rrd is made from it).
+OBSERVERS: dict[str, str | type] = {
+    "mcap": "sim.engine.observers.mcap:McapObserver",
+    "mavlink": "sim.engine.observers.mavlink:MavlinkObserver",
+    "rerun_live": "sim.engine.observers.rerun_live:RerunLiveObserver",
+    "rrd": "sim.engine.observers.rerun_file:RrdObserver",
+}
 
-    # finish order: the MCAP log first (a multi-vehicle .rrd is made from it)
-    return {"mcap": McapObserver, "mavlink": MavlinkObserver, "rerun_live": RerunLiveObserver,
-            "rrd": RrdObserver}
+
+def register_observer(key: str, cls: str | type) -> None:
+    """Attach another kind of observer under ``key`` (finished after the built-in ones)."""
+    if key in OBSERVERS:
+        raise ValueError(f"observer '{key}' is registered already")
+    OBSERVERS[key] = cls
 
 
-#: Observer keys, in the order they are opened and finished.
-OBSERVERS = ("mcap", "mavlink", "rerun_live", "rrd")
+def _observer_class(key: str) -> type:
+    cls = OBSERVERS[key]
+    if isinstance(cls, str):
+        import importlib
+
+        module, _, name = cls.partition(":")
+        cls = OBSERVERS[key] = getattr(importlib.import_module(module), name)
+    return cls
 
 
 def build_observers(ctx: RunContext) -> list[Observer]:
@@ -81,11 +94,10 @@ def build_observers(ctx: RunContext) -> list[Observer]:
     ConfigError
         An unknown output key or bad settings (nothing has been opened then).
     """
-    registry = _registry()
-    unknown = sorted(set(ctx.outputs) - set(registry))
+    unknown = sorted(set(ctx.outputs) - set(OBSERVERS))
     if unknown:
         raise ConfigError(f"outputs: unknown {unknown}; known: {list(OBSERVERS)}")
-    chosen = [(key, registry[key]) for key in OBSERVERS if key in ctx.outputs]
+    chosen = [(key, _observer_class(key)) for key in OBSERVERS if key in ctx.outputs]
     for key, cls in chosen:
         cls.check(ctx.outputs[key], ctx)
     opened: list[Observer] = []
