@@ -9,6 +9,7 @@ that is the simulator's side.
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
 from typing import Callable
@@ -176,6 +177,30 @@ def build_executive(scenario: Scenario, table: GainTable, budget: CycleBudget | 
         if key is None:
             raise
         raise ConfigError(f"key '{key}': {text}") from None
+
+
+@dataclass(frozen=True)
+class VehiclePlan:
+    """One vehicle of a run: its name (None for the one vehicle of a plant scenario), its
+    initial state (None: the truth's own, e.g. ``x0 = "measured"``) and whether the flight
+    software commands it."""
+
+    name: str | None
+    x0: np.ndarray | None
+    controlled: bool
+
+
+def vehicle_plan(scenario: Scenario) -> list[VehiclePlan]:
+    """The vehicles of a run, in order: the one vehicle, or (``kind = "consensus"``) the leader
+    (uncontrolled) and the followers. The one place besides :func:`build_flight` that tells the
+    kinds apart."""
+    if scenario.cfg.kind == "consensus":
+        from config.consensus import LEADER, follower_names, follower_states
+
+        return [VehiclePlan(LEADER, scenario.x0, False)] + [
+            VehiclePlan(name, x, True)
+            for name, x in zip(follower_names(scenario), follower_states(scenario))]
+    return [VehiclePlan(None, scenario.x0, True)]
 
 
 def build_flight(scenario: Scenario, table: GainTable,

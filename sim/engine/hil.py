@@ -32,7 +32,7 @@ from typing import Sequence
 import numpy as np
 
 from config.assembly import (build_executive, flight_period_ns, load_table_for, max_cycles_of,
-                             measured_size, weights_of)
+                             measured_size, vehicle_plan, weights_of)
 from config.scenario import Scenario
 from fsw.errors import ConfigError
 from fsw.executive import FlightExecutive
@@ -186,7 +186,7 @@ class HilRun:
 
 def check_hil_scenario(scenario: Scenario) -> None:
     """Refuse, before anything starts, a scenario the HIL link cannot carry."""
-    if scenario.cfg.kind == "consensus":
+    if len(vehicle_plan(scenario)) > 1:
         raise ConfigError(f"scenario '{scenario['scenario']}': the HIL mode runs one vehicle; "
                           f"consensus runs are in-process only")
     n = measured_size(scenario)

@@ -19,7 +19,8 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from config.assembly import (build_flight, design_inputs_of, flight_period_ns, load_table_for,
-                             max_cycles_of, measured_size, truth_substeps_of, weights_of)
+                             max_cycles_of, measured_size, truth_substeps_of, vehicle_plan,
+                             weights_of)
 from config.scenario import Scenario
 from fsw.budget import BudgetCounters, BudgetEvent
 from fsw.errors import ConfigError
@@ -142,27 +143,19 @@ def design_for(scenario: Scenario) -> GainTable:
 
 
 def vehicles_of(scenario: Scenario) -> list[VehicleModels]:
-    """Every vehicle's truth, sensor and actuator: the one vehicle of a plant scenario, or the
-    leader (uncontrolled) and the followers of a formation. Sensor seeds are ``sensor.seed + i``
-    for vehicle i (the leader is 0)."""
+    """Every vehicle's truth, sensor and actuator (:func:`config.assembly.vehicle_plan`: the one
+    vehicle of a plant scenario, or a formation's leader and followers). Sensor seeds are
+    ``sensor.seed + i`` for vehicle i (the one vehicle, or the leader, is 0)."""
     plant = scenario.plant
     substeps = truth_substeps_of(scenario)
     sensor_cfg = dict(scenario.cfg.sensor)
-    if scenario.cfg.kind != "consensus":
-        return [VehicleModels(None, make_truth(scenario, substeps),
-                              SensorModel.from_config(measured_size(scenario), sensor_cfg),
-                              ActuatorModel.from_config(plant.m, scenario.cfg.actuator), plant.m)]
-    from config.consensus import LEADER, follower_names, follower_states
-
     seed = int(sensor_cfg.pop("seed", 0))
-    names = follower_names(scenario)
-    states = follower_states(scenario)
-    sensor = [SensorModel.from_config(plant.n, {**sensor_cfg, "seed": seed + i})
-              for i in range(len(names) + 1)]
-    return ([VehicleModels(LEADER, make_truth(scenario, substeps), sensor[0], None, plant.m)]
-            + [VehicleModels(name, make_truth(scenario, substeps, x), sensor[i + 1],
-                             ActuatorModel.from_config(plant.m, scenario.cfg.actuator), plant.m)
-               for i, (name, x) in enumerate(zip(names, states))])
+    return [VehicleModels(v.name, make_truth(scenario, substeps, v.x0),
+                          SensorModel.from_config(measured_size(scenario),
+                                                  {**sensor_cfg, "seed": seed + i}),
+                          ActuatorModel.from_config(plant.m, scenario.cfg.actuator)
+                          if v.controlled else None, plant.m)
+            for i, v in enumerate(vehicle_plan(scenario))]
 
 
 @dataclass
@@ -205,9 +198,8 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
     max_cycles = max_cycles_of(scenario, period_ns)
     pacer = Pacer(scenario.cfg.pacing, period_ns, float(scenario.cfg.accel),
                   float(scenario.cfg.late_fraction), max_cycles)
-    names = [v.name for v in vehicles if v.actuator is not None]
     faults = FaultPlan(scenario.cfg.faults, measured_size(scenario),
-                       names if scenario.cfg.kind == "consensus" else None)
+                       None if segment.controlled == (None,) else list(segment.controlled))
     ctx = RunContext.of(scenario, table, gains_path, vehicles,
                         scenario.budget_ns_for(period_ns), outputs)
     observers = build_observers(ctx)       # every check before the first file, socket or thread

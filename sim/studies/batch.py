@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from config.assembly import (flight_period_ns, load_table_for, settings_of, truth_substeps_of,
-                             weights_of)
+                             vehicle_plan, weights_of)
 from config.scenario import Scenario
 from fsw.laws.thetad_batch import BatchedThetaD
 from fsw.plant import Plant
@@ -34,7 +34,7 @@ def unsupported_reason(scenario: Scenario) -> str | None:
     """Why ``scenario`` cannot take the batched path (None when it can)."""
     plant = scenario.plant
     checks = [
-        (scenario.cfg.kind == "single", "multi-vehicle (consensus) runs"),
+        (len(vehicle_plan(scenario)) == 1, "multi-vehicle (consensus) runs"),
         (scenario.cfg.truth == "plant", f"truth '{scenario['truth']}' (only the plant's own)"),
         (plant.schedule[0] == "t", f"plants scheduled on '{plant.schedule[0]}'"),
         (scenario.cfg.controller == "thetad", f"controller '{scenario['controller']}'"),
