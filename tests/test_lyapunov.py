@@ -38,3 +38,18 @@ def test_singular_operator_is_detected():
     fac = lyapunov.factorize(np.diag([1.0, -1.0]))
     assert fac.cond > 1e15
     assert np.all(np.isfinite(fac.m))
+
+
+def test_the_stacked_factorization_has_the_bits_of_one_row_at_a_time(rng):
+    """Design factorizes every row at once; each row must be byte for byte what a lone call
+    gives (signed zeros included), whether its eigenvalues are real or complex."""
+    a = rng.standard_normal((64, 4, 4))
+    a[::3] = np.triu(a[::3])                        # real eigenvalues among complex ones
+    v, w, m, cond, kappa = lyapunov.factorize_stack(a, chunk=16)
+    for i in range(a.shape[0]):
+        one = lyapunov.factorize(a[i])
+        for stacked, alone in ((v[i], one.v), (w[i], one.w), (m[i], one.m)):
+            assert stacked.tobytes() == alone.tobytes()
+        assert cond[i] == one.cond and kappa[i] == one.kappa_v
+        lam, vec = np.linalg.eig(a[i])              # the 2-D LAPACK call, as before the stack
+        assert np.array_equal(one.v, vec.astype(complex))

@@ -118,15 +118,9 @@ def design_gain_table(inputs: DesignInputs) -> GainTable:
     g0_weight = g0 @ r_inv @ g0.T
     t0 = integrate_backward_dre(a0, g0_weight, w.Q, w.S_f, t_s)
 
-    v = np.zeros((cycles, n, n), dtype=complex)
-    w_inv = np.zeros_like(v)
-    m_inv = np.zeros_like(v)
-    cond = np.zeros(cycles)
-    kappa = np.zeros(cycles)
-    for k in range(cycles):
-        fac = lyapunov.factorize(a0 - g0_weight @ t0[k])
-        v[k], w_inv[k], m_inv[k] = fac.v, fac.w, fac.m
-        cond[k], kappa[k] = fac.cond, fac.kappa_v
+    a_cl = np.stack([a0 - g0_weight @ t0[k] for k in range(cycles)]) if cycles else \
+        np.zeros((0, n, n))
+    v, w_inv, m_inv, cond, kappa = lyapunov.factorize_stack(a_cl)
     usable = (cond <= inputs.cond_max) & (kappa <= inputs.kappa_max)
     if inputs.ill_conditioned == "error" and not np.all(usable):
         k = int(np.argmin(usable))

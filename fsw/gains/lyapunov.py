@@ -48,28 +48,59 @@ class LyapunovFactor:
 
 
 def kronecker_form(a_cl: np.ndarray) -> np.ndarray:
-    """The n²×n² matrix K with vec(T Acl + Aclᵀ T) = K vec(T) (column-major vec)."""
-    n = a_cl.shape[0]
+    """The n²×n² matrix K with vec(T Acl + Aclᵀ T) = K vec(T) (column-major vec); ``a_cl`` may
+    be a stack (..., n, n), giving (..., n², n²)."""
+    a_t = np.swapaxes(np.asarray(a_cl, dtype=float), -1, -2)
+    n = a_t.shape[-1]
     eye = np.eye(n)
-    return np.kron(eye, a_cl.T) + np.kron(a_cl.T, eye)
+    # I⊗Aᵀ + Aᵀ⊗I, entry by entry: the products are with 0 or 1, so the values are exact
+    left = np.einsum("ij,...kl->...ikjl", eye, a_t)
+    right = np.einsum("...ij,kl->...ikjl", a_t, eye)
+    return (left + right).reshape(*a_t.shape[:-2], n * n, n * n)
 
 
 def factorize(a_cl: np.ndarray) -> LyapunovFactor:
     """Factorize the Lyapunov operator of one closed-loop matrix Acl (n, n)."""
-    lam, v = np.linalg.eig(a_cl)
-    v = v.astype(complex)
-    kappa_v = float(np.linalg.cond(v))
-    sums = lam[:, None] + lam[None, :]
-    sv = np.linalg.svd(kronecker_form(a_cl), compute_uv=False)
-    cond = float(sv[0] / sv[-1]) if sv[-1] > 0.0 else float("inf")
-    if not np.isfinite(kappa_v):
-        w = np.zeros_like(v)
-        m = np.zeros_like(sums)
-    else:
-        w = np.linalg.inv(v)
+    v, w, m, cond, kappa = factorize_stack(np.asarray(a_cl, dtype=float)[None])
+    return LyapunovFactor(v=v[0], w=w[0], m=m[0], cond=float(cond[0]), kappa_v=float(kappa[0]))
+
+
+def factorize_stack(a_cl: np.ndarray, chunk: int = 2048
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Factorize the Lyapunov operators of a stack of closed-loop matrices (K, n, n) at once
+    (batched LAPACK calls, ``chunk`` rows at a time to bound memory: the Kronecker forms are
+    n⁴ each). Returns V, W, M (K, n, n) complex, cond and κ(V) (K,), as :func:`factorize` per
+    row; rows with a singular V get W = M = 0."""
+    a_cl = np.asarray(a_cl, dtype=float)
+    k, n = a_cl.shape[0], a_cl.shape[-1]
+    v = np.zeros((k, n, n), dtype=complex)
+    w = np.zeros_like(v)
+    m = np.zeros_like(v)
+    cond = np.zeros(k)
+    kappa = np.zeros(k)
+    for lo in range(0, k, chunk):
+        hi = min(k, lo + chunk)
+        lam, vec = np.linalg.eig(a_cl[lo:hi])
+        # a batch is complex as soon as one row is; rows with real eigenvalues are taken back
+        # to real arithmetic, so every row gets the bits (signed zeros too) of a lone call
+        real = np.all(lam.imag == 0.0, axis=1) if np.iscomplexobj(lam) else np.ones(hi - lo, bool)
+        vec = np.where(real[:, None, None], vec.real, vec).astype(complex)
+        v[lo:hi] = vec
+        kappa[lo:hi] = np.linalg.cond(vec)
+        sv = np.linalg.svd(kronecker_form(a_cl[lo:hi]), compute_uv=False)
         with np.errstate(divide="ignore", invalid="ignore"):
-            m = np.where(sums != 0.0, 1.0 / sums, 0.0)
-    return LyapunovFactor(v=v, w=w, m=m.astype(complex), cond=cond, kappa_v=kappa_v)
+            cond[lo:hi] = np.where(sv[:, -1] > 0.0, sv[:, 0] / sv[:, -1], np.inf)
+            ok = np.isfinite(kappa[lo:hi])
+            if np.any(ok):
+                rows = np.flatnonzero(ok) + lo
+                w[rows] = np.linalg.inv(v[rows])
+            for kind in (True, False):        # real rows in real arithmetic, as one at a time
+                sel = ok & (real == kind)
+                if np.any(sel):
+                    lam_s = lam[sel].real if kind else lam[sel]
+                    sums = lam_s[:, :, None] + lam_s[:, None, :]
+                    m[np.flatnonzero(sel) + lo] = np.where(sums != 0.0, 1.0 / sums, 0.0)
+    return v, w, m, cond, kappa
 
 
 def solve(v: np.ndarray, w: np.ndarray, m: np.ndarray, c: np.ndarray) -> np.ndarray:
