@@ -12,6 +12,7 @@ shape its result.
 from __future__ import annotations
 
 import os
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping
@@ -110,6 +111,7 @@ class RunResult:
     faults: list[dict] = field(default_factory=list)
     fault_events: list[tuple[int, int, str]] = field(default_factory=list)
     loop_wall_s: float = 0.0
+    design_s: float | None = None
     outcome_kind: str = "final_state"
 
     @property
@@ -170,6 +172,8 @@ class Execution:
     vehicles: list[VehicleModels]
     faults: FaultPlan
     log: dict[str, Any]
+    #: Wall time of the gain-table design and save, s (None: booted from an existing table).
+    design_s: float | None = None
 
 
 def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool = True,
@@ -190,8 +194,11 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
     """
     outputs = dict(outputs or {})
     period_ns = flight_period_ns(scenario)
+    design_s = None
     if design:
+        t0 = time.perf_counter()
         gain_table.save(design_for(scenario), gains_path)
+        design_s = time.perf_counter() - t0
     table = load_table_for(scenario, gains_path)
     segment = build_flight(scenario, table)
     vehicles = vehicles_of(scenario)
@@ -219,7 +226,7 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
         link.close()
         for obs in observers:
             obs.close()
-    return Execution(scenario, table, loop, segment, vehicles, faults, log)
+    return Execution(scenario, table, loop, segment, vehicles, faults, log, design_s)
 
 
 def _single_outcome(loop: LoopRun, vehicles: list[VehicleModels]) -> dict:
@@ -332,4 +339,4 @@ def result_of(run: Execution) -> RunResult:
         outcome=truth.outcome(), outcome_kind=truth.OUTCOME,
         x_final=np.asarray(truth.terminal_state()),
         faults=run.faults.summary(), fault_events=run.faults.events, log=run.log,
-        loop_wall_s=loop.wall_s)
+        loop_wall_s=loop.wall_s, design_s=run.design_s)

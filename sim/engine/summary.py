@@ -42,6 +42,13 @@ def _fault_keys(faults: list[dict], events: list[tuple[int, int, str]]) -> dict[
 
 
 
+def _wall_text(timing: dict[str, Any]) -> str:
+    """``loop 1.23 s, design 0.05 s`` (design: "booted from a table" when not designed)."""
+    design = timing.get("design_s")
+    return (f"loop {timing['loop_wall_s']:.3g} s, "
+            + ("booted from a table" if design is None else f"design {design:.3g} s"))
+
+
 def _mode(c) -> dict[str, Any]:
     """One mode change (:class:`fsw.modes.ModeChange`) as the summary lists it."""
     return {"cycle": c.cycle, "t": c.t_ns / 1e9, "from": c.old, "to": c.new, "reason": c.reason}
@@ -97,6 +104,7 @@ def summarize(result: RunResult) -> dict[str, Any]:
             "slip_events": sum(1 for e in (result.budget_events or []) if e.kind == "slip"),
             "pacing": result.pacing,
             "loop_wall_s": result.loop_wall_s,
+            "design_s": result.design_s,
             **result.pacing_stats,
         },
         "modes": [_mode(c) for c in result.mode_changes],
@@ -147,6 +155,7 @@ def format_text(summary: dict[str, Any]) -> str:
                       f"max {t['max_us']:.1f} us"),
         ("budget", f"{t['budget_us']:g} us: {t['slips']} slips, {t['degraded_cycles']} degraded"),
         ("pacing", pacing),
+        ("wall time", _wall_text(t)),
         ("guard", ", ".join(f"{k} {v}" for k, v in summary["guard"].items())),
         ("modes", " -> ".join([summary["modes"][0]["from"]] + [m["to"] for m in summary["modes"]])
          if summary["modes"] else "-"),
@@ -195,6 +204,7 @@ def summarize_consensus(result: "ConsensusResult") -> dict[str, Any]:
                    "slips": int(result.extra.get("slips", 0)),
                    "budget_us": result.extra.get("budget_us"),
                    "loop_wall_s": result.wall_s,
+                   "design_s": result.extra.get("design_s"),
                    "pacing": result.extra.get("pacing", "fast")},
         "guard": dict(sorted(guards.items())),
         "gain_table": {"hash": result.table_hash,
@@ -230,7 +240,7 @@ def format_consensus_text(summary: dict[str, Any]) -> str:
     console = Console(file=buf, width=120, no_color=True, highlight=False)
     console.print(table)
     console.print(f"step time median {t['median_us']:.1f} us, p99 {t['p99_us']:.1f} us; "
-                  f"run {t['run_wall_s']:.2f} s wall; guard {summary['guard']}")
+                  f"wall time {_wall_text(t)}; guard {summary['guard']}")
     return buf.getvalue().rstrip("\n")
 
 
