@@ -121,8 +121,9 @@ def _spacecraft(tag: str, r_m: list[float], v_m_s: list[float]):
     return sc, integrator
 
 
-def _fsw_module(dr0, dv0):
-    """The 10 Hz Python flight module (a ``sysModel.SysModel``): PD on the ECI offset, m/s²."""
+def _fsw_module(dr0: list[float], dv0: list[float]):
+    """The 10 Hz Python flight module (a ``sysModel.SysModel``): PD (m/s²) holding the deputy's
+    ECI offset from the chief at ``dr0`` (m), ``dv0`` (m/s)."""
     import numpy as np
     from Basilisk.architecture import messaging, sysModel
 
@@ -155,15 +156,22 @@ def _fsw_module(dr0, dv0):
     return RelativePD()
 
 
-def _build(sim, grav_file: Path) -> dict:
-    """Processes, tasks, models, messages and recorders of the run; returns what must live."""
-    from Basilisk.simulation import extForceTorque
-    from Basilisk.utilities import macros, simIncludeGravBody
+def _tasks(sim) -> None:
+    """Dynamics task at 0.01 s (process priority 2); flight and recorder tasks at 0.1 s (1)."""
+    from Basilisk.utilities import macros
 
     dyn, fsw = sim.CreateNewProcess("dynamics", 2), sim.CreateNewProcess("fsw", 1)
     dyn.addTask(sim.CreateNewTask("dyn", macros.sec2nano(DYN_DT_S)))
     fsw.addTask(sim.CreateNewTask("fsw", macros.sec2nano(FSW_DT_S)))
     fsw.addTask(sim.CreateNewTask("log", macros.sec2nano(FSW_DT_S)))
+
+
+def _vehicles(grav_file: Path) -> dict:
+    """Earth, both hubs with the J2 field, the deputy's force effector, the initial ECI offset
+    of the deputy from the chief (m, m/s)."""
+    from Basilisk.simulation import extForceTorque
+    from Basilisk.utilities import simIncludeGravBody
+
     factory = simIncludeGravBody.gravBodyFactory()
     earth = _earth(factory, grav_file)
     (r_c, v_c), (r_d, v_d) = _initial_state(CHIEF), _initial_state(DEPUTY)
@@ -174,21 +182,33 @@ def _build(sim, grav_file: Path) -> dict:
     thrust = extForceTorque.ExtForceTorque()
     thrust.ModelTag = "deputyForce"
     deputy.addDynamicEffector(thrust)
-    module = _fsw_module([d - c for d, c in zip(r_d, r_c)], [d - c for d, c in zip(v_d, v_c)])
+    return {"factory": factory, "earth": earth, "chief": chief, "deputy": deputy,
+            "thrust": thrust, "integrators": (chief_int, deputy_int),
+            "dr0": [d - c for d, c in zip(r_d, r_c)], "dv0": [d - c for d, c in zip(v_d, v_c)]}
+
+
+def _build(sim, grav_file: Path) -> dict:
+    """Tasks, models, message links and recorders of the run; returns what must stay alive."""
+    from Basilisk.utilities import macros
+
+    _tasks(sim)
+    parts = _vehicles(grav_file)
+    chief, deputy, thrust = parts["chief"], parts["deputy"], parts["thrust"]
+    module = _fsw_module(parts["dr0"], parts["dv0"])
     module.ModelTag = "relativePD"
     module.chiefInMsg.subscribeTo(chief.scStateOutMsg)
     module.deputyInMsg.subscribeTo(deputy.scStateOutMsg)
     thrust.cmdForceInertialInMsg.subscribeTo(module.cmdOutMsg)
-    for model in (chief, deputy, thrust):
-        sim.AddModelToTask("dyn", model)
+    sim.AddModelToTask("dyn", thrust, 20)          # reads the command before the hubs step,
+    sim.AddModelToTask("dyn", chief, 10)           # so the command written at t acts on
+    sim.AddModelToTask("dyn", deputy, 10)          # [t, t + 0.01 s] (no one-step delay)
     sim.AddModelToTask("fsw", module)
     recorders = {name: msg.recorder(macros.sec2nano(FSW_DT_S)) for name, msg in
                  (("chief", chief.scStateOutMsg), ("deputy", deputy.scStateOutMsg),
                   ("cmd", module.cmdOutMsg))}
     for rec in recorders.values():
         sim.AddModelToTask("log", rec)
-    return {"earth": earth, "factory": factory, "integrators": (chief_int, deputy_int),
-            "models": (chief, deputy, thrust, module), "recorders": recorders}
+    return {**parts, "module": module, "recorders": recorders}
 
 
 def run_basilisk(orbits: float) -> dict:
@@ -297,10 +317,12 @@ def _median(runs: list[dict], key: str):
 
 
 def _fmt(value, spec: str = ".2f") -> str:
+    """``value`` formatted by ``spec``, or "n/a" for None."""
     return "n/a" if value is None else format(value, spec)
 
 
 def _row(side: str, runs: list[dict], loop: bool) -> str:
+    """One table row: medians of wall (s), loop and design (s, thetad), RSS (MB), cycles/s."""
     wall, cycles = _median(runs, "wall_s"), runs[0]["cycles"]
     loop_s = _fmt(_median(runs, "loop_s")) if loop else "-"
     design_s = _fmt(_median(runs, "design_s")) if loop else "-"
@@ -331,6 +353,7 @@ def report(orbits: float, thetad: list[dict], basilisk: list[dict]) -> None:
 
 
 def _arguments() -> argparse.Namespace:
+    """The command line (see the module docstring)."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--orbits", type=float, default=0.2,
                         help="simulated time in chief periods T = 5768.67 s (default 0.2)")

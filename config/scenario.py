@@ -103,6 +103,7 @@ class ScenarioConfig:
     guard_measure: str = _key(_choice(GUARD_MEASURES), default="matrix")
     unusable: str = _key(_choice(UNUSABLE_POLICIES), default="t0_only")
     kernel: str = _key(_choice(KERNELS), default="numba")
+    truth_kernel: str = _key(_choice(("numba", "numpy")), default="numba")
     d_terms: bool = _key(lambda v: isinstance(v, bool), "true or false", False)
     d_k: str | float = _key(lambda v: v == "auto" or (_is_number(v) and 0 <= v < 1),
                             "\"auto\" or a number in [0, 1)", "auto")

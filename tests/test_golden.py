@@ -2,7 +2,9 @@
 
 Every log must verify bit for bit with today's flight software, and re-running its scenario with
 the same settings must print the same numbers (costs, final states, commands, guard and event
-counts, modes, outcomes). See tests/data/golden/record.py for how they were made.
+counts, modes, outcomes): to the bit with the readable truth (``truth_kernel = "numpy"``, the
+path the logs were recorded with), and to rounding (relative 1e-9) with the compiled truth, the
+default (or 1e-9 absolute). See tests/data/golden/record.py for how they were made.
 """
 
 from __future__ import annotations
@@ -32,15 +34,39 @@ def test_golden_log_verifies_bit_for_bit(name):
         assert details["commands_compared"] == 3 * expected
 
 
-@pytest.mark.parametrize("name", list(RUNS))
-def test_golden_run_prints_the_same_numbers(name, tmp_path, capsys):
+def _numbers(name, tmp_path, capsys, truth_kernel):
     from sim.app.main import main
 
     scenario, sets = RUNS[name]
-    args = ["run", scenario, "--json", "--no-log", "--out-dir", str(tmp_path)]
+    args = ["run", scenario, "--json", "--no-log", "--out-dir", str(tmp_path),
+            "--set", f'truth_kernel="{truth_kernel}"']
     for s in sets:
         args += ["--set", s]
     assert main(args) == 0
     numbers = numbers_of(json.loads(capsys.readouterr().out))
-    golden = NUMBERS[name]
-    assert {k: numbers.get(k) for k in golden} == golden
+    return {k: numbers.get(k) for k in NUMBERS[name]}
+
+
+def _close(a, b, path=""):
+    """Equal, with floats to a relative 1e-9 or an absolute 1e-9 (in their units: the J2
+    tracking error is a km-scale difference of 7000-km positions, so a few ulps of those);
+    returns the first difference."""
+    if isinstance(a, float) and isinstance(b, float):
+        return None if abs(a - b) <= 1e-9 * max(abs(a), abs(b)) + 1e-9 else f"{path}: {a} != {b}"
+    if isinstance(a, dict) and isinstance(b, dict) and a.keys() == b.keys():
+        return next((d for k in a if (d := _close(a[k], b[k], f"{path}.{k}"))), None)
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        return next((d for i, (x, y) in enumerate(zip(a, b)) if (d := _close(x, y, f"{path}[{i}]"))),
+                    None)
+    return None if a == b else f"{path}: {a!r} != {b!r}"
+
+
+@pytest.mark.parametrize("name", list(RUNS))
+def test_golden_run_prints_the_same_numbers(name, tmp_path, capsys):
+    assert _numbers(name, tmp_path, capsys, "numpy") == NUMBERS[name]
+
+
+@pytest.mark.parametrize("name", list(RUNS))
+def test_golden_run_with_the_compiled_truth_prints_the_same_numbers_to_rounding(
+        name, tmp_path, capsys):
+    assert _close(_numbers(name, tmp_path, capsys, "numba"), NUMBERS[name]) is None

@@ -1,6 +1,7 @@
 """The truth integrator: RK4 order and accuracy against known solutions."""
 
 import numpy as np
+import pytest
 import scipy.linalg as sla
 from scipy.integrate import solve_ivp
 
@@ -36,3 +37,31 @@ def test_benchmark_truth_matches_a_tight_reference_with_held_command():
     assert np.linalg.norm(truth.x - ref.y[:, -1]) < 1e-11
     # the control cost of a constant command is exact
     assert np.isclose(truth.control_cost, 0.5 * u @ r @ u * 0.5, rtol=1e-12)
+
+
+@pytest.mark.parametrize("scenario, overrides, cycles, rtol", [
+    ("benchmark2d", {}, 400, 1e-14),
+    ("consensus", {}, 200, 1e-13),
+    ("j2formation", {"horizon": "", "tf": 600.0}, 60, 1e-12),
+])
+def test_the_compiled_truth_is_the_readable_one_to_rounding(scenario, overrides, cycles, rtol):
+    """Same inputs into both paths, cycle by cycle: states, costs and measurements agree to
+    rounding (the compiled path is not another model)."""
+    from config.scenario import load_scenario
+    from sim.engine.run import make_truth
+
+    sc = load_scenario(scenario, overrides)
+    fast, slow = (make_truth(load_scenario(scenario, {**overrides, "truth_kernel": k}))
+                  for k in ("numba", "numpy"))
+    assert (fast.path, slow.path) == ("numba", "numpy")
+    rng = np.random.default_rng(7)
+    period = sc.dt_ns
+    scale = 1e-6 if scenario == "j2formation" else 0.1
+    for _ in range(cycles):
+        u = scale * rng.standard_normal(sc.plant.m)
+        fast.propagate(u, period)
+        slow.propagate(u, period)
+    np.testing.assert_allclose(fast.state, slow.state, rtol=rtol, atol=0.0)
+    np.testing.assert_allclose(fast.measurement()[0], slow.measurement()[0], rtol=1e-9, atol=1e-12)
+    assert fast.state_cost == pytest.approx(slow.state_cost, rel=1e-9)
+    assert fast.control_cost == pytest.approx(slow.control_cost, rel=1e-12)

@@ -70,6 +70,10 @@ class J2Tracking(Plant):
         s, c = math.sin(psi), math.cos(psi)
         return np.array([0.5 * rd * s, rd * c, rd * s, 0.5 * rd * n * c, -rd * n * s, rd * n * c])
 
+    def pco_parameters(self) -> tuple[float, float, float]:
+        """(r_d km, n rad/s, φ_d rad) of the reference (what a compiled truth evaluates)."""
+        return self.p["r_d_km"], self.mean_motion, math.radians(self.p["phi_d_deg"])
+
     # --- flight-side hooks -------------------------------------------------------------
     def prepare(self, frame: SensorFrame) -> np.ndarray:
         """Tracking error from a 12-value measurement; keeps the chief parameters and t."""

@@ -167,6 +167,7 @@ class HilRun:
     bad_frames: int
     flight: dict = field(default_factory=dict)
     outcome_kind: str = "final_state"
+    truth_path: str = "numpy"
 
     @property
     def cost(self) -> float:
@@ -286,7 +287,7 @@ def run_truth(scenario: Scenario, link, timeout_s: float = 1.0, retries: int = 3
                   x_final=np.asarray(truth.terminal_state()), wall_s=loop.wall_s,
                   rtt_ns=np.asarray(mav.rtt_ns, dtype=np.int64),
                   retransmits=mav.retransmits, bad_frames=mav.codec.bad_frames,
-                  outcome_kind=truth.OUTCOME)
+                  outcome_kind=truth.OUTCOME, truth_path=truth.path)
 
 
 def _handshake(link, codec: HilCodec, handshake_s: float) -> None:

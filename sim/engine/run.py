@@ -113,6 +113,7 @@ class RunResult:
     loop_wall_s: float = 0.0
     design_s: float | None = None
     outcome_kind: str = "final_state"
+    truth_path: str = "numpy"
 
     @property
     def cost(self) -> float:
@@ -127,7 +128,7 @@ def make_truth(scenario: Scenario, substeps: int | None = None, x0: np.ndarray |
     return truth_class(scenario.cfg.truth).from_scenario(
         scenario.plant, scenario.x0 if x0 is None else x0, float(scenario.cfg.tf),
         truth_substeps_of(scenario) if substeps is None else substeps, w.Q, w.R,
-        scenario.cfg.truth_params)
+        scenario.cfg.truth_params, kernel=scenario.cfg.truth_kernel)
 
 
 def initial_state(scenario: Scenario) -> np.ndarray:
@@ -336,7 +337,7 @@ def result_of(run: Execution) -> RunResult:
         truth_state=np.asarray(track.truth_state),
         truth_state_names=tuple(truth.state_names), truth_state_units=tuple(truth.state_units),
         schedule=np.asarray(track.schedule),
-        outcome=truth.outcome(), outcome_kind=truth.OUTCOME,
+        outcome=truth.outcome(), outcome_kind=truth.OUTCOME, truth_path=truth.path,
         x_final=np.asarray(truth.terminal_state()),
         faults=run.faults.summary(), fault_events=run.faults.events, log=run.log,
         loop_wall_s=loop.wall_s, design_s=run.design_s)

@@ -42,6 +42,12 @@ def _fault_keys(faults: list[dict], events: list[tuple[int, int, str]]) -> dict[
 
 
 
+def _paths(scenario: "Scenario", truth_path: str) -> dict[str, str]:
+    """Which code paths ran: ``truth`` ("numba": compiled, "numpy": the readable reference) and
+    the θ-D ``law`` kernel."""
+    return {"truth": truth_path, "law": scenario.cfg.kernel}
+
+
 def _wall_text(timing: dict[str, Any]) -> str:
     """``loop 1.23 s, design 0.05 s`` (design: "booted from a table" when not designed)."""
     design = timing.get("design_s")
@@ -118,6 +124,7 @@ def summarize(result: RunResult) -> dict[str, Any]:
                        "d_k": result.table_meta.get("d_k")},
         **result.outcome,
         "outcome_kind": result.outcome_kind,
+        "paths": _paths(sc, result.truth_path),
         **_fault_keys(result.faults, result.fault_events),
         "log": result.log,
         "config": sc.values,
@@ -156,6 +163,7 @@ def format_text(summary: dict[str, Any]) -> str:
         ("budget", f"{t['budget_us']:g} us: {t['slips']} slips, {t['degraded_cycles']} degraded"),
         ("pacing", pacing),
         ("wall time", _wall_text(t)),
+        ("code paths", ", ".join(f"{k} {v}" for k, v in summary["paths"].items())),
         ("guard", ", ".join(f"{k} {v}" for k, v in summary["guard"].items())),
         ("modes", " -> ".join([summary["modes"][0]["from"]] + [m["to"] for m in summary["modes"]])
          if summary["modes"] else "-"),
@@ -194,6 +202,7 @@ def summarize_consensus(result: "ConsensusResult") -> dict[str, Any]:
         "cost_terms": result.cost_terms,
         "cost_docking": result.cost_docking,
         "outcome_kind": "docking",
+        "paths": _paths(sc, result.extra.get("truth_path", "numpy")),
         "docking": {"position_error": pos_err, "velocity_error": vel_err,
                     "position_error_km": [e * result.length_km for e in pos_err]},
         "final_state": {name: dict(zip(plant.state_names, x_f[i + 1].tolist()))
@@ -260,6 +269,7 @@ def summarize_hil(scenario: "Scenario", run: "HilRun") -> dict:
         "u_max_abs": np.max(np.abs(run.u), axis=0).tolist() if run.u.size else [],
         **run.outcome,
         "outcome_kind": run.outcome_kind,
+        "paths": _paths(scenario, run.truth_path),
         "hil": run.link_stats(),
         "flight": run.flight,
         "config": scenario.values,

@@ -3,8 +3,10 @@
 Every truth model implements :class:`TruthModel` (the engine, sim/engine/loop.py, sees nothing
 else):
 
-``from_scenario(plant, x0, tf, substeps, q, r, params)``
-    build from a scenario (``params`` = its ``truth_params`` table);
+``from_scenario(plant, x0, tf, substeps, q, r, params, kernel)``
+    build from a scenario (``params`` = its ``truth_params`` table; ``kernel`` = its
+    ``truth_kernel``: "numba" takes the compiled path where the model has one, ``path`` says
+    which ran);
 ``measurement() -> (x, schedule)``
     the flight-model state the sensor measures, and the gain-schedule value (None: time);
 ``propagate(u, dt_ns)``
@@ -36,10 +38,13 @@ class TruthModel(Protocol):
     state_units: tuple[str, ...]
     #: The outcome kind of its runs (a key of :data:`sim.truth.outcomes.OUTCOMES`).
     OUTCOME: str
+    #: Which path integrates it: "numba" (compiled) or "numpy" (the readable reference).
+    path: str
 
     @classmethod
     def from_scenario(cls, plant: Any, x0: np.ndarray | None, tf: float, substeps: int,
-                      q: np.ndarray, r: np.ndarray, params: dict) -> "TruthModel": ...
+                      q: np.ndarray, r: np.ndarray, params: dict,
+                      kernel: str = "numba") -> "TruthModel": ...
 
     @property
     def state(self) -> np.ndarray: ...

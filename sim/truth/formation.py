@@ -20,6 +20,7 @@ import numpy as np
 
 from fsw.errors import ConfigError
 from fsw.orbital import RE_KM, gravity
+from sim.truth import formation_native as native
 from sim.truth.integrators import rk4_step_t
 from sim.truth.orbit_frames import chief_parameters, elements_to_eci, lvlh_basis, relative_lvlh
 
@@ -60,8 +61,13 @@ class FormationTruth:
 
     def __init__(self, r_c: np.ndarray, v_c: np.ndarray, r_d: np.ndarray, v_d: np.ndarray,
                  tf_s: float, substeps: int, q: np.ndarray, r: np.ndarray,
-                 reference: Callable[[float], np.ndarray]) -> None:
+                 reference: Callable[[float], np.ndarray],
+                 native_reference: tuple[float, float, float] | None = None) -> None:
         self._y = np.concatenate([r_c, v_c, r_d, v_d, [0.0, 0.0]])
+        #: (r_d km, n rad/s, φ_d rad) of a PCO reference: the compiled path runs
+        #: (sim/truth/formation_native.py); None: the readable numpy path.
+        self._native = native_reference
+        self.path = "numpy" if native_reference is None else "numba"
         self.t_ns = 0
         self.envelope_exit = ""
         self._tf_ns = tf_s * 1e9
@@ -71,15 +77,20 @@ class FormationTruth:
 
     @classmethod
     def from_scenario(cls, plant: Any, x0: Any, tf: float, substeps: int, q: np.ndarray,
-                      r: np.ndarray, params: dict[str, Any]) -> "FormationTruth":
-        """Build from ``truth_params`` = {chief = {elements}, deputy = {elements}}."""
+                      r: np.ndarray, params: dict[str, Any], kernel: str = "numba"
+                      ) -> "FormationTruth":
+        """Build from ``truth_params`` = {chief = {elements}, deputy = {elements}}; the compiled
+        path when ``kernel = "numba"`` and the plant's reference is a PCO
+        (``plant.pco_parameters()``)."""
         unknown = sorted(set(params) - set(FORMATION_KEYS))
         if unknown or set(params) != set(FORMATION_KEYS):
             raise ConfigError(f"key 'truth_params': expected {list(FORMATION_KEYS)} element tables, "
                               f"got {sorted(params)}")
         r_c, v_c = _elements(params["chief"], "chief")
         r_d, v_d = _elements(params["deputy"], "deputy")
-        return cls(r_c, v_c, r_d, v_d, tf, substeps, q, r, plant.reference)
+        native = (tuple(plant.pco_parameters()) if kernel == "numba"
+                  and hasattr(plant, "pco_parameters") else None)
+        return cls(r_c, v_c, r_d, v_d, tf, substeps, q, r, plant.reference, native)
 
     # --- dynamics -----------------------------------------------------------------------
     def _relative(self, y: np.ndarray) -> np.ndarray:
@@ -103,12 +114,15 @@ class FormationTruth:
         half_uru = 0.5 * float(u @ self._r @ u)
         y = self._y
         t0_s = self.t_ns * 1e-9
+        if self._native is not None:
+            y = native.formation_cycle(y, np.asarray(u, dtype=float), self._q, half_uru, t0_s, h,
+                                       self.substeps, *self._native)
+        else:
+            def deriv(t_s: float, yy: np.ndarray) -> np.ndarray:
+                return self._deriv(yy, u, half_uru, t_s)
 
-        def deriv(t_s: float, yy: np.ndarray) -> np.ndarray:
-            return self._deriv(yy, u, half_uru, t_s)
-
-        for i in range(self.substeps):
-            y = rk4_step_t(deriv, t0_s + i * h, y, h)
+            for i in range(self.substeps):
+                y = rk4_step_t(deriv, t0_s + i * h, y, h)
         self._y = y
         self.t_ns += int(dt_ns)
         for name, i in (("chief", 0), ("deputy", 6)):
@@ -131,6 +145,10 @@ class FormationTruth:
     def measurement(self) -> tuple[np.ndarray, None]:
         """([ρ, ρ̇, chief r, v_x, h, Ω, i, θ], no schedule value)."""
         y = self._y
+        if self._native is not None:
+            out = np.empty(12)
+            native.measurement(y, out)
+            return out, None
         return np.concatenate([self._relative(y), chief_parameters(y[0:3], y[3:6])]), None
 
     @property

@@ -13,6 +13,7 @@ import numpy as np
 
 from fsw.errors import ConfigError
 from fsw.plant import Plant
+from sim.truth import plant_native
 from sim.truth.integrators import rk4_cycle
 
 
@@ -35,8 +36,12 @@ class PlantTruth:
     OUTCOME = "final_state"
 
     def __init__(self, plant: Plant, x0: np.ndarray, substeps: int, q: np.ndarray,
-                 r: np.ndarray, tf_s: float = float("inf")) -> None:
+                 r: np.ndarray, tf_s: float = float("inf"), kernel: str = "numpy") -> None:
         self.plant = plant
+        #: The compiled cycle (sim/truth/plant_native.py) when ``kernel = "numba"`` and the
+        #: plant has one; else None and the readable path runs.
+        self._cycle = plant_native.cycle_for(plant) if kernel == "numba" else None
+        self.path = "numpy" if self._cycle is None else "numba"
         self.state_names = plant.state_names
         self.state_units = plant.state_units
         self.substeps = int(substeps)
@@ -51,12 +56,12 @@ class PlantTruth:
 
     @classmethod
     def from_scenario(cls, plant: Plant, x0: np.ndarray, tf: float, substeps: int, q: np.ndarray,
-                      r: np.ndarray, params: dict) -> "PlantTruth":
+                      r: np.ndarray, params: dict, kernel: str = "numba") -> "PlantTruth":
         """Build from a scenario; this truth takes no ``truth_params``."""
         if params:
             raise ConfigError(f"key 'truth_params': {sorted(params)} given, but the plant truth "
                               f"takes none")
-        return cls(plant, x0, substeps, q, r, tf_s=tf)
+        return cls(plant, x0, substeps, q, r, tf_s=tf, kernel=kernel)
 
     @property
     def x(self) -> np.ndarray:
@@ -100,6 +105,11 @@ class PlantTruth:
         n = self._n
         plant = self.plant
         q, half_uru = self._q, 0.5 * float(u @ self._r @ u)
+        if self._cycle is not None:
+            self._y = self._cycle(self._y, np.asarray(u, dtype=float), q, half_uru,
+                                  dt_ns * 1e-9 / self.substeps, self.substeps)
+            self.t_ns += int(dt_ns)
+            return
 
         def deriv(y: np.ndarray) -> np.ndarray:
             x = y[:n]

@@ -60,6 +60,8 @@ class RlvTruth:
 
     #: Outcome kind of its runs (:mod:`sim.truth.outcomes`).
     OUTCOME = "touchdown"
+    #: Which path integrates it (no compiled one yet).
+    path = "numpy"
 
     frame = "vertical plane, flat Earth"
     state_names = TRUTH_STATE_NAMES
@@ -89,7 +91,8 @@ class RlvTruth:
 
     @classmethod
     def from_scenario(cls, plant: Plant, x0: np.ndarray, tf: float, substeps: int, q: np.ndarray,
-                      r: np.ndarray, params: dict[str, Any]) -> "RlvTruth":
+                      r: np.ndarray, params: dict[str, Any], kernel: str = "numba"
+                      ) -> "RlvTruth":
         """Build from a scenario (``truth_params`` keys :data:`RLV_TRUTH_KEYS`)."""
         unknown = sorted(set(params) - set(RLV_TRUTH_KEYS))
         if unknown:

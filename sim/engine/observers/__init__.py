@@ -46,6 +46,8 @@ class RunContext:
     vehicles: tuple[VehicleInfo, ...]
     budget_ns: int
     outputs: Mapping[str, Mapping[str, Any]]
+    #: Which path integrates the truth ("numba" or "numpy"; the log's run metadata says it).
+    truth_path: str = "numpy"
 
     @property
     def multi_vehicle(self) -> bool:
@@ -56,7 +58,8 @@ class RunContext:
            budget_ns: int, outputs: Mapping[str, Mapping[str, Any]]) -> "RunContext":
         info = tuple(VehicleInfo(v.name, v.actuator is not None, tuple(v.truth.state_names),
                                  getattr(v.truth, "frame", "plant")) for v in vehicles)
-        return cls(scenario, table, Path(gains_path), info, budget_ns, outputs)
+        return cls(scenario, table, Path(gains_path), info, budget_ns, outputs,
+                   getattr(vehicles[0].truth, "path", "numpy"))
 
 
 #: Observer keys -> class ("module:Class", imported on first use), in the order observers are

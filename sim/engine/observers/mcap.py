@@ -26,8 +26,9 @@ class McapObserver:
 
     def __init__(self, cfg: Mapping[str, Any], ctx) -> None:
         self.path = Path(cfg["path"])
-        self.sink = McapSink(self.path, run_metadata(ctx.scenario, ctx.table),
-                             cfg.get("flush_every", 100))
+        metadata = run_metadata(ctx.scenario, ctx.table)
+        metadata["run"]["truth_path"] = ctx.truth_path
+        self.sink = McapSink(self.path, metadata, cfg.get("flush_every", 100))
         self._closed = False
         self.sink.attach("gains.npz", ctx.gains_path.read_bytes())
         plant = ctx.scenario.plant
