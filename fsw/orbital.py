@@ -104,6 +104,14 @@ def chief_rates(chief: np.ndarray) -> np.ndarray:
     ])
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b of two 3-vectors: the same products and differences as ``np.cross`` (the same
+    bits), without its general-axis machinery (~10 µs a call on the flight path)."""
+    a0, a1, a2 = a[0], a[1], a[2]
+    b0, b1, b2 = b[0], b[1], b[2]
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def cross_matrix(w: np.ndarray) -> np.ndarray:
     """[w×], the matrix with [w×] v = w × v."""
     return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
@@ -115,5 +123,5 @@ def relative_acceleration(chief: np.ndarray, rho: np.ndarray, rho_dot: np.ndarra
     omega, alpha = frame_rates(chief)
     zax = lvlh_polar_axis(chief[4], chief[5])
     rc = np.array([chief[0], 0.0, 0.0])
-    kin = -2.0 * np.cross(omega, rho_dot) - np.cross(alpha, rho) - np.cross(omega, np.cross(omega, rho))
+    kin = -2.0 * cross(omega, rho_dot) - cross(alpha, rho) - cross(omega, cross(omega, rho))
     return kin + gravity(rc + rho, zax) - gravity(rc, zax)

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from fsw.orbital import MU_KM3_S2
+from fsw.orbital import MU_KM3_S2, cross
 
 
 def elements_to_eci(a_km: float, e: float, incl: float, raan: float, argp: float,
@@ -31,15 +31,15 @@ def elements_to_eci(a_km: float, e: float, incl: float, raan: float, argp: float
 def lvlh_basis(r_c: np.ndarray, v_c: np.ndarray) -> np.ndarray:
     """Rows x̂ (radial), ŷ (along-track), ẑ (orbit normal) of the chief's LVLH frame, in ECI."""
     x = r_c / np.linalg.norm(r_c)
-    h = np.cross(r_c, v_c)
+    h = cross(r_c, v_c)
     z = h / np.linalg.norm(h)
-    return np.vstack([x, np.cross(z, x), z])
+    return np.vstack([x, cross(z, x), z])
 
 
 def chief_parameters(r_c: np.ndarray, v_c: np.ndarray) -> np.ndarray:
     """The chief's [r, v_x, h, Ω, i, θ] (km, km/s, km²/s, rad, rad, rad) from its ECI state."""
     r = float(np.linalg.norm(r_c))
-    h_vec = np.cross(r_c, v_c)
+    h_vec = cross(r_c, v_c)
     h = float(np.linalg.norm(h_vec))
     incl = math.acos(h_vec[2] / h)
     raan = math.atan2(h_vec[0], -h_vec[1])
@@ -55,8 +55,8 @@ def relative_lvlh(r_c: np.ndarray, v_c: np.ndarray, a_c: np.ndarray, r_d: np.nda
     dropping it costs ~1 cm/s). ``a_c`` is the chief's ECI acceleration (km/s²)."""
     c = lvlh_basis(r_c, v_c)
     r = float(np.linalg.norm(r_c))
-    h = float(np.linalg.norm(np.cross(r_c, v_c)))
+    h = float(np.linalg.norm(cross(r_c, v_c)))
     omega = np.array([r * float(a_c @ c[2]) / h, 0.0, h / r**2])
     rho = c @ (r_d - r_c)
-    rho_dot = c @ (v_d - v_c) - np.cross(omega, rho)
+    rho_dot = c @ (v_d - v_c) - cross(omega, rho)
     return np.concatenate([rho, rho_dot])
