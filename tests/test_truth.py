@@ -43,10 +43,13 @@ def test_benchmark_truth_matches_a_tight_reference_with_held_command():
     ("benchmark2d", {}, 400, 1e-14),
     ("consensus", {}, 200, 1e-13),
     ("j2formation", {"horizon": "", "tf": 600.0}, 60, 1e-12),
+    ("rlv", {}, 300, 1e-12),
+    ("rlv5", {}, 300, 1e-12),
 ])
 def test_the_compiled_truth_is_the_readable_one_to_rounding(scenario, overrides, cycles, rtol):
     """Same inputs into both paths, cycle by cycle: states, costs and measurements agree to
     rounding (the compiled path is not another model)."""
+    from config.assembly import flight_period_ns
     from config.scenario import load_scenario
     from sim.engine.run import make_truth
 
@@ -55,8 +58,8 @@ def test_the_compiled_truth_is_the_readable_one_to_rounding(scenario, overrides,
                   for k in ("numba", "numpy"))
     assert (fast.path, slow.path) == ("numba", "numpy")
     rng = np.random.default_rng(7)
-    period = sc.dt_ns
-    scale = 1e-6 if scenario == "j2formation" else 0.1
+    period = flight_period_ns(sc)
+    scale = {"j2formation": 1e-6, "rlv": 0.01, "rlv5": 0.01}.get(scenario, 0.1)
     for _ in range(cycles):
         u = scale * rng.standard_normal(sc.plant.m)
         fast.propagate(u, period)

@@ -31,6 +31,7 @@ import numpy as np
 
 from fsw.errors import ConfigError
 from fsw.plant import Plant
+from sim.truth import rlv_native
 from sim.truth.integrators import rk4_step
 
 TRUTH_STATE_NAMES = ("v", "gamma", "h", "X", "alpha")
@@ -60,8 +61,6 @@ class RlvTruth:
 
     #: Outcome kind of its runs (:mod:`sim.truth.outcomes`).
     OUTCOME = "touchdown"
-    #: Which path integrates it (no compiled one yet).
-    path = "numpy"
 
     frame = "vertical plane, flat Earth"
     state_names = TRUTH_STATE_NAMES
@@ -69,8 +68,13 @@ class RlvTruth:
 
     def __init__(self, plant: Plant, x0_flight: np.ndarray, x_final_ft: float, substeps: int,
                  q: np.ndarray, r: np.ndarray, X0: float = 0.0, h_tol_ft: float = 1.0,
-                 gamma_tol_deg: float = 1.0, sink_max_ftps: float = 9.0) -> None:
+                 gamma_tol_deg: float = 1.0, sink_max_ftps: float = 9.0,
+                 kernel: str = "numpy") -> None:
         self.p = dict(plant.p)
+        #: "numba": the compiled cycle (sim/truth/rlv_native.py); "numpy": the readable one.
+        self.path = "numba" if kernel == "numba" else "numpy"
+        self._p_native = np.array([self.p[k] for k in ("rho0", "H", "CL0", "CD0", "K",
+                                                        "S_over_m", "g")], dtype=float)
         self.n_flight = plant.n
         self.has_t = plant.n == 5
         x0 = np.asarray(x0_flight, dtype=float)
@@ -98,7 +102,8 @@ class RlvTruth:
         if unknown:
             raise ConfigError(f"key 'truth_params': unknown entries {unknown} for the RLV truth; "
                               f"known: {list(RLV_TRUTH_KEYS)}")
-        return cls(plant, x0, tf, substeps, q, r, **{k: float(v) for k, v in params.items()})
+        return cls(plant, x0, tf, substeps, q, r, **{k: float(v) for k, v in params.items()},
+                   kernel=kernel)
 
     # --- truth dynamics ----------------------------------------------------------------
     def _flight_state(self, y: np.ndarray) -> np.ndarray:
@@ -157,6 +162,10 @@ class RlvTruth:
         half_uru = 0.5 * float(u @ self._r @ u)
         h_s = dt_ns * 1e-9 / self.substeps
         y = self._y
+        if self.path == "numba":
+            self._propagate_native(u0, half_uru, h_s)
+            self.t_ns += dt_ns
+            return
 
         def deriv(yy: np.ndarray) -> np.ndarray:
             return self._deriv(yy, u0, half_uru)
@@ -183,6 +192,20 @@ class RlvTruth:
         else:
             self._y = y
         self.t_ns += dt_ns
+
+    def _propagate_native(self, u0: float, half_uru: float, h_s: float) -> None:
+        y, status, self.h_min_ft = rlv_native.rlv_cycle(
+            self._y, u0, half_uru, self._p_native, self._q, self.has_t, h_s, self.substeps,
+            self.x_final_ft, self.tol["h_ft"], self.h_min_ft)
+        self._y = y
+        if status == rlv_native.TOUCHDOWN:
+            self._touchdown_y = y.copy()
+            self.done = True
+        elif status == rlv_native.ENVELOPE_EXIT:
+            self.envelope_exit = (f"left the envelope at t = {y[5]:.3f} s: v = {y[0]:.4g} ft/s, "
+                                  f"gamma = {math.degrees(y[1]):.4g} deg, h = {y[2]:.4g} ft "
+                                  f"at X = {y[3]:.6g} ft")
+            self.done = True
 
     def outcome(self) -> dict[str, Any]:
         """``touchdown``: h_ft, gamma_deg, sink_rate_ftps, downrange_ft, ok (+ time, v, α, h_min)."""
