@@ -61,15 +61,16 @@ def _choice(options: tuple[str, ...]) -> tuple[Callable[[Any], bool], str]:
 
 
 def _key(check_and_expect: tuple[Callable[[Any], bool], str] | Any, expect: str | None = None,
-         default: Any = None):
+         default: Any = None, legacy: Any = None):
     """A :class:`ScenarioConfig` field with its check and expectation (``_key(check, expect,
-    default)`` or ``_key(_choice(...), default=...)``)."""
+    default)`` or ``_key(_choice(...), default=...)``). ``legacy``: the value that reproduces
+    what runs did before the key existed (a log recorded then is replayed with it)."""
     if expect is None:
         check, expect = check_and_expect
     else:
         check = check_and_expect
     factory = (lambda d=default: type(d)(d)) if isinstance(default, (dict, list)) else None
-    meta = {"check": check, "expect": expect}
+    meta = {"check": check, "expect": expect, "legacy": legacy}
     if factory is not None:
         return field(default_factory=factory, metadata=meta)
     return field(default=default, metadata=meta)
@@ -103,7 +104,8 @@ class ScenarioConfig:
     guard_measure: str = _key(_choice(GUARD_MEASURES), default="matrix")
     unusable: str = _key(_choice(UNUSABLE_POLICIES), default="t0_only")
     kernel: str = _key(_choice(KERNELS), default="numba")
-    truth_kernel: str = _key(_choice(("numba", "numpy")), default="numba")
+    truth_kernel: str = _key(_choice(("numba", "numpy")), default="numba", legacy="numpy")
+    model_kernel: str = _key(_choice(("numba", "numpy")), default="numba", legacy="numpy")
     d_terms: bool = _key(lambda v: isinstance(v, bool), "true or false", False)
     d_k: str | float = _key(lambda v: v == "auto" or (_is_number(v) and 0 <= v < 1),
                             "\"auto\" or a number in [0, 1)", "auto")
@@ -144,6 +146,14 @@ class ScenarioConfig:
     mode_rate: float = _key(lambda v: _is_number(v) and v >= 0,
                             "a rate in Hz >= 0 (0: every cycle)", 0)
     safe_after_invalid: int = _key(lambda v: _is_int(v) and v >= 1, "an integer >= 1", 10)
+
+
+def legacy_values(config: dict[str, Any]) -> dict[str, Any]:
+    """``config`` (a logged run's resolved keys) completed with the legacy value of every key
+    it lacks that has one: the settings the run was made with before those keys existed."""
+    missing = {f.name: f.metadata["legacy"] for f in fields(ScenarioConfig)
+               if f.name not in config and f.metadata.get("legacy") is not None}
+    return {**config, **missing}
 
 
 #: key -> (check, expectation, default), derived from :class:`ScenarioConfig`.
@@ -380,6 +390,7 @@ def load_scenario(name_or_path: str, overrides: dict[str, Any] | None = None) ->
     except ConfigError as exc:
         raise ConfigError(f"{source}: key 'plant_params': {exc}") from exc
     validate_plant_class(plant)
+    plant.select_model_kernel(values["model_kernel"])
     x0 = values["x0"]
     if x0 != "measured" and (len(x0) != plant.n or any(isinstance(e, list) for e in x0)):
         raise ConfigError(f"key 'x0': {len(x0)} entries {x0}, expected {plant.n} "

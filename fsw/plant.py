@@ -58,6 +58,11 @@ class Plant:
     schedule: ClassVar[tuple[str, str]] = ("t", "s")
     #: Length of the measured vector when it differs from the state (see :meth:`prepare`).
     measurement_size: ClassVar[int | None] = None
+    #: Which path evaluates the flight model: "numpy" (the methods as written) or "numba"
+    #: (compiled equivalents, for plants that have them; :meth:`select_model_kernel`).
+    model_kernel: str = "numpy"
+    #: Whether this plant has a compiled flight model (``model_kernel = "numba"`` takes it).
+    has_native_model: ClassVar[bool] = False
 
     def __init__(self, **params: float) -> None:
         unknown = sorted(set(params) - set(self.params))
@@ -74,6 +79,12 @@ class Plant:
                 )
             merged[key] = float(value)
         self.p: dict[str, float] = merged
+
+    def select_model_kernel(self, kernel: str) -> str:
+        """Take the compiled flight model when ``kernel`` is "numba" and the plant has one;
+        returns the path that will run ("numba" or "numpy")."""
+        self.model_kernel = "numba" if kernel == "numba" and self.has_native_model else "numpy"
+        return self.model_kernel
 
     @property
     def n(self) -> int:

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from config.assembly import build_flight
-from config.scenario import builtin_names, load_scenario
+from config.scenario import builtin_names, legacy_values, load_scenario
 from fsw.budget import CycleBudget
 from fsw.gains import table as gain_table
 from fsw.interfaces import SensorFrame
@@ -62,8 +62,13 @@ def scenario_source(run: dict[str, str]) -> str:
     return source
 
 
-def verify_log(log: RunLog) -> tuple[int, Mismatch | None, dict[str, Any]]:
+def verify_log(log: RunLog, rtol: float = 0.0) -> tuple[int, Mismatch | None, dict[str, Any]]:
     """Re-execute the logged run; returns (cycles compared, first mismatch or None, details).
+
+    Every command is compared bit for bit (``rtol = 0``, the default), or, to compare a log
+    against another software version, to a relative tolerance ``rtol``: a command matches when
+    |logged − replayed| ≤ rtol · max(|logged|, |replayed|). ``details`` has
+    ``max_rel_diff``, the largest relative difference seen.
 
     Raises
     ------
@@ -81,7 +86,7 @@ def verify_log(log: RunLog) -> tuple[int, Mismatch | None, dict[str, Any]]:
     for topic in ("/fsw/sensor", "/fsw/command", "/fsw/terms", "/fsw/timing"):
         if not log.messages.get(topic):
             raise LogError(f"log '{log.path}': channel {topic} missing or empty")
-    config = json.loads(run["config"])
+    config = legacy_values(json.loads(run["config"]))   # keys added since run at their old values
     scenario = load_scenario(scenario_source(run), config)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "gains.npz"
@@ -94,20 +99,27 @@ def verify_log(log: RunLog) -> tuple[int, Mismatch | None, dict[str, Any]]:
     u_names = list(scenario.plant.control_names)
     n = min(min(len(streams.get(v, {}).get("/fsw/sensor", [])) for v in observed),
             min(len(streams.get(v, {}).get("/fsw/command", [])) for v in controlled))
+    worst = 0.0
     for i in range(n):
         frames = {v: _frame(streams[v]["/fsw/sensor"][i]) for v in observed}
         replayed = {v: c.u for v, c in segment.step(frames).items()}
         for v in controlled:
             logged_msg = streams[v]["/fsw/command"][i]
             for j, name in enumerate(u_names):
-                logged = logged_msg["u"][name]
-                if logged is None or (np.float64(logged).tobytes()
-                                      != np.float64(replayed[v][j]).tobytes()):
+                logged, again = logged_msg["u"][name], float(replayed[v][j])
+                same = logged is not None and (np.float64(logged).tobytes()
+                                               == np.float64(again).tobytes())
+                if not same and logged is not None and rtol > 0.0:
+                    scale = max(abs(logged), abs(again))
+                    rel = abs(logged - again) / scale if scale > 0 else 0.0
+                    same = bool(rel <= rtol)           # NaN differences never match
+                    worst = max(worst, rel) if same else worst
+                if not same:
                     field = f"u.{name}" if v is None else f"{v}.u.{name}"
-                    return i, Mismatch(int(logged_msg["cycle"]), field, logged,
-                                       float(replayed[v][j])), {}
+                    return i, Mismatch(int(logged_msg["cycle"]), field, logged, again), {}
     return n, None, {"gain_table_hash": table.content_hash, "vehicles": len(controlled),
-                     "commands_compared": n * len(controlled)}
+                     "commands_compared": n * len(controlled), "rtol": rtol,
+                     "max_rel_diff": worst}
 
 
 def _by_vehicle(log: RunLog) -> dict[str | None, dict[str, list[dict[str, Any]]]]:

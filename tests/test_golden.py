@@ -2,9 +2,10 @@
 
 Every log must verify bit for bit with today's flight software, and re-running its scenario with
 the same settings must print the same numbers (costs, final states, commands, guard and event
-counts, modes, outcomes): to the bit with the readable truth (``truth_kernel = "numpy"``, the
-path the logs were recorded with), and to rounding (relative 1e-9) with the compiled truth, the
-default (or 1e-9 absolute). See tests/data/golden/record.py for how they were made.
+counts, modes, outcomes): to the bit with the readable truth and flight model
+(``truth_kernel = model_kernel = "numpy"``, the paths the logs were recorded with), and to
+rounding (relative 1e-9, or 1e-9 absolute) with the compiled ones, the default. Logs recorded
+before those keys existed replay with their legacy values (``numpy``). See tests/data/golden/record.py for how they were made.
 """
 
 from __future__ import annotations
@@ -34,12 +35,13 @@ def test_golden_log_verifies_bit_for_bit(name):
         assert details["commands_compared"] == 3 * expected
 
 
-def _numbers(name, tmp_path, capsys, truth_kernel):
+def _numbers(name, tmp_path, capsys, kernel):
+    """The run's numbers with the truth and the flight model on the ``kernel`` path."""
     from sim.app.main import main
 
     scenario, sets = RUNS[name]
     args = ["run", scenario, "--json", "--no-log", "--out-dir", str(tmp_path),
-            "--set", f'truth_kernel="{truth_kernel}"']
+            "--set", f'truth_kernel="{kernel}"', "--set", f'model_kernel="{kernel}"']
     for s in sets:
         args += ["--set", s]
     assert main(args) == 0
@@ -67,6 +69,10 @@ def test_golden_run_prints_the_same_numbers(name, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("name", list(RUNS))
-def test_golden_run_with_the_compiled_truth_prints_the_same_numbers_to_rounding(
-        name, tmp_path, capsys):
-    assert _close(_numbers(name, tmp_path, capsys, "numba"), NUMBERS[name]) is None
+def test_golden_run_compiled_prints_the_same_numbers_to_rounding(name, tmp_path, capsys):
+    """The compiled truth and flight model; the gain table may differ in its last bits too
+    (its A0 is the compiled A(x0)), so its hash is not compared."""
+    numbers = _numbers(name, tmp_path, capsys, "numba")
+    golden = dict(NUMBERS[name])
+    numbers.pop("gain_table_hash"), golden.pop("gain_table_hash")
+    assert _close(numbers, golden) is None

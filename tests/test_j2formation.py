@@ -101,3 +101,31 @@ def test_tracking_error_below_1_cm_for_both_laws(horizon, capsys, tmp_path):
         assert s["tracking"]["position_error_m"] < 0.01
         assert s["tracking"]["velocity_error_mps"] > 1.0       # S_f weights position only
     assert abs(td["cost"] - fs["cost"]) < 1e-3 * fs["cost"]
+
+
+def test_the_compiled_flight_model_is_the_readable_one_to_rounding():
+    """A(e), f(e), the feed-forward and the tracking error from a measurement: both paths on
+    the same frames (rank-one and mean-value Γ)."""
+    import numpy as np
+
+    from config.scenario import load_scenario
+    from fsw.interfaces import SensorFrame
+    from sim.engine.run import make_truth
+
+    rng = np.random.default_rng(11)
+    for rank_one in (0.0, 1.0):
+        plants = {k: load_scenario("j2formation", {"model_kernel": k,
+                                                   "plant_params.rank_one": rank_one}).plant
+                  for k in ("numba", "numpy")}
+        assert {k: p.model_kernel for k, p in plants.items()} == {"numba": "numba",
+                                                                  "numpy": "numpy"}
+        truth = make_truth(load_scenario("j2formation", {}))
+        for cycle in range(20):
+            truth.propagate(1e-6 * rng.standard_normal(3), 10_000_000_000)
+            frame = SensorFrame((cycle + 1) * 10_000_000_000, truth.measurement()[0])
+            out = {}
+            for k, p in plants.items():
+                x = p.prepare(frame)
+                out[k] = (x, p.A(x), p.f(x), p.feedforward(), p.B(x))
+            for a, b in zip(out["numba"], out["numpy"]):
+                np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-24)

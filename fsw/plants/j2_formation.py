@@ -32,10 +32,13 @@ from fsw.interfaces import SensorFrame
 from fsw.orbital import (MU_KM3_S2, cross_matrix, frame_rates, gravity, gravity_gradient,
                          lvlh_polar_axis, mean_gravity_gradient, relative_acceleration)
 from fsw.plant import Plant
+from fsw.plants import j2_native
 
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(8)
 _GL_S = 0.5 * (_GL_NODES + 1.0)          # nodes on [0, 1]
 _GL_W = 0.5 * _GL_WEIGHTS
+_B = np.vstack([np.zeros((3, 3)), np.eye(3)])
+_B.flags.writeable = False
 
 
 class J2Tracking(Plant):
@@ -51,11 +54,15 @@ class J2Tracking(Plant):
                 "S_f": [10.0, 10.0, 10.0, 0.0, 0.0, 0.0], "dt": 10.0,
                 "tf": 5770.0}   # one chief period at 10 s cycles; `horizon` overrides it
     measurement_size = 12
+    has_native_model = True
     measurement_names = ("rho_x", "rho_y", "rho_z", "rho_dot_x", "rho_dot_y", "rho_dot_z",
                          "chief_r", "chief_vx", "chief_h", "chief_raan", "chief_i", "chief_theta")
 
     def __init__(self, **params: float) -> None:
         super().__init__(**params)
+        self._nctx = np.zeros((4, 3, 3))           # the compiled path's context (j2_native)
+        self._nref = np.zeros(6)
+        self._nrates = (0.0, 0.0, 0.0, 0.0)
         self.mean_motion = math.sqrt(MU_KM3_S2 / self.p["chief_a_km"] ** 3)   # rad/s
         self.chief = np.array([self.p["chief_a_km"], 0.0, math.sqrt(MU_KM3_S2 * self.p["chief_a_km"]),
                                0.0, 0.5 * math.pi, 0.0])
@@ -69,6 +76,11 @@ class J2Tracking(Plant):
         psi = n * t_s + math.radians(self.p["phi_d_deg"])
         s, c = math.sin(psi), math.cos(psi)
         return np.array([0.5 * rd * s, rd * c, rd * s, 0.5 * rd * n * c, -rd * n * s, rd * n * c])
+
+    def select_model_kernel(self, kernel: str) -> str:
+        path = super().select_model_kernel(kernel)
+        self._set_context(np.array(self.chief), self.t_s)      # the context of the chosen path
+        return path
 
     def pco_parameters(self) -> tuple[float, float, float]:
         """(r_d km, n rad/s, φ_d rad) of the reference (what a compiled truth evaluates)."""
@@ -84,6 +96,11 @@ class J2Tracking(Plant):
         """u_ff = ρ̈_d − a_XW(ρ_d, ρ̇_d): the acceleration that keeps the deputy on the reference
         (the PCO's ρ̈_d = −n² ρ_d)."""
         ref = self._ref
+        if self.model_kernel == "numba":
+            out = np.empty(3)
+            j2_native.feedforward(self.chief[0], ref, self.mean_motion, *self._nrates,
+                                  self._nctx[2, 0], out)
+            return out
         return -self.mean_motion ** 2 * ref[:3] - relative_acceleration(self.chief, ref[:3], ref[3:])
 
     # --- the SDC model ------------------------------------------------------------------
@@ -91,6 +108,11 @@ class J2Tracking(Plant):
         """Everything A(e) and f(e) need that depends on the chief and t, not on e: computed once
         per cycle (by :meth:`prepare`), not once per call."""
         self.chief, self.t_s = chief, t_s
+        if self.model_kernel == "numba":
+            self._nrates = j2_native.context(chief, t_s, *self.pco_parameters(), self._nctx,
+                                             self._nref)
+            self._ref = self._nref.copy()
+            return
         self._ref = self.reference(t_s)
         omega, alpha = frame_rates(chief)
         wx = cross_matrix(omega)
@@ -111,6 +133,10 @@ class J2Tracking(Plant):
         return mean_gravity_gradient(p_d, e_rho, zax, _GL_S, _GL_W)
 
     def f(self, x: np.ndarray) -> np.ndarray:
+        if self.model_kernel == "numba":
+            out = np.empty(6)
+            j2_native.f_value(np.asarray(x, dtype=float), self._nctx, out)
+            return out
         k, wx, zax, p_d = self._context()
         e_rho, e_v = x[:3], x[3:]
         out = np.empty(6)
@@ -119,6 +145,11 @@ class J2Tracking(Plant):
         return out
 
     def A(self, x: np.ndarray) -> np.ndarray:
+        if self.model_kernel == "numba":
+            out = np.empty((6, 6))
+            j2_native.a_matrix(np.asarray(x, dtype=float), self._nctx, self.p["rank_one"] != 0.0,
+                               _GL_S, _GL_W, out)
+            return out
         k, wx, zax, p_d = self._context()
         a = np.zeros((6, 6))
         a[0:3, 3:6] = np.eye(3)
@@ -127,4 +158,4 @@ class J2Tracking(Plant):
         return a
 
     def B(self, x: np.ndarray) -> np.ndarray:
-        return np.vstack([np.zeros((3, 3)), np.eye(3)])
+        return _B

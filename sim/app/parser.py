@@ -67,6 +67,9 @@ def build_parser(description: str) -> argparse.ArgumentParser:
 
     ver = sub.add_parser("verify", help="re-execute a run from its log and compare every command")
     ver.add_argument("log", type=Path)
+    ver.add_argument("--rtol", type=float, default=0.0, metavar="X",
+                     help="compare to a relative tolerance X (a log made by another software "
+                          "version); default 0: bit for bit")
     ver.add_argument("--json", action="store_true")
 
     rep = sub.add_parser("replay", help="re-stream a log into Rerun (file or live viewer)")

@@ -26,21 +26,26 @@ def cmd_verify(args: argparse.Namespace) -> int:
     from replay.verify import verify_log
     from telemetry.jsonsafe import dumps
 
+    if not (args.rtol >= 0.0) or args.rtol != args.rtol or args.rtol == float("inf"):
+        raise ConfigError(f"--rtol {args.rtol:g}: expected a finite number >= 0")
     t0 = __import__("time").perf_counter()
-    compared, mismatch, details = verify_log(read_log(args.log))
+    compared, mismatch, details = verify_log(read_log(args.log), rtol=args.rtol)
     seconds = __import__("time").perf_counter() - t0
     report = {"log": str(args.log), "cycles_compared": compared, "ok": mismatch is None,
               "commands_compared": details.get("commands_compared", compared),
               "cycles_per_second": compared / seconds if seconds > 0 else None,
               "first_mismatch": None if mismatch is None else {
                   "cycle": mismatch.cycle, "field": mismatch.field, "logged": mismatch.logged,
-                  "replayed": mismatch.replayed}}
+                  "replayed": mismatch.replayed},
+              "rtol": args.rtol, "max_rel_diff": details.get("max_rel_diff")}
     if args.json:
         print(dumps(report))
     elif mismatch is None:
+        how = ("bit for bit" if args.rtol == 0 else
+               f"to rtol {args.rtol:g} (largest relative difference "
+               f"{report['max_rel_diff']:.3g})")
         print(f"verified: {report['commands_compared']} commands of {compared} cycles identical, "
-              f"bit for bit "
-              f"({report['cycles_per_second']:.0f} cycles/s)")
+              f"{how} ({report['cycles_per_second']:.0f} cycles/s)")
     else:
         print(f"MISMATCH at cycle {mismatch.cycle}, {mismatch.field}: logged {mismatch.logged!r}, "
               f"replayed {mismatch.replayed!r}")
