@@ -17,7 +17,6 @@ import numpy as np
 
 from fsw.errors import DesignError
 from fsw.gains import lyapunov
-from fsw.gains.riccati import integrate_backward_dre
 from fsw.gains.table import FORMAT_VERSION, GainTable
 from fsw.weights import Weights
 
@@ -100,6 +99,8 @@ def design_gain_table(inputs: DesignInputs) -> GainTable:
         When (A0, g0) is not stabilizable, T0 is not finite, or a cycle is ill-conditioned
         under the ``"error"`` policy.
     """
+    from fsw.gains.riccati import integrate_backward_dre   # scipy: loaded only to design
+
     if inputs.ill_conditioned not in ILL_CONDITIONED_POLICIES:
         raise DesignError(f"key 'ill_conditioned': {inputs.ill_conditioned!r}, expected one of "
                           f"{list(ILL_CONDITIONED_POLICIES)}")

@@ -19,6 +19,7 @@ Conditioning is measured at design time:
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,12 +66,14 @@ def factorize(a_cl: np.ndarray) -> LyapunovFactor:
     return LyapunovFactor(v=v[0], w=w[0], m=m[0], cond=float(cond[0]), kappa_v=float(kappa[0]))
 
 
-def factorize_stack(a_cl: np.ndarray, chunk: int = 2048
+def factorize_stack(a_cl: np.ndarray, chunk: int = 1024, workers: int | None = None
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Factorize the Lyapunov operators of a stack of closed-loop matrices (K, n, n) at once
     (batched LAPACK calls, ``chunk`` rows at a time to bound memory: the Kronecker forms are
-    n⁴ each). Returns V, W, M (K, n, n) complex, cond and κ(V) (K,), as :func:`factorize` per
-    row; rows with a singular V get W = M = 0."""
+    n⁴ each; the chunks on ``workers`` threads, default one per core: LAPACK releases the GIL,
+    and every row's arithmetic is the same whichever thread does it). Returns V, W, M (K, n, n)
+    complex, cond and κ(V) (K,), as :func:`factorize` per row; rows with a singular V get
+    W = M = 0. Design is offline: the flight process never calls this."""
     a_cl = np.asarray(a_cl, dtype=float)
     k, n = a_cl.shape[0], a_cl.shape[-1]
     v = np.zeros((k, n, n), dtype=complex)
@@ -78,29 +81,42 @@ def factorize_stack(a_cl: np.ndarray, chunk: int = 2048
     m = np.zeros_like(v)
     cond = np.zeros(k)
     kappa = np.zeros(k)
-    for lo in range(0, k, chunk):
-        hi = min(k, lo + chunk)
-        lam, vec = np.linalg.eig(a_cl[lo:hi])
-        # a batch is complex as soon as one row is; rows with real eigenvalues are taken back
-        # to real arithmetic, so every row gets the bits (signed zeros too) of a lone call
-        real = np.all(lam.imag == 0.0, axis=1) if np.iscomplexobj(lam) else np.ones(hi - lo, bool)
-        vec = np.where(real[:, None, None], vec.real, vec).astype(complex)
-        v[lo:hi] = vec
-        kappa[lo:hi] = np.linalg.cond(vec)
-        sv = np.linalg.svd(kronecker_form(a_cl[lo:hi]), compute_uv=False)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            cond[lo:hi] = np.where(sv[:, -1] > 0.0, sv[:, 0] / sv[:, -1], np.inf)
-            ok = np.isfinite(kappa[lo:hi])
-            if np.any(ok):
-                rows = np.flatnonzero(ok) + lo
-                w[rows] = np.linalg.inv(v[rows])
-            for kind in (True, False):        # real rows in real arithmetic, as one at a time
-                sel = ok & (real == kind)
-                if np.any(sel):
-                    lam_s = lam[sel].real if kind else lam[sel]
-                    sums = lam_s[:, :, None] + lam_s[:, None, :]
-                    m[np.flatnonzero(sel) + lo] = np.where(sums != 0.0, 1.0 / sums, 0.0)
+    spans = [(lo, min(k, lo + chunk)) for lo in range(0, k, chunk)]
+    workers = workers or min(len(spans), os.cpu_count() or 1)
+    if workers > 1:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(workers) as pool:
+            list(pool.map(lambda span: _factorize_chunk(a_cl, *span, v, w, m, cond, kappa),
+                          spans))
+    else:
+        for lo, hi in spans:
+            _factorize_chunk(a_cl, lo, hi, v, w, m, cond, kappa)
     return v, w, m, cond, kappa
+
+
+def _factorize_chunk(a_cl, lo, hi, v, w, m, cond, kappa) -> None:
+    """Rows lo … hi − 1 of :func:`factorize_stack`, written into its arrays."""
+    lam, vec = np.linalg.eig(a_cl[lo:hi])
+    # a batch is complex as soon as one row is; rows with real eigenvalues are taken back
+    # to real arithmetic, so every row gets the bits (signed zeros too) of a lone call
+    real = np.all(lam.imag == 0.0, axis=1) if np.iscomplexobj(lam) else np.ones(hi - lo, bool)
+    vec = np.where(real[:, None, None], vec.real, vec).astype(complex)
+    v[lo:hi] = vec
+    kappa[lo:hi] = np.linalg.cond(vec)
+    sv = np.linalg.svd(kronecker_form(a_cl[lo:hi]), compute_uv=False)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cond[lo:hi] = np.where(sv[:, -1] > 0.0, sv[:, 0] / sv[:, -1], np.inf)
+        ok = np.isfinite(kappa[lo:hi])
+        if np.any(ok):
+            rows = np.flatnonzero(ok) + lo
+            w[rows] = np.linalg.inv(v[rows])
+        for kind in (True, False):        # real rows in real arithmetic, as one at a time
+            sel = ok & (real == kind)
+            if np.any(sel):
+                lam_s = lam[sel].real if kind else lam[sel]
+                sums = lam_s[:, :, None] + lam_s[:, None, :]
+                m[np.flatnonzero(sel) + lo] = np.where(sums != 0.0, 1.0 / sums, 0.0)
 
 
 def solve(v: np.ndarray, w: np.ndarray, m: np.ndarray, c: np.ndarray) -> np.ndarray:
