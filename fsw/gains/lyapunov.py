@@ -66,7 +66,7 @@ def factorize(a_cl: np.ndarray) -> LyapunovFactor:
     return LyapunovFactor(v=v[0], w=w[0], m=m[0], cond=float(cond[0]), kappa_v=float(kappa[0]))
 
 
-def factorize_stack(a_cl: np.ndarray, chunk: int = 1024, workers: int | None = None
+def factorize_stack(a_cl: np.ndarray, chunk: int = 256, workers: int | None = None
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Factorize the Lyapunov operators of a stack of closed-loop matrices (K, n, n) at once
     (batched LAPACK calls, ``chunk`` rows at a time to bound memory: the Kronecker forms are
@@ -76,9 +76,8 @@ def factorize_stack(a_cl: np.ndarray, chunk: int = 1024, workers: int | None = N
     W = M = 0. Design is offline: the flight process never calls this."""
     a_cl = np.asarray(a_cl, dtype=float)
     k, n = a_cl.shape[0], a_cl.shape[-1]
-    v = np.zeros((k, n, n), dtype=complex)
-    w = np.zeros_like(v)
-    m = np.zeros_like(v)
+    vwm = np.zeros((k, 3, n, n), dtype=complex)     # V, W, M adjacent (the table's layout)
+    v, w, m = vwm[:, 0], vwm[:, 1], vwm[:, 2]
     cond = np.zeros(k)
     kappa = np.zeros(k)
     spans = [(lo, min(k, lo + chunk)) for lo in range(0, k, chunk)]

@@ -58,6 +58,18 @@ class GainTable:
             raise GainTableError(f"gain table is missing arrays {missing}")
         if not self.content_hash:
             object.__setattr__(self, "content_hash", compute_hash(self.meta, self.arrays))
+        # V, W, M of every cycle adjacent in memory (the compiled kernel's layout), once: the
+        # named arrays become views of it, so a long table is held one time, not twice
+        names = ("lyap_v", "lyap_w", "lyap_m")
+        base = self.arrays["lyap_v"].base
+        shape = (self.arrays["lyap_v"].shape[0], 3) + self.arrays["lyap_v"].shape[1:]
+        if not (isinstance(base, np.ndarray) and base.shape == shape and base.flags.c_contiguous
+                and all(np.shares_memory(self.arrays[name], base) for name in names)):
+            base = np.empty(shape, dtype=complex)
+            for i, name in enumerate(names):     # one array at a time: freed as it is copied
+                base[:, i] = self.arrays[name]
+                self.arrays[name] = base[:, i]
+        object.__setattr__(self, "lyap_stack", base)
 
     def __getattr__(self, name: str) -> np.ndarray:
         arrays = self.__dict__.get("arrays")
@@ -93,7 +105,7 @@ def compute_hash(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> str:
     for name in ARRAY_NAMES:
         arr = np.ascontiguousarray(arrays[name])
         digest.update(f"{name}|{arr.dtype.str}|{arr.shape}|".encode())
-        digest.update(arr.tobytes())
+        digest.update(arr.reshape(-1).view(np.uint8))   # the bytes, without a copy of them
     return digest.hexdigest()
 
 

@@ -128,7 +128,8 @@ class ThetaDLaw:
 
             self._kernel = thetad_kernel.thetad_series
             try:
-                self._packed = thetad_kernel.pack_table(tab, m)
+                self._packed = thetad_kernel.pack_table(tab, m, getattr(table, "lyap_stack",
+                                                                        None))
             except ValueError as exc:
                 raise ConfigError(f"key 'kernel': {exc}") from exc
             self._terms, self._out, self._work, self._cwork = thetad_kernel.make_buffers(

@@ -103,7 +103,8 @@ def _fro(a):
     return np.sqrt(s)
 
 
-def pack_table(tab: dict, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def pack_table(tab: dict, m: int, lyap: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Repack gain-table arrays for the kernel (once, at law construction).
 
     Numba pays ~80 ns per array argument on each call, so the kernel takes few, packed arrays:
@@ -116,7 +117,9 @@ def pack_table(tab: dict, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     n = t0.shape[1]
     if m > n:
         raise ValueError(f"the compiled kernel needs m <= n (m = {m}, n = {n}); use kernel='numpy'")
-    lyap = np.ascontiguousarray(np.stack([tab["lyap_v"], tab["lyap_w"], tab["lyap_m"]], axis=1))
+    if lyap is None:                   # a table's own stack (GainTable.lyap_stack) is this already
+        lyap = np.ascontiguousarray(np.stack([tab["lyap_v"], tab["lyap_w"], tab["lyap_m"]],
+                                             axis=1))
     cyc = np.ascontiguousarray(np.column_stack([tab["usable"].astype(float), tab["eps"]]))
     mats = np.zeros((5, n, n))
     g0, r_inv = tab["g0"], tab["r_inv"]

@@ -22,7 +22,7 @@ in its executives' records.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Protocol, Sequence
 
 import numpy as np
@@ -111,17 +111,54 @@ class Observer(Protocol):
         ...
 
 
-@dataclass
 class Track:
-    """One vehicle over the run: cycle-start values (and the end as the last entry of the
-    state arrays), its commands and the inputs its truth integrated."""
+    """One vehicle over the run, in arrays preallocated for ``capacity`` cycles (no per-cycle
+    objects kept): cycle-start values and the end as the last row (``t_ns``, ``x``,
+    ``truth_state``, ``schedule``: K + 1 rows), its commands and the inputs its truth
+    integrated (``u``, ``u_applied``: K rows for a controlled vehicle, else 0)."""
 
-    t_ns: list[int] = field(default_factory=list)
-    x: list[np.ndarray] = field(default_factory=list)
-    truth_state: list[np.ndarray] = field(default_factory=list)
-    schedule: list[float] = field(default_factory=list)
-    u: list[np.ndarray] = field(default_factory=list)
-    u_applied: list[np.ndarray] = field(default_factory=list)
+    def __init__(self, capacity: int) -> None:
+        self._cap = capacity + 1
+        self._k = 0                       # rows of cycle-start values written
+        self._ku = 0                      # rows of commands written
+        self._t = np.zeros(self._cap, dtype=np.int64)
+        self._sched = np.zeros(self._cap)
+        self._x: np.ndarray | None = None
+        self._state: np.ndarray | None = None
+        self._u: np.ndarray | None = None
+        self._ua: np.ndarray | None = None
+        #: The input the truth integrated last cycle (actuator faults hold it).
+        self.last_applied: np.ndarray | None = None
+
+    def start(self, t_ns: int, x: np.ndarray, state: np.ndarray, schedule: float | None) -> None:
+        """Record a cycle's start (or the run's end)."""
+        if self._x is None:
+            self._x = np.zeros((self._cap, x.shape[0]))
+            self._state = np.zeros((self._cap, state.shape[0]))
+        k = self._k
+        self._t[k] = t_ns
+        self._x[k] = x
+        self._state[k] = state
+        self._sched[k] = np.nan if schedule is None else schedule
+        self._k = k + 1
+
+    def command(self, u: np.ndarray, u_applied: np.ndarray) -> None:
+        """Record a cycle's command and the input the truth integrated."""
+        if self._u is None:
+            self._u = np.zeros((self._cap - 1, u.shape[0]))
+            self._ua = np.zeros((self._cap - 1, u_applied.shape[0]))
+        self._u[self._ku] = u
+        self._ua[self._ku] = u_applied
+        self._ku += 1
+        self.last_applied = u_applied
+
+    t_ns = property(lambda self: self._t[:self._k])
+    x = property(lambda self: self._x[:self._k])
+    truth_state = property(lambda self: self._state[:self._k])
+    schedule = property(lambda self: self._sched[:self._k])
+    u = property(lambda self: self._u[:self._ku] if self._u is not None else np.zeros((0, 0)))
+    u_applied = property(lambda self: self._ua[:self._ku] if self._ua is not None
+                         else np.zeros((0, 0)))
 
 
 @dataclass
@@ -141,7 +178,7 @@ def run_loop(vehicles: Sequence[VehicleModels], link: Link, period_ns: int, max_
              observers: Sequence[Observer] = (),
              progress: Callable[[int, int], None] | None = None) -> LoopRun:
     """Run the cycles (module docstring). Observers are not closed here (the caller owns them)."""
-    tracks = {v.name: Track() for v in vehicles}
+    tracks = {v.name: Track(max_cycles) for v in vehicles}
     zeros = {v.name: np.zeros(v.m) for v in vehicles}
     every = max(1, max_cycles // 200)
     if pacer is not None:
@@ -160,11 +197,7 @@ def run_loop(vehicles: Sequence[VehicleModels], link: Link, period_ns: int, max_
         for v in vehicles:
             x_meas, schedule = v.truth.measurement()
             state = v.truth.state
-            tr = tracks[v.name]
-            tr.t_ns.append(t_k)
-            tr.x.append(x_meas)
-            tr.truth_state.append(state)
-            tr.schedule.append(np.nan if schedule is None else schedule)
+            tracks[v.name].start(t_k, x_meas, state, schedule)
             frame = v.sensor.measure(t_k, x_meas, schedule)
             if v.actuator is not None:
                 frame = faults.sensor(frame, v.name)
@@ -180,10 +213,9 @@ def run_loop(vehicles: Sequence[VehicleModels], link: Link, period_ns: int, max_
                 v.truth.propagate(zeros[v.name], period_ns)
             else:
                 command = commands[v.name]
-                before = tr.u_applied[-1] if tr.u_applied else zeros[v.name]
+                before = tr.last_applied if tr.last_applied is not None else zeros[v.name]
                 u_k = faults.actuator(t_k, v.actuator.apply(command.u, period_ns), before, v.name)
-                tr.u.append(command.u)
-                tr.u_applied.append(u_k)
+                tr.command(command.u, u_k)
                 v.truth.propagate(u_k, period_ns)
             cycle.append(VehicleCycle(v.name, v.truth, state, x_meas, frames[v.name], command, u_k,
                                       link.record(v.name) if command is not None else None))
@@ -196,10 +228,7 @@ def run_loop(vehicles: Sequence[VehicleModels], link: Link, period_ns: int, max_
             progress(k, max_cycles)
     wall_s = time.perf_counter() - t_start
     for v in vehicles:                       # the end state closes every track
-        tr = tracks[v.name]
-        tr.t_ns.append(k * period_ns)
-        tr.x.append(v.truth.measurement()[0])
-        tr.truth_state.append(v.truth.state)
+        tracks[v.name].start(k * period_ns, v.truth.measurement()[0], v.truth.state, None)
     return LoopRun(cycles=k, period_ns=period_ns, tracks=tracks, wall_s=wall_s,
                    pacing_stats=pacer.stats(k) if pacer is not None else {},
                    link_stats=link.stats())

@@ -336,7 +336,7 @@ def result_of(run: Execution) -> RunResult:
         truth_substeps=truth_substeps_of(scenario), period_ns=loop.period_ns,
         truth_state=np.asarray(track.truth_state),
         truth_state_names=tuple(truth.state_names), truth_state_units=tuple(truth.state_units),
-        schedule=np.asarray(track.schedule),
+        schedule=np.asarray(track.schedule[:loop.cycles]),
         outcome=truth.outcome(), outcome_kind=truth.OUTCOME, truth_path=truth.path,
         x_final=np.asarray(truth.terminal_state()),
         faults=run.faults.summary(), fault_events=run.faults.events, log=run.log,
