@@ -15,18 +15,7 @@ import numpy as np
 from numba import njit
 
 from fsw.orbital import K_J2, MU_KM3_S2
-
-
-@njit(cache=True)
-def _gravity(p0, p1, p2, z0, z1, z2):
-    r2 = p0 * p0 + p1 * p1 + p2 * p2
-    r = math.sqrt(r2)
-    z = p0 * z0 + p1 * z1 + p2 * z2
-    c = -MU_KM3_S2 / (r2 * r)
-    d = K_J2 / (r2 * r2) / r
-    e = 1.0 - 5.0 * z * z / r2
-    return (c * p0 - d * (e * p0 + 2.0 * z * z0), c * p1 - d * (e * p1 + 2.0 * z * z1),
-            c * p2 - d * (e * p2 + 2.0 * z * z2))
+from fsw.orbital_native import gravity as _gravity
 
 
 @njit(cache=True)

@@ -17,20 +17,7 @@ import math
 import numpy as np
 from numba import njit
 
-from fsw.orbital import K_J2, MU_KM3_S2
-
-
-@njit(cache=True)
-def _gravity(px, py, pz, zx, zy, zz):
-    """Point-mass + J2 acceleration at p in a frame whose polar axis is z (unit)."""
-    r2 = px * px + py * py + pz * pz
-    r = math.sqrt(r2)
-    z = px * zx + py * zy + pz * zz
-    c = -MU_KM3_S2 / (r2 * r)
-    d = K_J2 / (r2 * r2) / r
-    e = 1.0 - 5.0 * z * z / r2
-    return (c * px - d * (e * px + 2.0 * z * zx), c * py - d * (e * py + 2.0 * z * zy),
-            c * pz - d * (e * pz + 2.0 * z * zz))
+from fsw.orbital_native import gravity as _gravity
 
 
 @njit(cache=True)

@@ -18,7 +18,7 @@ from numba import njit
 
 
 @njit(cache=True)
-def _quad(x, q, n):
+def quad(x, q, n):
     """xᵀ Q x, as (x Q) x."""
     acc = 0.0
     for j in range(n):
@@ -29,66 +29,61 @@ def _quad(x, q, n):
     return acc
 
 
+BENCHMARK2D, TWO_BODY = 0, 1      # which right-hand side :func:`_deriv` evaluates
+
+
 @njit(cache=True)
-def _benchmark2d_deriv(y, u, q, half_uru, out):
-    x1, x2 = y[0], y[1]
-    out[0] = x1 - x1 * x1 * x1 + x2 + u[0]
-    out[1] = x1 + x1 * x1 * x2 - x2 + u[1]
-    out[2] = 0.5 * _quad(y, q, 2)
-    out[3] = half_uru
+def _deriv(plant, y, u, q, half_uru, out):
+    """ẏ of the built-in plant number ``plant`` (one branch per plant: one RK4 loop serves all,
+    and each stays cacheable, which a function passed as an argument would not)."""
+    if plant == BENCHMARK2D:                  # seed eqs. 2.86–2.87, B = I
+        x1, x2 = y[0], y[1]
+        out[0] = x1 - x1 * x1 * x1 + x2 + u[0]
+        out[1] = x1 + x1 * x1 * x2 - x2 + u[1]
+        n = 2
+    else:                                     # normalized two-body, B = [0; I]
+        r = math.sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2])
+        g = 1.0 / (r * r * r)
+        for i in range(3):
+            out[i] = y[3 + i]
+            out[3 + i] = -y[i] * g + u[i]
+        n = 6
+    out[n] = 0.5 * quad(y, q, n)
+    out[n + 1] = half_uru
+
+
+@njit(cache=True)
+def _cycle(plant, y, u, q, half_uru, h, substeps):
+    size = y.shape[0]
+    k1, k2, k3, k4, tmp = (np.empty(size), np.empty(size), np.empty(size), np.empty(size),
+                           np.empty(size))
+    y = y.copy()
+    for _ in range(substeps):
+        _deriv(plant, y, u, q, half_uru, k1)
+        for j in range(size):
+            tmp[j] = y[j] + (0.5 * h) * k1[j]
+        _deriv(plant, tmp, u, q, half_uru, k2)
+        for j in range(size):
+            tmp[j] = y[j] + (0.5 * h) * k2[j]
+        _deriv(plant, tmp, u, q, half_uru, k3)
+        for j in range(size):
+            tmp[j] = y[j] + h * k3[j]
+        _deriv(plant, tmp, u, q, half_uru, k4)
+        for j in range(size):
+            y[j] = y[j] + (h / 6.0) * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+    return y
 
 
 @njit(cache=True)
 def benchmark2d_cycle(y, u, q, half_uru, h, substeps):
     """The seed's 2-D benchmark (eqs. 2.86–2.87), B = I."""
-    k1, k2, k3, k4, tmp = (np.empty(4), np.empty(4), np.empty(4), np.empty(4), np.empty(4))
-    y = y.copy()
-    for _ in range(substeps):
-        _benchmark2d_deriv(y, u, q, half_uru, k1)
-        for j in range(4):
-            tmp[j] = y[j] + (0.5 * h) * k1[j]
-        _benchmark2d_deriv(tmp, u, q, half_uru, k2)
-        for j in range(4):
-            tmp[j] = y[j] + (0.5 * h) * k2[j]
-        _benchmark2d_deriv(tmp, u, q, half_uru, k3)
-        for j in range(4):
-            tmp[j] = y[j] + h * k3[j]
-        _benchmark2d_deriv(tmp, u, q, half_uru, k4)
-        for j in range(4):
-            y[j] = y[j] + (h / 6.0) * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-    return y
-
-
-@njit(cache=True)
-def _two_body_deriv(y, u, q, half_uru, out):
-    r = math.sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2])
-    g = 1.0 / (r * r * r)
-    for i in range(3):
-        out[i] = y[3 + i]
-        out[3 + i] = -y[i] * g + u[i]
-    out[6] = 0.5 * _quad(y, q, 6)
-    out[7] = half_uru
+    return _cycle(BENCHMARK2D, y, u, q, half_uru, h, substeps)
 
 
 @njit(cache=True)
 def two_body_cycle(y, u, q, half_uru, h, substeps):
     """Normalized two-body motion r̈ = −r/|r|³ + u (the consensus satellites), B = [0; I]."""
-    k1, k2, k3, k4, tmp = (np.empty(8), np.empty(8), np.empty(8), np.empty(8), np.empty(8))
-    y = y.copy()
-    for _ in range(substeps):
-        _two_body_deriv(y, u, q, half_uru, k1)
-        for j in range(8):
-            tmp[j] = y[j] + (0.5 * h) * k1[j]
-        _two_body_deriv(tmp, u, q, half_uru, k2)
-        for j in range(8):
-            tmp[j] = y[j] + (0.5 * h) * k2[j]
-        _two_body_deriv(tmp, u, q, half_uru, k3)
-        for j in range(8):
-            tmp[j] = y[j] + h * k3[j]
-        _two_body_deriv(tmp, u, q, half_uru, k4)
-        for j in range(8):
-            y[j] = y[j] + (h / 6.0) * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-    return y
+    return _cycle(TWO_BODY, y, u, q, half_uru, h, substeps)
 
 
 #: Compiled cycles of the built-in plants, by plant name.

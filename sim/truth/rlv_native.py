@@ -14,6 +14,8 @@ import math
 import numpy as np
 from numba import njit
 
+from sim.truth.plant_native import quad
+
 CONTINUE, TOUCHDOWN, ENVELOPE_EXIT = 0, 1, 2
 
 
@@ -31,13 +33,7 @@ def _deriv(y, u, half_uru, p, q, has_t, out, xf):
         xf[3], xf[4] = y[5], y[4]
     else:
         xf[3] = y[4]
-    n = xf.shape[0]
-    acc = 0.0
-    for j in range(n):
-        col = 0.0
-        for i in range(n):
-            col += xf[i] * q[i, j]
-        acc += col * xf[j]
+    acc = quad(xf, q, xf.shape[0])
     out[0] = -qa * v * cd - p[6] * sg
     out[1] = qa * cl - p[6] * cg / v
     out[2] = v * sg
