@@ -13,6 +13,13 @@ Flight → truth: HIL_ACTUATOR_CONTROLS (93) with ``time_usec`` of the state it 
 command in ``controls[0:m]`` (physical units), the LOCKSTEP flag set.
 Both sides: HEARTBEAT (system status ACTIVE while running; POWEROFF from the truth ends the run).
 
+Trust (docs/reliability.md): every datagram is parsed on its own (a frame never spans two
+datagrams: the bytes a datagram leaves unparsed are dropped, counted as a partial frame);
+messages from another system id than the peer's are dropped and counted; with a shared key
+(:func:`load_key`) every frame is MAVLink 2 signed and unsigned or badly signed ones are dropped.
+An abort is its own message: STATUSTEXT (critical) with the reason, then a HEARTBEAT with
+MAV_STATE_FLIGHT_TERMINATION; either side exits non-zero on it.
+
 All payload floats are float32: the flight software computes on the float32-rounded state and the
 truth integrates the float32-rounded command (docs/telemetry.md gives the measured effect); a
 value beyond the float32 range is sent as ±inf (the flight side then holds: invalid input).
@@ -21,7 +28,11 @@ System ids: truth 1, flight 2 (component 1 on both).
 
 from __future__ import annotations
 
+import hashlib
 import math
+import os
+import time
+from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,6 +70,28 @@ class StateMessage:
     schedule: float | None
 
 
+#: Seconds from the Unix epoch to the MAVLink signing epoch (2015-01-01 00:00 UTC).
+_SIGNING_EPOCH_S = 1420070400
+
+
+def load_key(path: str | os.PathLike[str]) -> bytes:
+    """The 32-byte MAVLink 2 signing key of a key file: SHA-256 of the file's bytes (any
+    passphrase or random file; both processes read the same file).
+
+    Raises
+    ------
+    ValueError
+        When the file cannot be read or is empty.
+    """
+    try:
+        data = open(path, "rb").read()
+    except OSError as exc:
+        raise ValueError(f"--mavlink-key {path}: unreadable ({exc.strerror or exc})") from None
+    if not data:
+        raise ValueError(f"--mavlink-key {path}: the key file is empty")
+    return hashlib.sha256(data).digest()
+
+
 class HilCodec:
     """Encode and parse the HIL messages of one side of the link.
 
@@ -66,18 +99,41 @@ class HilCodec:
     ----------
     system_id : int
         This side's MAVLink system id (:data:`SIM_SYSTEM_ID` or :data:`FSW_SYSTEM_ID`).
+    peer_system : int, optional
+        The only system id accepted from the other side (default: the other of the two).
+    key : bytes, optional
+        A 32-byte signing key (:func:`load_key`): every frame sent is signed, and only frames
+        signed with it are accepted.
 
-    Parsing is robust: a corrupted frame is dropped and counted in :attr:`bad_frames`, never
-    raised; messages of other types are counted in :attr:`unexpected`.
+    Parsing is robust: a corrupted, partial, foreign or (with a key) unsigned frame is dropped
+    and counted in :attr:`dropped` by reason, never raised; :attr:`bad_frames` counts the
+    corrupted and badly signed ones; messages of other types are counted in :attr:`unexpected`.
     """
 
-    def __init__(self, system_id: int) -> None:
+    def __init__(self, system_id: int, peer_system: int | None = None,
+                 key: bytes | None = None) -> None:
         self._out = _Buffer()
         self._mav = mavlink2.MAVLink(self._out, srcSystem=system_id, srcComponent=1)
-        self._rx = mavlink2.MAVLink(None)
-        self._rx.robust_parsing = True
+        self.peer_system = (peer_system if peer_system is not None else
+                            FSW_SYSTEM_ID if system_id == SIM_SYSTEM_ID else SIM_SYSTEM_ID)
+        self.key = key
+        self._rx = self._receiver()
+        if key is not None:
+            sign = self._mav.signing
+            sign.secret_key = key
+            sign.link_id = 0
+            sign.sign_outgoing = True
+            sign.timestamp = int((time.time() - _SIGNING_EPOCH_S) * 1e5)   # 10-µs ticks
         self.bad_frames = 0
         self.unexpected = 0
+        self.dropped: Counter[str] = Counter()
+
+    def _receiver(self):
+        rx = mavlink2.MAVLink(None)
+        rx.robust_parsing = True
+        if self.key is not None:
+            rx.signing.secret_key = self.key           # unsigned frames: rejected (no callback)
+        return rx
 
     def _take(self) -> bytes:
         data = bytes(self._out.data)
@@ -115,19 +171,38 @@ class HilCodec:
             int(t_usec), float32_list(u, 16), mavlink2.MAV_MODE_FLAG_HIL_ENABLED, LOCKSTEP_FLAG))
         return self._take()
 
+    def abort(self, reason: str) -> bytes:
+        """The abort datagram: STATUSTEXT (critical) with ``reason``, then a HEARTBEAT with
+        MAV_STATE_FLIGHT_TERMINATION."""
+        self._mav.send(self._mav.statustext_encode(
+            mavlink2.MAV_SEVERITY_CRITICAL, ("abort: " + reason)[:50].encode()))
+        self._mav.send(self._mav.heartbeat_encode(
+            mavlink2.MAV_TYPE_GENERIC, mavlink2.MAV_AUTOPILOT_GENERIC,
+            mavlink2.MAV_MODE_FLAG_HIL_ENABLED, 0, mavlink2.MAV_STATE_FLIGHT_TERMINATION))
+        return self._take()
+
     def parse(self, datagram: bytes) -> list:
-        """The well-formed MAVLink messages in ``datagram`` (bad frames dropped and counted)."""
+        """The well-formed messages of the peer in ``datagram``, the datagram parsed on its own:
+        corrupted, badly signed, partial and foreign frames are dropped and counted."""
+        rx = self._rx
+        rx.buf, rx.buf_index = bytearray(), 0          # nothing carried over from before
         try:
-            messages = self._rx.parse_buffer(bytes(datagram)) or []
+            messages = rx.parse_buffer(bytes(datagram)) or []
         except Exception:                       # a robust parser should not raise; if it does,
             self.bad_frames += 1                 # the datagram is dropped like a bad frame
-            self._rx = mavlink2.MAVLink(None)
-            self._rx.robust_parsing = True
+            self.dropped["bad_frame"] += 1
+            self._rx = self._receiver()
             return []
+        if rx.buf_len() > 0:                    # a frame cut off by the datagram's end
+            self.dropped["partial_frame"] += 1
+            self._rx = self._receiver()
         good = []
         for m in messages:
             if m.get_type() == "BAD_DATA":
                 self.bad_frames += 1
+                self.dropped["bad_frame"] += 1
+            elif m.get_srcSystem() != self.peer_system or m.get_srcComponent() != 1:
+                self.dropped["foreign_system"] += 1
             else:
                 good.append(m)
         return good
@@ -155,3 +230,13 @@ def is_poweroff(message) -> bool:
     """Whether ``message`` is the truth's end-of-run HEARTBEAT."""
     return (message.get_type() == "HEARTBEAT"
             and message.system_status == mavlink2.MAV_STATE_POWEROFF)
+
+
+def abort_reason(messages: list) -> str | None:
+    """The reason of an abort datagram (:meth:`HilCodec.abort`), or None when it is not one."""
+    if not any(m.get_type() == "HEARTBEAT"
+               and m.system_status == mavlink2.MAV_STATE_FLIGHT_TERMINATION for m in messages):
+        return None
+    texts = [m.text for m in messages if m.get_type() == "STATUSTEXT"]
+    text = texts[0] if texts else "abort: (no reason given)"
+    return text.removeprefix("abort: ")

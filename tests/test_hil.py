@@ -12,7 +12,7 @@ from sim.engine.hil import (FlightServer, LoopbackLink, UdpLink, compare_in_proc
                      run_truth, run_two_process)
 from sim.engine.links import LockstepTimeout
 from config.scenario import load_scenario
-from telemetry.mavlink_hil import SIM_SYSTEM_ID, HilCodec
+from telemetry.mavlink_hil import SIM_SYSTEM_ID, HilCodec, abort_reason
 
 SHORT = ["tf = 0.3"]
 
@@ -64,15 +64,21 @@ def test_repeated_stale_and_corrupted_frames_have_defined_answers(short_run):
     codec = HilCodec(SIM_SYSTEM_ID)
     first = codec.state(0, 0, np.array([10.0, 10.0]), True, None)
     second = codec.state(1_000_000, 1, np.array([9.9, 9.9]), True, None)
+    truth = HilCodec(SIM_SYSTEM_ID)
+
+    def answer(datagram):
+        (msg,) = truth.parse(datagram)
+        return msg.time_usec, list(msg.controls)
+
     reply = server.handle(first)
-    assert server.handle(first) == reply                   # the same answer, not a second step
-    assert server.handle(second) != reply
+    assert answer(server.handle(first)) == answer(reply)   # the same answer, not a second step
+    assert answer(server.handle(second)) != answer(reply)
     assert server.handle(first) is None                    # older than the last: ignored
     bad = bytearray(second)
     bad[-3] ^= 0xFF                                         # payload byte: the CRC fails
     assert server.handle(bytes(bad)) is None
     other = codec._mav.command_long_encode(1, 1, 400, 0, 0, 0, 0, 0, 0, 0, 0).pack(codec._mav)
-    assert server.handle(bytes(other) + second) == server.handle(second)
+    assert answer(server.handle(bytes(other) + second)) == answer(server.handle(second))
     s = server.stats()
     assert (s["cycles"], s["repeated_frames"], s["stale_frames"]) == (2, 3, 1)
     assert s["bad_frames"] == 1 and s["unexpected_messages"] == 1
@@ -96,11 +102,12 @@ class _DiesAfter(LoopbackLink):
 def test_a_flight_side_that_disappears_aborts_the_run_cleanly(short_run):
     scenario, gains = short_run
     link = _DiesAfter(loopback_flight(scenario, gains), 5)
-    with pytest.raises(LockstepTimeout, match="no command for cycle 5"):
+    with pytest.raises(LockstepTimeout, match="no command for cycle 5") as info:
         run_truth(scenario, link, timeout_s=0.05, retries=2)
+    assert info.value.stats["retransmits"] == 3 and info.value.stats["cycles"] == 5
     codec = HilCodec(2)
-    last = codec.parse(link.sent[-1])
-    assert last[0].get_type() == "HEARTBEAT" and last[0].system_status == 7    # POWEROFF sent
+    last = codec.parse(link.sent[-1])                      # the abort, with its reason, sent
+    assert abort_reason(last).startswith("no command for cycle 5")
 
 
 def test_no_flight_process_at_all_is_a_handshake_timeout(short_run):

@@ -119,7 +119,13 @@ def build_parser(description: str) -> argparse.ArgumentParser:
                           help="also run in-process and report the differences")
     hil_demo.add_argument("--no-log", action="store_true",
                           help="do not write the flight process's log (<out-dir>/flight.mcap)")
+    hil_fsw.add_argument("--peer", metavar="HOST:PORT", default=None,
+                         help="only this truth address drives the flight process (default: the "
+                              "first that completes the handshake)")
     for p in (hil_fsw, hil_sim, hil_demo):
+        p.add_argument("--mavlink-key", type=Path, default=None, metavar="FILE",
+                       help="sign every MAVLink frame with the key of FILE (SHA-256 of its "
+                            "bytes) and drop unsigned or badly signed ones; same file on both")
         p.add_argument("--controller", choices=CONTROLLERS)
         p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
         p.add_argument("--json", action="store_true", help="print one JSON summary object")

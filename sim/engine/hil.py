@@ -43,7 +43,15 @@ from sim.engine.loop import run_loop
 from sim.engine.run import vehicles_of
 from sim.environment.faults import FaultPlan
 from telemetry.mavlink_hil import (FSW_SYSTEM_ID, MAX_STATE, SIM_SYSTEM_ID, HilCodec,
-                                   is_poweroff)
+                                   abort_reason, is_poweroff, load_key)
+
+
+class HilAborted(LockstepTimeout):
+    """A HIL run was aborted (by this side or the other); ``stats`` has the counts so far."""
+
+    def __init__(self, reason: str, stats: dict | None = None) -> None:
+        super().__init__(reason)
+        self.stats = stats or {}
 
 
 class FlightServer:
@@ -54,21 +62,52 @@ class FlightServer:
     executive : FlightExecutive
     n_measured : int
         Length of the measured vector the plant expects.
+    key : bytes, optional
+        The MAVLink 2 signing key (only signed frames are taken).
+    needs_schedule : bool
+        The plant is scheduled on a measured variable: a frame set without its schedule value
+        is incomplete and never stepped on.
+
+    A frame is stepped on only when it is the next cycle's (its time one period after the
+    last, or 0 at the start); the same time again is answered with the command already
+    computed (re-signed), an older one is stale, a time further ahead is refused. Everything
+    dropped is counted (:meth:`stats`) and, with a flight log, logged as a ``link`` event.
     """
 
-    def __init__(self, executive: FlightExecutive, n_measured: int, publisher=None) -> None:
+    def __init__(self, executive: FlightExecutive, n_measured: int, publisher=None,
+                 key: bytes | None = None, needs_schedule: bool = False) -> None:
         self.executive = executive
         self.n = n_measured
         self.publisher = publisher
-        self.codec = HilCodec(FSW_SYSTEM_ID)
+        self.codec = HilCodec(FSW_SYSTEM_ID, key=key)
+        self.needs_schedule = needs_schedule
+        self.period_usec = executive.scheduler.base_tick_ns // 1000
         self.finished = False
+        self.aborted: str | None = None
         self.counts: Counter[str] = Counter()
         self._last_t_usec = -1
-        self._last_reply = b""
+        self._last_u: np.ndarray | None = None
+
+    def _drop(self, reason: str, t_usec: int | None = None) -> None:
+        self.codec.dropped[reason] += 1
+        if self.publisher is not None:
+            cycle = self.counts["cycles"]
+            self.publisher.event(cycle, max(self._last_t_usec, 0) * 1000, "link",
+                                 f"dropped: {reason}" + ("" if t_usec is None
+                                                          else f" (time_usec {t_usec})"))
 
     def handle(self, datagram: bytes) -> bytes | None:
         """Process one datagram from the truth; return the reply to send (or None)."""
+        before = Counter(self.codec.dropped)
         messages = self.codec.parse(datagram)
+        if self.publisher is not None and self.codec.dropped != before:
+            grown = sorted((self.codec.dropped - before).items())
+            self.publisher.event(self.counts["cycles"], max(self._last_t_usec, 0) * 1000, "link",
+                                 "dropped: " + ", ".join(f"{k} {v}" for k, v in grown))
+        reason = abort_reason(messages)
+        if reason is not None:
+            self.finished, self.aborted = True, f"the truth aborted: {reason}"
+            return None
         if any(is_poweroff(m) for m in messages):
             self.finished = True
             return None
@@ -78,11 +117,18 @@ class FlightServer:
                 self.counts["heartbeats"] += 1
                 return self.codec.heartbeat()
             return None
+        if self.needs_schedule and state.schedule is None:
+            self._drop("incomplete_frame_set", state.t_usec)
+            return None
         if state.t_usec == self._last_t_usec:
             self.counts["repeated_frames"] += 1
-            return self._last_reply
+            return self.codec.command(state.t_usec, self._last_u)
         if state.t_usec < self._last_t_usec:
             self.counts["stale_frames"] += 1
+            return None
+        expected = 0 if self._last_t_usec < 0 else self._last_t_usec + self.period_usec
+        if state.t_usec != expected:
+            self._drop("unexpected_time", state.t_usec)
             return None
         frame = SensorFrame(state.t_usec * 1000, state.x, state.valid, state.schedule)
         command = self.executive.tick(frame)
@@ -92,8 +138,8 @@ class FlightServer:
             self.publisher.flight(record.cycle, frame.t_ns, command, record)
         self.counts["cycles"] += 1
         self._last_t_usec = state.t_usec
-        self._last_reply = self.codec.command(state.t_usec, command.u)
-        return self._last_reply
+        self._last_u = command.u
+        return self.codec.command(state.t_usec, command.u)
 
     def stats(self) -> dict:
         """Counters and the control step's timing on the flight side."""
@@ -103,7 +149,9 @@ class FlightServer:
                    "step_max_us": float(step_us.max())} if step_us.size else {})
         return {"cycles": self.counts["cycles"], "repeated_frames": self.counts["repeated_frames"],
                 "stale_frames": self.counts["stale_frames"], "bad_frames": self.codec.bad_frames,
-                "unexpected_messages": self.codec.unexpected, **timing}
+                "unexpected_messages": self.codec.unexpected,
+                "dropped": dict(sorted(self.codec.dropped.items())),
+                "aborted": self.aborted, **timing}
 
 
 class LoopbackLink:
@@ -207,15 +255,17 @@ def check_hil_scenario(scenario: Scenario) -> None:
 class MavlinkLink:
     """The engine's link to a flight side behind a datagram transport (:class:`LoopbackLink`
     or :class:`UdpLink`): each cycle's frame goes out as ODOMETRY, the answering
-    HIL_ACTUATOR_CONTROLS comes back; a missing answer is re-requested by re-sending the same
-    frame ``retries`` times, ``timeout_s`` each, then the run is aborted."""
+    HIL_ACTUATOR_CONTROLS comes back; a missing answer is re-requested by re-sending the frame
+    (re-encoded, so a signed frame gets a fresh signature) ``retries`` times, ``timeout_s``
+    each, then the run is aborted. An abort from the flight side aborts the run at once."""
 
-    def __init__(self, transport, m: int, timeout_s: float = 1.0, retries: int = 3) -> None:
+    def __init__(self, transport, m: int, timeout_s: float = 1.0, retries: int = 3,
+                 key: bytes | None = None) -> None:
         self.transport = transport
         self.m = m
         self.timeout_s = timeout_s
         self.retries = retries
-        self.codec = HilCodec(SIM_SYSTEM_ID)
+        self.codec = HilCodec(SIM_SYSTEM_ID, key=key)
         self.rtt_ns: list[int] = []
         self.retransmits = 0
 
@@ -226,17 +276,18 @@ class MavlinkLink:
     def exchange(self, frames, k: int) -> dict:
         frame = frames[None]
         t_k = frame.t_ns
-        datagram = self.codec.state(t_k, k, frame.x, frame.valid, frame.schedule)
         t0 = time.perf_counter_ns()
         for _ in range(self.retries + 1):
-            self.transport.send(datagram)
+            self.transport.send(self.codec.state(t_k, k, frame.x, frame.valid, frame.schedule))
             u = _await_command(self.transport, self.codec, t_k // 1000, self.m, self.timeout_s)
             if u is not None:
                 break
             self.retransmits += 1
         else:
+            waited = (time.perf_counter_ns() - t0) / 1e9
             raise LockstepTimeout(f"hil-sim: no command for cycle {k} (t = {t_k} ns) after "
-                                  f"{self.retries + 1} sends, {self.timeout_s:g} s each")
+                                  f"{self.retries + 1} sends over {waited:.3g} s (timeout "
+                                  f"{self.timeout_s:g} s each)")
         self.rtt_ns.append(time.perf_counter_ns() - t0)
         return {None: ActuatorCommand(t_k, u, k)}
 
@@ -248,36 +299,49 @@ class MavlinkLink:
             raise ConfigError("faults: cpu_overload cannot be injected into another process")
 
     def stats(self) -> dict:
-        return {}
+        rtt = np.asarray(self.rtt_ns, dtype=float) / 1e3
+        return {"cycles": int(rtt.size), "retransmits": self.retransmits,
+                "bad_frames": self.codec.bad_frames,
+                "dropped": dict(sorted(self.codec.dropped.items())),
+                "rtt_median_us": float(np.median(rtt)) if rtt.size else 0.0}
 
-    def close(self) -> None:
-        """Tell the flight side to power off (three times: datagrams may be lost)."""
+    def close(self, abort: str | None = None) -> None:
+        """Tell the flight side the run is over: POWEROFF, or with ``abort`` the abort message
+        with its reason (three times each: datagrams may be lost)."""
         for _ in range(3):
-            self.transport.send(self.codec.heartbeat(running=False))
+            self.transport.send(self.codec.abort(abort) if abort is not None
+                                else self.codec.heartbeat(running=False))
 
 
 def run_truth(scenario: Scenario, link, timeout_s: float = 1.0, retries: int = 3,
-              handshake_s: float = 10.0) -> HilRun:
+              handshake_s: float = 10.0, key: bytes | None = None) -> HilRun:
     """The truth side: run the scenario through the cycle engine against the flight side
-    behind the transport ``link`` (:class:`LoopbackLink` or :class:`UdpLink`).
+    behind the transport ``link`` (:class:`LoopbackLink` or :class:`UdpLink`); ``key`` signs
+    every frame and accepts only signed ones.
 
     Raises
     ------
-    LockstepTimeout
-        No heartbeat from the flight side within ``handshake_s``, or no command for a frame
-        after ``retries`` re-sends of ``timeout_s`` each. The link is told to power off first.
+    HilAborted
+        No heartbeat from the flight side within ``handshake_s``, no command for a frame after
+        ``retries`` re-sends of ``timeout_s`` each, or an abort from the flight side. The flight
+        side is sent the abort with its reason first; ``stats`` has the link's counts.
     """
     check_hil_scenario(scenario)
     period_ns = flight_period_ns(scenario)
     vehicles = vehicles_of(scenario)
-    mav = MavlinkLink(link, scenario.plant.m, timeout_s, retries)
+    mav = MavlinkLink(link, scenario.plant.m, timeout_s, retries, key)
     faults = FaultPlan(scenario.cfg.faults, measured_size(scenario))
     try:
         mav.handshake(handshake_s)
         loop = run_loop(vehicles, mav, period_ns, max_cycles_of(scenario, period_ns), faults,
                         None)
-    finally:
-        mav.close()
+    except LockstepTimeout as exc:
+        mav.close(abort=str(exc).removeprefix("hil-sim: "))
+        raise HilAborted(str(exc), mav.stats()) from None
+    except BaseException as exc:
+        mav.close(abort=f"{type(exc).__name__}: {exc}")
+        raise
+    mav.close()
     truth = vehicles[0].truth
     track = loop.tracks[None]
     costs = cost_terms_of(truth, weights_of(scenario).S_f)
@@ -301,41 +365,58 @@ def _handshake(link, codec: HilCodec, handshake_s: float) -> None:
 
 
 def _await_command(link, codec: HilCodec, t_usec: int, m: int, timeout_s: float):
-    """The command answering time ``t_usec`` (older answers are skipped), or None on timeout."""
+    """The command answering time ``t_usec`` (older answers are skipped), or None on timeout.
+
+    Raises
+    ------
+    LockstepTimeout
+        The flight side sent its abort message.
+    """
     deadline = time.monotonic() + timeout_s
     while (left := deadline - time.monotonic()) > 0:
         reply = link.recv(left)
         if reply is None:
             return None
-        for msg in codec.parse(reply):
+        messages = codec.parse(reply)
+        reason = abort_reason(messages)
+        if reason is not None:
+            raise LockstepTimeout(f"hil-sim: the flight side aborted: {reason}")
+        for msg in messages:
             if msg.get_type() == "HIL_ACTUATOR_CONTROLS" and msg.time_usec == t_usec:
                 return np.array(msg.controls[:m], dtype=float)
     return None
 
 
-def loopback_flight(scenario: Scenario, gains_path: str | os.PathLike[str]) -> FlightServer:
+def loopback_flight(scenario: Scenario, gains_path: str | os.PathLike[str],
+                    key: bytes | None = None) -> FlightServer:
     """A flight server in this process, booted from ``gains_path``."""
     check_hil_scenario(scenario)
     executive = build_executive(scenario, load_table_for(scenario, gains_path))
-    return FlightServer(executive, measured_size(scenario))
+    return FlightServer(executive, measured_size(scenario), key=key,
+                        needs_schedule=scenario.plant.schedule[0] != "t")
 
 
 def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: str = "127.0.0.1",
                  port: int = 0, idle_timeout_s: float = 10.0, ready=None,
-                 log_path: str | os.PathLike[str] | None = None, flush_every: int = 100) -> dict:
+                 log_path: str | os.PathLike[str] | None = None, flush_every: int = 100,
+                 key: bytes | None = None, peer: tuple[str, int] | None = None) -> dict:
     """The flight process: answer frames on ``(host, port)`` until the truth powers off.
 
     ``ready(port)`` is called once the socket is bound (``port = 0`` picks a free one). With
     ``log_path`` the flight process logs every cycle it ran (sensor frame, command, terms,
     timing, events; no truth: it has none) with the run metadata and the gain table, so that
-    ``thetad verify`` replays it.
+    ``thetad verify`` replays it. Only one peer drives it: ``peer`` (host, port) when given,
+    else the first address whose datagram the link accepts (a heartbeat of the truth's system
+    id, signed with ``key`` when there is one); datagrams from any other address are dropped
+    and counted (``dropped.foreign_address``).
 
     Raises
     ------
-    LockstepTimeout
-        No datagram for ``idle_timeout_s`` (the truth disappeared).
+    HilAborted
+        No datagram for ``idle_timeout_s`` (the truth disappeared), or the truth's abort
+        message; ``stats`` has the counts.
     """
-    server = loopback_flight(scenario, gains_path)
+    server = loopback_flight(scenario, gains_path, key)
     sink = None
     if log_path is not None:
         from config.assembly import run_metadata
@@ -349,7 +430,9 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
             sink, plant.state_names, (), tuple(getattr(plant, "measurement_names", None)
                                                or plant.state_names),
             plant.control_names, "none", server.executive.fsw.budget.budget_ns)
+    peer_addr = None if peer is None else (socket.gethostbyname(peer[0]), int(peer[1]))
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    failure: str | None = None
     try:
         sock.bind((host, int(port)))
         if ready is not None:
@@ -357,14 +440,20 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
         sock.settimeout(idle_timeout_s)
         while not server.finished:
             try:
-                datagram, peer = sock.recvfrom(65536)
+                datagram, sender = sock.recvfrom(65536)
             except socket.timeout:
-                raise LockstepTimeout(f"hil-fsw: no frame from the truth within "
-                                      f"{idle_timeout_s:g} s after {server.counts['cycles']} "
-                                      f"cycles") from None
+                failure = (f"hil-fsw: no frame from the truth within {idle_timeout_s:g} s "
+                           f"after {server.counts['cycles']} cycles")
+                break
+            if peer_addr is not None and sender != peer_addr:
+                server.codec.dropped["foreign_address"] += 1
+                continue
+            handshakes = server.counts["heartbeats"]
             reply = server.handle(datagram)
+            if peer_addr is None and server.counts["heartbeats"] > handshakes:
+                peer_addr = sender                # the first accepted heartbeat's sender drives
             if reply:
-                sock.sendto(reply, peer)
+                sock.sendto(reply, sender)
     finally:
         sock.close()
         if sink is not None:
@@ -375,19 +464,26 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
     if sink is not None:
         stats["log"] = {"path": str(log_path), "messages": sink.messages,
                         "bytes": Path(log_path).stat().st_size}
+    failure = failure or (f"hil-fsw: {server.aborted}" if server.aborted else None)
+    if failure is not None:
+        stats["aborted"] = failure.removeprefix("hil-fsw: ")
+        raise HilAborted(failure, stats)
     return stats
 
 
 def run_two_process(scenario: Scenario, scenario_arg: str, gains_path: Path,
                     overrides: Sequence[str],
                     timeout_s: float = 1.0, retries: int = 3, startup_s: float = 60.0,
-                    flight_log: Path | None = None) -> HilRun:
+                    flight_log: Path | None = None, key_file: Path | None = None) -> HilRun:
     """The demo: start ``thetad hil-fsw`` as a child process, run the truth here against it over
     UDP on loopback, and collect the flight side's statistics. The child is killed if anything
-    fails."""
+    fails. With ``key_file`` both sides sign every frame (``--mavlink-key``)."""
     check_hil_scenario(scenario)
+    key = None if key_file is None else load_key(key_file)
     cmd = [sys.executable, "-m", "sim.app.main", "hil-fsw", scenario_arg, "--gains",
            str(gains_path), "--listen", "127.0.0.1:0", "--json"]
+    if key_file is not None:
+        cmd += ["--mavlink-key", str(key_file)]
     for item in overrides:
         cmd += ["--set", item]
     if flight_log is not None:
@@ -397,7 +493,7 @@ def run_two_process(scenario: Scenario, scenario_arg: str, gains_path: Path,
     try:
         port = _read_port(child, startup_s)
         link = UdpLink("127.0.0.1", port)
-        run = run_truth(scenario, link, timeout_s, retries, handshake_s=startup_s)
+        run = run_truth(scenario, link, timeout_s, retries, handshake_s=startup_s, key=key)
         out, err = child.communicate(timeout=max(10.0, 5 * timeout_s))
         if child.returncode != 0:
             raise RuntimeError(f"hil-fsw exited with {child.returncode}: {err.strip()}")

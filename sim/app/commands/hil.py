@@ -9,6 +9,18 @@ from fsw.errors import ConfigError
 from sim.app.options import EXIT_OK, check_link_times, check_writable, host_port, overrides_of
 
 
+def _key(args: argparse.Namespace) -> bytes | None:
+    """The signing key of ``--mavlink-key`` (None without it)."""
+    from telemetry.mavlink_hil import load_key
+
+    if args.mavlink_key is None:
+        return None
+    try:
+        return load_key(args.mavlink_key)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+
+
 def _hil_output(args: argparse.Namespace, summary: dict) -> int:
     from telemetry.jsonsafe import dumps
 
@@ -31,7 +43,7 @@ def _hil_output(args: argparse.Namespace, summary: dict) -> int:
 
 
 def cmd_hil_fsw(args: argparse.Namespace) -> int:
-    from sim.engine.hil import serve_flight
+    from sim.engine.hil import HilAborted, serve_flight
     from config.scenario import load_scenario
     from telemetry.jsonsafe import dumps
 
@@ -41,24 +53,36 @@ def cmd_hil_fsw(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, overrides_of(args.overrides, args.controller))
     if args.out is not None:
         check_writable(args.out)
-    stats = serve_flight(scenario, args.gains, host, port, args.idle_timeout,
-                         ready=lambda p: print(f"listening on {host}:{p}", flush=True),
-                         log_path=args.out)
+    peer = host_port("--peer", args.peer) if args.peer is not None else None
+    key = _key(args)
+    try:
+        stats = serve_flight(scenario, args.gains, host, port, args.idle_timeout,
+                             ready=lambda p: print(f"listening on {host}:{p}", flush=True),
+                             log_path=args.out, key=key, peer=peer)
+    except HilAborted as exc:             # the counts are printed on every exit
+        print(dumps(exc.stats) if args.json else f"hil-fsw: {exc.stats}", flush=True)
+        raise
     print(dumps(stats) if args.json else f"hil-fsw: {stats}", flush=True)
     return EXIT_OK
 
 
 def cmd_hil_sim(args: argparse.Namespace) -> int:
-    from sim.engine.hil import UdpLink, run_truth
+    from sim.engine.hil import HilAborted, UdpLink, run_truth
+    from telemetry.jsonsafe import dumps
     from sim.engine.summary import summarize_hil
     from config.scenario import load_scenario
 
     host, port = host_port("--connect", args.connect)
     check_link_times(args)
     scenario = load_scenario(args.scenario, overrides_of(args.overrides, args.controller))
+    key = _key(args)
     link = UdpLink(host, port)
     try:
-        run = run_truth(scenario, link, args.timeout, args.retries)
+        run = run_truth(scenario, link, args.timeout, args.retries, key=key)
+    except HilAborted as exc:             # the counts are printed on every exit
+        if args.json:
+            print(dumps({"aborted": str(exc), "hil": exc.stats}), flush=True)
+        raise
     finally:
         link.close()
     return _hil_output(args, summarize_hil(scenario, run))
@@ -81,7 +105,7 @@ def cmd_hil(args: argparse.Namespace) -> int:
     overrides = list(args.overrides) + ([f'controller="{args.controller}"'] if args.controller else [])
     flight_log = None if args.no_log else out_dir / "flight.mcap"
     run = run_two_process(scenario, args.scenario, gains, overrides, args.timeout, args.retries,
-                          flight_log=flight_log)
+                          flight_log=flight_log, key_file=args.mavlink_key)
     summary = summarize_hil(scenario, run)
     if args.compare:
         summary["vs_in_process"] = compare_in_process(run, run_scenario(scenario, gains, design=False))

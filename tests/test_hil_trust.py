@@ -1,0 +1,168 @@
+"""The HIL link in a hostile world (docs/reliability.md): stray and random datagrams, spoofed
+senders, far-future frames, signing, and aborts that both sides see. Loopback only, bounded."""
+
+from __future__ import annotations
+
+import socket
+import threading
+
+import numpy as np
+import pytest
+
+from config.scenario import load_scenario
+from fsw.gains import table as gain_table
+from sim.engine.hil import (HilAborted, LoopbackLink, MavlinkLink, UdpLink, loopback_flight,
+                            run_truth, serve_flight)
+from sim.engine.run import design_for
+from telemetry.mavlink_hil import SIM_SYSTEM_ID, HilCodec
+
+KEY = bytes(range(32))
+
+
+@pytest.fixture(scope="module")
+def rlv(tmp_path_factory):
+    """A short RLV run: its plant needs the schedule value (downrange) in every frame set."""
+    scenario = load_scenario("rlv", {"t_max": 1.0})
+    gains = tmp_path_factory.mktemp("rlv") / "g.npz"
+    gain_table.save(design_for(scenario), gains)
+    reference = run_truth(scenario, LoopbackLink(loopback_flight(scenario, gains)))
+    return scenario, gains, reference
+
+
+class _Noisy(LoopbackLink):
+    """Delivers ``noise(i)`` datagrams to the flight side before every real one."""
+
+    def __init__(self, server, noise) -> None:
+        super().__init__(server)
+        self.noise, self.i = noise, 0
+
+    def send(self, datagram: bytes) -> None:
+        for stray in self.noise(self.i):
+            self.server.handle(stray)
+        self.i += 1
+        super().send(datagram)
+
+
+def _same(run, reference):
+    assert np.array_equal(run.u, reference.u) and run.cost == reference.cost
+    assert run.outcome == reference.outcome
+
+
+def test_a_datagram_ending_in_a_frame_start_does_not_swallow_the_next_frame(rlv):
+    scenario, gains, reference = rlv
+    server = loopback_flight(scenario, gains)
+    link = _Noisy(server, lambda i: [b"junk\xfd\xff"])
+    _same(run_truth(scenario, link), reference)
+    assert server.stats()["dropped"]["partial_frame"] == link.i       # one per datagram sent
+
+
+def test_a_thousand_random_datagrams_change_nothing(rlv):
+    scenario, gains, reference = rlv
+    rng = np.random.default_rng(16)
+    cycles = reference.u.shape[0]
+    per_cycle = -(-1000 // cycles)
+    server = loopback_flight(scenario, gains)
+    noise = lambda i: [rng.integers(0, 256, rng.integers(1, 300)).astype(np.uint8).tobytes()
+                       for _ in range(per_cycle)]
+    _same(run_truth(scenario, _Noisy(server, noise)), reference)
+    assert server.stats()["cycles"] == cycles
+
+
+def test_a_frame_set_without_its_schedule_value_is_never_stepped_on(rlv):
+    scenario, gains, _ = rlv
+    server = loopback_flight(scenario, gains)
+    codec = HilCodec(SIM_SYSTEM_ID)
+    assert server.handle(codec.state(0, 0, np.ones(4), True, None)) is None
+    assert server.stats()["dropped"] == {"incomplete_frame_set": 1}
+    assert not server.executive.records
+
+
+def test_far_future_and_skipped_frames_are_refused_not_stepped_on(rlv):
+    scenario, gains, _ = rlv
+    server = loopback_flight(scenario, gains)
+    codec = HilCodec(SIM_SYSTEM_ID)
+    x = np.array([300.0, -0.5, 10000.0, 0.17])
+    assert server.handle(codec.state(10**15, 0, x, True, 0.0)) is None      # t = 1e12 µs
+    assert server.handle(codec.state(0, 0, x, True, 0.0)) is not None      # the real cycle 0
+    assert server.handle(codec.state(40_000_000, 2, x, True, 6.0)) is None  # skips cycle 1
+    assert server.handle(codec.state(20_000_000, 1, x, True, 6.0)) is not None
+    s = server.stats()
+    assert s["cycles"] == 2 and s["dropped"] == {"unexpected_time": 2}
+
+
+def test_signed_links_run_as_unsigned_ones_and_refuse_unsigned_frames(rlv):
+    scenario, gains, reference = rlv
+    server = loopback_flight(scenario, gains, key=KEY)
+    _same(run_truth(scenario, LoopbackLink(server), key=KEY), reference)
+    unsigned = HilCodec(SIM_SYSTEM_ID)
+    x = np.array([300.0, -0.5, 10000.0, 0.17])
+    fresh = loopback_flight(scenario, gains, key=KEY)
+    assert fresh.handle(unsigned.heartbeat()) is None
+    assert fresh.handle(unsigned.state(0, 0, x, True, 0.0)) is None
+    assert fresh.stats()["dropped"]["bad_frame"] == 3 and not fresh.executive.records
+    wrong = HilCodec(SIM_SYSTEM_ID, key=bytes(32))
+    assert fresh.handle(wrong.state(0, 0, x, True, 0.0)) is None
+    with pytest.raises(HilAborted, match="no heartbeat"):       # an unsigned truth gets nowhere
+        run_truth(scenario, LoopbackLink(loopback_flight(scenario, gains, key=KEY)),
+                  handshake_s=0.2)
+
+
+def _flight_thread(scenario, gains, **kwargs):
+    """serve_flight on a free loopback port, in a thread; returns (port, result holder)."""
+    ready, out = threading.Event(), {}
+
+    def serve():
+        try:
+            out["stats"] = serve_flight(scenario, gains, port=0, idle_timeout_s=5.0,
+                                        ready=lambda p: (out.update(port=p), ready.set()),
+                                        **kwargs)
+        except HilAborted as exc:
+            out["aborted"], out["stats"] = str(exc), exc.stats
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    assert ready.wait(10)
+    return out["port"], out, thread
+
+
+def test_a_spoofed_poweroff_and_a_far_future_frame_from_another_socket_are_ignored(rlv):
+    scenario, gains, reference = rlv
+    port, out, thread = _flight_thread(scenario, gains)
+    spoofer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    forged = HilCodec(SIM_SYSTEM_ID)                  # even the truth's own system id
+    x = np.array([300.0, -0.5, 10000.0, 0.17])
+
+    class Spoofed(UdpLink):
+        sends = 0
+
+        def send(self, datagram):
+            Spoofed.sends += 1
+            if Spoofed.sends == 10:
+                spoofer.sendto(forged.heartbeat(running=False), ("127.0.0.1", port))
+                spoofer.sendto(forged.state(10**15, 0, x, True, 0.0), ("127.0.0.1", port))
+            super().send(datagram)
+
+    link = Spoofed("127.0.0.1", port)
+    try:
+        run = run_truth(scenario, link, handshake_s=5.0)
+    finally:
+        link.close()
+        spoofer.close()
+    thread.join(10)
+    _same(run, reference)
+    assert "aborted" not in out and out["stats"]["dropped"]["foreign_address"] == 2
+    assert out["stats"]["cycles"] == reference.u.shape[0]
+
+
+def test_a_truth_abort_ends_the_flight_process_as_an_abort(rlv):
+    scenario, gains, _ = rlv
+    port, out, thread = _flight_thread(scenario, gains)
+    link = UdpLink("127.0.0.1", port)
+    mav = MavlinkLink(link, scenario.plant.m)
+    try:
+        mav.handshake(5.0)
+        mav.close(abort="stopped by the operator")
+    finally:
+        link.close()
+    thread.join(10)
+    assert out["aborted"] == "hil-fsw: the truth aborted: stopped by the operator"
+    assert out["stats"]["aborted"] == "the truth aborted: stopped by the operator"
