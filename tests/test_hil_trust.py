@@ -166,3 +166,24 @@ def test_a_truth_abort_ends_the_flight_process_as_an_abort(rlv):
     thread.join(10)
     assert out["aborted"] == "hil-fsw: the truth aborted: stopped by the operator"
     assert out["stats"]["aborted"] == "the truth aborted: stopped by the operator"
+
+
+def test_five_percent_loss_duplicates_and_reorders_give_the_loss_free_outcome(rlv):
+    """A real UDP relay between the two sides: 5 % loss, 5 % duplicates, 5 % reorders each way,
+    with the default timeouts and retries; the outcome is the loss-free one bit for bit."""
+    from sim.engine.udp_relay import LossyRelay
+
+    scenario, gains, reference = rlv
+    port, out, thread = _flight_thread(scenario, gains)
+    relay = LossyRelay(port, loss=0.05, duplicate=0.05, reorder=0.05, seed=5)
+    link = UdpLink("127.0.0.1", relay.port)
+    try:
+        run = run_truth(scenario, link, handshake_s=5.0)
+    finally:
+        link.close()
+        thread.join(10)
+        relay.close()
+    _same(run, reference)
+    assert relay.stats.dropped > 0 and relay.stats.duplicated > 0 and relay.stats.reordered > 0
+    assert run.retransmits > 0 and "aborted" not in out
+    assert out["stats"]["repeated_frames"] > 0            # answered again, never stepped twice

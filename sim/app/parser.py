@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from fsw.laws.factory import CONTROLLERS
+from sim.engine import hil_policy
 
 
 def build_parser(description: str) -> argparse.ArgumentParser:
@@ -130,10 +131,12 @@ def build_parser(description: str) -> argparse.ArgumentParser:
         p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
         p.add_argument("--json", action="store_true", help="print one JSON summary object")
     for p in (hil_sim, hil_demo):
-        p.add_argument("--timeout", type=float, default=1.0, metavar="S",
-                       help="lockstep: wait S seconds for each command before re-sending")
-        p.add_argument("--retries", type=int, default=3, metavar="N",
-                       help="re-send a frame N times before aborting the run")
+        p.add_argument("--timeout", type=float, default=hil_policy.TIMEOUT_S, metavar="S",
+                       help="lockstep: wait S seconds for each command before re-sending "
+                            f"(default {hil_policy.TIMEOUT_S:g})")
+        p.add_argument("--retries", type=int, default=hil_policy.RETRIES, metavar="N",
+                       help="re-send a frame N times before aborting the run "
+                            f"(default {hil_policy.RETRIES})")
 
     mc = sub.add_parser("campaign", help="Monte Carlo dispersion campaign: one table of N cases")
     mc.add_argument("scenario")

@@ -24,7 +24,7 @@ import socket
 import subprocess
 import sys
 import time
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
@@ -37,6 +37,7 @@ from config.scenario import Scenario
 from fsw.errors import ConfigError
 from fsw.executive import FlightExecutive
 from fsw.interfaces import ActuatorCommand, SensorFrame
+from sim.engine import hil_policy
 from sim.engine.costs import cost_terms_of
 from sim.engine.links import LockstepTimeout
 from sim.engine.loop import run_loop
@@ -259,8 +260,8 @@ class MavlinkLink:
     (re-encoded, so a signed frame gets a fresh signature) ``retries`` times, ``timeout_s``
     each, then the run is aborted. An abort from the flight side aborts the run at once."""
 
-    def __init__(self, transport, m: int, timeout_s: float = 1.0, retries: int = 3,
-                 key: bytes | None = None) -> None:
+    def __init__(self, transport, m: int, timeout_s: float = hil_policy.TIMEOUT_S,
+                 retries: int = hil_policy.RETRIES, key: bytes | None = None) -> None:
         self.transport = transport
         self.m = m
         self.timeout_s = timeout_s
@@ -268,6 +269,16 @@ class MavlinkLink:
         self.codec = HilCodec(SIM_SYSTEM_ID, key=key)
         self.rtt_ns: list[int] = []
         self.retransmits = 0
+        self._recent: deque[int] = deque(maxlen=hil_policy.RTT_WINDOW)
+
+    def _wait_s(self, attempt: int) -> float:
+        """The wait of re-send ``attempt`` (0: the first send): :mod:`sim.engine.hil_policy`."""
+        if self._recent:
+            base = max(hil_policy.MIN_WAIT_S,
+                       hil_policy.RTT_FACTOR * float(np.median(self._recent)) / 1e9)
+        else:
+            base = self.timeout_s
+        return min(self.timeout_s, base * 2.0 ** attempt)
 
     def handshake(self, handshake_s: float) -> None:
         """Wait for the flight side's heartbeat (raises :class:`LockstepTimeout`)."""
@@ -277,18 +288,21 @@ class MavlinkLink:
         frame = frames[None]
         t_k = frame.t_ns
         t0 = time.perf_counter_ns()
-        for _ in range(self.retries + 1):
+        for attempt in range(self.retries + 1):
             self.transport.send(self.codec.state(t_k, k, frame.x, frame.valid, frame.schedule))
-            u = _await_command(self.transport, self.codec, t_k // 1000, self.m, self.timeout_s)
+            u = _await_command(self.transport, self.codec, t_k // 1000, self.m,
+                               self._wait_s(attempt))
             if u is not None:
                 break
             self.retransmits += 1
         else:
             waited = (time.perf_counter_ns() - t0) / 1e9
             raise LockstepTimeout(f"hil-sim: no command for cycle {k} (t = {t_k} ns) after "
-                                  f"{self.retries + 1} sends over {waited:.3g} s (timeout "
+                                  f"{self.retries + 1} sends over {waited:.3g} s (waits up to "
                                   f"{self.timeout_s:g} s each)")
         self.rtt_ns.append(time.perf_counter_ns() - t0)
+        if attempt == 0:                  # a clean round trip: what the waits scale with
+            self._recent.append(self.rtt_ns[-1])
         return {None: ActuatorCommand(t_k, u, k)}
 
     def record(self, vehicle) -> None:
@@ -313,8 +327,9 @@ class MavlinkLink:
                                 else self.codec.heartbeat(running=False))
 
 
-def run_truth(scenario: Scenario, link, timeout_s: float = 1.0, retries: int = 3,
-              handshake_s: float = 10.0, key: bytes | None = None) -> HilRun:
+def run_truth(scenario: Scenario, link, timeout_s: float = hil_policy.TIMEOUT_S,
+              retries: int = hil_policy.RETRIES, handshake_s: float = 10.0,
+              key: bytes | None = None) -> HilRun:
     """The truth side: run the scenario through the cycle engine against the flight side
     behind the transport ``link`` (:class:`LoopbackLink` or :class:`UdpLink`); ``key`` signs
     every frame and accepts only signed ones.
@@ -473,11 +488,16 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
 
 def run_two_process(scenario: Scenario, scenario_arg: str, gains_path: Path,
                     overrides: Sequence[str],
-                    timeout_s: float = 1.0, retries: int = 3, startup_s: float = 60.0,
-                    flight_log: Path | None = None, key_file: Path | None = None) -> HilRun:
+                    timeout_s: float = hil_policy.TIMEOUT_S, retries: int = hil_policy.RETRIES,
+                    startup_s: float = 60.0,
+                    flight_log: Path | None = None, key_file: Path | None = None,
+                    relay=None) -> HilRun:
     """The demo: start ``thetad hil-fsw`` as a child process, run the truth here against it over
     UDP on loopback, and collect the flight side's statistics. The child is killed if anything
-    fails. With ``key_file`` both sides sign every frame (``--mavlink-key``)."""
+    fails. With ``key_file`` both sides sign every frame (``--mavlink-key``). ``relay(port)``,
+    when given, puts something between the two (a :class:`sim.engine.udp_relay.LossyRelay`
+    for tests and benchmarks): it gets the flight port and returns the object the truth
+    connects to (its ``port``; ``close()`` is called at the end)."""
     check_hil_scenario(scenario)
     key = None if key_file is None else load_key(key_file)
     cmd = [sys.executable, "-m", "sim.app.main", "hil-fsw", scenario_arg, "--gains",
@@ -489,9 +509,12 @@ def run_two_process(scenario: Scenario, scenario_arg: str, gains_path: Path,
     if flight_log is not None:
         cmd += ["--out", str(flight_log)]
     child = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    link = None
+    link = between = None
     try:
         port = _read_port(child, startup_s)
+        if relay is not None:
+            between = relay(port)
+            port = between.port
         link = UdpLink("127.0.0.1", port)
         run = run_truth(scenario, link, timeout_s, retries, handshake_s=startup_s, key=key)
         out, err = child.communicate(timeout=max(10.0, 5 * timeout_s))
@@ -504,6 +527,8 @@ def run_two_process(scenario: Scenario, scenario_arg: str, gains_path: Path,
     finally:
         if link is not None:
             link.close()
+        if between is not None:
+            between.close()
         if child.poll() is None:
             child.kill()
             child.wait(timeout=10)
