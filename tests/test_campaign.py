@@ -132,3 +132,50 @@ def test_a_case_that_cannot_be_built_is_a_row_with_its_error():
     spec = CampaignSpec("benchmark2d", 2, 1, ["x0[7]=uniform(0,1)"], dict(SHORT))
     rows = run_campaign(spec)
     assert all(not r["accepted"] and "index 7 outside 'x0'" in r["error"] for r in rows)
+
+
+@pytest.mark.slow
+def test_a_lost_cluster_keeps_the_finished_rows_and_resume_finishes_them(tmp_path, capsys):
+    """The only worker's cluster goes away mid-run: the finished rows are on disk, the error is
+    one line with exit 3, and --resume completes the campaign with the rows of a run that was
+    never interrupted."""
+    from dask.distributed import LocalCluster
+
+    from sim.studies.campaign import CampaignInterrupted, save_spec
+
+    spec = _spec(samples=8)
+    clean = run_campaign(spec)
+    cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                           dashboard_address=":0", silence_logs=40)
+
+    def lose_the_cluster(done, total):
+        if done == 3:
+            cluster.close()
+
+    out = tmp_path / "mc"
+    save_spec(out, spec)
+    with pytest.raises(CampaignInterrupted, match="cluster was lost after 3 of 8 cases"):
+        run_campaign(spec, scheduler=cluster.scheduler_address, progress=lose_the_cluster,
+                     out_dir=out)
+    journal = [json.loads(line) for line in (out / "rows.jsonl").read_text().splitlines()]
+    assert len(journal) == 3
+    assert main(["campaign", "--resume", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["samples"] == 8
+    resumed = pq.read_table(out / "cases.parquet").to_pylist()
+    assert resumed == clean                                   # every row, bit for bit
+
+
+def test_an_unreachable_scheduler_is_one_line_and_exit_3(tmp_path, capsys):
+    import socket
+
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    argv = ["campaign", "benchmark2d", "--samples", "2", "--set", "tf=0.3", "--out",
+            str(tmp_path / "mc"), "--scheduler", f"tcp://127.0.0.1:{port}"]
+    assert main(argv) == 3
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "cannot reach the Dask scheduler" in err
+    assert (tmp_path / "mc" / "campaign.json").exists()       # resumable

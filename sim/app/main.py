@@ -6,7 +6,8 @@
 ``thetad scenarios``
 
 Exit codes: 0 success, 2 bad input (configuration, plant file, gain table), 3 run aborted by a
-fault (a lockstep peer that stopped answering), 4 verify found a differing command, 5 inspect
+fault (a lockstep peer that stopped answering, an abort from the other HIL process, a campaign
+whose Dask cluster was lost), 4 verify found a differing command, 5 inspect
 read a damaged or truncated log (what was complete is reported), 1 anything else.
 """
 
@@ -32,6 +33,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from replay.log_reader import LogError
     from sim.app.commands import hil, logs, run, studies
     from sim.engine.links import LockstepTimeout
+    from sim.studies.campaign import CampaignInterrupted
     from telemetry.mcap_sink import LogWriteError
 
     pin_single_thread()
@@ -48,6 +50,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except (LockstepTimeout, LogWriteError) as exc:
         print(f"thetad: run aborted: {exc}", file=sys.stderr)
+        return EXIT_RUN_ABORTED
+    except CampaignInterrupted as exc:
+        print(f"thetad: {exc}; finish it with 'thetad campaign --resume DIR'", file=sys.stderr)
         return EXIT_RUN_ABORTED
 
 

@@ -139,8 +139,12 @@ def build_parser(description: str) -> argparse.ArgumentParser:
                             f"(default {hil_policy.RETRIES})")
 
     mc = sub.add_parser("campaign", help="Monte Carlo dispersion campaign: one table of N cases")
-    mc.add_argument("scenario")
-    mc.add_argument("--samples", type=int, required=True, metavar="N")
+    mc.add_argument("scenario", nargs="?", help="(not with --resume)")
+    mc.add_argument("--samples", type=int, default=None, metavar="N",
+                    help="number of cases (required unless --resume)")
+    mc.add_argument("--resume", type=Path, default=None, metavar="DIR",
+                    help="finish an interrupted campaign: run only the cases missing from "
+                         "DIR/rows.jsonl, with DIR's campaign.json, then write the products")
     mc.add_argument("--seed", type=int, default=0, metavar="S", help="campaign seed (default 0)")
     mc.add_argument("--disperse", action="append", default=[], metavar="KEY=DIST",
                     help="uniform(lo,hi), normal(mean,std) or normal(mean,std,lo,hi) (repeatable)")

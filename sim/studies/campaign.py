@@ -209,11 +209,59 @@ def nominal_table(spec: CampaignSpec) -> bytes:
         return path.read_bytes()
 
 
+class CampaignInterrupted(RuntimeError):
+    """The campaign stopped before its last case (the Dask cluster was lost); the rows that
+    finished are in the journal, and ``--resume`` finishes the rest."""
+
+
+#: The journal of finished rows in a campaign directory: one JSON object a line, appended and
+#: flushed as each case finishes (``--resume`` reads it).
+JOURNAL = "rows.jsonl"
+
+
+class RowJournal:
+    """Finished rows, appended to ``out_dir/rows.jsonl`` as they come (None: kept in memory)."""
+
+    def __init__(self, out_dir: Path | None) -> None:
+        self.path = None if out_dir is None else Path(out_dir) / JOURNAL
+        self.rows: dict[int, dict[str, Any]] = {}
+        if self.path is not None and self.path.exists():
+            for line in self.path.read_text().splitlines():
+                if line.strip():
+                    try:
+                        row = json.loads(line)
+                    except ValueError:            # a line cut by a crash: the case runs again
+                        continue
+                    self.rows[int(row["case"])] = row
+        self._fh = None if self.path is None else open(self.path, "a")
+
+    def add(self, row: dict[str, Any]) -> None:
+        self.rows[int(row["case"])] = row
+        if self._fh is not None:
+            from telemetry.jsonsafe import dumps
+
+            self._fh.write(dumps(row) + "\n")
+            self._fh.flush()
+
+    def close(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+
+
 def run_campaign(spec: CampaignSpec, workers: int = 0, scheduler: str | None = None,
                  progress: Callable[[int, int], None] | None = None,
-                 batch: int = 1) -> list[dict[str, Any]]:
+                 batch: int = 1, out_dir: Path | None = None) -> list[dict[str, Any]]:
     """Every case's row, in case order. ``workers = 0`` and no scheduler: in this process.
-    ``batch > 1``: groups of that many consecutive cases run together on the batched path."""
+    ``batch > 1``: groups of that many consecutive cases run together on the batched path.
+    With ``out_dir``, every finished row is appended to its journal (``rows.jsonl``) as it
+    comes, and the cases already there are not run again (``--resume``).
+
+    Raises
+    ------
+    CampaignInterrupted
+        The Dask cluster was lost (scheduler or every worker gone): the finished rows are in
+        the journal.
+    """
     if spec.samples < 1:
         raise ConfigError(f"--samples {spec.samples}: expected an integer >= 1")
     if batch < 1:
@@ -227,17 +275,24 @@ def run_campaign(spec: CampaignSpec, workers: int = 0, scheduler: str | None = N
         reason = unsupported_reason(load_scenario(spec.scenario, spec.overrides))
         if reason is not None:
             raise ConfigError(f"--batch {batch}: {reason}; run without --batch")
-    gains = None if spec.design_per_case else nominal_table(spec)
-    chunks = [list(range(i, min(i + batch, spec.samples))) for i in range(0, spec.samples, batch)]
-    if workers == 0 and scheduler is None:
-        rows: list[dict[str, Any]] = []
-        for chunk in chunks:
-            rows += (run_batch_of_cases(spec, chunk, gains) if batch > 1
-                     else [run_case(spec, chunk[0], gains)])
-            if progress is not None:
-                progress(len(rows), spec.samples)
-        return rows
-    return _run_on_dask(spec, gains, chunks, batch > 1, workers, scheduler, progress)
+    journal = RowJournal(out_dir)
+    try:
+        missing = [c for c in range(spec.samples) if c not in journal.rows]
+        chunks = [missing[i:i + batch] for i in range(0, len(missing), batch)]
+        gains = None if spec.design_per_case or not chunks else nominal_table(spec)
+        if not chunks:
+            pass
+        elif workers == 0 and scheduler is None:
+            for chunk in chunks:
+                for row in _run_chunk(spec, chunk, gains, batch > 1):
+                    journal.add(row)
+                if progress is not None:
+                    progress(len(journal.rows), spec.samples)
+        else:
+            _run_on_dask(spec, gains, chunks, batch > 1, workers, scheduler, progress, journal)
+        return [journal.rows[i] for i in range(spec.samples)]
+    finally:
+        journal.close()
 
 
 def _run_chunk(spec: CampaignSpec, chunk: list[int], gains: bytes | None,
@@ -247,33 +302,52 @@ def _run_chunk(spec: CampaignSpec, chunk: list[int], gains: bytes | None,
     return [run_case(spec, c, gains) for c in chunk]
 
 
+#: How often a chunk is re-run on another worker when its worker dies (Dask ``retries``).
+DASK_RETRIES = 2
+
+
 def _run_on_dask(spec: CampaignSpec, gains: bytes | None, chunks: list[list[int]], batched: bool,
                  workers: int, scheduler: str | None,
-                 progress: Callable[[int, int], None] | None) -> list[dict[str, Any]]:
+                 progress: Callable[[int, int], None] | None, journal: RowJournal) -> None:
     from dask.distributed import Client, LocalCluster, as_completed
 
     cluster = None
-    if scheduler is None:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", silence_logs=40)
-        client = Client(cluster)
-    else:
-        client = Client(scheduler)
+    try:
+        if scheduler is None:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=":0", silence_logs=40)
+            client = Client(cluster)
+        else:
+            client = Client(scheduler, timeout="5s")
+    except (OSError, TimeoutError) as exc:
+        raise CampaignInterrupted(f"campaign: cannot reach the Dask scheduler "
+                                  f"{scheduler or '(local)'}: {exc}") from None
     try:
         table = client.scatter(gains, broadcast=True) if gains is not None else None
-        futures = [client.submit(_run_chunk, spec, chunk, table, batched, pure=False)
-                   for chunk in chunks]
-        rows: dict[int, dict[str, Any]] = {}
+        futures = [client.submit(_run_chunk, spec, chunk, table, batched, pure=False,
+                                 retries=DASK_RETRIES) for chunk in chunks]
         for future in as_completed(futures):
             for row in future.result():
-                rows[row["case"]] = row
+                journal.add(row)
             if progress is not None:
-                progress(len(rows), spec.samples)
-        return [rows[i] for i in range(spec.samples)]
+                progress(len(journal.rows), spec.samples)
+    except (ConfigError, KeyboardInterrupt):
+        raise
+    except Exception as exc:                 # the scheduler or the workers are gone
+        raise CampaignInterrupted(
+            f"campaign: the Dask cluster was lost after {len(journal.rows)} of {spec.samples} "
+            f"cases ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}); the "
+            f"finished rows are kept" + (f" in {journal.path}" if journal.path else "")) from None
     finally:
-        client.close()
+        try:
+            client.close()
+        except Exception:
+            pass
         if cluster is not None:
-            cluster.close()
+            try:
+                cluster.close()
+            except Exception:
+                pass
 
 
 # --- the campaign's products ------------------------------------------------------------------

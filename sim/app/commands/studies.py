@@ -61,27 +61,40 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:
-    from sim.studies.campaign import CampaignSpec, run_campaign, save_spec, summarize_campaign, write_products
+    from sim.studies.campaign import (CampaignSpec, run_campaign, save_spec, spec_of,
+                                      summarize_campaign, write_products)
     from sim.app.progress import LazyProgress
     from telemetry.jsonsafe import dumps
 
     if args.workers < 0:
         raise ConfigError(f"--workers {args.workers}: expected an integer >= 0")
-    if args.samples < 1:
-        raise ConfigError(f"--samples {args.samples}: expected an integer >= 1")
-    overrides = overrides_of(args.overrides, args.controller)
-    spec = CampaignSpec(args.scenario, args.samples, args.seed, list(args.disperse), overrides,
-                        args.design_per_case)
-    out_dir = args.out or Path("runs") / f"campaign-{Path(args.scenario).stem}"
-    check_writable(out_dir / "summary.json")
-    progress = None if args.json else LazyProgress(f"campaign {args.scenario}")
+    if args.resume is not None:
+        if args.scenario is not None or args.samples is not None or args.disperse:
+            raise ConfigError("--resume DIR takes the campaign from DIR/campaign.json: give no "
+                              "scenario, --samples or --disperse")
+        out_dir = args.resume
+        spec = spec_of(out_dir)
+    else:
+        if args.scenario is None or args.samples is None:
+            raise ConfigError("campaign: give SCENARIO and --samples N (or --resume DIR)")
+        if args.samples < 1:
+            raise ConfigError(f"--samples {args.samples}: expected an integer >= 1")
+        overrides = overrides_of(args.overrides, args.controller)
+        spec = CampaignSpec(args.scenario, args.samples, args.seed, list(args.disperse),
+                            overrides, args.design_per_case)
+        out_dir = args.out or Path("runs") / f"campaign-{Path(args.scenario).stem}"
+        check_writable(out_dir / "summary.json")
+        journal = out_dir / "rows.jsonl"
+        if journal.exists():                 # a new campaign starts from no rows
+            journal.unlink()
+    save_spec(out_dir, spec)                 # first: an interrupted campaign can be resumed
+    progress = None if args.json else LazyProgress(f"campaign {spec.scenario}")
     try:
-        rows = run_campaign(spec, args.workers, args.scheduler, progress, args.batch)
+        rows = run_campaign(spec, args.workers, args.scheduler, progress, args.batch, out_dir)
     finally:
         if progress is not None:
             progress.close()
     summary = summarize_campaign(spec, rows)
-    save_spec(out_dir, spec)
     summary["products"] = [str(p) for p in write_products(out_dir, spec, rows, summary)]
     if args.json:
         print(dumps(summary))
