@@ -179,3 +179,29 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_3(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "cannot reach the Dask scheduler" in err
     assert (tmp_path / "mc" / "campaign.json").exists()       # resumable
+
+
+@pytest.mark.slow
+def test_a_killed_worker_costs_no_rows(tmp_path):
+    """The only worker is SIGKILLed mid-run: its nanny restarts it, the lost chunk is re-run
+    (Dask retries), and every row is the uninterrupted run's."""
+    import os
+    import signal
+
+    from dask.distributed import Client, LocalCluster
+
+    spec = _spec(samples=6)
+    clean = run_campaign(spec)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                      dashboard_address=":0", silence_logs=40) as cluster, \
+            Client(cluster) as client:
+        pids = list(client.run(os.getpid).values())
+
+        def kill_once(done, total, killed=[]):
+            if done == 2 and not killed:
+                killed.append(True)
+                os.kill(pids[0], signal.SIGKILL)
+
+        rows = run_campaign(spec, scheduler=cluster.scheduler_address, progress=kill_once,
+                            out_dir=tmp_path)
+    assert rows == clean

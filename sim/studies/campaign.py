@@ -302,6 +302,11 @@ def _run_chunk(spec: CampaignSpec, chunk: list[int], gains: bytes | None,
     return [run_case(spec, c, gains) for c in chunk]
 
 
+def _given(value):
+    """The value itself (a task whose result the scheduler can recompute after a loss)."""
+    return value
+
+
 #: How often a chunk is re-run on another worker when its worker dies (Dask ``retries``).
 DASK_RETRIES = 2
 
@@ -323,7 +328,9 @@ def _run_on_dask(spec: CampaignSpec, gains: bytes | None, chunks: list[list[int]
         raise CampaignInterrupted(f"campaign: cannot reach the Dask scheduler "
                                   f"{scheduler or '(local)'}: {exc}") from None
     try:
-        table = client.scatter(gains, broadcast=True) if gains is not None else None
+        # the table as a task's result, not scattered data: if the worker holding it dies, the
+        # scheduler recomputes it from the graph instead of forgetting what depends on it
+        table = client.submit(_given, gains, pure=False) if gains is not None else None
         futures = [client.submit(_run_chunk, spec, chunk, table, batched, pure=False,
                                  retries=DASK_RETRIES) for chunk in chunks]
         for future in as_completed(futures):
