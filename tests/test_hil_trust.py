@@ -124,9 +124,13 @@ def _flight_thread(scenario, gains, **kwargs):
     return out["port"], out, thread
 
 
-def test_a_spoofed_poweroff_and_a_far_future_frame_from_another_socket_are_ignored(rlv):
+def test_a_spoofed_poweroff_and_a_far_future_frame_from_another_socket_are_ignored(rlv,
+                                                                                     tmp_path):
+    from replay.log_reader import read_log
+
     scenario, gains, reference = rlv
-    port, out, thread = _flight_thread(scenario, gains)
+    flight_log = tmp_path / "flight.mcap"
+    port, out, thread = _flight_thread(scenario, gains, log_path=flight_log)
     spoofer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     forged = HilCodec(SIM_SYSTEM_ID)                  # even the truth's own system id
     x = np.array([300.0, -0.5, 10000.0, 0.17])
@@ -151,6 +155,8 @@ def test_a_spoofed_poweroff_and_a_far_future_frame_from_another_socket_are_ignor
     _same(run, reference)
     assert "aborted" not in out and out["stats"]["dropped"]["foreign_address"] == 2
     assert out["stats"]["cycles"] == reference.u.shape[0]
+    events = [m for m in read_log(flight_log).messages["/fsw/events"] if m["kind"] == "link"]
+    assert [e["detail"] for e in events] == ["dropped: foreign_address"] * 2   # in the log
 
 
 def test_a_truth_abort_ends_the_flight_process_as_an_abort(rlv):

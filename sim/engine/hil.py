@@ -89,7 +89,8 @@ class FlightServer:
         self._last_t_usec = -1
         self._last_u: np.ndarray | None = None
 
-    def _drop(self, reason: str, t_usec: int | None = None) -> None:
+    def drop(self, reason: str, t_usec: int | None = None) -> None:
+        """Count a dropped frame by ``reason`` (and log it as a ``link`` event)."""
         self.codec.dropped[reason] += 1
         if self.publisher is not None:
             cycle = self.counts["cycles"]
@@ -119,7 +120,7 @@ class FlightServer:
                 return self.codec.heartbeat()
             return None
         if self.needs_schedule and state.schedule is None:
-            self._drop("incomplete_frame_set", state.t_usec)
+            self.drop("incomplete_frame_set", state.t_usec)
             return None
         if state.t_usec == self._last_t_usec:
             self.counts["repeated_frames"] += 1
@@ -129,7 +130,7 @@ class FlightServer:
             return None
         expected = 0 if self._last_t_usec < 0 else self._last_t_usec + self.period_usec
         if state.t_usec != expected:
-            self._drop("unexpected_time", state.t_usec)
+            self.drop("unexpected_time", state.t_usec)
             return None
         frame = SensorFrame(state.t_usec * 1000, state.x, state.valid, state.schedule)
         command = self.executive.tick(frame)
@@ -461,7 +462,7 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
                            f"after {server.counts['cycles']} cycles")
                 break
             if peer_addr is not None and sender != peer_addr:
-                server.codec.dropped["foreign_address"] += 1
+                server.drop("foreign_address")
                 continue
             handshakes = server.counts["heartbeats"]
             reply = server.handle(datagram)
