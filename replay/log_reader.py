@@ -87,6 +87,20 @@ def _checked(log: RunLog) -> RunLog:
     return log
 
 
+def damage_reason(exc: BaseException) -> str:
+    """A sentence for what stopped the reading of a damaged log."""
+    name = type(exc).__name__
+    text = str(exc).strip()
+    if name == "EndOfFile" or isinstance(exc, EOFError):
+        return ("the file ends inside a record: it was cut short (a crash, a full disk or an "
+                "unfinished copy)")
+    if "crc" in (name + text).lower():
+        return f"a damaged record: its checksum does not match ({text or name})"
+    if "zstd" in (name + text).lower() or "decompress" in (name + text).lower():
+        return f"a damaged chunk: it does not decompress ({text or name})"
+    return f"a damaged record ({name}{': ' + text if text else ''})"
+
+
 def _recover(path: Path) -> RunLog:
     log = RunLog(path, {}, {}, complete=False)
 
@@ -97,7 +111,7 @@ def _recover(path: Path) -> RunLog:
                         {"log_time_order": False} if method == "iter_messages" else {})):
                     keep(item)
             except Exception as exc:        # the first damaged record ends the scan
-                log.error = log.error or f"{type(exc).__name__}: {exc}"
+                log.error = log.error or damage_reason(exc)
 
     scan("iter_metadata", lambda m: log.metadata.__setitem__(m.name, dict(m.metadata)))
     scan("iter_attachments", lambda a: log.attachments.__setitem__(a.name, bytes(a.data)))

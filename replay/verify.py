@@ -82,6 +82,9 @@ def verify_log(log: RunLog, rtol: float = 0.0) -> tuple[int, Mismatch | None, di
         if key not in run:
             raise LogError(f"log '{log.path}': run metadata has no '{key}'")
     if "gains.npz" not in log.attachments:
+        if not log.complete:
+            raise LogError(f"log '{log.path}' is incomplete ({log.error}) and was cut before "
+                           f"its gain table: there is nothing to re-execute")
         raise LogError(f"log '{log.path}': no gain table attached")
     for topic in ("/fsw/sensor", "/fsw/command", "/fsw/terms", "/fsw/timing"):
         if not log.messages.get(topic):

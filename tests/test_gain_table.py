@@ -66,7 +66,7 @@ def test_altered_file_is_refused(tmp_path):
 def test_damaged_file_is_a_clear_error(tmp_path):
     path = tmp_path / "bad.npz"
     path.write_bytes(b"not a zip file")
-    with pytest.raises(GainTableError, match="unreadable"):
+    with pytest.raises(GainTableError, match="not a gain-table file"):
         gain_table.load(path)
 
 

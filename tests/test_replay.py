@@ -242,5 +242,7 @@ def test_a_corrupted_chunk_is_recovered_up_to_it(capsys, tmp_path):
     info = json.loads(capsys.readouterr().out)
     assert info["log"]["complete"] is False and info["log"]["error"]
     assert 0 < info["cycles"] < summary["cycles"]
-    assert main(["verify", str(bad), "--json"]) == 0        # what was recovered still verifies
-    assert json.loads(capsys.readouterr().out)["cycles_compared"] == info["cycles"]
+    assert main(["verify", str(bad), "--json"]) == 5        # what was recovered verifies, and
+    report = json.loads(capsys.readouterr().out)           # the log is said to be incomplete
+    assert report["cycles_compared"] == info["cycles"] and report["ok"] is True
+    assert report["complete"] is False

@@ -144,8 +144,14 @@ def load(path: str | os.PathLike[str], expected_hash: str | None = None) -> Gain
             arrays = {name: data[name] for name in ARRAY_NAMES}
             meta = json.loads(str(data["meta_json"]))
             stored = str(data["content_hash"])
-    except (OSError, KeyError, ValueError, zipfile.BadZipFile) as exc:
-        raise GainTableError(f"gain table '{path}': unreadable ({type(exc).__name__}: {exc})") from exc
+    except OSError as exc:
+        raise GainTableError(f"gain table '{path}': cannot be read ({exc.strerror or exc})") from exc
+    except KeyError as exc:
+        raise GainTableError(f"gain table '{path}': incomplete, it has no {exc} array (a file "
+                             f"from another program, or damaged)") from exc
+    except (ValueError, zipfile.BadZipFile) as exc:
+        raise GainTableError(f"gain table '{path}': not a gain-table file (expected the .npz "
+                             f"that 'thetad design' or a run writes)") from exc
     if meta.get("format_version") != FORMAT_VERSION:
         raise GainTableError(f"gain table '{path}': format_version {meta.get('format_version')!r}, "
                              f"expected {FORMAT_VERSION}")

@@ -27,7 +27,7 @@ __all__ = ["EXIT_BAD_INPUT", "EXIT_LOG_DAMAGED", "EXIT_OK", "EXIT_RUN_ABORTED",
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``thetad`` console script; returns the exit code."""
-    args = build_parser(__doc__.split("\n\n")[0]).parse_args(argv)
+    args = build_parser().parse_args(argv)
     # imported after parsing: --help and usage errors load none of numpy, mcap or the laws
     from fsw.blas import pin_single_thread
     from replay.log_reader import LogError

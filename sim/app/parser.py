@@ -9,10 +9,33 @@ from fsw.laws.factory import CONTROLLERS
 from sim.engine import hil_policy
 
 
-def build_parser(description: str) -> argparse.ArgumentParser:
-    """The ``thetad`` parser; ``description`` is the first paragraph of the CLI's docstring."""
-    parser = argparse.ArgumentParser(prog="thetad", description=description)
-    sub = parser.add_subparsers(dest="command", required=True)
+DESCRIPTION = """thetad: a flight-software simulation of the finite-time θ-D suboptimal control
+technique (with the FSDRE baseline), flight software against a separate truth simulator, every
+cycle logged to MCAP. Run a scenario, study it (sweeps, Monte Carlo, faults), run it as two
+processes over MAVLink, and read its logs back (inspect, verify, replay, plot, compare, export)."""
+
+EPILOG = """examples:
+  thetad run benchmark2d                 the seed's 2-D benchmark, Case I (θ-D)
+  thetad run rlv --controller fsdre      the RLV landing with the baseline law
+  thetad inspect runs/rlv-thetad/run.mcap
+  thetad <command> --help                the options of one command
+
+exit codes: 0 success, 2 bad input, 3 run aborted, 4 verify found a difference,
+5 a damaged or incomplete log (what it holds is still reported)."""
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argparse parser whose usage errors are one line (exit 2), not the whole usage text."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def build_parser(description: str | None = None) -> argparse.ArgumentParser:
+    """The ``thetad`` parser (``description``: default :data:`DESCRIPTION`)."""
+    parser = OneLineParser(prog="thetad", description=description or DESCRIPTION, epilog=EPILOG,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
 
     run = sub.add_parser("run", help="run a scenario: flight software against the truth")
     run.add_argument("scenario", help="built-in name (see 'thetad scenarios'), a .toml or a plant .py")

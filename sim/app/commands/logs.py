@@ -22,16 +22,26 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
-    from replay.log_reader import read_log
+    from replay.log_reader import LogError, read_log
     from replay.verify import verify_log
     from telemetry.jsonsafe import dumps
 
     if not (args.rtol >= 0.0) or args.rtol != args.rtol or args.rtol == float("inf"):
         raise ConfigError(f"--rtol {args.rtol:g}: expected a finite number >= 0")
     t0 = __import__("time").perf_counter()
-    compared, mismatch, details = verify_log(read_log(args.log), rtol=args.rtol)
+    log = read_log(args.log)
+    try:
+        compared, mismatch, details = verify_log(log, rtol=args.rtol)
+    except LogError as exc:
+        if log.complete:
+            raise
+        import sys
+
+        print(f"thetad: error: {exc}", file=sys.stderr)   # a damaged log: its own exit code
+        return EXIT_LOG_DAMAGED
     seconds = __import__("time").perf_counter() - t0
     report = {"log": str(args.log), "cycles_compared": compared, "ok": mismatch is None,
+              "complete": log.complete,
               "commands_compared": details.get("commands_compared", compared),
               "cycles_per_second": compared / seconds if seconds > 0 else None,
               "first_mismatch": None if mismatch is None else {
@@ -46,10 +56,15 @@ def cmd_verify(args: argparse.Namespace) -> int:
                f"{report['max_rel_diff']:.3g})")
         print(f"verified: {report['commands_compared']} commands of {compared} cycles identical, "
               f"{how} ({report['cycles_per_second']:.0f} cycles/s)")
+        if not log.complete:
+            print(f"INCOMPLETE log: only the {compared} cycles it still holds were verified "
+                  f"({log.error})")
     else:
         print(f"MISMATCH at cycle {mismatch.cycle}, {mismatch.field}: logged {mismatch.logged!r}, "
               f"replayed {mismatch.replayed!r}")
-    return EXIT_OK if mismatch is None else EXIT_VERIFY_MISMATCH
+    if mismatch is not None:
+        return EXIT_VERIFY_MISMATCH
+    return EXIT_OK if log.complete else EXIT_LOG_DAMAGED
 
 
 def cmd_replay(args: argparse.Namespace) -> int:

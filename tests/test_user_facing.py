@@ -1,0 +1,58 @@
+"""What a user meets at the command line: one-line errors, real help, ``python -m thetad``,
+and logs cut short through verify."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from sim.app.main import EXIT_BAD_INPUT, EXIT_LOG_DAMAGED, main
+
+GOLDEN = Path(__file__).parent / "data" / "golden"
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["run", "benchmark2d", "--controller", "lqr"], "argument --controller: invalid choice: 'lqr'"),
+    (["run"], "the following arguments are required: scenario"),
+    (["frobnicate"], "invalid choice: 'frobnicate'"),
+    (["run", "benchmark2d", "--rate", "fast"], "argument --rate: invalid float value: 'fast'"),
+])
+def test_a_refused_option_is_one_line_and_exit_2(argv, fragment, capsys):
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == EXIT_BAD_INPUT
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and fragment in err and "--help" in err
+
+
+def test_help_says_what_thetad_is_and_python_m_thetad_runs_it():
+    proc = subprocess.run([sys.executable, "-m", "thetad", "--help"], capture_output=True,
+                          text=True, timeout=60, cwd=Path(__file__).parents[1])
+    assert proc.returncode == 0
+    assert "finite-time θ-D suboptimal control" in proc.stdout and "exit codes:" in proc.stdout
+    assert "``" not in proc.stdout
+
+
+def test_a_file_that_is_not_a_gain_table_is_named_as_such(tmp_path, capsys):
+    notes = tmp_path / "notes.txt"
+    notes.write_text("not a table\n")
+    assert main(["run", "benchmark2d", "--gains", str(notes), "--no-log"]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert "not a gain-table file" in err and "pickle" not in err
+
+
+def test_verify_never_reports_plain_success_on_a_cut_log(tmp_path, capsys):
+    whole = (GOLDEN / "benchmark2d.mcap").read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(whole[: int(len(whole) * 0.75)])      # past the gain table, mid-messages
+    assert main(["verify", str(cut)]) == EXIT_LOG_DAMAGED
+    out = capsys.readouterr().out
+    assert "bit for bit" in out and "INCOMPLETE log" in out and "cut short" in out
+    early = tmp_path / "early.mcap"
+    early.write_bytes(whole[:20_000])                      # inside the gain table
+    assert main(["verify", str(early)]) == EXIT_LOG_DAMAGED
+    err = capsys.readouterr().err
+    assert "cut before its gain table" in err and "no gain table attached" not in err

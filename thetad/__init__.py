@@ -1,0 +1,1 @@
+"""``python -m thetad``: the ``thetad`` command line (:mod:`sim.app.main`)."""
