@@ -25,7 +25,7 @@ from fsw.gains import table as gain_table
 from fsw.gains.design import DesignInputs
 from fsw.gains.table import GainTable
 from fsw.laws.thetad import ThetaDSettings
-from fsw.plant import constant_split, evaluate_checked
+from fsw.plant import check_factorization, constant_split, evaluate_checked
 from fsw.segment import FlightSegment, SingleVehicle
 from fsw.weights import Weights
 
@@ -51,6 +51,7 @@ def design_inputs_of(scenario: Scenario, x0: np.ndarray) -> DesignInputs:
     (constant split per its ``split`` key)."""
     plant = scenario.plant
     evaluate_checked(plant, x0)
+    check_factorization(plant, x0, float(scenario.cfg.factorization_tol))
     if scenario.cfg.split == "declared":
         a0, g0 = constant_split(plant, x0)
     else:

@@ -114,6 +114,9 @@ class ScenarioConfig:
     cond_max: float = _key(lambda v: _is_number(v) and v > 1, "a number > 1", 1e12)
     kappa_max: float = _key(lambda v: _is_number(v) and v >= 1, "a number >= 1", 1e8)
     ill_conditioned: str = _key(_choice(ILL_CONDITIONED_POLICIES), default="t0_only")
+    factorization_tol: float = _key(lambda v: _is_number(v) and v >= 0,
+                                    "a relative residual >= 0 (design refuses a plant whose "
+                                    "A(x)x differs more from f(x))", 1e-6)
     truth_substeps: int = _key(lambda v: _is_int(v) and v >= 1, "an integer >= 1", 4)
     budget_us: float = _key(lambda v: _is_number(v) and v >= 0,
                             "a number of microseconds >= 0 (0: the cycle period)", 0)

@@ -224,3 +224,34 @@ def factorization_residual(plant: Plant, x: np.ndarray, u: np.ndarray) -> float:
     truth = f + b @ u
     sdc = a @ x + b @ u
     return float(np.linalg.norm(sdc - truth) / max(1.0, float(np.linalg.norm(truth))))
+
+
+def check_factorization(plant: Plant, x0: np.ndarray, tol: float, samples: int = 64,
+                        seed: int = 0) -> float:
+    """Check the SDC factorization A(x) x = f(x) on x0 and ``samples`` states around it (each
+    entry spread by 10 % of its size, or of the largest one's for a zero entry; a seeded,
+    deterministic draw); returns the worst relative residual (:func:`factorization_residual`).
+
+    Raises
+    ------
+    ConfigError
+        When the worst residual exceeds ``tol`` (``factorization_tol``), naming the state.
+    """
+    x0 = np.asarray(x0, dtype=float)
+    scale = np.abs(x0)
+    scale = np.where(scale > 0, scale, max(float(scale.max()), 1e-12))
+    rng = np.random.default_rng(seed)
+    states = [x0] + [x0 + 0.1 * scale * rng.standard_normal(x0.shape) for _ in range(samples)]
+    u = np.zeros(plant.m)
+    worst, at = 0.0, x0
+    for x in states:
+        residual = factorization_residual(plant, x, u)
+        if not residual <= worst:           # NaN counts as the worst
+            worst, at = residual, x
+    if not worst <= tol:
+        raise ConfigError(
+            f"plant '{plant.name}': A(x)·x differs from f(x) by {worst:.3g} (relative) at "
+            f"x = {np.array2string(at, precision=4, separator=', ')}: the state-dependent "
+            f"factorization is not exact (docs/plant_api.md); to accept a known residual set "
+            f"factorization_tol = {float(f'{worst * 1.5:.2g}')}")
+    return worst

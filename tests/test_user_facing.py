@@ -56,3 +56,53 @@ def test_verify_never_reports_plain_success_on_a_cut_log(tmp_path, capsys):
     assert main(["verify", str(early)]) == EXIT_LOG_DAMAGED
     err = capsys.readouterr().err
     assert "cut before its gain table" in err and "no gain table attached" not in err
+
+
+WRONG_PLANT = '''
+import numpy as np
+from fsw.plant import Plant
+
+
+class Wrong(Plant):
+    """A(x) x = [x1 + x2, x2] but f(x) = [x1, x2]: not a factorization of f."""
+
+    name = "wrong"
+    state_names = ("x1", "x2")
+    state_units = ("1", "1")
+    control_names = ("u",)
+    control_units = ("1",)
+    defaults = {"x0": [1.0, 0.5], "Q": [1.0, 1.0], "R": [1.0], "S_f": [1.0, 1.0],
+                "tf": 1.0, "dt": 0.01}
+
+    def f(self, x):
+        return np.array([x[0], x[1]])
+
+    def A(self, x):
+        return np.array([[1.0, 1.0], [0.0, 1.0]])
+
+    def B(self, x):
+        return np.array([[0.0], [1.0]])
+'''
+
+
+def test_a_plant_whose_factorization_is_wrong_is_refused_at_design(tmp_path, capsys):
+    plant = tmp_path / "wrong.py"
+    plant.write_text(WRONG_PLANT)
+    assert main(["run", str(plant), "--no-log", "--out-dir", str(tmp_path)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert "A(x)·x differs from f(x) by" in err and "factorization_tol" in err
+    assert len(err.strip().splitlines()) == 1
+    # a known residual is accepted when the scenario says so
+    assert main(["run", str(plant), "--no-log", "--out-dir", str(tmp_path), "--json",
+                 "--set", "factorization_tol=1.0"]) == 0
+
+
+@pytest.mark.parametrize("scenario", ["benchmark2d", "rlv", "rlv5", "consensus", "j2formation",
+                                      "scenarios/van_der_pol.py"])
+def test_every_built_in_plant_passes_the_factorization_check(scenario):
+    from config.scenario import load_scenario
+    from fsw.plant import check_factorization
+    from sim.engine.run import initial_state
+
+    sc = load_scenario(scenario)
+    assert check_factorization(sc.plant, initial_state(sc), 1e-12) < 1e-12
