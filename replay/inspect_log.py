@@ -78,11 +78,13 @@ def format_inspect(summary: dict[str, Any]) -> str:
     """A readable rendering of :func:`inspect_log`."""
     lines = [f"log        {summary['log']['path']} "
              f"({'complete' if summary['log']['complete'] else 'INCOMPLETE: recovered'}, "
-             f"{summary['log']['messages']} messages, {summary['cycles']} cycles)",
+             f"{_count(summary['log']['messages'], 'message')}, "
+             f"{_count(summary['cycles'], 'cycle')})",
              f"run        {summary['scenario']} / {summary['controller']}, gain table "
              f"{(summary['gain_table']['hash'] or '?')[:16]}"]
     for topic, info in summary["channels"].items():
-        lines.append(f"  {topic:<14} {info['schema']:<22} {info['messages']:>7} messages")
+        lines.append(f"  {topic:<14} {info['schema']:<22} {info['messages']:>7} "
+                     f"message{'' if info['messages'] == 1 else 's'}")
     t = summary["timing"]
     if t["median_us"] is not None:
         lines.append(f"step time  median {t['median_us']:.1f} us, p99 {t['p99_us']:.1f} us, "
@@ -91,7 +93,7 @@ def format_inspect(summary: dict[str, Any]) -> str:
         if key in summary:
             lines.append(f"{key:<10} " + ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
                                                    for k, v in summary[key].items()
-                                                   if not isinstance(v, dict)))
+                                                   if not isinstance(v, dict) and v is not None))
     flagged = {k: v for k, v in summary["events"].items() if k != "none"}
     if flagged:
         lines.append("cycles     " + ", ".join(f"{k} {v}" for k, v in flagged.items()))
@@ -100,3 +102,8 @@ def format_inspect(summary: dict[str, Any]) -> str:
     if summary["log"]["error"]:
         lines.append(f"stopped at: {summary['log']['error']}")
     return "\n".join(lines)
+
+
+def _count(n: int, noun: str) -> str:
+    """``1 message``, ``2 messages``."""
+    return f"{n} {noun}" + ("" if n == 1 else "s")

@@ -106,3 +106,15 @@ def test_every_built_in_plant_passes_the_factorization_check(scenario):
 
     sc = load_scenario(scenario)
     assert check_factorization(sc.plant, initial_state(sc), 1e-12) < 1e-12
+
+
+def test_the_human_summary_names_its_products_units_and_drops(tmp_path, capsys):
+    assert main(["run", "rlv", "--set", "t_max=1.0", "--out-dir", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "X_f = 20000 ft, a gain row every 20 ft" in out and "tf = 20000 s" not in out
+    assert str(tmp_path / "gains.npz") in out and str(tmp_path / "run.mcap") in out
+    assert "{" not in out and "None" not in out                 # no Python reprs
+    assert main(["run", "benchmark2d", "--set", "tf=0.05", "--no-log", "--out-dir", str(tmp_path),
+                 "--rerun-connect", "rerun+http://127.0.0.1:9/proxy"]) == 0
+    out = capsys.readouterr().out
+    assert "WARNING" in out and "unreachable" in out and "dropped 50 of 50 rows" in out

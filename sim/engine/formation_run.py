@@ -111,7 +111,7 @@ def run_consensus(scenario: Scenario, gains_path: str | os.PathLike[str], design
                "slips": sum(b.counters.slips for b in budgets),
                "budget_us": budgets[0].budget_ns / 1e3, "log": run.log,
                "pacing": scenario.cfg.pacing, "design_s": run.design_s,
-               "truth_path": run.vehicles[0].truth.path,
+               "truth_path": run.vehicles[0].truth.path, "gains_path": run.gains_path,
                "modes": {name: list(e.modes.changes) for name, e in zip(names, executives)}})
 
 

@@ -114,6 +114,7 @@ class RunResult:
     design_s: float | None = None
     outcome_kind: str = "final_state"
     truth_path: str = "numpy"
+    gains_path: str = ""
 
     @property
     def cost(self) -> float:
@@ -175,6 +176,8 @@ class Execution:
     log: dict[str, Any]
     #: Wall time of the gain-table design and save, s (None: booted from an existing table).
     design_s: float | None = None
+    #: The gain-table file the flight software booted from.
+    gains_path: str = ""
 
 
 def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool = True,
@@ -227,7 +230,8 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
         link.close()
         for obs in observers:
             obs.close()
-    return Execution(scenario, table, loop, segment, vehicles, faults, log, design_s)
+    return Execution(scenario, table, loop, segment, vehicles, faults, log, design_s,
+                     str(gains_path))
 
 
 def _single_outcome(loop: LoopRun, vehicles: list[VehicleModels]) -> dict:
@@ -340,4 +344,4 @@ def result_of(run: Execution) -> RunResult:
         outcome=truth.outcome(), outcome_kind=truth.OUTCOME, truth_path=truth.path,
         x_final=np.asarray(truth.terminal_state()),
         faults=run.faults.summary(), fault_events=run.faults.events, log=run.log,
-        loop_wall_s=loop.wall_s, design_s=run.design_s)
+        loop_wall_s=loop.wall_s, design_s=run.design_s, gains_path=run.gains_path)

@@ -48,6 +48,52 @@ def _paths(scenario: "Scenario", truth_path: str) -> dict[str, str]:
     return {"truth": truth_path, "law": scenario.cfg.kernel}
 
 
+def _grid_text(summary: dict[str, Any]) -> str:
+    """The horizon in the gain table's independent variable: ``tf = 4 s``, or for a plant
+    scheduled on another variable ``X_f = 20000 ft, a gain row every 20 ft``."""
+    g = summary.get("grid", {"variable": "t", "unit": "s", "horizon": summary["tf"]})
+    if g["variable"] == "t":
+        return f"tf = {g['horizon']:g} s"
+    return (f"{g['variable']}_f = {g['horizon']:g} {g['unit']}, a gain row every "
+            f"{g['step']:g} {g['unit']}")
+
+
+def products_of(summary: dict[str, Any]) -> list[tuple[str, str]]:
+    """(what, path) of every file the run wrote: the gain table, the MCAP log, the recording,
+    the MAVLink .tlog."""
+    out = []
+    if summary.get("gain_table", {}).get("path"):
+        out.append(("gain table file", summary["gain_table"]["path"]))
+    log = summary.get("log", {})
+    if log.get("path"):
+        out.append(("MCAP log", f"{log['path']} ({log['messages']} messages, "
+                                f"{log['bytes'] / 1e6:.3g} MB)"))
+    if summary.get("rrd", {}).get("path"):
+        out.append(("Rerun recording", summary["rrd"]["path"]))
+    mav = log.get("mavlink")
+    if mav and str(mav.get("target", "")).startswith("tlog:"):
+        out.append(("MAVLink tlog", f"{mav['target'][5:]} ({mav['frames']} frames)"))
+    return out
+
+
+def warnings_of(summary: dict[str, Any]) -> list[str]:
+    """What a user must not miss: rows a live stream or a UDP output dropped, a stream that
+    never reached its viewer."""
+    out = []
+    log = summary.get("log", {})
+    live = log.get("rerun_live")
+    if live:
+        if live.get("error"):
+            out.append(f"live stream to {live.get('url')}: {live['error']}")
+        if live.get("dropped"):
+            out.append(f"live stream dropped {live['dropped']} of {live.get('offered', '?')} rows")
+    mav = log.get("mavlink")
+    if mav and mav.get("dropped"):
+        out.append(f"MAVLink output {mav['target']} dropped {mav['dropped']} of "
+                   f"{mav['frames'] + mav['dropped']} frames")
+    return out
+
+
 def _wall_text(timing: dict[str, Any]) -> str:
     """``loop 1.23 s, design 0.05 s`` (design: "booted from a table" when not designed)."""
     design = timing.get("design_s")
@@ -118,7 +164,7 @@ def summarize(result: RunResult) -> dict[str, Any]:
         "budget_events": _budget_events(result),
         "guard": dict(sorted(Counter(result.guard).items())),
         "events": dict(sorted(Counter(result.events).items())),
-        "gain_table": {"hash": result.table_hash,
+        "gain_table": {"hash": result.table_hash, "path": result.gains_path,
                        "unusable_cycles": int(result.table_meta.get("unusable_cycles", 0)),
                        "lyap_cond_max": result.lyap_cond_max,
                        "d_k": result.table_meta.get("d_k")},
@@ -152,7 +198,7 @@ def format_text(summary: dict[str, Any]) -> str:
         pacing += f" (round trip p99 {t['lockstep_rtt_p99_us']:.1f} us)"
     rows = [
         ("terms", str(summary["n_terms"])),
-        ("cycles", f"{summary['cycles']} x {summary['dt'] * 1e3:g} ms (tf = {summary['tf']:g} s)"),
+        ("cycles", f"{summary['cycles']} x {summary['dt'] * 1e3:g} ms ({_grid_text(summary)})"),
         ("cost J", f"{summary['cost']:.6g} (terminal {ct['terminal']:.4g}, state {ct['state']:.4g}, "
                    f"control {ct['control']:.4g})"),
         ("final x", f"{fs} (|x| = {summary['final_state_norm']:.3g})"),
@@ -174,6 +220,8 @@ def format_text(summary: dict[str, Any]) -> str:
     outcome_row = outcome_of(summary).text_row(summary)
     if outcome_row is not None:
         rows.insert(4, outcome_row)
+    rows += [(f"{name}", path) for name, path in products_of(summary)]
+    rows += [("WARNING", w) for w in warnings_of(summary)]
     for key, value in rows:
         table.add_row(key, value)
     buf = io.StringIO()
@@ -216,7 +264,7 @@ def summarize_consensus(result: "ConsensusResult") -> dict[str, Any]:
                    "design_s": result.extra.get("design_s"),
                    "pacing": result.extra.get("pacing", "fast")},
         "guard": dict(sorted(guards.items())),
-        "gain_table": {"hash": result.table_hash,
+        "gain_table": {"hash": result.table_hash, "path": result.extra.get("gains_path", ""),
                        "unusable_cycles": int(result.table_meta.get("unusable_cycles", 0))},
         **_fault_keys(result.extra.get("faults", []), result.extra.get("fault_events", [])),
         "modes": {name: [_mode(c) for c in changes]
@@ -248,8 +296,13 @@ def format_consensus_text(summary: dict[str, Any]) -> str:
     buf = io.StringIO()
     console = Console(file=buf, width=120, no_color=True, highlight=False)
     console.print(table)
+    guard = ", ".join(f"{k} {v}" for k, v in summary["guard"].items())
     console.print(f"step time median {t['median_us']:.1f} us, p99 {t['p99_us']:.1f} us; "
-                  f"wall time {_wall_text(t)}; guard {summary['guard']}")
+                  f"wall time {_wall_text(t)}; guard {guard}")
+    for name, path in products_of(summary):
+        console.print(f"{name}: {path}")
+    for warning in warnings_of(summary):
+        console.print(f"WARNING: {warning}")
     return buf.getvalue().rstrip("\n")
 
 

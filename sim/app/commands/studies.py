@@ -99,9 +99,11 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     if args.json:
         print(dumps(summary))
     else:
+        failed = summary["failed_cases"]
+        failed_text = ("none failed" if not failed else "failed cases: "
+                       + ", ".join(str(c) for c in failed[:20]) + (" …" if len(failed) > 20 else ""))
         print(f"{summary['scenario']}: {summary['samples']} cases, {summary['accepted']} accepted "
-              f"({summary['success_rate']:.1%}), {summary['errors']} errors; failed cases: "
-              f"{summary['failed_cases'][:20]}{' ...' if len(summary['failed_cases']) > 20 else ''}")
+              f"({summary['success_rate']:.1%}), {summary['errors']} errors; {failed_text}")
         for key, p in summary["percentiles"].items():
             print(f"  {key:<12} " + "  ".join(f"{k} {v:.4g}" for k, v in p.items()))
         print(f"  products in {out_dir}/")
