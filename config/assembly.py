@@ -113,6 +113,32 @@ def optional_rate(scenario: Scenario, key: str) -> float | None:
     return None if scenario[key] == 0 else float(scenario[key])
 
 
+def config_json(scenario: Scenario) -> str:
+    """The resolved configuration as the log records it (``run.config``): canonical JSON."""
+    from telemetry.jsonsafe import dumps
+
+    return dumps(scenario.values, sort_keys=True)
+
+
+def config_id(config: str) -> str:
+    """A short id of a run's configuration (16 hex digits of the SHA-256 of ``config``, the
+    :func:`config_json` string): its Rerun recording id, live, saved or replayed from its log,
+    and the suffix of its default output folder. Another law or any other setting: another id."""
+    import hashlib
+
+    return hashlib.sha256(config.encode()).hexdigest()[:16]
+
+
+def default_out_dir(scenario: Scenario, name: str | None = None, suffix: str = "") -> Path:
+    """Where a run's products go by default: ``runs/NAME`` with ``--name``, else
+    ``runs/<scenario>-<controller>-<8 digits of its config id>`` (every ``--set`` variant its
+    own folder)."""
+    if name:
+        return Path("runs") / name
+    return Path("runs") / (f"{scenario.cfg.scenario}-{scenario.cfg.controller}-"
+                           f"{config_id(config_json(scenario))[:8]}{suffix}")
+
+
 def run_metadata(scenario: Scenario, table: GainTable) -> dict[str, dict[str, str]]:
     """MCAP metadata records of a run: configuration, gain table, versions, seeds, command line."""
     import json
@@ -120,7 +146,6 @@ def run_metadata(scenario: Scenario, table: GainTable) -> dict[str, dict[str, st
     import sys
 
     import fsw
-    from telemetry.jsonsafe import dumps
 
     try:
         revision = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
@@ -130,7 +155,7 @@ def run_metadata(scenario: Scenario, table: GainTable) -> dict[str, dict[str, st
     return {
         "run": {"scenario": scenario.cfg.scenario, "controller": scenario.cfg.controller,
                 "source": scenario.source,
-                "config": dumps(scenario.values, sort_keys=True),
+                "config": config_json(scenario),
                 "gain_table_hash": table.content_hash,
                 "gain_table_meta": json.dumps(table.meta, sort_keys=True),
                 "package_version": fsw.__version__, "source_revision": revision or "unknown",

@@ -19,6 +19,15 @@ from replay.log_reader import LogError, RunLog
 from telemetry.rerun_sink import Layout, LiveStream, write_rrd
 
 
+def recording_id(log: RunLog) -> str | None:
+    """The run's recording id (:func:`config.assembly.config_id` of its logged configuration):
+    the same as the live run's and its saved .rrd's."""
+    from config.assembly import config_id
+
+    config = log.run.get("config")
+    return config_id(config) if config else None
+
+
 def _by_cycle(log: RunLog, topic: str, vehicle: str | None) -> dict[int, dict[str, Any]]:
     return {m["cycle"]: m for m in log.messages.get(topic, []) if m.get("vehicle") == vehicle}
 
@@ -83,7 +92,7 @@ def replay_to_rrd(log: RunLog, path: str | os.PathLike[str]) -> int:
     """Write the log as an .rrd; returns the number of cycles written."""
     layout, cycles, t_ns, rows = log_rows(log)
     write_rrd(path, layout, cycles, t_ns, rows,
-              recording_id=(log.run.get("gain_table_hash") or "")[:16] or None)
+              recording_id=recording_id(log))
     return len(cycles)
 
 
@@ -94,7 +103,7 @@ def replay_live(log: RunLog, url: str, speed: float = 1.0, every: int = 1) -> di
         raise ValueError(f"--speed {speed!r}: expected a number >= 0 (0: as fast as possible)")
     layout, cycles, t_ns, rows = log_rows(log)
     stream = LiveStream(url, layout, every=every, capacity=max(4096, len(cycles) + 1),
-                        recording_id=(log.run.get("gain_table_hash") or "")[:16] or None)
+                        recording_id=recording_id(log))
     start = time.perf_counter()
     for k, t, row in zip(cycles, t_ns, rows):
         if speed > 0:

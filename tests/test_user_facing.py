@@ -118,3 +118,22 @@ def test_the_human_summary_names_its_products_units_and_drops(tmp_path, capsys):
                  "--rerun-connect", "rerun+http://127.0.0.1:9/proxy"]) == 0
     out = capsys.readouterr().out
     assert "WARNING" in out and "unreachable" in out and "dropped 50 of 50 rows" in out
+
+
+def test_each_run_has_its_own_folder_and_recording_id(tmp_path, monkeypatch, capsys):
+    from config.assembly import config_id, config_json, default_out_dir
+    from config.scenario import load_scenario
+    from replay.log_reader import read_log
+    from replay.rerun_replay import recording_id
+
+    theta = load_scenario("benchmark2d", {"tf": 0.1})
+    fsdre = load_scenario("benchmark2d", {"tf": 0.1, "controller": "fsdre"})
+    other = load_scenario("benchmark2d", {"tf": 0.2})
+    dirs = {default_out_dir(s) for s in (theta, fsdre, other)}
+    assert len(dirs) == 3 and default_out_dir(theta, "mine") == Path("runs") / "mine"
+    assert config_id(config_json(theta)) != config_id(config_json(fsdre))
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", "benchmark2d", "--set", "tf=0.1"]) == 0
+    capsys.readouterr()
+    (log,) = (tmp_path / "runs").glob("benchmark2d-thetad-*/run.mcap")
+    assert recording_id(read_log(log)) == config_id(config_json(theta))    # replay = live id

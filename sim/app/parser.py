@@ -53,7 +53,10 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
                      help="realtime acceleration: simulated seconds per wall second")
     run.add_argument("--gains", type=Path, help="boot from this gain table instead of designing one")
     run.add_argument("--out-dir", type=Path, default=None,
-                     help="where run products go (default: runs/<scenario>-<controller>)")
+                     help="where run products go (default: runs/<scenario>-<controller>-<config "
+                          "id>, or runs/NAME with --name)")
+    run.add_argument("--name", default=None, metavar="NAME",
+                     help="name the run: its products go to runs/NAME")
     run.add_argument("--out", type=Path, default=None, metavar="RUN.mcap",
                      help="MCAP log of every cycle (default: <out-dir>/run.mcap)")
     run.add_argument("--no-log", action="store_true", help="do not write the MCAP log")
@@ -138,7 +141,10 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
     hil_demo = sub.add_parser("hil", help="demo: start hil-fsw and hil-sim on loopback, one command")
     hil_demo.add_argument("scenario")
     hil_demo.add_argument("--out-dir", type=Path, default=None,
-                          help="where the gain table goes (default: runs/<scenario>-<controller>-hil)")
+                          help="where the gain table and the flight log go (default: "
+                               "runs/<scenario>-<controller>-<config id>-hil)")
+    hil_demo.add_argument("--name", default=None, metavar="NAME",
+                          help="name the run: its products go to runs/NAME")
     hil_demo.add_argument("--compare", action="store_true",
                           help="also run in-process and report the differences")
     hil_demo.add_argument("--no-log", action="store_true",

@@ -98,7 +98,9 @@ def cmd_hil(args: argparse.Namespace) -> int:
     check_link_times(args)
     scenario = load_scenario(args.scenario, overrides_of(args.overrides, args.controller))
     check_hil_scenario(scenario)
-    out_dir = args.out_dir or Path("runs") / f"{scenario['scenario']}-{scenario['controller']}-hil"
+    from config.assembly import default_out_dir
+
+    out_dir = args.out_dir or default_out_dir(scenario, args.name, suffix="-hil")
     gains = out_dir / "gains.npz"
     check_writable(gains)
     save(design_for(scenario), gains)

@@ -18,7 +18,9 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario, overrides_of(args.overrides, args.controller, args.rate,
                                                          args.budget_us, args.pacing, args.accel))
-    out_dir = args.out_dir or Path("runs") / f"{scenario['scenario']}-{scenario['controller']}"
+    from config.assembly import default_out_dir
+
+    out_dir = args.out_dir or default_out_dir(scenario, args.name)
     log_path = None if args.no_log else (args.out or out_dir / "run.mcap")
     if log_path is not None:
         check_writable(log_path)

@@ -8,6 +8,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from config.assembly import config_id, config_json
 from fsw.errors import ConfigError
 from sim.engine.loop import LoopRun, Vehicle, VehicleCycle
 from telemetry.rerun_layout import layout_for, model_names_of, row_of
@@ -58,7 +59,7 @@ class RrdObserver:
         else:
             write_rrd(self.path, self.layout, np.asarray(self.cycles, dtype=np.int64),
                       np.asarray(self.t_ns, dtype=np.int64), np.vstack(self.rows),
-                      recording_id=self.ctx.table.content_hash[:16])
+                      recording_id=config_id(config_json(self.ctx.scenario)))
         return {}
 
     def close(self) -> None:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from typing import Any, Mapping, Sequence
 
+from config.assembly import config_id, config_json
 from fsw.errors import ConfigError
 from sim.engine.loop import LoopRun, Vehicle, VehicleCycle
 from telemetry.rerun_layout import layout_for, model_names_of, row_of
@@ -32,7 +33,7 @@ class RerunLiveObserver:
                                                       model_names_of(plant.state_names,
                                                                      truth_names)),
                                every=cfg.get("every", 1),
-                               recording_id=ctx.table.content_hash[:16])
+                               recording_id=config_id(config_json(ctx.scenario)))
         self._stats: dict | None = None
 
     def on_cycle(self, k: int, t_ns: int, cycle: Sequence[VehicleCycle]) -> None:
