@@ -1,9 +1,11 @@
 """``thetad plot LOG [LOG2 ...] --out DIR``: PNG figures like the seed's, headless (Agg).
 
-Per log: truth states over time (the RLV: altitude and flight-path angle over downrange; orbits:
-both bodies in 3-D), commands, each θ-D term's share of the command, and the control-step time.
-With several logs of the same plant: the differences of commands and states against the first
-(e.g. θ-D − FSDRE).
+Per log: truth states and commands over time, one axis each with its name and unit (the RLV
+also altitude and flight-path angle over downrange; orbits: both bodies in 3-D), each θ-D term's
+share of the command, and the control-step time. With several logs of the same plant: one
+figure with every run overlaid on the same axes (``overlay_states_commands.png``, e.g. θ-D and
+FSDRE), and the differences of commands and states against the first. Every series is aligned
+by cycle: a cut log plots the cycles it holds.
 """
 
 from __future__ import annotations
@@ -56,8 +58,7 @@ def plot_logs(logs: list[RunLog], out_dir: Path) -> list[Path]:
             for fig, name in _consensus_figures(log, vehicles, label, plt):
                 save(fig, f"{tag}_{name}.png")
             continue
-        t, states = _series(log, "/truth/state", "state")
-        _, commands = _series(log, "/fsw/command", "u")
+        t, states, commands = aligned_series(log)
         if "X" in states and "h" in states:                     # RLV: the seed's Figures 3.2–3.4
             fig, axes = plt.subplots(1, 2, figsize=(11, 4))
             axes[0].plot(states["X"], states["h"], label=label)
@@ -77,17 +78,9 @@ def plot_logs(logs: list[RunLog], out_dir: Path) -> list[Path]:
             ax.set(xlabel="X [km]", ylabel="Y [km]", zlabel="Z [km]", title=f"{label}: ECI orbits")
             ax.legend()
             save(fig, f"{tag}_orbits.png")
-        fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-        for name, values in states.items():
-            axes[0].plot(t, values, label=name)
-        axes[0].set(ylabel="truth state [state units]", title=f"{label}: states")
-        for name, values in commands.items():
-            axes[1].plot(t, values, label=name)
-        axes[1].set(xlabel="simulation time [s]", ylabel="command [control units]", title="commands")
-        for ax in axes:
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=7, ncol=3)
-        save(fig, f"{tag}_states_commands.png")
+        fig = states_commands_figure([log], plt)
+        if fig is not None:
+            save(fig, f"{tag}_states_commands.png")
         rows = sorted(log.messages.get("/fsw/terms", []), key=lambda m: m["cycle"])
         if rows and len(rows[0]["contributions"]) > 1:
             contrib = np.array([m["contributions"] for m in rows], dtype=float)   # (K, terms, m)
@@ -107,6 +100,12 @@ def plot_logs(logs: list[RunLog], out_dir: Path) -> list[Path]:
             ax.set(xlabel="cycle", ylabel="µs", yscale="log", title=f"{label}: control-step time")
             ax.legend()
             save(fig, f"{tag}_timing.png")
+    same_plant = [lg for lg in logs if not _vehicles(lg)
+                  and _units(lg) and _units(lg) == _units(logs[0])]
+    if len(logs) > 1 and len(same_plant) > 1:
+        fig = states_commands_figure(same_plant, plt)
+        if fig is not None:
+            save(fig, "overlay_states_commands.png")
     if len(logs) > 1:
         base_t, base_u = _series(logs[0], "/fsw/command", "u")
         _, base_x = _series(logs[0], "/truth/state", "state")
@@ -129,6 +128,63 @@ def plot_logs(logs: list[RunLog], out_dir: Path) -> list[Path]:
                 ax.legend(fontsize=7, ncol=3)
             save(fig, f"diff_{j}_vs_0.png")
     return written
+
+
+def aligned_series(log: RunLog, vehicle: str | None = None
+                   ) -> tuple[np.ndarray, dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """(t s, truth states, commands) of the cycles that have both a truth state and a command
+    (a cut log may hold one more of either), in cycle order; a flight process's own log (no
+    truth) gives its sensor frames as the states."""
+    topic, field = (("/truth/state", "state") if log.messages.get("/truth/state")
+                    else ("/fsw/sensor", "x"))
+    truth = {m["cycle"]: m for m in log.messages.get(topic, []) if m.get("vehicle") == vehicle}
+    cmds = {m["cycle"]: m for m in log.messages.get("/fsw/command", [])
+            if m.get("vehicle") == vehicle}
+    cycles = sorted(set(truth) & set(cmds))
+    t = np.array([truth[k]["t_ns"] for k in cycles], dtype=float) / 1e9
+
+    def columns(rows: list[dict], key: str) -> dict[str, np.ndarray]:
+        names = list(rows[0][key]) if rows else []
+        return {n: np.array([np.nan if r[key][n] is None else r[key][n] for r in rows])
+                for n in names}
+    return (t, columns([truth[k] for k in cycles], field),
+            columns([cmds[k] for k in cycles], "u"))
+
+
+def _units(log: RunLog) -> dict[str, dict[str, str]]:
+    """The log's units (``run.units``: truth_state, control, state name → unit), or {}."""
+    try:
+        return json.loads(log.run.get("units", "{}"))
+    except ValueError:
+        return {}
+
+
+def states_commands_figure(logs: list[RunLog], plt):
+    """One axis per truth state and per command, named with their units, every log overlaid
+    (its label in the legend) on the time axis it shares with the others."""
+    series = [(log, *aligned_series(log)) for log in logs]
+    state_names = list(series[0][2])
+    command_names = list(series[0][3])
+    units = _units(logs[0])
+    rows = len(state_names) + len(command_names)
+    if rows == 0:                          # a log cut before its first whole cycle
+        return None
+    fig, axes = plt.subplots(rows, 1, figsize=(9, 1.6 * rows + 1.0), sharex=True, squeeze=False)
+    for i, name in enumerate(state_names + command_names):
+        ax = axes[i, 0]
+        is_state = i < len(state_names)
+        unit = units.get("truth_state" if is_state else "control", {}).get(name, "")
+        for log, t, states, commands in series:
+            values = (states if is_state else commands).get(name)
+            if values is not None:
+                ax.plot(t, values, lw=1.0, label=_label(log))
+        ax.set_ylabel(f"{name} [{unit}]" if unit else name, fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_title(" vs ".join(_label(lg) for lg in logs) + ": states and commands")
+    if len(logs) > 1:
+        axes[0, 0].legend(fontsize=7)
+    axes[-1, 0].set_xlabel("simulation time [s]")
+    return fig
 
 
 def _vehicles(log: RunLog) -> list[str]:

@@ -182,8 +182,9 @@ def test_plot_and_compare_produce_figures_and_a_table(capsys, tmp_path):
     out = tmp_path / "plots"
     assert main(["plot", str(a), str(b), "--out", str(out)]) == 0
     pngs = sorted(p.name for p in out.glob("*.png"))
-    # per log: states+commands and timing; θ-D also its terms; plus one difference figure
-    assert len(pngs) == 2 + 1 + 2 + 1 and "diff_1_vs_0.png" in pngs
+    # per log: states+commands and timing; θ-D also its terms; the overlay; one difference
+    assert len(pngs) == 2 + 1 + 2 + 1 + 1 and "diff_1_vs_0.png" in pngs
+    assert "overlay_states_commands.png" in pngs
     assert all((out / p).stat().st_size > 10_000 for p in pngs)
     capsys.readouterr()
     assert main(["compare", str(a), str(b), "--json"]) == 0

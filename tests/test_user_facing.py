@@ -137,3 +137,38 @@ def test_each_run_has_its_own_folder_and_recording_id(tmp_path, monkeypatch, cap
     capsys.readouterr()
     (log,) = (tmp_path / "runs").glob("benchmark2d-thetad-*/run.mcap")
     assert recording_id(read_log(log)) == config_id(config_json(theta))    # replay = live id
+
+
+def test_plots_have_one_axis_per_signal_with_units_and_overlay_runs(tmp_path, capsys):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from replay.log_reader import read_log
+    from replay.plots import states_commands_figure
+
+    logs = []
+    for law in ("thetad", "fsdre"):
+        out = tmp_path / law
+        assert main(["run", "rlv", "--set", "t_max=5.0", "--controller", law,
+                     "--out-dir", str(out)]) == 0
+        logs.append(read_log(out / "run.mcap"))
+    capsys.readouterr()
+    fig = states_commands_figure(logs, plt)
+    labels = [ax.get_ylabel() for ax in fig.axes]
+    assert labels == ["v [ft/s]", "gamma [rad]", "h [ft]", "X [ft]", "alpha [rad]",
+                      "alpha_rate [rad/s]"]
+    assert all(len(ax.lines) == 2 for ax in fig.axes)        # θ-D and FSDRE on the same axes
+    assert fig.axes[-1].get_xlabel() == "simulation time [s]"
+    plt.close(fig)
+    # a log cut short plots what it holds, aligned by cycle, and says it is incomplete
+    whole = (tmp_path / "thetad" / "run.mcap").read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(whole[: len(whole) - 40_000])          # the summary and the last chunks
+    assert main(["plot", str(cut), "--out", str(tmp_path / "figs")]) == EXIT_LOG_DAMAGED
+    assert "INCOMPLETE log" in capsys.readouterr().err
+    assert (tmp_path / "figs" / "0_rlv_thetad_states_commands.png").stat().st_size > 10_000
+    assert main(["compare", str(tmp_path / "thetad" / "run.mcap"),
+                 str(tmp_path / "fsdre" / "run.mcap")]) == 0
+    assert "thetad/run.mcap" in capsys.readouterr().out

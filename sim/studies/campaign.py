@@ -406,6 +406,7 @@ def write_products(out_dir: Path, spec: CampaignSpec, rows: list[dict[str, Any]]
 def plot_campaign(out_dir: Path, spec: CampaignSpec, rows: list[dict[str, Any]]) -> list[Path]:
     """Histograms of the key outcomes and scatters of each outcome against each input."""
     import matplotlib
+    import matplotlib.ticker
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -419,6 +420,7 @@ def plot_campaign(out_dir: Path, spec: CampaignSpec, rows: list[dict[str, Any]])
         values = np.array([r.get(key, np.nan) for r in rows], dtype=float)
         ax.hist(values[np.isfinite(values)], bins=30, color="tab:blue")
         ax.set(xlabel=key, ylabel="cases", title=key)
+        ax.yaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))   # whole cases
         ax.grid(alpha=0.3)
     fig.suptitle(f"{spec.scenario}: {len(rows)} cases, {ok.mean():.1%} accepted")
     fig.tight_layout()

@@ -109,9 +109,20 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from replay.log_reader import read_log
     from replay.plots import plot_logs
 
-    for path in plot_logs([read_log(p) for p in args.logs], args.out):
+    logs = [read_log(p) for p in args.logs]
+    for path in plot_logs(logs, args.out):
         print(path)
-    return EXIT_OK
+    return _incomplete(logs)
+
+
+def _incomplete(logs) -> int:
+    """Exit 5 (after saying so) when a log read back was incomplete, else 0."""
+    import sys
+
+    cut = [log for log in logs if not log.complete]
+    for log in cut:
+        print(f"INCOMPLETE log {log.path}: {log.error}; what it holds was used", file=sys.stderr)
+    return EXIT_LOG_DAMAGED if cut else EXIT_OK
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -125,12 +136,20 @@ def cmd_compare(args: argparse.Namespace) -> int:
         print(dumps({"a": str(args.log_a), "b": str(args.log_b),
                      "rows": [{"quantity": k, "a": va, "b": vb} for k, va, vb in rows]}))
     else:
-        print(format_compare(rows, (args.log_a.name, args.log_b.name)))
+        print(format_compare(rows, _column_names(args.log_a, args.log_b)))
     if args.plot is not None:
         from replay.plots import plot_logs
 
         plot_logs([a, b], args.plot)
-    return EXIT_OK
+    return _incomplete([a, b])
+
+
+def _column_names(a, b) -> tuple[str, str]:
+    """Two tells-apart names of two log paths: the file names, or with their folders when the
+    names are the same (two runs' ``run.mcap``)."""
+    if a.name != b.name:
+        return a.name, b.name
+    return f"{a.parent.name}/{a.name}", f"{b.parent.name}/{b.name}"
 
 
 def cmd_export(args: argparse.Namespace) -> int:

@@ -34,6 +34,7 @@ class VehicleInfo:
     controlled: bool
     truth_names: tuple[str, ...]
     truth_frame: str
+    truth_units: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -57,7 +58,8 @@ class RunContext:
     def of(cls, scenario: Scenario, table: GainTable, gains_path, vehicles: list[VehicleModels],
            budget_ns: int, outputs: Mapping[str, Mapping[str, Any]]) -> "RunContext":
         info = tuple(VehicleInfo(v.name, v.actuator is not None, tuple(v.truth.state_names),
-                                 getattr(v.truth, "frame", "plant")) for v in vehicles)
+                                 getattr(v.truth, "frame", "plant"),
+                                 tuple(getattr(v.truth, "state_units", ()))) for v in vehicles)
         return cls(scenario, table, Path(gains_path), info, budget_ns, outputs,
                    getattr(vehicles[0].truth, "path", "numpy"))
 

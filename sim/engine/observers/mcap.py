@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -27,7 +28,12 @@ class McapObserver:
     def __init__(self, cfg: Mapping[str, Any], ctx) -> None:
         self.path = Path(cfg["path"])
         metadata = run_metadata(ctx.scenario, ctx.table)
+        plant = ctx.scenario.plant
         metadata["run"]["truth_path"] = ctx.truth_path
+        metadata["run"]["units"] = json.dumps({                # for plots and readers
+            "truth_state": dict(zip(ctx.vehicles[0].truth_names, ctx.vehicles[0].truth_units)),
+            "control": dict(zip(plant.control_names, plant.control_units)),
+            "state": dict(zip(plant.state_names, plant.state_units))})
         self.sink = McapSink(self.path, metadata, cfg.get("flush_every", 100))
         self._closed = False
         self.sink.attach("gains.npz", ctx.gains_path.read_bytes())
