@@ -15,6 +15,8 @@ Removable singularities of A(x) (tan γ / γ at γ = 0, say) must be evaluated b
 
 from __future__ import annotations
 
+import warnings
+
 from typing import Any, ClassVar, Mapping
 
 import numpy as np
@@ -168,7 +170,9 @@ def evaluate_checked(plant: Plant, x: np.ndarray) -> tuple[np.ndarray, np.ndarra
     for method, shape in (("f", (n,)), ("A", (n, n)), ("B", (n, m))):
         where = f"plant '{plant.name}': {method}(x) at x={np.asarray(x).tolist()}"
         try:
-            value = getattr(plant, method)(np.asarray(x, dtype=float))
+            with warnings.catch_warnings(), np.errstate(all="ignore"):
+                warnings.simplefilter("ignore", RuntimeWarning)  # the check below names it
+                value = getattr(plant, method)(np.asarray(x, dtype=float))
         except ConfigError:
             raise
         except Exception as exc:  # a user's plant file may raise anything

@@ -172,3 +172,22 @@ def test_plots_have_one_axis_per_signal_with_units_and_overlay_runs(tmp_path, ca
     assert main(["compare", str(tmp_path / "thetad" / "run.mcap"),
                  str(tmp_path / "fsdre" / "run.mcap")]) == 0
     assert "thetad/run.mcap" in capsys.readouterr().out
+
+
+def test_every_positional_argument_has_help():
+    from sim.app.parser import build_parser
+
+    parser = build_parser()
+    (commands,) = [a for a in parser._actions if isinstance(a.choices, dict)]
+    missing = [(name, a.dest) for name, sub in commands.choices.items()
+               for a in sub._actions if not a.option_strings and not a.help]
+    assert missing == []
+
+
+def test_a_plant_error_comes_without_a_numpy_warning_first(tmp_path, capsys):
+    plant = tmp_path / "nan.py"
+    plant.write_text(WRONG_PLANT.replace("return np.array([x[0], x[1]])",
+                                         "return np.array([x[0] / (x[1] - 0.5), x[1]])"))
+    assert main(["run", str(plant), "--no-log", "--out-dir", str(tmp_path)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert "RuntimeWarning" not in err and "non-finite entry" in err

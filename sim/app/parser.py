@@ -74,12 +74,12 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
                      help="close an MCAP chunk every N cycles (a crash loses at most N)")
 
     design = sub.add_parser("design", help="design a gain table offline and write it")
-    design.add_argument("scenario")
+    design.add_argument("scenario", help="built-in name, a .toml or a plant .py")
     design.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     design.add_argument("--out", type=Path, required=True, help="gain table file (.npz)")
 
     sweep = sub.add_parser("sweep", help="run a scenario over a grid of initial conditions")
-    sweep.add_argument("scenario")
+    sweep.add_argument("scenario", help="built-in name, a .toml or a plant .py")
     sweep.add_argument("--vary", action="append", required=True, metavar="NAME=start:stop:count",
                        help="a swept quantity (repeatable: the full grid is run)")
     sweep.add_argument("--controller", choices=CONTROLLERS)
@@ -89,18 +89,18 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
     sweep.add_argument("--json", action="store_true", help="print the table as one JSON object")
 
     insp = sub.add_parser("inspect", help="what a run log holds (channels, timing, outcomes)")
-    insp.add_argument("log", type=Path)
+    insp.add_argument("log", type=Path, help="an MCAP log of a run (complete or cut)")
     insp.add_argument("--json", action="store_true")
 
     ver = sub.add_parser("verify", help="re-execute a run from its log and compare every command")
-    ver.add_argument("log", type=Path)
+    ver.add_argument("log", type=Path, help="an MCAP log of a run (complete or cut)")
     ver.add_argument("--rtol", type=float, default=0.0, metavar="X",
                      help="compare to a relative tolerance X (a log made by another software "
                           "version); default 0: bit for bit")
     ver.add_argument("--json", action="store_true")
 
     rep = sub.add_parser("replay", help="re-stream a log into Rerun (file or live viewer)")
-    rep.add_argument("log", type=Path)
+    rep.add_argument("log", type=Path, help="an MCAP log of a run (complete or cut)")
     rep.add_argument("--rrd", type=Path, metavar="OUT.rrd", help="write a Rerun recording")
     rep.add_argument("--rerun-connect", metavar="URL",
                      help="stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
@@ -111,22 +111,23 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
     rep.add_argument("--json", action="store_true")
 
     plot = sub.add_parser("plot", help="PNG figures of one or more logs (and their differences)")
-    plot.add_argument("logs", type=Path, nargs="+")
+    plot.add_argument("logs", type=Path, nargs="+", help="one or more MCAP logs (overlaid when "
+                                                          "they are of the same plant)")
     plot.add_argument("--out", type=Path, required=True, help="output directory")
 
     cmp_ = sub.add_parser("compare", help="side-by-side table of two logs")
-    cmp_.add_argument("log_a", type=Path)
-    cmp_.add_argument("log_b", type=Path)
+    cmp_.add_argument("log_a", type=Path, help="the first MCAP log (column A)")
+    cmp_.add_argument("log_b", type=Path, help="the second MCAP log (column B)")
     cmp_.add_argument("--plot", type=Path, metavar="DIR", help="also plot the differences into DIR")
     cmp_.add_argument("--json", action="store_true")
 
     exp = sub.add_parser("export", help="one table per channel of a log (CSV or Parquet)")
-    exp.add_argument("log", type=Path)
+    exp.add_argument("log", type=Path, help="an MCAP log of a run (complete or cut)")
     exp.add_argument("--format", choices=("csv", "parquet"), default="csv")
     exp.add_argument("--out", type=Path, required=True, help="output directory")
 
     hil_fsw = sub.add_parser("hil-fsw", help="HIL flight process: answer MAVLink frames over UDP")
-    hil_fsw.add_argument("scenario")
+    hil_fsw.add_argument("scenario", help="the scenario the truth process runs")
     hil_fsw.add_argument("--gains", type=Path, required=True, help="gain table to boot from")
     hil_fsw.add_argument("--listen", default="127.0.0.1:14560", metavar="HOST:PORT",
                          help="UDP address to bind (port 0: a free one, printed on stdout)")
@@ -135,11 +136,11 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
     hil_fsw.add_argument("--out", type=Path, default=None, metavar="FLIGHT.mcap",
                          help="the flight process's own MCAP log (what it saw and did)")
     hil_sim = sub.add_parser("hil-sim", help="HIL truth process: drive a hil-fsw over UDP in lockstep")
-    hil_sim.add_argument("scenario")
+    hil_sim.add_argument("scenario", help="built-in name, a .toml or a plant .py")
     hil_sim.add_argument("--connect", default="127.0.0.1:14560", metavar="HOST:PORT",
                          help="the hil-fsw's UDP address")
     hil_demo = sub.add_parser("hil", help="demo: start hil-fsw and hil-sim on loopback, one command")
-    hil_demo.add_argument("scenario")
+    hil_demo.add_argument("scenario", help="built-in name, a .toml or a plant .py")
     hil_demo.add_argument("--out-dir", type=Path, default=None,
                           help="where the gain table and the flight log go (default: "
                                "runs/<scenario>-<controller>-<config id>-hil)")
@@ -192,8 +193,8 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
                                                            "(default: runs/campaign-<scenario>)")
     mc.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     mcc = sub.add_parser("campaign-case", help="re-run one campaign case with full logging")
-    mcc.add_argument("campaign_dir", type=Path)
-    mcc.add_argument("case", type=int)
+    mcc.add_argument("campaign_dir", type=Path, help="a campaign's output folder")
+    mcc.add_argument("case", type=int, help="the case number (0 … samples − 1)")
     mcc.add_argument("--out", type=Path, default=None, metavar="CASE.mcap",
                      help="MCAP log (default: <campaign_dir>/case-<N>.mcap)")
     mcc.add_argument("--json", action="store_true")
