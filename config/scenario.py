@@ -52,6 +52,25 @@ def _is_numeric_array(v: Any) -> bool:
     return False
 
 
+def _parse_epoch(text: str):
+    """The datetime of an ISO 8601 UTC string (``Z`` or an offset), or None."""
+    from datetime import datetime
+
+    try:
+        value = datetime.fromisoformat(text.replace("Z", "+00:00"))
+    except ValueError:
+        return None
+    return value if value.tzinfo is not None else None
+
+
+def epoch_ns(text: str) -> int:
+    """``log_epoch`` as integer ns since the Unix epoch."""
+    from datetime import datetime, timezone
+
+    delta = _parse_epoch(text) - datetime(1970, 1, 1, tzinfo=timezone.utc)
+    return (delta.days * 86_400 + delta.seconds) * 1_000_000_000 + delta.microseconds * 1000
+
+
 def _choice(options: tuple[str, ...]) -> tuple[Callable[[Any], bool], str]:
     return (lambda v: v in options), f"one of {list(options)}"
 
@@ -114,6 +133,9 @@ class ScenarioConfig:
     cond_max: float = _key(lambda v: _is_number(v) and v > 1, "a number > 1", 1e12)
     kappa_max: float = _key(lambda v: _is_number(v) and v >= 1, "a number >= 1", 1e8)
     ill_conditioned: str = _key(_choice(ILL_CONDITIONED_POLICIES), default="t0_only")
+    log_epoch: str = _key(lambda v: isinstance(v, str) and _parse_epoch(v) is not None,
+                          "a UTC date and time such as \"2000-01-01T12:00:00Z\"",
+                          "2000-01-01T12:00:00Z")
     factorization_tol: float = _key(lambda v: _is_number(v) and v >= 0,
                                     "a relative residual >= 0 (design refuses a plant whose "
                                     "A(x)x differs more from f(x))", 1e-6)

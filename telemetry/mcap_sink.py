@@ -34,10 +34,14 @@ class McapSink:
         MCAP metadata records (e.g. ``run`` = configuration, gain-table hash, version …).
     flush_every : int
         Close the current chunk every this many cycles (≥ 1).
+    epoch_ns : int
+        The log-time origin, ns since the Unix epoch: a message at simulation time t (its
+        ``t_ns`` field) is logged at ``epoch_ns + t`` (so viewers show a real date, not 1970).
     """
 
     def __init__(self, path: str | os.PathLike[str], metadata: dict[str, dict[str, str]],
-                 flush_every: int = 100) -> None:
+                 flush_every: int = 100, epoch_ns: int = 0) -> None:
+        self.epoch_ns = int(epoch_ns)
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._fh = open(self.path, "wb")
@@ -77,8 +81,9 @@ class McapSink:
     def publish_raw(self, topic: str, cycle: int, t_ns: int, payload: dict[str, Any]) -> None:
         """Write a message on a foreign-schema channel exactly as given (no cycle/t_ns fields)."""
         try:
-            self._writer.add_message(self._channels[topic], log_time=int(t_ns),
-                                     data=encode_message(payload), publish_time=int(t_ns),
+            stamp = self.epoch_ns + int(t_ns)
+            self._writer.add_message(self._channels[topic], log_time=stamp,
+                                     data=encode_message(payload), publish_time=stamp,
                                      sequence=int(cycle))
         except OSError as exc:
             raise self._failed(exc, cycle) from exc
@@ -98,8 +103,9 @@ class McapSink:
             raise LogWriteError(f"MCAP log '{self.path}': already closed")
         data = encode_message({"cycle": int(cycle), "t_ns": int(t_ns), **payload})
         try:
-            self._writer.add_message(self._channels[mtype.topic], log_time=int(t_ns), data=data,
-                                     publish_time=int(t_ns), sequence=int(cycle))
+            stamp = self.epoch_ns + int(t_ns)
+            self._writer.add_message(self._channels[mtype.topic], log_time=stamp, data=data,
+                                     publish_time=stamp, sequence=int(cycle))
             self.messages += 1
             if cycle - self._last_flush_cycle >= self.flush_every:
                 self._writer.flush()

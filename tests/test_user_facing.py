@@ -191,3 +191,38 @@ def test_a_plant_error_comes_without_a_numpy_warning_first(tmp_path, capsys):
     assert main(["run", str(plant), "--no-log", "--out-dir", str(tmp_path)]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err
     assert "RuntimeWarning" not in err and "non-finite entry" in err
+
+
+@pytest.mark.parametrize("scenario", ["benchmark2d", "rlv", "rlv5", "j2formation"])
+def test_the_shipped_foxglove_layouts_plot_only_what_the_logs_hold(scenario):
+    """Each shipped layout is the one made from that scenario's log, and every series it plots
+    resolves to a number in the log's messages; log times start at the scenario's epoch."""
+    import json
+    import re
+    from importlib import resources
+
+    from replay.foxglove import layout_of
+    from replay.log_reader import read_log
+    from telemetry.foxglove_layout import referenced_topics_and_fields
+
+    log = read_log(GOLDEN / f"{scenario}.mcap")
+    shipped = json.loads((resources.files("telemetry") / "layouts" / f"{scenario}.json")
+                         .read_text())
+    assert shipped == layout_of(log)
+    for topic, field in referenced_topics_and_fields(shipped):
+        value = log.messages[topic][0]
+        for part in re.findall(r"[^.\[\]]+|\[\d+\]", field):
+            value = value[int(part[1:-1])] if part.startswith("[") else value[part]
+        assert isinstance(value, (int, float)), (topic, field)
+
+
+def test_log_times_start_at_the_scenario_epoch(tmp_path, capsys):
+    from mcap.reader import make_reader
+
+    log = tmp_path / "run.mcap"
+    assert main(["run", "benchmark2d", "--set", "tf=0.01", "--out", str(log),
+                 "--set", 'log_epoch="2030-06-01T00:00:00Z"', "--out-dir", str(tmp_path)]) == 0
+    with open(log, "rb") as fh:
+        first = min(m.log_time for _, _, m in make_reader(fh).iter_messages())
+    assert first == 1906502400 * 10**9                 # 2030-06-01T00:00:00Z
+    assert main(["verify", str(log)]) == 0             # the flight data are unchanged

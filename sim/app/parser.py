@@ -121,6 +121,11 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
     cmp_.add_argument("--plot", type=Path, metavar="DIR", help="also plot the differences into DIR")
     cmp_.add_argument("--json", action="store_true")
 
+    lay = sub.add_parser("layout", help="a Foxglove layout (states, commands, terms, timing) "
+                                        "for a log")
+    lay.add_argument("log", type=Path, help="an MCAP log of a run")
+    lay.add_argument("--out", type=Path, required=True, help="layout file to write (.json)")
+
     exp = sub.add_parser("export", help="one table per channel of a log (CSV or Parquet)")
     exp.add_argument("log", type=Path, help="an MCAP log of a run (complete or cut)")
     exp.add_argument("--format", choices=("csv", "parquet"), default="csv")

@@ -440,7 +440,10 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
         from telemetry.mcap_sink import McapSink
 
         plant = scenario.plant
-        sink = McapSink(log_path, run_metadata(scenario, server.executive.fsw.table), flush_every)
+        from config.scenario import epoch_ns
+
+        sink = McapSink(log_path, run_metadata(scenario, server.executive.fsw.table), flush_every,
+                        epoch_ns(scenario.cfg.log_epoch))
         sink.attach("gains.npz", Path(gains_path).read_bytes())
         server.publisher = CyclePublisher(
             sink, plant.state_names, (), tuple(getattr(plant, "measurement_names", None)

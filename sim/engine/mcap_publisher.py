@@ -79,7 +79,7 @@ class CyclePublisher:
         self._publish(msg.SENSOR_FRAME, k, t_ns, sensed)
 
     def _poses(self, k: int, t_ns: int, truth_state: np.ndarray) -> None:
-        stamp = msg.foxglove_time(t_ns)
+        stamp = msg.foxglove_time(self.sink.epoch_ns + t_ns)   # the log's clock
         unit = {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
         for body in self._bodies:
             i = self._truth_names.index(f"{body}_rx")

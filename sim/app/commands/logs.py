@@ -160,3 +160,15 @@ def cmd_export(args: argparse.Namespace) -> int:
     for path in export_log(log, args.out, args.format):
         print(path)
     return EXIT_OK if log.complete else EXIT_LOG_DAMAGED
+
+
+def cmd_layout(args: argparse.Namespace) -> int:
+    from replay.foxglove import layout_of
+    from replay.log_reader import read_log
+    from telemetry.foxglove_layout import dumps
+
+    check_writable(args.out)
+    log = read_log(args.log)
+    args.out.write_text(dumps(layout_of(log)))
+    print(args.out)
+    return EXIT_OK if log.complete else EXIT_LOG_DAMAGED

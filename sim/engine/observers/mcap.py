@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from config.assembly import run_metadata
+from config.scenario import epoch_ns
 from fsw.errors import ConfigError
 from sim.engine.loop import LoopRun, Vehicle, VehicleCycle
 from sim.engine.mcap_publisher import CyclePublisher
@@ -34,7 +35,8 @@ class McapObserver:
             "truth_state": dict(zip(ctx.vehicles[0].truth_names, ctx.vehicles[0].truth_units)),
             "control": dict(zip(plant.control_names, plant.control_units)),
             "state": dict(zip(plant.state_names, plant.state_units))})
-        self.sink = McapSink(self.path, metadata, cfg.get("flush_every", 100))
+        self.sink = McapSink(self.path, metadata, cfg.get("flush_every", 100),
+                             epoch_ns(ctx.scenario.cfg.log_epoch))
         self._closed = False
         self.sink.attach("gains.npz", ctx.gains_path.read_bytes())
         plant = ctx.scenario.plant
