@@ -36,7 +36,11 @@ def test_every_cycle_reads_back_equal(tmp_path):
     assert counts["/sim/outcome"] == 1
     commands = sorted((seq, t, body) for topic, _, t, seq, body in messages if topic == "/fsw/command")
     assert [seq for seq, _, _ in commands] == list(range(cycles))
-    assert [t for _, t, _ in commands] == res.t_ns[:-1].tolist()       # log time = sim time, ns
+    from config.scenario import epoch_ns
+
+    origin = epoch_ns(scenario.cfg.log_epoch)                          # log time = epoch + sim time
+    assert [t - origin for _, t, _ in commands] == res.t_ns[:-1].tolist()
+    assert [b["t_ns"] for _, _, b in commands] == res.t_ns[:-1].tolist()
     logged_u = np.array([[b["u"]["u1"], b["u"]["u2"]] for _, _, b in commands])
     assert np.array_equal(logged_u, res.u)                               # bit for bit
     truth = sorted((seq, b) for topic, _, _, seq, b in messages if topic == "/truth/state")
