@@ -50,12 +50,12 @@ def design_inputs_of(scenario: Scenario, x0: np.ndarray) -> DesignInputs:
     """The gain-table design inputs of a scenario from the initial flight-model state ``x0``
     (constant split per its ``split`` key)."""
     plant = scenario.plant
-    evaluate_checked(plant, x0)
+    _, a_x0, b_x0 = evaluate_checked(plant, x0)
     check_factorization(plant, x0, float(scenario.cfg.factorization_tol))
     if scenario.cfg.split == "declared":
         a0, g0 = constant_split(plant, x0)
     else:
-        _, a0, g0 = evaluate_checked(plant, x0)
+        a0, g0 = a_x0, b_x0
     return DesignInputs(
         plant_name=plant.name, plant_params=dict(plant.p), a0=a0, g0=g0,
         weights=weights_of(scenario), dt_ns=scenario.dt_ns, tf_ns=scenario.tf_ns,

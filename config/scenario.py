@@ -216,7 +216,7 @@ class Scenario:
         object.__setattr__(self, "cfg", ScenarioConfig(**self.values))
 
     def __getitem__(self, key: str) -> Any:
-        """``scenario.cfg.key``: the same as ``scenario.cfg.key`` (kept for scripts)."""
+        """``scenario["key"]``: the same as ``scenario.cfg.key`` (kept for scripts)."""
         return self.values[key]
 
     @property

@@ -71,7 +71,7 @@ class FlightSoftware:
         self._last_u = np.zeros(plant.m)
         self._last_frame_ns: int | None = None
         #: Fault injection point (CPU overload): busy time added inside the measured step, ns.
-        #: Zero in flight; the harness sets it from the scenario's ``cpu_overload`` faults.
+        #: Zero in flight; the engine sets it from the scenario's ``cpu_overload`` faults.
         self.injected_load_ns = 0
 
     def _warm_up(self) -> None:

@@ -250,7 +250,10 @@ def check_factorization(plant: Plant, x0: np.ndarray, tol: float, samples: int =
     worst, at = 0.0, x0
     for x in states:
         residual = factorization_residual(plant, x, u)
-        if not residual <= worst:           # NaN counts as the worst
+        if residual != residual:            # NaN: the worst there is
+            worst, at = residual, x
+            break
+        if residual > worst:
             worst, at = residual, x
     if not worst <= tol:
         raise ConfigError(

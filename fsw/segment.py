@@ -12,7 +12,6 @@ from __future__ import annotations
 from typing import Mapping, Protocol
 
 from fsw.executive import FlightExecutive
-from fsw.flight_software import CycleRecord
 from fsw.interfaces import ActuatorCommand, SensorFrame
 
 Vehicle = str | None
@@ -45,7 +44,3 @@ class SingleVehicle:
     def step(self, frames: Mapping[Vehicle, SensorFrame]) -> dict[Vehicle, ActuatorCommand]:
         return {None: self.executive.tick(frames[None])}
 
-
-def last_record(segment: FlightSegment, vehicle: Vehicle) -> CycleRecord:
-    """The record of the vehicle's latest cycle."""
-    return segment.executives[vehicle].records[-1]

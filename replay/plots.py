@@ -15,7 +15,6 @@ from pathlib import Path
 
 import numpy as np
 
-from replay.export import channel_tables
 from replay.log_reader import RunLog
 
 

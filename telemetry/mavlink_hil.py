@@ -84,7 +84,9 @@ def load_key(path: str | os.PathLike[str]) -> bytes:
         When the file cannot be read or is empty.
     """
     try:
-        data = open(path, "rb").read()
+        from pathlib import Path
+
+        data = Path(path).read_bytes()
     except OSError as exc:
         raise ValueError(f"--mavlink-key {path}: unreadable ({exc.strerror or exc})") from None
     if not data:
@@ -133,6 +135,8 @@ class HilCodec:
         rx.robust_parsing = True
         if self.key is not None:
             rx.signing.secret_key = self.key           # unsigned frames: rejected (no callback)
+            # frames signed more than a minute before now (a replay of an old session) refused
+            rx.signing.timestamp = int((time.time() - _SIGNING_EPOCH_S) * 1e5)
         return rx
 
     def _take(self) -> bytes:
@@ -194,8 +198,7 @@ class HilCodec:
             self._rx = self._receiver()
             return []
         if rx.buf_len() > 0:                    # a frame cut off by the datagram's end
-            self.dropped["partial_frame"] += 1
-            self._rx = self._receiver()
+            self.dropped["partial_frame"] += 1   # (dropped with the buffer, next datagram)
         good = []
         for m in messages:
             if m.get_type() == "BAD_DATA":

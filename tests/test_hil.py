@@ -104,7 +104,7 @@ def test_a_flight_side_that_disappears_aborts_the_run_cleanly(short_run):
     link = _DiesAfter(loopback_flight(scenario, gains), 5)
     with pytest.raises(LockstepTimeout, match="no command for cycle 5") as info:
         run_truth(scenario, link, timeout_s=0.05, retries=2)
-    assert info.value.stats["retransmits"] == 3 and info.value.stats["cycles"] == 5
+    assert info.value.stats["retransmits"] == 2 and info.value.stats["cycles"] == 5   # re-sends
     codec = HilCodec(2)
     last = codec.parse(link.sent[-1])                      # the abort, with its reason, sent
     assert abort_reason(last).startswith("no command for cycle 5")

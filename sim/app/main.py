@@ -1,9 +1,6 @@
-"""The ``thetad`` command line.
-
-``thetad run SCENARIO [--controller thetad|fsdre] [--set KEY=VALUE ...] [--json]``
-``thetad design SCENARIO --out gains.npz [--set ...]``
-``thetad sweep SCENARIO --vary NAME=start:stop:count [...] [--out DIR] [--json]``
-``thetad scenarios``
+"""The ``thetad`` command line: ``main`` parses (sim/app/parser.py), dispatches to the
+commands (sim/app/commands/) and maps errors to exit codes. Every command and flag: ``thetad
+--help``, ``thetad COMMAND --help`` and docs/cli.md.
 
 Exit codes: 0 success, 2 bad input (configuration, plant file, gain table), 3 run aborted by a
 fault (a lockstep peer that stopped answering, an abort from the other HIL process, a campaign

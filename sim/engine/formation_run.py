@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Callable
 
 import numpy as np
 
@@ -81,8 +81,10 @@ def run_consensus(scenario: Scenario, gains_path: str | os.PathLike[str], design
     cfg = consensus_config(scenario)
     length_km = float(cfg.get("length_km", 9000.0))
 
+    computed: dict = {}
+
     def outcomes(loop: LoopRun, vehicles: list[VehicleModels]) -> dict:
-        terms, docking, xs = _docking(loop, vehicles, scenario)
+        terms, docking, xs = computed["docking"] = _docking(loop, vehicles, scenario)
         pos, vel = docking_errors(xs[-1])
         return {v.name: {"docking": {"position_error": pos[i], "velocity_error": vel[i],
                                      "position_error_km": pos[i] * length_km},
@@ -96,7 +98,7 @@ def run_consensus(scenario: Scenario, gains_path: str | os.PathLike[str], design
     run = execute(scenario, gains_path, design, progress, outputs, outcomes)
     loop, segment = run.loop, run.segment
     names = tuple(segment.controlled)
-    terms, docking, xs = _docking(loop, run.vehicles, scenario)
+    terms, docking, xs = computed["docking"]               # computed once, for the outcomes
     executives = [segment.executives[name] for name in names]
     budgets = [e.fsw.budget for e in executives]
     return ConsensusResult(

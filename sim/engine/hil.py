@@ -180,7 +180,11 @@ class UdpLink:
     def __init__(self, host: str, port: int) -> None:
         self.address = (host, int(port))
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._sock.connect(self.address)
+        try:
+            self._sock.connect(self.address)
+        except OSError as exc:                  # an unknown host name, an unusable address
+            self._sock.close()
+            raise ConfigError(f"--connect {host}:{port}: {exc.strerror or exc}") from None
 
     def send(self, datagram: bytes) -> None:
         try:
@@ -190,9 +194,13 @@ class UdpLink:
 
     def recv(self, timeout_s: float) -> bytes | None:
         self._sock.settimeout(max(timeout_s, 1e-6))
+        t0 = time.monotonic()
         try:
             return self._sock.recv(65536)
-        except (socket.timeout, ConnectionRefusedError):
+        except socket.timeout:
+            return None
+        except ConnectionRefusedError:          # nothing listens yet: wait out the timeout,
+            time.sleep(max(0.0, timeout_s - (time.monotonic() - t0)))   # do not spin
             return None
 
     def close(self) -> None:
@@ -295,7 +303,8 @@ class MavlinkLink:
                                self._wait_s(attempt))
             if u is not None:
                 break
-            self.retransmits += 1
+            if attempt < self.retries:
+                self.retransmits += 1           # a re-send follows
         else:
             waited = (time.perf_counter_ns() - t0) / 1e9
             raise LockstepTimeout(f"hil-sim: no command for cycle {k} (t = {t_k} ns) after "
@@ -433,6 +442,16 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
         message; ``stats`` has the counts.
     """
     server = loopback_flight(scenario, gains_path, key)
+    try:
+        peer_addr = None if peer is None else (socket.gethostbyname(peer[0]), int(peer[1]))
+    except OSError as exc:
+        raise ConfigError(f"--peer {peer[0]}:{peer[1]}: {exc.strerror or exc}") from None
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.bind((host, int(port)))
+    except OSError as exc:
+        sock.close()
+        raise ConfigError(f"--listen {host}:{port}: {exc.strerror or exc}") from None
     sink = None
     if log_path is not None:
         from config.assembly import run_metadata
@@ -449,11 +468,8 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
             sink, plant.state_names, (), tuple(getattr(plant, "measurement_names", None)
                                                or plant.state_names),
             plant.control_names, "none", server.executive.fsw.budget.budget_ns)
-    peer_addr = None if peer is None else (socket.gethostbyname(peer[0]), int(peer[1]))
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     failure: str | None = None
     try:
-        sock.bind((host, int(port)))
         if ready is not None:
             ready(sock.getsockname()[1])
         sock.settimeout(idle_timeout_s)
@@ -521,9 +537,13 @@ def run_two_process(scenario: Scenario, scenario_arg: str, gains_path: Path,
             port = between.port
         link = UdpLink("127.0.0.1", port)
         run = run_truth(scenario, link, timeout_s, retries, handshake_s=startup_s, key=key)
-        out, err = child.communicate(timeout=max(10.0, 5 * timeout_s))
+        try:
+            out, err = child.communicate(timeout=max(10.0, 5 * timeout_s))
+        except subprocess.TimeoutExpired:
+            raise HilAborted("hil: the flight process did not exit after the run") from None
         if child.returncode != 0:
-            raise RuntimeError(f"hil-fsw exited with {child.returncode}: {err.strip()}")
+            raise HilAborted(f"hil: the flight process exited with {child.returncode}: "
+                             f"{err.strip().splitlines()[-1] if err.strip() else ''}")
         import json
 
         run.flight = json.loads(out.strip().splitlines()[-1])
@@ -542,14 +562,14 @@ def _read_port(child: subprocess.Popen, startup_s: float) -> int:
     """The port the flight process printed (``listening on HOST:PORT``) on its first line."""
     import selectors
 
-    sel = selectors.DefaultSelector()
-    sel.register(child.stdout, selectors.EVENT_READ)
-    if not sel.select(timeout=startup_s):
-        raise LockstepTimeout(f"hil-fsw did not start within {startup_s:g} s")
+    with selectors.DefaultSelector() as sel:
+        sel.register(child.stdout, selectors.EVENT_READ)
+        if not sel.select(timeout=startup_s):
+            raise HilAborted(f"hil-fsw did not start within {startup_s:g} s")
     line = child.stdout.readline()
     if not line.startswith("listening on "):
         err = child.stderr.read() if child.poll() is not None else ""
-        raise RuntimeError(f"hil-fsw did not start: {line.strip()} {err.strip()}")
+        raise HilAborted(f"hil-fsw did not start: {line.strip()} {err.strip()}".strip())
     return int(line.rsplit(":", 1)[1])
 
 

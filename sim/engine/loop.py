@@ -93,7 +93,13 @@ class Link(Protocol):
 
 
 class Observer(Protocol):
-    """A sink of the run's cycles (see sim/engine/observers)."""
+    """A sink of the run's cycles (see sim/engine/observers): built as ``cls(cfg, ctx)`` after
+    ``cls.check(cfg, ctx)`` has accepted its settings (before anything opens)."""
+
+    @staticmethod
+    def check(cfg: Mapping[str, Any], ctx: Any) -> None:
+        """Refuse bad settings (ConfigError) without opening anything."""
+        ...
 
     def on_cycle(self, k: int, t_ns: int, cycle: Sequence[VehicleCycle]) -> None:
         ...

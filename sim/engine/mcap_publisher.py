@@ -1,4 +1,4 @@
-"""Publishes a run's per-cycle data to a telemetry sink (MCAP), from the harness thread, after the
+"""Publishes a run's per-cycle data to a telemetry sink (MCAP), from the engine's thread, after the
 flight step: nothing here is inside the measured control step."""
 
 from __future__ import annotations

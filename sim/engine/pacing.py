@@ -1,7 +1,7 @@
-"""Pacing: how the harness's simulated time relates to the wall clock.
+"""Pacing: how the engine's simulated time relates to the wall clock.
 
 * ``fast``: no waiting; as fast as possible; deterministic (same inputs, same bits).
-* ``realtime``: cycle k starts at wall time start + k·dt/accel. The harness sleeps until shortly
+* ``realtime``: cycle k starts at wall time start + k·dt/accel. The engine sleeps until shortly
   before that instant and spins for the rest (sleep alone overshoots by ~50–100 µs). Lateness,
   the start's delay past its scheduled instant, is measured every cycle; a cycle is *late* when
   its lateness exceeds ``late_fraction`` of the (accelerated) period. Like Basilisk's clock

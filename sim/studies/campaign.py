@@ -234,6 +234,11 @@ class RowJournal:
                         continue
                     self.rows[int(row["case"])] = row
         self._fh = None if self.path is None else open(self.path, "a")
+        if self._fh is not None and self.path.stat().st_size:
+            with open(self.path, "rb") as fh:            # a line cut by a crash: end it, so
+                fh.seek(-1, os.SEEK_END)                 # the next row starts on its own line
+                if fh.read(1) != b"\n":
+                    self._fh.write("\n")
 
     def add(self, row: dict[str, Any]) -> None:
         self.rows[int(row["case"])] = row
@@ -280,15 +285,13 @@ def run_campaign(spec: CampaignSpec, workers: int = 0, scheduler: str | None = N
         missing = [c for c in range(spec.samples) if c not in journal.rows]
         chunks = [missing[i:i + batch] for i in range(0, len(missing), batch)]
         gains = None if spec.design_per_case or not chunks else nominal_table(spec)
-        if not chunks:
-            pass
-        elif workers == 0 and scheduler is None:
+        if chunks and workers == 0 and scheduler is None:
             for chunk in chunks:
                 for row in _run_chunk(spec, chunk, gains, batch > 1):
                     journal.add(row)
                 if progress is not None:
                     progress(len(journal.rows), spec.samples)
-        else:
+        elif chunks:
             _run_on_dask(spec, gains, chunks, batch > 1, workers, scheduler, progress, journal)
         return [journal.rows[i] for i in range(spec.samples)]
     finally:
@@ -325,6 +328,8 @@ def _run_on_dask(spec: CampaignSpec, gains: bytes | None, chunks: list[list[int]
         else:
             client = Client(scheduler, timeout="5s")
     except (OSError, TimeoutError) as exc:
+        if cluster is not None:
+            cluster.close()
         raise CampaignInterrupted(f"campaign: cannot reach the Dask scheduler "
                                   f"{scheduler or '(local)'}: {exc}") from None
     try:
@@ -338,7 +343,7 @@ def _run_on_dask(spec: CampaignSpec, gains: bytes | None, chunks: list[list[int]
                 journal.add(row)
             if progress is not None:
                 progress(len(journal.rows), spec.samples)
-    except (ConfigError, KeyboardInterrupt):
+    except ConfigError:
         raise
     except Exception as exc:                 # the scheduler or the workers are gone
         raise CampaignInterrupted(

@@ -6,7 +6,7 @@ Each kernel has the signature ``cycle(y, u, q, half_uru, h, substeps) -> y`` wit
 ½∫uᵀRu] and is the same formula as :class:`sim.truth.plant_truth.PlantTruth`'s readable path
 (``truth_kernel = "numpy"``); they agree to rounding (tests/test_truth.py). A user plant gets
 the compiled path by giving its class a ``native_truth_cycle`` with this signature (a
-``numba.njit`` function, see docs/plant_api.md); :data:`CYCLES` holds the built-in plants'.
+``numba.njit`` function, see docs/plant_api.md); the built-in plants' are picked for exactly their classes (:func:`cycle_for`).
 """
 
 from __future__ import annotations
@@ -86,11 +86,16 @@ def two_body_cycle(y, u, q, half_uru, h, substeps):
     return _cycle(TWO_BODY, y, u, q, half_uru, h, substeps)
 
 
-#: Compiled cycles of the built-in plants, by plant name.
-CYCLES = {"benchmark2d": benchmark2d_cycle, "two_body": two_body_cycle}
+def _builtin_cycles() -> dict:
+    from fsw.plants.benchmark2d import Benchmark2D
+    from fsw.plants.two_body import TwoBody
+
+    return {Benchmark2D: benchmark2d_cycle, TwoBody: two_body_cycle}
 
 
 def cycle_for(plant):
-    """The compiled cycle of ``plant`` (its class's ``native_truth_cycle``, else a built-in
-    one), or None: the readable path runs."""
-    return getattr(type(plant), "native_truth_cycle", None) or CYCLES.get(plant.name)
+    """The compiled cycle of ``plant``: its class's ``native_truth_cycle``, else the built-in
+    one of exactly that class (a subclass may have other dynamics: it runs the readable path
+    unless it gives its own), else None: the readable path runs."""
+    own = getattr(type(plant), "native_truth_cycle", None)
+    return own if own is not None else _builtin_cycles().get(type(plant))

@@ -113,7 +113,7 @@ class RlvTruth:
 
     def _deriv(self, y: np.ndarray, u: float, half_uru: float) -> np.ndarray:
         p = self.p
-        v, gamma, h, _x, alpha = y[0], y[1], y[2], y[3], y[4]
+        v, gamma, h, alpha = y[0], y[1], y[2], y[4]
         rho = p["rho0"] * math.exp(-h / p["H"])
         cl = p["CL0"] * alpha
         cd = p["CD0"] + p["K"] * cl * cl

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from fsw.errors import ConfigError
 from sim.app.options import EXIT_OK, check_link_times, check_writable, host_port, overrides_of
@@ -96,6 +95,7 @@ def cmd_hil(args: argparse.Namespace) -> int:
     from fsw.gains.table import save
 
     check_link_times(args)
+    _key(args)                                # a bad key file is refused before any design
     scenario = load_scenario(args.scenario, overrides_of(args.overrides, args.controller))
     check_hil_scenario(scenario)
     from config.assembly import default_out_dir

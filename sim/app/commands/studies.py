@@ -69,9 +69,11 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     if args.workers < 0:
         raise ConfigError(f"--workers {args.workers}: expected an integer >= 0")
     if args.resume is not None:
-        if args.scenario is not None or args.samples is not None or args.disperse:
+        if (args.scenario is not None or args.samples is not None or args.disperse
+                or args.overrides or args.controller or args.seed or args.design_per_case):
             raise ConfigError("--resume DIR takes the campaign from DIR/campaign.json: give no "
-                              "scenario, --samples or --disperse")
+                              "scenario, --samples, --disperse, --set, --controller, --seed or "
+                              "--design-per-case")
         out_dir = args.resume
         spec = spec_of(out_dir)
     else:
@@ -124,7 +126,6 @@ def cmd_campaign_case(args: argparse.Namespace) -> int:
 
 def cmd_fault_campaign(args: argparse.Namespace) -> int:
     from sim.studies.fault_campaign import CAMPAIGN_FAULTS, run_campaign
-    from config.scenario import builtin_names
     from telemetry.jsonsafe import dumps
 
     scenarios = [s for s in args.scenarios.split(",") if s]

@@ -56,7 +56,7 @@ class RrdObserver:
             from replay.rerun_replay import replay_to_rrd
 
             replay_to_rrd(read_log(Path(self.ctx.outputs["mcap"]["path"])), self.path)
-        else:
+        elif self.rows:                        # a run that ended before its first cycle: no file
             write_rrd(self.path, self.layout, np.asarray(self.cycles, dtype=np.int64),
                       np.asarray(self.t_ns, dtype=np.int64), np.vstack(self.rows),
                       recording_id=config_id(config_json(self.ctx.scenario)))
