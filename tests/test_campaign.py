@@ -205,3 +205,15 @@ def test_a_killed_worker_costs_no_rows(tmp_path):
         rows = run_campaign(spec, scheduler=cluster.scheduler_address, progress=kill_once,
                             out_dir=tmp_path)
     assert rows == clean
+
+
+def test_a_journal_line_cut_by_a_crash_does_not_swallow_the_next_row(tmp_path):
+    from sim.studies.campaign import RowJournal
+
+    journal = tmp_path / "rows.jsonl"
+    journal.write_text('{"case": 0, "cost": 1.5}\n{"case": 1, "co')   # killed mid-line
+    rows = RowJournal(tmp_path)
+    assert list(rows.rows) == [0]                                   # case 1 will run again
+    rows.add({"case": 1, "cost": 2.5})
+    rows.close()
+    assert sorted(RowJournal(tmp_path).rows) == [0, 1]

@@ -193,3 +193,15 @@ def test_five_percent_loss_duplicates_and_reorders_give_the_loss_free_outcome(rl
     assert relay.stats.dropped > 0 and relay.stats.duplicated > 0 and relay.stats.reordered > 0
     assert run.retransmits > 0 and "aborted" not in out
     assert out["stats"]["repeated_frames"] > 0            # answered again, never stepped twice
+
+
+def test_a_replayed_signed_frame_is_refused_even_after_a_partial_one(rlv):
+    scenario, gains, _ = rlv
+    server = loopback_flight(scenario, gains, key=KEY)
+    truth = HilCodec(SIM_SYSTEM_ID, key=KEY)
+    x = np.array([300.0, -0.5, 10000.0, 0.17])
+    first = truth.state(0, 0, x, True, 0.0)
+    assert server.handle(first) is not None
+    server.handle(b"junk\xfd\xff")                      # a partial frame in between
+    assert server.handle(first) is None                 # the same signed bytes again: refused
+    assert server.stats()["cycles"] == 1 and server.stats()["dropped"]["bad_frame"] >= 1
