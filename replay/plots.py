@@ -1,7 +1,8 @@
 """``thetad plot LOG [LOG2 ...] --out DIR``: PNG figures like the seed's, headless (Agg).
 
 Per log: truth states and commands over time, one axis each with its name and unit (the RLV
-also altitude and flight-path angle over downrange; orbits: both bodies in 3-D), each θ-D term's
+also altitude, flight-path angle, angle of attack and its rate command over downrange, as the
+seed's Figures 3.2–3.5; orbits: both bodies in 3-D), each θ-D term's
 share of the command, and the control-step time. With several logs of the same plant: one
 figure with every run overlaid on the same axes (``overlay_states_commands.png``, e.g. θ-D and
 FSDRE), and the differences of commands and states against the first. Every series is aligned
@@ -58,16 +59,23 @@ def plot_logs(logs: list[RunLog], out_dir: Path) -> list[Path]:
                 save(fig, f"{tag}_{name}.png")
             continue
         t, states, commands = aligned_series(log)
-        if "X" in states and "h" in states:                     # RLV: the seed's Figures 3.2–3.4
-            fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-            axes[0].plot(states["X"], states["h"], label=label)
-            axes[0].set(xlabel="downrange X [ft]", ylabel="altitude h [ft]", title="altitude")
-            axes[1].plot(states["X"], np.degrees(states["gamma"]), label=label)
-            axes[1].set(xlabel="downrange X [ft]", ylabel="flight-path angle [deg]",
-                        title="flight-path angle")
-            for ax in axes:
+        if "X" in states and "h" in states:                     # RLV: the seed's Figures 3.2–3.5
+            fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
+            x_ft = states["X"]
+            panels = [(axes[0, 0], states["h"], "altitude h [ft]"),
+                      (axes[0, 1], np.degrees(states["gamma"]), "flight-path angle γ [deg]"),
+                      (axes[1, 0], np.degrees(states["alpha"]), "angle of attack α [deg]")]
+            if commands:
+                rate = next(iter(commands.values()))
+                panels.append((axes[1, 1], np.degrees(rate), "α rate command [deg/s]"))
+            for ax, values, ylabel in panels:
+                ax.plot(x_ft, values, label=label)
+                ax.set(ylabel=ylabel)
                 ax.grid(alpha=0.3)
-                ax.legend()
+                ax.legend(fontsize=7)
+            for ax in axes[1]:
+                ax.set_xlabel("downrange X [ft]")
+            fig.suptitle(f"{label}: over downrange")
             save(fig, f"{tag}_trajectory.png")
         if "chief_rx" in states:                                # orbits in 3-D (ECI, km)
             fig = plt.figure(figsize=(6, 6))
