@@ -218,8 +218,8 @@ class VehiclePlan:
 
 def vehicle_plan(scenario: Scenario) -> list[VehiclePlan]:
     """The vehicles of a run, in order: the one vehicle, or (``kind = "consensus"``) the leader
-    (uncontrolled) and the followers. The one place besides :func:`build_flight` that tells the
-    kinds apart."""
+    (uncontrolled) and the followers (with :func:`build_flight` and :mod:`sim.engine.kinds`, the
+    only places that tell the kinds apart)."""
     if scenario.cfg.kind == "consensus":
         from config.consensus import LEADER, follower_names, follower_states
 

@@ -1,5 +1,6 @@
-"""Run kinds: how a scenario's ``kind`` is run, summarized and printed (the one place that
-tells single-vehicle runs from formations).
+"""Run kinds: how a scenario's ``kind`` is run, summarized and printed. With
+:func:`config.assembly.vehicle_plan` (the vehicles) and :func:`config.assembly.build_flight`
+(the flight side), these are the only places that tell single-vehicle runs from formations.
 
 | kind | runner | summary | text |
 |---|---|---|---|

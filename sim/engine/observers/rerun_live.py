@@ -37,6 +37,9 @@ class RerunLiveObserver:
         self._stats: dict | None = None
 
     def on_cycle(self, k: int, t_ns: int, cycle: Sequence[VehicleCycle]) -> None:
+        if k % self.live.every:              # decimated: counted, and no row is built for it
+            self.live.offer(k, t_ns, None)
+            return
         c = cycle[0]
         self.live.offer(k, t_ns, row_of(c.truth_state, c.command.u, c.record.step_ns,
                                         c.x_measured, self.n_model))
