@@ -23,7 +23,6 @@ from typing import Any, Callable
 import numpy as np
 
 from fsw.budget import OVERRUN_POLICIES
-
 from fsw.errors import ConfigError
 from fsw.gains.design import ILL_CONDITIONED_POLICIES
 from fsw.laws.factory import CONTROLLERS
@@ -75,10 +74,6 @@ def _choice(options: tuple[str, ...]) -> tuple[Callable[[Any], bool], str]:
     return (lambda v: v in options), f"one of {list(options)}"
 
 
-#: The scenario keys: for each, its type, default and check (the one place defaults live).
-#: A default of None means "from the plant's defaults, or required".
-
-
 def _key(check_and_expect: tuple[Callable[[Any], bool], str] | Any, expect: str | None = None,
          default: Any = None, legacy: Any = None):
     """A :class:`ScenarioConfig` field with its check and expectation (``_key(check, expect,
@@ -97,7 +92,8 @@ def _key(check_and_expect: tuple[Callable[[Any], bool], str] | Any, expect: str 
 
 @dataclass(frozen=True)
 class ScenarioConfig:
-    """Every scenario key, typed, with its default (plain TOML values: numbers, strings,
+    """Every scenario key, typed, with its check and default: the one place defaults live (None
+    means "from the plant's defaults, or required"; values are plain TOML: numbers, strings,
     tables, lists). Built once by :func:`load_scenario` after validation; ``Scenario.cfg``."""
     scenario: str = _key(lambda v: isinstance(v, str) and bool(v), "a non-empty string", None)
     description: str = _key(lambda v: isinstance(v, str), "a string", "")

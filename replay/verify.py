@@ -39,7 +39,9 @@ class ReplayBudget(CycleBudget):
     """A budget that replays the logged per-cycle decisions instead of measuring time."""
 
     def __init__(self, budget_ns: int, planned: list[int], held: list[bool]) -> None:
-        super().__init__(budget_ns, "anytime")
+        # non-zero estimates: the flight software skips its boot-time calibration, whose plan
+        # this budget would never use (the logged plan is replayed)
+        super().__init__(budget_ns, "anytime", base_ns=1, per_term_ns=1)
         self._planned = planned
         self._held = held
         self._i = 0
