@@ -1,7 +1,7 @@
 """Logging overhead: whole-run wall time with and without the MCAP log, in one run.
 
 Runs each scenario ``--repeats`` times with and without logging (alternating), and prints the
-median wall times, the overhead ratio (goal ≤ 15 %), the file size per 1000 cycles, and the
+median wall times, the overhead ratio (goal ≤ 15 %), the logging's cost per cycle (µs), the file size per 1000 cycles, and the
 control step's median in both (it must not include serialization).
 
 Usage: python bench/bench_logging.py [--scenarios benchmark2d,rlv] [--repeats 3]
@@ -29,7 +29,7 @@ def main() -> None:
     args = parser.parse_args()
     pin_single_thread()
     print(f"{'scenario':<12} {'cycles':>6} {'wall no log s':>13} {'wall log s':>10} {'overhead':>8} "
-          f"{'kB/1000 cyc':>11} {'step med us (no log / log)':>27}")
+          f"{'log us/cyc':>10} {'kB/1000 cyc':>11} {'step med us (no log / log)':>27}")
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.scenarios.split(","):
             scenario = load_scenario(name, {})
@@ -50,7 +50,7 @@ def main() -> None:
                         size = path.stat().st_size
             w0, w1 = np.median(walls[False]), np.median(walls[True])
             print(f"{name:<12} {cycles:>6} {w0:>13.2f} {w1:>10.2f} {100 * (w1 / w0 - 1):>7.1f}% "
-                  f"{size / cycles:>11.1f} {np.median(steps[False]):>13.1f} / "
+                  f"{(w1 - w0) / cycles * 1e6:>10.1f} {size / cycles:>11.1f} {np.median(steps[False]):>13.1f} / "
                   f"{np.median(steps[True]):<11.1f}")
 
 

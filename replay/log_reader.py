@@ -23,7 +23,8 @@ class LogError(ValueError):
 
 @dataclass
 class RunLog:
-    """A run's log: metadata, attachments, and messages by topic (in file order)."""
+    """A run's log: metadata, attachments, and thetad's (JSON) messages by topic, in file order;
+    ``standard`` counts the standard Foxglove (protobuf) messages by topic."""
 
     path: Path
     metadata: dict[str, dict[str, str]]
@@ -31,6 +32,7 @@ class RunLog:
     messages: dict[str, list[dict[str, Any]]] = field(default_factory=lambda: defaultdict(list))
     schemas: dict[str, str] = field(default_factory=dict)
     versions: dict[str, str] = field(default_factory=dict)
+    standard: dict[str, int] = field(default_factory=lambda: defaultdict(int))
     complete: bool = True
     error: str = ""
 
@@ -40,8 +42,8 @@ class RunLog:
         return self.metadata.get("run", {})
 
     def count(self) -> int:
-        """Number of messages read."""
-        return sum(len(v) for v in self.messages.values())
+        """Number of messages read (thetad's and the standard Foxglove ones)."""
+        return sum(len(v) for v in self.messages.values()) + sum(self.standard.values())
 
 
 def read_log(path: str | os.PathLike[str]) -> RunLog:
@@ -73,7 +75,10 @@ def _keep(log: RunLog, schema, channel, message) -> None:
         log.schemas[channel.topic] = schema.name if schema else ""
         if schema is not None and schema.name.startswith("thetad."):
             log.versions[channel.topic] = channel.metadata.get("schema_version", "")
-    log.messages[channel.topic].append(json.loads(message.data))
+    if channel.message_encoding == "json":
+        log.messages[channel.topic].append(json.loads(message.data))
+    else:       # standard Foxglove messages (protobuf): for viewers; counted, not decoded
+        log.standard[channel.topic] += 1
 
 
 def _checked(log: RunLog) -> RunLog:

@@ -1,22 +1,42 @@
 """MCAP sink: every telemetry message to a zstd-chunked MCAP file, written off the flight path.
 
-Messages are serialized (strict JSON, :mod:`telemetry.jsonsafe`) and written by the caller's
-thread *after* the cycle's control step, never inside it. A writer thread was tried first: with
-the GIL it preempts the control step and doubled its measured median on the 2-D benchmark
-(11.5 → 25 µs), so writing happens in the cycle's slack instead. The file is flushed (the current
-chunk closed) every ``flush_every`` cycles, so a hard crash loses at most that window.
+The writer is the Foxglove SDK's (compiled; one private context per sink, so several logs can be
+written by one process). thetad's own messages are strict JSON (:mod:`telemetry.jsonsafe`) on
+``jsonschema`` channels; orbit scenarios add the standard Foxglove types (``foxglove.FrameTransforms``
+on ``/tf``, ``foxglove.PoseInFrame`` on ``/poses/<body>``), protobuf-encoded by the SDK.
+
+Messages are serialized and written by the caller's thread *after* the cycle's control step,
+never inside it. A writer thread was tried first: with the GIL it preempts the control step and
+doubled its measured median on the 2-D benchmark (11.5 → 25 µs), so writing happens in the
+cycle's slack instead. The file is flushed (the current chunk closed and written) every
+``flush_every`` cycles, so a hard crash loses at most that window; a write that fails is seen at
+the next flush at the latest, and everything up to the previous flush reads back.
+
+MCAP fields: log time = ``epoch_ns`` + the exact integer simulation time in ns; publish time =
+log time; sequence = the message's number on its channel (1, 2, …). The cycle is the ``cycle``
+field of every thetad message.
 """
 
 from __future__ import annotations
 
+import errno
 import os
+import resource
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping, Sequence
 
-from mcap.writer import CompressionType, Writer
+import foxglove
+from foxglove.channels import FrameTransformsChannel, PoseInFrameChannel
+from foxglove.mcap import MCAPWriteOptions
+from foxglove.messages import (FrameTransform, FrameTransforms, Pose, PoseInFrame, Quaternion,
+                               Timestamp, Vector3)
 
 from telemetry.jsonsafe import encode_message
 from telemetry.messages import ALL_TYPES, SCHEMA_VERSION, MessageType
+
+#: the frame every body's pose is given in (orbit scenarios)
+BODY_FRAME = "eci"
+
 
 class LogWriteError(RuntimeError):
     """Writing the log failed mid-run (disk full, file too large, I/O error). The sink closes
@@ -29,7 +49,7 @@ class McapSink:
     Parameters
     ----------
     path : path-like
-        Output file; its folder must be writable (checked at construction, before any run).
+        Output file (replaced if it exists); its folder is created.
     metadata : dict of str → dict of str
         MCAP metadata records (e.g. ``run`` = configuration, gain-table hash, version …).
     flush_every : int
@@ -44,75 +64,93 @@ class McapSink:
         self.epoch_ns = int(epoch_ns)
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh = open(self.path, "wb")
-        self._writer = Writer(self._fh, compression=CompressionType.ZSTD)
-        self._writer.start(profile="", library="thetad")
-        self._channels: dict[str, int] = {}
-        self._foreign_schemas: dict[str, int] = {}
+        self._context = foxglove.Context()
+        # zstd level 1 on this thread: deterministic, and the fastest level (the files are no larger)
+        options = MCAPWriteOptions(profile="", compression_level=1, compression_threads=0)
+        try:
+            self._writer = foxglove.open_mcap(self.path, allow_overwrite=True,
+                                              context=self._context, writer_options=options)
+        except Exception as exc:    # the SDK reports I/O failures as RuntimeError
+            raise LogWriteError(f"MCAP log '{self.path}': cannot be created ({exc})") from exc
+        self._channels: dict[str, foxglove.Channel] = {}
         for mtype in ALL_TYPES:
-            schema_id = self._writer.register_schema(mtype.name, "jsonschema", mtype.schema_json())
-            self._channels[mtype.topic] = self._writer.register_channel(
-                mtype.topic, "json", schema_id, {"schema_version": str(SCHEMA_VERSION)})
+            self._channels[mtype.topic] = foxglove.Channel(
+                mtype.topic, message_encoding="json",
+                schema=foxglove.Schema(name=mtype.name, encoding="jsonschema",
+                                       data=mtype.schema_json()),
+                metadata={"schema_version": str(SCHEMA_VERSION)}, context=self._context)
+        # the SDK's compiled channel takes (bytes, log_time): its Python wrapper only re-checks
+        # the type of what thetad has already encoded (it costs 1 µs a message)
+        self._log = {topic: channel.base.log for topic, channel in self._channels.items()}
         for name, record in metadata.items():
-            self._writer.add_metadata(name, {k: str(v) for k, v in record.items()})
+            self._writer.write_metadata(name, {k: str(v) for k, v in record.items()})
+        self._bodies: tuple[str, ...] = ()
         self.flush_every = max(1, int(flush_every))
         self.messages = 0
         self._last_flush_cycle = 0
         self._closed = False
 
-    def add_foreign_channel(self, ftype, topic: str) -> None:
-        """Register a channel with a well-known (Foxglove) schema under ``topic``."""
-        if ftype.name not in self._foreign_schemas:
-            self._foreign_schemas[ftype.name] = self._writer.register_schema(
-                ftype.name, "jsonschema", ftype.schema_json())
-        self._channels[topic] = self._writer.register_channel(
-            topic, "json", self._foreign_schemas[ftype.name])
+    # -- thetad messages -------------------------------------------------------------------------
 
-    def _failed(self, exc: OSError, cycle: int) -> LogWriteError:
-        self._closed = True
-        try:
-            self._fh.close()
-        except OSError:
-            pass
-        return LogWriteError(f"MCAP log '{self.path}': writing failed at cycle {cycle} "
-                             f"({exc.strerror or exc}); the run was stopped; the log reads back "
-                             f"up to cycle {self._last_flush_cycle} (the last flush)")
-
-    def publish_raw(self, topic: str, cycle: int, t_ns: int, payload: dict[str, Any]) -> None:
-        """Write a message on a foreign-schema channel exactly as given (no cycle/t_ns fields)."""
-        try:
-            stamp = self.epoch_ns + int(t_ns)
-            self._writer.add_message(self._channels[topic], log_time=stamp,
-                                     data=encode_message(payload), publish_time=stamp,
-                                     sequence=int(cycle))
-        except OSError as exc:
-            raise self._failed(exc, cycle) from exc
+    def publish(self, mtype: MessageType, cycle: int, t_ns: int, payload: dict[str, Any],
+                vehicle: str | None = None) -> None:
+        """Serialize and write one message (log time = ``epoch_ns + t_ns``); ``vehicle`` names
+        the vehicle in multi-vehicle runs."""
+        if self._closed:
+            raise LogWriteError(f"MCAP log '{self.path}': already closed")
+        head = {"cycle": int(cycle), "t_ns": int(t_ns)}
+        if vehicle is not None:
+            head["vehicle"] = vehicle
+        self._log[mtype.topic](encode_message({**head, **payload}), self.epoch_ns + int(t_ns))
         self.messages += 1
+        if cycle - self._last_flush_cycle >= self.flush_every:
+            self.flush(int(cycle))
+
+    # -- standard Foxglove messages (orbit scenarios) --------------------------------------------
+
+    def register_bodies(self, bodies: Sequence[str]) -> None:
+        """Add ``/tf`` (foxglove.FrameTransforms: each body's frame in ECI) and
+        ``/poses/<body>`` (foxglove.PoseInFrame) for these bodies."""
+        self._bodies = tuple(bodies)
+        self._tf = FrameTransformsChannel("/tf", context=self._context)
+        self._poses = {b: PoseInFrameChannel(f"/poses/{b}", context=self._context)
+                       for b in self._bodies}
+        self._identity = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
+
+    def publish_bodies(self, t_ns: int, positions_km: Mapping[str, Sequence[float]]) -> None:
+        """Write every registered body's ECI position (km) at simulation time ``t_ns``."""
+        stamp_ns = self.epoch_ns + int(t_ns)
+        stamp = Timestamp(sec=stamp_ns // 1_000_000_000, nsec=stamp_ns % 1_000_000_000)
+        transforms = []
+        for body in self._bodies:
+            x, y, z = positions_km[body]
+            at = Vector3(x=x, y=y, z=z)
+            transforms.append(FrameTransform(timestamp=stamp, parent_frame_id=BODY_FRAME,
+                                             child_frame_id=body, translation=at,
+                                             rotation=self._identity))
+            self._poses[body].log(PoseInFrame(timestamp=stamp, frame_id=BODY_FRAME,
+                                              pose=Pose(position=at, orientation=self._identity)),
+                                  log_time=stamp_ns)
+        self._tf.log(FrameTransforms(transforms=transforms), log_time=stamp_ns)
+        self.messages += 1 + len(self._bodies)
+
+    # -- files -----------------------------------------------------------------------------------
 
     def attach(self, name: str, data: bytes, media_type: str = "application/octet-stream") -> None:
         """Store a file (e.g. the gain table the flight software booted from) in the log."""
         try:
-            self._writer.add_attachment(create_time=0, log_time=0, name=name,
-                                        media_type=media_type, data=data)
-        except OSError as exc:
+            self._writer.attach(log_time=0, create_time=0, name=name, media_type=media_type,
+                                data=data)
+        except RuntimeError as exc:
             raise self._failed(exc, 0) from exc
 
-    def publish(self, mtype: MessageType, cycle: int, t_ns: int, payload: dict[str, Any]) -> None:
-        """Serialize and write one message (log time = ``t_ns``, sequence = ``cycle``)."""
-        if self._closed:
-            raise LogWriteError(f"MCAP log '{self.path}': already closed")
-        data = encode_message({"cycle": int(cycle), "t_ns": int(t_ns), **payload})
+    def flush(self, cycle: int) -> None:
+        """Close the current chunk and write it out (the crash window ends here)."""
         try:
-            stamp = self.epoch_ns + int(t_ns)
-            self._writer.add_message(self._channels[mtype.topic], log_time=stamp, data=data,
-                                     publish_time=stamp, sequence=int(cycle))
-            self.messages += 1
-            if cycle - self._last_flush_cycle >= self.flush_every:
-                self._writer.flush()
-                self._fh.flush()
-                self._last_flush_cycle = int(cycle)
-        except OSError as exc:
+            self._writer.flush()
+        except RuntimeError as exc:
             raise self._failed(exc, cycle) from exc
+        self._last_flush_cycle = int(cycle)
 
     def close(self) -> None:
         """Write the summary section and close the file (idempotent)."""
@@ -120,11 +158,34 @@ class McapSink:
             return
         self._closed = True
         try:
-            self._writer.finish()
-        except OSError as exc:
-            raise self._failed(exc, self._last_flush_cycle) from exc
-        finally:
+            self._writer.close()
+        except RuntimeError as exc:
+            raise self._failed(exc, self._last_flush_cycle, closing=True) from exc
+
+    def _failed(self, exc: Exception, cycle: int, closing: bool = False) -> LogWriteError:
+        self._closed = True
+        if not closing:
             try:
-                self._fh.close()
-            except OSError:
+                self._writer.close()
+            except RuntimeError:
                 pass
+        return LogWriteError(f"MCAP log '{self.path}': writing failed at cycle {cycle} "
+                             f"({_write_failure_reason(self.path, exc)}); the run was stopped; "
+                             f"the log reads back up to cycle {self._last_flush_cycle} "
+                             f"(the last flush)")
+
+
+def _write_failure_reason(path: Path, exc: Exception) -> str:
+    """Why a write failed, in words: the SDK reports only "I/O error", so the usual causes are
+    checked (the process's file-size limit, a full file system) before falling back to its text."""
+    try:
+        size = path.stat().st_size
+        soft, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
+        if soft != resource.RLIM_INFINITY and size >= soft - (1 << 16):
+            return f"{os.strerror(errno.EFBIG)}: the process's file-size limit is {soft} bytes"
+        fs = os.statvfs(path.parent)
+        if fs.f_bavail * fs.f_frsize < (1 << 20):
+            return os.strerror(errno.ENOSPC)
+    except OSError:
+        pass
+    return str(exc).removeprefix("FoxgloveError: ")

@@ -5,7 +5,8 @@ numeric fields are objects keyed by name (``u.u1``, ``state.v``) so that Foxglov
 plots them by path (``/fsw/command.u.u1``). Units are in each schema's field descriptions.
 Non-finite floats are written as ``null`` and their paths listed in ``_nonfinite``.
 
-Log time of every message = the exact integer simulation time in ns; sequence = the cycle number.
+Log time of every message = the log's epoch + the exact integer simulation time in ns; the cycle
+is each message's ``cycle`` field (the MCAP sequence counts a channel's messages).
 """
 
 from __future__ import annotations
@@ -82,38 +83,3 @@ OUTCOME = MessageType("thetad.Outcome", "/sim/outcome", "scenario outcomes and t
                       {"summary": {"type": "object"}})
 
 ALL_TYPES = (TRUTH_STATE, SENSOR_FRAME, COMMAND, THETAD_TERMS, COST, TIMING, EVENT, OUTCOME)
-
-
-@dataclass(frozen=True)
-class ForeignType:
-    """A message type whose schema is a well-known one (Foxglove), by exact name."""
-
-    name: str
-    topic: str
-    schema: dict
-
-    def schema_json(self) -> bytes:
-        return json.dumps(self.schema, sort_keys=True).encode()
-
-
-_VEC3 = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
-_QUAT = {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}
-_TIME = {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}}
-
-#: foxglove.FrameTransform: the pose of each body's frame in ECI (km), for Foxglove's 3D panel.
-FRAME_TRANSFORM = ForeignType("foxglove.FrameTransform", "/tf", {
-    "title": "foxglove.FrameTransform", "type": "object",
-    "properties": {"timestamp": _TIME, "parent_frame_id": {"type": "string"},
-                   "child_frame_id": {"type": "string"}, "translation": _VEC3, "rotation": _QUAT}})
-
-#: foxglove.PoseInFrame: each body's position in ECI (km), one topic per body.
-POSE_IN_FRAME = ForeignType("foxglove.PoseInFrame", "/poses", {
-    "title": "foxglove.PoseInFrame", "type": "object",
-    "properties": {"timestamp": _TIME, "frame_id": {"type": "string"},
-                   "pose": {"type": "object", "properties": {"position": _VEC3,
-                                                             "orientation": _QUAT}}}})
-
-
-def foxglove_time(t_ns: int) -> dict:
-    """{"sec", "nsec"} of an integer-ns time."""
-    return {"sec": int(t_ns) // 1_000_000_000, "nsec": int(t_ns) % 1_000_000_000}

@@ -18,7 +18,7 @@ def _recover(path):
     with open(path, "rb") as fh:
         try:
             for _schema, channel, message in NonSeekingReader(fh).iter_messages(log_time_order=False):
-                out.append((channel.topic, message.sequence, json.loads(message.data)))
+                out.append((channel.topic, json.loads(message.data)))
         except (McapError, struct.error):     # the reader stops at the torn record
             pass
     return out
@@ -34,11 +34,11 @@ def test_sigkill_mid_run_loses_at_most_one_flush_window(tmp_path):
         capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode == -signal.SIGKILL, proc.stderr
     messages = _recover(log)
-    cycles = sorted({seq for topic, seq, _ in messages if topic == "/fsw/command"})
+    cycles = sorted({body["cycle"] for topic, body in messages if topic == "/fsw/command"})
     assert cycles == list(range(len(cycles)))              # contiguous from cycle 0
     assert len(cycles) >= kill_at + 1 - flush               # at most one flush window lost
     assert len(cycles) <= kill_at + 1
-    assert all(body["u"]["u1"] is not None for topic, _, body in messages if topic == "/fsw/command")
+    assert all(body["u"]["u1"] is not None for topic, body in messages if topic == "/fsw/command")
 
 
 def _run_killed(tmp_path, name, kill_at=None, flush=50):
@@ -59,12 +59,12 @@ def gains(tmp_path):
 
 def _check_prefix(log, flush, kill_at=None):
     messages = _recover(log)
-    cycles = sorted({seq for topic, seq, _ in messages if topic == "/fsw/command"})
+    cycles = sorted({body["cycle"] for topic, body in messages if topic == "/fsw/command"})
     assert cycles == list(range(len(cycles)))              # contiguous from cycle 0
     if kill_at is not None:
         assert kill_at + 1 - flush <= len(cycles) <= kill_at + 1
     for topic in ("/truth/state", "/fsw/sensor", "/fsw/terms", "/fsw/timing", "/sim/cost"):
-        seqs = sorted(seq for t, seq, _ in messages if t == topic)
+        seqs = sorted(body["cycle"] for t, body in messages if t == topic)
         assert seqs == list(range(len(seqs))), topic      # every channel is a clean prefix too
     return len(cycles)
 

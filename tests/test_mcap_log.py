@@ -20,7 +20,8 @@ def _read(path):
     with open(path, "rb") as fh:
         reader = make_reader(fh)
         messages = [(ch.topic, sc.name, m.log_time, m.sequence, json.loads(m.data))
-                    for sc, ch, m in reader.iter_messages(log_time_order=False)]
+                    for sc, ch, m in reader.iter_messages(log_time_order=False)
+                    if ch.message_encoding == "json"]
     return meta, messages
 
 
@@ -34,8 +35,10 @@ def test_every_cycle_reads_back_equal(tmp_path):
                   "/sim/cost"):
         assert counts[topic] == cycles, topic
     assert counts["/sim/outcome"] == 1
-    commands = sorted((seq, t, body) for topic, _, t, seq, body in messages if topic == "/fsw/command")
-    assert [seq for seq, _, _ in commands] == list(range(cycles))
+    commands = sorted((b["cycle"], t, b) for topic, _, t, _, b in messages if topic == "/fsw/command")
+    assert [cycle for cycle, _, _ in commands] == list(range(cycles))
+    sequences = sorted(seq for topic, _, _, seq, _ in messages if topic == "/fsw/command")
+    assert sequences == list(range(1, cycles + 1))          # the channel's message count
     from config.scenario import epoch_ns
 
     origin = epoch_ns(scenario.cfg.log_epoch)                          # log time = epoch + sim time
@@ -43,7 +46,7 @@ def test_every_cycle_reads_back_equal(tmp_path):
     assert [b["t_ns"] for _, _, b in commands] == res.t_ns[:-1].tolist()
     logged_u = np.array([[b["u"]["u1"], b["u"]["u2"]] for _, _, b in commands])
     assert np.array_equal(logged_u, res.u)                               # bit for bit
-    truth = sorted((seq, b) for topic, _, _, seq, b in messages if topic == "/truth/state")
+    truth = sorted((b["cycle"], b) for topic, _, _, _, b in messages if topic == "/truth/state")
     assert np.array_equal(np.array([[b["state"]["x1"], b["state"]["x2"]] for _, b in truth]),
                           res.truth_state[:-1])
     schemas = {topic: name for topic, name, *_ in messages}
@@ -74,15 +77,30 @@ def test_the_cli_logs_by_default_and_reports_it(capsys, tmp_path):
     assert (tmp_path / "run.mcap").stat().st_size == log["bytes"]
 
 
-def test_orbit_runs_carry_foxglove_poses_and_transforms(tmp_path):
+def test_orbit_runs_carry_standard_foxglove_poses_and_transforms(tmp_path):
+    from foxglove.messages import (FrameTransform, FrameTransforms, Pose, PoseInFrame, Quaternion,
+                                   Timestamp, Vector3)
+
     scenario = load_scenario("j2formation", {"horizon": "0.05T"})
     res = run_scenario(scenario, tmp_path / "g.npz", log_path=tmp_path / "run.mcap")
-    _, messages = _read(tmp_path / "run.mcap")
-    schemas = {topic: name for topic, name, *_ in messages}
-    assert schemas["/tf"] == "foxglove.FrameTransform"
-    assert schemas["/poses/chief"] == schemas["/poses/deputy"] == "foxglove.PoseInFrame"
-    poses = [b for topic, _, _, _, b in messages if topic == "/poses/deputy"]
-    assert len(poses) == res.u.shape[0]
-    first = poses[0]["pose"]["position"]
-    i = res.truth_state_names.index("deputy_rx")
-    assert [first["x"], first["y"], first["z"]] == res.truth_state[0, i:i + 3].tolist()
+    with open(tmp_path / "run.mcap", "rb") as fh:
+        logged = [(ch.topic, sc.name, sc.encoding, ch.message_encoding, m.log_time, bytes(m.data))
+                  for sc, ch, m in make_reader(fh).iter_messages(log_time_order=False)]
+    kinds = {topic: (name, encoding, msg_enc) for topic, name, encoding, msg_enc, *_ in logged}
+    assert kinds["/tf"] == ("foxglove.FrameTransforms", "protobuf", "protobuf")
+    assert kinds["/poses/chief"] == kinds["/poses/deputy"] == ("foxglove.PoseInFrame", "protobuf",
+                                                               "protobuf")
+    poses = [(t, data) for topic, *_, t, data in logged if topic == "/poses/deputy"]
+    transforms = [data for topic, *_, data in logged if topic == "/tf"]
+    assert len(poses) == len(transforms) == res.u.shape[0]
+    # the first cycle's messages are exactly the SDK's encoding of the truth's positions (km)
+    t0, first = poses[0]
+    stamp = Timestamp(sec=t0 // 1_000_000_000, nsec=t0 % 1_000_000_000)
+    unit = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
+    at = {b: Vector3(**dict(zip("xyz", res.truth_state[0, res.truth_state_names.index(f"{b}_rx"):][:3]
+                                   .tolist()))) for b in ("chief", "deputy")}
+    assert first == PoseInFrame(timestamp=stamp, frame_id="eci",
+                                pose=Pose(position=at["deputy"], orientation=unit)).encode()
+    assert transforms[0] == FrameTransforms(transforms=[
+        FrameTransform(timestamp=stamp, parent_frame_id="eci", child_frame_id=b,
+                       translation=at[b], rotation=unit) for b in ("chief", "deputy")]).encode()

@@ -41,7 +41,8 @@ def _copy_with(src, dst, change_cycle=None, attachment=None, schema_version=None
                 channels[channel.id] = w.register_channel(channel.topic, channel.message_encoding,
                                                           schemas[schema.id], metadata)
             data = msg.data
-            if change_cycle is not None and channel.topic == "/fsw/command" and msg.sequence == change_cycle:
+            if (change_cycle is not None and channel.topic == "/fsw/command"
+                    and json.loads(data)["cycle"] == change_cycle):
                 body = json.loads(data)
                 first = next(iter(body["u"]))
                 body["u"][first] = np.nextafter(body["u"][first], np.inf)   # one ulp
@@ -161,7 +162,7 @@ def test_export_round_trips_the_numbers(capsys, tmp_path, fmt):
     assert main(["export", str(log), "--format", fmt, "--out", str(out)]) == 0
     capsys.readouterr()
     with open(log, "rb") as fh:
-        logged = sorted((m.sequence, json.loads(m.data)["u"]["u1"])
+        logged = sorted((json.loads(m.data)["cycle"], json.loads(m.data)["u"]["u1"])
                         for _, ch, m in make_reader(fh).iter_messages() if ch.topic == "/fsw/command")
     if fmt == "csv":
         import csv

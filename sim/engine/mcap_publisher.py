@@ -18,19 +18,17 @@ class CyclePublisher:
                  measurement_names: tuple[str, ...], control_names: tuple[str, ...],
                  truth_frame: str, budget_ns: int, vehicle: str | None = None) -> None:
         self.sink = sink
-        self._vehicle = {"vehicle": vehicle} if vehicle is not None else {}
+        self._vehicle = vehicle
         self._state_names = state_names
         self._truth_names = truth_names
         self._meas_names = measurement_names
         self._u_names = control_names
         self._truth_frame = truth_frame
         self._budget_ns = budget_ns
-        # orbit scenarios: every body as foxglove.PoseInFrame and foxglove.FrameTransform (ECI)
-        self._bodies = [name[:-3] for name in truth_names if name.endswith("_rx")]
+        # orbit scenarios: every body's ECI position as standard Foxglove messages (/tf, /poses)
+        self._bodies = {name[:-3]: i for i, name in enumerate(truth_names) if name.endswith("_rx")}
         if self._bodies:
-            sink.add_foreign_channel(msg.FRAME_TRANSFORM, "/tf")
-            for body in self._bodies:
-                sink.add_foreign_channel(msg.POSE_IN_FRAME, f"/poses/{body}")
+            sink.register_bodies(tuple(self._bodies))
 
     def cycle(self, k: int, t_ns: int, truth_state: np.ndarray, frame: SensorFrame,
               command: ActuatorCommand, u_applied: np.ndarray, record: CycleRecord,
@@ -40,7 +38,7 @@ class CyclePublisher:
         self.flight(k, t_ns, command, record, u_applied)
         self._publish(msg.COST, k, t_ns, {"state": state_cost, "control": control_cost})
         if self._bodies:
-            self._poses(k, t_ns, truth_state)
+            self._poses(t_ns, truth_state)
 
     def flight(self, k: int, t_ns: int, command: ActuatorCommand, record: CycleRecord,
                u_applied: np.ndarray | None = None) -> None:
@@ -63,7 +61,7 @@ class CyclePublisher:
                                   "event": record.event})
 
     def _publish(self, mtype: msg.MessageType, k: int, t_ns: int, payload: dict) -> None:
-        self.sink.publish(mtype, k, t_ns, {**self._vehicle, **payload})
+        self.sink.publish(mtype, k, t_ns, payload, self._vehicle)
 
     def observed(self, k: int, t_ns: int, truth_state: np.ndarray, frame: SensorFrame) -> None:
         """Publish the truth state and the sensor frame only (an uncontrolled vehicle)."""
@@ -78,18 +76,9 @@ class CyclePublisher:
             sensed["schedule"] = frame.schedule
         self._publish(msg.SENSOR_FRAME, k, t_ns, sensed)
 
-    def _poses(self, k: int, t_ns: int, truth_state: np.ndarray) -> None:
-        stamp = msg.foxglove_time(self.sink.epoch_ns + t_ns)   # the log's clock
-        unit = {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
-        for body in self._bodies:
-            i = self._truth_names.index(f"{body}_rx")
-            pos = dict(zip("xyz", truth_state[i:i + 3].tolist()))
-            self.sink.publish_raw("/tf", k, t_ns, {"timestamp": stamp, "parent_frame_id": "eci",
-                                                   "child_frame_id": body, "translation": pos,
-                                                   "rotation": unit})
-            self.sink.publish_raw(f"/poses/{body}", k, t_ns, {
-                "timestamp": stamp, "frame_id": "eci",
-                "pose": {"position": pos, "orientation": unit}})
+    def _poses(self, t_ns: int, truth_state: np.ndarray) -> None:
+        state = truth_state.tolist()
+        self.sink.publish_bodies(t_ns, {body: state[i:i + 3] for body, i in self._bodies.items()})
 
     def event(self, cycle: int, t_ns: int, kind: str, detail: str) -> None:
         """Publish one event (slip, degradation, mode change)."""
