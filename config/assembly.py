@@ -158,6 +158,7 @@ def run_metadata(scenario: Scenario, table: GainTable) -> dict[str, dict[str, st
                 "config": config_json(scenario),
                 "gain_table_hash": table.content_hash,
                 "gain_table_meta": json.dumps(table.meta, sort_keys=True),
+                "gain_table_grid": json.dumps(table.grid, sort_keys=True),   # in its own unit
                 "package_version": fsw.__version__, "source_revision": revision or "unknown",
                 "command_line": " ".join(sys.argv),
                 "sensor_seed": str(scenario.cfg.sensor.get("seed", 0))},

@@ -31,8 +31,9 @@ def inspect_log(log: RunLog) -> dict[str, Any]:
     summary: dict[str, Any] = {
         "log": {"path": str(log.path), "complete": log.complete, "messages": log.count(),
                 "recovered_cycles": cycles, "error": log.error or None},
-        "channels": {topic: {"schema": log.schemas.get(topic, ""), "messages": len(msgs)}
-                     for topic, msgs in sorted(log.messages.items())},
+        "channels": {topic: {"schema": log.schemas.get(topic, ""), "messages": count}
+                     for topic, count in sorted({**{t: len(m) for t, m in log.messages.items()},
+                                                 **log.standard}.items())},
         "time_range_ns": [min(times), max(times)] if times else None,
         "scenario": run.get("scenario"),
         "controller": run.get("controller"),
@@ -49,7 +50,9 @@ def inspect_log(log: RunLog) -> dict[str, Any]:
         "event_log": dict(sorted(events.items())),
         "fault_events": [{"cycle": m["cycle"], "t": m["t_ns"] / 1e9, "detail": m["detail"]}
                          for m in log.messages.get("/fsw/events", []) if m["kind"] == "fault"],
-        "gain_table": {"hash": run.get("gain_table_hash")},
+        "gain_table": {"hash": run.get("gain_table_hash"),
+                       "grid": json.loads(run["gain_table_grid"]) if "gain_table_grid" in run
+                       else None},
         "config": config,
     }
     vehicle_outcomes = {m["vehicle"]: m.get("summary", {})
@@ -81,9 +84,9 @@ def format_inspect(summary: dict[str, Any]) -> str:
              f"{_count(summary['log']['messages'], 'message')}, "
              f"{_count(summary['cycles'], 'cycle')})",
              f"run        {summary['scenario']} / {summary['controller']}, gain table "
-             f"{(summary['gain_table']['hash'] or '?')[:16]}"]
+             f"{(summary['gain_table']['hash'] or '?')[:16]}" + _grid(summary['gain_table'])]
     for topic, info in summary["channels"].items():
-        lines.append(f"  {topic:<14} {info['schema']:<22} {info['messages']:>7} "
+        lines.append(f"  {topic:<14} {info['schema']:<25} {info['messages']:>7} "
                      f"message{'' if info['messages'] == 1 else 's'}")
     t = summary["timing"]
     if t["median_us"] is not None:
@@ -102,6 +105,14 @@ def format_inspect(summary: dict[str, Any]) -> str:
     if summary["log"]["error"]:
         lines.append(f"stopped at: {summary['log']['error']}")
     return "\n".join(lines)
+
+
+def _grid(table: dict[str, Any]) -> str:
+    """", grid X = 0 … 20000 ft, step 20 ft" (logs from before the grid was recorded: "")."""
+    g = table.get("grid")
+    if not g:
+        return ""
+    return f", grid {g['variable']} = 0 … {g['end']:g} {g['unit']}, step {g['step']:g} {g['unit']}"
 
 
 def _count(n: int, noun: str) -> str:

@@ -5,8 +5,10 @@ also altitude, flight-path angle, angle of attack and its rate command over down
 seed's Figures 3.2–3.5; orbits: both bodies in 3-D), each θ-D term's
 share of the command, and the control-step time. With several logs of the same plant: one
 figure with every run overlaid on the same axes (``overlay_states_commands.png``, e.g. θ-D and
-FSDRE), and the differences of commands and states against the first. Every series is aligned
-by cycle: a cut log plots the cycles it holds.
+FSDRE), and the differences of commands and states against the first; the seed's figure sets
+across runs of one scenario (:mod:`replay.figure_sets`: the 2-D benchmark's Cases I–III side by
+side, the J2 formation's position error for each horizon). Every series is aligned by cycle: a
+cut log plots the cycles it holds.
 """
 
 from __future__ import annotations
@@ -107,6 +109,10 @@ def plot_logs(logs: list[RunLog], out_dir: Path) -> list[Path]:
             ax.set(xlabel="cycle", ylabel="µs", yscale="log", title=f"{label}: control-step time")
             ax.legend()
             save(fig, f"{tag}_timing.png")
+    from replay.figure_sets import figure_sets
+
+    for fig, name in figure_sets([lg for lg in logs if not _vehicles(lg)], plt):
+        save(fig, f"{name}.png")
     same_plant = [lg for lg in logs if not _vehicles(lg)
                   and _units(lg) and _units(lg) == _units(logs[0])]
     if len(logs) > 1 and len(same_plant) > 1:

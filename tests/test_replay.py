@@ -183,8 +183,10 @@ def test_plot_and_compare_produce_figures_and_a_table(capsys, tmp_path):
     out = tmp_path / "plots"
     assert main(["plot", str(a), str(b), "--out", str(out)]) == 0
     pngs = sorted(p.name for p in out.glob("*.png"))
-    # per log: states+commands and timing; θ-D also its terms; the overlay; one difference
-    assert len(pngs) == 2 + 1 + 2 + 1 + 1 and "diff_1_vs_0.png" in pngs
+    # per log: states+commands and timing; θ-D also its terms; the overlay; one difference;
+    # the seed's figure set of the scenario (one case, both laws)
+    assert len(pngs) == 2 + 1 + 2 + 1 + 1 + 1 and "diff_1_vs_0.png" in pngs
+    assert "seed_benchmark2d_cases.png" in pngs
     assert "overlay_states_commands.png" in pngs
     assert all((out / p).stat().st_size > 10_000 for p in pngs)
     capsys.readouterr()
@@ -206,7 +208,8 @@ def test_plots_for_the_aerospace_scenarios(capsys, tmp_path):
     expected = ([f"0_rlv_thetad_{n}.png" for n in per_log + ("trajectory",)]
                 + [f"1_rlv5_thetad_{n}.png" for n in per_log + ("trajectory",)]
                 + [f"2_j2formation_thetad_{n}.png" for n in per_log + ("orbits",)]
-                + ["diff_1_vs_0.png"])                    # rlv5 − rlv (same controls)
+                + ["diff_1_vs_0.png"]                     # rlv5 − rlv (same controls)
+                + ["seed_j2formation_position_error.png"])
     assert names == sorted(expected)
     assert all((out / n).stat().st_size > 10_000 for n in names)
 

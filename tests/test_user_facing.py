@@ -3,10 +3,12 @@ and logs cut short through verify."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from sim.app.main import EXIT_BAD_INPUT, EXIT_LOG_DAMAGED, main
@@ -226,3 +228,74 @@ def test_log_times_start_at_the_scenario_epoch(tmp_path, capsys):
         first = min(m.log_time for _, _, m in make_reader(fh).iter_messages())
     assert first == 1906502400 * 10**9                 # 2030-06-01T00:00:00Z
     assert main(["verify", str(log)]) == 0             # the flight data are unchanged
+
+
+def _logs(tmp_path, capsys, scenario, variants):
+    from replay.log_reader import read_log
+
+    logs = []
+    for i, extra in enumerate(variants):
+        out = tmp_path / f"{scenario}{i}"
+        assert main(["run", scenario, *extra, "--out-dir", str(out)]) == 0
+        logs.append(read_log(out / "run.mcap"))
+    capsys.readouterr()
+    return logs
+
+
+def test_the_seed_figure_sets_put_cases_side_by_side_with_both_laws(tmp_path, capsys):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from replay.figure_sets import benchmark2d_cases, cases, j2_position_error
+
+    logs = _logs(tmp_path, capsys, "benchmark2d", [
+        ["--set", "tf=0.2"], ["--set", "tf=0.2", "--controller", "fsdre"],
+        ["--set", "tf=0.2", "--set", "x0=[10,10]"],
+        ["--set", "tf=0.2", "--set", "x0=[10,10]", "--controller", "fsdre"]])
+    grouped = cases(logs)
+    assert [title for title, _ in grouped] == ["x0 = [1.0, -1.0]", "x0 = [10, 10]"]
+    assert [[lg.run["controller"] for lg in members] for _, members in grouped] == [
+        ["thetad", "fsdre"]] * 2
+    fig = benchmark2d_cases(logs, plt)
+    grid = np.array(fig.axes).reshape(4, 2)
+    assert [ax.get_ylabel() for ax in grid[:, 0]] == ["x1", "x2", "u1", "u2"]
+    assert [ax.get_title() for ax in grid[0]] == ["x0 = [1.0, -1.0]", "x0 = [10, 10]"]
+    assert all(len(ax.lines) == 2 for ax in fig.axes)           # θ-D and FSDRE on each axis
+    assert grid[0, 1].lines[0].get_ydata()[0] == 10.0           # Case III starts at x0
+    plt.close(fig)
+
+    j2 = _logs(tmp_path, capsys, "j2formation", [
+        ["--set", 'horizon="0.05T"'], ["--set", 'horizon="0.05T"', "--controller", "fsdre"],
+        ["--set", 'horizon="0.1T"']])
+    fig = j2_position_error(j2, plt)
+    assert [ax.get_title().split(",")[0] for ax in fig.axes] == ["horizon = 0.05T",
+                                                                 "horizon = 0.1T"]
+    assert [len(ax.lines) for ax in fig.axes] == [2, 1]
+    ax = fig.axes[1]
+    assert ax.get_yscale() == "log" and ax.get_ylabel() == "position error ‖ρ − ρ_d‖ [m]"
+    final = j2[2].messages["/sim/outcome"][0]["summary"]["tracking"]
+    t, err = ax.lines[0].get_data()
+    assert t[-1] == final["t_s"] and err[-1] == final["position_error_m"]   # the truth's at tf
+    assert 1e3 < err[0] < 1e5                                   # the initial offset, m
+    plt.close(fig)
+    # `thetad plot` writes both sets from the same logs
+    paths = [str(lg.path) for lg in logs + j2]
+    assert main(["plot", *paths, "--out", str(tmp_path / "figs")]) == 0
+    for name in ("seed_benchmark2d_cases.png", "seed_j2formation_position_error.png"):
+        assert (tmp_path / "figs" / name).stat().st_size > 20_000
+
+
+def test_the_rlv_gain_grid_is_named_in_feet_not_nanoseconds(tmp_path, capsys):
+    gains = tmp_path / "g.npz"
+    assert main(["design", "rlv", "--out", str(gains)]) == 0
+    assert "1000 cycles over X = 0 … 20000 ft, step 20 ft" in capsys.readouterr().out
+    assert main(["run", "rlv", "--set", "t_max=1.0", "--gains", str(gains),
+                 "--out-dir", str(tmp_path / "r")]) == 0
+    capsys.readouterr()
+    assert main(["inspect", str(tmp_path / "r" / "run.mcap"), "--json"]) == 0
+    grid = json.loads(capsys.readouterr().out)["gain_table"]["grid"]
+    assert grid == {"variable": "X", "unit": "ft", "step": 20.0, "end": 20000.0, "cycles": 1000}
+    assert main(["inspect", str(tmp_path / "r" / "run.mcap")]) == 0
+    assert "grid X = 0 … 20000 ft, step 20 ft" in capsys.readouterr().out

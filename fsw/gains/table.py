@@ -93,6 +93,22 @@ class GainTable:
         return int(self.meta["tf_ns"])
 
     @property
+    def grid(self) -> dict:
+        """The grid in the schedule's own variable and unit: ``variable``, ``unit``, ``step``,
+        ``end`` and ``cycles`` (the RLV: X in ft, step 20, end 20000). ``dt_ns`` and ``tf_ns``
+        hold the same grid as integers in 1e-9 of that unit (ns for time-scheduled plants; the
+        names stay for the file format)."""
+        schedule = self.meta.get("schedule", {"variable": "t", "unit": "s"})
+        return {"variable": schedule["variable"], "unit": schedule["unit"],
+                "step": self.dt_ns * 1e-9, "end": self.tf_ns * 1e-9, "cycles": self.cycles}
+
+    def describe_grid(self) -> str:
+        """The grid in words: "1000 cycles over X = 0 … 20000 ft, step 20 ft"."""
+        g = self.grid
+        return (f"{g['cycles']} cycles over {g['variable']} = 0 … {g['end']:g} {g['unit']}, "
+                f"step {g['step']:g} {g['unit']}")
+
+    @property
     def n_terms(self) -> int:
         """Number of series terms the table was designed for (T0 included)."""
         return int(self.meta["n_terms"])

@@ -62,7 +62,7 @@ def cmd_design(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, overrides_of(args.overrides))
     table = design_for(scenario)
     save(table, args.out)
-    print(f"{args.out}: {table.cycles} cycles, {table.meta['unusable_cycles']} unusable, "
+    print(f"{args.out}: {table.describe_grid()}, {table.meta['unusable_cycles']} unusable, "
           f"hash {table.content_hash}")
     return EXIT_OK
 
