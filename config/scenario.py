@@ -26,7 +26,8 @@ from fsw.budget import OVERRUN_POLICIES
 from fsw.errors import ConfigError
 from fsw.gains.design import ILL_CONDITIONED_POLICIES
 from fsw.laws.factory import CONTROLLERS
-from fsw.laws.thetad import GUARD_MEASURES, GUARD_POLICIES, KERNELS, UNUSABLE_POLICIES
+from fsw.laws.thetad import (GUARD_MEASURES, GUARD_POLICIES, KERNELS, TIME_TO_GO,
+                              UNUSABLE_POLICIES)
 from fsw.plant import Plant, validate_plant_class
 
 NS_PER_S = 1_000_000_000
@@ -119,6 +120,7 @@ class ScenarioConfig:
     guard_measure: str = _key(_choice(GUARD_MEASURES), default="matrix")
     unusable: str = _key(_choice(UNUSABLE_POLICIES), default="t0_only")
     kernel: str = _key(_choice(KERNELS), default="numba")
+    time_to_go: str = _key(_choice(TIME_TO_GO), default="exact", legacy="row")
     truth_kernel: str = _key(_choice(("numba", "numpy")), default="numba", legacy="numpy")
     model_kernel: str = _key(_choice(("numba", "numpy")), default="numba", legacy="numpy")
     d_terms: bool = _key(lambda v: isinstance(v, bool), "true or false", False)

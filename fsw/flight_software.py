@@ -66,6 +66,7 @@ class FlightSoftware:
         self.controller = controller
         self.law = law if law is not None else make_law(controller, plant, table, settings)
         self.budget = budget
+        self._exact_togo = getattr(settings, "time_to_go", "exact") == "exact"
         self._warm_up()
         self._cycle = 0
         self._last_u = np.zeros(plant.m)
@@ -127,6 +128,12 @@ class FlightSoftware:
             k = int(round(frame.schedule * 1e9 / dt))
         return min(max(k, 0), self.table.cycles - 1)
 
+    def schedule_position_ns(self, frame: SensorFrame) -> int:
+        """The frame's exact position on the gain grid, in the grid's integer units (ns of time,
+        or 1e-9 of the schedule variable's unit: the RLV's downrange in nano-ft), in [0, tf]."""
+        s = int(frame.t_ns) if frame.schedule is None else int(round(frame.schedule * 1e9))
+        return min(max(s, 0), self.table.tf_ns)
+
     def frame_event(self, frame: SensorFrame) -> str:
         """What the flight software makes of a frame before running the law: ``none`` (usable),
         ``invalid_input`` (flagged invalid, or a non-finite value), ``stale_input`` (its time is
@@ -166,7 +173,8 @@ class FlightSoftware:
             self._last_frame_ns = int(frame.t_ns)
             planned = n_terms if self.budget is None else self.budget.plan_terms(n_terms)
             x = self.plant.prepare(frame)
-            step = self.law.step(k, x, max_terms=planned, feedback=feedback)
+            s_ns = self.schedule_position_ns(frame) if self._exact_togo else None
+            step = self.law.step(k, x, max_terms=planned, feedback=feedback, s_ns=s_ns)
             u_ff = self.plant.feedforward()
             if u_ff is not None:                     # u = Σ contributions + feed-forward
                 step = step._replace(u=step.u + u_ff)

@@ -27,7 +27,7 @@ class SlowLaw:
     def reset(self):
         pass
 
-    def step(self, k, x, max_terms=None, feedback=None):
+    def step(self, k, x, max_terms=None, feedback=None, s_ns=None):
         used = self.n_terms if max_terms is None else max_terms
         self.calls.append(used)
         time.sleep(self.term_s * used)

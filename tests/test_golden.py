@@ -5,7 +5,10 @@ the same settings must print the same numbers (costs, final states, commands, gu
 counts, modes, outcomes): to the bit with the readable truth and flight model
 (``truth_kernel = model_kernel = "numpy"``, the paths the logs were recorded with), and to
 rounding (relative 1e-9, or 1e-9 absolute) with the compiled ones, the default. Logs recorded
-before those keys existed replay with their legacy values (``numpy``). See tests/data/golden/record.py for how they were made.
+before those keys existed replay with their legacy values (``numpy``; ``time_to_go = "row"``, the
+nearest row's time-to-go, which the runs here set too: the default since is the exact one, which
+changes the RLV's numbers on purpose, tests/test_time_to_go.py). See tests/data/golden/record.py
+for how they were made.
 """
 
 from __future__ import annotations
@@ -41,7 +44,8 @@ def _numbers(name, tmp_path, capsys, kernel):
 
     scenario, sets = RUNS[name]
     args = ["run", scenario, "--json", "--no-log", "--out-dir", str(tmp_path),
-            "--set", f'truth_kernel="{kernel}"', "--set", f'model_kernel="{kernel}"']
+            "--set", f'truth_kernel="{kernel}"', "--set", f'model_kernel="{kernel}"',
+            "--set", 'time_to_go="row"']              # the time-to-go they were recorded with
     for s in sets:
         args += ["--set", s]
     assert main(args) == 0

@@ -47,10 +47,12 @@ class ControlLaw(Protocol):
     n_terms: int
 
     def step(self, k: int, x: np.ndarray, max_terms: int | None = None,
-             feedback: np.ndarray | None = None) -> StepResult:
-        """Command for cycle ``k`` (0 ≤ k < N) at the measured state ``x`` (n,), evaluating at
-        most ``max_terms`` series terms (an anytime budget; laws with one term ignore it). The
-        gain, evaluated at ``x``, multiplies ``feedback`` (default ``x``)."""
+             feedback: np.ndarray | None = None, s_ns: int | None = None) -> StepResult:
+        """Command for cycle ``k`` (0 ≤ k < N, the nearest gain row) at the measured state ``x``
+        (n,), evaluating at most ``max_terms`` series terms (an anytime budget; laws with one
+        term ignore it). The gain, evaluated at ``x``, multiplies ``feedback`` (default ``x``).
+        ``s_ns`` is the exact position on the grid (0 ≤ s_ns ≤ tf_ns, grid units) where the
+        time-to-go is taken; default the row's grid point k·dt."""
         ...
 
     def reset(self) -> None:

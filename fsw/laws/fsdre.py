@@ -34,11 +34,13 @@ class FsdreLaw:
         self._last_u = np.zeros(self.plant.m)
 
     def step(self, k: int, x: np.ndarray, max_terms: int | None = None,
-             feedback: np.ndarray | None = None) -> StepResult:
+             feedback: np.ndarray | None = None, s_ns: int | None = None) -> StepResult:
         """FSDRE command at cycle ``k`` and state ``x`` (``max_terms`` is ignored: one term);
-        the gain P(x) multiplies ``feedback`` (default ``x``)."""
+        the gain P(x) multiplies ``feedback`` (default ``x``). Time-to-go τ = tf − s, s the
+        exact position ``s_ns`` when given, else row k's grid point."""
         tab = self.table.arrays
-        tau_s = (self.table.tf_ns - int(tab["t_ns"][k])) * 1e-9
+        at_ns = int(tab["t_ns"][k]) if s_ns is None else int(s_ns)
+        tau_s = (self.table.tf_ns - at_ns) * 1e-9
         a = self.plant.A(x)
         b = self.plant.B(x)
         norms = np.zeros(1)

@@ -40,6 +40,10 @@ GUARD_POLICIES = ("truncate", "hold", "off")
 GUARD_MEASURES = ("matrix", "control")
 UNUSABLE_POLICIES = ("t0_only", "hold_gain")
 KERNELS = ("numba", "numpy")
+#: Where between gain rows the law takes its time-to-go (docs/method.md, "Time-to-go"): at the
+#: frame's exact schedule position ("exact", default), or at the nearest row's grid point ("row",
+#: the behaviour before; what logs recorded without the key replay with).
+TIME_TO_GO = ("exact", "row")
 
 
 @dataclass(frozen=True)
@@ -62,6 +66,10 @@ class ThetaDSettings:
     unusable : str
         On cycles the gain table marks unusable: "t0_only" (T0 alone, default) or "hold_gain"
         (the total gain Σ θⁿ Tn of the last cycle that used the full series, applied to B(x), x).
+    time_to_go : str
+        "exact" (default): the law's time-to-go is the frame's exact remaining horizon (θ-D: T0
+        at that point of the Riccati solution, FSDRE: τ = tf − s); "row": the nearest gain row's.
+        Either way the series terms use the nearest row's Lyapunov factor.
     """
 
     n_terms: int = 3
@@ -70,6 +78,7 @@ class ThetaDSettings:
     kernel: str = "numba"
     guard_measure: str = "matrix"
     unusable: str = "t0_only"
+    time_to_go: str = "exact"
 
     def validate(self, table_terms: int) -> None:
         """Raise :class:`ConfigError` naming the bad setting."""
@@ -88,6 +97,9 @@ class ThetaDSettings:
         if self.guard_measure not in GUARD_MEASURES:
             raise ConfigError(f"key 'guard_measure': {self.guard_measure!r}, expected one of "
                               f"{list(GUARD_MEASURES)}")
+        if self.time_to_go not in TIME_TO_GO:
+            raise ConfigError(f"key 'time_to_go': {self.time_to_go!r}, expected one of "
+                              f"{list(TIME_TO_GO)}")
         if self.guard not in GUARD_POLICIES:
             raise ConfigError(f"key 'guard': {self.guard!r}, expected one of {list(GUARD_POLICIES)}")
 
@@ -137,15 +149,22 @@ class ThetaDLaw:
             self._contrib = self._out[:, :m]
             self._norms = self._out[:, m]
             self._series = self._series_numba
+            self._t0_from_row = thetad_kernel.t0_from_row
         else:
             self._series = self._series_numpy
+        self._t0_here = np.zeros((n, n))                # T0 between rows (time-to-go "exact")
+        self._t0_work = np.zeros((6, n, n))
+        self._q = np.ascontiguousarray(tab["q"])
+        self._t0_rows = tab["T0"]
+        self._dt_ns, self._cycles = table.dt_ns, table.cycles
+        self._row_substep = table.dt_ns * 1e-9 / ROW_SUBSTEPS
 
     def reset(self) -> None:
         self._held = None
         self._last_good = None
 
     def step(self, k: int, x: np.ndarray, max_terms: int | None = None,
-             feedback: np.ndarray | None = None) -> StepResult:
+             feedback: np.ndarray | None = None, s_ns: int | None = None) -> StepResult:
         """θ-D command at cycle ``k`` and state ``x``.
 
         Parameters
@@ -159,6 +178,9 @@ class ThetaDLaw:
         feedback : (n,) array, optional
             The vector the gain multiplies (default ``x``): u = −R⁻¹B(x)ᵀ Σ θⁿTn(x) · feedback,
             e.g. a follower's consensus error (seed eq. 4.7).
+        s_ns : int, optional
+            Exact grid position of the time-to-go (grid units, 0 … tf_ns): T0 is taken there
+            (:meth:`t0_at`); default row k's grid point. The other terms use row k.
         """
         b = self.plant.B(x)
         y = x if feedback is None else feedback
@@ -168,7 +190,7 @@ class ThetaDLaw:
         if hold_gain and self._last_good is not None and not self._tab["usable"][k]:
             return self._apply_gain(self._last_good, b, y, GUARD_UNUSABLE_HELD)
         n_req = self.n_terms if max_terms is None else max(1, min(self.n_terms, max_terms))
-        used, guard = self._series(k, x, y, b, n_req)
+        used, guard = self._series(k, self.t0_at(k, s_ns), x, y, b, n_req)
         if guard == GUARD_TRUNCATED and self.settings.guard == "hold":
             self._held = self._total_gain(used)
             guard = GUARD_HELD
@@ -180,6 +202,25 @@ class ThetaDLaw:
             u += contributions[i]
         return StepResult(u, contributions, used, self._norms.copy(), guard)
 
+    def t0_at(self, k: int, s_ns: int | None) -> np.ndarray:
+        """T0 at grid position ``s_ns``: row k's when None or on a grid point; between rows, the
+        Riccati equation carried from the nearest row (:func:`t0_from_row`, RK4 in substeps of
+        at most 1/ROW_SUBSTEPS of a row; the compiled twin when ``kernel = "numba"``)."""
+        t0 = self._t0_rows
+        if s_ns is None:
+            return t0[k]
+        dt = self._dt_ns
+        row = min((s_ns + dt // 2) // dt, self._cycles)    # the nearest row, tf included
+        rest_ns = s_ns - row * dt
+        if rest_ns == 0:
+            return t0[row]
+        ds, h_max = rest_ns * 1e-9, self._row_substep
+        if self.settings.kernel == "numba":
+            self._t0_from_row(t0[row], ds, h_max, self._a0, self._g0_weight, self._q,
+                              self._t0_here, self._t0_work)
+            return self._t0_here
+        return t0_from_row(t0[row], ds, h_max, self._a0, self._g0_weight, self._q)
+
     def _total_gain(self, used: int) -> np.ndarray:
         """Σ θⁿ Tn over the first ``used`` terms of the last evaluation."""
         return np.einsum("i,ijk->jk", self._theta_pow[:used], self._terms[:used])
@@ -190,11 +231,11 @@ class ThetaDLaw:
         contributions[0] = -(self._r_inv @ (b.T @ (gain @ y)))
         return StepResult(contributions[0].copy(), contributions, 1, np.zeros(self.n_terms), guard)
 
-    def _series_numba(self, k: int, x: np.ndarray, y: np.ndarray, b: np.ndarray,
-                      n_req: int) -> tuple[int, str]:
+    def _series_numba(self, k: int, t0: np.ndarray, x: np.ndarray, y: np.ndarray,
+                      b: np.ndarray, n_req: int) -> tuple[int, str]:
         a_x = self.plant.A(x) if n_req > 1 else self._a0
         lyap, cyc, mats = self._packed
-        used, code = self._kernel(k, x, y, a_x, b, self._tab["T0"], lyap, cyc, mats,
+        used, code = self._kernel(k, x, y, a_x, b, t0, lyap, cyc, mats,
                                   self.settings.theta, self._theta_pow, n_req,
                                   self._guard_mode, self._terms, self._out,
                                   self._work, self._cwork)
@@ -206,8 +247,8 @@ class ThetaDLaw:
             return float(np.linalg.norm(contribution))
         return float(np.linalg.norm(scaled_term))
 
-    def _series_numpy(self, k: int, x: np.ndarray, y: np.ndarray, b: np.ndarray,
-                      n_req: int) -> tuple[int, str]:
+    def _series_numpy(self, k: int, t0: np.ndarray, x: np.ndarray, y: np.ndarray,
+                      b: np.ndarray, n_req: int) -> tuple[int, str]:
         """Reference evaluation of the series (docs/method.md, term by term)."""
         tab = self._tab
         theta = self.settings.theta
@@ -215,7 +256,7 @@ class ThetaDLaw:
         norms[:] = 0.0
         contributions[:] = 0.0
         rb = self._r_inv @ b.T                       # R⁻¹ B(x)ᵀ, (m, n)
-        terms[0] = tab["T0"][k]
+        terms[0] = t0
         contributions[0] = -(rb @ (terms[0] @ y))
         norms[0] = self._measure(terms[0], contributions[0])
         guard = GUARD_NONE
@@ -248,6 +289,35 @@ class ThetaDLaw:
 
 
 _GUARD_OF_CODE = {0: GUARD_NONE, 1: GUARD_TRUNCATED, 2: GUARD_UNUSABLE}
+
+
+#: RK4 substeps per gain row when T0 is carried from a row to the exact time-to-go (so at most
+#: ROW_SUBSTEPS // 2 of them: the nearest row is at most half a row away). On the RLV, 4 gives
+#: T0 to ≤ 5e-5 relative in the last rows (where it changes by 15–35 % a row) and ≤ 1e-9 before
+#: them, for ~2 µs a cycle; 8 gives ≤ 3e-6 for ~4 µs.
+ROW_SUBSTEPS = 4
+
+
+def dre_slope(p: np.ndarray, a0: np.ndarray, g0_weight: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """dT0/ds = −(P A0 + A0ᵀ P − P G0 P + Q): the design's Riccati equation (seed 2.19), s the
+    schedule variable (s, or the RLV's ft)."""
+    return -(p @ a0 + a0.T @ p - p @ g0_weight @ p + q)
+
+
+def t0_from_row(p: np.ndarray, ds: float, h_max: float, a0: np.ndarray, g0_weight: np.ndarray,
+                q: np.ndarray) -> np.ndarray:
+    """T0 a distance ``ds`` (schedule units, either sign) from a grid row where it is ``p``: the
+    Riccati equation integrated by classical RK4 in ceil(|ds| / h_max) equal substeps (reference
+    path; :func:`fsw.laws.thetad_kernel.t0_from_row`)."""
+    steps = max(1, int(np.ceil(abs(ds) / h_max)))
+    h = ds / steps
+    for _ in range(steps):
+        k1 = dre_slope(p, a0, g0_weight, q)
+        k2 = dre_slope(p + 0.5 * h * k1, a0, g0_weight, q)
+        k3 = dre_slope(p + 0.5 * h * k2, a0, g0_weight, q)
+        k4 = dre_slope(p + h * k3, a0, g0_weight, q)
+        p = p + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return p
 
 
 def series_rhs(terms: np.ndarray, i: int, d_a: np.ndarray, g0_weight: np.ndarray,

@@ -139,9 +139,11 @@ def make_buffers(n: int, n_terms: int, m: int) -> tuple[np.ndarray, np.ndarray, 
 
 
 @njit(cache=True, fastmath=False)
-def thetad_series(k, x, y, a_x, b_x, t0_all, lyap, cyc, mats, theta, theta_pow, n_req,
+def thetad_series(k, x, y, a_x, b_x, t0, lyap, cyc, mats, theta, theta_pow, n_req,
                   guard_mode, terms, out, work, cwork):
-    """Evaluate the θ-D series at cycle k (arrays as :func:`pack_table`, :func:`make_buffers`).
+    """Evaluate the θ-D series at cycle k (arrays as :func:`pack_table`, :func:`make_buffers`),
+    with ``t0`` (n, n) the Riccati term at the time-to-go (row k's, or between rows:
+    :func:`t0_hermite`).
 
     The terms are evaluated at the state ``x``; the gain multiplies ``y`` (= x for a regulator,
     a consensus error for cooperative control): the shares of u are −R⁻¹B(x)ᵀ θⁱ Ti y.
@@ -174,7 +176,6 @@ def thetad_series(k, x, y, a_x, b_x, t0_all, lyap, cyc, mats, theta, theta_pow, 
     for i in range(out.shape[0]):
         for j in range(mdim + 1):
             out[i, j] = 0.0
-    t0 = t0_all[k]
     for i in range(n):
         for j in range(n):
             terms[0, i, j] = t0[i, j]
@@ -241,3 +242,53 @@ def thetad_series(k, x, y, a_x, b_x, t0_all, lyap, cyc, mats, theta, theta_pow, 
             break
         used = t + 1
     return used, code
+
+
+@njit(cache=True, fastmath=False)
+def _dre_slope(p, a0, g0w, q, out, tmp):
+    """out = dT0/ds = −(P A0 + A0ᵀ P − P G0 P + Q) (the design's Riccati equation)."""
+    n = p.shape[0]
+    for i in range(n):                          # tmp = G0 P
+        for j in range(n):
+            s = 0.0
+            for l in range(n):
+                s += g0w[i, l] * p[l, j]
+            tmp[i, j] = s
+    for i in range(n):
+        for j in range(n):
+            s = q[i, j]
+            for l in range(n):
+                s += p[i, l] * a0[l, j] + a0[l, i] * p[l, j] - p[i, l] * tmp[l, j]
+            out[i, j] = -s
+
+
+@njit(cache=True, fastmath=False)
+def t0_from_row(p_row, ds, h_max, a0, g0w, q, out, work):
+    """T0 a distance ``ds`` from a grid row where it is ``p_row``: classical RK4 on the Riccati
+    equation in ceil(|ds| / h_max) equal substeps, as :func:`fsw.laws.thetad.t0_from_row`.
+    ``work``: (6, n, n) scratch. No allocation."""
+    n = out.shape[0]
+    steps = max(1, int(np.ceil(abs(ds) / h_max)))
+    h = ds / steps
+    k1, k2, k3, k4, stage, tmp = work[0], work[1], work[2], work[3], work[4], work[5]
+    for i in range(n):
+        for j in range(n):
+            out[i, j] = p_row[i, j]
+    for _ in range(steps):
+        _dre_slope(out, a0, g0w, q, k1, tmp)
+        for i in range(n):
+            for j in range(n):
+                stage[i, j] = out[i, j] + 0.5 * h * k1[i, j]
+        _dre_slope(stage, a0, g0w, q, k2, tmp)
+        for i in range(n):
+            for j in range(n):
+                stage[i, j] = out[i, j] + 0.5 * h * k2[i, j]
+        _dre_slope(stage, a0, g0w, q, k3, tmp)
+        for i in range(n):
+            for j in range(n):
+                stage[i, j] = out[i, j] + h * k3[i, j]
+        _dre_slope(stage, a0, g0w, q, k4, tmp)
+        for i in range(n):
+            for j in range(n):
+                out[i, j] = out[i, j] + (h / 6.0) * (k1[i, j] + 2.0 * k2[i, j] + 2.0 * k3[i, j]
+                                                     + k4[i, j])

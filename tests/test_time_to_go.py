@@ -1,0 +1,92 @@
+"""The time-to-go between gain rows (docs/method.md, "Time-to-go"; issue: RLV terminal chatter).
+
+The RLV's table has a row every 20 ft of downrange and the 50 Hz loop flies ~5.5 ft a cycle, so a
+frame lies between rows. Taking the nearest row's time-to-go (``time_to_go = "row"``, the old
+behaviour) gives a gain designed for up to 10 ft more or less horizon than is left; near X_f,
+where the Riccati solution changes fastest, that error flips the α̇ command's sign cycle after
+cycle. The exact time-to-go (``"exact"``, default) removes it for both laws.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from config.assembly import settings_of
+from config.scenario import load_scenario
+from fsw.gains import table as gain_table
+from fsw.laws.thetad import ROW_SUBSTEPS, ThetaDLaw, t0_from_row
+from sim.engine.run import design_for, run_scenario
+
+
+def _terminal(res, seconds=3.0):
+    """(max |α̇| rad/s, sign changes of α̇) over the run's last ``seconds``."""
+    u = res.u[:, 0]
+    t = res.t_ns[:-1] * 1e-9
+    tail = u[t >= t[-1] - seconds]
+    signs = np.sign(tail[tail != 0.0])
+    return float(np.max(np.abs(tail))), int(np.count_nonzero(np.diff(signs)))
+
+
+@pytest.fixture(scope="module")
+def rlv_gains(tmp_path_factory):
+    path = tmp_path_factory.mktemp("ttg") / "rlv.npz"
+    gain_table.save(design_for(load_scenario("rlv", {})), path)
+    return path
+
+
+@pytest.mark.parametrize("rate", [50, 10])
+def test_the_exact_time_to_go_removes_the_terminal_chatter_of_both_laws(rlv_gains, rate):
+    runs = {(law, ttg): run_scenario(load_scenario("rlv", {"controller": law, "rate": rate,
+                                                           "time_to_go": ttg}),
+                                     rlv_gains, design=False)
+            for law in ("thetad", "fsdre") for ttg in ("exact", "row")}
+    for res in runs.values():
+        assert res.outcome["touchdown"]["ok"]
+    fsdre_peak, fsdre_flips = _terminal(runs["fsdre", "exact"])
+    assert fsdre_peak <= 0.05 and fsdre_flips <= 2            # was 0.5–0.6 rad/s, 6–29 flips
+    thetad_peak, thetad_flips = _terminal(runs["thetad", "exact"])
+    assert thetad_flips <= 2 and thetad_peak < 1.0            # was 1.0–1.4 rad/s, 8–25 flips
+    # the cause: the same runs with the nearest row's time-to-go chatter
+    assert _terminal(runs["fsdre", "row"])[1] > 5 and _terminal(runs["fsdre", "row"])[0] > 0.3
+    assert _terminal(runs["thetad", "row"])[1] > 5
+
+
+def test_t0_between_rows_is_the_riccati_solution_there():
+    """Between two rows T0 matches the Riccati solution of a table designed on a grid twice as
+    fine (its odd rows, DOP853): ≤ 1e-9 relative away from X_f, ≤ 1e-4 in the last rows where T0
+    changes by 15–35 % a row; on a row it is that row itself; the compiled twin agrees with the
+    readable one."""
+    coarse = design_for(load_scenario("rlv", {}))
+    fine = design_for(load_scenario("rlv", {"dt": 10.0}))
+    t0c, t0f = coarse.arrays["T0"], fine.arrays["T0"]
+    a0, q = coarse.arrays["a0"], coarse.arrays["q"]
+    g0w = coarse.arrays["g0"] @ coarse.arrays["r_inv"] @ coarse.arrays["g0"].T
+
+    def error(k):
+        mid = t0_from_row(t0c[k], 10.0, 20.0 / ROW_SUBSTEPS, a0, g0w, q)
+        return np.linalg.norm(mid - t0f[2 * k + 1]) / np.linalg.norm(t0f[2 * k + 1])
+    assert max(error(k) for k in (0, 500, 900)) < 1e-9
+    assert max(error(k) for k in (990, 995, 998, 999)) < 1e-4        # 999: the last 20 ft
+    plant = load_scenario("rlv", {}).plant
+    laws = {kernel: ThetaDLaw(plant, coarse, settings_of(load_scenario("rlv", {"kernel": kernel})))
+            for kernel in ("numba", "numpy")}
+    for law in laws.values():
+        on_row, at_end = law.t0_at(3, 3 * coarse.dt_ns), law.t0_at(999, coarse.tf_ns)
+        assert np.shares_memory(on_row, t0c) and np.array_equal(on_row, t0c[3])   # the row
+        assert np.array_equal(at_end, t0c[1000])                                # X_f: S_f
+    for s in (998 * coarse.dt_ns + coarse.dt_ns // 3, 999 * coarse.dt_ns + 2 * coarse.dt_ns // 3):
+        compiled, readable = (laws[k].t0_at(998, s).copy() for k in ("numba", "numpy"))
+        assert np.allclose(compiled, readable, rtol=1e-13, atol=0.0)
+        assert not np.array_equal(compiled, t0c[998])
+
+
+def test_time_scheduled_runs_are_unchanged_by_the_key(tmp_path):
+    """On a time-scheduled plant the frames fall on the rows: both settings give the same bits."""
+    gains = tmp_path / "g.npz"
+    a = run_scenario(load_scenario("benchmark2d", {"tf": 0.5}), gains)
+    b = run_scenario(load_scenario("benchmark2d", {"tf": 0.5, "time_to_go": "row"}), gains,
+                     design=False)
+    assert np.array_equal(a.u, b.u)
