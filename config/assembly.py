@@ -63,7 +63,26 @@ def design_inputs_of(scenario: Scenario, x0: np.ndarray) -> DesignInputs:
         n_terms=scenario.cfg.n_terms, d_terms=scenario.cfg.d_terms, d_k=scenario.cfg.d_k,
         d_l=float(scenario.cfg.d_l), cond_max=float(scenario.cfg.cond_max),
         kappa_max=float(scenario.cfg.kappa_max), ill_conditioned=scenario.cfg.ill_conditioned,
-        schedule=tuple(plant.schedule))
+        schedule=tuple(plant.schedule), form=form_of(scenario))
+
+
+def form_of(scenario: Scenario) -> str:
+    """The gain table's form: "discrete" (``discrete = true``) or "continuous".
+
+    Raises
+    ------
+    ConfigError
+        For ``discrete = true`` on a plant scheduled on something other than time (the RLV):
+        its table's rows are 20 ft of downrange, not one flight cycle, so one row is not one
+        held sample; not supported yet."""
+    if not scenario.cfg.discrete:
+        return "continuous"
+    variable = scenario.plant.schedule[0]
+    if variable != "t":
+        raise ConfigError(f"key 'discrete': true is not supported yet for plants scheduled on "
+                          f"'{variable}' (the table's rows are not flight cycles); use "
+                          f"discrete=false")
+    return "discrete"
 
 
 def flight_period_ns(scenario: Scenario) -> int:

@@ -121,6 +121,8 @@ class ScenarioConfig:
     unusable: str = _key(_choice(UNUSABLE_POLICIES), default="t0_only")
     kernel: str = _key(_choice(KERNELS), default="numba")
     time_to_go: str = _key(_choice(TIME_TO_GO), default="exact", legacy="row")
+    discrete: bool = _key(lambda v: isinstance(v, bool), "true or false (true: both laws designed "
+                          "for the plant sampled at the flight rate)", False)
     truth_kernel: str = _key(_choice(("numba", "numpy")), default="numba", legacy="numpy")
     model_kernel: str = _key(_choice(("numba", "numpy")), default="numba", legacy="numpy")
     d_terms: bool = _key(lambda v: isinstance(v, bool), "true or false", False)

@@ -44,7 +44,7 @@ def test_roundtrip_keeps_every_bit(tmp_path):
     path = gain_table.save(table, tmp_path / "g.npz")
     loaded = gain_table.load(path)
     assert loaded.content_hash == table.content_hash
-    for name in gain_table.ARRAY_NAMES:
+    for name in gain_table.array_names(table.meta):
         assert np.array_equal(loaded.arrays[name], table.arrays[name]), name
     assert loaded.meta == table.meta
 

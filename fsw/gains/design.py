@@ -52,6 +52,9 @@ class DesignInputs:
         Conditioning limits of the per-cycle Lyapunov factorization.
     ill_conditioned : str
         Policy for cycles beyond the limits: "t0_only" or "error".
+    form : str
+        "continuous" (the seed's law) or "discrete": the law designed for the plant and cost
+        sampled with a zero-order hold over one grid step (docs/method.md, "Discrete-time θ-D").
     """
 
     plant_name: str
@@ -69,6 +72,10 @@ class DesignInputs:
     ill_conditioned: str = "t0_only"
     plant_params: dict[str, Any] = field(default_factory=dict)
     schedule: tuple[str, str] = ("t", "s")
+    form: str = "continuous"
+
+
+FORMS = ("continuous", "discrete")
 
 
 def check_stabilizable(a0: np.ndarray, g0: np.ndarray) -> None:
@@ -117,11 +124,18 @@ def design_gain_table(inputs: DesignInputs) -> GainTable:
     t_s = t_ns * 1e-9
     r_inv = np.linalg.inv(w.R)
     g0_weight = g0 @ r_inv @ g0.T
-    t0 = integrate_backward_dre(a0, g0_weight, w.Q, w.S_f, t_s)
-
-    a_cl = np.stack([a0 - g0_weight @ t0[k] for k in range(cycles)]) if cycles else \
-        np.zeros((0, n, n))
-    v, w_inv, m_inv, cond, kappa = lyapunov.factorize_stack(a_cl)
+    if inputs.form not in FORMS:
+        raise DesignError(f"key 'discrete': form {inputs.form!r}, expected one of {list(FORMS)}")
+    extra: dict[str, np.ndarray] = {}
+    if inputs.form == "discrete":
+        t0, a_cl, extra = _discrete_rows(a0, g0, w, cycles, inputs.dt_ns * 1e-9)
+        operator = "stein"
+    else:
+        t0 = integrate_backward_dre(a0, g0_weight, w.Q, w.S_f, t_s)
+        a_cl = np.stack([a0 - g0_weight @ t0[k] for k in range(cycles)]) if cycles else \
+            np.zeros((0, n, n))
+        operator = "lyapunov"
+    v, w_inv, m_inv, cond, kappa = lyapunov.factorize_stack(a_cl, operator=operator)
     usable = (cond <= inputs.cond_max) & (kappa <= inputs.kappa_max)
     if inputs.ill_conditioned == "error" and not np.all(usable):
         k = int(np.argmin(usable))
@@ -142,6 +156,8 @@ def design_gain_table(inputs: DesignInputs) -> GainTable:
     eps = np.repeat(eps_col[:, None], max(inputs.n_terms - 1, 0), axis=1)
 
     meta = {
+        **({"form": "discrete", "sample_step": inputs.dt_ns * 1e-9}
+           if inputs.form == "discrete" else {}),       # continuous tables: no key (old hashes)
         "format_version": FORMAT_VERSION,
         "plant": inputs.plant_name,
         "plant_params": dict(inputs.plant_params),
@@ -162,6 +178,25 @@ def design_gain_table(inputs: DesignInputs) -> GainTable:
     arrays = {
         "t_ns": t_ns, "T0": t0, "lyap_v": v, "lyap_w": w_inv, "lyap_m": m_inv,
         "lyap_cond": cond, "lyap_kappa_v": kappa, "usable": usable, "eps": eps,
-        "a0": a0, "g0": g0, "r_inv": r_inv, "q": w.Q, "s_f": w.S_f,
+        "a0": a0, "g0": g0, "r_inv": r_inv, "q": w.Q, "s_f": w.S_f, **extra,
     }
     return GainTable(meta=meta, arrays=arrays)
+
+
+def _discrete_rows(a0: np.ndarray, g0: np.ndarray, w: Weights, cycles: int, h: float
+                   ) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    """The discrete law's rows: P0_0 … P0_N from the finite-horizon discrete Riccati recursion
+    on the split sampled over h (plant and cost, zero-order hold), the closed loops
+    Φcl_k = Φ0 − Γ0 K0_k (K0_k from P0_{k+1}) whose Stein operators the series terms invert, and
+    the sampled split (``phi0``, ``gamma0``, ``q_d``, ``m_d``, ``r_d``) the online step uses."""
+    from fsw.gains.discrete_riccati import backward_recursion, riccati_step
+    from fsw.gains.sampling import sample
+
+    phi0, gamma0, q_d, m_d, r_d = sample(a0, g0, w.Q, w.R, h)
+    p0 = backward_recursion(phi0, gamma0, q_d, m_d, r_d, w.S_f, cycles)
+    n = a0.shape[0]
+    phi_cl = np.zeros((cycles, n, n))
+    for k in range(cycles):
+        _, gain = riccati_step(p0[k + 1], phi0, gamma0, q_d, m_d, r_d)
+        phi_cl[k] = phi0 - gamma0 @ gain
+    return p0, phi_cl, {"phi0": phi0, "gamma0": gamma0, "q_d": q_d, "m_d": m_d, "r_d": r_d}

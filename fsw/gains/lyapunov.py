@@ -9,6 +9,10 @@ Storing V, W and M is O(n²) per cycle (the seed's Kronecker inverse is O(n⁴))
 four small complex matrix products and one elementwise product, with no inverse and no
 factorization.
 
+The discrete law's Stein operator S(P) = P − Φclᵀ P Φcl factorizes the same way (Φcl = V Λ W):
+Vᵀ S(P) V = P̃ − Λ P̃ Λ, so P = Wᵀ[(Vᵀ C V) ∘ M]W with M_ij = 1/(1 − λ_i λ_j): the same stored
+V, W, M and the same online solve.
+
 Conditioning is measured at design time:
 
 * ``cond``: the 2-norm condition number of the n²×n² Kronecker form I⊗Aclᵀ + Aclᵀ⊗I, i.e. of the
@@ -48,12 +52,16 @@ class LyapunovFactor:
     kappa_v: float
 
 
-def kronecker_form(a_cl: np.ndarray) -> np.ndarray:
-    """The n²×n² matrix K with vec(T Acl + Aclᵀ T) = K vec(T) (column-major vec); ``a_cl`` may
-    be a stack (..., n, n), giving (..., n², n²)."""
+def kronecker_form(a_cl: np.ndarray, operator: str = "lyapunov") -> np.ndarray:
+    """The n²×n² matrix K with vec(L(T)) = K vec(T) (column-major vec); ``a_cl`` may be a stack
+    (..., n, n), giving (..., n², n²). ``operator``: "lyapunov", L(T) = T Acl + Aclᵀ T, or
+    "stein", L(P) = P − Φclᵀ P Φcl (``a_cl`` = Φcl, the discrete law's)."""
     a_t = np.swapaxes(np.asarray(a_cl, dtype=float), -1, -2)
     n = a_t.shape[-1]
     eye = np.eye(n)
+    if operator == "stein":                         # I − Φclᵀ⊗Φclᵀ
+        kron = np.einsum("...ij,...kl->...ikjl", a_t, a_t).reshape(*a_t.shape[:-2], n * n, n * n)
+        return np.eye(n * n) - kron
     # I⊗Aᵀ + Aᵀ⊗I, entry by entry: the products are with 0 or 1, so the values are exact
     left = np.einsum("ij,...kl->...ikjl", eye, a_t)
     right = np.einsum("...ij,kl->...ikjl", a_t, eye)
@@ -66,14 +74,19 @@ def factorize(a_cl: np.ndarray) -> LyapunovFactor:
     return LyapunovFactor(v=v[0], w=w[0], m=m[0], cond=float(cond[0]), kappa_v=float(kappa[0]))
 
 
-def factorize_stack(a_cl: np.ndarray, chunk: int = 256, workers: int | None = None
+def factorize_stack(a_cl: np.ndarray, chunk: int = 256, workers: int | None = None,
+                    operator: str = "lyapunov"
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Factorize the Lyapunov operators of a stack of closed-loop matrices (K, n, n) at once
     (batched LAPACK calls, ``chunk`` rows at a time to bound memory: the Kronecker forms are
     n⁴ each; the chunks on ``workers`` threads, default one per core: LAPACK releases the GIL,
     and every row's arithmetic is the same whichever thread does it). Returns V, W, M (K, n, n)
     complex, cond and κ(V) (K,), as :func:`factorize` per row; rows with a singular V get
-    W = M = 0. Design is offline: the flight process never calls this."""
+    W = M = 0. Design is offline: the flight process never calls this.
+
+    ``operator = "stein"`` factorizes P − Φclᵀ P Φcl instead (``a_cl`` holding Φcl): the same
+    V and W, M_ij = 1 / (1 − λ_i λ_j), and the condition number of I − Φclᵀ⊗Φclᵀ; the online
+    solve (:func:`solve`) is the same."""
     a_cl = np.asarray(a_cl, dtype=float)
     k, n = a_cl.shape[0], a_cl.shape[-1]
     vwm = np.zeros((k, 3, n, n), dtype=complex)     # V, W, M adjacent (the table's layout)
@@ -86,15 +99,15 @@ def factorize_stack(a_cl: np.ndarray, chunk: int = 256, workers: int | None = No
         from concurrent.futures import ThreadPoolExecutor
 
         with ThreadPoolExecutor(workers) as pool:
-            list(pool.map(lambda span: _factorize_chunk(a_cl, *span, v, w, m, cond, kappa),
-                          spans))
+            list(pool.map(lambda span: _factorize_chunk(a_cl, *span, v, w, m, cond, kappa,
+                                                        operator), spans))
     else:
         for lo, hi in spans:
-            _factorize_chunk(a_cl, lo, hi, v, w, m, cond, kappa)
+            _factorize_chunk(a_cl, lo, hi, v, w, m, cond, kappa, operator)
     return v, w, m, cond, kappa
 
 
-def _factorize_chunk(a_cl, lo, hi, v, w, m, cond, kappa) -> None:
+def _factorize_chunk(a_cl, lo, hi, v, w, m, cond, kappa, operator="lyapunov") -> None:
     """Rows lo … hi − 1 of :func:`factorize_stack`, written into its arrays."""
     lam, vec = np.linalg.eig(a_cl[lo:hi])
     # a batch is complex as soon as one row is; rows with real eigenvalues are taken back
@@ -103,7 +116,7 @@ def _factorize_chunk(a_cl, lo, hi, v, w, m, cond, kappa) -> None:
     vec = np.where(real[:, None, None], vec.real, vec).astype(complex)
     v[lo:hi] = vec
     kappa[lo:hi] = np.linalg.cond(vec)
-    sv = np.linalg.svd(kronecker_form(a_cl[lo:hi]), compute_uv=False)
+    sv = np.linalg.svd(kronecker_form(a_cl[lo:hi], operator), compute_uv=False)
     with np.errstate(divide="ignore", invalid="ignore"):
         cond[lo:hi] = np.where(sv[:, -1] > 0.0, sv[:, 0] / sv[:, -1], np.inf)
         ok = np.isfinite(kappa[lo:hi])
@@ -114,7 +127,10 @@ def _factorize_chunk(a_cl, lo, hi, v, w, m, cond, kappa) -> None:
             sel = ok & (real == kind)
             if np.any(sel):
                 lam_s = lam[sel].real if kind else lam[sel]
-                sums = lam_s[:, :, None] + lam_s[:, None, :]
+                if operator == "stein":             # P̃ − Λ P̃ Λ = Vᵀ C V
+                    sums = 1.0 - lam_s[:, :, None] * lam_s[:, None, :]
+                else:                               # T̃ Λ + Λ T̃ = Vᵀ C V
+                    sums = lam_s[:, :, None] + lam_s[:, None, :]
                 m[np.flatnonzero(sel) + lo] = np.where(sums != 0.0, 1.0 / sums, 0.0)
 
 

@@ -42,6 +42,14 @@ FORMAT_VERSION = 1
 
 ARRAY_NAMES = ("t_ns", "T0", "lyap_v", "lyap_w", "lyap_m", "lyap_cond", "lyap_kappa_v", "usable",
                "eps", "a0", "g0", "r_inv", "q", "s_f")
+#: the discrete form's extra arrays: the split sampled over one step (plant Φ0, Γ0 and cost
+#: Q_d, M_d, R_d); in a discrete table T0 holds the discrete Riccati rows P0_k
+DISCRETE_ARRAY_NAMES = ("phi0", "gamma0", "q_d", "m_d", "r_d")
+
+
+def array_names(meta: dict[str, Any]) -> tuple[str, ...]:
+    """The arrays a table with this metadata holds (and its hash covers)."""
+    return ARRAY_NAMES + (DISCRETE_ARRAY_NAMES if meta.get("form") == "discrete" else ())
 
 
 @dataclass(frozen=True)
@@ -109,16 +117,22 @@ class GainTable:
                 f"step {g['step']:g} {g['unit']}")
 
     @property
+    def form(self) -> str:
+        """"continuous" (the seed's law) or "discrete" (designed for the sampled plant)."""
+        return self.meta.get("form", "continuous")
+
+    @property
     def n_terms(self) -> int:
         """Number of series terms the table was designed for (T0 included)."""
         return int(self.meta["n_terms"])
 
 
 def compute_hash(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> str:
-    """SHA-256 (hex) over the canonical JSON of ``meta`` and every array in :data:`ARRAY_NAMES`."""
+    """SHA-256 (hex) over the canonical JSON of ``meta`` and every array of
+    :func:`array_names`."""
     digest = hashlib.sha256()
     digest.update(json.dumps(meta, sort_keys=True, separators=(",", ":")).encode())
-    for name in ARRAY_NAMES:
+    for name in array_names(meta):
         arr = np.ascontiguousarray(arrays[name])
         digest.update(f"{name}|{arr.dtype.str}|{arr.shape}|".encode())
         digest.update(arr.reshape(-1).view(np.uint8))   # the bytes, without a copy of them
@@ -130,7 +144,7 @@ def save(table: GainTable, path: str | os.PathLike[str]) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
-    payload = {name: table.arrays[name] for name in ARRAY_NAMES}
+    payload = {name: table.arrays[name] for name in array_names(table.meta)}
     payload["meta_json"] = np.array(json.dumps(table.meta, sort_keys=True))
     payload["content_hash"] = np.array(table.content_hash)
     with open(tmp, "wb") as fh:
@@ -157,8 +171,8 @@ def load(path: str | os.PathLike[str], expected_hash: str | None = None) -> Gain
     """
     try:
         with np.load(path, allow_pickle=False) as data:
-            arrays = {name: data[name] for name in ARRAY_NAMES}
             meta = json.loads(str(data["meta_json"]))
+            arrays = {name: data[name] for name in array_names(meta)}
             stored = str(data["content_hash"])
     except OSError as exc:
         raise GainTableError(f"gain table '{path}': cannot be read ({exc.strerror or exc})") from exc

@@ -25,11 +25,18 @@ LAWS: dict[str, str] = {
     "fsdre": "fsw.laws.fsdre:FsdreLaw",        # the finite-horizon SDRE baseline
 }
 
+#: the same controllers over a discrete gain table (``form = "discrete"``, docs/method.md).
+DISCRETE_LAWS: dict[str, str] = {
+    "thetad": "fsw.laws.thetad_discrete:DiscreteThetaDLaw",
+    "fsdre": "fsw.laws.fsdre_discrete:DiscreteFsdreLaw",
+}
+
 CONTROLLERS = tuple(LAWS)
 
 
 def make_law(controller: str, plant: Plant, table: GainTable, settings: ThetaDSettings) -> ControlLaw:
-    """The law named ``controller`` over ``table``.
+    """The law named ``controller`` over ``table`` (its discrete form for a discrete table:
+    the table records which form it holds).
 
     Raises
     ------
@@ -38,5 +45,6 @@ def make_law(controller: str, plant: Plant, table: GainTable, settings: ThetaDSe
     """
     if controller not in LAWS:
         raise ConfigError(f"key 'controller': {controller!r}, expected one of {list(CONTROLLERS)}")
-    module, _, name = LAWS[controller].partition(":")
+    registry = DISCRETE_LAWS if getattr(table, "form", "continuous") == "discrete" else LAWS
+    module, _, name = registry[controller].partition(":")
     return getattr(importlib.import_module(module), name)(plant, table, settings)

@@ -1,0 +1,195 @@
+"""The discrete-time θ-D law: the online step over a ``form = "discrete"`` gain table
+(docs/method.md, "Discrete-time θ-D"; the seed's open problem 3).
+
+The table holds, per cycle k, P0_k of the finite-horizon discrete Riccati recursion on the split
+sampled with a zero-order hold over one step h (plant and cost: Φ0, Γ0, Q_d, M_d, R_d), and the
+factorized Stein operator S_k(P) = P − Φclᵀ P Φcl, Φcl = Φ0 − Γ0 K0_k. Online, at state x:
+
+    Φ(x), Γ(x) = ZOH of (A(x), B(x)) over h,   ΔΦ = (Φ(x) − Φ0)/θ,  ΔΓ = (Γ(x) − Γ0)/θ,
+    F(P; θ) = ΦᵀPΦ + Q_d − (ΦᵀPΓ + M_d)(R_d + ΓᵀPΓ)⁻¹(ΓᵀPΦ + M_dᵀ),  Φ = Φ0 + θΔΦ, Γ = Γ0 + θΔΓ,
+    P(θ) = P0_{k+1} + Σ_{n≥1} θⁿ Pn,
+    Cn = the θⁿ coefficient of F(P0_{k+1} + Σ_{j<n} θʲ Pj; θ)      (Pn itself contributes
+         Φclᵀ Pn Φcl at that order, the Stein operator's other half),
+    Pn = S_k⁻¹(εn(t_k) · Cn),
+    u  = −(R_d + Γ(x)ᵀ P̂ Γ(x))⁻¹ (Γ(x)ᵀ P̂ Φ(x) + M_dᵀ) · y,   P̂ = P0_{k+1} + Σ θⁿ Pn,
+
+the perturbation series of the discrete Riccati equation of the sampled plant at x, with the
+terms frozen over the step as the continuous law freezes its Lyapunov terms. For a plant with
+constant A and B (ΔΦ = ΔΓ = 0) every Pn is zero and u is exactly finite-horizon discrete LQ on the
+sampled plant and cost. The coefficients Cn are computed by truncated power-series arithmetic
+(:func:`series_mul`, :func:`series_inv`): readable, and exact to rounding at every order. The
+cost matrices are the split's, sampled exactly; their dependence on x over one sample is not in
+the series (it enters at O(h²) of the perturbation). Term n's share of u is u⁽ⁿ⁾ − u⁽ⁿ⁻¹⁾ (the
+command with the partial sums through n and n − 1), so the shares sum to u.
+
+This is the readable reference evaluation (numpy and scipy's matrix exponential); the runtime
+guard, the anytime budget and the ill-conditioned-row policies behave as the continuous law's.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sla
+
+from fsw.gains.lyapunov import solve as stein_solve
+from fsw.gains.table import GainTable
+from fsw.laws.base import (GUARD_HELD, GUARD_NONE, GUARD_TRUNCATED, GUARD_UNUSABLE,
+                           GUARD_UNUSABLE_HELD, StepResult)
+from fsw.laws.thetad import ThetaDSettings
+from fsw.plant import Plant
+
+
+def series_mul(a: list[np.ndarray], b: list[np.ndarray], order: int) -> list[np.ndarray]:
+    """Coefficients 0 … ``order`` of the product of two matrix power series in θ (missing
+    coefficients are zero)."""
+    out = []
+    for i in range(order + 1):
+        acc = None
+        for j in range(max(0, i - len(b) + 1), min(i, len(a) - 1) + 1):
+            term = a[j] @ b[i - j]
+            acc = term if acc is None else acc + term
+        out.append(acc if acc is not None else np.zeros((a[0].shape[0], b[0].shape[1])))
+    return out
+
+
+def series_inv(s: list[np.ndarray], order: int) -> list[np.ndarray]:
+    """Coefficients 0 … ``order`` of the inverse of a matrix power series with invertible S0:
+    Y0 = S0⁻¹, Yi = −S0⁻¹ Σ_{j=1}^{i} Sj Y(i−j)."""
+    y = [np.linalg.inv(s[0])]
+    for i in range(1, order + 1):
+        acc = np.zeros_like(y[0])
+        for j in range(1, min(i, len(s) - 1) + 1):
+            acc = acc + s[j] @ y[i - j]
+        y.append(-y[0] @ acc)
+    return y
+
+
+def _t(a: list[np.ndarray]) -> list[np.ndarray]:
+    return [m.T for m in a]
+
+
+def _add(*series: list[np.ndarray]) -> list[np.ndarray]:
+    order = max(len(s) for s in series)
+    out = []
+    for i in range(order):
+        parts = [s[i] for s in series if i < len(s)]
+        acc = parts[0]
+        for p in parts[1:]:
+            acc = acc + p
+        out.append(acc)
+    return out
+
+
+def riccati_map_series(p: list[np.ndarray], phi: list[np.ndarray], gamma: list[np.ndarray],
+                       q_d: np.ndarray, m_d: np.ndarray, r_d: np.ndarray,
+                       order: int) -> list[np.ndarray]:
+    """Coefficients 0 … ``order`` of F(P; θ) (module docstring) for series P, Φ, Γ."""
+    pphi = series_mul(p, phi, order)                        # P Φ
+    pgam = series_mul(p, gamma, order)                      # P Γ
+    s = _add([r_d], series_mul(_t(gamma), pgam, order))     # R_d + Γᵀ P Γ
+    cross = _add(series_mul(_t(gamma), pphi, order), [m_d.T])   # Γᵀ P Φ + M_dᵀ
+    gain = series_mul(series_inv(s, order), cross, order)   # K(θ)
+    out = _add(series_mul(_t(phi), pphi, order), [q_d])
+    correction = series_mul(_t(cross), gain, order)
+    return [out[i] - correction[i] for i in range(order + 1)]
+
+
+class DiscreteThetaDLaw:
+    """The discrete θ-D law over a discrete gain table. Implements
+    :class:`fsw.laws.base.ControlLaw`."""
+
+    name = "thetad"
+
+    def __init__(self, plant: Plant, table: GainTable, settings: ThetaDSettings) -> None:
+        settings.validate(table.n_terms)
+        self.plant = plant
+        self.table = table
+        self.settings = settings
+        self.n_terms = settings.n_terms
+        tab = table.arrays
+        self._tab = tab
+        self._h = float(table.meta["sample_step"])
+        self._phi0, self._gamma0 = tab["phi0"], tab["gamma0"]
+        self._q_d, self._m_d, self._r_d = tab["q_d"], tab["m_d"], tab["r_d"]
+        self._theta_pow = settings.theta ** np.arange(self.n_terms, dtype=float)
+        self._held: np.ndarray | None = None
+        self._last_good: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self._held = None
+        self._last_good = None
+
+    def sampled_plant(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(Φ(x), Γ(x)): the plant's SDC matrices at x sampled with a zero-order hold over h."""
+        a, b = self.plant.A(x), self.plant.B(x)
+        n, m = b.shape
+        f = np.zeros((n + m, n + m))
+        f[:n, :n], f[:n, n:] = a, b
+        e = sla.expm(f * self._h)
+        return e[:n, :n], e[:n, n:]
+
+    def command(self, p_hat: np.ndarray, phi: np.ndarray, gamma: np.ndarray,
+                y: np.ndarray) -> np.ndarray:
+        """u = −(R_d + Γᵀ P̂ Γ)⁻¹ (Γᵀ P̂ Φ + M_dᵀ) y."""
+        pg = p_hat @ gamma
+        return -np.linalg.solve(self._r_d + gamma.T @ pg, (pg.T @ phi + self._m_d.T) @ y)
+
+    def step(self, k: int, x: np.ndarray, max_terms: int | None = None,
+             feedback: np.ndarray | None = None, s_ns: int | None = None) -> StepResult:
+        """Discrete θ-D command at cycle ``k`` and state ``x`` (``s_ns`` is not used: the
+        discrete law acts once per sample, at the row)."""
+        y = x if feedback is None else feedback
+        phi, gamma = self.sampled_plant(x)
+        m = gamma.shape[1]
+        contributions = np.zeros((self.n_terms, m))
+        norms = np.zeros(self.n_terms)
+        if self._held is not None:
+            return self._applied(self._held, phi, gamma, y, GUARD_HELD)
+        hold_gain = self.settings.unusable == "hold_gain"
+        if hold_gain and self._last_good is not None and not self._tab["usable"][k]:
+            return self._applied(self._last_good, phi, gamma, y, GUARD_UNUSABLE_HELD)
+        n_req = self.n_terms if max_terms is None else max(1, min(self.n_terms, max_terms))
+        theta = self.settings.theta
+        p0 = self._tab["T0"][k + 1]                 # P0_{k+1}: the discrete table's T0 rows
+        terms = [p0]
+        norms[0] = float(np.linalg.norm(p0))
+        u_prev = self.command(p0, phi, gamma, y)
+        contributions[0] = u_prev
+        partial = p0.copy()
+        guard, used = GUARD_NONE, 1
+        if n_req > 1 and not self._tab["usable"][k]:
+            guard, n_req = GUARD_UNUSABLE, 1
+        if n_req > 1:
+            phi_s = [self._phi0, (phi - self._phi0) / theta]
+            gamma_s = [self._gamma0, (gamma - self._gamma0) / theta]
+            v, w, mm = self._tab["lyap_v"][k], self._tab["lyap_w"][k], self._tab["lyap_m"][k]
+            eps = self._tab["eps"][k]
+            for i in range(1, n_req):
+                rhs = riccati_map_series(terms + [np.zeros_like(p0)], phi_s, gamma_s,
+                                         self._q_d, self._m_d, self._r_d, i)[i]
+                term = stein_solve(v, w, mm, eps[i - 1] * 0.5 * (rhs + rhs.T))
+                norms[i] = float(np.linalg.norm(self._theta_pow[i] * term))
+                if self.settings.guard != "off" and not (norms[i] <= norms[i - 1]):
+                    guard = GUARD_TRUNCATED         # its norm is reported, the term not used
+                    break
+                terms.append(term)
+                candidate = partial + self._theta_pow[i] * term
+                u_next = self.command(candidate, phi, gamma, y)
+                contributions[i] = u_next - u_prev
+                partial, u_prev, used = candidate, u_next, i + 1
+        if guard == GUARD_TRUNCATED and self.settings.guard == "hold":
+            self._held = partial
+            guard = GUARD_HELD
+        elif hold_gain and guard == GUARD_NONE and used == self.n_terms:
+            self._last_good = partial
+        u = contributions[0].copy()
+        for i in range(1, used):
+            u += contributions[i]
+        return StepResult(u, contributions, used, norms, guard)
+
+    def _applied(self, p_hat: np.ndarray, phi: np.ndarray, gamma: np.ndarray, y: np.ndarray,
+                 guard: str) -> StepResult:
+        contributions = np.zeros((self.n_terms, gamma.shape[1]))
+        contributions[0] = self.command(p_hat, phi, gamma, y)
+        return StepResult(contributions[0].copy(), contributions, 1, np.zeros(self.n_terms),
+                          guard)

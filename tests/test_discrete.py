@@ -1,0 +1,178 @@
+"""The discrete-time law (docs/method.md, "Discrete-time θ-D"): sampling, the discrete Riccati
+solutions, the reduction to discrete LQ, the series, and runs."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+from scipy.integrate import solve_ivp
+
+from fsw.gains.discrete_riccati import backward_recursion, frozen_discrete_riccati
+from fsw.gains.sampling import sample
+from fsw.laws.fsdre_discrete import DiscreteFsdreLaw
+from fsw.laws.thetad import ThetaDSettings
+from fsw.laws.thetad_discrete import DiscreteThetaDLaw, series_inv, series_mul
+from tests.conftest import LinearPlant, design_for_plant
+
+
+def test_sampling_is_the_held_input_integral_of_plant_and_cost(rng):
+    n, m, h = 3, 2, 0.37
+    a, b = rng.normal(size=(n, n)), rng.normal(size=(n, m))
+    q, r = np.diag([1.0, 2.0, 0.5]), np.diag([0.3, 2.0])
+    phi, gamma, q_d, m_d, r_d = sample(a, b, q, r, h)
+    for _ in range(3):
+        x0, u = rng.normal(size=n), rng.normal(size=m)
+        sol = solve_ivp(lambda t, y: np.concatenate([a @ y[:n] + b @ u,
+                                                     [y[:n] @ q @ y[:n] + u @ r @ u]]),
+                        (0.0, h), np.concatenate([x0, [0.0]]), rtol=1e-12, atol=1e-14)
+        assert np.allclose(sol.y[:n, -1], phi @ x0 + gamma @ u, rtol=0, atol=1e-12)
+        cost = x0 @ q_d @ x0 + 2 * x0 @ m_d @ u + u @ r_d @ u
+        assert abs(sol.y[n, -1] - cost) <= 1e-11 * abs(cost)
+
+
+@pytest.mark.parametrize("terminal", ["diagonal", "zero", "rank_one"])
+def test_the_frozen_closed_form_is_the_recursion(rng, terminal):
+    n, m, steps = 4, 2, 60
+    a, b = rng.normal(size=(n, n)), rng.normal(size=(n, m))
+    q, r = np.diag(rng.uniform(0.1, 2.0, n)), np.diag(rng.uniform(0.5, 2.0, m))
+    s_f = {"diagonal": np.diag(rng.uniform(0.0, 5.0, n)), "zero": np.zeros((n, n)),
+           "rank_one": np.outer(np.ones(n), np.ones(n))}[terminal]
+    mats = sample(a, b, q, r, 0.1)
+    rows = backward_recursion(*mats, s_f, steps)
+    for j in (1, 5, 60):
+        closed = frozen_discrete_riccati(*mats, s_f, j)
+        assert np.allclose(closed, rows[steps - j], rtol=1e-10,
+                           atol=1e-12 * np.abs(rows[steps - j]).max())
+
+
+def _batch_lq(phi, gamma, q_d, m_d, r_d, s_f, x0, steps):
+    """The optimal held commands u_0 … u_{N−1} of the sampled problem, by one least-squares
+    solve over the whole horizon (no Riccati recursion): x = Sx x0 + Su U."""
+    n, m = gamma.shape
+    sx = np.zeros(((steps + 1) * n, n))
+    su = np.zeros(((steps + 1) * n, steps * m))
+    sx[:n] = np.eye(n)
+    for k in range(steps):
+        sx[(k + 1) * n:(k + 2) * n] = phi @ sx[k * n:(k + 1) * n]
+        su[(k + 1) * n:(k + 2) * n] = phi @ su[k * n:(k + 1) * n]
+        su[(k + 1) * n:(k + 2) * n, k * m:(k + 1) * m] += gamma
+    big_q = sla.block_diag(*([q_d] * steps), s_f)
+    big_m = np.zeros(((steps + 1) * n, steps * m))
+    for k in range(steps):
+        big_m[k * n:(k + 1) * n, k * m:(k + 1) * m] = m_d
+    big_r = sla.block_diag(*([r_d] * steps))
+    hess = su.T @ big_q @ su + big_r + su.T @ big_m + big_m.T @ su
+    grad = (su.T @ big_q + big_m.T) @ sx @ x0
+    return -np.linalg.solve(hess, grad).reshape(steps, m)
+
+
+def test_constant_a_and_b_give_exactly_discrete_lq_on_the_sampled_plant_and_cost():
+    """No split (A0 = A, g0 = B): every series term vanishes and the law's commands along the
+    trajectory are the horizon-wide optimum computed independently (one least-squares solve)."""
+    plant = LinearPlant()
+    plant.A0 = lambda: plant.A_full                      # the exact split: ΔA = Δg = 0
+    plant.g0 = lambda: plant.B_full
+    d = {**plant.defaults, "tf": 2.0, "dt": 0.1}
+    plant.defaults = d
+    table = design_for_plant(plant, n_terms=3, form="discrete")
+    law = DiscreteThetaDLaw(plant, table, ThetaDSettings(n_terms=3, guard="off"))
+    tab = table.arrays
+    mats = (tab["phi0"], tab["gamma0"], tab["q_d"], tab["m_d"], tab["r_d"])
+    x0 = np.asarray(d["x0"])
+    optimum = _batch_lq(*mats, tab["s_f"], x0, table.cycles)
+    x = x0.copy()
+    for k in range(table.cycles):
+        res = law.step(k, x)
+        assert np.all(res.term_norms[1:] == 0.0)
+        assert np.allclose(res.u, optimum[k], rtol=1e-10, atol=1e-12)
+        x = tab["phi0"] @ x + tab["gamma0"] @ res.u
+    fsdre = DiscreteFsdreLaw(plant, table)
+    assert np.allclose(fsdre.step(3, x0).u, law.step(3, x0).u, rtol=1e-9)
+
+
+def test_the_series_is_the_perturbation_series_of_the_full_sampled_riccati_equation():
+    """Far from tf, P0 is the DARE solution of the sampled split and the discrete series that of
+    the sampled full plant (same sampled cost): the error to its command shrinks with every
+    added term."""
+    plant = LinearPlant()
+    table = design_for_plant(plant, n_terms=6, form="discrete")
+    tab = table.arrays
+    h = float(table.meta["sample_step"])
+    phi, gamma = sample(plant.A_full, plant.B_full, np.eye(3), np.eye(2), h)[:2]
+    q_d, m_d, r_d = tab["q_d"], tab["m_d"], tab["r_d"]
+    r_inv_mt = np.linalg.solve(r_d, m_d.T)
+    p_full = sla.solve_discrete_are(phi - gamma @ r_inv_mt, gamma, q_d - m_d @ r_inv_mt, r_d)
+    x = np.array([1.0, -0.5, 0.25])
+    pg = p_full @ gamma
+    u_exact = -np.linalg.solve(r_d + gamma.T @ pg, (pg.T @ phi + m_d.T) @ x)
+    errors = []
+    for n_terms in range(1, 7):
+        law = DiscreteThetaDLaw(plant, table, ThetaDSettings(n_terms=n_terms, guard="off"))
+        errors.append(np.linalg.norm(law.step(0, x).u - u_exact))
+    assert all(b < 0.5 * a for a, b in zip(errors, errors[1:])), errors
+    assert errors[-1] < 1e-7 * np.linalg.norm(u_exact)
+
+
+def test_power_series_arithmetic(rng):
+    a = [rng.normal(size=(3, 3)) for _ in range(3)]
+    s = [np.eye(3) * 2 + rng.normal(size=(3, 3)) * 0.1, rng.normal(size=(3, 3))]
+    inv = series_inv(s, 4)
+    prod = series_mul(s, inv, 4)
+    assert np.allclose(prod[0], np.eye(3)) and all(np.allclose(p, 0.0, atol=1e-12)
+                                                  for p in prod[1:])
+    theta = 0.01                                         # the series sums to the value
+    value = sum(c * theta ** i for i, c in enumerate(series_mul(a, a, 4)))
+    full = sum(c * theta ** i for i, c in enumerate(a))
+    assert np.allclose(value, full @ full, rtol=1e-9)
+
+
+def test_the_table_records_its_form_and_its_hash_covers_the_sampled_split(tmp_path):
+    from fsw.gains import table as gain_table
+
+    plant = LinearPlant()
+    table = design_for_plant(plant, n_terms=3, form="discrete")
+    assert table.form == "discrete" and table.meta["sample_step"] == 0.05
+    path = gain_table.save(table, tmp_path / "d.npz")
+    back = gain_table.load(path)
+    assert back.content_hash == table.content_hash and back.form == "discrete"
+    assert np.array_equal(back.arrays["phi0"], table.arrays["phi0"])
+    continuous = design_for_plant(plant, n_terms=3)
+    assert continuous.form == "continuous" and "form" not in continuous.meta
+
+
+def _run(capsys, *args):
+    from sim.app.main import main
+
+    assert main(["run", *args, "--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_the_2d_benchmark_at_1khz_costs_what_the_continuous_law_costs(capsys, tmp_path):
+    out = ["--no-log", "--out-dir", str(tmp_path), "--set", "tf=2.0"]
+    for law in ("thetad", "fsdre"):
+        cont = _run(capsys, "benchmark2d", "--controller", law, *out)["cost"]
+        disc = _run(capsys, "benchmark2d", "--controller", law, "--set", "discrete=true", *out)
+        assert abs(disc["cost"] - cont) <= 0.005 * cont, (law, disc["cost"], cont)
+        assert disc["paths"]["law"] == "numpy"
+
+
+def test_a_discrete_log_verifies_bit_for_bit(capsys, tmp_path):
+    from sim.app.main import main
+
+    summary = _run(capsys, "benchmark2d", "--set", "discrete=true", "--set", "tf=0.3",
+                   "--out-dir", str(tmp_path))
+    assert main(["verify", summary["log"]["path"], "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["ok"] and report["cycles_compared"] == summary["cycles"]
+
+
+def test_discrete_on_a_plant_scheduled_on_downrange_is_refused_in_words(capsys, tmp_path):
+    from sim.app.main import EXIT_BAD_INPUT, main
+
+    assert main(["run", "rlv", "--set", "discrete=true", "--no-log",
+                 "--out-dir", str(tmp_path)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert "key 'discrete'" in err and "'X'" in err and "Traceback" not in err
