@@ -63,7 +63,18 @@ def design_inputs_of(scenario: Scenario, x0: np.ndarray) -> DesignInputs:
         n_terms=scenario.cfg.n_terms, d_terms=scenario.cfg.d_terms, d_k=scenario.cfg.d_k,
         d_l=float(scenario.cfg.d_l), cond_max=float(scenario.cfg.cond_max),
         kappa_max=float(scenario.cfg.kappa_max), ill_conditioned=scenario.cfg.ill_conditioned,
-        schedule=tuple(plant.schedule), form=form_of(scenario))
+        schedule=tuple(plant.schedule), form=form_of(scenario),
+        **_reference_model_of(scenario))
+
+
+def _reference_model_of(scenario: Scenario) -> dict:
+    """The plant's time-varying reference model for a discrete design (J2: the linearization on
+    the PCO along the predicted chief), or nothing (the constant split is sampled)."""
+    plant = scenario.plant
+    z0 = plant.reference_context() if form_of(scenario) == "discrete" else None
+    if z0 is None:
+        return {}
+    return {"reference_dynamics": plant.reference_dynamics, "reference_z0": z0}
 
 
 def form_of(scenario: Scenario) -> str:

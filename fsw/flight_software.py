@@ -67,6 +67,9 @@ class FlightSoftware:
         self.law = law if law is not None else make_law(controller, plant, table, settings)
         self.budget = budget
         self._exact_togo = getattr(settings, "time_to_go", "exact") == "exact"
+        # a discrete table's feed-forward correction per interval (None: none to add)
+        du_ff = table.arrays.get("du_ff") if table.form == "discrete" else None
+        self._du_ff = du_ff if du_ff is not None and np.any(du_ff) else None
         self._warm_up()
         self._cycle = 0
         self._last_u = np.zeros(plant.m)
@@ -176,6 +179,8 @@ class FlightSoftware:
             s_ns = self.schedule_position_ns(frame) if self._exact_togo else None
             step = self.law.step(k, x, max_terms=planned, feedback=feedback, s_ns=s_ns)
             u_ff = self.plant.feedforward()
+            if self._du_ff is not None:              # a discrete table's sampled correction
+                u_ff = self._du_ff[k] if u_ff is None else u_ff + self._du_ff[k]
             if u_ff is not None:                     # u = Σ contributions + feed-forward
                 step = step._replace(u=step.u + u_ff)
             event = EVENT_NONE

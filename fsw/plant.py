@@ -143,6 +143,20 @@ class Plant:
         """Declared constant part of B(x), or None to use B(x_initial) (Algorithm 1)."""
         return None
 
+    # --- a time-varying reference model (optional; the discrete law's sampled design) -------
+    def reference_context(self) -> np.ndarray | None:
+        """The model's time-varying context now (e.g. the chief's orbit parameters), as a
+        vector the design can predict ahead with :meth:`reference_dynamics`; None (default)
+        when the flight model has none: the discrete design then samples the constant split."""
+        return None
+
+    def reference_dynamics(self, t_s: float, z: np.ndarray
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(A(0), B(0), u_ff, ż) at time ``t_s`` (schedule units) in context ``z``: the flight
+        model linearized on its reference (state 0), the feed-forward there, and the context's
+        rate. Only for plants whose :meth:`reference_context` is not None."""
+        raise NotImplementedError
+
 
 def _as_matrix(value: Any, shape: tuple[int, ...], where: str) -> np.ndarray:
     try:

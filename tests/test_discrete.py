@@ -80,7 +80,8 @@ def test_constant_a_and_b_give_exactly_discrete_lq_on_the_sampled_plant_and_cost
     table = design_for_plant(plant, n_terms=3, form="discrete")
     law = DiscreteThetaDLaw(plant, table, ThetaDSettings(n_terms=3, guard="off"))
     tab = table.arrays
-    mats = (tab["phi0"], tab["gamma0"], tab["q_d"], tab["m_d"], tab["r_d"])
+    mats = tuple(tab[name][0] for name in ("phi0", "gamma0", "q_d", "m_d", "r_d"))
+    assert all(np.array_equal(tab["phi0"][k], mats[0]) for k in range(table.cycles))
     x0 = np.asarray(d["x0"])
     optimum = _batch_lq(*mats, tab["s_f"], x0, table.cycles)
     x = x0.copy()
@@ -88,7 +89,7 @@ def test_constant_a_and_b_give_exactly_discrete_lq_on_the_sampled_plant_and_cost
         res = law.step(k, x)
         assert np.all(res.term_norms[1:] == 0.0)
         assert np.allclose(res.u, optimum[k], rtol=1e-10, atol=1e-12)
-        x = tab["phi0"] @ x + tab["gamma0"] @ res.u
+        x = mats[0] @ x + mats[1] @ res.u
     fsdre = DiscreteFsdreLaw(plant, table)
     assert np.allclose(fsdre.step(3, x0).u, law.step(3, x0).u, rtol=1e-9)
 
@@ -102,7 +103,7 @@ def test_the_series_is_the_perturbation_series_of_the_full_sampled_riccati_equat
     tab = table.arrays
     h = float(table.meta["sample_step"])
     phi, gamma = sample(plant.A_full, plant.B_full, np.eye(3), np.eye(2), h)[:2]
-    q_d, m_d, r_d = tab["q_d"], tab["m_d"], tab["r_d"]
+    q_d, m_d, r_d = tab["q_d"][0], tab["m_d"][0], tab["r_d"][0]
     r_inv_mt = np.linalg.solve(r_d, m_d.T)
     p_full = sla.solve_discrete_are(phi - gamma @ r_inv_mt, gamma, q_d - m_d @ r_inv_mt, r_d)
     x = np.array([1.0, -0.5, 0.25])
@@ -176,3 +177,21 @@ def test_discrete_on_a_plant_scheduled_on_downrange_is_refused_in_words(capsys, 
                  "--out-dir", str(tmp_path)]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err
     assert "key 'discrete'" in err and "'X'" in err and "Traceback" not in err
+
+
+def test_j2_at_100_s_updates_tracks_to_millimetres_with_the_sampled_reference_model(capsys,
+                                                                                   tmp_path):
+    """The J2 table samples the model linearized on the PCO along the predicted chief (a
+    time-varying Φ0_k, Γ0_k and a feed-forward correction per interval): at 100 s updates the
+    discrete θ-D ends within 5 cm (here ~2 mm), the continuous law held over 100 s ~2 m away."""
+    out = ["--no-log", "--out-dir", str(tmp_path), "--set", 'horizon="0.6T"', "--set", "dt=100"]
+    cont = _run(capsys, "j2formation", *out)["tracking"]["position_error_m"]
+    disc = _run(capsys, "j2formation", "--set", "discrete=true", *out)
+    assert disc["tracking"]["position_error_m"] < 0.05 < 1.0 < cont
+    from fsw.gains import table as gain_table
+
+    table = gain_table.load(disc["gain_table"]["path"])
+    assert table.meta["sampled_model"] == "reference"
+    phi = table.arrays["phi0"]
+    assert not np.allclose(phi[0], phi[-1], rtol=1e-6)        # time-varying along the orbit
+    assert np.all(np.linalg.norm(table.arrays["du_ff"], axis=1) > 0.0)

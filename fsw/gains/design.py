@@ -73,6 +73,10 @@ class DesignInputs:
     plant_params: dict[str, Any] = field(default_factory=dict)
     schedule: tuple[str, str] = ("t", "s")
     form: str = "continuous"
+    #: discrete form only: the plant's time-varying reference model, ``dynamics(t, z) -> (A, B,
+    #: u_ff, ż)`` and its context at t = 0 (None: sample the constant split)
+    reference_dynamics: Any = None
+    reference_z0: Any = None
 
 
 FORMS = ("continuous", "discrete")
@@ -128,7 +132,7 @@ def design_gain_table(inputs: DesignInputs) -> GainTable:
         raise DesignError(f"key 'discrete': form {inputs.form!r}, expected one of {list(FORMS)}")
     extra: dict[str, np.ndarray] = {}
     if inputs.form == "discrete":
-        t0, a_cl, extra = _discrete_rows(a0, g0, w, cycles, inputs.dt_ns * 1e-9)
+        t0, a_cl, extra = _discrete_rows(inputs, a0, g0, w, cycles, inputs.dt_ns * 1e-9)
         operator = "stein"
     else:
         t0 = integrate_backward_dre(a0, g0_weight, w.Q, w.S_f, t_s)
@@ -156,7 +160,8 @@ def design_gain_table(inputs: DesignInputs) -> GainTable:
     eps = np.repeat(eps_col[:, None], max(inputs.n_terms - 1, 0), axis=1)
 
     meta = {
-        **({"form": "discrete", "sample_step": inputs.dt_ns * 1e-9}
+        **({"form": "discrete", "sample_step": inputs.dt_ns * 1e-9,
+            "sampled_model": "split" if inputs.reference_dynamics is None else "reference"}
            if inputs.form == "discrete" else {}),       # continuous tables: no key (old hashes)
         "format_version": FORMAT_VERSION,
         "plant": inputs.plant_name,
@@ -183,20 +188,25 @@ def design_gain_table(inputs: DesignInputs) -> GainTable:
     return GainTable(meta=meta, arrays=arrays)
 
 
-def _discrete_rows(a0: np.ndarray, g0: np.ndarray, w: Weights, cycles: int, h: float
-                   ) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-    """The discrete law's rows: P0_0 … P0_N from the finite-horizon discrete Riccati recursion
-    on the split sampled over h (plant and cost, zero-order hold), the closed loops
-    Φcl_k = Φ0 − Γ0 K0_k (K0_k from P0_{k+1}) whose Stein operators the series terms invert, and
-    the sampled split (``phi0``, ``gamma0``, ``q_d``, ``m_d``, ``r_d``) the online step uses."""
+def _discrete_rows(inputs: DesignInputs, a0: np.ndarray, g0: np.ndarray, w: Weights,
+                   cycles: int, h: float) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    """The discrete law's rows: the sampled split of every interval (:mod:`fsw.gains.
+    sampled_model`: the constant split, or the plant's reference model integrated along its
+    predicted context), P0_0 … P0_N from the finite-horizon discrete Riccati recursion on it,
+    and the closed loops Φcl_k = Φ0_k − Γ0_k K0_k (K0_k from P0_{k+1}) whose Stein operators the
+    series terms invert."""
     from fsw.gains.discrete_riccati import backward_recursion, riccati_step
-    from fsw.gains.sampling import sample
+    from fsw.gains.sampled_model import constant_rows, reference_rows
 
-    phi0, gamma0, q_d, m_d, r_d = sample(a0, g0, w.Q, w.R, h)
-    p0 = backward_recursion(phi0, gamma0, q_d, m_d, r_d, w.S_f, cycles)
+    if inputs.reference_dynamics is None:
+        rows = constant_rows(a0, g0, w.Q, w.R, h, cycles)
+    else:
+        rows = reference_rows(inputs.reference_dynamics, inputs.reference_z0, w.Q, w.R, h, cycles)
+    mats = [rows[k] for k in ("phi0", "gamma0", "q_d", "m_d", "r_d")]
+    p0 = backward_recursion(*mats, w.S_f, cycles)
     n = a0.shape[0]
     phi_cl = np.zeros((cycles, n, n))
     for k in range(cycles):
-        _, gain = riccati_step(p0[k + 1], phi0, gamma0, q_d, m_d, r_d)
-        phi_cl[k] = phi0 - gamma0 @ gain
-    return p0, phi_cl, {"phi0": phi0, "gamma0": gamma0, "q_d": q_d, "m_d": m_d, "r_d": r_d}
+        _, gain = riccati_step(p0[k + 1], *(mat[k] for mat in mats))
+        phi_cl[k] = mats[0][k] - mats[1][k] @ gain
+    return p0, phi_cl, rows

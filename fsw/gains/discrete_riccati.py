@@ -39,19 +39,23 @@ def riccati_step(p_next: np.ndarray, phi: np.ndarray, gamma: np.ndarray, q_d: np
 
 def backward_recursion(phi: np.ndarray, gamma: np.ndarray, q_d: np.ndarray, m_d: np.ndarray,
                        r_d: np.ndarray, s_f: np.ndarray, steps: int) -> np.ndarray:
-    """P_0 … P_N (N = ``steps``) of the recursion from P_N = S_f, shape (N + 1, n, n).
+    """P_0 … P_N (N = ``steps``) of the recursion from P_N = S_f, shape (N + 1, n, n), for
+    constant matrices (n, n) … or one set per step: stacks (N, n, n) ….
 
     Raises
     ------
     DesignError
         When a step's S_k is singular or P is not finite.
     """
-    n = phi.shape[0]
+    per_row = phi.ndim == 3
+    n = phi.shape[-1]
     out = np.zeros((steps + 1, n, n))
     out[steps] = 0.5 * (s_f + s_f.T)
     for k in range(steps - 1, -1, -1):
+        mats = (phi[k], gamma[k], q_d[k], m_d[k], r_d[k]) if per_row else \
+            (phi, gamma, q_d, m_d, r_d)
         try:
-            out[k], _ = riccati_step(out[k + 1], phi, gamma, q_d, m_d, r_d)
+            out[k], _ = riccati_step(out[k + 1], *mats)
         except np.linalg.LinAlgError as exc:
             raise DesignError(f"discrete Riccati recursion: R_d + ΓᵀPΓ singular at step {k}") \
                 from exc

@@ -42,9 +42,10 @@ FORMAT_VERSION = 1
 
 ARRAY_NAMES = ("t_ns", "T0", "lyap_v", "lyap_w", "lyap_m", "lyap_cond", "lyap_kappa_v", "usable",
                "eps", "a0", "g0", "r_inv", "q", "s_f")
-#: the discrete form's extra arrays: the split sampled over one step (plant Φ0, Γ0 and cost
-#: Q_d, M_d, R_d); in a discrete table T0 holds the discrete Riccati rows P0_k
-DISCRETE_ARRAY_NAMES = ("phi0", "gamma0", "q_d", "m_d", "r_d")
+#: the discrete form's extra arrays, one per interval: the split sampled over the step (plant
+#: Φ0, Γ0, cost Q_d, M_d, R_d) and the feed-forward correction Δu_ff; in a discrete table T0
+#: holds the discrete Riccati rows P0_k
+DISCRETE_ARRAY_NAMES = ("phi0", "gamma0", "q_d", "m_d", "r_d", "du_ff")
 
 
 def array_names(meta: dict[str, Any]) -> tuple[str, ...]:

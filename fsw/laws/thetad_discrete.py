@@ -2,10 +2,13 @@
 (docs/method.md, "Discrete-time θ-D"; the seed's open problem 3).
 
 The table holds, per cycle k, P0_k of the finite-horizon discrete Riccati recursion on the split
-sampled with a zero-order hold over one step h (plant and cost: Φ0, Γ0, Q_d, M_d, R_d), and the
-factorized Stein operator S_k(P) = P − Φclᵀ P Φcl, Φcl = Φ0 − Γ0 K0_k. Online, at state x:
+sampled over the interval (plant and cost: Φ0_k, Γ0_k, Q_d, M_d, R_d; constant for a constant
+split, time-varying along a plant's reference model, :mod:`fsw.gains.sampled_model`), and the
+factorized Stein operator S_k(P) = P − Φclᵀ P Φcl, Φcl = Φ0_k − Γ0_k K0_k. Online, at state x:
 
-    Φ(x), Γ(x) = ZOH of (A(x), B(x)) over h,   ΔΦ = (Φ(x) − Φ0)/θ,  ΔΓ = (Γ(x) − Γ0)/θ,
+    Φ(x), Γ(x) = ZOH of (A(x), B(x)) over h   (with a reference model: Φ0_k plus the frozen
+                 ZOH at x less the frozen ZOH at the reference, the same for Γ),
+    ΔΦ = (Φ(x) − Φ0_k)/θ,  ΔΓ = (Γ(x) − Γ0_k)/θ,
     F(P; θ) = ΦᵀPΦ + Q_d − (ΦᵀPΓ + M_d)(R_d + ΓᵀPΓ)⁻¹(ΓᵀPΦ + M_dᵀ),  Φ = Φ0 + θΔΦ, Γ = Γ0 + θΔΓ,
     P(θ) = P0_{k+1} + Σ_{n≥1} θⁿ Pn,
     Cn = the θⁿ coefficient of F(P0_{k+1} + Σ_{j<n} θʲ Pj; θ)      (Pn itself contributes
@@ -109,8 +112,7 @@ class DiscreteThetaDLaw:
         tab = table.arrays
         self._tab = tab
         self._h = float(table.meta["sample_step"])
-        self._phi0, self._gamma0 = tab["phi0"], tab["gamma0"]
-        self._q_d, self._m_d, self._r_d = tab["q_d"], tab["m_d"], tab["r_d"]
+        self._reference = table.meta.get("sampled_model") == "reference"
         self._theta_pow = settings.theta ** np.arange(self.n_terms, dtype=float)
         self._held: np.ndarray | None = None
         self._last_good: np.ndarray | None = None
@@ -119,8 +121,8 @@ class DiscreteThetaDLaw:
         self._held = None
         self._last_good = None
 
-    def sampled_plant(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(Φ(x), Γ(x)): the plant's SDC matrices at x sampled with a zero-order hold over h."""
+    def frozen_zoh(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The plant's SDC matrices at x, frozen and sampled with a zero-order hold over h."""
         a, b = self.plant.A(x), self.plant.B(x)
         n, m = b.shape
         f = np.zeros((n + m, n + m))
@@ -128,45 +130,59 @@ class DiscreteThetaDLaw:
         e = sla.expm(f * self._h)
         return e[:n, :n], e[:n, n:]
 
-    def command(self, p_hat: np.ndarray, phi: np.ndarray, gamma: np.ndarray,
+    def sampled_plant(self, k: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(Φ(x), Γ(x)) of interval k: the frozen ZOH at x; with a reference model, the row's
+        time-varying (Φ0_k, Γ0_k) plus what the state adds to them frozen, the ZOH at x less the
+        ZOH at the reference (state 0) in the current context."""
+        phi, gamma = self.frozen_zoh(x)
+        if not self._reference:
+            return phi, gamma
+        phi_ref, gamma_ref = self.frozen_zoh(np.zeros_like(x))
+        return (self._tab["phi0"][k] + (phi - phi_ref),
+                self._tab["gamma0"][k] + (gamma - gamma_ref))
+
+    def command(self, k: int, p_hat: np.ndarray, phi: np.ndarray, gamma: np.ndarray,
                 y: np.ndarray) -> np.ndarray:
-        """u = −(R_d + Γᵀ P̂ Γ)⁻¹ (Γᵀ P̂ Φ + M_dᵀ) y."""
+        """u = −(R_d + Γᵀ P̂ Γ)⁻¹ (Γᵀ P̂ Φ + M_dᵀ) y (interval k's sampled cost)."""
         pg = p_hat @ gamma
-        return -np.linalg.solve(self._r_d + gamma.T @ pg, (pg.T @ phi + self._m_d.T) @ y)
+        return -np.linalg.solve(self._tab["r_d"][k] + gamma.T @ pg,
+                                (pg.T @ phi + self._tab["m_d"][k].T) @ y)
 
     def step(self, k: int, x: np.ndarray, max_terms: int | None = None,
              feedback: np.ndarray | None = None, s_ns: int | None = None) -> StepResult:
         """Discrete θ-D command at cycle ``k`` and state ``x`` (``s_ns`` is not used: the
         discrete law acts once per sample, at the row)."""
         y = x if feedback is None else feedback
-        phi, gamma = self.sampled_plant(x)
+        phi, gamma = self.sampled_plant(k, x)
         m = gamma.shape[1]
         contributions = np.zeros((self.n_terms, m))
         norms = np.zeros(self.n_terms)
         if self._held is not None:
-            return self._applied(self._held, phi, gamma, y, GUARD_HELD)
+            return self._applied(k, self._held, phi, gamma, y, GUARD_HELD)
         hold_gain = self.settings.unusable == "hold_gain"
         if hold_gain and self._last_good is not None and not self._tab["usable"][k]:
-            return self._applied(self._last_good, phi, gamma, y, GUARD_UNUSABLE_HELD)
+            return self._applied(k, self._last_good, phi, gamma, y, GUARD_UNUSABLE_HELD)
         n_req = self.n_terms if max_terms is None else max(1, min(self.n_terms, max_terms))
         theta = self.settings.theta
         p0 = self._tab["T0"][k + 1]                 # P0_{k+1}: the discrete table's T0 rows
         terms = [p0]
         norms[0] = float(np.linalg.norm(p0))
-        u_prev = self.command(p0, phi, gamma, y)
+        u_prev = self.command(k, p0, phi, gamma, y)
         contributions[0] = u_prev
         partial = p0.copy()
         guard, used = GUARD_NONE, 1
         if n_req > 1 and not self._tab["usable"][k]:
             guard, n_req = GUARD_UNUSABLE, 1
         if n_req > 1:
-            phi_s = [self._phi0, (phi - self._phi0) / theta]
-            gamma_s = [self._gamma0, (gamma - self._gamma0) / theta]
+            phi0, gamma0 = self._tab["phi0"][k], self._tab["gamma0"][k]
+            phi_s = [phi0, (phi - phi0) / theta]
+            gamma_s = [gamma0, (gamma - gamma0) / theta]
+            q_d, m_d, r_d = self._tab["q_d"][k], self._tab["m_d"][k], self._tab["r_d"][k]
             v, w, mm = self._tab["lyap_v"][k], self._tab["lyap_w"][k], self._tab["lyap_m"][k]
             eps = self._tab["eps"][k]
             for i in range(1, n_req):
                 rhs = riccati_map_series(terms + [np.zeros_like(p0)], phi_s, gamma_s,
-                                         self._q_d, self._m_d, self._r_d, i)[i]
+                                         q_d, m_d, r_d, i)[i]
                 term = stein_solve(v, w, mm, eps[i - 1] * 0.5 * (rhs + rhs.T))
                 norms[i] = float(np.linalg.norm(self._theta_pow[i] * term))
                 if self.settings.guard != "off" and not (norms[i] <= norms[i - 1]):
@@ -174,7 +190,7 @@ class DiscreteThetaDLaw:
                     break
                 terms.append(term)
                 candidate = partial + self._theta_pow[i] * term
-                u_next = self.command(candidate, phi, gamma, y)
+                u_next = self.command(k, candidate, phi, gamma, y)
                 contributions[i] = u_next - u_prev
                 partial, u_prev, used = candidate, u_next, i + 1
         if guard == GUARD_TRUNCATED and self.settings.guard == "hold":
@@ -187,9 +203,9 @@ class DiscreteThetaDLaw:
             u += contributions[i]
         return StepResult(u, contributions, used, norms, guard)
 
-    def _applied(self, p_hat: np.ndarray, phi: np.ndarray, gamma: np.ndarray, y: np.ndarray,
-                 guard: str) -> StepResult:
+    def _applied(self, k: int, p_hat: np.ndarray, phi: np.ndarray, gamma: np.ndarray,
+                 y: np.ndarray, guard: str) -> StepResult:
         contributions = np.zeros((self.n_terms, gamma.shape[1]))
-        contributions[0] = self.command(p_hat, phi, gamma, y)
+        contributions[0] = self.command(k, p_hat, phi, gamma, y)
         return StepResult(contributions[0].copy(), contributions, 1, np.zeros(self.n_terms),
                           guard)

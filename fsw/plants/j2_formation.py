@@ -29,8 +29,9 @@ import math
 import numpy as np
 
 from fsw.interfaces import SensorFrame
-from fsw.orbital import (MU_KM3_S2, cross_matrix, frame_rates, gravity, gravity_gradient,
-                         lvlh_polar_axis, mean_gravity_gradient, relative_acceleration)
+from fsw.orbital import (MU_KM3_S2, chief_rates, cross_matrix, frame_rates, gravity,
+                         gravity_gradient, lvlh_polar_axis, mean_gravity_gradient,
+                         relative_acceleration)
 from fsw.plant import Plant
 from fsw.plants import j2_native
 
@@ -102,6 +103,24 @@ class J2Tracking(Plant):
                                   self._nctx[2, 0], out)
             return out
         return -self.mean_motion ** 2 * ref[:3] - relative_acceleration(self.chief, ref[:3], ref[3:])
+
+    # --- the reference model along the predicted chief (discrete design) -------------------
+    def reference_context(self) -> np.ndarray:
+        """The chief's Xu–Wang parameters [r, v_x, h, Ω, i, θ] of the current context."""
+        return np.array(self.chief, dtype=float)
+
+    def reference_dynamics(self, t_s: float, z: np.ndarray
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """A(0), B, u_ff on the PCO reference at t with the chief ``z``, and ż = the chief's
+        Xu–Wang rates (point mass + J2): what the design integrates over each update interval.
+        The plant's own context is restored afterwards."""
+        saved = (np.array(self.chief), self.t_s)
+        try:
+            self._set_context(np.asarray(z, dtype=float), float(t_s))
+            a, u_ff = self.A(np.zeros(6)), self.feedforward()
+        finally:
+            self._set_context(*saved)
+        return a, _B, u_ff, chief_rates(z)
 
     # --- the SDC model ------------------------------------------------------------------
     def _set_context(self, chief: np.ndarray, t_s: float) -> None:
