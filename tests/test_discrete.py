@@ -78,7 +78,8 @@ def test_constant_a_and_b_give_exactly_discrete_lq_on_the_sampled_plant_and_cost
     d = {**plant.defaults, "tf": 2.0, "dt": 0.1}
     plant.defaults = d
     table = design_for_plant(plant, n_terms=3, form="discrete")
-    law = DiscreteThetaDLaw(plant, table, ThetaDSettings(n_terms=3, guard="off"))
+    law = DiscreteThetaDLaw(plant, table, ThetaDSettings(n_terms=3, guard="off", kernel="numpy"))
+    compiled = DiscreteThetaDLaw(plant, table, ThetaDSettings(n_terms=3, guard="off"))
     tab = table.arrays
     mats = tuple(tab[name][0] for name in ("phi0", "gamma0", "q_d", "m_d", "r_d"))
     assert all(np.array_equal(tab["phi0"][k], mats[0]) for k in range(table.cycles))
@@ -89,6 +90,8 @@ def test_constant_a_and_b_give_exactly_discrete_lq_on_the_sampled_plant_and_cost
         res = law.step(k, x)
         assert np.all(res.term_norms[1:] == 0.0)
         assert np.allclose(res.u, optimum[k], rtol=1e-10, atol=1e-12)
+        # the compiled exponential differs from scipy's in the last bits: terms of ~1e-15
+        assert np.allclose(compiled.step(k, x).u, optimum[k], rtol=1e-10, atol=1e-12)
         x = mats[0] @ x + mats[1] @ res.u
     fsdre = DiscreteFsdreLaw(plant, table)
     assert np.allclose(fsdre.step(3, x0).u, law.step(3, x0).u, rtol=1e-9)
@@ -157,7 +160,7 @@ def test_the_2d_benchmark_at_1khz_costs_what_the_continuous_law_costs(capsys, tm
         cont = _run(capsys, "benchmark2d", "--controller", law, *out)["cost"]
         disc = _run(capsys, "benchmark2d", "--controller", law, "--set", "discrete=true", *out)
         assert abs(disc["cost"] - cont) <= 0.005 * cont, (law, disc["cost"], cont)
-        assert disc["paths"]["law"] == "numpy"
+        assert disc["paths"]["law"] == "numba"
 
 
 def test_a_discrete_log_verifies_bit_for_bit(capsys, tmp_path):
@@ -195,3 +198,30 @@ def test_j2_at_100_s_updates_tracks_to_millimetres_with_the_sampled_reference_mo
     phi = table.arrays["phi0"]
     assert not np.allclose(phi[0], phi[-1], rtol=1e-6)        # time-varying along the orbit
     assert np.all(np.linalg.norm(table.arrays["du_ff"], axis=1) > 0.0)
+
+
+@pytest.mark.parametrize("scenario, overrides", [
+    ("benchmark2d", {"discrete": True, "dt": 0.05, "x0": [10.0, 10.0]}),   # the guard trips
+    ("j2formation", {"discrete": True, "dt": 100.0, "horizon": "0.2T"}),   # reference model
+])
+def test_the_compiled_step_is_the_readable_one(scenario, overrides):
+    """The compiled discrete step gives the reference path's command, shares and norms to
+    ≤ 1e-9 relative on the rows and states of a run."""
+    from config.assembly import settings_of
+    from config.scenario import load_scenario
+    from sim.engine.run import design_for, initial_state
+
+    sc = load_scenario(scenario, overrides)
+    table = design_for(sc)
+    x0 = initial_state(sc)
+    laws = {kernel: DiscreteThetaDLaw(sc.plant, table, settings_of(
+        load_scenario(scenario, {**overrides, "kernel": kernel}))) for kernel in ("numba", "numpy")}
+    rng = np.random.default_rng(5)
+    for k in (0, table.cycles // 2, table.cycles - 1):
+        x = x0 * (1.0 + 0.1 * rng.normal(size=x0.shape))
+        fast, slow = (laws[kernel].step(k, x) for kernel in ("numba", "numpy"))
+        scale = np.abs(slow.u).max()
+        assert fast.guard == slow.guard and fast.terms_used == slow.terms_used
+        assert np.allclose(fast.u, slow.u, rtol=1e-9, atol=1e-12 * scale)
+        assert np.allclose(fast.contributions, slow.contributions, rtol=1e-8, atol=1e-11 * scale)
+        assert np.allclose(fast.term_norms, slow.term_norms, rtol=1e-9)

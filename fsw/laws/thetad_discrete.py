@@ -25,8 +25,10 @@ cost matrices are the split's, sampled exactly; their dependence on x over one s
 the series (it enters at O(h²) of the perturbation). Term n's share of u is u⁽ⁿ⁾ − u⁽ⁿ⁻¹⁾ (the
 command with the partial sums through n and n − 1), so the shares sum to u.
 
-This is the readable reference evaluation (numpy and scipy's matrix exponential); the runtime
-guard, the anytime budget and the ill-conditioned-row policies behave as the continuous law's.
+Two evaluations, as the continuous law has: ``kernel = "numpy"``, the readable reference here
+(numpy and scipy's matrix exponential), and ``kernel = "numba"`` (default), the compiled twin
+:mod:`fsw.laws.thetad_discrete_kernel`. The runtime guard, the anytime budget and the
+ill-conditioned-row policies behave as the continuous law's.
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ from fsw.gains.lyapunov import solve as stein_solve
 from fsw.gains.table import GainTable
 from fsw.laws.base import (GUARD_HELD, GUARD_NONE, GUARD_TRUNCATED, GUARD_UNUSABLE,
                            GUARD_UNUSABLE_HELD, StepResult)
-from fsw.laws.thetad import ThetaDSettings
+from fsw.laws.thetad import _GUARD_OF_CODE, ThetaDSettings
 from fsw.plant import Plant
 
 
@@ -116,6 +118,13 @@ class DiscreteThetaDLaw:
         self._theta_pow = settings.theta ** np.arange(self.n_terms, dtype=float)
         self._held: np.ndarray | None = None
         self._last_good: np.ndarray | None = None
+        if settings.kernel == "numba":
+            from fsw.laws.thetad_discrete_kernel import discrete_series
+
+            self._kernel = discrete_series
+            self._series = self._series_numba
+        else:
+            self._series = self._series_numpy
 
     def reset(self) -> None:
         self._held = None
@@ -153,16 +162,51 @@ class DiscreteThetaDLaw:
         """Discrete θ-D command at cycle ``k`` and state ``x`` (``s_ns`` is not used: the
         discrete law acts once per sample, at the row)."""
         y = x if feedback is None else feedback
+        hold_gain = self.settings.unusable == "hold_gain"
+        if self._held is not None:
+            return self._applied(k, self._held, x, y, GUARD_HELD)
+        if hold_gain and self._last_good is not None and not self._tab["usable"][k]:
+            return self._applied(k, self._last_good, x, y, GUARD_UNUSABLE_HELD)
+        n_req = self.n_terms if max_terms is None else max(1, min(self.n_terms, max_terms))
+        contributions, norms, used, guard, partial = self._series(k, x, y, n_req)
+        if guard == GUARD_TRUNCATED and self.settings.guard == "hold":
+            self._held = partial
+            guard = GUARD_HELD
+        elif hold_gain and guard == GUARD_NONE and used == self.n_terms:
+            self._last_good = partial
+        u = contributions[0].copy()
+        for i in range(1, used):
+            u += contributions[i]
+        return StepResult(u, contributions, used, norms, guard)
+
+    def _series_numba(self, k: int, x: np.ndarray, y: np.ndarray, n_req: int):
+        """The compiled twin of :meth:`_series_numpy`."""
+        tab = self._tab
+        a_x, b_x = self.plant.A(x), self.plant.B(x)
+        if self._reference:
+            zero = np.zeros_like(x)
+            a_ref, b_ref = self.plant.A(zero), self.plant.B(zero)
+        else:
+            a_ref, b_ref = a_x, b_x
+        contributions = np.zeros((self.n_terms, b_x.shape[1]))
+        norms = np.zeros(self.n_terms)
+        used, code, partial = self._kernel(
+            np.ascontiguousarray(a_x, dtype=float), np.ascontiguousarray(b_x, dtype=float),
+            np.ascontiguousarray(a_ref, dtype=float), np.ascontiguousarray(b_ref, dtype=float),
+            self._reference, self._h, tab["T0"][k + 1], tab["phi0"][k], tab["gamma0"][k],
+            tab["q_d"][k], tab["m_d"][k], tab["r_d"][k], tab["lyap_v"][k], tab["lyap_w"][k],
+            tab["lyap_m"][k], tab["eps"][k], bool(tab["usable"][k]), float(self.settings.theta),
+            self._theta_pow, n_req, self.settings.guard != "off",
+            np.ascontiguousarray(y, dtype=float), contributions, norms)
+        return contributions, norms, used, _GUARD_OF_CODE[code], partial
+
+    def _series_numpy(self, k: int, x: np.ndarray, y: np.ndarray, n_req: int):
+        """(contributions, norms, terms used, guard code, P̂): the series, term by term, as the
+        module docstring writes it."""
         phi, gamma = self.sampled_plant(k, x)
         m = gamma.shape[1]
         contributions = np.zeros((self.n_terms, m))
         norms = np.zeros(self.n_terms)
-        if self._held is not None:
-            return self._applied(k, self._held, phi, gamma, y, GUARD_HELD)
-        hold_gain = self.settings.unusable == "hold_gain"
-        if hold_gain and self._last_good is not None and not self._tab["usable"][k]:
-            return self._applied(k, self._last_good, phi, gamma, y, GUARD_UNUSABLE_HELD)
-        n_req = self.n_terms if max_terms is None else max(1, min(self.n_terms, max_terms))
         theta = self.settings.theta
         p0 = self._tab["T0"][k + 1]                 # P0_{k+1}: the discrete table's T0 rows
         terms = [p0]
@@ -193,18 +237,11 @@ class DiscreteThetaDLaw:
                 u_next = self.command(k, candidate, phi, gamma, y)
                 contributions[i] = u_next - u_prev
                 partial, u_prev, used = candidate, u_next, i + 1
-        if guard == GUARD_TRUNCATED and self.settings.guard == "hold":
-            self._held = partial
-            guard = GUARD_HELD
-        elif hold_gain and guard == GUARD_NONE and used == self.n_terms:
-            self._last_good = partial
-        u = contributions[0].copy()
-        for i in range(1, used):
-            u += contributions[i]
-        return StepResult(u, contributions, used, norms, guard)
+        return contributions, norms, used, guard, partial
 
-    def _applied(self, k: int, p_hat: np.ndarray, phi: np.ndarray, gamma: np.ndarray,
-                 y: np.ndarray, guard: str) -> StepResult:
+    def _applied(self, k: int, p_hat: np.ndarray, x: np.ndarray, y: np.ndarray,
+                 guard: str) -> StepResult:
+        phi, gamma = self.sampled_plant(k, x)
         contributions = np.zeros((self.n_terms, gamma.shape[1]))
         contributions[0] = self.command(k, p_hat, phi, gamma, y)
         return StepResult(contributions[0].copy(), contributions, 1, np.zeros(self.n_terms),

@@ -44,8 +44,8 @@ def _fault_keys(faults: list[dict], events: list[tuple[int, int, str]]) -> dict[
 
 def _paths(scenario: "Scenario", truth_path: str) -> dict[str, str]:
     """Which code paths ran: ``truth`` ("numba": compiled, "numpy": the readable reference) and
-    the θ-D ``law`` kernel; the discrete law has only its readable path so far)."""
-    return {"truth": truth_path, "law": "numpy" if scenario.cfg.discrete else scenario.cfg.kernel}
+    the θ-D ``law`` kernel."""
+    return {"truth": truth_path, "law": scenario.cfg.kernel}
 
 
 def _grid_text(summary: dict[str, Any]) -> str:
