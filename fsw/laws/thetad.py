@@ -239,7 +239,7 @@ class ThetaDLaw:
                                   self.settings.theta, self._theta_pow, n_req,
                                   self._guard_mode, self._terms, self._out,
                                   self._work, self._cwork)
-        return used, _GUARD_OF_CODE[code]
+        return used, GUARD_OF_CODE[code]
 
     def _measure(self, scaled_term: np.ndarray, contribution: np.ndarray) -> float:
         """The guard's size of a term: ‖its share of u‖₂ ("control") or ‖θⁿTn‖_F ("matrix")."""
@@ -288,7 +288,7 @@ class ThetaDLaw:
         return used, guard
 
 
-_GUARD_OF_CODE = {0: GUARD_NONE, 1: GUARD_TRUNCATED, 2: GUARD_UNUSABLE}
+GUARD_OF_CODE = {0: GUARD_NONE, 1: GUARD_TRUNCATED, 2: GUARD_UNUSABLE}
 
 
 #: RK4 substeps per gain row when T0 is carried from a row to the exact time-to-go (so at most

@@ -40,7 +40,7 @@ from fsw.gains.lyapunov import solve as stein_solve
 from fsw.gains.table import GainTable
 from fsw.laws.base import (GUARD_HELD, GUARD_NONE, GUARD_TRUNCATED, GUARD_UNUSABLE,
                            GUARD_UNUSABLE_HELD, StepResult)
-from fsw.laws.thetad import _GUARD_OF_CODE, ThetaDSettings
+from fsw.laws.thetad import GUARD_OF_CODE, ThetaDSettings
 from fsw.plant import Plant
 
 
@@ -198,7 +198,7 @@ class DiscreteThetaDLaw:
             tab["lyap_m"][k], tab["eps"][k], bool(tab["usable"][k]), float(self.settings.theta),
             self._theta_pow, n_req, self.settings.guard != "off",
             np.ascontiguousarray(y, dtype=float), contributions, norms)
-        return contributions, norms, used, _GUARD_OF_CODE[code], partial
+        return contributions, norms, used, GUARD_OF_CODE[code], partial
 
     def _series_numpy(self, k: int, x: np.ndarray, y: np.ndarray, n_req: int):
         """(contributions, norms, terms used, guard code, P̂): the series, term by term, as the
