@@ -78,22 +78,9 @@ def _reference_model_of(scenario: Scenario) -> dict:
 
 
 def form_of(scenario: Scenario) -> str:
-    """The gain table's form: "discrete" (``discrete = true``) or "continuous".
-
-    Raises
-    ------
-    ConfigError
-        For ``discrete = true`` on a plant scheduled on something other than time (the RLV):
-        its table's rows are 20 ft of downrange, not one flight cycle, so one row is not one
-        held sample; not supported yet."""
-    if not scenario.cfg.discrete:
-        return "continuous"
-    variable = scenario.plant.schedule[0]
-    if variable != "t":
-        raise ConfigError(f"key 'discrete': true is not supported yet for plants scheduled on "
-                          f"'{variable}' (the table's rows are not flight cycles); use "
-                          f"discrete=false")
-    return "discrete"
+    """The gain table's form: "discrete" (``discrete = true``: sampled at the grid step, the
+    flight period for time-scheduled plants, the row step in X for the RLV) or "continuous"."""
+    return "discrete" if scenario.cfg.discrete else "continuous"
 
 
 def flight_period_ns(scenario: Scenario) -> int:

@@ -173,31 +173,13 @@ def test_a_discrete_log_verifies_bit_for_bit(capsys, tmp_path):
     assert report["ok"] and report["cycles_compared"] == summary["cycles"]
 
 
-def test_discrete_on_a_plant_scheduled_on_downrange_is_refused_in_words(capsys, tmp_path):
-    from sim.app.main import EXIT_BAD_INPUT, main
-
-    assert main(["run", "rlv", "--set", "discrete=true", "--no-log",
-                 "--out-dir", str(tmp_path)]) == EXIT_BAD_INPUT
-    err = capsys.readouterr().err
-    assert "key 'discrete'" in err and "'X'" in err and "Traceback" not in err
-
-
-def test_j2_at_100_s_updates_tracks_to_millimetres_with_the_sampled_reference_model(capsys,
-                                                                                   tmp_path):
-    """The J2 table samples the model linearized on the PCO along the predicted chief (a
-    time-varying Φ0_k, Γ0_k and a feed-forward correction per interval): at 100 s updates the
-    discrete θ-D ends within 5 cm (here ~2 mm), the continuous law held over 100 s ~2 m away."""
-    out = ["--no-log", "--out-dir", str(tmp_path), "--set", 'horizon="0.6T"', "--set", "dt=100"]
-    cont = _run(capsys, "j2formation", *out)["tracking"]["position_error_m"]
-    disc = _run(capsys, "j2formation", "--set", "discrete=true", *out)
-    assert disc["tracking"]["position_error_m"] < 0.05 < 1.0 < cont
-    from fsw.gains import table as gain_table
-
-    table = gain_table.load(disc["gain_table"]["path"])
-    assert table.meta["sampled_model"] == "reference"
-    phi = table.arrays["phi0"]
-    assert not np.allclose(phi[0], phi[-1], rtol=1e-6)        # time-varying along the orbit
-    assert np.all(np.linalg.norm(table.arrays["du_ff"], axis=1) > 0.0)
+def test_the_rlv_lands_with_both_discrete_laws(capsys, tmp_path):
+    """Downrange-scheduled: sampled in X at the table's row step (20 ft). It lands; the terminal
+    α̇ still chatters (docs/method.md: the time-to-go of a discrete law is the nearest row's)."""
+    for law in ("thetad", "fsdre"):
+        summary = _run(capsys, "rlv", "--set", "discrete=true", "--controller", law,
+                       "--no-log", "--out-dir", str(tmp_path))
+        assert summary["touchdown"]["ok"], (law, summary["touchdown"])
 
 
 @pytest.mark.parametrize("scenario, overrides", [
@@ -225,3 +207,21 @@ def test_the_compiled_step_is_the_readable_one(scenario, overrides):
         assert np.allclose(fast.u, slow.u, rtol=1e-9, atol=1e-12 * scale)
         assert np.allclose(fast.contributions, slow.contributions, rtol=1e-8, atol=1e-11 * scale)
         assert np.allclose(fast.term_norms, slow.term_norms, rtol=1e-9)
+
+
+def test_j2_at_100_s_updates_tracks_to_millimetres_with_the_sampled_reference_model(capsys,
+                                                                                   tmp_path):
+    """The J2 table samples the model linearized on the PCO along the predicted chief (a
+    time-varying Φ0_k, Γ0_k and a feed-forward correction per interval): at 100 s updates the
+    discrete θ-D ends within 5 cm (here ~2 mm), the continuous law held over 100 s ~2 m away."""
+    from fsw.gains import table as gain_table
+
+    out = ["--no-log", "--out-dir", str(tmp_path), "--set", 'horizon="0.6T"', "--set", "dt=100"]
+    cont = _run(capsys, "j2formation", *out)["tracking"]["position_error_m"]
+    disc = _run(capsys, "j2formation", "--set", "discrete=true", *out)
+    assert disc["tracking"]["position_error_m"] < 0.05 < 1.0 < cont
+    table = gain_table.load(disc["gain_table"]["path"])
+    assert table.meta["sampled_model"] == "reference"
+    phi = table.arrays["phi0"]
+    assert not np.allclose(phi[0], phi[-1], rtol=1e-6)        # time-varying along the orbit
+    assert np.all(np.linalg.norm(table.arrays["du_ff"], axis=1) > 0.0)
