@@ -225,3 +225,18 @@ def test_j2_at_100_s_updates_tracks_to_millimetres_with_the_sampled_reference_mo
     phi = table.arrays["phi0"]
     assert not np.allclose(phi[0], phi[-1], rtol=1e-6)        # time-varying along the orbit
     assert np.all(np.linalg.norm(table.arrays["du_ff"], axis=1) > 0.0)
+
+
+def test_the_compiled_exponential_and_hold_match_scipy(rng):
+    from fsw.gains.sampling import zoh as zoh_scipy
+    from fsw.laws.thetad_discrete_kernel import expm13, zoh
+
+    for scale in (0.01, 1.0, 30.0):                 # no scaling, some, many squarings
+        a = rng.normal(size=(6, 6)) * scale / 6
+        b = rng.normal(size=(6, 3))
+        assert np.allclose(expm13(a), sla.expm(a), rtol=1e-12, atol=1e-12 * np.abs(sla.expm(a)).max())
+        for h in (0.05, 1.0, 100.0 / max(scale, 1.0)):
+            phi, gamma = zoh(a, b, h)
+            ref_phi, ref_gamma = zoh_scipy(a, b, h)
+            assert np.allclose(phi, ref_phi, rtol=1e-11, atol=1e-12 * np.abs(ref_phi).max())
+            assert np.allclose(gamma, ref_gamma, rtol=1e-11, atol=1e-12 * np.abs(ref_gamma).max())

@@ -116,6 +116,8 @@ class DiscreteThetaDLaw:
         self._h = float(table.meta["sample_step"])
         self._reference = table.meta.get("sampled_model") == "reference"
         self._theta_pow = settings.theta ** np.arange(self.n_terms, dtype=float)
+        self._theta = float(settings.theta)
+        self._guard_on = settings.guard != "off"
         self._held: np.ndarray | None = None
         self._last_good: np.ndarray | None = None
         if settings.kernel == "numba":
@@ -123,6 +125,9 @@ class DiscreteThetaDLaw:
 
             self._kernel = discrete_series
             self._series = self._series_numba
+            self._rows = tuple(np.ascontiguousarray(tab[name]) for name in (
+                "T0", "phi0", "gamma0", "q_d", "m_d", "r_d", "lyap_v", "lyap_w", "lyap_m", "eps"))
+            self._usable = [bool(u) for u in tab["usable"]]
         else:
             self._series = self._series_numpy
 
@@ -181,22 +186,21 @@ class DiscreteThetaDLaw:
 
     def _series_numba(self, k: int, x: np.ndarray, y: np.ndarray, n_req: int):
         """The compiled twin of :meth:`_series_numpy`."""
-        tab = self._tab
-        a_x, b_x = self.plant.A(x), self.plant.B(x)
+        a_x = np.ascontiguousarray(self.plant.A(x), dtype=float)
+        b_x = np.ascontiguousarray(self.plant.B(x), dtype=float)
         if self._reference:
             zero = np.zeros_like(x)
-            a_ref, b_ref = self.plant.A(zero), self.plant.B(zero)
+            a_ref = np.ascontiguousarray(self.plant.A(zero), dtype=float)
+            b_ref = np.ascontiguousarray(self.plant.B(zero), dtype=float)
         else:
             a_ref, b_ref = a_x, b_x
+        t0, phi0, gam0, q_d, m_d, r_d, v, w, m_inv, eps = self._rows
         contributions = np.zeros((self.n_terms, b_x.shape[1]))
         norms = np.zeros(self.n_terms)
         used, code, partial = self._kernel(
-            np.ascontiguousarray(a_x, dtype=float), np.ascontiguousarray(b_x, dtype=float),
-            np.ascontiguousarray(a_ref, dtype=float), np.ascontiguousarray(b_ref, dtype=float),
-            self._reference, self._h, tab["T0"][k + 1], tab["phi0"][k], tab["gamma0"][k],
-            tab["q_d"][k], tab["m_d"][k], tab["r_d"][k], tab["lyap_v"][k], tab["lyap_w"][k],
-            tab["lyap_m"][k], tab["eps"][k], bool(tab["usable"][k]), float(self.settings.theta),
-            self._theta_pow, n_req, self.settings.guard != "off",
+            a_x, b_x, a_ref, b_ref, self._reference, self._h, t0[k + 1], phi0[k], gam0[k],
+            q_d[k], m_d[k], r_d[k], v[k], w[k], m_inv[k], eps[k], self._usable[k],
+            self._theta, self._theta_pow, n_req, self._guard_on,
             np.ascontiguousarray(y, dtype=float), contributions, norms)
         return contributions, norms, used, GUARD_OF_CODE[code], partial
 

@@ -1,6 +1,7 @@
 """Compiled twin of the discrete θ-D step (:mod:`fsw.laws.thetad_discrete`, its readable
 reference): the zero-order hold by a Padé-13 matrix exponential with scaling and squaring
-(Higham 2005, the algorithm of scipy's ``expm`` at its highest degree), the series coefficients
+(Higham 2005, the algorithm of scipy's ``expm`` at its highest degree; :func:`expm13` in
+general, :func:`zoh` on the block structure of [A B; 0 0]), the series coefficients
 Cn of the Riccati map by the same truncated power-series recursion, the Stein solves with the
 row's factor, and the command. Deterministic; small temporaries only (n ≤ 12, m ≤ n).
 Tested against the reference path (``tests/test_discrete.py``).
@@ -114,13 +115,55 @@ def expm13(a):
 
 @njit(cache=True, fastmath=False)
 def zoh(a, b, h):
-    """(Φ, Γ) of (A, B) held over h: the exponential of [A B; 0 0] h."""
+    """(Φ, Γ) of (A, B) held over h: e^{[A B; 0 0] h} = [Φ Γ; 0 I], by :func:`expm13`'s Padé-13
+    with scaling and squaring worked on the top block rows only (the bottom rows of every power
+    of [A B; 0 0] are zero): n×(n+m) products and one n×n solve instead of (n+m)-sized ones."""
     n, m = b.shape
-    f = np.zeros((n + m, n + m))
-    f[:n, :n] = a * h
-    f[:n, n:] = b * h
-    e = expm13(f)
-    return np.ascontiguousarray(e[:n, :n]), np.ascontiguousarray(e[:n, n:])
+    norm = 0.0                                  # ‖[A B; 0 0] h‖₁
+    for j in range(n + m):
+        col = 0.0
+        for i in range(n):
+            col += abs(a[i, j] if j < n else b[i, j - n]) * h
+        norm = max(norm, col)
+    s = 0
+    if norm > _THETA13:
+        s = int(np.ceil(np.log2(norm / _THETA13)))
+    scale = h / (2.0 ** s)
+    x1 = np.zeros((n, n + m))                   # top rows of X = [A B; 0 0] h / 2^s
+    for i in range(n):
+        for j in range(n):
+            x1[i, j] = a[i, j] * scale
+        for j in range(m):
+            x1[i, n + j] = b[i, j] * scale
+    xa = np.ascontiguousarray(x1[:, :n])
+    x2 = mm(xa, x1)                              # top rows of X², X⁴, X⁶
+    x4 = mm(np.ascontiguousarray(x2[:, :n]), x2)
+    x6 = mm(np.ascontiguousarray(x4[:, :n]), x2)
+    c = _B13
+    inner_u = c[13] * x6 + c[11] * x4 + c[9] * x2
+    poly_u = mm(np.ascontiguousarray(x6[:, :n]), inner_u) + c[7] * x6 + c[5] * x4 + c[3] * x2
+    u = mm(xa, poly_u) + c[1] * x1              # X (poly + c1 I): top rows
+    inner_v = c[12] * x6 + c[10] * x4 + c[8] * x2
+    v = mm(np.ascontiguousarray(x6[:, :n]), inner_v) + c[6] * x6 + c[4] * x4 + c[2] * x2
+    for i in range(n):                          # + c0 I (its top rows)
+        v[i, i] += c[0]
+    # (V − U)⁻¹ (V + U) = [D⁻¹ (V1 + U1)  D⁻¹ 2 U2; 0 I], D = V1 − U1 (the bottom of V is c0 I)
+    rhs = np.zeros((n, n + m))
+    for i in range(n):
+        for j in range(n):
+            rhs[i, j] = v[i, j] + u[i, j]
+        for j in range(m):
+            rhs[i, n + j] = 2.0 * u[i, n + j]
+    d = np.ascontiguousarray(v[:, :n] - u[:, :n])
+    r = solve_small(d, rhs)
+    for _ in range(s):                          # [R1 R2; 0 I]² = [R1² R1 R2 + R2; 0 I]
+        r1 = np.ascontiguousarray(r[:, :n])
+        sq = mm(r1, r)
+        for i in range(n):
+            for j in range(m):
+                sq[i, n + j] += r[i, n + j]
+        r = sq
+    return np.ascontiguousarray(r[:, :n]), np.ascontiguousarray(r[:, n:])
 
 
 @njit(cache=True, fastmath=False)
