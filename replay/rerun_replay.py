@@ -1,4 +1,6 @@
-"""``thetad replay LOG --rrd OUT.rrd | --rerun-connect URL [--speed X]``: a log re-streamed to Rerun.
+"""``thetad replay LOG [LOG …] --rrd OUT.rrd | --rerun-connect URL [--speed X]``: logs re-streamed
+to Rerun, each as a recording of its own (its id the run's configuration id, its name scenario /
+controller / id), so that several runs open side by side in one viewer.
 
 The rows are rebuilt from the log's channels (truth state, command, step time; the flight-model
 group from the logged sensor frame, i.e. what the flight software saw) with the layout and
@@ -69,10 +71,16 @@ def log_rows(log: RunLog) -> tuple[Layout, np.ndarray, np.ndarray, np.ndarray]:
     truth_names = list(first_truth)
     if vehicles == [None]:
         model = model_names_of(plant.state_names, truth_names)
-        layout = layout_for(truth_names, plant.control_names, model)
+        terms = _by_cycle(log, "/fsw/terms", None)
+        n_terms = (len(terms[cycles[0]]["term_norms"])
+                   if log.run.get("controller") == "thetad" and cycles[0] in terms else 1)
+        if n_terms > 1 and not all(k in terms for k in cycles):
+            cycles = [k for k in cycles if k in terms]
+        layout = layout_for(truth_names, plant.control_names, model, _units(log), n_terms)
         table = [_values(truths[None][k]["state"]) + _values(commands[None][k]["u"])
                  + [timing.get(k, {}).get("step_ns", np.nan) / 1e3]
-                 + (_values(sensor[k]["x"])[: len(model)] if model else []) for k in cycles]
+                 + (_values(sensor[k]["x"])[: len(model)] if model else [])
+                 + (_terms_values(terms[k]) if n_terms > 1 else []) for k in cycles]
     else:
         layout = layout_for([f"{v}/{n}" for v in observed for n in truth_names],
                             [f"{v}/{n}" for v in vehicles for n in plant.control_names], ())
@@ -88,12 +96,71 @@ def _values(named: dict[str, Any]) -> list[float]:
     return [np.nan if v is None else float(v) for v in named.values()]
 
 
-def replay_to_rrd(log: RunLog, path: str | os.PathLike[str]) -> int:
-    """Write the log as an .rrd; returns the number of cycles written."""
-    layout, cycles, t_ns, rows = log_rows(log)
-    write_rrd(path, layout, cycles, t_ns, rows,
-              recording_id=recording_id(log))
-    return len(cycles)
+def _terms_values(message: dict[str, Any]) -> list[float]:
+    """‖θⁿTn‖ per term, then each term's share of each command, from a /fsw/terms message."""
+    flat = [v for row in message["contributions"] for v in row]
+    return [np.nan if v is None else float(v) for v in list(message["term_norms"]) + flat]
+
+
+def _units(log: RunLog) -> dict[str, dict[str, str]]:
+    try:
+        return json.loads(log.run.get("units", "{}"))
+    except ValueError:
+        return {}
+
+
+def log_events(log: RunLog, cycles: np.ndarray) -> list[tuple[int, int, str, str]]:
+    """The run's events for the timeline (:func:`telemetry.rerun_layout.cycle_events` of the
+    logged guard codes and step events, and the logged /fsw/events), in cycle order."""
+    from telemetry.rerun_layout import cycle_events
+
+    vehicle = None
+    terms = _by_cycle(log, "/fsw/terms", vehicle)
+    timing = _by_cycle(log, "/fsw/timing", vehicle)
+    ks = [int(k) for k in cycles if k in terms]
+    out = cycle_events(ks, [terms[k]["t_ns"] for k in ks], [terms[k]["guard"] for k in ks],
+                       [timing.get(k, {}).get("event", "none") for k in ks])
+    for m in log.messages.get("/fsw/events", []):
+        out.append((int(m["cycle"]), int(m["t_ns"]), "INFO" if m["kind"] == "mode" else "WARN",
+                    (f"{m['vehicle']}: " if "vehicle" in m else "") + f"{m['kind']}: {m['detail']}"))
+    return sorted(out)
+
+
+def recording_name(log: RunLog) -> str:
+    """The name the viewer shows for a run: scenario / controller / configuration id."""
+    run = log.run
+    return (f"{run.get('scenario', '?')} / {run.get('controller', '?')} / "
+            f"{(recording_id(log) or '?')[:8]}")
+
+
+def replay_to_rrd(logs: RunLog | list[RunLog], path: str | os.PathLike[str]) -> int:
+    """Write the log, or several logs as recordings of their own in one file (merged by the
+    Rerun wheel's ``rerun rrd merge``), as an .rrd; returns the number of cycles written."""
+    if isinstance(logs, RunLog):
+        layout, cycles, t_ns, rows = log_rows(logs)
+        write_rrd(path, layout, cycles, t_ns, rows, recording_id=recording_id(logs),
+                  events=log_events(logs, cycles), name=recording_name(logs))
+        return len(cycles)
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    total = 0
+    with tempfile.TemporaryDirectory() as tmp:
+        parts = []
+        for i, log in enumerate(logs):
+            parts.append(Path(tmp) / f"{i}.rrd")
+            total += replay_to_rrd(log, parts[-1])
+        cli = Path(sys.executable).parent / "rerun"
+        proc = subprocess.run([str(cli if cli.exists() else "rerun"), "rrd", "merge",
+                               *map(str, parts), "-o", str(path)],
+                              capture_output=True, text=True, timeout=300,
+                              env={**os.environ, "RERUN_ANALYTICS": "0"}, check=False)
+        if proc.returncode != 0:
+            raise LogError(f"replay: merging {len(logs)} recordings into '{path}' failed: "
+                           f"{proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else ''}")
+    return total
 
 
 def replay_live(log: RunLog, url: str, speed: float = 1.0, every: int = 1) -> dict:
@@ -103,7 +170,7 @@ def replay_live(log: RunLog, url: str, speed: float = 1.0, every: int = 1) -> di
         raise ValueError(f"--speed {speed!r}: expected a number >= 0 (0: as fast as possible)")
     layout, cycles, t_ns, rows = log_rows(log)
     stream = LiveStream(url, layout, every=every, capacity=max(4096, len(cycles) + 1),
-                        recording_id=recording_id(log))
+                        recording_id=recording_id(log), name=recording_name(log))
     start = time.perf_counter()
     for k, t, row in zip(cycles, t_ns, rows):
         if speed > 0:

@@ -1,33 +1,86 @@
 """Rerun rows of a run (:mod:`telemetry.rerun_sink`): one layout for saved, live and replayed runs.
 
-A row is ``[truth state…, command…, step time (µs), flight-model state…]``; the flight-model
-group is present only when the truth's state is not the flight model's (RLV, J2).
+A row is ``[truth state…, command…, step time (µs), flight-model state…, ‖θⁿTn‖ per term…,
+each term's share of each command…]``; the flight-model group is present only when the truth's
+state is not the flight model's (RLV, J2), the term groups only for a law with several terms.
+
+Views (the blueprint, :func:`telemetry.rerun_sink.blueprint`): one time series per physical
+group — the names of one entity group sharing a unit — titled with the unit, so that quantities
+of different size and unit are never on one axis (the RLV's v in ft/s, h in ft, γ and α in rad).
 """
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
 from telemetry.rerun_sink import Layout
 
+#: entity group → what its view titles call it
+GROUP_TITLES = {"state": "truth", "command": "command", "model": "flight model",
+                "timing": "control step", "terms_norm": "θ-D term size ‖θⁿTn‖_F",
+                "terms_share": "θ-D terms' shares of the command"}
+
 
 def layout_for(truth_names: Sequence[str], control_names: Sequence[str],
-               model_names: Sequence[str]) -> Layout:
-    """The layout of rows for these names (``model_names`` empty: no model group)."""
+               model_names: Sequence[str], units: Mapping[str, Mapping[str, str]] | None = None,
+               n_terms: int = 0) -> Layout:
+    """The layout of rows for these names (``model_names`` empty: no model group). ``units``:
+    ``{"truth_state" | "control" | "state": {name: unit}}`` (a log's ``run.units``); ``n_terms``
+    > 1 adds the θ-D terms' norms and shares."""
     truth_names, control_names = list(truth_names), list(control_names)
+    units = units or {}
     nt, nu = len(truth_names), len(control_names)
     series = {"state": {n: i for i, n in enumerate(truth_names)},
               "command": {n: nt + i for i, n in enumerate(control_names)},
               "timing": {"step_us": nt + nu}}
+    col = nt + nu + 1
     if model_names:
-        series["model"] = {n: nt + nu + 1 + i for i, n in enumerate(model_names)}
+        series["model"] = {n: col + i for i, n in enumerate(model_names)}
+        col += len(model_names)
+    unit_of = {"state": dict(units.get("truth_state", {})), "command": dict(units.get("control", {})),
+               "model": dict(units.get("state", {})), "timing": {"step_us": "µs"}}
+    if n_terms > 1:
+        series["terms_norm"] = {f"T{i}": col + i for i in range(n_terms)}
+        col += n_terms
+        series["terms_share"] = {f"T{i}/{u}": col + i * nu + j for i in range(n_terms)
+                                 for j, u in enumerate(control_names)}
+        unit_of["terms_share"] = {f"T{i}/{u}": unit_of["command"].get(u, "")
+                                  for i in range(n_terms) for u in control_names}
     plots = ({"altitude_over_downrange": (truth_names.index("X"), truth_names.index("h"))}
              if "X" in truth_names and "h" in truth_names else {})
     bodies = {b: truth_names.index(f"{b}_rx") for b in ("chief", "deputy")
               if f"{b}_rx" in truth_names}
-    return Layout(series, plots, bodies)
+    return Layout(series, plots, bodies, views=_views(series, unit_of, tuple(bodies)))
+
+
+def _views(series: dict[str, dict[str, int]], unit_of: dict[str, dict[str, str]],
+           bodies: tuple[str, ...] = ()) -> tuple[tuple[str, tuple[str, ...]], ...]:
+    """(title, entity paths) per physical group, in the order of the groups and names; the
+    states of different bodies (chief, deputy) in views of their own."""
+    views = []
+    for group, named in series.items():
+        by_unit: dict[str, list[str]] = {}
+        for name in named:
+            body = next((b for b in bodies if name.startswith(f"{b}_")), "")
+            unit = unit_of.get(group, {}).get(name, "")
+            by_unit.setdefault(f"{body} {unit}".strip() if body else unit, []).append(name)
+        if group == "terms_share":               # one view per command: the terms side by side
+            by_command: dict[str, list[str]] = {}
+            for name in named:
+                by_command.setdefault(name.split("/", 1)[1], []).append(name)
+            for command, names in by_command.items():
+                unit = unit_of[group].get(names[0], "")
+                views.append((f"{GROUP_TITLES[group]}: {command}" + (f" [{unit}]" if unit else ""),
+                              tuple(f"/{group}/{n}" for n in names)))
+            continue
+        for key, names in by_unit.items():
+            unit = unit_of.get(group, {}).get(names[0], "")
+            label = ", ".join(names) if len(names) <= 4 else f"{len(names)} signals"
+            title = f"{GROUP_TITLES.get(group, group)}: {label}" + (f" [{unit}]" if unit else "")
+            views.append((title, tuple(f"/{group}/{n}" for n in names)))
+    return tuple(views)
 
 
 def model_names_of(model_names: Sequence[str], truth_names: Sequence[str]) -> tuple[str, ...]:
@@ -36,9 +89,31 @@ def model_names_of(model_names: Sequence[str], truth_names: Sequence[str]) -> tu
 
 
 def row_of(truth_state: np.ndarray, u: np.ndarray, step_ns: int, x_model: np.ndarray | None,
-           n_model: int) -> np.ndarray:
-    """One cycle's row (``x_model`` truncated to the model's ``n_model`` states)."""
+           n_model: int, term_norms: np.ndarray | None = None,
+           contributions: np.ndarray | None = None) -> np.ndarray:
+    """One cycle's row (``x_model`` truncated to the model's ``n_model`` states; the terms'
+    norms (n_terms,) and shares (n_terms, m) when the layout has them)."""
     parts = [np.asarray(truth_state, dtype=float), np.asarray(u, dtype=float), [step_ns / 1e3]]
     if n_model:
         parts.append(np.asarray(x_model, dtype=float)[:n_model])
+    if term_norms is not None:
+        parts.append(np.asarray(term_norms, dtype=float))
+        parts.append(np.asarray(contributions, dtype=float).reshape(-1))
     return np.concatenate(parts)
+
+
+def cycle_events(cycles: Sequence[int], t_ns: Sequence[int], guards: Sequence[str],
+                 step_events: Sequence[str]) -> list[tuple[int, int, str, str]]:
+    """The per-cycle events a developer of the law looks for, as (cycle, t ns, level, text):
+    every change of the guard's code (``truncated``, ``unusable``, … and back to ``none``) and
+    every cycle whose step was not a plain one (a budget slip, a degraded or held step)."""
+    out = []
+    previous = "none"
+    for k, t, guard, event in zip(cycles, t_ns, guards, step_events):
+        if guard != previous:
+            level = "INFO" if guard == "none" else "WARN"
+            out.append((int(k), int(t), level, f"guard: {previous} → {guard}"))
+            previous = guard
+        if event and event != "none":
+            out.append((int(k), int(t), "WARN", f"step: {event}"))
+    return out

@@ -31,31 +31,63 @@ class Layout:
     series : group → name → column
     plots_2d : name → (x column, y column)
     bodies : body → column of its x position (y, z follow)
+    views : (title, entity paths) of each time-series view (default: one per group)
     """
 
     series: dict[str, dict[str, int]]
     plots_2d: dict[str, tuple[int, int]] = field(default_factory=dict)
     bodies: dict[str, int] = field(default_factory=dict)
+    views: tuple[tuple[str, tuple[str, ...]], ...] = ()
+
+
+#: entity path of the run's events (guard truncations, budget slips, mode changes, faults)
+EVENTS = "events"
 
 
 def blueprint(layout: Layout):
-    """The default blueprint: a grid of time series per group, the 2-D and 3-D views."""
+    """The default blueprint: one time series per physical group, titled with its unit, each
+    showing the whole run (the current cycle is the time cursor); the 2-D and 3-D views; the
+    run's events as a log under the plots."""
     import rerun.blueprint as rrb
 
-    views = [rrb.TimeSeriesView(origin=f"/{group}", name=group) for group in layout.series]
+    whole_run = [rrb.VisibleTimeRange(timeline, start=rrb.TimeRangeBoundary.infinite(),
+                                      end=rrb.TimeRangeBoundary.infinite())
+                 for timeline in ("sim_time", "cycle")]
+    views = layout.views or tuple((group, (f"/{group}/**",)) for group in layout.series)
+    series = [rrb.TimeSeriesView(origin="/", contents=list(paths), name=title,
+                                 time_ranges=whole_run) for title, paths in views]
     extra = []
     if layout.plots_2d:
         extra.append(rrb.Spatial2DView(origin="/plots", name="trajectory"))
     if layout.bodies:
         extra.append(rrb.Spatial3DView(origin="/orbits", name="orbits"))
-    return rrb.Blueprint(rrb.Horizontal(rrb.Grid(*views), *extra) if extra else rrb.Grid(*views),
-                         collapse_panels=True)
+    main = rrb.Horizontal(rrb.Grid(*series), *extra) if extra else rrb.Grid(*series)
+    events = rrb.TextLogView(origin=f"/{EVENTS}", name="events (guard, budget, modes, faults)")
+    return rrb.Blueprint(rrb.Vertical(main, events, row_shares=[5, 1]), collapse_panels=True)
 
 
-def _recording(application_id: str, recording_id: str | None):
+def send_events(rec, events) -> None:
+    """Log ``events`` — (cycle, sim time ns, level, text) — as text entries on the timelines."""
     import rerun as rr
 
-    return rr.RecordingStream(application_id, recording_id=recording_id, send_properties=False)
+    events = list(events)
+    if not events:
+        return
+    indexes = [rr.TimeColumn("cycle", sequence=np.array([e[0] for e in events], dtype=np.int64)),
+               rr.TimeColumn("sim_time", duration=np.array([e[1] for e in events], dtype=np.int64)
+                             .astype("timedelta64[ns]"))]
+    rec.send_columns(EVENTS, indexes=indexes,
+                     columns=rr.TextLog.columns(text=[e[3] for e in events],
+                                                level=[e[2] for e in events]))
+
+
+def _recording(application_id: str, recording_id: str | None, name: str | None = None):
+    import rerun as rr
+
+    rec = rr.RecordingStream(application_id, recording_id=recording_id, send_properties=False)
+    if name:
+        rec.send_recording_name(name)
+    return rec
 
 
 def send_rows(rec, layout: Layout, cycles: np.ndarray, sim_time_ns: np.ndarray,
@@ -82,14 +114,18 @@ def send_rows(rec, layout: Layout, cycles: np.ndarray, sim_time_ns: np.ndarray,
 
 def write_rrd(path: str | os.PathLike[str], layout: Layout, cycles: np.ndarray,
               sim_time_ns: np.ndarray, rows: np.ndarray, application_id: str = "thetad",
-              recording_id: str | None = None) -> None:
-    """Write a run to an .rrd file with the default blueprint (plus the static full paths)."""
+              recording_id: str | None = None, events=(), name: str | None = None) -> None:
+    """Write a run to an .rrd file with the default blueprint (plus the static full paths and
+    the run's ``events``, :func:`send_events`)."""
     import rerun as rr
 
     rec = _recording(application_id, recording_id)
     rec.save(str(path), default_blueprint=blueprint(layout))
+    if name:
+        rec.send_recording_name(name)
     rows = np.asarray(rows, dtype=float)
     send_rows(rec, layout, cycles, sim_time_ns, rows)
+    send_events(rec, events)
     for name, (cx, cy) in layout.plots_2d.items():
         rec.log(f"plots/{name}/path", rr.LineStrips2D([rows[:, [cx, cy]]]), static=True)
     for body, c in layout.bodies.items():
@@ -115,7 +151,8 @@ class LiveStream:
     _STOP = None
 
     def __init__(self, url: str, layout: Layout, every: int = 1, capacity: int = 4096,
-                 application_id: str = "thetad", recording_id: str | None = None) -> None:
+                 application_id: str = "thetad", recording_id: str | None = None,
+                 name: str | None = None) -> None:
         if every < 1:
             raise ValueError(f"rerun decimation {every}: expected an integer >= 1")
         self.url = url
@@ -125,6 +162,7 @@ class LiveStream:
         self.error: str | None = None
         self._queue: queue.Queue = queue.Queue(maxsize=capacity)
         self._rec = _recording(application_id, recording_id)
+        self._name = name
         self._connected = False
         self._thread = threading.Thread(target=self._run, name="rerun-live", daemon=True)
         self._thread.start()
@@ -158,6 +196,8 @@ class LiveStream:
         if self._reachable():
             try:
                 self._rec.connect_grpc(self.url, default_blueprint=blueprint(self.layout))
+                if self._name:
+                    self._rec.send_recording_name(self._name)
                 self._connected = True
             except Exception as exc:             # a bad URL: keep draining, count as dropped
                 self.error = f"{type(exc).__name__}: {exc}"

@@ -188,3 +188,95 @@ def test_live_replay_paced_by_speed(tmp_path, capsys, headless_viewer):
     proc.wait(timeout=20)
     entities, _ = _entities_and_timelines(received)
     assert {"/state/x1", "/command/u2", "/timing/step_us"} <= entities
+
+
+def _view_titles_and_ranges(path):
+    """The default blueprint's view titles, and how many views carry visible time ranges."""
+    reader = RrdReader(str(path))
+    titles, ranged = [], 0
+    for chunk in reader.stream(store=reader.blueprints()[0]):
+        batch = chunk.to_record_batch()
+        if "ViewBlueprint:display_name" in batch.schema.names:
+            titles += [v[0] for v in batch.column("ViewBlueprint:display_name").to_pylist()]
+        if "VisibleTimeRanges:ranges" in batch.schema.names:
+            ranged += batch.num_rows
+    return titles, ranged
+
+
+def _texts(path, entity="/events"):
+    out = []
+    for chunk in RrdReader(str(path)).stream():
+        if str(chunk.entity_path) == entity:
+            out += [t[0] for t in chunk.to_record_batch().to_pydict()["TextLog:text"]]
+    return out
+
+
+def test_views_are_physical_groups_with_units_over_the_whole_run_and_events_are_logged(tmp_path):
+    from replay.log_reader import read_log
+    from replay.rerun_replay import replay_to_rrd
+
+    path = tmp_path / "rlv.rrd"
+    run_scenario(load_scenario("rlv", {"t_max": 2.0}), tmp_path / "g.npz", rrd_path=path,
+                 log_path=tmp_path / "rlv.mcap")
+    titles, ranged = _view_titles_and_ranges(path)
+    for title in ("truth: v [ft/s]", "truth: gamma, alpha [rad]", "truth: h, X [ft]",
+                  "command: alpha_rate [rad/s]", "control step: step_us [µs]",
+                  "θ-D term size ‖θⁿTn‖_F: T0, T1, T2",
+                  "θ-D terms' shares of the command: alpha_rate [rad/s]",
+                  "events (guard, budget, modes, faults)"):
+        assert title in titles, title
+    series_views = [t for t in titles if ":" in t]
+    assert ranged >= len(series_views)               # every time series shows the whole run
+    entities, _ = _entities_and_timelines(path)
+    assert {"/terms_norm/T1", "/terms_share/T2/alpha_rate", "/events"} <= entities
+    assert any(t.startswith("mode: boot -> active") for t in _texts(path))
+    # `thetad replay` of the run's log makes the same views and events
+    replayed = tmp_path / "replayed.rrd"
+    replay_to_rrd(read_log(tmp_path / "rlv.mcap"), replayed)
+    assert sorted(_view_titles_and_ranges(replayed)[0]) == sorted(titles)
+    assert _texts(replayed) == _texts(path)
+
+
+def test_guard_truncations_are_events_and_orbit_bodies_get_views_of_their_own(tmp_path):
+    path = tmp_path / "case3.rrd"
+    run_scenario(load_scenario("benchmark2d", {"tf": 0.2, "x0": [10.0, 10.0]}),
+                 tmp_path / "g.npz", rrd_path=path)
+    texts = _texts(path)
+    assert "guard: none → truncated" in texts      # x0 = [10, 10]: the series diverges there
+    from telemetry.rerun_layout import layout_for
+
+    layout = layout_for(["chief_rx", "chief_ry", "chief_rz", "deputy_rx", "deputy_ry",
+                         "deputy_rz"], ["ux"], (),
+                        {"truth_state": {f"{b}_r{c}": "km" for b in ("chief", "deputy")
+                                         for c in "xyz"}, "control": {"ux": "km/s^2"}})
+    titles = [title for title, _ in layout.views]
+    assert "truth: chief_rx, chief_ry, chief_rz [km]" in titles
+    assert "truth: deputy_rx, deputy_ry, deputy_rz [km]" in titles   # 7000 km vs the 50-km offset
+
+
+def test_several_logs_replay_into_one_file_as_named_recordings_of_their_own(tmp_path, capsys):
+    import json
+
+    from sim.app.main import main
+
+    logs = []
+    for law in ("thetad", "fsdre"):
+        out = tmp_path / law
+        assert main(["run", "rlv", "--set", "t_max=1.0", "--controller", law,
+                     "--out-dir", str(out)]) == 0
+        logs.append(str(out / "run.mcap"))
+    capsys.readouterr()
+    both = tmp_path / "both.rrd"
+    assert main(["replay", *logs, "--rrd", str(both), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["rrd"]["recordings"] == 2 and report["log"] == logs[0]
+    reader = RrdReader(str(both))
+    stores = reader.recordings()
+    assert len({s.recording_id for s in stores}) == 2          # side by side, not merged
+    names = set()
+    for store in stores:
+        for chunk in reader.stream(store=store):
+            if str(chunk.entity_path) == "/__properties":
+                names.update(n[0] for n in chunk.to_record_batch().to_pydict()["RecordingInfo:name"])
+    assert {n.split(" / ")[1] for n in names} == {"thetad", "fsdre"}
+    assert names == {x["recording"] for x in report["logs"]}

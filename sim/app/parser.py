@@ -100,7 +100,9 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
     ver.add_argument("--json", action="store_true")
 
     rep = sub.add_parser("replay", help="re-stream a log into Rerun (file or live viewer)")
-    rep.add_argument("log", type=Path, help="an MCAP log of a run (complete or cut)")
+    rep.add_argument("log", type=Path, nargs="+",
+                     help="one or more MCAP logs of runs (complete or cut); several go into one "
+                          "viewer as recordings of their own (θ-D beside FSDRE)")
     rep.add_argument("--rrd", type=Path, metavar="OUT.rrd", help="write a Rerun recording")
     rep.add_argument("--rerun-connect", metavar="URL",
                      help="stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")

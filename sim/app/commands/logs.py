@@ -69,7 +69,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 def cmd_replay(args: argparse.Namespace) -> int:
     from replay.log_reader import read_log
-    from replay.rerun_replay import replay_live, replay_to_rrd
+    from replay.rerun_replay import recording_name, replay_live, replay_to_rrd
     from telemetry.jsonsafe import dumps
 
     if args.rrd is None and args.rerun_connect is None:
@@ -80,29 +80,41 @@ def cmd_replay(args: argparse.Namespace) -> int:
         raise ConfigError(f"--speed {args.speed:g}: expected a number >= 0 (0: as fast as possible)")
     if args.rrd is not None:
         check_writable(args.rrd)
-    log = read_log(args.log)
-    report: dict[str, Any] = {"log": str(args.log), "complete": log.complete}
+    logs = [read_log(path) for path in args.log]
+    complete = all(log.complete for log in logs)
+    report: dict[str, Any] = {"log": str(args.log[0]), "complete": complete,
+                              "logs": [{"path": str(p), "complete": lg.complete,
+                                        "recording": recording_name(lg)}
+                                       for p, lg in zip(args.log, logs)]}
     if args.rrd is not None:
         t0 = __import__("time").perf_counter()
-        cycles = replay_to_rrd(log, args.rrd)
+        cycles = replay_to_rrd(logs if len(logs) > 1 else logs[0], args.rrd)
         seconds = __import__("time").perf_counter() - t0
         report["rrd"] = {"path": str(args.rrd), "cycles": cycles, "bytes": args.rrd.stat().st_size,
+                         "recordings": len(logs),
                          "cycles_per_second": cycles / seconds if seconds > 0 else None}
     if args.rerun_connect is not None:
-        report["live"] = replay_live(log, args.rerun_connect, args.speed, args.rerun_every)
+        runs = [replay_live(log, args.rerun_connect, args.speed, args.rerun_every) for log in logs]
+        report["live"] = runs[0] if len(runs) == 1 else {
+            **runs[-1], **{k: sum(r[k] for r in runs) for k in ("sent", "dropped", "decimated",
+                                                                "cycles", "wall_s")},
+            "error": next((r["error"] for r in runs if r["error"]), None)}
     if args.json:
         print(dumps(report))
     else:
         if "rrd" in report:
             r = report["rrd"]
             print(f"{r['path']}: {r['cycles']} cycles, {r['bytes']} bytes "
-                  f"({r['cycles_per_second']:.0f} cycles/s)")
+                  f"({r['cycles_per_second']:.0f} cycles/s)"
+                  + (f", {r['recordings']} recordings: "
+                     + "; ".join(x["recording"] for x in report["logs"])
+                     if r["recordings"] > 1 else ""))
         if "live" in report:
             live = report["live"]
             print(f"streamed to {live['url']}: {live['sent']} rows sent, {live['dropped']} dropped, "
                   f"{live['decimated']} decimated in {live['wall_s']:.2f} s"
                   + (f" ({live['error']})" if live["error"] else ""))
-    return EXIT_OK if log.complete else EXIT_LOG_DAMAGED
+    return EXIT_OK if complete else EXIT_LOG_DAMAGED
 
 
 def cmd_plot(args: argparse.Namespace) -> int:

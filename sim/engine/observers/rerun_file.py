@@ -11,8 +11,27 @@ import numpy as np
 from config.assembly import config_id, config_json
 from fsw.errors import ConfigError
 from sim.engine.loop import LoopRun, Vehicle, VehicleCycle
-from telemetry.rerun_layout import layout_for, model_names_of, row_of
+from telemetry.rerun_layout import cycle_events, layout_for, model_names_of, row_of
 from telemetry.rerun_sink import write_rrd
+
+
+def terms_shown(scenario) -> int:
+    """How many θ-D terms a recording shows (1, none shown, for the FSDRE)."""
+    return scenario.cfg.n_terms if scenario.cfg.controller == "thetad" else 1
+
+
+def recording_name_of(scenario) -> str:
+    """What the viewer calls the run: scenario / controller / configuration id (as
+    :func:`replay.rerun_replay.recording_name` names its replay)."""
+    return (f"{scenario.cfg.scenario} / {scenario.cfg.controller} / "
+            f"{config_id(config_json(scenario))[:8]}")
+
+
+def units_of(vehicle, plant) -> dict[str, dict[str, str]]:
+    """The units of a vehicle's truth state, the commands and the flight-model state."""
+    return {"truth_state": dict(zip(vehicle.truth_names, vehicle.truth_units)),
+            "control": dict(zip(plant.control_names, plant.control_units)),
+            "state": dict(zip(plant.state_names, plant.state_units))}
 
 
 class RrdObserver:
@@ -33,10 +52,15 @@ class RrdObserver:
         truth_names = ctx.vehicles[0].truth_names
         model = model_names_of(plant.state_names, truth_names)
         self.n_model = len(model)
-        self.layout = layout_for(truth_names, plant.control_names, model)
+        self.n_terms = terms_shown(ctx.scenario)
+        self.layout = layout_for(truth_names, plant.control_names, model,
+                                 units_of(ctx.vehicles[0], plant), self.n_terms)
         self.cycles: list[int] = []
         self.t_ns: list[int] = []
         self.rows: list[np.ndarray] = []
+        self.guards: list[str] = []
+        self.step_events: list[str] = []
+        self.events: list[tuple[int, int, str, str]] = []
 
     def on_cycle(self, k: int, t_ns: int, cycle: Sequence[VehicleCycle]) -> None:
         if self.ctx.multi_vehicle:
@@ -44,11 +68,16 @@ class RrdObserver:
         c = cycle[0]
         self.cycles.append(k)
         self.t_ns.append(t_ns)
+        step = c.record.step
+        terms = (step.term_norms, step.contributions) if self.n_terms > 1 else (None, None)
         self.rows.append(row_of(c.truth_state, c.command.u, c.record.step_ns, c.x_measured,
-                                self.n_model))
+                                self.n_model, *terms))
+        self.guards.append(step.guard)
+        self.step_events.append(c.record.event)
 
     def on_event(self, k: int, t_ns: int, kind: str, detail: str, vehicle: Vehicle = None) -> None:
-        pass
+        self.events.append((int(k), int(t_ns), "INFO" if kind == "mode" else "WARN",
+                            f"{kind}: {detail}"))
 
     def finish(self, run: LoopRun, outcomes: Mapping[Vehicle, dict]) -> dict[str, Any]:
         if self.ctx.multi_vehicle:
@@ -57,9 +86,12 @@ class RrdObserver:
 
             replay_to_rrd(read_log(Path(self.ctx.outputs["mcap"]["path"])), self.path)
         elif self.rows:                        # a run that ended before its first cycle: no file
+            events = sorted(self.events + cycle_events(self.cycles, self.t_ns, self.guards,
+                                                       self.step_events))
             write_rrd(self.path, self.layout, np.asarray(self.cycles, dtype=np.int64),
                       np.asarray(self.t_ns, dtype=np.int64), np.vstack(self.rows),
-                      recording_id=config_id(config_json(self.ctx.scenario)))
+                      recording_id=config_id(config_json(self.ctx.scenario)), events=events,
+                      name=recording_name_of(self.ctx.scenario))
         return {}
 
     def close(self) -> None:

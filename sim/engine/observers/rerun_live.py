@@ -9,6 +9,7 @@ from typing import Any, Mapping, Sequence
 from config.assembly import config_id, config_json
 from fsw.errors import ConfigError
 from sim.engine.loop import LoopRun, Vehicle, VehicleCycle
+from sim.engine.observers.rerun_file import recording_name_of, terms_shown, units_of
 from telemetry.rerun_layout import layout_for, model_names_of, row_of
 from telemetry.rerun_sink import LiveStream
 
@@ -29,11 +30,15 @@ class RerunLiveObserver:
         plant = ctx.scenario.plant
         truth_names = ctx.vehicles[0].truth_names
         self.n_model = len(model_names_of(plant.state_names, truth_names))
+        self.n_terms = terms_shown(ctx.scenario)
         self.live = LiveStream(cfg["url"], layout_for(truth_names, plant.control_names,
                                                       model_names_of(plant.state_names,
-                                                                     truth_names)),
+                                                                     truth_names),
+                                                      units_of(ctx.vehicles[0], plant),
+                                                      self.n_terms),
                                every=cfg.get("every", 1),
-                               recording_id=config_id(config_json(ctx.scenario)))
+                               recording_id=config_id(config_json(ctx.scenario)),
+                               name=recording_name_of(ctx.scenario))
         self._stats: dict | None = None
 
     def on_cycle(self, k: int, t_ns: int, cycle: Sequence[VehicleCycle]) -> None:
@@ -41,8 +46,10 @@ class RerunLiveObserver:
             self.live.offer(k, t_ns, None)
             return
         c = cycle[0]
+        step = c.record.step
+        terms = (step.term_norms, step.contributions) if self.n_terms > 1 else (None, None)
         self.live.offer(k, t_ns, row_of(c.truth_state, c.command.u, c.record.step_ns,
-                                        c.x_measured, self.n_model))
+                                        c.x_measured, self.n_model, *terms))
 
     def on_event(self, k: int, t_ns: int, kind: str, detail: str, vehicle: Vehicle = None) -> None:
         pass
