@@ -82,8 +82,14 @@ def log_rows(log: RunLog) -> tuple[Layout, np.ndarray, np.ndarray, np.ndarray]:
                  + (_values(sensor[k]["x"])[: len(model)] if model else [])
                  + (_terms_values(terms[k]) if n_terms > 1 else []) for k in cycles]
     else:
+        units = _units(log)
+        prefixed = {"truth_state": {f"{v}/{n}": u for v in observed
+                                    for n, u in units.get("truth_state", {}).items()},
+                    "control": {f"{v}/{n}": u for v in vehicles
+                                for n, u in units.get("control", {}).items()}}
         layout = layout_for([f"{v}/{n}" for v in observed for n in truth_names],
-                            [f"{v}/{n}" for v in vehicles for n in plant.control_names], ())
+                            [f"{v}/{n}" for v in vehicles for n in plant.control_names], (),
+                            prefixed)
         table = [sum((_values(truths[v][k]["state"]) for v in observed), [])
                  + sum((_values(commands[v][k]["u"]) for v in vehicles), [])
                  + [timing.get(k, {}).get("step_ns", np.nan) / 1e3] for k in cycles]
