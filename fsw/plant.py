@@ -135,6 +135,12 @@ class Plant:
         to update it from the frame and return the state the law uses."""
         return frame.x
 
+    def model_state(self, measured: np.ndarray, t_s: float) -> np.ndarray:
+        """The flight-model state of a measurement at time ``t_s``, without touching the plant's
+        context (for displays and replays; :meth:`prepare` is what flies). Default: the measured
+        vector's first n values."""
+        return np.asarray(measured, dtype=float)[: self.n]
+
     def feedforward(self) -> np.ndarray | None:
         """A known input added to the law's command (default: none), control units."""
         return None

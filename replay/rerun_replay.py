@@ -48,7 +48,7 @@ def log_rows(log: RunLog) -> tuple[Layout, np.ndarray, np.ndarray, np.ndarray]:
     """(layout, cycles, sim times ns, rows) of a log, one row per cycle with a command.
 
     Raises LogError when the log has no commands, or no states (truth or sensor)."""
-    from telemetry.rerun_layout import layout_for, model_names_of
+    from telemetry.rerun_layout import display_parts, layout_for, model_names_of, relative_unit_of
 
     vehicles = list(dict.fromkeys(m.get("vehicle") for m in log.messages.get("/fsw/command", [])))
     if not vehicles:
@@ -76,11 +76,19 @@ def log_rows(log: RunLog) -> tuple[Layout, np.ndarray, np.ndarray, np.ndarray]:
                    if log.run.get("controller") == "thetad" and cycles[0] in terms else 1)
         if n_terms > 1 and not all(k in terms for k in cycles):
             cycles = [k for k in cycles if k in terms]
-        layout = layout_for(truth_names, plant.control_names, model, _units(log), n_terms)
-        table = [_values(truths[None][k]["state"]) + _values(commands[None][k]["u"])
-                 + [timing.get(k, {}).get("step_ns", np.nan) / 1e3]
-                 + (_values(sensor[k]["x"])[: len(model)] if model else [])
-                 + (_terms_values(terms[k]) if n_terms > 1 else []) for k in cycles]
+        relative = relative_unit_of(plant) if model else None
+        layout = layout_for(truth_names, plant.control_names, model, _units(log), n_terms,
+                            relative)
+        table = []
+        for k in cycles:
+            shown, rel = (display_parts(plant, np.array(_values(sensor[k]["x"])),
+                                        sensor[k]["t_ns"] * 1e-9, relative)
+                          if model else (None, None))
+            table.append(_values(truths[None][k]["state"]) + _values(commands[None][k]["u"])
+                         + [timing.get(k, {}).get("step_ns", np.nan) / 1e3]
+                         + (list(shown[: len(model)]) if model else [])
+                         + (_terms_values(terms[k]) if n_terms > 1 else [])
+                         + (list(rel) if rel is not None else []))
     else:
         units = _units(log)
         prefixed = {"truth_state": {f"{v}/{n}": u for v in observed

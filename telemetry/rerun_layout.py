@@ -19,16 +19,19 @@ from telemetry.rerun_sink import Layout
 
 #: entity group → what its view titles call it
 GROUP_TITLES = {"state": "truth", "command": "command", "model": "flight model",
+                "error": "tracking error ‖ρ − ρ_d‖",
                 "timing": "control step", "terms_norm": "θ-D term size ‖θⁿTn‖_F",
                 "terms_share": "θ-D terms' shares of the command"}
 
 
 def layout_for(truth_names: Sequence[str], control_names: Sequence[str],
                model_names: Sequence[str], units: Mapping[str, Mapping[str, str]] | None = None,
-               n_terms: int = 0) -> Layout:
+               n_terms: int = 0, relative_unit: str | None = None) -> Layout:
     """The layout of rows for these names (``model_names`` empty: no model group). ``units``:
     ``{"truth_state" | "control" | "state": {name: unit}}`` (a log's ``run.units``); ``n_terms``
-    > 1 adds the θ-D terms' norms and shares."""
+    > 1 adds the θ-D terms' norms and shares; ``relative_unit`` (a tracking plant's position
+    unit, e.g. "km") adds the relative position and its reference (3-D, the seed's Fig. 4.26)
+    and the position-error norm (in m when the unit is km, the seed's Figs. 4.27–4.29)."""
     truth_names, control_names = list(truth_names), list(control_names)
     units = units or {}
     nt, nu = len(truth_names), len(control_names)
@@ -48,11 +51,19 @@ def layout_for(truth_names: Sequence[str], control_names: Sequence[str],
                                  for j, u in enumerate(control_names)}
         unit_of["terms_share"] = {f"T{i}/{u}": unit_of["command"].get(u, "")
                                   for i in range(n_terms) for u in control_names}
+        col += n_terms * nu
+    relative = None
+    if relative_unit is not None:
+        relative = (col, col + 3)
+        series["error"] = {"position": col + 6}
+        unit_of["error"] = {"position": "m" if relative_unit == "km" else relative_unit}
+        col += 7
     plots = ({"altitude_over_downrange": (truth_names.index("X"), truth_names.index("h"))}
              if "X" in truth_names and "h" in truth_names else {})
     bodies = {b: truth_names.index(f"{b}_rx") for b in ("chief", "deputy")
               if f"{b}_rx" in truth_names}
-    return Layout(series, plots, bodies, views=_views(series, unit_of, tuple(bodies)))
+    return Layout(series, plots, bodies, views=_views(series, unit_of, tuple(bodies)),
+                  relative=relative)
 
 
 def _views(series: dict[str, dict[str, int]], unit_of: dict[str, dict[str, str]],
@@ -66,6 +77,10 @@ def _views(series: dict[str, dict[str, int]], unit_of: dict[str, dict[str, str]]
             body = next((b for b in bodies if name.startswith(f"{b}_")), "")
             unit = unit_of.get(group, {}).get(name, "")
             by_unit.setdefault(f"{body} {unit}".strip() if body else unit, []).append(name)
+        if group == "error":
+            unit = unit_of[group]["position"]
+            views.append((f"{GROUP_TITLES[group]} [{unit}]", ("/error/position",)))
+            continue
         if group == "terms_share":               # one view per command: the terms side by side
             by_command: dict[str, list[str]] = {}
             for name in named:
@@ -90,15 +105,19 @@ def model_names_of(model_names: Sequence[str], truth_names: Sequence[str]) -> tu
 
 def row_of(truth_state: np.ndarray, u: np.ndarray, step_ns: int, x_model: np.ndarray | None,
            n_model: int, term_norms: np.ndarray | None = None,
-           contributions: np.ndarray | None = None) -> np.ndarray:
+           contributions: np.ndarray | None = None,
+           relative: np.ndarray | None = None) -> np.ndarray:
     """One cycle's row (``x_model`` truncated to the model's ``n_model`` states; the terms'
-    norms (n_terms,) and shares (n_terms, m) when the layout has them)."""
+    norms (n_terms,) and shares (n_terms, m) when the layout has them; ``relative`` = [ρ (3),
+    ρ_d (3), ‖ρ − ρ_d‖ in the error unit] for a tracking plant's layout)."""
     parts = [np.asarray(truth_state, dtype=float), np.asarray(u, dtype=float), [step_ns / 1e3]]
     if n_model:
         parts.append(np.asarray(x_model, dtype=float)[:n_model])
     if term_norms is not None:
         parts.append(np.asarray(term_norms, dtype=float))
         parts.append(np.asarray(contributions, dtype=float).reshape(-1))
+    if relative is not None:
+        parts.append(np.asarray(relative, dtype=float))
     return np.concatenate(parts)
 
 
@@ -117,3 +136,24 @@ def cycle_events(cycles: Sequence[int], t_ns: Sequence[int], guards: Sequence[st
         if event and event != "none":
             out.append((int(k), int(t), "WARN", f"step: {event}"))
     return out
+
+
+def relative_unit_of(plant) -> str | None:
+    """The position unit of a tracking plant (one with a ``reference(t)`` trajectory whose
+    measurement is not its state, the J2 formation: "km"), else None."""
+    if callable(getattr(plant, "reference", None)) and getattr(plant, "measurement_size", None):
+        return plant.state_units[0]
+    return None
+
+
+def display_parts(plant, x_measured, t_s: float, relative_unit: str | None):
+    """(the flight-model state to show, the relative-motion part of the row or None), from a
+    plant object (its ``model_state``, ``reference``; duck-typed: this module imports nothing of
+    the flight software)."""
+    model = plant.model_state(x_measured, t_s)
+    if relative_unit is None:
+        return model, None
+    rho = np.asarray(x_measured[:3], dtype=float)
+    rho_d = np.asarray(plant.reference(t_s)[:3], dtype=float)
+    scale = 1e3 if relative_unit == "km" else 1.0
+    return model, np.concatenate([rho, rho_d, [float(np.linalg.norm(rho - rho_d)) * scale]])

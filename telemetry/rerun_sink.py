@@ -38,6 +38,8 @@ class Layout:
     plots_2d: dict[str, tuple[int, int]] = field(default_factory=dict)
     bodies: dict[str, int] = field(default_factory=dict)
     views: tuple[tuple[str, tuple[str, ...]], ...] = ()
+    #: columns of the relative position ρ and of its reference ρ_d (3 each), or None
+    relative: tuple[int, int] | None = None
 
 
 #: entity path of the run's events (guard truncations, budget slips, mode changes, faults)
@@ -54,13 +56,20 @@ def blueprint(layout: Layout):
                                       end=rrb.TimeRangeBoundary.infinite())
                  for timeline in ("sim_time", "cycle")]
     views = layout.views or tuple((group, (f"/{group}/**",)) for group in layout.series)
+    # the x axis spans the whole run too (its default view follows a window around the cursor)
+    whole_axis = rrb.TimeAxis(view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(),
+                                                       end=rrb.TimeRangeBoundary.infinite()))
     series = [rrb.TimeSeriesView(origin="/", contents=list(paths), name=title,
-                                 time_ranges=whole_run) for title, paths in views]
+                                 time_ranges=whole_run, axis_x=whole_axis)
+              for title, paths in views]
     extra = []
     if layout.plots_2d:
         extra.append(rrb.Spatial2DView(origin="/plots", name="trajectory"))
+    if layout.relative is not None:
+        extra.append(rrb.Spatial3DView(origin="/lvlh",
+                                       name="deputy in the chief's LVLH frame, reference PCO"))
     if layout.bodies:
-        extra.append(rrb.Spatial3DView(origin="/orbits", name="orbits"))
+        extra.append(rrb.Spatial3DView(origin="/orbits", name="ECI orbits"))
     main = rrb.Horizontal(rrb.Grid(*series), *extra) if extra else rrb.Grid(*series)
     events = rrb.TextLogView(origin=f"/{EVENTS}", name="events (guard, budget, modes, faults)")
     return rrb.Blueprint(rrb.Vertical(main, events, row_shares=[5, 1]), collapse_panels=True)
@@ -110,6 +119,12 @@ def send_rows(rec, layout: Layout, cycles: np.ndarray, sim_time_ns: np.ndarray,
     for body, c in layout.bodies.items():
         rec.send_columns(f"orbits/{body}/now", indexes=indexes,
                          columns=rr.Points3D.columns(positions=rows[:, c:c + 3]).partition(ones))
+    if layout.relative is not None:
+        rel, ref = layout.relative
+        rec.send_columns("lvlh/deputy/now", indexes=indexes,
+                         columns=rr.Points3D.columns(positions=rows[:, rel:rel + 3]).partition(ones))
+        rec.send_columns("lvlh/reference/now", indexes=indexes,
+                         columns=rr.Points3D.columns(positions=rows[:, ref:ref + 3]).partition(ones))
 
 
 def write_rrd(path: str | os.PathLike[str], layout: Layout, cycles: np.ndarray,
@@ -130,6 +145,13 @@ def write_rrd(path: str | os.PathLike[str], layout: Layout, cycles: np.ndarray,
         rec.log(f"plots/{name}/path", rr.LineStrips2D([rows[:, [cx, cy]]]), static=True)
     for body, c in layout.bodies.items():
         rec.log(f"orbits/{body}/path", rr.LineStrips3D([rows[:, c:c + 3]]), static=True)
+    if layout.relative is not None:
+        rel, ref = layout.relative
+        rec.log("lvlh/deputy/path", rr.LineStrips3D([rows[:, rel:rel + 3]]), static=True)
+        rec.log("lvlh/reference/path", rr.LineStrips3D([rows[:, ref:ref + 3]],
+                                                       colors=[[128, 128, 128]]), static=True)
+        rec.log("lvlh/chief", rr.Points3D([[0.0, 0.0, 0.0]], radii=[0.5], labels=["chief"]),
+                static=True)
     rec.flush()
     rec.disconnect()
 

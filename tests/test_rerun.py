@@ -280,3 +280,29 @@ def test_several_logs_replay_into_one_file_as_named_recordings_of_their_own(tmp_
                 names.update(n[0] for n in chunk.to_record_batch().to_pydict()["RecordingInfo:name"])
     assert {n.split(" / ")[1] for n in names} == {"thetad", "fsdre"}
     assert names == {x["recording"] for x in report["logs"]}
+
+
+def test_the_j2_recording_shows_the_formation_in_lvlh_beside_its_reference(tmp_path):
+    """The deputy in the chief's LVLH frame and the reference PCO (3-D, seed Fig. 4.26), the
+    position-error norm in m (Figs. 4.27–4.29), the flight model's state as the tracking error."""
+    import numpy as np
+
+    from sim.engine.run import initial_state
+
+    path = tmp_path / "j2.rrd"
+    scenario = load_scenario("j2formation", {"horizon": "0.05T"})
+    run_scenario(scenario, tmp_path / "g.npz", rrd_path=path)
+    entities, _ = _entities_and_timelines(path)
+    assert {"/lvlh/deputy/path", "/lvlh/reference/path", "/lvlh/deputy/now",
+            "/error/position"} <= entities
+    titles, _ = _view_titles_and_ranges(path)
+    assert "tracking error ‖ρ − ρ_d‖ [m]" in titles
+    assert "deputy in the chief's LVLH frame, reference PCO" in titles
+    first = {}
+    for chunk in RrdReader(str(path)).stream():
+        name = str(chunk.entity_path)
+        if name in ("/error/position", "/model/ex") and name not in first:
+            first[name] = chunk.to_record_batch().to_pydict()["Scalars:scalars"][0][0]
+    e0 = initial_state(load_scenario("j2formation", {"horizon": "0.05T"}))
+    assert abs(first["/error/position"] - np.linalg.norm(e0[:3]) * 1e3) < 1e-6   # 81.5 km
+    assert abs(first["/model/ex"] - e0[0]) < 1e-9                                # e, not ρ

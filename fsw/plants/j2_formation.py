@@ -93,6 +93,10 @@ class J2Tracking(Plant):
         self._set_context(np.asarray(frame.x[6:12], dtype=float), frame.t_ns * 1e-9)
         return np.asarray(frame.x[:6], dtype=float) - self._ref
 
+    def model_state(self, measured: np.ndarray, t_s: float) -> np.ndarray:
+        """The tracking error e = [ρ − ρ_d(t), ρ̇ − ρ̇_d(t)] of a 12-value measurement (km, km/s)."""
+        return np.asarray(measured[:6], dtype=float) - self.reference(t_s)
+
     def feedforward(self) -> np.ndarray:
         """u_ff = ρ̈_d − a_XW(ρ_d, ρ̇_d): the acceleration that keeps the deputy on the reference
         (the PCO's ρ̈_d = −n² ρ_d)."""

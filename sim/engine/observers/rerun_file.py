@@ -11,7 +11,8 @@ import numpy as np
 from config.assembly import config_id, config_json
 from fsw.errors import ConfigError
 from sim.engine.loop import LoopRun, Vehicle, VehicleCycle
-from telemetry.rerun_layout import cycle_events, layout_for, model_names_of, row_of
+from telemetry.rerun_layout import (cycle_events, display_parts, layout_for, model_names_of,
+                                    relative_unit_of, row_of)
 from telemetry.rerun_sink import write_rrd
 
 
@@ -53,8 +54,9 @@ class RrdObserver:
         model = model_names_of(plant.state_names, truth_names)
         self.n_model = len(model)
         self.n_terms = terms_shown(ctx.scenario)
+        self.relative = relative_unit_of(plant) if model else None
         self.layout = layout_for(truth_names, plant.control_names, model,
-                                 units_of(ctx.vehicles[0], plant), self.n_terms)
+                                 units_of(ctx.vehicles[0], plant), self.n_terms, self.relative)
         self.cycles: list[int] = []
         self.t_ns: list[int] = []
         self.rows: list[np.ndarray] = []
@@ -70,8 +72,10 @@ class RrdObserver:
         self.t_ns.append(t_ns)
         step = c.record.step
         terms = (step.term_norms, step.contributions) if self.n_terms > 1 else (None, None)
-        self.rows.append(row_of(c.truth_state, c.command.u, c.record.step_ns, c.x_measured,
-                                self.n_model, *terms))
+        model, relative = display_parts(self.ctx.scenario.plant, c.x_measured, t_ns * 1e-9,
+                                        self.relative)
+        self.rows.append(row_of(c.truth_state, c.command.u, c.record.step_ns, model,
+                                self.n_model, *terms, relative))
         self.guards.append(step.guard)
         self.step_events.append(c.record.event)
 

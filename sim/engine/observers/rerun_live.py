@@ -10,7 +10,8 @@ from config.assembly import config_id, config_json
 from fsw.errors import ConfigError
 from sim.engine.loop import LoopRun, Vehicle, VehicleCycle
 from sim.engine.observers.rerun_file import recording_name_of, terms_shown, units_of
-from telemetry.rerun_layout import layout_for, model_names_of, row_of
+from telemetry.rerun_layout import (display_parts, layout_for, model_names_of, relative_unit_of,
+                                    row_of)
 from telemetry.rerun_sink import LiveStream
 
 
@@ -31,11 +32,13 @@ class RerunLiveObserver:
         truth_names = ctx.vehicles[0].truth_names
         self.n_model = len(model_names_of(plant.state_names, truth_names))
         self.n_terms = terms_shown(ctx.scenario)
+        self.plant = plant
+        self.relative = relative_unit_of(plant) if self.n_model else None
         self.live = LiveStream(cfg["url"], layout_for(truth_names, plant.control_names,
                                                       model_names_of(plant.state_names,
                                                                      truth_names),
                                                       units_of(ctx.vehicles[0], plant),
-                                                      self.n_terms),
+                                                      self.n_terms, self.relative),
                                every=cfg.get("every", 1),
                                recording_id=config_id(config_json(ctx.scenario)),
                                name=recording_name_of(ctx.scenario))
@@ -48,8 +51,9 @@ class RerunLiveObserver:
         c = cycle[0]
         step = c.record.step
         terms = (step.term_norms, step.contributions) if self.n_terms > 1 else (None, None)
+        model, relative = display_parts(self.plant, c.x_measured, t_ns * 1e-9, self.relative)
         self.live.offer(k, t_ns, row_of(c.truth_state, c.command.u, c.record.step_ns,
-                                        c.x_measured, self.n_model, *terms))
+                                        model, self.n_model, *terms, relative))
 
     def on_event(self, k: int, t_ns: int, kind: str, detail: str, vehicle: Vehicle = None) -> None:
         pass
