@@ -77,8 +77,9 @@ def log_rows(log: RunLog) -> tuple[Layout, np.ndarray, np.ndarray, np.ndarray]:
         if n_terms > 1 and not all(k in terms for k in cycles):
             cycles = [k for k in cycles if k in terms]
         relative = relative_unit_of(plant) if model else None
+        goal = json.loads(log.run["goal_limits"]) if "goal_limits" in log.run else None
         layout = layout_for(truth_names, plant.control_names, model, _units(log), n_terms,
-                            relative)
+                            relative, goal)
         table = []
         for k in cycles:
             shown, rel = (display_parts(plant, np.array(_values(sensor[k]["x"])),

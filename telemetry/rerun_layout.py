@@ -26,12 +26,16 @@ GROUP_TITLES = {"state": "truth", "command": "command", "model": "flight model",
 
 def layout_for(truth_names: Sequence[str], control_names: Sequence[str],
                model_names: Sequence[str], units: Mapping[str, Mapping[str, str]] | None = None,
-               n_terms: int = 0, relative_unit: str | None = None) -> Layout:
+               n_terms: int = 0, relative_unit: str | None = None,
+               goal: Mapping | None = None) -> Layout:
     """The layout of rows for these names (``model_names`` empty: no model group). ``units``:
     ``{"truth_state" | "control" | "state": {name: unit}}`` (a log's ``run.units``); ``n_terms``
     > 1 adds the θ-D terms' norms and shares; ``relative_unit`` (a tracking plant's position
     unit, e.g. "km") adds the relative position and its reference (3-D, the seed's Fig. 4.26)
-    and the position-error norm (in m when the unit is km, the seed's Figs. 4.27–4.29)."""
+    and the position-error norm (in m when the unit is km, the seed's Figs. 4.27–4.29). ``goal``
+    (a truth's ``goal_limits``: ``{"at": {"X": X_f}, "bands": {name: [lo, hi]}}``) makes the
+    variable it is given at a timeline of its own (the RLV: ``downrange_ft``, the default one, so
+    every view is over downrange as the seed's Figures 3.2–3.5) and draws the bands there."""
     truth_names, control_names = list(truth_names), list(control_names)
     units = units or {}
     nt, nu = len(truth_names), len(control_names)
@@ -62,8 +66,21 @@ def layout_for(truth_names: Sequence[str], control_names: Sequence[str],
              if "X" in truth_names and "h" in truth_names else {})
     bodies = {b: truth_names.index(f"{b}_rx") for b in ("chief", "deputy")
               if f"{b}_rx" in truth_names}
-    return Layout(series, plots, bodies, views=_views(series, unit_of, tuple(bodies)),
-                  relative=relative)
+    views = _views(series, unit_of, tuple(bodies))
+    downrange, bands = None, {}
+    if goal and "X" in goal.get("at", {}) and "X" in truth_names:
+        downrange = truth_names.index("X")
+        bands = {name: (tuple(band), float(goal["at"]["X"]))
+                 for name, band in goal.get("bands", {}).items() if name in truth_names}
+        views = tuple((title.replace(", X [", " [").replace("h, X", "h"), tuple(
+            p for p in paths if p != "/state/X")) for title, paths in views)    # X: the timeline
+        views = tuple((f"{title} with the touchdown band" if any(
+            p == f"/state/{n}" for n in bands for p in paths) else title,
+            paths + tuple(f"/goal/{n}/{side}" for n in bands if f"/state/{n}" in paths
+                          for side in ("low", "high")))
+            for title, paths in views)
+    return Layout(series, plots, bodies, views=views, relative=relative, downrange=downrange,
+                  bands=bands)
 
 
 def _views(series: dict[str, dict[str, int]], unit_of: dict[str, dict[str, str]],

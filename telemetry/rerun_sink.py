@@ -40,10 +40,18 @@ class Layout:
     views: tuple[tuple[str, tuple[str, ...]], ...] = ()
     #: columns of the relative position ρ and of its reference ρ_d (3 each), or None
     relative: tuple[int, int] | None = None
+    #: column of the downrange X (ft) that is a timeline of its own (``downrange_ft``), or None
+    downrange: int | None = None
+    #: state name → ((low, high), X where the band applies): the goal drawn beside the state
+    bands: dict[str, tuple[tuple[float, float], float]] = field(default_factory=dict)
 
 
 #: entity path of the run's events (guard truncations, budget slips, mode changes, faults)
 EVENTS = "events"
+#: the downrange timeline of a run scheduled on X (ft)
+DOWNRANGE = "downrange_ft"
+#: how far before the point where a goal applies its band is drawn (the goal's unit: ft)
+BAND_LEAD = 2000.0
 
 
 def blueprint(layout: Layout):
@@ -52,9 +60,10 @@ def blueprint(layout: Layout):
     run's events as a log under the plots."""
     import rerun.blueprint as rrb
 
+    timelines = ("sim_time", "cycle") + ((DOWNRANGE,) if layout.downrange is not None else ())
     whole_run = [rrb.VisibleTimeRange(timeline, start=rrb.TimeRangeBoundary.infinite(),
                                       end=rrb.TimeRangeBoundary.infinite())
-                 for timeline in ("sim_time", "cycle")]
+                 for timeline in timelines]
     views = layout.views or tuple((group, (f"/{group}/**",)) for group in layout.series)
     # the x axis spans the whole run too (its default view follows a window around the cursor)
     whole_axis = rrb.TimeAxis(view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(),
@@ -72,11 +81,36 @@ def blueprint(layout: Layout):
         extra.append(rrb.Spatial3DView(origin="/orbits", name="ECI orbits"))
     main = rrb.Horizontal(rrb.Grid(*series), *extra) if extra else rrb.Grid(*series)
     events = rrb.TextLogView(origin=f"/{EVENTS}", name="events (guard, budget, modes, faults)")
-    return rrb.Blueprint(rrb.Vertical(main, events, row_shares=[5, 1]), collapse_panels=True)
+    parts = [rrb.Vertical(main, events, row_shares=[5, 1])]
+    if layout.downrange is not None:          # open over downrange, as the seed's figures are
+        parts.append(rrb.TimePanel(timeline=DOWNRANGE, state="collapsed"))
+    return rrb.Blueprint(*parts, collapse_panels=True)
 
 
-def send_events(rec, events) -> None:
-    """Log ``events`` — (cycle, sim time ns, level, text) — as text entries on the timelines."""
+def send_bands(rec, layout: Layout) -> None:
+    """The goal's bands (``layout.bands``) as two-point series on the downrange timeline, over
+    the last :data:`BAND_LEAD` before the point where they apply."""
+    import rerun as rr
+
+    for name, ((low, high), at) in layout.bands.items():
+        where = np.array([at - BAND_LEAD, at])
+        index = [rr.TimeColumn(DOWNRANGE, sequence=np.round(where).astype(np.int64))]
+        for side, value in (("low", low), ("high", high)):
+            rec.send_columns(f"goal/{name}/{side}", indexes=index,
+                             columns=rr.Scalars.columns(scalars=np.full(2, float(value))))
+
+
+def _downrange_of(layout: Layout, cycles, rows) -> dict[int, int] | None:
+    """cycle → downrange (ft) of a run with a downrange timeline, for placing its events."""
+    if layout.downrange is None:
+        return None
+    xs = np.round(np.asarray(rows, dtype=float)[:, layout.downrange]).astype(np.int64)
+    return {int(k): int(x) for k, x in zip(cycles, xs)}
+
+
+def send_events(rec, events, downrange: dict[int, int] | None = None) -> None:
+    """Log ``events`` — (cycle, sim time ns, level, text) — as text entries on the timelines
+    (on the downrange one too, when given: cycle → ft)."""
     import rerun as rr
 
     events = list(events)
@@ -85,6 +119,10 @@ def send_events(rec, events) -> None:
     indexes = [rr.TimeColumn("cycle", sequence=np.array([e[0] for e in events], dtype=np.int64)),
                rr.TimeColumn("sim_time", duration=np.array([e[1] for e in events], dtype=np.int64)
                              .astype("timedelta64[ns]"))]
+    if downrange:
+        first = min(downrange.values())
+        indexes.append(rr.TimeColumn(DOWNRANGE, sequence=np.array(
+            [downrange.get(e[0], first) for e in events], dtype=np.int64)))
     rec.send_columns(EVENTS, indexes=indexes,
                      columns=rr.TextLog.columns(text=[e[3] for e in events],
                                                 level=[e[2] for e in events]))
@@ -108,6 +146,9 @@ def send_rows(rec, layout: Layout, cycles: np.ndarray, sim_time_ns: np.ndarray,
     indexes = [rr.TimeColumn("cycle", sequence=np.asarray(cycles, dtype=np.int64)),
                rr.TimeColumn("sim_time", duration=np.asarray(sim_time_ns, dtype=np.int64)
                              .astype("timedelta64[ns]"))]
+    if layout.downrange is not None:          # X (ft, to the foot) as a timeline of its own
+        indexes.append(rr.TimeColumn(DOWNRANGE, sequence=np.round(rows[:, layout.downrange])
+                                     .astype(np.int64)))
     for group, named in layout.series.items():
         for name, col in named.items():
             rec.send_columns(f"{group}/{name}", indexes=indexes,
@@ -140,7 +181,8 @@ def write_rrd(path: str | os.PathLike[str], layout: Layout, cycles: np.ndarray,
         rec.send_recording_name(name)
     rows = np.asarray(rows, dtype=float)
     send_rows(rec, layout, cycles, sim_time_ns, rows)
-    send_events(rec, events)
+    send_events(rec, events, _downrange_of(layout, cycles, rows))
+    send_bands(rec, layout)
     for name, (cx, cy) in layout.plots_2d.items():
         rec.log(f"plots/{name}/path", rr.LineStrips2D([rows[:, [cx, cy]]]), static=True)
     for body, c in layout.bodies.items():
@@ -220,6 +262,7 @@ class LiveStream:
                 self._rec.connect_grpc(self.url, default_blueprint=blueprint(self.layout))
                 if self._name:
                     self._rec.send_recording_name(self._name)
+                send_bands(self._rec, self.layout)
                 self._connected = True
             except Exception as exc:             # a bad URL: keep draining, count as dropped
                 self.error = f"{type(exc).__name__}: {exc}"

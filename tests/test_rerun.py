@@ -148,7 +148,8 @@ def test_replay_writes_the_live_runs_entities(tmp_path, scenario, extra):
     assert main(["replay", str(log), "--rrd", str(replayed), "--json"]) == 0
     a, ta = _entities_and_timelines(live)
     b, tb = _entities_and_timelines(replayed)
-    assert a == b and ta == tb == {"cycle", "sim_time"}
+    assert a == b and ta == tb
+    assert ta - {"downrange_ft"} == {"cycle", "sim_time"}      # no wall clock; the RLV's X
 
 
 def test_consensus_recordings_have_every_vehicle(tmp_path, capsys):
@@ -219,7 +220,8 @@ def test_views_are_physical_groups_with_units_over_the_whole_run_and_events_are_
     run_scenario(load_scenario("rlv", {"t_max": 2.0}), tmp_path / "g.npz", rrd_path=path,
                  log_path=tmp_path / "rlv.mcap")
     titles, ranged = _view_titles_and_ranges(path)
-    for title in ("truth: v [ft/s]", "truth: gamma, alpha [rad]", "truth: h, X [ft]",
+    for title in ("truth: v [ft/s]", "truth: gamma, alpha [rad] with the touchdown band",
+                  "truth: h [ft] with the touchdown band",
                   "command: alpha_rate [rad/s]", "control step: step_us [µs]",
                   "θ-D term size ‖θⁿTn‖_F: T0, T1, T2",
                   "θ-D terms' shares of the command: alpha_rate [rad/s]",
@@ -227,8 +229,12 @@ def test_views_are_physical_groups_with_units_over_the_whole_run_and_events_are_
         assert title in titles, title
     series_views = [t for t in titles if ":" in t]
     assert ranged >= len(series_views)               # every time series shows the whole run
-    entities, _ = _entities_and_timelines(path)
+    entities, timelines = _entities_and_timelines(path)
     assert {"/terms_norm/T1", "/terms_share/T2/alpha_rate", "/events"} <= entities
+    # over downrange, as the seed's figures: a timeline of its own, the default one, and the
+    # touchdown bands (|h| ≤ 1 ft, |γ| < 1° at X_f) drawn on it
+    assert "downrange_ft" in timelines
+    assert {"/goal/h/low", "/goal/h/high", "/goal/gamma/low", "/goal/gamma/high"} <= entities
     assert any(t.startswith("mode: boot -> active") for t in _texts(path))
     # `thetad replay` of the run's log makes the same views and events
     replayed = tmp_path / "replayed.rrd"

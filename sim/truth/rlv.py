@@ -138,6 +138,14 @@ class RlvTruth:
         """Truth state [v, γ, h, X, α] (copy)."""
         return self._y[:5].copy()
 
+    @property
+    def goal_limits(self) -> dict:
+        """The touchdown requirement for displays: the downrange where it applies (ft) and the
+        bands of the states it bounds there (h in ft, γ in rad)."""
+        gamma = float(np.radians(self.tol["gamma_deg"]))
+        return {"at": {"X": self.x_final_ft},
+                "bands": {"h": [-self.tol["h_ft"], self.tol["h_ft"]], "gamma": [-gamma, gamma]}}
+
     def measurement(self) -> tuple[np.ndarray, float | None]:
         """(flight-model state, downrange X in ft)."""
         return self._flight_state(self._y), float(self._y[3])

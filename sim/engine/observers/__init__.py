@@ -35,6 +35,8 @@ class VehicleInfo:
     truth_names: tuple[str, ...]
     truth_frame: str
     truth_units: tuple[str, ...] = ()
+    #: the truth's goal for displays (the RLV's touchdown bands), or None
+    goal_limits: Mapping[str, Any] | None = None
 
 
 @dataclass(frozen=True)
@@ -59,7 +61,8 @@ class RunContext:
            budget_ns: int, outputs: Mapping[str, Mapping[str, Any]]) -> "RunContext":
         info = tuple(VehicleInfo(v.name, v.actuator is not None, tuple(v.truth.state_names),
                                  getattr(v.truth, "frame", "plant"),
-                                 tuple(getattr(v.truth, "state_units", ()))) for v in vehicles)
+                                 tuple(getattr(v.truth, "state_units", ())),
+                                 getattr(v.truth, "goal_limits", None)) for v in vehicles)
         return cls(scenario, table, Path(gains_path), info, budget_ns, outputs,
                    getattr(vehicles[0].truth, "path", "numpy"))
 

@@ -35,6 +35,8 @@ class McapObserver:
             "truth_state": dict(zip(ctx.vehicles[0].truth_names, ctx.vehicles[0].truth_units)),
             "control": dict(zip(plant.control_names, plant.control_units)),
             "state": dict(zip(plant.state_names, plant.state_units))})
+        if ctx.vehicles[0].goal_limits:
+            metadata["run"]["goal_limits"] = json.dumps(ctx.vehicles[0].goal_limits)
         self.sink = McapSink(self.path, metadata, cfg.get("flush_every", 100),
                              epoch_ns(ctx.scenario.cfg.log_epoch))
         self._closed = False

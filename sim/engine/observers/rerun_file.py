@@ -56,7 +56,8 @@ class RrdObserver:
         self.n_terms = terms_shown(ctx.scenario)
         self.relative = relative_unit_of(plant) if model else None
         self.layout = layout_for(truth_names, plant.control_names, model,
-                                 units_of(ctx.vehicles[0], plant), self.n_terms, self.relative)
+                                 units_of(ctx.vehicles[0], plant), self.n_terms, self.relative,
+                                 ctx.vehicles[0].goal_limits)
         self.cycles: list[int] = []
         self.t_ns: list[int] = []
         self.rows: list[np.ndarray] = []

@@ -38,7 +38,8 @@ class RerunLiveObserver:
                                                       model_names_of(plant.state_names,
                                                                      truth_names),
                                                       units_of(ctx.vehicles[0], plant),
-                                                      self.n_terms, self.relative),
+                                                      self.n_terms, self.relative,
+                                                      ctx.vehicles[0].goal_limits),
                                every=cfg.get("every", 1),
                                recording_id=config_id(config_json(ctx.scenario)),
                                name=recording_name_of(ctx.scenario))
