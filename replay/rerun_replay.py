@@ -96,12 +96,19 @@ def log_rows(log: RunLog) -> tuple[Layout, np.ndarray, np.ndarray, np.ndarray]:
                                     for n, u in units.get("truth_state", {}).items()},
                     "control": {f"{v}/{n}": u for v in vehicles
                                 for n, u in units.get("control", {}).items()}}
+        leader = observed[0]
+        followers = [v for v in vehicles if v != leader]
         layout = layout_for([f"{v}/{n}" for v in observed for n in truth_names],
                             [f"{v}/{n}" for v in vehicles for n in plant.control_names], (),
-                            prefixed)
+                            prefixed, docking=followers)
+
+        def distance(v, k):
+            r = np.array(_values(truths[v][k]["state"])[:3])
+            return float(np.linalg.norm(r - np.array(_values(truths[leader][k]["state"])[:3])))
         table = [sum((_values(truths[v][k]["state"]) for v in observed), [])
                  + sum((_values(commands[v][k]["u"]) for v in vehicles), [])
-                 + [timing.get(k, {}).get("step_ns", np.nan) / 1e3] for k in cycles]
+                 + [timing.get(k, {}).get("step_ns", np.nan) / 1e3]
+                 + [distance(v, k) for v in followers] for k in cycles]
     rows = np.array(table, dtype=float)
     t_ns = np.array([commands[vehicles[0]][k]["t_ns"] for k in cycles], dtype=np.int64)
     return layout, np.asarray(cycles, dtype=np.int64), t_ns, rows

@@ -20,6 +20,7 @@ from telemetry.rerun_sink import Layout
 #: entity group → what its view titles call it
 GROUP_TITLES = {"state": "truth", "command": "command", "model": "flight model",
                 "error": "tracking error ‖ρ − ρ_d‖",
+                "docking": "docking error ‖r_i − r_leader‖",
                 "timing": "control step", "terms_norm": "θ-D term size ‖θⁿTn‖_F",
                 "terms_share": "θ-D terms' shares of the command"}
 
@@ -27,7 +28,7 @@ GROUP_TITLES = {"state": "truth", "command": "command", "model": "flight model",
 def layout_for(truth_names: Sequence[str], control_names: Sequence[str],
                model_names: Sequence[str], units: Mapping[str, Mapping[str, str]] | None = None,
                n_terms: int = 0, relative_unit: str | None = None,
-               goal: Mapping | None = None) -> Layout:
+               goal: Mapping | None = None, docking: Sequence[str] = ()) -> Layout:
     """The layout of rows for these names (``model_names`` empty: no model group). ``units``:
     ``{"truth_state" | "control" | "state": {name: unit}}`` (a log's ``run.units``); ``n_terms``
     > 1 adds the θ-D terms' norms and shares; ``relative_unit`` (a tracking plant's position
@@ -35,7 +36,9 @@ def layout_for(truth_names: Sequence[str], control_names: Sequence[str],
     and the position-error norm (in m when the unit is km, the seed's Figs. 4.27–4.29). ``goal``
     (a truth's ``goal_limits``: ``{"at": {"X": X_f}, "bands": {name: [lo, hi]}}``) makes the
     variable it is given at a timeline of its own (the RLV: ``downrange_ft``, the default one, so
-    every view is over downrange as the seed's Figures 3.2–3.5) and draws the bands there."""
+    every view is over downrange as the seed's Figures 3.2–3.5) and draws the bands there.
+    ``docking`` (a formation's followers) adds each one's distance to the leader (the last
+    columns, in the position unit)."""
     truth_names, control_names = list(truth_names), list(control_names)
     units = units or {}
     nt, nu = len(truth_names), len(control_names)
@@ -62,10 +65,17 @@ def layout_for(truth_names: Sequence[str], control_names: Sequence[str],
         series["error"] = {"position": col + 6}
         unit_of["error"] = {"position": "m" if relative_unit == "km" else relative_unit}
         col += 7
+    if docking:
+        series["docking"] = {f: col + i for i, f in enumerate(docking)}
+        position_unit = unit_of["state"].get(f"{docking[0]}/rx", "")
+        unit_of["docking"] = {f: position_unit for f in docking}
+        col += len(docking)
     plots = ({"altitude_over_downrange": (truth_names.index("X"), truth_names.index("h"))}
              if "X" in truth_names and "h" in truth_names else {})
     bodies = {b: truth_names.index(f"{b}_rx") for b in ("chief", "deputy")
               if f"{b}_rx" in truth_names}
+    bodies.update({name[:-3]: i for i, name in enumerate(truth_names)    # formation vehicles
+                   if name.endswith("/rx")})
     views = _views(series, unit_of, tuple(bodies))
     downrange, bands = None, {}
     if goal and "X" in goal.get("at", {}) and "X" in truth_names:

@@ -78,7 +78,9 @@ def blueprint(layout: Layout):
         extra.append(rrb.Spatial3DView(origin="/lvlh",
                                        name="deputy in the chief's LVLH frame, reference PCO"))
     if layout.bodies:
-        extra.append(rrb.Spatial3DView(origin="/orbits", name="ECI orbits"))
+        formation = any(b not in ("chief", "deputy") for b in layout.bodies)
+        extra.append(rrb.Spatial3DView(origin="/orbits", name=(
+            "the formation converging on the leader (3-D)" if formation else "ECI orbits")))
     main = rrb.Horizontal(rrb.Grid(*series), *extra) if extra else rrb.Grid(*series)
     events = rrb.TextLogView(origin=f"/{EVENTS}", name="events (guard, budget, modes, faults)")
     parts = [rrb.Vertical(main, events, row_shares=[5, 1])]

@@ -165,6 +165,13 @@ def test_consensus_recordings_have_every_vehicle(tmp_path, capsys):
     for v in ["leader", *followers]:
         assert f"/state/{v}/rx" in entities
     assert f"/command/{followers[0]}/ax" in entities and "/command/leader/ax" not in entities
+    # the formation in 3-D converging on the leader, and each follower's docking error
+    for v in followers:
+        assert {f"/orbits/{v}/now", f"/orbits/{v}/path", f"/docking/{v}"} <= entities
+    titles, _ = _view_titles_and_ranges(rrd)
+    assert "the formation converging on the leader (3-D)" in titles
+    assert f"docking error ‖r_i − r_leader‖: {', '.join(followers)} [R]" in titles
+    assert "truth: 12 signals [R]" in titles and "truth: 12 signals [R/TU]" in titles
 
 
 @pytest.mark.slow
