@@ -170,11 +170,23 @@ def send_rows(rec, layout: Layout, cycles: np.ndarray, sim_time_ns: np.ndarray,
                          columns=rr.Points3D.columns(positions=rows[:, ref:ref + 3]).partition(ones))
 
 
+#: rows a saved recording holds at most; a longer run keeps every N-th cycle (the events and
+#: the first and last cycles are always kept; the MCAP log keeps every cycle)
+MAX_ROWS = 20_000
+
+
+def decimation(n_rows: int, max_rows: int = MAX_ROWS) -> int:
+    """The N of "every N-th cycle" that keeps a recording of ``n_rows`` within ``max_rows``."""
+    return max(1, -(-int(n_rows) // int(max_rows)))
+
+
 def write_rrd(path: str | os.PathLike[str], layout: Layout, cycles: np.ndarray,
               sim_time_ns: np.ndarray, rows: np.ndarray, application_id: str = "thetad",
-              recording_id: str | None = None, events=(), name: str | None = None) -> None:
+              recording_id: str | None = None, events=(), name: str | None = None,
+              max_rows: int = MAX_ROWS) -> int:
     """Write a run to an .rrd file with the default blueprint (plus the static full paths and
-    the run's ``events``, :func:`send_events`)."""
+    the run's ``events``, :func:`send_events`); a run longer than ``max_rows`` cycles keeps
+    every N-th (and the last), which an event at the first cycle says. Returns N."""
     import rerun as rr
 
     rec = _recording(application_id, recording_id)
@@ -182,8 +194,22 @@ def write_rrd(path: str | os.PathLike[str], layout: Layout, cycles: np.ndarray,
     if name:
         rec.send_recording_name(name)
     rows = np.asarray(rows, dtype=float)
+    cycles, sim_time_ns = np.asarray(cycles), np.asarray(sim_time_ns)
+    every = decimation(len(rows), max_rows)
+    events = list(events)
+    if every > 1:
+        keep = np.zeros(len(rows), dtype=bool)
+        keep[::every] = True
+        keep[-1] = True
+        events.insert(0, (int(cycles[0]), int(sim_time_ns[0]), "INFO",
+                          f"decimated: 1 cycle in {every} of {len(rows)} shown (the MCAP "
+                          f"log has them all)"))
+        downrange = _downrange_of(layout, cycles, rows)
+        cycles, sim_time_ns, rows = cycles[keep], sim_time_ns[keep], rows[keep]
+    else:
+        downrange = _downrange_of(layout, cycles, rows)
     send_rows(rec, layout, cycles, sim_time_ns, rows)
-    send_events(rec, events, _downrange_of(layout, cycles, rows))
+    send_events(rec, events, downrange)
     send_bands(rec, layout)
     for name, (cx, cy) in layout.plots_2d.items():
         rec.log(f"plots/{name}/path", rr.LineStrips2D([rows[:, [cx, cy]]]), static=True)
@@ -198,6 +224,7 @@ def write_rrd(path: str | os.PathLike[str], layout: Layout, cycles: np.ndarray,
                 static=True)
     rec.flush()
     rec.disconnect()
+    return every
 
 
 class LiveStream:

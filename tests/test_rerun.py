@@ -319,3 +319,24 @@ def test_the_j2_recording_shows_the_formation_in_lvlh_beside_its_reference(tmp_p
     e0 = initial_state(load_scenario("j2formation", {"horizon": "0.05T"}))
     assert abs(first["/error/position"] - np.linalg.norm(e0[:3]) * 1e3) < 1e-6   # 81.5 km
     assert abs(first["/model/ex"] - e0[0]) < 1e-9                                # e, not ρ
+
+
+def test_a_long_run_is_decimated_in_its_recording_and_says_so(tmp_path):
+    import numpy as np
+
+    from telemetry.rerun_layout import layout_for
+    from telemetry.rerun_sink import decimation, write_rrd
+
+    n = 2501
+    layout = layout_for(["x"], ["u"], ())
+    rows = np.column_stack([np.arange(n, dtype=float), np.zeros(n), np.ones(n)])
+    every = write_rrd(tmp_path / "long.rrd", layout, np.arange(n), np.arange(n) * 1_000_000,
+                      rows, max_rows=1000)
+    assert every == decimation(n, 1000) == 3
+    values = []
+    for chunk in RrdReader(str(tmp_path / "long.rrd")).stream():
+        if str(chunk.entity_path) == "/state/x":
+            values += [v[0] for v in chunk.to_record_batch().to_pydict()["Scalars:scalars"]]
+    assert values[:3] == [0.0, 3.0, 6.0] and values[-1] == n - 1     # every 3rd, and the last
+    assert any(t.startswith("decimated: 1 cycle in 3 of 2501 shown") for t in
+               _texts(tmp_path / "long.rrd"))

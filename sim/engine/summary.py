@@ -69,7 +69,9 @@ def products_of(summary: dict[str, Any]) -> list[tuple[str, str]]:
         out.append(("MCAP log", f"{log['path']} ({log['messages']} messages, "
                                 f"{log['bytes'] / 1e6:.3g} MB)"))
     if summary.get("rrd", {}).get("path"):
-        out.append(("Rerun recording", summary["rrd"]["path"]))
+        every = summary["rrd"].get("every", 1)
+        out.append(("Rerun recording", summary["rrd"]["path"] + (
+            f" (1 cycle in {every}; the MCAP log has all)" if every > 1 else "")))
     mav = log.get("mavlink")
     if mav and str(mav.get("target", "")).startswith("tlog:"):
         out.append(("MAVLink tlog", f"{mav['target'][5:]} ({mav['frames']} frames)"))

@@ -49,7 +49,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         if progress is not None:
             progress.close()
     if args.rrd is not None:
-        summary["rrd"] = {"path": str(args.rrd), "bytes": args.rrd.stat().st_size}
+        summary["rrd"] = {"path": str(args.rrd), "bytes": args.rrd.stat().st_size,
+                          "every": summary.get("log", {}).get("rrd", {}).get("every", 1)}
     print(dumps(summary) if args.json else format_summary(scenario, summary))
     return EXIT_OK
 

@@ -64,6 +64,7 @@ class RrdObserver:
         self.guards: list[str] = []
         self.step_events: list[str] = []
         self.events: list[tuple[int, int, str, str]] = []
+        self.every: int | None = None
 
     def on_cycle(self, k: int, t_ns: int, cycle: Sequence[VehicleCycle]) -> None:
         if self.ctx.multi_vehicle:
@@ -93,11 +94,11 @@ class RrdObserver:
         elif self.rows:                        # a run that ended before its first cycle: no file
             events = sorted(self.events + cycle_events(self.cycles, self.t_ns, self.guards,
                                                        self.step_events))
-            write_rrd(self.path, self.layout, np.asarray(self.cycles, dtype=np.int64),
+            self.every = write_rrd(self.path, self.layout, np.asarray(self.cycles, dtype=np.int64),
                       np.asarray(self.t_ns, dtype=np.int64), np.vstack(self.rows),
                       recording_id=config_id(config_json(self.ctx.scenario)), events=events,
                       name=recording_name_of(self.ctx.scenario))
-        return {}
+        return {"rrd": {"path": str(self.path), "every": self.every}} if self.every else {}
 
     def close(self) -> None:
         pass
