@@ -78,8 +78,9 @@ def log_rows(log: RunLog) -> tuple[Layout, np.ndarray, np.ndarray, np.ndarray]:
             cycles = [k for k in cycles if k in terms]
         relative = relative_unit_of(plant) if model else None
         goal = json.loads(log.run["goal_limits"]) if "goal_limits" in log.run else None
+        frame = (log.messages.get("/truth/state") or [{}])[0].get("frame")
         layout = layout_for(truth_names, plant.control_names, model, _units(log), n_terms,
-                            relative, goal)
+                            relative, goal, central_radius=_central_radius(frame))
         table = []
         for k in cycles:
             shown, rel = (display_parts(plant, np.array(_values(sensor[k]["x"])),
@@ -122,6 +123,15 @@ def _terms_values(message: dict[str, Any]) -> list[float]:
     """‖θⁿTn‖ per term, then each term's share of each command, from a /fsw/terms message."""
     flat = [v for row in message["contributions"] for v in row]
     return [np.nan if v is None else float(v) for v in list(message["term_norms"]) + flat]
+
+
+def _central_radius(frame: str | None) -> float | None:
+    """The Earth's radius (km) for a truth logged in ECI (drawn to scale with the orbits)."""
+    if frame == "ECI":
+        from fsw.orbital import RE_KM
+
+        return RE_KM
+    return None
 
 
 def _units(log: RunLog) -> dict[str, dict[str, str]]:

@@ -28,7 +28,8 @@ GROUP_TITLES = {"state": "truth", "command": "command", "model": "flight model",
 def layout_for(truth_names: Sequence[str], control_names: Sequence[str],
                model_names: Sequence[str], units: Mapping[str, Mapping[str, str]] | None = None,
                n_terms: int = 0, relative_unit: str | None = None,
-               goal: Mapping | None = None, docking: Sequence[str] = ()) -> Layout:
+               goal: Mapping | None = None, docking: Sequence[str] = (),
+               central_radius: float | None = None) -> Layout:
     """The layout of rows for these names (``model_names`` empty: no model group). ``units``:
     ``{"truth_state" | "control" | "state": {name: unit}}`` (a log's ``run.units``); ``n_terms``
     > 1 adds the θ-D terms' norms and shares; ``relative_unit`` (a tracking plant's position
@@ -38,7 +39,8 @@ def layout_for(truth_names: Sequence[str], control_names: Sequence[str],
     variable it is given at a timeline of its own (the RLV: ``downrange_ft``, the default one, so
     every view is over downrange as the seed's Figures 3.2–3.5) and draws the bands there.
     ``docking`` (a formation's followers) adds each one's distance to the leader (the last
-    columns, in the position unit)."""
+    columns, in the position unit). ``central_radius``: the central body drawn to scale in the
+    orbits' view (the Earth's radius in km for an ECI formation)."""
     truth_names, control_names = list(truth_names), list(control_names)
     units = units or {}
     nt, nu = len(truth_names), len(control_names)
@@ -90,7 +92,7 @@ def layout_for(truth_names: Sequence[str], control_names: Sequence[str],
                           for side in ("low", "high")))
             for title, paths in views)
     return Layout(series, plots, bodies, views=views, relative=relative, downrange=downrange,
-                  bands=bands)
+                  bands=bands, central_radius=central_radius if bodies else None)
 
 
 def _views(series: dict[str, dict[str, int]], unit_of: dict[str, dict[str, str]],

@@ -44,10 +44,14 @@ class Layout:
     downrange: int | None = None
     #: state name → ((low, high), X where the band applies): the goal drawn beside the state
     bands: dict[str, tuple[tuple[float, float], float]] = field(default_factory=dict)
+    #: radius of the central body drawn to scale in the orbits' view (the Earth, km), or None
+    central_radius: float | None = None
 
 
 #: entity path of the run's events (guard truncations, budget slips, mode changes, faults)
 EVENTS = "events"
+#: colors of the orbit paths that must be told apart (RGB)
+BODY_COLORS = {"chief": [255, 170, 60], "deputy": [80, 210, 255]}
 #: the downrange timeline of a run scheduled on X (ft)
 DOWNRANGE = "downrange_ft"
 #: how far before the point where a goal applies its band is drawn (the goal's unit: ft)
@@ -214,7 +218,13 @@ def write_rrd(path: str | os.PathLike[str], layout: Layout, cycles: np.ndarray,
     for name, (cx, cy) in layout.plots_2d.items():
         rec.log(f"plots/{name}/path", rr.LineStrips2D([rows[:, [cx, cy]]]), static=True)
     for body, c in layout.bodies.items():
-        rec.log(f"orbits/{body}/path", rr.LineStrips3D([rows[:, c:c + 3]]), static=True)
+        color = BODY_COLORS.get(body)
+        rec.log(f"orbits/{body}/path", rr.LineStrips3D([rows[:, c:c + 3]], labels=[body],
+                                                       colors=None if color is None else [color]),
+                static=True)
+    if layout.central_radius is not None:
+        rec.log("orbits/earth", rr.Ellipsoids3D(radii=[layout.central_radius], labels=["Earth"],
+                                                colors=[[60, 110, 200]]), static=True)
     if layout.relative is not None:
         rel, ref = layout.relative
         rec.log("lvlh/deputy/path", rr.LineStrips3D([rows[:, rel:rel + 3]]), static=True)

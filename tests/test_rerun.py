@@ -307,7 +307,7 @@ def test_the_j2_recording_shows_the_formation_in_lvlh_beside_its_reference(tmp_p
     run_scenario(scenario, tmp_path / "g.npz", rrd_path=path)
     entities, _ = _entities_and_timelines(path)
     assert {"/lvlh/deputy/path", "/lvlh/reference/path", "/lvlh/deputy/now",
-            "/error/position"} <= entities
+            "/error/position", "/orbits/earth"} <= entities          # the Earth to scale
     titles, _ = _view_titles_and_ranges(path)
     assert "tracking error ‖ρ − ρ_d‖ [m]" in titles
     assert "deputy in the chief's LVLH frame, reference PCO" in titles

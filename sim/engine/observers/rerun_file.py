@@ -28,6 +28,15 @@ def recording_name_of(scenario) -> str:
             f"{config_id(config_json(scenario))[:8]}")
 
 
+def central_radius_of(vehicle) -> float | None:
+    """The Earth's radius (km) for a truth in ECI, drawn to scale with the orbits; else None."""
+    if vehicle.truth_frame == "ECI":
+        from fsw.orbital import RE_KM
+
+        return RE_KM
+    return None
+
+
 def units_of(vehicle, plant) -> dict[str, dict[str, str]]:
     """The units of a vehicle's truth state, the commands and the flight-model state."""
     return {"truth_state": dict(zip(vehicle.truth_names, vehicle.truth_units)),
@@ -57,7 +66,8 @@ class RrdObserver:
         self.relative = relative_unit_of(plant) if model else None
         self.layout = layout_for(truth_names, plant.control_names, model,
                                  units_of(ctx.vehicles[0], plant), self.n_terms, self.relative,
-                                 ctx.vehicles[0].goal_limits)
+                                 ctx.vehicles[0].goal_limits,
+                                 central_radius=central_radius_of(ctx.vehicles[0]))
         self.cycles: list[int] = []
         self.t_ns: list[int] = []
         self.rows: list[np.ndarray] = []

@@ -9,7 +9,8 @@ from typing import Any, Mapping, Sequence
 from config.assembly import config_id, config_json
 from fsw.errors import ConfigError
 from sim.engine.loop import LoopRun, Vehicle, VehicleCycle
-from sim.engine.observers.rerun_file import recording_name_of, terms_shown, units_of
+from sim.engine.observers.rerun_file import (central_radius_of, recording_name_of, terms_shown,
+                                             units_of)
 from telemetry.rerun_layout import (display_parts, layout_for, model_names_of, relative_unit_of,
                                     row_of)
 from telemetry.rerun_sink import LiveStream
@@ -39,7 +40,9 @@ class RerunLiveObserver:
                                                                      truth_names),
                                                       units_of(ctx.vehicles[0], plant),
                                                       self.n_terms, self.relative,
-                                                      ctx.vehicles[0].goal_limits),
+                                                      ctx.vehicles[0].goal_limits,
+                                                      central_radius=central_radius_of(
+                                                          ctx.vehicles[0])),
                                every=cfg.get("every", 1),
                                recording_id=config_id(config_json(ctx.scenario)),
                                name=recording_name_of(ctx.scenario))
