@@ -173,13 +173,44 @@ def test_a_discrete_log_verifies_bit_for_bit(capsys, tmp_path):
     assert report["ok"] and report["cycles_compared"] == summary["cycles"]
 
 
-def test_the_rlv_lands_with_both_discrete_laws(capsys, tmp_path):
-    """Downrange-scheduled: sampled in X at the table's row step (20 ft). It lands; the terminal
-    α̇ still chatters (docs/method.md: the time-to-go of a discrete law is the nearest row's)."""
+@pytest.mark.parametrize("rate", [50, 10])
+def test_the_rlv_lands_without_chatter_with_both_discrete_laws(tmp_path, rate):
+    """Downrange-scheduled: sampled in X over one row (20 ft); the horizon after a sample is
+    counted exactly (P0 carried between rows, a short last sample), so the terminal α̇ does not
+    flip sign cycle after cycle (with the nearest row's count: 19–31 sign changes)."""
+    from config.scenario import load_scenario
+    from sim.engine.run import run_scenario
+
     for law in ("thetad", "fsdre"):
-        summary = _run(capsys, "rlv", "--set", "discrete=true", "--controller", law,
-                       "--no-log", "--out-dir", str(tmp_path))
-        assert summary["touchdown"]["ok"], (law, summary["touchdown"])
+        res = run_scenario(load_scenario("rlv", {"discrete": True, "controller": law,
+                                                 "rate": rate}), tmp_path / f"{law}.npz")
+        assert res.outcome["touchdown"]["ok"], (law, res.outcome["touchdown"])
+        u = res.u[:, 0]
+        tail = u[res.t_ns[:-1] * 1e-9 >= res.t_ns[-2] * 1e-9 - 3.0]
+        signs = np.sign(tail[tail != 0.0])
+        assert np.count_nonzero(np.diff(signs)) <= 2, law
+        if law == "fsdre":
+            assert np.max(np.abs(tail)) <= 0.05
+
+
+def test_between_rows_p0_is_carried_continuously_and_both_paths_agree():
+    from config.assembly import settings_of
+    from config.scenario import load_scenario
+    from sim.engine.run import design_for
+
+    sc = load_scenario("rlv", {"discrete": True})
+    table = design_for(sc)
+    laws = {kernel: DiscreteThetaDLaw(sc.plant, table, settings_of(
+        load_scenario("rlv", {"discrete": True, "kernel": kernel}))) for kernel in ("numba", "numpy")}
+    dt, rows = table.dt_ns, table.arrays["T0"]
+    for law in laws.values():
+        assert np.array_equal(law.p_next(500, 500 * dt), rows[501])          # on a row
+        near_start = law.p_next(500, 500 * dt + 1)                           # δ → 0
+        near_end = law.p_next(500, 501 * dt - 1)                             # δ → h
+        assert np.allclose(near_start, rows[501], rtol=1e-6)
+        assert np.allclose(near_end, rows[502], rtol=1e-6)
+    s = 900 * dt + dt // 3
+    assert np.allclose(laws["numba"].p_next(900, s), laws["numpy"].p_next(900, s), rtol=1e-10)
 
 
 @pytest.mark.parametrize("scenario, overrides", [

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fsw.gains.discrete_riccati import frozen_discrete_riccati
+from fsw.gains.discrete_riccati import frozen_discrete_riccati, riccati_step
 from fsw.gains.sampling import sample
 from fsw.gains.table import GainTable
 from fsw.laws.base import GUARD_NONE, GUARD_SOLVE_FAILED, StepResult
@@ -39,14 +39,25 @@ class DiscreteFsdreLaw:
 
     def step(self, k: int, x: np.ndarray, max_terms: int | None = None,
              feedback: np.ndarray | None = None, s_ns: int | None = None) -> StepResult:
-        """Discrete FSDRE command at cycle ``k`` and state ``x`` (``max_terms`` and ``s_ns``
-        are not used); the gain multiplies ``feedback`` (default ``x``)."""
+        """Discrete FSDRE command at cycle ``k`` and state ``x`` (``max_terms`` is not used);
+        the gain multiplies ``feedback`` (default ``x``). With ``s_ns`` (the frame's exact grid
+        position) the horizon after this sample is counted exactly: whole samples and one short
+        last one of the remaining distance (the spec's prototype's count), so the gain is
+        continuous in s instead of jumping from row to row."""
         norms = np.zeros(1)
         try:
-            phi, gamma, q_d, m_d, r_d = sample(self.plant.A(x), self.plant.B(x), self._q,
-                                               self._r, self._h)
-            left = self.table.cycles - k - 1
-            p = frozen_discrete_riccati(phi, gamma, q_d, m_d, r_d, self._s_f, max(left, 0))
+            a, b = self.plant.A(x), self.plant.B(x)
+            dt, tf = self.table.dt_ns, self.table.tf_ns
+            at_ns = k * dt if s_ns is None else int(s_ns)
+            this_ns = dt if s_ns is None else min(dt, max(tf - at_ns, 1))   # short at the end
+            phi, gamma, q_d, m_d, r_d = sample(a, b, self._q, self._r, this_ns * 1e-9)
+            left_ns = max(tf - at_ns - this_ns, 0)    # after this sample
+            whole, short_ns = divmod(left_ns, dt)
+            terminal = self._s_f
+            if short_ns:                               # the short last sample, frozen too
+                terminal, _ = riccati_step(self._s_f, *sample(a, b, self._q, self._r,
+                                                              short_ns * 1e-9))
+            p = frozen_discrete_riccati(phi, gamma, q_d, m_d, r_d, terminal, int(whole))
             pg = p @ gamma
             u = -np.linalg.solve(r_d + gamma.T @ pg,
                                  (pg.T @ phi + m_d.T) @ (x if feedback is None else feedback))

@@ -173,7 +173,8 @@ class DiscreteThetaDLaw:
         if hold_gain and self._last_good is not None and not self._tab["usable"][k]:
             return self._applied(k, self._last_good, x, y, GUARD_UNUSABLE_HELD)
         n_req = self.n_terms if max_terms is None else max(1, min(self.n_terms, max_terms))
-        contributions, norms, used, guard, partial = self._series(k, x, y, n_req)
+        contributions, norms, used, guard, partial = self._series(k, x, y, n_req,
+                                                                  self.p_next(k, s_ns))
         if guard == GUARD_TRUNCATED and self.settings.guard == "hold":
             self._held = partial
             guard = GUARD_HELD
@@ -184,7 +185,40 @@ class DiscreteThetaDLaw:
             u += contributions[i]
         return StepResult(u, contributions, used, norms, guard)
 
-    def _series_numba(self, k: int, x: np.ndarray, y: np.ndarray, n_req: int):
+    def p_next(self, k: int, s_ns: int | None) -> np.ndarray:
+        """P0 at the end of this sample. On a row (``s_ns`` None or a grid point): the table's
+        P0_{k+1}. Between rows, at s = k0·h + δ: the sample ends between rows k0 + 1 and
+        k0 + 2, so P0_{k0+2} is carried back over the h − δ left to row k0 + 1 by one Riccati
+        step of the split sampled over h − δ — exact at both ends (δ → 0 gives P0_{k0+1}, δ → h
+        gives P0_{k0+2}), so the gain is continuous in s instead of jumping from row to row.
+        A sample that ends past tf ends on S_f."""
+        rows = self._tab["T0"]
+        if s_ns is None:
+            return rows[k + 1]
+        dt, cycles = self.table.dt_ns, self.table.cycles
+        k0, delta = divmod(int(s_ns), dt)
+        if delta == 0:
+            return rows[min(k0 + 1, cycles)]
+        if k0 + 2 > cycles:
+            return rows[cycles]
+        tab = self._tab
+        r = np.linalg.inv(tab["r_inv"])
+        left = (dt - delta) * 1e-9
+        if self.settings.kernel == "numba":
+            from fsw.laws.thetad_discrete_kernel import sampled_cost, zoh
+
+            phi, gamma = zoh(tab["a0"], tab["g0"], left)
+            q_d, m_d, r_d = sampled_cost(tab["a0"], tab["g0"], tab["q"], r, left)
+        else:
+            from fsw.gains.sampling import sample
+
+            phi, gamma, q_d, m_d, r_d = sample(tab["a0"], tab["g0"], tab["q"], r, left)
+        from fsw.gains.discrete_riccati import riccati_step
+
+        return riccati_step(rows[k0 + 2], phi, gamma, q_d, m_d, r_d)[0]
+
+    def _series_numba(self, k: int, x: np.ndarray, y: np.ndarray, n_req: int,
+                      p_next: np.ndarray):
         """The compiled twin of :meth:`_series_numpy`."""
         a_x = np.ascontiguousarray(self.plant.A(x), dtype=float)
         b_x = np.ascontiguousarray(self.plant.B(x), dtype=float)
@@ -198,13 +232,15 @@ class DiscreteThetaDLaw:
         contributions = np.zeros((self.n_terms, b_x.shape[1]))
         norms = np.zeros(self.n_terms)
         used, code, partial = self._kernel(
-            a_x, b_x, a_ref, b_ref, self._reference, self._h, t0[k + 1], phi0[k], gam0[k],
+            a_x, b_x, a_ref, b_ref, self._reference, self._h, np.ascontiguousarray(p_next),
+            phi0[k], gam0[k],
             q_d[k], m_d[k], r_d[k], v[k], w[k], m_inv[k], eps[k], self._usable[k],
             self._theta, self._theta_pow, n_req, self._guard_on,
             np.ascontiguousarray(y, dtype=float), contributions, norms)
         return contributions, norms, used, GUARD_OF_CODE[code], partial
 
-    def _series_numpy(self, k: int, x: np.ndarray, y: np.ndarray, n_req: int):
+    def _series_numpy(self, k: int, x: np.ndarray, y: np.ndarray, n_req: int,
+                      p_next: np.ndarray):
         """(contributions, norms, terms used, guard code, P̂): the series, term by term, as the
         module docstring writes it."""
         phi, gamma = self.sampled_plant(k, x)
@@ -212,7 +248,7 @@ class DiscreteThetaDLaw:
         contributions = np.zeros((self.n_terms, m))
         norms = np.zeros(self.n_terms)
         theta = self.settings.theta
-        p0 = self._tab["T0"][k + 1]                 # P0_{k+1}: the discrete table's T0 rows
+        p0 = p_next                                 # P0_{k+1} (the table's T0 rows), or between
         terms = [p0]
         norms[0] = float(np.linalg.norm(p0))
         u_prev = self.command(k, p0, phi, gamma, y)

@@ -167,6 +167,31 @@ def zoh(a, b, h):
 
 
 @njit(cache=True, fastmath=False)
+def sampled_cost(a, b, q, r, h):
+    """(Q_d, M_d, R_d) of the continuous cost over a held sample h (Van Loan's block
+    exponential, as :func:`fsw.gains.sampling.sampled_cost`)."""
+    n, m = b.shape
+    k = n + m
+    big = np.zeros((2 * k, 2 * k))
+    for i in range(n):
+        for j in range(n):
+            big[i, j] = -a[j, i] * h             # −Fᵀ
+            big[k + i, k + j] = a[i, j] * h      # F
+            big[i, k + j] = q[i, j] * h          # W
+        for j in range(m):
+            big[n + j, i] = -b[i, j] * h
+            big[k + i, k + n + j] = b[i, j] * h
+    for i in range(m):
+        for j in range(m):
+            big[n + i, k + n + j] = r[i, j] * h
+    e = expm13(big)
+    integral = tmm(np.ascontiguousarray(e[k:, k:]), np.ascontiguousarray(e[:k, k:]))
+    integral = 0.5 * (integral + integral.T)
+    return (np.ascontiguousarray(integral[:n, :n]), np.ascontiguousarray(integral[:n, n:]),
+            np.ascontiguousarray(integral[n:, n:]))
+
+
+@njit(cache=True, fastmath=False)
 def riccati_coefficient(p, order, phi_s, gam_s, q_d, m_d, r_d):
     """The θ^order coefficient of F(P; θ) for the series P = p[0 … order] (p[order] set to
     zero by the caller), Φ = phi_s[0] + θ phi_s[1], Γ = gam_s[0] + θ gam_s[1]."""
