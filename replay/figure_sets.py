@@ -21,6 +21,7 @@ from typing import Iterator
 import numpy as np
 
 from replay.log_reader import RunLog
+from replay.series import aligned_series
 
 def _config(log: RunLog) -> dict:
     try:
@@ -67,8 +68,6 @@ def figure_sets(logs: list[RunLog], plt) -> Iterator[tuple[object, str]]:
 def benchmark2d_cases(logs: list[RunLog], plt):
     """x1, x2 (state units) and u1, u2 (control units) over time: a column per case, each
     controller a line."""
-    from replay.plots import aligned_series
-
     groups = cases(logs)
     rows = (("x1", "state"), ("x2", "state"), ("u1", "command"), ("u2", "command"))
     fig, axes = plt.subplots(len(rows), len(groups), figsize=(4.2 * len(groups), 9),

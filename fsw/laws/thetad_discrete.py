@@ -36,7 +36,9 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sla
 
+from fsw.gains.discrete_riccati import riccati_step
 from fsw.gains.lyapunov import solve as stein_solve
+from fsw.gains.sampling import sample
 from fsw.gains.table import GainTable
 from fsw.laws.base import (GUARD_HELD, GUARD_NONE, GUARD_TRUNCATED, GUARD_UNUSABLE,
                            GUARD_UNUSABLE_HELD, StepResult)
@@ -125,11 +127,14 @@ class DiscreteThetaDLaw:
 
             self._kernel = discrete_series
             self._series = self._series_numba
+            self._sample_split = _compiled_sample
             self._rows = tuple(np.ascontiguousarray(tab[name]) for name in (
                 "T0", "phi0", "gamma0", "q_d", "m_d", "r_d", "lyap_v", "lyap_w", "lyap_m", "eps"))
             self._usable = [bool(u) for u in tab["usable"]]
         else:
             self._series = self._series_numpy
+            self._sample_split = sample
+        self._r = np.linalg.inv(tab["r_inv"])
 
     def reset(self) -> None:
         self._held = None
@@ -202,19 +207,9 @@ class DiscreteThetaDLaw:
         if k0 + 2 > cycles:
             return rows[cycles]
         tab = self._tab
-        r = np.linalg.inv(tab["r_inv"])
         left = (dt - delta) * 1e-9
-        if self.settings.kernel == "numba":
-            from fsw.laws.thetad_discrete_kernel import sampled_cost, zoh
-
-            phi, gamma = zoh(tab["a0"], tab["g0"], left)
-            q_d, m_d, r_d = sampled_cost(tab["a0"], tab["g0"], tab["q"], r, left)
-        else:
-            from fsw.gains.sampling import sample
-
-            phi, gamma, q_d, m_d, r_d = sample(tab["a0"], tab["g0"], tab["q"], r, left)
-        from fsw.gains.discrete_riccati import riccati_step
-
+        phi, gamma, q_d, m_d, r_d = self._sample_split(tab["a0"], tab["g0"], tab["q"], self._r,
+                                                       left)
         return riccati_step(rows[k0 + 2], phi, gamma, q_d, m_d, r_d)[0]
 
     def _series_numba(self, k: int, x: np.ndarray, y: np.ndarray, n_req: int,
@@ -286,3 +281,10 @@ class DiscreteThetaDLaw:
         contributions[0] = self.command(k, p_hat, phi, gamma, y)
         return StepResult(contributions[0].copy(), contributions, 1, np.zeros(self.n_terms),
                           guard)
+
+
+def _compiled_sample(a, b, q, r, h):
+    """:func:`fsw.gains.sampling.sample` by the compiled exponential (the compiled path's)."""
+    from fsw.laws.thetad_discrete_kernel import sampled_cost, zoh
+
+    return (*zoh(a, b, h), *sampled_cost(a, b, q, r, h))
