@@ -240,5 +240,7 @@ def test_a_small_campaign_gives_one_row_per_pair_with_its_degradation():
         ("benchmark2d", "none"), ("benchmark2d", "sensor_dropout"), ("benchmark2d", "cpu_overload")]
     assert all(r["accepted"] for r in rows)
     assert rows[0]["degradation"] == "-"
-    assert rows[1]["degradation"] == "invalid_input 9, mode_command 391"
+    # the fault's own effect; budget slips (wall-clock, ", slips N" at the end) depend on how
+    # busy the machine is, and are the cpu_overload row's business
+    assert rows[1]["degradation"].split(", slips ")[0] == "invalid_input 9, mode_command 391"
     assert rows[2]["degradation"].startswith("slips ")
