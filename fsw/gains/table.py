@@ -154,6 +154,25 @@ def save(table: GainTable, path: str | os.PathLike[str]) -> Path:
     return path
 
 
+#: the per-cycle factors the compiled kernel wants adjacent (GainTable.lyap_stack)
+_STACKED = ("lyap_v", "lyap_w", "lyap_m")
+
+
+def _read_arrays(data, names: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """The table's arrays from an open .npz; V, W, M are read one at a time straight into their
+    adjacent stack, so a long table (J2 at 10 Hz: 100 MB of them) is never held twice."""
+    arrays = {name: data[name] for name in names if name not in _STACKED}
+    first = data[_STACKED[0]]
+    stack = np.empty((first.shape[0], len(_STACKED)) + first.shape[1:], dtype=first.dtype)
+    stack[:, 0] = first
+    del first
+    for i, name in enumerate(_STACKED[1:], start=1):
+        stack[:, i] = data[name]
+    for i, name in enumerate(_STACKED):
+        arrays[name] = stack[:, i]
+    return arrays
+
+
 def load(path: str | os.PathLike[str], expected_hash: str | None = None) -> GainTable:
     """Read a gain table and check its content hash.
 
@@ -173,7 +192,7 @@ def load(path: str | os.PathLike[str], expected_hash: str | None = None) -> Gain
     try:
         with np.load(path, allow_pickle=False) as data:
             meta = json.loads(str(data["meta_json"]))
-            arrays = {name: data[name] for name in array_names(meta)}
+            arrays = _read_arrays(data, array_names(meta))
             stored = str(data["content_hash"])
     except OSError as exc:
         raise GainTableError(f"gain table '{path}': cannot be read ({exc.strerror or exc})") from exc
