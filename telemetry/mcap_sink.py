@@ -72,6 +72,7 @@ class McapSink:
                                               context=self._context, writer_options=options)
         except Exception as exc:    # the SDK reports I/O failures as RuntimeError
             raise LogWriteError(f"MCAP log '{self.path}': cannot be created ({exc})") from exc
+        # the channels stay referenced for the sink's life (the log calls below use them)
         self._channels: dict[str, foxglove.Channel] = {}
         for mtype in ALL_TYPES:
             self._channels[mtype.topic] = foxglove.Channel(

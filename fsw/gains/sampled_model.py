@@ -76,7 +76,6 @@ def reference_rows(dynamics: Callable, z0: np.ndarray, q: np.ndarray, r: np.ndar
         out["phi0"][k], out["gamma0"][k] = phi, gam
         out["q_d"][k], out["m_d"][k], out["r_d"][k] = 0.5 * (q_d + q_d.T), m_d, 0.5 * (r_d + r_d.T)
         out["du_ff"][k] = np.linalg.lstsq(gam, d, rcond=None)[0]
-        z = z.copy()
     return out
 
 

@@ -143,7 +143,7 @@ def thetad_series(k, x, y, a_x, b_x, t0, lyap, cyc, mats, theta, theta_pow, n_re
                   guard_mode, terms, out, work, cwork):
     """Evaluate the θ-D series at cycle k (arrays as :func:`pack_table`, :func:`make_buffers`),
     with ``t0`` (n, n) the Riccati term at the time-to-go (row k's, or between rows:
-    :func:`t0_hermite`).
+    :func:`t0_from_row`).
 
     The terms are evaluated at the state ``x``; the gain multiplies ``y`` (= x for a regulator,
     a consensus error for cooperative control): the shares of u are −R⁻¹B(x)ᵀ θⁱ Ti y.
