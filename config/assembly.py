@@ -202,6 +202,16 @@ def _default_budget(scenario: Scenario) -> BudgetFactory:
     return lambda _vehicle, budget_ns: CycleBudget(budget_ns, scenario.cfg.overrun)
 
 
+def certificate_of(scenario: Scenario):
+    """The convergence certificate a run checks its guard trips against (key ``certificate``),
+    or None."""
+    if not scenario.cfg.certificate:
+        return None
+    from fsw.gains.certificate import Certificate
+
+    return Certificate.load(scenario.cfg.certificate)
+
+
 def build_executive(scenario: Scenario, table: GainTable, budget: CycleBudget | None = None
                     ) -> FlightExecutive:
     """One vehicle's flight side: flight software (law, budget) under its executive, built from
@@ -210,7 +220,7 @@ def build_executive(scenario: Scenario, table: GainTable, budget: CycleBudget | 
     if budget is None:
         budget = CycleBudget(scenario.budget_ns_for(period_ns), scenario.cfg.overrun)
     fsw = FlightSoftware(scenario.plant, table, scenario.cfg.controller, settings_of(scenario),
-                         budget=budget)
+                         budget=budget, certificate=certificate_of(scenario))
     try:
         return FlightExecutive(fsw, optional_rate(scenario, "telemetry_rate"),
                                optional_rate(scenario, "mode_rate"),

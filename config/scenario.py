@@ -171,6 +171,12 @@ class ScenarioConfig:
     mode_rate: float = _key(lambda v: _is_number(v) and v >= 0,
                             "a rate in Hz >= 0 (0: every cycle)", 0)
     safe_after_invalid: int = _key(lambda v: _is_int(v) and v >= 1, "an integer >= 1", 10)
+    envelope: dict = _key(lambda v: isinstance(v, dict) and all(
+        isinstance(b, list) and len(b) == 2 and _is_numeric_array(b) for b in v.values()),
+        "a table of state = [lo, hi] (the states 'thetad certify' and d_terms = \"auto\" cover)",
+        {})
+    certificate: str = _key(lambda v: isinstance(v, str), "a path to a 'thetad certify' "
+                            "certificate.npz (\"\": none)", "")
 
 
 def legacy_values(config: dict[str, Any]) -> dict[str, Any]:

@@ -16,9 +16,11 @@ import numpy as np
 
 from fsw.budget import CycleBudget
 from fsw.gains import table as gain_table
+from fsw.gains.certificate import Certificate
 from fsw.gains.table import GainTable
 from fsw.interfaces import ActuatorCommand, SensorFrame, all_finite
-from fsw.laws.base import ControlLaw, StepResult
+from fsw.errors import ConfigError
+from fsw.laws.base import GUARD_TRUNCATED, ControlLaw, StepResult
 from fsw.laws.factory import make_law
 from fsw.laws.thetad import ThetaDSettings
 from fsw.plant import Plant
@@ -28,6 +30,8 @@ EVENT_INVALID_INPUT = "invalid_input"        # frame flagged invalid or state no
 EVENT_NONFINITE_COMMAND = "nonfinite_command"  # the law returned NaN/inf
 EVENT_OVERRUN_HOLD = "overrun_hold"          # the step slipped; the late command was discarded
 EVENT_STALE_INPUT = "stale_input"            # the frame is not newer than the last one seen
+#: the guard truncated the series at a (row, state) the convergence certificate certifies
+EVENT_TRIP_IN_CERTIFIED = "guard_trip_in_certified_region"
 
 
 class CycleRecord(NamedTuple):
@@ -60,7 +64,14 @@ class FlightSoftware:
 
     def __init__(self, plant: Plant, table: GainTable, controller: str,
                  settings: ThetaDSettings, budget: CycleBudget | None = None,
-                 law: ControlLaw | None = None) -> None:
+                 law: ControlLaw | None = None, certificate: Certificate | None = None) -> None:
+        if certificate is not None and certificate.table_hash != table.content_hash:
+            raise ConfigError(f"key 'certificate': it certifies gain table "
+                              f"{certificate.table_hash[:12]}…, the flight software boots "
+                              f"{table.content_hash[:12]}… (run 'thetad certify' on this "
+                              f"scenario again)")
+        #: the convergence certificate a guard trip is checked against (None: no check)
+        self.certificate = certificate
         self.plant = plant
         self.table = table
         self.controller = controller
@@ -187,6 +198,9 @@ class FlightSoftware:
             if not all_finite(step.u):
                 step = hold_step(self._last_u, n_terms)
                 event = EVENT_NONFINITE_COMMAND
+            elif (self.certificate is not None and step.guard == GUARD_TRUNCATED
+                  and self.certificate.certifies(k, x)):
+                event = EVENT_TRIP_IN_CERTIFIED
         if self.injected_load_ns:
             _busy_wait(self.injected_load_ns)
         step_ns = time.perf_counter_ns() - t_start

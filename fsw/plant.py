@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import warnings
 
+from contextlib import nullcontext
 from typing import Any, ClassVar, Mapping
 
 import numpy as np
@@ -162,6 +163,12 @@ class Plant:
         model linearized on its reference (state 0), the feed-forward there, and the context's
         rate. Only for plants whose :meth:`reference_context` is not None."""
         raise NotImplementedError
+
+    def held_context(self, t_s: float, z: np.ndarray | None):
+        """A context manager under which A(x), B(x), f(x) are the model's at time ``t_s`` in
+        context ``z`` (a :meth:`reference_context` vector); the plant's own context is restored
+        on exit. Default (no context): nothing to hold."""
+        return nullcontext()
 
 
 def _as_matrix(value: Any, shape: tuple[int, ...], where: str) -> np.ndarray:

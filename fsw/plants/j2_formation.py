@@ -25,6 +25,7 @@ The PCO is a Clohessy–Wiltshire solution, not a Xu–Wang one: its residual
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -118,13 +119,21 @@ class J2Tracking(Plant):
         """A(0), B, u_ff on the PCO reference at t with the chief ``z``, and ż = the chief's
         Xu–Wang rates (point mass + J2): what the design integrates over each update interval.
         The plant's own context is restored afterwards."""
+        with self.held_context(t_s, z):
+            a, u_ff = self.A(np.zeros(6)), self.feedforward()
+        return a, _B, u_ff, chief_rates(z)
+
+    @contextmanager
+    def held_context(self, t_s: float, z: np.ndarray | None):
+        """The model at time ``t_s`` (s) with the chief ``z`` (Xu–Wang parameters); the plant's
+        own context (the last frame's) is restored on exit."""
         saved = (np.array(self.chief), self.t_s)
         try:
-            self._set_context(np.asarray(z, dtype=float), float(t_s))
-            a, u_ff = self.A(np.zeros(6)), self.feedforward()
+            if z is not None:
+                self._set_context(np.asarray(z, dtype=float), float(t_s))
+            yield
         finally:
             self._set_context(*saved)
-        return a, _B, u_ff, chief_rates(z)
 
     # --- the SDC model ------------------------------------------------------------------
     def _set_context(self, chief: np.ndarray, t_s: float) -> None:

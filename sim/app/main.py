@@ -39,7 +39,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 "plot": logs.cmd_plot, "layout": logs.cmd_layout, "replay": logs.cmd_replay, "compare": logs.cmd_compare,
                 "hil-fsw": hil.cmd_hil_fsw, "hil-sim": hil.cmd_hil_sim, "hil": hil.cmd_hil,
                 "fault-campaign": studies.cmd_fault_campaign, "campaign": studies.cmd_campaign,
-                "campaign-case": studies.cmd_campaign_case, "scenarios": run.cmd_scenarios}
+                "campaign-case": studies.cmd_campaign_case, "scenarios": run.cmd_scenarios,
+                "certify": studies.cmd_certify}
     try:
         return handlers[args.command](args)
     except (ConfigError, GainTableError, LogError) as exc:

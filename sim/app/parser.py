@@ -213,5 +213,19 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
                            "sensor_stale, sensor_bias, actuator_stuck, actuator_lost, cpu_overload)")
     camp.add_argument("--json", action="store_true")
 
+    cert = sub.add_parser("certify", help="where the θ-D series converges over a state "
+                          "envelope and every gain row (design time)")
+    cert.add_argument("scenario", help="built-in name, a .toml or a plant .py")
+    cert.add_argument("--box", metavar="NAME=LO:HI,...",
+                      help="the envelope, e.g. x1=-10:10,x2=-10:10 (default: the scenario's "
+                           "'envelope' table, else [-|x0|, |x0|] per state); states not named "
+                           "are held at x0")
+    cert.add_argument("--points", type=int, metavar="N",
+                      help="grid points per varying axis (default: about 2500 in all)")
+    cert.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    cert.add_argument("--out-dir", type=Path, default=None,
+                      help="where certificate.npz and certificate.png go "
+                           "(default: runs/certify-<scenario>)")
+    cert.add_argument("--json", action="store_true", help="print one JSON summary object")
     sub.add_parser("scenarios", help="list the built-in scenarios")
     return parser

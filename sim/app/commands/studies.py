@@ -1,4 +1,5 @@
-"""Study handlers: ``thetad sweep``, ``campaign``, ``campaign-case`` and ``fault-campaign``."""
+"""Study handlers: ``thetad sweep``, ``campaign``, ``campaign-case``, ``fault-campaign`` and
+``certify``."""
 
 from __future__ import annotations
 
@@ -148,4 +149,23 @@ def cmd_fault_campaign(args: argparse.Namespace) -> int:
         window = "-" if not r["window_s"] else f"{r['window_s'][0]:g}–{r['window_s'][1]:g}"
         print(f"| {r['scenario']} | {r['fault']} | {window} | {'yes' if r['accepted'] else 'NO'} "
               f"| {r['outcome']} | {r['degradation']} |")
+    return EXIT_OK
+
+
+def cmd_certify(args: argparse.Namespace) -> int:
+    from sim.app.progress import LazyProgress
+    from config.scenario import load_scenario
+    from sim.studies.certify import certify_scenario, format_certificate
+    from telemetry.jsonsafe import dumps
+
+    scenario = load_scenario(args.scenario, overrides_of(args.overrides))
+    out_dir = args.out_dir or Path("runs") / f"certify-{scenario['scenario']}"
+    check_writable(out_dir / "certificate.npz")
+    progress = None if args.json else LazyProgress(f"certify {scenario['scenario']}")
+    try:
+        summary = certify_scenario(scenario, out_dir, args.box, args.points, progress)
+    finally:
+        if progress is not None:
+            progress.close()
+    print(dumps(summary) if args.json else format_certificate(summary))
     return EXIT_OK

@@ -1,0 +1,333 @@
+"""Where the θ-D series converges: a design-time certificate over a state envelope and every
+gain row (docs/method.md, "Convergence certificate").
+
+At gain row k and flight-model state x the law's series T0, θT1, θ²T2, … is built from row k's
+T0, Lyapunov factor and D terms and from ΔA(x), Δg(x) (:mod:`fsw.laws.thetad`). The runtime
+guard truncates it at the first term whose size is not below the previous one's (the ratio test
+on ‖θⁱ Ti‖_F, or on the terms' shares of u under ``guard_measure = "control"``). The
+certificate applies that same test, on the design's own terms, at every row and at every point
+of a grid over a box of states (the envelope):
+
+* **converged** at (k, x): every term's size is at most its predecessor's (the guard would use
+  the whole series there);
+* **ratio** at (k, x): the largest ratio of consecutive sizes (≤ 1 where converged; inf or nan
+  where a term is not finite or the row is unusable).
+
+A state between grid points is **certified** at row k when all corners of its grid cell are
+converged there (:meth:`Certificate.certifies`): what the flight software checks when the guard
+trips, so that a trip inside the certified region is reported as an event.
+
+Flight-side: it reads only the plant's model and the gain table. Continuous tables only (the
+discrete law's series is evaluated on sampled matrices the batched law does not build).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterator, Sequence
+
+import numpy as np
+
+from fsw.errors import ConfigError
+from fsw.gains.table import GainTable
+from fsw.laws.thetad import ThetaDSettings
+from fsw.plant import Plant
+
+#: Grid points aimed at over the envelope when none are given: per varying axis TARGET_POINTS^(1/d)
+#: rounded, and down to an odd count (so the box's centre is a grid point): 2-D 49², 4-D 7⁴,
+#: 6-D 3⁶; at least 3.
+TARGET_POINTS = 2500
+#: RK4 steps per gain row when a plant's context (the J2 chief) is predicted along the rows.
+CONTEXT_SUBSTEPS = 4
+FORMAT = "thetad-certificate-1"
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """A box of flight-model states and its grid.
+
+    Attributes
+    ----------
+    names : tuple of str
+        State names, one per axis (the plant's order).
+    lo, hi : (n,) arrays
+        Bounds per axis, state units; lo == hi for an axis held fixed.
+    points : tuple of int
+        Grid points per axis (1 for a fixed axis).
+    """
+
+    names: tuple[str, ...]
+    lo: np.ndarray
+    hi: np.ndarray
+    points: tuple[int, ...]
+
+    def axes(self) -> list[np.ndarray]:
+        """The grid values of each axis."""
+        return [np.linspace(a, b, p) for a, b, p in zip(self.lo, self.hi, self.points)]
+
+    def grid(self) -> np.ndarray:
+        """Every grid state, (G, n), the last axis varying fastest."""
+        mesh = np.meshgrid(*self.axes(), indexing="ij")
+        return np.stack([m.ravel() for m in mesh], axis=1)
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self.points))
+
+    def describe(self) -> list[str]:
+        """One line per axis: ``x1 ∈ [-10, 10], 51 points`` or ``x2 = 3 (fixed)``."""
+        out = []
+        for name, a, b, p in zip(self.names, self.lo, self.hi, self.points):
+            out.append(f"{name} = {a:.6g} (fixed)" if p == 1 else
+                       f"{name} ∈ [{a:.6g}, {b:.6g}], {p} points")
+        return out
+
+    def as_dict(self) -> dict[str, Any]:
+        return {name: {"lo": float(a), "hi": float(b), "points": int(p)}
+                for name, a, b, p in zip(self.names, self.lo, self.hi, self.points)}
+
+
+def parse_box(text: str, names: Sequence[str]) -> dict[str, tuple[float, float]]:
+    """``"x1=-10:10,x2=-5:5"`` → {"x1": (-10, 10), "x2": (-5, 5)}.
+
+    Raises
+    ------
+    ConfigError
+        Naming the bad entry: an unknown state, a missing ``lo:hi`` or lo > hi.
+    """
+    box: dict[str, tuple[float, float]] = {}
+    for entry in filter(None, (e.strip() for e in text.split(","))):
+        name, sep, span = entry.partition("=")
+        name = name.strip()
+        if not sep or name not in names:
+            raise ConfigError(f"--box entry {entry!r}: expected NAME=LO:HI with NAME one of "
+                              f"{list(names)}")
+        lo, sep, hi = span.partition(":")
+        try:
+            bounds = (float(lo), float(hi if sep else lo))
+        except ValueError:
+            raise ConfigError(f"--box entry {entry!r}: LO:HI must be numbers") from None
+        if not all(np.isfinite(bounds)) or bounds[0] > bounds[1]:
+            raise ConfigError(f"--box entry {entry!r}: expected finite LO <= HI")
+        box[name] = bounds
+    return box
+
+
+def envelope_of(names: Sequence[str], x0: np.ndarray, box: dict[str, Any] | None,
+                points: int | None = None) -> Envelope:
+    """The envelope to certify.
+
+    ``box`` maps state names to (lo, hi) (a scenario's ``envelope`` table or ``--box``); axes it
+    does not name are held at x0. Without a box: [−|x0_i|, |x0_i|] on every axis (the
+    regulator's states between the start and the target 0, mirrored), an axis with x0_i = 0
+    held at 0. ``points`` per varying axis (default from :data:`TARGET_POINTS`).
+    """
+    x0 = np.asarray(x0, dtype=float)
+    if box is None:
+        lo, hi = -np.abs(x0), np.abs(x0)
+    else:
+        lo, hi = x0.copy(), x0.copy()
+        for name, bounds in box.items():
+            if name not in names:
+                raise ConfigError(f"key 'envelope': unknown state {name!r}; states: {list(names)}")
+            try:
+                a, b = (float(v) for v in bounds)
+            except (TypeError, ValueError):
+                raise ConfigError(f"key 'envelope': {name} = {bounds!r}, expected [lo, hi]") from None
+            if not (np.isfinite(a) and np.isfinite(b) and a <= b):
+                raise ConfigError(f"key 'envelope': {name} = {bounds!r}, expected finite lo <= hi")
+            i = list(names).index(name)
+            lo[i], hi[i] = a, b
+    varying = int(np.count_nonzero(hi > lo))
+    if points is None:
+        guess = int(round(TARGET_POINTS ** (1.0 / max(varying, 1))))
+        points = max(3, guess if guess % 2 else guess - 1)
+    if points < 2:
+        raise ConfigError(f"--points {points}: expected an integer >= 2")
+    return Envelope(tuple(names), lo, hi, tuple(int(points) if b > a else 1 for a, b in zip(lo, hi)))
+
+
+@dataclass
+class Certificate:
+    """The convergence certificate of one gain table over one envelope.
+
+    Attributes
+    ----------
+    envelope : Envelope
+    converged : (K, G) bool
+        Row k, grid point g: the series passes the guard's ratio test.
+    ratio : (K, G) float32
+        The largest ratio of consecutive term sizes.
+    table_hash : str
+        The gain table it was computed for.
+    meta : dict
+        ``n_terms``, ``theta``, ``guard_measure``, ``schedule`` and the rows' grid.
+    """
+
+    envelope: Envelope
+    converged: np.ndarray
+    ratio: np.ndarray
+    table_hash: str
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def rows(self) -> int:
+        return int(self.converged.shape[0])
+
+    def converged_fraction(self) -> float:
+        """Fraction of (row, grid state) pairs where the series converges."""
+        return float(np.mean(self.converged)) if self.converged.size else 1.0
+
+    def summary(self) -> dict[str, Any]:
+        """What ``thetad certify --json`` reports about the region."""
+        every_row = np.all(self.converged, axis=0)
+        per_row = np.mean(self.converged, axis=1)
+        worst = int(np.argmin(per_row)) if per_row.size else 0
+        finite = self.ratio[np.isfinite(self.ratio)]
+        return {
+            "converged_fraction": self.converged_fraction(),
+            "states_converged_every_row_fraction": float(np.mean(every_row)),
+            "row0_converged_fraction": float(np.mean(self.converged[0])) if self.rows else 1.0,
+            "worst_row": {"row": worst, "converged_fraction": float(per_row[worst])
+                          if per_row.size else 1.0},
+            "ratio_max_finite": float(finite.max()) if finite.size else None,
+            "pairs": int(self.converged.size), "rows": self.rows, "points": self.envelope.size,
+        }
+
+    def certifies(self, k: int, x: np.ndarray) -> bool | None:
+        """Whether state ``x`` at row ``k`` lies in the certified region: every corner of its
+        grid cell converged at row k. None when x is outside the envelope or k outside the
+        rows (the certificate says nothing there)."""
+        env = self.envelope
+        if not 0 <= k < self.rows:
+            return None
+        corner_sets = []
+        for i, axis in enumerate(env.axes()):
+            if env.points[i] == 1:
+                corner_sets.append((0,))
+                continue
+            v = float(x[i])
+            if not axis[0] <= v <= axis[-1]:
+                return None
+            j = int(np.clip(np.searchsorted(axis, v, side="right") - 1, 0, axis.size - 2))
+            corner_sets.append((j, j + 1) if v != axis[j] else (j,))
+        for corner in itertools.product(*corner_sets):
+            if not self.converged[k, np.ravel_multi_index(corner, env.points)]:
+                return False
+        return True
+
+    def save(self, path) -> None:
+        """Write to an .npz file (arrays, and the envelope and meta as JSON)."""
+        env = self.envelope
+        header = {"format": FORMAT, "table_hash": self.table_hash, "meta": self.meta,
+                  "names": list(env.names), "points": list(env.points)}
+        with open(path, "wb") as fh:
+            np.savez_compressed(fh, header=np.array(json.dumps(header)), lo=env.lo, hi=env.hi,
+                                converged=self.converged, ratio=self.ratio)
+
+    @classmethod
+    def load(cls, path) -> "Certificate":
+        """Read a file written by :meth:`save`.
+
+        Raises
+        ------
+        ConfigError
+            When the file is missing or is not a certificate.
+        """
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                header = json.loads(str(data["header"]))
+                arrays = {k: data[k] for k in ("lo", "hi", "converged", "ratio")}
+        except (OSError, KeyError, ValueError) as exc:
+            raise ConfigError(f"key 'certificate': cannot read {str(path)!r} as a convergence "
+                              f"certificate ({exc})") from None
+        if header.get("format") != FORMAT:
+            raise ConfigError(f"key 'certificate': {str(path)!r} is not a {FORMAT} file")
+        env = Envelope(tuple(header["names"]), arrays["lo"], arrays["hi"],
+                       tuple(int(p) for p in header["points"]))
+        return cls(env, arrays["converged"], arrays["ratio"], header["table_hash"],
+                   header["meta"])
+
+
+def predicted_contexts(plant: Plant, t_rows: np.ndarray) -> Iterator[np.ndarray | None]:
+    """The plant's context (:meth:`~fsw.plant.Plant.reference_context`) at each row time,
+    predicted from the current one with its :meth:`~fsw.plant.Plant.reference_dynamics` rate
+    (RK4, :data:`CONTEXT_SUBSTEPS` per row); None at every row for a plant without one."""
+    z = plant.reference_context()
+    if z is None:
+        for _ in t_rows:
+            yield None
+        return
+    z = np.asarray(z, dtype=float).copy()
+    t_prev = 0.0
+
+    def rate(t: float, zz: np.ndarray) -> np.ndarray:
+        return np.asarray(plant.reference_dynamics(t, zz)[3], dtype=float)
+
+    for t in t_rows:
+        h = (float(t) - t_prev) / CONTEXT_SUBSTEPS
+        for i in range(CONTEXT_SUBSTEPS if h else 0):
+            s = t_prev + i * h
+            k1 = rate(s, z)
+            k2 = rate(s + 0.5 * h, z + 0.5 * h * k1)
+            k3 = rate(s + 0.5 * h, z + 0.5 * h * k2)
+            k4 = rate(s + h, z + h * k3)
+            z = z + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        t_prev = float(t)
+        yield z
+
+
+def _ratio_test(sizes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(converged, largest consecutive ratio) per case of term sizes (K, n_terms): the guard's
+    test, every term no larger than the one before it, and every size finite."""
+    finite = np.all(np.isfinite(sizes), axis=1)
+    ok = np.all(sizes[:, 1:] <= sizes[:, :-1], axis=1) & finite
+    with np.errstate(divide="ignore", invalid="ignore"):
+        steps = sizes[:, 1:] / sizes[:, :-1]
+    worst = np.max(steps, axis=1) if steps.shape[1] else np.zeros(sizes.shape[0])
+    return ok, np.where(finite, worst, np.inf)
+
+
+def certify(plant: Plant, table: GainTable, settings: ThetaDSettings, envelope: Envelope,
+            progress: Callable[[int, int], None] | None = None) -> Certificate:
+    """Apply the guard's ratio test at every gain row and every grid state (module docstring).
+
+    Raises
+    ------
+    ConfigError
+        For a discrete-form table (not supported), or a state count that does not match.
+    """
+    from fsw.laws.thetad_batch import BatchedThetaD
+
+    if table.form != "continuous":
+        raise ConfigError("certify: the convergence certificate is for continuous-form gain "
+                          "tables (this one is discrete: set discrete = false)")
+    if len(envelope.names) != plant.n:
+        raise ConfigError(f"certify: the envelope has {len(envelope.names)} axes, the plant "
+                          f"{plant.n} states")
+    law = BatchedThetaD(plant, table, ThetaDSettings(
+        n_terms=settings.n_terms, theta=settings.theta, guard="truncate",
+        guard_measure=settings.guard_measure, kernel="numpy"))
+    xs = envelope.grid()
+    n_points, rows = xs.shape[0], table.cycles
+    converged = np.zeros((rows, n_points), dtype=bool)
+    ratio = np.zeros((rows, n_points), dtype=np.float32)
+    t_rows = table.arrays["t_ns"][:rows] * 1e-9
+    usable = np.asarray(table.arrays["usable"], dtype=bool)
+    fixed = plant.reference_context() is None     # A(x), B(x) the same at every row
+    a_x, b_x = (plant.A_batch(xs), plant.B_batch(xs)) if fixed else (None, None)
+    for k, z in enumerate(predicted_contexts(plant, t_rows)):
+        with plant.held_context(float(t_rows[k]), z):
+            _, _, sizes = law.evaluate(k, xs, a_x, b_x)
+        ok, worst = _ratio_test(sizes)
+        converged[k], ratio[k] = ok & usable[k], worst
+        if progress is not None:
+            progress(k + 1, rows)
+    meta = {"n_terms": settings.n_terms, "theta": float(settings.theta),
+            "guard_measure": settings.guard_measure, "plant": plant.name,
+            "state_units": list(plant.state_units),
+            "schedule": {"variable": plant.schedule[0], "unit": plant.schedule[1]},
+            "grid": {"dt_ns": table.dt_ns, "tf_ns": table.tf_ns}}
+    return Certificate(envelope, converged, ratio, table.content_hash, meta)

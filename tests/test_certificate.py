@@ -1,0 +1,142 @@
+"""The convergence certificate (``thetad certify``): the guard's ratio test over an envelope and
+every gain row, checked against the one-case law, and its use in runs."""
+
+import json
+
+import numpy as np
+import pytest
+
+from config.assembly import settings_of
+from config.scenario import load_scenario
+from fsw.errors import ConfigError
+from fsw.gains.certificate import Certificate, Envelope, certify, envelope_of, parse_box
+from fsw.laws.thetad import ThetaDLaw
+from fsw.laws.base import GUARD_NONE
+from sim.app.main import main
+from sim.engine.run import design_for, initial_state, run_scenario
+
+CASE3 = {"x0": [10.0, 10.0], "tf": 0.3}
+
+
+@pytest.fixture(scope="module")
+def case3():
+    """Case III's table over a short horizon, and its certificate over x ∈ [-3, 3]²."""
+    scenario = load_scenario("benchmark2d", CASE3)
+    table = design_for(scenario)
+    env = envelope_of(scenario.plant.state_names, initial_state(scenario),
+                      {"x1": [-3.0, 3.0], "x2": [-3.0, 3.0]}, points=13)
+    return scenario, table, certify(scenario.plant, table, settings_of(scenario), env)
+
+
+def test_the_certificate_is_the_guards_test_of_the_one_case_law(case3):
+    """At sampled (row, grid state) pairs, converged exactly where the one-case law with the
+    truncate guard uses every term."""
+    scenario, table, cert = case3
+    law = ThetaDLaw(scenario.plant, table, settings_of(scenario))
+    grid = cert.envelope.grid()
+    rng = np.random.default_rng(3)
+    checked = {True: 0, False: 0}
+    for k in rng.integers(0, table.cycles, 12):
+        for g in rng.integers(0, grid.shape[0], 25):
+            step = law.step(int(k), grid[g])
+            full = step.guard == GUARD_NONE and step.terms_used == law.n_terms
+            assert bool(cert.converged[k, g]) == full, (k, grid[g])
+            checked[full] += 1
+    assert checked[True] > 20 and checked[False] > 20          # both sides of the boundary
+
+
+def test_the_benchmark_series_converges_in_a_band_of_x1(case3):
+    """ΔA = diag(−x1², x1²) depends on x1 alone: the region is a band |x1| ≤ c, every x2."""
+    _, _, cert = case3
+    env = cert.envelope
+    every_row = np.all(cert.converged, axis=0).reshape(env.points)
+    x1 = env.axes()[0]
+    inside = every_row.all(axis=1)
+    assert np.array_equal(inside, every_row.any(axis=1))         # independent of x2
+    assert inside[x1 == 0.0].all() and not inside[np.abs(x1) == 3.0].any()
+    assert 0.0 < cert.converged_fraction() < 1.0
+
+
+def test_certifies_needs_every_corner_of_the_cell(case3):
+    _, _, cert = case3
+    assert cert.certifies(0, np.array([0.1, 0.2])) is True
+    assert cert.certifies(0, np.array([2.9, 0.0])) is False
+    assert cert.certifies(0, np.array([3.5, 0.0])) is None      # outside the envelope
+    assert cert.certifies(cert.rows, np.array([0.0, 0.0])) is None
+
+
+def test_save_load_round_trip_and_refusals(case3, tmp_path):
+    scenario, table, cert = case3
+    path = tmp_path / "certificate.npz"
+    cert.save(path)
+    again = Certificate.load(path)
+    assert np.array_equal(again.converged, cert.converged)
+    assert again.table_hash == table.content_hash and again.envelope.points == (13, 13)
+    (tmp_path / "junk.npz").write_bytes(b"not a certificate")
+    with pytest.raises(ConfigError, match="cannot read"):
+        Certificate.load(tmp_path / "junk.npz")
+    other = load_scenario("benchmark2d", {**CASE3, "tf": 0.2, "certificate": str(path)})
+    with pytest.raises(ConfigError, match="certifies gain table"):
+        run_scenario(other, tmp_path / "g.npz")
+
+
+def test_box_text_is_checked():
+    assert parse_box("x1=-10:10,x2=3", ("x1", "x2")) == {"x1": (-10.0, 10.0), "x2": (3.0, 3.0)}
+    for bad, word in (("x3=0:1", "x3"), ("x1=1:0", "LO <= HI"), ("x1=a:b", "numbers")):
+        with pytest.raises(ConfigError, match=word):
+            parse_box(bad, ("x1", "x2"))
+
+
+def test_guard_trips_fall_outside_the_certified_region(case3, tmp_path):
+    """Case III trips the guard while |x1| is large; none of those trips is at a certified
+    state. A certificate that (wrongly) certifies everything makes every trip an event."""
+    scenario, _, cert = case3
+    path = tmp_path / "certificate.npz"
+    cert.save(path)
+    res = run_scenario(load_scenario("benchmark2d", {**CASE3, "certificate": str(path)}),
+                       tmp_path / "a.npz")
+    trips = sum(g == "truncated" for g in res.guard)
+    assert trips > 100 and "guard_trip_in_certified_region" not in res.events
+    box = Envelope(("x1", "x2"), np.array([-50.0, -50.0]), np.array([50.0, 50.0]), (3, 3))
+    wrong = Certificate(box, np.ones((cert.rows, 9), dtype=bool), np.zeros((cert.rows, 9)),
+                        cert.table_hash, cert.meta)
+    wrong.save(path)
+    res = run_scenario(load_scenario("benchmark2d", {**CASE3, "certificate": str(path)}),
+                       tmp_path / "b.npz")
+    inside = [bool(np.all(np.abs(x) <= 50.0)) for x in res.x[:-1]]
+    expected = sum(g == "truncated" and ok for g, ok in zip(res.guard, inside))
+    assert 0 < expected < trips                        # x2 leaves the box while the guard trips
+    assert res.events.count("guard_trip_in_certified_region") == expected
+
+
+def test_certify_command_json_and_figure(capsys, tmp_path):
+    code = main(["certify", "benchmark2d", "--set", "tf=0.05", "--box", "x1=-2:2,x2=-2:2",
+                 "--points", "9", "--json", "--out-dir", str(tmp_path)])
+    out, _ = capsys.readouterr()
+    assert code == 0
+    summary = json.loads(out)
+    assert summary["pairs"] == 50 * 81 and 0.0 < summary["converged_fraction"] < 1.0
+    assert summary["x0"]["certified_at_row0"] is True
+    assert (tmp_path / "certificate.png").stat().st_size > 10_000
+    assert (tmp_path / "certificate.npz").is_file()
+    code = main(["certify", "benchmark2d", "--set", "tf=0.05", "--box", "x9=0:1",
+                 "--out-dir", str(tmp_path)])
+    assert code == 2 and "x9" in capsys.readouterr().err
+
+
+def test_a_plant_context_is_predicted_along_the_rows_and_restored():
+    """J2: A(e) at each row is the model's at that row's predicted chief; the plant's own
+    context is back afterwards."""
+    from fsw.gains.certificate import predicted_contexts
+
+    scenario = load_scenario("j2formation", {"horizon": "", "tf": 100.0})
+    initial_state(scenario)
+    plant = scenario.plant
+    z0 = plant.reference_context()
+    zs = list(predicted_contexts(plant, np.array([0.0, 50.0, 100.0])))
+    assert np.array_equal(zs[0], z0) and abs(zs[2][5] - z0[5]) > 1e-3   # the chief's θ moves
+    e = np.array([1.0, 2.0, 3.0, 0.0, 0.0, 0.0])
+    a_now = plant.A(e)
+    with plant.held_context(100.0, zs[2]):
+        a_later = plant.A(e)
+    assert not np.array_equal(a_now, a_later) and np.array_equal(plant.A(e), a_now)
