@@ -60,7 +60,7 @@ def design_inputs_of(scenario: Scenario, x0: np.ndarray) -> DesignInputs:
     return DesignInputs(
         plant_name=plant.name, plant_params=dict(plant.p), a0=a0, g0=g0,
         weights=weights_of(scenario), dt_ns=scenario.dt_ns, tf_ns=scenario.tf_ns,
-        n_terms=scenario.cfg.n_terms, d_terms=scenario.cfg.d_terms, d_k=scenario.cfg.d_k,
+        n_terms=scenario.cfg.n_terms, d_terms=scenario.cfg.d_terms is True, d_k=scenario.cfg.d_k,
         d_l=float(scenario.cfg.d_l), cond_max=float(scenario.cfg.cond_max),
         kappa_max=float(scenario.cfg.kappa_max), ill_conditioned=scenario.cfg.ill_conditioned,
         schedule=tuple(plant.schedule), form=form_of(scenario),
@@ -202,6 +202,50 @@ def _default_budget(scenario: Scenario) -> BudgetFactory:
     return lambda _vehicle, budget_ns: CycleBudget(budget_ns, scenario.cfg.overrun)
 
 
+def limits_of(scenario: Scenario):
+    """The actuator's limits as the flight side knows them (``actuator.saturation`` and
+    ``actuator.rate_limit``, per control), for the law's own limit and the D-term design."""
+    from fsw.gains.d_terms_auto import Limits
+
+    m = scenario.plant.m
+
+    def per_control(key: str) -> np.ndarray | None:
+        value = scenario.cfg.actuator.get(key)
+        if value is None:
+            return None
+        arr = np.broadcast_to(np.asarray(value, dtype=float), (m,)).copy()
+        if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+            raise ConfigError(f"key 'actuator.{key}': expected positive numbers, got {value!r}")
+        return arr
+
+    return Limits(per_control("saturation"), per_control("rate_limit"))
+
+
+def command_limit_of(scenario: Scenario) -> np.ndarray | None:
+    """The saturation the flight software applies to its own command (``input_limit =
+    "saturate"``), or None (the law does not limit; the actuator still does)."""
+    if scenario.cfg.input_limit == "none":
+        return None
+    saturation = limits_of(scenario).saturation
+    if saturation is None:
+        raise ConfigError("key 'input_limit': \"saturate\" needs actuator.saturation")
+    return saturation
+
+
+def with_auto_d_terms(scenario: Scenario, table: GainTable, x0: np.ndarray) -> GainTable:
+    """``table`` with D terms chosen by :mod:`fsw.gains.d_terms_auto` when the scenario asks
+    (``d_terms = "auto"``); otherwise ``table`` itself."""
+    if scenario.cfg.d_terms != "auto":
+        return table
+    from fsw.gains import d_terms_auto
+
+    states = d_terms_auto.initial_states(tuple(scenario.plant.state_names), x0,
+                                         dict(scenario.cfg.x0_envelope))
+    k, l, report = d_terms_auto.choose(scenario.plant, table, settings_of(scenario), states,
+                                       limits_of(scenario))
+    return d_terms_auto.with_d_terms(table, k, l, report)
+
+
 def certificate_of(scenario: Scenario):
     """The convergence certificate a run checks its guard trips against (key ``certificate``),
     or None."""
@@ -220,7 +264,8 @@ def build_executive(scenario: Scenario, table: GainTable, budget: CycleBudget | 
     if budget is None:
         budget = CycleBudget(scenario.budget_ns_for(period_ns), scenario.cfg.overrun)
     fsw = FlightSoftware(scenario.plant, table, scenario.cfg.controller, settings_of(scenario),
-                         budget=budget, certificate=certificate_of(scenario))
+                         budget=budget, certificate=certificate_of(scenario),
+                         command_limit=command_limit_of(scenario))
     try:
         return FlightExecutive(fsw, optional_rate(scenario, "telemetry_rate"),
                                optional_rate(scenario, "mode_rate"),

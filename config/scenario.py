@@ -125,7 +125,9 @@ class ScenarioConfig:
                           "for the plant sampled at the flight rate)", False)
     truth_kernel: str = _key(_choice(("numba", "numpy")), default="numba", legacy="numpy")
     model_kernel: str = _key(_choice(("numba", "numpy")), default="numba", legacy="numpy")
-    d_terms: bool = _key(lambda v: isinstance(v, bool), "true or false", False)
+    d_terms: bool | str = _key(lambda v: isinstance(v, bool) or v == "auto",
+                               "true, false or \"auto\" (k and l chosen at design time from "
+                               "the actuator limit and x0_envelope)", False)
     d_k: str | float = _key(lambda v: v == "auto" or (_is_number(v) and 0 <= v < 1),
                             "\"auto\" or a number in [0, 1)", "auto")
     d_l: float = _key(lambda v: _is_number(v) and v >= 0, "a number >= 0 (1/s)", 0.1)
@@ -175,6 +177,10 @@ class ScenarioConfig:
         isinstance(b, list) and len(b) == 2 and _is_numeric_array(b) for b in v.values()),
         "a table of state = [lo, hi] (the states 'thetad certify' and d_terms = \"auto\" cover)",
         {})
+    x0_envelope: dict = _key(lambda v: isinstance(v, dict) and all(
+        isinstance(b, list) and len(b) == 2 and _is_numeric_array(b) for b in v.values()),
+        "a table of state = [lo, hi] (the initial states d_terms = \"auto\" must serve)", {})
+    input_limit: str = _key(_choice(("none", "saturate")), default="none")
     certificate: str = _key(lambda v: isinstance(v, str), "a path to a 'thetad certify' "
                             "certificate.npz (\"\": none)", "")
 

@@ -32,6 +32,8 @@ EVENT_OVERRUN_HOLD = "overrun_hold"          # the step slipped; the late comman
 EVENT_STALE_INPUT = "stale_input"            # the frame is not newer than the last one seen
 #: the guard truncated the series at a (row, state) the convergence certificate certifies
 EVENT_TRIP_IN_CERTIFIED = "guard_trip_in_certified_region"
+#: the command exceeded the actuator's saturation and the flight software limited it
+EVENT_COMMAND_LIMITED = "command_limited"
 
 
 class CycleRecord(NamedTuple):
@@ -64,7 +66,8 @@ class FlightSoftware:
 
     def __init__(self, plant: Plant, table: GainTable, controller: str,
                  settings: ThetaDSettings, budget: CycleBudget | None = None,
-                 law: ControlLaw | None = None, certificate: Certificate | None = None) -> None:
+                 law: ControlLaw | None = None, certificate: Certificate | None = None,
+                 command_limit: np.ndarray | None = None) -> None:
         if certificate is not None and certificate.table_hash != table.content_hash:
             raise ConfigError(f"key 'certificate': it certifies gain table "
                               f"{certificate.table_hash[:12]}…, the flight software boots "
@@ -72,6 +75,8 @@ class FlightSoftware:
                               f"scenario again)")
         #: the convergence certificate a guard trip is checked against (None: no check)
         self.certificate = certificate
+        #: per-control saturation of the issued command, control units (None: not limited here)
+        self.command_limit = None if command_limit is None else np.asarray(command_limit, float)
         self.plant = plant
         self.table = table
         self.controller = controller
@@ -198,9 +203,15 @@ class FlightSoftware:
             if not all_finite(step.u):
                 step = hold_step(self._last_u, n_terms)
                 event = EVENT_NONFINITE_COMMAND
-            elif (self.certificate is not None and step.guard == GUARD_TRUNCATED
-                  and self.certificate.certifies(k, x)):
-                event = EVENT_TRIP_IN_CERTIFIED
+            else:
+                if self.command_limit is not None:
+                    limited = np.clip(step.u, -self.command_limit, self.command_limit)
+                    if not np.array_equal(limited, step.u):
+                        step = step._replace(u=limited)
+                        event = EVENT_COMMAND_LIMITED
+                if (self.certificate is not None and step.guard == GUARD_TRUNCATED
+                        and self.certificate.certifies(k, x)):
+                    event = EVENT_TRIP_IN_CERTIFIED
         if self.injected_load_ns:
             _busy_wait(self.injected_load_ns)
         step_ns = time.perf_counter_ns() - t_start

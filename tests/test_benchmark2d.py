@@ -53,11 +53,20 @@ def test_case3_d_terms_cut_the_peak_command_tenfold(run):
     assert np.linalg.norm(with_d.x[-1]) < 0.1
 
 
-@pytest.mark.xfail(strict=True, reason="with kn = 1 − 1/‖T0A0 + A0ᵀT0‖₂ at t0 and ln = 0.1 the "
-                   "final |x| is 0.093 (docs/benchmark2d.md); the issue's 0.05 is not reached")
-def test_case3_d_terms_final_state_below_005(run):
-    with_d = run(x0=[10.0, 10.0], guard="off", d_terms=True)
-    assert np.linalg.norm(with_d.x[-1]) < 0.05
+def test_case3_under_saturation_with_automatic_d_terms(run):
+    """The seed's law (guard off) at x0 = [10, 10] with |u| ≤ 300: D terms chosen at design
+    time and the flight software limiting its own command meet both the limit and |x(tf)| ≤
+    0.02 (the seed's hand-tuned k, l = 0.941, 0.1 ends at 0.093; docs/method.md)."""
+    res = run(x0=[10.0, 10.0], guard="off", d_terms="auto", input_limit="saturate",
+              actuator={"saturation": 300.0})
+    assert np.max(np.abs(res.u)) <= 300.0
+    assert np.linalg.norm(res.x[-1]) <= 0.02
+    auto = res.table_meta["d_terms_auto"]
+    assert res.table_meta["d_k"] == auto["chosen"]["k"] != 0.0
+    # the rule's first criterion: no worse a terminal cost than without D terms
+    assert auto["chosen"]["terminal_cost"] <= auto["without_d_terms"]["terminal_cost"]
+    # the flight model is the truth here: the prediction is the run, to integration error
+    assert abs(auto["chosen"]["x_final_norm"] - np.linalg.norm(res.x[-1])) < 1e-6
 
 
 def test_fast_runs_are_bit_for_bit_deterministic(tmp_path):

@@ -70,3 +70,20 @@ def test_a_wrong_factorization_is_caught():
             return np.array([[1.0, 1.0], [1.0, -1.0]])   # drops the cubic terms
 
     assert factorization_residual(Wrong(), np.array([1.0, 2.0]), np.zeros(2)) > 0.1
+
+
+@pytest.mark.parametrize("cls_name", ["RlvDownrange", "RlvDownrange4"])
+def test_rlv_batched_model_equals_the_one_state_model(cls_name):
+    """f_batch, A_batch, B_batch (what the D-term prediction and the certificate use) agree
+    with f, A, B on the envelope, at γ = 0 and at h = 0."""
+    from fsw.plants import rlv
+
+    plant = getattr(rlv, cls_name)()
+    rng = np.random.default_rng(7)
+    cols = [rng.uniform(200, 350, 40), rng.uniform(-0.6, 0.05, 40), rng.uniform(0, 1e4, 40)]
+    cols += [rng.uniform(0, 60, 40)] if plant.n == 5 else []
+    xs = np.stack(cols + [rng.uniform(0, 0.5, 40)], axis=1)
+    xs[0, 1], xs[1, 2] = 0.0, 0.0
+    for name in ("f", "A", "B"):
+        one = np.stack([getattr(plant, name)(x) for x in xs])
+        assert np.allclose(getattr(plant, f"{name}_batch")(xs), one, rtol=1e-13, atol=1e-300)

@@ -4,6 +4,7 @@ counted, logged degradation during it. One test (or one parameter) per row of th
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -239,8 +240,8 @@ def test_a_small_campaign_gives_one_row_per_pair_with_its_degradation():
     assert [(r["scenario"], r["fault"]) for r in rows] == [
         ("benchmark2d", "none"), ("benchmark2d", "sensor_dropout"), ("benchmark2d", "cpu_overload")]
     assert all(r["accepted"] for r in rows)
-    assert rows[0]["degradation"] == "-"
-    # the fault's own effect; budget slips (wall-clock, ", slips N" at the end) depend on how
-    # busy the machine is, and are the cpu_overload row's business
+    # the fault's own effect; budget slips (wall-clock, "slips N" / ", slips N" at the end)
+    # depend on how busy the machine is, and are the cpu_overload row's business
+    assert re.fullmatch(r"-|slips \d+", rows[0]["degradation"]), rows[0]["degradation"]
     assert rows[1]["degradation"].split(", slips ")[0] == "invalid_input 9, mode_command 391"
     assert rows[2]["degradation"].startswith("slips ")

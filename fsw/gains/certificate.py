@@ -34,6 +34,7 @@ from fsw.errors import ConfigError
 from fsw.gains.table import GainTable
 from fsw.laws.thetad import ThetaDSettings
 from fsw.plant import Plant
+from fsw.rk4 import rk4_step
 
 #: Grid points aimed at over the envelope when none are given: per varying axis TARGET_POINTS^(1/d)
 #: rounded, and down to an odd count (so the box's centre is a grid point): 2-D 49², 4-D 7⁴,
@@ -269,12 +270,7 @@ def predicted_contexts(plant: Plant, t_rows: np.ndarray) -> Iterator[np.ndarray 
     for t in t_rows:
         h = (float(t) - t_prev) / CONTEXT_SUBSTEPS
         for i in range(CONTEXT_SUBSTEPS if h else 0):
-            s = t_prev + i * h
-            k1 = rate(s, z)
-            k2 = rate(s + 0.5 * h, z + 0.5 * h * k1)
-            k3 = rate(s + 0.5 * h, z + 0.5 * h * k2)
-            k4 = rate(s + h, z + h * k3)
-            z = z + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            z = rk4_step(rate, t_prev + i * h, z, h)
         t_prev = float(t)
         yield z
 

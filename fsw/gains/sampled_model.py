@@ -27,6 +27,7 @@ from typing import Callable
 import numpy as np
 
 from fsw.gains.sampling import sample
+from fsw.rk4 import rk4_step
 
 #: RK4 steps per update interval in :func:`reference_rows` (J2: 12.5 s steps at 100 s updates,
 #: a relative error per step of ~(ω h)⁵ ≈ 1e-10 for the orbital rate ω)
@@ -66,12 +67,7 @@ def reference_rows(dynamics: Callable, z0: np.ndarray, q: np.ndarray, r: np.ndar
                          r + gam.T @ q @ gam, a_t @ d + b_t @ (u_ff - u_ff_k), z_dot)
 
         for i in range(substeps):
-            t = t_k + i * step
-            k1 = rate(t, y)
-            k2 = rate(t + 0.5 * step, y + 0.5 * step * k1)
-            k3 = rate(t + 0.5 * step, y + 0.5 * step * k2)
-            k4 = rate(t + step, y + step * k3)
-            y = y + (step / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            y = rk4_step(rate, t_k + i * step, y, step)
         phi, gam, q_d, m_d, r_d, d, z = _unpack(y, n, m)
         out["phi0"][k], out["gamma0"][k] = phi, gam
         out["q_d"][k], out["m_d"][k], out["r_d"][k] = 0.5 * (q_d + q_d.T), m_d, 0.5 * (r_d + r_d.T)

@@ -57,11 +57,14 @@ class BatchedThetaD:
         return u, used
 
     def evaluate(self, k: np.ndarray, xs: np.ndarray, a_x: np.ndarray | None = None,
-                 b_x: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                 b_x: np.ndarray | None = None, eps: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`step` and the guard's measure of every term: commands (K, m), terms used (K,)
         and sizes (K, n_terms), ‖θⁱ Ti‖_F or its share of u (``guard_measure``); the sizes of
         terms after a truncation are still computed, those of an unusable row's are 0.
-        ``a_x``, ``b_x``: A and B at ``xs`` when the caller has them (default: the plant's)."""
+        ``a_x``, ``b_x``: A and B at ``xs`` when the caller has them (default: the plant's);
+        ``eps`` (K, n_terms − 1): D-term factors per case instead of the rows' (the automatic
+        D-term design compares candidates this way)."""
         tab = self._tab
         n_cases, n = xs.shape
         b = self.plant.B_batch(xs) if b_x is None else b_x           # (K, n, m)
@@ -84,7 +87,7 @@ class BatchedThetaD:
                 g1 = np.einsum("ij,kpj->kip", self._g0r, d_g)
                 g1 = g1 + np.swapaxes(g1, 1, 2)
                 g2 = np.einsum("kij,jl,kpl->kip", d_g, self._r_inv, d_g)
-            eps = tab["eps"][k]
+            eps = tab["eps"][k] if eps is None else eps
             one_row = np.ndim(k) == 0
             if one_row:                      # every case on one row: its inverse as one matrix
                 op = lyapunov_operator(tab["lyap_v"][k], tab["lyap_w"][k], tab["lyap_m"][k])

@@ -119,6 +119,53 @@ class RlvDownrange(Plant):
         return out
 
 
+    # --- batched (K states at once): the same expressions on arrays ----------------------
+    def f_batch(self, xs: np.ndarray) -> np.ndarray:
+        p = self.p
+        v, gamma, h, alpha = xs[:, 0], xs[:, 1], xs[:, 2], xs[:, -1]
+        c = np.cos(gamma)
+        rho = p["rho0"] * np.exp(-h / p["H"])
+        cl = p["CL0"] * alpha
+        cd = p["CD0"] + p["K"] * cl * cl
+        a = p["S_over_m"]
+        out = np.zeros_like(xs)
+        out[:, 0] = -rho * a * v * cd / (2.0 * c) - p["g"] * np.tan(gamma) / v
+        out[:, 1] = rho * a * cl / (2.0 * c) - p["g"] / (v * v)
+        out[:, 2] = np.tan(gamma)
+        if self.n == 5:
+            out[:, 3] = 1.0 / (v * c)
+        return out
+
+    def A_batch(self, xs: np.ndarray) -> np.ndarray:
+        p = self.p
+        v, gamma, h, alpha = xs[:, 0], xs[:, 1], xs[:, 2], xs[:, -1]
+        a, rho0, cl0, cd0, k, g = p["S_over_m"], p["rho0"], p["CL0"], p["CD0"], p["K"], p["g"]
+        c = np.cos(gamma)
+        e = np.exp(-h / p["H"])
+        small = np.abs(gamma) < 1e-6
+        tan_over = np.where(small, 1.0 + gamma * gamma / 3.0,
+                            np.tan(gamma) / np.where(small, 1.0, gamma))
+        eh = np.where(h == 0.0, 1.0 / p["H"], -np.expm1(-h / p["H"]) / np.where(h == 0.0, 1.0, h))
+        ia = self.n - 1
+        out = np.zeros((xs.shape[0], self.n, self.n))
+        out[:, 0, 0] = -a * (rho0 * e * (cd0 + k * cl0 * cl0 * alpha * alpha) + rho0 * cd0) / (4.0 * c)
+        out[:, 0, 1] = -g * tan_over / v
+        out[:, 0, 2] = a * rho0 * cd0 * v * eh / (4.0 * c)
+        out[:, 0, ia] = -a * rho0 * e * k * cl0 * cl0 * v * alpha / (4.0 * c)
+        out[:, 1, 0] = -g / (v * v * v)
+        out[:, 1, 2] = -a * rho0 * cl0 * alpha * eh / (4.0 * c)
+        out[:, 1, ia] = a * rho0 * cl0 * (e + 1.0) / (4.0 * c)
+        out[:, 2, 1] = tan_over
+        if self.n == 5:
+            out[:, 3, 0] = 1.0 / (v * v * c)
+        return out
+
+    def B_batch(self, xs: np.ndarray) -> np.ndarray:
+        out = np.zeros((xs.shape[0], self.n, 1))
+        out[:, -1, 0] = 1.0 / (xs[:, 0] * np.cos(xs[:, 1]))
+        return out
+
+
 class RlvDownrange4(RlvDownrange):
     """Four-state variant without t: [v, γ, h, α] (column 4 of the five-state A is zero, so
     dropping t is exact for the control; the seed's Q weight on t goes with it)."""

@@ -20,7 +20,7 @@ import numpy as np
 
 from config.assembly import (build_flight, design_inputs_of, flight_period_ns, load_table_for,
                              max_cycles_of, measured_size, truth_substeps_of, vehicle_plan,
-                             weights_of)
+                             weights_of, with_auto_d_terms)
 from config.scenario import Scenario
 from fsw.budget import BudgetCounters, BudgetEvent
 from fsw.errors import ConfigError
@@ -141,8 +141,10 @@ def initial_state(scenario: Scenario) -> np.ndarray:
 
 
 def design_for(scenario: Scenario) -> GainTable:
-    """Design the scenario's gain table (offline)."""
-    return design_gain_table(design_inputs_of(scenario, initial_state(scenario)))
+    """Design the scenario's gain table (offline), with its D terms chosen at design time when
+    ``d_terms = "auto"``."""
+    x0 = initial_state(scenario)
+    return with_auto_d_terms(scenario, design_gain_table(design_inputs_of(scenario, x0)), x0)
 
 
 def vehicles_of(scenario: Scenario) -> list[VehicleModels]:

@@ -169,7 +169,8 @@ def summarize(result: RunResult) -> dict[str, Any]:
         "gain_table": {"hash": result.table_hash, "path": result.gains_path,
                        "unusable_cycles": int(result.table_meta.get("unusable_cycles", 0)),
                        "lyap_cond_max": result.lyap_cond_max,
-                       "d_k": result.table_meta.get("d_k")},
+                       "d_k": result.table_meta.get("d_k"),
+                       **_d_terms_keys(result.table_meta)},
         **result.outcome,
         "outcome_kind": result.outcome_kind,
         "paths": _paths(sc, result.truth_path),
@@ -219,6 +220,9 @@ def format_text(summary: dict[str, Any]) -> str:
                        f"{summary['gain_table']['unusable_cycles']}, max operator cond "
                        f"{summary['gain_table']['lyap_cond_max']:.3g}"),
     ]
+    auto = summary["gain_table"].get("d_terms_auto")
+    if auto is not None:
+        rows.append(("D terms (auto)", _auto_text(auto)))
     outcome_row = outcome_of(summary).text_row(summary)
     if outcome_row is not None:
         rows.insert(4, outcome_row)
@@ -229,6 +233,28 @@ def format_text(summary: dict[str, Any]) -> str:
     buf = io.StringIO()
     Console(file=buf, width=110, no_color=True, highlight=False).print(table)
     return buf.getvalue().rstrip("\n")
+
+
+def _d_terms_keys(meta: dict[str, Any]) -> dict[str, Any]:
+    """``d_l`` and, for ``d_terms = "auto"``, the design's reasoning (``d_terms_auto``)."""
+    out: dict[str, Any] = {}
+    if meta.get("d_terms") or "d_terms_auto" in meta:
+        out["d_l"] = meta.get("d_l")
+    if "d_terms_auto" in meta:
+        out["d_terms_auto"] = meta["d_terms_auto"]
+    return out
+
+
+def _auto_text(auto: dict[str, Any]) -> str:
+    """One line on the automatic D-term choice: what was chosen, what it predicted, and what
+    no D terms predicted."""
+    c, none = auto["chosen"], auto["without_d_terms"]
+    chosen = ("none (k = 0)" if c["k"] == 0.0 else f"k = {c['k']:g}, l = {c['l']:.4g}")
+    return (f"{chosen} of {auto['candidates']} candidates from {auto['states']} initial "
+            f"state(s): predicted |x(tf)| {c['x_final_norm']:.4g}, terminal cost "
+            f"{c['terminal_cost']:.4g}, peak command {c['peak_command']:.4g} (no D terms: "
+            f"{none['x_final_norm']:.4g}, {none['terminal_cost']:.4g}, "
+            f"{none['peak_command']:.4g}); rule: {auto['rule']}")
 
 
 def summarize_consensus(result: "ConsensusResult") -> dict[str, Any]:
