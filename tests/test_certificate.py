@@ -140,3 +140,20 @@ def test_a_plant_context_is_predicted_along_the_rows_and_restored():
     with plant.held_context(100.0, zs[2]):
         a_later = plant.A(e)
     assert not np.array_equal(a_now, a_later) and np.array_equal(plant.A(e), a_now)
+
+
+def test_a_campaign_counts_its_guard_trips_against_the_certificate(case3, capsys, tmp_path):
+    """A Monte Carlo campaign over initial states: each case's row counts its guard trips and
+    those inside the certified region (none: the trips are where the series diverges)."""
+    _, _, cert = case3
+    path = tmp_path / "certificate.npz"
+    cert.save(path)
+    code = main(["campaign", "benchmark2d", "--samples", "6", "--seed", "3", "--disperse",
+                 "x0[0]=uniform(-3,3)", "--disperse", "x0[1]=uniform(-3,3)", "--set", "tf=0.3",
+                 "--set", f"certificate={json.dumps(str(path))}", "--out", str(tmp_path / "c"),
+                 "--json"])
+    capsys.readouterr()
+    assert code == 0
+    rows = [json.loads(line) for line in (tmp_path / "c" / "rows.jsonl").read_text().splitlines()]
+    assert len(rows) == 6 and sum(r["guard_trips"] for r in rows) > 0
+    assert all(r["trips_in_certified"] == 0 for r in rows)

@@ -271,3 +271,20 @@ def test_the_compiled_exponential_and_hold_match_scipy(rng):
             ref_phi, ref_gamma = zoh_scipy(a, b, h)
             assert np.allclose(phi, ref_phi, rtol=1e-11, atol=1e-12 * np.abs(ref_phi).max())
             assert np.allclose(gamma, ref_gamma, rtol=1e-11, atol=1e-12 * np.abs(ref_gamma).max())
+
+
+def test_every_pade_degree_of_the_compiled_hold_matches_scipy(rng):
+    """The compiled hold picks Padé 3, 5, 7, 9 (no scaling) or 13 (scaling) by the 1-norm of
+    [A B; 0 0] h; each band is checked against scipy."""
+    from fsw.gains.sampling import zoh as zoh_scipy
+    from fsw.laws.thetad_discrete_kernel import zoh
+
+    for n, m in ((2, 2), (6, 3)):
+        a, b = rng.normal(size=(n, n)), rng.normal(size=(n, m))
+        norm = np.abs(np.hstack([a, b])).sum(axis=0).max()
+        for target in (0.01, 0.2, 0.9, 2.0, 5.0, 40.0):
+            h = target / norm
+            phi, gamma = zoh(a, b, h)
+            ref_phi, ref_gamma = zoh_scipy(a, b, h)
+            assert np.allclose(phi, ref_phi, rtol=1e-12, atol=1e-13 * np.abs(ref_phi).max())
+            assert np.allclose(gamma, ref_gamma, rtol=1e-12, atol=1e-13 * np.abs(ref_gamma).max())

@@ -123,14 +123,16 @@ class DiscreteThetaDLaw:
         self._held: np.ndarray | None = None
         self._last_good: np.ndarray | None = None
         if settings.kernel == "numba":
-            from fsw.laws.thetad_discrete_kernel import discrete_series
+            from fsw.laws.thetad_discrete_kernel import discrete_step, pack_rows
 
-            self._kernel = discrete_series
+            self._kernel = discrete_step
             self._series = self._series_numba
             self._sample_split = _compiled_sample
-            self._rows = tuple(np.ascontiguousarray(tab[name]) for name in (
-                "T0", "phi0", "gamma0", "q_d", "m_d", "r_d", "lyap_v", "lyap_w", "lyap_m", "eps"))
-            self._usable = [bool(u) for u in tab["usable"]]
+            self._real_rows, self._cplx_rows = pack_rows(tab)
+            self._params = np.array([self._h, self._theta])
+            self._flags = np.array([int(self._reference), 0, int(self._guard_on)], dtype=np.int64)
+            self._contrib = np.zeros((self.n_terms, plant.m))
+            self._norms = np.zeros(self.n_terms)
         else:
             self._series = self._series_numpy
             self._sample_split = sample
@@ -223,16 +225,12 @@ class DiscreteThetaDLaw:
             b_ref = np.ascontiguousarray(self.plant.B(zero), dtype=float)
         else:
             a_ref, b_ref = a_x, b_x
-        t0, phi0, gam0, q_d, m_d, r_d, v, w, m_inv, eps = self._rows
-        contributions = np.zeros((self.n_terms, b_x.shape[1]))
-        norms = np.zeros(self.n_terms)
+        self._flags[1] = n_req
         used, code, partial = self._kernel(
-            a_x, b_x, a_ref, b_ref, self._reference, self._h, np.ascontiguousarray(p_next),
-            phi0[k], gam0[k],
-            q_d[k], m_d[k], r_d[k], v[k], w[k], m_inv[k], eps[k], self._usable[k],
-            self._theta, self._theta_pow, n_req, self._guard_on,
-            np.ascontiguousarray(y, dtype=float), contributions, norms)
-        return contributions, norms, used, GUARD_OF_CODE[code], partial
+            a_x, b_x, a_ref, b_ref, np.ascontiguousarray(p_next), self._real_rows,
+            self._cplx_rows, k, self._flags, self._params, self._theta_pow,
+            np.ascontiguousarray(y, dtype=float), self._contrib, self._norms)
+        return self._contrib.copy(), self._norms.copy(), used, GUARD_OF_CODE[code], partial
 
     def _series_numpy(self, k: int, x: np.ndarray, y: np.ndarray, n_req: int,
                       p_next: np.ndarray):

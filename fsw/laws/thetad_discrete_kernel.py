@@ -2,8 +2,9 @@
 reference): the zero-order hold by a Padé-13 matrix exponential with scaling and squaring
 (Higham 2005, the algorithm of scipy's ``expm`` at its highest degree; :func:`expm13` in
 general, :func:`zoh` on the block structure of [A B; 0 0]), the series coefficients
-Cn of the Riccati map by the same truncated power-series recursion, the Stein solves with the
-row's factor, and the command. Deterministic; small temporaries only (n ≤ 12, m ≤ n).
+Cn of the Riccati map by the same truncated power-series recursion, built order by order into
+arrays allocated once per step (:func:`series_index`), the Stein solves with the row's factor,
+and the command. Deterministic; no allocation inside the per-order loops.
 Tested against the reference path (``tests/test_discrete.py``).
 """
 
@@ -17,6 +18,15 @@ _B13 = np.array([64764752532480000.0, 32382376266240000.0, 7771770303897600.0,
                  1187353796428800.0, 129060195264000.0, 10559470521600.0, 670442572800.0,
                  33522128640.0, 1323241920.0, 40840800.0, 960960.0, 16380.0, 182.0, 1.0])
 _THETA13 = 5.371920351148152
+#: lower Padé degrees (3, 5, 7, 9): coefficients b_0 … b_m and the 1-norm bounds θ_m below which
+#: degree m is exact to double precision without scaling (Higham 2005, Table 2.3)
+_B_LOW = (np.array([120.0, 60.0, 12.0, 1.0]),
+          np.array([30240.0, 15120.0, 3360.0, 420.0, 30.0, 1.0]),
+          np.array([17297280.0, 8648640.0, 1995840.0, 277200.0, 25200.0, 1512.0, 56.0, 1.0]),
+          np.array([17643225600.0, 8821612800.0, 2075673600.0, 302702400.0, 30270240.0,
+                    2162160.0, 110880.0, 3960.0, 90.0, 1.0]))
+_THETA_LOW = np.array([1.495585217958292e-2, 2.539398330063230e-1, 9.504178996162932e-1,
+                       2.097847961257068e0])
 
 
 @njit(cache=True, fastmath=False)
@@ -125,6 +135,9 @@ def zoh(a, b, h):
         for i in range(n):
             col += abs(a[i, j] if j < n else b[i, j - n]) * h
         norm = max(norm, col)
+    for d in range(4):                          # a low degree when the norm allows it
+        if norm <= _THETA_LOW[d]:
+            return _zoh_low(a, b, h, _B_LOW[d])
     s = 0
     if norm > _THETA13:
         s = int(np.ceil(np.log2(norm / _THETA13)))
@@ -167,6 +180,42 @@ def zoh(a, b, h):
 
 
 @njit(cache=True, fastmath=False)
+def _zoh_low(a, b, h, c):
+    """:func:`zoh` by the Padé approximant of degree len(c) − 1 ∈ {3, 5, 7, 9} without scaling
+    (‖[A B; 0 0] h‖₁ ≤ θ_m): U = X Σ_odd c_j X^(j−1), V = Σ_even c_j X^j on the top rows."""
+    n, m = b.shape
+    deg = c.shape[0] - 1
+    x1 = np.zeros((n, n + m))
+    for i in range(n):
+        for j in range(n):
+            x1[i, j] = a[i, j] * h
+        for j in range(m):
+            x1[i, n + j] = b[i, j] * h
+    xa = np.ascontiguousarray(x1[:, :n])
+    powers = np.zeros((deg // 2 + 1, n, n + m))  # top rows of X^0 (= [I 0]), X², X⁴, …
+    for i in range(n):
+        powers[0, i, i] = 1.0
+    powers[1] = mm(xa, x1)
+    for q in range(2, deg // 2 + 1):
+        powers[q] = mm(np.ascontiguousarray(powers[q - 1][:, :n]), powers[1])
+    pu = np.zeros((n, n + m))                   # Σ_{j ≥ 3 odd} c_j X^(j−1)
+    v = np.zeros((n, n + m))                    # Σ_{j even} c_j X^j
+    for q in range(deg // 2 + 1):
+        v += c[2 * q] * powers[q]
+        if q >= 1:
+            pu += c[2 * q + 1] * powers[q]
+    u = mm(xa, pu) + c[1] * x1
+    rhs = np.zeros((n, n + m))
+    for i in range(n):
+        for j in range(n):
+            rhs[i, j] = v[i, j] + u[i, j]
+        for j in range(m):
+            rhs[i, n + j] = 2.0 * u[i, n + j]
+    r = solve_small(np.ascontiguousarray(v[:, :n] - u[:, :n]), rhs)
+    return np.ascontiguousarray(r[:, :n]), np.ascontiguousarray(r[:, n:])
+
+
+@njit(cache=True, fastmath=False)
 def sampled_cost(a, b, q, r, h):
     """(Q_d, M_d, R_d) of the continuous cost over a held sample h (Van Loan's block
     exponential, as :func:`fsw.gains.sampling.sampled_cost`)."""
@@ -192,86 +241,138 @@ def sampled_cost(a, b, q, r, h):
 
 
 @njit(cache=True, fastmath=False)
-def riccati_coefficient(p, order, phi_s, gam_s, q_d, m_d, r_d):
-    """The θ^order coefficient of F(P; θ) for the series P = p[0 … order] (p[order] set to
-    zero by the caller), Φ = phi_s[0] + θ phi_s[1], Γ = gam_s[0] + θ gam_s[1]."""
-    n = p.shape[1]
-    m = gam_s.shape[2]
-    k = order + 1
-    pphi = np.zeros((k, n, n))
-    pgam = np.zeros((k, n, m))
-    for i in range(k):
-        for j in range(max(0, i - 1), i + 1):
-            pphi[i] += mm(p[j], phi_s[i - j])
-            pgam[i] += mm(p[j], gam_s[i - j])
-    s = np.zeros((k, m, m))
-    x = np.zeros((k, m, n))
-    s[0] += r_d
-    x[0] += m_d.T
-    for i in range(k):
-        for j in range(0, min(i, 1) + 1):
-            s[i] += tmm(gam_s[j], pgam[i - j])
-            x[i] += tmm(gam_s[j], pphi[i - j])
-    y = np.zeros((k, m, m))
-    y[0] = solve_small(s[0], np.eye(m))
-    for i in range(1, k):
-        acc = np.zeros((m, m))
-        for j in range(1, i + 1):
-            acc += mm(s[j], y[i - j])
-        y[i] = -mm(y[0], acc)
-    gain = np.zeros((k, m, n))
-    for i in range(k):
-        for j in range(i + 1):
-            gain[i] += mm(y[j], x[i - j])
+def stein_solve(v, w, m_inv, c):
+    """P with P − Φclᵀ P Φcl = C from the row's factor (as :func:`fsw.gains.lyapunov.solve`)."""
+    n = c.shape[0]
     out = np.zeros((n, n))
-    for j in range(max(0, order - 1), order + 1):
-        out += tmm(phi_s[order - j], pphi[j])
-    if order == 0:
-        out += q_d
-    for j in range(order + 1):
-        out -= tmm(x[j], gain[order - j])
+    stein_solve_into(v, w, m_inv, c, np.zeros((3, n, n), dtype=np.complex128), out)
     return out
 
 
 @njit(cache=True, fastmath=False)
-def stein_solve(v, w, m_inv, c):
-    """P with P − Φclᵀ P Φcl = C from the row's factor (as :func:`fsw.gains.lyapunov.solve`)."""
+def stein_solve_into(v, w, m_inv, c, cwork, out):
+    """:func:`stein_solve` into ``out`` with ``cwork`` (3, n, n) complex scratch."""
     n = c.shape[0]
-    cv = np.zeros((n, n), dtype=np.complex128)        # C V
-    for i in range(n):
-        for l in range(n):
-            cil = c[i, l]
-            for j in range(n):
-                cv[i, j] += cil * v[l, j]
-    ct = np.zeros((n, n), dtype=np.complex128)        # (Vᵀ C V) ∘ M
-    for i in range(n):
+    cv, ct, tw = cwork[0], cwork[1], cwork[2]
+    for i in range(n):                                # C V
+        for j in range(n):
+            acc = 0.0 + 0.0j
+            for l in range(n):
+                acc += c[i, l] * v[l, j]
+            cv[i, j] = acc
+    for i in range(n):                                # (Vᵀ C V) ∘ M
         for j in range(n):
             acc = 0.0 + 0.0j
             for l in range(n):
                 acc += v[l, i] * cv[l, j]
             ct[i, j] = acc * m_inv[i, j]
-    tw = np.zeros((n, n), dtype=np.complex128)        # (·) W
-    for i in range(n):
-        for l in range(n):
-            til = ct[i, l]
-            for j in range(n):
-                tw[i, j] += til * w[l, j]
-    out = np.zeros((n, n))
-    for i in range(n):
+    for i in range(n):                                # (·) W
+        for j in range(n):
+            acc = 0.0 + 0.0j
+            for l in range(n):
+                acc += ct[i, l] * w[l, j]
+            tw[i, j] = acc
+    for i in range(n):                                # Wᵀ (·)
         for j in range(n):
             acc = 0.0 + 0.0j
             for l in range(n):
                 acc += w[l, i] * tw[l, j]
             out[i, j] = acc.real
-    return out
 
 
 @njit(cache=True, fastmath=False)
-def command(p_hat, phi, gamma, r_d, m_d, y):
-    """u = −(R_d + Γᵀ P̂ Γ)⁻¹ (Γᵀ P̂ Φ + M_dᵀ) y."""
-    pg = mm(p_hat, gamma)
-    rhs = mm(tmm(pg, phi) + m_d.T, y.reshape(-1, 1))
-    return -solve_small(r_d + tmm(gamma, pg), rhs)[:, 0]
+def _acc(out, a, b, alpha):
+    """out += alpha · a @ b (loops, no allocation)."""
+    n, k = a.shape
+    m = b.shape[1]
+    for i in range(n):
+        for l in range(k):
+            ail = alpha * a[i, l]
+            if ail != 0.0:
+                for j in range(m):
+                    out[i, j] += ail * b[l, j]
+
+
+@njit(cache=True, fastmath=False)
+def _tacc(out, a, b, alpha):
+    """out += alpha · aᵀ @ b (loops, no allocation)."""
+    k, n = a.shape
+    m = b.shape[1]
+    for l in range(k):
+        for i in range(n):
+            ali = alpha * a[l, i]
+            if ali != 0.0:
+                for j in range(m):
+                    out[i, j] += ali * b[l, j]
+
+
+@njit(cache=True, fastmath=False)
+def series_index(i, p, phi_s, gam_s, r_d, m_d, y0, pphi, pgam, s, x, y, g):
+    """The θ^i coefficients of the pieces of F(P; θ) (the reference path's
+    :func:`fsw.laws.thetad_discrete.riccati_map_series`), from P's
+    coefficients p[0 … i] and the pieces' coefficients below i (already in the arrays):
+    PΦ, PΓ, S = R_d + ΓᵀPΓ, X = ΓᵀPΦ + M_dᵀ, Y = S⁻¹ (``y0`` = S_0⁻¹) and the gain G = Y X."""
+    pphi[i] = 0.0
+    pgam[i] = 0.0
+    s[i] = 0.0
+    x[i] = 0.0
+    y[i] = 0.0
+    g[i] = 0.0
+    if i >= 1:
+        _acc(pphi[i], p[i - 1], phi_s[1], 1.0)
+        _acc(pgam[i], p[i - 1], gam_s[1], 1.0)
+    _acc(pphi[i], p[i], phi_s[0], 1.0)
+    _acc(pgam[i], p[i], gam_s[0], 1.0)
+    if i == 0:
+        s[0] += r_d
+        x[0] += m_d.T
+    _tacc(s[i], gam_s[0], pgam[i], 1.0)
+    _tacc(x[i], gam_s[0], pphi[i], 1.0)
+    if i >= 1:
+        _tacc(s[i], gam_s[1], pgam[i - 1], 1.0)
+        _tacc(x[i], gam_s[1], pphi[i - 1], 1.0)
+    if i == 0:
+        y[0] += y0
+    else:
+        acc = np.zeros_like(y0)
+        for j in range(1, i + 1):
+            _acc(acc, s[j], y[i - j], 1.0)
+        _acc(y[i], y0, acc, -1.0)
+    for j in range(i + 1):
+        _acc(g[i], y[j], x[i - j], 1.0)
+
+
+@njit(cache=True, fastmath=False)
+def coefficient_from(i, phi_s, q_d, pphi, x, g, out):
+    """C_i = the θ^i coefficient of F(P; θ) from the pieces' coefficients 0 … i (the i-th
+    computed with P's i-th coefficient zero): Σ Φᵀ PΦ (+ Q_d at i = 0) − Σ Xᵀ G."""
+    out[:] = 0.0
+    for j in range(max(0, i - 1), i + 1):
+        _tacc(out, phi_s[i - j], pphi[j], 1.0)
+    if i == 0:
+        out += q_d
+    for j in range(i + 1):
+        _tacc(out, x[j], g[i - j], -1.0)
+
+
+@njit(cache=True, fastmath=False)
+def command_into(p_hat, phi, gamma, r_d, m_d, y, pg, sm, rhs):
+    """u = −(R_d + Γᵀ P̂ Γ)⁻¹ (Γᵀ P̂ Φ + M_dᵀ) y with scratch ``pg`` (n, m), ``sm`` (m, m),
+    ``rhs`` (m, 1)."""
+    n, m = gamma.shape
+    pg[:] = 0.0
+    _acc(pg, p_hat, gamma, 1.0)
+    sm[:] = r_d
+    _tacc(sm, gamma, pg, 1.0)
+    for a in range(m):
+        acc = 0.0
+        for j in range(n):
+            row = m_d[j, a]
+            for l in range(n):
+                row += pg[l, a] * phi[l, j]
+            acc += row * y[j]
+        rhs[a, 0] = acc
+    return -solve_small(sm, rhs)[:, 0]
 
 
 @njit(cache=True, fastmath=False)
@@ -280,8 +381,13 @@ def discrete_series(a_x, b_x, a_ref, b_ref, reference, h, p_next, phi0, gam0, q_
                     contributions, norms):
     """One discrete θ-D step (the reference path's arithmetic, compiled). Fills
     ``contributions`` (n_terms, m) and ``norms`` (n_terms,); returns (terms_used, code):
-    0 none, 1 truncated, 2 unusable. The last partial sum P̂ is returned too."""
+    0 none, 1 truncated, 2 unusable. The last partial sum P̂ is returned too.
+
+    The series coefficients are built order by order (:func:`series_index`): the pieces of
+    F(P; θ) at order i are computed once with P_i = 0 for C_i, and once more with the solved
+    P_i for the orders after it, into arrays allocated once per step."""
     n = p_next.shape[0]
+    m = b_x.shape[1]
     phi, gamma = zoh(a_x, b_x, h)
     if reference:
         phi_r, gamma_r = zoh(a_ref, b_ref, h)
@@ -290,29 +396,46 @@ def discrete_series(a_x, b_x, a_ref, b_ref, reference, h, p_next, phi0, gam0, q_
     n_terms = contributions.shape[0]
     contributions[:] = 0.0
     norms[:] = 0.0
-    p = np.zeros((n_terms + 1, n, n))
-    p[0] = p_next
+    pg, sm, rhs = np.zeros((n, m)), np.zeros((m, m)), np.zeros((m, 1))
     s = 0.0
     for i in range(n):
         for j in range(n):
             s += p_next[i, j] * p_next[i, j]
     norms[0] = np.sqrt(s)
-    u_prev = command(p_next, phi, gamma, r_d, m_d, y)
+    u_prev = command_into(p_next, phi, gamma, r_d, m_d, y, pg, sm, rhs)
     contributions[0] = u_prev
     partial = p_next.copy()
     code, used = 0, 1
     if n_req > 1 and not usable:
         code, n_req = 2, 1
     if n_req > 1:
-        phi_s = np.zeros((2, n, n))
+        phi_s = np.empty((2, n, n))
         phi_s[0] = phi0
         phi_s[1] = (phi - phi0) / theta
-        gam_s = np.zeros((2,) + gam0.shape)
+        gam_s = np.empty((2, n, m))
         gam_s[0] = gam0
         gam_s[1] = (gamma - gam0) / theta
+        p = np.zeros((n_terms, n, n))
+        p[0] = p_next
+        pphi, pgam = np.empty((n_terms, n, n)), np.empty((n_terms, n, m))
+        sw, xw = np.empty((n_terms, m, m)), np.empty((n_terms, m, n))
+        yw, gw = np.empty((n_terms, m, m)), np.empty((n_terms, m, n))
+        s0 = r_d.copy()                                # S_0 = R_d + Γ0ᵀ P0 Γ0, Y_0 = S_0⁻¹
+        pg[:] = 0.0
+        _acc(pg, p_next, gam0, 1.0)
+        _tacc(s0, gam0, pg, 1.0)
+        y0 = solve_small(s0, np.eye(m))
+        series_index(0, p, phi_s, gam_s, r_d, m_d, y0, pphi, pgam, sw, xw, yw, gw)
+        rhs_i, sym, term = np.empty((n, n)), np.empty((n, n)), np.empty((n, n))
+        cwork = np.empty((3, n, n), dtype=np.complex128)
         for i in range(1, n_req):
-            rhs = riccati_coefficient(p, i, phi_s, gam_s, q_d, m_d, r_d)
-            term = stein_solve(lyap_v, lyap_w, lyap_m, eps[i - 1] * 0.5 * (rhs + rhs.T))
+            series_index(i, p, phi_s, gam_s, r_d, m_d, y0, pphi, pgam, sw, xw, yw, gw)
+            coefficient_from(i, phi_s, q_d, pphi, xw, gw, rhs_i)
+            scale = eps[i - 1] * 0.5
+            for a in range(n):
+                for b in range(n):
+                    sym[a, b] = scale * (rhs_i[a, b] + rhs_i[b, a])
+            stein_solve_into(lyap_v, lyap_w, lyap_m, sym, cwork, term)
             s = 0.0
             for a in range(n):
                 for b in range(n):
@@ -322,9 +445,57 @@ def discrete_series(a_x, b_x, a_ref, b_ref, reference, h, p_next, phi0, gam0, q_
                 code = 1
                 break
             p[i] = term
-            partial = partial + theta_pow[i] * term
-            u_next = command(partial, phi, gamma, r_d, m_d, y)
+            for a in range(n):
+                for b in range(n):
+                    partial[a, b] += theta_pow[i] * term[a, b]
+            u_next = command_into(partial, phi, gamma, r_d, m_d, y, pg, sm, rhs)
             contributions[i] = u_next - u_prev
             u_prev = u_next
             used = i + 1
+            if i + 1 < n_req:                          # P_i known: its pieces, for order i + 1
+                series_index(i, p, phi_s, gam_s, r_d, m_d, y0, pphi, pgam, sw, xw, yw, gw)
     return used, code, partial
+
+
+def pack_rows(tab) -> tuple[np.ndarray, np.ndarray]:
+    """The per-row matrices of a discrete table in two stacks, so that a step passes two
+    arrays and a row index instead of ten row slices (each argument of a compiled call costs
+    type checks): real (N, L) = [Φ0 | Γ0 | Q_d | M_d | R_d | ε | usable] flattened per row, and
+    complex (N, 3, n, n) = [V, W, M] of the Stein factor."""
+    rows = len(tab["phi0"])
+    parts = [np.asarray(tab[name]).reshape(rows, -1)
+             for name in ("phi0", "gamma0", "q_d", "m_d", "r_d", "eps")]
+    parts.append(np.asarray(tab["usable"], dtype=float)[:rows, None])
+    real = np.ascontiguousarray(np.hstack(parts))
+    cplx = np.ascontiguousarray(np.stack([tab["lyap_v"], tab["lyap_w"], tab["lyap_m"]], axis=1),
+                                dtype=np.complex128)
+    return real, cplx
+
+
+@njit(cache=True, fastmath=False)
+def discrete_step(a_x, b_x, a_ref, b_ref, p_next, real_rows, cplx_rows, k, flags, params,
+                  theta_pow, y, contributions, norms):
+    """:func:`discrete_series` on row ``k`` of the stacks of :func:`pack_rows`; ``flags`` =
+    [reference, n_req, guard_on], ``params`` = [h, θ]."""
+    n, m = b_x.shape
+    row = real_rows[k]
+    o = 0
+    phi0 = row[o:o + n * n].reshape(n, n)
+    o += n * n
+    gam0 = row[o:o + n * m].reshape(n, m)
+    o += n * m
+    q_d = row[o:o + n * n].reshape(n, n)
+    o += n * n
+    m_d = row[o:o + n * m].reshape(n, m)
+    o += n * m
+    r_d = row[o:o + m * m].reshape(m, m)
+    o += m * m
+    n_eps = row.shape[0] - o - 1
+    eps = row[o:o + n_eps]
+    usable = row[o + n_eps] != 0.0
+    return discrete_series(a_x, b_x, a_ref, b_ref, flags[0] != 0, params[0], p_next,
+                           np.ascontiguousarray(phi0), np.ascontiguousarray(gam0),
+                           np.ascontiguousarray(q_d), np.ascontiguousarray(m_d),
+                           np.ascontiguousarray(r_d), cplx_rows[k, 0], cplx_rows[k, 1],
+                           cplx_rows[k, 2], eps, usable, params[1], theta_pow, flags[1],
+                           flags[2] != 0, y, contributions, norms)

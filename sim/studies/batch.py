@@ -43,6 +43,7 @@ def unsupported_reason(scenario: Scenario) -> str | None:
         (not scenario.cfg.faults, "faults"),
         (not {k for k in scenario.cfg.sensor if k != "seed"}, "a sensor model"),
         (not scenario.cfg.actuator, "an actuator model"),
+        (not scenario.cfg.certificate, "a convergence certificate (its trips are cycle events)"),
         (type(plant).prepare is Plant.prepare and plant.feedforward() is None,
          "plants with a flight-model context or feed-forward"),
     ]

@@ -16,7 +16,23 @@ def key_outcomes(summary: dict[str, Any]) -> dict[str, float]:
     (J2), ``docking_max`` (consensus), ``final_norm`` (others)."""
     cost = summary["cost"]
     return {"cost": float(sum(cost) if isinstance(cost, list) else cost),
-            "u_max": float(max(summary["u_max_abs"])), **outcome_of(summary).figures(summary)}
+            "u_max": float(max(summary["u_max_abs"])), **outcome_of(summary).figures(summary),
+            **trip_counts(summary)}
+
+
+def trip_counts(summary: dict[str, Any]) -> dict[str, int]:
+    """``guard_trips`` (cycles the guard truncated or held the series) when the summary counts
+    guard codes, and, for a run checked against a convergence certificate,
+    ``trips_in_certified`` (those at states it certifies: the cycle event
+    ``guard_trip_in_certified_region``)."""
+    guard = summary.get("guard")
+    if not isinstance(guard, dict):
+        return {}
+    out = {"guard_trips": int(sum(n for code, n in guard.items() if code != "none"))}
+    if summary.get("config", {}).get("certificate"):
+        out["trips_in_certified"] = int(summary.get("events", {}).get(
+            "guard_trip_in_certified_region", 0))
+    return out
 
 
 def accepted(summary: dict[str, Any]) -> bool:

@@ -127,12 +127,10 @@ def outcome_columns(summary: dict[str, Any]) -> dict[str, Any]:
     """The flat outcome figures shown for one case."""
     from sim.truth.outcomes import outcome_of
 
-    guard, events = summary.get("guard", {}), summary.get("events", {})
-    trips = {"guard_trips": sum(n for code, n in guard.items() if code != "none")}
-    if summary.get("config", {}).get("certificate"):
-        trips["trips_in_certified"] = events.get("guard_trip_in_certified_region", 0)
+    from sim.studies.outcomes import trip_counts
+
     return {"cost": summary["cost"], **outcome_of(summary).columns(summary),
-            "u_max": max(summary["u_max_abs"]), **trips}
+            "u_max": max(summary["u_max_abs"]), **trip_counts(summary)}
 
 
 def plot_sweep(cases: list[SweepCase], path: Path, x_name: str, y_names: list[str],
