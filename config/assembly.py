@@ -213,9 +213,14 @@ def limits_of(scenario: Scenario):
         value = scenario.cfg.actuator.get(key)
         if value is None:
             return None
-        arr = np.broadcast_to(np.asarray(value, dtype=float), (m,)).copy()
-        if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-            raise ConfigError(f"key 'actuator.{key}': expected positive numbers, got {value!r}")
+        try:
+            arr = np.asarray(value, dtype=float)
+            arr = np.broadcast_to(arr, (m,)).copy() if arr.ndim <= 1 else None
+        except (TypeError, ValueError):
+            arr = None
+        if arr is None or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+            raise ConfigError(f"key 'actuator.{key}': expected a positive number or {m} "
+                              f"positive numbers (one per control), got {value!r}")
         return arr
 
     return Limits(per_control("saturation"), per_control("rate_limit"))
@@ -237,6 +242,10 @@ def with_auto_d_terms(scenario: Scenario, table: GainTable, x0: np.ndarray) -> G
     (``d_terms = "auto"``); otherwise ``table`` itself."""
     if scenario.cfg.d_terms != "auto":
         return table
+    if scenario.cfg.kind != "single" or scenario.cfg.controller != "thetad":
+        raise ConfigError(f"key 'd_terms': \"auto\" predicts one vehicle's θ-D closed loop "
+                          f"(kind {scenario.cfg.kind!r}, controller {scenario.cfg.controller!r} "
+                          f"given); set d_terms = true or false")
     from fsw.gains import d_terms_auto
 
     states = d_terms_auto.initial_states(tuple(scenario.plant.state_names), x0,

@@ -175,7 +175,7 @@ class ScenarioConfig:
     safe_after_invalid: int = _key(lambda v: _is_int(v) and v >= 1, "an integer >= 1", 10)
     envelope: dict = _key(lambda v: isinstance(v, dict) and all(
         isinstance(b, list) and len(b) == 2 and _is_numeric_array(b) for b in v.values()),
-        "a table of state = [lo, hi] (the states 'thetad certify' and d_terms = \"auto\" cover)",
+        "a table of state = [lo, hi] (the states 'thetad certify' covers)",
         {})
     x0_envelope: dict = _key(lambda v: isinstance(v, dict) and all(
         isinstance(b, list) and len(b) == 2 and _is_numeric_array(b) for b in v.values()),

@@ -20,7 +20,7 @@ from fsw.gains.certificate import Certificate
 from fsw.gains.table import GainTable
 from fsw.interfaces import ActuatorCommand, SensorFrame, all_finite
 from fsw.errors import ConfigError
-from fsw.laws.base import GUARD_TRUNCATED, ControlLaw, StepResult
+from fsw.laws.base import GUARD_HELD, GUARD_TRUNCATED, ControlLaw, StepResult
 from fsw.laws.factory import make_law
 from fsw.laws.thetad import ThetaDSettings
 from fsw.plant import Plant
@@ -68,11 +68,9 @@ class FlightSoftware:
                  settings: ThetaDSettings, budget: CycleBudget | None = None,
                  law: ControlLaw | None = None, certificate: Certificate | None = None,
                  command_limit: np.ndarray | None = None) -> None:
-        if certificate is not None and certificate.table_hash != table.content_hash:
-            raise ConfigError(f"key 'certificate': it certifies gain table "
-                              f"{certificate.table_hash[:12]}…, the flight software boots "
-                              f"{table.content_hash[:12]}… (run 'thetad certify' on this "
-                              f"scenario again)")
+        if certificate is not None:
+            certificate.check_against(tuple(plant.state_names), table.cycles, settings,
+                                      table.content_hash)
         #: the convergence certificate a guard trip is checked against (None: no check)
         self.certificate = certificate
         #: per-control saturation of the issued command, control units (None: not limited here)
@@ -90,6 +88,7 @@ class FlightSoftware:
         self._cycle = 0
         self._last_u = np.zeros(plant.m)
         self._last_frame_ns: int | None = None
+        self._last_guard = ""
         #: Fault injection point (CPU overload): busy time added inside the measured step, ns.
         #: Zero in flight; the engine sets it from the scenario's ``cpu_overload`` faults.
         self.injected_load_ns = 0
@@ -209,12 +208,17 @@ class FlightSoftware:
                     if not np.array_equal(limited, step.u):
                         step = step._replace(u=limited)
                         event = EVENT_COMMAND_LIMITED
-                if (self.certificate is not None and step.guard == GUARD_TRUNCATED
-                        and self.certificate.certifies(k, x)):
-                    event = EVENT_TRIP_IN_CERTIFIED
         if self.injected_load_ns:
             _busy_wait(self.injected_load_ns)
         step_ns = time.perf_counter_ns() - t_start
+        # a guard trip (a truncation, or the cycle a hold latches) at a certified state:
+        # telemetry about the step, looked up after its time is taken
+        tripped = step.guard == GUARD_TRUNCATED or (step.guard == GUARD_HELD
+                                                    and self._last_guard != GUARD_HELD)
+        if (self.certificate is not None and tripped and event == EVENT_NONE
+                and self.certificate.certifies(k, x)):
+            event = EVENT_TRIP_IN_CERTIFIED
+        self._last_guard = step.guard
         if self.budget is not None and self.budget.record(self._cycle, step_ns, planned or n_terms,
                                                           n_terms):
             step = hold_step(self._last_u, n_terms)

@@ -157,3 +157,52 @@ def test_a_campaign_counts_its_guard_trips_against_the_certificate(case3, capsys
     rows = [json.loads(line) for line in (tmp_path / "c" / "rows.jsonl").read_text().splitlines()]
     assert len(rows) == 6 and sum(r["guard_trips"] for r in rows) > 0
     assert all(r["trips_in_certified"] == 0 for r in rows)
+
+
+def test_a_fixed_axis_and_the_box_edges_are_judged_by_their_own_nodes(case3):
+    """A state off a fixed axis's value is outside the certificate; a state on the box's top
+    edge is judged by the node it lies on, not by the cell below it."""
+    _, _, cert = case3
+    env = cert.envelope
+    fixed = Envelope(("x1", "x2"), np.array([-3.0, 0.5]), np.array([3.0, 0.5]), (13, 1))
+    one = Certificate(fixed, cert.converged[:, ::13][:, :13].copy(), cert.ratio[:, :13].copy(),
+                      cert.table_hash, cert.meta)
+    assert one.certifies(0, np.array([0.0, 0.5])) is not None
+    assert one.certifies(0, np.array([0.0, 0.6])) is None
+    top = env.axes()[0][-1]
+    edge = Certificate(env, cert.converged.copy(), cert.ratio, cert.table_hash, cert.meta)
+    grid = env.grid()
+    at_top = np.flatnonzero((grid[:, 0] == top) & (grid[:, 1] == 0.0))[0]
+    below = np.flatnonzero((grid[:, 0] == env.axes()[0][-2]) & (grid[:, 1] == 0.0))[0]
+    edge.converged[0, at_top], edge.converged[0, below] = True, False
+    assert edge.certifies(0, np.array([top, 0.0])) is True
+
+
+def test_a_certificate_for_other_series_settings_is_refused(case3, tmp_path):
+    scenario, _, cert = case3
+    path = tmp_path / "certificate.npz"
+    cert.save(path)
+    for over, word in (({"guard_measure": "control"}, "guard_measure"), ({"theta": 0.5}, "theta")):
+        with pytest.raises(ConfigError, match=word):
+            run_scenario(load_scenario("benchmark2d", {**CASE3, **over,
+                                                       "certificate": str(path)}),
+                         tmp_path / "g.npz")
+
+
+def test_under_the_hold_guard_the_latch_is_the_one_trip(case3, tmp_path):
+    """guard = "hold" latches at its first trip: one trip, checked against the certificate
+    (a certificate that certifies everything makes it the one event)."""
+    from sim.engine.summary import summarize
+    from sim.studies.outcomes import trip_counts
+
+    _, _, cert = case3
+    box = Envelope(("x1", "x2"), np.array([-50.0, -50.0]), np.array([50.0, 50.0]), (3, 3))
+    path = tmp_path / "all.npz"
+    Certificate(box, np.ones((cert.rows, 9), dtype=bool), np.zeros((cert.rows, 9)),
+                cert.table_hash, cert.meta).save(path)
+    res = run_scenario(load_scenario("benchmark2d", {**CASE3, "guard": "hold",
+                                                     "certificate": str(path)}),
+                       tmp_path / "h.npz")
+    summary = summarize(res)
+    assert summary["guard"].get("held", 0) > 1
+    assert trip_counts(summary) == {"guard_trips": 1, "trips_in_certified": 1}

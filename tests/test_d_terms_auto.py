@@ -100,3 +100,23 @@ def test_a_limited_run_with_automatic_d_terms_verifies_bit_for_bit(capsys, tmp_p
     assert main(["verify", str(tmp_path / "run.mcap"), "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["ok"] and report["commands_compared"] == 100 and report["max_rel_diff"] == 0.0
+
+
+def test_one_term_needs_no_d_terms_and_emphasis_counts_as_d_terms():
+    one = design_for(load_scenario("benchmark2d", {"x0": [10.0, 10.0], "tf": 0.1,
+                                                   "n_terms": 1, "d_terms": "auto"}))
+    assert one.meta["d_k"] == 0.0 and not one.meta["d_terms"]
+    assert one.meta["d_terms_auto"]["chosen"] is None
+    from fsw.gains.d_terms_auto import with_d_terms
+
+    three = design_for(load_scenario("benchmark2d", {"tf": 0.1}))
+    emphasis = with_d_terms(three, -0.1, 4.0, {"rule": "test"})
+    assert emphasis.meta["d_terms"] and emphasis.arrays["eps"][0, 0] == pytest.approx(1.1)
+
+
+def test_automatic_d_terms_refuse_what_they_cannot_predict():
+    for over in ({"controller": "fsdre"}, ):
+        with pytest.raises(ConfigError, match="one vehicle's θ-D"):
+            design_for(load_scenario("benchmark2d", {"tf": 0.05, "d_terms": "auto", **over}))
+    with pytest.raises(ConfigError, match="one vehicle's θ-D"):
+        design_for(load_scenario("consensus", {"d_terms": "auto"}))

@@ -10,8 +10,11 @@ of a grid over a box of states (the envelope):
 
 * **converged** at (k, x): every term's size is at most its predecessor's (the guard would use
   the whole series there);
-* **ratio** at (k, x): the largest ratio of consecutive sizes (≤ 1 where converged; inf or nan
-  where a term is not finite or the row is unusable).
+* **ratio** at (k, x): the largest ratio of consecutive sizes (≤ 1 where converged; inf where a
+  term is not finite).
+
+A row the design marked unusable runs T0 alone (no series, no guard trip): it counts as
+converged, with a nan ratio, and the summary counts such rows (``unusable_rows``).
 
 A state between grid points is **certified** at row k when all corners of its grid cell are
 converged there (:meth:`Certificate.certifies`): what the flight software checks when the guard
@@ -42,6 +45,8 @@ from fsw.rk4 import rk4_step
 TARGET_POINTS = 2500
 #: RK4 steps per gain row when a plant's context (the J2 chief) is predicted along the rows.
 CONTEXT_SUBSTEPS = 4
+#: Largest (row, state) count certified at once: the verdicts and margins take 5 bytes a pair
+MAX_PAIRS = 400_000_000
 FORMAT = "thetad-certificate-1"
 
 
@@ -76,14 +81,6 @@ class Envelope:
     @property
     def size(self) -> int:
         return int(np.prod(self.points))
-
-    def describe(self) -> list[str]:
-        """One line per axis: ``x1 ∈ [-10, 10], 51 points`` or ``x2 = 3 (fixed)``."""
-        out = []
-        for name, a, b, p in zip(self.names, self.lo, self.hi, self.points):
-            out.append(f"{name} = {a:.6g} (fixed)" if p == 1 else
-                       f"{name} ∈ [{a:.6g}, {b:.6g}], {p} points")
-        return out
 
     def as_dict(self) -> dict[str, Any]:
         return {name: {"lo": float(a), "hi": float(b), "points": int(p)}
@@ -195,29 +192,44 @@ class Certificate:
                           if per_row.size else 1.0},
             "ratio_max_finite": float(finite.max()) if finite.size else None,
             "pairs": int(self.converged.size), "rows": self.rows, "points": self.envelope.size,
+            "unusable_rows": int(np.count_nonzero(np.all(np.isnan(self.ratio), axis=1)))
+            if self.ratio.size else 0,
         }
 
     def certifies(self, k: int, x: np.ndarray) -> bool | None:
         """Whether state ``x`` at row ``k`` lies in the certified region: every corner of its
-        grid cell converged at row k. None when x is outside the envelope or k outside the
-        rows (the certificate says nothing there)."""
+        grid cell converged at row k (a state on a grid line or node uses only the nodes it
+        lies on). None when x is outside the envelope (a fixed axis included: x must be at
+        its value) or k outside the rows: the certificate says nothing there."""
         env = self.envelope
         if not 0 <= k < self.rows:
             return None
         corner_sets = []
-        for i, axis in enumerate(env.axes()):
+        for i, axis in enumerate(self._axes()):
+            v = float(x[i])
             if env.points[i] == 1:
+                if abs(v - axis[0]) > 1e-12 * max(1.0, abs(axis[0])):
+                    return None
                 corner_sets.append((0,))
                 continue
-            v = float(x[i])
             if not axis[0] <= v <= axis[-1]:
                 return None
             j = int(np.clip(np.searchsorted(axis, v, side="right") - 1, 0, axis.size - 2))
-            corner_sets.append((j, j + 1) if v != axis[j] else (j,))
+            corner_sets.append((j,) if v == axis[j] else (j + 1,) if v == axis[j + 1]
+                               else (j, j + 1))
         for corner in itertools.product(*corner_sets):
             if not self.converged[k, np.ravel_multi_index(corner, env.points)]:
                 return False
         return True
+
+    def _axes(self) -> list[np.ndarray]:
+        """The envelope's grid values, computed once (the flight software looks them up at
+        every guard trip)."""
+        axes = getattr(self, "_axes_cache", None)
+        if axes is None:
+            axes = self.envelope.axes()
+            self._axes_cache = axes
+        return axes
 
     def save(self, path) -> None:
         """Write to an .npz file (arrays, and the envelope and meta as JSON)."""
@@ -235,21 +247,52 @@ class Certificate:
         Raises
         ------
         ConfigError
-            When the file is missing or is not a certificate.
+            When the file is missing, is not a certificate or is inconsistent.
         """
+        where = f"key 'certificate': {str(path)!r}"
         try:
             with np.load(path, allow_pickle=False) as data:
                 header = json.loads(str(data["header"]))
                 arrays = {k: data[k] for k in ("lo", "hi", "converged", "ratio")}
-        except (OSError, KeyError, ValueError) as exc:
-            raise ConfigError(f"key 'certificate': cannot read {str(path)!r} as a convergence "
-                              f"certificate ({exc})") from None
-        if header.get("format") != FORMAT:
-            raise ConfigError(f"key 'certificate': {str(path)!r} is not a {FORMAT} file")
-        env = Envelope(tuple(header["names"]), arrays["lo"], arrays["hi"],
-                       tuple(int(p) for p in header["points"]))
-        return cls(env, arrays["converged"], arrays["ratio"], header["table_hash"],
-                   header["meta"])
+            if not isinstance(header, dict) or header.get("format") != FORMAT:
+                raise ValueError(f"not a {FORMAT} file")
+            names = tuple(str(n) for n in header["names"])
+            points = tuple(int(p) for p in header["points"])
+            env = Envelope(names, np.asarray(arrays["lo"], float), np.asarray(arrays["hi"], float),
+                           points)
+            converged = np.asarray(arrays["converged"], dtype=bool)
+            if (len(names) != env.lo.size or env.lo.shape != env.hi.shape
+                    or converged.ndim != 2 or converged.shape[1] != env.size
+                    or arrays["ratio"].shape != converged.shape):
+                raise ValueError("its arrays do not match its envelope")
+            return cls(env, converged, arrays["ratio"], str(header["table_hash"]),
+                       dict(header.get("meta", {})))
+        except Exception as exc:          # any unreadable or inconsistent file: one line
+            raise ConfigError(f"{where}: cannot read it as a convergence certificate "
+                              f"({type(exc).__name__}: {exc})") from None
+
+    def check_against(self, names: tuple[str, ...], rows: int, settings: ThetaDSettings,
+                      table_hash: str) -> None:
+        """Refuse a certificate made for another table, another state vector or other
+        series settings than the run's.
+
+        Raises
+        ------
+        ConfigError
+            Naming what differs.
+        """
+        if self.table_hash != table_hash:
+            raise ConfigError(f"key 'certificate': it certifies gain table "
+                              f"{self.table_hash[:12]}…, the flight software boots "
+                              f"{table_hash[:12]}… (run 'thetad certify' on this scenario again)")
+        if tuple(self.envelope.names) != tuple(names) or self.rows != rows:
+            raise ConfigError(f"key 'certificate': made for states {list(self.envelope.names)} "
+                              f"over {self.rows} rows, the run has {list(names)} over {rows}")
+        for key, value in (("n_terms", settings.n_terms), ("theta", float(settings.theta)),
+                           ("guard_measure", settings.guard_measure)):
+            if self.meta.get(key) != value:
+                raise ConfigError(f"key 'certificate': made with {key} = "
+                                  f"{self.meta.get(key)!r}, the run has {value!r}")
 
 
 def predicted_contexts(plant: Plant, t_rows: np.ndarray) -> Iterator[np.ndarray | None]:
@@ -306,6 +349,10 @@ def certify(plant: Plant, table: GainTable, settings: ThetaDSettings, envelope: 
     law = BatchedThetaD(plant, table, ThetaDSettings(
         n_terms=settings.n_terms, theta=settings.theta, guard="truncate",
         guard_measure=settings.guard_measure, kernel="numpy"))
+    if envelope.size * table.cycles > MAX_PAIRS:
+        raise ConfigError(f"certify: {envelope.size} grid points × {table.cycles} rows = "
+                          f"{envelope.size * table.cycles:.3g} pairs, more than {MAX_PAIRS:.0e} "
+                          f"(lower --points)")
     xs = envelope.grid()
     n_points, rows = xs.shape[0], table.cycles
     converged = np.zeros((rows, n_points), dtype=bool)
@@ -318,7 +365,8 @@ def certify(plant: Plant, table: GainTable, settings: ThetaDSettings, envelope: 
         with plant.held_context(float(t_rows[k]), z):
             _, _, sizes = law.evaluate(k, xs, a_x, b_x)
         ok, worst = _ratio_test(sizes)
-        converged[k], ratio[k] = ok & usable[k], worst
+        # an unusable row runs T0 alone: no series, so no guard trip to certify against
+        converged[k], ratio[k] = (ok, worst) if usable[k] else (True, np.nan)
         if progress is not None:
             progress(k + 1, rows)
     meta = {"n_terms": settings.n_terms, "theta": float(settings.theta),

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from fsw.errors import ConfigError, DesignError
+from fsw.gains.design import eps_column
 from fsw.gains.table import GainTable
 from fsw.laws.thetad import ThetaDSettings
 from fsw.plant import Plant
@@ -106,7 +107,7 @@ def predict(plant: Plant, table: GainTable, settings: ThetaDSettings, eps: np.nd
     with np.errstate(all="ignore"):
         for k in range(rows):
             e_k = np.repeat(eps_case[:, k, None], n_eps, axis=1)
-            u, _, _ = law.evaluate(np.full(x.shape[0], k), x, eps=e_k)
+            u, _, _ = law.evaluate(k, x, eps=e_k)             # one row for every case
             ok &= np.all(np.isfinite(u), axis=1)
             u = np.where(ok[:, None], u, 0.0)
             peak = np.maximum(peak, np.max(np.abs(u), axis=1))
@@ -155,10 +156,18 @@ def choose(plant: Plant, table: GainTable, settings: ThetaDSettings, states: np.
                           f"'{plant.name}' (its model has a time-varying context)")
     if table.form != "continuous":
         raise ConfigError("key 'd_terms': \"auto\" is for the continuous law (discrete = false)")
+    if settings.n_terms == 1:                        # T0 alone: no series for ε to weight
+        return 0.0, 0.0, {"rule": "n_terms = 1: no series terms, so no D terms",
+                          "candidates": 0, "states": int(states.shape[0]),
+                          "saturation": None if limits.saturation is None
+                          else limits.saturation.tolist(),
+                          "rate_limit": None if limits.rate_limit is None
+                          else limits.rate_limit.tolist(), "chosen": None,
+                          "without_d_terms": None, "equivalent": 0}
     tf = table.tf_ns * 1e-9
     s = table.arrays["t_ns"][:table.cycles] * 1e-9
     ladder = candidates(tf)
-    eps = np.stack([1.0 - k * np.exp(-l * s) for k, l in ladder])
+    eps = np.stack([eps_column(k, l, s) for k, l in ladder])
     terminal, peak, x_final = predict(plant, table, settings, eps, states, limits)
     worst_t, worst_p = terminal.max(axis=1), peak.max(axis=1)
     finite = np.isfinite(worst_t)
@@ -177,8 +186,8 @@ def choose(plant: Plant, table: GainTable, settings: ThetaDSettings, states: np.
                 "x_final_norm": float(np.max(np.linalg.norm(x_final[i], axis=1)))}
 
     report = {
-        "rule": "least predicted terminal cost (ties within 5 %), then the smallest peak "
-                "command before the limit, then the most damping",
+        "rule": f"least predicted terminal cost (ties within {100 * TIE:g} %), then the "
+                "smallest peak command before the limit, then the most damping",
         "candidates": len(ladder), "states": int(states.shape[0]),
         "saturation": None if limits.saturation is None else limits.saturation.tolist(),
         "rate_limit": None if limits.rate_limit is None else limits.rate_limit.tolist(),
@@ -190,10 +199,9 @@ def choose(plant: Plant, table: GainTable, settings: ThetaDSettings, states: np.
 
 def with_d_terms(table: GainTable, k: float, l: float, report: dict[str, Any]) -> GainTable:
     """``table`` with its rows' ε = 1 − k e^{−l s} and the choice recorded in its metadata."""
-    s = table.arrays["t_ns"][:table.cycles] * 1e-9
-    eps_col = 1.0 - k * np.exp(-l * s)
+    eps_col = eps_column(k, l, table.arrays["t_ns"][:table.cycles] * 1e-9)
     arrays = dict(table.arrays)
     arrays["eps"] = np.repeat(eps_col[:, None], table.arrays["eps"].shape[1], axis=1)
-    meta = {**table.meta, "d_terms": k > 0.0, "d_k": float(k), "d_l": float(l),
+    meta = {**table.meta, "d_terms": k != 0.0, "d_k": float(k), "d_l": float(l),
             "d_terms_auto": report}
     return replace(table, meta=meta, arrays=arrays, content_hash="")

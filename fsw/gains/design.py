@@ -82,6 +82,12 @@ class DesignInputs:
 FORMS = ("continuous", "discrete")
 
 
+def eps_column(k: float, l: float, s: np.ndarray) -> np.ndarray:
+    """The D-term factor ε(s) = 1 − k e^{−l s} at the rows' schedule values ``s`` (seed eq.
+    2.26's k_n e^{−l_n t}, the same for every term); k = 0 gives ε ≡ 1."""
+    return 1.0 - k * np.exp(-l * s)
+
+
 def check_stabilizable(a0: np.ndarray, g0: np.ndarray) -> None:
     """PBH test: every eigenvalue λ of A0 with Re λ ≥ 0 has rank [A0 − λI, g0] = n.
 
@@ -153,7 +159,7 @@ def design_gain_table(inputs: DesignInputs) -> GainTable:
             d_k = 1.0 - 1.0 / float(np.linalg.norm(t0[0] @ a0 + a0.T @ t0[0], 2))
         else:
             d_k = float(inputs.d_k)
-        eps_col = 1.0 - d_k * np.exp(-inputs.d_l * t_s[:cycles])
+        eps_col = eps_column(d_k, inputs.d_l, t_s[:cycles])
     else:
         d_k = 0.0
         eps_col = np.ones(cycles)

@@ -4,7 +4,8 @@ reference): the zero-order hold by a Padé-13 matrix exponential with scaling an
 general, :func:`zoh` on the block structure of [A B; 0 0]), the series coefficients
 Cn of the Riccati map by the same truncated power-series recursion, built order by order into
 arrays allocated once per step (:func:`series_index`), the Stein solves with the row's factor,
-and the command. Deterministic; no allocation inside the per-order loops.
+and the command. Deterministic; one m × m temporary per order, no other allocation in the
+per-order loops.
 Tested against the reference path (``tests/test_discrete.py``).
 """
 
@@ -295,15 +296,9 @@ def _acc(out, a, b, alpha):
 
 @njit(cache=True, fastmath=False)
 def _tacc(out, a, b, alpha):
-    """out += alpha · aᵀ @ b (loops, no allocation)."""
-    k, n = a.shape
-    m = b.shape[1]
-    for l in range(k):
-        for i in range(n):
-            ali = alpha * a[l, i]
-            if ali != 0.0:
-                for j in range(m):
-                    out[i, j] += ali * b[l, j]
+    """out += alpha · aᵀ @ b (loops, no allocation; the same sums in the same order as
+    :func:`_acc` on the transposed view)."""
+    _acc(out, a.T, b, alpha)
 
 
 @njit(cache=True, fastmath=False)

@@ -249,6 +249,8 @@ def _auto_text(auto: dict[str, Any]) -> str:
     """One line on the automatic D-term choice: what was chosen, what it predicted, and what
     no D terms predicted."""
     c, none = auto["chosen"], auto["without_d_terms"]
+    if c is None:
+        return auto["rule"]
     chosen = ("none (k = 0)" if c["k"] == 0.0 else f"k = {c['k']:g}, l = {c['l']:.4g}")
     return (f"{chosen} of {auto['candidates']} candidates from {auto['states']} initial "
             f"state(s): predicted |x(tf)| {c['x_final_norm']:.4g}, terminal cost "

@@ -18,7 +18,7 @@ def envelope_for(scenario: Scenario, x0: np.ndarray, box_text: str | None,
     """The envelope: ``--box`` when given, else the scenario's ``envelope`` table, else the
     default box around x0 (:func:`fsw.gains.certificate.envelope_of`)."""
     names = scenario.plant.state_names
-    if box_text:
+    if box_text and box_text.strip(" ,"):
         box: dict[str, Any] | None = parse_box(box_text, names)
     else:
         box = dict(scenario.cfg.envelope) or None

@@ -21,14 +21,15 @@ def key_outcomes(summary: dict[str, Any]) -> dict[str, float]:
 
 
 def trip_counts(summary: dict[str, Any]) -> dict[str, int]:
-    """``guard_trips`` (cycles the guard truncated or held the series) when the summary counts
-    guard codes, and, for a run checked against a convergence certificate,
+    """``guard_trips`` when the summary counts guard codes: the cycles the guard truncated the
+    series, plus the one cycle a ``hold`` guard latched (the cycles after it hold, they do
+    not trip); and, for a run checked against a convergence certificate,
     ``trips_in_certified`` (those at states it certifies: the cycle event
-    ``guard_trip_in_certified_region``)."""
+    ``guard_trip_in_certified_region``). The batched campaign path counts no guard codes."""
     guard = summary.get("guard")
     if not isinstance(guard, dict):
         return {}
-    out = {"guard_trips": int(sum(n for code, n in guard.items() if code != "none"))}
+    out = {"guard_trips": int(guard.get("truncated", 0)) + (1 if guard.get("held") else 0)}
     if summary.get("config", {}).get("certificate"):
         out["trips_in_certified"] = int(summary.get("events", {}).get(
             "guard_trip_in_certified_region", 0))
