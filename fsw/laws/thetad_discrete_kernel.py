@@ -142,13 +142,7 @@ def zoh(a, b, h):
     s = 0
     if norm > _THETA13:
         s = int(np.ceil(np.log2(norm / _THETA13)))
-    scale = h / (2.0 ** s)
-    x1 = np.zeros((n, n + m))                   # top rows of X = [A B; 0 0] h / 2^s
-    for i in range(n):
-        for j in range(n):
-            x1[i, j] = a[i, j] * scale
-        for j in range(m):
-            x1[i, n + j] = b[i, j] * scale
+    x1 = _top_rows(a, b, h / (2.0 ** s))        # top rows of X = [A B; 0 0] h / 2^s
     xa = np.ascontiguousarray(x1[:, :n])
     x2 = mm(xa, x1)                              # top rows of X², X⁴, X⁶
     x4 = mm(np.ascontiguousarray(x2[:, :n]), x2)
@@ -161,15 +155,7 @@ def zoh(a, b, h):
     v = mm(np.ascontiguousarray(x6[:, :n]), inner_v) + c[6] * x6 + c[4] * x4 + c[2] * x2
     for i in range(n):                          # + c0 I (its top rows)
         v[i, i] += c[0]
-    # (V − U)⁻¹ (V + U) = [D⁻¹ (V1 + U1)  D⁻¹ 2 U2; 0 I], D = V1 − U1 (the bottom of V is c0 I)
-    rhs = np.zeros((n, n + m))
-    for i in range(n):
-        for j in range(n):
-            rhs[i, j] = v[i, j] + u[i, j]
-        for j in range(m):
-            rhs[i, n + j] = 2.0 * u[i, n + j]
-    d = np.ascontiguousarray(v[:, :n] - u[:, :n])
-    r = solve_small(d, rhs)
+    r = _pade_quotient(u, v, n, m)
     for _ in range(s):                          # [R1 R2; 0 I]² = [R1² R1 R2 + R2; 0 I]
         r1 = np.ascontiguousarray(r[:, :n])
         sq = mm(r1, r)
@@ -186,12 +172,7 @@ def _zoh_low(a, b, h, c):
     (‖[A B; 0 0] h‖₁ ≤ θ_m): U = X Σ_odd c_j X^(j−1), V = Σ_even c_j X^j on the top rows."""
     n, m = b.shape
     deg = c.shape[0] - 1
-    x1 = np.zeros((n, n + m))
-    for i in range(n):
-        for j in range(n):
-            x1[i, j] = a[i, j] * h
-        for j in range(m):
-            x1[i, n + j] = b[i, j] * h
+    x1 = _top_rows(a, b, h)
     xa = np.ascontiguousarray(x1[:, :n])
     powers = np.zeros((deg // 2 + 1, n, n + m))  # top rows of X^0 (= [I 0]), X², X⁴, …
     for i in range(n):
@@ -206,14 +187,34 @@ def _zoh_low(a, b, h, c):
         if q >= 1:
             pu += c[2 * q + 1] * powers[q]
     u = mm(xa, pu) + c[1] * x1
+    r = _pade_quotient(u, v, n, m)
+    return np.ascontiguousarray(r[:, :n]), np.ascontiguousarray(r[:, n:])
+
+
+@njit(cache=True, fastmath=False)
+def _top_rows(a, b, scale):
+    """The top n rows of X = [A B; 0 0] · scale, (n, n + m)."""
+    n, m = b.shape
+    x1 = np.zeros((n, n + m))
+    for i in range(n):
+        for j in range(n):
+            x1[i, j] = a[i, j] * scale
+        for j in range(m):
+            x1[i, n + j] = b[i, j] * scale
+    return x1
+
+
+@njit(cache=True, fastmath=False)
+def _pade_quotient(u, v, n, m):
+    """Top rows of (V − U)⁻¹ (V + U) from the top rows of U and V: [D⁻¹ (V1 + U1)  D⁻¹ 2 U2],
+    D = V1 − U1 (the bottom rows of V are c0 I, those of U zero)."""
     rhs = np.zeros((n, n + m))
     for i in range(n):
         for j in range(n):
             rhs[i, j] = v[i, j] + u[i, j]
         for j in range(m):
             rhs[i, n + j] = 2.0 * u[i, n + j]
-    r = solve_small(np.ascontiguousarray(v[:, :n] - u[:, :n]), rhs)
-    return np.ascontiguousarray(r[:, :n]), np.ascontiguousarray(r[:, n:])
+    return solve_small(np.ascontiguousarray(v[:, :n] - u[:, :n]), rhs)
 
 
 @njit(cache=True, fastmath=False)
