@@ -202,22 +202,21 @@ class FlightSoftware:
             if not all_finite(step.u):
                 step = hold_step(self._last_u, n_terms)
                 event = EVENT_NONFINITE_COMMAND
-            else:
-                if self.command_limit is not None:
-                    limited = np.clip(step.u, -self.command_limit, self.command_limit)
-                    if not np.array_equal(limited, step.u):
-                        step = step._replace(u=limited)
-                        event = EVENT_COMMAND_LIMITED
+            elif self.command_limit is not None:     # the actuator's saturation, here
+                limited = np.clip(step.u, -self.command_limit, self.command_limit)
+                if not np.array_equal(limited, step.u):
+                    step = step._replace(u=limited)
+                    event = EVENT_COMMAND_LIMITED
         if self.injected_load_ns:
             _busy_wait(self.injected_load_ns)
         step_ns = time.perf_counter_ns() - t_start
         # a guard trip (a truncation, or the cycle a hold latches) at a certified state:
         # telemetry about the step, looked up after its time is taken
-        tripped = step.guard == GUARD_TRUNCATED or (step.guard == GUARD_HELD
-                                                    and self._last_guard != GUARD_HELD)
-        if (self.certificate is not None and tripped and event == EVENT_NONE
-                and self.certificate.certifies(k, x)):
-            event = EVENT_TRIP_IN_CERTIFIED
+        if self.certificate is not None and event == EVENT_NONE:
+            tripped = step.guard == GUARD_TRUNCATED or (step.guard == GUARD_HELD
+                                                        and self._last_guard != GUARD_HELD)
+            if tripped and self.certificate.certifies(k, x):
+                event = EVENT_TRIP_IN_CERTIFIED
         self._last_guard = step.guard
         if self.budget is not None and self.budget.record(self._cycle, step_ns, planned or n_terms,
                                                           n_terms):
