@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterator, Sequence
 
@@ -144,6 +145,7 @@ def envelope_of(names: Sequence[str], x0: np.ndarray, box: dict[str, Any] | None
         points = max(3, guess if guess % 2 else guess - 1)
     if points < 2:
         raise ConfigError(f"--points {points}: expected an integer >= 2")
+    lo, hi = lo + 0.0, hi + 0.0                    # no −0 bounds
     return Envelope(tuple(names), lo, hi, tuple(int(points) if b > a else 1 for a, b in zip(lo, hi)))
 
 
@@ -194,6 +196,7 @@ class Certificate:
             "pairs": int(self.converged.size), "rows": self.rows, "points": self.envelope.size,
             "unusable_rows": int(np.count_nonzero(np.all(np.isnan(self.ratio), axis=1)))
             if self.ratio.size else 0,
+            "nonfinite_pairs": int(np.count_nonzero(np.isinf(self.ratio))),
         }
 
     def certifies(self, k: int, x: np.ndarray) -> bool | None:
@@ -360,9 +363,15 @@ def certify(plant: Plant, table: GainTable, settings: ThetaDSettings, envelope: 
     t_rows = table.arrays["t_ns"][:rows] * 1e-9
     usable = np.asarray(table.arrays["usable"], dtype=bool)
     fixed = plant.reference_context() is None     # A(x), B(x) the same at every row
-    a_x, b_x = (plant.A_batch(xs), plant.B_batch(xs)) if fixed else (None, None)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        a_x, b_x = (plant.A_batch(xs), plant.B_batch(xs)) if fixed else (None, None)
     for k, z in enumerate(predicted_contexts(plant, t_rows)):
-        with plant.held_context(float(t_rows[k]), z):
+        # a state where the model is singular (r = 0 of a two-body plant) gives non-finite
+        # terms: not converged, and counted (``nonfinite_pairs``), not warned about per row
+        with plant.held_context(float(t_rows[k]), z), np.errstate(all="ignore"), \
+                warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
             _, _, sizes = law.evaluate(k, xs, a_x, b_x)
         ok, worst = _ratio_test(sizes)
         # an unusable row runs T0 alone: no series, so no guard trip to certify against

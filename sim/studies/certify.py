@@ -108,6 +108,12 @@ def format_certificate(summary: dict[str, Any]) -> str:
         lines.append(f"  along {name} (others at x0): " + (
             f"converges at every row on {where}" if runs else "diverges somewhere at every "
             "grid value"))
+    if summary.get("nonfinite_pairs"):
+        lines.append(f"  {summary['nonfinite_pairs']} pairs not finite (the model is singular "
+                     f"somewhere in the box: narrow it with --box or the 'envelope' key)")
+    if summary.get("unusable_rows"):
+        lines.append(f"  {summary['unusable_rows']} unusable rows (T0 alone there: counted as "
+                     f"converged)")
     state = summary["x0"]["certified_at_row0"]
     lines.append("x0: " + {True: "certified at row 0", False: "NOT certified at row 0: the guard "
                            "may truncate the series from the first cycle",
