@@ -84,7 +84,8 @@ def main() -> None:
 
         def kernel_only(i: int, x: np.ndarray) -> None:
             a_x, b_x = pre[i]
-            kern._kernel(int(ks[i]), x, x, a_x, b_x, t0_all, lyap, cyc, mats, 1.0, kern._theta_pow,
+            k = int(ks[i])
+            kern._kernel(k, x, x, a_x, b_x, t0_all[k], lyap, cyc, mats, 1.0, kern._theta_pow,
                          args.terms, 0, kern._terms, kern._out, kern._work, kern._cwork)
 
         med, p99 = _stats(_time(kernel_only, range(args.steps), xs))
