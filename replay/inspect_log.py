@@ -52,7 +52,8 @@ def inspect_log(log: RunLog) -> dict[str, Any]:
                          for m in log.messages.get("/fsw/events", []) if m["kind"] == "fault"],
         "gain_table": {"hash": run.get("gain_table_hash"),
                        "grid": json.loads(run["gain_table_grid"]) if "gain_table_grid" in run
-                       else None},
+                       else None,
+                       **_d_terms_of(run)},
         "config": config,
     }
     vehicle_outcomes = {m["vehicle"]: m.get("summary", {})
@@ -88,6 +89,11 @@ def format_inspect(summary: dict[str, Any]) -> str:
     for topic, info in summary["channels"].items():
         lines.append(f"  {topic:<14} {info['schema']:<25} {info['messages']:>7} "
                      f"message{'' if info['messages'] == 1 else 's'}")
+    auto = summary["gain_table"].get("d_terms_auto")
+    if auto is not None:
+        from fsw.gains.d_terms_auto import describe
+
+        lines.append(f"D terms    auto: {describe(auto)}")
     t = summary["timing"]
     if t["median_us"] is not None:
         lines.append(f"step time  median {t['median_us']:.1f} us, p99 {t['p99_us']:.1f} us, "
@@ -105,6 +111,16 @@ def format_inspect(summary: dict[str, Any]) -> str:
     if summary["log"]["error"]:
         lines.append(f"stopped at: {summary['log']['error']}")
     return "\n".join(lines)
+
+
+def _d_terms_of(run: dict[str, Any]) -> dict[str, Any]:
+    """The automatic D-term choice recorded in the logged table's metadata
+    (``{"d_terms_auto": …}``), or nothing."""
+    try:
+        meta = json.loads(run.get("gain_table_meta", "{}"))
+    except ValueError:
+        return {}
+    return {"d_terms_auto": meta["d_terms_auto"]} if "d_terms_auto" in meta else {}
 
 
 def _grid(table: dict[str, Any]) -> str:

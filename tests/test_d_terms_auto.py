@@ -120,3 +120,14 @@ def test_automatic_d_terms_refuse_what_they_cannot_predict():
             design_for(load_scenario("benchmark2d", {"tf": 0.05, "d_terms": "auto", **over}))
     with pytest.raises(ConfigError, match="one vehicle's θ-D"):
         design_for(load_scenario("consensus", {"d_terms": "auto"}))
+
+
+def test_inspect_shows_the_automatic_choice_from_the_log(capsys, tmp_path):
+    from sim.app.main import main
+
+    assert main(["run", "benchmark2d", "--set", "x0=[10,10]", "--set", "tf=0.05", "--set",
+                 "d_terms=\"auto\"", "--out-dir", str(tmp_path)]) == 0
+    capsys.readouterr()
+    assert main(["inspect", str(tmp_path / "run.mcap")]) == 0
+    line = [l for l in capsys.readouterr().out.splitlines() if l.startswith("D terms")]
+    assert len(line) == 1 and "candidates" in line[0]

@@ -205,3 +205,17 @@ def with_d_terms(table: GainTable, k: float, l: float, report: dict[str, Any]) -
     meta = {**table.meta, "d_terms": k != 0.0, "d_k": float(k), "d_l": float(l),
             "d_terms_auto": report}
     return replace(table, meta=meta, arrays=arrays, content_hash="")
+
+
+def describe(report: dict[str, Any]) -> str:
+    """One line on an automatic D-term choice (a table's ``d_terms_auto``): what was chosen,
+    what it predicted, and what no D terms predicted (``thetad run`` and ``thetad inspect``)."""
+    c, none = report.get("chosen"), report.get("without_d_terms")
+    if c is None or none is None:
+        return str(report.get("rule", ""))
+    chosen = "none (k = 0)" if c["k"] == 0.0 else f"k = {c['k']:g}, l = {c['l']:.4g}"
+    return (f"{chosen} of {report['candidates']} candidates from {report['states']} initial "
+            f"state(s): predicted |x(tf)| {c['x_final_norm']:.4g}, terminal cost "
+            f"{c['terminal_cost']:.4g}, peak command {c['peak_command']:.4g} (no D terms: "
+            f"{none['x_final_norm']:.4g}, {none['terminal_cost']:.4g}, "
+            f"{none['peak_command']:.4g}); rule: {report['rule']}")

@@ -222,7 +222,9 @@ def format_text(summary: dict[str, Any]) -> str:
     ]
     auto = summary["gain_table"].get("d_terms_auto")
     if auto is not None:
-        rows.append(("D terms (auto)", _auto_text(auto)))
+        from fsw.gains.d_terms_auto import describe
+
+        rows.append(("D terms (auto)", describe(auto)))
     outcome_row = outcome_of(summary).text_row(summary)
     if outcome_row is not None:
         rows.insert(4, outcome_row)
@@ -243,20 +245,6 @@ def _d_terms_keys(meta: dict[str, Any]) -> dict[str, Any]:
     if "d_terms_auto" in meta:
         out["d_terms_auto"] = meta["d_terms_auto"]
     return out
-
-
-def _auto_text(auto: dict[str, Any]) -> str:
-    """One line on the automatic D-term choice: what was chosen, what it predicted, and what
-    no D terms predicted."""
-    c, none = auto["chosen"], auto["without_d_terms"]
-    if c is None:
-        return auto["rule"]
-    chosen = ("none (k = 0)" if c["k"] == 0.0 else f"k = {c['k']:g}, l = {c['l']:.4g}")
-    return (f"{chosen} of {auto['candidates']} candidates from {auto['states']} initial "
-            f"state(s): predicted |x(tf)| {c['x_final_norm']:.4g}, terminal cost "
-            f"{c['terminal_cost']:.4g}, peak command {c['peak_command']:.4g} (no D terms: "
-            f"{none['x_final_norm']:.4g}, {none['terminal_cost']:.4g}, "
-            f"{none['peak_command']:.4g}); rule: {auto['rule']}")
 
 
 def summarize_consensus(result: "ConsensusResult") -> dict[str, Any]:
