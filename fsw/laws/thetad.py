@@ -128,6 +128,7 @@ class ThetaDLaw:
         self._g0r = self._g0 @ self._r_inv
         self._g0_weight = self._g0r @ self._g0.T
         self._theta_pow = settings.theta ** np.arange(self.n_terms, dtype=float)
+        self._hold_gain = settings.unusable == "hold_gain"
         self._guard_mode = 0 if settings.guard == "off" else (
             2 if settings.guard_measure == "control" else 1)
         self._held: np.ndarray | None = None
@@ -146,12 +147,14 @@ class ThetaDLaw:
                 raise ConfigError(f"key 'kernel': {exc}") from exc
             self._terms, self._out, self._work, self._cwork = thetad_kernel.make_buffers(
                 n, self.n_terms, m)
-            self._contrib = self._out[:, :m]
-            self._norms = self._out[:, m]
+            self._contrib = self._out[:self.n_terms, :m]
+            self._norms = self._out[:self.n_terms, m]
+            self._u_sum = self._out[self.n_terms, :m]      # the kernel's Σ of the used shares
             self._series = self._series_numba
             self._t0_from_row = thetad_kernel.t0_from_row
         else:
             self._series = self._series_numpy
+            self._u_sum = None
         self._t0_here = np.zeros((n, n))                # T0 between rows (time-to-go "exact")
         self._t0_work = np.zeros((6, n, n))
         self._q = np.ascontiguousarray(tab["q"])
@@ -186,7 +189,7 @@ class ThetaDLaw:
         y = x if feedback is None else feedback
         if self._held is not None:                   # "hold" guard latched earlier
             return self._apply_gain(self._held, b, y, GUARD_HELD)
-        hold_gain = self.settings.unusable == "hold_gain"
+        hold_gain = self._hold_gain
         if hold_gain and self._last_good is not None and not self._tab["usable"][k]:
             return self._apply_gain(self._last_good, b, y, GUARD_UNUSABLE_HELD)
         n_req = self.n_terms if max_terms is None else max(1, min(self.n_terms, max_terms))
@@ -197,9 +200,12 @@ class ThetaDLaw:
         elif hold_gain and guard == GUARD_NONE and used == self.n_terms:
             self._last_good = self._total_gain(used)
         contributions = self._contrib.copy()
-        u = contributions[0].copy()
-        for i in range(1, used):
-            u += contributions[i]
+        if self._u_sum is not None:                  # summed by the kernel, in the same order
+            u = self._u_sum.copy()
+        else:
+            u = contributions[0].copy()
+            for i in range(1, used):
+                u += contributions[i]
         return StepResult(u, contributions, used, self._norms.copy(), guard)
 
     def t0_at(self, k: int, s_ns: int | None) -> np.ndarray:

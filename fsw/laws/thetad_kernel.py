@@ -132,9 +132,10 @@ def pack_table(tab: dict, m: int, lyap: np.ndarray | None = None
 
 
 def make_buffers(n: int, n_terms: int, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Caller-owned buffers: terms (n_terms, n, n), out (n_terms, m+1) = [contributions | norms],
+    """Caller-owned buffers: terms (n_terms, n, n), out (n_terms + 1, m + 1) = [contributions |
+    norms] per term and, in the last row, the command u (the used shares summed in order),
     real work (8, n, n), complex work (2, n, n)."""
-    return (np.zeros((n_terms, n, n)), np.zeros((n_terms, m + 1)), np.zeros((8, n, n)),
+    return (np.zeros((n_terms, n, n)), np.zeros((n_terms + 1, m + 1)), np.zeros((8, n, n)),
             np.zeros((2, n, n), dtype=complex))
 
 
@@ -241,6 +242,12 @@ def thetad_series(k, x, y, a_x, b_x, t0, lyap, cyc, mats, theta, theta_pow, n_re
             code = GUARD_CODE_TRUNCATED
             break
         used = t + 1
+    last = out.shape[0] - 1                      # u = Σ of the used shares, in order
+    for j in range(mdim):
+        acc = out[0, j]
+        for t in range(1, used):
+            acc += out[t, j]
+        out[last, j] = acc
     return used, code
 
 
