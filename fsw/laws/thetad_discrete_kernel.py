@@ -32,32 +32,16 @@ _THETA_LOW = np.array([1.495585217958292e-2, 2.539398330063230e-1, 9.50417899616
 
 @njit(cache=True, fastmath=False)
 def mm(a, b):
-    """a @ b by loops (small matrices: no BLAS call per product)."""
-    n, k = a.shape
-    m = b.shape[1]
-    out = np.zeros((n, m))
-    for i in range(n):
-        for l in range(k):
-            ail = a[i, l]
-            if ail != 0.0:
-                for j in range(m):
-                    out[i, j] += ail * b[l, j]
+    """a @ b by loops (small matrices: no BLAS call per product; :func:`_acc` into zeros)."""
+    out = np.zeros((a.shape[0], b.shape[1]))
+    _acc(out, a, b, 1.0)
     return out
 
 
 @njit(cache=True, fastmath=False)
 def tmm(a, b):
-    """aᵀ @ b by loops."""
-    k, n = a.shape
-    m = b.shape[1]
-    out = np.zeros((n, m))
-    for l in range(k):
-        for i in range(n):
-            ali = a[l, i]
-            if ali != 0.0:
-                for j in range(m):
-                    out[i, j] += ali * b[l, j]
-    return out
+    """aᵀ @ b by loops (:func:`mm` on the transposed view: the same sums in the same order)."""
+    return mm(a.T, b)
 
 
 @njit(cache=True, fastmath=False)
