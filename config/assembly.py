@@ -44,7 +44,8 @@ def settings_of(scenario: Scenario) -> ThetaDSettings:
     return ThetaDSettings(n_terms=scenario.cfg.n_terms, theta=float(scenario.cfg.theta),
                           guard=scenario.cfg.guard, kernel=scenario.cfg.kernel,
                           guard_measure=scenario.cfg.guard_measure, unusable=scenario.cfg.unusable,
-                          time_to_go=scenario.cfg.time_to_go)
+                          time_to_go=scenario.cfg.time_to_go,
+                          discrete_freeze=scenario.cfg.discrete_freeze)
 
 
 def design_inputs_of(scenario: Scenario, x0: np.ndarray) -> DesignInputs:

@@ -26,6 +26,7 @@ from fsw.budget import OVERRUN_POLICIES
 from fsw.errors import ConfigError
 from fsw.gains.design import ILL_CONDITIONED_POLICIES
 from fsw.laws.factory import CONTROLLERS
+from fsw.laws.sample_point import FREEZE_POINTS
 from fsw.laws.thetad import (GUARD_MEASURES, GUARD_POLICIES, KERNELS, TIME_TO_GO,
                               UNUSABLE_POLICIES)
 from fsw.plant import Plant, validate_plant_class
@@ -123,6 +124,7 @@ class ScenarioConfig:
     time_to_go: str = _key(_choice(TIME_TO_GO), default="exact", legacy="row")
     discrete: bool = _key(lambda v: isinstance(v, bool), "true or false (true: both laws designed "
                           "for the plant sampled at the flight rate)", False)
+    discrete_freeze: str = _key(_choice(FREEZE_POINTS), default="midpoint", legacy="start")
     truth_kernel: str = _key(_choice(("numba", "numpy")), default="numba", legacy="numpy")
     model_kernel: str = _key(_choice(("numba", "numpy")), default="numba", legacy="numpy")
     d_terms: bool | str = _key(lambda v: isinstance(v, bool) or v == "auto",

@@ -163,6 +163,53 @@ def test_the_2d_benchmark_at_1khz_costs_what_the_continuous_law_costs(capsys, tm
         assert disc["paths"]["law"] == "numba"
 
 
+def test_at_20_hz_the_discrete_theta_d_beats_the_held_continuous_law(capsys, tmp_path):
+    """The issue's 20 Hz figures: the discrete θ-D within 2 % of the discrete FSDRE and below the
+    continuous law held over 50 ms; frozen at the sample's start it was 0.22 % above."""
+    out = ["--no-log", "--out-dir", str(tmp_path), "--set", "dt=0.05"]
+    cost = {(law, form): _run(capsys, "benchmark2d", "--controller", law, *out, "--set",
+                              f"discrete={form}")["cost"]
+            for law in ("thetad", "fsdre") for form in ("true", "false")}
+    start = _run(capsys, "benchmark2d", *out, "--set", "discrete=true",
+                 "--set", 'discrete_freeze="start"')["cost"]
+    assert abs(cost["thetad", "true"] - cost["fsdre", "true"]) <= 0.02 * cost["fsdre", "true"]
+    assert cost["thetad", "true"] < cost["thetad", "false"] < start, (cost, start)
+
+
+def test_freezing_at_the_predicted_midpoint_makes_the_sampled_model_second_order():
+    """One sample of the 2-D benchmark with u held: the ZOH of A, B frozen at the start misses
+    the exact flow by O(h²), frozen at the predicted midpoint by O(h³)."""
+    from fsw.laws.sample_point import SamplePoint
+    from fsw.plants.benchmark2d import Benchmark2D
+
+    plant = Benchmark2D()
+    x, u = np.array([1.0, -1.0]), np.array([-0.4, 0.3])
+    errors = {"start": [], "midpoint": []}
+    for h in (0.04, 0.02, 0.01):
+        truth = solve_ivp(lambda t, y: plant.f(y) + plant.B(y) @ u, (0.0, h), x,
+                          rtol=1e-13, atol=1e-15).y[:, -1]
+        for how in errors:
+            point = SamplePoint(plant, h, how)
+            point.commanded(u)
+            at = point.state(x)
+            f = np.zeros((4, 4))
+            f[:2, :2], f[:2, 2:] = plant.A(at), plant.B(at)
+            e = sla.expm(f * h)
+            errors[how].append(np.linalg.norm(e[:2, :2] @ x + e[:2, 2:] @ u - truth))
+    for how, order in (("start", 2), ("midpoint", 3)):
+        ratios = np.array(errors[how][:-1]) / np.array(errors[how][1:])
+        assert np.all(np.abs(np.log2(ratios) - order) < 0.25), (how, ratios)
+    assert errors["midpoint"][-1] < 0.05 * errors["start"][-1]
+
+
+def test_a_bad_freeze_point_is_named():
+    from config.scenario import load_scenario
+    from fsw.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="discrete_freeze.*'end'"):
+        load_scenario("benchmark2d", {"discrete": True, "discrete_freeze": "end"})
+
+
 def test_a_discrete_log_verifies_bit_for_bit(capsys, tmp_path):
     from sim.app.main import main
 

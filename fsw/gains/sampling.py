@@ -29,6 +29,13 @@ def zoh(a: np.ndarray, b: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]
     return e[:n, :n], e[:n, n:]
 
 
+def held_state(a: np.ndarray, b: np.ndarray, x: np.ndarray, u: np.ndarray, h: float
+               ) -> np.ndarray:
+    """Φ x + Γ u: the state of ẋ = A x + B u after h from x with u held (:func:`zoh`)."""
+    phi, gamma = zoh(a, b, h)
+    return phi @ x + gamma @ u
+
+
 def sampled_cost(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray,
                  h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(Q_d, M_d, R_d): the continuous running cost integrated over one held sample (module

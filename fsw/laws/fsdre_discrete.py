@@ -1,6 +1,7 @@
 """The discrete finite-horizon SDRE baseline over a ``form = "discrete"`` gain table.
 
-At every cycle k it freezes A = A(x), B = B(x), samples plant and cost exactly over the step h
+At every cycle k it freezes A = A(x̄), B = B(x̄) (x̄ where the sample is linearized,
+:mod:`fsw.laws.sample_point`: by default half a sample ahead of the measured x), samples plant and cost exactly over the step h
 (zero-order hold, :mod:`fsw.gains.sampling`: Φ, Γ, Q_d, M_d, R_d) and solves the frozen
 finite-horizon discrete Riccati problem with N − k − 1 steps left after this one in closed form
 (:func:`fsw.gains.discrete_riccati.frozen_discrete_riccati`): P = P_{k+1} of the frozen problem,
@@ -16,6 +17,7 @@ from fsw.gains.discrete_riccati import frozen_discrete_riccati, riccati_step
 from fsw.gains.sampling import sample
 from fsw.gains.table import GainTable
 from fsw.laws.base import GUARD_NONE, GUARD_SOLVE_FAILED, StepResult
+from fsw.laws.sample_point import SamplePoint
 from fsw.plant import Plant
 
 
@@ -33,9 +35,11 @@ class DiscreteFsdreLaw:
         self._r = np.linalg.inv(table.arrays["r_inv"])
         self._s_f = table.arrays["s_f"]
         self._last_u = np.zeros(plant.m)
+        self._point = SamplePoint(plant, self._h, getattr(settings, "discrete_freeze", "midpoint"))
 
     def reset(self) -> None:
         self._last_u = np.zeros(self.plant.m)
+        self._point.reset()
 
     def step(self, k: int, x: np.ndarray, max_terms: int | None = None,
              feedback: np.ndarray | None = None, s_ns: int | None = None) -> StepResult:
@@ -46,7 +50,8 @@ class DiscreteFsdreLaw:
         continuous in s instead of jumping from row to row."""
         norms = np.zeros(1)
         try:
-            a, b = self.plant.A(x), self.plant.B(x)
+            x_bar = self._point.state(x)
+            a, b = self.plant.A(x_bar), self.plant.B(x_bar)
             dt, tf = self.table.dt_ns, self.table.tf_ns
             at_ns = k * dt if s_ns is None else int(s_ns)
             this_ns = dt if s_ns is None else min(dt, max(tf - at_ns, 1))   # short at the end
@@ -68,4 +73,5 @@ class DiscreteFsdreLaw:
             return StepResult(u, u[None, :].copy(), 0, norms, GUARD_SOLVE_FAILED)
         norms[0] = np.linalg.norm(p)
         self._last_u = u
+        self._point.commanded(u)
         return StepResult(u.copy(), u[None, :].copy(), 1, norms, GUARD_NONE)

@@ -34,6 +34,7 @@ from fsw.gains.table import GainTable
 from fsw.laws.base import (GUARD_HELD, GUARD_NONE, GUARD_TRUNCATED, GUARD_UNUSABLE,
                            GUARD_UNUSABLE_HELD,
                            StepResult)
+from fsw.laws.sample_point import FREEZE_POINTS
 from fsw.plant import Plant
 
 GUARD_POLICIES = ("truncate", "hold", "off")
@@ -70,6 +71,10 @@ class ThetaDSettings:
         "exact" (default): the law's time-to-go is the frame's exact remaining horizon (θ-D: T0
         at that point of the Riccati solution, FSDRE: τ = tf − s); "row": the nearest gain row's.
         Either way the series terms use the nearest row's Lyapunov factor.
+    discrete_freeze : str
+        Discrete tables only: where A(x), B(x) are frozen over a sample, "midpoint" (default:
+        the state predicted half a sample ahead) or "start" (the sample's first state); see
+        :mod:`fsw.laws.sample_point`.
     """
 
     n_terms: int = 3
@@ -79,6 +84,7 @@ class ThetaDSettings:
     guard_measure: str = "matrix"
     unusable: str = "t0_only"
     time_to_go: str = "exact"
+    discrete_freeze: str = "midpoint"
 
     def validate(self, table_terms: int) -> None:
         """Raise :class:`ConfigError` naming the bad setting."""
@@ -100,6 +106,9 @@ class ThetaDSettings:
         if self.time_to_go not in TIME_TO_GO:
             raise ConfigError(f"key 'time_to_go': {self.time_to_go!r}, expected one of "
                               f"{list(TIME_TO_GO)}")
+        if self.discrete_freeze not in FREEZE_POINTS:
+            raise ConfigError(f"key 'discrete_freeze': {self.discrete_freeze!r}, expected one of "
+                              f"{list(FREEZE_POINTS)}")
         if self.guard not in GUARD_POLICIES:
             raise ConfigError(f"key 'guard': {self.guard!r}, expected one of {list(GUARD_POLICIES)}")
 

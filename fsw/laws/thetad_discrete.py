@@ -4,7 +4,9 @@
 The table holds, per cycle k, P0_k of the finite-horizon discrete Riccati recursion on the split
 sampled over the interval (plant and cost: Φ0_k, Γ0_k, Q_d, M_d, R_d; constant for a constant
 split, time-varying along a plant's reference model, :mod:`fsw.gains.sampled_model`), and the
-factorized Stein operator S_k(P) = P − Φclᵀ P Φcl, Φcl = Φ0_k − Γ0_k K0_k. Online, at state x:
+factorized Stein operator S_k(P) = P − Φclᵀ P Φcl, Φcl = Φ0_k − Γ0_k K0_k. Online, at the state x
+where the sample is linearized (:mod:`fsw.laws.sample_point`: by default predicted half a
+sample ahead of the measured one, which the command's y stays):
 
     Φ(x), Γ(x) = ZOH of (A(x), B(x)) over h   (with a reference model: Φ0_k plus the frozen
                  ZOH at x less the frozen ZOH at the reference, the same for Γ),
@@ -42,6 +44,7 @@ from fsw.gains.sampling import sample
 from fsw.gains.table import GainTable
 from fsw.laws.base import (GUARD_HELD, GUARD_NONE, GUARD_TRUNCATED, GUARD_UNUSABLE,
                            GUARD_UNUSABLE_HELD, StepResult)
+from fsw.laws.sample_point import SamplePoint
 from fsw.laws.thetad import GUARD_OF_CODE, ThetaDSettings
 from fsw.plant import Plant
 
@@ -123,7 +126,9 @@ class DiscreteThetaDLaw:
         self._held: np.ndarray | None = None
         self._last_good: np.ndarray | None = None
         if settings.kernel == "numba":
-            from fsw.laws.thetad_discrete_kernel import discrete_step, pack_rows
+            from fsw.laws.thetad_discrete_kernel import discrete_step, held_state, pack_rows
+
+            self._point = SamplePoint(plant, self._h, settings.discrete_freeze, held_state)
 
             self._kernel = discrete_step
             self._series = self._series_numba
@@ -134,6 +139,7 @@ class DiscreteThetaDLaw:
             self._contrib = np.zeros((self.n_terms, plant.m))
             self._norms = np.zeros(self.n_terms)
         else:
+            self._point = SamplePoint(plant, self._h, settings.discrete_freeze)
             self._series = self._series_numpy
             self._sample_split = sample
         self._r = np.linalg.inv(tab["r_inv"])
@@ -141,6 +147,7 @@ class DiscreteThetaDLaw:
     def reset(self) -> None:
         self._held = None
         self._last_good = None
+        self._point.reset()
 
     def frozen_zoh(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The plant's SDC matrices at x, frozen and sampled with a zero-order hold over h."""
@@ -172,8 +179,17 @@ class DiscreteThetaDLaw:
     def step(self, k: int, x: np.ndarray, max_terms: int | None = None,
              feedback: np.ndarray | None = None, s_ns: int | None = None) -> StepResult:
         """Discrete θ-D command at cycle ``k`` and state ``x`` (``s_ns`` is not used: the
-        discrete law acts once per sample, at the row)."""
-        y = x if feedback is None else feedback
+        discrete law acts once per sample, at the row). A and B are frozen at
+        :class:`SamplePoint`'s state for this sample; the gain multiplies ``feedback``
+        (default ``x``)."""
+        result = self._step(k, self._point.state(x), x if feedback is None else feedback,
+                            max_terms, s_ns)
+        self._point.commanded(result.u)
+        return result
+
+    def _step(self, k: int, x: np.ndarray, y: np.ndarray, max_terms: int | None,
+              s_ns: int | None) -> StepResult:
+        """The step with A and B frozen at ``x``, the gain applied to ``y``."""
         hold_gain = self.settings.unusable == "hold_gain"
         if self._held is not None:
             return self._applied(k, self._held, x, y, GUARD_HELD)

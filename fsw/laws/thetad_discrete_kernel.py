@@ -437,6 +437,24 @@ def discrete_series(a_x, b_x, a_ref, b_ref, reference, h, p_next, phi0, gam0, q_
     return used, code, partial
 
 
+@njit(cache=True, fastmath=False)
+def held_state(a, b, x, u, h):
+    """Φ x + Γ u, (Φ, Γ) = :func:`zoh` of (A, B) over h: the frozen model's state after h with u
+    held (:mod:`fsw.laws.sample_point`'s prediction; the readable one is
+    :func:`fsw.gains.sampling.held_state`)."""
+    phi, gamma = zoh(a, b, h)
+    n, m = b.shape
+    out = np.zeros(n)
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += phi[i, j] * x[j]
+        for j in range(m):
+            acc += gamma[i, j] * u[j]
+        out[i] = acc
+    return out
+
+
 def pack_rows(tab) -> tuple[np.ndarray, np.ndarray]:
     """The per-row matrices of a discrete table in two stacks, so that a step passes two
     arrays and a row index instead of ten row slices (each argument of a compiled call costs
