@@ -158,6 +158,15 @@ def default_out_dir(scenario: Scenario, name: str | None = None, suffix: str = "
                            f"{config_id(config_json(scenario))[:8]}{suffix}")
 
 
+def sdc_path(scenario: Scenario) -> str:
+    """Where the law evaluates the plant's A(x), B(x): "compiled", inside its compiled step
+    (the discrete θ-D over a plant with :meth:`fsw.plant.Plant.native_sdc`, on the compiled
+    model), or "python", calls of the plant's methods around the step."""
+    cfg = scenario.cfg
+    native = cfg.kernel == "numba" and scenario.plant.native_sdc() is not None
+    return "compiled" if native and cfg.discrete and cfg.controller == "thetad" else "python"
+
+
 def run_metadata(scenario: Scenario, table: GainTable) -> dict[str, dict[str, str]]:
     """MCAP metadata records of a run: configuration, gain table, versions, seeds, command line."""
     import json
@@ -180,7 +189,8 @@ def run_metadata(scenario: Scenario, table: GainTable) -> dict[str, dict[str, st
                 "gain_table_grid": json.dumps(table.grid, sort_keys=True),   # in its own unit
                 "package_version": fsw.__version__, "source_revision": revision or "unknown",
                 "command_line": " ".join(sys.argv),
-                "sensor_seed": str(scenario.cfg.sensor.get("seed", 0))},
+                "sensor_seed": str(scenario.cfg.sensor.get("seed", 0)),
+                "model_path": scenario.plant.model_kernel, "sdc_path": sdc_path(scenario)},
     }
 
 

@@ -18,12 +18,15 @@ from __future__ import annotations
 import warnings
 
 from contextlib import nullcontext
-from typing import Any, ClassVar, Mapping
+from typing import TYPE_CHECKING, Any, ClassVar, Mapping
 
 import numpy as np
 
 from fsw.errors import ConfigError
 from fsw.interfaces import SensorFrame
+
+if TYPE_CHECKING:                       # numba is imported only by a plant that has them
+    from fsw.native_sdc import NativeSdc
 
 
 class Plant:
@@ -114,6 +117,12 @@ class Plant:
 
     def A0(self) -> np.ndarray | None:
         """Declared constant part of A(x), or None to use A(x_initial) (Algorithm 1)."""
+        return None
+
+    def native_sdc(self) -> NativeSdc | None:
+        """A(x) and B(x) as compiled functions a compiled law step calls itself
+        (:mod:`fsw.native_sdc`), or None (default): the law then calls :meth:`A` and :meth:`B`.
+        Only when ``model_kernel`` is "numba"; the compiled entries equal A and B to rounding."""
         return None
 
     # --- batched evaluation (K states at once; override with vectorized code for speed) ----

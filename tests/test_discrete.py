@@ -287,6 +287,65 @@ def test_the_compiled_step_is_the_readable_one(scenario, overrides):
         assert np.allclose(fast.term_norms, slow.term_norms, rtol=1e-9)
 
 
+@pytest.mark.parametrize("scenario, overrides", [
+    ("benchmark2d", {"discrete": True, "dt": 0.05}),
+    ("benchmark2d", {"discrete": True, "dt": 0.05, "discrete_freeze": "start"}),
+    ("j2formation", {"discrete": True, "dt": 100.0, "horizon": "0.2T"}),   # reference model
+])
+def test_the_one_call_native_step_is_the_callback_step_to_the_bit(scenario, overrides):
+    """With the plant's compiled A and B (fsw.native_sdc) the sample point, A, B and the
+    series run in one compiled call; the commands equal the path that calls plant.A and
+    plant.B from Python, bit for bit, cycle after cycle (the prediction holds each law's own
+    last command)."""
+    from config.assembly import settings_of
+    from config.scenario import load_scenario
+    from sim.engine.run import design_for, initial_state
+
+    sc = load_scenario(scenario, overrides)
+    table = design_for(sc)
+    x0 = initial_state(sc)
+    assert sc.plant.native_sdc() is not None
+    native = DiscreteThetaDLaw(sc.plant, table, settings_of(sc))
+    original = type(sc.plant).native_sdc
+    type(sc.plant).native_sdc = lambda self: None
+    try:
+        callback = DiscreteThetaDLaw(sc.plant, table, settings_of(sc))
+    finally:
+        type(sc.plant).native_sdc = original
+    assert native._series == native._series_native
+    assert callback._series == callback._series_numba
+    rng = np.random.default_rng(3)
+    for k in range(0, table.cycles, max(1, table.cycles // 7)):
+        x = x0 * (1.0 + 0.05 * rng.normal(size=x0.shape))
+        a, b = native.step(k, x), callback.step(k, x)
+        assert np.array_equal(a.u, b.u) and np.array_equal(a.contributions, b.contributions)
+        assert np.array_equal(a.term_norms, b.term_norms) and a.guard == b.guard
+
+
+def test_the_compiled_sdc_entries_are_the_plants_a_and_b():
+    from fsw.native_sdc import call_sdc
+    from fsw.plants.benchmark2d import Benchmark2D
+    from fsw.plants.j2_formation import J2Tracking
+    from numba import njit
+
+    @njit
+    def evaluate(address, x, ctx, out):
+        call_sdc(address, x, ctx, out)
+
+    rng = np.random.default_rng(1)
+    for plant in (Benchmark2D(), J2Tracking(), J2Tracking(rank_one=1.0)):
+        plant.select_model_kernel("numba")
+        sdc = plant.native_sdc()
+        for _ in range(3):
+            x = rng.normal(size=plant.n) * (1.0 if plant.n == 2 else 0.1)
+            a, b = np.empty((plant.n, plant.n)), np.empty((plant.n, plant.m))
+            evaluate(sdc.addresses[0], x, sdc.ctx, a)
+            evaluate(sdc.addresses[1], x, sdc.ctx, b)
+            assert np.array_equal(a, plant.A(x)) and np.array_equal(b, plant.B(x))
+        plant.select_model_kernel("numpy")
+        assert plant.native_sdc() is None
+
+
 def test_j2_at_100_s_updates_tracks_to_millimetres_with_the_sampled_reference_model(capsys,
                                                                                    tmp_path):
     """The J2 table samples the model linearized on the PCO along the predicted chief (a

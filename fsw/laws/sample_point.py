@@ -52,6 +52,17 @@ class SamplePoint:
         self._predict = predict       # the readable scipy one, or its compiled twin
         self._u_prev = np.zeros(plant.m)
 
+    @property
+    def half_step(self) -> float:
+        """The prediction's length: h/2, or 0 when frozen at the start (a compiled step's
+        argument)."""
+        return 0.0 if self.how == "start" else self._half
+
+    @property
+    def u_prev(self) -> np.ndarray:
+        """The command the prediction holds (m,)."""
+        return self._u_prev
+
     def reset(self) -> None:
         """Forget the previous command (the first sample predicts with u = 0)."""
         self._u_prev = np.zeros(self.plant.m)

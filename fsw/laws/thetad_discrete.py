@@ -126,12 +126,18 @@ class DiscreteThetaDLaw:
         self._held: np.ndarray | None = None
         self._last_good: np.ndarray | None = None
         if settings.kernel == "numba":
-            from fsw.laws.thetad_discrete_kernel import discrete_step, held_state, pack_rows
+            from fsw.laws.thetad_discrete_kernel import (discrete_step, discrete_step_native,
+                                                         held_state, pack_rows)
 
             self._point = SamplePoint(plant, self._h, settings.discrete_freeze, held_state)
-
-            self._kernel = discrete_step
-            self._series = self._series_numba
+            self._native = plant.native_sdc()
+            if self._native is not None:
+                self._sdc = self._native.addresses            # state to command in one compiled call
+                self._kernel = discrete_step_native
+                self._series = self._series_native
+            else:                                   # A(x), B(x) called from here
+                self._kernel = discrete_step
+                self._series = self._series_numba
             self._sample_split = _compiled_sample
             self._real_rows, self._cplx_rows = pack_rows(tab)
             self._params = np.array([self._h, self._theta])
@@ -140,6 +146,7 @@ class DiscreteThetaDLaw:
             self._norms = np.zeros(self.n_terms)
         else:
             self._point = SamplePoint(plant, self._h, settings.discrete_freeze)
+            self._native = None
             self._series = self._series_numpy
             self._sample_split = sample
         self._r = np.linalg.inv(tab["r_inv"])
@@ -182,14 +189,14 @@ class DiscreteThetaDLaw:
         discrete law acts once per sample, at the row). A and B are frozen at
         :class:`SamplePoint`'s state for this sample; the gain multiplies ``feedback``
         (default ``x``)."""
-        result = self._step(k, self._point.state(x), x if feedback is None else feedback,
-                            max_terms, s_ns)
+        result = self._step(k, x, x if feedback is None else feedback, max_terms, s_ns)
         self._point.commanded(result.u)
         return result
 
     def _step(self, k: int, x: np.ndarray, y: np.ndarray, max_terms: int | None,
               s_ns: int | None) -> StepResult:
-        """The step with A and B frozen at ``x``, the gain applied to ``y``."""
+        """The step at state ``x`` (A and B frozen at its sample point), the gain applied to
+        ``y``."""
         hold_gain = self.settings.unusable == "hold_gain"
         if self._held is not None:
             return self._applied(k, self._held, x, y, GUARD_HELD)
@@ -230,11 +237,25 @@ class DiscreteThetaDLaw:
                                                        left)
         return riccati_step(rows[k0 + 2], phi, gamma, q_d, m_d, r_d)[0]
 
+    def _series_native(self, k: int, x: np.ndarray, y: np.ndarray, n_req: int,
+                       p_next: np.ndarray):
+        """The compiled twin of :meth:`_series_numpy` with the plant's compiled A and B
+        (:mod:`fsw.native_sdc`): the sample point, A, B and the series in one call."""
+        native = self._native
+        self._flags[1] = n_req
+        used, code, partial = self._kernel(
+            self._sdc, native.ctx, np.ascontiguousarray(x, dtype=float),
+            self._point.u_prev, self._point.half_step, np.ascontiguousarray(p_next),
+            self._real_rows, self._cplx_rows, k, self._flags, self._params, self._theta_pow,
+            np.ascontiguousarray(y, dtype=float), self._contrib, self._norms)
+        return self._contrib.copy(), self._norms.copy(), used, GUARD_OF_CODE[code], partial
+
     def _series_numba(self, k: int, x: np.ndarray, y: np.ndarray, n_req: int,
                       p_next: np.ndarray):
-        """The compiled twin of :meth:`_series_numpy`."""
-        a_x = np.ascontiguousarray(self.plant.A(x), dtype=float)
-        b_x = np.ascontiguousarray(self.plant.B(x), dtype=float)
+        """The compiled twin of :meth:`_series_numpy` (A and B called from here)."""
+        at = self._point.state(x)
+        a_x = np.ascontiguousarray(self.plant.A(at), dtype=float)
+        b_x = np.ascontiguousarray(self.plant.B(at), dtype=float)
         if self._reference:
             zero = np.zeros_like(x)
             a_ref = np.ascontiguousarray(self.plant.A(zero), dtype=float)
@@ -252,7 +273,7 @@ class DiscreteThetaDLaw:
                       p_next: np.ndarray):
         """(contributions, norms, terms used, guard code, P̂): the series, term by term, as the
         module docstring writes it."""
-        phi, gamma = self.sampled_plant(k, x)
+        phi, gamma = self.sampled_plant(k, self._point.state(x))
         m = gamma.shape[1]
         contributions = np.zeros((self.n_terms, m))
         norms = np.zeros(self.n_terms)
@@ -290,7 +311,7 @@ class DiscreteThetaDLaw:
 
     def _applied(self, k: int, p_hat: np.ndarray, x: np.ndarray, y: np.ndarray,
                  guard: str) -> StepResult:
-        phi, gamma = self.sampled_plant(k, x)
+        phi, gamma = self.sampled_plant(k, self._point.state(x))
         contributions = np.zeros((self.n_terms, gamma.shape[1]))
         contributions[0] = self.command(k, p_hat, phi, gamma, y)
         return StepResult(contributions[0].copy(), contributions, 1, np.zeros(self.n_terms),

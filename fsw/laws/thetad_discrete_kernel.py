@@ -14,6 +14,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from fsw.native_sdc import call_sdc
+
 #: Padé-13 coefficients and the 1-norm bound below which no scaling is needed (Higham 2005)
 _B13 = np.array([64764752532480000.0, 32382376266240000.0, 7771770303897600.0,
                  1187353796428800.0, 129060195264000.0, 10559470521600.0, 670442572800.0,
@@ -453,6 +455,34 @@ def held_state(a, b, x, u, h):
             acc += gamma[i, j] * u[j]
         out[i] = acc
     return out
+
+
+@njit(cache=True, fastmath=False)
+def discrete_step_native(sdc, ctx, x, u_prev, half, p_next, real_rows, cplx_rows, k,
+                         flags, params, theta_pow, y, contributions, norms):
+    """:func:`discrete_step` with A and B evaluated here by the plant's compiled functions
+    (:mod:`fsw.native_sdc`: ``sdc`` = their addresses [A, B], over the context ``ctx``): at the linearization
+    point — x itself when ``half`` is 0, else :func:`held_state` over ``half`` from A(x), B(x)
+    with ``u_prev`` (:mod:`fsw.laws.sample_point`) — and, with a reference model
+    (``flags[0]``), at the reference (state 0). One compiled call from state to command."""
+    n = x.shape[0]
+    m = contributions.shape[1]
+    a_x, b_x = np.empty((n, n)), np.empty((n, m))
+    point = x
+    if half > 0.0:
+        call_sdc(sdc[0], x, ctx, a_x)
+        call_sdc(sdc[1], x, ctx, b_x)
+        point = held_state(a_x, b_x, x, u_prev, half)
+    call_sdc(sdc[0], point, ctx, a_x)
+    call_sdc(sdc[1], point, ctx, b_x)
+    a_ref, b_ref = a_x, b_x
+    if flags[0] != 0:
+        zero = np.zeros(n)
+        a_ref, b_ref = np.empty((n, n)), np.empty((n, m))
+        call_sdc(sdc[0], zero, ctx, a_ref)
+        call_sdc(sdc[1], zero, ctx, b_ref)
+    return discrete_step(a_x, b_x, a_ref, b_ref, p_next, real_rows, cplx_rows, k, flags, params,
+                         theta_pow, y, contributions, norms)
 
 
 def pack_rows(tab) -> tuple[np.ndarray, np.ndarray]:

@@ -31,6 +31,7 @@ class Benchmark2D(Plant):
         "dt": 0.001,
     }
 
+    has_native_model = True                 # A, B compiled: fsw.plants.benchmark2d_native
     _A0 = np.array([[1.0, 1.0], [1.0, -1.0]])
     _B = np.eye(2)
 
@@ -59,6 +60,14 @@ class Benchmark2D(Plant):
 
     def B_batch(self, xs: np.ndarray) -> np.ndarray:
         return np.broadcast_to(self._B, (xs.shape[0], 2, 2))
+
+    def native_sdc(self):
+        if self.model_kernel != "numba":
+            return None
+        from fsw.native_sdc import NativeSdc
+        from fsw.plants import benchmark2d_native as native
+
+        return NativeSdc(native.a_native, native.b_native, np.zeros(1))
 
     def A0(self) -> np.ndarray:
         return self._A0

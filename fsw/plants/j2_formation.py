@@ -36,9 +36,7 @@ from fsw.orbital import (MU_KM3_S2, chief_rates, cross_matrix, frame_rates, grav
 from fsw.plant import Plant
 from fsw.plants import j2_native
 
-_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(8)
-_GL_S = 0.5 * (_GL_NODES + 1.0)          # nodes on [0, 1]
-_GL_W = 0.5 * _GL_WEIGHTS
+_GL_S, _GL_W = j2_native.GL_S, j2_native.GL_W   # 8-point Gauss–Legendre on [0, 1]
 _B = np.vstack([np.zeros((3, 3)), np.eye(3)])
 _B.flags.writeable = False
 
@@ -70,6 +68,16 @@ class J2Tracking(Plant):
                                0.0, 0.5 * math.pi, 0.0])
         self.reference_period_s = 2.0 * math.pi / self.mean_motion    # the chief's T, s
         self._set_context(np.array(self.chief), 0.0)
+
+    def native_sdc(self):
+        """A(e), B compiled (:mod:`fsw.native_sdc`) over this plant's context array, which
+        :meth:`prepare` and :meth:`held_context` update in place; on the compiled model only."""
+        if self.model_kernel != "numba":
+            return None
+        from fsw.native_sdc import NativeSdc
+
+        a = j2_native.a_native_rank_one if self.p["rank_one"] != 0.0 else j2_native.a_native_mean
+        return NativeSdc(a, j2_native.b_native, self._nctx)
 
     # --- reference ---------------------------------------------------------------------
     def reference(self, t_s: float) -> np.ndarray:

@@ -12,10 +12,16 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import carray, cfunc, njit
 
+from fsw.native_sdc import SIGNATURE
 from fsw.orbital import K_J2, MU_KM3_S2
 from fsw.orbital_native import gravity as _gravity
+
+#: the mean gravity gradient's 8-point Gauss–Legendre nodes on [0, 1], and weights
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(8)
+GL_S = 0.5 * (_GL_NODES + 1.0)
+GL_W = 0.5 * _GL_WEIGHTS
 
 
 @njit(cache=True)
@@ -133,3 +139,27 @@ def feedforward(chief_r, ref, n, ax, az, wx, wz, zax, out):
     for i in range(3):
         kin = -2.0 * c1[i] - c2[i] - c3[i]
         out[i] = -n * n * rho[i] - (kin + g1[i] - g0[i])
+
+
+# --- A(e) and B as C-callable functions (fsw.native_sdc): ctx is the (4, 3, 3) context flat ---
+
+
+@cfunc(SIGNATURE, cache=True)
+def a_native_mean(xp, cp, op):
+    """A(e) with the 8-point mean gravity gradient, into ``op`` (6, 6)."""
+    a_matrix(carray(xp, (6,)), carray(cp, (4, 3, 3)), False, GL_S, GL_W, carray(op, (6, 6)))
+
+
+@cfunc(SIGNATURE, cache=True)
+def a_native_rank_one(xp, cp, op):
+    """A(e) with the seed's rank-one gravity term, into ``op`` (6, 6)."""
+    a_matrix(carray(xp, (6,)), carray(cp, (4, 3, 3)), True, GL_S, GL_W, carray(op, (6, 6)))
+
+
+@cfunc(SIGNATURE, cache=True)
+def b_native(xp, cp, op):
+    """B = [0; I] into ``op`` (6, 3)."""
+    out = carray(op, (6, 3))
+    for i in range(6):
+        for j in range(3):
+            out[i, j] = 1.0 if i == j + 3 else 0.0

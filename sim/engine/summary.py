@@ -43,9 +43,14 @@ def _fault_keys(faults: list[dict], events: list[tuple[int, int, str]]) -> dict[
 
 
 def _paths(scenario: "Scenario", truth_path: str) -> dict[str, str]:
-    """Which code paths ran: ``truth`` ("numba": compiled, "numpy": the readable reference) and
-    the θ-D ``law`` kernel."""
-    return {"truth": truth_path, "law": scenario.cfg.kernel}
+    """Which code paths ran: ``truth`` ("numba": compiled, "numpy": the readable reference),
+    the θ-D ``law`` kernel, the flight ``model`` (the plant's compiled model or its numpy
+    methods) and ``sdc`` (A(x), B(x) evaluated "compiled" inside the law's step, or by "python"
+    calls: :func:`config.assembly.sdc_path`)."""
+    from config.assembly import sdc_path
+
+    return {"truth": truth_path, "law": scenario.cfg.kernel,
+            "model": scenario.plant.model_kernel, "sdc": sdc_path(scenario)}
 
 
 def _grid_text(summary: dict[str, Any]) -> str:

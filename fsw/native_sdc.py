@@ -1,0 +1,70 @@
+"""A plant's SDC matrices A(x), B(x) as compiled functions a compiled law step calls itself.
+
+A plant that has them returns a :class:`NativeSdc` from :meth:`fsw.plant.Plant.native_sdc`: two
+C-callable functions (numba ``cfunc``) of one signature,
+
+    void a(const double* x, const double* ctx, double* out)     out: A(x), n × n, row-major
+    void b(const double* x, const double* ctx, double* out)     out: B(x), n × m, row-major
+
+and ``ctx``, a contiguous float64 array the plant owns and updates *in place* (what A and B
+depend on besides x: the J2 chief's frames; an empty array when nothing). Because the functions
+are passed by address under one signature, one compiled step serves every plant and is cached on
+disk (a numba function passed as an ordinary argument would be compiled again for each plant, in
+every process). A law whose kernel finds them evaluates A and B inside its compiled call: the
+discrete θ-D predicts its linearization point, evaluates A(x̄), B(x̄) and the reference's, and
+runs its series in one call (:func:`fsw.laws.thetad_discrete_kernel.discrete_step_native`).
+
+A plant module writes each as a module-level cfunc that views the pointers as arrays (module
+level, so that numba caches it; :mod:`fsw.plants.benchmark2d_native`)::
+
+    @cfunc(SIGNATURE, cache=True)
+    def a_native(xp, cp, op):
+        x, out = carray(xp, (2,)), carray(op, (2, 2))
+        ...
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
+
+#: the C signature of A(x) and B(x): void(const double* x, const double* ctx, double* out)
+SIGNATURE = types.void(types.CPointer(types.float64), types.CPointer(types.float64),
+                       types.CPointer(types.float64))
+
+
+class NativeSdc(NamedTuple):
+    """A plant's compiled A(x) and B(x) (cfuncs of :data:`SIGNATURE`) and their context array."""
+
+    a: object
+    b: object
+    ctx: np.ndarray
+
+    @property
+    def addresses(self) -> np.ndarray:
+        """[address of a, address of b] (int64), what a compiled step takes."""
+        return np.array([self.a.address, self.b.address], dtype=np.int64)
+
+
+@intrinsic
+def call_sdc(typingctx, address, x, ctx, out):
+    """In compiled code: call the :data:`SIGNATURE` function at ``address`` (int64, a cfunc's
+    ``.address``) on the data of the C-contiguous float64 arrays ``x``, ``ctx``, ``out``.
+    An address, not the cfunc object, crosses into the compiled step: typing a cfunc argument
+    costs ~5 µs a call, an integer nothing."""
+    sig = types.void(address, x, ctx, out)
+
+    def codegen(context, builder, signature, args):
+        double_ptr = ir.DoubleType().as_pointer()
+        fnty = ir.FunctionType(ir.VoidType(), [double_ptr] * 3)
+        fn = builder.inttoptr(args[0], fnty.as_pointer())
+        data = [builder.bitcast(context.make_array(t)(context, builder, v).data, double_ptr)
+                for t, v in zip(signature.args[1:], args[1:])]
+        builder.call(fn, data)
+        return context.get_dummy_value()
+
+    return sig, codegen
