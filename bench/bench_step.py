@@ -20,6 +20,7 @@ import numpy as np
 from fsw.blas import pin_single_thread
 from fsw.laws.fsdre import FsdreLaw
 from fsw.laws.thetad import ThetaDLaw, ThetaDSettings
+from fsw.laws.thetad_kernel import thetad_series
 from sim.engine.run import design_for
 from config.scenario import load_scenario
 
@@ -85,8 +86,8 @@ def main() -> None:
         def kernel_only(i: int, x: np.ndarray) -> None:
             a_x, b_x = pre[i]
             k = int(ks[i])
-            kern._kernel(k, x, x, a_x, b_x, t0_all[k], lyap, cyc, mats, 1.0, kern._theta_pow,
-                         args.terms, 0, kern._terms, kern._out, kern._work, kern._cwork)
+            thetad_series(k, x, x, a_x, b_x, t0_all[k], lyap, cyc, mats, 1.0, kern._theta_pow,
+                          args.terms, 0, kern._terms, kern._out, kern._work, kern._cwork)
 
         med, p99 = _stats(_time(kernel_only, range(args.steps), xs))
         print(f"{n:>2} {'theta-D kernel alone (A, B given)':<34} {med:>10.2f} {p99:>10.2f}")

@@ -322,28 +322,37 @@ def test_the_one_call_native_step_is_the_callback_step_to_the_bit(scenario, over
         assert np.array_equal(a.term_norms, b.term_norms) and a.guard == b.guard
 
 
-def test_the_compiled_sdc_entries_are_the_plants_a_and_b():
+@pytest.mark.parametrize("scenario, overrides", [
+    ("benchmark2d", {}), ("j2formation", {}), ("j2formation", {"plant_params": {"rank_one": 1.0}}),
+    ("rlv", {}), ("rlv5", {})])
+def test_the_compiled_sdc_entries_are_the_plants_a_and_b(scenario, overrides):
+    """Bit for bit, on states around the scenario's start (and at γ = 0, h = 0 for the RLV's
+    removable singularities); on the numpy model there is none."""
+    from config.scenario import load_scenario
     from fsw.native_sdc import call_sdc
-    from fsw.plants.benchmark2d import Benchmark2D
-    from fsw.plants.j2_formation import J2Tracking
     from numba import njit
+    from sim.engine.run import initial_state
 
     @njit
     def evaluate(address, x, ctx, out):
         call_sdc(address, x, ctx, out)
 
+    sc = load_scenario(scenario, overrides)
+    plant = sc.plant
+    x0 = initial_state(sc)
+    plant.select_model_kernel("numba")
+    sdc = plant.native_sdc()
     rng = np.random.default_rng(1)
-    for plant in (Benchmark2D(), J2Tracking(), J2Tracking(rank_one=1.0)):
-        plant.select_model_kernel("numba")
-        sdc = plant.native_sdc()
-        for _ in range(3):
-            x = rng.normal(size=plant.n) * (1.0 if plant.n == 2 else 0.1)
-            a, b = np.empty((plant.n, plant.n)), np.empty((plant.n, plant.m))
-            evaluate(sdc.addresses[0], x, sdc.ctx, a)
-            evaluate(sdc.addresses[1], x, sdc.ctx, b)
-            assert np.array_equal(a, plant.A(x)) and np.array_equal(b, plant.B(x))
-        plant.select_model_kernel("numpy")
-        assert plant.native_sdc() is None
+    states = [x0 * (1.0 + 0.1 * rng.normal(size=x0.shape)) for _ in range(4)]
+    if scenario.startswith("rlv"):
+        states += [np.where(np.arange(plant.n) == i, 0.0, x0) for i in (1, 2)]
+    for x in states:
+        a, b = np.empty((plant.n, plant.n)), np.empty((plant.n, plant.m))
+        evaluate(sdc.addresses[0], x, sdc.ctx, a)
+        evaluate(sdc.addresses[1], x, sdc.ctx, b)
+        assert np.array_equal(a, plant.A(x)) and np.array_equal(b, plant.B(x)), x
+    plant.select_model_kernel("numpy")
+    assert plant.native_sdc() is None
 
 
 def test_j2_at_100_s_updates_tracks_to_millimetres_with_the_sampled_reference_model(capsys,

@@ -159,9 +159,17 @@ class ThetaDLaw:
             self._contrib = self._out[:self.n_terms, :m]
             self._norms = self._out[:self.n_terms, m]
             self._u_sum = self._out[self.n_terms, :m]      # the kernel's Σ of the used shares
-            self._series = self._series_numba
+            self._native = plant.native_sdc()
+            if self._native is not None:             # A(x), B(x) inside the compiled call
+                self._kernel = thetad_kernel.thetad_series_native
+                self._sdc = self._native.addresses
+                self._a_x, self._b_x = np.zeros((n, n)), np.zeros((n, m))
+                self._series = self._series_native
+            else:
+                self._series = self._series_numba
             self._t0_from_row = thetad_kernel.t0_from_row
         else:
+            self._native = None
             self._series = self._series_numpy
             self._u_sum = None
         self._t0_here = np.zeros((n, n))                # T0 between rows (time-to-go "exact")
@@ -194,15 +202,14 @@ class ThetaDLaw:
             Exact grid position of the time-to-go (grid units, 0 … tf_ns): T0 is taken there
             (:meth:`t0_at`); default row k's grid point. The other terms use row k.
         """
-        b = self.plant.B(x)
         y = x if feedback is None else feedback
         if self._held is not None:                   # "hold" guard latched earlier
-            return self._apply_gain(self._held, b, y, GUARD_HELD)
+            return self._apply_gain(self._held, self.plant.B(x), y, GUARD_HELD)
         hold_gain = self._hold_gain
         if hold_gain and self._last_good is not None and not self._tab["usable"][k]:
-            return self._apply_gain(self._last_good, b, y, GUARD_UNUSABLE_HELD)
+            return self._apply_gain(self._last_good, self.plant.B(x), y, GUARD_UNUSABLE_HELD)
         n_req = self.n_terms if max_terms is None else max(1, min(self.n_terms, max_terms))
-        used, guard = self._series(k, self.t0_at(k, s_ns), x, y, b, n_req)
+        used, guard = self._series(k, self.t0_at(k, s_ns), x, y, n_req)
         if guard == GUARD_TRUNCATED and self.settings.guard == "hold":
             self._held = self._total_gain(used)
             guard = GUARD_HELD
@@ -246,8 +253,20 @@ class ThetaDLaw:
         contributions[0] = -(self._r_inv @ (b.T @ (gain @ y)))
         return StepResult(contributions[0].copy(), contributions, 1, np.zeros(self.n_terms), guard)
 
+    def _series_native(self, k: int, t0: np.ndarray, x: np.ndarray, y: np.ndarray,
+                       n_req: int) -> tuple[int, str]:
+        """The compiled series with the plant's compiled A and B (:mod:`fsw.native_sdc`)."""
+        lyap, cyc, mats = self._packed
+        used, code = self._kernel(self._sdc, self._native.ctx, k, x, y, t0, lyap, cyc, mats,
+                                  self.settings.theta, self._theta_pow, n_req,
+                                  self._guard_mode, self._terms, self._out,
+                                  self._work, self._cwork, self._a_x, self._b_x)
+        return used, GUARD_OF_CODE[code]
+
     def _series_numba(self, k: int, t0: np.ndarray, x: np.ndarray, y: np.ndarray,
-                      b: np.ndarray, n_req: int) -> tuple[int, str]:
+                      n_req: int) -> tuple[int, str]:
+        """The compiled series, A(x) and B(x) called from here."""
+        b = self.plant.B(x)
         a_x = self.plant.A(x) if n_req > 1 else self._a0
         lyap, cyc, mats = self._packed
         used, code = self._kernel(k, x, y, a_x, b, t0, lyap, cyc, mats,
@@ -263,8 +282,9 @@ class ThetaDLaw:
         return float(np.linalg.norm(scaled_term))
 
     def _series_numpy(self, k: int, t0: np.ndarray, x: np.ndarray, y: np.ndarray,
-                      b: np.ndarray, n_req: int) -> tuple[int, str]:
+                      n_req: int) -> tuple[int, str]:
         """Reference evaluation of the series (docs/method.md, term by term)."""
+        b = self.plant.B(x)
         tab = self._tab
         theta = self.settings.theta
         terms, norms, contributions = self._terms, self._norms, self._contrib

@@ -16,6 +16,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from fsw.native_sdc import call_sdc
+
 GUARD_CODE_NONE = 0
 GUARD_CODE_TRUNCATED = 1
 GUARD_CODE_UNUSABLE = 2
@@ -249,6 +251,20 @@ def thetad_series(k, x, y, a_x, b_x, t0, lyap, cyc, mats, theta, theta_pow, n_re
             acc += out[t, j]
         out[last, j] = acc
     return used, code
+
+
+@njit(cache=True, fastmath=False)
+def thetad_series_native(sdc, ctx, k, x, y, t0, lyap, cyc, mats, theta, theta_pow, n_req,
+                         guard_mode, terms, out, work, cwork, a_x, b_x):
+    """:func:`thetad_series` with B(x), and A(x) when a term beyond T0 is asked for, evaluated
+    here by the plant's compiled functions (:mod:`fsw.native_sdc`: ``sdc`` = their addresses
+    [A, B], over the context ``ctx``) into the caller's buffers ``a_x`` (n, n), ``b_x`` (n, m):
+    one compiled call from state to command."""
+    call_sdc(sdc[1], x, ctx, b_x)
+    if n_req > 1:
+        call_sdc(sdc[0], x, ctx, a_x)
+    return thetad_series(k, x, y, a_x, b_x, t0, lyap, cyc, mats, theta, theta_pow, n_req,
+                         guard_mode, terms, out, work, cwork)
 
 
 @njit(cache=True, fastmath=False)

@@ -72,6 +72,18 @@ class RlvDownrange(Plant):
         "dt": 20.0,        # ft between gain-table rows
     }
     _I_T = 3               # index of t (absent in the four-state variant)
+    has_native_model = True  # A, B compiled: fsw.plants.rlv_native
+
+    def native_sdc(self):
+        """A(x), B(x) compiled (:mod:`fsw.plants.rlv_native`); on the compiled model only."""
+        if self.model_kernel != "numba":
+            return None
+        from fsw.native_sdc import NativeSdc
+        from fsw.plants import rlv_native as native
+
+        if self.n == 5:
+            return NativeSdc(native.a_native_5, native.b_native_5, native.context_of(self.p))
+        return NativeSdc(native.a_native_4, native.b_native_4, native.context_of(self.p))
 
     def _aero(self, x: np.ndarray) -> tuple[float, ...]:
         p = self.p
