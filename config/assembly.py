@@ -160,11 +160,12 @@ def default_out_dir(scenario: Scenario, name: str | None = None, suffix: str = "
 
 def sdc_path(scenario: Scenario) -> str:
     """Where the law evaluates the plant's A(x), B(x): "compiled", inside its compiled step
-    (the discrete θ-D over a plant with :meth:`fsw.plant.Plant.native_sdc`, on the compiled
-    model), or "python", calls of the plant's methods around the step."""
+    (θ-D, either form, over a plant with :meth:`fsw.plant.Plant.native_sdc` on the compiled
+    model), or "python", calls of the plant's methods around the step (the FSDRE, the numpy
+    kernel, plants without compiled entries)."""
     cfg = scenario.cfg
     native = cfg.kernel == "numba" and scenario.plant.native_sdc() is not None
-    return "compiled" if native and cfg.discrete and cfg.controller == "thetad" else "python"
+    return "compiled" if native and cfg.controller == "thetad" else "python"
 
 
 def run_metadata(scenario: Scenario, table: GainTable) -> dict[str, dict[str, str]]:

@@ -36,3 +36,25 @@ def test_kernel_is_deterministic():
     x = np.array([0.3, -0.7])
     runs = [ThetaDLaw(plant, table, ThetaDSettings(n_terms=4)).step(9, x) for _ in range(3)]
     assert all(np.array_equal(r.contributions, runs[0].contributions) for r in runs)
+
+
+@pytest.mark.parametrize("scenario, extra", [("benchmark2d", []), ("rlv", []),
+                                             ("benchmark2d", ["--set", "discrete=true"])])
+def test_a_whole_run_is_the_same_to_the_bit_with_the_sdc_compiled_or_called(capsys, tmp_path,
+                                                                              scenario, extra):
+    """paths.sdc says where A(x), B(x) were evaluated; the run's cost and final state do not
+    depend on it (model_kernel = "numpy" calls the plant's numpy methods instead)."""
+    import json
+
+    from sim.app.main import main
+
+    def run(*more):
+        assert main(["run", scenario, "--no-log", "--out-dir", str(tmp_path), "--json",
+                     "--set", "tf=0.5" if scenario == "benchmark2d" else "tf=2000.0",
+                     *extra, *more]) == 0
+        return json.loads(capsys.readouterr().out)
+
+    compiled, called = run(), run("--set", 'model_kernel="numpy"')
+    assert compiled["paths"]["sdc"] == "compiled" and called["paths"]["sdc"] == "python"
+    assert compiled["cost"] == called["cost"]
+    assert compiled["final_state"] == called["final_state"]
