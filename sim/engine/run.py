@@ -201,6 +201,8 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
     period_ns = flight_period_ns(scenario)
     design_s = None
     if design:
+        import fsw.gains.riccati  # noqa: F401  the design's ODE solver (scipy.integrate, ~0.15 s
+        #                            to import) is start-up, as for the loop: design_s is the design
         t0 = time.perf_counter()
         gain_table.save(design_for(scenario), gains_path)
         design_s = time.perf_counter() - t0
