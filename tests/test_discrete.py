@@ -403,3 +403,27 @@ def test_every_pade_degree_of_the_compiled_hold_matches_scipy(rng):
             ref_phi, ref_gamma = zoh_scipy(a, b, h)
             assert np.allclose(phi, ref_phi, rtol=1e-12, atol=1e-13 * np.abs(ref_phi).max())
             assert np.allclose(gamma, ref_gamma, rtol=1e-12, atol=1e-13 * np.abs(ref_gamma).max())
+
+
+def test_the_two_body_compiled_entries_agree_with_numpy_to_rounding():
+    """Its numpy A takes |r| from np.linalg.norm (a BLAS sum), the compiled one from a loop:
+    equal to a few ulps, not to the bit (docs/plant_api.md)."""
+    from fsw.native_sdc import call_sdc
+    from fsw.plants.two_body import TwoBody
+    from numba import njit
+
+    @njit
+    def evaluate(address, x, ctx, out):
+        call_sdc(address, x, ctx, out)
+
+    plant = TwoBody()
+    plant.select_model_kernel("numba")
+    sdc = plant.native_sdc()
+    rng = np.random.default_rng(2)
+    for _ in range(50):
+        x = rng.normal(size=6)
+        a, b = np.empty((6, 6)), np.empty((6, 3))
+        evaluate(sdc.addresses[0], x, sdc.ctx, a)
+        evaluate(sdc.addresses[1], x, sdc.ctx, b)
+        assert np.allclose(a, plant.A(x), rtol=1e-14, atol=0.0)
+        assert np.array_equal(b, plant.B(x))

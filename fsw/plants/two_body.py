@@ -34,6 +34,16 @@ class TwoBody(Plant):
     }
 
     _B = np.vstack([np.zeros((3, 3)), np.eye(3)])
+    has_native_model = True        # A, B compiled: fsw.plants.two_body_native (to rounding)
+
+    def native_sdc(self):
+        """A(x), B compiled (:mod:`fsw.plants.two_body_native`); on the compiled model only."""
+        if self.model_kernel != "numba":
+            return None
+        from fsw.native_sdc import NativeSdc
+        from fsw.plants import two_body_native as native
+
+        return NativeSdc(native.a_native, native.b_native, np.zeros(1))
 
     def f(self, x: np.ndarray) -> np.ndarray:
         r = x[:3]

@@ -1,0 +1,36 @@
+"""The normalized two-body plant's A(x) and B compiled (:mod:`fsw.native_sdc`): A = [[0, I],
+[−I/|r|³, 0]], B = [0; I]. |r| is summed here in a loop, where the numpy method takes it from
+``np.linalg.norm`` (a BLAS sum): the two agree to the last bit or one ulp of |r|, so runs on the
+compiled model agree with the numpy model to rounding, not to the bit (docs/plant_api.md). No
+context (ctx unused)."""
+
+from __future__ import annotations
+
+import math
+
+from numba import carray, cfunc
+
+from fsw.native_sdc import SIGNATURE
+
+
+@cfunc(SIGNATURE, cache=True)
+def a_native(xp, cp, op):
+    """A(x) (6, 6) into ``op``."""
+    x, out = carray(xp, (6,)), carray(op, (6, 6))
+    for i in range(6):
+        for j in range(6):
+            out[i, j] = 0.0
+    r = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2])
+    g = -1.0 / r ** 3
+    for i in range(3):
+        out[i, 3 + i] = 1.0
+        out[3 + i, i] = g
+
+
+@cfunc(SIGNATURE, cache=True)
+def b_native(xp, cp, op):
+    """B = [0; I] (6, 3) into ``op``."""
+    out = carray(op, (6, 3))
+    for i in range(6):
+        for j in range(3):
+            out[i, j] = 1.0 if i == j + 3 else 0.0
