@@ -75,9 +75,10 @@ class J2Tracking(Plant):
         if self.model_kernel != "numba":
             return None
         from fsw.native_sdc import NativeSdc
+        from fsw.plants.acceleration_input_native import b_acceleration_input
 
         a = j2_native.a_native_rank_one if self.p["rank_one"] != 0.0 else j2_native.a_native_mean
-        return NativeSdc(a, j2_native.b_native, self._nctx)
+        return NativeSdc(a, b_acceleration_input, self._nctx)
 
     # --- reference ---------------------------------------------------------------------
     def reference(self, t_s: float) -> np.ndarray:

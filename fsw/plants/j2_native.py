@@ -154,12 +154,3 @@ def a_native_mean(xp, cp, op):
 def a_native_rank_one(xp, cp, op):
     """A(e) with the seed's rank-one gravity term, into ``op`` (6, 6)."""
     a_matrix(carray(xp, (6,)), carray(cp, (4, 3, 3)), True, GL_S, GL_W, carray(op, (6, 6)))
-
-
-@cfunc(SIGNATURE, cache=True)
-def b_native(xp, cp, op):
-    """B = [0; I] into ``op`` (6, 3)."""
-    out = carray(op, (6, 3))
-    for i in range(6):
-        for j in range(3):
-            out[i, j] = 1.0 if i == j + 3 else 0.0

@@ -41,9 +41,10 @@ class TwoBody(Plant):
         if self.model_kernel != "numba":
             return None
         from fsw.native_sdc import NativeSdc
-        from fsw.plants import two_body_native as native
+        from fsw.plants.acceleration_input_native import b_acceleration_input
+        from fsw.plants.two_body_native import a_native
 
-        return NativeSdc(native.a_native, native.b_native, np.zeros(1))
+        return NativeSdc(a_native, b_acceleration_input, np.zeros(1))
 
     def f(self, x: np.ndarray) -> np.ndarray:
         r = x[:3]

@@ -1,8 +1,8 @@
-"""The normalized two-body plant's A(x) and B compiled (:mod:`fsw.native_sdc`): A = [[0, I],
-[−I/|r|³, 0]], B = [0; I]. |r| is summed here in a loop, where the numpy method takes it from
-``np.linalg.norm`` (a BLAS sum): the two agree to the last bit or one ulp of |r|, so runs on the
-compiled model agree with the numpy model to rounding, not to the bit (docs/plant_api.md). No
-context (ctx unused)."""
+"""The normalized two-body plant's A(x) compiled (:mod:`fsw.native_sdc`): A = [[0, I],
+[−I/|r|³, 0]] (its B = [0; I] is :mod:`fsw.plants.acceleration_input_native`'s). |r| is summed
+here in a loop, where the numpy method takes it from ``np.linalg.norm`` (a BLAS sum): the two
+agree to the last bit or a few ulps, so runs on the compiled model agree with the numpy model
+to rounding, not to the bit (docs/plant_api.md). No context (ctx unused)."""
 
 from __future__ import annotations
 
@@ -25,12 +25,3 @@ def a_native(xp, cp, op):
     for i in range(3):
         out[i, 3 + i] = 1.0
         out[3 + i, i] = g
-
-
-@cfunc(SIGNATURE, cache=True)
-def b_native(xp, cp, op):
-    """B = [0; I] (6, 3) into ``op``."""
-    out = carray(op, (6, 3))
-    for i in range(6):
-        for j in range(3):
-            out[i, j] = 1.0 if i == j + 3 else 0.0
