@@ -45,7 +45,8 @@ def settings_of(scenario: Scenario) -> ThetaDSettings:
                           guard=scenario.cfg.guard, kernel=scenario.cfg.kernel,
                           guard_measure=scenario.cfg.guard_measure, unusable=scenario.cfg.unusable,
                           time_to_go=scenario.cfg.time_to_go,
-                          discrete_freeze=scenario.cfg.discrete_freeze)
+                          discrete_freeze=scenario.cfg.discrete_freeze,
+                          sdc_kernel=scenario.cfg.sdc_kernel)
 
 
 def design_inputs_of(scenario: Scenario, x0: np.ndarray) -> DesignInputs:
@@ -159,13 +160,14 @@ def default_out_dir(scenario: Scenario, name: str | None = None, suffix: str = "
 
 
 def sdc_path(scenario: Scenario) -> str:
-    """Where the law evaluates the plant's A(x), B(x): "compiled", inside its compiled step
-    (θ-D, either form, over a plant with :meth:`fsw.plant.Plant.native_sdc` on the compiled
-    model), or "python", calls of the plant's methods around the step (the FSDRE, the numpy
-    kernel, plants without compiled entries)."""
+    """Where the law evaluates the plant's A(x), B(x): "numba", inside its compiled step (θ-D,
+    either form, ``kernel`` and ``sdc_kernel`` "numba", over a plant with
+    :meth:`fsw.plant.Plant.native_sdc` on its compiled model), or "numpy", the plant's methods
+    called around the step (the FSDRE, the numpy kernel, plants without compiled entries)."""
     cfg = scenario.cfg
-    native = cfg.kernel == "numba" and scenario.plant.native_sdc() is not None
-    return "compiled" if native and cfg.controller == "thetad" else "python"
+    native = (cfg.kernel == "numba" and cfg.sdc_kernel == "numba"
+              and scenario.plant.native_sdc() is not None)
+    return "numba" if native and cfg.controller == "thetad" else "numpy"
 
 
 def run_metadata(scenario: Scenario, table: GainTable) -> dict[str, dict[str, str]]:

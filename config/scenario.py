@@ -127,6 +127,7 @@ class ScenarioConfig:
     discrete_freeze: str = _key(_choice(FREEZE_POINTS), default="midpoint", legacy="start")
     truth_kernel: str = _key(_choice(("numba", "numpy")), default="numba", legacy="numpy")
     model_kernel: str = _key(_choice(("numba", "numpy")), default="numba", legacy="numpy")
+    sdc_kernel: str = _key(_choice(("numba", "numpy")), default="numba", legacy="numpy")
     d_terms: bool | str = _key(lambda v: isinstance(v, bool) or v == "auto",
                                "true, false or \"auto\" (k and l chosen at design time from "
                                "the actuator limit and x0_envelope)", False)

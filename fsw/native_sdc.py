@@ -30,6 +30,7 @@ from typing import NamedTuple
 import numpy as np
 from llvmlite import ir
 from numba import types
+from numba.core.errors import TypingError
 from numba.extending import intrinsic
 
 #: the C signature of A(x) and B(x): void(const double* x, const double* ctx, double* out)
@@ -38,11 +39,27 @@ SIGNATURE = types.void(types.CPointer(types.float64), types.CPointer(types.float
 
 
 class NativeSdc(NamedTuple):
-    """A plant's compiled A(x) and B(x) (cfuncs of :data:`SIGNATURE`) and their context array."""
+    """A plant's compiled A(x) and B(x) (cfuncs of :data:`SIGNATURE`) for ``n`` states and
+    ``m`` controls, and their context array."""
 
     a: object
     b: object
     ctx: np.ndarray
+    n: int
+    m: int
+
+    def check(self, plant) -> "NativeSdc":
+        """This, after checking it is sized for ``plant`` and its context is C-contiguous
+        float64 (a mis-sized entry would write out of bounds); ConfigError otherwise."""
+        from fsw.errors import ConfigError
+
+        if (self.n, self.m) != (plant.n, plant.m):
+            raise ConfigError(f"plant '{plant.name}': its compiled A, B are for n = {self.n}, "
+                              f"m = {self.m}, the plant has n = {plant.n}, m = {plant.m}")
+        if self.ctx.dtype != np.float64 or not self.ctx.flags.c_contiguous:
+            raise ConfigError(f"plant '{plant.name}': the compiled A, B context must be a "
+                              f"C-contiguous float64 array, got {self.ctx.dtype}")
+        return self
 
     @property
     def addresses(self) -> np.ndarray:
@@ -55,7 +72,12 @@ def call_sdc(typingctx, address, x, ctx, out):
     """In compiled code: call the :data:`SIGNATURE` function at ``address`` (int64, a cfunc's
     ``.address``) on the data of the C-contiguous float64 arrays ``x``, ``ctx``, ``out``.
     An address, not the cfunc object, crosses into the compiled step: typing a cfunc argument
-    costs ~5 µs a call, an integer nothing."""
+    costs ~5 µs a call, an integer nothing. Arrays that are not C-contiguous float64 are refused
+    when the caller is compiled (raw pointers would read them wrongly)."""
+    for name, arg in (("x", x), ("ctx", ctx), ("out", out)):
+        if not (isinstance(arg, types.Array) and arg.dtype == types.float64
+                and arg.layout == "C"):
+            raise TypingError(f"call_sdc: {name} must be a C-contiguous float64 array, got {arg}")
     sig = types.void(address, x, ctx, out)
 
     def codegen(context, builder, signature, args):

@@ -125,6 +125,13 @@ class Plant:
         Only when ``model_kernel`` is "numba"; the compiled entries equal A and B to rounding."""
         return None
 
+    def _sdc_methods_of(self, owner: type) -> bool:
+        """Whether A and B are ``owner``'s own (not overridden by a subclass, whose compiled
+        entries would then be another model's): a plant's :meth:`native_sdc` offers its
+        compiled entries only then, and only on the compiled model."""
+        cls = type(self)
+        return self.model_kernel == "numba" and cls.A is owner.A and cls.B is owner.B
+
     # --- batched evaluation (K states at once; override with vectorized code for speed) ----
     def f_batch(self, xs: np.ndarray) -> np.ndarray:
         """f at each row of ``xs`` (K, n): (K, n). Default: one call of :meth:`f` per row."""

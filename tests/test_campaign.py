@@ -93,7 +93,8 @@ def test_the_batched_path_gives_the_sequential_rows():
 
 def test_the_batched_path_refuses_what_it_cannot_run(capsys):
     for scenario, extra in (("rlv", []), ("benchmark2d", ["--controller", "fsdre"]),
-                            ("benchmark2d", ["--set", "sensor={noise_std=0.01}"])):
+                            ("benchmark2d", ["--set", "sensor={noise_std=0.01}"]),
+                            ("benchmark2d", ["--set", "discrete=true"])):
         assert main(["campaign", scenario, "--samples", "2", "--batch", "2", "--disperse",
                      "x0[0]=uniform(0.9,1.1)", *extra]) == EXIT_BAD_INPUT
         assert "the batched path does not take" in capsys.readouterr().err

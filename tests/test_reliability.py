@@ -203,6 +203,41 @@ def test_a_law_producing_a_non_finite_command_holds_the_last_one(tmp_path, monke
     assert res.events.count("nonfinite_command") == 1 and np.all(np.isfinite(res.u))
 
 
+@pytest.mark.parametrize("kernel", ["numba", "numpy"])
+def test_a_discrete_law_recovers_from_a_non_finite_command_of_its_own(tmp_path, monkeypatch,
+                                                                     kernel):
+    """The discrete law predicts its sample point with its previous command: a NaN command of
+    its own is held by the flight software and not used for the next prediction, so the next
+    cycles are finite again (one nonfinite_command event)."""
+    from fsw.laws import thetad_discrete
+
+    original = thetad_discrete.DiscreteThetaDLaw._step
+
+    def poisoned(self, cycle, *args, **kwargs):
+        out = original(self, cycle, *args, **kwargs)
+        return out._replace(u=out.u * np.nan) if cycle == 20 else out
+
+    monkeypatch.setattr(thetad_discrete.DiscreteThetaDLaw, "_step", poisoned)
+    res = run_scenario(load_scenario("benchmark2d", {"tf": 1.0, "dt": 0.02, "discrete": True,
+                                                     "kernel": kernel}), tmp_path / "g.npz")
+    assert res.events[20] == "nonfinite_command" and np.array_equal(res.u[20], res.u[19])
+    assert res.events.count("nonfinite_command") == 1 and np.all(np.isfinite(res.u))
+
+
+def test_an_overflowing_sample_point_falls_back_to_the_sample_start():
+    from config.assembly import settings_of
+    from sim.engine.run import design_for
+
+    sc = load_scenario("benchmark2d", {"discrete": True, "dt": 0.05})
+    table = design_for(sc)
+    from fsw.laws.factory import make_law
+
+    law = make_law("thetad", sc.plant, table, settings_of(sc))
+    law._point.commanded(np.array([1e300, -1e300]))     # a huge, finite previous command
+    step = law.step(3, np.array([0.5, 1e150]))
+    assert step.u.shape == (2,)                           # no exception from the exponential
+
+
 def test_the_rlv_hitting_the_ground_before_x_final_ends_the_run(tmp_path):
     res = _run(tmp_path, "rlv", faults=[{"kind": "sensor_bias", "bias": [0, 0, 20, 0]}])
     td = res.outcome["touchdown"]

@@ -43,7 +43,8 @@ def test_kernel_is_deterministic():
 def test_a_whole_run_is_the_same_to_the_bit_with_the_sdc_compiled_or_called(capsys, tmp_path,
                                                                               scenario, extra):
     """paths.sdc says where A(x), B(x) were evaluated; the run's cost and final state do not
-    depend on it (model_kernel = "numpy" calls the plant's numpy methods instead)."""
+    depend on it (sdc_kernel = "numpy", what older logs replay with, calls the plant's methods
+    instead; so does model_kernel = "numpy")."""
     import json
 
     from sim.app.main import main
@@ -54,7 +55,64 @@ def test_a_whole_run_is_the_same_to_the_bit_with_the_sdc_compiled_or_called(caps
                      *extra, *more]) == 0
         return json.loads(capsys.readouterr().out)
 
-    compiled, called = run(), run("--set", 'model_kernel="numpy"')
-    assert compiled["paths"]["sdc"] == "compiled" and called["paths"]["sdc"] == "python"
-    assert compiled["cost"] == called["cost"]
-    assert compiled["final_state"] == called["final_state"]
+    compiled = run()
+    assert compiled["paths"]["sdc"] == "numba"
+    for override in ('sdc_kernel="numpy"', 'model_kernel="numpy"'):
+        called = run("--set", override)
+        assert called["paths"]["sdc"] == "numpy"
+        assert compiled["cost"] == called["cost"]
+        assert compiled["final_state"] == called["final_state"]
+
+
+def test_logs_from_before_the_compiled_sdc_replay_with_the_python_calls(capsys, tmp_path):
+    """A log without the sdc_kernel key was made with the plant's A and B called from Python
+    (the two-body's numpy |r| differs from the compiled one by ulps): it replays that way, and
+    logs of either path verify bit for bit."""
+    import json
+
+    from config.scenario import legacy_values
+    from sim.app.main import main
+
+    assert legacy_values({"model_kernel": "numba"})["sdc_kernel"] == "numpy"
+    for sdc in ("numba", "numpy"):
+        out = tmp_path / sdc
+        assert main(["run", "consensus", "--json", "--out-dir", str(out), "--set", "tf=0.3",
+                     "--set", f'sdc_kernel="{sdc}"']) == 0
+        summary = json.loads(capsys.readouterr().out)
+        assert summary["paths"]["sdc"] == sdc
+        assert main(["verify", summary["log"]["path"], "--json"]) == 0
+        assert json.loads(capsys.readouterr().out)["ok"]
+
+
+def test_compiled_sdc_entries_are_refused_when_they_do_not_fit():
+    """A subclass that overrides A or B gets no compiled entries (they would be the parent's
+    model); entries sized for another plant are refused by name; call_sdc refuses arrays it
+    cannot pass as raw float64 pointers."""
+    from numba import njit
+    from numba.core.errors import TypingError
+
+    from fsw.errors import ConfigError
+    from fsw.laws.thetad import native_sdc_of
+    from fsw.native_sdc import NativeSdc, call_sdc
+
+    class Tweaked(Benchmark2D):
+        def A(self, x):
+            return 2.0 * super().A(x)
+
+    plant, tweaked = Benchmark2D(), Tweaked()
+    for p in (plant, tweaked):
+        p.select_model_kernel("numba")
+    assert plant.native_sdc() is not None and tweaked.native_sdc() is None
+    wrong = plant.native_sdc()._replace(n=3)
+    with pytest.raises(ConfigError, match="n = 3"):
+        wrong.check(plant)
+    assert native_sdc_of(plant, ThetaDSettings(sdc_kernel="numpy")) is None
+
+    @njit
+    def evaluate(address, x, ctx, out):
+        call_sdc(address, x, ctx, out)
+
+    sdc = plant.native_sdc()
+    with pytest.raises(TypingError, match="C-contiguous float64"):
+        evaluate(sdc.addresses[0], np.arange(4.0)[::2], sdc.ctx, np.empty((2, 2)))
+    assert isinstance(sdc, NativeSdc)

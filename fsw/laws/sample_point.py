@@ -16,9 +16,11 @@ x̄ is off the true midpoint by O(h²) (the frozen model, and u_prev for u_k). T
 an exponential rather than an Euler half-step because at large states h·‖A‖ is not small (the
 2-D benchmark from x0 = (10, 10) at 20 Hz: h/2·‖A‖ ≈ 2.5, where an Euler half-step overshoots
 and the run's J came out 4× the start-frozen law's). It costs one more evaluation of A and B and
-one more exponential per cycle. ``u_prev`` is the law's own last command (zero after a reset),
-before any feed-forward or limiting the flight software adds: the input of the model the law is
-designed on.
+one more exponential per cycle. ``u_prev`` is the law's own last finite command (zero after a
+reset), before any feed-forward or limiting the flight software adds: the input of the model the
+law is designed on (also when the flight software does not fly it: an overrun hold, a mode
+without the law). A prediction that is not finite (an overflow at an extreme state) falls back
+to the sample's start.
 """
 
 from __future__ import annotations
@@ -71,10 +73,14 @@ class SamplePoint:
         """Where A and B are frozen for the sample starting at the model state ``x`` (n,)."""
         if self.how == "start":
             return x
-        return self._predict(np.ascontiguousarray(self.plant.A(x), dtype=float),
-                             np.ascontiguousarray(self.plant.B(x), dtype=float), x,
-                             self._u_prev, self._half)
+        x_bar = self._predict(np.ascontiguousarray(self.plant.A(x), dtype=float),
+                              np.ascontiguousarray(self.plant.B(x), dtype=float),
+                              np.ascontiguousarray(x, dtype=float), self._u_prev, self._half)
+        return x_bar if np.all(np.isfinite(x_bar)) else x     # a prediction that overflowed
 
     def commanded(self, u: np.ndarray) -> None:
-        """Record the law's command ``u`` (m,) for the next sample's prediction."""
-        self._u_prev = np.array(u, dtype=float)
+        """Record the law's command ``u`` (m,) for the next sample's prediction; a non-finite
+        one (which the flight software does not fly: it holds its last command) is not kept."""
+        u = np.array(u, dtype=float)
+        if np.all(np.isfinite(u)):
+            self._u_prev = u

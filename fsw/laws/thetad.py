@@ -75,6 +75,11 @@ class ThetaDSettings:
         Discrete tables only: where A(x), B(x) are frozen over a sample, "midpoint" (default:
         the state predicted half a sample ahead) or "start" (the sample's first state); see
         :mod:`fsw.laws.sample_point`.
+    sdc_kernel : str
+        "numba" (default): the plant's compiled A(x), B(x) (:meth:`fsw.plant.Plant.native_sdc`)
+        evaluated inside the compiled step, where the plant has them on its compiled model;
+        "numpy": the plant's A and B methods called around the step (what logs recorded
+        before the key replay with).
     """
 
     n_terms: int = 3
@@ -85,6 +90,7 @@ class ThetaDSettings:
     unusable: str = "t0_only"
     time_to_go: str = "exact"
     discrete_freeze: str = "midpoint"
+    sdc_kernel: str = "numba"
 
     def validate(self, table_terms: int) -> None:
         """Raise :class:`ConfigError` naming the bad setting."""
@@ -109,8 +115,21 @@ class ThetaDSettings:
         if self.discrete_freeze not in FREEZE_POINTS:
             raise ConfigError(f"key 'discrete_freeze': {self.discrete_freeze!r}, expected one of "
                               f"{list(FREEZE_POINTS)}")
+        if self.sdc_kernel not in KERNELS:
+            raise ConfigError(f"key 'sdc_kernel': {self.sdc_kernel!r}, expected one of "
+                              f"{list(KERNELS)}")
         if self.guard not in GUARD_POLICIES:
             raise ConfigError(f"key 'guard': {self.guard!r}, expected one of {list(GUARD_POLICIES)}")
+
+
+def native_sdc_of(plant: Plant, settings: ThetaDSettings):
+    """The plant's compiled A, B for a compiled θ-D step (:mod:`fsw.native_sdc`), checked
+    against the plant's sizes, or None: with ``sdc_kernel = "numpy"``, or for a plant without
+    them on its current model."""
+    if settings.sdc_kernel != "numba":
+        return None
+    native = plant.native_sdc()
+    return None if native is None else native.check(plant)
 
 
 class ThetaDLaw:
@@ -159,7 +178,7 @@ class ThetaDLaw:
             self._contrib = self._out[:self.n_terms, :m]
             self._norms = self._out[:self.n_terms, m]
             self._u_sum = self._out[self.n_terms, :m]      # the kernel's Σ of the used shares
-            self._native = plant.native_sdc()
+            self._native = native_sdc_of(plant, settings)
             if self._native is not None:             # A(x), B(x) inside the compiled call
                 self._kernel = thetad_kernel.thetad_series_native
                 self._sdc = self._native.addresses
@@ -257,7 +276,9 @@ class ThetaDLaw:
                        n_req: int) -> tuple[int, str]:
         """The compiled series with the plant's compiled A and B (:mod:`fsw.native_sdc`)."""
         lyap, cyc, mats = self._packed
-        used, code = self._kernel(self._sdc, self._native.ctx, k, x, y, t0, lyap, cyc, mats,
+        used, code = self._kernel(self._sdc, self._native.ctx, k,
+                                  np.ascontiguousarray(x, dtype=float),
+                                  np.ascontiguousarray(y, dtype=float), t0, lyap, cyc, mats,
                                   self.settings.theta, self._theta_pow, n_req,
                                   self._guard_mode, self._terms, self._out,
                                   self._work, self._cwork, self._a_x, self._b_x)

@@ -45,7 +45,7 @@ from fsw.gains.table import GainTable
 from fsw.laws.base import (GUARD_HELD, GUARD_NONE, GUARD_TRUNCATED, GUARD_UNUSABLE,
                            GUARD_UNUSABLE_HELD, StepResult)
 from fsw.laws.sample_point import SamplePoint
-from fsw.laws.thetad import GUARD_OF_CODE, ThetaDSettings
+from fsw.laws.thetad import GUARD_OF_CODE, ThetaDSettings, native_sdc_of
 from fsw.plant import Plant
 
 
@@ -130,7 +130,7 @@ class DiscreteThetaDLaw:
                                                          held_state, pack_rows)
 
             self._point = SamplePoint(plant, self._h, settings.discrete_freeze, held_state)
-            self._native = plant.native_sdc()
+            self._native = native_sdc_of(plant, settings)
             if self._native is not None:
                 self._sdc = self._native.addresses            # state to command in one compiled call
                 self._kernel = discrete_step_native

@@ -91,6 +91,8 @@ def expm13(a):
         for i in range(n):
             col += abs(a[i, j])
         norm = max(norm, col)
+    if not np.isfinite(norm):                   # no finite exponential: NaN, not a raise
+        return np.full((n, n), np.nan)
     s = 0
     if norm > _THETA13:
         s = int(np.ceil(np.log2(norm / _THETA13)))
@@ -122,6 +124,8 @@ def zoh(a, b, h):
         for i in range(n):
             col += abs(a[i, j] if j < n else b[i, j - n]) * h
         norm = max(norm, col)
+    if not np.isfinite(norm):                   # no finite hold: NaN (the flight software
+        return np.full((n, n), np.nan), np.full((n, m), np.nan)   # holds its last command)
     for d in range(4):                          # a low degree when the norm allows it
         if norm <= _THETA_LOW[d]:
             return _zoh_low(a, b, h, _B_LOW[d])
@@ -473,6 +477,8 @@ def discrete_step_native(sdc, ctx, x, u_prev, half, p_next, real_rows, cplx_rows
         call_sdc(sdc[0], x, ctx, a_x)
         call_sdc(sdc[1], x, ctx, b_x)
         point = held_state(a_x, b_x, x, u_prev, half)
+        if not np.all(np.isfinite(point)):      # an overflow: the sample's start instead
+            point = x
     call_sdc(sdc[0], point, ctx, a_x)
     call_sdc(sdc[1], point, ctx, b_x)
     a_ref, b_ref = a_x, b_x

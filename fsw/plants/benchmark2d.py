@@ -62,12 +62,12 @@ class Benchmark2D(Plant):
         return np.broadcast_to(self._B, (xs.shape[0], 2, 2))
 
     def native_sdc(self):
-        if self.model_kernel != "numba":
+        if not self._sdc_methods_of(Benchmark2D):
             return None
         from fsw.native_sdc import NativeSdc
         from fsw.plants import benchmark2d_native as native
 
-        return NativeSdc(native.a_native, native.b_native, np.zeros(1))
+        return NativeSdc(native.a_native, native.b_native, np.zeros(1), 2, 2)
 
     def A0(self) -> np.ndarray:
         return self._A0

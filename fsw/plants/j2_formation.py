@@ -72,13 +72,13 @@ class J2Tracking(Plant):
     def native_sdc(self):
         """A(e), B compiled (:mod:`fsw.native_sdc`) over this plant's context array, which
         :meth:`prepare` and :meth:`held_context` update in place; on the compiled model only."""
-        if self.model_kernel != "numba":
+        if not self._sdc_methods_of(J2Tracking):
             return None
         from fsw.native_sdc import NativeSdc
         from fsw.plants.acceleration_input_native import b_acceleration_input
 
         a = j2_native.a_native_rank_one if self.p["rank_one"] != 0.0 else j2_native.a_native_mean
-        return NativeSdc(a, b_acceleration_input, self._nctx)
+        return NativeSdc(a, b_acceleration_input, self._nctx, 6, 3)
 
     # --- reference ---------------------------------------------------------------------
     def reference(self, t_s: float) -> np.ndarray:

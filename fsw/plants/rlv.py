@@ -76,14 +76,15 @@ class RlvDownrange(Plant):
 
     def native_sdc(self):
         """A(x), B(x) compiled (:mod:`fsw.plants.rlv_native`); on the compiled model only."""
-        if self.model_kernel != "numba":
+        if not self._sdc_methods_of(RlvDownrange) or self.n not in (4, 5):
             return None
         from fsw.native_sdc import NativeSdc
         from fsw.plants import rlv_native as native
 
         if self.n == 5:
-            return NativeSdc(native.a_native_5, native.b_native_5, native.context_of(self.p))
-        return NativeSdc(native.a_native_4, native.b_native_4, native.context_of(self.p))
+            return NativeSdc(native.a_native_5, native.b_native_5, native.context_of(self.p),
+                             5, 1)
+        return NativeSdc(native.a_native_4, native.b_native_4, native.context_of(self.p), 4, 1)
 
     def _aero(self, x: np.ndarray) -> tuple[float, ...]:
         p = self.p

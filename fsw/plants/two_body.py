@@ -38,13 +38,13 @@ class TwoBody(Plant):
 
     def native_sdc(self):
         """A(x), B compiled (:mod:`fsw.plants.two_body_native`); on the compiled model only."""
-        if self.model_kernel != "numba":
+        if not self._sdc_methods_of(TwoBody):
             return None
         from fsw.native_sdc import NativeSdc
         from fsw.plants.acceleration_input_native import b_acceleration_input
         from fsw.plants.two_body_native import a_native
 
-        return NativeSdc(a_native, b_acceleration_input, np.zeros(1))
+        return NativeSdc(a_native, b_acceleration_input, np.zeros(1), 6, 3)
 
     def f(self, x: np.ndarray) -> np.ndarray:
         r = x[:3]

@@ -45,8 +45,8 @@ def _fault_keys(faults: list[dict], events: list[tuple[int, int, str]]) -> dict[
 def _paths(scenario: "Scenario", truth_path: str) -> dict[str, str]:
     """Which code paths ran: ``truth`` ("numba": compiled, "numpy": the readable reference),
     the θ-D ``law`` kernel, the flight ``model`` (the plant's compiled model or its numpy
-    methods) and ``sdc`` (A(x), B(x) evaluated "compiled" inside the law's step, or by "python"
-    calls: :func:`config.assembly.sdc_path`)."""
+    methods) and ``sdc`` (A(x), B(x) evaluated inside the law's compiled step, "numba", or by
+    calls of the plant's methods, "numpy": :func:`config.assembly.sdc_path`)."""
     from config.assembly import sdc_path
 
     return {"truth": truth_path, "law": scenario.cfg.kernel,

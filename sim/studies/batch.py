@@ -38,6 +38,7 @@ def unsupported_reason(scenario: Scenario) -> str | None:
         (scenario.cfg.truth == "plant", f"truth '{scenario['truth']}' (only the plant's own)"),
         (plant.schedule[0] == "t", f"plants scheduled on '{plant.schedule[0]}'"),
         (scenario.cfg.controller == "thetad", f"controller '{scenario['controller']}'"),
+        (not scenario.cfg.discrete, "discrete-form tables (the batched law is the continuous one)"),
         (scenario.cfg.guard in ("truncate", "off"), f"guard '{scenario['guard']}'"),
         (scenario.cfg.pacing == "fast", f"pacing '{scenario['pacing']}'"),
         (not scenario.cfg.faults, "faults"),
