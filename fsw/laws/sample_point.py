@@ -31,6 +31,7 @@ import numpy as np
 
 from fsw.errors import ConfigError
 from fsw.gains import sampling
+from fsw.interfaces import all_finite
 from fsw.plant import Plant
 
 #: Where a discrete law freezes A(x), B(x) over a sample; "start" is what logs recorded before
@@ -76,11 +77,10 @@ class SamplePoint:
         x_bar = self._predict(np.ascontiguousarray(self.plant.A(x), dtype=float),
                               np.ascontiguousarray(self.plant.B(x), dtype=float),
                               np.ascontiguousarray(x, dtype=float), self._u_prev, self._half)
-        return x_bar if np.all(np.isfinite(x_bar)) else x     # a prediction that overflowed
+        return x_bar if all_finite(x_bar) else x     # a prediction that overflowed
 
     def commanded(self, u: np.ndarray) -> None:
         """Record the law's command ``u`` (m,) for the next sample's prediction; a non-finite
         one (which the flight software does not fly: it holds its last command) is not kept."""
-        u = np.array(u, dtype=float)
-        if np.all(np.isfinite(u)):
-            self._u_prev = u
+        if all_finite(u):
+            self._u_prev = np.array(u, dtype=float)

@@ -133,22 +133,41 @@ def zoh(a, b, h):
     if norm > _THETA13:
         s = int(np.ceil(np.log2(norm / _THETA13)))
     x1 = _top_rows(a, b, h / (2.0 ** s))        # top rows of X = [A B; 0 0] h / 2^s
-    xa = np.ascontiguousarray(x1[:, :n])
-    x2 = mm(xa, x1)                              # top rows of X², X⁴, X⁶
-    x4 = mm(np.ascontiguousarray(x2[:, :n]), x2)
-    x6 = mm(np.ascontiguousarray(x4[:, :n]), x2)
+    k = n + m
+    xa = x1[:, :n]
+    x2, x4, x6 = np.zeros((n, k)), np.zeros((n, k)), np.zeros((n, k))
+    _acc(x2, xa, x1, 1.0)                        # top rows of X², X⁴, X⁶
+    _acc(x4, x2[:, :n], x2, 1.0)
+    _acc(x6, x4[:, :n], x2, 1.0)
     c = _B13
-    inner_u = c[13] * x6 + c[11] * x4 + c[9] * x2
-    poly_u = mm(np.ascontiguousarray(x6[:, :n]), inner_u) + c[7] * x6 + c[5] * x4 + c[3] * x2
-    u = mm(xa, poly_u) + c[1] * x1              # X (poly + c1 I): top rows
-    inner_v = c[12] * x6 + c[10] * x4 + c[8] * x2
-    v = mm(np.ascontiguousarray(x6[:, :n]), inner_v) + c[6] * x6 + c[4] * x4 + c[2] * x2
+    # the sums elementwise in loops, in the order (and so to the bits) of the array
+    # expressions c13 X⁶ + c11 X⁴ + c9 X² etc., without their temporaries
+    inner = np.empty((n, k))
+    for i in range(n):
+        for j in range(k):
+            inner[i, j] = c[13] * x6[i, j] + c[11] * x4[i, j] + c[9] * x2[i, j]
+    poly = np.zeros((n, k))
+    _acc(poly, x6[:, :n], inner, 1.0)
+    for i in range(n):
+        for j in range(k):
+            poly[i, j] = poly[i, j] + c[7] * x6[i, j] + c[5] * x4[i, j] + c[3] * x2[i, j]
+    u = np.zeros((n, k))
+    _acc(u, xa, poly, 1.0)                       # X (poly + c1 I): top rows
+    for i in range(n):
+        for j in range(k):
+            u[i, j] = u[i, j] + c[1] * x1[i, j]
+            inner[i, j] = c[12] * x6[i, j] + c[10] * x4[i, j] + c[8] * x2[i, j]
+    v = np.zeros((n, k))
+    _acc(v, x6[:, :n], inner, 1.0)
+    for i in range(n):
+        for j in range(k):
+            v[i, j] = v[i, j] + c[6] * x6[i, j] + c[4] * x4[i, j] + c[2] * x2[i, j]
     for i in range(n):                          # + c0 I (its top rows)
         v[i, i] += c[0]
     r = _pade_quotient(u, v, n, m)
     for _ in range(s):                          # [R1 R2; 0 I]² = [R1² R1 R2 + R2; 0 I]
-        r1 = np.ascontiguousarray(r[:, :n])
-        sq = mm(r1, r)
+        sq = np.zeros((n, k))
+        _acc(sq, r[:, :n], r, 1.0)
         for i in range(n):
             for j in range(m):
                 sq[i, n + j] += r[i, n + j]
@@ -161,22 +180,29 @@ def _zoh_low(a, b, h, c):
     """:func:`zoh` by the Padé approximant of degree len(c) − 1 ∈ {3, 5, 7, 9} without scaling
     (‖[A B; 0 0] h‖₁ ≤ θ_m): U = X Σ_odd c_j X^(j−1), V = Σ_even c_j X^j on the top rows."""
     n, m = b.shape
-    deg = c.shape[0] - 1
+    k = n + m
+    half = (c.shape[0] - 1) // 2
     x1 = _top_rows(a, b, h)
-    xa = np.ascontiguousarray(x1[:, :n])
-    powers = np.zeros((deg // 2 + 1, n, n + m))  # top rows of X^0 (= [I 0]), X², X⁴, …
+    powers = np.zeros((half + 1, n, k))          # top rows of X^0 (= [I 0]), X², X⁴, …
     for i in range(n):
         powers[0, i, i] = 1.0
-    powers[1] = mm(xa, x1)
-    for q in range(2, deg // 2 + 1):
-        powers[q] = mm(np.ascontiguousarray(powers[q - 1][:, :n]), powers[1])
-    pu = np.zeros((n, n + m))                   # Σ_{j ≥ 3 odd} c_j X^(j−1)
-    v = np.zeros((n, n + m))                    # Σ_{j even} c_j X^j
-    for q in range(deg // 2 + 1):
-        v += c[2 * q] * powers[q]
-        if q >= 1:
-            pu += c[2 * q + 1] * powers[q]
-    u = mm(xa, pu) + c[1] * x1
+    _acc(powers[1], x1[:, :n], x1, 1.0)
+    for q in range(2, half + 1):
+        _acc(powers[q], powers[q - 1][:, :n], powers[1], 1.0)
+    pu = np.zeros((n, k))                        # Σ_{j ≥ 3 odd} c_j X^(j−1)
+    v = np.zeros((n, k))                         # Σ_{j even} c_j X^j
+    for q in range(half + 1):                    # in loops, to the bits of the array sums
+        p = powers[q]
+        for i in range(n):
+            for j in range(k):
+                v[i, j] += c[2 * q] * p[i, j]
+                if q >= 1:
+                    pu[i, j] += c[2 * q + 1] * p[i, j]
+    u = np.zeros((n, k))
+    _acc(u, x1[:, :n], pu, 1.0)
+    for i in range(n):
+        for j in range(k):
+            u[i, j] += c[1] * x1[i, j]
     r = _pade_quotient(u, v, n, m)
     return np.ascontiguousarray(r[:, :n]), np.ascontiguousarray(r[:, n:])
 
