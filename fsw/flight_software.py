@@ -79,6 +79,8 @@ class FlightSoftware:
         self.table = table
         self.controller = controller
         self.law = law if law is not None else make_law(controller, plant, table, settings)
+        # the grid, read once (the table's properties parse its metadata at every access)
+        self._dt_ns, self._tf_ns, self._last_row = table.dt_ns, table.tf_ns, table.cycles - 1
         self.budget = budget
         self._exact_togo = getattr(settings, "time_to_go", "exact") == "exact"
         # a discrete table's feed-forward correction per interval (None: none to add)
@@ -139,18 +141,18 @@ class FlightSoftware:
         touchdown requirement with the five-state model (γ = −1.40°) and nearest meets it
         (γ = −0.64°), and nearest is converged in the row size (docs/rlv.md). At grid points
         (time-scheduled plants) both are the same row."""
-        dt = self.table.dt_ns
+        dt = self._dt_ns
         if frame.schedule is None:
             k = (int(frame.t_ns) + dt // 2) // dt
         else:
             k = int(round(frame.schedule * 1e9 / dt))
-        return min(max(k, 0), self.table.cycles - 1)
+        return min(max(k, 0), self._last_row)
 
     def schedule_position_ns(self, frame: SensorFrame) -> int:
         """The frame's exact position on the gain grid, in the grid's integer units (ns of time,
         or 1e-9 of the schedule variable's unit: the RLV's downrange in nano-ft), in [0, tf]."""
         s = int(frame.t_ns) if frame.schedule is None else int(round(frame.schedule * 1e9))
-        return min(max(s, 0), self.table.tf_ns)
+        return min(max(s, 0), self._tf_ns)
 
     def frame_event(self, frame: SensorFrame) -> str:
         """What the flight software makes of a frame before running the law: ``none`` (usable),
