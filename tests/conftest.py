@@ -81,3 +81,18 @@ def design_for_plant(plant, n_terms=5, x0=None, **kwargs):
                           dt_ns=int(round(d["dt"] * 1e9)), tf_ns=int(round(d["tf"] * 1e9)),
                           n_terms=n_terms, **kwargs)
     return design_gain_table(inputs)
+
+
+def rlv_logs_of_both_laws(tmp_path, capsys, t_max):
+    """MCAP logs of the RLV flown by θ-D and by FSDRE for ``t_max`` s (tmp_path/<law>/run.mcap),
+    in that order; the runs' console output is swallowed."""
+    from sim.app.main import main
+
+    logs = []
+    for law in ("thetad", "fsdre"):
+        out = tmp_path / law
+        assert main(["run", "rlv", "--set", f"t_max={t_max}", "--controller", law,
+                     "--out-dir", str(out)]) == 0
+        logs.append(out / "run.mcap")
+    capsys.readouterr()
+    return logs

@@ -271,14 +271,9 @@ def test_several_logs_replay_into_one_file_as_named_recordings_of_their_own(tmp_
     import json
 
     from sim.app.main import main
+    from tests.conftest import rlv_logs_of_both_laws
 
-    logs = []
-    for law in ("thetad", "fsdre"):
-        out = tmp_path / law
-        assert main(["run", "rlv", "--set", "t_max=1.0", "--controller", law,
-                     "--out-dir", str(out)]) == 0
-        logs.append(str(out / "run.mcap"))
-    capsys.readouterr()
+    logs = [str(p) for p in rlv_logs_of_both_laws(tmp_path, capsys, 1.0)]
     both = tmp_path / "both.rrd"
     assert main(["replay", *logs, "--rrd", str(both), "--json"]) == 0
     report = json.loads(capsys.readouterr().out)

@@ -149,14 +149,9 @@ def test_plots_have_one_axis_per_signal_with_units_and_overlay_runs(tmp_path, ca
 
     from replay.log_reader import read_log
     from replay.plots import states_commands_figure
+    from tests.conftest import rlv_logs_of_both_laws
 
-    logs = []
-    for law in ("thetad", "fsdre"):
-        out = tmp_path / law
-        assert main(["run", "rlv", "--set", "t_max=5.0", "--controller", law,
-                     "--out-dir", str(out)]) == 0
-        logs.append(read_log(out / "run.mcap"))
-    capsys.readouterr()
+    logs = [read_log(p) for p in rlv_logs_of_both_laws(tmp_path, capsys, 5.0)]
     fig = states_commands_figure(logs, plt)
     labels = [ax.get_ylabel() for ax in fig.axes]
     assert labels == ["v [ft/s]", "gamma [rad]", "h [ft]", "X [ft]", "alpha [rad]",

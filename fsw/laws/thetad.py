@@ -101,25 +101,13 @@ class ThetaDSettings:
                               f"{table_terms} terms")
         if not np.isfinite(self.theta) or self.theta == 0.0:
             raise ConfigError(f"key 'theta': expected a finite non-zero number, got {self.theta!r}")
-        if self.kernel not in KERNELS:
-            raise ConfigError(f"key 'kernel': {self.kernel!r}, expected one of {list(KERNELS)}")
-        if self.unusable not in UNUSABLE_POLICIES:
-            raise ConfigError(f"key 'unusable': {self.unusable!r}, expected one of "
-                              f"{list(UNUSABLE_POLICIES)}")
-        if self.guard_measure not in GUARD_MEASURES:
-            raise ConfigError(f"key 'guard_measure': {self.guard_measure!r}, expected one of "
-                              f"{list(GUARD_MEASURES)}")
-        if self.time_to_go not in TIME_TO_GO:
-            raise ConfigError(f"key 'time_to_go': {self.time_to_go!r}, expected one of "
-                              f"{list(TIME_TO_GO)}")
-        if self.discrete_freeze not in FREEZE_POINTS:
-            raise ConfigError(f"key 'discrete_freeze': {self.discrete_freeze!r}, expected one of "
-                              f"{list(FREEZE_POINTS)}")
-        if self.sdc_kernel not in KERNELS:
-            raise ConfigError(f"key 'sdc_kernel': {self.sdc_kernel!r}, expected one of "
-                              f"{list(KERNELS)}")
-        if self.guard not in GUARD_POLICIES:
-            raise ConfigError(f"key 'guard': {self.guard!r}, expected one of {list(GUARD_POLICIES)}")
+        for key, choices in (("kernel", KERNELS), ("unusable", UNUSABLE_POLICIES),
+                             ("guard_measure", GUARD_MEASURES), ("time_to_go", TIME_TO_GO),
+                             ("discrete_freeze", FREEZE_POINTS), ("sdc_kernel", KERNELS),
+                             ("guard", GUARD_POLICIES)):
+            value = getattr(self, key)
+            if value not in choices:
+                raise ConfigError(f"key '{key}': {value!r}, expected one of {list(choices)}")
 
 
 def native_sdc_of(plant: Plant, settings: ThetaDSettings):

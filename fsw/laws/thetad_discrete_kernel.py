@@ -140,28 +140,20 @@ def zoh(a, b, h):
     _acc(x4, x2[:, :n], x2, 1.0)
     _acc(x6, x4[:, :n], x2, 1.0)
     c = _B13
-    # the sums elementwise in loops, in the order (and so to the bits) of the array
-    # expressions c13 X⁶ + c11 X⁴ + c9 X² etc., without their temporaries
     inner = np.empty((n, k))
-    for i in range(n):
-        for j in range(k):
-            inner[i, j] = c[13] * x6[i, j] + c[11] * x4[i, j] + c[9] * x2[i, j]
+    _combine(inner, x6, x4, x2, c[13], c[11], c[9], False)
     poly = np.zeros((n, k))
     _acc(poly, x6[:, :n], inner, 1.0)
-    for i in range(n):
-        for j in range(k):
-            poly[i, j] = poly[i, j] + c[7] * x6[i, j] + c[5] * x4[i, j] + c[3] * x2[i, j]
+    _combine(poly, x6, x4, x2, c[7], c[5], c[3], True)
     u = np.zeros((n, k))
     _acc(u, xa, poly, 1.0)                       # X (poly + c1 I): top rows
     for i in range(n):
         for j in range(k):
             u[i, j] = u[i, j] + c[1] * x1[i, j]
-            inner[i, j] = c[12] * x6[i, j] + c[10] * x4[i, j] + c[8] * x2[i, j]
+    _combine(inner, x6, x4, x2, c[12], c[10], c[8], False)
     v = np.zeros((n, k))
     _acc(v, x6[:, :n], inner, 1.0)
-    for i in range(n):
-        for j in range(k):
-            v[i, j] = v[i, j] + c[6] * x6[i, j] + c[4] * x4[i, j] + c[2] * x2[i, j]
+    _combine(v, x6, x4, x2, c[6], c[4], c[2], True)
     for i in range(n):                          # + c0 I (its top rows)
         v[i, i] += c[0]
     r = _pade_quotient(u, v, n, m)
@@ -173,6 +165,19 @@ def zoh(a, b, h):
                 sq[i, n + j] += r[i, n + j]
         r = sq
     return np.ascontiguousarray(r[:, :n]), np.ascontiguousarray(r[:, n:])
+
+
+@njit(cache=True, fastmath=False)
+def _combine(out, x6, x4, x2, c6, c4, c2, add):
+    """out = [out +] c6 X⁶ + c4 X⁴ + c2 X² elementwise, summed left to right as the array
+    expressions were (so to the same bits), without their temporaries."""
+    n, k = out.shape
+    for i in range(n):
+        for j in range(k):
+            if add:
+                out[i, j] = out[i, j] + c6 * x6[i, j] + c4 * x4[i, j] + c2 * x2[i, j]
+            else:
+                out[i, j] = c6 * x6[i, j] + c4 * x4[i, j] + c2 * x2[i, j]
 
 
 @njit(cache=True, fastmath=False)
