@@ -126,8 +126,9 @@ class DiscreteThetaDLaw:
         self._held: np.ndarray | None = None
         self._last_good: np.ndarray | None = None
         if settings.kernel == "numba":
-            from fsw.laws.thetad_discrete_kernel import (discrete_step, discrete_step_native,
-                                                         held_state, pack_rows)
+            from fsw.laws.thetad_discrete_kernel import (carried_p0, discrete_step,
+                                                         discrete_step_native, held_state,
+                                                         pack_rows)
 
             self._point = SamplePoint(plant, self._h, settings.discrete_freeze, held_state)
             self._native = native_sdc_of(plant, settings)
@@ -138,7 +139,7 @@ class DiscreteThetaDLaw:
             else:                                   # A(x), B(x) called from here
                 self._kernel = discrete_step
                 self._series = self._series_numba
-            self._sample_split = _compiled_sample
+            self._carry = carried_p0
             self._real_rows, self._cplx_rows = pack_rows(tab)
             self._params = np.array([self._h, self._theta])
             self._flags = np.array([int(self._reference), 0, int(self._guard_on)], dtype=np.int64)
@@ -148,8 +149,10 @@ class DiscreteThetaDLaw:
             self._point = SamplePoint(plant, self._h, settings.discrete_freeze)
             self._native = None
             self._series = self._series_numpy
-            self._sample_split = sample
+            self._carry = _carried_p0
         self._r = np.linalg.inv(tab["r_inv"])
+        self._split = tuple(np.ascontiguousarray(a, dtype=float)
+                            for a in (tab["a0"], tab["g0"], tab["q"], self._r))
 
     def reset(self) -> None:
         self._held = None
@@ -231,11 +234,8 @@ class DiscreteThetaDLaw:
             return rows[min(k0 + 1, cycles)]
         if k0 + 2 > cycles:
             return rows[cycles]
-        tab = self._tab
-        left = (dt - delta) * 1e-9
-        phi, gamma, q_d, m_d, r_d = self._sample_split(tab["a0"], tab["g0"], tab["q"], self._r,
-                                                       left)
-        return riccati_step(rows[k0 + 2], phi, gamma, q_d, m_d, r_d)[0]
+        a0, g0, q, r = self._split
+        return self._carry(rows[k0 + 2], a0, g0, q, r, (dt - delta) * 1e-9)
 
     def _series_native(self, k: int, x: np.ndarray, y: np.ndarray, n_req: int,
                        p_next: np.ndarray):
@@ -318,8 +318,8 @@ class DiscreteThetaDLaw:
                           guard)
 
 
-def _compiled_sample(a, b, q, r, h):
-    """:func:`fsw.gains.sampling.sample` by the compiled exponential (the compiled path's)."""
-    from fsw.laws.thetad_discrete_kernel import sampled_cost, zoh
-
-    return (*zoh(a, b, h), *sampled_cost(a, b, q, r, h))
+def _carried_p0(p_row, a0, g0, q, r, h):
+    """P0 carried back over ``h`` from a row where it is ``p_row``: one Riccati step of the
+    split and the cost sampled over h (the readable path; compiled:
+    :func:`fsw.laws.thetad_discrete_kernel.carried_p0`)."""
+    return riccati_step(p_row, *sample(a0, g0, q, r, h))[0]

@@ -522,6 +522,27 @@ def discrete_step_native(sdc, ctx, x, u_prev, half, p_next, real_rows, cplx_rows
                          theta_pow, y, contributions, norms)
 
 
+@njit(cache=True, fastmath=False)
+def carried_p0(p_row, a0, g0, q, r, h):
+    """P0 carried back over ``h`` from a row where it is ``p_row``: one step of the discrete
+    Riccati recursion of the split (a0, g0) and the cost (q, r) sampled over h (the compiled
+    twin of :func:`fsw.gains.sampling.sample` then :func:`fsw.gains.discrete_riccati.
+    riccati_step`, as :meth:`fsw.laws.thetad_discrete.DiscreteThetaDLaw.p_next` uses them)."""
+    phi, gamma = zoh(a0, g0, h)
+    q_d, m_d, r_d = sampled_cost(a0, g0, q, r, h)
+    n, m = gamma.shape
+    pg = mm(p_row, gamma)                        # P Γ
+    s = r_d + tmm(gamma, pg)                     # R_d + Γᵀ P Γ
+    rhs = tmm(pg, phi)                           # Γᵀ P Φ + M_dᵀ
+    for i in range(m):
+        for j in range(n):
+            rhs[i, j] += m_d[j, i]
+    k = solve_small(s, rhs)
+    cross = tmm(phi, pg) + m_d                   # Φᵀ P Γ + M_d
+    p = tmm(phi, mm(p_row, phi)) + q_d - mm(cross, k)
+    return 0.5 * (p + p.T)
+
+
 def pack_rows(tab) -> tuple[np.ndarray, np.ndarray]:
     """The per-row matrices of a discrete table in two stacks, so that a step passes two
     arrays and a row index instead of ten row slices (each argument of a compiled call costs
