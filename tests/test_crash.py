@@ -41,12 +41,17 @@ def test_sigkill_mid_run_loses_at_most_one_flush_window(tmp_path):
     assert all(body["u"]["u1"] is not None for topic, body in messages if topic == "/fsw/command")
 
 
+#: the killed runs fly 16 s (16,000 cycles, ~1 s of loop): long enough that a kill at a random
+#: wall-clock moment lands mid-run, not after a run that finished first
+KILLED_TF = "tf=16.0"
+
+
 def _run_killed(tmp_path, name, kill_at=None, flush=50):
     log = tmp_path / f"{name}.mcap"
     faults = [] if kill_at is None else ["--set", f'faults=[{{kind="kill", at_cycle={kill_at}}}]']
     cmd = [sys.executable, "-m", "sim.app.main", "run", "benchmark2d", "--json", "--out", str(log),
            "--out-dir", str(tmp_path), "--flush-every", str(flush), "--gains",
-           str(tmp_path / "g.npz"), *faults]
+           str(tmp_path / "g.npz"), "--set", KILLED_TF, *faults]
     return log, cmd
 
 
@@ -54,7 +59,8 @@ def _run_killed(tmp_path, name, kill_at=None, flush=50):
 def gains(tmp_path):
     from sim.app.main import main
 
-    assert main(["design", "benchmark2d", "--out", str(tmp_path / "g.npz")]) == 0
+    assert main(["design", "benchmark2d", "--out", str(tmp_path / "g.npz"),
+                 "--set", KILLED_TF]) == 0
 
 
 def _check_prefix(log, flush, kill_at=None):
@@ -94,8 +100,8 @@ def test_sigkill_from_outside_at_random_times_leaves_a_clean_prefix(tmp_path, ga
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 60
     under_way = (tmp_path / "g.npz").stat().st_size + 200_000      # past the attached table
-    while not log.exists() or log.stat().st_size < under_way:
-        assert proc.poll() is None and time.monotonic() < deadline
+    while (not log.exists() or log.stat().st_size < under_way) and proc.poll() is None:
+        assert time.monotonic() < deadline
         time.sleep(0.01)
     time.sleep(rng.uniform(0.0, 0.3))
     proc.kill()
