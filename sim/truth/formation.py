@@ -126,7 +126,7 @@ class FormationTruth:
         self._y = y
         self.t_ns += int(dt_ns)
         for name, i in (("chief", 0), ("deputy", 6)):
-            radius = float(np.linalg.norm(y[i:i + 3]))
+            radius = math.hypot(*y[i:i + 3].tolist())     # (np.linalg.norm: 3 µs a call)
             if radius <= RE_KM and not self.envelope_exit:
                 self.envelope_exit = (f"left the envelope at t = {self.t_ns * 1e-9:g} s: the "
                                       f"{name} is at |r| = {radius:.1f} km, below the Earth's "
