@@ -24,7 +24,7 @@ from fsw.flight_software import FlightSoftware
 from fsw.gains import table as gain_table
 from fsw.gains.design import DesignInputs
 from fsw.gains.table import GainTable
-from fsw.laws.thetad import ThetaDSettings
+from fsw.laws.thetad import ThetaDSettings, native_sdc_of
 from fsw.plant import check_factorization, constant_split, evaluate_checked
 from fsw.segment import FlightSegment, SingleVehicle
 from fsw.weights import Weights
@@ -165,8 +165,7 @@ def sdc_path(scenario: Scenario) -> str:
     :meth:`fsw.plant.Plant.native_sdc` on its compiled model), or "numpy", the plant's methods
     called around the step (the FSDRE, the numpy kernel, plants without compiled entries)."""
     cfg = scenario.cfg
-    native = (cfg.kernel == "numba" and cfg.sdc_kernel == "numba"
-              and scenario.plant.native_sdc() is not None)
+    native = cfg.kernel == "numba" and native_sdc_of(scenario.plant, settings_of(scenario))
     return "numba" if native and cfg.controller == "thetad" else "numpy"
 
 

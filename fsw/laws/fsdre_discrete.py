@@ -1,11 +1,11 @@
 """The discrete finite-horizon SDRE baseline over a ``form = "discrete"`` gain table.
 
 At every cycle k it freezes A = A(x̄), B = B(x̄) (x̄ where the sample is linearized,
-:mod:`fsw.laws.sample_point`: by default half a sample ahead of the measured x), samples plant and cost exactly over the step h
-(zero-order hold, :mod:`fsw.gains.sampling`: Φ, Γ, Q_d, M_d, R_d) and solves the frozen
-finite-horizon discrete Riccati problem with N − k − 1 steps left after this one in closed form
-(:func:`fsw.gains.discrete_riccati.frozen_discrete_riccati`): P = P_{k+1} of the frozen problem,
-u = −(R_d + ΓᵀPΓ)⁻¹(ΓᵀPΦ + M_dᵀ) x. The same interface, grid and weights as the continuous
+:mod:`fsw.laws.sample_point`: by default half a sample ahead of the measured x), samples plant
+and cost exactly over the step h (zero-order hold, :mod:`fsw.gains.sampling`: Φ, Γ, Q_d, M_d,
+R_d) and solves the frozen finite-horizon discrete Riccati problem with N − k − 1 steps left
+after this one in closed form (:func:`fsw.gains.discrete_riccati.frozen_discrete_riccati`):
+P = P_{k+1} of the frozen problem, u = −(R_d + ΓᵀPΓ)⁻¹(ΓᵀPΦ + M_dᵀ) x. The same interface, grid and weights as the continuous
 FSDRE; a frozen pair with no stabilizing solution holds the previous command (``solve_failed``).
 """
 
@@ -34,11 +34,10 @@ class DiscreteFsdreLaw:
         self._q = table.arrays["q"]
         self._r = np.linalg.inv(table.arrays["r_inv"])
         self._s_f = table.arrays["s_f"]
-        self._last_u = np.zeros(plant.m)
+        # the prediction's previous command is also what a failed solve holds
         self._point = SamplePoint(plant, self._h, getattr(settings, "discrete_freeze", "midpoint"))
 
     def reset(self) -> None:
-        self._last_u = np.zeros(self.plant.m)
         self._point.reset()
 
     def step(self, k: int, x: np.ndarray, max_terms: int | None = None,
@@ -69,9 +68,8 @@ class DiscreteFsdreLaw:
         except (np.linalg.LinAlgError, ValueError):
             u = None
         if u is None or not np.all(np.isfinite(u)):
-            u = self._last_u.copy()
+            u = self._point.u_prev.copy()
             return StepResult(u, u[None, :].copy(), 0, norms, GUARD_SOLVE_FAILED)
         norms[0] = np.linalg.norm(p)
-        self._last_u = u
         self._point.commanded(u)
         return StepResult(u.copy(), u[None, :].copy(), 1, norms, GUARD_NONE)

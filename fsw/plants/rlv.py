@@ -76,7 +76,7 @@ class RlvDownrange(Plant):
 
     def native_sdc(self):
         """A(x), B(x) compiled (:mod:`fsw.plants.rlv_native`); on the compiled model only."""
-        if not self._sdc_methods_of(RlvDownrange) or self.n not in (4, 5):
+        if not self._sdc_methods_of(RlvDownrange):
             return None
         from fsw.native_sdc import NativeSdc
         from fsw.plants import rlv_native as native
