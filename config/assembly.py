@@ -176,6 +176,7 @@ def run_metadata(scenario: Scenario, table: GainTable) -> dict[str, dict[str, st
     import sys
 
     import fsw
+    from fsw.portable_kernels import kernel_report
 
     try:
         revision = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
@@ -192,7 +193,8 @@ def run_metadata(scenario: Scenario, table: GainTable) -> dict[str, dict[str, st
                 "package_version": fsw.__version__, "source_revision": revision or "unknown",
                 "command_line": " ".join(sys.argv),
                 "sensor_seed": str(scenario.cfg.sensor.get("seed", 0)),
-                "model_path": scenario.plant.model_kernel, "sdc_path": sdc_path(scenario)},
+                "model_path": scenario.plant.model_kernel, "sdc_path": sdc_path(scenario),
+                "numerics": json.dumps(kernel_report(), sort_keys=True)},
     }
 
 

@@ -149,3 +149,21 @@ def _replayed_decisions(streams: dict[str, list[dict[str, Any]]]
 def _frame(f: dict[str, Any]) -> SensorFrame:
     x = np.array([np.nan if v is None else v for v in f["x"].values()], dtype=float)
     return SensorFrame(int(f["t_ns"]), x, bool(f["valid"]), f.get("schedule"))
+
+
+#: the kernel-report entries that decide a run's last bits (:func:`fsw.portable_kernels.kernel_report`)
+NUMERIC_KEYS = ("machine", "blas", "numpy", "scipy", "numba", "numpy_disabled")
+
+
+def numerics_differences(log: RunLog) -> dict[str, tuple[str, str]] | None:
+    """Where the numeric kernels the log was recorded with differ from this process's: entry →
+    (logged, here); None when the log does not say (recorded before ``run.numerics`` existed).
+    Any difference can change the last bits of a command: compare such a log with ``rtol``."""
+    from fsw.portable_kernels import kernel_report
+
+    logged = log.run.get("numerics")
+    if not logged:
+        return None
+    logged_report, here = json.loads(logged), kernel_report()
+    return {k: (logged_report.get(k, ""), here.get(k, "")) for k in NUMERIC_KEYS
+            if logged_report.get(k, "") != here.get(k, "")}

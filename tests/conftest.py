@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import fsw  # noqa: F401  first: pins the numeric kernels before numpy loads (fsw.portable_kernels)
+
 import numpy as np
 import pytest
 

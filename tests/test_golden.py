@@ -1,4 +1,4 @@
-"""Golden logs (tests/data/golden): recorded before the one-engine refactor, held ever since.
+"""Golden logs (tests/data/golden; their history is in record.py), held against every change.
 
 Every log must verify bit for bit with today's flight software, and re-running its scenario with
 the same settings must print the same numbers (costs, final states, commands, guard and event

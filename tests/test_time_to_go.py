@@ -55,20 +55,30 @@ def test_the_exact_time_to_go_removes_the_terminal_chatter_of_both_laws(rlv_gain
 
 
 def test_t0_between_rows_is_the_riccati_solution_there():
-    """Between two rows T0 matches the Riccati solution of a table designed on a grid twice as
-    fine (its odd rows, DOP853): ≤ 1e-9 relative away from X_f, ≤ 1e-4 in the last rows where T0
-    changes by 15–35 % a row; on a row it is that row itself; the compiled twin agrees with the
-    readable one."""
+    """Between two rows T0 matches the Riccati solution integrated directly from the row (DOP853,
+    rtol 1e-13, read at its end point): ≤ 1e-11 relative away from X_f, ≤ 1e-4 in the last rows
+    where T0 changes by 15–35 % a row; on a row it is that row itself; the compiled twin agrees
+    with the readable one. (The odd rows of a table designed on a grid twice as fine are no
+    reference at this level: they are the design's dense output at rtol 1e-12, measured up to
+    1.9e-8 away from the direct solution, and their last bits move with the BLAS kernels.)"""
+    from scipy.integrate import solve_ivp
+
+    from fsw.laws.thetad import dre_slope
+
     coarse = design_for(load_scenario("rlv", {}))
-    fine = design_for(load_scenario("rlv", {"dt": 10.0}))
-    t0c, t0f = coarse.arrays["T0"], fine.arrays["T0"]
+    t0c = coarse.arrays["T0"]
     a0, q = coarse.arrays["a0"], coarse.arrays["q"]
     g0w = coarse.arrays["g0"] @ coarse.arrays["r_inv"] @ coarse.arrays["g0"].T
+    n = a0.shape[0]
 
-    def error(k):
-        mid = t0_from_row(t0c[k], 10.0, 20.0 / ROW_SUBSTEPS, a0, g0w, q)
-        return np.linalg.norm(mid - t0f[2 * k + 1]) / np.linalg.norm(t0f[2 * k + 1])
-    assert max(error(k) for k in (0, 500, 900)) < 1e-9
+    def error(k, ds=10.0):
+        mid = t0_from_row(t0c[k], ds, 20.0 / ROW_SUBSTEPS, a0, g0w, q)
+        sol = solve_ivp(lambda s, y: dre_slope(y.reshape(n, n), a0, g0w, q).ravel(), (0.0, ds),
+                        t0c[k].ravel(), method="DOP853", rtol=1e-13,
+                        atol=1e-14 * np.abs(t0c[k]).max())
+        exact = sol.y[:, -1].reshape(n, n)
+        return np.linalg.norm(mid - exact) / np.linalg.norm(exact)
+    assert max(error(k) for k in (0, 300, 500, 900)) < 1e-11
     assert max(error(k) for k in (990, 995, 998, 999)) < 1e-4        # 999: the last 20 ft
     plant = load_scenario("rlv", {}).plant
     laws = {kernel: ThetaDLaw(plant, coarse, settings_of(load_scenario("rlv", {"kernel": kernel})))

@@ -23,7 +23,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 
 def cmd_verify(args: argparse.Namespace) -> int:
     from replay.log_reader import LogError, read_log
-    from replay.verify import verify_log
+    from replay.verify import numerics_differences, verify_log
     from telemetry.jsonsafe import dumps
 
     if not (args.rtol >= 0.0) or args.rtol != args.rtol or args.rtol == float("inf"):
@@ -40,6 +40,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
         print(f"thetad: error: {exc}", file=sys.stderr)   # a damaged log: its own exit code
         return EXIT_LOG_DAMAGED
     seconds = __import__("time").perf_counter() - t0
+    numerics = numerics_differences(log) if mismatch is not None else {}
     report = {"log": str(args.log), "cycles_compared": compared, "ok": mismatch is None,
               "complete": log.complete,
               "commands_compared": details.get("commands_compared", compared),
@@ -47,7 +48,8 @@ def cmd_verify(args: argparse.Namespace) -> int:
               "first_mismatch": None if mismatch is None else {
                   "cycle": mismatch.cycle, "field": mismatch.field, "logged": mismatch.logged,
                   "replayed": mismatch.replayed},
-              "rtol": args.rtol, "max_rel_diff": details.get("max_rel_diff")}
+              "rtol": args.rtol, "max_rel_diff": details.get("max_rel_diff"),
+              "numerics_differ": numerics}
     if args.json:
         print(dumps(report))
     elif mismatch is None:
@@ -62,6 +64,14 @@ def cmd_verify(args: argparse.Namespace) -> int:
     else:
         print(f"MISMATCH at cycle {mismatch.cycle}, {mismatch.field}: logged {mismatch.logged!r}, "
               f"replayed {mismatch.replayed!r}")
+        if numerics is None:
+            print("  the log does not say which numeric kernels and library versions made it: if "
+                  "it comes from another machine or version, compare with --rtol (e.g. 1e-12)")
+        elif numerics:
+            print("  the log was made with other numeric kernels or library versions than this "
+                  "machine's (" + "; ".join(f"{k}: {a or '-'} there, {b or '-'} here"
+                                            for k, (a, b) in numerics.items())
+                  + "): compare with --rtol (e.g. 1e-12)")
     if mismatch is not None:
         return EXIT_VERIFY_MISMATCH
     return EXIT_OK if log.complete else EXIT_LOG_DAMAGED

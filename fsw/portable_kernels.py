@@ -1,0 +1,76 @@
+"""Same bits on every x86-64 machine: the numeric kernels numpy and OpenBLAS pick, pinned.
+
+OpenBLAS (numpy's and scipy's copies) picks its kernels for the CPU it finds at load time, and
+numpy dispatches its ufunc loops the same way. On a machine with AVX-512 both pick code whose
+results differ in the last bits from an AVX2 machine's. Measured (2026-12): the golden logs of
+``tests/data/golden``, recorded on an AVX-512 machine (OpenBLAS ``SkylakeX``), replayed on an
+AVX2 one (``Haswell``) differ by up to 2.7e-15 relative in the FSDRE's and the consensus's
+commands, and the RLV's ill-conditioned gain design by 3e-9 relative in its first command. A log
+must verify bit for bit on whatever machine replays it, so on x86-64 CPUs that have AVX2 and FMA
+(every server CPU since 2013) :func:`pin_portable_kernels` pins both libraries to their AVX2
+code: OpenBLAS's ``Haswell`` kernels and numpy without its AVX-512 loops. The matrices here have a
+few rows: the wider kernels bring them no speed.
+
+The pins are environment variables read when the libraries load, so they must be set before
+numpy is first imported: the ``fsw``, ``sim``, ``replay`` and ``config`` packages call
+:func:`pin_portable_kernels` on import, and child processes (the HIL flight process, campaign
+workers) inherit them. A value the user set is kept. Other machines (aarch64, CPUs without AVX2)
+keep their libraries' own choice; :func:`kernel_report` says what is in force, and the run's log
+records it (``run.numerics``) so that ``thetad verify`` can say why a log from another machine
+differs.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import sys
+
+#: OpenBLAS's AVX2 + FMA kernels (``OPENBLAS_CORETYPE``)
+BLAS_CORE = "Haswell"
+#: numpy's AVX-512 dispatch targets, by the names of numpy 2.4 (``X86_V4`` …) and before
+NUMPY_AVX512 = ("X86_V4 AVX512_ICL AVX512_SPR AVX512F AVX512CD AVX512_KNL AVX512_KNM AVX512_SKX "
+                "AVX512_CLX AVX512_CNL AVX512FP16")
+
+
+def cpu_flags() -> set[str]:
+    """The first CPU's feature flags (Linux ``/proc/cpuinfo``); empty where it cannot be read."""
+    try:
+        with open("/proc/cpuinfo", encoding="ascii", errors="replace") as fh:
+            for line in fh:
+                if line.startswith("flags"):
+                    return set(line.partition(":")[2].split())
+    except OSError:
+        pass
+    return set()
+
+
+def pin_portable_kernels() -> bool:
+    """Pin OpenBLAS and numpy to their AVX2 code (module docstring). Returns True when the pins
+    are (or already were) in the environment before numpy loaded; False on machines they do not
+    apply to, or when numpy was imported first (then nothing is changed)."""
+    if "numpy" in sys.modules:
+        return os.environ.get("OPENBLAS_CORETYPE") == BLAS_CORE
+    if platform.machine().lower() not in ("x86_64", "amd64") or not {"avx2", "fma"} <= cpu_flags():
+        return False
+    os.environ.setdefault("OPENBLAS_CORETYPE", BLAS_CORE)
+    os.environ.setdefault("NPY_DISABLE_CPU_FEATURES", NUMPY_AVX512)
+    return os.environ["OPENBLAS_CORETYPE"] == BLAS_CORE
+
+
+def kernel_report() -> dict[str, str]:
+    """What decides the last bits of this process's numbers: the OpenBLAS kernels in force, the
+    numpy dispatch targets disabled, and the library versions."""
+    import numpy
+    import scipy
+    from threadpoolctl import threadpool_info
+
+    blas = sorted({f"{i.get('internal_api')} {i.get('version')} {i.get('architecture')}"
+                   for i in threadpool_info() if i.get("user_api") == "blas"})
+    report = {"machine": platform.machine(), "blas": "; ".join(blas),
+              "numpy": numpy.__version__, "scipy": scipy.__version__,
+              "numpy_disabled": os.environ.get("NPY_DISABLE_CPU_FEATURES", "")}
+    numba = sys.modules.get("numba")
+    if numba is not None:
+        report["numba"] = numba.__version__
+    return report
