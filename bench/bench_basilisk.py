@@ -27,7 +27,9 @@ chief periods (T = 5768.67 s), rounded to whole 0.1 s flight cycles as thetad ro
 Printed per side (medians over ``--repeats``): whole-process wall time (s, perf_counter around
 the child), thetad's loop and design times (s), the child's peak RSS (MB, from ``os.wait4``:
 per child, where ``getrusage(RUSAGE_CHILDREN)`` would give the largest child so far), and flight
-cycles per wall second (whole process); then the thetad/Basilisk ratio of whole-process times.
+cycles per wall second (whole process); thetad's log-writer process's own peak RSS (from its
+summary: it is thetad's child, which ``os.wait4`` does not count); then the thetad/Basilisk
+ratio of whole-process times.
 
 Usage: python bench/bench_basilisk.py [--orbits 0.2] [--repeats 1] [--skip-thetad]
        [--skip-basilisk]; install Basilisk with pip install -e '.[bench]'.
@@ -294,7 +296,9 @@ def measure_thetad(orbits: float) -> dict:
     timing = summary["timing"]
     return {"wall_s": child["wall_s"], "rss_mb": child["rss_mb"],
             "loop_s": timing["loop_wall_s"], "design_s": timing.get("design_s"),
-            "cycles": summary["cycles"], "truth_substeps": summary.get("truth_substeps")}
+            "cycles": summary["cycles"], "truth_substeps": summary.get("truth_substeps"),
+            "writer": summary.get("log", {}).get("writer"),
+            "writer_rss_mb": summary.get("log", {}).get("writer_peak_rss_mb")}
 
 
 def measure_basilisk(orbits: float) -> dict:
@@ -341,6 +345,10 @@ def report(orbits: float, thetad: list[dict], basilisk: list[dict]) -> None:
         print(_row("thetad", thetad, loop=True))
     if basilisk:
         print(_row("Basilisk", basilisk, loop=False))
+    if thetad and thetad[0].get("writer") == "process":
+        print(f"thetad's MCAP log written by its log-writer process (the other core): peak RSS "
+              f"{_fmt(_median(thetad, 'writer_rss_mb'), '.1f')} MB, beside the flight and truth "
+              f"process's above")
     if basilisk:
         b = basilisk[0]
         print(f"Basilisk {b['bsk_version']}: import {_median(basilisk, 'import_s'):.2f} s, "

@@ -1,8 +1,11 @@
-"""Logging overhead: whole-run wall time with and without the MCAP log, in one run.
+"""Logging overhead: the loop's wall time without the MCAP log and with it, written by the
+log-writer process and inline, in one run.
 
-Runs each scenario ``--repeats`` times with and without logging (alternating), and prints the
-median wall times, the overhead ratio (goal ≤ 15 %), the logging's cost per cycle (µs), the file size per 1000 cycles, and the
-control step's median in both (it must not include serialization).
+Runs each scenario ``--repeats`` times without a log, with the writer process and with the
+inline writer (alternating), and prints per writer the median loop wall (``loop_wall_s``: truth,
+flight software, logging, and the writer's settling), the overhead against no log (goal ≤ 15 %),
+the logging's cost per cycle (µs), the file size per 1000 cycles, and the control step's median
+(it must not include serialization).
 
 Usage: python bench/bench_logging.py [--scenarios benchmark2d,rlv] [--repeats 3]
 """
@@ -11,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -28,30 +30,35 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     pin_single_thread()
-    print(f"{'scenario':<12} {'cycles':>6} {'wall no log s':>13} {'wall log s':>10} {'overhead':>8} "
-          f"{'log us/cyc':>10} {'kB/1000 cyc':>11} {'step med us (no log / log)':>27}")
+    print(f"{'scenario':<12} {'writer':<8} {'cycles':>6} {'loop no log s':>13} {'loop log s':>10} "
+          f"{'overhead':>8} {'log us/cyc':>10} {'kB/1000 cyc':>11} {'step med us (no log / log)':>27}")
+    modes = (None, "process", "inline")
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.scenarios.split(","):
             scenario = load_scenario(name, {})
             gains = Path(tmp) / f"{name}.npz"
             gain_table.save(design_for(scenario), gains)
-            walls = {False: [], True: []}
-            steps = {False: [], True: []}
-            size = cycles = 0
+            walls = {m: [] for m in modes}
+            steps = {m: [] for m in modes}
+            size = {}
+            cycles = 0
             for _ in range(args.repeats):
-                for log in (False, True):
-                    path = Path(tmp) / f"{name}.mcap" if log else None
-                    t0 = time.perf_counter()
-                    res = run_scenario(scenario, gains, design=False, log_path=path)
-                    walls[log].append(time.perf_counter() - t0)
-                    steps[log].append(float(np.median(res.step_ns)) / 1e3)
+                for mode in modes:
+                    path = Path(tmp) / f"{name}.mcap" if mode else None
+                    res = run_scenario(scenario, gains, design=False, log_path=path,
+                                       log_writer=mode or "auto")
+                    walls[mode].append(res.loop_wall_s)
+                    steps[mode].append(float(np.median(res.step_ns)) / 1e3)
                     cycles = res.u.shape[0]
-                    if log:
-                        size = path.stat().st_size
-            w0, w1 = np.median(walls[False]), np.median(walls[True])
-            print(f"{name:<12} {cycles:>6} {w0:>13.2f} {w1:>10.2f} {100 * (w1 / w0 - 1):>7.1f}% "
-                  f"{(w1 - w0) / cycles * 1e6:>10.1f} {size / cycles:>11.1f} {np.median(steps[False]):>13.1f} / "
-                  f"{np.median(steps[True]):<11.1f}")
+                    if mode:
+                        size[mode] = path.stat().st_size
+            w0 = np.median(walls[None])
+            for mode in modes[1:]:
+                w1 = np.median(walls[mode])
+                print(f"{name:<12} {mode:<8} {cycles:>6} {w0:>13.3f} {w1:>10.3f} "
+                      f"{100 * (w1 / w0 - 1):>7.1f}% {(w1 - w0) / cycles * 1e6:>10.1f} "
+                      f"{size[mode] / cycles:>11.1f} {np.median(steps[None]):>13.1f} / "
+                      f"{np.median(steps[mode]):<11.1f}")
 
 
 if __name__ == "__main__":

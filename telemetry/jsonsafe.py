@@ -10,7 +10,6 @@ import json
 import math
 from typing import Any
 
-import numpy as np
 import orjson
 
 
@@ -29,18 +28,23 @@ def _walk(value: Any, path: str, bad: list[str]) -> Any:
         return {str(k): _walk(v, f"{path}.{k}" if path else str(k), bad) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [_walk(v, f"{path}[{i}]", bad) for i, v in enumerate(value)]
-    if isinstance(value, np.ndarray):
-        return _walk(value.tolist(), path, bad)
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, int):
         return int(value)
-    if isinstance(value, (float, np.floating)):
+    if isinstance(value, float):              # np.float64 too (a float subclass)
         f = float(value)
         if math.isfinite(f):
             return f
         bad.append(path)
         return None
+    if type(value).__module__ == "numpy":     # numpy is imported only by who hands it values
+        import numpy as np                    # (the log-writer process starts without it)
+
+        if isinstance(value, np.ndarray):
+            return _walk(value.tolist(), path, bad)
+        if isinstance(value, (np.bool_, np.integer, np.floating)):
+            return _walk(value.item(), path, bad)
     return value
 
 

@@ -72,6 +72,10 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
                           "or to a UDP peer (non-blocking, drops counted)")
     run.add_argument("--flush-every", type=int, default=100, metavar="N",
                      help="close an MCAP chunk every N cycles (a crash loses at most N)")
+    run.add_argument("--log-writer", choices=("auto", "process", "inline"), default="auto",
+                     help="who writes the MCAP log: a log-writer process on the other core, or "
+                          "the loop's own thread; auto (default): the process for runs of 2000 "
+                          "cycles or more; the bytes are the same")
 
     design = sub.add_parser("design", help="design a gain table offline and write it")
     design.add_argument("scenario", help="built-in name, a .toml or a plant .py")

@@ -41,6 +41,7 @@ from sim.engine import hil_policy
 from sim.engine.costs import cost_terms_of
 from sim.engine.links import LockstepTimeout
 from sim.engine.loop import run_loop
+from sim.engine.mcap_publisher import flight_row
 from sim.engine.run import vehicles_of
 from sim.environment.faults import FaultPlan
 from telemetry.mavlink_hil import (FSW_SYSTEM_ID, MAX_STATE, SIM_SYSTEM_ID, HilCodec,
@@ -75,11 +76,12 @@ class FlightServer:
     dropped is counted (:meth:`stats`) and, with a flight log, logged as a ``link`` event.
     """
 
-    def __init__(self, executive: FlightExecutive, n_measured: int, publisher=None,
+    def __init__(self, executive: FlightExecutive, n_measured: int, log=None,
                  key: bytes | None = None, needs_schedule: bool = False) -> None:
         self.executive = executive
         self.n = n_measured
-        self.publisher = publisher
+        #: the flight recorder (:class:`telemetry.log_writer.InlineLog`), or None
+        self.log = log
         self.codec = HilCodec(FSW_SYSTEM_ID, key=key)
         self.needs_schedule = needs_schedule
         self.period_usec = executive.scheduler.base_tick_ns // 1000
@@ -92,9 +94,9 @@ class FlightServer:
     def drop(self, reason: str, t_usec: int | None = None) -> None:
         """Count a dropped frame by ``reason`` (and log it as a ``link`` event)."""
         self.codec.dropped[reason] += 1
-        if self.publisher is not None:
+        if self.log is not None:
             cycle = self.counts["cycles"]
-            self.publisher.event(cycle, max(self._last_t_usec, 0) * 1000, "link",
+            self.log.event(None, cycle, max(self._last_t_usec, 0) * 1000, "link",
                                  f"dropped: {reason}" + ("" if t_usec is None
                                                           else f" (time_usec {t_usec})"))
 
@@ -102,10 +104,10 @@ class FlightServer:
         """Process one datagram from the truth; return the reply to send (or None)."""
         before = Counter(self.codec.dropped)
         messages = self.codec.parse(datagram)
-        if self.publisher is not None and self.codec.dropped != before:
+        if self.log is not None and self.codec.dropped != before:
             grown = sorted((self.codec.dropped - before).items())
-            self.publisher.event(self.counts["cycles"], max(self._last_t_usec, 0) * 1000, "link",
-                                 "dropped: " + ", ".join(f"{k} {v}" for k, v in grown))
+            self.log.event(None, self.counts["cycles"], max(self._last_t_usec, 0) * 1000, "link",
+                           "dropped: " + ", ".join(f"{k} {v}" for k, v in grown))
         reason = abort_reason(messages)
         if reason is not None:
             self.finished, self.aborted = True, f"the truth aborted: {reason}"
@@ -134,10 +136,8 @@ class FlightServer:
             return None
         frame = SensorFrame(state.t_usec * 1000, state.x, state.valid, state.schedule)
         command = self.executive.tick(frame)
-        if self.publisher is not None:          # the flight recorder: what it saw and did
-            record = self.executive.records[-1]
-            self.publisher.sensed(record.cycle, frame.t_ns, frame)
-            self.publisher.flight(record.cycle, frame.t_ns, command, record)
+        if self.log is not None:                # the flight recorder: what it saw and did
+            self.log.row(flight_row(frame, command, self.executive.records[-1]))
         self.counts["cycles"] += 1
         self._last_t_usec = state.t_usec
         self._last_u = command.u
@@ -452,22 +452,23 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
     except OSError as exc:
         sock.close()
         raise ConfigError(f"--listen {host}:{port}: {exc.strerror or exc}") from None
-    sink = None
+    log = None
     if log_path is not None:
         from config.assembly import run_metadata
-        from sim.engine.mcap_publisher import CyclePublisher
-        from telemetry.mcap_sink import McapSink
+        from config.scenario import epoch_ns
+        from telemetry.cycle_rows import VehicleNames
+        from telemetry.log_writer import InlineLog, LogSpec
 
         plant = scenario.plant
-        from config.scenario import epoch_ns
-
-        sink = McapSink(log_path, run_metadata(scenario, server.executive.fsw.table), flush_every,
-                        epoch_ns(scenario.cfg.log_epoch))
-        sink.attach("gains.npz", Path(gains_path).read_bytes())
-        server.publisher = CyclePublisher(
-            sink, plant.state_names, (), tuple(getattr(plant, "measurement_names", None)
-                                               or plant.state_names),
-            plant.control_names, "none", server.executive.fsw.budget.budget_ns)
+        names = VehicleNames(None, (), tuple(getattr(plant, "measurement_names", None)
+                                             or plant.state_names),
+                             tuple(plant.control_names), "none",
+                             server.executive.fsw.budget.budget_ns)
+        # in this thread: the flight process shares the machine with the truth's process
+        log = InlineLog(LogSpec(str(log_path), run_metadata(scenario, server.executive.fsw.table),
+                                flush_every, epoch_ns(scenario.cfg.log_epoch),
+                                (("gains.npz", str(gains_path)),), (names,)))
+        server.log = log
     failure: str | None = None
     try:
         if ready is not None:
@@ -491,14 +492,13 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
                 sock.sendto(reply, sender)
     finally:
         sock.close()
-        if sink is not None:
+        if log is not None:
             for cycle, t_ns, kind, detail in server.executive.events():
-                server.publisher.event(cycle, t_ns, kind, detail)
-            sink.close()
+                log.event(None, cycle, t_ns, kind, detail)
+            log_info = log.close()
     stats = server.stats()
-    if sink is not None:
-        stats["log"] = {"path": str(log_path), "messages": sink.messages,
-                        "bytes": Path(log_path).stat().st_size}
+    if log is not None:
+        stats["log"] = log_info
     failure = failure or (f"hil-fsw: {server.aborted}" if server.aborted else None)
     if failure is not None:
         stats["aborted"] = failure.removeprefix("hil-fsw: ")

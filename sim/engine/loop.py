@@ -12,7 +12,9 @@ Per cycle k (t_k = k·period, integer ns), for every vehicle in order:
    (actuator faults applied); an uncontrolled vehicle integrates zero input; every truth
    advances one period;
 6. the **observers** (MCAP log, Rerun file or live stream, MAVLink framing …) are handed the
-   cycle, after the flight step: nothing they do is inside the measured control step.
+   cycle, after the flight step: nothing they do is inside the measured control step. After
+   the last cycle each observer settles (finishes what it was handed) inside the loop's wall
+   time.
 
 The run ends after ``max_cycles`` or when any truth is done (touchdown, envelope exit). The loop
 keeps, per vehicle, what the run summary needs (:class:`Track`); what the flight software did is
@@ -107,6 +109,10 @@ class Observer(Protocol):
     def on_event(self, k: int, t_ns: int, kind: str, detail: str,
                  vehicle: Vehicle = None) -> None:
         ...
+
+    # optional: ``settle(self) -> None``, called after the last cycle inside the loop's wall
+    # time, waits until everything handed over is written (a writer on another core that fell
+    # behind is the loop's cost too)
 
     def finish(self, run: "LoopRun", outcomes: Mapping[Vehicle, dict]) -> dict[str, Any]:
         """After the last cycle: publish the outcomes; returns what the summary's ``log`` gets."""
@@ -232,6 +238,10 @@ def run_loop(vehicles: Sequence[VehicleModels], link: Link, period_ns: int, max_
         if progress is not None and (k % every == 0 or k == max_cycles
                                      or any(v.truth.done for v in vehicles)):
             progress(k, max_cycles)
+    for obs in observers:
+        settle = getattr(obs, "settle", None)      # optional: observers that write behind
+        if settle is not None:
+            settle()
     wall_s = time.perf_counter() - t_start
     for v in vehicles:                       # the end state closes every track
         tracks[v.name].start(k * period_ns, v.truth.measurement()[0], v.truth.state, None)

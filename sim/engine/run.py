@@ -35,11 +35,13 @@ from sim.engine.costs import cost_terms_of
 from sim.engine.links import DirectLink, ThreadLockstep
 from sim.engine.loop import LoopRun, VehicleModels, run_loop
 from sim.engine.observers import RunContext, build_observers
+from sim.engine.observers.mcap import writer_for
 from sim.engine.pacing import Pacer
 from sim.environment.actuators import ActuatorModel
 from sim.environment.faults import FaultPlan
 from sim.environment.sensors import SensorModel
 from sim.truth import truth_class
+from telemetry.log_writer import prestart_writer
 
 @dataclass
 class RunResult:
@@ -199,6 +201,8 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
     """
     outputs = dict(outputs or {})
     period_ns = flight_period_ns(scenario)
+    if "mcap" in outputs and writer_for(outputs["mcap"], scenario) == "process":
+        prestart_writer()               # its interpreter starts on the other core meanwhile
     design_s = None
     if design:
         import fsw.gains.riccati  # noqa: F401  the design's ODE solver (scipy.integrate, ~0.15 s
@@ -253,7 +257,8 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
                  rerun_connect: str | None = None,
                  rerun_every: int = 1,
                  rrd_path: str | os.PathLike[str] | None = None,
-                 outputs: Mapping[str, Mapping[str, Any]] | None = None) -> RunResult:
+                 outputs: Mapping[str, Mapping[str, Any]] | None = None,
+                 log_writer: str = "auto") -> RunResult:
     """Run one single-vehicle scenario end to end.
 
     Parameters
@@ -268,6 +273,10 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
         Called as ``progress(done_cycles, total_cycles)`` now and then.
     log_path : path-like, optional
         Write every cycle to this MCAP file (flushed every ``flush_every`` cycles).
+    log_writer : {"auto", "process", "inline"}
+        Who writes the log: a log-writer process on the other core, or this thread
+        (:mod:`telemetry.log_writer`); ``auto``: the process for runs of 2000 cycles or more.
+        The file's bytes are the same.
     mavlink_tlog : path-like, optional
         Frame every command as MAVLink 2 HIL_ACTUATOR_CONTROLS into this .tlog.
     mavlink : str, optional
@@ -292,20 +301,21 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
     if mavlink_tlog is not None:
         mavlink = f"tlog:{mavlink_tlog}"
     if outputs is None:
-        outputs = outputs_of(log_path, flush_every, mavlink, rerun_connect, rerun_every, rrd_path)
+        outputs = outputs_of(log_path, flush_every, mavlink, rerun_connect, rerun_every, rrd_path,
+                             log_writer)
     run = execute(scenario, gains_path, design, progress, outputs, _single_outcome)
     return result_of(run)
 
 
 def outputs_of(log_path=None, flush_every: int = 100, mavlink: str | None = None,
                rerun_connect: str | None = None, rerun_every: int = 1,
-               rrd_path=None) -> dict[str, dict[str, Any]]:
+               rrd_path=None, log_writer: str = "auto") -> dict[str, dict[str, Any]]:
     """The observers' configuration for these outputs (None: not attached)."""
     if isinstance(rerun_every, bool) or not isinstance(rerun_every, int) or rerun_every < 1:
         raise ConfigError(f"rerun decimation {rerun_every}: expected an integer >= 1")
     outputs: dict[str, dict[str, Any]] = {}
     if log_path is not None:
-        outputs["mcap"] = {"path": log_path, "flush_every": flush_every}
+        outputs["mcap"] = {"path": log_path, "flush_every": flush_every, "writer": log_writer}
     if mavlink is not None:
         outputs["mavlink"] = {"target": mavlink}
     if rerun_connect is not None:

@@ -39,7 +39,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         if kind == "tlog":
             check_writable(Path(target))
     outputs = outputs_of(log_path, args.flush_every, mavlink, args.rerun_connect,
-                         args.rerun_every, args.rrd)
+                         args.rerun_every, args.rrd, args.log_writer)
     gains = args.gains or out_dir / "gains.npz"
     progress = None if args.json else LazyProgress(f"{scenario['scenario']}")
     try:

@@ -8,7 +8,7 @@ opens a file, socket or thread, so bad settings leave nothing half-written behin
 
 | key | observer | settings |
 |---|---|---|
-| ``mcap`` | :class:`~sim.engine.observers.mcap.McapObserver` | ``path``, ``flush_every`` |
+| ``mcap`` | :class:`~sim.engine.observers.mcap.McapObserver` | ``path``, ``flush_every``, ``writer`` |
 | ``rrd`` | :class:`~sim.engine.observers.rerun_file.RrdObserver` | ``path`` |
 | ``rerun_live`` | :class:`~sim.engine.observers.rerun_live.RerunLiveObserver` | ``url``, ``every`` |
 | ``mavlink`` | :class:`~sim.engine.observers.mavlink.MavlinkObserver` | ``target`` |

@@ -1,4 +1,5 @@
-"""The MCAP log of every cycle of every vehicle (:mod:`telemetry.mcap_sink`)."""
+"""The MCAP log of every cycle of every vehicle (:mod:`telemetry.log_writer`: by default written
+by a log-writer process on the other core, ``writer = "inline"`` in this thread)."""
 
 from __future__ import annotations
 
@@ -10,9 +11,25 @@ from config.assembly import run_metadata
 from config.scenario import epoch_ns
 from fsw.errors import ConfigError
 from sim.engine.loop import LoopRun, Vehicle, VehicleCycle
-from sim.engine.mcap_publisher import CyclePublisher
-from telemetry.mcap_sink import McapSink
-from telemetry.messages import EVENT
+from sim.engine.mcap_publisher import cycle_row
+from telemetry.cycle_rows import VehicleNames
+from telemetry.log_writer import WRITERS, LogSpec, open_log
+
+
+#: ``writer = "auto"`` hands the log to the writer process for runs of this many cycles or more:
+#: the process costs ~0.1 s of start-up on the other core, which a shorter run does not win back
+PROCESS_FROM_CYCLES = 2000
+
+
+def writer_for(cfg: Mapping[str, Any], scenario) -> str:
+    """Who writes the log: ``process`` or ``inline`` (``auto``: by the run's length)."""
+    writer = cfg.get("writer", "auto")
+    if writer != "auto":
+        return writer
+    from config.assembly import flight_period_ns, max_cycles_of
+
+    cycles = max_cycles_of(scenario, flight_period_ns(scenario))
+    return "process" if cycles >= PROCESS_FROM_CYCLES else "inline"
 
 
 class McapObserver:
@@ -25,6 +42,10 @@ class McapObserver:
         flush = cfg.get("flush_every", 100)
         if isinstance(flush, bool) or not isinstance(flush, int) or flush < 1:
             raise ConfigError(f"--flush-every {flush}: expected an integer >= 1")
+        writer = cfg.get("writer", "auto")
+        if writer not in ("auto", *WRITERS):
+            raise ConfigError(f"--log-writer {writer!r}: expected one of auto, "
+                              f"{', '.join(WRITERS)}")
 
     def __init__(self, cfg: Mapping[str, Any], ctx) -> None:
         self.path = Path(cfg["path"])
@@ -37,40 +58,33 @@ class McapObserver:
             "state": dict(zip(plant.state_names, plant.state_units))})
         if ctx.vehicles[0].goal_limits:
             metadata["run"]["goal_limits"] = json.dumps(ctx.vehicles[0].goal_limits)
-        self.sink = McapSink(self.path, metadata, cfg.get("flush_every", 100),
-                             epoch_ns(ctx.scenario.cfg.log_epoch))
-        self._closed = False
-        self.sink.attach("gains.npz", ctx.gains_path.read_bytes())
-        plant = ctx.scenario.plant
         measured = tuple(getattr(plant, "measurement_names", None) or plant.state_names)
-        self.publishers = {
-            v.name: CyclePublisher(self.sink, plant.state_names, v.truth_names, measured,
-                                   plant.control_names, v.truth_frame, ctx.budget_ns, v.name)
-            for v in ctx.vehicles}
+        spec = LogSpec(str(self.path), metadata, cfg.get("flush_every", 100),
+                       epoch_ns(ctx.scenario.cfg.log_epoch), (("gains.npz", str(ctx.gains_path)),),
+                       tuple(VehicleNames(v.name, tuple(v.truth_names), measured,
+                                          tuple(plant.control_names), v.truth_frame, ctx.budget_ns)
+                             for v in ctx.vehicles))
+        self.writer = writer_for(cfg, ctx.scenario)
+        self.log = open_log(spec, self.writer)
+        self._closed = False
 
     def on_cycle(self, k: int, t_ns: int, cycle: Sequence[VehicleCycle]) -> None:
         for c in cycle:
-            pub = self.publishers[c.name]
-            if c.command is None:
-                pub.observed(k, t_ns, c.truth_state, c.frame)
-            else:
-                pub.cycle(k, t_ns, c.truth_state, c.frame, c.command, c.u_applied, c.record,
-                          c.truth.state_cost, c.truth.control_cost)
+            self.log.row(cycle_row(k, t_ns, c))
 
     def on_event(self, k: int, t_ns: int, kind: str, detail: str, vehicle: Vehicle = None) -> None:
-        if vehicle is None:                  # the run's event, not one vehicle's
-            self.sink.publish(EVENT, k, t_ns, {"kind": kind, "detail": detail})
-        else:
-            self.publishers[vehicle].event(k, t_ns, kind, detail)
+        self.log.event(vehicle, k, t_ns, kind, detail)
+
+    def settle(self) -> None:
+        self.log.settle()
 
     def finish(self, run: LoopRun, outcomes: Mapping[Vehicle, dict]) -> dict[str, Any]:
         for vehicle, outcome in outcomes.items():
-            self.publishers[vehicle].outcome(run.cycles, run.cycles * run.period_ns, outcome)
-        self.close()
-        return {"path": str(self.path), "messages": self.sink.messages,
-                "bytes": self.path.stat().st_size}
+            self.log.outcome(vehicle, run.cycles, run.cycles * run.period_ns, outcome)
+        self._closed = True
+        return {**self.log.close(), "writer": self.writer}
 
     def close(self) -> None:
         if not self._closed:
             self._closed = True
-            self.sink.close()
+            self.log.close()

@@ -1,0 +1,115 @@
+"""One vehicle's cycle as a row of plain values, and the telemetry messages a row becomes.
+
+The engine hands the log one :class:`CycleRow` per vehicle and cycle: numbers, lists and strings,
+cheap to build, to pickle and to send to the log-writer process (:mod:`telemetry.log_writer`).
+:class:`CycleMessages` turns rows into thetad's messages (and, for orbits, the standard Foxglove
+``/tf`` and ``/poses``) on an :class:`~telemetry.mcap_sink.McapSink`. The in-process log and the
+log-writer process use these same two classes, so both write the same bytes.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+from telemetry import messages as msg
+from telemetry.mcap_sink import McapSink
+
+
+class VehicleNames(NamedTuple):
+    """What names one vehicle's numbers in its messages."""
+
+    #: the vehicle's name in multi-vehicle runs (every message's ``vehicle``), else None
+    vehicle: str | None
+    #: the truth state's entries (empty where the truth is not logged: the HIL flight process)
+    truth_names: tuple[str, ...]
+    #: the measured vector's entries (the sensor frame)
+    measurement_names: tuple[str, ...]
+    #: the command's entries
+    control_names: tuple[str, ...]
+    #: the truth state's frame (``eci`` for orbits)
+    truth_frame: str
+    #: the flight software's per-cycle budget, ns (0: none)
+    budget_ns: int
+
+
+class CycleRow(NamedTuple):
+    """One vehicle's cycle ``k`` at simulation time ``t_ns`` (ns).
+
+    ``truth`` None: no truth in this process (the HIL flight process); ``u`` None: the vehicle is
+    not controlled (no command, terms or timing); ``state_cost`` None: no cost message. Units
+    are the run's (``run.units`` metadata).
+    """
+
+    vehicle: str | None
+    k: int
+    t_ns: int
+    truth: list[float] | None
+    valid: bool
+    x: list[float]
+    schedule: float | None
+    u: list[float] | None
+    u_applied: list[float] | None
+    gain_cycle: int
+    terms_used: int
+    terms_planned: int
+    guard: str
+    contributions: list[list[float]]
+    term_norms: list[float]
+    step_ns: int
+    event: str
+    state_cost: float | None
+    control_cost: float | None
+
+
+class CycleMessages:
+    """Writes one vehicle's rows, events and outcome as messages on ``sink``."""
+
+    def __init__(self, sink: McapSink, names: VehicleNames) -> None:
+        self.sink = sink
+        self._names = names
+        # orbit scenarios: every body's ECI position as standard Foxglove messages (/tf, /poses)
+        self._bodies = {name[:-3]: i for i, name in enumerate(names.truth_names)
+                        if name.endswith("_rx")}
+        if self._bodies:
+            sink.register_bodies(tuple(self._bodies))
+
+    def row(self, r: CycleRow | tuple) -> None:
+        """The row's messages, in this order: truth state, sensor frame, command, terms, timing,
+        cost, poses (each when the row has it; poses for controlled vehicles). ``r`` may be a
+        plain tuple in :class:`CycleRow`'s order (as rows cross the pipe: cheaper to pickle)."""
+        (vehicle, k, t_ns, truth, valid, x, schedule, u, u_applied, gain_cycle, terms_used,
+         terms_planned, guard, contributions, term_norms, step_ns, event, state_cost,
+         control_cost) = r
+        names, pub = self._names, self.sink.publish
+        if truth is not None:
+            pub(msg.TRUTH_STATE, k, t_ns, {"frame": names.truth_frame,
+                                           "state": dict(zip(names.truth_names, truth))}, vehicle)
+        sensed: dict[str, Any] = {"valid": valid, "x": dict(zip(names.measurement_names, x))}
+        if schedule is not None:          # absent for time-scheduled plants
+            sensed["schedule"] = schedule
+        pub(msg.SENSOR_FRAME, k, t_ns, sensed, vehicle)
+        if u is not None:
+            command: dict[str, Any] = {"u": dict(zip(names.control_names, u))}
+            if u_applied is not None:
+                command["u_applied"] = dict(zip(names.control_names, u_applied))
+            pub(msg.COMMAND, k, t_ns, command, vehicle)
+            pub(msg.THETAD_TERMS, k, t_ns, {"gain_cycle": gain_cycle, "terms_used": terms_used,
+                                            "terms_planned": terms_planned, "guard": guard,
+                                            "contributions": contributions,
+                                            "term_norms": term_norms}, vehicle)
+            pub(msg.TIMING, k, t_ns, {"step_ns": step_ns, "budget_ns": names.budget_ns,
+                                      "event": event}, vehicle)
+        if state_cost is not None:
+            pub(msg.COST, k, t_ns, {"state": state_cost, "control": control_cost}, vehicle)
+        if self._bodies and truth is not None and u is not None:
+            self.sink.publish_bodies(t_ns, {body: truth[i:i + 3]
+                                            for body, i in self._bodies.items()})
+
+    def event(self, k: int, t_ns: int, kind: str, detail: str) -> None:
+        """One event of this vehicle's (slip, degradation, mode change, link drop)."""
+        self.sink.publish(msg.EVENT, k, t_ns, {"kind": kind, "detail": detail},
+                          self._names.vehicle)
+
+    def outcome(self, k: int, t_ns: int, summary: dict) -> None:
+        """The run's summary and outcomes for this vehicle (once, at the end)."""
+        self.sink.publish(msg.OUTCOME, k, t_ns, {"summary": summary}, self._names.vehicle)

@@ -1,0 +1,365 @@
+"""The run's MCAP log, written in this process or by a log-writer process on the other core.
+
+Serializing a cycle's messages (JSON, Foxglove protobuf, zstd) costs 10–60 µs of interpreted
+work a cycle, as much as the truth and the flight software together on the larger scenarios. On
+a machine with a second core that work need not be on the flight loop's: :class:`ProcessLog`
+hands the loop's rows (:class:`~telemetry.cycle_rows.CycleRow`) to a child Python process that
+owns the file, once per flush window, pickled through a pipe; the loop's own cost is building the
+rows. :class:`InlineLog` writes in the caller's thread (the reference path, and the HIL flight
+process's). Both run the same :class:`~telemetry.cycle_rows.CycleMessages` over the same
+:class:`~telemetry.mcap_sink.McapSink` with the same flush cadence, so both write the same bytes.
+
+The child's contract:
+
+- It flushes a chunk every ``flush_every`` cycles, like the in-process log, and it is handed the
+  rows of a window when the window ends: a run killed hard (SIGKILL) loses at most one flush
+  window, as before. When the loop's process dies, the child writes what it was handed, flushes,
+  and exits without the summary section (the log reads back as incomplete, as an in-process log
+  killed after a flush).
+- A write that fails (disk full, file-size limit) is reported on the child's status pipe; the
+  loop's next hand-over raises :class:`~telemetry.mcap_sink.LogWriteError` with the child's words.
+- :meth:`ProcessLog.settle` waits until the child has written everything handed to it: the run
+  calls it before it stops the loop's clock, so ``loop_wall_s`` includes a writer that fell behind.
+- The child ignores SIGINT (Ctrl-C reaches the loop, which then closes the log normally).
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import select
+import signal
+import struct
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any, NamedTuple, Sequence
+
+from telemetry.cycle_rows import CycleMessages, CycleRow, VehicleNames
+from telemetry.mcap_sink import LogWriteError, McapSink
+from telemetry.messages import EVENT
+
+_HEADER = struct.Struct("<Q")       # the byte length of the pickled item list that follows
+# on the work pipe, rows are plain tuples in CycleRow's order (pickled 6x cheaper than the named
+# tuple), led by the vehicle (a str or None); every other item is led by an int tag
+_EVENT, _OUTCOME, _SETTLE, _CLOSE = 1, 2, 3, 4
+
+
+class LogSpec(NamedTuple):
+    """Everything the log is opened with (picklable: it is sent to the log-writer process)."""
+
+    path: str
+    #: MCAP metadata records (``run`` …)
+    metadata: dict[str, dict[str, str]]
+    flush_every: int
+    epoch_ns: int
+    #: files stored in the log: (name in the log, path on disk) — the gain table
+    attachments: tuple[tuple[str, str], ...]
+    vehicles: tuple[VehicleNames, ...]
+
+
+class InlineLog:
+    """The log written in the caller's thread."""
+
+    def __init__(self, spec: LogSpec) -> None:
+        self.path = Path(spec.path)
+        self.sink = McapSink(self.path, spec.metadata, spec.flush_every, spec.epoch_ns)
+        try:
+            for name, file in spec.attachments:
+                try:
+                    data = Path(file).read_bytes()
+                except OSError as exc:
+                    raise LogWriteError(f"MCAP log '{self.path}': cannot attach {name} from "
+                                        f"'{file}' ({exc.strerror or exc})") from None
+                self.sink.attach(name, data)
+            self._vehicles = {v.vehicle: CycleMessages(self.sink, v) for v in spec.vehicles}
+            self._last_k = 0
+        except BaseException:
+            self.sink.close()
+            raise
+
+    def row(self, r: CycleRow | tuple) -> None:
+        """One vehicle's cycle (a :class:`CycleRow`, or a plain tuple in its order)."""
+        self._vehicles[r[0]].row(r)
+        self._last_k = r[1]
+
+    def event(self, vehicle: str | None, k: int, t_ns: int, kind: str, detail: str) -> None:
+        """An event of one vehicle's, or of the run's (``vehicle`` None in a multi-vehicle run)."""
+        if vehicle in self._vehicles:
+            self._vehicles[vehicle].event(k, t_ns, kind, detail)
+        else:
+            self.sink.publish(EVENT, k, t_ns, {"kind": kind, "detail": detail})
+
+    def outcome(self, vehicle: str | None, k: int, t_ns: int, summary: dict) -> None:
+        """A vehicle's outcome (once, at the end)."""
+        self._vehicles[vehicle].outcome(k, t_ns, summary)
+
+    def settle(self) -> None:
+        """Everything handed over is written (nothing to wait for here)."""
+
+    def close(self) -> dict[str, Any]:
+        """Write the summary section and close the file; what the run summary's ``log`` gets."""
+        self.sink.close()
+        return {"path": str(self.path), "messages": self.sink.messages,
+                "bytes": self.path.stat().st_size}
+
+    def abandon(self) -> None:
+        """The loop's process is going away unexpectedly: write what was handed over, without
+        the summary section (the file reads back as incomplete)."""
+        self.sink.flush(self._last_k)
+
+
+def _start_writer() -> subprocess.Popen:
+    """A log-writer process, importing while the caller goes on; it waits for its spec."""
+    here = str(Path(__file__).resolve().parent.parent)          # the folder holding telemetry/
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (here, env.get("PYTHONPATH")) if p)
+    proc = subprocess.Popen([sys.executable, "-m", "telemetry.log_process"],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
+    _widen(proc.stdin.fileno())
+    return proc
+
+
+def _widen(fd: int) -> None:
+    """Give the work pipe the largest buffer the system allows (Linux ``F_SETPIPE_SZ``, up to
+    ``/proc/sys/fs/pipe-max-size``, 1 MiB by default: ~4000 cycles of the 2-D benchmark's rows),
+    so that the loop does not wait while the child's interpreter starts. What is in the pipe
+    survives the loop's process: the child still reads it after a crash."""
+    try:
+        import fcntl
+
+        with open("/proc/sys/fs/pipe-max-size", encoding="ascii") as fh:
+            size = min(int(fh.read()), 16 << 20)
+        fcntl.fcntl(fd, fcntl.F_SETPIPE_SZ, size)
+    except (ImportError, AttributeError, OSError, ValueError):
+        pass                                # the default buffer: only slower to start
+
+
+_spare: subprocess.Popen | None = None
+
+
+def prestart_writer() -> None:
+    """Start a log-writer process now (its interpreter takes ~0.1 s to start, on the other core),
+    for the next :class:`ProcessLog` of this process to take: call it before the work that
+    precedes the log (the gain-table design). One spare at most; an unused one ends with the
+    process (it exits when its pipe closes)."""
+    global _spare
+    if _spare is None or _spare.poll() is not None:
+        try:
+            _spare = _start_writer()
+        except OSError:
+            _spare = None                   # ProcessLog will try again and say why
+
+
+def _take_writer() -> subprocess.Popen:
+    global _spare
+    proc, _spare = _spare, None
+    if proc is not None and proc.poll() is None:
+        return proc
+    return _start_writer()
+
+
+class ProcessLog:
+    """The log written by a child process (module docstring); the same calls as
+    :class:`InlineLog`. The child (the spare of :func:`prestart_writer`, or a new one) opens
+    the file while the caller goes on; an error it meets is raised at the first hand-over
+    after it. A hand-over waits only when the pipe's buffer is full (the child has fallen a
+    buffer behind): nothing handed over waits in this process's memory, where a crash would
+    lose it."""
+
+    def __init__(self, spec: LogSpec) -> None:
+        self.path = Path(spec.path)
+        self._flush_every = spec.flush_every
+        self._pending: list[Any] = []
+        self._sent_cycle = 0
+        self._closed = False
+        try:
+            self._proc = _take_writer()
+        except OSError as exc:
+            raise LogWriteError(f"MCAP log '{self.path}': cannot start the log-writer process "
+                                f"({exc.strerror or exc})") from None
+        self._status = self._proc.stdout.fileno()       # read unbuffered (select sees it all)
+        self._send([spec])
+
+    def row(self, r: CycleRow) -> None:
+        self._pending.append(tuple(r))
+        if r.k - self._sent_cycle >= self._flush_every:
+            self._sent_cycle = r.k
+            self._hand_over()
+
+    def event(self, vehicle: str | None, k: int, t_ns: int, kind: str, detail: str) -> None:
+        self._pending.append((_EVENT, vehicle, k, t_ns, kind, detail))
+
+    def outcome(self, vehicle: str | None, k: int, t_ns: int, summary: dict) -> None:
+        self._pending.append((_OUTCOME, vehicle, k, t_ns, summary))
+
+    def settle(self) -> None:
+        if self._closed:
+            return
+        self._pending.append((_SETTLE,))
+        self._hand_over()
+        self._expect("settled")
+
+    def close(self) -> dict[str, Any]:
+        if self._closed:
+            return {}
+        self._pending.append((_CLOSE,))
+        self._hand_over()
+        info = self._expect("closed")
+        self._closed = True
+        self._proc.stdin.close()
+        self._proc.wait()
+        return info
+
+    # -- the pipes -------------------------------------------------------------------------------
+
+    def _hand_over(self) -> None:
+        items, self._pending = self._pending, []
+        if select.select([self._status], [], [], 0.0)[0]:      # the child said something
+            self._expect(None)
+        self._send(items)
+
+    def _send(self, items: list[Any]) -> None:
+        """Frame ``items`` onto the work pipe."""
+        payload = pickle.dumps(items, protocol=pickle.HIGHEST_PROTOCOL)
+        try:
+            self._proc.stdin.write(_HEADER.pack(len(payload)))
+            self._proc.stdin.write(payload)
+            self._proc.stdin.flush()
+        except OSError:                 # BrokenPipeError: the child is gone
+            raise self._failure(_receive_fd(self._status)) from None
+
+    def _expect(self, word: str | None) -> Any:
+        """The child's next reply, which must be ``word`` (None: ``opened``, the one it sends
+        unasked); ``opened`` is passed over on the way."""
+        reply = _receive_fd(self._status)
+        if reply is not None and reply[0] == "opened" and word is not None:
+            reply = _receive_fd(self._status)
+        if reply is None or reply[0] != (word or "opened"):
+            raise self._failure(reply)
+        return reply[1] if len(reply) > 1 else None
+
+    def _failure(self, reply: Any) -> LogWriteError:
+        self._closed = True
+        try:
+            self._proc.stdin.close()
+        except OSError:
+            pass
+        code = self._proc.wait()
+        if reply is not None and reply[0] == "error":
+            return LogWriteError(reply[1])
+        return LogWriteError(f"MCAP log '{self.path}': the log-writer process ended unexpectedly "
+                             f"(exit code {code})")
+
+
+def open_log(spec: LogSpec, writer: str = "process") -> InlineLog | ProcessLog:
+    """The log, written by a child process (``"process"``) or in this thread (``"inline"``)."""
+    if writer == "process":
+        return ProcessLog(spec)
+    if writer == "inline":
+        return InlineLog(spec)
+    raise ValueError(f"log writer {writer!r}: expected 'process' or 'inline'")
+
+
+#: the values of the ``log_writer`` setting
+WRITERS = ("process", "inline")
+
+
+def _receive(stream) -> Any:
+    """One pickled message from a buffered ``stream`` (None at end of file)."""
+    head = stream.read(_HEADER.size)
+    if len(head) < _HEADER.size:
+        return None
+    (size,) = _HEADER.unpack(head)
+    payload = stream.read(size)
+    if len(payload) < size:
+        return None
+    return pickle.loads(payload)
+
+
+def _read_exact(fd: int, size: int) -> bytes:
+    parts, left = [], size
+    while left:
+        part = os.read(fd, left)
+        if not part:
+            break
+        parts.append(part)
+        left -= len(part)
+    return b"".join(parts)
+
+
+def _receive_fd(fd: int) -> Any:
+    """One pickled message from the file descriptor ``fd``, unbuffered (None at end of file)."""
+    head = _read_exact(fd, _HEADER.size)
+    if len(head) < _HEADER.size:
+        return None
+    (size,) = _HEADER.unpack(head)
+    payload = _read_exact(fd, size)
+    return pickle.loads(payload) if len(payload) == size else None
+
+
+def _reply(stream, *message: Any) -> None:
+    """Answer the loop's process; when it is gone, the rest of what it handed over is still
+    written (its end of the work pipe tells the child when to stop)."""
+    payload = pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
+    try:
+        stream.write(_HEADER.pack(len(payload)) + payload)
+        stream.flush()
+    except OSError:                      # BrokenPipeError: nobody reads the replies any more
+        pass
+
+
+def serve(inp=None, out=None) -> int:
+    """The log-writer process: open the log from the first message, then write every item
+    handed over, until ``close`` (or the end of the pipe: the loop's process is gone)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    inp = inp or sys.stdin.buffer
+    if out is None:                  # the replies get fd 1; stray prints go to stderr
+        out = os.fdopen(os.dup(1), "wb")
+        os.dup2(2, 1)
+    first = _receive(inp)
+    if first is None:
+        return 0
+    try:
+        log = InlineLog(first[0])
+    except Exception as exc:           # noqa: BLE001  every failure goes back to the loop, in words
+        _reply(out, "error", _words(exc, first[0].path))
+        return 1
+    _reply(out, "opened")
+    try:
+        while True:
+            items = _receive(inp)
+            if items is None:              # the loop's process is gone: keep what was handed over,
+                log.abandon()              # without the summary section, as a crash leaves it
+                os._exit(0)
+            for item in items:
+                tag = item[0]
+                if type(tag) is not int:
+                    log.row(item)
+                elif tag == _EVENT:
+                    log.event(*item[1:])
+                elif tag == _OUTCOME:
+                    log.outcome(*item[1:])
+                elif tag == _SETTLE:
+                    _reply(out, "settled")
+                elif tag == _CLOSE:
+                    import resource
+
+                    info = log.close()
+                    info["writer_peak_rss_mb"] = round(             # Linux: ru_maxrss in KiB
+                        resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
+                    _reply(out, "closed", info)
+                    return 0
+    except Exception as exc:           # noqa: BLE001
+        _reply(out, "error", _words(exc, log.path))
+        return 1
+
+
+def _words(exc: Exception, path) -> str:
+    """What the loop's process is told of a failure in the writer (a bug also goes to stderr)."""
+    if isinstance(exc, LogWriteError):
+        return str(exc)
+    import traceback
+
+    traceback.print_exc()
+    return f"MCAP log '{path}': the log-writer process failed ({type(exc).__name__}: {exc})"

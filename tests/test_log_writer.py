@@ -1,0 +1,117 @@
+"""The log-writer process writes the same bytes as the in-process log, and a writer that dies or
+fails stops the run with its reason, never silently."""
+
+from __future__ import annotations
+
+import pytest
+
+from config.scenario import load_scenario
+from fsw.errors import ConfigError
+from sim.engine.formation_run import run_consensus
+from sim.engine.run import outputs_of, run_scenario
+from telemetry.cycle_rows import CycleRow, VehicleNames
+from telemetry.log_writer import LogSpec, ProcessLog
+from telemetry.mcap_sink import LogWriteError
+
+
+def _messages(path):
+    """Every message of a log, in file order, without the measured (wall-clock) fields."""
+    from replay.log_reader import read_log
+
+    out = []
+    for topic, items in read_log(path).messages.items():
+        for body in items:
+            body = dict(body)
+            if topic == "/fsw/timing":
+                body.pop("step_ns")
+            if topic == "/sim/outcome":
+                body["summary"] = {k: v for k, v in body["summary"].items() if k != "timing"}
+            out.append((topic, body))
+    return out
+
+
+@pytest.mark.parametrize("name, sets", [
+    ("benchmark2d", {"tf": 0.3, "faults": [{"kind": "sensor_dropout", "start_s": 0.1,
+                                             "end_s": 0.12}]}),
+    ("consensus", {"tf": 0.3}),                                  # three vehicles and a leader
+    ("j2formation", {"horizon": "", "tf": 400.0}),               # /tf and /poses
+])
+def test_the_writer_process_and_the_inline_log_write_the_same_messages(tmp_path, name, sets):
+    logs = {}
+    for writer in ("inline", "process"):
+        path = tmp_path / f"{writer}.mcap"
+        outputs = outputs_of(path, flush_every=25, log_writer=writer)
+        (run_consensus if name == "consensus" else run_scenario)(
+            load_scenario(name, sets), tmp_path / "g.npz", design=writer == "inline",
+            outputs=outputs)
+        logs[writer] = _messages(path)
+    assert len(logs["process"]) > 200
+    assert logs["process"] == logs["inline"]
+
+
+def test_the_same_rows_make_the_same_bytes_either_way(tmp_path):
+    """Rows, events and outcomes of two vehicles, one with orbit bodies (/tf, /poses)."""
+    from telemetry.log_writer import InlineLog
+
+    files = {}
+    for writer in ("inline", "process"):
+        spec = _spec(tmp_path, 7)._replace(path=str(tmp_path / f"{writer}.mcap"), vehicles=(
+            VehicleNames("sat1", ("chief_rx", "chief_ry", "chief_rz"), ("a", "b"), ("u",), "eci", 0),
+            VehicleNames("sat2", ("a", "b"), ("a", "b"), ("u",), "plant", 1000)))
+        log = (InlineLog if writer == "inline" else ProcessLog)(spec)
+        for row in _rows(0, 60):
+            log.row(row._replace(vehicle="sat1", truth=[7000.0, 1.0, float(row.k)]))
+            if row.k % 13 == 0:
+                log.event("sat2", row.k, row.t_ns, "mode", f"changed at {row.k}")
+                log.event(None, row.k, row.t_ns, "fault", "window opens")
+            log.row(row._replace(vehicle="sat2", state_cost=float("nan")))
+        log.settle()
+        log.outcome("sat1", 60, 60_000, {"cost": 1.5})
+        log.outcome("sat2", 60, 60_000, {"cost": None})
+        info = log.close()
+        assert info["messages"] > 700
+        files[writer] = (tmp_path / f"{writer}.mcap").read_bytes()
+    assert files["process"] == files["inline"]
+
+
+def test_an_unknown_writer_is_refused_before_the_run(tmp_path):
+    with pytest.raises(ConfigError, match="--log-writer 'thread'"):
+        run_scenario(load_scenario("benchmark2d", {"tf": 0.1}), tmp_path / "g.npz",
+                     log_path=tmp_path / "run.mcap", log_writer="thread")
+    assert not (tmp_path / "run.mcap").exists()
+
+
+def _rows(k0: int, k1: int):
+    for k in range(k0, k1):
+        yield CycleRow(None, k, k * 1000, [1.0, 2.0], True, [1.0, 2.0], None, [0.5], [0.5], k, 3,
+                       3, "none", [[0.1], [0.2], [0.2]], [1.0, 0.5, 0.1], 900, "ok", 0.1, 0.2)
+
+
+def _spec(tmp_path, flush_every=10):
+    gains = tmp_path / "table.bin"
+    gains.write_bytes(b"\0" * 64)
+    names = VehicleNames(None, ("a", "b"), ("a", "b"), ("u",), "plant", 1000)
+    return LogSpec(str(tmp_path / "run.mcap"), {"run": {"scenario": "test"}}, flush_every, 0,
+                   (("gains.npz", str(gains)),), (names,))
+
+
+def test_a_writer_process_that_dies_stops_the_run_with_its_exit_code(tmp_path):
+    log = ProcessLog(_spec(tmp_path))
+    for row in _rows(0, 15):
+        log.row(row)
+    log.settle()
+    log._proc.kill()
+    log._proc.wait()
+    with pytest.raises(LogWriteError, match=r"log-writer process ended unexpectedly \(exit code -9\)"):
+        for row in _rows(15, 200):
+            log.row(row)
+    assert log.close() == {}                           # closed already: nothing more to do
+
+
+def test_a_table_the_writer_cannot_read_is_reported_with_the_writers_words(tmp_path):
+    spec = _spec(tmp_path)._replace(attachments=(("gains.npz", str(tmp_path / "missing.npz")),))
+    log = ProcessLog(spec)
+    with pytest.raises(LogWriteError, match="missing.npz"):
+        for row in _rows(0, 50):
+            log.row(row)
+        log.settle()
