@@ -20,13 +20,25 @@ import numpy as np
 
 from fsw.blas import pin_single_thread
 from fsw.gains import table as gain_table
-from sim.engine.run import design_for, run_scenario
+from sim.engine.formation_run import run_consensus
+from sim.engine.run import design_for, outputs_of, run_scenario
 from config.scenario import load_scenario
+
+
+def _run(scenario, gains: Path, path: Path | None, writer: str):
+    """(loop wall s, control-step times ns, cycles) of one run from ``gains``."""
+    outputs = outputs_of(path, log_writer=writer)
+    if scenario.cfg.kind == "consensus":
+        res = run_consensus(scenario, gains, design=False, outputs=outputs)
+        return (res.wall_s, np.array([r.step_ns for recs in res.records for r in recs]),
+                len(res.records[0]))
+    res = run_scenario(scenario, gains, design=False, outputs=outputs)
+    return res.loop_wall_s, res.step_ns, res.u.shape[0]
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--scenarios", default="benchmark2d,rlv,j2formation")
+    parser.add_argument("--scenarios", default="benchmark2d,rlv,j2formation,consensus")
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     pin_single_thread()
@@ -45,11 +57,9 @@ def main() -> None:
             for _ in range(args.repeats):
                 for mode in modes:
                     path = Path(tmp) / f"{name}.mcap" if mode else None
-                    res = run_scenario(scenario, gains, design=False, log_path=path,
-                                       log_writer=mode or "auto")
-                    walls[mode].append(res.loop_wall_s)
-                    steps[mode].append(float(np.median(res.step_ns)) / 1e3)
-                    cycles = res.u.shape[0]
+                    wall, step_ns, cycles = _run(scenario, gains, path, mode or "auto")
+                    walls[mode].append(wall)
+                    steps[mode].append(float(np.median(step_ns)) / 1e3)
                     if mode:
                         size[mode] = path.stat().st_size
             w0 = np.median(walls[None])

@@ -15,9 +15,9 @@ The pins are environment variables read when the libraries load, so they must be
 numpy is first imported: the ``fsw``, ``sim``, ``replay`` and ``config`` packages call
 :func:`pin_portable_kernels` on import, and child processes (the HIL flight process, campaign
 workers) inherit them. A value the user set is kept. Other machines (aarch64, CPUs without AVX2)
-keep their libraries' own choice; :func:`kernel_report` says what is in force, and the run's log
-records it (``run.numerics``) so that ``thetad verify`` can say why a log from another machine
-differs.
+keep their libraries' own choice, as does ``THETAD_NATIVE_KERNELS=1``; :func:`kernel_report`
+says what is in force, and the run's log records it (``run.numerics``) so that ``thetad verify``
+can say why a log from another machine differs.
 """
 
 from __future__ import annotations
@@ -28,9 +28,23 @@ import sys
 
 #: OpenBLAS's AVX2 + FMA kernels (``OPENBLAS_CORETYPE``)
 BLAS_CORE = "Haswell"
-#: numpy's AVX-512 dispatch targets, by the names of numpy 2.4 (``X86_V4`` …) and before
-NUMPY_AVX512 = ("X86_V4 AVX512_ICL AVX512_SPR AVX512F AVX512CD AVX512_KNL AVX512_KNM AVX512_SKX "
-                "AVX512_CLX AVX512_CNL AVX512FP16")
+#: numpy's AVX-512 dispatch targets: the names of numpy 2.4 on, and of the releases before (numpy
+#: warns of a name it does not know, so only the names of the installed release are given)
+NUMPY_AVX512 = "X86_V4 AVX512_ICL AVX512_SPR"
+NUMPY_AVX512_BEFORE_2_4 = "AVX512F AVX512CD AVX512_KNL AVX512_KNM AVX512_SKX AVX512_CLX AVX512_CNL AVX512_ICL"
+#: set to 1 to keep the libraries' own kernels (then logs verify bit for bit only on like CPUs)
+OPT_OUT = "THETAD_NATIVE_KERNELS"
+
+
+def numpy_avx512_names() -> str:
+    """The AVX-512 target names of the installed numpy, read from its metadata (no import)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        major, minor = (int(p) for p in version("numpy").split(".")[:2])
+    except (PackageNotFoundError, ValueError):
+        return NUMPY_AVX512
+    return NUMPY_AVX512 if (major, minor) >= (2, 4) else NUMPY_AVX512_BEFORE_2_4
 
 
 def cpu_flags() -> set[str]:
@@ -51,10 +65,12 @@ def pin_portable_kernels() -> bool:
     apply to, or when numpy was imported first (then nothing is changed)."""
     if "numpy" in sys.modules:
         return os.environ.get("OPENBLAS_CORETYPE") == BLAS_CORE
+    if os.environ.get(OPT_OUT, "") not in ("", "0"):
+        return False
     if platform.machine().lower() not in ("x86_64", "amd64") or not {"avx2", "fma"} <= cpu_flags():
         return False
     os.environ.setdefault("OPENBLAS_CORETYPE", BLAS_CORE)
-    os.environ.setdefault("NPY_DISABLE_CPU_FEATURES", NUMPY_AVX512)
+    os.environ.setdefault("NPY_DISABLE_CPU_FEATURES", numpy_avx512_names())
     return os.environ["OPENBLAS_CORETYPE"] == BLAS_CORE
 
 

@@ -165,5 +165,7 @@ def numerics_differences(log: RunLog) -> dict[str, tuple[str, str]] | None:
     if not logged:
         return None
     logged_report, here = json.loads(logged), kernel_report()
+    # numba is reported only where it was loaded: compared only when both sides have it
     return {k: (logged_report.get(k, ""), here.get(k, "")) for k in NUMERIC_KEYS
-            if logged_report.get(k, "") != here.get(k, "")}
+            if logged_report.get(k, "") != here.get(k, "")
+            and not (k == "numba" and not (logged_report.get(k) and here.get(k)))}

@@ -32,6 +32,7 @@ import signal
 import struct
 import subprocess
 import sys
+import threading
 from pathlib import Path
 from typing import Any, NamedTuple, Sequence
 
@@ -114,8 +115,11 @@ def _start_writer() -> subprocess.Popen:
     here = str(Path(__file__).resolve().parent.parent)          # the folder holding telemetry/
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (here, env.get("PYTHONPATH")) if p)
+    # its own session: signals meant for the terminal's foreground group (Ctrl-C, a closed
+    # terminal's SIGHUP) reach the loop, which then closes the log; the child ends with its pipe
     proc = subprocess.Popen([sys.executable, "-m", "telemetry.log_process"],
-                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env,
+                            start_new_session=True)
     _widen(proc.stdin.fileno())
     return proc
 
@@ -136,6 +140,9 @@ def _widen(fd: int) -> None:
 
 
 _spare: subprocess.Popen | None = None
+_spare_lock = threading.Lock()
+#: the writer process needs POSIX pipes (poll on a pipe, sessions): elsewhere logs are inline
+SUPPORTED = os.name == "posix"
 
 
 def prestart_writer() -> None:
@@ -144,16 +151,20 @@ def prestart_writer() -> None:
     precedes the log (the gain-table design). One spare at most; an unused one ends with the
     process (it exits when its pipe closes)."""
     global _spare
-    if _spare is None or _spare.poll() is not None:
-        try:
-            _spare = _start_writer()
-        except OSError:
-            _spare = None                   # ProcessLog will try again and say why
+    if not SUPPORTED:
+        return
+    with _spare_lock:
+        if _spare is None or _spare.poll() is not None:
+            try:
+                _spare = _start_writer()
+            except OSError:
+                _spare = None               # ProcessLog will try again and say why
 
 
 def _take_writer() -> subprocess.Popen:
     global _spare
-    proc, _spare = _spare, None
+    with _spare_lock:
+        proc, _spare = _spare, None
     if proc is not None and proc.poll() is None:
         return proc
     return _start_writer()
@@ -173,12 +184,18 @@ class ProcessLog:
         self._pending: list[Any] = []
         self._sent_cycle = 0
         self._closed = False
+        self._broken = False        # a hand-over was interrupted: the pipe may hold half a frame
+        if not SUPPORTED:
+            raise LogWriteError(f"MCAP log '{self.path}': the log-writer process needs a POSIX "
+                                f"system; use the inline writer (--log-writer inline)")
         try:
             self._proc = _take_writer()
         except OSError as exc:
             raise LogWriteError(f"MCAP log '{self.path}': cannot start the log-writer process "
                                 f"({exc.strerror or exc})") from None
-        self._status = self._proc.stdout.fileno()       # read unbuffered (select sees it all)
+        self._status = self._proc.stdout.fileno()       # read unbuffered (poll sees it all)
+        self._said = select.poll()
+        self._said.register(self._status, select.POLLIN | select.POLLHUP)
         self._send([spec])
 
     def row(self, r: CycleRow) -> None:
@@ -203,21 +220,39 @@ class ProcessLog:
     def close(self) -> dict[str, Any]:
         if self._closed:
             return {}
+        if self._broken:            # the child writes what it was handed, without the summary
+            self._closed = True
+            self._end()
+            return {}
         self._pending.append((_CLOSE,))
         self._hand_over()
         info = self._expect("closed")
         self._closed = True
-        self._proc.stdin.close()
-        self._proc.wait()
+        self._end()
         return info
+
+    def _end(self) -> None:
+        """Close both pipes and reap the child (it ends when its work pipe closes)."""
+        for stream in (self._proc.stdin, self._proc.stdout):
+            try:
+                stream.close()
+            except OSError:
+                pass
+        self._proc.wait()
 
     # -- the pipes -------------------------------------------------------------------------------
 
     def _hand_over(self) -> None:
-        items, self._pending = self._pending, []
-        if select.select([self._status], [], [], 0.0)[0]:      # the child said something
-            self._expect(None)
-        self._send(items)
+        try:
+            if self._said.poll(0):                         # the child said something
+                self._expect(None)
+            items, self._pending = self._pending, []
+            self._send(items)
+        except LogWriteError:
+            raise
+        except BaseException:       # Ctrl-C mid-frame: no further frame may follow this one
+            self._broken = True
+            raise
 
     def _send(self, items: list[Any]) -> None:
         """Frame ``items`` onto the work pipe."""
@@ -241,11 +276,8 @@ class ProcessLog:
 
     def _failure(self, reply: Any) -> LogWriteError:
         self._closed = True
-        try:
-            self._proc.stdin.close()
-        except OSError:
-            pass
-        code = self._proc.wait()
+        self._end()
+        code = self._proc.returncode
         if reply is not None and reply[0] == "error":
             return LogWriteError(reply[1])
         return LogWriteError(f"MCAP log '{self.path}': the log-writer process ended unexpectedly "
@@ -312,7 +344,7 @@ def _reply(stream, *message: Any) -> None:
 def serve(inp=None, out=None) -> int:
     """The log-writer process: open the log from the first message, then write every item
     handed over, until ``close`` (or the end of the pipe: the loop's process is gone)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)        # (log_process ignores it from its start)
     inp = inp or sys.stdin.buffer
     if out is None:                  # the replies get fd 1; stray prints go to stderr
         out = os.fdopen(os.dup(1), "wb")
@@ -343,16 +375,23 @@ def serve(inp=None, out=None) -> int:
                 elif tag == _SETTLE:
                     _reply(out, "settled")
                 elif tag == _CLOSE:
-                    import resource
-
                     info = log.close()
-                    info["writer_peak_rss_mb"] = round(             # Linux: ru_maxrss in KiB
-                        resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
+                    info["writer_peak_rss_mb"] = _peak_rss_mb()
                     _reply(out, "closed", info)
                     return 0
     except Exception as exc:           # noqa: BLE001
         _reply(out, "error", _words(exc, log.path))
         return 1
+
+
+def _peak_rss_mb() -> float | None:
+    """This process's peak resident set, MB (ru_maxrss: KiB on Linux, bytes on macOS)."""
+    try:
+        import resource
+    except ImportError:
+        return None
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return round(peak / (1 << 20 if sys.platform == "darwin" else 1 << 10), 1)
 
 
 def _words(exc: Exception, path) -> str:

@@ -15,18 +15,24 @@ from telemetry.mcap_sink import LogWriteError
 
 
 def _messages(path):
-    """Every message of a log, in file order, without the measured (wall-clock) fields."""
-    from replay.log_reader import read_log
+    """Every message of a log in file order: (topic, body), the measured (wall-clock) fields
+    left out of thetad's JSON, the Foxglove protobuf messages as their bytes."""
+    import json
+
+    from mcap.reader import make_reader
 
     out = []
-    for topic, items in read_log(path).messages.items():
-        for body in items:
-            body = dict(body)
-            if topic == "/fsw/timing":
+    with open(path, "rb") as fh:
+        for _schema, channel, message in make_reader(fh).iter_messages(log_time_order=False):
+            if channel.message_encoding != "json":
+                out.append((channel.topic, message.log_time, message.data))
+                continue
+            body = json.loads(message.data)
+            if channel.topic == "/fsw/timing":
                 body.pop("step_ns")
-            if topic == "/sim/outcome":
+            if channel.topic == "/sim/outcome":
                 body["summary"] = {k: v for k, v in body["summary"].items() if k != "timing"}
-            out.append((topic, body))
+            out.append((channel.topic, message.log_time, body))
     return out
 
 
@@ -115,3 +121,30 @@ def test_a_table_the_writer_cannot_read_is_reported_with_the_writers_words(tmp_p
         for row in _rows(0, 50):
             log.row(row)
         log.settle()
+
+
+def test_a_hand_over_cut_by_ctrl_c_ends_the_log_without_hanging(tmp_path, monkeypatch):
+    """Ctrl-C mid-frame: no further frame may follow; close() ends the child, which keeps what
+    it was handed before (the log reads back as incomplete)."""
+    import threading
+
+    from replay.log_reader import read_log
+
+    log = ProcessLog(_spec(tmp_path))
+    for row in _rows(0, 35):
+        log.row(row)
+    log.settle()
+
+    def interrupted(data):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(log._proc.stdin, "write", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        for row in _rows(35, 60):
+            log.row(row)
+    done = threading.Thread(target=log.close, daemon=True)
+    done.start()
+    done.join(20)
+    assert not done.is_alive()
+    read = read_log(tmp_path / "run.mcap")
+    assert not read.complete
+    assert sorted({m["cycle"] for m in read.messages["/fsw/command"]}) == list(range(35))

@@ -10,7 +10,7 @@ import sys
 
 import pytest
 
-from fsw.portable_kernels import BLAS_CORE, cpu_flags, pin_portable_kernels
+from fsw.portable_kernels import BLAS_CORE, cpu_flags, numpy_avx512_names, pin_portable_kernels
 
 AVX2 = {"avx2", "fma"} <= cpu_flags()
 needs_avx2 = pytest.mark.skipif(not AVX2, reason="the pins apply to x86-64 CPUs with AVX2 + FMA")
@@ -32,7 +32,18 @@ def test_importing_thetad_packages_first_pins_openblas_and_numpy_to_avx2_code():
     for first in ("fsw", "sim", "replay", "config"):
         report = _report(first)
         assert report["blas"].count(BLAS_CORE) >= 2, report        # numpy's and scipy's OpenBLAS
-        assert "X86_V4" in report["numpy_disabled"] and "AVX512F" in report["numpy_disabled"]
+        assert report["numpy_disabled"] == numpy_avx512_names()
+
+
+@needs_avx2
+def test_numpy_knows_every_name_it_is_asked_to_disable():
+    """numpy warns of a dispatch name it does not know: under -W error that would stop it."""
+    subprocess.run([sys.executable, "-W", "error", "-c", "import fsw, numpy"], check=True,
+                   env={k: v for k, v in os.environ.items() if k != "NPY_DISABLE_CPU_FEATURES"})
+
+
+def test_the_opt_out_keeps_the_libraries_own_kernels():
+    assert _report("fsw", THETAD_NATIVE_KERNELS="1")["numpy_disabled"] == ""
 
 
 @needs_avx2

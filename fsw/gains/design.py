@@ -142,8 +142,8 @@ def design_gain_table(inputs: DesignInputs) -> GainTable:
         operator = "stein"
     else:
         t0 = integrate_backward_dre(a0, g0_weight, w.Q, w.S_f, t_s)
-        a_cl = np.stack([a0 - g0_weight @ t0[k] for k in range(cycles)]) if cycles else \
-            np.zeros((0, n, n))
+        # one stacked product (the bits of a product per row, tested), no list of K small arrays
+        a_cl = a0 - g0_weight @ t0[:cycles]
         operator = "lyapunov"
     v, w_inv, m_inv, cond, kappa = lyapunov.factorize_stack(a_cl, operator=operator)
     usable = (cond <= inputs.cond_max) & (kappa <= inputs.kappa_max)

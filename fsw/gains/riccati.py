@@ -85,7 +85,8 @@ def integrate_backward_dre(a0: np.ndarray, g0_weight: np.ndarray, q: np.ndarray,
         bad = int(np.argmax(~np.all(np.isfinite(out.reshape(len(out), -1)), axis=1)))
         raise DesignError(f"Riccati solution T0 is not finite at grid index {bad} "
                           f"(t = {t_grid_s[bad]:.6g} s)")
-    out = 0.5 * (out + out.transpose(0, 2, 1))
+    out = out + out.transpose(0, 2, 1)      # symmetrized: 0.5 (T0 + T0ᵀ), one temporary
+    out *= 0.5
     out[-1] = s_f
     return out
 

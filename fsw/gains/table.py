@@ -134,10 +134,19 @@ def compute_hash(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> str:
     digest = hashlib.sha256()
     digest.update(json.dumps(meta, sort_keys=True, separators=(",", ":")).encode())
     for name in array_names(meta):
-        arr = np.ascontiguousarray(arrays[name])
+        arr = np.asarray(arrays[name])
         digest.update(f"{name}|{arr.dtype.str}|{arr.shape}|".encode())
-        digest.update(arr.reshape(-1).view(np.uint8))   # the bytes, without a copy of them
+        if arr.flags.c_contiguous:
+            digest.update(arr.reshape(-1).view(np.uint8))   # the bytes, without a copy of them
+        else:       # V, W, M are strided views of one stack: their bytes a block of rows at a time
+            for lo in range(0, arr.shape[0], _HASH_ROWS):
+                digest.update(np.ascontiguousarray(arr[lo:lo + _HASH_ROWS]).reshape(-1)
+                              .view(np.uint8))
     return digest.hexdigest()
+
+
+#: rows of a strided array copied at a time for its hash (the same bytes, in the same order)
+_HASH_ROWS = 4096
 
 
 def save(table: GainTable, path: str | os.PathLike[str]) -> Path:

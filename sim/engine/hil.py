@@ -465,9 +465,14 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
                              tuple(plant.control_names), "none",
                              server.executive.fsw.budget.budget_ns)
         # in this thread: the flight process shares the machine with the truth's process
-        log = InlineLog(LogSpec(str(log_path), run_metadata(scenario, server.executive.fsw.table),
-                                flush_every, epoch_ns(scenario.cfg.log_epoch),
-                                (("gains.npz", str(gains_path)),), (names,)))
+        try:
+            log = InlineLog(LogSpec(str(log_path),
+                                    run_metadata(scenario, server.executive.fsw.table),
+                                    flush_every, epoch_ns(scenario.cfg.log_epoch),
+                                    (("gains.npz", str(gains_path)),), (names,)))
+        except BaseException:
+            sock.close()
+            raise
         server.log = log
     failure: str | None = None
     try:

@@ -275,8 +275,8 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
         Write every cycle to this MCAP file (flushed every ``flush_every`` cycles).
     log_writer : {"auto", "process", "inline"}
         Who writes the log: a log-writer process on the other core, or this thread
-        (:mod:`telemetry.log_writer`); ``auto``: the process for runs of 2000 cycles or more.
-        The file's bytes are the same.
+        (:mod:`telemetry.log_writer`); ``auto``: the process for runs of 2000 rows (cycles ×
+        vehicles) or more. The file's bytes are the same.
     mavlink_tlog : path-like, optional
         Frame every command as MAVLink 2 HIL_ACTUATOR_CONTROLS into this .tlog.
     mavlink : str, optional

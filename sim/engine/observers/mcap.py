@@ -4,6 +4,7 @@ by a log-writer process on the other core, ``writer = "inline"`` in this thread)
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -16,20 +17,24 @@ from telemetry.cycle_rows import VehicleNames
 from telemetry.log_writer import WRITERS, LogSpec, open_log
 
 
-#: ``writer = "auto"`` hands the log to the writer process for runs of this many cycles or more:
+#: ``writer = "auto"`` hands the log to the writer process from this many rows (cycles × vehicles):
 #: the process costs ~0.1 s of start-up on the other core, which a shorter run does not win back
-PROCESS_FROM_CYCLES = 2000
+PROCESS_FROM_ROWS = 2000
 
 
 def writer_for(cfg: Mapping[str, Any], scenario) -> str:
-    """Who writes the log: ``process`` or ``inline`` (``auto``: by the run's length)."""
+    """Who writes the log: ``process`` or ``inline`` (``auto``: by the run's rows)."""
     writer = cfg.get("writer", "auto")
     if writer != "auto":
         return writer
-    from config.assembly import flight_period_ns, max_cycles_of
+    from telemetry.log_writer import SUPPORTED
 
-    cycles = max_cycles_of(scenario, flight_period_ns(scenario))
-    return "process" if cycles >= PROCESS_FROM_CYCLES else "inline"
+    if not SUPPORTED:
+        return "inline"
+    from config.assembly import flight_period_ns, max_cycles_of, vehicle_plan
+
+    rows = max_cycles_of(scenario, flight_period_ns(scenario)) * len(vehicle_plan(scenario))
+    return "process" if rows >= PROCESS_FROM_ROWS else "inline"
 
 
 class McapObserver:
@@ -59,8 +64,10 @@ class McapObserver:
         if ctx.vehicles[0].goal_limits:
             metadata["run"]["goal_limits"] = json.dumps(ctx.vehicles[0].goal_limits)
         measured = tuple(getattr(plant, "measurement_names", None) or plant.state_names)
-        spec = LogSpec(str(self.path), metadata, cfg.get("flush_every", 100),
-                       epoch_ns(ctx.scenario.cfg.log_epoch), (("gains.npz", str(ctx.gains_path)),),
+        # absolute paths: the writer process may have started in another working directory
+        spec = LogSpec(os.path.abspath(self.path), metadata, cfg.get("flush_every", 100),
+                       epoch_ns(ctx.scenario.cfg.log_epoch),
+                       (("gains.npz", os.path.abspath(ctx.gains_path)),),
                        tuple(VehicleNames(v.name, tuple(v.truth_names), measured,
                                           tuple(plant.control_names), v.truth_frame, ctx.budget_ns)
                              for v in ctx.vehicles))
