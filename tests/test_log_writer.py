@@ -15,8 +15,8 @@ from telemetry.mcap_sink import LogWriteError
 
 
 def _messages(path):
-    """Every message of a log in file order: (topic, body), the measured (wall-clock) fields
-    left out of thetad's JSON, the Foxglove protobuf messages as their bytes."""
+    """Every message of a log in file order: (topic, log time, body), the measured (wall-clock)
+    fields and events left out of thetad's JSON, the Foxglove protobuf messages as their bytes."""
     import json
 
     from mcap.reader import make_reader
@@ -28,6 +28,8 @@ def _messages(path):
                 out.append((channel.topic, message.log_time, message.data))
                 continue
             body = json.loads(message.data)
+            if channel.topic == "/fsw/events" and body["kind"] in ("slip", "degraded"):
+                continue                          # wall-clock events: a slow step on a busy machine
             if channel.topic == "/fsw/timing":
                 body.pop("step_ns")
             if channel.topic == "/sim/outcome":
@@ -43,6 +45,9 @@ def _messages(path):
     ("j2formation", {"horizon": "", "tf": 400.0}),               # /tf and /poses
 ])
 def test_the_writer_process_and_the_inline_log_write_the_same_messages(tmp_path, name, sets):
+    """``overrun = "none"``: a slow step on a busy machine only counts a slip (left out of the
+    comparison), it does not change the commands as the anytime plan would."""
+    sets = {**sets, "overrun": "none"}
     logs = {}
     for writer in ("inline", "process"):
         path = tmp_path / f"{writer}.mcap"

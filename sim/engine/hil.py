@@ -41,7 +41,7 @@ from sim.engine import hil_policy
 from sim.engine.costs import cost_terms_of
 from sim.engine.links import LockstepTimeout
 from sim.engine.loop import run_loop
-from sim.engine.mcap_publisher import flight_row
+from sim.engine.log_rows import flight_row
 from sim.engine.run import vehicles_of
 from sim.environment.faults import FaultPlan
 from telemetry.mavlink_hil import (FSW_SYSTEM_ID, MAX_STATE, SIM_SYSTEM_ID, HilCodec,

@@ -12,7 +12,7 @@ from config.assembly import run_metadata
 from config.scenario import epoch_ns
 from fsw.errors import ConfigError
 from sim.engine.loop import LoopRun, Vehicle, VehicleCycle
-from sim.engine.mcap_publisher import cycle_row
+from sim.engine.log_rows import cycle_row
 from telemetry.cycle_rows import VehicleNames
 from telemetry.log_writer import WRITERS, LogSpec, open_log
 
