@@ -153,3 +153,15 @@ def test_a_hand_over_cut_by_ctrl_c_ends_the_log_without_hanging(tmp_path, monkey
     read = read_log(tmp_path / "run.mcap")
     assert not read.complete
     assert sorted({m["cycle"] for m in read.messages["/fsw/command"]}) == list(range(35))
+
+
+def test_the_summary_says_which_writer_wrote_the_log(tmp_path, capsys):
+    import json
+
+    from sim.app.main import main
+
+    args = ["run", "benchmark2d", "--set", "tf=0.05", "--out-dir", str(tmp_path)]
+    assert main([*args, "--log-writer", "process", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["log"]["writer"] == "process"
+    assert main([*args, "--log-writer", "inline"]) == 0
+    assert "written inline" in capsys.readouterr().out

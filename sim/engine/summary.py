@@ -71,8 +71,10 @@ def products_of(summary: dict[str, Any]) -> list[tuple[str, str]]:
         out.append(("gain table file", summary["gain_table"]["path"]))
     log = summary.get("log", {})
     if log.get("path"):
+        writer = {"process": ", by the log-writer process",
+                  "inline": ", written inline"}.get(log.get("writer"), "")
         out.append(("MCAP log", f"{log['path']} ({log['messages']} messages, "
-                                f"{log['bytes'] / 1e6:.3g} MB)"))
+                                f"{log['bytes'] / 1e6:.3g} MB{writer})"))
     if summary.get("rrd", {}).get("path"):
         every = summary["rrd"].get("every", 1)
         out.append(("Rerun recording", summary["rrd"]["path"] + (
