@@ -1,5 +1,3 @@
 """Scenario configuration: TOML files, their keys, and how a run is assembled from them."""
 
-from fsw.portable_kernels import pin_portable_kernels
-
-pin_portable_kernels()     # before numpy loads: same bits on every x86-64 machine
+import fsw  # noqa: F401,E402  first: its import pins the numeric kernels before numpy loads

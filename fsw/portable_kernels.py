@@ -12,9 +12,9 @@ code: OpenBLAS's ``Haswell`` kernels and numpy without its AVX-512 loops. The ma
 few rows: the wider kernels bring them no speed.
 
 The pins are environment variables read when the libraries load, so they must be set before
-numpy is first imported: the ``fsw``, ``sim``, ``replay`` and ``config`` packages call
-:func:`pin_portable_kernels` on import, and child processes (the HIL flight process, campaign
-workers) inherit them. A value the user set is kept. Other machines (aarch64, CPUs without AVX2)
+numpy is first imported: the ``fsw`` package calls :func:`pin_portable_kernels` on import, the
+``sim``, ``replay``, ``config`` and ``thetad`` packages import ``fsw`` first, and child processes
+(the HIL flight process, campaign workers, the log writer) inherit the pins. A value the user set is kept. Other machines (aarch64, CPUs without AVX2)
 keep their libraries' own choice, as does ``THETAD_NATIVE_KERNELS=1``; :func:`kernel_report`
 says what is in force, and the run's log records it (``run.numerics``) so that ``thetad verify``
 can say why a log from another machine differs.

@@ -9,10 +9,12 @@ log-writer process use these same two classes, so both write the same bytes.
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from telemetry import messages as msg
-from telemetry.mcap_sink import McapSink
+
+if TYPE_CHECKING:
+    from telemetry.mcap_sink import McapSink
 
 
 class VehicleNames(NamedTuple):
@@ -64,7 +66,7 @@ class CycleRow(NamedTuple):
 class CycleMessages:
     """Writes one vehicle's rows, events and outcome as messages on ``sink``."""
 
-    def __init__(self, sink: McapSink, names: VehicleNames) -> None:
+    def __init__(self, sink: "McapSink", names: VehicleNames) -> None:
         self.sink = sink
         self._names = names
         # orbit scenarios: every body's ECI position as standard Foxglove messages (/tf, /poses)

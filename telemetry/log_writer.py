@@ -17,7 +17,7 @@ The child's contract:
   and exits without the summary section (the log reads back as incomplete, as an in-process log
   killed after a flush).
 - A write that fails (disk full, file-size limit) is reported on the child's status pipe; the
-  loop's next hand-over raises :class:`~telemetry.mcap_sink.LogWriteError` with the child's words.
+  loop's next hand-over raises :class:`~telemetry.log_errors.LogWriteError` with the child's words.
 - :meth:`ProcessLog.settle` waits until the child has written everything handed to it: the run
   calls it before it stops the loop's clock, so ``loop_wall_s`` includes a writer that fell behind.
 - The child ignores SIGINT (Ctrl-C reaches the loop, which then closes the log normally).
@@ -37,7 +37,7 @@ from pathlib import Path
 from typing import Any, NamedTuple, Sequence
 
 from telemetry.cycle_rows import CycleMessages, CycleRow, VehicleNames
-from telemetry.mcap_sink import LogWriteError, McapSink
+from telemetry.log_errors import LogWriteError
 from telemetry.messages import EVENT
 
 _HEADER = struct.Struct("<Q")       # the byte length of the pickled item list that follows
@@ -63,6 +63,8 @@ class InlineLog:
     """The log written in the caller's thread."""
 
     def __init__(self, spec: LogSpec) -> None:
+        from telemetry.mcap_sink import McapSink   # the SDK: only where the file is written
+
         self.path = Path(spec.path)
         self.sink = McapSink(self.path, spec.metadata, spec.flush_every, spec.epoch_ns)
         try:
@@ -262,14 +264,14 @@ class ProcessLog:
             self._proc.stdin.write(payload)
             self._proc.stdin.flush()
         except OSError:                 # BrokenPipeError: the child is gone
-            raise self._failure(_receive_fd(self._status)) from None
+            raise self._failure(_receive(self._status)) from None
 
     def _expect(self, word: str | None) -> Any:
         """The child's next reply, which must be ``word`` (None: ``opened``, the one it sends
         unasked); ``opened`` is passed over on the way."""
-        reply = _receive_fd(self._status)
+        reply = _receive(self._status)
         if reply is not None and reply[0] == "opened" and word is not None:
-            reply = _receive_fd(self._status)
+            reply = _receive(self._status)
         if reply is None or reply[0] != (word or "opened"):
             raise self._failure(reply)
         return reply[1] if len(reply) > 1 else None
@@ -284,6 +286,10 @@ class ProcessLog:
                              f"(exit code {code})")
 
 
+#: the values of the ``log_writer`` setting
+WRITERS = ("process", "inline")
+
+
 def open_log(spec: LogSpec, writer: str = "process") -> InlineLog | ProcessLog:
     """The log, written by a child process (``"process"``) or in this thread (``"inline"``)."""
     if writer == "process":
@@ -291,22 +297,6 @@ def open_log(spec: LogSpec, writer: str = "process") -> InlineLog | ProcessLog:
     if writer == "inline":
         return InlineLog(spec)
     raise ValueError(f"log writer {writer!r}: expected 'process' or 'inline'")
-
-
-#: the values of the ``log_writer`` setting
-WRITERS = ("process", "inline")
-
-
-def _receive(stream) -> Any:
-    """One pickled message from a buffered ``stream`` (None at end of file)."""
-    head = stream.read(_HEADER.size)
-    if len(head) < _HEADER.size:
-        return None
-    (size,) = _HEADER.unpack(head)
-    payload = stream.read(size)
-    if len(payload) < size:
-        return None
-    return pickle.loads(payload)
 
 
 def _read_exact(fd: int, size: int) -> bytes:
@@ -320,8 +310,8 @@ def _read_exact(fd: int, size: int) -> bytes:
     return b"".join(parts)
 
 
-def _receive_fd(fd: int) -> Any:
-    """One pickled message from the file descriptor ``fd``, unbuffered (None at end of file)."""
+def _receive(fd: int) -> Any:
+    """One pickled message from the pipe ``fd``, read unbuffered (None at end of file)."""
     head = _read_exact(fd, _HEADER.size)
     if len(head) < _HEADER.size:
         return None
@@ -341,14 +331,14 @@ def _reply(stream, *message: Any) -> None:
         pass
 
 
-def serve(inp=None, out=None) -> int:
-    """The log-writer process: open the log from the first message, then write every item
-    handed over, until ``close`` (or the end of the pipe: the loop's process is gone)."""
+def serve() -> int:
+    """The log-writer process: open the log from the first message on standard input, then
+    write every item handed over, until ``close`` (or the end of the pipe: the loop's process
+    is gone); replies on standard output."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)        # (log_process ignores it from its start)
-    inp = inp or sys.stdin.buffer
-    if out is None:                  # the replies get fd 1; stray prints go to stderr
-        out = os.fdopen(os.dup(1), "wb")
-        os.dup2(2, 1)
+    inp = sys.stdin.fileno()
+    out = os.fdopen(os.dup(1), "wb")     # the replies get fd 1; stray prints go to stderr
+    os.dup2(2, 1)
     first = _receive(inp)
     if first is None:
         return 0

@@ -32,15 +32,11 @@ from foxglove.messages import (FrameTransform, FrameTransforms, Pose, PoseInFram
                                Timestamp, Vector3)
 
 from telemetry.jsonsafe import encode_message
+from telemetry.log_errors import LogWriteError
 from telemetry.messages import ALL_TYPES, SCHEMA_VERSION, MessageType
 
 #: the frame every body's pose is given in (orbit scenarios)
 BODY_FRAME = "eci"
-
-
-class LogWriteError(RuntimeError):
-    """Writing the log failed mid-run (disk full, file too large, I/O error). The sink closes
-    the file without its summary section; everything flushed before reads back (recovery)."""
 
 
 class McapSink:

@@ -31,7 +31,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from sim.app.commands import hil, logs, run, studies
     from sim.engine.links import LockstepTimeout
     from sim.studies.campaign import CampaignInterrupted
-    from telemetry.mcap_sink import LogWriteError
+    from telemetry.log_errors import LogWriteError
 
     pin_single_thread()
     handlers = {"run": run.cmd_run, "design": run.cmd_design, "sweep": studies.cmd_sweep,

@@ -34,14 +34,12 @@ from fsw.segment import FlightSegment
 from sim.engine.costs import cost_terms_of
 from sim.engine.links import DirectLink, ThreadLockstep
 from sim.engine.loop import LoopRun, VehicleModels, run_loop
-from sim.engine.observers import RunContext, build_observers
-from sim.engine.observers.mcap import writer_for
+from sim.engine.observers import RunContext, build_observers, prepare_observers
 from sim.engine.pacing import Pacer
 from sim.environment.actuators import ActuatorModel
 from sim.environment.faults import FaultPlan
 from sim.environment.sensors import SensorModel
 from sim.truth import truth_class
-from telemetry.log_writer import prestart_writer
 
 @dataclass
 class RunResult:
@@ -201,8 +199,7 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
     """
     outputs = dict(outputs or {})
     period_ns = flight_period_ns(scenario)
-    if "mcap" in outputs and writer_for(outputs["mcap"], scenario) == "process":
-        prestart_writer()               # its interpreter starts on the other core meanwhile
+    prepare_observers(outputs, scenario)   # what takes long to start, before the design
     design_s = None
     if design:
         import fsw.gains.riccati  # noqa: F401  the design's ODE solver (scipy.integrate, ~0.15 s

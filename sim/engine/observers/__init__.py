@@ -94,6 +94,17 @@ def _observer_class(key: str) -> type:
     return cls
 
 
+def prepare_observers(outputs: Mapping[str, Mapping[str, Any]], scenario: Scenario) -> None:
+    """Before the gain-table design: let each requested observer start what takes long to start
+    (its optional ``prepare(cfg, scenario)``: the MCAP log's writer process), unknown keys
+    skipped (:func:`build_observers` refuses them)."""
+    for key in OBSERVERS:
+        if key in outputs:
+            prepare = getattr(_observer_class(key), "prepare", None)
+            if prepare is not None:
+                prepare(outputs[key], scenario)
+
+
 def build_observers(ctx: RunContext) -> list[Observer]:
     """Check every requested observer's settings, then open them in :data:`OBSERVERS` order.
 

@@ -14,7 +14,7 @@ from fsw.errors import ConfigError
 from sim.engine.loop import LoopRun, Vehicle, VehicleCycle
 from sim.engine.log_rows import cycle_row
 from telemetry.cycle_rows import VehicleNames
-from telemetry.log_writer import WRITERS, LogSpec, open_log
+from telemetry.log_writer import WRITERS, LogSpec, open_log, prestart_writer
 
 
 #: ``writer = "auto"`` hands the log to the writer process from this many rows (cycles × vehicles):
@@ -41,6 +41,13 @@ class McapObserver:
     """Writes the run metadata, the gain table (attachment), then every cycle: truth state,
     sensor frame, command, terms, timing and cost per vehicle (messages carry ``vehicle`` in
     multi-vehicle runs), events as they happen, and the outcomes at the end."""
+
+    @staticmethod
+    def prepare(cfg: Mapping[str, Any], scenario) -> None:
+        """Start the writer process now, when it will write this run's log: its interpreter
+        starts on the other core while the gain table is designed."""
+        if writer_for(cfg, scenario) == "process":
+            prestart_writer()
 
     @staticmethod
     def check(cfg: Mapping[str, Any], ctx) -> None:
