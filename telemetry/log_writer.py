@@ -34,7 +34,7 @@ import subprocess
 import sys
 import threading
 from pathlib import Path
-from typing import Any, NamedTuple, Sequence
+from typing import Any, NamedTuple
 
 from telemetry.cycle_rows import CycleMessages, CycleRow, VehicleNames
 from telemetry.log_errors import LogWriteError
