@@ -113,7 +113,7 @@ class ConsensusFollower:
         peers_used, leader_used = self._inbox[0]
         e = self.graph.error(self.index, own.x, peers_used, leader_used)
         command = self.executive.tick(own, feedback=self.coupling * e)
-        return command, self.executive.records[-1], e
+        return command, self.executive.last_record, e
 
 
 class Formation:

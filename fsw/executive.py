@@ -9,6 +9,10 @@ Per base tick (one control period), in this fixed order:
 3. ``telemetry`` (every ``telemetry_divisor`` ticks): a snapshot of the counters is published
    (appended to :attr:`FlightExecutive.telemetry`; sinks serialize it off the flight path).
 
+Every cycle's record goes to :attr:`FlightExecutive.records` (a compact
+:class:`~fsw.cycle_log.CycleLog`, no per-cycle objects kept); the latest one is also
+:attr:`FlightExecutive.last_record`, what the engine's observers are handed.
+
 The executive talks to the outside through two ports only: :meth:`tick` takes a sensor frame and
 returns the actuator command.
 """
@@ -21,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fsw import modes
+from fsw.cycle_log import CycleLog, TelemetryLog
 from fsw.flight_software import EVENT_NONE, CycleRecord, FlightSoftware, hold_step
 from fsw.interfaces import ActuatorCommand, SensorFrame
 from fsw.scheduler import Scheduler
@@ -28,9 +33,10 @@ from fsw.scheduler import Scheduler
 EVENT_MODE_COMMAND = "mode_command"   # the mode (boot/safe/complete) set the command, law not run
 
 
-@dataclass(frozen=True, slots=True)        # one a cycle: 130 B each, not 350
+@dataclass(frozen=True, slots=True)
 class TelemetrySample:
-    """Counters published by the telemetry rate group."""
+    """Counters published by the telemetry rate group (fields in :class:`TelemetryLog`'s
+    column order: the log appends them without building a sample)."""
 
     cycle: int
     t_ns: int
@@ -71,8 +77,12 @@ class FlightExecutive:
         self.scheduler.group("modes").add("mode_logic", self._modes_task)
         self.scheduler.group("control").add("control_law", self._control_task)
         self.scheduler.group("telemetry").add("publish_counters", self._telemetry_task)
-        self.records: list[CycleRecord] = []
-        self.telemetry: list[TelemetrySample] = []
+        #: every cycle's record (a sequence of CycleRecord, kept in columns)
+        self.records = CycleLog(fsw.law.n_terms, fsw.plant.m)
+        #: the latest cycle's record (None before the first tick)
+        self.last_record: CycleRecord | None = None
+        #: the telemetry group's samples (a sequence of TelemetrySample, kept in columns)
+        self.telemetry = TelemetryLog(TelemetrySample)
         self._frame: SensorFrame | None = None
         self._feedback: np.ndarray | None = None
         self._frame_event = EVENT_NONE
@@ -112,16 +122,18 @@ class FlightExecutive:
             command = ActuatorCommand(frame.t_ns, step.u, tick)
         self._last_u = command.u
         self._command = command
-        self.records.append(record)
+        self.last_record = record
+        self.records.add(record)
 
     def _telemetry_task(self, tick: int, t_ns: int) -> None:
         budget = self.fsw.budget
         c = budget.counters if budget is not None else None
-        self.telemetry.append(TelemetrySample(
-            cycle=tick, t_ns=int(self._frame.t_ns), mode=self.modes.mode,
-            cycles=c.cycles if c else tick + 1, slips=c.slips if c else 0,
-            degraded_cycles=c.degraded_cycles if c else 0, max_step_ns=c.max_ns if c else 0,
-            last_step_ns=c.last_ns if c else 0, cycles_since_slip=c.cycles_since_slip if c else 0))
+        if c is None:
+            self.telemetry.append(tick, int(self._frame.t_ns), self.modes.mode, tick + 1,
+                                  0, 0, 0, 0, 0)
+            return
+        self.telemetry.append(tick, int(self._frame.t_ns), self.modes.mode, c.cycles, c.slips,
+                              c.degraded_cycles, c.max_ns, c.last_ns, c.cycles_since_slip)
 
     def events(self) -> list[tuple[int, int, str, str]]:
         """The run's flight-software events as (cycle, t_ns, kind, detail): the budget's (slip,

@@ -25,7 +25,7 @@ import numpy as np
 from config.assembly import weights_of
 from config.consensus import LEADER, consensus_config
 from config.scenario import Scenario
-from fsw.flight_software import CycleRecord
+from fsw.cycle_log import CycleLog
 from sim.engine.costs import cost_terms_of, terminal_cost
 from sim.engine.loop import LoopRun, VehicleModels
 from sim.engine.run import execute, outputs_of
@@ -41,7 +41,7 @@ class ConsensusResult:
     x: np.ndarray                          # (K+1, N+1, n) truth states
     u: np.ndarray                          # (K, N, m) follower commands
     errors: np.ndarray                     # (K, N, n) consensus errors used
-    records: list[list[CycleRecord]]
+    records: list[CycleLog]                # per follower: its CycleRecords, in columns
     cost: list[float]
     cost_terms: list[dict[str, float]]
     cost_docking: list[float]
@@ -105,7 +105,7 @@ def run_consensus(scenario: Scenario, gains_path: str | os.PathLike[str], design
         scenario=scenario, names=names, t_ns=np.asarray(loop.tracks[LEADER].t_ns, dtype=np.int64),
         x=xs, u=np.stack([np.asarray(loop.tracks[name].u) for name in names], axis=1),
         errors=np.asarray(segment.errors),
-        records=[list(e.records) for e in executives],
+        records=[e.records for e in executives],
         cost=[t["terminal"] + t["state"] + t["control"] for t in terms], cost_terms=terms,
         cost_docking=docking, table_hash=run.table.content_hash, table_meta=dict(run.table.meta),
         length_km=length_km, wall_s=loop.wall_s,

@@ -137,7 +137,7 @@ class FlightServer:
         frame = SensorFrame(state.t_usec * 1000, state.x, state.valid, state.schedule)
         command = self.executive.tick(frame)
         if self.log is not None:                # the flight recorder: what it saw and did
-            self.log.row(flight_row(frame, command, self.executive.records[-1]))
+            self.log.row(flight_row(frame, command, self.executive.last_record))
         self.counts["cycles"] += 1
         self._last_t_usec = state.t_usec
         self._last_u = command.u
@@ -145,7 +145,7 @@ class FlightServer:
 
     def stats(self) -> dict:
         """Counters and the control step's timing on the flight side."""
-        step_us = np.array([r.step_ns for r in self.executive.records], dtype=float) / 1e3
+        step_us = self.executive.records.column("step_ns").astype(float) / 1e3
         timing = ({"step_median_us": float(np.median(step_us)),
                    "step_p99_us": float(np.percentile(step_us, 99)),
                    "step_max_us": float(step_us.max())} if step_us.size else {})

@@ -37,7 +37,7 @@ class DirectLink:
         return self.segment.step(frames)
 
     def record(self, vehicle: Vehicle) -> CycleRecord | None:
-        return self.segment.executives[vehicle].records[-1]
+        return self.segment.executives[vehicle].last_record
 
     def inject_load(self, vehicle: Vehicle, ns: int) -> None:
         self.segment.executives[vehicle].fsw.injected_load_ns = ns

@@ -14,7 +14,7 @@ from __future__ import annotations
 import os
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -97,7 +97,7 @@ class RunResult:
     pacing: str = "fast"
     pacing_stats: dict = field(default_factory=dict)
     mode_changes: list[ModeChange] = field(default_factory=list)
-    telemetry: list[TelemetrySample] = field(default_factory=list)
+    telemetry: Sequence[TelemetrySample] = ()     # the TelemetryLog
     truth_substeps: int = 1
     period_ns: int = 0
     truth_state: np.ndarray | None = None
@@ -335,18 +335,17 @@ def result_of(run: Execution) -> RunResult:
     return RunResult(
         scenario=scenario, table_hash=table.content_hash, table_meta=dict(table.meta),
         t_ns=np.asarray(track.t_ns, dtype=np.int64), x=np.asarray(track.x),
-        u=np.array([r.step.u for r in records]),
-        contributions=np.array([r.step.contributions for r in records]),
-        terms_used=np.array([r.step.terms_used for r in records], dtype=np.int64),
-        guard=[r.step.guard for r in records], events=[r.event for r in records],
-        step_ns=np.array([r.step_ns for r in records], dtype=np.int64),
+        u=records.column("u"), contributions=records.column("contributions"),
+        terms_used=records.column("terms_used"),
+        guard=records.column("guard"), events=records.column("event"),
+        step_ns=records.column("step_ns"),
         state_cost=costs.state, control_cost=costs.control, terminal_cost=costs.terminal,
         lyap_cond_max=float(finite_cond.max()) if finite_cond.size else float("inf"),
         budget_ns=budget.budget_ns, budget_counters=budget.counters, budget_events=budget.events,
-        terms_planned=np.array([r.terms_planned for r in records], dtype=np.int64),
+        terms_planned=records.column("terms_planned"),
         u_applied=np.asarray(track.u_applied), pacing=scenario.cfg.pacing,
         pacing_stats={**loop.pacing_stats, **loop.link_stats},
-        mode_changes=list(executive.modes.changes), telemetry=list(executive.telemetry),
+        mode_changes=list(executive.modes.changes), telemetry=executive.telemetry,
         truth_substeps=truth_substeps_of(scenario), period_ns=loop.period_ns,
         truth_state=np.asarray(track.truth_state),
         truth_state_names=tuple(truth.state_names), truth_state_units=tuple(truth.state_units),

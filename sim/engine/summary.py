@@ -262,11 +262,8 @@ def summarize_consensus(result: "ConsensusResult") -> dict[str, Any]:
 
     x_f = result.x[-1]
     pos_err, vel_err = docking_errors(x_f)
-    step_us = np.array([r.step_ns for recs in result.records for r in recs], dtype=float) / 1e3
-    guards: dict[str, int] = {}
-    for recs in result.records:
-        for r in recs:
-            guards[r.step.guard] = guards.get(r.step.guard, 0) + 1
+    step_us = np.concatenate([recs.column("step_ns") for recs in result.records]) / 1e3
+    guards = Counter(g for recs in result.records for g in recs.column("guard"))
     return {
         **_header(sc, result.u.shape[0], sc.dt_ns / 1e9),
         "tf": sc.tf_ns / 1e9,
@@ -294,7 +291,8 @@ def summarize_consensus(result: "ConsensusResult") -> dict[str, Any]:
         **_fault_keys(result.extra.get("faults", []), result.extra.get("fault_events", [])),
         "modes": {name: [_mode(c) for c in changes]
                   for name, changes in result.extra.get("modes", {}).items()},
-        "events": dict(sorted(Counter(r.event for recs in result.records for r in recs).items())),
+        "events": dict(sorted(Counter(e for recs in result.records
+                                      for e in recs.column("event")).items())),
         "log": result.extra.get("log", {}),
         "config": sc.values,
     }

@@ -1,0 +1,75 @@
+"""The executive's compact history: the same records and samples back as were kept."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fsw.cycle_log import CycleLog, TelemetryLog
+from fsw.executive import TelemetrySample
+from fsw.flight_software import CycleRecord
+from fsw.laws.base import StepResult
+
+
+def _record(i: int, rng: np.random.Generator) -> CycleRecord:
+    contributions = rng.standard_normal((3, 2))
+    step = StepResult(contributions.sum(axis=0), contributions, 1 + i % 3,
+                      np.abs(rng.standard_normal(3)), ("none", "truncated", "held")[i % 3])
+    return CycleRecord(i, 2 * i, step, 1000 + i, ("none", "invalid_input")[i % 2], 3)
+
+
+def test_records_come_back_as_kept() -> None:
+    rng = np.random.default_rng(4)
+    kept = [_record(i, rng) for i in range(50)]
+    log = CycleLog(3, 2)
+    for r in kept:
+        log.add(r)
+    assert len(log) == 50
+    for a, b in zip(kept, log):
+        assert (a.cycle, a.gain_cycle, a.step_ns, a.event, a.terms_planned) == \
+               (b.cycle, b.gain_cycle, b.step_ns, b.event, b.terms_planned)
+        assert a.step.guard == b.step.guard and a.step.terms_used == b.step.terms_used
+        for x, y in ((a.step.u, b.step.u), (a.step.contributions, b.step.contributions),
+                     (a.step.term_norms, b.step.term_norms)):
+            assert x.shape == y.shape and np.array_equal(x, y)     # the same bits
+    assert log[-1].cycle == 49 and log[-50].cycle == 0
+    with pytest.raises(IndexError, match="row 50 of a log of 50"):
+        log[50]
+
+
+def test_columns_are_the_whole_fields() -> None:
+    rng = np.random.default_rng(5)
+    kept = [_record(i, rng) for i in range(20)]
+    log = CycleLog(3, 2)
+    for r in kept:
+        log.add(r)
+    assert log.column("step_ns").dtype == np.int64
+    assert log.column("step_ns").tolist() == [r.step_ns for r in kept]
+    assert log.column("event") == [r.event for r in kept]
+    assert log.column("guard") == [r.step.guard for r in kept]
+    assert np.array_equal(log.column("contributions"),
+                          np.array([r.step.contributions for r in kept]))
+    assert log.column("u").shape == (20, 2)
+    empty = CycleLog(3, 2)
+    assert empty.column("u").shape == (0, 2) and empty.column("event") == []
+
+
+def test_a_row_of_the_wrong_shape_is_refused_by_name() -> None:
+    log = CycleLog(3, 2)
+    good = _record(0, np.random.default_rng(6))
+    log.add(good)
+    bad = good._replace(step=good.step._replace(term_norms=np.zeros(2)))   # the last field
+    with pytest.raises(ValueError, match="field 'term_norms': 2 values"):
+        log.add(bad)
+    log.add(good._replace(cycle=1))               # the refused row left nothing behind
+    assert len(log) == 2 and log.column("cycle").tolist() == [0, 1]
+    assert np.array_equal(log[1].step.u, good.step.u)
+
+
+def test_telemetry_samples_come_back_as_kept() -> None:
+    log = TelemetryLog(TelemetrySample)
+    log.append(0, 0, "boot", 1, 0, 0, 7, 7, 1)
+    log.append(10, 10_000, "active", 11, 2, 1, 9, 8, 3)
+    assert list(log) == [TelemetrySample(0, 0, "boot", 1, 0, 0, 7, 7, 1),
+                         TelemetrySample(10, 10_000, "active", 11, 2, 1, 9, 8, 3)]
+    assert log.column("mode") == ["boot", "active"]
