@@ -1,12 +1,13 @@
 """The flight/truth boundary: what the flight software receives and what it returns.
 
-Small frozen dataclasses, the only things that cross between ``sim`` and ``fsw``.
+Small immutable records (NamedTuples: built every cycle, ~4× cheaper than frozen dataclasses),
+the only things that cross between ``sim`` and ``fsw``.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -20,8 +21,7 @@ def all_finite(values: np.ndarray) -> bool:
     return all(map(math.isfinite, values.tolist()))
 
 
-@dataclass(frozen=True)
-class SensorFrame:
+class SensorFrame(NamedTuple):
     """One measurement delivered to the flight software.
 
     Attributes
@@ -43,8 +43,7 @@ class SensorFrame:
     schedule: float | None = None
 
 
-@dataclass(frozen=True)
-class ActuatorCommand:
+class ActuatorCommand(NamedTuple):
     """One command returned by the flight software, held until the next one (zero-order hold).
 
     Attributes

@@ -18,6 +18,8 @@ from typing import Callable
 from fsw.errors import ConfigError
 
 NS_PER_S = 1_000_000_000
+#: the longest hyperperiod (in base ticks) whose per-tick task lists are precomputed
+MAX_PLAN_TICKS = 4096
 
 Task = Callable[[int, int], None]   # task(tick, t_ns)
 
@@ -38,10 +40,14 @@ class RateGroup:
     name: str
     divisor: int
     tasks: list[tuple[str, Task]] = field(default_factory=list)
+    #: called when a task is added (the scheduler forgets its per-tick plan)
+    on_change: Callable[[], None] | None = field(default=None, repr=False, compare=False)
 
     def add(self, name: str, task: Task) -> "RateGroup":
         """Append a task; returns the group (for chaining)."""
         self.tasks.append((name, task))
+        if self.on_change is not None:
+            self.on_change()
         return self
 
 
@@ -69,6 +75,22 @@ class Scheduler:
         self.base_tick_ns = base_tick_ns
         self.groups = list(groups)
         self.tick = 0
+        self._plan: tuple[tuple[Task, ...], ...] | None = None   # tasks due per tick, one cycle
+        self._planned = False
+        for g in self.groups:
+            g.on_change = self._forget_plan
+
+    def _forget_plan(self) -> None:
+        self._planned = False
+
+    def _due(self) -> tuple[tuple[Task, ...], ...] | None:
+        """The tasks due on each tick of one hyperperiod, in order (None when the hyperperiod
+        is over :data:`MAX_PLAN_TICKS` ticks)."""
+        ticks = math.lcm(*(g.divisor for g in self.groups)) if self.groups else 1
+        if ticks > MAX_PLAN_TICKS:
+            return None
+        return tuple(tuple(task for g in self.groups if t % g.divisor == 0
+                           for _, task in g.tasks) for t in range(ticks))
 
     @classmethod
     def from_rates(cls, base_rate_hz: float, rates_hz: dict[str, float]) -> "Scheduler":
@@ -130,13 +152,23 @@ class Scheduler:
                 if t % g.divisor == 0 for name, _ in g.tasks]
 
     def run_tick(self) -> int:
-        """Run every group due on the current tick, in order; advance the tick. Returns the tick run."""
+        """Run every group due on the current tick, in order; advance the tick. Returns the tick run.
+
+        The tasks due on each tick of the hyperperiod are listed once (again after a task is
+        added); a hyperperiod over :data:`MAX_PLAN_TICKS` ticks is walked group by group."""
         t = self.tick
         t_ns = t * self.base_tick_ns
-        for g in self.groups:
-            if t % g.divisor == 0:
-                for _, task in g.tasks:
-                    task(t, t_ns)
+        if not self._planned:
+            self._plan, self._planned = self._due(), True
+        plan = self._plan
+        if plan is not None:
+            for task in plan[t % len(plan)]:
+                task(t, t_ns)
+        else:
+            for g in self.groups:
+                if t % g.divisor == 0:
+                    for _, task in g.tasks:
+                        task(t, t_ns)
         self.tick = t + 1
         return t
 

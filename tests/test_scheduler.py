@@ -45,3 +45,27 @@ def test_execution_order_is_fixed_and_what_runs():
     for _ in range(4):
         sched.run_tick()
     assert ran == sched.execution_order(ticks=4)
+
+
+def test_a_task_added_after_ticks_ran_runs_from_the_next_tick():
+    sched = Scheduler.from_rates(100, {"control": 100, "telemetry": 50})
+    ran = []
+    sched.group("control").add("law", lambda t, ns: ran.append((t, "law")))
+    sched.run_tick()
+    sched.group("telemetry").add("publish", lambda t, ns: ran.append((t, "publish")))
+    for _ in range(3):
+        sched.run_tick()
+    assert ran == [(0, "law"), (1, "law"), (2, "law"), (2, "publish"), (3, "law")]
+
+
+def test_a_long_hyperperiod_runs_the_same_order_without_a_plan():
+    # divisors 4099 and 4093 (primes): a hyperperiod of ~16.8 M ticks, not listed per tick
+    sched = Scheduler(1000, [RateGroup("a", 1), RateGroup("b", 4099), RateGroup("c", 4093)])
+    ran = []
+    for g in sched.groups:
+        g.add(g.name, lambda t, ns, name=g.name: ran.append((t, name)))
+    for _ in range(4100):
+        sched.run_tick()
+    assert sched._plan is None
+    assert [r for r in ran if r[1] != "a"] == [(0, "b"), (0, "c"), (4093, "c"), (4099, "b")]
+    assert len(ran) == 4100 + 4

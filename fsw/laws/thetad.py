@@ -136,6 +136,7 @@ class ThetaDLaw:
         self.settings = settings
         self.n_terms = settings.n_terms
         n, m = plant.n, plant.m
+        self._m = m
         tab = table.arrays
         self._tab = tab
         self._a0 = np.ascontiguousarray(tab["a0"])
@@ -222,13 +223,13 @@ class ThetaDLaw:
             guard = GUARD_HELD
         elif hold_gain and guard == GUARD_NONE and used == self.n_terms:
             self._last_good = self._total_gain(used)
+        if self._u_sum is not None:     # the kernel's output block, copied once: views of it
+            out, n, m = self._out.copy(), self.n_terms, self._m
+            return StepResult(out[n, :m], out[:n, :m], used, out[:n, m], guard)
         contributions = self._contrib.copy()
-        if self._u_sum is not None:                  # summed by the kernel, in the same order
-            u = self._u_sum.copy()
-        else:
-            u = contributions[0].copy()
-            for i in range(1, used):
-                u += contributions[i]
+        u = contributions[0].copy()
+        for i in range(1, used):
+            u += contributions[i]
         return StepResult(u, contributions, used, self._norms.copy(), guard)
 
     def t0_at(self, k: int, s_ns: int | None) -> np.ndarray:
@@ -264,9 +265,9 @@ class ThetaDLaw:
                        n_req: int) -> tuple[int, str]:
         """The compiled series with the plant's compiled A and B (:mod:`fsw.native_sdc`)."""
         lyap, cyc, mats = self._packed
-        used, code = self._kernel(self._sdc, self._native.ctx, k,
-                                  np.ascontiguousarray(x, dtype=float),
-                                  np.ascontiguousarray(y, dtype=float), t0, lyap, cyc, mats,
+        x_c = np.ascontiguousarray(x, dtype=float)
+        y_c = x_c if y is x else np.ascontiguousarray(y, dtype=float)
+        used, code = self._kernel(self._sdc, self._native.ctx, k, x_c, y_c, t0, lyap, cyc, mats,
                                   self.settings.theta, self._theta_pow, n_req,
                                   self._guard_mode, self._terms, self._out,
                                   self._work, self._cwork, self._a_x, self._b_x)

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping, Protocol, Sequence
+from typing import Any, Callable, Mapping, NamedTuple, Protocol, Sequence
 
 import numpy as np
 
@@ -52,9 +52,9 @@ class VehicleModels:
     m: int
 
 
-@dataclass(frozen=True)
-class VehicleCycle:
-    """What one vehicle did in one cycle, as observers see it.
+class VehicleCycle(NamedTuple):
+    """What one vehicle did in one cycle, as observers see it (a NamedTuple: one per vehicle
+    and cycle).
 
     ``truth_state`` and ``x_measured`` are taken at the cycle's start (before propagation);
     ``command``/``u_applied``/``record`` are None for an uncontrolled vehicle, and ``record`` is
