@@ -13,6 +13,9 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 from telemetry import messages as msg
 
+_TRUTH, _SENSOR, _COMMAND = msg.TRUTH_STATE.topic, msg.SENSOR_FRAME.topic, msg.COMMAND.topic
+_TERMS, _TIMING, _COST = msg.THETAD_TERMS.topic, msg.TIMING.topic, msg.COST.topic
+
 if TYPE_CHECKING:
     from telemetry.mcap_sink import McapSink
 
@@ -82,27 +85,30 @@ class CycleMessages:
         (vehicle, k, t_ns, truth, valid, x, schedule, u, u_applied, gain_cycle, terms_used,
          terms_planned, guard, contributions, term_norms, step_ns, event, state_cost,
          control_cost) = r
-        names, pub = self._names, self.sink.publish
+        names, write = self._names, self.sink.write
+        # every message is its head, then its payload (McapSink.publish's order, built once)
+        head = {"cycle": k, "t_ns": t_ns} if vehicle is None else {"cycle": k, "t_ns": t_ns,
+                                                                    "vehicle": vehicle}
         if truth is not None:
-            pub(msg.TRUTH_STATE, k, t_ns, {"frame": names.truth_frame,
-                                           "state": dict(zip(names.truth_names, truth))}, vehicle)
-        sensed: dict[str, Any] = {"valid": valid, "x": dict(zip(names.measurement_names, x))}
+            write(_TRUTH, k, t_ns, {**head, "frame": names.truth_frame,
+                                    "state": dict(zip(names.truth_names, truth))})
+        sensed: dict[str, Any] = {**head, "valid": valid,
+                                  "x": dict(zip(names.measurement_names, x))}
         if schedule is not None:          # absent for time-scheduled plants
             sensed["schedule"] = schedule
-        pub(msg.SENSOR_FRAME, k, t_ns, sensed, vehicle)
+        write(_SENSOR, k, t_ns, sensed)
         if u is not None:
-            command: dict[str, Any] = {"u": dict(zip(names.control_names, u))}
+            command: dict[str, Any] = {**head, "u": dict(zip(names.control_names, u))}
             if u_applied is not None:
                 command["u_applied"] = dict(zip(names.control_names, u_applied))
-            pub(msg.COMMAND, k, t_ns, command, vehicle)
-            pub(msg.THETAD_TERMS, k, t_ns, {"gain_cycle": gain_cycle, "terms_used": terms_used,
-                                            "terms_planned": terms_planned, "guard": guard,
-                                            "contributions": contributions,
-                                            "term_norms": term_norms}, vehicle)
-            pub(msg.TIMING, k, t_ns, {"step_ns": step_ns, "budget_ns": names.budget_ns,
-                                      "event": event}, vehicle)
+            write(_COMMAND, k, t_ns, command)
+            write(_TERMS, k, t_ns, {**head, "gain_cycle": gain_cycle, "terms_used": terms_used,
+                                    "terms_planned": terms_planned, "guard": guard,
+                                    "contributions": contributions, "term_norms": term_norms})
+            write(_TIMING, k, t_ns, {**head, "step_ns": step_ns, "budget_ns": names.budget_ns,
+                                     "event": event})
         if state_cost is not None:
-            pub(msg.COST, k, t_ns, {"state": state_cost, "control": control_cost}, vehicle)
+            write(_COST, k, t_ns, {**head, "state": state_cost, "control": control_cost})
         if self._bodies and truth is not None and u is not None:
             self.sink.publish_bodies(t_ns, {body: truth[i:i + 3]
                                             for body, i in self._bodies.items()})

@@ -25,6 +25,7 @@ The child's contract:
 
 from __future__ import annotations
 
+import gc
 import os
 import pickle
 import select
@@ -348,8 +349,14 @@ def serve() -> int:
         _reply(out, "error", _words(exc, first[0].path))
         return 1
     _reply(out, "opened")
+    # what the writer builds is acyclic and freed by reference counting: the collector would
+    # only walk the unpickled rows (it doubled their unpickling); the youngest generation is
+    # collected once a window instead, in case something cyclic does turn up
+    gc.freeze()
+    gc.disable()
     try:
         while True:
+            gc.collect(0)
             items = _receive(inp)
             if items is None:              # the loop's process is gone: keep what was handed over,
                 log.abandon()              # without the summary section, as a crash leaves it

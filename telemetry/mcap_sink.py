@@ -93,15 +93,21 @@ class McapSink:
                 vehicle: str | None = None) -> None:
         """Serialize and write one message (log time = ``epoch_ns + t_ns``); ``vehicle`` names
         the vehicle in multi-vehicle runs."""
-        if self._closed:
-            raise LogWriteError(f"MCAP log '{self.path}': already closed")
         head = {"cycle": int(cycle), "t_ns": int(t_ns)}
         if vehicle is not None:
             head["vehicle"] = vehicle
-        self._log[mtype.topic](encode_message({**head, **payload}), self.epoch_ns + int(t_ns))
+        self.write(mtype.topic, int(cycle), int(t_ns), {**head, **payload})
+
+    def write(self, topic: str, cycle: int, t_ns: int, message: dict[str, Any]) -> None:
+        """Serialize and write one message that carries its head already (``cycle``,
+        ``t_ns`` and, in multi-vehicle runs, ``vehicle``, in that order, then the payload):
+        :meth:`publish` without building the message twice (``cycle``, ``t_ns``: ints)."""
+        if self._closed:
+            raise LogWriteError(f"MCAP log '{self.path}': already closed")
+        self._log[topic](encode_message(message), self.epoch_ns + t_ns)
         self.messages += 1
         if cycle - self._last_flush_cycle >= self.flush_every:
-            self.flush(int(cycle))
+            self.flush(cycle)
 
     # -- standard Foxglove messages (orbit scenarios) --------------------------------------------
 
