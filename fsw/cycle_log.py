@@ -1,11 +1,11 @@
-"""The executive's per-cycle history kept compact: rows of fixed-shape fields in columns.
+"""The executive's per-cycle history kept compact: rows of fixed-shape fields in two flat arrays.
 
 A run of N cycles used to keep N :class:`~fsw.flight_software.CycleRecord` objects, each with
 three small numpy arrays (~1 KB a cycle: 60 MB over one J2 orbit at 10 Hz). A
-:class:`ColumnLog` appends each field to a growing :class:`array.array` instead (8 bytes a
-value, amortized growth, no per-cycle objects kept): an integer or a string (kept as the code
-of its first appearance) per row, or a float array of a fixed shape per row. Appending a row
-costs ~0.1 µs a field, outside the measured control step.
+:class:`ColumnLog` keeps each row's integers (strings as the code of their first appearance)
+packed in one :class:`array.array` of int64 and its float arrays' values in one of float64
+(8 bytes a value, amortized growth, no per-cycle objects kept). A row is appended as one
+packed struct and one raw copy per float array (~1 µs, outside the measured control step).
 
 :class:`CycleLog` holds the flight software's cycle records and :class:`TelemetryLog` the
 telemetry rate group's counter samples. Both read back as sequences of the same row types as
@@ -15,8 +15,10 @@ before (``log[i]``, ``log[-1]``, iteration: each row rebuilt on demand) and as w
 
 from __future__ import annotations
 
+import math
+import struct
 from array import array
-from typing import Any, Callable, Iterator, Sequence
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 
@@ -29,86 +31,95 @@ class ColumnLog:
     Parameters
     ----------
     fields : sequence of (name, kind)
-        In row order.
+        In row order. Rows are appended with :meth:`push` (integer and string fields, in
+        order, then the float arrays, in order).
     """
 
     def __init__(self, fields: Sequence[tuple[str, str | tuple[int, ...]]]) -> None:
         self.names = tuple(name for name, _ in fields)
-        self._kinds = {name: kind for name, kind in fields}
-        self._data = {name: array("d" if isinstance(kind, tuple) else "q")
-                      for name, kind in fields}
-        self._codes: dict[str, dict[str, int]] = {name: {} for name, kind in fields
-                                                  if kind == STR}
+        self._kinds = dict(fields)
+        self._scalars = [name for name, kind in fields if not isinstance(kind, tuple)]
+        self._vectors = [(name, kind) for name, kind in fields if isinstance(kind, tuple)]
+        self._sizes = [math.prod(kind) for _, kind in self._vectors]
+        self._width = sum(self._sizes)
+        self._row = struct.Struct(f"<{len(self._scalars)}q")
+        self._ints = array("q")
+        self._floats = array("d")
+        self._codes: dict[str, dict[str, int]] = {n: {} for n in self._scalars
+                                                  if self._kinds[n] == STR}
         self._texts: dict[str, list[str]] = {name: [] for name in self._codes}
         self._rows = 0
-        self._put: list[Callable[[Any], None]] = [self._putter(name, kind)
-                                                  for name, kind in fields]
 
-    def _putter(self, name: str, kind: str | tuple[int, ...]) -> Callable[[Any], None]:
-        column = self._data[name]
-        if kind == INT:
-            return column.append
-        if kind == STR:
-            codes, texts = self._codes[name], self._texts[name]
+    def code(self, name: str, text: str) -> int:
+        """The code of string ``text`` in field ``name`` (a new one on its first appearance)."""
+        codes = self._codes[name]
+        code = codes.get(text)
+        if code is None:
+            code = codes[text] = len(codes)
+            self._texts[name].append(text)
+        return code
 
-            def put_text(text: str) -> None:
-                code = codes.get(text)
-                if code is None:
-                    code = codes[text] = len(texts)
-                    texts.append(text)
-                column.append(code)
-            return put_text
-        size = int(np.prod(kind, dtype=np.int64))
-
-        def put_floats(values: np.ndarray) -> None:
-            if values.size != size or values.dtype != np.float64:
-                raise ValueError(f"field '{name}': {values.size} values of {values.dtype}, "
-                                 f"expected float64 of shape {kind}")
-            column.frombytes(values.tobytes())          # C order, whatever the strides
-        return put_floats
-
-    def append(self, *values: Any) -> None:
-        """Append one row, its values in field order; a row refused (a value of the wrong
-        shape) leaves the log as it was."""
+    def push(self, scalars: tuple[int, ...], *vectors: np.ndarray) -> None:
+        """Append one row: its integer fields and string codes (:meth:`code`) in field order,
+        then its float64 arrays in field order. A row refused (a wrong count, shape or dtype)
+        leaves the log as it was."""
+        floats = self._floats
         try:
-            for put, value in zip(self._put, values):
-                put(value)
-        except Exception:
-            for name in self.names:                  # drop the part of the row appended
-                kind = self._kinds[name]
-                size = int(np.prod(kind, dtype=np.int64)) if isinstance(kind, tuple) else 1
-                del self._data[name][self._rows * size:]
-            raise
+            self._ints.frombytes(self._row.pack(*scalars))
+            for values in vectors:
+                if values.dtype.char != "d":
+                    raise ValueError(f"float field of {values.dtype}, expected float64")
+                floats.frombytes(values.tobytes())      # C order, whatever the strides
+        except (struct.error, ValueError, AttributeError) as exc:
+            self._rollback()
+            raise ValueError(f"log row {self._rows}: {exc}") from None
+        if len(floats) != (self._rows + 1) * self._width or len(vectors) != len(self._sizes):
+            got = [getattr(v, "shape", None) for v in vectors]
+            self._rollback()
+            raise ValueError(f"log row {self._rows}: float fields of shapes {got}, expected "
+                             f"{[kind for _, kind in self._vectors]}")
         self._rows += 1
+
+    def _rollback(self) -> None:
+        del self._ints[self._rows * len(self._scalars):]
+        del self._floats[self._rows * self._width:]
 
     def __len__(self) -> int:
         return self._rows
 
     def column(self, name: str) -> np.ndarray | list[str]:
         """A whole field: an int64 array, a list of strings, or a float array (rows, *shape)."""
-        kind, data = self._kinds[name], self._data[name]
-        if kind == STR:
-            texts = self._texts[name]
-            return [texts[c] for c in data]
-        values = np.frombuffer(data, dtype=np.int64 if kind == INT else float).copy()
-        return values if kind == INT else values.reshape((self._rows, *kind))
+        kind = self._kinds[name]
+        if not isinstance(kind, tuple):
+            j = self._scalars.index(name)
+            ints = np.frombuffer(self._ints, dtype=np.int64).reshape(self._rows, len(self._scalars))
+            values = ints[:, j].copy()
+            del ints                                   # the buffer may grow again
+            if kind == STR:
+                texts = self._texts[name]
+                return [texts[c] for c in values.tolist()]
+            return values
+        j = [n for n, _ in self._vectors].index(name)
+        start = sum(self._sizes[:j])
+        floats = np.frombuffer(self._floats, dtype=float).reshape(self._rows, self._width)
+        values = floats[:, start:start + self._sizes[j]].reshape((self._rows, *kind)).copy()
+        del floats
+        return values
 
-    def row(self, i: int) -> tuple:
-        """Row ``i`` (negative from the end) as a tuple of ints, strings and float arrays."""
+    def row(self, i: int) -> dict[str, Any]:
+        """Row ``i`` (negative from the end): field name → int, string or float array."""
         if not -self._rows <= i < self._rows:
             raise IndexError(f"row {i} of a log of {self._rows}")
         i %= self._rows
-        out = []
-        for name in self.names:
-            kind, data = self._kinds[name], self._data[name]
-            if kind == INT:
-                out.append(data[i])
-            elif kind == STR:
-                out.append(self._texts[name][data[i]])
-            else:
-                size = int(np.prod(kind, dtype=np.int64))
-                out.append(np.array(data[i * size:(i + 1) * size]).reshape(kind))
-        return tuple(out)
+        n = len(self._scalars)
+        out: dict[str, Any] = {}
+        for name, value in zip(self._scalars, self._ints[i * n:(i + 1) * n]):
+            out[name] = self._texts[name][value] if name in self._texts else value
+        start = i * self._width
+        for (name, kind), size in zip(self._vectors, self._sizes):
+            out[name] = np.array(self._floats[start:start + size]).reshape(kind)
+            start += size
+        return out
 
 
 class CycleLog(ColumnLog):
@@ -124,31 +135,41 @@ class CycleLog(ColumnLog):
     def add(self, record) -> None:
         """Append one :class:`~fsw.flight_software.CycleRecord`."""
         step = record.step
-        self.append(record.cycle, record.gain_cycle, record.step_ns, record.event,
-                    record.terms_planned, step.terms_used, step.guard, step.u,
-                    step.contributions, step.term_norms)
+        self.push((record.cycle, record.gain_cycle, record.step_ns,
+                   self.code("event", record.event), record.terms_planned, step.terms_used,
+                   self.code("guard", step.guard)),
+                  step.u, step.contributions, step.term_norms)
 
     def __getitem__(self, i: int):
         from fsw.flight_software import CycleRecord, StepResult
 
-        cycle, gain_cycle, step_ns, event, planned, used, guard, u, contrib, norms = self.row(i)
-        return CycleRecord(cycle, gain_cycle, StepResult(u, contrib, used, norms, guard),
-                           step_ns, event, planned)
+        r = self.row(i)
+        return CycleRecord(r["cycle"], r["gain_cycle"],
+                           StepResult(r["u"], r["contributions"], r["terms_used"],
+                                      r["term_norms"], r["guard"]),
+                           r["step_ns"], r["event"], r["terms_planned"])
 
     def __iter__(self) -> Iterator:
         return (self[i] for i in range(len(self)))
 
 
 class TelemetryLog(ColumnLog):
-    """The telemetry rate group's counter samples (:class:`~fsw.executive.TelemetrySample`)."""
+    """The telemetry rate group's counter samples (:class:`~fsw.executive.TelemetrySample`,
+    whose fields are all integers but ``mode``)."""
 
     def __init__(self, row_type: type) -> None:
         self._row_type = row_type
         super().__init__([(name, STR if name == "mode" else INT)
                           for name in row_type.__dataclass_fields__])
+        if self.names[2] != "mode":
+            raise ValueError(f"telemetry fields {self.names}: expected the mode third")
+
+    def append(self, cycle: int, t_ns: int, mode: str, *counters: int) -> None:
+        """Append one sample, its values in the sample's field order."""
+        self.push((cycle, t_ns, self.code("mode", mode), *counters))
 
     def __getitem__(self, i: int):
-        return self._row_type(*self.row(i))
+        return self._row_type(**self.row(i))
 
     def __iter__(self) -> Iterator:
         return (self[i] for i in range(len(self)))

@@ -59,8 +59,10 @@ def test_a_row_of_the_wrong_shape_is_refused_by_name() -> None:
     good = _record(0, np.random.default_rng(6))
     log.add(good)
     bad = good._replace(step=good.step._replace(term_norms=np.zeros(2)))   # the last field
-    with pytest.raises(ValueError, match="field 'term_norms': 2 values"):
+    with pytest.raises(ValueError, match=r"log row 1: float fields of shapes \[\(2,\), \(3, 2\), \(2,\)\]"):
         log.add(bad)
+    with pytest.raises(ValueError, match="log row 1: float field of int64, expected float64"):
+        log.add(good._replace(step=good.step._replace(u=np.zeros(2, dtype=np.int64))))
     log.add(good._replace(cycle=1))               # the refused row left nothing behind
     assert len(log) == 2 and log.column("cycle").tolist() == [0, 1]
     assert np.array_equal(log[1].step.u, good.step.u)
