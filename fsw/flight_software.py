@@ -86,6 +86,9 @@ class FlightSoftware:
         # a discrete table's feed-forward correction per interval (None: none to add)
         du_ff = table.arrays.get("du_ff") if table.form == "discrete" else None
         self._du_ff = du_ff if du_ff is not None and np.any(du_ff) else None
+        # the plant's feed-forward, when it has one (the base class adds none: not called)
+        self._feedforward = (None if type(plant).feedforward is Plant.feedforward
+                             else plant.feedforward)
         self._warm_up()
         self._cycle = 0
         self._last_u = np.zeros(plant.m)
@@ -154,6 +157,21 @@ class FlightSoftware:
         s = int(frame.t_ns) if frame.schedule is None else int(round(frame.schedule * 1e9))
         return min(max(s, 0), self._tf_ns)
 
+    def _grid(self, frame: SensorFrame) -> tuple[int, int | None]:
+        """(:meth:`gain_cycle`, :meth:`schedule_position_ns` or None when the law takes T0 at
+        the row) of a frame, in one call: the same values, the flight path's form."""
+        dt, schedule = self._dt_ns, frame.schedule
+        if schedule is None:
+            s = int(frame.t_ns)
+            k = (s + dt // 2) // dt
+        else:
+            k = int(round(schedule * 1e9 / dt))
+            s = int(round(schedule * 1e9))
+        k = 0 if k < 0 else self._last_row if k > self._last_row else k
+        if not self._exact_togo:
+            return k, None
+        return k, 0 if s < 0 else self._tf_ns if s > self._tf_ns else s
+
     def frame_event(self, frame: SensorFrame) -> str:
         """What the flight software makes of a frame before running the law: ``none`` (usable),
         ``invalid_input`` (flagged invalid, or a non-finite value), ``stale_input`` (its time is
@@ -181,7 +199,7 @@ class FlightSoftware:
         if cycle is not None:
             self._cycle = int(cycle)
         t_start = time.perf_counter_ns() if cycle_start_ns is None else cycle_start_ns
-        k = self.gain_cycle(frame)
+        k, s_ns = self._grid(frame)
         x = frame.x
         n_terms = self.law.n_terms
         planned = 0
@@ -193,13 +211,12 @@ class FlightSoftware:
             self._last_frame_ns = int(frame.t_ns)
             planned = n_terms if self.budget is None else self.budget.plan_terms(n_terms)
             x = self.plant.prepare(frame)
-            s_ns = self.schedule_position_ns(frame) if self._exact_togo else None
-            step = self.law.step(k, x, max_terms=planned, feedback=feedback, s_ns=s_ns)
-            u_ff = self.plant.feedforward()
+            step = self.law.step(k, x, planned, feedback, s_ns)
+            u_ff = None if self._feedforward is None else self._feedforward()
             if self._du_ff is not None:              # a discrete table's sampled correction
                 u_ff = self._du_ff[k] if u_ff is None else u_ff + self._du_ff[k]
             if u_ff is not None:                     # u = Σ contributions + feed-forward
-                step = step._replace(u=step.u + u_ff)
+                step = _with_u(step, step.u + u_ff)
             event = EVENT_NONE
             if not all_finite(step.u):
                 step = hold_step(self._last_u, n_terms)
@@ -207,7 +224,7 @@ class FlightSoftware:
             elif self.command_limit is not None:     # the actuator's saturation, here
                 limited = np.clip(step.u, -self.command_limit, self.command_limit)
                 if not np.array_equal(limited, step.u):
-                    step = step._replace(u=limited)
+                    step = _with_u(step, limited)
                     event = EVENT_COMMAND_LIMITED
         if self.injected_load_ns:
             _busy_wait(self.injected_load_ns)
@@ -229,6 +246,11 @@ class FlightSoftware:
         command = ActuatorCommand(frame.t_ns, step.u, self._cycle)
         self._cycle += 1
         return command, record
+
+
+def _with_u(step: StepResult, u: np.ndarray) -> StepResult:
+    """``step`` with the command ``u`` (NamedTuple._replace, without its generic machinery)."""
+    return StepResult(u, step.contributions, step.terms_used, step.term_norms, step.guard)
 
 
 def _busy_wait(ns: int) -> None:

@@ -67,6 +67,7 @@ class J2Tracking(Plant):
         self.chief = np.array([self.p["chief_a_km"], 0.0, math.sqrt(MU_KM3_S2 * self.p["chief_a_km"]),
                                0.0, 0.5 * math.pi, 0.0])
         self.reference_period_s = 2.0 * math.pi / self.mean_motion    # the chief's T, s
+        self._pco = self.pco_parameters()          # constants, read once (the flight path's)
         self._set_context(np.array(self.chief), 0.0)
 
     def native_sdc(self):
@@ -150,8 +151,7 @@ class J2Tracking(Plant):
         per cycle (by :meth:`prepare`), not once per call."""
         self.chief, self.t_s = chief, t_s
         if self.model_kernel == "numba":
-            self._nrates = j2_native.context(chief, t_s, *self.pco_parameters(), self._nctx,
-                                             self._nref)
+            self._nrates = j2_native.context(chief, t_s, *self._pco, self._nctx, self._nref)
             self._ref = self._nref.copy()
             return
         self._ref = self.reference(t_s)
