@@ -6,7 +6,8 @@ the cycle loop's wall time (``timing.loop_wall_s``: truth, flight software, logg
 start-up excluded), the flight software's share (the sum of the measured control-step times),
 the per-cycle median and p99 of the control step, and which truth path ran; then the FSDRE/θ-D
 ratios of the loop walls and of the step medians. Targets (issue): loop ≥ 20×, step ≥ 100×
-(the seed shows 4.5–14.7× on whole runs). Each figure is the median of ``--repeats`` runs.
+(the seed shows 4.5–14.7× on whole runs). Each figure is the median of ``--repeats`` runs,
+the two laws' runs alternated (this machine's speed drifts by tens of percent over minutes).
 
 Usage: python bench/bench_scenarios.py [--scenarios benchmark2d,rlv,rlv5,consensus,j2formation]
        [--repeats 3] [--no-log]
@@ -54,8 +55,13 @@ def main() -> None:
             gain_table.save(design_for(load_scenario(name, {})), gains)
             log = None if args.no_log else Path(tmp) / f"{name}.mcap"
             figures = {}
-            for law in ("thetad", "fsdre"):
-                runs = [_one(name, law, gains, log) for _ in range(args.repeats)]
+            laws = ("thetad", "fsdre")
+            by_law = {law: [] for law in laws}
+            for _ in range(args.repeats):       # alternated: a drift of the machine hits both
+                for law in laws:
+                    by_law[law].append(_one(name, law, gains, log))
+            for law in laws:
+                runs = by_law[law]
                 wall = float(np.median([w for w, _, _ in runs]))
                 steps = np.concatenate([s for _, s, _ in runs])
                 figures[law] = (wall, float(np.median(steps)))

@@ -18,12 +18,17 @@ def _record(i: int, rng: np.random.Generator) -> CycleRecord:
     return CycleRecord(i, 2 * i, step, 1000 + i, ("none", "invalid_input")[i % 2], 3)
 
 
-def test_records_come_back_as_kept() -> None:
-    rng = np.random.default_rng(4)
-    kept = [_record(i, rng) for i in range(50)]
+def _logged(count: int, seed: int) -> tuple[list[CycleRecord], CycleLog]:
+    rng = np.random.default_rng(seed)
+    kept = [_record(i, rng) for i in range(count)]
     log = CycleLog(3, 2)
     for r in kept:
         log.add(r)
+    return kept, log
+
+
+def test_records_come_back_as_kept() -> None:
+    kept, log = _logged(50, 4)
     assert len(log) == 50
     for a, b in zip(kept, log):
         assert (a.cycle, a.gain_cycle, a.step_ns, a.event, a.terms_planned) == \
@@ -38,11 +43,7 @@ def test_records_come_back_as_kept() -> None:
 
 
 def test_columns_are_the_whole_fields() -> None:
-    rng = np.random.default_rng(5)
-    kept = [_record(i, rng) for i in range(20)]
-    log = CycleLog(3, 2)
-    for r in kept:
-        log.add(r)
+    kept, log = _logged(20, 5)
     assert log.column("step_ns").dtype == np.int64
     assert log.column("step_ns").tolist() == [r.step_ns for r in kept]
     assert log.column("event") == [r.event for r in kept]
