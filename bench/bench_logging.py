@@ -30,7 +30,7 @@ def _run(scenario, gains: Path, path: Path | None, writer: str):
     outputs = outputs_of(path, log_writer=writer)
     if scenario.cfg.kind == "consensus":
         res = run_consensus(scenario, gains, design=False, outputs=outputs)
-        return (res.wall_s, np.array([r.step_ns for recs in res.records for r in recs]),
+        return (res.wall_s, np.concatenate([recs.column("step_ns") for recs in res.records]),
                 len(res.records[0]))
     res = run_scenario(scenario, gains, design=False, outputs=outputs)
     return res.loop_wall_s, res.step_ns, res.u.shape[0]

@@ -34,7 +34,8 @@ def _one(name: str, controller: str, gains: Path, log: Path | None):
     outputs = outputs_of(log)
     if scenario.cfg.kind == "consensus":
         res = run_consensus(scenario, gains, design=False, outputs=outputs)
-        steps = np.array([r.step_ns for recs in res.records for r in recs if r.event == "none"])
+        steps = np.concatenate([recs.column("step_ns")[np.asarray(recs.column("event")) == "none"]
+                                for recs in res.records])
         return res.wall_s, steps, res.extra["truth_path"]
     res = run_scenario(scenario, gains, design=False, outputs=outputs)
     return res.loop_wall_s, res.step_ns[np.asarray(res.events) == "none"], res.truth_path

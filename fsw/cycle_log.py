@@ -5,12 +5,14 @@ three small numpy arrays (~1 KB a cycle: 60 MB over one J2 orbit at 10 Hz). A
 :class:`ColumnLog` keeps each row's integers (strings as the code of their first appearance)
 packed in one :class:`array.array` of int64 and its float arrays' values in one of float64
 (8 bytes a value, amortized growth, no per-cycle objects kept). A row is appended as one
-packed struct and one raw copy per float array (~1 µs, outside the measured control step).
+packed struct and one raw copy per float array (~2–3 µs on this project's 2-core machine,
+outside the measured control step).
 
 :class:`CycleLog` holds the flight software's cycle records and :class:`TelemetryLog` the
-telemetry rate group's counter samples. Both read back as sequences of the same row types as
-before (``log[i]``, ``log[-1]``, iteration: each row rebuilt on demand) and as whole columns
-(:meth:`ColumnLog.column`), which is what the run summaries use.
+telemetry rate group's counter samples. Both are read-only sequences of the same row types as
+before (``log[i]``, ``log[-1]``, ``log[a:b]``, iteration: each row rebuilt on demand) and give
+whole columns (:meth:`ColumnLog.column`), which is what the run summaries use. A log is the
+executive's own: a run's result holds the executive's logs, not copies.
 """
 
 from __future__ import annotations
@@ -18,11 +20,13 @@ from __future__ import annotations
 import math
 import struct
 from array import array
-from typing import Any, Iterator, Sequence
+from collections.abc import Sequence
+from typing import Any, Iterator
 
 import numpy as np
 
 INT, STR = "int", "str"
+_F64 = np.dtype(np.float64)
 
 
 class ColumnLog:
@@ -42,13 +46,25 @@ class ColumnLog:
         self._vectors = [(name, kind) for name, kind in fields if isinstance(kind, tuple)]
         self._sizes = [math.prod(kind) for _, kind in self._vectors]
         self._width = sum(self._sizes)
-        self._row = struct.Struct(f"<{len(self._scalars)}q")
         self._ints = array("q")
         self._floats = array("d")
         self._codes: dict[str, dict[str, int]] = {n: {} for n in self._scalars
                                                   if self._kinds[n] == STR}
         self._texts: dict[str, list[str]] = {name: [] for name in self._codes}
         self._rows = 0
+        self._row = self._row_struct()
+
+    def _row_struct(self) -> struct.Struct:
+        return struct.Struct(f"<{len(self._scalars)}q")
+
+    def __getstate__(self) -> dict[str, Any]:       # a Struct does not pickle: rebuilt
+        state = dict(self.__dict__)
+        del state["_row"]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._row = self._row_struct()
 
     def code(self, name: str, text: str) -> int:
         """The code of string ``text`` in field ``name`` (a new one on its first appearance)."""
@@ -61,23 +77,25 @@ class ColumnLog:
 
     def push(self, scalars: tuple[int, ...], *vectors: np.ndarray) -> None:
         """Append one row: its integer fields and string codes (:meth:`code`) in field order,
-        then its float64 arrays in field order. A row refused (a wrong count, shape or dtype)
-        leaves the log as it was."""
-        floats = self._floats
+        then its float64 arrays in field order, each of its field's shape. A row refused (a
+        wrong count, shape or dtype, or anything raised on the way) leaves the rows as they
+        were (a string code it introduced stays known)."""
         try:
-            self._ints.frombytes(self._row.pack(*scalars))
-            for values in vectors:
-                if values.dtype.char != "d":
-                    raise ValueError(f"float field of {values.dtype}, expected float64")
+            if len(vectors) != len(self._vectors):
+                raise ValueError(f"{len(vectors)} float fields, expected {len(self._vectors)}")
+            floats = self._floats
+            for (name, kind), values in zip(self._vectors, vectors):
+                dtype = values.dtype
+                if (dtype is not _F64 and dtype != _F64) or values.shape != kind:
+                    raise ValueError(f"field '{name}': {dtype} of shape {values.shape}, "
+                                     f"expected float64 of shape {kind}")
                 floats.frombytes(values.tobytes())      # C order, whatever the strides
-        except (struct.error, ValueError, AttributeError) as exc:
+            self._ints.frombytes(self._row.pack(*scalars))
+        except BaseException as exc:
             self._rollback()
-            raise ValueError(f"log row {self._rows}: {exc}") from None
-        if len(floats) != (self._rows + 1) * self._width or len(vectors) != len(self._sizes):
-            got = [getattr(v, "shape", None) for v in vectors]
-            self._rollback()
-            raise ValueError(f"log row {self._rows}: float fields of shapes {got}, expected "
-                             f"{[kind for _, kind in self._vectors]}")
+            if isinstance(exc, (struct.error, ValueError, AttributeError)):
+                raise ValueError(f"log row {self._rows}: {exc}") from None
+            raise
         self._rows += 1
 
     def _rollback(self) -> None:
@@ -122,7 +140,22 @@ class ColumnLog:
         return out
 
 
-class CycleLog(ColumnLog):
+class _Rows(ColumnLog, Sequence):
+    """A :class:`ColumnLog` read as a sequence of row objects (:meth:`_make` builds one)."""
+
+    def _make(self, i: int):
+        raise NotImplementedError
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self._make(j) for j in range(*i.indices(len(self)))]
+        return self._make(i)
+
+    def __iter__(self) -> Iterator:
+        return (self._make(i) for i in range(len(self)))
+
+
+class CycleLog(_Rows):
     """The flight software's cycle records (:class:`~fsw.flight_software.CycleRecord`), for a
     law of ``n_terms`` series terms and ``m`` controls."""
 
@@ -140,7 +173,7 @@ class CycleLog(ColumnLog):
                    self.code("guard", step.guard)),
                   step.u, step.contributions, step.term_norms)
 
-    def __getitem__(self, i: int):
+    def _make(self, i: int):
         from fsw.flight_software import CycleRecord, StepResult
 
         r = self.row(i)
@@ -149,11 +182,8 @@ class CycleLog(ColumnLog):
                                       r["term_norms"], r["guard"]),
                            r["step_ns"], r["event"], r["terms_planned"])
 
-    def __iter__(self) -> Iterator:
-        return (self[i] for i in range(len(self)))
 
-
-class TelemetryLog(ColumnLog):
+class TelemetryLog(_Rows):
     """The telemetry rate group's counter samples (:class:`~fsw.executive.TelemetrySample`,
     whose fields are all integers but ``mode``)."""
 
@@ -168,8 +198,5 @@ class TelemetryLog(ColumnLog):
         """Append one sample, its values in the sample's field order."""
         self.push((cycle, t_ns, self.code("mode", mode), *counters))
 
-    def __getitem__(self, i: int):
+    def _make(self, i: int):
         return self._row_type(**self.row(i))
-
-    def __iter__(self) -> Iterator:
-        return (self[i] for i in range(len(self)))

@@ -249,7 +249,8 @@ class FlightSoftware:
 
 
 def _with_u(step: StepResult, u: np.ndarray) -> StepResult:
-    """``step`` with the command ``u`` (NamedTuple._replace, without its generic machinery)."""
+    """``step`` with the command ``u`` (NamedTuple._replace, without its generic machinery:
+    a field added to StepResult must be passed on here)."""
     return StepResult(u, step.contributions, step.terms_used, step.term_norms, step.guard)
 
 

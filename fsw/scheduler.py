@@ -3,7 +3,10 @@
 Like F Prime's rate groups: one base tick of ``base_tick_ns``; each rate group runs every
 ``divisor`` ticks (its period is ``divisor · base_tick_ns``), at tick offsets 0, divisor, 2·divisor…
 Groups run in their declared order within a tick, and tasks in their declared order within a
-group; :meth:`Scheduler.execution_order` lists that order for inspection.
+group; :meth:`Scheduler.execution_order` lists that order for inspection. The groups are fixed
+when the scheduler is built; tasks are added with :meth:`RateGroup.add` (the only supported
+change: the tasks due on each tick are listed once, and again after an add). A task added while
+a tick runs runs from the next tick on.
 
 Rates that do not divide the base rate are rejected with a clear error.
 """
@@ -73,7 +76,7 @@ class Scheduler:
                 raise ConfigError(f"scheduler: rate group '{g.name}' divisor {g.divisor!r}, "
                                   f"expected an integer >= 1")
         self.base_tick_ns = base_tick_ns
-        self.groups = list(groups)
+        self.groups = tuple(groups)
         self.tick = 0
         self._plan: tuple[tuple[Task, ...], ...] | None = None   # tasks due per tick, one cycle
         self._planned = False

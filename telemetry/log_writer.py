@@ -349,14 +349,18 @@ def serve() -> int:
         _reply(out, "error", _words(exc, first[0].path))
         return 1
     _reply(out, "opened")
-    # what the writer builds is acyclic and freed by reference counting: the collector would
-    # only walk the unpickled rows (it doubled their unpickling); the youngest generation is
-    # collected once a window instead, in case something cyclic does turn up
+    # what the writer builds is acyclic and freed by reference counting: the automatic
+    # collector would only walk the rows being unpickled (it doubled their unpickling). The
+    # start-up heap is frozen (never walked) and a full collection runs between two windows
+    # instead, when only the writer's own few objects are alive, in case something cyclic
+    # does turn up
     gc.freeze()
     gc.disable()
+    items = None
     try:
         while True:
-            gc.collect(0)
+            del items
+            gc.collect()
             items = _receive(inp)
             if items is None:              # the loop's process is gone: keep what was handed over,
                 log.abandon()              # without the summary section, as a crash leaves it

@@ -59,14 +59,41 @@ def test_a_row_of_the_wrong_shape_is_refused_by_name() -> None:
     log = CycleLog(3, 2)
     good = _record(0, np.random.default_rng(6))
     log.add(good)
-    bad = good._replace(step=good.step._replace(term_norms=np.zeros(2)))   # the last field
-    with pytest.raises(ValueError, match=r"log row 1: float fields of shapes \[\(2,\), \(3, 2\), \(2,\)\]"):
-        log.add(bad)
-    with pytest.raises(ValueError, match="log row 1: float field of int64, expected float64"):
-        log.add(good._replace(step=good.step._replace(u=np.zeros(2, dtype=np.int64))))
-    log.add(good._replace(cycle=1))               # the refused row left nothing behind
+    step = good.step
+    bad = {"term_norms": step._replace(term_norms=np.zeros(2)),            # the last field
+           "contributions": step._replace(contributions=step.contributions.T.copy()),
+           "u": step._replace(u=np.zeros(2, dtype=np.int64)),
+           "u ": step._replace(u=np.zeros(2, dtype=">f8"))}                # not native order
+    for field, wrong in bad.items():
+        with pytest.raises(ValueError, match=f"log row 1: field '{field.strip()}'"):
+            log.add(good._replace(step=wrong))
+    log.add(good._replace(cycle=1))               # the refused rows left nothing behind
     assert len(log) == 2 and log.column("cycle").tolist() == [0, 1]
     assert np.array_equal(log[1].step.u, good.step.u)
+
+
+def test_a_failure_on_the_way_leaves_the_rows_aligned() -> None:
+    kept, log = _logged(3, 8)
+    held = memoryview(log._floats)               # an export: the float array cannot grow
+    with pytest.raises(BufferError):
+        log.add(kept[0])
+    held.release()
+    log.add(kept[1])
+    assert len(log) == 4 and log.column("cycle").tolist() == [0, 1, 2, 1]
+    assert np.array_equal(log[3].step.contributions, kept[1].step.contributions)
+
+
+def test_logs_slice_pickle_and_are_sequences() -> None:
+    import pickle
+    from collections.abc import Sequence
+
+    kept, log = _logged(10, 9)
+    assert isinstance(log, Sequence)
+    assert [r.cycle for r in log[-3:]] == [7, 8, 9] and log[::4][1].cycle == 4
+    back = pickle.loads(pickle.dumps(log))
+    assert [r.step_ns for r in back] == [r.step_ns for r in kept]
+    back.add(kept[0])                            # and it still takes rows
+    assert len(back) == 11 and len(log) == 10
 
 
 def test_telemetry_samples_come_back_as_kept() -> None:

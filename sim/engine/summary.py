@@ -262,7 +262,8 @@ def summarize_consensus(result: "ConsensusResult") -> dict[str, Any]:
 
     x_f = result.x[-1]
     pos_err, vel_err = docking_errors(x_f)
-    step_us = np.concatenate([recs.column("step_ns") for recs in result.records]) / 1e3
+    step_us = np.concatenate([np.zeros(0, dtype=np.int64)]
+                             + [recs.column("step_ns") for recs in result.records]) / 1e3
     guards = Counter(g for recs in result.records for g in recs.column("guard"))
     return {
         **_header(sc, result.u.shape[0], sc.dt_ns / 1e9),
