@@ -129,3 +129,29 @@ def test_the_compiled_flight_model_is_the_readable_one_to_rounding():
                 out[k] = (x, p.A(x), p.f(x), p.feedforward(), p.B(x))
             for a, b in zip(out["numba"], out["numpy"]):
                 np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-24)
+
+
+def test_the_one_call_flight_cycle_is_the_calls_made_one_by_one():
+    """The compiled model's prepare (context, tracking error and feed-forward in one compiled
+    call) gives the same bits as setting the context, subtracting the reference and asking
+    for the feed-forward, and a context set afterwards (held_context) is not served a stale
+    feed-forward."""
+    from config.scenario import load_scenario
+    from sim.engine.run import make_truth
+
+    plant = load_scenario("j2formation", {"model_kernel": "numba"}).plant
+    truth = make_truth(load_scenario("j2formation", {}))
+    rng = np.random.default_rng(12)
+    for cycle in range(10):
+        truth.propagate(1e-6 * rng.standard_normal(3), 10_000_000_000)
+        frame = SensorFrame((cycle + 1) * 10_000_000_000, truth.measurement()[0])
+        e, u_ff = plant.prepare(frame), plant.feedforward()
+        chief, ref = plant.chief.copy(), plant._ref.copy()
+        plant._set_context(np.asarray(frame.x[6:12], dtype=float), frame.t_ns * 1e-9)
+        assert np.array_equal(chief, plant.chief) and np.array_equal(ref, plant._ref)
+        assert np.array_equal(e, np.asarray(frame.x[:6]) - plant._ref)
+        assert np.array_equal(u_ff, plant.feedforward())            # the one-by-one call
+    plant.prepare(frame)
+    with plant.held_context(0.0, np.asarray(frame.x[6:12]) * 1.001):
+        held = plant.feedforward()
+    assert not np.array_equal(held, u_ff) and np.array_equal(plant.feedforward(), u_ff)

@@ -63,6 +63,8 @@ class J2Tracking(Plant):
         self._nctx = np.zeros((4, 3, 3))           # the compiled path's context (j2_native)
         self._nref = np.zeros(6)
         self._nrates = (0.0, 0.0, 0.0, 0.0)
+        self._nff = np.zeros(3)                     # the feed-forward prepare computed
+        self._ff_ready = False
         self.mean_motion = math.sqrt(MU_KM3_S2 / self.p["chief_a_km"] ** 3)   # rad/s
         self.chief = np.array([self.p["chief_a_km"], 0.0, math.sqrt(MU_KM3_S2 * self.p["chief_a_km"]),
                                0.0, 0.5 * math.pi, 0.0])
@@ -100,9 +102,18 @@ class J2Tracking(Plant):
 
     # --- flight-side hooks -------------------------------------------------------------
     def prepare(self, frame: SensorFrame) -> np.ndarray:
-        """Tracking error from a 12-value measurement; keeps the chief parameters and t."""
-        self._set_context(np.asarray(frame.x[6:12], dtype=float), frame.t_ns * 1e-9)
-        return np.asarray(frame.x[:6], dtype=float) - self._ref
+        """Tracking error from a 12-value measurement; keeps the chief parameters and t (the
+        compiled model: context, error and feed-forward in one call, the same numbers)."""
+        x = frame.x
+        if self.model_kernel == "numba" and x.dtype == np.float64 and x.shape == (12,):
+            chief, e, t_s = np.empty(6), np.empty(6), frame.t_ns * 1e-9
+            self._nrates = j2_native.flight_cycle(x, t_s, *self._pco, self._nctx, self._nref,
+                                                  chief, e, self._nff)
+            self.chief, self.t_s, self._ref = chief, t_s, self._nref.copy()
+            self._ff_ready = True
+            return e
+        self._set_context(np.asarray(x[6:12], dtype=float), frame.t_ns * 1e-9)
+        return np.asarray(x[:6], dtype=float) - self._ref
 
     def model_state(self, measured: np.ndarray, t_s: float) -> np.ndarray:
         """The tracking error e = [ρ − ρ_d(t), ρ̇ − ρ̇_d(t)] of a 12-value measurement (km, km/s)."""
@@ -113,6 +124,8 @@ class J2Tracking(Plant):
         (the PCO's ρ̈_d = −n² ρ_d)."""
         ref = self._ref
         if self.model_kernel == "numba":
+            if self._ff_ready:                     # computed with the context by prepare
+                return self._nff.copy()
             out = np.empty(3)
             j2_native.feedforward(self.chief[0], ref, self.mean_motion, *self._nrates,
                                   self._nctx[2, 0], out)
@@ -150,6 +163,7 @@ class J2Tracking(Plant):
         """Everything A(e) and f(e) need that depends on the chief and t, not on e: computed once
         per cycle (by :meth:`prepare`), not once per call."""
         self.chief, self.t_s = chief, t_s
+        self._ff_ready = False
         if self.model_kernel == "numba":
             self._nrates = j2_native.context(chief, t_s, *self._pco, self._nctx, self._nref)
             self._ref = self._nref.copy()

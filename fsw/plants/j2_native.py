@@ -141,6 +141,22 @@ def feedforward(chief_r, ref, n, ax, az, wx, wz, zax, out):
         out[i] = -n * n * rho[i] - (kin + g1[i] - g0[i])
 
 
+@njit(cache=True)
+def flight_cycle(measured, t_s, rd, n, phi, ctx, ref, chief, e, u_ff):
+    """One flight cycle's model from a 12-value measurement, in one call: the chief's
+    [r, v_x, h, Ω, i, θ] (``measured[6:12]``) into ``chief``, the context and the reference
+    (:func:`context`), the tracking error e = ``measured[:6]`` − ref into ``e`` and the
+    feed-forward (:func:`feedforward`) into ``u_ff``; returns the frame rates (ax, az, wx, wz).
+    The same arithmetic as those calls made one by one."""
+    for i in range(6):
+        chief[i] = measured[6 + i]
+    ax, az, wx, wz = context(chief, t_s, rd, n, phi, ctx, ref)
+    for i in range(6):
+        e[i] = measured[i] - ref[i]
+    feedforward(chief[0], ref, n, ax, az, wx, wz, ctx[2, 0], u_ff)
+    return ax, az, wx, wz
+
+
 # --- A(e) and B as C-callable functions (fsw.native_sdc): ctx is the (4, 3, 3) context flat ---
 
 
