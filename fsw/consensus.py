@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -74,12 +75,18 @@ class ConsensusGraph:
                               f"{missing} cannot receive the leader's information")
         return cls(w, g, tuple(names))
 
+    @cached_property
+    def _in_edges(self) -> tuple[tuple[tuple[int, np.float64], ...], ...]:
+        """Per follower i, its neighbours j (ascending) with their weights w[i, j] > 0."""
+        return tuple(tuple((int(j), self.w[i, j]) for j in np.flatnonzero(self.w[i] > 0))
+                     for i in range(len(self.names)))
+
     def error(self, i: int, x_i: np.ndarray, peers: dict[int, np.ndarray],
               x_leader: np.ndarray | None) -> np.ndarray:
         """Consensus error e_i from follower i's state, its neighbours' and (if pinned) the leader's."""
-        e = np.zeros_like(x_i)
-        for j in np.flatnonzero(self.w[i] > 0):
-            e += self.w[i, j] * (x_i - peers[int(j)])
+        e = np.zeros(x_i.shape)
+        for j, w_ij in self._in_edges[i]:
+            e += w_ij * (x_i - peers[j])
         if self.g[i] > 0:
             e += self.g[i] * (x_i - x_leader)
         return e

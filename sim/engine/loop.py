@@ -195,13 +195,15 @@ def run_loop(vehicles: Sequence[VehicleModels], link: Link, period_ns: int, max_
     every = max(1, max_cycles // 200)
     if pacer is not None:
         pacer.start()
+    windowed = bool(faults.faults)           # no fault windows: nothing to apply per cycle
     t_start = time.perf_counter()
     k = 0
-    while k < max_cycles and not any(v.truth.done for v in vehicles):
+    done = any(v.truth.done for v in vehicles)
+    while k < max_cycles and not done:
         if pacer is not None:
             pacer.wait(k)
         t_k = k * period_ns
-        for detail in faults.transitions(k, t_k):
+        for detail in (faults.transitions(k, t_k) if windowed else ()):
             for obs in observers:
                 obs.on_event(k, t_k, "fault", detail)
         frames: dict[Vehicle, SensorFrame] = {}
@@ -211,7 +213,7 @@ def run_loop(vehicles: Sequence[VehicleModels], link: Link, period_ns: int, max_
             state = v.truth.state
             tracks[v.name].start(t_k, x_meas, state, schedule)
             frame = v.sensor.measure(t_k, x_meas, schedule)
-            if v.actuator is not None:
+            if v.actuator is not None and windowed:
                 frame = faults.sensor(frame, v.name)
                 link.inject_load(v.name, faults.load_ns(t_k, v.name))
             frames[v.name] = frame
@@ -225,8 +227,10 @@ def run_loop(vehicles: Sequence[VehicleModels], link: Link, period_ns: int, max_
                 v.truth.propagate(zeros[v.name], period_ns)
             else:
                 command = commands[v.name]
-                before = tr.last_applied if tr.last_applied is not None else zeros[v.name]
-                u_k = faults.actuator(t_k, v.actuator.apply(command.u, period_ns), before, v.name)
+                u_k = v.actuator.apply(command.u, period_ns)
+                if windowed:
+                    before = tr.last_applied if tr.last_applied is not None else zeros[v.name]
+                    u_k = faults.actuator(t_k, u_k, before, v.name)
                 tr.command(command.u, u_k)
                 v.truth.propagate(u_k, period_ns)
             cycle.append(VehicleCycle(v.name, v.truth, state, x_meas, frames[v.name], command, u_k,
@@ -235,8 +239,8 @@ def run_loop(vehicles: Sequence[VehicleModels], link: Link, period_ns: int, max_
             obs.on_cycle(k, t_k, cycle)
         faults.after_cycle(k)
         k += 1
-        if progress is not None and (k % every == 0 or k == max_cycles
-                                     or any(v.truth.done for v in vehicles)):
+        done = any(v.truth.done for v in vehicles)
+        if progress is not None and (k % every == 0 or k == max_cycles or done):
             progress(k, max_cycles)
     for obs in observers:
         settle = getattr(obs, "settle", None)      # optional: observers that write behind
