@@ -100,3 +100,27 @@ def test_time_scheduled_runs_are_unchanged_by_the_key(tmp_path):
     b = run_scenario(load_scenario("benchmark2d", {"tf": 0.5, "time_to_go": "row"}), gains,
                      design=False)
     assert np.array_equal(a.u, b.u)
+
+
+def test_the_one_call_step_takes_t0_where_t0_at_does(rlv_gains):
+    """The native law step takes T0 inside its compiled call (``thetad_step_native``): at grid
+    points, between rows and at X_f its commands are, to the bit, those of the law that takes
+    T0 from :meth:`ThetaDLaw.t0_at` and calls A, B from Python (the RLV's A and B are the same
+    expressions in both)."""
+    table = gain_table.load(rlv_gains)
+    plant = load_scenario("rlv", {}).plant
+    laws = {kernel: ThetaDLaw(plant, table, settings_of(load_scenario("rlv", {"sdc_kernel": kernel})))
+            for kernel in ("numba", "numpy")}
+    assert laws["numba"]._native is not None and laws["numpy"]._native is None
+    rng = np.random.default_rng(13)
+    x0 = load_scenario("rlv", {}).x0
+    dt = table.dt_ns
+    positions = [None, 0, 3 * dt, 500 * dt + dt // 3, 999 * dt + 2 * dt // 3, table.tf_ns,
+                 *(int(s) for s in rng.integers(0, table.tf_ns, 40))]
+    for s_ns in positions:
+        k = 7 if s_ns is None else min((s_ns + dt // 2) // dt, table.cycles - 1)
+        x = x0 * (1.0 + 0.02 * rng.standard_normal(x0.shape))
+        native, python = (laws[kernel].step(k, x, s_ns=s_ns) for kernel in ("numba", "numpy"))
+        assert np.array_equal(native.u, python.u), s_ns
+        assert np.array_equal(native.contributions, python.contributions), s_ns
+        assert native.terms_used == python.terms_used and native.guard == python.guard

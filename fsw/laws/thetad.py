@@ -168,10 +168,11 @@ class ThetaDLaw:
             self._norms = self._out[:self.n_terms, m]
             self._u_sum = self._out[self.n_terms, :m]      # the kernel's Σ of the used shares
             self._native = native_sdc_of(plant, settings)
-            if self._native is not None:             # A(x), B(x) inside the compiled call
-                self._kernel = thetad_kernel.thetad_series_native
+            if self._native is not None:     # T0, A(x), B(x) and the series in one call
+                self._kernel = thetad_kernel.thetad_step_native
                 self._sdc = self._native.addresses
                 self._a_x, self._b_x = np.zeros((n, n)), np.zeros((n, m))
+                self._t0_buf = np.zeros((7, n, n))    # the carry's scratch and its T0
                 self._series = self._series_native
             else:
                 self._series = self._series_numba
@@ -183,7 +184,7 @@ class ThetaDLaw:
         self._t0_here = np.zeros((n, n))                # T0 between rows (time-to-go "exact")
         self._t0_work = np.zeros((6, n, n))
         self._q = np.ascontiguousarray(tab["q"])
-        self._t0_rows = tab["T0"]
+        self._t0_rows = np.ascontiguousarray(tab["T0"])
         self._dt_ns, self._cycles = table.dt_ns, table.cycles
         self._row_substep = table.dt_ns * 1e-9 / ROW_SUBSTEPS
 
@@ -217,7 +218,7 @@ class ThetaDLaw:
         if hold_gain and self._last_good is not None and not self._tab["usable"][k]:
             return self._apply_gain(self._last_good, self.plant.B(x), y, GUARD_UNUSABLE_HELD)
         n_req = self.n_terms if max_terms is None else max(1, min(self.n_terms, max_terms))
-        used, guard = self._series(k, self.t0_at(k, s_ns), x, y, n_req)
+        used, guard = self._series(k, s_ns, x, y, n_req)
         if guard == GUARD_TRUNCATED and self.settings.guard == "hold":
             self._held = self._total_gain(used)
             guard = GUARD_HELD
@@ -261,21 +262,25 @@ class ThetaDLaw:
         contributions[0] = -(self._r_inv @ (b.T @ (gain @ y)))
         return StepResult(contributions[0].copy(), contributions, 1, np.zeros(self.n_terms), guard)
 
-    def _series_native(self, k: int, t0: np.ndarray, x: np.ndarray, y: np.ndarray,
+    def _series_native(self, k: int, s_ns: int | None, x: np.ndarray, y: np.ndarray,
                        n_req: int) -> tuple[int, str]:
-        """The compiled series with the plant's compiled A and B (:mod:`fsw.native_sdc`)."""
+        """T0 (:meth:`t0_at`'s, compiled) and the compiled series with the plant's compiled A
+        and B (:mod:`fsw.native_sdc`), in one call."""
         lyap, cyc, mats = self._packed
         x_c = np.ascontiguousarray(x, dtype=float)
         y_c = x_c if y is x else np.ascontiguousarray(y, dtype=float)
-        used, code = self._kernel(self._sdc, self._native.ctx, k, x_c, y_c, t0, lyap, cyc, mats,
+        used, code = self._kernel(self._sdc, self._native.ctx, k, -1 if s_ns is None else s_ns,
+                                  x_c, y_c, self._t0_rows, self._dt_ns, self._row_substep,
+                                  self._a0, self._g0_weight, self._q, lyap, cyc, mats,
                                   self.settings.theta, self._theta_pow, n_req,
                                   self._guard_mode, self._terms, self._out,
-                                  self._work, self._cwork, self._a_x, self._b_x)
+                                  self._work, self._cwork, self._a_x, self._b_x, self._t0_buf)
         return used, GUARD_OF_CODE[code]
 
-    def _series_numba(self, k: int, t0: np.ndarray, x: np.ndarray, y: np.ndarray,
+    def _series_numba(self, k: int, s_ns: int | None, x: np.ndarray, y: np.ndarray,
                       n_req: int) -> tuple[int, str]:
-        """The compiled series, A(x) and B(x) called from here."""
+        """The compiled series, T0, A(x) and B(x) taken from here."""
+        t0 = self.t0_at(k, s_ns)
         b = self.plant.B(x)
         a_x = self.plant.A(x) if n_req > 1 else self._a0
         lyap, cyc, mats = self._packed
@@ -291,9 +296,10 @@ class ThetaDLaw:
             return float(np.linalg.norm(contribution))
         return float(np.linalg.norm(scaled_term))
 
-    def _series_numpy(self, k: int, t0: np.ndarray, x: np.ndarray, y: np.ndarray,
+    def _series_numpy(self, k: int, s_ns: int | None, x: np.ndarray, y: np.ndarray,
                       n_req: int) -> tuple[int, str]:
         """Reference evaluation of the series (docs/method.md, term by term)."""
+        t0 = self.t0_at(k, s_ns)
         b = self.plant.B(x)
         tab = self._tab
         theta = self.settings.theta
