@@ -47,8 +47,8 @@ class ConsensusGraph:
         """
         n = len(names)
         try:
-            w = np.asarray(adjacency, dtype=float)
-            g = np.asarray(pinning, dtype=float)
+            w = np.array(adjacency, dtype=float)          # own copies, read-only: the graph's
+            g = np.array(pinning, dtype=float)            # in-edges are listed once
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"key 'consensus': adjacency and pinning must be numeric: {exc}") from exc
         if w.shape != (n, n):
@@ -73,6 +73,7 @@ class ConsensusGraph:
         if missing:
             raise ConfigError(f"key 'consensus': the graph has no spanning tree rooted at the leader: "
                               f"{missing} cannot receive the leader's information")
+        w.flags.writeable = g.flags.writeable = False
         return cls(w, g, tuple(names))
 
     @cached_property

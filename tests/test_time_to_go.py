@@ -124,3 +124,12 @@ def test_the_one_call_step_takes_t0_where_t0_at_does(rlv_gains):
         assert np.array_equal(native.u, python.u), s_ns
         assert np.array_equal(native.contributions, python.contributions), s_ns
         assert native.terms_used == python.terms_used and native.guard == python.guard
+
+
+def test_a_negative_time_to_go_position_is_refused_by_both_paths(rlv_gains):
+    table = gain_table.load(rlv_gains)
+    plant = load_scenario("rlv", {}).plant
+    for kernel in ("numba", "numpy"):
+        law = ThetaDLaw(plant, table, settings_of(load_scenario("rlv", {"sdc_kernel": kernel})))
+        with pytest.raises(ValueError, match="s_ns = -5: expected 0"):
+            law.step(0, load_scenario("rlv", {}).x0, s_ns=-5)

@@ -240,6 +240,8 @@ class ThetaDLaw:
         t0 = self._t0_rows
         if s_ns is None:
             return t0[k]
+        if s_ns < 0:
+            raise ValueError(f"time-to-go position s_ns = {s_ns}: expected 0 ... tf")
         dt = self._dt_ns
         row = min((s_ns + dt // 2) // dt, self._cycles)    # the nearest row, tf included
         rest_ns = s_ns - row * dt
@@ -269,7 +271,11 @@ class ThetaDLaw:
         lyap, cyc, mats = self._packed
         x_c = np.ascontiguousarray(x, dtype=float)
         y_c = x_c if y is x else np.ascontiguousarray(y, dtype=float)
-        used, code = self._kernel(self._sdc, self._native.ctx, k, -1 if s_ns is None else s_ns,
+        if s_ns is None:
+            s_ns = k * self._dt_ns                  # row k's grid point: row k's T0
+        elif s_ns < 0:
+            raise ValueError(f"time-to-go position s_ns = {s_ns}: expected 0 ... tf")
+        used, code = self._kernel(self._sdc, self._native.ctx, k, s_ns,
                                   x_c, y_c, self._t0_rows, self._dt_ns, self._row_substep,
                                   self._a0, self._g0_weight, self._q, lyap, cyc, mats,
                                   self.settings.theta, self._theta_pow, n_req,

@@ -318,12 +318,10 @@ def t0_from_row(p_row, ds, h_max, a0, g0w, q, out, work):
 
 
 @njit(cache=True, fastmath=False)
-def t0_at_grid(k, s_ns, t0_rows, dt_ns, h_max, a0, g0w, q, work):
-    """T0 at grid position ``s_ns`` (grid units; −1: row k's), as
+def t0_at_grid(s_ns, t0_rows, dt_ns, h_max, a0, g0w, q, work):
+    """T0 at grid position ``s_ns`` (grid units, 0 ≤ s_ns ≤ tf), as
     :meth:`fsw.laws.thetad.ThetaDLaw.t0_at`: the nearest row's (tf included) when on a grid
     point, else carried from it by :func:`t0_from_row` into ``work[6]`` (``work``: (7, n, n))."""
-    if s_ns < 0:
-        return t0_rows[k]
     row = min((s_ns + dt_ns // 2) // dt_ns, t0_rows.shape[0] - 1)
     rest = s_ns - row * dt_ns
     if rest == 0:
@@ -336,8 +334,9 @@ def t0_at_grid(k, s_ns, t0_rows, dt_ns, h_max, a0, g0w, q, work):
 def thetad_step_native(sdc, ctx, k, s_ns, x, y, t0_rows, dt_ns, h_max, a0, g0w, q, lyap, cyc,
                        mats, theta, theta_pow, n_req, guard_mode, terms, out, work, cwork, a_x,
                        b_x, t0_work):
-    """The whole law step in one compiled call: T0 at the time-to-go (:func:`t0_at_grid`), then
-    :func:`thetad_series_native` (the plant's compiled A and B, the series, the command)."""
-    t0 = t0_at_grid(k, s_ns, t0_rows, dt_ns, h_max, a0, g0w, q, t0_work)
+    """The whole law step in one compiled call: T0 at the time-to-go (:func:`t0_at_grid`; row
+    k's at s_ns = k·dt), then :func:`thetad_series_native` (the plant's compiled A and B, the
+    series, the command)."""
+    t0 = t0_at_grid(s_ns, t0_rows, dt_ns, h_max, a0, g0w, q, t0_work)
     return thetad_series_native(sdc, ctx, k, x, y, t0, lyap, cyc, mats, theta, theta_pow, n_req,
                                 guard_mode, terms, out, work, cwork, a_x, b_x)

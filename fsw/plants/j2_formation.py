@@ -104,7 +104,7 @@ class J2Tracking(Plant):
     def prepare(self, frame: SensorFrame) -> np.ndarray:
         """Tracking error from a 12-value measurement; keeps the chief parameters and t (the
         compiled model: context, error and feed-forward in one call, the same numbers)."""
-        x = frame.x
+        x = np.asarray(frame.x)
         if self.model_kernel == "numba" and x.dtype == np.float64 and x.shape == (12,):
             chief, e, t_s = np.empty(6), np.empty(6), frame.t_ns * 1e-9
             self._nrates = j2_native.flight_cycle(x, t_s, *self._pco, self._nctx, self._nref,
