@@ -144,22 +144,16 @@ class FlightSoftware:
         touchdown requirement with the five-state model (γ = −1.40°) and nearest meets it
         (γ = −0.64°), and nearest is converged in the row size (docs/rlv.md). At grid points
         (time-scheduled plants) both are the same row."""
-        dt = self._dt_ns
-        if frame.schedule is None:
-            k = (int(frame.t_ns) + dt // 2) // dt
-        else:
-            k = int(round(frame.schedule * 1e9 / dt))
-        return min(max(k, 0), self._last_row)
+        return self.grid_of(frame)[0]
 
     def schedule_position_ns(self, frame: SensorFrame) -> int:
         """The frame's exact position on the gain grid, in the grid's integer units (ns of time,
         or 1e-9 of the schedule variable's unit: the RLV's downrange in nano-ft), in [0, tf]."""
-        s = int(frame.t_ns) if frame.schedule is None else int(round(frame.schedule * 1e9))
-        return min(max(s, 0), self._tf_ns)
+        return self.grid_of(frame)[1]
 
-    def _grid(self, frame: SensorFrame) -> tuple[int, int | None]:
-        """(:meth:`gain_cycle`, :meth:`schedule_position_ns` or None when the law takes T0 at
-        the row) of a frame, in one call: the same values, the flight path's form."""
+    def grid_of(self, frame: SensorFrame) -> tuple[int, int]:
+        """(:meth:`gain_cycle`, :meth:`schedule_position_ns`) of a frame, in one call (the
+        flight path's)."""
         dt, schedule = self._dt_ns, frame.schedule
         if schedule is None:
             s = int(frame.t_ns)
@@ -167,10 +161,8 @@ class FlightSoftware:
         else:
             k = int(round(schedule * 1e9 / dt))
             s = int(round(schedule * 1e9))
-        k = 0 if k < 0 else self._last_row if k > self._last_row else k
-        if not self._exact_togo:
-            return k, None
-        return k, 0 if s < 0 else self._tf_ns if s > self._tf_ns else s
+        return (0 if k < 0 else self._last_row if k > self._last_row else k,
+                0 if s < 0 else self._tf_ns if s > self._tf_ns else s)
 
     def frame_event(self, frame: SensorFrame) -> str:
         """What the flight software makes of a frame before running the law: ``none`` (usable),
@@ -199,7 +191,9 @@ class FlightSoftware:
         if cycle is not None:
             self._cycle = int(cycle)
         t_start = time.perf_counter_ns() if cycle_start_ns is None else cycle_start_ns
-        k, s_ns = self._grid(frame)
+        k, s_ns = self.grid_of(frame)
+        if not self._exact_togo:
+            s_ns = None                              # T0 at the row (time_to_go "row")
         x = frame.x
         n_terms = self.law.n_terms
         planned = 0

@@ -166,7 +166,7 @@ class ThetaDLaw:
                 n, self.n_terms, m)
             self._contrib = self._out[:self.n_terms, :m]
             self._norms = self._out[:self.n_terms, m]
-            self._u_sum = self._out[self.n_terms, :m]      # the kernel's Σ of the used shares
+            self._summed = True              # u = Σ of the used shares, by the kernel
             self._native = native_sdc_of(plant, settings)
             if self._native is not None:     # T0, A(x), B(x) and the series in one call
                 self._kernel = thetad_kernel.thetad_step_native
@@ -180,7 +180,7 @@ class ThetaDLaw:
         else:
             self._native = None
             self._series = self._series_numpy
-            self._u_sum = None
+            self._summed = False
         self._t0_here = np.zeros((n, n))                # T0 between rows (time-to-go "exact")
         self._t0_work = np.zeros((6, n, n))
         self._q = np.ascontiguousarray(tab["q"])
@@ -224,7 +224,7 @@ class ThetaDLaw:
             guard = GUARD_HELD
         elif hold_gain and guard == GUARD_NONE and used == self.n_terms:
             self._last_good = self._total_gain(used)
-        if self._u_sum is not None:     # the kernel's output block, copied once: views of it
+        if self._summed:                # the kernel's output block, copied once: views of it
             out, n, m = self._out.copy(), self.n_terms, self._m
             return StepResult(out[n, :m], out[:n, :m], used, out[:n, m], guard)
         contributions = self._contrib.copy()
