@@ -144,3 +144,19 @@ def test_slow_budget_events_reach_the_json(capsys, tmp_path):
     slips = [e for e in summary["budget_events"] if e["kind"] == "slip"]
     assert [e["cycle"] for e in slips] == [0, 100, 200]      # throttled: one per 100 cycles
     assert slips[1]["suppressed"] == 99
+
+
+def test_the_progress_bar_draws_from_the_callers_thread_only():
+    """No refresh thread in the flight process: it would preempt the control step."""
+    import threading
+
+    from sim.app.progress import LazyProgress
+
+    before = threading.active_count()
+    bar = LazyProgress("run", after_s=0.0)
+    try:
+        for done in range(0, 101, 10):
+            bar(done, 100)
+        assert bar._progress is not None and threading.active_count() == before
+    finally:
+        bar.close()

@@ -3,6 +3,8 @@ executives, lockstep for every kind, and the HIL link's refusals."""
 
 from __future__ import annotations
 
+import gc
+
 import numpy as np
 import pytest
 
@@ -25,10 +27,12 @@ class CountingObserver:
 
     def __init__(self, cfg, ctx):
         self.cycles, self.events, self.outcomes, self.closed = [], [], None, False
+        self.frozen = []
         self.vehicles = [v.name for v in ctx.vehicles]
         CountingObserver.instances.append(self)
 
     def on_cycle(self, k, t_ns, cycle):
+        self.frozen.append(gc.get_freeze_count())
         self.cycles.append((k, t_ns, [c.name for c in cycle],
                             [None if c.command is None else c.command.u.copy() for c in cycle]))
 
@@ -61,6 +65,8 @@ def test_a_new_sink_is_attached_by_configuration_and_sees_every_cycle(tmp_path):
     assert ("mode" in [kind for _, kind, _ in obs.events]) and obs.outcomes == {
         None: {"state_cost": res.state_cost, "control_cost": res.control_cost}}
     assert res.log == {"counted": 50}
+    # the cycles ran with the boot's heap frozen out of the collector, handed back after
+    assert min(obs.frozen) > 0 and gc.get_freeze_count() == 0
 
 
 def test_a_sink_refusing_its_settings_stops_the_run_before_anything_opens(tmp_path):

@@ -1,4 +1,8 @@
-"""A progress bar for long runs: it appears on stderr only once a run has taken 2 s."""
+"""A progress bar for long runs: it appears on stderr only once a run has taken 2 s.
+
+The bar is redrawn from the caller's thread, at most every :data:`REDRAW_S` seconds, never by
+a refresh thread of its own: a thread in the flight process would take the interpreter from the
+control step in the middle of a cycle (the step's p99 and slips would show it)."""
 
 from __future__ import annotations
 
@@ -6,6 +10,9 @@ import time
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+#: the shortest interval between two redraws, s
+REDRAW_S = 0.25
 
 
 class LazyProgress:
@@ -25,17 +32,22 @@ class LazyProgress:
         self._t0 = time.monotonic()
         self._progress: Progress | None = None
         self._task = None
+        self._drawn = 0.0
 
     def __call__(self, done: int, total: int) -> None:
+        now = time.monotonic()
         if self._progress is None:
-            if time.monotonic() - self._t0 < self.after_s:
+            if now - self._t0 < self.after_s:
                 return
             self._progress = Progress(TextColumn(self.label), BarColumn(), MofNCompleteColumn(),
                                       TimeRemainingColumn(), console=Console(stderr=True),
-                                      transient=True)
+                                      transient=True, auto_refresh=False)
             self._progress.start()
             self._task = self._progress.add_task(self.label, total=total)
-        self._progress.update(self._task, completed=done)
+        redraw = done >= total or now - self._drawn >= REDRAW_S
+        self._progress.update(self._task, completed=done, refresh=redraw)
+        if redraw:
+            self._drawn = now
 
     def close(self) -> None:
         """Remove the bar (if it was shown)."""

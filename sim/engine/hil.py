@@ -36,6 +36,7 @@ from config.assembly import (build_executive, flight_period_ns, load_table_for, 
 from config.scenario import Scenario
 from fsw.errors import ConfigError
 from fsw.executive import FlightExecutive
+from fsw.heap import frozen_heap
 from fsw.interfaces import ActuatorCommand, SensorFrame
 from sim.engine import hil_policy
 from sim.engine.costs import cost_terms_of
@@ -479,22 +480,23 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
         if ready is not None:
             ready(sock.getsockname()[1])
         sock.settimeout(idle_timeout_s)
-        while not server.finished:
-            try:
-                datagram, sender = sock.recvfrom(65536)
-            except socket.timeout:
-                failure = (f"hil-fsw: no frame from the truth within {idle_timeout_s:g} s "
-                           f"after {server.counts['cycles']} cycles")
-                break
-            if peer_addr is not None and sender != peer_addr:
-                server.drop("foreign_address")
-                continue
-            handshakes = server.counts["heartbeats"]
-            reply = server.handle(datagram)
-            if peer_addr is None and server.counts["heartbeats"] > handshakes:
-                peer_addr = sender                # the first accepted heartbeat's sender drives
-            if reply:
-                sock.sendto(reply, sender)
+        with frozen_heap():             # no full collection walks the boot's heap mid-step
+            while not server.finished:
+                try:
+                    datagram, sender = sock.recvfrom(65536)
+                except socket.timeout:
+                    failure = (f"hil-fsw: no frame from the truth within {idle_timeout_s:g} s "
+                               f"after {server.counts['cycles']} cycles")
+                    break
+                if peer_addr is not None and sender != peer_addr:
+                    server.drop("foreign_address")
+                    continue
+                handshakes = server.counts["heartbeats"]
+                reply = server.handle(datagram)
+                if peer_addr is None and server.counts["heartbeats"] > handshakes:
+                    peer_addr = sender                # the first accepted heartbeat's sender drives
+                if reply:
+                    sock.sendto(reply, sender)
     finally:
         sock.close()
         if log is not None:

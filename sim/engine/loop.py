@@ -18,7 +18,10 @@ Per cycle k (t_k = k·period, integer ns), for every vehicle in order:
 
 The run ends after ``max_cycles`` or when any truth is done (touchdown, envelope exit). The loop
 keeps, per vehicle, what the run summary needs (:class:`Track`); what the flight software did is
-in its executives' records.
+in its executives' records. For the loop's duration the objects made before it are frozen out
+of Python's garbage collector (:func:`fsw.heap.frozen_heap`), so a full collection does not
+pause a control step for tens of milliseconds; no thread of the run's own runs beside the loop
+(the log writer is a process, the progress bar is drawn from the loop).
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from typing import Any, Callable, Mapping, NamedTuple, Protocol, Sequence
 import numpy as np
 
 from fsw.flight_software import CycleRecord
+from fsw.heap import frozen_heap
 from fsw.interfaces import ActuatorCommand, SensorFrame
 from sim.engine.pacing import Pacer
 from sim.environment.actuators import ActuatorModel
@@ -190,6 +194,13 @@ def run_loop(vehicles: Sequence[VehicleModels], link: Link, period_ns: int, max_
              observers: Sequence[Observer] = (),
              progress: Callable[[int, int], None] | None = None) -> LoopRun:
     """Run the cycles (module docstring). Observers are not closed here (the caller owns them)."""
+    with frozen_heap():              # no full collection walks the boot's heap mid-step
+        return _cycles(vehicles, link, period_ns, max_cycles, faults, pacer, observers, progress)
+
+
+def _cycles(vehicles: Sequence[VehicleModels], link: Link, period_ns: int, max_cycles: int,
+            faults: FaultPlan, pacer: Pacer | None, observers: Sequence[Observer],
+            progress: Callable[[int, int], None] | None) -> LoopRun:
     tracks = {v.name: Track(max_cycles) for v in vehicles}
     zeros = {v.name: np.zeros(v.m) for v in vehicles}
     every = max(1, max_cycles // 200)
