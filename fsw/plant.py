@@ -64,6 +64,8 @@ class Plant:
     schedule: ClassVar[tuple[str, str]] = ("t", "s")
     #: Length of the measured vector when it differs from the state (see :meth:`prepare`).
     measurement_size: ClassVar[int | None] = None
+    #: Names of the measured values when they differ from the state's (see :meth:`measured_names`).
+    measurement_names: ClassVar[tuple[str, ...] | None] = None
     #: Which path evaluates the flight model: "numpy" (the methods as written) or "numba"
     #: (compiled equivalents, for plants that have them; :meth:`select_model_kernel`).
     model_kernel: str = "numpy"
@@ -151,6 +153,10 @@ class Plant:
         Plants whose model has context (a reference trajectory, the chief's orbit) override this
         to update it from the frame and return the state the law uses."""
         return frame.x
+
+    def measured_names(self) -> tuple[str, ...]:
+        """Names of the values a sensor frame carries: ``measurement_names``, else the state's."""
+        return tuple(self.measurement_names or self.state_names)
 
     def model_state(self, measured: np.ndarray, t_s: float) -> np.ndarray:
         """The flight-model state of a measurement at time ``t_s``, without touching the plant's

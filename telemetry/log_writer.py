@@ -29,7 +29,6 @@ import gc
 import os
 import pickle
 import select
-import signal
 import struct
 import subprocess
 import sys
@@ -335,8 +334,8 @@ def _reply(stream, *message: Any) -> None:
 def serve() -> int:
     """The log-writer process: open the log from the first message on standard input, then
     write every item handed over, until ``close`` (or the end of the pipe: the loop's process
-    is gone); replies on standard output."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)        # (log_process ignores it from its start)
+    is gone); replies on standard output. SIGINT is ignored from the process's start
+    (:mod:`telemetry.log_process`, before the imports)."""
     inp = sys.stdin.fileno()
     out = os.fdopen(os.dup(1), "wb")     # the replies get fd 1; stray prints go to stderr
     os.dup2(2, 1)

@@ -172,7 +172,6 @@ class ThetaDLaw:
                 self._kernel = thetad_kernel.thetad_step_native
                 self._sdc = self._native.addresses
                 self._a_x, self._b_x = np.zeros((n, n)), np.zeros((n, m))
-                self._t0_buf = np.zeros((7, n, n))    # the carry's scratch and its T0
                 self._series = self._series_native
             else:
                 self._series = self._series_numba
@@ -181,8 +180,9 @@ class ThetaDLaw:
             self._native = None
             self._series = self._series_numpy
             self._summed = False
-        self._t0_here = np.zeros((n, n))                # T0 between rows (time-to-go "exact")
-        self._t0_work = np.zeros((6, n, n))
+        # T0 between rows (time-to-go "exact"): the carry's scratch [0:6] and its result [6]
+        self._t0_buf = np.zeros((7, n, n))
+        self._t0_here, self._t0_work = self._t0_buf[6], self._t0_buf[:6]
         self._q = np.ascontiguousarray(tab["q"])
         self._t0_rows = np.ascontiguousarray(tab["T0"])
         self._dt_ns, self._cycles = table.dt_ns, table.cycles

@@ -461,10 +461,8 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
         from telemetry.log_writer import InlineLog, LogSpec
 
         plant = scenario.plant
-        names = VehicleNames(None, (), tuple(getattr(plant, "measurement_names", None)
-                                             or plant.state_names),
-                             tuple(plant.control_names), "none",
-                             server.executive.fsw.budget.budget_ns)
+        names = VehicleNames(None, (), plant.measured_names(), tuple(plant.control_names),
+                             "none", server.executive.fsw.budget.budget_ns)
         # in this thread: the flight process shares the machine with the truth's process
         try:
             log = InlineLog(LogSpec(str(log_path),

@@ -17,19 +17,26 @@ def cycle_row(k: int, t_ns: int, c: VehicleCycle) -> CycleRow:
         return CycleRow(c.name, k, t_ns, c.truth_state.tolist(), bool(frame.valid),
                         frame.x.tolist(), frame.schedule, None, None, 0, 0, 0, "", [], [], 0, "",
                         None, None)
-    step = c.record.step
-    return CycleRow(c.name, k, t_ns, c.truth_state.tolist(), bool(frame.valid), frame.x.tolist(),
-                    frame.schedule, c.command.u.tolist(), c.u_applied.tolist(),
-                    c.record.gain_cycle, step.terms_used, c.record.terms_planned, step.guard,
-                    step.contributions.tolist(), step.term_norms.tolist(), c.record.step_ns,
-                    c.record.event, c.truth.state_cost, c.truth.control_cost)
+    return _controlled_row(c.name, k, t_ns, c.truth_state.tolist(), frame, c.command,
+                           c.u_applied.tolist(), c.record, c.truth.state_cost,
+                           c.truth.control_cost)
 
 
 def flight_row(frame: SensorFrame, command: ActuatorCommand, record: CycleRecord) -> CycleRow:
     """What a flight process alone (``hil-fsw``) saw and did: the frame, command, terms and
     timing (no truth, no applied input, no cost)."""
+    return _controlled_row(None, record.cycle, frame.t_ns, None, frame, command, None, record,
+                           None, None)
+
+
+def _controlled_row(vehicle, k: int, t_ns: int, truth: list | None, frame: SensorFrame,
+                    command: ActuatorCommand, u_applied: list | None, record: CycleRecord,
+                    state_cost: float | None, control_cost: float | None) -> CycleRow:
+    """The row of a commanded vehicle: the frame and the flight software's command, terms and
+    timing from its record, with what the caller knows of the truth."""
     step = record.step
-    return CycleRow(None, record.cycle, frame.t_ns, None, bool(frame.valid), frame.x.tolist(),
-                    frame.schedule, command.u.tolist(), None, record.gain_cycle, step.terms_used,
+    return CycleRow(vehicle, k, t_ns, truth, bool(frame.valid), frame.x.tolist(), frame.schedule,
+                    command.u.tolist(), u_applied, record.gain_cycle, step.terms_used,
                     record.terms_planned, step.guard, step.contributions.tolist(),
-                    step.term_norms.tolist(), record.step_ns, record.event, None, None)
+                    step.term_norms.tolist(), record.step_ns, record.event, state_cost,
+                    control_cost)

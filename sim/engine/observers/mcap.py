@@ -70,7 +70,7 @@ class McapObserver:
             "state": dict(zip(plant.state_names, plant.state_units))})
         if ctx.vehicles[0].goal_limits:
             metadata["run"]["goal_limits"] = json.dumps(ctx.vehicles[0].goal_limits)
-        measured = tuple(getattr(plant, "measurement_names", None) or plant.state_names)
+        measured = plant.measured_names()
         # absolute paths: the writer process may have started in another working directory
         spec = LogSpec(os.path.abspath(self.path), metadata, cfg.get("flush_every", 100),
                        epoch_ns(ctx.scenario.cfg.log_epoch),
