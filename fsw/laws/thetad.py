@@ -187,6 +187,18 @@ class ThetaDLaw:
         self._t0_rows = np.ascontiguousarray(tab["T0"])
         self._dt_ns, self._cycles = table.dt_ns, table.cycles
         self._row_substep = table.dt_ns * 1e-9 / ROW_SUBSTEPS
+        # the result's parts in the kernel's output block (u, shares, norms), indexed once
+        n_t = self.n_terms
+        self._block_index = ((n_t, slice(None, m)), (slice(None, n_t), slice(None, m)),
+                             (slice(None, n_t), m))
+        if self._native is not None:        # the compiled step's fixed arguments, bound once
+            lyap, cyc, mats = self._packed
+            self._native_head = (self._sdc, self._native.ctx)
+            self._native_grid = (self._t0_rows, self._dt_ns, self._row_substep, self._a0,
+                                 self._g0_weight, self._q, lyap, cyc, mats, settings.theta,
+                                 self._theta_pow)
+            self._native_tail = (self._guard_mode, self._terms, self._out, self._work,
+                                 self._cwork, self._a_x, self._b_x, self._t0_buf)
 
     def reset(self) -> None:
         self._held = None
@@ -225,8 +237,9 @@ class ThetaDLaw:
         elif hold_gain and guard == GUARD_NONE and used == self.n_terms:
             self._last_good = self._total_gain(used)
         if self._summed:                # the kernel's output block, copied once: views of it
-            out, n, m = self._out.copy(), self.n_terms, self._m
-            return StepResult(out[n, :m], out[:n, :m], used, out[:n, m], guard)
+            out = self._out.copy()
+            i_u, i_shares, i_norms = self._block_index
+            return StepResult(out[i_u], out[i_shares], used, out[i_norms], guard)
         contributions = self._contrib.copy()
         u = contributions[0].copy()
         for i in range(1, used):
@@ -268,19 +281,14 @@ class ThetaDLaw:
                        n_req: int) -> tuple[int, str]:
         """T0 (:meth:`t0_at`'s, compiled) and the compiled series with the plant's compiled A
         and B (:mod:`fsw.native_sdc`), in one call."""
-        lyap, cyc, mats = self._packed
         x_c = np.ascontiguousarray(x, dtype=float)
         y_c = x_c if y is x else np.ascontiguousarray(y, dtype=float)
         if s_ns is None:
             s_ns = k * self._dt_ns                  # row k's grid point: row k's T0
         elif s_ns < 0:
             raise ValueError(f"time-to-go position s_ns = {s_ns}: expected 0 ... tf")
-        used, code = self._kernel(self._sdc, self._native.ctx, k, s_ns,
-                                  x_c, y_c, self._t0_rows, self._dt_ns, self._row_substep,
-                                  self._a0, self._g0_weight, self._q, lyap, cyc, mats,
-                                  self.settings.theta, self._theta_pow, n_req,
-                                  self._guard_mode, self._terms, self._out,
-                                  self._work, self._cwork, self._a_x, self._b_x, self._t0_buf)
+        used, code = self._kernel(*self._native_head, k, s_ns, x_c, y_c, *self._native_grid,
+                                  n_req, *self._native_tail)
         return used, GUARD_OF_CODE[code]
 
     def _series_numba(self, k: int, s_ns: int | None, x: np.ndarray, y: np.ndarray,
