@@ -91,20 +91,24 @@ class CycleBudget:
 
     def plan_terms(self, n_terms: int) -> int:
         """Terms to evaluate this cycle (``anytime``: those that fit; otherwise all)."""
-        if self.overrun != "anytime" or self.per_term_ns <= 0:
+        per_term, inflation = self.per_term_ns, self.inflation
+        if per_term <= 0 or self.overrun != "anytime":
             return n_terms
-        room = self.budget_ns - self.inflation * self.base_ns
+        room = self.budget_ns - inflation * self.base_ns
         if room <= 0:
             return 1
-        return max(1, min(n_terms, 1 + int(room // (self.inflation * self.per_term_ns))))
+        fit = 1 + int(room // (inflation * per_term))       # ≥ 1: room > 0
+        return fit if fit < n_terms else n_terms
 
     def record(self, cycle: int, step_ns: int, terms_planned: int, terms_configured: int) -> bool:
         """Account for one cycle; returns True when the command must be held (``hold`` policy)."""
         c = self.counters
+        step_ns = int(step_ns)
         c.cycles += 1
-        c.last_ns = int(step_ns)
-        c.max_ns = max(c.max_ns, int(step_ns))
-        c.recent_ns.append(int(step_ns))
+        c.last_ns = step_ns
+        if step_ns > c.max_ns:
+            c.max_ns = step_ns
+        c.recent_ns.append(step_ns)
         slipped = step_ns > self.budget_ns
         hold = slipped and self.overrun == "hold"
         if slipped:
@@ -117,7 +121,8 @@ class CycleBudget:
                 self.inflation = min(MAX_INFLATION, max(self.inflation, ratio))
         else:
             c.cycles_since_slip += 1
-            self.inflation = 1.0 + (self.inflation - 1.0) * INFLATION_DECAY
+            if self.inflation != 1.0:               # (at 1 the decay leaves it 1)
+                self.inflation = 1.0 + (self.inflation - 1.0) * INFLATION_DECAY
         if terms_planned < terms_configured or hold:
             c.degraded_cycles += 1
             dropped = (f"held last command (step {step_ns} ns > budget {self.budget_ns} ns)" if hold

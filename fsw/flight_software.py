@@ -89,6 +89,9 @@ class FlightSoftware:
         # the plant's feed-forward, when it has one (the base class adds none: not called)
         self._feedforward = (None if type(plant).feedforward is Plant.feedforward
                              else plant.feedforward)
+        # the plant's own preparation of a frame, when it has one (the base class's is the
+        # frame's vector itself: not called)
+        self._prepare = None if type(plant).prepare is Plant.prepare else plant.prepare
         self._warm_up()
         self._cycle = 0
         self._last_u = np.zeros(plant.m)
@@ -204,7 +207,8 @@ class FlightSoftware:
         else:
             self._last_frame_ns = int(frame.t_ns)
             planned = n_terms if self.budget is None else self.budget.plan_terms(n_terms)
-            x = self.plant.prepare(frame)
+            if self._prepare is not None:
+                x = self._prepare(frame)
             step = self.law.step(k, x, planned, feedback, s_ns)
             u_ff = None if self._feedforward is None else self._feedforward()
             if self._du_ff is not None:              # a discrete table's sampled correction
