@@ -92,11 +92,16 @@ class ColumnLog:
                 floats.frombytes(values.tobytes())      # C order, whatever the strides
             self._ints.frombytes(self._row.pack(*scalars))
         except BaseException as exc:
-            self._rollback()
-            if isinstance(exc, (struct.error, ValueError, AttributeError)):
-                raise ValueError(f"log row {self._rows}: {exc}") from None
-            raise
+            self._refuse(exc)
         self._rows += 1
+
+    def _refuse(self, exc: BaseException) -> None:
+        """Roll the row being appended back and raise: a bad value as a ValueError naming the
+        row, anything else (an interrupt) as it was."""
+        self._rollback()
+        if isinstance(exc, (struct.error, ValueError, AttributeError)):
+            raise ValueError(f"log row {self._rows}: {exc}") from None
+        raise exc
 
     def _rollback(self) -> None:
         del self._ints[self._rows * len(self._scalars):]
@@ -164,14 +169,34 @@ class CycleLog(_Rows):
                           ("terms_planned", INT), ("terms_used", INT), ("guard", STR),
                           ("u", (m,)), ("contributions", (n_terms, m)),
                           ("term_norms", (n_terms,))])
+        self._u_shape, self._shares_shape, self._norms_shape = (m,), (n_terms, m), (n_terms,)
+        self._event_codes, self._guard_codes = self._codes["event"], self._codes["guard"]
 
     def add(self, record) -> None:
-        """Append one :class:`~fsw.flight_software.CycleRecord`."""
+        """Append one :class:`~fsw.flight_software.CycleRecord` (every cycle, so written out
+        rather than through :meth:`push`'s loop; anything unusual goes through :meth:`push`,
+        which names it)."""
         step = record.step
-        self.push((record.cycle, record.gain_cycle, record.step_ns,
-                   self.code("event", record.event), record.terms_planned, step.terms_used,
-                   self.code("guard", step.guard)),
-                  step.u, step.contributions, step.term_norms)
+        u, shares, norms = step.u, step.contributions, step.term_norms
+        event, guard = self._event_codes.get(record.event), self._guard_codes.get(step.guard)
+        if (event is None or guard is None or u.dtype is not _F64 or shares.dtype is not _F64
+                or norms.dtype is not _F64 or u.shape != self._u_shape
+                or shares.shape != self._shares_shape or norms.shape != self._norms_shape):
+            self.push((record.cycle, record.gain_cycle, record.step_ns,
+                       self.code("event", record.event), record.terms_planned, step.terms_used,
+                       self.code("guard", step.guard)), u, shares, norms)
+            return
+        floats = self._floats
+        try:
+            floats.frombytes(u.tobytes())
+            floats.frombytes(shares.tobytes())
+            floats.frombytes(norms.tobytes())
+            self._ints.frombytes(self._row.pack(record.cycle, record.gain_cycle, record.step_ns,
+                                                event, record.terms_planned, step.terms_used,
+                                                guard))
+        except BaseException as exc:
+            self._refuse(exc)
+        self._rows += 1
 
     def _make(self, i: int):
         from fsw.flight_software import CycleRecord, StepResult
@@ -193,10 +218,19 @@ class TelemetryLog(_Rows):
                           for name in row_type.__dataclass_fields__])
         if self.names[2] != "mode":
             raise ValueError(f"telemetry fields {self.names}: expected the mode third")
+        self._mode_codes = self._codes["mode"]
 
     def append(self, cycle: int, t_ns: int, mode: str, *counters: int) -> None:
-        """Append one sample, its values in the sample's field order."""
-        self.push((cycle, t_ns, self.code("mode", mode), *counters))
+        """Append one sample, its values in the sample's field order (integers only: one
+        packed struct, without :meth:`push`'s loop over float fields)."""
+        code = self._mode_codes.get(mode)
+        try:
+            if code is None:
+                code = self.code("mode", mode)
+            self._ints.frombytes(self._row.pack(cycle, t_ns, code, *counters))
+        except BaseException as exc:
+            self._refuse(exc)
+        self._rows += 1
 
     def _make(self, i: int):
         return self._row_type(**self.row(i))

@@ -103,3 +103,26 @@ def test_telemetry_samples_come_back_as_kept() -> None:
     assert list(log) == [TelemetrySample(0, 0, "boot", 1, 0, 0, 7, 7, 1),
                          TelemetrySample(10, 10_000, "active", 11, 2, 1, 9, 8, 3)]
     assert log.column("mode") == ["boot", "active"]
+
+
+def test_a_refused_telemetry_sample_leaves_nothing_behind() -> None:
+    log = TelemetryLog(TelemetrySample)
+    log.append(0, 0, "boot", 1, 0, 0, 7, 7, 1)
+    with pytest.raises(ValueError, match="log row 1"):
+        log.append(1, 10, "active", 2, 0, 0, 7, 7, "one")       # not an integer
+    with pytest.raises(ValueError, match="log row 1"):
+        log.append(1, 10, "active", 2, 0, 0, 7, 7)              # a counter short
+    log.append(1, 10, "safe", 2, 0, 0, 7, 7, 2)
+    assert [s.mode for s in log] == ["boot", "safe"] and log.column("cycle").tolist() == [0, 1]
+
+
+def test_string_codes_stay_one_table_through_a_pickle() -> None:
+    import pickle
+
+    kept, log = _logged(4, 10)
+    back = pickle.loads(pickle.dumps(log))
+    new = kept[0]._replace(event="stale_input", step=kept[0].step._replace(guard="held"))
+    back.add(new)                               # a new event code, then the same again
+    back.add(new._replace(cycle=5))
+    assert back.column("event")[-3:] == [kept[3].event, "stale_input", "stale_input"]
+    assert back[-1].step.guard == "held" and log.column("event") == [r.event for r in kept]
