@@ -75,10 +75,14 @@ class SensorModel:
     def measure(self, t_ns: int, x_true: np.ndarray, schedule: float | None = None) -> SensorFrame:
         """The frame delivered at ``t_ns`` (ns) for the true flight-model state ``x_true`` and
         gain-schedule value ``schedule`` (delayed together; no noise on the schedule value)."""
-        self._history.append((np.array(x_true, dtype=float), schedule))
-        valid = len(self._history) > self.delay_cycles
-        x_old, schedule = self._history[0]
-        x = x_old + self.bias
+        if self.delay_cycles:
+            self._history.append((np.array(x_true, dtype=float), schedule))
+            valid = len(self._history) > self.delay_cycles
+            x_old, schedule = self._history[0]
+            x = x_old + self.bias
+        else:                                   # no delay: this state (the sum is a new array)
+            valid = True
+            x = np.asarray(x_true, dtype=float) + self.bias
         if self._noisy:
             x = x + self.noise_std * self._rng.standard_normal(x.shape[0])
         if self.dropout > 0.0 and self._rng.random() < self.dropout:

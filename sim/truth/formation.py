@@ -21,7 +21,7 @@ import numpy as np
 from fsw.errors import ConfigError
 from fsw.orbital import RE_KM, gravity
 from sim.truth import formation_native as native
-from sim.truth.integrators import rk4_step_t
+from sim.truth.integrators import half_quadratic, rk4_step_t
 from sim.truth.orbit_frames import chief_parameters, elements_to_eci, lvlh_basis, relative_lvlh
 
 _Z = np.array([0.0, 0.0, 1.0])
@@ -111,7 +111,8 @@ class FormationTruth:
     def propagate(self, u: np.ndarray, dt_ns: int) -> None:
         """Advance one flight cycle with the LVLH command ``u`` (km/s²) held."""
         h = dt_ns * 1e-9 / self.substeps
-        half_uru = 0.5 * float(u @ self._r @ u)
+        u = np.asarray(u, dtype=float)
+        half_uru = half_quadratic(u, self._r)
         y = self._y
         t0_s = self.t_ns * 1e-9
         if self._native is not None:

@@ -14,7 +14,7 @@ import numpy as np
 from fsw.errors import ConfigError
 from fsw.plant import Plant
 from sim.truth import plant_native
-from sim.truth.integrators import rk4_cycle
+from sim.truth.integrators import half_quadratic, rk4_cycle
 
 
 class PlantTruth:
@@ -104,9 +104,10 @@ class PlantTruth:
         """Advance by one flight cycle of ``dt_ns`` nanoseconds with the command ``u`` held."""
         n = self._n
         plant = self.plant
-        q, half_uru = self._q, 0.5 * float(u @ self._r @ u)
+        u = np.asarray(u, dtype=float)
+        q, half_uru = self._q, half_quadratic(u, self._r)
         if self._cycle is not None:
-            self._y = self._cycle(self._y, np.asarray(u, dtype=float), q, half_uru,
+            self._y = self._cycle(self._y, u, q, half_uru,
                                   dt_ns * 1e-9 / self.substeps, self.substeps)
             self.t_ns += int(dt_ns)
             return

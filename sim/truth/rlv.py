@@ -32,7 +32,7 @@ import numpy as np
 from fsw.errors import ConfigError
 from fsw.plant import Plant
 from sim.truth import rlv_native
-from sim.truth.integrators import rk4_step
+from sim.truth.integrators import half_quadratic, rk4_step
 
 TRUTH_STATE_NAMES = ("v", "gamma", "h", "X", "alpha")
 TRUTH_STATE_UNITS = ("ft/s", "rad", "ft", "ft", "rad")
@@ -167,7 +167,8 @@ class RlvTruth:
         if self.done:
             return
         u0 = float(u[0])
-        half_uru = 0.5 * float(u @ self._r @ u)
+        u = np.asarray(u, dtype=float)
+        half_uru = half_quadratic(u, self._r)
         h_s = dt_ns * 1e-9 / self.substeps
         y = self._y
         if self.path == "numba":
