@@ -68,3 +68,24 @@ def test_the_compiled_truth_is_the_readable_one_to_rounding(scenario, overrides,
     np.testing.assert_allclose(fast.measurement()[0], slow.measurement()[0], rtol=1e-9, atol=1e-12)
     assert fast.state_cost == pytest.approx(slow.state_cost, rel=1e-9)
     assert fast.control_cost == pytest.approx(slow.control_cost, rel=1e-12)
+
+
+def test_the_running_control_cost_integrand_is_the_readable_one() -> None:
+    """½ uᵀRu: the compiled truths' ordered sum is the readable paths' BLAS products to the bit
+    for the built-in plants' 1 to 3 controls (what keeps the compiled runs' costs unchanged),
+    and to rounding beyond."""
+    from sim.truth import plant_native
+    from sim.truth.integrators import half_quadratic
+
+    rng = np.random.default_rng(12)
+    for m in range(1, 7):
+        r = rng.standard_normal((m, m))
+        r = r @ r.T + np.eye(m)
+        for _ in range(300):
+            u = rng.standard_normal(m) * 10.0 ** rng.uniform(-6, 6)
+            compiled, readable = plant_native.half_quadratic(u, r), half_quadratic(u, r)
+            assert readable == 0.5 * float(u @ r @ u)
+            if m <= 3:
+                assert compiled == readable
+            else:
+                assert compiled == pytest.approx(readable, rel=1e-13)

@@ -21,6 +21,7 @@ import numpy as np
 from fsw.errors import ConfigError
 from fsw.orbital import RE_KM, gravity
 from sim.truth import formation_native as native
+from sim.truth import plant_native
 from sim.truth.integrators import half_quadratic, rk4_step_t
 from sim.truth.orbit_frames import chief_parameters, elements_to_eci, lvlh_basis, relative_lvlh
 
@@ -112,13 +113,14 @@ class FormationTruth:
         """Advance one flight cycle with the LVLH command ``u`` (km/s²) held."""
         h = dt_ns * 1e-9 / self.substeps
         u = np.asarray(u, dtype=float)
-        half_uru = half_quadratic(u, self._r)
         y = self._y
         t0_s = self.t_ns * 1e-9
         if self._native is not None:
-            y = native.formation_cycle(y, np.asarray(u, dtype=float), self._q, half_uru, t0_s, h,
-                                       self.substeps, *self._native)
+            y = native.formation_cycle(y, u, self._q, plant_native.half_quadratic(u, self._r),
+                                       t0_s, h, self.substeps, *self._native)
         else:
+            half_uru = half_quadratic(u, self._r)
+
             def deriv(t_s: float, yy: np.ndarray) -> np.ndarray:
                 return self._deriv(yy, u, half_uru, t_s)
 

@@ -29,6 +29,14 @@ def quad(x, q, n):
     return acc
 
 
+@njit(cache=True)
+def half_quadratic(v, w):
+    """½ vᵀ W v as ½ (v W) v, summed in order: the compiled truths' ½ uᵀ R u of a held command
+    (the readable paths' :func:`sim.truth.integrators.half_quadratic` is BLAS's: the same bits
+    for m ≤ 3 controls, every built-in plant, and to rounding beyond)."""
+    return 0.5 * quad(v, w, v.shape[0])
+
+
 BENCHMARK2D, TWO_BODY = 0, 1      # which right-hand side :func:`_deriv` evaluates
 
 

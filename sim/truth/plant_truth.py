@@ -105,12 +105,14 @@ class PlantTruth:
         n = self._n
         plant = self.plant
         u = np.asarray(u, dtype=float)
-        q, half_uru = self._q, half_quadratic(u, self._r)
+        q = self._q
         if self._cycle is not None:
+            half_uru = plant_native.half_quadratic(u, self._r)
             self._y = self._cycle(self._y, u, q, half_uru,
                                   dt_ns * 1e-9 / self.substeps, self.substeps)
             self.t_ns += int(dt_ns)
             return
+        half_uru = half_quadratic(u, self._r)
 
         def deriv(y: np.ndarray) -> np.ndarray:
             x = y[:n]

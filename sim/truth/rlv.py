@@ -31,7 +31,7 @@ import numpy as np
 
 from fsw.errors import ConfigError
 from fsw.plant import Plant
-from sim.truth import rlv_native
+from sim.truth import plant_native, rlv_native
 from sim.truth.integrators import half_quadratic, rk4_step
 
 TRUTH_STATE_NAMES = ("v", "gamma", "h", "X", "alpha")
@@ -168,7 +168,8 @@ class RlvTruth:
             return
         u0 = float(u[0])
         u = np.asarray(u, dtype=float)
-        half_uru = half_quadratic(u, self._r)
+        half_uru = (plant_native.half_quadratic(u, self._r) if self.path == "numba"
+                    else half_quadratic(u, self._r))
         h_s = dt_ns * 1e-9 / self.substeps
         y = self._y
         if self.path == "numba":
