@@ -21,6 +21,7 @@ import numpy as np
 
 from typing import Mapping
 
+from fsw.consensus_native import consensus_error
 from fsw.errors import ConfigError
 from fsw.executive import FlightExecutive
 from fsw.flight_software import CycleRecord
@@ -82,9 +83,18 @@ class ConsensusGraph:
         return tuple(tuple((int(j), self.w[i, j]) for j in np.flatnonzero(self.w[i] > 0))
                      for i in range(len(self.names)))
 
-    def error(self, i: int, x_i: np.ndarray, peers: dict[int, np.ndarray],
+    @cached_property
+    def _in_edge_arrays(self) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+        """:attr:`_in_edges` as arrays (neighbour indices int64, weights float64) per follower,
+        for :func:`fsw.consensus_native.consensus_error`."""
+        return tuple((np.array([j for j, _ in edges], dtype=np.int64),
+                      np.array([w for _, w in edges], dtype=float)) for edges in self._in_edges)
+
+    def error(self, i: int, x_i: np.ndarray, peers: np.ndarray | Mapping[int, np.ndarray],
               x_leader: np.ndarray | None) -> np.ndarray:
-        """Consensus error e_i from follower i's state, its neighbours' and (if pinned) the leader's."""
+        """Consensus error e_i from follower i's state, its neighbours' (``peers[j]``: follower
+        j's state) and (if pinned) the leader's: the readable path
+        (:func:`fsw.consensus_native.consensus_error` is its compiled twin)."""
         e = np.zeros(x_i.shape)
         for j, w_ij in self._in_edges[i]:
             e += w_ij * (x_i - peers[j])
@@ -111,16 +121,32 @@ class ConsensusFollower:
         self.fsw = executive.fsw
         self.coupling = float(coupling)
         self.pinned = bool(graph.g[index] > 0)
-        self._inbox: deque[tuple[dict[int, np.ndarray], np.ndarray | None]] = deque(
+        self._inbox: deque[tuple[np.ndarray, np.ndarray | None]] = deque(
             maxlen=delay_cycles + 1)
+        self._edges = graph._in_edge_arrays[index]
+        self._g = float(graph.g[index])
 
-    def on_frames(self, own: SensorFrame, peers: dict[int, np.ndarray],
+    def on_frames(self, own: SensorFrame, peers: np.ndarray,
                   leader: np.ndarray | None) -> tuple[ActuatorCommand, CycleRecord, np.ndarray]:
-        """One cycle: returns the command, the record and the consensus error used."""
+        """One cycle: returns the command, the record and the consensus error used. ``peers``:
+        the followers' broadcast states, one row each (float64, in :attr:`ConsensusGraph.names`
+        order); ``leader``: the leader's."""
         self._inbox.append((peers, leader if self.pinned else None))
         peers_used, leader_used = self._inbox[0]
-        e = self.graph.error(self.index, own.x, peers_used, leader_used)
-        command = self.executive.tick(own, feedback=self.coupling * e)
+        x_i = own.x
+        if (x_i.dtype == np.float64 and peers_used.dtype == np.float64
+                and x_i.shape == peers_used.shape[1:]
+                and (leader_used.dtype == np.float64 and leader_used.shape == x_i.shape
+                     if leader_used is not None else self._g == 0.0)):   # compiled, same bits
+            e, feedback = np.empty(x_i.shape[0]), np.empty(x_i.shape[0])
+            neighbours, weights = self._edges
+            consensus_error(x_i, peers_used, neighbours, weights, self._g,
+                            x_i if leader_used is None else leader_used, self.coupling,
+                            e, feedback)
+        else:                                                 # the readable path names it
+            e = self.graph.error(self.index, x_i, peers_used, leader_used)
+            feedback = self.coupling * e
+        command = self.executive.tick(own, feedback=feedback)
         return command, self.executive.last_record, e
 
 
@@ -139,7 +165,7 @@ class Formation:
         self.errors: list[list[np.ndarray]] = []
 
     def step(self, frames: Mapping[str, SensorFrame]) -> dict[str, ActuatorCommand]:
-        peers = {i: frames[name].x for i, name in enumerate(self.controlled)}
+        peers = np.array([frames[name].x for name in self.controlled], dtype=float)
         leader = frames[self.leader].x
         out, errors = {}, []
         for f in self.followers:

@@ -20,6 +20,29 @@ def test_the_decided_graph_is_accepted_and_errors_follow_eq_4_5():
     assert np.allclose(g.error(1, x[1], x, None), (2 - 1) + (2 - 4))     # listens to 2 and 4
 
 
+def test_the_compiled_error_is_the_readable_one_to_the_bit():
+    from fsw.consensus_native import consensus_error
+
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        w = rng.uniform(0.0, 3.0, (3, 3)) * (rng.random((3, 3)) < 0.6)
+        np.fill_diagonal(w, 0.0)
+        pin = rng.uniform(0.5, 2.0, 3) * (rng.random(3) < 0.7)
+        pin[0] = max(pin[0], 1.0)
+        w[1, 0], w[2, 1] = max(w[1, 0], 0.5), max(w[2, 1], 0.5)      # a spanning tree
+        g = ConsensusGraph.from_config(w.tolist(), pin.tolist(), NAMES)
+        peers = rng.standard_normal((3, 6)) * 10.0 ** rng.uniform(-3, 3, (3, 1))
+        leader = rng.standard_normal(6)
+        for i in range(3):
+            x_leader = leader if pin[i] > 0 else None
+            readable = g.error(i, peers[i], peers, x_leader)
+            e, feedback = np.empty(6), np.empty(6)
+            neighbours, weights = g._in_edge_arrays[i]
+            consensus_error(peers[i], peers, neighbours, weights, float(g.g[i]),
+                            peers[i] if x_leader is None else x_leader, 0.7, e, feedback)
+            assert np.array_equal(e, readable) and np.array_equal(feedback, 0.7 * readable)
+
+
 @pytest.mark.parametrize("adj, pin, fragment", [
     ([[0, 0, 0], [1, 0, 0], [0, 0, 0]], [1, 0, 0], "['sat4'] cannot receive"),
     ([[0, 0, 0], [0, 0, 0], [0, 0, 0]], [0, 0, 0], "no spanning tree"),
