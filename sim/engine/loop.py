@@ -198,6 +198,14 @@ def run_loop(vehicles: Sequence[VehicleModels], link: Link, period_ns: int, max_
         return _cycles(vehicles, link, period_ns, max_cycles, faults, pacer, observers, progress)
 
 
+def _any_done(vehicles: Sequence[VehicleModels]) -> bool:
+    """Whether any vehicle's truth is done (a loop: a generator costs a cycle more)."""
+    for v in vehicles:
+        if v.truth.done:
+            return True
+    return False
+
+
 def _cycles(vehicles: Sequence[VehicleModels], link: Link, period_ns: int, max_cycles: int,
             faults: FaultPlan, pacer: Pacer | None, observers: Sequence[Observer],
             progress: Callable[[int, int], None] | None) -> LoopRun:
@@ -209,7 +217,7 @@ def _cycles(vehicles: Sequence[VehicleModels], link: Link, period_ns: int, max_c
     windowed = bool(faults.faults)           # no fault windows: nothing to apply per cycle
     t_start = time.perf_counter()
     k = 0
-    done = any(v.truth.done for v in vehicles)
+    done = _any_done(vehicles)
     while k < max_cycles and not done:
         if pacer is not None:
             pacer.wait(k)
@@ -250,7 +258,7 @@ def _cycles(vehicles: Sequence[VehicleModels], link: Link, period_ns: int, max_c
             obs.on_cycle(k, t_k, cycle)
         faults.after_cycle(k)
         k += 1
-        done = any(v.truth.done for v in vehicles)
+        done = _any_done(vehicles)
         if progress is not None and (k % every == 0 or k == max_cycles or done):
             progress(k, max_cycles)
     for obs in observers:
