@@ -33,6 +33,28 @@ def test_condition_number_is_that_of_the_kronecker_form(rng):
     assert np.isclose(fac.cond, np.linalg.cond(lyapunov.kronecker_form(a_cl)), rtol=1e-9)
 
 
+def test_the_kronecker_forms_are_the_definitions_to_the_bit(rng):
+    """K = I⊗Aᵀ + Aᵀ⊗I (and I − Φᵀ⊗Φᵀ) in values against np.kron, and byte for byte (signed
+    zeros included) the outer-product form of the einsum they were built with before."""
+    for n in (1, 2, 3, 6):
+        a = rng.standard_normal((40, n, n)) * (rng.random((40, n, n)) < 0.7)
+        a[::2] *= -1.0
+        a[:, 0, 0] = -0.0
+        a_t = np.swapaxes(a, -1, -2)
+        eye = np.eye(n)
+        einsum_lyap = (np.einsum("ij,...kl->...ikjl", eye, a_t)
+                       + np.einsum("...ij,kl->...ikjl", a_t, eye)).reshape(40, n * n, n * n)
+        einsum_stein = np.eye(n * n) - np.einsum("...ij,...kl->...ikjl", a_t, a_t).reshape(
+            40, n * n, n * n)
+        lyap, stein = (lyapunov.kronecker_form(a, op) for op in ("lyapunov", "stein"))
+        assert lyap.tobytes() == einsum_lyap.tobytes()
+        assert stein.tobytes() == einsum_stein.tobytes()
+        assert lyapunov.kronecker_form(a[3]).tobytes() == lyap[3].tobytes()   # one row alike
+        for r in range(3):
+            assert np.array_equal(lyap[r], np.kron(eye, a_t[r]) + np.kron(a_t[r], eye))
+            assert np.array_equal(stein[r], np.eye(n * n) - np.kron(a_t[r], a_t[r]))
+
+
 def test_singular_operator_is_detected():
     # eigenvalues +1 and -1: lambda_1 + lambda_2 = 0, the operator is singular
     fac = lyapunov.factorize(np.diag([1.0, -1.0]))
