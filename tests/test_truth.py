@@ -89,3 +89,46 @@ def test_the_running_control_cost_integrand_is_the_readable_one() -> None:
                 assert compiled == readable
             else:
                 assert compiled == pytest.approx(readable, rel=1e-13)
+
+
+def test_a_user_truth_cycle_runs_and_the_built_in_in_place_twins_are_the_cycles() -> None:
+    """A plant class giving ``native_truth_cycle`` gets it (and no in-place twin); the built-in
+    plants advance their state in place with the same bits as their returning cycles."""
+    from sim.truth import plant_native
+
+    class OwnCycle(Benchmark2D):
+        native_truth_cycle = staticmethod(plant_native.benchmark2d_cycle)
+
+    class NoCycle(Benchmark2D):
+        pass
+
+    plant = Benchmark2D()
+    assert plant_native.cycle_for(plant) is plant_native.benchmark2d_cycle
+    assert plant_native.cycle_into_for(plant) is plant_native.benchmark2d_cycle_into
+    assert plant_native.cycle_for(OwnCycle()) is plant_native.benchmark2d_cycle
+    assert plant_native.cycle_into_for(OwnCycle()) is None
+    assert plant_native.cycle_for(NoCycle()) is None and plant_native.cycle_into_for(NoCycle()) is None
+
+    q, r = np.eye(2), np.eye(2)
+    truths = [PlantTruth(p, np.array([1.5, -0.7]), 4, q, r, kernel="numba")
+              for p in (plant, OwnCycle())]
+    readable = PlantTruth(NoCycle(), np.array([1.5, -0.7]), 4, q, r, kernel="numba")
+    assert [t.path for t in (*truths, readable)] == ["numba", "numba", "numpy"]
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        u = 0.2 * rng.standard_normal(2)
+        for t in (*truths, readable):
+            t.propagate(u, 1_000_000)
+    in_place, own = truths
+    assert in_place._y.tobytes() == own._y.tobytes()              # the same bits
+    np.testing.assert_allclose(in_place.state, readable.state, rtol=1e-13)
+
+    y = np.array([0.3, 0.2, 0.0, 0.0])
+    before = y.copy()
+    returned = plant_native.two_body_cycle(np.array([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]),
+                                           np.zeros(3), np.eye(6), 0.0, 1e-3, 4)
+    advanced = np.array([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    plant_native.two_body_cycle_into(advanced, np.zeros(3), np.eye(6), 0.0, 1e-3, 4)
+    assert returned.tobytes() == advanced.tobytes()
+    assert plant_native.benchmark2d_cycle(y, np.zeros(2), q, 0.0, 1e-3, 4) is not y
+    assert y.tobytes() == before.tobytes()                         # the returning one copies

@@ -115,9 +115,9 @@ class FormationTruth:
         u = np.asarray(u, dtype=float)
         y = self._y
         t0_s = self.t_ns * 1e-9
-        if self._native is not None:
-            y = native.formation_cycle(y, u, self._q, plant_native.half_quadratic(u, self._r),
-                                       t0_s, h, self.substeps, *self._native)
+        if self._native is not None:                  # y advanced in place
+            native.formation_cycle(y, u, self._q, plant_native.half_quadratic(u, self._r),
+                                   t0_s, h, self.substeps, *self._native)
         else:
             half_uru = half_quadratic(u, self._r)
 

@@ -95,12 +95,11 @@ def _deriv(y, u, q, half_uru, t_s, rd, n, phi, out, c, e, ref):
 
 @njit(cache=True)
 def formation_cycle(y, u, q, half_uru, t0_s, h, substeps, rd, n, phi):
-    """``substeps`` RK4 steps of size h (s) from t0 (s) with the LVLH command u (km/s²) held;
-    returns the new state (14)."""
+    """``substeps`` RK4 steps of size h (s) from t0 (s) with the LVLH command u (km/s²) held,
+    the state ``y`` (14) advanced in place (a returned array would cost ~0.5 µs to box)."""
     k1, k2, k3, k4 = np.empty(14), np.empty(14), np.empty(14), np.empty(14)
     tmp = np.empty(14)
     c, e, ref = np.empty((3, 3)), np.empty(6), np.empty(6)
-    y = y.copy()
     for i in range(substeps):
         t = t0_s + i * h
         _deriv(y, u, q, half_uru, t, rd, n, phi, k1, c, e, ref)
@@ -115,7 +114,6 @@ def formation_cycle(y, u, q, half_uru, t0_s, h, substeps, rd, n, phi):
         _deriv(tmp, u, q, half_uru, t + h, rd, n, phi, k4, c, e, ref)
         for j in range(14):
             y[j] = y[j] + (h / 6.0) * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-    return y
 
 
 @njit(cache=True)

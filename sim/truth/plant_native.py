@@ -62,10 +62,19 @@ def _deriv(plant, y, u, q, half_uru, out):
 
 @njit(cache=True)
 def _cycle(plant, y, u, q, half_uru, h, substeps):
+    """:func:`_cycle_into` on a copy of ``y``, returned."""
+    y = y.copy()
+    _cycle_into(plant, y, u, q, half_uru, h, substeps)
+    return y
+
+
+@njit(cache=True)
+def _cycle_into(plant, y, u, q, half_uru, h, substeps):
+    """``substeps`` RK4 steps of plant number ``plant``, ``y`` advanced in place (a compiled
+    call that returns an array pays ~0.4–0.7 µs to box it; one that returns nothing does not)."""
     size = y.shape[0]
     k1, k2, k3, k4, tmp = (np.empty(size), np.empty(size), np.empty(size), np.empty(size),
                            np.empty(size))
-    y = y.copy()
     for _ in range(substeps):
         _deriv(plant, y, u, q, half_uru, k1)
         for j in range(size):
@@ -79,7 +88,6 @@ def _cycle(plant, y, u, q, half_uru, h, substeps):
         _deriv(plant, tmp, u, q, half_uru, k4)
         for j in range(size):
             y[j] = y[j] + (h / 6.0) * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-    return y
 
 
 @njit(cache=True)
@@ -94,11 +102,25 @@ def two_body_cycle(y, u, q, half_uru, h, substeps):
     return _cycle(TWO_BODY, y, u, q, half_uru, h, substeps)
 
 
+@njit(cache=True)
+def benchmark2d_cycle_into(y, u, q, half_uru, h, substeps):
+    """:func:`benchmark2d_cycle` advancing ``y`` in place."""
+    _cycle_into(BENCHMARK2D, y, u, q, half_uru, h, substeps)
+
+
+@njit(cache=True)
+def two_body_cycle_into(y, u, q, half_uru, h, substeps):
+    """:func:`two_body_cycle` advancing ``y`` in place."""
+    _cycle_into(TWO_BODY, y, u, q, half_uru, h, substeps)
+
+
 def _builtin_cycles() -> dict:
+    """Built-in plant class -> (its cycle, its in-place twin)."""
     from fsw.plants.benchmark2d import Benchmark2D
     from fsw.plants.two_body import TwoBody
 
-    return {Benchmark2D: benchmark2d_cycle, TwoBody: two_body_cycle}
+    return {Benchmark2D: (benchmark2d_cycle, benchmark2d_cycle_into),
+            TwoBody: (two_body_cycle, two_body_cycle_into)}
 
 
 def cycle_for(plant):
@@ -106,4 +128,13 @@ def cycle_for(plant):
     one of exactly that class (a subclass may have other dynamics: it runs the readable path
     unless it gives its own), else None: the readable path runs."""
     own = getattr(type(plant), "native_truth_cycle", None)
-    return own if own is not None else _builtin_cycles().get(type(plant))
+    return own if own is not None else _builtin_cycles().get(type(plant), (None, None))[0]
+
+
+def cycle_into_for(plant):
+    """The in-place twin of :func:`cycle_for`'s cycle, ``cycle_into(y, u, q, half_uru, h,
+    substeps)`` advancing ``y`` itself: the built-in plants' (exactly their classes, and not
+    when the class gives its own ``native_truth_cycle``), else None."""
+    if getattr(type(plant), "native_truth_cycle", None) is not None:
+        return None
+    return _builtin_cycles().get(type(plant), (None, None))[1]

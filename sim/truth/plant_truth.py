@@ -41,6 +41,8 @@ class PlantTruth:
         #: The compiled cycle (sim/truth/plant_native.py) when ``kernel = "numba"`` and the
         #: plant has one; else None and the readable path runs.
         self._cycle = plant_native.cycle_for(plant) if kernel == "numba" else None
+        #: its in-place twin (a built-in plant's), which advances the state without a new array
+        self._cycle_into = plant_native.cycle_into_for(plant) if kernel == "numba" else None
         self.path = "numpy" if self._cycle is None else "numba"
         self.state_names = plant.state_names
         self.state_units = plant.state_units
@@ -108,8 +110,11 @@ class PlantTruth:
         q = self._q
         if self._cycle is not None:
             half_uru = plant_native.half_quadratic(u, self._r)
-            self._y = self._cycle(self._y, u, q, half_uru,
-                                  dt_ns * 1e-9 / self.substeps, self.substeps)
+            h = dt_ns * 1e-9 / self.substeps
+            if self._cycle_into is not None:
+                self._cycle_into(self._y, u, q, half_uru, h, self.substeps)
+            else:
+                self._y = self._cycle(self._y, u, q, half_uru, h, self.substeps)
             self.t_ns += int(dt_ns)
             return
         half_uru = half_quadratic(u, self._r)

@@ -204,10 +204,10 @@ class RlvTruth:
         self.t_ns += dt_ns
 
     def _propagate_native(self, u0: float, half_uru: float, h_s: float) -> None:
-        y, status, self.h_min_ft = rlv_native.rlv_cycle(
-            self._y, u0, half_uru, self._p_native, self._q, self.has_t, h_s, self.substeps,
+        y = self._y                                  # advanced in place
+        status, self.h_min_ft = rlv_native.rlv_cycle(
+            y, u0, half_uru, self._p_native, self._q, self.has_t, h_s, self.substeps,
             self.x_final_ft, self.tol["h_ft"], self.h_min_ft)
-        self._y = y
         if status == rlv_native.TOUCHDOWN:
             self._touchdown_y = y.copy()
             self.done = True

@@ -46,13 +46,13 @@ def _deriv(y, u, half_uru, p, q, has_t, out, xf):
 
 @njit(cache=True)
 def rlv_cycle(y, u, half_uru, p, q, has_t, h_s, substeps, x_final, h_tol, h_min):
-    """Up to ``substeps`` RK4 steps of h_s (s) with α̇ = u held. Returns (y, status, h_min):
-    status CONTINUE (all steps taken), TOUCHDOWN (y interpolated to X = X_f) or ENVELOPE_EXIT
-    (y the first state outside: v ≤ 0, |γ| ≥ 90°, h ≤ −h_tol or not finite)."""
+    """Up to ``substeps`` RK4 steps of h_s (s) with α̇ = u held, ``y`` advanced in place (a
+    returned array would cost ~0.5 µs to box). Returns (status, h_min): status CONTINUE (all
+    steps taken), TOUCHDOWN (y interpolated to X = X_f) or ENVELOPE_EXIT (y the first state
+    outside: v ≤ 0, |γ| ≥ 90°, h ≤ −h_tol or not finite)."""
     n_flight = 5 if has_t else 4
     xf = np.empty(n_flight)
     k1, k2, k3, k4, tmp = np.empty(8), np.empty(8), np.empty(8), np.empty(8), np.empty(8)
-    y = y.copy()
     y_new = np.empty(8)
     for _ in range(substeps):
         _deriv(y, u, half_uru, p, q, has_t, k1, xf)
@@ -72,7 +72,7 @@ def rlv_cycle(y, u, half_uru, p, q, has_t, h_s, substeps, x_final, h_tol, h_min)
             for j in range(8):
                 y[j] = y[j] + s * (y_new[j] - y[j])
             y[3] = x_final
-            return y, TOUCHDOWN, h_min
+            return TOUCHDOWN, h_min
         for j in range(8):
             y[j] = y_new[j]
         h_min = min(h_min, y[2])
@@ -81,5 +81,5 @@ def rlv_cycle(y, u, half_uru, p, q, has_t, h_s, substeps, x_final, h_tol, h_min)
             if not math.isfinite(y[j]):
                 finite = False
         if not (y[0] > 0.0 and abs(y[1]) < 0.5 * math.pi and y[2] > -h_tol and finite):
-            return y, ENVELOPE_EXIT, h_min
-    return y, CONTINUE, h_min
+            return ENVELOPE_EXIT, h_min
+    return CONTINUE, h_min
