@@ -28,6 +28,9 @@ from fsw.flight_software import CycleRecord
 from fsw.interfaces import ActuatorCommand, SensorFrame
 
 
+_F64 = np.dtype(np.float64)        # (a dtype compares faster with a dtype than with a type)
+
+
 @dataclass(frozen=True)
 class ConsensusGraph:
     """Adjacency weights ``w`` (N, N), w[i, j] = weight of edge j → i, and pinning gains ``g`` (N)."""
@@ -134,9 +137,9 @@ class ConsensusFollower:
         self._inbox.append((peers, leader if self.pinned else None))
         peers_used, leader_used = self._inbox[0]
         x_i = own.x
-        if (x_i.dtype == np.float64 and peers_used.dtype == np.float64
+        if (x_i.dtype == _F64 and peers_used.dtype == _F64
                 and x_i.shape == peers_used.shape[1:]
-                and (leader_used.dtype == np.float64 and leader_used.shape == x_i.shape
+                and (leader_used.dtype == _F64 and leader_used.shape == x_i.shape
                      if leader_used is not None else self._g == 0.0)):   # compiled, same bits
             e, feedback = np.empty(x_i.shape[0]), np.empty(x_i.shape[0])
             neighbours, weights = self._edges
