@@ -230,8 +230,20 @@ class ProcessLog:
         self._hand_over()
         info = self._expect("closed")
         self._closed = True
-        self._end()
+        self._release()
         return info
+
+    def _release(self) -> None:
+        """After a clean close: the child waits for its next log, so it becomes this process's
+        spare (the next run's log costs no start-up: a sweep's, a campaign's, a bench's), unless
+        there is one already; then it is ended."""
+        global _spare
+        with _spare_lock:
+            keep = (_spare is None or _spare.poll() is not None) and self._proc.poll() is None
+            if keep:
+                _spare = self._proc
+        if not keep:
+            self._end()
 
     def _end(self) -> None:
         """Close both pipes and reap the child (it ends when its work pipe closes)."""
@@ -332,22 +344,36 @@ def _reply(stream, *message: Any) -> None:
 
 
 def serve() -> int:
-    """The log-writer process: open the log from the first message on standard input, then
-    write every item handed over, until ``close`` (or the end of the pipe: the loop's process
-    is gone); replies on standard output. SIGINT is ignored from the process's start
-    (:mod:`telemetry.log_process`, before the imports)."""
+    """The log-writer process: open a log from a spec on standard input, write every item
+    handed over until ``close``, then wait for the next spec (a process that runs several
+    logs' runs starts its writer once), until the end of the pipe (the loop's process is gone:
+    what was handed over is kept); replies on standard output. SIGINT is ignored from the
+    process's start (:mod:`telemetry.log_process`, before the imports)."""
     inp = sys.stdin.fileno()
     out = os.fdopen(os.dup(1), "wb")     # the replies get fd 1; stray prints go to stderr
     os.dup2(2, 1)
-    first = _receive(inp)
-    if first is None:
-        return 0
-    try:
-        log = InlineLog(first[0])
-    except Exception as exc:           # noqa: BLE001  every failure goes back to the loop, in words
-        _reply(out, "error", _words(exc, first[0].path))
-        return 1
-    _reply(out, "opened")
+    while True:                          # one log after another, until the pipe closes
+        first = _receive(inp)
+        if first is None:
+            return 0
+        try:
+            log = InlineLog(first[0])
+        except Exception as exc:       # noqa: BLE001  every failure goes back to the loop, in words
+            _reply(out, "error", _words(exc, first[0].path))
+            return 1
+        _reply(out, "opened")
+        code = _write_log(log, inp, out)
+        del log
+        if code is not None:
+            return code
+        gc.unfreeze()                    # the closed log's objects, cycles included, go now
+        gc.collect()
+
+
+def _write_log(log: InlineLog, inp: int, out) -> int | None:
+    """Write every item handed over into ``log`` until ``close`` (None: the child may take
+    another log) or a failure (the exit code); the end of the pipe (the loop's process is
+    gone) keeps what was handed over and exits."""
     # what the writer builds is acyclic and freed by reference counting: the automatic
     # collector would only walk the rows being unpickled (it doubled their unpickling). The
     # start-up heap is frozen (never walked) and a full collection runs between two windows
@@ -378,7 +404,7 @@ def serve() -> int:
                     info = log.close()
                     info["writer_peak_rss_mb"] = _peak_rss_mb()
                     _reply(out, "closed", info)
-                    return 0
+                    return None
     except Exception as exc:           # noqa: BLE001
         _reply(out, "error", _words(exc, log.path))
         return 1

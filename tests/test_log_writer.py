@@ -165,3 +165,41 @@ def test_the_summary_says_which_writer_wrote_the_log(tmp_path, capsys):
     assert json.loads(capsys.readouterr().out)["log"]["writer"] == "process"
     assert main([*args, "--log-writer", "inline"]) == 0
     assert "written inline" in capsys.readouterr().out
+
+
+def test_a_writer_serves_the_next_log_after_a_clean_close_and_not_after_a_failure(tmp_path):
+    """A closed log's child becomes the process's spare: the next log is written by it (the
+    same bytes as inline); a child that failed is not taken again."""
+    import telemetry.log_writer as lw
+    from telemetry.log_writer import InlineLog
+
+    lw._spare = None
+    pids, files = [], {}
+    for name in ("first", "second", "inline"):
+        spec = _spec(tmp_path)._replace(path=str(tmp_path / f"{name}.mcap"))
+        log = InlineLog(spec) if name == "inline" else ProcessLog(spec)
+        if name != "inline":
+            pids.append(log._proc.pid)
+        for row in _rows(0, 40):
+            log.row(row)
+        log.settle()
+        log.close()
+        files[name] = (tmp_path / f"{name}.mcap").read_bytes()
+    assert pids[0] == pids[1] and lw._spare is not None and lw._spare.pid == pids[0]
+    assert files["first"] == files["second"] == files["inline"]
+
+    bad = _spec(tmp_path)._replace(path=str(tmp_path / "bad.mcap"),
+                                   attachments=(("gains.npz", str(tmp_path / "missing.npz")),))
+    log = ProcessLog(bad)
+    assert log._proc.pid == pids[0]
+    with pytest.raises(LogWriteError, match="missing.npz"):
+        for row in _rows(0, 50):
+            log.row(row)
+        log.settle()
+    assert lw._spare is None or lw._spare.poll() is not None or lw._spare.pid != pids[0]
+    again = ProcessLog(_spec(tmp_path)._replace(path=str(tmp_path / "again.mcap")))
+    assert again._proc.pid != pids[0]
+    for row in _rows(0, 20):
+        again.row(row)
+    again.close()
+    assert (tmp_path / "again.mcap").read_bytes()
