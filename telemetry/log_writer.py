@@ -142,6 +142,7 @@ def _widen(fd: int) -> None:
 
 
 _spare: subprocess.Popen | None = None
+_spare_warm = False         # the spare has written a log already: started, imported, waiting
 _spare_lock = threading.Lock()
 #: the writer process needs POSIX pipes (poll on a pipe, sessions): elsewhere logs are inline
 SUPPORTED = os.name == "posix"
@@ -152,21 +153,29 @@ def prestart_writer() -> None:
     for the next :class:`ProcessLog` of this process to take: call it before the work that
     precedes the log (the gain-table design). One spare at most; an unused one ends with the
     process (it exits when its pipe closes)."""
-    global _spare
+    global _spare, _spare_warm
     if not SUPPORTED:
         return
     with _spare_lock:
         if _spare is None or _spare.poll() is not None:
+            _spare_warm = False
             try:
                 _spare = _start_writer()
             except OSError:
                 _spare = None               # ProcessLog will try again and say why
 
 
-def _take_writer() -> subprocess.Popen:
-    global _spare
+def writer_waiting() -> bool:
+    """Whether a log-writer process that has written a log already waits for the next one:
+    its start-up is paid, so even a short run's log is cheaper on it than inline."""
     with _spare_lock:
-        proc, _spare = _spare, None
+        return _spare is not None and _spare_warm and _spare.poll() is None
+
+
+def _take_writer() -> subprocess.Popen:
+    global _spare, _spare_warm
+    with _spare_lock:
+        proc, _spare, _spare_warm = _spare, None, False
     if proc is not None and proc.poll() is None:
         return proc
     return _start_writer()
@@ -237,11 +246,11 @@ class ProcessLog:
         """After a clean close: the child waits for its next log, so it becomes this process's
         spare (the next run's log costs no start-up: a sweep's, a campaign's, a bench's), unless
         there is one already; then it is ended."""
-        global _spare
+        global _spare, _spare_warm
         with _spare_lock:
             keep = (_spare is None or _spare.poll() is not None) and self._proc.poll() is None
             if keep:
-                _spare = self._proc
+                _spare, _spare_warm = self._proc, True
         if not keep:
             self._end()
 

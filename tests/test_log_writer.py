@@ -203,3 +203,27 @@ def test_a_writer_serves_the_next_log_after_a_clean_close_and_not_after_a_failur
         again.row(row)
     again.close()
     assert (tmp_path / "again.mcap").read_bytes()
+
+
+def test_auto_takes_a_waiting_writer_even_for_a_short_run(tmp_path):
+    """``auto`` writes a short run inline unless a writer that has written a log of this
+    process already waits: then the process (its start is paid)."""
+    import telemetry.log_writer as lw
+    from sim.engine.observers.mcap import writer_for
+
+    short = load_scenario("benchmark2d", {"tf": 0.1})
+    if lw._spare is not None:
+        lw._spare.kill()
+        lw._spare.wait()
+    lw._spare = None
+    assert not lw.writer_waiting() and writer_for({}, short) == "inline"
+    lw.prestart_writer()                           # started, not warm: still inline
+    assert not lw.writer_waiting() and writer_for({}, short) == "inline"
+    log = ProcessLog(_spec(tmp_path))
+    for row in _rows(0, 20):
+        log.row(row)
+    log.close()
+    assert lw.writer_waiting() and writer_for({}, short) == "process"
+    assert writer_for({"writer": "inline"}, short) == "inline"
+    summary = run_scenario(short, tmp_path / "g.npz", log_path=tmp_path / "short.mcap")
+    assert summary.log["writer"] == "process" and summary.log["messages"] > 0

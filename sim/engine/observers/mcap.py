@@ -18,19 +18,24 @@ from telemetry.log_writer import WRITERS, LogSpec, open_log, prestart_writer
 
 
 #: ``writer = "auto"`` hands the log to the writer process from this many rows (cycles × vehicles):
-#: the process costs ~0.1 s of start-up on the other core, which a shorter run does not win back
+#: a new process costs ~0.1–0.2 s of start-up on the other core, which a shorter run does not win
+#: back (one that has written a log of this process already and waits costs nothing: it is taken
+#: for any run)
 PROCESS_FROM_ROWS = 2000
 
 
 def writer_for(cfg: Mapping[str, Any], scenario) -> str:
-    """Who writes the log: ``process`` or ``inline`` (``auto``: by the run's rows)."""
+    """Who writes the log: ``process`` or ``inline`` (``auto``: the process when a warm one
+    waits, else by the run's rows)."""
     writer = cfg.get("writer", "auto")
     if writer != "auto":
         return writer
-    from telemetry.log_writer import SUPPORTED
+    from telemetry.log_writer import SUPPORTED, writer_waiting
 
     if not SUPPORTED:
         return "inline"
+    if writer_waiting():
+        return "process"
     from config.assembly import flight_period_ns, max_cycles_of, vehicle_plan
 
     rows = max_cycles_of(scenario, flight_period_ns(scenario)) * len(vehicle_plan(scenario))
