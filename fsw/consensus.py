@@ -129,6 +129,10 @@ class ConsensusFollower:
         self._edges = graph._in_edge_arrays[index]
         self._g = float(graph.g[index])
 
+    def _peers_shape(self, x_i: np.ndarray) -> tuple[int, ...]:
+        """The shape the compiled error needs of the stacked states: a row per follower."""
+        return (len(self.graph.names), *x_i.shape)
+
     def on_frames(self, own: SensorFrame, peers: np.ndarray,
                   leader: np.ndarray | None) -> tuple[ActuatorCommand, CycleRecord, np.ndarray]:
         """One cycle: returns the command, the record and the consensus error used. ``peers``:
@@ -137,8 +141,8 @@ class ConsensusFollower:
         self._inbox.append((peers, leader if self.pinned else None))
         peers_used, leader_used = self._inbox[0]
         x_i = own.x
-        if (x_i.dtype == _F64 and peers_used.dtype == _F64
-                and x_i.shape == peers_used.shape[1:]
+        if (isinstance(peers_used, np.ndarray) and x_i.dtype == _F64
+                and peers_used.dtype == _F64 and peers_used.shape == self._peers_shape(x_i)
                 and (leader_used.dtype == _F64 and leader_used.shape == x_i.shape
                      if leader_used is not None else self._g == 0.0)):   # compiled, same bits
             e, feedback = np.empty(x_i.shape[0]), np.empty(x_i.shape[0])

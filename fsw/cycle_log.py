@@ -179,9 +179,14 @@ class CycleLog(_Rows):
         step = record.step
         u, shares, norms = step.u, step.contributions, step.term_norms
         event, guard = self._event_codes.get(record.event), self._guard_codes.get(step.guard)
-        if (event is None or guard is None or u.dtype is not _F64 or shares.dtype is not _F64
-                or norms.dtype is not _F64 or u.shape != self._u_shape
-                or shares.shape != self._shares_shape or norms.shape != self._norms_shape):
+        try:
+            usual = (event is not None and guard is not None and u.dtype is _F64
+                     and shares.dtype is _F64 and norms.dtype is _F64
+                     and u.shape == self._u_shape and shares.shape == self._shares_shape
+                     and norms.shape == self._norms_shape)
+        except AttributeError:                  # not arrays: push names the field
+            usual = False
+        if not usual:
             self.push((record.cycle, record.gain_cycle, record.step_ns,
                        self.code("event", record.event), record.terms_planned, step.terms_used,
                        self.code("guard", step.guard)), u, shares, norms)

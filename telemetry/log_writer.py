@@ -183,8 +183,8 @@ def _take_writer() -> subprocess.Popen:
 
 class ProcessLog:
     """The log written by a child process (module docstring); the same calls as
-    :class:`InlineLog`. The child (the spare of :func:`prestart_writer`, or a new one) opens
-    the file while the caller goes on; an error it meets is raised at the first hand-over
+    :class:`InlineLog`. The child (the spare of :func:`prestart_writer`, one a closed log left
+    waiting, or a new one) opens the file while the caller goes on; an error it meets is raised at the first hand-over
     after it. A hand-over waits only when the pipe's buffer is full (the child has fallen a
     buffer behind): nothing handed over waits in this process's memory, where a crash would
     lose it."""
@@ -210,16 +210,26 @@ class ProcessLog:
         self._send([spec])
 
     def row(self, r: CycleRow) -> None:
+        if self._closed:
+            raise self._after_close()
         self._pending.append(tuple(r))
         if r.k - self._sent_cycle >= self._flush_every:
             self._sent_cycle = r.k
             self._hand_over()
 
     def event(self, vehicle: str | None, k: int, t_ns: int, kind: str, detail: str) -> None:
+        if self._closed:
+            raise self._after_close()
         self._pending.append((_EVENT, vehicle, k, t_ns, kind, detail))
 
     def outcome(self, vehicle: str | None, k: int, t_ns: int, summary: dict) -> None:
+        if self._closed:
+            raise self._after_close()
         self._pending.append((_OUTCOME, vehicle, k, t_ns, summary))
+
+    def _after_close(self) -> LogWriteError:
+        """A write to a closed log: refused here (its child may be writing another log now)."""
+        return LogWriteError(f"MCAP log '{self.path}': written to after it was closed")
 
     def settle(self) -> None:
         if self._closed:

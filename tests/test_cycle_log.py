@@ -116,11 +116,20 @@ def test_a_refused_telemetry_sample_leaves_nothing_behind() -> None:
     assert [s.mode for s in log] == ["boot", "safe"] and log.column("cycle").tolist() == [0, 1]
 
 
+def test_a_record_whose_fields_are_not_arrays_is_refused_by_name() -> None:
+    kept, log = _logged(2, 11)
+    bad = kept[0]._replace(step=kept[0].step._replace(u=[0.0, 1.0]))
+    with pytest.raises(ValueError, match="log row 2"):
+        log.add(bad)
+    assert len(log) == 2
+
+
 def test_string_codes_stay_one_table_through_a_pickle() -> None:
     import pickle
 
     kept, log = _logged(4, 10)
     back = pickle.loads(pickle.dumps(log))
+    assert back._event_codes is back._codes["event"] and back._guard_codes is back._codes["guard"]
     new = kept[0]._replace(event="stale_input", step=kept[0].step._replace(guard="held"))
     back.add(new)                               # a new event code, then the same again
     back.add(new._replace(cycle=5))

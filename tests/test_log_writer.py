@@ -196,13 +196,18 @@ def test_a_writer_serves_the_next_log_after_a_clean_close_and_not_after_a_failur
         for row in _rows(0, 50):
             log.row(row)
         log.settle()
-    assert lw._spare is None or lw._spare.poll() is not None or lw._spare.pid != pids[0]
+    assert log.close() == {}                        # a failed log is not handed back
+    assert lw._spare is None or lw._spare.pid != pids[0]
+    with pytest.raises(LogWriteError, match="written to after it was closed"):
+        log.row(next(_rows(0, 1)))
     again = ProcessLog(_spec(tmp_path)._replace(path=str(tmp_path / "again.mcap")))
     assert again._proc.pid != pids[0]
     for row in _rows(0, 20):
         again.row(row)
     again.close()
     assert (tmp_path / "again.mcap").read_bytes()
+    with pytest.raises(LogWriteError, match="written to after it was closed"):
+        again.event(None, 21, 21_000, "mode", "late")      # its child serves the next log now
 
 
 def test_auto_takes_a_waiting_writer_even_for_a_short_run(tmp_path):

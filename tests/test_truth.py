@@ -72,8 +72,8 @@ def test_the_compiled_truth_is_the_readable_one_to_rounding(scenario, overrides,
 
 def test_the_running_control_cost_integrand_is_the_readable_one() -> None:
     """½ uᵀRu: the compiled truths' ordered sum is the readable paths' BLAS products to the bit
-    for the built-in plants' 1 to 3 controls (what keeps the compiled runs' costs unchanged),
-    and to rounding beyond."""
+    for the built-in plants' 1 to 3 controls (what keeps the compiled runs' costs unchanged);
+    beyond, the compiled truths take the BLAS products, which the ordered sum meets to rounding."""
     from sim.truth import plant_native
     from sim.truth.integrators import half_quadratic
 
@@ -84,11 +84,10 @@ def test_the_running_control_cost_integrand_is_the_readable_one() -> None:
         for _ in range(300):
             u = rng.standard_normal(m) * 10.0 ** rng.uniform(-6, 6)
             compiled, readable = plant_native.half_quadratic(u, r), half_quadratic(u, r)
-            assert readable == 0.5 * float(u @ r @ u)
-            if m <= 3:
-                assert compiled == readable
-            else:
-                assert compiled == pytest.approx(readable, rel=1e-13)
+            assert readable == 0.5 * float(u @ r @ u) and compiled == readable
+            ordered = plant_native._half_quadratic_ordered(u, r)
+            assert ordered == readable if m <= 3 else ordered == pytest.approx(readable,
+                                                                               rel=1e-13)
 
 
 def test_a_user_truth_cycle_runs_and_the_built_in_in_place_twins_are_the_cycles() -> None:

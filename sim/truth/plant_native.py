@@ -3,7 +3,8 @@ the running costs ½ xᵀQx and ½ uᵀRu integrated alongside: a whole flight c
 one call, no allocation per stage.
 
 Each kernel has the signature ``cycle(y, u, q, half_uru, h, substeps) -> y`` with y = [x, ½∫xᵀQx,
-½∫uᵀRu] and is the same formula as :class:`sim.truth.plant_truth.PlantTruth`'s readable path
+½∫uᵀRu] (its in-place twin ``cycle_into``, the same arguments, advances y itself and returns
+nothing) and is the same formula as :class:`sim.truth.plant_truth.PlantTruth`'s readable path
 (``truth_kernel = "numpy"``); they agree to rounding (tests/test_truth.py). A user plant gets
 the compiled path by giving its class a ``native_truth_cycle`` with this signature (a
 ``numba.njit`` function, see docs/plant_api.md); the built-in plants' are picked for exactly their classes (:func:`cycle_for`).
@@ -15,6 +16,8 @@ import math
 
 import numpy as np
 from numba import njit
+
+from sim.truth import integrators
 
 
 @njit(cache=True)
@@ -30,11 +33,19 @@ def quad(x, q, n):
 
 
 @njit(cache=True)
-def half_quadratic(v, w):
-    """½ vᵀ W v as ½ (v W) v, summed in order: the compiled truths' ½ uᵀ R u of a held command
-    (the readable paths' :func:`sim.truth.integrators.half_quadratic` is BLAS's: the same bits
-    for m ≤ 3 controls, every built-in plant, and to rounding beyond)."""
+def _half_quadratic_ordered(v, w):
+    """½ (v W) v, summed in order."""
     return 0.5 * quad(v, w, v.shape[0])
+
+
+def half_quadratic(v, w) -> float:
+    """The compiled truths' ½ uᵀ R u of a held command: for up to 3 controls (every built-in
+    plant) a compiled ordered sum, the same bits as the readable paths' BLAS products
+    (:func:`sim.truth.integrators.half_quadratic`, tested) in a quarter of their time; beyond,
+    those BLAS products themselves (an ordered sum differs from them in the last bits there)."""
+    if v.shape[0] <= 3:
+        return _half_quadratic_ordered(v, w)
+    return integrators.half_quadratic(v, w)
 
 
 BENCHMARK2D, TWO_BODY = 0, 1      # which right-hand side :func:`_deriv` evaluates
