@@ -83,12 +83,22 @@ class ColumnLog:
         try:
             if len(vectors) != len(self._vectors):
                 raise ValueError(f"{len(vectors)} float fields, expected {len(self._vectors)}")
-            floats = self._floats
             for (name, kind), values in zip(self._vectors, vectors):
                 dtype = values.dtype
                 if (dtype is not _F64 and dtype != _F64) or values.shape != kind:
                     raise ValueError(f"field '{name}': {dtype} of shape {values.shape}, "
                                      f"expected float64 of shape {kind}")
+        except (ValueError, AttributeError) as exc:
+            raise ValueError(f"log row {self._rows}: {exc}") from None
+        self._write(scalars, vectors)
+
+    def _write(self, scalars: tuple[int, ...], vectors: tuple[np.ndarray, ...] = ()) -> None:
+        """Write one row whose float fields are known to be float64 of their fields' shapes
+        (:meth:`push` checks them; the per-cycle appends check their own fields): the one place
+        rows are written, rolled back on any failure."""
+        try:
+            floats = self._floats
+            for values in vectors:
                 floats.frombytes(values.tobytes())      # C order, whatever the strides
             self._ints.frombytes(self._row.pack(*scalars))
         except BaseException as exc:
@@ -173,9 +183,9 @@ class CycleLog(_Rows):
         self._event_codes, self._guard_codes = self._codes["event"], self._codes["guard"]
 
     def add(self, record) -> None:
-        """Append one :class:`~fsw.flight_software.CycleRecord` (every cycle, so written out
-        rather than through :meth:`push`'s loop; anything unusual goes through :meth:`push`,
-        which names it)."""
+        """Append one :class:`~fsw.flight_software.CycleRecord` (every cycle: its fields checked
+        here at once rather than by :meth:`push`'s loop; anything unusual goes through
+        :meth:`push`, which names it)."""
         step = record.step
         u, shares, norms = step.u, step.contributions, step.term_norms
         event, guard = self._event_codes.get(record.event), self._guard_codes.get(step.guard)
@@ -186,22 +196,13 @@ class CycleLog(_Rows):
                      and norms.shape == self._norms_shape)
         except AttributeError:                  # not arrays: push names the field
             usual = False
-        if not usual:
+        if usual:
+            self._write((record.cycle, record.gain_cycle, record.step_ns, event,
+                         record.terms_planned, step.terms_used, guard), (u, shares, norms))
+        else:
             self.push((record.cycle, record.gain_cycle, record.step_ns,
                        self.code("event", record.event), record.terms_planned, step.terms_used,
                        self.code("guard", step.guard)), u, shares, norms)
-            return
-        floats = self._floats
-        try:
-            floats.frombytes(u.tobytes())
-            floats.frombytes(shares.tobytes())
-            floats.frombytes(norms.tobytes())
-            self._ints.frombytes(self._row.pack(record.cycle, record.gain_cycle, record.step_ns,
-                                                event, record.terms_planned, step.terms_used,
-                                                guard))
-        except BaseException as exc:
-            self._refuse(exc)
-        self._rows += 1
 
     def _make(self, i: int):
         from fsw.flight_software import CycleRecord, StepResult
@@ -226,16 +227,12 @@ class TelemetryLog(_Rows):
         self._mode_codes = self._codes["mode"]
 
     def append(self, cycle: int, t_ns: int, mode: str, *counters: int) -> None:
-        """Append one sample, its values in the sample's field order (integers only: one
-        packed struct, without :meth:`push`'s loop over float fields)."""
+        """Append one sample, its values in the sample's field order (integers only: written
+        without :meth:`push`'s checks of float fields)."""
         code = self._mode_codes.get(mode)
-        try:
-            if code is None:
-                code = self.code("mode", mode)
-            self._ints.frombytes(self._row.pack(cycle, t_ns, code, *counters))
-        except BaseException as exc:
-            self._refuse(exc)
-        self._rows += 1
+        if code is None:
+            code = self.code("mode", mode)
+        self._write((cycle, t_ns, code, *counters))
 
     def _make(self, i: int):
         return self._row_type(**self.row(i))
