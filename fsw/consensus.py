@@ -128,6 +128,15 @@ class ConsensusFollower:
             maxlen=delay_cycles + 1)
         self._edges = graph._in_edge_arrays[index]
         self._g = float(graph.g[index])
+        self._warm_compiled(executive.fsw.plant.n)
+
+    def _warm_compiled(self, n: int) -> None:
+        """Call the compiled error once on zero states: numba loads a compiled function from
+        its cache at its first call (about 5 ms measured), paid here at boot, not in cycle 0."""
+        x, scratch = np.zeros(n), np.zeros((2, n))
+        neighbours, weights = self._edges
+        consensus_error(x, np.zeros((len(self.graph.names), n)), neighbours, weights, self._g,
+                        x, self.coupling, scratch[0], scratch[1])
 
     def _peers_shape(self, x_i: np.ndarray) -> tuple[int, ...]:
         """The shape the compiled error needs of the stacked states: a row per follower."""

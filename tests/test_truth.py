@@ -131,3 +131,39 @@ def test_a_user_truth_cycle_runs_and_the_built_in_in_place_twins_are_the_cycles(
     assert returned.tobytes() == advanced.tobytes()
     assert plant_native.benchmark2d_cycle(y, np.zeros(2), q, 0.0, 1e-3, 4) is not y
     assert y.tobytes() == before.tobytes()                         # the returning one copies
+
+
+@pytest.mark.parametrize("scenario, module, name", [
+    ("benchmark2d", "plant_native", "cycle_into_for"),
+    ("rlv5", "rlv_native", "rlv_cycle"),
+    ("j2formation", "formation_native", "formation_cycle"),
+])
+def test_a_compiled_truth_is_warmed_at_construction_without_moving(scenario, module, name,
+                                                                   monkeypatch) -> None:
+    """Building a compiled truth calls its compiled cycle once, on a scratch copy of its state
+    (numba loads a function from its cache at the first call: that belongs to start-up, not to
+    cycle 0); the truth's state, time and costs are those it was built with."""
+    import importlib
+
+    from config.scenario import load_scenario
+    from sim.engine.run import make_truth
+
+    mod = importlib.import_module(f"sim.truth.{module}")
+    real, calls = getattr(mod, name), []
+
+    def recorder(kernel):
+        def recording(*args):
+            calls.append(args[0])
+            return kernel(*args)
+        return recording
+
+    if name == "cycle_into_for":                     # the plant truth takes its cycle at build
+        monkeypatch.setattr(mod, name, lambda plant: recorder(real(plant)))
+    else:
+        monkeypatch.setattr(mod, name, recorder(real))
+    fresh = make_truth(load_scenario(scenario, {}))
+    readable = make_truth(load_scenario(scenario, {"truth_kernel": "numpy"}))
+    assert fresh.path == "numba" and len(calls) == 1
+    assert calls[0] is not fresh._y and calls[0].shape == fresh._y.shape
+    assert fresh.state.tobytes() == readable.state.tobytes()
+    assert (fresh.t_ns, fresh.state_cost, fresh.control_cost) == (0, 0.0, 0.0)

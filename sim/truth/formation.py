@@ -75,6 +75,17 @@ class FormationTruth:
         self.substeps = int(substeps)
         self._q, self._r = q, r
         self._reference = reference
+        if native_reference is not None:
+            self._warm_compiled()
+
+    def _warm_compiled(self) -> None:
+        """Run the compiled cycle and measurement once on scratch copies (zero input, zero
+        step): numba loads a compiled function from its cache at its first call (5–15 ms
+        measured), which is paid here, at construction, and not inside the first flight cycle."""
+        u = np.zeros(3)
+        native.formation_cycle(self._y.copy(), u, self._q, plant_native.half_quadratic(u, self._r),
+                               0.0, 0.0, 1, *self._native)
+        native.measurement(self._y.copy(), np.empty(12))
 
     @classmethod
     def from_scenario(cls, plant: Any, x0: Any, tf: float, substeps: int, q: np.ndarray,
