@@ -44,6 +44,10 @@ _HEADER = struct.Struct("<Q")       # the byte length of the pickled item list t
 # on the work pipe, rows are plain tuples in CycleRow's order (pickled 6x cheaper than the named
 # tuple), led by the vehicle (a str or None); every other item is led by an int tag
 _EVENT, _OUTCOME, _SETTLE, _CLOSE = 1, 2, 3, 4
+#: what the child says unasked: ``ready`` once its imports are done (before its first spec),
+#: ``opened`` once it has opened a log
+_READY = "ready"
+_UNASKED = (_READY, "opened")
 
 
 class LogSpec(NamedTuple):
@@ -142,7 +146,8 @@ def _widen(fd: int) -> None:
 
 
 _spare: subprocess.Popen | None = None
-_spare_warm = False         # the spare has written a log already: started, imported, waiting
+#: the spare's start is paid: it said it is ready (imports done) or has written a log, and waits
+_spare_warm = False
 _spare_lock = threading.Lock()
 #: the writer process needs POSIX pipes (poll on a pipe, sessions): elsewhere logs are inline
 SUPPORTED = os.name == "posix"
@@ -166,10 +171,28 @@ def prestart_writer() -> None:
 
 
 def writer_waiting() -> bool:
-    """Whether a log-writer process that has written a log already waits for the next one:
-    its start-up is paid, so even a short run's log is cheaper on it than inline."""
+    """Whether a log-writer process whose start is paid waits for the next log (one started
+    early enough, :func:`prestart_writer`, that has said it is ready, or one that has written
+    a log of this process already): even a short run's log is cheaper on it than inline."""
+    global _spare_warm
     with _spare_lock:
-        return _spare is not None and _spare_warm and _spare.poll() is None
+        if _spare is None or _spare.poll() is not None:
+            return False
+        if not _spare_warm:
+            _spare_warm = _said_ready(_spare)
+        return _spare_warm
+
+
+def _said_ready(proc: subprocess.Popen) -> bool:
+    """Whether a fresh writer has said ``ready`` (read here without waiting: its one unasked
+    word before a spec, a few bytes, is whole in the pipe once it is there at all)."""
+    fd = proc.stdout.fileno()
+    said = select.poll()
+    said.register(fd, select.POLLIN | select.POLLHUP)
+    if not said.poll(0):
+        return False
+    reply = _receive(fd)
+    return reply is not None and reply[0] == _READY
 
 
 def _take_writer() -> subprocess.Popen:
@@ -277,8 +300,10 @@ class ProcessLog:
 
     def _hand_over(self) -> None:
         try:
-            if self._said.poll(0):                         # the child said something
-                self._expect(None)
+            while self._said.poll(0):                      # the child said something unasked
+                reply = _receive(self._status)
+                if reply is None or reply[0] not in _UNASKED:
+                    raise self._failure(reply)
             items, self._pending = self._pending, []
             self._send(items)
         except LogWriteError:
@@ -297,13 +322,13 @@ class ProcessLog:
         except OSError:                 # BrokenPipeError: the child is gone
             raise self._failure(_receive(self._status)) from None
 
-    def _expect(self, word: str | None) -> Any:
-        """The child's next reply, which must be ``word`` (None: ``opened``, the one it sends
-        unasked); ``opened`` is passed over on the way."""
+    def _expect(self, word: str) -> Any:
+        """The child's next reply, which must be ``word``; what it says unasked (``ready``,
+        ``opened``) is passed over on the way."""
         reply = _receive(self._status)
-        if reply is not None and reply[0] == "opened" and word is not None:
+        while reply is not None and reply[0] in _UNASKED:
             reply = _receive(self._status)
-        if reply is None or reply[0] != (word or "opened"):
+        if reply is None or reply[0] != word:
             raise self._failure(reply)
         return reply[1] if len(reply) > 1 else None
 
@@ -371,6 +396,8 @@ def serve() -> int:
     inp = sys.stdin.fileno()
     out = os.fdopen(os.dup(1), "wb")     # the replies get fd 1; stray prints go to stderr
     os.dup2(2, 1)
+    from telemetry import mcap_sink      # noqa: F401  the SDK, imported before saying ready
+    _reply(out, _READY)
     while True:                          # one log after another, until the pipe closes
         first = _receive(inp)
         if first is None:

@@ -211,8 +211,10 @@ def test_a_writer_serves_the_next_log_after_a_clean_close_and_not_after_a_failur
 
 
 def test_auto_takes_a_waiting_writer_even_for_a_short_run(tmp_path):
-    """``auto`` writes a short run inline unless a writer that has written a log of this
-    process already waits: then the process (its start is paid)."""
+    """``auto`` writes a short run inline unless a writer whose start is paid waits (one that
+    has said it is ready, or has written a log of this process already): then the process."""
+    import time
+
     import telemetry.log_writer as lw
     from sim.engine.observers.mcap import writer_for
 
@@ -222,9 +224,14 @@ def test_auto_takes_a_waiting_writer_even_for_a_short_run(tmp_path):
         lw._spare.wait()
     lw._spare = None
     assert not lw.writer_waiting() and writer_for({}, short) == "inline"
-    lw.prestart_writer()                           # started, not warm: still inline
+    lw.prestart_writer()                           # started, still importing: inline
     assert not lw.writer_waiting() and writer_for({}, short) == "inline"
+    deadline = time.monotonic() + 30.0
+    while not lw.writer_waiting() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert writer_for({}, short) == "process"      # it has said ready: its start is paid
     log = ProcessLog(_spec(tmp_path))
+    assert lw._spare is None and not lw.writer_waiting()     # taken
     for row in _rows(0, 20):
         log.row(row)
     log.close()

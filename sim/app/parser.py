@@ -75,7 +75,8 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
     run.add_argument("--log-writer", choices=("auto", "process", "inline"), default="auto",
                      help="who writes the MCAP log: a log-writer process on the other core, or "
                           "the loop's own thread; auto (default): the process for runs of 2000 "
-                          "rows (cycles x vehicles) or more; the bytes are the same")
+                          "rows (cycles x vehicles) or more, and for any run when one started "
+                          "before the design is ready; the bytes are the same")
 
     design = sub.add_parser("design", help="design a gain table offline and write it")
     design.add_argument("scenario", help="built-in name, a .toml or a plant .py")

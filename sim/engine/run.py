@@ -273,8 +273,9 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
     log_writer : {"auto", "process", "inline"}
         Who writes the log: a log-writer process on the other core, or this thread
         (:mod:`telemetry.log_writer`); ``auto``: the process for runs of 2000 rows (cycles ×
-        vehicles) or more, and for any run when a writer that wrote an earlier log of this
-        process waits. The file's bytes are the same.
+        vehicles) or more, and for any run when a writer whose start is paid waits (one started
+        before the design that has said it is ready, or one that wrote an earlier log of this
+        process). The file's bytes are the same.
     mavlink_tlog : path-like, optional
         Frame every command as MAVLink 2 HIL_ACTUATOR_CONTROLS into this .tlog.
     mavlink : str, optional

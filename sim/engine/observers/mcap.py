@@ -17,16 +17,16 @@ from telemetry.cycle_rows import VehicleNames
 from telemetry.log_writer import WRITERS, LogSpec, open_log, prestart_writer
 
 
-#: ``writer = "auto"`` hands the log to the writer process from this many rows (cycles × vehicles):
-#: a new process costs ~0.1–0.2 s of start-up on the other core, which a shorter run does not win
-#: back (one that has written a log of this process already and waits costs nothing: it is taken
-#: for any run)
+#: ``writer = "auto"`` hands the log to a writer process still starting from this many rows
+#: (cycles × vehicles): a new process costs ~0.1–0.2 s of start-up on the other core, which a
+#: shorter run does not win back. A writer whose start is paid (started before the design and
+#: ready by the loop, or one that has written a log of this process already) is taken for any run.
 PROCESS_FROM_ROWS = 2000
 
 
 def writer_for(cfg: Mapping[str, Any], scenario) -> str:
-    """Who writes the log: ``process`` or ``inline`` (``auto``: the process when a warm one
-    waits, else by the run's rows)."""
+    """Who writes the log: ``process`` or ``inline`` (``auto``: the process when a writer whose
+    start is paid waits, else by the run's rows)."""
     writer = cfg.get("writer", "auto")
     if writer != "auto":
         return writer
@@ -49,9 +49,11 @@ class McapObserver:
 
     @staticmethod
     def prepare(cfg: Mapping[str, Any], scenario) -> None:
-        """Start the writer process now, when it will write this run's log: its interpreter
-        starts on the other core while the gain table is designed."""
-        if writer_for(cfg, scenario) == "process":
+        """Start the writer process now, when it may write this run's log (``process``, or
+        ``auto``): its interpreter starts on the other core while the gain table is designed
+        and the flight software boots, and ``auto`` takes it for a short run too when it is
+        ready by then (the J2 default run's loop: 0.054 s on it against 0.085 s inline)."""
+        if cfg.get("writer", "auto") in ("auto", "process"):
             prestart_writer()
 
     @staticmethod
