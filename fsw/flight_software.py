@@ -92,6 +92,11 @@ class FlightSoftware:
         # the plant's own preparation of a frame, when it has one (the base class's is the
         # frame's vector itself: not called)
         self._prepare = None if type(plant).prepare is Plant.prepare else plant.prepare
+        # the law finds the frame's grid position and steps in one compiled call
+        # (ThetaDLaw.grid_step) when nothing of the plant's or the table's runs between the two
+        self._grid_step = (self.law.grid_step if getattr(self.law, "grid_step_ready", False)
+                           and self._prepare is None and self._feedforward is None
+                           and self._du_ff is None else None)
         self._warm_up()
         self._cycle = 0
         self._last_u = np.zeros(plant.m)
@@ -107,6 +112,9 @@ class FlightSoftware:
         x = np.asarray(self.plant.defaults.get("x0", np.ones(self.plant.n)), dtype=float)
         x = x if x.shape == (self.plant.n,) else np.ones(self.plant.n)
         self.law.step(0, x)
+        if self._grid_step is not None:
+            self._grid_step(0, None, x, self.law.n_terms, None, self._last_row, self._tf_ns,
+                            self._exact_togo)
         self.law.reset()
         b = self.budget
         if (b is not None and b.overrun == "anytime" and self.law.n_terms > 1
@@ -194,29 +202,37 @@ class FlightSoftware:
         if cycle is not None:
             self._cycle = int(cycle)
         t_start = time.perf_counter_ns() if cycle_start_ns is None else cycle_start_ns
-        k, s_ns = self.grid_of(frame)
-        if not self._exact_togo:
-            s_ns = None                              # T0 at the row (time_to_go "row")
         x = frame.x
         n_terms = self.law.n_terms
         planned = 0
         if event is None:
             event = self.frame_event(frame)
         if event != EVENT_NONE:
+            k = self.grid_of(frame)[0]
             step = hold_step(self._last_u, n_terms)
         else:
             self._last_frame_ns = int(frame.t_ns)
             planned = n_terms if self.budget is None else self.budget.plan_terms(n_terms)
-            if self._prepare is not None:
-                x = self._prepare(frame)
-            step = self.law.step(k, x, planned, feedback, s_ns)
-            u_ff = None if self._feedforward is None else self._feedforward()
-            if self._du_ff is not None:              # a discrete table's sampled correction
-                u_ff = self._du_ff[k] if u_ff is None else u_ff + self._du_ff[k]
-            if u_ff is not None:                     # u = Σ contributions + feed-forward
-                step = _with_u(step, step.u + u_ff)
+            placed = (None if self._grid_step is None else
+                      self._grid_step(frame.t_ns, frame.schedule, x, planned, feedback,
+                                      self._last_row, self._tf_ns, self._exact_togo))
+            if placed is not None:                   # row and step in one compiled call
+                k, step, finite = placed
+            else:
+                k, s_ns = self.grid_of(frame)
+                if not self._exact_togo:
+                    s_ns = None                      # T0 at the row (time_to_go "row")
+                if self._prepare is not None:
+                    x = self._prepare(frame)
+                step = self.law.step(k, x, planned, feedback, s_ns)
+                u_ff = None if self._feedforward is None else self._feedforward()
+                if self._du_ff is not None:          # a discrete table's sampled correction
+                    u_ff = self._du_ff[k] if u_ff is None else u_ff + self._du_ff[k]
+                if u_ff is not None:                 # u = Σ contributions + feed-forward
+                    step = _with_u(step, step.u + u_ff)
+                finite = all_finite(step.u)
             event = EVENT_NONE
-            if not all_finite(step.u):
+            if not finite:
                 step = hold_step(self._last_u, n_terms)
                 event = EVENT_NONFINITE_COMMAND
             elif self.command_limit is not None:     # the actuator's saturation, here

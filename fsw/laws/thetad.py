@@ -199,6 +199,12 @@ class ThetaDLaw:
                                  self._theta_pow)
             self._native_tail = (self._guard_mode, self._terms, self._out, self._work,
                                  self._cwork, self._a_x, self._b_x, self._t0_buf)
+            self._cycle_kernel = thetad_kernel.thetad_cycle_native
+            self._grid_unrepresentable = thetad_kernel.GRID_UNREPRESENTABLE
+        #: whether :meth:`grid_step` serves (the compiled step with the plant's compiled A, B,
+        #: under a guard and an unusable-row policy that keep no gain across cycles)
+        self.grid_step_ready = (self._native is not None and settings.guard != "hold"
+                                and not self._hold_gain)
 
     def reset(self) -> None:
         self._held = None
@@ -245,6 +251,31 @@ class ThetaDLaw:
         for i in range(1, used):
             u += contributions[i]
         return StepResult(u, contributions, used, self._norms.copy(), guard)
+
+    def grid_step(self, t_ns: int, schedule: float | None, x: np.ndarray, max_terms: int,
+                  feedback: np.ndarray | None, last_row: int, tf_ns: int,
+                  exact_togo: bool) -> tuple[int, StepResult, bool] | None:
+        """:meth:`step` at the frame's own grid position, found inside the same compiled call
+        (:func:`fsw.laws.thetad_kernel.thetad_cycle_native`: the row and time-to-go that
+        :meth:`fsw.flight_software.FlightSoftware.grid_of` gives, on a grid of ``last_row`` + 1
+        rows up to ``tf_ns``). Returns (row, result, command finite), or None where the
+        compiled grid cannot place the frame (a schedule value that is not finite or beyond
+        2⁶² grid units: the caller's readable path says why). Only when
+        :attr:`grid_step_ready`."""
+        y = x if feedback is None else feedback
+        x_c = np.ascontiguousarray(x, dtype=float)
+        y_c = x_c if y is x else np.ascontiguousarray(y, dtype=float)
+        n_req = max(1, min(self.n_terms, max_terms))
+        has_schedule = schedule is not None
+        status, k, used, code, finite = self._cycle_kernel(
+            *self._native_head, t_ns, schedule if has_schedule else 0.0, has_schedule,
+            exact_togo, last_row, tf_ns, x_c, y_c, *self._native_grid, n_req, *self._native_tail)
+        if status == self._grid_unrepresentable:
+            return None
+        out = self._out.copy()               # the kernel's output block, copied once: views of it
+        i_u, i_shares, i_norms = self._block_index
+        return k, StepResult(out[i_u], out[i_shares], used, out[i_norms],
+                             GUARD_OF_CODE[code]), finite
 
     def t0_at(self, k: int, s_ns: int | None) -> np.ndarray:
         """T0 at grid position ``s_ns``: row k's when None or on a grid point; between rows, the

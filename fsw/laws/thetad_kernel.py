@@ -340,3 +340,55 @@ def thetad_step_native(sdc, ctx, k, s_ns, x, y, t0_rows, dt_ns, h_max, a0, g0w, 
     t0 = t0_at_grid(s_ns, t0_rows, dt_ns, h_max, a0, g0w, q, t0_work)
     return thetad_series_native(sdc, ctx, k, x, y, t0, lyap, cyc, mats, theta, theta_pow, n_req,
                                 guard_mode, terms, out, work, cwork, a_x, b_x)
+
+
+#: :func:`grid_position`'s status: the position is on the grid / the schedule value is not finite
+#: or too large for integer grid units (the caller takes the readable path, which says so)
+GRID_OK = 0
+GRID_UNREPRESENTABLE = 1
+_GRID_UNITS_MAX = 2.0 ** 62          # grid positions beyond this are not integers here
+
+
+@njit(cache=True, fastmath=False)
+def grid_position(t_ns, schedule, has_schedule, dt_ns, last_row, tf_ns):
+    """The frame's gain row and exact grid position, as
+    :meth:`fsw.flight_software.FlightSoftware.grid_of` (its compiled twin, the same integers):
+    the row nearest the schedule value (the frame's time ``t_ns``, or ``schedule`` × 10⁹ grid
+    units when ``has_schedule``), both clamped to the grid. Returns (status, row, position);
+    Python's ``round`` of a float is numpy's ``rint`` (half to even) below 2⁶²."""
+    if has_schedule:
+        units = schedule * 1e9
+        rows = units / dt_ns
+        if not (abs(units) < _GRID_UNITS_MAX and abs(rows) < _GRID_UNITS_MAX):
+            return GRID_UNREPRESENTABLE, 0, 0
+        k = int(np.rint(rows))
+        s = int(np.rint(units))
+    else:
+        s = t_ns
+        k = (s + dt_ns // 2) // dt_ns
+    k = 0 if k < 0 else (last_row if k > last_row else k)
+    s = 0 if s < 0 else (tf_ns if s > tf_ns else s)
+    return GRID_OK, k, s
+
+
+@njit(cache=True, fastmath=False)
+def thetad_cycle_native(sdc, ctx, t_ns, schedule, has_schedule, exact_togo, last_row, tf_ns, x,
+                        y, t0_rows, dt_ns, h_max, a0, g0w, q, lyap, cyc, mats, theta, theta_pow,
+                        n_req, guard_mode, terms, out, work, cwork, a_x, b_x, t0_work):
+    """A flight cycle's law evaluation in one compiled call, from the frame to the command: the
+    gain row and time-to-go of the frame (:func:`grid_position`; row k's grid point when not
+    ``exact_togo``), then :func:`thetad_step_native`. Returns (status, row, used, guard code,
+    command finite): status :data:`GRID_UNREPRESENTABLE` evaluates nothing."""
+    status, k, s_ns = grid_position(t_ns, schedule, has_schedule, dt_ns, last_row, tf_ns)
+    if status != GRID_OK:
+        return status, 0, 0, GUARD_CODE_NONE, False
+    if not exact_togo:
+        s_ns = k * dt_ns
+    used, code = thetad_step_native(sdc, ctx, k, s_ns, x, y, t0_rows, dt_ns, h_max, a0, g0w, q,
+                                    lyap, cyc, mats, theta, theta_pow, n_req, guard_mode, terms,
+                                    out, work, cwork, a_x, b_x, t0_work)
+    finite = True
+    last = out.shape[0] - 1
+    for j in range(b_x.shape[1]):
+        finite = finite and np.isfinite(out[last, j])
+    return GRID_OK, k, used, code, finite
