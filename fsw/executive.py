@@ -15,6 +15,13 @@ Every cycle's record goes to :attr:`FlightExecutive.records` (a compact
 
 The executive talks to the outside through two ports only: :meth:`tick` takes a sensor frame and
 returns the actuator command.
+
+Where the law steps with the frame's grid position in one compiled call (θ-D with the plant's
+compiled A, B), a tick's work up to the command (the frame's classification, the mode logic, the
+gain row, the law) is one compiled call (:mod:`fsw.tick_native`, the twin of the groups' tasks
+below, the same bits: tests/test_compiled_tick.py), and the cycle is recorded by the same code
+as here; :attr:`FlightExecutive.tick_path` says which ran ("numba" or "numpy"). Tasks added to
+the scheduler's groups after the executive is built send every later tick down the readable path.
 """
 
 from __future__ import annotations
@@ -24,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fsw import modes
+from fsw import modes, tick_native
 from fsw.cycle_log import CycleLog, TelemetryLog
 from fsw.flight_software import EVENT_NONE, CycleRecord, FlightSoftware, hold_step
 from fsw.interfaces import ActuatorCommand, SensorFrame
@@ -89,12 +96,27 @@ class FlightExecutive:
         self._command: ActuatorCommand | None = None
         self._tick_start_ns = 0
         self._last_u = np.zeros(fsw.plant.m)
+        #: the compiled tick (None: every tick takes the groups' tasks), valid while the
+        #: scheduler's tasks are the executive's own (its revision when built)
+        self._compiled = tick_native.CompiledTick.of(self)
+        self._revision = self.scheduler.revision
+        self._telemetry_divisor = self.scheduler.group("telemetry").divisor
+
+    @property
+    def tick_path(self) -> str:
+        """Which tick runs: "numba" (the compiled tick) or "numpy" (the groups' tasks)."""
+        return ("numba" if self._compiled is not None
+                and self.scheduler.revision == self._revision else "numpy")
 
     def tick(self, frame: SensorFrame, feedback: np.ndarray | None = None) -> ActuatorCommand:
         """Run one base tick on ``frame``; return the command for the next period. ``feedback``
         is what the law's gain multiplies (default the measured state; a consensus error for a
         cooperative follower)."""
         self._tick_start_ns = time.perf_counter_ns()
+        if self._compiled is not None and self.scheduler.revision == self._revision:
+            command = self._tick_compiled(frame, feedback)
+            if command is not None:
+                return command
         self._frame = frame
         self._feedback = feedback
         self._frame_event = self.fsw.frame_event(frame)
@@ -102,6 +124,33 @@ class FlightExecutive:
         self.scheduler.run_tick()
         assert self._command is not None
         return self._command
+
+    def _tick_compiled(self, frame: SensorFrame, feedback: np.ndarray | None
+                       ) -> ActuatorCommand | None:
+        """The tick with its work up to the command in one compiled call (module docstring);
+        None when the frame cannot be placed on the grid (nothing was changed: the readable
+        tick takes it and says why)."""
+        tick, fsw, mode_logic = self.scheduler.tick, self.fsw, self.modes
+        n_terms = fsw.law.n_terms
+        planned = n_terms if fsw.budget is None else fsw.budget.plan_terms(n_terms)
+        placed = self._compiled(frame, feedback, tick, planned)
+        if placed is None:
+            return None
+        event, streak, mode, reason, k, used, guard_code, finite = placed
+        self._frame, self._feedback, self._frame_event = frame, feedback, event
+        mode_logic.invalid_streak = streak
+        if reason:
+            mode_logic.change_to(tick, frame.t_ns, mode, reason)
+        if mode == modes.ACTIVE:
+            command, record = fsw.on_compiled_step(frame, self._tick_start_ns, tick, k, event,
+                                                   planned, used, guard_code, finite)
+        else:
+            command, record = self._mode_command(frame, tick, k)
+        self._issue(command, record)
+        if tick % self._telemetry_divisor == 0:
+            self._telemetry_task(tick, tick * self.scheduler.base_tick_ns)
+        self.scheduler.advance()
+        return command
 
     def _modes_task(self, tick: int, _t_ns: int) -> None:
         frame = self._frame
@@ -114,12 +163,22 @@ class FlightExecutive:
                                                  cycle=tick, feedback=self._feedback,
                                                  event=self._frame_event)
         else:
-            u = np.zeros(self.fsw.plant.m) if self.modes.mode in (modes.BOOT, modes.SAFE) \
-                else self._last_u
-            step = hold_step(u, self.fsw.law.n_terms)
-            record = CycleRecord(tick, self.fsw.gain_cycle(frame), step,
-                                 time.perf_counter_ns() - self._tick_start_ns, EVENT_MODE_COMMAND)
-            command = ActuatorCommand(frame.t_ns, step.u, tick)
+            command, record = self._mode_command(frame, tick, self.fsw.gain_cycle(frame))
+        self._issue(command, record)
+
+    def _mode_command(self, frame: SensorFrame, tick: int, k: int
+                      ) -> tuple[ActuatorCommand, CycleRecord]:
+        """The mode's command, the law not run: zero in boot and safe, the last one when the
+        horizon is complete (``k``: the frame's gain row)."""
+        u = np.zeros(self.fsw.plant.m) if self.modes.mode in (modes.BOOT, modes.SAFE) \
+            else self._last_u
+        step = hold_step(u, self.fsw.law.n_terms)
+        record = CycleRecord(tick, k, step, time.perf_counter_ns() - self._tick_start_ns,
+                             EVENT_MODE_COMMAND)
+        return ActuatorCommand(frame.t_ns, step.u, tick), record
+
+    def _issue(self, command: ActuatorCommand, record: CycleRecord) -> None:
+        """The tick's command and record, kept."""
         self._last_u = command.u
         self._command = command
         self.last_record = record

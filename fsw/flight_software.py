@@ -203,15 +203,15 @@ class FlightSoftware:
             self._cycle = int(cycle)
         t_start = time.perf_counter_ns() if cycle_start_ns is None else cycle_start_ns
         x = frame.x
-        n_terms = self.law.n_terms
         planned = 0
         if event is None:
             event = self.frame_event(frame)
         if event != EVENT_NONE:
             k = self.grid_of(frame)[0]
-            step = hold_step(self._last_u, n_terms)
+            step = hold_step(self._last_u, self.law.n_terms)
         else:
             self._last_frame_ns = int(frame.t_ns)
+            n_terms = self.law.n_terms
             planned = n_terms if self.budget is None else self.budget.plan_terms(n_terms)
             placed = (None if self._grid_step is None else
                       self._grid_step(frame.t_ns, frame.schedule, x, planned, feedback,
@@ -231,15 +231,39 @@ class FlightSoftware:
                 if u_ff is not None:                 # u = Σ contributions + feed-forward
                     step = _with_u(step, step.u + u_ff)
                 finite = all_finite(step.u)
-            event = EVENT_NONE
-            if not finite:
-                step = hold_step(self._last_u, n_terms)
-                event = EVENT_NONFINITE_COMMAND
-            elif self.command_limit is not None:     # the actuator's saturation, here
-                limited = np.clip(step.u, -self.command_limit, self.command_limit)
-                if not np.array_equal(limited, step.u):
-                    step = _with_u(step, limited)
-                    event = EVENT_COMMAND_LIMITED
+            step, event = self._issuable(step, finite)
+        return self._finish(frame, t_start, k, step, event, planned, x)
+
+    def on_compiled_step(self, frame: SensorFrame, cycle_start_ns: int, cycle: int, k: int,
+                         event: str, planned: int, used: int, guard_code: int,
+                         finite: bool) -> tuple[ActuatorCommand, CycleRecord]:
+        """:meth:`on_sensor` after a compiled tick (:mod:`fsw.tick_native`) has classified the
+        frame (``event``), placed it on gain row ``k`` and, for a usable frame, run the law's
+        compiled step (``used`` terms of ``planned``, guard ``guard_code``, the command
+        ``finite`` or not): the same checks, record and command from there."""
+        self._cycle = cycle
+        if event != EVENT_NONE:
+            return self._finish(frame, cycle_start_ns, k, hold_step(self._last_u, self.law.n_terms),
+                                event, 0, frame.x)
+        self._last_frame_ns = int(frame.t_ns)
+        step, event = self._issuable(self.law.compiled_result(used, guard_code), finite)
+        return self._finish(frame, cycle_start_ns, k, step, event, planned, frame.x)
+
+    def _issuable(self, step: StepResult, finite: bool) -> tuple[StepResult, str]:
+        """The law's step as it may be issued, and the event: a non-finite command holds the
+        last one; a command beyond the actuator's saturation is limited here."""
+        if not finite:
+            return hold_step(self._last_u, self.law.n_terms), EVENT_NONFINITE_COMMAND
+        if self.command_limit is not None:
+            limited = np.clip(step.u, -self.command_limit, self.command_limit)
+            if not np.array_equal(limited, step.u):
+                return _with_u(step, limited), EVENT_COMMAND_LIMITED
+        return step, EVENT_NONE
+
+    def _finish(self, frame: SensorFrame, t_start: int, k: int, step: StepResult, event: str,
+                planned: int, x: np.ndarray) -> tuple[ActuatorCommand, CycleRecord]:
+        """The cycle from the command being ready: its time taken, the certificate's look at a
+        guard trip, the budget's account, the record and the command."""
         if self.injected_load_ns:
             _busy_wait(self.injected_load_ns)
         step_ns = time.perf_counter_ns() - t_start
@@ -251,6 +275,7 @@ class FlightSoftware:
             if tripped and self.certificate.certifies(k, x):
                 event = EVENT_TRIP_IN_CERTIFIED
         self._last_guard = step.guard
+        n_terms = self.law.n_terms
         if self.budget is not None and self.budget.record(self._cycle, step_ns, planned or n_terms,
                                                           n_terms):
             step = hold_step(self._last_u, n_terms)

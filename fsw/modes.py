@@ -20,6 +20,11 @@ from dataclasses import dataclass
 from fsw.errors import ConfigError
 
 BOOT, ACTIVE, SAFE, COMPLETE = "boot", "active", "safe", "complete"
+#: the modes by number (the compiled tick's codes: :mod:`fsw.tick_native`)
+MODES = (BOOT, ACTIVE, SAFE, COMPLETE)
+#: why a mode changes, by number (0: it does not); ``{streak}``: the invalid frames counted
+REASONS = ("", "end of horizon", "first valid frame", "{streak} consecutive invalid frames",
+           "valid frames again")
 
 
 @dataclass(frozen=True)
@@ -60,17 +65,24 @@ class ModeManager:
         self.invalid_streak = 0 if valid else self.invalid_streak + 1
 
     def update(self, cycle: int, t_ns: int, frame_valid: bool) -> str:
-        """Evaluate the transitions; returns the (possibly new) mode."""
-        new, reason = self.mode, ""
+        """Evaluate the transitions; returns the (possibly new) mode. (The compiled tick's
+        twin of these rules: :func:`fsw.tick_native.mode_transition`.)"""
+        new, reason = self.mode, 0
         if t_ns >= self.tf_ns:
-            new, reason = COMPLETE, "end of horizon"
+            new, reason = COMPLETE, 1
         elif self.mode == BOOT and frame_valid:
-            new, reason = ACTIVE, "first valid frame"
+            new, reason = ACTIVE, 2
         elif self.mode == ACTIVE and self.invalid_streak >= self.safe_after_invalid:
-            new, reason = SAFE, f"{self.invalid_streak} consecutive invalid frames"
+            new, reason = SAFE, 3
         elif self.mode == SAFE and frame_valid:
-            new, reason = ACTIVE, "valid frames again"
+            new, reason = ACTIVE, 4
         if new != self.mode:
-            self.changes.append(ModeChange(cycle, int(t_ns), self.mode, new, reason))
-            self.mode = new
+            self.change_to(cycle, t_ns, new, reason)
         return self.mode
+
+    def change_to(self, cycle: int, t_ns: int, new: str, reason: int) -> None:
+        """Enter mode ``new`` at ``cycle`` for the reason numbered ``reason`` (:data:`REASONS`),
+        recorded as a :class:`ModeChange`."""
+        why = REASONS[reason].format(streak=self.invalid_streak)
+        self.changes.append(ModeChange(cycle, int(t_ns), self.mode, new, why))
+        self.mode = new

@@ -80,11 +80,15 @@ class Scheduler:
         self.tick = 0
         self._plan: tuple[tuple[Task, ...], ...] | None = None   # tasks due per tick, one cycle
         self._planned = False
+        #: how many times the tasks have changed (an add): a caller that runs the tasks' work
+        #: itself checks it is still theirs
+        self.revision = 0
         for g in self.groups:
             g.on_change = self._forget_plan
 
     def _forget_plan(self) -> None:
         self._planned = False
+        self.revision += 1
 
     def _due(self) -> tuple[tuple[Task, ...], ...] | None:
         """The tasks due on each tick of one hyperperiod, in order (None when the hyperperiod
@@ -135,6 +139,13 @@ class Scheduler:
                                   f"base rate {float(base):g} Hz (ratio {float(div):.6g})")
             groups.append(RateGroup(name, int(div)))
         return cls(base_tick_ns, groups)
+
+    def advance(self) -> int:
+        """Move to the next tick without running the current one's tasks (their owner ran
+        their work itself: the executive's compiled tick); returns the tick passed."""
+        t = self.tick
+        self.tick = t + 1
+        return t
 
     def group(self, name: str) -> RateGroup:
         """The rate group called ``name``."""

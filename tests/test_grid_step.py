@@ -25,8 +25,11 @@ def executives():
 
 
 def _fresh(executives, name, fused=True, **sets):
+    """A new executive; its ticks take the groups' tasks (not the compiled tick,
+    tests/test_compiled_tick.py), with the law's grid step when ``fused``, else without."""
     sc, table = executives[name]
     ex = build_executive(load_scenario(name, sets) if sets else sc, table)
+    ex._compiled = None
     if not fused:
         ex.fsw._grid_step = None
     return ex
@@ -62,8 +65,9 @@ def test_the_compiled_cycle_serves_where_nothing_runs_between_row_and_step(execu
 
 @pytest.mark.parametrize("name", ["benchmark2d", "rlv"])
 def test_the_compiled_cycle_gives_the_readable_paths_bits(executives, name):
-    """Frames on and between rows, invalid and stale frames, a non-finite state, a tight
-    anytime budget (fewer terms planned): the same commands, terms, rows and events."""
+    """Frames on and between rows, invalid and stale frames, a non-finite state, an anytime
+    budget that plans fewer terms (predicted, never measured over: no slip, so no inflation
+    that would depend on this machine's timing): the same commands, terms, rows and events."""
     from fsw.budget import CycleBudget
 
     rng = np.random.default_rng(5)
@@ -71,8 +75,7 @@ def test_the_compiled_cycle_gives_the_readable_paths_bits(executives, name):
     runs = []
     for fused in (True, False):
         ex = _fresh(executives, name, fused)
-        ex.fsw.budget = CycleBudget(10**9, "anytime", base_ns=1000, per_term_ns=1000)
-        ex.fsw.budget.inflation = 1.0
+        ex.fsw.budget = CycleBudget(10**9, "anytime", base_ns=10**8, per_term_ns=10**8)
         x0 = np.asarray(sc.plant.defaults["x0"], float)
         rng = np.random.default_rng(5)
         for i in range(300):
@@ -83,7 +86,7 @@ def test_the_compiled_cycle_gives_the_readable_paths_bits(executives, name):
             if i % 53 == 7:
                 t -= ex.scheduler.base_tick_ns                     # stale
             schedule = None if name != "rlv" else float(i * 5.3 + rng.uniform(0, 1))
-            ex.fsw.budget.budget_ns = 10**9 if i % 3 else 2500   # every third: T0 and one term
+            ex.fsw.budget.budget_ns = (15, 25, 100)[i % 3] * 10**7    # plans 1, 2, all terms
             ex.tick(SensorFrame(t, x, i % 29 != 3, schedule))
         runs.append(ex.records)
     fused, readable = runs

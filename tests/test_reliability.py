@@ -191,19 +191,17 @@ def test_cpu_overload_makes_slips_that_are_counted_and_logged(capsys, tmp_path):
 def test_a_law_producing_a_non_finite_command_holds_the_last_one(tmp_path, monkeypatch):
     from fsw.laws import thetad
 
-    original, original_grid = thetad.ThetaDLaw.step, thetad.ThetaDLaw.grid_step
+    original = thetad.ThetaDLaw.step
 
     def poisoned(self, cycle, x, *args, **kwargs):
         out = original(self, cycle, x, *args, **kwargs)
         return out._replace(u=out.u * np.nan) if cycle == 50 else out
 
-    def poisoned_grid(self, t_ns, *args, **kwargs):     # the compiled cycle (row k = t / dt)
-        k, out, finite = original_grid(self, t_ns, *args, **kwargs)
-        return (k, out._replace(u=out.u * np.nan), False) if k == 50 else (k, out, finite)
-
     monkeypatch.setattr(thetad.ThetaDLaw, "step", poisoned)
-    monkeypatch.setattr(thetad.ThetaDLaw, "grid_step", poisoned_grid)
-    res = run_scenario(load_scenario("benchmark2d", {"tf": 0.1}), tmp_path / "g.npz")
+    # the law's step called from Python (its compiled twins, which a poisoned method does not
+    # reach, meet a command that overflows: tests/test_grid_step.py, test_compiled_tick.py)
+    res = run_scenario(load_scenario("benchmark2d", {"tf": 0.1, "sdc_kernel": "numpy"}),
+                       tmp_path / "g.npz")
     assert res.events[50] == "nonfinite_command" and np.array_equal(res.u[50], res.u[49])
     assert res.events.count("nonfinite_command") == 1 and np.all(np.isfinite(res.u))
 

@@ -272,10 +272,22 @@ class ThetaDLaw:
             exact_togo, last_row, tf_ns, x_c, y_c, *self._native_grid, n_req, *self._native_tail)
         if status == self._grid_unrepresentable:
             return None
-        out = self._out.copy()               # the kernel's output block, copied once: views of it
+        return k, self.compiled_result(used, code), finite
+
+    def compiled_result(self, used: int, code: int) -> StepResult:
+        """The result of the compiled step just taken (``used`` terms, guard ``code``), read
+        from its output block (copied once: the result's arrays are views of the copy)."""
+        out = self._out.copy()
         i_u, i_shares, i_norms = self._block_index
-        return k, StepResult(out[i_u], out[i_shares], used, out[i_norms],
-                             GUARD_OF_CODE[code]), finite
+        return StepResult(out[i_u], out[i_shares], used, out[i_norms], GUARD_OF_CODE[code])
+
+    @property
+    def compiled_step_arguments(self) -> tuple[tuple, tuple, tuple]:
+        """The compiled step's fixed arguments (:func:`fsw.laws.thetad_kernel.thetad_step_native`
+        after k, s_ns, x, y): (those before ``n_req``'s place in two parts: the plant's compiled
+        A, B and the grid's; those after it), for a compiled caller that runs it inside its own
+        call (:mod:`fsw.tick_native`). Only when :attr:`grid_step_ready`."""
+        return self._native_head, self._native_grid, self._native_tail
 
     def t0_at(self, k: int, s_ns: int | None) -> np.ndarray:
         """T0 at grid position ``s_ns``: row k's when None or on a grid point; between rows, the

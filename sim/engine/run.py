@@ -113,6 +113,8 @@ class RunResult:
     design_s: float | None = None
     outcome_kind: str = "final_state"
     truth_path: str = "numpy"
+    #: which executive tick ran: "numba" (the compiled tick, fsw/tick_native.py) or "numpy"
+    tick_path: str = "numpy"
     gains_path: str = ""
 
     @property
@@ -216,7 +218,8 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
     faults = FaultPlan(scenario.cfg.faults, measured_size(scenario),
                        None if segment.controlled == (None,) else list(segment.controlled))
     ctx = RunContext.of(scenario, table, gains_path, vehicles,
-                        scenario.budget_ns_for(period_ns), outputs)
+                        scenario.budget_ns_for(period_ns), outputs,
+                        segment.executives[segment.controlled[0]].tick_path)
     observers = build_observers(ctx)       # every check before the first file, socket or thread
     link = (ThreadLockstep(segment, float(scenario.cfg.lockstep_timeout_s))
             if scenario.cfg.pacing == "lockstep" else DirectLink(segment))
@@ -353,6 +356,7 @@ def result_of(run: Execution) -> RunResult:
         truth_state_names=tuple(truth.state_names), truth_state_units=tuple(truth.state_units),
         schedule=np.asarray(track.schedule[:loop.cycles]),
         outcome=truth.outcome(), outcome_kind=truth.OUTCOME, truth_path=truth.path,
+        tick_path=executive.tick_path,
         x_final=np.asarray(truth.terminal_state()),
         faults=run.faults.summary(), fault_events=run.faults.events, log=run.log,
         loop_wall_s=loop.wall_s, design_s=run.design_s, gains_path=run.gains_path)

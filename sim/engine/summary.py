@@ -42,15 +42,21 @@ def _fault_keys(faults: list[dict], events: list[tuple[int, int, str]]) -> dict[
 
 
 
-def _paths(scenario: "Scenario", truth_path: str) -> dict[str, str]:
+def _paths(scenario: "Scenario", truth_path: str, tick_path: str | None = None
+           ) -> dict[str, str]:
     """Which code paths ran: ``truth`` ("numba": compiled, "numpy": the readable reference),
     the θ-D ``law`` kernel, the flight ``model`` (the plant's compiled model or its numpy
-    methods) and ``sdc`` (A(x), B(x) evaluated inside the law's compiled step, "numba", or by
-    calls of the plant's methods, "numpy": :func:`config.assembly.sdc_path`)."""
+    methods), ``sdc`` (A(x), B(x) evaluated inside the law's compiled step, "numba", or by
+    calls of the plant's methods, "numpy": :func:`config.assembly.sdc_path`) and ``tick``
+    (the executive's compiled tick, "numba", or its groups' tasks, "numpy"; absent where the
+    flight software ran in another process)."""
     from config.assembly import sdc_path
 
-    return {"truth": truth_path, "law": scenario.cfg.kernel,
-            "model": scenario.plant.model_kernel, "sdc": sdc_path(scenario)}
+    paths = {"truth": truth_path, "law": scenario.cfg.kernel,
+             "model": scenario.plant.model_kernel, "sdc": sdc_path(scenario)}
+    if tick_path is not None:
+        paths["tick"] = tick_path
+    return paths
 
 
 def _grid_text(summary: dict[str, Any]) -> str:
@@ -180,7 +186,7 @@ def summarize(result: RunResult) -> dict[str, Any]:
                        **_d_terms_keys(result.table_meta)},
         **result.outcome,
         "outcome_kind": result.outcome_kind,
-        "paths": _paths(sc, result.truth_path),
+        "paths": _paths(sc, result.truth_path, result.tick_path),
         **_fault_keys(result.faults, result.fault_events),
         "log": result.log,
         "config": sc.values,
@@ -273,7 +279,8 @@ def summarize_consensus(result: "ConsensusResult") -> dict[str, Any]:
         "cost_terms": result.cost_terms,
         "cost_docking": result.cost_docking,
         "outcome_kind": "docking",
-        "paths": _paths(sc, result.extra.get("truth_path", "numpy")),
+        "paths": _paths(sc, result.extra.get("truth_path", "numpy"),
+                        result.extra.get("tick_path", "numpy")),
         "docking": {"position_error": pos_err, "velocity_error": vel_err,
                     "position_error_km": [e * result.length_km for e in pos_err]},
         "final_state": {name: dict(zip(plant.state_names, x_f[i + 1].tolist()))

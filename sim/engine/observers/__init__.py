@@ -51,6 +51,9 @@ class RunContext:
     outputs: Mapping[str, Mapping[str, Any]]
     #: Which path integrates the truth ("numba" or "numpy"; the log's run metadata says it).
     truth_path: str = "numpy"
+    #: Which tick the flight software runs ("numba": the executive's compiled tick, "numpy";
+    #: "" where it runs in another process); the log's run metadata says it.
+    tick_path: str = ""
 
     @property
     def multi_vehicle(self) -> bool:
@@ -58,13 +61,14 @@ class RunContext:
 
     @classmethod
     def of(cls, scenario: Scenario, table: GainTable, gains_path, vehicles: list[VehicleModels],
-           budget_ns: int, outputs: Mapping[str, Mapping[str, Any]]) -> "RunContext":
+           budget_ns: int, outputs: Mapping[str, Mapping[str, Any]],
+           tick_path: str = "") -> "RunContext":
         info = tuple(VehicleInfo(v.name, v.actuator is not None, tuple(v.truth.state_names),
                                  getattr(v.truth, "frame", "plant"),
                                  tuple(getattr(v.truth, "state_units", ())),
                                  getattr(v.truth, "goal_limits", None)) for v in vehicles)
         return cls(scenario, table, Path(gains_path), info, budget_ns, outputs,
-                   getattr(vehicles[0].truth, "path", "numpy"))
+                   getattr(vehicles[0].truth, "path", "numpy"), tick_path)
 
 
 #: Observer keys -> class ("module:Class", imported on first use), in the order observers are

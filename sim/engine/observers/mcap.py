@@ -71,6 +71,8 @@ class McapObserver:
         metadata = run_metadata(ctx.scenario, ctx.table)
         plant = ctx.scenario.plant
         metadata["run"]["truth_path"] = ctx.truth_path
+        if ctx.tick_path:
+            metadata["run"]["tick_path"] = ctx.tick_path
         metadata["run"]["units"] = json.dumps({                # for plots and readers
             "truth_state": dict(zip(ctx.vehicles[0].truth_names, ctx.vehicles[0].truth_units)),
             "control": dict(zip(plant.control_names, plant.control_units)),

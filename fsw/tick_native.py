@@ -1,0 +1,146 @@
+"""The flight executive's tick in one compiled call (the twin of :meth:`FlightExecutive.tick
+<fsw.executive.FlightExecutive.tick>`'s readable path, up to the command being ready).
+
+For a θ-D flight software whose law steps in one compiled call with the frame's own grid
+position (:meth:`fsw.laws.thetad.ThetaDLaw.grid_step`), one call here does what the executive's
+tick does before the command is ready: the frame's classification (:func:`frame_event`, the
+twin of :meth:`fsw.flight_software.FlightSoftware.frame_event`), the count of consecutive
+unusable frames, the mode logic when the mode group is due (:func:`mode_transition`, the twin of
+:meth:`fsw.modes.ModeManager.update`'s rules), the frame's gain row
+(:func:`fsw.laws.thetad_kernel.grid_position`) and, in ``active`` mode on a usable frame, the
+law's compiled step and the check that its command is finite. Nothing here keeps state: the
+executive hands in the modes' and the flight software's state and writes back what it gets,
+then records the cycle with the same Python code as its readable path (the budget, the
+certificate, the command limit, the records, the telemetry group).
+
+Codes: frame events are indices into :data:`FRAME_EVENTS`; modes into
+:data:`fsw.modes.MODES`; mode-change reasons into :data:`fsw.modes.REASONS` (0: no change).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from fsw import modes
+from fsw.flight_software import EVENT_INVALID_INPUT, EVENT_NONE, EVENT_STALE_INPUT
+from fsw.laws.thetad_kernel import GRID_OK, GUARD_CODE_NONE, grid_position, thetad_step_native
+
+#: the frame events by code (what :func:`frame_event` returns)
+FRAME_EVENTS = (EVENT_NONE, EVENT_INVALID_INPUT, EVENT_STALE_INPUT)
+_NONE, _INVALID, _STALE = 0, 1, 2
+_BOOT, _ACTIVE, _SAFE, _COMPLETE = (modes.MODES.index(m) for m in
+                                    (modes.BOOT, modes.ACTIVE, modes.SAFE, modes.COMPLETE))
+
+
+@njit(cache=True, fastmath=False)
+def frame_event(x, t_ns, valid, last_ns, has_last):
+    """What the flight software makes of a frame: 0 usable, 1 invalid (flagged, or a value
+    not finite), 2 stale (not after the last usable frame ``last_ns``, when ``has_last``)."""
+    if not valid:
+        return _INVALID
+    for i in range(x.shape[0]):
+        if not np.isfinite(x[i]):
+            return _INVALID
+    if has_last and t_ns <= last_ns:
+        return _STALE
+    return _NONE
+
+
+@njit(cache=True, fastmath=False)
+def mode_transition(mode, t_ns, tf_ns, frame_valid, invalid_streak, safe_after_invalid):
+    """The mode logic's rules: (new mode, reason code; 0 when the mode stays)."""
+    if t_ns >= tf_ns:
+        new, reason = _COMPLETE, 1
+    elif mode == _BOOT and frame_valid:
+        new, reason = _ACTIVE, 2
+    elif mode == _ACTIVE and invalid_streak >= safe_after_invalid:
+        new, reason = _SAFE, 3
+    elif mode == _SAFE and frame_valid:
+        new, reason = _ACTIVE, 4
+    else:
+        new, reason = mode, 0
+    return (new, reason) if new != mode else (mode, 0)
+
+
+@njit(cache=True, fastmath=False)
+def flight_tick(t_ns, schedule, has_schedule, valid, x, y, last_ns, has_last, invalid_streak,
+                mode, run_modes, modes_tf_ns, safe_after_invalid, last_row, tf_ns, exact_togo,
+                sdc, ctx, t0_rows, dt_ns, h_max, a0, g0w, q, lyap, cyc, mats, theta, theta_pow,
+                n_req, guard_mode, terms, out, work, cwork, a_x, b_x, t0_work):
+    """One tick up to the command (module docstring). ``y``: what the gain multiplies (``x``
+    for a regulator). Returns (status, frame event, invalid streak, mode, reason, gain row,
+    terms used, guard code, command finite); status other than ``GRID_OK``: the frame cannot
+    be placed on the grid, nothing was evaluated and the caller's readable tick takes it."""
+    status, k, s_ns = grid_position(t_ns, schedule, has_schedule, dt_ns, last_row, tf_ns)
+    if status != GRID_OK:
+        return status, _NONE, invalid_streak, mode, 0, 0, 0, GUARD_CODE_NONE, False
+    event = frame_event(x, t_ns, valid, last_ns, has_last)
+    invalid_streak = 0 if event == _NONE else invalid_streak + 1
+    reason = 0
+    if run_modes:
+        mode, reason = mode_transition(mode, t_ns, modes_tf_ns, event == _NONE, invalid_streak,
+                                       safe_after_invalid)
+    used, code, finite = 0, GUARD_CODE_NONE, True
+    if mode == _ACTIVE and event == _NONE:
+        if not exact_togo:
+            s_ns = k * dt_ns
+        used, code = thetad_step_native(sdc, ctx, k, s_ns, x, y, t0_rows, dt_ns, h_max, a0, g0w,
+                                        q, lyap, cyc, mats, theta, theta_pow, n_req, guard_mode,
+                                        terms, out, work, cwork, a_x, b_x, t0_work)
+        last = out.shape[0] - 1
+        for j in range(b_x.shape[1]):
+            finite = finite and np.isfinite(out[last, j])
+    return GRID_OK, event, invalid_streak, mode, reason, k, used, code, finite
+
+
+class CompiledTick:
+    """The executive's compiled tick, bound to one executive's flight software (build it with
+    :meth:`of`, which says whether it serves)."""
+
+    def __init__(self, executive) -> None:
+        fsw = executive.fsw
+        self._fsw, self._modes = fsw, executive.modes
+        head, grid, tail = fsw.law.compiled_step_arguments
+        self._fixed = (executive.modes.tf_ns, executive.modes.safe_after_invalid, fsw._last_row,
+                       fsw._tf_ns, fsw._exact_togo, *head, *grid)
+        self._tail = tail
+        self._mode_divisor = executive.scheduler.group("modes").divisor
+        self._warm_up(np.asarray(fsw.plant.defaults.get("x0", np.ones(fsw.plant.n)), float))
+
+    @classmethod
+    def of(cls, executive) -> "CompiledTick | None":
+        """The compiled tick of ``executive``, or None where it does not serve: a flight
+        software whose law does not step with the frame's grid position in one compiled call
+        (``FlightSoftware`` says, :meth:`fsw.laws.thetad.ThetaDLaw.grid_step`)."""
+        return cls(executive) if executive.fsw._grid_step is not None else None
+
+    def _warm_up(self, x: np.ndarray) -> None:
+        """One call at boot on a frame the modes ignore (the first call of a compiled function
+        loads it from numba's cache, milliseconds): nothing is written back, and the law's
+        buffers are overwritten by the first step."""
+        x = x if x.shape == (self._fsw.plant.n,) else np.ones(self._fsw.plant.n)
+        self._call(0, None, False, x, x, 0, False, 0, modes.MODES.index(modes.BOOT), False,
+                   self._fsw.law.n_terms)
+
+    def _call(self, t_ns, schedule, valid, x, y, last_ns, has_last, streak, mode, run_modes,
+              n_req):
+        return flight_tick(t_ns, 0.0 if schedule is None else schedule, schedule is not None,
+                           valid, x, y, last_ns, has_last, streak, mode, run_modes,
+                           *self._fixed, n_req, *self._tail)
+
+    def __call__(self, frame, feedback: np.ndarray | None, tick: int, planned: int):
+        """The compiled part of tick ``tick`` on ``frame`` (``planned``: the terms the budget
+        allows): (frame event, invalid streak, mode, reason code, gain row, terms used, guard
+        code, command finite), or None when the frame cannot be placed on the grid."""
+        fsw, mode_logic = self._fsw, self._modes
+        x = np.ascontiguousarray(frame.x, dtype=float)
+        y = x if feedback is None else np.ascontiguousarray(feedback, dtype=float)
+        last = fsw._last_frame_ns
+        status, event, streak, mode, reason, k, used, code, finite = self._call(
+            frame.t_ns, frame.schedule, bool(frame.valid), x, y, 0 if last is None else last,
+            last is not None, mode_logic.invalid_streak, modes.MODES.index(mode_logic.mode),
+            tick % self._mode_divisor == 0, planned)
+        if status != GRID_OK:
+            return None
+        return FRAME_EVENTS[event], streak, modes.MODES[mode], reason, k, used, code, finite

@@ -1,0 +1,189 @@
+"""The executive's compiled tick (fsw/tick_native.py): the twin of its groups' tasks up to the
+command, the same bits, events and mode changes as the readable tick, and out of the way when
+the scheduler's tasks are no longer the executive's own."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from config.assembly import build_executive
+from config.scenario import load_scenario
+from fsw import modes, tick_native
+from fsw.budget import CycleBudget
+from fsw.interfaces import SensorFrame
+from sim.engine.run import design_for
+
+
+@pytest.fixture(scope="module")
+def designed():
+    return {name: (load_scenario(name, {}), design_for(load_scenario(name, {})))
+            for name in ("benchmark2d", "rlv", "consensus")}
+
+
+def _executive(designed, name, compiled, **sets):
+    sc, table = designed[name]
+    ex = build_executive(load_scenario(name, sets) if sets else sc, table)
+    assert ex.tick_path == "numba"
+    if not compiled:
+        ex._compiled = None
+        assert ex.tick_path == "numpy"
+    return ex
+
+
+def test_the_frame_check_and_the_mode_rules_are_their_readable_twins(designed):
+    rng = np.random.default_rng(2)
+    fsw = _executive(designed, "benchmark2d", True).fsw
+    for _ in range(500):
+        x = rng.standard_normal(2)
+        if rng.random() < 0.2:
+            x[rng.integers(2)] = rng.choice([np.nan, np.inf, -np.inf])
+        last = None if rng.random() < 0.3 else int(rng.integers(0, 100))
+        frame = SensorFrame(int(rng.integers(0, 100)), x, bool(rng.random() < 0.8))
+        fsw._last_frame_ns = last
+        code = tick_native.frame_event(x, frame.t_ns, frame.valid, last or 0, last is not None)
+        assert tick_native.FRAME_EVENTS[code] == fsw.frame_event(frame)
+    for _ in range(2000):
+        mode = modes.MODES[int(rng.integers(4))]
+        logic = modes.ModeManager(int(rng.integers(50, 150)), int(rng.integers(1, 4)))
+        logic.mode, logic.invalid_streak = mode, int(rng.integers(0, 5))
+        t_ns, valid = int(rng.integers(0, 200)), bool(rng.random() < 0.5)
+        new, reason = tick_native.mode_transition(modes.MODES.index(mode), t_ns, logic.tf_ns,
+                                                  valid, logic.invalid_streak,
+                                                  logic.safe_after_invalid)
+        logic.update(0, t_ns, valid)
+        assert modes.MODES[new] == logic.mode
+        assert (reason == 0) == (not logic.changes)
+        if reason:
+            assert logic.changes[0].reason == modes.REASONS[reason].format(
+                streak=logic.invalid_streak)
+
+
+def _fly(ex, name, x0, rng):
+    """A hard sequence of frames: noise, NaN states, invalid flags in streaks (to SAFE and
+    back), stale and repeated times, an anytime budget that plans 1, 2 or all terms by its
+    prediction (never measured over: no slip, no timing-dependent inflation), and frames past
+    the horizon (COMPLETE)."""
+    period = ex.scheduler.base_tick_ns
+    ex.fsw.budget = CycleBudget(10**9, "anytime", base_ns=10**8, per_term_ns=10**8)
+    tf_ns = ex.modes.tf_ns
+    cycles = 420
+    for i in range(cycles):
+        x = x0 * (1.0 + 0.05 * rng.standard_normal(x0.shape[0]))
+        if i % 41 == 9:
+            x[-1] = np.nan
+        valid = not (100 <= i < 114 or i % 31 == 4)            # a streak of 14: SAFE
+        t = i * period
+        if name != "rlv" and i > cycles - 24:
+            t = tf_ns + (i - cycles + 18) * period              # up to and past the horizon
+        if i % 47 == 7:
+            t -= period                                          # stale
+        schedule = None if name != "rlv" else float(i * 5.3 + rng.uniform(0, 1))
+        ex.fsw.budget.budget_ns = (15, 25, 100)[i % 3] * 10**7    # plans 1, 2, all terms
+        ex.tick(SensorFrame(t, x, valid, schedule))
+    return ex
+
+
+@pytest.mark.parametrize("name, sets", [("benchmark2d", {}), ("rlv", {}),
+                                        ("benchmark2d", {"mode_rate": 100.0,
+                                                         "telemetry_rate": 50.0})])
+def test_the_compiled_tick_is_the_readable_tick_to_the_bit(designed, name, sets):
+    sc = designed[name][0]
+    x0 = np.asarray(sc.plant.defaults["x0"], float)
+    runs = [_fly(_executive(designed, name, compiled, **sets), name, x0,
+                 np.random.default_rng(9)) for compiled in (True, False)]
+    fast, slow = runs
+    for column in ("u", "contributions", "term_norms", "gain_cycle", "terms_used",
+                   "terms_planned", "cycle"):
+        assert np.asarray(fast.records.column(column)).tobytes() == \
+            np.asarray(slow.records.column(column)).tobytes(), column
+    for column in ("event", "guard"):
+        assert list(fast.records.column(column)) == list(slow.records.column(column)), column
+    assert fast.modes.changes == slow.modes.changes
+    assert [(c.old, c.new) for c in fast.modes.changes][:3] == [
+        ("boot", "active"), ("active", "safe"), ("safe", "active")]
+    assert [(e.cycle, e.kind, e.detail) for e in fast.fsw.budget.events] == \
+        [(e.cycle, e.kind, e.detail) for e in slow.fsw.budget.events]
+    def counters(ex):                         # the telemetry group's samples, timings left out
+        return [(s.cycle, s.t_ns, s.mode, s.cycles, s.slips, s.degraded_cycles)
+                for s in ex.telemetry]
+
+    assert counters(fast) == counters(slow) and len(counters(fast)) > 5
+    assert (fast.scheduler.tick, fast.fsw._last_frame_ns) == (slow.scheduler.tick,
+                                                             slow.fsw._last_frame_ns)
+    events = set(fast.records.column("event"))
+    assert {"none", "invalid_input", "stale_input", "mode_command"} <= events
+    if name != "rlv":
+        assert fast.modes.mode == "complete"
+
+
+def test_a_consensus_follower_takes_the_compiled_tick_with_the_same_bits(tmp_path):
+    from fsw.gains import table as gain_table
+    from sim.engine.formation_run import run_consensus
+
+    sc = load_scenario("consensus", {"tf": 2.0})
+    gain_table.save(design_for(sc), tmp_path / "g.npz")
+    runs = []
+    for compiled in (True, False):
+        import fsw.tick_native as tn
+        original = tn.CompiledTick.of
+        if not compiled:
+            tn.CompiledTick.of = classmethod(lambda cls, ex: None)
+        try:
+            runs.append(run_consensus(load_scenario("consensus", {"tf": 2.0}), tmp_path / "g.npz",
+                                      design=False, outputs={}))
+        finally:
+            tn.CompiledTick.of = original
+    fast, slow = runs
+    for a, b in zip(fast.records, slow.records):
+        assert np.asarray(a.column("u")).tobytes() == np.asarray(b.column("u")).tobytes()
+
+
+def test_a_task_added_to_a_group_sends_the_ticks_to_the_readable_path(designed):
+    ex = _executive(designed, "benchmark2d", True)
+    seen = []
+    ex.scheduler.group("telemetry").add("extra", lambda tick, t_ns: seen.append(tick))
+    assert ex.tick_path == "numpy"
+    for k in range(3):
+        ex.tick(SensorFrame(k * ex.scheduler.base_tick_ns, np.array([0.3, -0.2])))
+    assert seen == [0, 1, 2] and len(ex.records) == 3
+
+
+def test_a_frame_the_grid_cannot_place_changes_nothing_and_is_reported(designed):
+    ex = _executive(designed, "rlv", True)
+    x = np.asarray(designed["rlv"][0].plant.defaults["x0"], float)
+    ex.tick(SensorFrame(0, x, True, 1.0))
+    before = (ex.modes.mode, ex.modes.invalid_streak, ex.scheduler.tick, len(ex.records))
+    with pytest.raises(ValueError, match="NaN"):
+        ex.tick(SensorFrame(20_000_000, x, True, float("nan")))
+    assert ex._compiled(SensorFrame(20_000_000, x, True, float("nan")), None, 1, 3) is None
+    assert before[0] == "active" and before[2:] == (1, 1)
+
+
+def test_a_command_that_overflows_is_held_by_the_compiled_tick(designed):
+    """x = 1e308 on the 2-D benchmark (T0 x is inf): the compiled tick reports the command not
+    finite and the last one is held, as the readable tick does."""
+    for compiled in (True, False):
+        ex = _executive(designed, "benchmark2d", compiled)
+        dt = ex.scheduler.base_tick_ns
+        ex.tick(SensorFrame(0, np.array([0.3, -0.2])))
+        first = ex.last_record.step.u.copy()
+        ex.tick(SensorFrame(dt, np.array([1e308, 1e308])))
+        assert ex.last_record.event == "nonfinite_command"
+        assert ex.last_record.step.u.tobytes() == first.tobytes()
+
+
+def test_the_summary_and_the_log_say_which_tick_ran(capsys, tmp_path):
+    import json
+
+    from replay.log_reader import read_log
+    from sim.app.main import main
+
+    ticks = {}
+    for sets in ([], ["--set", 'sdc_kernel="numpy"']):
+        assert main(["run", "benchmark2d", "--set", "tf=0.05", "--out-dir", str(tmp_path),
+                     "--json", *sets]) == 0
+        summary = json.loads(capsys.readouterr().out)
+        log = read_log(summary["log"]["path"])
+        ticks[summary["paths"]["tick"]] = log.metadata["run"]["tick_path"]
+    assert ticks == {"numba": "numba", "numpy": "numpy"}
