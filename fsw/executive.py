@@ -131,12 +131,10 @@ class FlightExecutive:
         None when the frame cannot be placed on the grid (nothing was changed: the readable
         tick takes it and says why)."""
         tick, fsw, mode_logic = self.scheduler.tick, self.fsw, self.modes
-        n_terms = fsw.law.n_terms
-        planned = n_terms if fsw.budget is None else fsw.budget.plan_terms(n_terms)
-        placed = self._compiled(frame, feedback, tick, planned)
+        placed = self._compiled(frame, feedback, tick)
         if placed is None:
             return None
-        event, streak, mode, reason, k, used, guard_code, finite = placed
+        event, streak, mode, reason, k, planned, used, guard_code, finite = placed
         self._frame, self._feedback, self._frame_event = frame, feedback, event
         mode_logic.invalid_streak = streak
         if reason:

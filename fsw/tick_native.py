@@ -24,7 +24,8 @@ from numba import njit
 
 from fsw import modes
 from fsw.flight_software import EVENT_INVALID_INPUT, EVENT_NONE, EVENT_STALE_INPUT
-from fsw.laws.thetad_kernel import GRID_OK, GUARD_CODE_NONE, grid_position, thetad_step_native
+from fsw.laws.thetad_kernel import (GRID_OK, GUARD_CODE_NONE, block_views, grid_position,
+                                    thetad_step_native)
 
 #: the frame events by code (what :func:`frame_event` returns)
 FRAME_EVENTS = (EVENT_NONE, EVENT_INVALID_INPUT, EVENT_STALE_INPUT)
@@ -64,34 +65,61 @@ def mode_transition(mode, t_ns, tf_ns, frame_valid, invalid_streak, safe_after_i
 
 
 @njit(cache=True, fastmath=False)
+def planned_terms(n_terms, budget_ns, base_ns, per_term_ns, inflation, anytime):
+    """The terms the budget lets this cycle evaluate: the twin of
+    :meth:`fsw.budget.CycleBudget.plan_terms` (``anytime``: its policy is ``anytime``)."""
+    if per_term_ns <= 0 or not anytime:
+        return n_terms
+    room = budget_ns - inflation * base_ns
+    if room <= 0:
+        return 1
+    fit = 1 + int(room // (inflation * per_term_ns))
+    return fit if fit < n_terms else n_terms
+
+
+#: the compiled tick's fixed integers (``fixed``): the law's (n, m, n_terms, the addresses of the
+#: plant's compiled A and B, dt_ns, the guard mode) then the executive's
+FIXED = ("n", "m", "n_terms", "sdc_a", "sdc_b", "dt_ns", "guard_mode", "last_row", "tf_ns",
+         "exact_togo", "modes_tf_ns", "safe_after_invalid")
+
+
+@njit(cache=True, fastmath=False)
 def flight_tick(t_ns, schedule, has_schedule, valid, x, y, last_ns, has_last, invalid_streak,
-                mode, run_modes, modes_tf_ns, safe_after_invalid, last_row, tf_ns, exact_togo,
-                sdc, ctx, t0_rows, dt_ns, h_max, a0, g0w, q, lyap, cyc, mats, theta, theta_pow,
-                n_req, guard_mode, terms, out, work, cwork, a_x, b_x, t0_work):
+                mode, run_modes, budget_ns, base_ns, per_term_ns, inflation, anytime, fixed,
+                block, ctx, t0_rows, lyap, cyc, cwork):
     """One tick up to the command (module docstring). ``y``: what the gain multiplies (``x``
-    for a regulator). Returns (status, frame event, invalid streak, mode, reason, gain row,
+    for a regulator); ``budget_ns`` .. ``anytime``: the budget's plan (:func:`planned_terms`;
+    ``per_term_ns`` 0: every term); ``fixed``: the integers :data:`FIXED`; ``block`` ..
+    ``cwork``: the law's arrays (:attr:`fsw.laws.thetad.ThetaDLaw.compiled_tick_parts`).
+    Returns (status, frame event, invalid streak, mode, reason, gain row, terms planned,
     terms used, guard code, command finite); status other than ``GRID_OK``: the frame cannot
     be placed on the grid, nothing was evaluated and the caller's readable tick takes it."""
+    n, m, n_t, dt_ns, guard_mode = fixed[0], fixed[1], fixed[2], fixed[5], fixed[6]
+    last_row, tf_ns, exact_togo, modes_tf_ns, safe_after = (fixed[7], fixed[8], fixed[9],
+                                                            fixed[10], fixed[11])
     status, k, s_ns = grid_position(t_ns, schedule, has_schedule, dt_ns, last_row, tf_ns)
     if status != GRID_OK:
-        return status, _NONE, invalid_streak, mode, 0, 0, 0, GUARD_CODE_NONE, False
+        return status, _NONE, invalid_streak, mode, 0, 0, 0, 0, GUARD_CODE_NONE, False
     event = frame_event(x, t_ns, valid, last_ns, has_last)
     invalid_streak = 0 if event == _NONE else invalid_streak + 1
     reason = 0
     if run_modes:
         mode, reason = mode_transition(mode, t_ns, modes_tf_ns, event == _NONE, invalid_streak,
-                                       safe_after_invalid)
-    used, code, finite = 0, GUARD_CODE_NONE, True
+                                       safe_after)
+    planned, used, code, finite = 0, 0, GUARD_CODE_NONE, True
     if mode == _ACTIVE and event == _NONE:
-        if not exact_togo:
+        planned = planned_terms(n_t, budget_ns, base_ns, per_term_ns, inflation, anytime)
+        n_req = planned if planned > 1 else 1
+        if exact_togo == 0:
             s_ns = k * dt_ns
-        used, code = thetad_step_native(sdc, ctx, k, s_ns, x, y, t0_rows, dt_ns, h_max, a0, g0w,
-                                        q, lyap, cyc, mats, theta, theta_pow, n_req, guard_mode,
-                                        terms, out, work, cwork, a_x, b_x, t0_work)
-        last = out.shape[0] - 1
-        for j in range(b_x.shape[1]):
-            finite = finite and np.isfinite(out[last, j])
-    return GRID_OK, event, invalid_streak, mode, reason, k, used, code, finite
+        head, theta_pow, a0, g0w, q, mats, terms, out, work, a_x, b_x, t0_work = block_views(
+            block, n, m, n_t)
+        used, code = thetad_step_native(fixed[3:5], ctx, k, s_ns, x, y, t0_rows, dt_ns, head[0],
+                                        a0, g0w, q, lyap, cyc, mats, head[1], theta_pow, n_req,
+                                        guard_mode, terms, out, work, cwork, a_x, b_x, t0_work)
+        for j in range(m):
+            finite = finite and np.isfinite(out[n_t, j])
+    return GRID_OK, event, invalid_streak, mode, reason, k, planned, used, code, finite
 
 
 class CompiledTick:
@@ -101,10 +129,10 @@ class CompiledTick:
     def __init__(self, executive) -> None:
         fsw = executive.fsw
         self._fsw, self._modes = fsw, executive.modes
-        head, grid, tail = fsw.law.compiled_step_arguments
-        self._fixed = (executive.modes.tf_ns, executive.modes.safe_after_invalid, fsw._last_row,
-                       fsw._tf_ns, fsw._exact_togo, *head, *grid)
-        self._tail = tail
+        law_fixed, self._arrays = fsw.law.compiled_tick_parts
+        self._fixed = np.array((*law_fixed, fsw._last_row, fsw._tf_ns, int(fsw._exact_togo),
+                                executive.modes.tf_ns, executive.modes.safe_after_invalid),
+                               dtype=np.int64)
         self._mode_divisor = executive.scheduler.group("modes").divisor
         self._warm_up(np.asarray(fsw.plant.defaults.get("x0", np.ones(fsw.plant.n)), float))
 
@@ -117,30 +145,34 @@ class CompiledTick:
 
     def _warm_up(self, x: np.ndarray) -> None:
         """One call at boot on a frame the modes ignore (the first call of a compiled function
-        loads it from numba's cache, milliseconds): nothing is written back, and the law's
-        buffers are overwritten by the first step."""
+        loads it from numba's cache, milliseconds): nothing is written back."""
         x = x if x.shape == (self._fsw.plant.n,) else np.ones(self._fsw.plant.n)
         self._call(0, None, False, x, x, 0, False, 0, modes.MODES.index(modes.BOOT), False,
-                   self._fsw.law.n_terms)
+                   None)
 
     def _call(self, t_ns, schedule, valid, x, y, last_ns, has_last, streak, mode, run_modes,
-              n_req):
+              budget):
+        if budget is None:
+            plan = (0, 0, 0, 1.0, False)
+        else:
+            plan = (budget.budget_ns, budget.base_ns, budget.per_term_ns, budget.inflation,
+                    budget.overrun == "anytime")
         return flight_tick(t_ns, 0.0 if schedule is None else schedule, schedule is not None,
-                           valid, x, y, last_ns, has_last, streak, mode, run_modes,
-                           *self._fixed, n_req, *self._tail)
-
-    def __call__(self, frame, feedback: np.ndarray | None, tick: int, planned: int):
-        """The compiled part of tick ``tick`` on ``frame`` (``planned``: the terms the budget
-        allows): (frame event, invalid streak, mode, reason code, gain row, terms used, guard
-        code, command finite), or None when the frame cannot be placed on the grid."""
+                           valid, x, y, last_ns, has_last, streak, mode, run_modes, *plan,
+                           self._fixed, *self._arrays)
+    def __call__(self, frame, feedback: np.ndarray | None, tick: int):
+        """The compiled part of tick ``tick`` on ``frame``: (frame event, invalid streak, mode,
+        reason code, gain row, terms planned, terms used, guard code, command finite), or None
+        when the frame cannot be placed on the grid."""
         fsw, mode_logic = self._fsw, self._modes
         x = np.ascontiguousarray(frame.x, dtype=float)
         y = x if feedback is None else np.ascontiguousarray(feedback, dtype=float)
         last = fsw._last_frame_ns
-        status, event, streak, mode, reason, k, used, code, finite = self._call(
+        status, event, streak, mode, reason, k, planned, used, code, finite = self._call(
             frame.t_ns, frame.schedule, bool(frame.valid), x, y, 0 if last is None else last,
             last is not None, mode_logic.invalid_streak, modes.MODES.index(mode_logic.mode),
-            tick % self._mode_divisor == 0, planned)
+            tick % self._mode_divisor == 0, fsw.budget)
         if status != GRID_OK:
             return None
-        return FRAME_EVENTS[event], streak, modes.MODES[mode], reason, k, used, code, finite
+        return (FRAME_EVENTS[event], streak, modes.MODES[mode], reason, k, planned, used, code,
+                finite)

@@ -59,6 +59,21 @@ def test_the_frame_check_and_the_mode_rules_are_their_readable_twins(designed):
                 streak=logic.invalid_streak)
 
 
+def test_the_compiled_plan_is_the_budgets_to_the_term():
+    rng = np.random.default_rng(4)
+    for _ in range(20000):
+        b = CycleBudget(int(rng.integers(1, 10**6)), str(rng.choice(["anytime", "hold", "none"])),
+                        base_ns=int(rng.integers(0, 10**5)),
+                        per_term_ns=int(rng.choice([0, rng.integers(1, 10**5)])))
+        b.inflation = float(rng.choice([1.0, rng.uniform(1.0, 4.0)]))
+        n_terms = int(rng.integers(1, 8))
+        if rng.random() < 0.2:                     # on an exact multiple of a term's cost
+            b.budget_ns = int(b.inflation * b.base_ns + b.inflation * b.per_term_ns * 3) + 1
+        assert tick_native.planned_terms(n_terms, b.budget_ns, b.base_ns, b.per_term_ns,
+                                         b.inflation, b.overrun == "anytime") == \
+            b.plan_terms(n_terms)
+
+
 def _fly(ex, name, x0, rng):
     """A hard sequence of frames: noise, NaN states, invalid flags in streaks (to SAFE and
     back), stale and repeated times, an anytime budget that plans 1, 2 or all terms by its
@@ -156,7 +171,7 @@ def test_a_frame_the_grid_cannot_place_changes_nothing_and_is_reported(designed)
     before = (ex.modes.mode, ex.modes.invalid_streak, ex.scheduler.tick, len(ex.records))
     with pytest.raises(ValueError, match="NaN"):
         ex.tick(SensorFrame(20_000_000, x, True, float("nan")))
-    assert ex._compiled(SensorFrame(20_000_000, x, True, float("nan")), None, 1, 3) is None
+    assert ex._compiled(SensorFrame(20_000_000, x, True, float("nan")), None, 1) is None
     assert before[0] == "active" and before[2:] == (1, 1)
 
 

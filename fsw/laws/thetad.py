@@ -191,7 +191,8 @@ class ThetaDLaw:
         n_t = self.n_terms
         self._block_index = ((n_t, slice(None, m)), (slice(None, n_t), slice(None, m)),
                              (slice(None, n_t), m))
-        if self._native is not None:        # the compiled step's fixed arguments, bound once
+        if self._native is not None:        # the small arrays in one block, the compiled
+            self._pack_block()              # step's fixed arguments bound once
             lyap, cyc, mats = self._packed
             self._native_head = (self._sdc, self._native.ctx)
             self._native_grid = (self._t0_rows, self._dt_ns, self._row_substep, self._a0,
@@ -205,6 +206,42 @@ class ThetaDLaw:
         #: under a guard and an unusable-row policy that keep no gain across cycles)
         self.grid_step_ready = (self._native is not None and settings.guard != "hold"
                                 and not self._hold_gain)
+
+    def _pack_block(self) -> None:
+        """Move the small fixed arrays and the buffers into one block
+        (:func:`fsw.laws.thetad_kernel.pack_block`; the same values) and keep its views as
+        this law's arrays: a compiled caller takes them as one argument
+        (:attr:`compiled_tick_parts`)."""
+        from fsw.laws import thetad_kernel
+
+        lyap, cyc, mats = self._packed
+        n, m = self._a0.shape[0], self._m
+        self._block, v = thetad_kernel.pack_block(n, m, self.n_terms, {
+            "head": (self._row_substep, self.settings.theta), "theta_pow": self._theta_pow,
+            "a0": self._a0, "g0w": self._g0_weight, "q": self._q, "mats": mats,
+            "terms": self._terms, "out": self._out, "work": self._work, "a_x": self._a_x,
+            "b_x": self._b_x, "t0_work": self._t0_buf})
+        self._theta_pow, self._a0, self._g0_weight, self._q = (v["theta_pow"], v["a0"], v["g0w"],
+                                                               v["q"])
+        self._packed = (lyap, cyc, v["mats"])
+        self._terms, self._out, self._work = v["terms"], v["out"], v["work"]
+        self._a_x, self._b_x, self._t0_buf = v["a_x"], v["b_x"], v["t0_work"]
+        self._contrib = self._out[:self.n_terms, :m]
+        self._norms = self._out[:self.n_terms, m]
+        self._t0_here, self._t0_work = self._t0_buf[6], self._t0_buf[:6]
+
+    @property
+    def compiled_tick_parts(self) -> tuple[tuple[int, ...], tuple[np.ndarray, ...]]:
+        """What a compiled caller needs to run :func:`fsw.laws.thetad_kernel.thetad_step_native`
+        inside its own call (:mod:`fsw.tick_native`): (the integers n, m, n_terms, the addresses
+        of the plant's compiled A and B, dt_ns, the guard mode; the arrays: the block of
+        :func:`~fsw.laws.thetad_kernel.block_layout`, the plant's context, the T0 rows, the
+        Lyapunov factors, the rows' usability and ε, the complex work buffer). Only when
+        :attr:`grid_step_ready`."""
+        lyap, cyc, _ = self._packed
+        a, b = (int(address) for address in self._sdc)
+        return ((self._a0.shape[0], self._m, self.n_terms, a, b, self._dt_ns, self._guard_mode),
+                (self._block, self._native.ctx, self._t0_rows, lyap, cyc, self._cwork))
 
     def reset(self) -> None:
         self._held = None
@@ -280,14 +317,6 @@ class ThetaDLaw:
         out = self._out.copy()
         i_u, i_shares, i_norms = self._block_index
         return StepResult(out[i_u], out[i_shares], used, out[i_norms], GUARD_OF_CODE[code])
-
-    @property
-    def compiled_step_arguments(self) -> tuple[tuple, tuple, tuple]:
-        """The compiled step's fixed arguments (:func:`fsw.laws.thetad_kernel.thetad_step_native`
-        after k, s_ns, x, y): (those before ``n_req``'s place in two parts: the plant's compiled
-        A, B and the grid's; those after it), for a compiled caller that runs it inside its own
-        call (:mod:`fsw.tick_native`). Only when :attr:`grid_step_ready`."""
-        return self._native_head, self._native_grid, self._native_tail
 
     def t0_at(self, k: int, s_ns: int | None) -> np.ndarray:
         """T0 at grid position ``s_ns``: row k's when None or on a grid point; between rows, the

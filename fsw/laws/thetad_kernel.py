@@ -392,3 +392,62 @@ def thetad_cycle_native(sdc, ctx, t_ns, schedule, has_schedule, exact_togo, last
     for j in range(b_x.shape[1]):
         finite = finite and np.isfinite(out[last, j])
     return GRID_OK, k, used, code, finite
+
+
+def block_layout(n: int, m: int, n_terms: int) -> tuple[tuple[str, tuple[int, ...]], ...]:
+    """The order and shapes of the law's small arrays in one float64 block (:func:`pack_block`),
+    for ``n`` states, ``m`` controls and ``n_terms`` terms: ``head`` = [h_max, θ], then the
+    fixed matrices and the step's buffers. A compiled caller takes the block as one argument
+    and views its parts (:func:`block_views`): numba pays ~100 ns a call for each array
+    argument, and these are a dozen."""
+    return (("head", (2,)), ("theta_pow", (n_terms,)), ("a0", (n, n)), ("g0w", (n, n)),
+            ("q", (n, n)), ("mats", (5, n, n)), ("terms", (n_terms, n, n)),
+            ("out", (n_terms + 1, m + 1)), ("work", (8, n, n)), ("a_x", (n, n)),
+            ("b_x", (n, m)), ("t0_work", (7, n, n)))
+
+
+def pack_block(n: int, m: int, n_terms: int, arrays: dict[str, np.ndarray]
+               ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The block of :func:`block_layout` holding ``arrays`` (by name, copied in), and its
+    parts as views: the caller keeps the views as its arrays, so that what a compiled call
+    writes into the block is what the caller reads."""
+    layout = block_layout(n, m, n_terms)
+    block = np.zeros(sum(int(np.prod(shape)) for _, shape in layout))
+    views, at = {}, 0
+    for name, shape in layout:
+        size = int(np.prod(shape))
+        views[name] = block[at:at + size].reshape(shape)
+        views[name][...] = arrays[name]
+        at += size
+    return block, views
+
+
+@njit(cache=True, fastmath=False)
+def block_views(block, n, m, n_t):
+    """The parts of a :func:`pack_block` block, in :func:`block_layout`'s order (the same
+    offsets: tests/test_compiled_tick.py)."""
+    at = 0
+    head = block[at:at + 2]
+    at += 2
+    theta_pow = block[at:at + n_t]
+    at += n_t
+    a0 = block[at:at + n * n].reshape((n, n))
+    at += n * n
+    g0w = block[at:at + n * n].reshape((n, n))
+    at += n * n
+    q = block[at:at + n * n].reshape((n, n))
+    at += n * n
+    mats = block[at:at + 5 * n * n].reshape((5, n, n))
+    at += 5 * n * n
+    terms = block[at:at + n_t * n * n].reshape((n_t, n, n))
+    at += n_t * n * n
+    out = block[at:at + (n_t + 1) * (m + 1)].reshape((n_t + 1, m + 1))
+    at += (n_t + 1) * (m + 1)
+    work = block[at:at + 8 * n * n].reshape((8, n, n))
+    at += 8 * n * n
+    a_x = block[at:at + n * n].reshape((n, n))
+    at += n * n
+    b_x = block[at:at + n * m].reshape((n, m))
+    at += n * m
+    t0_work = block[at:at + 7 * n * n].reshape((7, n, n))
+    return head, theta_pow, a0, g0w, q, mats, terms, out, work, a_x, b_x, t0_work
