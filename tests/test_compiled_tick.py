@@ -202,3 +202,28 @@ def test_the_summary_and_the_log_say_which_tick_ran(capsys, tmp_path):
         log = read_log(summary["log"]["path"])
         ticks[summary["paths"]["tick"]] = log.metadata["run"]["tick_path"]
     assert ticks == {"numba": "numba", "numpy": "numpy"}
+
+
+@pytest.mark.parametrize("n, m, n_terms", [(2, 1, 3), (5, 1, 4), (6, 3, 6)])
+def test_the_compiled_views_of_the_block_are_the_packed_parts(n, m, n_terms):
+    """block_views (compiled) cuts the block where pack_block put each part: the same
+    addresses, shapes and values."""
+    from fsw.laws import thetad_kernel
+
+    rng = np.random.default_rng(n)
+    layout = thetad_kernel.block_layout(n, m, n_terms)
+    parts = {name: rng.standard_normal(shape) for name, shape in layout}
+    block, views = thetad_kernel.pack_block(n, m, n_terms, parts)
+    compiled = thetad_kernel.block_views(block, n, m, n_terms)
+    assert len(compiled) == len(layout)
+    for (name, shape), view in zip(layout, compiled):
+        assert view.shape == shape and view.ctypes.data == views[name].ctypes.data, name
+        assert view.tobytes() == parts[name].tobytes(), name
+
+
+def test_the_law_reads_and_writes_its_block(designed):
+    """The law's arrays are views of its block: what the compiled tick writes there is what
+    the law's result reads."""
+    law = _executive(designed, "benchmark2d", True).fsw.law
+    for name in ("_out", "_terms", "_work", "_a_x", "_b_x", "_t0_buf", "_q", "_a0"):
+        assert np.shares_memory(getattr(law, name), law._block), name
