@@ -4,16 +4,16 @@ Serializing a cycle's messages (JSON, Foxglove protobuf, zstd) costs 10–60 µs
 work a cycle, as much as the truth and the flight software together on the larger scenarios. On
 a machine with a second core that work need not be on the flight loop's: :class:`ProcessLog`
 hands the loop's rows (:class:`~telemetry.cycle_rows.CycleRow`) to a child Python process that
-owns the file, once per flush window, pickled through a pipe; the loop's own cost is building the
-rows. :class:`InlineLog` writes in the caller's thread (the reference path, and the HIL flight
+owns the file, every :data:`HAND_OVER_CYCLES` cycles (or every flush window, when shorter),
+pickled through a pipe; the loop's own cost is building the rows. :class:`InlineLog` writes in the caller's thread (the reference path, and the HIL flight
 process's). Both run the same :class:`~telemetry.cycle_rows.CycleMessages` over the same
 :class:`~telemetry.mcap_sink.McapSink` with the same flush cadence, so both write the same bytes.
 
 The child's contract:
 
 - It flushes a chunk every ``flush_every`` cycles, like the in-process log, and it is handed the
-  rows of a window when the window ends: a run killed hard (SIGKILL) loses at most one flush
-  window, as before. When the loop's process dies, the child writes what it was handed, flushes,
+  rows at least once a window: a run killed hard (SIGKILL) loses at most one flush window, as
+  before. When the loop's process dies, the child writes what it was handed, flushes,
   and exits without the summary section (the log reads back as incomplete, as an in-process log
   killed after a flush).
 - A write that fails (disk full, file-size limit) is reported on the child's status pipe; the
@@ -48,6 +48,12 @@ _EVENT, _OUTCOME, _SETTLE, _CLOSE = 1, 2, 3, 4
 #: ``opened`` once it has opened a log
 _READY = "ready"
 _UNASKED = (_READY, "opened")
+#: the loop hands its rows to the child every this many cycles (or every flush window, when
+#: shorter): the child writes while the loop runs, and what it still has to write after the last
+#: cycle, which the loop waits for (``settle``), is at most this many cycles' rows. Measured
+#: (settle, medians of 5): J2 default run 7.2 ms at 100 cycles, 2.8 at 25, 1.3 at 10; the 2-D
+#: benchmark 4.3, 1.1, 0.4 ms. The file's chunks are still closed every flush window.
+HAND_OVER_CYCLES = 25
 
 
 class LogSpec(NamedTuple):
@@ -214,7 +220,8 @@ class ProcessLog:
 
     def __init__(self, spec: LogSpec) -> None:
         self.path = Path(spec.path)
-        self._flush_every = spec.flush_every
+        # rows go over every HAND_OVER_CYCLES cycles, or every flush window when shorter
+        self._hand_over_every = min(spec.flush_every, HAND_OVER_CYCLES)
         self._pending: list[Any] = []
         self._sent_cycle = 0
         self._closed = False
@@ -236,7 +243,7 @@ class ProcessLog:
         if self._closed:
             raise self._after_close()
         self._pending.append(tuple(r))
-        if r.k - self._sent_cycle >= self._flush_every:
+        if r.k - self._sent_cycle >= self._hand_over_every:
             self._sent_cycle = r.k
             self._hand_over()
 
