@@ -24,12 +24,14 @@ from numba import njit
 
 from fsw import modes
 from fsw.flight_software import EVENT_INVALID_INPUT, EVENT_NONE, EVENT_STALE_INPUT
+from fsw.interfaces import SensorFrame
 from fsw.laws.thetad_kernel import (GRID_OK, GUARD_CODE_NONE, block_views, grid_position,
                                     thetad_step_native)
 
 #: the frame events by code (what :func:`frame_event` returns)
 FRAME_EVENTS = (EVENT_NONE, EVENT_INVALID_INPUT, EVENT_STALE_INPUT)
 _NONE, _INVALID, _STALE = 0, 1, 2
+_NO_BUDGET = (0, 0, 0, 1.0, False)   # the plan's arguments without a budget: every term
 _BOOT, _ACTIVE, _SAFE, _COMPLETE = (modes.MODES.index(m) for m in
                                     (modes.BOOT, modes.ACTIVE, modes.SAFE, modes.COMPLETE))
 
@@ -129,10 +131,11 @@ class CompiledTick:
     def __init__(self, executive) -> None:
         fsw = executive.fsw
         self._fsw, self._modes = fsw, executive.modes
-        law_fixed, self._arrays = fsw.law.compiled_tick_parts
-        self._fixed = np.array((*law_fixed, fsw._last_row, fsw._tf_ns, int(fsw._exact_togo),
-                                executive.modes.tf_ns, executive.modes.safe_after_invalid),
-                               dtype=np.int64)
+        law_fixed, arrays = fsw.law.compiled_tick_parts
+        fixed = np.array((*law_fixed, fsw._last_row, fsw._tf_ns, int(fsw._exact_togo),
+                          executive.modes.tf_ns, executive.modes.safe_after_invalid),
+                         dtype=np.int64)
+        self._bound = (fixed, *arrays)       # the call's last arguments, bound once
         self._mode_divisor = executive.scheduler.group("modes").divisor
         self._warm_up(np.asarray(fsw.plant.defaults.get("x0", np.ones(fsw.plant.n)), float))
 
@@ -144,34 +147,27 @@ class CompiledTick:
         return cls(executive) if executive.fsw._grid_step is not None else None
 
     def _warm_up(self, x: np.ndarray) -> None:
-        """One call at boot on a frame the modes ignore (the first call of a compiled function
-        loads it from numba's cache, milliseconds): nothing is written back."""
+        """One call at boot on an invalid frame (the first call of a compiled function loads it
+        from numba's cache, milliseconds): nothing is written back."""
         x = x if x.shape == (self._fsw.plant.n,) else np.ones(self._fsw.plant.n)
-        self._call(0, None, False, x, x, 0, False, 0, modes.MODES.index(modes.BOOT), False,
-                   None)
+        self(SensorFrame(0, x, False), None, 1)
 
-    def _call(self, t_ns, schedule, valid, x, y, last_ns, has_last, streak, mode, run_modes,
-              budget):
-        if budget is None:
-            plan = (0, 0, 0, 1.0, False)
-        else:
-            plan = (budget.budget_ns, budget.base_ns, budget.per_term_ns, budget.inflation,
-                    budget.overrun == "anytime")
-        return flight_tick(t_ns, 0.0 if schedule is None else schedule, schedule is not None,
-                           valid, x, y, last_ns, has_last, streak, mode, run_modes, *plan,
-                           self._fixed, *self._arrays)
-    def __call__(self, frame, feedback: np.ndarray | None, tick: int):
+    def __call__(self, frame: SensorFrame, feedback: np.ndarray | None, tick: int):
         """The compiled part of tick ``tick`` on ``frame``: (frame event, invalid streak, mode,
         reason code, gain row, terms planned, terms used, guard code, command finite), or None
         when the frame cannot be placed on the grid."""
-        fsw, mode_logic = self._fsw, self._modes
+        fsw, mode_logic, budget = self._fsw, self._modes, self._fsw.budget
         x = np.ascontiguousarray(frame.x, dtype=float)
         y = x if feedback is None else np.ascontiguousarray(feedback, dtype=float)
-        last = fsw._last_frame_ns
-        status, event, streak, mode, reason, k, planned, used, code, finite = self._call(
-            frame.t_ns, frame.schedule, bool(frame.valid), x, y, 0 if last is None else last,
-            last is not None, mode_logic.invalid_streak, modes.MODES.index(mode_logic.mode),
-            tick % self._mode_divisor == 0, fsw.budget)
+        last, schedule = fsw._last_frame_ns, frame.schedule
+        plan = (_NO_BUDGET if budget is None else
+                (budget.budget_ns, budget.base_ns, budget.per_term_ns, budget.inflation,
+                 budget.overrun == "anytime"))
+        status, event, streak, mode, reason, k, planned, used, code, finite = flight_tick(
+            frame.t_ns, 0.0 if schedule is None else schedule, schedule is not None,
+            bool(frame.valid), x, y, 0 if last is None else last, last is not None,
+            mode_logic.invalid_streak, modes.MODES.index(mode_logic.mode),
+            tick % self._mode_divisor == 0, *plan, *self._bound)
         if status != GRID_OK:
             return None
         return (FRAME_EVENTS[event], streak, modes.MODES[mode], reason, k, planned, used, code,

@@ -187,10 +187,6 @@ class ThetaDLaw:
         self._t0_rows = np.ascontiguousarray(tab["T0"])
         self._dt_ns, self._cycles = table.dt_ns, table.cycles
         self._row_substep = table.dt_ns * 1e-9 / ROW_SUBSTEPS
-        # the result's parts in the kernel's output block (u, shares, norms), indexed once
-        n_t = self.n_terms
-        self._block_index = ((n_t, slice(None, m)), (slice(None, n_t), slice(None, m)),
-                             (slice(None, n_t), m))
         if self._native is not None:        # the small arrays in one block, the compiled
             self._pack_block()              # step's fixed arguments bound once
             lyap, cyc, mats = self._packed
@@ -202,6 +198,8 @@ class ThetaDLaw:
                                  self._cwork, self._a_x, self._b_x, self._t0_buf)
             self._cycle_kernel = thetad_kernel.thetad_cycle_native
             self._grid_unrepresentable = thetad_kernel.GRID_UNREPRESENTABLE
+        if self._summed:
+            self._view_block()
         #: whether :meth:`grid_step` serves (the compiled step with the plant's compiled A, B,
         #: under a guard and an unusable-row policy that keep no gain across cycles)
         self.grid_step_ready = (self._native is not None and settings.guard != "hold"
@@ -279,10 +277,8 @@ class ThetaDLaw:
             guard = GUARD_HELD
         elif hold_gain and guard == GUARD_NONE and used == self.n_terms:
             self._last_good = self._total_gain(used)
-        if self._summed:                # the kernel's output block, copied once: views of it
-            out = self._out.copy()
-            i_u, i_shares, i_norms = self._block_index
-            return StepResult(out[i_u], out[i_shares], used, out[i_norms], guard)
+        if self._summed:                # the kernel's output block
+            return self._summed_result(used, guard)
         contributions = self._contrib.copy()
         u = contributions[0].copy()
         for i in range(1, used):
@@ -313,10 +309,19 @@ class ThetaDLaw:
 
     def compiled_result(self, used: int, code: int) -> StepResult:
         """The result of the compiled step just taken (``used`` terms, guard ``code``), read
-        from its output block (copied once: the result's arrays are views of the copy)."""
-        out = self._out.copy()
-        i_u, i_shares, i_norms = self._block_index
-        return StepResult(out[i_u], out[i_shares], used, out[i_norms], GUARD_OF_CODE[code])
+        from its output block."""
+        return self._summed_result(used, GUARD_OF_CODE[code])
+
+    def _summed_result(self, used: int, guard: str) -> StepResult:
+        """The kernel's output block as a result: copies of its command, shares and norms
+        (views of the block, made once: :meth:`_view_block`)."""
+        u, shares, norms = self._block_parts
+        return StepResult(u.copy(), shares.copy(), used, norms.copy(), guard)
+
+    def _view_block(self) -> None:
+        """The command, the shares and the norms in the kernel's output block, as views."""
+        n_t, m = self.n_terms, self._m
+        self._block_parts = (self._out[n_t, :m], self._out[:n_t, :m], self._out[:n_t, m])
 
     def t0_at(self, k: int, s_ns: int | None) -> np.ndarray:
         """T0 at grid position ``s_ns``: row k's when None or on a grid point; between rows, the
