@@ -239,12 +239,14 @@ class ProcessLog:
         self._said.register(self._status, select.POLLIN | select.POLLHUP)
         self._send([spec])
 
-    def row(self, r: CycleRow) -> None:
+    def row(self, r: CycleRow | tuple) -> None:
         if self._closed:
             raise self._after_close()
-        self._pending.append(tuple(r))
-        if r.k - self._sent_cycle >= self._hand_over_every:
-            self._sent_cycle = r.k
+        r = tuple(r)                    # (a plain tuple already: the engine's rows)
+        self._pending.append(r)
+        k = r[1]
+        if k - self._sent_cycle >= self._hand_over_every:
+            self._sent_cycle = k
             self._hand_over()
 
     def event(self, vehicle: str | None, k: int, t_ns: int, kind: str, detail: str) -> None:
