@@ -139,6 +139,17 @@ class ColumnLog:
         del floats
         return values
 
+    def window(self, start: int, stop: int) -> dict[str, Any]:
+        """Rows ``start`` … ``stop − 1`` as they are kept (their integers' and floats' bytes)
+        with the layout that reads them (field names, float shapes, string tables): plain
+        values, for a reader without numpy (the log-writer process:
+        ``telemetry.cycle_rows.rows_of_columns``)."""
+        n = len(self._scalars)
+        return {"scalars": tuple(self._scalars), "vectors": tuple(self._vectors),
+                "texts": {name: tuple(texts) for name, texts in self._texts.items()},
+                "ints": self._ints[start * n:stop * n].tobytes(),
+                "floats": self._floats[start * self._width:stop * self._width].tobytes()}
+
     def row(self, i: int) -> dict[str, Any]:
         """Row ``i`` (negative from the end): field name → int, string or float array."""
         if not -self._rows <= i < self._rows:

@@ -121,3 +121,81 @@ class CycleMessages:
     def outcome(self, k: int, t_ns: int, summary: dict) -> None:
         """The run's summary and outcomes for this vehicle (once, at the end)."""
         self.sink.publish(msg.OUTCOME, k, t_ns, {"summary": summary}, self._names.vehicle)
+
+
+def rows_of_columns(window: dict[str, Any]) -> list[tuple]:
+    """The rows (plain tuples in :class:`CycleRow`'s order) of a column window: what the loop
+    hands the log-writer process instead of one row a cycle when it keeps the cycles in columns
+    already (``sim/engine/log_rows.py``, :class:`ColumnWindow`). Cycle by cycle, vehicle by
+    vehicle, as the rows were made: the same values (float64 bytes read back as Python floats,
+    as ``tolist`` gives them), so the same messages.
+
+    ``window``: ``k0`` (the first cycle), ``t_ns`` (one per cycle) and ``vehicles`` (in row
+    order), each with ``name``, ``truth`` and ``x`` ((float64 bytes, values a row) or a list of
+    rows), ``valid``, ``schedule`` and, for a controlled vehicle, ``flight``: its cycle log's
+    window (``ints`` and ``floats`` bytes in the log's layout: ``scalars``, ``vectors``,
+    ``texts``), ``u_applied`` and the running costs."""
+    from array import array
+
+    def rows_of(data, width):
+        if isinstance(data, list):
+            return data
+        flat = array("d", data).tolist()
+        return [flat[i:i + width] for i in range(0, len(flat), width)]
+
+    k0, t_ns = window["k0"], window["t_ns"]
+    n = len(t_ns)
+    per_vehicle = []
+    for v in window["vehicles"]:
+        truth, x = rows_of(*v["truth"]), rows_of(*v["x"])
+        f = v.get("flight")
+        if f is None:
+            per_vehicle.append((v["name"], truth, x, v["valid"], v["schedule"], None))
+            continue
+        names = f["scalars"]
+        ints = array("q", f["ints"]).tolist()
+        floats = array("d", f["floats"]).tolist()
+        width_i = len(names)
+        shapes = [shape for _, shape in f["vectors"]]
+        width_f = sum(_size(shape) for shape in shapes)
+        texts = f["texts"]
+        flight = []
+        for i in range(n):
+            row = dict(zip(names, ints[i * width_i:(i + 1) * width_i]))
+            for name, table in texts.items():
+                row[name] = table[row[name]]
+            at = i * width_f
+            parts = []
+            for shape in shapes:
+                size = _size(shape)
+                part = floats[at:at + size]
+                if len(shape) == 2:
+                    part = [part[j:j + shape[1]] for j in range(0, size, shape[1])]
+                parts.append(part)
+                at += size
+            flight.append((row, parts))
+        per_vehicle.append((v["name"], truth, x, v["valid"], v["schedule"],
+                            (flight, rows_of(*f["u_applied"]), f["state_cost"],
+                             f["control_cost"])))
+    rows = []
+    for i in range(n):
+        k, t = k0 + i, t_ns[i]
+        for name, truth, x, valid, schedule, flight in per_vehicle:
+            if flight is None:
+                rows.append((name, k, t, truth[i], valid[i], x[i], schedule[i], None, None, 0,
+                             0, 0, "", [], [], 0, "", None, None))
+                continue
+            records, u_applied, state_cost, control_cost = flight
+            r, (u, shares, norms) = records[i]
+            rows.append((name, k, t, truth[i], valid[i], x[i], schedule[i], u, u_applied[i],
+                         r["gain_cycle"], r["terms_used"], r["terms_planned"], r["guard"],
+                         shares, norms, r["step_ns"], r["event"], state_cost[i],
+                         control_cost[i]))
+    return rows
+
+
+def _size(shape: tuple[int, ...]) -> int:
+    size = 1
+    for d in shape:
+        size *= d
+    return size

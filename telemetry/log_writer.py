@@ -5,7 +5,11 @@ work a cycle, as much as the truth and the flight software together on the large
 a machine with a second core that work need not be on the flight loop's: :class:`ProcessLog`
 hands the loop's rows (:class:`~telemetry.cycle_rows.CycleRow`) to a child Python process that
 owns the file, every :data:`HAND_OVER_CYCLES` cycles (or every flush window, when shorter),
-pickled through a pipe; the loop's own cost is building the rows. :class:`InlineLog` writes in the caller's thread (the reference path, and the HIL flight
+pickled through a pipe; the loop's own cost is building the rows. Where the run keeps its cycles
+in columns already (the engine's tracks, the executives' cycle logs), the loop hands windows of
+those columns instead (:meth:`ProcessLog.columns`; the child reads them back into the same
+rows, :func:`~telemetry.cycle_rows.rows_of_columns`): ~1 µs a vehicle and cycle in the loop
+instead of ~4 for a row. :class:`InlineLog` writes in the caller's thread (the reference path, and the HIL flight
 process's). Both run the same :class:`~telemetry.cycle_rows.CycleMessages` over the same
 :class:`~telemetry.mcap_sink.McapSink` with the same flush cadence, so both write the same bytes.
 
@@ -36,14 +40,14 @@ import threading
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from telemetry.cycle_rows import CycleMessages, CycleRow, VehicleNames
+from telemetry.cycle_rows import CycleMessages, CycleRow, VehicleNames, rows_of_columns
 from telemetry.log_errors import LogWriteError
 from telemetry.messages import EVENT
 
 _HEADER = struct.Struct("<Q")       # the byte length of the pickled item list that follows
 # on the work pipe, rows are plain tuples in CycleRow's order (pickled 6x cheaper than the named
 # tuple), led by the vehicle (a str or None); every other item is led by an int tag
-_EVENT, _OUTCOME, _SETTLE, _CLOSE = 1, 2, 3, 4
+_EVENT, _OUTCOME, _SETTLE, _CLOSE, _COLUMNS = 1, 2, 3, 4, 5
 #: what the child says unasked: ``ready`` once its imports are done (before its first spec),
 #: ``opened`` once it has opened a log
 _READY = "ready"
@@ -106,6 +110,11 @@ class InlineLog:
     def outcome(self, vehicle: str | None, k: int, t_ns: int, summary: dict) -> None:
         """A vehicle's outcome (once, at the end)."""
         self._vehicles[vehicle].outcome(k, t_ns, summary)
+
+    def columns(self, window: dict) -> None:
+        """The rows of a column window (:func:`~telemetry.cycle_rows.rows_of_columns`)."""
+        for r in rows_of_columns(window):
+            self.row(r)
 
     def settle(self) -> None:
         """Everything handed over is written (nothing to wait for here)."""
@@ -248,6 +257,14 @@ class ProcessLog:
         if k - self._sent_cycle >= self._hand_over_every:
             self._sent_cycle = k
             self._hand_over()
+
+    def columns(self, window: dict) -> None:
+        """A column window (:func:`~telemetry.cycle_rows.rows_of_columns`), handed over now:
+        its caller keeps the cadence (a window at most every flush window)."""
+        if self._closed:
+            raise self._after_close()
+        self._pending.append((_COLUMNS, window))
+        self._hand_over()
 
     def event(self, vehicle: str | None, k: int, t_ns: int, kind: str, detail: str) -> None:
         if self._closed:
@@ -449,6 +466,8 @@ def _write_log(log: InlineLog, inp: int, out) -> int | None:
                 tag = item[0]
                 if type(tag) is not int:
                     log.row(item)
+                elif tag == _COLUMNS:
+                    log.columns(item[1])
                 elif tag == _EVENT:
                     log.event(*item[1:])
                 elif tag == _OUTCOME:

@@ -239,3 +239,43 @@ def test_auto_takes_a_waiting_writer_even_for_a_short_run(tmp_path):
     assert writer_for({"writer": "inline"}, short) == "inline"
     summary = run_scenario(short, tmp_path / "g.npz", log_path=tmp_path / "short.mcap")
     assert summary.log["writer"] == "process" and summary.log["messages"] > 0
+
+
+@pytest.mark.parametrize("name, sets", [
+    ("benchmark2d", {"tf": 0.2, "faults": [{"kind": "sensor_dropout", "start_s": 0.05,
+                                             "end_s": 0.07}]}),
+    ("consensus", {"tf": 0.2}),                                  # a leader the log only sees
+    ("rlv", {"tf": 1000.0}),                                     # schedule values
+])
+def test_the_column_windows_are_the_rows(tmp_path, name, sets, monkeypatch):
+    """What the loop hands the writer process (windows of the run's own columns, read back by
+    rows_of_columns) is the rows cycle_row makes of the same cycles, to the bit (repr tells
+    -0.0 from 0.0)."""
+    import sim.engine.observers.mcap as mcap_observer
+    import telemetry.log_writer as lw
+    from sim.engine.log_rows import cycle_row
+    from telemetry.cycle_rows import rows_of_columns
+
+    made, windows = [], []
+    on_cycle = mcap_observer.McapObserver.on_cycle
+
+    def keep(self, k, t_ns, cycle):
+        made.extend(cycle_row(k, t_ns, c) for c in cycle)
+        assert self._columns is not None and self._columns.ready
+        on_cycle(self, k, t_ns, cycle)
+
+    real_columns = lw.ProcessLog.columns
+
+    def hand(self, window):
+        windows.append(window)
+        real_columns(self, window)
+
+    monkeypatch.setattr(mcap_observer.McapObserver, "on_cycle", keep)
+    monkeypatch.setattr(lw.ProcessLog, "columns", hand)
+    (run_consensus if name == "consensus" else run_scenario)(
+        load_scenario(name, sets), tmp_path / "g.npz",
+        outputs=outputs_of(tmp_path / "p.mcap", flush_every=10, log_writer="process"))
+    assert len(windows) > 2
+    read = [r for w in windows for r in rows_of_columns(w)]
+    assert len(read) == len(made) > 20
+    assert repr(read) == repr(made)

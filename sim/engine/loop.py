@@ -114,6 +114,9 @@ class Observer(Protocol):
                  vehicle: Vehicle = None) -> None:
         ...
 
+    # optional: ``start(self, tracks) -> None``, called before the first cycle with the loop's
+    # tracks (by vehicle), which it may read, never write, up to the cycle it is handed
+
     # optional: ``settle(self) -> None``, called after the last cycle inside the loop's wall
     # time, waits until everything handed over is written (a writer on another core that fell
     # behind is the loop's cost too)
@@ -210,6 +213,10 @@ def _cycles(vehicles: Sequence[VehicleModels], link: Link, period_ns: int, max_c
             faults: FaultPlan, pacer: Pacer | None, observers: Sequence[Observer],
             progress: Callable[[int, int], None] | None) -> LoopRun:
     tracks = {v.name: Track(max_cycles) for v in vehicles}
+    for obs in observers:            # optional: an observer that reads the tracks as they fill
+        start = getattr(obs, "start", None)
+        if start is not None:
+            start(tracks)
     zeros = {v.name: np.zeros(v.m) for v in vehicles}
     every = max(1, max_cycles // 200)
     if pacer is not None:

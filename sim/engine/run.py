@@ -219,7 +219,8 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
                        None if segment.controlled == (None,) else list(segment.controlled))
     ctx = RunContext.of(scenario, table, gains_path, vehicles,
                         scenario.budget_ns_for(period_ns), outputs,
-                        segment.executives[segment.controlled[0]].tick_path)
+                        segment.executives[segment.controlled[0]].tick_path,
+                        {v: segment.executives[v].records for v in segment.controlled})
     observers = build_observers(ctx)       # every check before the first file, socket or thread
     link = (ThreadLockstep(segment, float(scenario.cfg.lockstep_timeout_s))
             if scenario.cfg.pacing == "lockstep" else DirectLink(segment))

@@ -16,7 +16,7 @@ opens a file, socket or thread, so bad settings leave nothing half-written behin
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -54,6 +54,9 @@ class RunContext:
     #: Which tick the flight software runs ("numba": the executive's compiled tick, "numpy";
     #: "" where it runs in another process); the log's run metadata says it.
     tick_path: str = ""
+    #: each controlled vehicle's cycle log (its executive's ``records``) where the flight
+    #: software runs in this process; empty otherwise
+    records: Mapping[Any, Any] = field(default_factory=dict)
 
     @property
     def multi_vehicle(self) -> bool:
@@ -62,13 +65,13 @@ class RunContext:
     @classmethod
     def of(cls, scenario: Scenario, table: GainTable, gains_path, vehicles: list[VehicleModels],
            budget_ns: int, outputs: Mapping[str, Mapping[str, Any]],
-           tick_path: str = "") -> "RunContext":
+           tick_path: str = "", records: Mapping[Any, Any] | None = None) -> "RunContext":
         info = tuple(VehicleInfo(v.name, v.actuator is not None, tuple(v.truth.state_names),
                                  getattr(v.truth, "frame", "plant"),
                                  tuple(getattr(v.truth, "state_units", ())),
                                  getattr(v.truth, "goal_limits", None)) for v in vehicles)
         return cls(scenario, table, Path(gains_path), info, budget_ns, outputs,
-                   getattr(vehicles[0].truth, "path", "numpy"), tick_path)
+                   getattr(vehicles[0].truth, "path", "numpy"), tick_path, dict(records or {}))
 
 
 #: Observer keys -> class ("module:Class", imported on first use), in the order observers are

@@ -12,9 +12,9 @@ from config.assembly import run_metadata
 from config.scenario import epoch_ns
 from fsw.errors import ConfigError
 from sim.engine.loop import LoopRun, Vehicle, VehicleCycle
-from sim.engine.log_rows import cycle_row
+from sim.engine.log_rows import ColumnWindow, cycle_row
 from telemetry.cycle_rows import VehicleNames
-from telemetry.log_writer import WRITERS, LogSpec, open_log, prestart_writer
+from telemetry.log_writer import HAND_OVER_CYCLES, WRITERS, LogSpec, open_log, prestart_writer
 
 
 #: ``writer = "auto"`` hands the log to a writer process still starting from this many rows
@@ -90,18 +90,41 @@ class McapObserver:
         self.writer = writer_for(cfg, ctx.scenario)
         self.log = open_log(spec, self.writer)
         self._closed = False
+        # the log-writer process takes the cycles as windows of the run's own columns where
+        # the flight software keeps its records in this process (every controlled vehicle's)
+        controlled = [v.name for v in ctx.vehicles if v.controlled]
+        self._columns = (ColumnWindow(ctx.records, min(spec.flush_every, HAND_OVER_CYCLES))
+                         if self.writer == "process" and controlled
+                         and all(name in ctx.records for name in controlled) else None)
+
+    def start(self, tracks) -> None:
+        if self._columns is not None:
+            self._columns.start(tracks)
 
     def on_cycle(self, k: int, t_ns: int, cycle: Sequence[VehicleCycle]) -> None:
+        columns = self._columns
+        if columns is not None and columns.ready:
+            if columns.add(k, t_ns, cycle):
+                self.log.columns(columns.take())
+            return
         for c in cycle:
             self.log.row(cycle_row(k, t_ns, c))
 
+    def _hand_over_columns(self) -> None:
+        """The cycles kept in the window so far, handed over (before an event or the end)."""
+        if self._columns is not None and self._columns.pending:
+            self.log.columns(self._columns.take())
+
     def on_event(self, k: int, t_ns: int, kind: str, detail: str, vehicle: Vehicle = None) -> None:
+        self._hand_over_columns()                 # the cycles before it come before it
         self.log.event(vehicle, k, t_ns, kind, detail)
 
     def settle(self) -> None:
+        self._hand_over_columns()
         self.log.settle()
 
     def finish(self, run: LoopRun, outcomes: Mapping[Vehicle, dict]) -> dict[str, Any]:
+        self._hand_over_columns()
         for vehicle, outcome in outcomes.items():
             self.log.outcome(vehicle, run.cycles, run.cycles * run.period_ns, outcome)
         self._closed = True
