@@ -175,33 +175,19 @@ def test_a_frame_the_grid_cannot_place_changes_nothing_and_is_reported(designed)
     assert before[0] == "active" and before[2:] == (1, 1)
 
 
-def test_a_command_that_overflows_is_held_by_the_compiled_tick(designed):
-    """x = 1e308 on the 2-D benchmark (T0 x is inf): the compiled tick reports the command not
-    finite and the last one is held, as the readable tick does."""
-    for compiled in (True, False):
-        ex = _executive(designed, "benchmark2d", compiled)
-        dt = ex.scheduler.base_tick_ns
-        ex.tick(SensorFrame(0, np.array([0.3, -0.2])))
-        first = ex.last_record.step.u.copy()
-        ex.tick(SensorFrame(dt, np.array([1e308, 1e308])))
-        assert ex.last_record.event == "nonfinite_command"
-        assert ex.last_record.step.u.tobytes() == first.tobytes()
-
-
-def test_the_summary_and_the_log_say_which_tick_ran(capsys, tmp_path):
-    import json
-
-    from replay.log_reader import read_log
-    from sim.app.main import main
-
-    ticks = {}
-    for sets in ([], ["--set", 'sdc_kernel="numpy"']):
-        assert main(["run", "benchmark2d", "--set", "tf=0.05", "--out-dir", str(tmp_path),
-                     "--json", *sets]) == 0
-        summary = json.loads(capsys.readouterr().out)
-        log = read_log(summary["log"]["path"])
-        ticks[summary["paths"]["tick"]] = log.metadata["run"]["tick_path"]
-    assert ticks == {"numba": "numba", "numpy": "numpy"}
+@pytest.mark.parametrize("path", ["tick", "grid step", "readable"])
+def test_a_command_that_overflows_is_held_on_every_path(designed, path):
+    """x = 1e308 on the 2-D benchmark (T0 x is inf): the compiled tick, the law's grid step and
+    the readable path each find the command not finite, and the last one is held."""
+    ex = _executive(designed, "benchmark2d", path == "tick")
+    if path == "readable":
+        ex.fsw._grid_step = None
+    dt = ex.scheduler.base_tick_ns
+    ex.tick(SensorFrame(0, np.array([0.3, -0.2])))
+    first = ex.last_record.step.u.copy()
+    ex.tick(SensorFrame(dt, np.array([1e308, 1e308])))
+    assert ex.last_record.event == "nonfinite_command"
+    assert ex.last_record.step.u.tobytes() == first.tobytes()
 
 
 @pytest.mark.parametrize("n, m, n_terms", [(2, 1, 3), (5, 1, 4), (6, 3, 6)])

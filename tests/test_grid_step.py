@@ -108,17 +108,3 @@ def test_a_frame_the_compiled_grid_cannot_place_takes_the_readable_path(executiv
                                 True) is None
     with pytest.raises(ValueError, match="NaN"):
         ex.fsw.on_sensor(SensorFrame(0, x, True, float("nan")))
-
-
-@pytest.mark.parametrize("fused", [True, False])
-def test_a_command_that_overflows_is_held_on_either_path(executives, fused):
-    """A finite state whose command overflows (x = 1e308 on the 2-D benchmark: T0 x is inf):
-    the compiled cycle reports the command not finite, and the flight software holds the
-    last one, as on the readable path."""
-    ex = _fresh(executives, "benchmark2d", fused)
-    dt = ex.scheduler.base_tick_ns
-    ex.tick(SensorFrame(0, np.array([0.3, -0.2])))
-    first = ex.last_record.step.u.copy()
-    ex.tick(SensorFrame(dt, np.array([1e308, 1e308])))
-    assert ex.last_record.event == "nonfinite_command"
-    assert ex.last_record.step.u.tobytes() == first.tobytes()

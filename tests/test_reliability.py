@@ -199,7 +199,7 @@ def test_a_law_producing_a_non_finite_command_holds_the_last_one(tmp_path, monke
 
     monkeypatch.setattr(thetad.ThetaDLaw, "step", poisoned)
     # the law's step called from Python (its compiled twins, which a poisoned method does not
-    # reach, meet a command that overflows: tests/test_grid_step.py, test_compiled_tick.py)
+    # reach, meet a command that overflows: tests/test_compiled_tick.py)
     res = run_scenario(load_scenario("benchmark2d", {"tf": 0.1, "sdc_kernel": "numpy"}),
                        tmp_path / "g.npz")
     assert res.events[50] == "nonfinite_command" and np.array_equal(res.u[50], res.u[49])
