@@ -20,8 +20,12 @@ Where the law steps with the frame's grid position in one compiled call (θ-D wi
 compiled A, B), a tick's work up to the command (the frame's classification, the mode logic, the
 gain row, the law) is one compiled call (:mod:`fsw.tick_native`, the twin of the groups' tasks
 below, the same bits: tests/test_compiled_tick.py), and the cycle is recorded by the same code
-as here; :attr:`FlightExecutive.tick_path` says which ran ("numba" or "numpy"). Tasks added to
-the scheduler's groups after the executive is built send every later tick down the readable path.
+as here; :attr:`FlightExecutive.tick_path` says which tick the executive runs ("numba" or
+"numpy"; the compiled tick hands a frame it cannot place on the grid to the readable one). Tasks
+added to the scheduler's groups after the executive is built send every later tick down the
+readable path, and so does a budget whose plan is not :class:`~fsw.budget.CycleBudget`'s. The
+flight software, its law and the mode manager (with its horizon and ``safe_after_invalid``) are
+the executive's for its life: the compiled tick is bound to them when the executive is built.
 """
 
 from __future__ import annotations
@@ -98,9 +102,16 @@ class FlightExecutive:
         self._last_u = np.zeros(fsw.plant.m)
         #: the compiled tick (None: every tick takes the groups' tasks), valid while the
         #: scheduler's tasks are the executive's own (its revision when built)
-        self._compiled = tick_native.CompiledTick.of(self)
+        self._compiled = (tick_native.CompiledTick.of(self) if self._tasks_are_its_own()
+                          else None)
         self._revision = self.scheduler.revision
         self._telemetry_divisor = self.scheduler.group("telemetry").divisor
+
+    def _tasks_are_its_own(self) -> bool:
+        """Whether the groups' tasks are this class's (not a subclass's overrides), the ones
+        the compiled tick is the twin of."""
+        return all(getattr(type(self), name) is getattr(FlightExecutive, name)
+                   for name in ("_modes_task", "_control_task", "_telemetry_task"))
 
     @property
     def tick_path(self) -> str:
@@ -128,8 +139,8 @@ class FlightExecutive:
     def _tick_compiled(self, frame: SensorFrame, feedback: np.ndarray | None
                        ) -> ActuatorCommand | None:
         """The tick with its work up to the command in one compiled call (module docstring);
-        None when the frame cannot be placed on the grid (nothing was changed: the readable
-        tick takes it and says why)."""
+        None when the compiled call does not take the frame (it changed nothing: the readable
+        tick takes the frame, as it always has)."""
         tick, fsw, mode_logic = self.scheduler.tick, self.fsw, self.modes
         placed = self._compiled(frame, feedback, tick)
         if placed is None:

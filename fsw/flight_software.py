@@ -94,6 +94,7 @@ class FlightSoftware:
         self._prepare = None if type(plant).prepare is Plant.prepare else plant.prepare
         # the law finds the frame's grid position and steps in one compiled call
         # (ThetaDLaw.grid_step) when nothing of the plant's or the table's runs between the two
+        # (the law, the plant and the table are this flight software's for its life)
         self._grid_step = (self.law.grid_step if getattr(self.law, "grid_step_ready", False)
                            and self._prepare is None and self._feedforward is None
                            and self._du_ff is None else None)
@@ -210,7 +211,6 @@ class FlightSoftware:
             k = self.grid_of(frame)[0]
             step = hold_step(self._last_u, self.law.n_terms)
         else:
-            self._last_frame_ns = int(frame.t_ns)
             n_terms = self.law.n_terms
             planned = n_terms if self.budget is None else self.budget.plan_terms(n_terms)
             placed = (None if self._grid_step is None else
@@ -231,6 +231,9 @@ class FlightSoftware:
                 if u_ff is not None:                 # u = Σ contributions + feed-forward
                     step = _with_u(step, step.u + u_ff)
                 finite = all_finite(step.u)
+            # the frame is the last usable one once it is placed (a frame grid_of refuses
+            # leaves the one before: the next frame is not stale because of it)
+            self._last_frame_ns = int(frame.t_ns)
             step, event = self._issuable(step, finite)
         return self._finish(frame, t_start, k, step, event, planned, x)
 

@@ -23,8 +23,10 @@ import numpy as np
 from numba import njit
 
 from fsw import modes
+from fsw.budget import CycleBudget
 from fsw.flight_software import EVENT_INVALID_INPUT, EVENT_NONE, EVENT_STALE_INPUT
 from fsw.interfaces import SensorFrame
+from fsw.laws.thetad import ThetaDLaw
 from fsw.laws.thetad_kernel import (GRID_OK, GUARD_CODE_NONE, block_views, grid_position,
                                     thetad_step_native)
 
@@ -32,6 +34,7 @@ from fsw.laws.thetad_kernel import (GRID_OK, GUARD_CODE_NONE, block_views, grid_
 FRAME_EVENTS = (EVENT_NONE, EVENT_INVALID_INPUT, EVENT_STALE_INPUT)
 _NONE, _INVALID, _STALE = 0, 1, 2
 _NO_BUDGET = (0, 0, 0, 1.0, False)   # the plan's arguments without a budget: every term
+_PLAN_TERMS = CycleBudget.plan_terms  # the plan :func:`planned_terms` is the twin of
 _BOOT, _ACTIVE, _SAFE, _COMPLETE = (modes.MODES.index(m) for m in
                                     (modes.BOOT, modes.ACTIVE, modes.SAFE, modes.COMPLETE))
 
@@ -137,14 +140,19 @@ class CompiledTick:
                          dtype=np.int64)
         self._bound = (fixed, *arrays)       # the call's last arguments, bound once
         self._mode_divisor = executive.scheduler.group("modes").divisor
+        self._budget, self._budget_planned = None, True
         self._warm_up(np.asarray(fsw.plant.defaults.get("x0", np.ones(fsw.plant.n)), float))
 
     @classmethod
     def of(cls, executive) -> "CompiledTick | None":
         """The compiled tick of ``executive``, or None where it does not serve: a flight
         software whose law does not step with the frame's grid position in one compiled call
-        (``FlightSoftware`` says, :meth:`fsw.laws.thetad.ThetaDLaw.grid_step`)."""
-        return cls(executive) if executive.fsw._grid_step is not None else None
+        (``FlightSoftware`` says, :meth:`fsw.laws.thetad.ThetaDLaw.grid_step`) or a law whose
+        ``step`` is not the θ-D law's own (a subclass that overrides it). (The executive asks
+        only when its tasks are its class's own.)"""
+        if executive.fsw._grid_step is None or type(executive.fsw.law).step is not ThetaDLaw.step:
+            return None
+        return cls(executive)
 
     def _warm_up(self, x: np.ndarray) -> None:
         """One call at boot on an invalid frame (the first call of a compiled function loads it
@@ -155,8 +163,14 @@ class CompiledTick:
     def __call__(self, frame: SensorFrame, feedback: np.ndarray | None, tick: int):
         """The compiled part of tick ``tick`` on ``frame``: (frame event, invalid streak, mode,
         reason code, gain row, terms planned, terms used, guard code, command finite), or None
-        when the frame cannot be placed on the grid."""
+        (nothing done) when the frame cannot be placed on the grid or the budget plans its own
+        way (a subclass overriding ``plan_terms``)."""
         fsw, mode_logic, budget = self._fsw, self._modes, self._fsw.budget
+        if budget is not self._budget:      # a budget set since: is its plan the compiled one's?
+            self._budget = budget
+            self._budget_planned = budget is None or type(budget).plan_terms is _PLAN_TERMS
+        if not self._budget_planned:
+            return None
         x = np.ascontiguousarray(frame.x, dtype=float)
         y = x if feedback is None else np.ascontiguousarray(feedback, dtype=float)
         last, schedule = fsw._last_frame_ns, frame.schedule

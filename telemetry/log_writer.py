@@ -264,7 +264,8 @@ class ProcessLog:
         if self._closed:
             raise self._after_close()
         self._pending.append((_COLUMNS, window))
-        self._hand_over()
+        if not self._broken:            # after an interrupted hand-over no frame may follow
+            self._hand_over()
 
     def event(self, vehicle: str | None, k: int, t_ns: int, kind: str, detail: str) -> None:
         if self._closed:

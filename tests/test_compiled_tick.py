@@ -25,8 +25,9 @@ def _executive(designed, name, compiled, **sets):
     sc, table = designed[name]
     ex = build_executive(load_scenario(name, sets) if sets else sc, table)
     assert ex.tick_path == "numba"
-    if not compiled:
+    if not compiled:                    # the readable path throughout: grid_of, law.step
         ex._compiled = None
+        ex.fsw._grid_step = None
         assert ex.tick_path == "numpy"
     return ex
 
@@ -165,14 +166,56 @@ def test_a_task_added_to_a_group_sends_the_ticks_to_the_readable_path(designed):
 
 
 def test_a_frame_the_grid_cannot_place_changes_nothing_and_is_reported(designed):
+    """A non-finite schedule value: the compiled call does nothing with it (no state written
+    back), the readable tick reports it, and the flight software's last usable frame is still
+    the one before (the next frame is not stale because of it), as before the compiled tick."""
     ex = _executive(designed, "rlv", True)
     x = np.asarray(designed["rlv"][0].plant.defaults["x0"], float)
     ex.tick(SensorFrame(0, x, True, 1.0))
-    before = (ex.modes.mode, ex.modes.invalid_streak, ex.scheduler.tick, len(ex.records))
+    before = (ex.modes.mode, ex.modes.invalid_streak, ex.fsw._last_frame_ns)
+    assert ex._compiled(SensorFrame(20_000_000, x, True, float("nan")), None, 1) is None
+    assert (ex.modes.mode, ex.modes.invalid_streak, ex.fsw._last_frame_ns) == before
     with pytest.raises(ValueError, match="NaN"):
         ex.tick(SensorFrame(20_000_000, x, True, float("nan")))
-    assert ex._compiled(SensorFrame(20_000_000, x, True, float("nan")), None, 1) is None
-    assert before[0] == "active" and before[2:] == (1, 1)
+    assert ex.fsw._last_frame_ns == 0 and len(ex.records) == 1
+    ex.scheduler.advance()                       # the tick that raised
+    ex.tick(SensorFrame(20_000_000, x, True, 2.0))
+    assert ex.last_record.event == "none" and ex.modes.mode == "active"
+
+
+def test_what_the_compiled_tick_is_not_the_twin_of_takes_the_readable_tick(designed):
+    """A budget whose plan is its own, an executive whose tasks are its own, a law whose step is
+    its own: the readable tick runs them (the compiled one would skip them)."""
+    from fsw.executive import FlightExecutive
+    from fsw.laws.thetad import ThetaDLaw
+
+    class Generous(CycleBudget):
+        plans = 0
+
+        def plan_terms(self, n_terms):
+            Generous.plans += 1
+            return n_terms
+
+    ex = _executive(designed, "benchmark2d", True)
+    ex.fsw.budget = Generous(10**9)
+    for k in range(3):
+        ex.tick(SensorFrame(k * ex.scheduler.base_tick_ns, np.array([0.3, -0.2])))
+    assert Generous.plans == 3                   # its plan asked each cycle (compiled: never)
+
+    class Logging(FlightExecutive):
+        def _modes_task(self, tick, t_ns):
+            super()._modes_task(tick, t_ns)
+
+    assert Logging(ex.fsw).tick_path == "numpy"
+
+    class Stepping(ThetaDLaw):
+        def step(self, *args, **kwargs):
+            return super().step(*args, **kwargs)
+
+    fsw = ex.fsw
+    fsw.law = Stepping(fsw.plant, fsw.table, fsw.law.settings)
+    fsw._grid_step = fsw.law.grid_step
+    assert tick_native.CompiledTick.of(FlightExecutive(fsw)) is None
 
 
 @pytest.mark.parametrize("path", ["tick", "grid step", "readable"])
@@ -180,8 +223,8 @@ def test_a_command_that_overflows_is_held_on_every_path(designed, path):
     """x = 1e308 on the 2-D benchmark (T0 x is inf): the compiled tick, the law's grid step and
     the readable path each find the command not finite, and the last one is held."""
     ex = _executive(designed, "benchmark2d", path == "tick")
-    if path == "readable":
-        ex.fsw._grid_step = None
+    if path == "grid step":
+        ex.fsw._grid_step = ex.fsw.law.grid_step
     dt = ex.scheduler.base_tick_ns
     ex.tick(SensorFrame(0, np.array([0.3, -0.2])))
     first = ex.last_record.step.u.copy()

@@ -279,3 +279,28 @@ def test_the_column_windows_are_the_rows(tmp_path, name, sets, monkeypatch):
     read = [r for w in windows for r in rows_of_columns(w)]
     assert len(read) == len(made) > 20
     assert repr(read) == repr(made)
+
+
+def test_a_run_that_stops_early_logs_the_same_cycles_either_way(tmp_path, monkeypatch):
+    """The flight software fails at cycle 60 (flush window 100): the process log still gets
+    the cycles its column window held (handed over when the log closes), as the inline log
+    has them: 60 cycles each."""
+    from fsw.executive import FlightExecutive
+
+    tick = FlightExecutive.tick
+
+    def failing(self, frame, feedback=None):
+        if self.scheduler.tick == 60:
+            raise RuntimeError("flight software fault")
+        return tick(self, frame, feedback)
+
+    monkeypatch.setattr(FlightExecutive, "tick", failing)
+    counts = {}
+    for writer in ("inline", "process"):
+        path = tmp_path / f"{writer}.mcap"
+        with pytest.raises(RuntimeError, match="flight software fault"):
+            run_scenario(load_scenario("benchmark2d", {"tf": 0.1}), tmp_path / "g.npz",
+                         design=writer == "inline",
+                         outputs=outputs_of(path, flush_every=100, log_writer=writer))
+        counts[writer] = sum(1 for topic, _, _ in _messages(path) if topic == "/fsw/timing")
+    assert counts == {"inline": 60, "process": 60}

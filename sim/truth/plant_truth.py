@@ -55,19 +55,18 @@ class PlantTruth:
         self._y = np.zeros(n + 2)
         self._y[:n] = x0
         self._n = n
-        if self._cycle is not None:
+        if self._cycle_into is not None:
             self._warm_compiled()
 
     def _warm_compiled(self) -> None:
-        """Run the compiled cycle once on a scratch copy of the state (zero input, zero step):
-        numba loads a compiled function from its cache at its first call (5–15 ms measured),
-        which is paid here, at construction, and not inside the first flight cycle."""
+        """Run a built-in plant's compiled cycle once on a scratch copy of the state (zero
+        input, zero step): numba loads a compiled function from its cache at its first call
+        (5–15 ms measured), which is paid here, at construction, and not inside the first
+        flight cycle. A user plant's own ``native_truth_cycle`` is not called before the run
+        (it need not accept a zero step)."""
         u = np.zeros(self.plant.m)
-        half_uru = plant_native.half_quadratic(u, self._r)
-        if self._cycle_into is not None:
-            self._cycle_into(self._y.copy(), u, self._q, half_uru, 0.0, 1)
-        else:
-            self._cycle(self._y.copy(), u, self._q, half_uru, 0.0, 1)
+        self._cycle_into(self._y.copy(), u, self._q, plant_native.half_quadratic(u, self._r),
+                         0.0, 1)
 
     @classmethod
     def from_scenario(cls, plant: Plant, x0: np.ndarray, tf: float, substeps: int, q: np.ndarray,

@@ -133,4 +133,7 @@ class McapObserver:
     def close(self) -> None:
         if not self._closed:
             self._closed = True
-            self.log.close()
+            try:                         # a run that stopped early: its last cycles too
+                self._hand_over_columns()
+            finally:
+                self.log.close()
