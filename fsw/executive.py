@@ -152,7 +152,8 @@ class FlightExecutive:
             mode_logic.change_to(tick, frame.t_ns, mode, reason)
         if mode == modes.ACTIVE:
             command, record = fsw.on_compiled_step(frame, self._tick_start_ns, tick, k, event,
-                                                   planned, used, guard_code, finite)
+                                                   planned, used, guard_code, finite,
+                                                   self._compiled.prepared)
         else:
             command, record = self._mode_command(frame, tick, k)
         self._issue(command, record)

@@ -95,9 +95,13 @@ class FlightSoftware:
         # the law finds the frame's grid position and steps in one compiled call
         # (ThetaDLaw.grid_step) when nothing of the plant's or the table's runs between the two
         # (the law, the plant and the table are this flight software's for its life)
-        self._grid_step = (self.law.grid_step if getattr(self.law, "grid_step_ready", False)
-                           and self._prepare is None and self._feedforward is None
-                           and self._du_ff is None else None)
+        grid_ready = getattr(self.law, "grid_step_ready", False) and self._du_ff is None
+        self._grid_step = (self.law.grid_step if grid_ready and self._prepare is None
+                           and self._feedforward is None else None)
+        #: the plant's compiled prepare and feed-forward (for the executive's compiled tick),
+        #: where the law steps compiled and the plant prepares its frames
+        self.native_prepare = (plant.native_prepare() if grid_ready and self._grid_step is None
+                               else None)
         self._warm_up()
         self._cycle = 0
         self._last_u = np.zeros(plant.m)
@@ -239,18 +243,26 @@ class FlightSoftware:
 
     def on_compiled_step(self, frame: SensorFrame, cycle_start_ns: int, cycle: int, k: int,
                          event: str, planned: int, used: int, guard_code: int,
-                         finite: bool) -> tuple[ActuatorCommand, CycleRecord]:
+                         finite: bool, prepared: np.ndarray | None = None
+                         ) -> tuple[ActuatorCommand, CycleRecord]:
         """:meth:`on_sensor` after a compiled tick (:mod:`fsw.tick_native`) has classified the
         frame (``event``), placed it on gain row ``k`` and, for a usable frame, run the law's
         compiled step (``used`` terms of ``planned``, guard ``guard_code``, the command
-        ``finite`` or not): the same checks, record and command from there."""
+        ``finite`` or not; ``prepared``: what the plant's compiled prepare wrote, when it ran,
+        which the plant keeps after the cycle's time is taken): the same checks, record and
+        command from there."""
         self._cycle = cycle
         if event != EVENT_NONE:
             return self._finish(frame, cycle_start_ns, k, hold_step(self._last_u, self.law.n_terms),
                                 event, 0, frame.x)
         self._last_frame_ns = int(frame.t_ns)
         step, event = self._issuable(self.law.compiled_result(used, guard_code), finite)
-        return self._finish(frame, cycle_start_ns, k, step, event, planned, frame.x)
+        if prepared is None:
+            return self._finish(frame, cycle_start_ns, k, step, event, planned, frame.x)
+        x = prepared[:self.plant.n].copy()          # the model state the law ran on
+        out = self._finish(frame, cycle_start_ns, k, step, event, planned, x)
+        self.plant.adopt_prepared(prepared, frame.t_ns * 1e-9)
+        return out
 
     def _issuable(self, step: StepResult, finite: bool) -> tuple[StepResult, str]:
         """The law's step as it may be issued, and the event: a non-finite command holds the

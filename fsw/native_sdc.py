@@ -90,3 +90,58 @@ def call_sdc(typingctx, address, x, ctx, out):
         return context.get_dummy_value()
 
     return sig, codegen
+
+
+#: the C signature of a plant's compiled preparation of a frame (:class:`NativePrepare`):
+#: void(const double* measured, double t_s, const double* params, double* ctx, double* out)
+PREPARE_SIGNATURE = types.void(types.CPointer(types.float64), types.float64,
+                               types.CPointer(types.float64), types.CPointer(types.float64),
+                               types.CPointer(types.float64))
+
+
+class NativePrepare(NamedTuple):
+    """A plant's compiled :meth:`~fsw.plant.Plant.prepare` and feed-forward, for a compiled
+    tick (:mod:`fsw.tick_native`): a cfunc of :data:`PREPARE_SIGNATURE` that reads the frame's
+    measured values at time t_s (s) with the plant's constant ``params``, updates the context
+    of its compiled A, B (``ctx``, the :class:`NativeSdc`'s) and writes into ``out``: the model
+    state (n values), the feed-forward (m values), then what the plant keeps of the cycle
+    (:meth:`~fsw.plant.Plant.adopt_prepared` reads it back). ``out_size`` values in all."""
+
+    function: object
+    params: np.ndarray
+    out_size: int
+    #: how many measured values a frame carries (the function reads that many)
+    measured: int
+
+    @property
+    def address(self) -> int:
+        return int(self.function.address)
+
+
+@intrinsic
+def call_prepare(typingctx, address, measured, t_s, params, ctx, out):
+    """In compiled code: call the :data:`PREPARE_SIGNATURE` function at ``address`` on the
+    C-contiguous float64 arrays ``measured``, ``params``, ``ctx``, ``out`` and the time ``t_s``
+    (as :func:`call_sdc`, which says why an address)."""
+    for name, arg in (("measured", measured), ("params", params), ("ctx", ctx), ("out", out)):
+        if not (isinstance(arg, types.Array) and arg.dtype == types.float64
+                and arg.layout == "C"):
+            raise TypingError(f"call_prepare: {name} must be a C-contiguous float64 array, "
+                              f"got {arg}")
+    sig = types.void(address, measured, types.float64, params, ctx, out)
+
+    def codegen(context, builder, signature, args):
+        double_ptr = ir.DoubleType().as_pointer()
+        fnty = ir.FunctionType(ir.VoidType(), [double_ptr, ir.DoubleType(), double_ptr,
+                                               double_ptr, double_ptr])
+        fn = builder.inttoptr(args[0], fnty.as_pointer())
+
+        def data(i):
+            t = signature.args[i]
+            return builder.bitcast(context.make_array(t)(context, builder, args[i]).data,
+                                   double_ptr)
+
+        builder.call(fn, [data(1), args[2], data(3), data(4), data(5)])
+        return context.get_dummy_value()
+
+    return sig, codegen

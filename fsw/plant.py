@@ -127,6 +127,17 @@ class Plant:
         Only when ``model_kernel`` is "numba"; the compiled entries equal A and B to rounding."""
         return None
 
+    def native_prepare(self):
+        """The compiled twin of :meth:`prepare` and :meth:`feedforward`
+        (:class:`fsw.native_sdc.NativePrepare`), for the executive's compiled tick, or None
+        (default): a plant with a ``prepare`` or a feed-forward and no compiled twin keeps the
+        readable tick. Only with :meth:`native_sdc` (its context is the one it updates)."""
+        return None
+
+    def adopt_prepared(self, prepared: np.ndarray, t_s: float) -> None:
+        """Keep what the compiled preparation of a frame at ``t_s`` (s) wrote (``prepared``,
+        :meth:`native_prepare`'s ``out``), as :meth:`prepare` keeps it (default: nothing)."""
+
     def _sdc_methods_of(self, owner: type) -> bool:
         """Whether A and B are ``owner``'s own (not overridden by a subclass, whose compiled
         entries would then be another model's): a plant's :meth:`native_sdc` offers its

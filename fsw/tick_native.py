@@ -29,6 +29,7 @@ from fsw.interfaces import SensorFrame
 from fsw.laws.thetad import ThetaDLaw
 from fsw.laws.thetad_kernel import (GRID_OK, GUARD_CODE_NONE, block_views, grid_position,
                                     thetad_step_native)
+from fsw.native_sdc import call_prepare
 
 #: the frame events by code (what :func:`frame_event` returns)
 FRAME_EVENTS = (EVENT_NONE, EVENT_INVALID_INPUT, EVENT_STALE_INPUT)
@@ -85,17 +86,22 @@ def planned_terms(n_terms, budget_ns, base_ns, per_term_ns, inflation, anytime):
 #: the compiled tick's fixed integers (``fixed``): the law's (n, m, n_terms, the addresses of the
 #: plant's compiled A and B, dt_ns, the guard mode) then the executive's
 FIXED = ("n", "m", "n_terms", "sdc_a", "sdc_b", "dt_ns", "guard_mode", "last_row", "tf_ns",
-         "exact_togo", "modes_tf_ns", "safe_after_invalid")
+         "exact_togo", "modes_tf_ns", "safe_after_invalid", "prepare")
 
 
 @njit(cache=True, fastmath=False)
-def flight_tick(t_ns, schedule, has_schedule, valid, x, y, last_ns, has_last, invalid_streak,
-                mode, run_modes, budget_ns, base_ns, per_term_ns, inflation, anytime, fixed,
-                block, ctx, t0_rows, lyap, cyc, cwork):
-    """One tick up to the command (module docstring). ``y``: what the gain multiplies (``x``
-    for a regulator); ``budget_ns`` .. ``anytime``: the budget's plan (:func:`planned_terms`;
-    ``per_term_ns`` 0: every term); ``fixed``: the integers :data:`FIXED`; ``block`` ..
-    ``cwork``: the law's arrays (:attr:`fsw.laws.thetad.ThetaDLaw.compiled_tick_parts`).
+def flight_tick(t_ns, schedule, has_schedule, valid, x, y, has_y, last_ns, has_last,
+                invalid_streak, mode, run_modes, budget_ns, base_ns, per_term_ns, inflation,
+                anytime, fixed, block, ctx, t0_rows, lyap, cyc, cwork, prep_params, prepared):
+    """One tick up to the command (module docstring). ``x``: the frame's measured values;
+    ``y``: what the gain multiplies when ``has_y`` (a consensus error), else the model state
+    (``x``, or the plant's compiled preparation of it); ``budget_ns`` .. ``anytime``: the
+    budget's plan (:func:`planned_terms`; ``per_term_ns`` 0: every term); ``fixed``: the
+    integers :data:`FIXED` (``prepare``: the address of the plant's compiled prepare, 0:
+    none); ``block`` .. ``cwork``: the law's arrays
+    (:attr:`fsw.laws.thetad.ThetaDLaw.compiled_tick_parts`); ``prep_params``, ``prepared``:
+    the compiled prepare's constants and output (:class:`fsw.native_sdc.NativePrepare`: the
+    model state, then the feed-forward the command gets).
     Returns (status, frame event, invalid streak, mode, reason, gain row, terms planned,
     terms used, guard code, command finite); status other than ``GRID_OK``: the frame cannot
     be placed on the grid, nothing was evaluated and the caller's readable tick takes it."""
@@ -119,9 +125,17 @@ def flight_tick(t_ns, schedule, has_schedule, valid, x, y, last_ns, has_last, in
             s_ns = k * dt_ns
         head, theta_pow, a0, g0w, q, mats, terms, out, work, a_x, b_x, t0_work = block_views(
             block, n, m, n_t)
-        used, code = thetad_step_native(fixed[3:5], ctx, k, s_ns, x, y, t0_rows, dt_ns, head[0],
-                                        a0, g0w, q, lyap, cyc, mats, head[1], theta_pow, n_req,
+        state = x
+        if fixed[12] != 0:                       # the plant's compiled prepare: e, u_ff
+            call_prepare(fixed[12], x, t_ns * 1e-9, prep_params, ctx, prepared)
+            state = prepared[:n]
+        used, code = thetad_step_native(fixed[3:5], ctx, k, s_ns, state,
+                                        y if has_y else state, t0_rows, dt_ns, head[0], a0, g0w,
+                                        q, lyap, cyc, mats, head[1], theta_pow, n_req,
                                         guard_mode, terms, out, work, cwork, a_x, b_x, t0_work)
+        if fixed[12] != 0:                       # u = Σ contributions + feed-forward
+            for j in range(m):
+                out[n_t, j] = out[n_t, j] + prepared[n + j]
         for j in range(m):
             finite = finite and np.isfinite(out[n_t, j])
     return GRID_OK, event, invalid_streak, mode, reason, k, planned, used, code, finite
@@ -135,13 +149,19 @@ class CompiledTick:
         fsw = executive.fsw
         self._fsw, self._modes = fsw, executive.modes
         law_fixed, arrays = fsw.law.compiled_tick_parts
+        prep = fsw.native_prepare
         fixed = np.array((*law_fixed, fsw._last_row, fsw._tf_ns, int(fsw._exact_togo),
-                          executive.modes.tf_ns, executive.modes.safe_after_invalid),
-                         dtype=np.int64)
-        self._bound = (fixed, *arrays)       # the call's last arguments, bound once
+                          executive.modes.tf_ns, executive.modes.safe_after_invalid,
+                          0 if prep is None else prep.address), dtype=np.int64)
+        #: the compiled prepare's output (None: no prepare)
+        self.prepared = None if prep is None else np.zeros(prep.out_size)
+        self._measured = fsw.plant.n if prep is None else prep.measured
+        prep_arrays = ((np.zeros(1), np.zeros(1)) if prep is None
+                       else (np.ascontiguousarray(prep.params, dtype=float), self.prepared))
+        self._bound = (fixed, *arrays, *prep_arrays)     # the call's last arguments, bound once
         self._mode_divisor = executive.scheduler.group("modes").divisor
         self._budget, self._budget_planned = None, True
-        self._warm_up(np.asarray(fsw.plant.defaults.get("x0", np.ones(fsw.plant.n)), float))
+        self._warm_up(np.asarray(fsw.plant.defaults.get("x0", ()), float))
 
     @classmethod
     def of(cls, executive) -> "CompiledTick | None":
@@ -150,14 +170,16 @@ class CompiledTick:
         (``FlightSoftware`` says, :meth:`fsw.laws.thetad.ThetaDLaw.grid_step`) or a law whose
         ``step`` is not the θ-D law's own (a subclass that overrides it). (The executive asks
         only when its tasks are its class's own.)"""
-        if executive.fsw._grid_step is None or type(executive.fsw.law).step is not ThetaDLaw.step:
+        fsw = executive.fsw
+        if ((fsw._grid_step is None and fsw.native_prepare is None)
+                or type(fsw.law).step is not ThetaDLaw.step):
             return None
         return cls(executive)
 
     def _warm_up(self, x: np.ndarray) -> None:
         """One call at boot on an invalid frame (the first call of a compiled function loads it
         from numba's cache, milliseconds): nothing is written back."""
-        x = x if x.shape == (self._fsw.plant.n,) else np.ones(self._fsw.plant.n)
+        x = x if x.shape == (self._measured,) else np.ones(self._measured)
         self(SensorFrame(0, x, False), None, 1)
 
     def __call__(self, frame: SensorFrame, feedback: np.ndarray | None, tick: int):
@@ -172,14 +194,17 @@ class CompiledTick:
         if not self._budget_planned:
             return None
         x = np.ascontiguousarray(frame.x, dtype=float)
-        y = x if feedback is None else np.ascontiguousarray(feedback, dtype=float)
+        if self.prepared is not None and x.shape != (self._measured,):
+            return None                         # the compiled prepare reads that many values
+        has_y = feedback is not None
+        y = np.ascontiguousarray(feedback, dtype=float) if has_y else x
         last, schedule = fsw._last_frame_ns, frame.schedule
         plan = (_NO_BUDGET if budget is None else
                 (budget.budget_ns, budget.base_ns, budget.per_term_ns, budget.inflation,
                  budget.overrun == "anytime"))
         status, event, streak, mode, reason, k, planned, used, code, finite = flight_tick(
             frame.t_ns, 0.0 if schedule is None else schedule, schedule is not None,
-            bool(frame.valid), x, y, 0 if last is None else last, last is not None,
+            bool(frame.valid), x, y, has_y, 0 if last is None else last, last is not None,
             mode_logic.invalid_streak, modes.MODES.index(mode_logic.mode),
             tick % self._mode_divisor == 0, *plan, *self._bound)
         if status != GRID_OK:

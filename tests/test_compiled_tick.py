@@ -256,3 +256,45 @@ def test_the_law_reads_and_writes_its_block(designed):
     law = _executive(designed, "benchmark2d", True).fsw.law
     for name in ("_out", "_terms", "_work", "_a_x", "_b_x", "_t0_buf", "_q", "_a0"):
         assert np.shares_memory(getattr(law, name), law._block), name
+
+
+def test_the_j2_model_prepares_inside_the_compiled_tick_with_the_same_bits():
+    """J2: the plant's compiled prepare and feed-forward (NativePrepare) run inside the
+    compiled tick; over noisy, invalid and non-finite measurements the records, the commands
+    (feed-forward included) and what the plant keeps of each frame are the readable path's
+    bits."""
+    from sim.engine.run import make_truth
+
+    sc = load_scenario("j2formation", {"horizon": "", "tf": 400.0})
+    table = design_for(sc)
+    rng = np.random.default_rng(12)
+    truth = make_truth(sc)
+    frames = []
+    for i in range(40):
+        x = truth.measurement()[0].copy()
+        x[:6] += 1e-4 * rng.standard_normal(6)
+        if i % 13 == 5:
+            x[2] = np.nan
+        frames.append(SensorFrame(i * 10_000_000_000, x, i % 17 != 3))
+        truth.propagate(np.zeros(3), 10_000_000_000)
+    runs = []
+    for compiled in (True, False):
+        ex = build_executive(load_scenario("j2formation", {"horizon": "", "tf": 400.0}), table)
+        assert ex.tick_path == "numba" and ex.fsw.native_prepare is not None
+        if not compiled:
+            ex._compiled = None
+        for frame in frames:
+            ex.tick(frame)
+        runs.append(ex)
+    fast, slow = runs
+    for column in ("u", "contributions", "term_norms", "gain_cycle", "terms_used"):
+        assert np.asarray(fast.records.column(column)).tobytes() == \
+            np.asarray(slow.records.column(column)).tobytes(), column
+    assert list(fast.records.column("event")) == list(slow.records.column("event"))
+    assert {"none", "invalid_input"} <= set(fast.records.column("event"))
+    a, b = fast.fsw.plant, slow.fsw.plant
+    for name in ("chief", "_ref", "_nff", "_nref", "_nctx"):
+        assert getattr(a, name).tobytes() == getattr(b, name).tobytes(), name
+    assert (a._nrates, a.t_s) == (b._nrates, b.t_s)
+    # a frame of another size than the measurement's is left to the readable tick
+    assert fast._compiled(SensorFrame(0, np.zeros(6), True), None, 0) is None

@@ -83,6 +83,28 @@ class J2Tracking(Plant):
         a = j2_native.a_native_rank_one if self.p["rank_one"] != 0.0 else j2_native.a_native_mean
         return NativeSdc(a, b_acceleration_input, self._nctx, 6, 3)
 
+    def native_prepare(self):
+        """:meth:`prepare` and :meth:`feedforward` compiled (``j2_native.prepare_native``, the
+        same :func:`~fsw.plants.j2_native.flight_cycle`), with :meth:`native_sdc`; only when
+        they are this class's own."""
+        cls = type(self)
+        if (self.native_sdc() is None or cls.prepare is not J2Tracking.prepare
+                or cls.feedforward is not J2Tracking.feedforward):
+            return None
+        from fsw.native_sdc import NativePrepare
+
+        return NativePrepare(j2_native.prepare_native, np.array(self._pco, dtype=float),
+                             j2_native.PREPARED_SIZE, self.measurement_size)
+
+    def adopt_prepared(self, prepared: np.ndarray, t_s: float) -> None:
+        """What :meth:`prepare` keeps of a frame: the chief, t, the reference, the frame rates
+        and the feed-forward (from ``j2_native.prepare_native``'s ``out``)."""
+        self._nref[:] = prepared[9:15]
+        self._nff[:] = prepared[6:9]
+        self._nrates = tuple(prepared[21:25].tolist())
+        self.chief, self.t_s, self._ref = prepared[15:21].copy(), t_s, self._nref.copy()
+        self._ff_ready = True
+
     # --- reference ---------------------------------------------------------------------
     def reference(self, t_s: float) -> np.ndarray:
         """PCO reference [ρ_d, ρ̇_d] (km, km/s) at t (s)."""

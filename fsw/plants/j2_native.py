@@ -14,7 +14,7 @@ import math
 import numpy as np
 from numba import carray, cfunc, njit
 
-from fsw.native_sdc import SIGNATURE
+from fsw.native_sdc import PREPARE_SIGNATURE, SIGNATURE
 from fsw.orbital import K_J2, MU_KM3_S2
 from fsw.orbital_native import gravity as _gravity
 
@@ -170,3 +170,21 @@ def a_native_mean(xp, cp, op):
 def a_native_rank_one(xp, cp, op):
     """A(e) with the seed's rank-one gravity term, into ``op`` (6, 6)."""
     a_matrix(carray(xp, (6,)), carray(cp, (4, 3, 3)), True, GL_S, GL_W, carray(op, (6, 6)))
+
+
+#: what :func:`prepare_native` writes: e (6), u_ff (3), the reference (6), the chief (6), the
+#: frame rates ax, az, wx, wz (4)
+PREPARED_SIZE = 25
+
+
+@cfunc(PREPARE_SIGNATURE, cache=True)
+def prepare_native(mp, t_s, pp, cp, op):
+    """:func:`flight_cycle` as a C-callable function (:class:`fsw.native_sdc.NativePrepare`):
+    the 12-value measurement at ``mp``, t (s), the PCO's (r_d, n, φ_d) at ``pp``, the context
+    at ``cp`` (updated), and ``op``: e, u_ff, the reference, the chief, the rates."""
+    out = carray(op, (PREPARED_SIZE,))
+    params = carray(pp, (3,))
+    ax, az, wx, wz = flight_cycle(carray(mp, (12,)), t_s, params[0], params[1], params[2],
+                                  carray(cp, (4, 3, 3)), out[9:15], out[15:21], out[0:6],
+                                  out[6:9])
+    out[21], out[22], out[23], out[24] = ax, az, wx, wz
