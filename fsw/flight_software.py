@@ -100,8 +100,8 @@ class FlightSoftware:
                            and self._feedforward is None else None)
         #: the plant's compiled prepare and feed-forward (for the executive's compiled tick),
         #: where the law steps compiled and the plant prepares its frames
-        self.native_prepare = (plant.native_prepare() if grid_ready and self._grid_step is None
-                               else None)
+        prepare = plant.native_prepare() if grid_ready and self._grid_step is None else None
+        self.native_prepare = None if prepare is None else prepare.check(plant)
         self._warm_up()
         self._cycle = 0
         self._last_u = np.zeros(plant.m)
@@ -249,8 +249,7 @@ class FlightSoftware:
         frame (``event``), placed it on gain row ``k`` and, for a usable frame, run the law's
         compiled step (``used`` terms of ``planned``, guard ``guard_code``, the command
         ``finite`` or not; ``prepared``: what the plant's compiled prepare wrote, when it ran,
-        which the plant keeps after the cycle's time is taken): the same checks, record and
-        command from there."""
+        which the plant adopts at once): the same checks, record and command from there."""
         self._cycle = cycle
         if event != EVENT_NONE:
             return self._finish(frame, cycle_start_ns, k, hold_step(self._last_u, self.law.n_terms),
@@ -259,10 +258,11 @@ class FlightSoftware:
         step, event = self._issuable(self.law.compiled_result(used, guard_code), finite)
         if prepared is None:
             return self._finish(frame, cycle_start_ns, k, step, event, planned, frame.x)
-        x = prepared[:self.plant.n].copy()          # the model state the law ran on
-        out = self._finish(frame, cycle_start_ns, k, step, event, planned, x)
+        # what the plant keeps of the frame, before the cycle's time is taken (as its readable
+        # prepare's bookkeeping is), and the model state the law ran on
         self.plant.adopt_prepared(prepared, frame.t_ns * 1e-9)
-        return out
+        return self._finish(frame, cycle_start_ns, k, step, event, planned,
+                            prepared[:self.plant.n].copy())
 
     def _issuable(self, step: StepResult, finite: bool) -> tuple[StepResult, str]:
         """The law's step as it may be issued, and the event: a non-finite command holds the

@@ -117,6 +117,30 @@ class NativePrepare(NamedTuple):
     def address(self) -> int:
         return int(self.function.address)
 
+    def check(self, plant) -> "NativePrepare":
+        """This, after checking it fits ``plant`` (a function of another signature would be
+        called with the wrong arguments; a short output would be read out of bounds);
+        ConfigError otherwise."""
+        from fsw.errors import ConfigError
+
+        sig = getattr(self.function, "_sig", None)
+        problems = []
+        if sig != PREPARE_SIGNATURE:
+            problems.append(f"its function's signature is {sig}, expected {PREPARE_SIGNATURE}")
+        if self.out_size < plant.n + plant.m:
+            problems.append(f"out_size {self.out_size} < n + m = {plant.n + plant.m}")
+        if self.measured != (plant.measurement_size or plant.n):
+            problems.append(f"it reads {self.measured} measured values, the plant's frames "
+                            f"carry {plant.measurement_size or plant.n}")
+        params = np.asarray(self.params)
+        if params.dtype != np.float64 or params.ndim != 1 or not params.flags.c_contiguous:
+            problems.append(f"params must be a C-contiguous float64 vector, got {params.dtype} "
+                            f"of shape {params.shape}")
+        if problems:
+            raise ConfigError(f"plant '{plant.name}': its compiled prepare does not fit: "
+                              + "; ".join(problems))
+        return self
+
 
 @intrinsic
 def call_prepare(typingctx, address, measured, t_s, params, ctx, out):

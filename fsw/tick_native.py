@@ -8,10 +8,13 @@ twin of :meth:`fsw.flight_software.FlightSoftware.frame_event`), the count of co
 unusable frames, the mode logic when the mode group is due (:func:`mode_transition`, the twin of
 :meth:`fsw.modes.ModeManager.update`'s rules), the frame's gain row
 (:func:`fsw.laws.thetad_kernel.grid_position`) and, in ``active`` mode on a usable frame, the
-law's compiled step and the check that its command is finite. Nothing here keeps state: the
-executive hands in the modes' and the flight software's state and writes back what it gets,
-then records the cycle with the same Python code as its readable path (the budget, the
-certificate, the command limit, the records, the telemetry group).
+law's compiled step and the check that its command is finite (for a plant with a compiled
+prepare, :class:`fsw.native_sdc.NativePrepare`, that prepare first and its feed-forward added
+to the command). The call keeps no state of the executive's: the executive hands in the modes'
+and the flight software's state and writes back what it gets, then records the cycle with the
+same Python code as its readable path (the budget, the certificate, the command limit, the
+records, the telemetry group). It writes, in place, the law's buffers and, for a plant with a
+compiled prepare, the plant's context and the prepare's output, which the plant adopts.
 
 Codes: frame events are indices into :data:`FRAME_EVENTS`; modes into
 :data:`fsw.modes.MODES`; mode-change reasons into :data:`fsw.modes.REASONS` (0: no change).

@@ -260,41 +260,68 @@ def test_the_law_reads_and_writes_its_block(designed):
 
 def test_the_j2_model_prepares_inside_the_compiled_tick_with_the_same_bits():
     """J2: the plant's compiled prepare and feed-forward (NativePrepare) run inside the
-    compiled tick; over noisy, invalid and non-finite measurements the records, the commands
-    (feed-forward included) and what the plant keeps of each frame are the readable path's
-    bits."""
+    compiled tick; over noisy, invalid, non-finite and stale measurements, an invalid streak to
+    SAFE and back, anytime plans of 1, 2 and all terms and frames past the horizon, the
+    records, the commands (feed-forward included), the mode changes and what the plant keeps
+    of each frame are the readable path's bits."""
     from sim.engine.run import make_truth
 
     sc = load_scenario("j2formation", {"horizon": "", "tf": 400.0})
     table = design_for(sc)
     rng = np.random.default_rng(12)
     truth = make_truth(sc)
+    period = 10_000_000_000
     frames = []
-    for i in range(40):
+    for i in range(60):
         x = truth.measurement()[0].copy()
         x[:6] += 1e-4 * rng.standard_normal(6)
         if i % 13 == 5:
             x[2] = np.nan
-        frames.append(SensorFrame(i * 10_000_000_000, x, i % 17 != 3))
-        truth.propagate(np.zeros(3), 10_000_000_000)
+        t = i * period - (period if i % 19 == 7 else 0)           # stale now and then
+        frames.append(SensorFrame(t, x, not (20 <= i < 32 or i % 17 == 3)))
+        truth.propagate(np.zeros(3), period)
     runs = []
     for compiled in (True, False):
         ex = build_executive(load_scenario("j2formation", {"horizon": "", "tf": 400.0}), table)
         assert ex.tick_path == "numba" and ex.fsw.native_prepare is not None
         if not compiled:
             ex._compiled = None
-        for frame in frames:
+        ex.fsw.budget = CycleBudget(10**9, "anytime", base_ns=10**8, per_term_ns=10**8)
+        for i, frame in enumerate(frames):
+            ex.fsw.budget.budget_ns = (15, 25, 100)[i % 3] * 10**7    # plans 1, 2, all terms
             ex.tick(frame)
         runs.append(ex)
     fast, slow = runs
-    for column in ("u", "contributions", "term_norms", "gain_cycle", "terms_used"):
+    for column in ("u", "contributions", "term_norms", "gain_cycle", "terms_used",
+                   "terms_planned"):
         assert np.asarray(fast.records.column(column)).tobytes() == \
             np.asarray(slow.records.column(column)).tobytes(), column
     assert list(fast.records.column("event")) == list(slow.records.column("event"))
-    assert {"none", "invalid_input"} <= set(fast.records.column("event"))
+    assert {"none", "invalid_input", "stale_input", "mode_command"} <= set(
+        fast.records.column("event"))
+    assert {1, 2, 3} <= set(fast.records.column("terms_planned"))
+    assert fast.modes.changes == slow.modes.changes
+    assert [c.new for c in fast.modes.changes] == ["active", "safe", "active", "complete"]
     a, b = fast.fsw.plant, slow.fsw.plant
     for name in ("chief", "_ref", "_nff", "_nref", "_nctx"):
         assert getattr(a, name).tobytes() == getattr(b, name).tobytes(), name
-    assert (a._nrates, a.t_s) == (b._nrates, b.t_s)
+    assert (a._nrates, a.t_s, a._ff_ready) == (b._nrates, b.t_s, b._ff_ready)
     # a frame of another size than the measurement's is left to the readable tick
     assert fast._compiled(SensorFrame(0, np.zeros(6), True), None, 0) is None
+
+
+def test_a_compiled_prepare_that_does_not_fit_the_plant_is_refused():
+    from fsw.errors import ConfigError
+    from fsw.native_sdc import NativePrepare
+    from fsw.plants import j2_native
+
+    plant = load_scenario("j2formation", {}).plant        # on its compiled model
+    good = plant.native_prepare()
+    assert good.check(plant) is good
+    for bad, words in ((good._replace(out_size=8), r"out_size 8 < n \+ m = 9"),
+                       (good._replace(measured=6), "reads 6 measured values"),
+                       (good._replace(function=j2_native.a_native_mean), "signature"),
+                       (good._replace(params=np.zeros(3, dtype=np.float32)), "float64")):
+        with pytest.raises(ConfigError, match=words):
+            bad.check(plant)
+    assert isinstance(good, NativePrepare)

@@ -88,13 +88,14 @@ class J2Tracking(Plant):
         same :func:`~fsw.plants.j2_native.flight_cycle`), with :meth:`native_sdc`; only when
         they are this class's own."""
         cls = type(self)
-        if (self.native_sdc() is None or cls.prepare is not J2Tracking.prepare
+        if (cls.native_sdc is not J2Tracking.native_sdc or self.native_sdc() is None
+                or cls.prepare is not J2Tracking.prepare
                 or cls.feedforward is not J2Tracking.feedforward):
-            return None
+            return None                        # (its context is this class's (4, 3, 3) one)
         from fsw.native_sdc import NativePrepare
 
         return NativePrepare(j2_native.prepare_native, np.array(self._pco, dtype=float),
-                             j2_native.PREPARED_SIZE, self.measurement_size)
+                             j2_native.PREPARED_SIZE, j2_native.MEASURED_SIZE)
 
     def adopt_prepared(self, prepared: np.ndarray, t_s: float) -> None:
         """What :meth:`prepare` keeps of a frame: the chief, t, the reference, the frame rates

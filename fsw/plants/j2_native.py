@@ -175,6 +175,8 @@ def a_native_rank_one(xp, cp, op):
 #: what :func:`prepare_native` writes: e (6), u_ff (3), the reference (6), the chief (6), the
 #: frame rates ax, az, wx, wz (4)
 PREPARED_SIZE = 25
+#: the measured values :func:`prepare_native` reads: [ρ, ρ̇, chief r, v_x, h, Ω, i, θ]
+MEASURED_SIZE = 12
 
 
 @cfunc(PREPARE_SIGNATURE, cache=True)
@@ -184,7 +186,7 @@ def prepare_native(mp, t_s, pp, cp, op):
     at ``cp`` (updated), and ``op``: e, u_ff, the reference, the chief, the rates."""
     out = carray(op, (PREPARED_SIZE,))
     params = carray(pp, (3,))
-    ax, az, wx, wz = flight_cycle(carray(mp, (12,)), t_s, params[0], params[1], params[2],
+    ax, az, wx, wz = flight_cycle(carray(mp, (MEASURED_SIZE,)), t_s, params[0], params[1], params[2],
                                   carray(cp, (4, 3, 3)), out[9:15], out[15:21], out[0:6],
                                   out[6:9])
     out[21], out[22], out[23], out[24] = ax, az, wx, wz
