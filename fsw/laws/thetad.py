@@ -198,8 +198,8 @@ class ThetaDLaw:
                                  self._cwork, self._a_x, self._b_x, self._t0_buf)
             self._cycle_kernel = thetad_kernel.thetad_cycle_native
             self._grid_unrepresentable = thetad_kernel.GRID_UNREPRESENTABLE
-        if self._summed:
-            self._view_block()
+        if self._summed:                     # the command in the output block, as a view
+            self._block_parts = (self._out[self.n_terms, :m], self._contrib, self._norms)
         #: whether :meth:`grid_step` serves (the compiled step with the plant's compiled A, B,
         #: under a guard and an unusable-row policy that keep no gain across cycles)
         self.grid_step_ready = (self._native is not None and settings.guard != "hold"
@@ -314,14 +314,9 @@ class ThetaDLaw:
 
     def _summed_result(self, used: int, guard: str) -> StepResult:
         """The kernel's output block as a result: copies of its command, shares and norms
-        (views of the block, made once: :meth:`_view_block`)."""
+        (views of the block, made once)."""
         u, shares, norms = self._block_parts
         return StepResult(u.copy(), shares.copy(), used, norms.copy(), guard)
-
-    def _view_block(self) -> None:
-        """The command, the shares and the norms in the kernel's output block, as views."""
-        n_t, m = self.n_terms, self._m
-        self._block_parts = (self._out[n_t, :m], self._out[:n_t, :m], self._out[:n_t, m])
 
     def t0_at(self, k: int, s_ns: int | None) -> np.ndarray:
         """T0 at grid position ``s_ns``: row k's when None or on a grid point; between rows, the
