@@ -92,16 +92,16 @@ class FlightSoftware:
         # the plant's own preparation of a frame, when it has one (the base class's is the
         # frame's vector itself: not called)
         self._prepare = None if type(plant).prepare is Plant.prepare else plant.prepare
-        # the law finds the frame's grid position and steps in one compiled call
-        # (ThetaDLaw.grid_step) when nothing of the plant's or the table's runs between the two
+        # the executive's compiled tick (fsw/tick_native.py) serves where the law steps compiled
+        # and nothing of the plant's runs between frame and law, or its compiled twin does
         # (the law, the plant and the table are this flight software's for its life)
-        grid_ready = getattr(self.law, "grid_step_ready", False) and self._du_ff is None
-        self._grid_step = (self.law.grid_step if grid_ready and self._prepare is None
-                           and self._feedforward is None else None)
-        #: the plant's compiled prepare and feed-forward (for the executive's compiled tick),
-        #: where the law steps compiled and the plant prepares its frames
-        prepare = plant.native_prepare() if grid_ready and self._grid_step is None else None
+        law_ready = getattr(self.law, "compiled_tick_ready", False) and self._du_ff is None
+        plain = self._prepare is None and self._feedforward is None
+        prepare = plant.native_prepare() if law_ready and not plain else None
+        #: the plant's compiled prepare and feed-forward, for the compiled tick (None: none)
         self.native_prepare = None if prepare is None else prepare.check(plant)
+        #: whether the executive's compiled tick may run this flight software's cycles
+        self.compiled_tick_ready = law_ready and (plain or self.native_prepare is not None)
         self._warm_up()
         self._cycle = 0
         self._last_u = np.zeros(plant.m)
@@ -117,9 +117,6 @@ class FlightSoftware:
         x = np.asarray(self.plant.defaults.get("x0", np.ones(self.plant.n)), dtype=float)
         x = x if x.shape == (self.plant.n,) else np.ones(self.plant.n)
         self.law.step(0, x)
-        if self._grid_step is not None:
-            self._grid_step(0, None, x, self.law.n_terms, None, self._last_row, self._tf_ns,
-                            self._exact_togo)
         self.law.reset()
         b = self.budget
         if (b is not None and b.overrun == "anytime" and self.law.n_terms > 1
@@ -217,24 +214,18 @@ class FlightSoftware:
         else:
             n_terms = self.law.n_terms
             planned = n_terms if self.budget is None else self.budget.plan_terms(n_terms)
-            placed = (None if self._grid_step is None else
-                      self._grid_step(frame.t_ns, frame.schedule, x, planned, feedback,
-                                      self._last_row, self._tf_ns, self._exact_togo))
-            if placed is not None:                   # row and step in one compiled call
-                k, step, finite = placed
-            else:
-                k, s_ns = self.grid_of(frame)
-                if not self._exact_togo:
-                    s_ns = None                      # T0 at the row (time_to_go "row")
-                if self._prepare is not None:
-                    x = self._prepare(frame)
-                step = self.law.step(k, x, planned, feedback, s_ns)
-                u_ff = None if self._feedforward is None else self._feedforward()
-                if self._du_ff is not None:          # a discrete table's sampled correction
-                    u_ff = self._du_ff[k] if u_ff is None else u_ff + self._du_ff[k]
-                if u_ff is not None:                 # u = Σ contributions + feed-forward
-                    step = _with_u(step, step.u + u_ff)
-                finite = all_finite(step.u)
+            k, s_ns = self.grid_of(frame)
+            if not self._exact_togo:
+                s_ns = None                          # T0 at the row (time_to_go "row")
+            if self._prepare is not None:
+                x = self._prepare(frame)
+            step = self.law.step(k, x, planned, feedback, s_ns)
+            u_ff = None if self._feedforward is None else self._feedforward()
+            if self._du_ff is not None:              # a discrete table's sampled correction
+                u_ff = self._du_ff[k] if u_ff is None else u_ff + self._du_ff[k]
+            if u_ff is not None:                     # u = Σ contributions + feed-forward
+                step = _with_u(step, step.u + u_ff)
+            finite = all_finite(step.u)
             # the frame is the last usable one once it is placed (a frame grid_of refuses
             # leaves the one before: the next frame is not stale because of it)
             self._last_frame_ns = int(frame.t_ns)

@@ -1,8 +1,8 @@
 """The flight executive's tick in one compiled call (the twin of :meth:`FlightExecutive.tick
 <fsw.executive.FlightExecutive.tick>`'s readable path, up to the command being ready).
 
-For a θ-D flight software whose law steps in one compiled call with the frame's own grid
-position (:meth:`fsw.laws.thetad.ThetaDLaw.grid_step`), one call here does what the executive's
+For a θ-D flight software whose law steps in one compiled call with the plant's compiled A and
+B (:attr:`fsw.flight_software.FlightSoftware.compiled_tick_ready`), one call here does what the executive's
 tick does before the command is ready: the frame's classification (:func:`frame_event`, the
 twin of :meth:`fsw.flight_software.FlightSoftware.frame_event`), the count of consecutive
 unusable frames, the mode logic when the mode group is due (:func:`mode_transition`, the twin of
@@ -169,13 +169,11 @@ class CompiledTick:
     @classmethod
     def of(cls, executive) -> "CompiledTick | None":
         """The compiled tick of ``executive``, or None where it does not serve: a flight
-        software whose law does not step with the frame's grid position in one compiled call
-        (``FlightSoftware`` says, :meth:`fsw.laws.thetad.ThetaDLaw.grid_step`) or a law whose
-        ``step`` is not the θ-D law's own (a subclass that overrides it). (The executive asks
-        only when its tasks are its class's own.)"""
+        software that says it may not take it (``compiled_tick_ready``) or a law whose ``step``
+        is not the θ-D law's own (a subclass that overrides it). (The executive asks only when
+        its tasks are its class's own.)"""
         fsw = executive.fsw
-        if ((fsw._grid_step is None and fsw.native_prepare is None)
-                or type(fsw.law).step is not ThetaDLaw.step):
+        if not fsw.compiled_tick_ready or type(fsw.law).step is not ThetaDLaw.step:
             return None
         return cls(executive)
 

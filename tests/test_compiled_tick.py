@@ -25,11 +25,44 @@ def _executive(designed, name, compiled, **sets):
     sc, table = designed[name]
     ex = build_executive(load_scenario(name, sets) if sets else sc, table)
     assert ex.tick_path == "numba"
-    if not compiled:                    # the readable path throughout: grid_of, law.step
+    if not compiled:                    # the readable path: grid_of, law.step
         ex._compiled = None
-        ex.fsw._grid_step = None
         assert ex.tick_path == "numpy"
     return ex
+
+
+def test_the_compiled_grid_position_is_grid_of_to_the_integer(designed):
+    """Times and schedule values (random, on rows, half-way between rows, off the grid): the
+    compiled row and position are grid_of's (Python's round of a float is rint, half to even)."""
+    from fsw.laws import thetad_kernel
+
+    rng = np.random.default_rng(11)
+    for name in ("benchmark2d", "rlv"):
+        fsw = _executive(designed, name, True).fsw
+        dt, last, tf = fsw._dt_ns, fsw._last_row, fsw._tf_ns
+        for _ in range(2000):
+            if name == "rlv":
+                s = float(rng.uniform(-0.1, 1.1) * tf * 1e-9)
+                if rng.random() < 0.3:
+                    s = (int(rng.integers(-2, last + 3)) + rng.choice([0.0, 0.5])) * dt * 1e-9
+                frame = SensorFrame(int(rng.integers(0, 10**12)), np.zeros(4), True, s)
+            else:
+                frame = SensorFrame(int(rng.integers(-dt, tf + 3 * dt)), np.zeros(2), True)
+            has = frame.schedule is not None
+            status, k, s_ns = thetad_kernel.grid_position(
+                frame.t_ns, frame.schedule if has else 0.0, has, dt, last, tf)
+            assert status == thetad_kernel.GRID_OK
+            assert (k, s_ns) == fsw.grid_of(frame), frame
+
+
+def test_the_compiled_tick_serves_where_the_law_and_the_plant_allow(designed):
+    sc, table = designed["benchmark2d"]
+    for sets, path in (({}, "numba"), ({"guard": "hold"}, "numpy"),
+                       ({"sdc_kernel": "numpy"}, "numpy"), ({"model_kernel": "numpy"}, "numpy")):
+        assert build_executive(load_scenario("benchmark2d", sets), table).tick_path == path, sets
+    j2 = load_scenario("j2formation", {"horizon": "", "tf": 100.0})
+    ex = build_executive(j2, design_for(j2))           # its prepare has a compiled twin
+    assert ex.tick_path == "numba" and ex.fsw.native_prepare is not None
 
 
 def test_the_frame_check_and_the_mode_rules_are_their_readable_twins(designed):
@@ -214,17 +247,14 @@ def test_what_the_compiled_tick_is_not_the_twin_of_takes_the_readable_tick(desig
 
     fsw = ex.fsw
     fsw.law = Stepping(fsw.plant, fsw.table, fsw.law.settings)
-    fsw._grid_step = fsw.law.grid_step
     assert tick_native.CompiledTick.of(FlightExecutive(fsw)) is None
 
 
-@pytest.mark.parametrize("path", ["tick", "grid step", "readable"])
-def test_a_command_that_overflows_is_held_on_every_path(designed, path):
-    """x = 1e308 on the 2-D benchmark (T0 x is inf): the compiled tick, the law's grid step and
-    the readable path each find the command not finite, and the last one is held."""
-    ex = _executive(designed, "benchmark2d", path == "tick")
-    if path == "grid step":
-        ex.fsw._grid_step = ex.fsw.law.grid_step
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_command_that_overflows_is_held_on_either_path(designed, compiled):
+    """x = 1e308 on the 2-D benchmark (T0 x is inf): the compiled tick and the readable path
+    each find the command not finite, and the last one is held."""
+    ex = _executive(designed, "benchmark2d", compiled)
     dt = ex.scheduler.base_tick_ns
     ex.tick(SensorFrame(0, np.array([0.3, -0.2])))
     first = ex.last_record.step.u.copy()

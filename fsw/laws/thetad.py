@@ -196,13 +196,12 @@ class ThetaDLaw:
                                  self._theta_pow)
             self._native_tail = (self._guard_mode, self._terms, self._out, self._work,
                                  self._cwork, self._a_x, self._b_x, self._t0_buf)
-            self._cycle_kernel = thetad_kernel.thetad_cycle_native
-            self._grid_unrepresentable = thetad_kernel.GRID_UNREPRESENTABLE
         if self._summed:                     # the command in the output block, as a view
             self._block_parts = (self._out[self.n_terms, :m], self._contrib, self._norms)
-        #: whether :meth:`grid_step` serves (the compiled step with the plant's compiled A, B,
-        #: under a guard and an unusable-row policy that keep no gain across cycles)
-        self.grid_step_ready = (self._native is not None and settings.guard != "hold"
+        #: whether a compiled caller may run the compiled step inside its own call
+        #: (:attr:`compiled_tick_parts`: the plant's compiled A, B, under a guard and an
+        #: unusable-row policy that keep no gain across cycles)
+        self.compiled_tick_ready = (self._native is not None and settings.guard != "hold"
                                 and not self._hold_gain)
 
     def _pack_block(self) -> None:
@@ -235,7 +234,7 @@ class ThetaDLaw:
         of the plant's compiled A and B, dt_ns, the guard mode; the arrays: the block of
         :func:`~fsw.laws.thetad_kernel.block_layout`, the plant's context, the T0 rows, the
         Lyapunov factors, the rows' usability and ε, the complex work buffer). Only when
-        :attr:`grid_step_ready`."""
+        :attr:`compiled_tick_ready`."""
         lyap, cyc, _ = self._packed
         a, b = (int(address) for address in self._sdc)
         return ((self._a0.shape[0], self._m, self.n_terms, a, b, self._dt_ns, self._guard_mode),
@@ -284,28 +283,6 @@ class ThetaDLaw:
         for i in range(1, used):
             u += contributions[i]
         return StepResult(u, contributions, used, self._norms.copy(), guard)
-
-    def grid_step(self, t_ns: int, schedule: float | None, x: np.ndarray, max_terms: int,
-                  feedback: np.ndarray | None, last_row: int, tf_ns: int,
-                  exact_togo: bool) -> tuple[int, StepResult, bool] | None:
-        """:meth:`step` at the frame's own grid position, found inside the same compiled call
-        (:func:`fsw.laws.thetad_kernel.thetad_cycle_native`: the row and time-to-go that
-        :meth:`fsw.flight_software.FlightSoftware.grid_of` gives, on a grid of ``last_row`` + 1
-        rows up to ``tf_ns``). Returns (row, result, command finite), or None where the
-        compiled grid cannot place the frame (a schedule value that is not finite or beyond
-        2⁶² grid units: the caller's readable path says why). Only when
-        :attr:`grid_step_ready`."""
-        y = x if feedback is None else feedback
-        x_c = np.ascontiguousarray(x, dtype=float)
-        y_c = x_c if y is x else np.ascontiguousarray(y, dtype=float)
-        n_req = max(1, min(self.n_terms, max_terms))
-        has_schedule = schedule is not None
-        status, k, used, code, finite = self._cycle_kernel(
-            *self._native_head, t_ns, schedule if has_schedule else 0.0, has_schedule,
-            exact_togo, last_row, tf_ns, x_c, y_c, *self._native_grid, n_req, *self._native_tail)
-        if status == self._grid_unrepresentable:
-            return None
-        return k, self.compiled_result(used, code), finite
 
     def compiled_result(self, used: int, code: int) -> StepResult:
         """The result of the compiled step just taken (``used`` terms, guard ``code``), read

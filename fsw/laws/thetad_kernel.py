@@ -371,29 +371,6 @@ def grid_position(t_ns, schedule, has_schedule, dt_ns, last_row, tf_ns):
     return GRID_OK, k, s
 
 
-@njit(cache=True, fastmath=False)
-def thetad_cycle_native(sdc, ctx, t_ns, schedule, has_schedule, exact_togo, last_row, tf_ns, x,
-                        y, t0_rows, dt_ns, h_max, a0, g0w, q, lyap, cyc, mats, theta, theta_pow,
-                        n_req, guard_mode, terms, out, work, cwork, a_x, b_x, t0_work):
-    """A flight cycle's law evaluation in one compiled call, from the frame to the command: the
-    gain row and time-to-go of the frame (:func:`grid_position`; row k's grid point when not
-    ``exact_togo``), then :func:`thetad_step_native`. Returns (status, row, used, guard code,
-    command finite): status :data:`GRID_UNREPRESENTABLE` evaluates nothing."""
-    status, k, s_ns = grid_position(t_ns, schedule, has_schedule, dt_ns, last_row, tf_ns)
-    if status != GRID_OK:
-        return status, 0, 0, GUARD_CODE_NONE, False
-    if not exact_togo:
-        s_ns = k * dt_ns
-    used, code = thetad_step_native(sdc, ctx, k, s_ns, x, y, t0_rows, dt_ns, h_max, a0, g0w, q,
-                                    lyap, cyc, mats, theta, theta_pow, n_req, guard_mode, terms,
-                                    out, work, cwork, a_x, b_x, t0_work)
-    finite = True
-    last = out.shape[0] - 1
-    for j in range(b_x.shape[1]):
-        finite = finite and np.isfinite(out[last, j])
-    return GRID_OK, k, used, code, finite
-
-
 def block_layout(n: int, m: int, n_terms: int) -> tuple[tuple[str, tuple[int, ...]], ...]:
     """The order and shapes of the law's small arrays in one float64 block (:func:`pack_block`),
     for ``n`` states, ``m`` controls and ``n_terms`` terms: ``head`` = [h_max, θ], then the
