@@ -32,12 +32,14 @@ from fsw.interfaces import SensorFrame
 from fsw.laws.thetad import ThetaDLaw
 from fsw.laws.thetad_kernel import (GRID_OK, GUARD_CODE_NONE, block_views, grid_position,
                                     thetad_step_native)
+from fsw.native_entry import entry_for
 from fsw.native_sdc import call_prepare
 
 #: the frame events by code (what :func:`frame_event` returns)
 FRAME_EVENTS = (EVENT_NONE, EVENT_INVALID_INPUT, EVENT_STALE_INPUT)
 _NONE, _INVALID, _STALE = 0, 1, 2
 _NO_BUDGET = (0, 0, 0, 1.0, False)   # the plan's arguments without a budget: every term
+_TIME_TYPES = (int, type(None))      # a frame time the entry point takes (None: no frame yet)
 _PLAN_TERMS = CycleBudget.plan_terms  # the plan :func:`planned_terms` is the twin of
 _BOOT, _ACTIVE, _SAFE, _COMPLETE = (modes.MODES.index(m) for m in
                                     (modes.BOOT, modes.ACTIVE, modes.SAFE, modes.COMPLETE))
@@ -164,6 +166,8 @@ class CompiledTick:
         self._bound = (fixed, *arrays, *prep_arrays)     # the call's last arguments, bound once
         self._mode_divisor = executive.scheduler.group("modes").divisor
         self._budget, self._budget_planned = None, True
+        #: the compiled version's entry point, taken at the first call (fsw/native_entry.py)
+        self._entry = None
         self._warm_up(np.asarray(fsw.plant.defaults.get("x0", ()), float))
 
     @classmethod
@@ -195,19 +199,30 @@ class CompiledTick:
         if not self._budget_planned:
             return None
         x = np.ascontiguousarray(frame.x, dtype=float)
-        if self.prepared is not None and x.shape != (self._measured,):
+        if x.ndim != 1 or (self.prepared is not None and x.shape != (self._measured,)):
             return None                         # the compiled prepare reads that many values
         has_y = feedback is not None
         y = np.ascontiguousarray(feedback, dtype=float) if has_y else x
-        last, schedule = fsw._last_frame_ns, frame.schedule
+        if y.ndim != 1:
+            return None
+        t_ns, last, schedule = frame.t_ns, fsw._last_frame_ns, frame.schedule
         plan = (_NO_BUDGET if budget is None else
                 (budget.budget_ns, budget.base_ns, budget.per_term_ns, budget.inflation,
                  budget.overrun == "anytime"))
-        status, event, streak, mode, reason, k, planned, used, code, finite = flight_tick(
-            frame.t_ns, 0.0 if schedule is None else schedule, schedule is not None,
-            bool(frame.valid), x, y, has_y, 0 if last is None else last, last is not None,
-            mode_logic.invalid_streak, modes.MODES.index(mode_logic.mode),
-            tick % self._mode_divisor == 0, *plan, *self._bound)
+        # the argument types are the same at every call, so the compiled version's entry point
+        # serves after the first (fsw/native_entry.py): every type is made here, or is the
+        # budget's (ints, CycleBudget checks them) and the modes' own, but for the frame's
+        # times, which it takes only as ints (numpy's int64, say, goes through the dispatcher)
+        entry = self._entry
+        call = (entry if entry is not None and type(t_ns) is int and type(last) in _TIME_TYPES
+                else flight_tick)
+        args = (t_ns, 0.0 if schedule is None else float(schedule), schedule is not None,
+                bool(frame.valid), x, y, has_y, 0 if last is None else last, last is not None,
+                mode_logic.invalid_streak, modes.MODES.index(mode_logic.mode),
+                tick % self._mode_divisor == 0, *plan, *self._bound)
+        status, event, streak, mode, reason, k, planned, used, code, finite = call(*args)
+        if entry is None:
+            self._entry = entry_for(flight_tick, args)
         if status != GRID_OK:
             return None
         return (FRAME_EVENTS[event], streak, modes.MODES[mode], reason, k, planned, used, code,

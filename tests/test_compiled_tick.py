@@ -216,6 +216,42 @@ def test_a_frame_the_grid_cannot_place_changes_nothing_and_is_reported(designed)
     assert ex.last_record.event == "none" and ex.modes.mode == "active"
 
 
+def test_the_tick_calls_its_compiled_entry_point_only_with_the_types_it_was_warmed_with(
+        designed):
+    """After the warm-up the tick calls the compiled version's entry point (no dispatcher
+    search, fsw/native_entry.py); frame times of another type (numpy's int64) go through the
+    dispatcher, to the same bits, and a frame whose vector is not 1-D is left to the readable
+    tick before any compiled call (the entry point would read it as memory)."""
+    ex = _executive(designed, "benchmark2d", True)
+    tick = ex._compiled
+    assert tick._entry is not tick_native.flight_tick
+    assert tick._entry in [c.entry_point for c in tick_native.flight_tick.overloads.values()]
+    x0 = np.asarray(designed["benchmark2d"][0].plant.defaults["x0"], float)
+    period = ex.scheduler.base_tick_ns
+    original = tick_native.flight_tick
+    runs = []
+    for as_time in (int, np.int64):
+        fly, calls = _executive(designed, "benchmark2d", True), []
+        entry = fly._compiled._entry
+        fly._compiled._entry = lambda *a, e=entry: calls.append("entry") or e(*a)
+        try:
+            tick_native.flight_tick = lambda *a: calls.append("dispatcher") or original(*a)
+            for i in range(30):
+                fly.tick(SensorFrame(as_time(i * period), x0 * (1 + 0.01 * i), True))
+        finally:
+            tick_native.flight_tick = original
+        runs.append((fly, calls))
+    (by_entry, entry_calls), (by_dispatch, dispatch_calls) = runs
+    assert entry_calls == ["entry"] * 30 and dispatch_calls == ["dispatcher"] * 30
+    for column in ("u", "contributions", "gain_cycle", "terms_used"):
+        assert np.asarray(by_entry.records.column(column)).tobytes() == \
+            np.asarray(by_dispatch.records.column(column)).tobytes(), column
+    before = (ex.modes.mode, ex.modes.invalid_streak, ex.fsw._last_frame_ns)
+    assert tick(SensorFrame(0, x0.reshape(1, -1), True), None, 1) is None
+    assert tick(SensorFrame(0, x0, True), x0.reshape(1, -1), 1) is None
+    assert (ex.modes.mode, ex.modes.invalid_streak, ex.fsw._last_frame_ns) == before
+
+
 def test_what_the_compiled_tick_is_not_the_twin_of_takes_the_readable_tick(designed):
     """A budget whose plan is its own, an executive whose tasks are its own, a law whose step is
     its own: the readable tick runs them (the compiled one would skip them)."""
