@@ -9,7 +9,7 @@ log-writer process use these same two classes, so both write the same bytes.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any, Callable, NamedTuple, Sequence
 
 from telemetry import messages as msg
 
@@ -77,6 +77,8 @@ class CycleMessages:
                         if name.endswith("_rx")}
         if self._bodies:
             sink.register_bodies(tuple(self._bodies))
+        self._state, self._x, self._u = (named_fields(n) for n in (
+            names.truth_names, names.measurement_names, names.control_names))
 
     def row(self, r: CycleRow | tuple) -> None:
         """The row's messages, in this order: truth state, sensor frame, command, terms, timing,
@@ -85,30 +87,33 @@ class CycleMessages:
         (vehicle, k, t_ns, truth, valid, x, schedule, u, u_applied, gain_cycle, terms_used,
          terms_planned, guard, contributions, term_norms, step_ns, event, state_cost,
          control_cost) = r
-        names, write = self._names, self.sink.write
+        names = self._names
         # every message is its head, then its payload (McapSink.publish's order, built once)
         head = {"cycle": k, "t_ns": t_ns} if vehicle is None else {"cycle": k, "t_ns": t_ns,
                                                                     "vehicle": vehicle}
+        messages: list[tuple[str, dict[str, Any]]] = []
+        add = messages.append
         if truth is not None:
-            write(_TRUTH, k, t_ns, {**head, "frame": names.truth_frame,
-                                    "state": dict(zip(names.truth_names, truth))})
+            add((_TRUTH, {**head, "frame": names.truth_frame,
+                          "state": self._state(truth)}))
         sensed: dict[str, Any] = {**head, "valid": valid,
-                                  "x": dict(zip(names.measurement_names, x))}
+                                  "x": self._x(x)}
         if schedule is not None:          # absent for time-scheduled plants
             sensed["schedule"] = schedule
-        write(_SENSOR, k, t_ns, sensed)
+        add((_SENSOR, sensed))
         if u is not None:
-            command: dict[str, Any] = {**head, "u": dict(zip(names.control_names, u))}
+            command: dict[str, Any] = {**head, "u": self._u(u)}
             if u_applied is not None:
-                command["u_applied"] = dict(zip(names.control_names, u_applied))
-            write(_COMMAND, k, t_ns, command)
-            write(_TERMS, k, t_ns, {**head, "gain_cycle": gain_cycle, "terms_used": terms_used,
-                                    "terms_planned": terms_planned, "guard": guard,
-                                    "contributions": contributions, "term_norms": term_norms})
-            write(_TIMING, k, t_ns, {**head, "step_ns": step_ns, "budget_ns": names.budget_ns,
-                                     "event": event})
+                command["u_applied"] = self._u(u_applied)
+            add((_COMMAND, command))
+            add((_TERMS, {**head, "gain_cycle": gain_cycle, "terms_used": terms_used,
+                          "terms_planned": terms_planned, "guard": guard,
+                          "contributions": contributions, "term_norms": term_norms}))
+            add((_TIMING, {**head, "step_ns": step_ns, "budget_ns": names.budget_ns,
+                           "event": event}))
         if state_cost is not None:
-            write(_COST, k, t_ns, {**head, "state": state_cost, "control": control_cost})
+            add((_COST, {**head, "state": state_cost, "control": control_cost}))
+        self.sink.write_cycle(k, t_ns, messages)
         if self._bodies and truth is not None and u is not None:
             self.sink.publish_bodies(t_ns, {body: truth[i:i + 3]
                                             for body, i in self._bodies.items()})
@@ -121,6 +126,18 @@ class CycleMessages:
     def outcome(self, k: int, t_ns: int, summary: dict) -> None:
         """The run's summary and outcomes for this vehicle (once, at the end)."""
         self.sink.publish(msg.OUTCOME, k, t_ns, {"summary": summary}, self._names.vehicle)
+
+
+def named_fields(names: Sequence[str]) -> Callable[[Sequence[float]], dict[str, float]]:
+    """The function ``values → {names[0]: values[0], names[1]: values[1], …}`` that makes a
+    message's named fields (``state``, ``x``, ``u``) from a vector with one value per name.
+
+    It is made once per vehicle from its names, as :func:`collections.namedtuple` makes its
+    classes (the names enter the code as ``repr`` literals): ~3x faster than
+    ``dict(zip(names, values))`` on these short vectors, of which the log writer makes four
+    or more every cycle. A vector shorter than the names raises IndexError."""
+    body = ", ".join(f"{str(name)!r}: v[{i}]" for i, name in enumerate(names))
+    return eval(f"lambda v: {{{body}}}", {})       # noqa: S307  (literals of str names only)
 
 
 def rows_of_columns(window: dict[str, Any]) -> list[tuple]:
@@ -145,53 +162,44 @@ def rows_of_columns(window: dict[str, Any]) -> list[tuple]:
 
     k0, t_ns = window["k0"], window["t_ns"]
     n = len(t_ns)
-    per_vehicle = []
+    cycles = range(k0, k0 + n)
+    columns = []                    # per vehicle: the row's fields after (vehicle, k, t), by cycle
     for v in window["vehicles"]:
-        truth, x = rows_of(*v["truth"]), rows_of(*v["x"])
+        name, truth, x = v["name"], rows_of(*v["truth"]), rows_of(*v["x"])
         f = v.get("flight")
-        if f is None:
-            per_vehicle.append((v["name"], truth, x, v["valid"], v["schedule"], None))
+        if f is None:               # not controlled: no command, terms, timing or cost
+            columns.append(zip([name] * n, cycles, t_ns, truth, v["valid"], x, v["schedule"],
+                               *([value] * n for value in (None, None, 0, 0, 0, "", [], [], 0,
+                                                           "", None, None))))
             continue
-        names = f["scalars"]
-        ints = array("q", f["ints"]).tolist()
+        # the cycle log's window, read column by column: its integers (texts by their tables),
+        # then its float vectors (u, the terms' shares, their norms), each cycle's in layout order
+        names, ints = f["scalars"], array("q", f["ints"]).tolist()
+        width = len(names)
+        scalar = {field: ints[j::width] for j, field in enumerate(names)}
+        for field, table in f["texts"].items():
+            scalar[field] = [table[code] for code in scalar[field]]
         floats = array("d", f["floats"]).tolist()
-        width_i = len(names)
         shapes = [shape for _, shape in f["vectors"]]
-        width_f = sum(_size(shape) for shape in shapes)
-        texts = f["texts"]
-        flight = []
-        for i in range(n):
-            row = dict(zip(names, ints[i * width_i:(i + 1) * width_i]))
-            for name, table in texts.items():
-                row[name] = table[row[name]]
-            at = i * width_f
-            parts = []
-            for shape in shapes:
-                size = _size(shape)
-                part = floats[at:at + size]
-                if len(shape) == 2:
-                    part = [part[j:j + shape[1]] for j in range(0, size, shape[1])]
-                parts.append(part)
-                at += size
-            flight.append((row, parts))
-        per_vehicle.append((v["name"], truth, x, v["valid"], v["schedule"],
-                            (flight, rows_of(*f["u_applied"]), f["state_cost"],
-                             f["control_cost"])))
-    rows = []
-    for i in range(n):
-        k, t = k0 + i, t_ns[i]
-        for name, truth, x, valid, schedule, flight in per_vehicle:
-            if flight is None:
-                rows.append((name, k, t, truth[i], valid[i], x[i], schedule[i], None, None, 0,
-                             0, 0, "", [], [], 0, "", None, None))
-                continue
-            records, u_applied, state_cost, control_cost = flight
-            r, (u, shares, norms) = records[i]
-            rows.append((name, k, t, truth[i], valid[i], x[i], schedule[i], u, u_applied[i],
-                         r["gain_cycle"], r["terms_used"], r["terms_planned"], r["guard"],
-                         shares, norms, r["step_ns"], r["event"], state_cost[i],
-                         control_cost[i]))
-    return rows
+        stride = sum(_size(shape) for shape in shapes)
+        vectors, at = [], 0
+        for shape in shapes:
+            size = _size(shape)
+            parts = [floats[i + at:i + at + size] for i in range(0, n * stride, stride)]
+            if len(shape) == 2:
+                parts = [[part[j:j + shape[1]] for j in range(0, size, shape[1])]
+                         for part in parts]
+            vectors.append(parts)
+            at += size
+        u, shares, norms = vectors
+        columns.append(zip([name] * n, cycles, t_ns, truth, v["valid"], x, v["schedule"], u,
+                           rows_of(*f["u_applied"]), scalar["gain_cycle"],
+                           scalar["terms_used"], scalar["terms_planned"], scalar["guard"],
+                           shares, norms, scalar["step_ns"], scalar["event"],
+                           f["state_cost"], f["control_cost"]))
+    if len(columns) == 1:
+        return list(columns[0])
+    return [row for rows in zip(*columns) for row in rows]     # cycle by cycle, vehicle by vehicle
 
 
 def _size(shape: tuple[int, ...]) -> int:

@@ -113,8 +113,11 @@ class InlineLog:
 
     def columns(self, window: dict) -> None:
         """The rows of a column window (:func:`~telemetry.cycle_rows.rows_of_columns`)."""
-        for r in rows_of_columns(window):
-            self.row(r)
+        rows, vehicles = rows_of_columns(window), self._vehicles
+        for r in rows:                  # (:meth:`row`, one call less a row)
+            vehicles[r[0]].row(r)
+        if rows:
+            self._last_k = rows[-1][1]
 
     def settle(self) -> None:
         """Everything handed over is written (nothing to wait for here)."""

@@ -26,7 +26,6 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import foxglove
-from foxglove.channels import FrameTransformsChannel, PoseInFrameChannel
 from foxglove.mcap import MCAPWriteOptions
 from foxglove.messages import (FrameTransform, FrameTransforms, Pose, PoseInFrame, Quaternion,
                                Timestamp, Vector3)
@@ -102,10 +101,19 @@ class McapSink:
         """Serialize and write one message that carries its head already (``cycle``,
         ``t_ns`` and, in multi-vehicle runs, ``vehicle``, in that order, then the payload):
         :meth:`publish` without building the message twice (``cycle``, ``t_ns``: ints)."""
+        self.write_cycle(cycle, t_ns, ((topic, message),))
+
+    def write_cycle(self, cycle: int, t_ns: int,
+                    messages: Sequence[tuple[str, dict[str, Any]]]) -> None:
+        """Serialize and write, in order, messages of cycle ``cycle`` at simulation time
+        ``t_ns`` that carry their head already (:meth:`write`): (topic, message) pairs. One
+        call a cycle: the checks and the flush cadence are paid once, not per message."""
         if self._closed:
             raise LogWriteError(f"MCAP log '{self.path}': already closed")
-        self._log[topic](encode_message(message), self.epoch_ns + t_ns)
-        self.messages += 1
+        log, encode, log_time = self._log, encode_message, self.epoch_ns + t_ns
+        for topic, message in messages:
+            log[topic](encode(message), log_time)
+        self.messages += len(messages)
         if cycle - self._last_flush_cycle >= self.flush_every:
             self.flush(cycle)
 
@@ -113,17 +121,27 @@ class McapSink:
 
     def register_bodies(self, bodies: Sequence[str]) -> None:
         """Add ``/tf`` (foxglove.FrameTransforms: each body's frame in ECI) and
-        ``/poses/<body>`` (foxglove.PoseInFrame) for these bodies."""
+        ``/poses/<body>`` (foxglove.PoseInFrame) for these bodies.
+
+        The channels are the SDK's plain channels with the types' own protobuf schemas, written
+        with each message's own ``encode()``: the file is the typed channels' to the byte
+        (tested), and a message costs ~0.7 µs less than through a typed channel's ``log``."""
         self._bodies = tuple(bodies)
-        self._tf = FrameTransformsChannel("/tf", context=self._context)
-        self._poses = {b: PoseInFrameChannel(f"/poses/{b}", context=self._context)
-                       for b in self._bodies}
+
+        def protobuf_log(topic: str, message_type: Any):
+            self._channels[topic] = channel = foxglove.Channel(
+                topic, message_encoding="protobuf", schema=message_type.get_schema(),
+                context=self._context)
+            return channel.base.log
+
+        self._log_tf = protobuf_log("/tf", FrameTransforms)
+        self._log_pose = {b: protobuf_log(f"/poses/{b}", PoseInFrame) for b in self._bodies}
         self._identity = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
 
     def publish_bodies(self, t_ns: int, positions_km: Mapping[str, Sequence[float]]) -> None:
         """Write every registered body's ECI position (km) at simulation time ``t_ns``."""
         stamp_ns = self.epoch_ns + int(t_ns)
-        stamp = Timestamp(sec=stamp_ns // 1_000_000_000, nsec=stamp_ns % 1_000_000_000)
+        stamp = Timestamp(*divmod(stamp_ns, 1_000_000_000))        # (sec, nsec)
         transforms = []
         for body in self._bodies:
             x, y, z = positions_km[body]
@@ -131,10 +149,10 @@ class McapSink:
             transforms.append(FrameTransform(timestamp=stamp, parent_frame_id=BODY_FRAME,
                                              child_frame_id=body, translation=at,
                                              rotation=self._identity))
-            self._poses[body].log(PoseInFrame(timestamp=stamp, frame_id=BODY_FRAME,
-                                              pose=Pose(position=at, orientation=self._identity)),
-                                  log_time=stamp_ns)
-        self._tf.log(FrameTransforms(transforms=transforms), log_time=stamp_ns)
+            pose = PoseInFrame(timestamp=stamp, frame_id=BODY_FRAME,
+                               pose=Pose(position=at, orientation=self._identity))
+            self._log_pose[body](pose.encode(), stamp_ns)
+        self._log_tf(FrameTransforms(transforms=transforms).encode(), stamp_ns)
         self.messages += 1 + len(self._bodies)
 
     # -- files -----------------------------------------------------------------------------------

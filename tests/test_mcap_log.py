@@ -104,3 +104,51 @@ def test_orbit_runs_carry_standard_foxglove_poses_and_transforms(tmp_path):
     assert transforms[0] == FrameTransforms(transforms=[
         FrameTransform(timestamp=stamp, parent_frame_id="eci", child_frame_id=b,
                        translation=at[b], rotation=unit) for b in ("chief", "deputy")]).encode()
+
+
+def test_the_bodies_channels_write_what_the_sdks_typed_channels_write(tmp_path):
+    """/tf and /poses are written on plain channels with the types' own schemas (cheaper a
+    message): schemas, channels and messages are the SDK's typed channels' to the byte."""
+    import foxglove
+    from foxglove.channels import FrameTransformsChannel, PoseInFrameChannel
+    from foxglove.messages import (FrameTransform, FrameTransforms, Pose, PoseInFrame, Quaternion,
+                                   Timestamp, Vector3)
+
+    from telemetry.mcap_sink import McapSink
+
+    positions = [{"chief": [7000.0 + i, 1.5 * i, -2.0], "deputy": [7000.2, 0.1 * i, 3.25]}
+                 for i in range(5)]
+    ours = McapSink(tmp_path / "ours.mcap", {}, epoch_ns=10**18)
+    ours.register_bodies(("chief", "deputy"))
+    for i, at in enumerate(positions):
+        ours.publish_bodies(i * 100_000_000 + 7, at)
+    ours.close()
+
+    context = foxglove.Context()
+    writer = foxglove.open_mcap(tmp_path / "sdk.mcap", context=context,
+                                writer_options=foxglove.mcap.MCAPWriteOptions(
+                                    profile="", compression_level=1, compression_threads=0))
+    tf = FrameTransformsChannel("/tf", context=context)
+    poses = {b: PoseInFrameChannel(f"/poses/{b}", context=context) for b in ("chief", "deputy")}
+    unit = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
+    for i, at in enumerate(positions):
+        t = 10**18 + i * 100_000_000 + 7
+        stamp = Timestamp(sec=t // 10**9, nsec=t % 10**9)
+        vectors = {b: Vector3(x=p[0], y=p[1], z=p[2]) for b, p in at.items()}
+        for b in ("chief", "deputy"):
+            poses[b].log(PoseInFrame(timestamp=stamp, frame_id="eci",
+                                     pose=Pose(position=vectors[b], orientation=unit)), log_time=t)
+        tf.log(FrameTransforms(transforms=[
+            FrameTransform(timestamp=stamp, parent_frame_id="eci", child_frame_id=b,
+                           translation=vectors[b], rotation=unit) for b in ("chief", "deputy")]),
+            log_time=t)
+    writer.close()
+
+    def records(path):
+        with open(path, "rb") as fh:
+            return [(sc.name, sc.encoding, sc.data, ch.topic, ch.message_encoding, ch.metadata,
+                     bytes(m.data), m.log_time, m.publish_time, m.sequence)
+                    for sc, ch, m in make_reader(fh).iter_messages(log_time_order=False)]
+
+    assert len(records(tmp_path / "ours.mcap")) == 15
+    assert records(tmp_path / "ours.mcap") == records(tmp_path / "sdk.mcap")
