@@ -161,6 +161,8 @@ class CompiledTick:
         #: the compiled prepare's output (None: no prepare)
         self.prepared = None if prep is None else np.zeros(prep.out_size)
         self._measured = fsw.plant.n if prep is None else prep.measured
+        #: the shapes the kernels read: the frame's vector, a gain vector handed in (feedback)
+        self._x_shape, self._y_shape = (self._measured,), (fsw.plant.n,)
         prep_arrays = ((np.zeros(1), np.zeros(1)) if prep is None
                        else (np.ascontiguousarray(prep.params, dtype=float), self.prepared))
         self._bound = (fixed, *arrays, *prep_arrays)     # the call's last arguments, bound once
@@ -198,30 +200,35 @@ class CompiledTick:
             self._budget_planned = budget is None or type(budget).plan_terms is _PLAN_TERMS
         if not self._budget_planned:
             return None
+        # the kernels read the vectors by the plant's sizes: a vector of another shape (or
+        # dimension: the entry point below would read it as memory) goes to the readable tick
         x = np.ascontiguousarray(frame.x, dtype=float)
-        if x.ndim != 1 or (self.prepared is not None and x.shape != (self._measured,)):
-            return None                         # the compiled prepare reads that many values
+        if x.shape != self._x_shape:
+            return None
         has_y = feedback is not None
         y = np.ascontiguousarray(feedback, dtype=float) if has_y else x
-        if y.ndim != 1:
+        if has_y and y.shape != self._y_shape:
             return None
         t_ns, last, schedule = frame.t_ns, fsw._last_frame_ns, frame.schedule
         plan = (_NO_BUDGET if budget is None else
                 (budget.budget_ns, budget.base_ns, budget.per_term_ns, budget.inflation,
                  budget.overrun == "anytime"))
-        # the argument types are the same at every call, so the compiled version's entry point
-        # serves after the first (fsw/native_entry.py): every type is made here, or is the
-        # budget's (ints, CycleBudget checks them) and the modes' own, but for the frame's
-        # times, which it takes only as ints (numpy's int64, say, goes through the dispatcher)
+        # the compiled version's entry point (fsw/native_entry.py) converts its arguments
+        # without asking, so it takes only calls whose types are the ones it was made for:
+        # every type is made here or bound once, but the frame's times (ints), the budget's
+        # (ns ints and a float inflation: CycleBudget checks them when built, but they may be
+        # set since) and the modes' own; any other call goes through the dispatcher
+        typed = type(t_ns) is int and type(last) in _TIME_TYPES and (
+            budget is None or (type(plan[0]) is int and type(plan[1]) is int
+                               and type(plan[2]) is int and type(plan[3]) is float))
         entry = self._entry
-        call = (entry if entry is not None and type(t_ns) is int and type(last) in _TIME_TYPES
-                else flight_tick)
+        call = entry if typed and entry is not None else flight_tick
         args = (t_ns, 0.0 if schedule is None else float(schedule), schedule is not None,
                 bool(frame.valid), x, y, has_y, 0 if last is None else last, last is not None,
                 mode_logic.invalid_streak, modes.MODES.index(mode_logic.mode),
                 tick % self._mode_divisor == 0, *plan, *self._bound)
         status, event, streak, mode, reason, k, planned, used, code, finite = call(*args)
-        if entry is None:
+        if entry is None and typed:         # the first call of the usual types
             self._entry = entry_for(flight_tick, args)
         if status != GRID_OK:
             return None

@@ -133,11 +133,12 @@ def named_fields(names: Sequence[str]) -> Callable[[Sequence[float]], dict[str, 
     message's named fields (``state``, ``x``, ``u``) from a vector with one value per name.
 
     It is made once per vehicle from its names, as :func:`collections.namedtuple` makes its
-    classes (the names enter the code as ``repr`` literals): ~3x faster than
+    classes (the names are the function's globals, so no text of theirs is code): ~3x faster than
     ``dict(zip(names, values))`` on these short vectors, of which the log writer makes four
     or more every cycle. A vector shorter than the names raises IndexError."""
-    body = ", ".join(f"{str(name)!r}: v[{i}]" for i, name in enumerate(names))
-    return eval(f"lambda v: {{{body}}}", {})       # noqa: S307  (literals of str names only)
+    keys = {f"_k{i}": name for i, name in enumerate(names)}     # the names as given, unread
+    body = ", ".join(f"{key}: v[{i}]" for i, key in enumerate(keys))
+    return eval(f"lambda v: {{{body}}}", keys)      # noqa: S307  (no text from the names)
 
 
 def rows_of_columns(window: dict[str, Any]) -> list[tuple]:
@@ -168,9 +169,11 @@ def rows_of_columns(window: dict[str, Any]) -> list[tuple]:
         name, truth, x = v["name"], rows_of(*v["truth"]), rows_of(*v["x"])
         f = v.get("flight")
         if f is None:               # not controlled: no command, terms, timing or cost
+            shares, norms = ([[] for _ in range(n)] for _ in range(2))    # each row's own
             columns.append(zip([name] * n, cycles, t_ns, truth, v["valid"], x, v["schedule"],
-                               *([value] * n for value in (None, None, 0, 0, 0, "", [], [], 0,
-                                                           "", None, None))))
+                               [None] * n, [None] * n, [0] * n, [0] * n, [0] * n, [""] * n,
+                               shares, norms, [0] * n, [""] * n, [None] * n, [None] * n,
+                               strict=True))
             continue
         # the cycle log's window, read column by column: its integers (texts by their tables),
         # then its float vectors (u, the terms' shares, their norms), each cycle's in layout order
@@ -196,10 +199,10 @@ def rows_of_columns(window: dict[str, Any]) -> list[tuple]:
                            rows_of(*f["u_applied"]), scalar["gain_cycle"],
                            scalar["terms_used"], scalar["terms_planned"], scalar["guard"],
                            shares, norms, scalar["step_ns"], scalar["event"],
-                           f["state_cost"], f["control_cost"]))
+                           f["state_cost"], f["control_cost"], strict=True))
     if len(columns) == 1:
         return list(columns[0])
-    return [row for rows in zip(*columns) for row in rows]     # cycle by cycle, vehicle by vehicle
+    return [row for rows in zip(*columns, strict=True) for row in rows]   # cycle, then vehicle
 
 
 def _size(shape: tuple[int, ...]) -> int:

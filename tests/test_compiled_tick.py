@@ -247,9 +247,38 @@ def test_the_tick_calls_its_compiled_entry_point_only_with_the_types_it_was_warm
         assert np.asarray(by_entry.records.column(column)).tobytes() == \
             np.asarray(by_dispatch.records.column(column)).tobytes(), column
     before = (ex.modes.mode, ex.modes.invalid_streak, ex.fsw._last_frame_ns)
-    assert tick(SensorFrame(0, x0.reshape(1, -1), True), None, 1) is None
-    assert tick(SensorFrame(0, x0, True), x0.reshape(1, -1), 1) is None
+    for x, feedback in ((x0.reshape(1, -1), None), (x0, x0.reshape(1, -1)), (x0[:-1], None),
+                        (x0, x0[:-1]), (np.append(x0, 1.0), None)):
+        assert tick(SensorFrame(0, x, True), feedback, 1) is None      # the readable tick's
     assert (ex.modes.mode, ex.modes.invalid_streak, ex.fsw._last_frame_ns) == before
+
+
+def test_a_budget_whose_numbers_are_set_to_floats_goes_through_the_dispatcher(designed):
+    """CycleBudget checks its numbers when it is built; set to floats since, they would be
+    truncated by the entry point (0.5 ns a term → 0, every term planned): such calls go
+    through the dispatcher and plan what the readable budget plans."""
+    x0 = np.asarray(designed["benchmark2d"][0].plant.defaults["x0"], float)
+    period = 10**7
+    original = tick_native.flight_tick
+    planned, calls = [], []
+    for compiled in (True, False):
+        ex = _executive(designed, "benchmark2d", compiled)
+        ex.fsw.budget = CycleBudget(10**9, "anytime", base_ns=10**8, per_term_ns=10**8)
+        if compiled:
+            entry = ex._compiled._entry
+            ex._compiled._entry = lambda *a, e=entry: calls.append("entry") or e(*a)
+        try:
+            tick_native.flight_tick = lambda *a: calls.append("dispatcher") or original(*a)
+            for i in range(6):
+                if i == 3:    # room 10⁸ + 0.5 ns, a term 10⁸ + 0.7 ns: 1 term (truncated: 2)
+                    ex.fsw.budget.budget_ns = 200_000_000.5
+                    ex.fsw.budget.per_term_ns = 100_000_000.7
+                ex.tick(SensorFrame(i * period, x0 * (1 + 0.01 * i), True))
+        finally:
+            tick_native.flight_tick = original
+        planned.append(list(ex.records.column("terms_planned")))
+    assert calls == ["entry"] * 3 + ["dispatcher"] * 3
+    assert planned[0] == planned[1] and planned[0][3:] == [1, 1, 1]
 
 
 def test_what_the_compiled_tick_is_not_the_twin_of_takes_the_readable_tick(designed):

@@ -304,3 +304,15 @@ def test_a_run_that_stops_early_logs_the_same_cycles_either_way(tmp_path, monkey
                          outputs=outputs_of(path, flush_every=100, log_writer=writer))
         counts[writer] = sum(1 for topic, _, _ in _messages(path) if topic == "/fsw/timing")
     assert counts == {"inline": 60, "process": 60}
+
+
+def test_named_fields_are_dict_zip_of_the_names_and_refuse_a_short_vector():
+    from telemetry.cycle_rows import named_fields
+
+    names = ("x1", "x 2", 'a"b', "c'}d", "é")
+    values = [1.0, -0.0, float("nan"), 4.5, 1e-300]
+    made = named_fields(names)(values)
+    assert list(made.items()) == list(dict(zip(names, values)).items())
+    assert named_fields(())([]) == {}
+    with pytest.raises(IndexError):
+        named_fields(names)(values[:-1])
