@@ -39,7 +39,6 @@ from fsw.native_sdc import call_prepare
 FRAME_EVENTS = (EVENT_NONE, EVENT_INVALID_INPUT, EVENT_STALE_INPUT)
 _NONE, _INVALID, _STALE = 0, 1, 2
 _NO_BUDGET = (0, 0, 0, 1.0, False)   # the plan's arguments without a budget: every term
-_TIME_TYPES = (int, type(None))      # a frame time the entry point takes (None: no frame yet)
 _PLAN_TERMS = CycleBudget.plan_terms  # the plan :func:`planned_terms` is the twin of
 _BOOT, _ACTIVE, _SAFE, _COMPLETE = (modes.MODES.index(m) for m in
                                     (modes.BOOT, modes.ACTIVE, modes.SAFE, modes.COMPLETE))
@@ -192,8 +191,9 @@ class CompiledTick:
     def __call__(self, frame: SensorFrame, feedback: np.ndarray | None, tick: int):
         """The compiled part of tick ``tick`` on ``frame``: (frame event, invalid streak, mode,
         reason code, gain row, terms planned, terms used, guard code, command finite), or None
-        (nothing done) when the frame cannot be placed on the grid or the budget plans its own
-        way (a subclass overriding ``plan_terms``)."""
+        (nothing done) when the frame cannot be placed on the grid, its vector or ``feedback``
+        is not of the plant's shape, or the budget plans its own way (a subclass overriding
+        ``plan_terms``)."""
         fsw, mode_logic, budget = self._fsw, self._modes, self._fsw.budget
         if budget is not self._budget:      # a budget set since: is its plan the compiled one's?
             self._budget = budget
@@ -215,10 +215,11 @@ class CompiledTick:
                  budget.overrun == "anytime"))
         # the compiled version's entry point (fsw/native_entry.py) converts its arguments
         # without asking, so it takes only calls whose types are the ones it was made for:
-        # every type is made here or bound once, but the frame's times (ints), the budget's
-        # (ns ints and a float inflation: CycleBudget checks them when built, but they may be
-        # set since) and the modes' own; any other call goes through the dispatcher
-        typed = type(t_ns) is int and type(last) in _TIME_TYPES and (
+        # every type is made here or bound once, but the frame's time (an int; the last one
+        # is kept as int(t_ns)), the budget's (ns ints and a float inflation: CycleBudget
+        # checks them when built, but they may be set since) and the modes' own; any other
+        # call goes through the dispatcher
+        typed = type(t_ns) is int and (
             budget is None or (type(plan[0]) is int and type(plan[1]) is int
                                and type(plan[2]) is int and type(plan[3]) is float))
         entry = self._entry
