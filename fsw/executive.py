@@ -146,7 +146,7 @@ class FlightExecutive:
         if placed is None:
             return None
         event, streak, mode, reason, k, planned, used, guard_code, finite = placed
-        self._frame, self._feedback, self._frame_event = frame, feedback, event
+        self._frame = frame                 # (the telemetry task reads its time)
         mode_logic.invalid_streak = streak
         if reason:
             mode_logic.change_to(tick, frame.t_ns, mode, reason)

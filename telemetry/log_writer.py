@@ -232,8 +232,9 @@ class ProcessLog:
 
     def __init__(self, spec: LogSpec) -> None:
         self.path = Path(spec.path)
-        # rows go over every HAND_OVER_CYCLES cycles, or every flush window when shorter
-        self._hand_over_every = min(spec.flush_every, HAND_OVER_CYCLES)
+        #: rows go over every this many cycles: HAND_OVER_CYCLES, or the flush window when
+        #: shorter (a caller that hands over column windows cuts them at this cadence too)
+        self.hand_over_every = min(spec.flush_every, HAND_OVER_CYCLES)
         self._pending: list[Any] = []
         self._sent_cycle = 0
         self._closed = False
@@ -257,7 +258,7 @@ class ProcessLog:
         r = tuple(r)                    # (a plain tuple already: the engine's rows)
         self._pending.append(r)
         k = r[1]
-        if k - self._sent_cycle >= self._hand_over_every:
+        if k - self._sent_cycle >= self.hand_over_every:
             self._sent_cycle = k
             self._hand_over()
 

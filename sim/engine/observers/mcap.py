@@ -14,7 +14,7 @@ from fsw.errors import ConfigError
 from sim.engine.loop import LoopRun, Vehicle, VehicleCycle
 from sim.engine.log_rows import ColumnWindow, cycle_row
 from telemetry.cycle_rows import VehicleNames
-from telemetry.log_writer import HAND_OVER_CYCLES, WRITERS, LogSpec, open_log, prestart_writer
+from telemetry.log_writer import WRITERS, LogSpec, open_log, prestart_writer
 
 
 #: ``writer = "auto"`` hands the log to a writer process still starting from this many rows
@@ -93,7 +93,7 @@ class McapObserver:
         # the log-writer process takes the cycles as windows of the run's own columns where
         # the flight software keeps its records in this process (every controlled vehicle's)
         controlled = [v.name for v in ctx.vehicles if v.controlled]
-        self._columns = (ColumnWindow(ctx.records, min(spec.flush_every, HAND_OVER_CYCLES))
+        self._columns = (ColumnWindow(ctx.records, self.log.hand_over_every)
                          if self.writer == "process" and controlled
                          and all(name in ctx.records for name in controlled) else None)
 
