@@ -250,10 +250,11 @@ class FlightSoftware:
         if prepared is None:
             return self._finish(frame, cycle_start_ns, k, step, event, planned, frame.x)
         # what the plant keeps of the frame, before the cycle's time is taken (as its readable
-        # prepare's bookkeeping is), and the model state the law ran on
+        # prepare's bookkeeping is), and the model state the law ran on (a view: the buffer
+        # is written again only by the next tick, and _finish reads it in this one)
         self.plant.adopt_prepared(prepared, frame.t_ns * 1e-9)
         return self._finish(frame, cycle_start_ns, k, step, event, planned,
-                            prepared[:self.plant.n].copy())
+                            prepared[:self.plant.n])
 
     def _issuable(self, step: StepResult, finite: bool) -> tuple[StepResult, str]:
         """The law's step as it may be issued, and the event: a non-finite command holds the

@@ -398,6 +398,11 @@ def test_the_j2_model_prepares_inside_the_compiled_tick_with_the_same_bits():
     assert fast.modes.changes == slow.modes.changes
     assert [c.new for c in fast.modes.changes] == ["active", "safe", "active", "complete"]
     a, b = fast.fsw.plant, slow.fsw.plant
+    # the compiled path keeps the last preparation packed until a method reads it: the
+    # feed-forward (a reader) and the context a design reads see the readable path's values
+    assert a._adopted is not None
+    assert a.feedforward().tobytes() == b.feedforward().tobytes()
+    assert a.reference_context().tobytes() == b.reference_context().tobytes()
     for name in ("chief", "_ref", "_nff", "_nref", "_nctx"):
         assert getattr(a, name).tobytes() == getattr(b, name).tobytes(), name
     assert (a._nrates, a.t_s, a._ff_ready) == (b._nrates, b.t_s, b._ff_ready)

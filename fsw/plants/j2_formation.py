@@ -60,6 +60,7 @@ class J2Tracking(Plant):
 
     def __init__(self, **params: float) -> None:
         super().__init__(**params)
+        self._adopted = None                        # a compiled preparation not unpacked yet
         self._nctx = np.zeros((4, 3, 3))           # the compiled path's context (j2_native)
         self._nref = np.zeros(6)
         self._nrates = (0.0, 0.0, 0.0, 0.0)
@@ -99,12 +100,35 @@ class J2Tracking(Plant):
 
     def adopt_prepared(self, prepared: np.ndarray, t_s: float) -> None:
         """What :meth:`prepare` keeps of a frame: the chief, t, the reference, the frame rates
-        and the feed-forward (from ``j2_native.prepare_native``'s ``out``)."""
-        self._nref[:] = prepared[9:15]
-        self._nff[:] = prepared[6:9]
-        self._nrates = tuple(prepared[21:25].tolist())
-        self.chief, self.t_s, self._ref = prepared[15:21].copy(), t_s, self._nref.copy()
+        and the feed-forward (from ``j2_native.prepare_native``'s ``out``). The flight path
+        keeps one copy of ``out``; :meth:`_unpack` spreads it into the plant's fields when one
+        is first read or written (every method that touches them, and :attr:`chief`)."""
+        self._adopted = prepared.copy()
+        self.t_s = t_s
         self._ff_ready = True
+
+    def _unpack(self) -> None:
+        """The adopted preparation's values (:meth:`adopt_prepared`) in the plant's fields."""
+        kept = self._adopted
+        if kept is None:
+            return
+        self._adopted = None
+        self._nref[:] = kept[9:15]
+        self._nff[:] = kept[6:9]
+        self._nrates = tuple(kept[21:25].tolist())
+        self._chief, self._ref = kept[15:21].copy(), self._nref.copy()
+
+    @property
+    def chief(self) -> np.ndarray:
+        """The chief's Xu–Wang parameters [r km, v_x km/s, h km²/s, Ω, i, θ rad] of the
+        current context (the last frame's)."""
+        self._unpack()
+        return self._chief
+
+    @chief.setter
+    def chief(self, value: np.ndarray) -> None:
+        self._unpack()
+        self._chief = value
 
     # --- reference ---------------------------------------------------------------------
     def reference(self, t_s: float) -> np.ndarray:
@@ -127,6 +151,7 @@ class J2Tracking(Plant):
     def prepare(self, frame: SensorFrame) -> np.ndarray:
         """Tracking error from a 12-value measurement; keeps the chief parameters and t (the
         compiled model: context, error and feed-forward in one call, the same numbers)."""
+        self._unpack()
         x = np.asarray(frame.x)
         if self.model_kernel == "numba" and x.dtype == np.float64 and x.shape == (12,):
             chief, e, t_s = np.empty(6), np.empty(6), frame.t_ns * 1e-9
@@ -145,6 +170,7 @@ class J2Tracking(Plant):
     def feedforward(self) -> np.ndarray:
         """u_ff = ρ̈_d − a_XW(ρ_d, ρ̇_d): the acceleration that keeps the deputy on the reference
         (the PCO's ρ̈_d = −n² ρ_d)."""
+        self._unpack()
         ref = self._ref
         if self.model_kernel == "numba":
             if self._ff_ready:                     # computed with the context by prepare
@@ -185,6 +211,7 @@ class J2Tracking(Plant):
     def _set_context(self, chief: np.ndarray, t_s: float) -> None:
         """Everything A(e) and f(e) need that depends on the chief and t, not on e: computed once
         per cycle (by :meth:`prepare`), not once per call."""
+        self._unpack()
         self.chief, self.t_s = chief, t_s
         self._ff_ready = False
         if self.model_kernel == "numba":
