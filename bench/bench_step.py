@@ -86,8 +86,9 @@ def main() -> None:
         def kernel_only(i: int, x: np.ndarray) -> None:
             a_x, b_x = pre[i]
             k = int(ks[i])
-            thetad_series(k, x, x, a_x, b_x, t0_all[k], lyap, cyc, mats, 1.0, kern._theta_pow,
-                          args.terms, 0, kern._terms, kern._out, kern._work, kern._cwork)
+            thetad_series(kern._sizes, k, x, x, a_x, b_x, t0_all[k], lyap, cyc, mats, 1.0,
+                          kern._theta_pow, args.terms, 0, kern._terms, kern._out, kern._work,
+                          kern._cwork)
 
         med, p99 = _stats(_time(kernel_only, range(args.steps), xs))
         print(f"{n:>2} {'theta-D kernel alone (A, B given)':<34} {med:>10.2f} {p99:>10.2f}")

@@ -96,7 +96,8 @@ FIXED = ("n", "m", "n_terms", "sdc_a", "sdc_b", "dt_ns", "guard_mode", "last_row
 @njit(cache=True, fastmath=False)
 def flight_tick(t_ns, schedule, has_schedule, valid, x, y, has_y, last_ns, has_last,
                 invalid_streak, mode, run_modes, budget_ns, base_ns, per_term_ns, inflation,
-                anytime, fixed, block, ctx, t0_rows, lyap, cyc, cwork, prep_params, prepared):
+                anytime, fixed, block, ctx, t0_rows, lyap, cyc, cwork, prep_params, prepared,
+                sizes):
     """One tick up to the command (module docstring). ``x``: the frame's measured values;
     ``y``: what the gain multiplies when ``has_y`` (a consensus error), else the model state
     (``x``, or the plant's compiled preparation of it); ``budget_ns`` .. ``anytime``: the
@@ -105,11 +106,13 @@ def flight_tick(t_ns, schedule, has_schedule, valid, x, y, has_y, last_ns, has_l
     none); ``block`` .. ``cwork``: the law's arrays
     (:attr:`fsw.laws.thetad.ThetaDLaw.compiled_tick_parts`); ``prep_params``, ``prepared``:
     the compiled prepare's constants and output (:class:`fsw.native_sdc.NativePrepare`: the
-    model state, then the feed-forward the command gets).
+    model state, then the feed-forward the command gets); ``sizes``: the kernels' n and m
+    (:func:`fsw.laws.thetad_kernel.sizes_of`: the loop bounds of this version; ``fixed``
+    holds the same n and m).
     Returns (status, frame event, invalid streak, mode, reason, gain row, terms planned,
     terms used, guard code, command finite); status other than ``GRID_OK``: the frame cannot
     be placed on the grid, nothing was evaluated and the caller's readable tick takes it."""
-    n, m, n_t, dt_ns, guard_mode = fixed[0], fixed[1], fixed[2], fixed[5], fixed[6]
+    n, m, n_t, dt_ns, guard_mode = len(sizes[0]), len(sizes[1]), fixed[2], fixed[5], fixed[6]
     last_row, tf_ns, exact_togo, modes_tf_ns, safe_after = (fixed[7], fixed[8], fixed[9],
                                                             fixed[10], fixed[11])
     status, k, s_ns = grid_position(t_ns, schedule, has_schedule, dt_ns, last_row, tf_ns)
@@ -133,7 +136,7 @@ def flight_tick(t_ns, schedule, has_schedule, valid, x, y, has_y, last_ns, has_l
         if fixed[12] != 0:                       # the plant's compiled prepare: e, u_ff
             call_prepare(fixed[12], x, t_ns * 1e-9, prep_params, ctx, prepared)
             state = prepared[:n]
-        used, code = thetad_step_native(fixed[3:5], ctx, k, s_ns, state,
+        used, code = thetad_step_native(sizes, fixed[3:5], ctx, k, s_ns, state,
                                         y if has_y else state, t0_rows, dt_ns, head[0], a0, g0w,
                                         q, lyap, cyc, mats, head[1], theta_pow, n_req,
                                         guard_mode, terms, out, work, cwork, a_x, b_x, t0_work)
@@ -152,7 +155,7 @@ class CompiledTick:
     def __init__(self, executive) -> None:
         fsw = executive.fsw
         self._fsw, self._modes = fsw, executive.modes
-        law_fixed, arrays = fsw.law.compiled_tick_parts
+        law_fixed, arrays, sizes = fsw.law.compiled_tick_parts
         prep = fsw.native_prepare
         fixed = np.array((*law_fixed, fsw._last_row, fsw._tf_ns, int(fsw._exact_togo),
                           executive.modes.tf_ns, executive.modes.safe_after_invalid,
@@ -164,7 +167,8 @@ class CompiledTick:
         self._x_shape, self._y_shape = (self._measured,), (fsw.plant.n,)
         prep_arrays = ((np.zeros(1), np.zeros(1)) if prep is None
                        else (np.ascontiguousarray(prep.params, dtype=float), self.prepared))
-        self._bound = (fixed, *arrays, *prep_arrays)     # the call's last arguments, bound once
+        # the call's last arguments, bound once
+        self._bound = (fixed, *arrays, *prep_arrays, sizes)
         self._mode_divisor = executive.scheduler.group("modes").divisor
         self._budget, self._budget_planned = None, True
         #: the compiled version's entry point, taken at the first call (fsw/native_entry.py)

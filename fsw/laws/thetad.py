@@ -157,6 +157,8 @@ class ThetaDLaw:
             from fsw.laws import thetad_kernel
 
             self._kernel = thetad_kernel.thetad_series
+            #: the kernels' sizes argument: their loop bounds, as constants of their version
+            self._sizes = thetad_kernel.sizes_of(n, m)
             try:
                 self._packed = thetad_kernel.pack_table(tab, m, getattr(table, "lyap_stack",
                                                                         None))
@@ -190,7 +192,7 @@ class ThetaDLaw:
         if self._native is not None:        # the small arrays in one block, the compiled
             self._pack_block()              # step's fixed arguments bound once
             lyap, cyc, mats = self._packed
-            self._native_head = (self._sdc, self._native.ctx)
+            self._native_head = (self._sizes, self._sdc, self._native.ctx)
             self._native_grid = (self._t0_rows, self._dt_ns, self._row_substep, self._a0,
                                  self._g0_weight, self._q, lyap, cyc, mats, settings.theta,
                                  self._theta_pow)
@@ -228,17 +230,19 @@ class ThetaDLaw:
         self._t0_here, self._t0_work = self._t0_buf[6], self._t0_buf[:6]
 
     @property
-    def compiled_tick_parts(self) -> tuple[tuple[int, ...], tuple[np.ndarray, ...]]:
+    def compiled_tick_parts(self) -> tuple[tuple[int, ...], tuple[np.ndarray, ...], tuple]:
         """What a compiled caller needs to run :func:`fsw.laws.thetad_kernel.thetad_step_native`
         inside its own call (:mod:`fsw.tick_native`): (the integers n, m, n_terms, the addresses
         of the plant's compiled A and B, dt_ns, the guard mode; the arrays: the block of
         :func:`~fsw.laws.thetad_kernel.block_layout`, the plant's context, the T0 rows, the
-        Lyapunov factors, the rows' usability and ε, the complex work buffer). Only when
+        Lyapunov factors, the rows' usability and ε, the complex work buffer; the kernels'
+        sizes, :func:`~fsw.laws.thetad_kernel.sizes_of`). Only when
         :attr:`compiled_tick_ready`."""
         lyap, cyc, _ = self._packed
         a, b = (int(address) for address in self._sdc)
         return ((self._a0.shape[0], self._m, self.n_terms, a, b, self._dt_ns, self._guard_mode),
-                (self._block, self._native.ctx, self._t0_rows, lyap, cyc, self._cwork))
+                (self._block, self._native.ctx, self._t0_rows, lyap, cyc, self._cwork),
+                self._sizes)
 
     def reset(self) -> None:
         self._held = None
@@ -311,8 +315,8 @@ class ThetaDLaw:
             return t0[row]
         ds, h_max = rest_ns * 1e-9, self._row_substep
         if self.settings.kernel == "numba":
-            self._t0_from_row(t0[row], ds, h_max, self._a0, self._g0_weight, self._q,
-                              self._t0_here, self._t0_work)
+            self._t0_from_row(self._sizes, t0[row], ds, h_max, self._a0, self._g0_weight,
+                              self._q, self._t0_here, self._t0_work)
             return self._t0_here
         return t0_from_row(t0[row], ds, h_max, self._a0, self._g0_weight, self._q)
 
@@ -347,7 +351,7 @@ class ThetaDLaw:
         b = self.plant.B(x)
         a_x = self.plant.A(x) if n_req > 1 else self._a0
         lyap, cyc, mats = self._packed
-        used, code = self._kernel(k, x, y, a_x, b, t0, lyap, cyc, mats,
+        used, code = self._kernel(self._sizes, k, x, y, a_x, b, t0, lyap, cyc, mats,
                                   self.settings.theta, self._theta_pow, n_req,
                                   self._guard_mode, self._terms, self._out,
                                   self._work, self._cwork)

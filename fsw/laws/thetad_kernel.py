@@ -7,6 +7,13 @@ inside the step. Its loops sum in a fixed order, so it is deterministic (same in
 but that order differs from BLAS's: kernel and numpy results agree to ~1e-15 relative, not
 bit for bit (tests/test_thetad_kernel.py measures it; docs/method.md states it).
 
+Every kernel takes ``sizes`` first: a tuple of two tuples whose *lengths* are the plant's n
+states and m controls (:func:`sizes_of`). A tuple's length is part of its numba type, so numba
+compiles (and caches) one version of the kernels for each (n, m), in which every loop bound is
+a constant: the compiler unrolls and schedules the small loops it could not when n was read
+from an array's shape (the carry of T0 at n = 4 took 1.6 µs and takes 1.0; at n = 2, 0.52 and
+0.18 µs; docs/performance.md). The arithmetic and its order are the same, so are the bits.
+
 Guard codes returned: 0 none, 1 truncated (series stopped decreasing or not finite),
 2 cycle unusable (T0 only).
 """
@@ -23,22 +30,26 @@ GUARD_CODE_TRUNCATED = 1
 GUARD_CODE_UNUSABLE = 2
 
 
+def sizes_of(n: int, m: int) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """The kernels' ``sizes`` argument for n states and m controls (module docstring)."""
+    return (0,) * n, (0,) * m
+
+
 @njit(cache=True, fastmath=False)
-def _mm(a, b, out):  # out = a @ b (real)
-    n, p = a.shape
-    q = b.shape[1]
+def _mm(sizes, a, b, out):  # out = a @ b (real, n × n)
+    n = len(sizes[0])
     for i in range(n):
-        for j in range(q):
+        for j in range(n):
             s = 0.0
-            for l in range(p):
+            for l in range(n):
                 s += a[i, l] * b[l, j]
             out[i, j] = s
 
 
 @njit(cache=True, fastmath=False)
-def _add_mmm(a, b, c, tmp, acc):  # acc += a @ b @ c (real, square)
-    _mm(a, b, tmp)
-    n = a.shape[0]
+def _add_mmm(sizes, a, b, c, tmp, acc):  # acc += a @ b @ c (real, n × n)
+    _mm(sizes, a, b, tmp)
+    n = len(sizes[0])
     for i in range(n):
         for j in range(n):
             s = 0.0
@@ -48,9 +59,9 @@ def _add_mmm(a, b, c, tmp, acc):  # acc += a @ b @ c (real, square)
 
 
 @njit(cache=True, fastmath=False)
-def _lyap_solve(v, w, m, c, ctmp, ctmp2, out):
+def _lyap_solve(sizes, v, w, m, c, ctmp, ctmp2, out):
     """out = Re(Wᵀ ((Vᵀ C V) ∘ M) W) for real C."""
-    n = c.shape[0]
+    n = len(sizes[0])
     for i in range(n):            # ctmp = Vᵀ C
         for j in range(n):
             s = 0j
@@ -78,16 +89,16 @@ def _lyap_solve(v, w, m, c, ctmp, ctmp2, out):
 
 
 @njit(cache=True, fastmath=False)
-def _contribute(term, scale, x, rb, tx, row):
+def _contribute(sizes, term, scale, x, rb, tx, row):
     """row = −R⁻¹Bᵀ (scale·term) x; returns ‖row‖₂ (the guard's "control" measure)."""
-    n = x.shape[0]
+    n, m = len(sizes[0]), len(sizes[1])
     for i in range(n):
         s = 0.0
         for j in range(n):
             s += term[i, j] * x[j]
         tx[i] = scale * s
     size = 0.0
-    for i in range(row.shape[0]):
+    for i in range(m):
         s = 0.0
         for j in range(n):
             s += rb[i, j] * tx[j]
@@ -97,10 +108,11 @@ def _contribute(term, scale, x, rb, tx, row):
 
 
 @njit(cache=True, fastmath=False)
-def _fro(a):
+def _fro(sizes, a):
+    n = len(sizes[0])
     s = 0.0
-    for i in range(a.shape[0]):
-        for j in range(a.shape[1]):
+    for i in range(n):
+        for j in range(n):
             s += a[i, j] * a[i, j]
     return np.sqrt(s)
 
@@ -142,7 +154,7 @@ def make_buffers(n: int, n_terms: int, m: int) -> tuple[np.ndarray, np.ndarray, 
 
 
 @njit(cache=True, fastmath=False)
-def thetad_series(k, x, y, a_x, b_x, t0, lyap, cyc, mats, theta, theta_pow, n_req,
+def thetad_series(sizes, k, x, y, a_x, b_x, t0, lyap, cyc, mats, theta, theta_pow, n_req,
                   guard_mode, terms, out, work, cwork):
     """Evaluate the θ-D series at cycle k (arrays as :func:`pack_table`, :func:`make_buffers`),
     with ``t0`` (n, n) the Riccati term at the time-to-go (row k's, or between rows:
@@ -155,8 +167,7 @@ def thetad_series(k, x, y, a_x, b_x, t0, lyap, cyc, mats, theta, theta_pow, n_re
     Fills ``terms`` and ``out`` (θⁱ-scaled shares of u in columns 0…m−1, the θⁱ-scaled guard
     measure in column m). Returns (terms_used, guard_code). No allocation.
     """
-    n = x.shape[0]
-    mdim = b_x.shape[1]
+    n, mdim = len(sizes[0]), len(sizes[1])
     a0 = mats[0]
     g0 = mats[1]
     r_inv = mats[2]
@@ -182,8 +193,8 @@ def thetad_series(k, x, y, a_x, b_x, t0, lyap, cyc, mats, theta, theta_pow, n_re
     for i in range(n):
         for j in range(n):
             terms[0, i, j] = t0[i, j]
-    c0 = _contribute(terms[0], 1.0, y, rb, tx, out[0, :mdim])
-    out[0, mdim] = c0 if guard_mode == 2 else _fro(terms[0])
+    c0 = _contribute(sizes, terms[0], 1.0, y, rb, tx, out[0, :mdim])
+    out[0, mdim] = c0 if guard_mode == 2 else _fro(sizes, terms[0])
     used = 1
     code = GUARD_CODE_NONE
     if n_req > 1 and cyc[k, 0] == 0.0:
@@ -220,24 +231,24 @@ def thetad_series(k, x, y, a_x, b_x, t0, lyap, cyc, mats, theta, theta_pow, n_re
     mm = lyap[k, 2]
     for t in range(1, n_req):
         prev = terms[t - 1]
-        _mm(prev, d_a, tmp)                       # rhs = −(T(t−1) ΔA + ΔAᵀ T(t−1))
+        _mm(sizes, prev, d_a, tmp)                # rhs = −(T(t−1) ΔA + ΔAᵀ T(t−1))
         for i in range(n):
             for j in range(n):
                 rhs[i, j] = -(tmp[i, j] + tmp[j, i])
         for j in range(1, t):
-            _add_mmm(terms[j], g0w, terms[t - j], tmp, rhs)
+            _add_mmm(sizes, terms[j], g0w, terms[t - j], tmp, rhs)
         if has_dg:
             for j in range(t):
-                _add_mmm(terms[j], g1, terms[t - 1 - j], tmp, rhs)
+                _add_mmm(sizes, terms[j], g1, terms[t - 1 - j], tmp, rhs)
             for j in range(t - 1):
-                _add_mmm(terms[j], g2, terms[t - 2 - j], tmp, rhs)
+                _add_mmm(sizes, terms[j], g2, terms[t - 2 - j], tmp, rhs)
         e = cyc[k, t]
         for i in range(n):
             for j in range(n):
                 rhs[i, j] *= e
-        _lyap_solve(v, w, mm, rhs, cwork[0], cwork[1], terms[t])
-        ct = _contribute(terms[t], theta_pow[t], y, rb, tx, out[t, :mdim])
-        out[t, mdim] = ct if guard_mode == 2 else theta_pow[t] * _fro(terms[t])
+        _lyap_solve(sizes, v, w, mm, rhs, cwork[0], cwork[1], terms[t])
+        ct = _contribute(sizes, terms[t], theta_pow[t], y, rb, tx, out[t, :mdim])
+        out[t, mdim] = ct if guard_mode == 2 else theta_pow[t] * _fro(sizes, terms[t])
         if guard_mode != 0 and not (out[t, mdim] <= out[t - 1, mdim]):
             for i in range(mdim):
                 out[t, i] = 0.0
@@ -254,8 +265,8 @@ def thetad_series(k, x, y, a_x, b_x, t0, lyap, cyc, mats, theta, theta_pow, n_re
 
 
 @njit(cache=True, fastmath=False)
-def thetad_series_native(sdc, ctx, k, x, y, t0, lyap, cyc, mats, theta, theta_pow, n_req,
-                         guard_mode, terms, out, work, cwork, a_x, b_x):
+def thetad_series_native(sizes, sdc, ctx, k, x, y, t0, lyap, cyc, mats, theta, theta_pow,
+                         n_req, guard_mode, terms, out, work, cwork, a_x, b_x):
     """:func:`thetad_series` with B(x), and A(x) when a term beyond T0 is asked for, evaluated
     here by the plant's compiled functions (:mod:`fsw.native_sdc`: ``sdc`` = their addresses
     [A, B], over the context ``ctx``) into the caller's buffers ``a_x`` (n, n), ``b_x`` (n, m):
@@ -263,14 +274,14 @@ def thetad_series_native(sdc, ctx, k, x, y, t0, lyap, cyc, mats, theta, theta_po
     call_sdc(sdc[1], x, ctx, b_x)
     if n_req > 1:
         call_sdc(sdc[0], x, ctx, a_x)
-    return thetad_series(k, x, y, a_x, b_x, t0, lyap, cyc, mats, theta, theta_pow, n_req,
+    return thetad_series(sizes, k, x, y, a_x, b_x, t0, lyap, cyc, mats, theta, theta_pow, n_req,
                          guard_mode, terms, out, work, cwork)
 
 
 @njit(cache=True, fastmath=False)
-def _dre_slope(p, a0, g0w, q, out, tmp):
+def _dre_slope(sizes, p, a0, g0w, q, out, tmp):
     """out = dT0/ds = −(P A0 + A0ᵀ P − P G0 P + Q) (the design's Riccati equation)."""
-    n = p.shape[0]
+    n = len(sizes[0])
     for i in range(n):                          # tmp = G0 P
         for j in range(n):
             s = 0.0
@@ -286,11 +297,11 @@ def _dre_slope(p, a0, g0w, q, out, tmp):
 
 
 @njit(cache=True, fastmath=False)
-def t0_from_row(p_row, ds, h_max, a0, g0w, q, out, work):
+def t0_from_row(sizes, p_row, ds, h_max, a0, g0w, q, out, work):
     """T0 a distance ``ds`` from a grid row where it is ``p_row``: classical RK4 on the Riccati
     equation in ceil(|ds| / h_max) equal substeps, as :func:`fsw.laws.thetad.t0_from_row`.
     ``work``: (6, n, n) scratch. No allocation."""
-    n = out.shape[0]
+    n = len(sizes[0])
     steps = max(1, int(np.ceil(abs(ds) / h_max)))
     h = ds / steps
     k1, k2, k3, k4, stage, tmp = work[0], work[1], work[2], work[3], work[4], work[5]
@@ -298,19 +309,19 @@ def t0_from_row(p_row, ds, h_max, a0, g0w, q, out, work):
         for j in range(n):
             out[i, j] = p_row[i, j]
     for _ in range(steps):
-        _dre_slope(out, a0, g0w, q, k1, tmp)
+        _dre_slope(sizes, out, a0, g0w, q, k1, tmp)
         for i in range(n):
             for j in range(n):
                 stage[i, j] = out[i, j] + 0.5 * h * k1[i, j]
-        _dre_slope(stage, a0, g0w, q, k2, tmp)
+        _dre_slope(sizes, stage, a0, g0w, q, k2, tmp)
         for i in range(n):
             for j in range(n):
                 stage[i, j] = out[i, j] + 0.5 * h * k2[i, j]
-        _dre_slope(stage, a0, g0w, q, k3, tmp)
+        _dre_slope(sizes, stage, a0, g0w, q, k3, tmp)
         for i in range(n):
             for j in range(n):
                 stage[i, j] = out[i, j] + h * k3[i, j]
-        _dre_slope(stage, a0, g0w, q, k4, tmp)
+        _dre_slope(sizes, stage, a0, g0w, q, k4, tmp)
         for i in range(n):
             for j in range(n):
                 out[i, j] = out[i, j] + (h / 6.0) * (k1[i, j] + 2.0 * k2[i, j] + 2.0 * k3[i, j]
@@ -318,7 +329,7 @@ def t0_from_row(p_row, ds, h_max, a0, g0w, q, out, work):
 
 
 @njit(cache=True, fastmath=False)
-def t0_at_grid(s_ns, t0_rows, dt_ns, h_max, a0, g0w, q, work):
+def t0_at_grid(sizes, s_ns, t0_rows, dt_ns, h_max, a0, g0w, q, work):
     """T0 at grid position ``s_ns`` (grid units, 0 ≤ s_ns ≤ tf), as
     :meth:`fsw.laws.thetad.ThetaDLaw.t0_at`: the nearest row's (tf included) when on a grid
     point, else carried from it by :func:`t0_from_row` into ``work[6]`` (``work``: (7, n, n))."""
@@ -326,20 +337,20 @@ def t0_at_grid(s_ns, t0_rows, dt_ns, h_max, a0, g0w, q, work):
     rest = s_ns - row * dt_ns
     if rest == 0:
         return t0_rows[row]
-    t0_from_row(t0_rows[row], rest * 1e-9, h_max, a0, g0w, q, work[6], work[:6])
+    t0_from_row(sizes, t0_rows[row], rest * 1e-9, h_max, a0, g0w, q, work[6], work[:6])
     return work[6]
 
 
 @njit(cache=True, fastmath=False)
-def thetad_step_native(sdc, ctx, k, s_ns, x, y, t0_rows, dt_ns, h_max, a0, g0w, q, lyap, cyc,
-                       mats, theta, theta_pow, n_req, guard_mode, terms, out, work, cwork, a_x,
-                       b_x, t0_work):
+def thetad_step_native(sizes, sdc, ctx, k, s_ns, x, y, t0_rows, dt_ns, h_max, a0, g0w, q, lyap,
+                       cyc, mats, theta, theta_pow, n_req, guard_mode, terms, out, work, cwork,
+                       a_x, b_x, t0_work):
     """The whole law step in one compiled call: T0 at the time-to-go (:func:`t0_at_grid`; row
     k's at s_ns = k·dt), then :func:`thetad_series_native` (the plant's compiled A and B, the
     series, the command)."""
-    t0 = t0_at_grid(s_ns, t0_rows, dt_ns, h_max, a0, g0w, q, t0_work)
-    return thetad_series_native(sdc, ctx, k, x, y, t0, lyap, cyc, mats, theta, theta_pow, n_req,
-                                guard_mode, terms, out, work, cwork, a_x, b_x)
+    t0 = t0_at_grid(sizes, s_ns, t0_rows, dt_ns, h_max, a0, g0w, q, t0_work)
+    return thetad_series_native(sizes, sdc, ctx, k, x, y, t0, lyap, cyc, mats, theta, theta_pow,
+                                n_req, guard_mode, terms, out, work, cwork, a_x, b_x)
 
 
 #: :func:`grid_position`'s status: the position is on the grid / the schedule value is not finite
