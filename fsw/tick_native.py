@@ -130,7 +130,7 @@ def flight_tick(t_ns, schedule, has_schedule, valid, x, y, has_y, last_ns, has_l
         n_req = planned if planned > 1 else 1
         if exact_togo == 0:
             s_ns = k * dt_ns
-        head, theta_pow, a0, g0w, q, mats, terms, out, work, a_x, b_x, t0_work = block_views(
+        a0, g0w, q, mats, terms, work, a_x, t0_work, head, theta_pow, out, b_x = block_views(
             block, n, m, n_t)
         state = x
         if fixed[12] != 0:                       # the plant's compiled prepare: e, u_ff

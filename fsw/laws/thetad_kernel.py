@@ -384,14 +384,20 @@ def grid_position(t_ns, schedule, has_schedule, dt_ns, last_row, tf_ns):
 
 def block_layout(n: int, m: int, n_terms: int) -> tuple[tuple[str, tuple[int, ...]], ...]:
     """The order and shapes of the law's small arrays in one float64 block (:func:`pack_block`),
-    for ``n`` states, ``m`` controls and ``n_terms`` terms: ``head`` = [h_max, θ], then the
-    fixed matrices and the step's buffers. A compiled caller takes the block as one argument
-    and views its parts (:func:`block_views`): numba pays ~100 ns a call for each array
-    argument, and these are a dozen."""
-    return (("head", (2,)), ("theta_pow", (n_terms,)), ("a0", (n, n)), ("g0w", (n, n)),
-            ("q", (n, n)), ("mats", (5, n, n)), ("terms", (n_terms, n, n)),
-            ("out", (n_terms + 1, m + 1)), ("work", (8, n, n)), ("a_x", (n, n)),
-            ("b_x", (n, m)), ("t0_work", (7, n, n)))
+    for ``n`` states, ``m`` controls and ``n_terms`` terms: first the n × n matrices (the
+    fixed ones, then the step's buffers), then ``head`` = [h_max, θ], the θ powers, the output
+    block and B(x). A compiled caller takes the block as one argument and views its parts
+    (:func:`block_views`): numba pays ~40 ns a call for each array argument, and these are a
+    dozen; the n × n parts are one (K, n, n) stack, so that their views are indexing, not
+    reshapes (a reshape calls a helper, ~20 ns each)."""
+    return (("a0", (n, n)), ("g0w", (n, n)), ("q", (n, n)), ("mats", (5, n, n)),
+            ("terms", (n_terms, n, n)), ("work", (8, n, n)), ("a_x", (n, n)),
+            ("t0_work", (7, n, n)), ("head", (2,)), ("theta_pow", (n_terms,)),
+            ("out", (n_terms + 1, m + 1)), ("b_x", (n, m)))
+
+
+#: how many n × n matrices lead the block, beyond the n_terms of ``terms``
+_SQUARES = 3 + 5 + 8 + 1 + 7
 
 
 def pack_block(n: int, m: int, n_terms: int, arrays: dict[str, np.ndarray]
@@ -413,29 +419,22 @@ def pack_block(n: int, m: int, n_terms: int, arrays: dict[str, np.ndarray]
 @njit(cache=True, fastmath=False)
 def block_views(block, n, m, n_t):
     """The parts of a :func:`pack_block` block, in :func:`block_layout`'s order (the same
-    offsets: tests/test_compiled_tick.py)."""
-    at = 0
+    offsets: tests/test_compiled_tick.py): the n × n stack by one reshape and indexing, the
+    rest by slices and two reshapes."""
+    k = _SQUARES + n_t
+    squares = block[:k * n * n].reshape((k, n, n))
+    a0, g0w, q = squares[0], squares[1], squares[2]
+    mats = squares[3:8]
+    terms = squares[8:8 + n_t]
+    work = squares[8 + n_t:16 + n_t]
+    a_x = squares[16 + n_t]
+    t0_work = squares[17 + n_t:24 + n_t]
+    at = k * n * n
     head = block[at:at + 2]
     at += 2
     theta_pow = block[at:at + n_t]
     at += n_t
-    a0 = block[at:at + n * n].reshape((n, n))
-    at += n * n
-    g0w = block[at:at + n * n].reshape((n, n))
-    at += n * n
-    q = block[at:at + n * n].reshape((n, n))
-    at += n * n
-    mats = block[at:at + 5 * n * n].reshape((5, n, n))
-    at += 5 * n * n
-    terms = block[at:at + n_t * n * n].reshape((n_t, n, n))
-    at += n_t * n * n
     out = block[at:at + (n_t + 1) * (m + 1)].reshape((n_t + 1, m + 1))
     at += (n_t + 1) * (m + 1)
-    work = block[at:at + 8 * n * n].reshape((8, n, n))
-    at += 8 * n * n
-    a_x = block[at:at + n * n].reshape((n, n))
-    at += n * n
     b_x = block[at:at + n * m].reshape((n, m))
-    at += n * m
-    t0_work = block[at:at + 7 * n * n].reshape((7, n, n))
-    return head, theta_pow, a0, g0w, q, mats, terms, out, work, a_x, b_x, t0_work
+    return a0, g0w, q, mats, terms, work, a_x, t0_work, head, theta_pow, out, b_x
