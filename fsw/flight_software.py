@@ -246,7 +246,9 @@ class FlightSoftware:
             return self._finish(frame, cycle_start_ns, k, hold_step(self._last_u, self.law.n_terms),
                                 event, 0, frame.x)
         self._last_frame_ns = int(frame.t_ns)
-        step, event = self._issuable(self.law.compiled_result(used, guard_code), finite)
+        step = self.law.compiled_result(used, guard_code)
+        if not finite or self.command_limit is not None:    # else it is issued as it is
+            step, event = self._issuable(step, finite)
         if prepared is None:
             return self._finish(frame, cycle_start_ns, k, step, event, planned, frame.x)
         # what the plant keeps of the frame, before the cycle's time is taken (as its readable

@@ -295,9 +295,10 @@ class ThetaDLaw:
 
     def _summed_result(self, used: int, guard: str) -> StepResult:
         """The kernel's output block as a result: copies of its command, shares and norms
-        (views of the block, made once)."""
+        (views of the block, made once). Built as the NamedTuple's own ``_make`` builds it,
+        without the Python frame of its ``__new__`` (~0.15 µs of the step's time)."""
         u, shares, norms = self._block_parts
-        return StepResult(u.copy(), shares.copy(), used, norms.copy(), guard)
+        return _new_tuple(StepResult, (u.copy(), shares.copy(), used, norms.copy(), guard))
 
     def t0_at(self, k: int, s_ns: int | None) -> np.ndarray:
         """T0 at grid position ``s_ns``: row k's when None or on a grid point; between rows, the
@@ -407,6 +408,7 @@ class ThetaDLaw:
 
 
 GUARD_OF_CODE = {0: GUARD_NONE, 1: GUARD_TRUNCATED, 2: GUARD_UNUSABLE}
+_new_tuple = tuple.__new__            # a NamedTuple built from its fields' tuple
 
 
 #: RK4 substeps per gain row when T0 is carried from a row to the exact time-to-go (so at most
