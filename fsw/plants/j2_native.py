@@ -26,7 +26,8 @@ GL_W = 0.5 * _GL_WEIGHTS
 
 @njit(cache=True)
 def _gradient_into(p, zax, weight, out):
-    """out += weight · ∂g/∂p at p (the Jacobian of :func:`_gravity`)."""
+    """out += weight · ∂g/∂p at p (the Jacobian of :func:`_gravity`; ``p`` a 3-vector or a
+    3-tuple, ``out`` a (3, 3) array or view)."""
     r2 = p[0] * p[0] + p[1] * p[1] + p[2] * p[2]
     r = math.sqrt(r2)
     z = p[0] * zax[0] + p[1] * zax[1] + p[2] * zax[2]
@@ -67,13 +68,13 @@ def context(chief, t_s, rd, n, phi, ctx, ref):
     w[1, 0], w[1, 1], w[1, 2] = wz, 0.0, -wx
     w[2, 0], w[2, 1], w[2, 2] = 0.0, wx, 0.0
     kk = ctx[0]
-    a = np.array([[0.0, -az, 0.0], [az, 0.0, -ax], [0.0, ax, 0.0]])
+    a = ((0.0, -az, 0.0), (az, 0.0, -ax), (0.0, ax, 0.0))     # [α×], α = [ax, 0, az]
     for i in range(3):
         for j in range(3):
             ww = 0.0
             for m in range(3):
                 ww += w[i, m] * w[m, j]
-            kk[i, j] = -a[i, j] - ww
+            kk[i, j] = -a[i][j] - ww
     ctx[2, 0, 0], ctx[2, 0, 1], ctx[2, 0, 2] = si * math.sin(theta), si * math.cos(theta), ci
     ctx[3, 0, 0], ctx[3, 0, 1], ctx[3, 0, 2] = r + ref[0], ref[1], ref[2]
     return ax, az, wx, wz
@@ -82,9 +83,10 @@ def context(chief, t_s, rd, n, phi, ctx, ref):
 @njit(cache=True)
 def a_matrix(e, ctx, rank_one, gl_s, gl_w, out):
     """A(e) (6, 6) into ``out``: [[0, I], [K + Γ(e_ρ), −2[ω×]]] (Γ: 8-point Gauss–Legendre mean
-    gradient, or the seed's rank-one form when ``rank_one``)."""
+    gradient, or the seed's rank-one form when ``rank_one``), without allocating."""
     zax, p_d = ctx[2, 0], ctx[3, 0]
-    gamma = np.zeros((3, 3))
+    out[:, :] = 0.0
+    gamma = out[3:6, 0:3]            # Γ(e_ρ) is summed in place, then K is added to it
     if rank_one:
         n2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
         if n2 == 0.0:
@@ -96,12 +98,10 @@ def a_matrix(e, ctx, rank_one, gl_s, gl_w, out):
                 for j in range(3):
                     gamma[i, j] = (g1[i] - g0[i]) * e[j] / n2
     else:
-        p = np.empty(3)
         for q in range(gl_s.shape[0]):
-            for i in range(3):
-                p[i] = p_d[i] + gl_s[q] * e[i]
+            s = gl_s[q]
+            p = (p_d[0] + s * e[0], p_d[1] + s * e[1], p_d[2] + s * e[2])
             _gradient_into(p, zax, gl_w[q], gamma)
-    out[:, :] = 0.0
     for i in range(3):
         out[i, 3 + i] = 1.0
         for j in range(3):
