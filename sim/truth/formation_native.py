@@ -43,6 +43,14 @@ def relative_state(y, out):
     c = np.empty((3, 3))
     r, h = _lvlh(y, c)
     ax, ay, az = _gravity(y[0], y[1], y[2], 0.0, 0.0, 1.0)
+    _relative_in_frame(y, c, r, h, ax, ay, az, out)
+
+
+@njit(cache=True)
+def _relative_in_frame(y, c, r, h, ax, ay, az, out):
+    """:func:`relative_state` given the chief's frame ``c`` and (|r|, |h|) from :func:`_lvlh`
+    and its gravity (ax, ay, az) at the same ``y`` (a derivative has them already: no second
+    frame or gravity, no allocation)."""
     wx = r * (ax * c[2, 0] + ay * c[2, 1] + az * c[2, 2]) / h
     wz = h / (r * r)
     dr = (y[6] - y[0], y[7] - y[1], y[8] - y[2])
@@ -70,7 +78,7 @@ def pco_reference(t_s, rd, n, phi, out):
 
 @njit(cache=True)
 def _deriv(y, u, q, half_uru, t_s, rd, n, phi, out, c, e, ref):
-    _lvlh(y, c)
+    r, h = _lvlh(y, c)
     out[0], out[1], out[2] = y[3], y[4], y[5]
     gx, gy, gz = _gravity(y[0], y[1], y[2], 0.0, 0.0, 1.0)
     out[3], out[4], out[5] = gx, gy, gz
@@ -79,7 +87,7 @@ def _deriv(y, u, q, half_uru, t_s, rd, n, phi, out, c, e, ref):
     out[9] = dx + (c[0, 0] * u[0] + c[1, 0] * u[1] + c[2, 0] * u[2])
     out[10] = dy + (c[0, 1] * u[0] + c[1, 1] * u[1] + c[2, 1] * u[2])
     out[11] = dz + (c[0, 2] * u[0] + c[1, 2] * u[1] + c[2, 2] * u[2])
-    relative_state(y, e)
+    _relative_in_frame(y, c, r, h, gx, gy, gz, e)
     pco_reference(t_s, rd, n, phi, ref)
     for i in range(6):
         e[i] -= ref[i]
@@ -120,9 +128,7 @@ def formation_cycle(y, u, q, half_uru, t0_s, h, substeps, rd, n, phi):
 def measurement(y, out):
     """[ρ, ρ̇, chief r, v_x, h, Ω, i, θ] into ``out`` (12), as the readable path's
     ``relative_lvlh`` and :func:`sim.truth.orbit_frames.chief_parameters`."""
-    rel = np.empty(6)
-    relative_state(y, rel)
-    out[:6] = rel
+    relative_state(y, out[:6])
     rx, ry, rz, vx, vy, vz = y[0], y[1], y[2], y[3], y[4], y[5]
     r = math.sqrt(rx * rx + ry * ry + rz * rz)
     hx, hy, hz = ry * vz - rz * vy, rz * vx - rx * vz, rx * vy - ry * vx
