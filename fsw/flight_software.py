@@ -112,11 +112,15 @@ class FlightSoftware:
         self.injected_load_ns = 0
 
     def _warm_up(self) -> None:
-        """One throw-away step at boot, so that the first flight cycle pays no compilation or
-        first-call cost; the law is reset afterwards."""
+        """Throw-away steps at boot, so that the first flight cycle pays no compilation or
+        first-call cost: on row 0 and, where T0 is taken at the exact time-to-go, half a row
+        past it (the carry of T0 from a row, compiled apart on some paths); the law is reset
+        afterwards."""
         x = np.asarray(self.plant.defaults.get("x0", np.ones(self.plant.n)), dtype=float)
         x = x if x.shape == (self.plant.n,) else np.ones(self.plant.n)
         self.law.step(0, x)
+        if self._exact_togo and 0 < self._dt_ns // 2 < self._tf_ns:
+            self.law.step(0, x, s_ns=self._dt_ns // 2)
         self.law.reset()
         b = self.budget
         if (b is not None and b.overrun == "anytime" and self.law.n_terms > 1

@@ -133,3 +133,28 @@ def test_a_negative_time_to_go_position_is_refused_by_both_paths(rlv_gains):
         law = ThetaDLaw(plant, table, settings_of(load_scenario("rlv", {"sdc_kernel": kernel})))
         with pytest.raises(ValueError, match="s_ns = -5: expected 0"):
             law.step(0, load_scenario("rlv", {}).x0, s_ns=-5)
+
+
+@pytest.mark.parametrize("time_to_go, off_grid", [("exact", True), ("row", False)])
+def test_the_boot_warms_the_carry_of_t0_between_rows(monkeypatch, time_to_go, off_grid):
+    """The first frame between two rows pays no compilation: the boot's warm-up steps once
+    half a row past row 0, where the law carries T0 from the row (a kernel of its own on the
+    path without compiled A, B: compiled per (n, m), ~10 s the first time on a machine)."""
+    from fsw.flight_software import FlightSoftware
+    from fsw.laws.thetad import ThetaDSettings
+    from tests.conftest import LinearPlant, design_for_plant
+
+    plant = LinearPlant()
+    table = design_for_plant(plant, n_terms=3)
+    positions = []
+    step = ThetaDLaw.step
+
+    def recording(self, k, x, max_terms=None, feedback=None, s_ns=None):
+        positions.append(s_ns)
+        return step(self, k, x, max_terms, feedback, s_ns)
+
+    monkeypatch.setattr(ThetaDLaw, "step", recording)
+    settings = ThetaDSettings(sdc_kernel="numpy", time_to_go=time_to_go)
+    FlightSoftware(plant, table, "thetad", settings)
+    between = [s for s in positions if s is not None and s % table.dt_ns]
+    assert bool(between) is off_grid
