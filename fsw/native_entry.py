@@ -2,7 +2,7 @@
 
 Calling a numba function through its dispatcher costs ~0.1 µs plus ~40 ns an argument to type
 the arguments and pick the compiled version (docs/performance.md): on the flight tick's 22
-arguments that is ~0.9 µs of a ~4 µs call. Where a caller's argument types are fixed by
+arguments (27 since) that was ~0.9 µs of a ~4 µs call. Where a caller's argument types are fixed by
 construction, it may call the compiled version's own entry point instead (numba's wrapper that
 converts the arguments and calls the machine code), which skips that search.
 

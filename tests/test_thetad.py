@@ -111,3 +111,16 @@ def test_bad_settings_are_named(settings, key):
     table = design_for_plant(plant, n_terms=3)
     with pytest.raises(ConfigError, match=key):
         ThetaDLaw(plant, table, settings)
+
+
+def test_the_compiled_step_refuses_a_state_not_of_the_plants_shape():
+    """The compiled kernels read vectors by the plant's sizes (no bounds checks): a state or
+    feedback of another shape is refused with its shape named, before any compiled call."""
+    plant = LinearPlant()
+    law = ThetaDLaw(plant, design_for_plant(plant, n_terms=3), ThetaDSettings(sdc_kernel="numpy"))
+    x = np.array([1.0, 0.5, -0.5])
+    assert np.all(np.isfinite(law.step(0, x).u))
+    with pytest.raises(ValueError, match=r"state of shape \(2,\)"):
+        law.step(0, x[:2])
+    with pytest.raises(ValueError, match=r"feedback of shape \(4,\)"):
+        law.step(0, x, feedback=np.ones(4))

@@ -150,6 +150,7 @@ class ThetaDLaw:
             2 if settings.guard_measure == "control" else 1)
         self._held: np.ndarray | None = None
         self._last_good: np.ndarray | None = None
+        self._state_shape = (n,)
         self._terms = np.zeros((self.n_terms, n, n))
         self._norms = np.zeros(self.n_terms)
         self._contrib = np.zeros((self.n_terms, m))
@@ -274,6 +275,11 @@ class ThetaDLaw:
         if hold_gain and self._last_good is not None and not self._tab["usable"][k]:
             return self._apply_gain(self._last_good, self.plant.B(x), y, GUARD_UNUSABLE_HELD)
         n_req = self.n_terms if max_terms is None else max(1, min(self.n_terms, max_terms))
+        if self._summed and (getattr(x, "shape", None) != self._state_shape
+                             or getattr(y, "shape", None) != self._state_shape):
+            # the compiled kernels read the vectors by the plant's sizes, not by their shapes
+            raise ValueError(f"θ-D step: state of shape {np.shape(x)} and feedback of shape "
+                             f"{np.shape(y)}; the plant's are {self._state_shape}")
         used, guard = self._series(k, s_ns, x, y, n_req)
         if guard == GUARD_TRUNCATED and self.settings.guard == "hold":
             self._held = self._total_gain(used)
@@ -295,8 +301,10 @@ class ThetaDLaw:
 
     def _summed_result(self, used: int, guard: str) -> StepResult:
         """The kernel's output block as a result: copies of its command, shares and norms
-        (views of the block, made once). Built as the NamedTuple's own ``_make`` builds it,
-        without the Python frame of its ``__new__`` (~0.15 µs of the step's time)."""
+        (views of the block, made once). Built from its fields' tuple, as the NamedTuple's
+        ``_make`` builds it but without its length check and the Python frame of its
+        ``__new__`` (~0.15 µs of the step's time): the five fields, in :class:`StepResult`'s
+        order."""
         u, shares, norms = self._block_parts
         return _new_tuple(StepResult, (u.copy(), shares.copy(), used, norms.copy(), guard))
 

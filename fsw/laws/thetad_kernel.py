@@ -11,8 +11,11 @@ Every kernel takes ``sizes`` first: a tuple of two tuples whose *lengths* are th
 states and m controls (:func:`sizes_of`). A tuple's length is part of its numba type, so numba
 compiles (and caches) one version of the kernels for each (n, m), in which every loop bound is
 a constant: the compiler unrolls and schedules the small loops it could not when n was read
-from an array's shape (the carry of T0 at n = 4 took 1.6 µs and takes 1.0; at n = 2, 0.52 and
-0.18 µs; docs/performance.md). The arithmetic and its order are the same, so are the bits.
+from an array's shape (measured alone: the carry of T0 at n = 4 took 1.6 µs and takes 1.0; at
+n = 2, 0.52 and 0.18 µs). The arithmetic and its order are the same, so are the bits. The
+kernels trust that the vectors and matrices they are given have those sizes (callers check:
+``ThetaDLaw.step``, the compiled tick); each new (n, m) costs a first compile (~10 s, once
+per machine: cached on disk).
 
 Guard codes returned: 0 none, 1 truncated (series stopped decreasing or not finite),
 2 cycle unusable (T0 only).
@@ -121,7 +124,8 @@ def pack_table(tab: dict, m: int, lyap: np.ndarray | None = None
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Repack gain-table arrays for the kernel (once, at law construction).
 
-    Numba pays ~80 ns per array argument on each call, so the kernel takes few, packed arrays:
+    Numba pays ~100 ns per array argument on each call through its dispatcher, so the kernel
+    takes few, packed arrays:
 
     * ``lyap`` (N, 3, n, n) complex: V, W, M of each cycle, adjacent in memory;
     * ``cyc`` (N, 1 + n_terms−1): column 0 = usable (1.0/0.0), then ε_1 … ε_(n_terms−1);
