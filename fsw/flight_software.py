@@ -107,6 +107,8 @@ class FlightSoftware:
         self._last_u = np.zeros(plant.m)
         self._last_frame_ns: int | None = None
         self._last_guard = ""
+        #: the compiled prepare's buffer last seen and the view of its model state (made once)
+        self._prepared: tuple[np.ndarray | None, np.ndarray | None] = (None, None)
         #: Fault injection point (CPU overload): busy time added inside the measured step, ns.
         #: Zero in flight; the engine sets it from the scenario's ``cpu_overload`` faults.
         self.injected_load_ns = 0
@@ -259,8 +261,9 @@ class FlightSoftware:
         # prepare's bookkeeping is), and the model state the law ran on (a view: the buffer
         # is written again only by the next tick, and _finish reads it in this one)
         self.plant.adopt_prepared(prepared, frame.t_ns * 1e-9)
-        return self._finish(frame, cycle_start_ns, k, step, event, planned,
-                            prepared[:self.plant.n])
+        if self._prepared[0] is not prepared:    # the tick's buffer is its own for its life
+            self._prepared = (prepared, prepared[:self.plant.n])
+        return self._finish(frame, cycle_start_ns, k, step, event, planned, self._prepared[1])
 
     def _issuable(self, step: StepResult, finite: bool) -> tuple[StepResult, str]:
         """The law's step as it may be issued, and the event: a non-finite command holds the
