@@ -14,7 +14,7 @@ a constant: the compiler unrolls and schedules the small loops it could not when
 from an array's shape (measured alone: the carry of T0 at n = 4 took 1.6 µs and takes 1.0; at
 n = 2, 0.52 and 0.18 µs). The arithmetic and its order are the same, so are the bits. The
 kernels trust that the vectors and matrices they are given have those sizes (callers check:
-``ThetaDLaw.step``, the compiled tick); each new (n, m) costs a first compile (~10 s, once
+``ThetaDLaw.step``, the compiled tick); each new (n, m) costs a first compile (~4–6 s, once
 per machine: cached on disk).
 
 Guard codes returned: 0 none, 1 truncated (series stopped decreasing or not finite),
