@@ -7,13 +7,21 @@ flight software, logging, and the writer's settling), the overhead against no lo
 the logging's cost per cycle (µs), the file size per 1000 cycles, and the control step's median
 (it must not include serialization).
 
-Usage: python bench/bench_logging.py [--scenarios benchmark2d,rlv] [--repeats 3]
+The overhead is the difference of two runs' walls, so this machine's drift (tens of percent over
+minutes) moves it by as much as it measures. The last two columns are measured inside the
+logged runs themselves: the time the loop's thread spends in the log's observer (its per-cycle
+call, its events and its wait for the writer at the end), per cycle and as a share of the same
+run's loop wall (medians over the repeats): what logging costs the loop, without the other
+core's work on the shared cache and memory.
+
+Usage: python bench/bench_logging.py [--scenarios benchmark2d,rlv] [--repeats 5]
 """
 
 from __future__ import annotations
 
 import argparse
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +31,26 @@ from fsw.gains import table as gain_table
 from sim.engine.formation_run import run_consensus
 from sim.engine.run import design_for, outputs_of, run_scenario
 from config.scenario import load_scenario
+from sim.engine.observers.mcap import McapObserver
+
+#: ns the loop's thread spent in the MCAP observer since the last reset (the timed methods below)
+_in_log = [0]
+
+
+def _timed(method):
+    def timed(*args, **kwargs):
+        t0 = time.perf_counter_ns()
+        try:
+            return method(*args, **kwargs)
+        finally:
+            _in_log[0] += time.perf_counter_ns() - t0
+    return timed
+
+
+def _time_the_log() -> None:
+    """Time the observer's calls made inside the loop's wall (per cycle, events, the settle)."""
+    for name in ("on_cycle", "on_event", "settle"):
+        setattr(McapObserver, name, _timed(getattr(McapObserver, name)))
 
 
 def _run(scenario, gains: Path, path: Path | None, writer: str):
@@ -39,11 +67,13 @@ def _run(scenario, gains: Path, path: Path | None, writer: str):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenarios", default="benchmark2d,rlv,j2formation,consensus")
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
     pin_single_thread()
+    _time_the_log()
     print(f"{'scenario':<12} {'writer':<8} {'cycles':>6} {'loop no log s':>13} {'loop log s':>10} "
-          f"{'overhead':>8} {'log us/cyc':>10} {'kB/1000 cyc':>11} {'step med us (no log / log)':>27}")
+          f"{'overhead':>8} {'log us/cyc':>10} {'kB/1000 cyc':>11} {'step med us (no log / log)':>27}"
+          f" {'in loop us/cyc':>14} {'in-loop share':>13}")
     modes = (None, "process", "inline")
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.scenarios.split(","):
@@ -53,12 +83,15 @@ def main() -> None:
             walls = {m: [] for m in modes}
             steps = {m: [] for m in modes}
             size = {}
+            inside = {m: [] for m in modes}
             cycles = 0
             for _ in range(args.repeats):
                 for mode in modes:
                     path = Path(tmp) / f"{name}.mcap" if mode else None
+                    _in_log[0] = 0
                     wall, step_ns, cycles = _run(scenario, gains, path, mode or "auto")
                     walls[mode].append(wall)
+                    inside[mode].append((_in_log[0] * 1e-9, wall))
                     steps[mode].append(float(np.median(step_ns)) / 1e3)
                     if mode:
                         size[mode] = path.stat().st_size
@@ -68,7 +101,9 @@ def main() -> None:
                 print(f"{name:<12} {mode:<8} {cycles:>6} {w0:>13.3f} {w1:>10.3f} "
                       f"{100 * (w1 / w0 - 1):>7.1f}% {(w1 - w0) / cycles * 1e6:>10.1f} "
                       f"{size[mode] / cycles:>11.1f} {np.median(steps[None]):>13.1f} / "
-                      f"{np.median(steps[mode]):<11.1f}")
+                      f"{np.median(steps[mode]):<11.1f} "
+                      f"{np.median([t for t, _ in inside[mode]]) / cycles * 1e6:>14.1f} "
+                      f"{100 * np.median([t / w for t, w in inside[mode]]):>12.1f}%")
 
 
 if __name__ == "__main__":
