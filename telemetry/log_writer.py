@@ -248,6 +248,7 @@ class ProcessLog:
             raise LogWriteError(f"MCAP log '{self.path}': cannot start the log-writer process "
                                 f"({exc.strerror or exc})") from None
         self._status = self._proc.stdout.fileno()       # read unbuffered (poll sees it all)
+        self._work = self._proc.stdin.fileno()          # written unbuffered (_send)
         self._said = select.poll()
         self._said.register(self._status, select.POLLIN | select.POLLHUP)
         self._send([spec])
@@ -344,12 +345,17 @@ class ProcessLog:
             raise
 
     def _send(self, items: list[Any]) -> None:
-        """Frame ``items`` onto the work pipe."""
+        """Frame ``items`` onto the work pipe: the header and the payload in one system call
+        (the child, blocked reading, wakes once a frame), the rest of a write a signal cut
+        short after it."""
         payload = pickle.dumps(items, protocol=pickle.HIGHEST_PROTOCOL)
+        head = _HEADER.pack(len(payload))
         try:
-            self._proc.stdin.write(_HEADER.pack(len(payload)))
-            self._proc.stdin.write(payload)
-            self._proc.stdin.flush()
+            sent = os.writev(self._work, (head, payload))
+            if sent < len(head) + len(payload):
+                rest = memoryview(head + payload)[sent:]
+                while rest:
+                    rest = rest[os.write(self._work, rest):]
         except OSError:                 # BrokenPipeError: the child is gone
             raise self._failure(_receive(self._status)) from None
 

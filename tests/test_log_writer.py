@@ -9,6 +9,7 @@ from config.scenario import load_scenario
 from fsw.errors import ConfigError
 from sim.engine.formation_run import run_consensus
 from sim.engine.run import outputs_of, run_scenario
+from telemetry import log_writer
 from telemetry.cycle_rows import CycleRow, VehicleNames
 from telemetry.log_writer import LogSpec, ProcessLog
 from telemetry.mcap_sink import LogWriteError
@@ -140,9 +141,9 @@ def test_a_hand_over_cut_by_ctrl_c_ends_the_log_without_hanging(tmp_path, monkey
         log.row(row)
     log.settle()
 
-    def interrupted(data):
+    def interrupted(fd, data):
         raise KeyboardInterrupt
-    monkeypatch.setattr(log._proc.stdin, "write", interrupted)
+    monkeypatch.setattr(log_writer.os, "writev", interrupted)      # (the frame's one write)
     with pytest.raises(KeyboardInterrupt):
         for row in _rows(35, 60):
             log.row(row)
@@ -279,6 +280,24 @@ def test_the_column_windows_are_the_rows(tmp_path, name, sets, monkeypatch):
     read = [r for w in windows for r in rows_of_columns(w)]
     assert len(read) == len(made) > 20
     assert repr(read) == repr(made)
+
+
+def test_a_run_of_known_length_hands_its_last_window_over_in_fifths(tmp_path, monkeypatch):
+    """The 2-D benchmark runs all its 200 cycles: windows of 10 (the flush window), the last
+    10 cycles in windows of 2, so the writer has 2 cycles left to write when the loop ends."""
+    import telemetry.log_writer as lw
+
+    sizes = []
+    real_columns = lw.ProcessLog.columns
+
+    def hand(self, window):
+        sizes.append((window["k0"], len(window["t_ns"])))
+        real_columns(self, window)
+
+    monkeypatch.setattr(lw.ProcessLog, "columns", hand)
+    run_scenario(load_scenario("benchmark2d", {"tf": 0.2}), tmp_path / "g.npz",
+                 outputs=outputs_of(tmp_path / "p.mcap", flush_every=10, log_writer="process"))
+    assert sizes == [(k0, 10) for k0 in range(0, 190, 10)] + [(k0, 2) for k0 in range(190, 200, 2)]
 
 
 def test_a_run_that_stops_early_logs_the_same_cycles_either_way(tmp_path, monkeypatch):

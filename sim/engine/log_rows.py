@@ -59,11 +59,20 @@ class ColumnWindow:
         Each controlled vehicle's (:class:`fsw.cycle_log.CycleLog`).
     every : int
         Cycles a window holds at most.
+    cycles : int, optional
+        The run's cycles when it runs them all (its end is known): its last ``every`` cycles go
+        over in windows of ``every / TAIL_WINDOWS``, so that when the loop ends and waits for
+        the writer (``settle``), the writer has a small window left to write, not a whole one.
     """
 
-    def __init__(self, records, every: int) -> None:
+    #: the last window of a run of known length, cut in this many
+    TAIL_WINDOWS = 5
+
+    def __init__(self, records, every: int, cycles: int | None = None) -> None:
         self._records = records
         self.every = every
+        self._tail_from = cycles - every if cycles is not None else None
+        self._tail_every = max(1, -(-every // self.TAIL_WINDOWS))
         self._tracks = None
         self._order: list | None = None    # the vehicles, in the order of the cycles' rows
         self._reset(0)
@@ -99,7 +108,9 @@ class ColumnWindow:
                 truth = c.truth
                 kept[3].append(truth.state_cost)
                 kept[4].append(truth.control_cost)
-        return k + 1 - self._k0 >= self.every
+        held = k + 1 - self._k0
+        return held >= self.every or (self._tail_from is not None and k >= self._tail_from
+                                      and held >= self._tail_every)
 
     @property
     def pending(self) -> bool:

@@ -42,6 +42,13 @@ def writer_for(cfg: Mapping[str, Any], scenario) -> str:
     return "process" if rows >= PROCESS_FROM_ROWS else "inline"
 
 
+def _cycles_of(scenario) -> int:
+    """The run's cycles if it runs to its end (a truth may end it before: a touchdown)."""
+    from config.assembly import flight_period_ns, max_cycles_of
+
+    return max_cycles_of(scenario, flight_period_ns(scenario))
+
+
 class McapObserver:
     """Writes the run metadata, the gain table (attachment), then every cycle: truth state,
     sensor frame, command, terms, timing and cost per vehicle (messages carry ``vehicle`` in
@@ -93,7 +100,8 @@ class McapObserver:
         # the log-writer process takes the cycles as windows of the run's own columns where
         # the flight software keeps its records in this process (every controlled vehicle's)
         controlled = [v.name for v in ctx.vehicles if v.controlled]
-        self._columns = (ColumnWindow(ctx.records, self.log.hand_over_every)
+        self._columns = (ColumnWindow(ctx.records, self.log.hand_over_every,
+                                      _cycles_of(ctx.scenario))
                          if self.writer == "process" and controlled
                          and all(name in ctx.records for name in controlled) else None)
 
