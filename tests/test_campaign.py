@@ -91,13 +91,34 @@ def test_the_batched_path_gives_the_sequential_rows():
             assert b[key] == pytest.approx(a[key], rel=1e-12, abs=1e-15), key
 
 
-def test_the_batched_path_refuses_what_it_cannot_run(capsys):
+def test_the_batched_path_refuses_what_it_cannot_run(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)                 # the campaigns' default folders: runs/…
     for scenario, extra in (("rlv", []), ("benchmark2d", ["--controller", "fsdre"]),
                             ("benchmark2d", ["--set", "sensor={noise_std=0.01}"]),
                             ("benchmark2d", ["--set", "discrete=true"])):
         assert main(["campaign", scenario, "--samples", "2", "--batch", "2", "--disperse",
                      "x0[0]=uniform(0.9,1.1)", *extra]) == EXIT_BAD_INPUT
         assert "the batched path does not take" in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()     # refused before anything was written
+
+
+@pytest.mark.parametrize("bad", [["--batch", "2", "--controller", "fsdre"],
+                                 ["--disperse", "x0[0]=uniform(1.1,0.9)"],
+                                 ["--samples", "0"]])
+def test_a_refused_campaign_leaves_an_earlier_one_in_its_folder_as_it_was(tmp_path, capsys,
+                                                                          bad):
+    """The same folder (--out): the earlier campaign's spec and finished rows stay, so it can
+    still be resumed."""
+    out = tmp_path / "c"
+    out.mkdir()
+    spec, rows = out / "campaign.json", out / "rows.jsonl"
+    spec.write_text('{"earlier": true}')
+    rows.write_text('{"case": 0, "cost": 1.5}\n')
+    args = ["campaign", "benchmark2d", "--samples", "2", "--disperse", "x0[0]=uniform(0.9,1.1)"]
+    assert main([*args, *bad, "--out", str(out)]) == EXIT_BAD_INPUT
+    assert capsys.readouterr().err
+    assert spec.read_text() == '{"earlier": true}'
+    assert rows.read_text() == '{"case": 0, "cost": 1.5}\n'
 
 
 @pytest.mark.slow

@@ -253,6 +253,26 @@ class RowJournal:
             self._fh.close()
 
 
+def check_campaign(spec: CampaignSpec, batch: int = 1) -> None:
+    """Refuse, as a ConfigError naming the bad value, a campaign :func:`run_campaign` cannot
+    run (samples, batch size, dispersions, what the batched path does not take): the command
+    calls it before it writes anything, so a refused campaign leaves an earlier one's
+    directory as it was."""
+    if spec.samples < 1:
+        raise ConfigError(f"--samples {spec.samples}: expected an integer >= 1")
+    if batch < 1:
+        raise ConfigError(f"--batch {batch}: expected an integer >= 1")
+    spec.parsed()                                           # bad dispersions
+    if batch > 1:
+        from sim.studies.batch import unsupported_reason
+
+        if spec.design_per_case:
+            raise ConfigError("--batch with --design-per-case: batched cases share one table")
+        reason = unsupported_reason(load_scenario(spec.scenario, spec.overrides))
+        if reason is not None:
+            raise ConfigError(f"--batch {batch}: {reason}; run without --batch")
+
+
 def run_campaign(spec: CampaignSpec, workers: int = 0, scheduler: str | None = None,
                  progress: Callable[[int, int], None] | None = None,
                  batch: int = 1, out_dir: Path | None = None) -> list[dict[str, Any]]:
@@ -267,19 +287,7 @@ def run_campaign(spec: CampaignSpec, workers: int = 0, scheduler: str | None = N
         The Dask cluster was lost (scheduler or every worker gone): the finished rows are in
         the journal.
     """
-    if spec.samples < 1:
-        raise ConfigError(f"--samples {spec.samples}: expected an integer >= 1")
-    if batch < 1:
-        raise ConfigError(f"--batch {batch}: expected an integer >= 1")
-    spec.parsed()                                           # refuse bad dispersions up front
-    if batch > 1:
-        from sim.studies.batch import unsupported_reason
-
-        if spec.design_per_case:
-            raise ConfigError("--batch with --design-per-case: batched cases share one table")
-        reason = unsupported_reason(load_scenario(spec.scenario, spec.overrides))
-        if reason is not None:
-            raise ConfigError(f"--batch {batch}: {reason}; run without --batch")
+    check_campaign(spec, batch)
     journal = RowJournal(out_dir)
     try:
         missing = [c for c in range(spec.samples) if c not in journal.rows]

@@ -62,8 +62,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:
-    from sim.studies.campaign import (CampaignSpec, run_campaign, save_spec, spec_of,
-                                      summarize_campaign, write_products)
+    from sim.studies.campaign import (CampaignSpec, check_campaign, run_campaign, save_spec,
+                                      spec_of, summarize_campaign, write_products)
     from sim.app.progress import LazyProgress
     from telemetry.jsonsafe import dumps
 
@@ -80,12 +80,11 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     else:
         if args.scenario is None or args.samples is None:
             raise ConfigError("campaign: give SCENARIO and --samples N (or --resume DIR)")
-        if args.samples < 1:
-            raise ConfigError(f"--samples {args.samples}: expected an integer >= 1")
         overrides = overrides_of(args.overrides, args.controller)
         spec = CampaignSpec(args.scenario, args.samples, args.seed, list(args.disperse),
                             overrides, args.design_per_case)
         out_dir = args.out or Path("runs") / f"campaign-{Path(args.scenario).stem}"
+        check_campaign(spec, args.batch)     # before anything of an earlier campaign is touched
         check_writable(out_dir / "summary.json")
         journal = out_dir / "rows.jsonl"
         if journal.exists():                 # a new campaign starts from no rows
