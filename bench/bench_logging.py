@@ -10,7 +10,8 @@ the logging's cost per cycle (µs), the file size per 1000 cycles, and the contr
 The overhead is the difference of two runs' walls, so this machine's drift (tens of percent over
 minutes) moves it by as much as it measures. The last two columns are measured inside the
 logged runs themselves: the time the loop's thread spends in the log's observer (its per-cycle
-call, its events and its wait for the writer at the end), per cycle and as a share of the same
+call, its events and its wait for the writer at the end; the flight software's events, handed
+over after the loop, count here too: a handful a run), per cycle and as a share of the same
 run's loop wall (medians over the repeats): what logging costs the loop, without the other
 core's work on the shared cache and memory.
 
@@ -48,7 +49,7 @@ def _timed(method):
 
 
 def _time_the_log() -> None:
-    """Time the observer's calls made inside the loop's wall (per cycle, events, the settle)."""
+    """Time the observer's calls (per cycle, events, the settle at the loop's end)."""
     for name in ("on_cycle", "on_event", "settle"):
         setattr(McapObserver, name, _timed(getattr(McapObserver, name)))
 

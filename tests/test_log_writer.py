@@ -3,6 +3,8 @@ fails stops the run with its reason, never silently."""
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from config.scenario import load_scenario
@@ -129,9 +131,30 @@ def test_a_table_the_writer_cannot_read_is_reported_with_the_writers_words(tmp_p
         log.settle()
 
 
-def test_a_hand_over_cut_by_ctrl_c_ends_the_log_without_hanging(tmp_path, monkeypatch):
-    """Ctrl-C mid-frame: no further frame may follow; close() ends the child, which keeps what
-    it was handed before (the log reads back as incomplete)."""
+def _cut_writes(monkeypatch, fd, writev_share, rest):
+    """The work pipe's writes cut short: ``writev`` on ``fd`` writes only ``writev_share`` of
+    what it is given, and every ``os.write`` on ``fd`` after it is ``rest(fd, data)``."""
+    real_write = os.write
+    real_writev = os.writev
+
+    def writev(to, parts):
+        if to != fd:
+            return real_writev(to, parts)
+        data = b"".join(parts)
+        return real_write(to, data[:int(len(data) * writev_share)])
+
+    def write(to, data):
+        return rest(to, data) if to == fd else real_write(to, data)
+
+    monkeypatch.setattr(log_writer.os, "writev", writev)
+    monkeypatch.setattr(log_writer.os, "write", write)
+
+
+@pytest.mark.parametrize("share", [0.0, 0.5])
+def test_a_hand_over_cut_by_ctrl_c_ends_the_log_without_hanging(tmp_path, monkeypatch, share):
+    """Ctrl-C before a frame's first byte or after half of it (the rest of the write
+    interrupted): no further frame may follow; close() ends the child, which keeps what it
+    was handed before (the log reads back as incomplete)."""
     import threading
 
     from replay.log_reader import read_log
@@ -143,10 +166,14 @@ def test_a_hand_over_cut_by_ctrl_c_ends_the_log_without_hanging(tmp_path, monkey
 
     def interrupted(fd, data):
         raise KeyboardInterrupt
-    monkeypatch.setattr(log_writer.os, "writev", interrupted)      # (the frame's one write)
+    if share == 0.0:
+        monkeypatch.setattr(log_writer.os, "writev", lambda fd, parts: interrupted(fd, parts))
+    else:
+        _cut_writes(monkeypatch, log._work, share, interrupted)
     with pytest.raises(KeyboardInterrupt):
         for row in _rows(35, 60):
             log.row(row)
+    monkeypatch.undo()
     done = threading.Thread(target=log.close, daemon=True)
     done.start()
     done.join(20)
@@ -154,6 +181,27 @@ def test_a_hand_over_cut_by_ctrl_c_ends_the_log_without_hanging(tmp_path, monkey
     read = read_log(tmp_path / "run.mcap")
     assert not read.complete
     assert sorted({m["cycle"] for m in read.messages["/fsw/command"]}) == list(range(35))
+
+
+def test_a_frame_the_pipe_takes_in_pieces_arrives_whole(tmp_path, monkeypatch):
+    """A write the pipe takes only in part (a signal between): the rest follows, 7 bytes at
+    a time here, and the log reads back complete, every cycle in it."""
+    import threading
+
+    from replay.log_reader import read_log
+
+    log = ProcessLog(_spec(tmp_path))
+    real_write = os.write
+    _cut_writes(monkeypatch, log._work, 0.3, lambda fd, data: real_write(fd, bytes(data[:7])))
+    for row in _rows(0, 60):
+        log.row(row)
+    done = threading.Thread(target=log.close, daemon=True)     # a lost byte would hang it
+    done.start()
+    done.join(20)
+    assert not done.is_alive()
+    read = read_log(tmp_path / "run.mcap")
+    assert read.complete
+    assert sorted({m["cycle"] for m in read.messages["/fsw/command"]}) == list(range(60))
 
 
 def test_the_summary_says_which_writer_wrote_the_log(tmp_path, capsys):
