@@ -15,12 +15,19 @@ over after the loop, count here too: a handful a run), per cycle and as a share 
 run's loop wall (medians over the repeats): what logging costs the loop, without the other
 core's work on the shared cache and memory.
 
-Usage: python bench/bench_logging.py [--scenarios benchmark2d,rlv] [--repeats 5]
+``--other-core`` adds, per scenario, the loop without a log beside a process that encodes JSON
+in a loop on the other core (as a log writer does), alternated with the same loop beside an
+idle core: how much work on the other core slows this one on the machine at hand (the cores
+share caches and memory; on a virtual machine they may be siblings of one physical core).
+
+Usage: python bench/bench_logging.py [--scenarios benchmark2d,rlv] [--repeats 5] [--other-core]
 """
 
 from __future__ import annotations
 
 import argparse
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -65,10 +72,38 @@ def _run(scenario, gains: Path, path: Path | None, writer: str):
     return res.loop_wall_s, res.step_ns, res.u.shape[0]
 
 
+#: what the other core does in ``--other-core``: JSON of small dicts of floats, in a loop
+_BUSY = ("import json\n"
+         "d = [{'cycle': i, 'x': [float(i)] * 8, 'event': 'none'} for i in range(50)]\n"
+         "while True:\n    json.dumps(d)\n")
+
+
+def _other_core(scenario, gains: Path, repeats: int) -> tuple[float, float, float, float]:
+    """(loop s beside an idle core, beside a busy one, step medians µs likewise), medians of
+    ``repeats`` alternated pairs of runs without a log."""
+    idle, busy = [], []
+    for _ in range(repeats):
+        for runs, load in ((idle, False), (busy, True)):
+            proc = subprocess.Popen([sys.executable, "-c", _BUSY]) if load else None
+            try:
+                if proc is not None:
+                    time.sleep(0.2)                  # its interpreter up and encoding
+                wall, step_ns, _ = _run(scenario, gains, None, "auto")
+            finally:
+                if proc is not None:
+                    proc.kill()
+                    proc.wait()
+            runs.append((wall, float(np.median(step_ns)) / 1e3))
+    return (float(np.median([w for w, _ in idle])), float(np.median([w for w, _ in busy])),
+            float(np.median([s for _, s in idle])), float(np.median([s for _, s in busy])))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenarios", default="benchmark2d,rlv,j2formation,consensus")
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--other-core", action="store_true",
+                        help="also time the no-log loop beside a busy other core")
     args = parser.parse_args()
     pin_single_thread()
     _time_the_log()
@@ -105,6 +140,12 @@ def main() -> None:
                       f"{np.median(steps[mode]):<11.1f} "
                       f"{np.median([t for t, _ in inside[mode]]) / cycles * 1e6:>14.1f} "
                       f"{100 * np.median([t / w for t, w in inside[mode]]):>12.1f}%")
+            if args.other_core:
+                w_idle, w_busy, s_idle, s_busy = _other_core(scenario, gains, args.repeats)
+                print(f"{name:<12} no log beside an idle / a busy other core: loop "
+                      f"{w_idle:.3f} / {w_busy:.3f} s ({100 * (w_busy / w_idle - 1):+.1f} %), "
+                      f"step median {s_idle:.1f} / {s_busy:.1f} us "
+                      f"({100 * (s_busy / s_idle - 1):+.1f} %)")
 
 
 if __name__ == "__main__":
