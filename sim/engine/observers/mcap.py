@@ -36,9 +36,9 @@ def writer_for(cfg: Mapping[str, Any], scenario) -> str:
         return "inline"
     if writer_waiting():
         return "process"
-    from config.assembly import flight_period_ns, max_cycles_of, vehicle_plan
+    from config.assembly import vehicle_plan
 
-    rows = max_cycles_of(scenario, flight_period_ns(scenario)) * len(vehicle_plan(scenario))
+    rows = _cycles_of(scenario) * len(vehicle_plan(scenario))
     return "process" if rows >= PROCESS_FROM_ROWS else "inline"
 
 
