@@ -48,7 +48,9 @@ class CycleRecord(NamedTuple):
     step : StepResult
         The law's output (command, per-term contributions, guard code).
     step_ns : int
-        Measured control-step time, nanoseconds (the law alone).
+        Measured control-step time, nanoseconds: from the cycle's start (the executive's tick
+        start) to the command being ready; on the compiled tick, once the command is copied
+        out of the law's output block (the step's shares and norms are copied after).
     event : str
         ``EVENT_*`` code of what the flight software did about bad input or output.
     """
@@ -252,18 +254,24 @@ class FlightSoftware:
             return self._finish(frame, cycle_start_ns, k, hold_step(self._last_u, self.law.n_terms),
                                 event, 0, frame.x)
         self._last_frame_ns = int(frame.t_ns)
-        step = self.law.compiled_result(used, guard_code)
-        if not finite or self.command_limit is not None:    # else it is issued as it is
-            step, event = self._issuable(step, finite)
-        if prepared is None:
-            return self._finish(frame, cycle_start_ns, k, step, event, planned, frame.x)
-        # what the plant keeps of the frame, before the cycle's time is taken (as its readable
-        # prepare's bookkeeping is), and the model state the law ran on (a view: the buffer
-        # is written again only by the next tick, and _finish reads it in this one)
-        self.plant.adopt_prepared(prepared, frame.t_ns * 1e-9)
-        if self._prepared[0] is not prepared:    # the tick's buffer is its own for its life
-            self._prepared = (prepared, prepared[:self.plant.n])
-        return self._finish(frame, cycle_start_ns, k, step, event, planned, self._prepared[1])
+        x = frame.x
+        if prepared is not None:
+            # what the plant keeps of the frame, before the cycle's time is taken (as its
+            # readable prepare's bookkeeping is), and the model state the law ran on (a view:
+            # the buffer is written again only by the next tick, and _finish reads it in this one)
+            self.plant.adopt_prepared(prepared, frame.t_ns * 1e-9)
+            if self._prepared[0] is not prepared:    # the tick's buffer is its own for its life
+                self._prepared = (prepared, prepared[:self.plant.n])
+            x = self._prepared[1]
+        if not finite or self.command_limit is not None:    # the command is not issued as it is
+            step, event = self._issuable(self.law.compiled_result(used, guard_code), finite)
+            return self._finish(frame, cycle_start_ns, k, step, event, planned, x)
+        # the command as the law left it: its copy is what is issued, so the step's time is
+        # taken there; the step's shares and norms (telemetry of the step) are copied after
+        u = self.law.compiled_command()
+        step_ns = self._step_time(cycle_start_ns)
+        return self._account(frame, step_ns, k, self.law.compiled_result(used, guard_code, u),
+                             event, planned, x)
 
     def _issuable(self, step: StepResult, finite: bool) -> tuple[StepResult, str]:
         """The law's step as it may be issued, and the event: a non-finite command holds the
@@ -278,11 +286,20 @@ class FlightSoftware:
 
     def _finish(self, frame: SensorFrame, t_start: int, k: int, step: StepResult, event: str,
                 planned: int, x: np.ndarray) -> tuple[ActuatorCommand, CycleRecord]:
-        """The cycle from the command being ready: its time taken, the certificate's look at a
-        guard trip, the budget's account, the record and the command."""
+        """The cycle from the command being ready: its time taken, then :meth:`_account`."""
+        return self._account(frame, self._step_time(t_start), k, step, event, planned, x)
+
+    def _step_time(self, t_start: int) -> int:
+        """The step's time, ns, from ``t_start`` (``perf_counter_ns``) to now, the command
+        ready (an injected load spun first: it stands for more work in the step)."""
         if self.injected_load_ns:
             _busy_wait(self.injected_load_ns)
-        step_ns = time.perf_counter_ns() - t_start
+        return time.perf_counter_ns() - t_start
+
+    def _account(self, frame: SensorFrame, step_ns: int, k: int, step: StepResult, event: str,
+                 planned: int, x: np.ndarray) -> tuple[ActuatorCommand, CycleRecord]:
+        """The cycle after its time (``step_ns``) is taken: the certificate's look at a guard
+        trip, the budget's account, the record and the command."""
         # a guard trip (a truncation, or the cycle a hold latches) at a certified state:
         # telemetry about the step, looked up after its time is taken
         if self.certificate is not None and event == EVENT_NONE:

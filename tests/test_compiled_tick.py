@@ -166,6 +166,28 @@ def test_the_compiled_tick_is_the_readable_tick_to_the_bit(designed, name, sets)
         assert fast.modes.mode == "complete"
 
 
+def test_a_compiled_command_is_its_own_array_and_the_records(designed):
+    """The compiled tick takes the step's time once the command is copied out of the law's
+    block and copies the step's shares after: each command stays as issued while later ticks
+    write the block, and the record holds that command, with shares that sum to it."""
+    ex = _executive(designed, "benchmark2d", True)
+    period = ex.scheduler.base_tick_ns
+    issued = []
+    for i in range(6):
+        command = ex.tick(SensorFrame(i * period, np.array([0.3, -0.2]) * (1 + 0.1 * i)))
+        record = ex.last_record
+        assert record.event == "none" and record.step.u is command.u
+        assert not np.shares_memory(command.u, ex.fsw.law._block)
+        assert not np.shares_memory(record.step.contributions, ex.fsw.law._block)
+        assert np.allclose(record.step.contributions[:record.step.terms_used].sum(axis=0),
+                           command.u, rtol=1e-12, atol=0.0)
+        issued.append((command.u, command.u.copy(), record.step.contributions,
+                       record.step.contributions.copy()))
+    assert len({u.tobytes() for _, u, _, _ in issued}) == 6
+    for u, kept, shares, kept_shares in issued:
+        assert u.tobytes() == kept.tobytes() and shares.tobytes() == kept_shares.tobytes()
+
+
 def test_a_consensus_follower_takes_the_compiled_tick_with_the_same_bits(tmp_path):
     from fsw.gains import table as gain_table
     from sim.engine.formation_run import run_consensus

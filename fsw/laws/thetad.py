@@ -294,19 +294,26 @@ class ThetaDLaw:
             u += contributions[i]
         return StepResult(u, contributions, used, self._norms.copy(), guard)
 
-    def compiled_result(self, used: int, code: int) -> StepResult:
-        """The result of the compiled step just taken (``used`` terms, guard ``code``), read
-        from its output block."""
-        return self._summed_result(used, GUARD_OF_CODE[code])
+    def compiled_command(self) -> np.ndarray:
+        """A copy of the command of the compiled step just taken (its output block's sum row):
+        what the flight software issues, before it takes the step's time."""
+        return self._block_parts[0].copy()
 
-    def _summed_result(self, used: int, guard: str) -> StepResult:
-        """The kernel's output block as a result: copies of its command, shares and norms
-        (views of the block, made once). Built from its fields' tuple, as the NamedTuple's
-        ``_make`` builds it but without its length check and the Python frame of its
-        ``__new__`` (~0.15 µs of the step's time): the five fields, in :class:`StepResult`'s
-        order."""
-        u, shares, norms = self._block_parts
-        return _new_tuple(StepResult, (u.copy(), shares.copy(), used, norms.copy(), guard))
+    def compiled_result(self, used: int, code: int, u: np.ndarray | None = None) -> StepResult:
+        """The result of the compiled step just taken (``used`` terms, guard ``code``), read
+        from its output block; ``u``: the command already copied from it
+        (:meth:`compiled_command`), default a new copy."""
+        return self._summed_result(used, GUARD_OF_CODE[code], u)
+
+    def _summed_result(self, used: int, guard: str, u: np.ndarray | None = None) -> StepResult:
+        """The kernel's output block as a result: copies of its command (or ``u``, one made
+        already), shares and norms (views of the block, made once). Built from its fields'
+        tuple, as the NamedTuple's ``_make`` builds it but without its length check and the
+        Python frame of its ``__new__`` (~0.15 µs of the step's time): the five fields, in
+        :class:`StepResult`'s order."""
+        command, shares, norms = self._block_parts
+        return _new_tuple(StepResult, (command.copy() if u is None else u, shares.copy(), used,
+                                       norms.copy(), guard))
 
     def t0_at(self, k: int, s_ns: int | None) -> np.ndarray:
         """T0 at grid position ``s_ns``: row k's when None or on a grid point; between rows, the
