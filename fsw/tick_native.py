@@ -26,6 +26,7 @@ import numpy as np
 from numba import njit
 
 from fsw import modes
+from fsw.bound_arrays import BoundArrays, complex_view, float_view
 from fsw.budget import CycleBudget
 from fsw.flight_software import EVENT_INVALID_INPUT, EVENT_NONE, EVENT_STALE_INPUT
 from fsw.interfaces import SensorFrame
@@ -88,25 +89,46 @@ def planned_terms(n_terms, budget_ns, base_ns, per_term_ns, inflation, anytime):
 
 
 #: the compiled tick's fixed integers (``fixed``): the law's (n, m, n_terms, the addresses of the
-#: plant's compiled A and B, dt_ns, the guard mode) then the executive's
+#: plant's compiled A and B, dt_ns, the guard mode) then the executive's, then the address and
+#: size of each of the :data:`BOUND` arrays (:class:`fsw.bound_arrays.BoundArrays`)
 FIXED = ("n", "m", "n_terms", "sdc_a", "sdc_b", "dt_ns", "guard_mode", "last_row", "tf_ns",
          "exact_togo", "modes_tf_ns", "safe_after_invalid", "prepare")
+#: the arrays the compiled tick reads by address, in ``fixed``'s order after :data:`FIXED`: the
+#: law's (:attr:`fsw.laws.thetad.ThetaDLaw.compiled_tick_parts`: its block, the plant's context,
+#: the T0 rows, the Lyapunov factors, the rows' usability and ε, the complex work buffer), then
+#: the compiled prepare's constants and output (:class:`fsw.native_sdc.NativePrepare`)
+BOUND = ("block", "ctx", "t0_rows", "lyap", "cyc", "cwork", "prep_params", "prepared")
+_AT = len(FIXED)                      # fixed[_AT + 2i], fixed[_AT + 2i + 1]: BOUND[i]'s words
+
+
+@njit(cache=True, fastmath=False)
+def _bound_views(fixed, n, n_t):
+    """The :data:`BOUND` arrays in their shapes, viewed at their addresses in ``fixed``."""
+    block = float_view(fixed[_AT], fixed[_AT + 1])
+    ctx = float_view(fixed[_AT + 2], fixed[_AT + 3])
+    t0_rows = float_view(fixed[_AT + 4], fixed[_AT + 5]).reshape(
+        (fixed[_AT + 5] // (n * n), n, n))
+    lyap = complex_view(fixed[_AT + 6], fixed[_AT + 7]).reshape(
+        (fixed[_AT + 7] // (3 * n * n), 3, n, n))
+    cyc = float_view(fixed[_AT + 8], fixed[_AT + 9]).reshape((fixed[_AT + 9] // n_t, n_t))
+    cwork = complex_view(fixed[_AT + 10], fixed[_AT + 11]).reshape((2, n, n))
+    prep_params = float_view(fixed[_AT + 12], fixed[_AT + 13])
+    prepared = float_view(fixed[_AT + 14], fixed[_AT + 15])
+    return block, ctx, t0_rows, lyap, cyc, cwork, prep_params, prepared
 
 
 @njit(cache=True, fastmath=False)
 def flight_tick(t_ns, schedule, has_schedule, valid, x, y, has_y, last_ns, has_last,
                 invalid_streak, mode, run_modes, budget_ns, base_ns, per_term_ns, inflation,
-                anytime, fixed, block, ctx, t0_rows, lyap, cyc, cwork, prep_params, prepared,
-                sizes):
+                anytime, fixed, sizes):
     """One tick up to the command (module docstring). ``x``: the frame's measured values;
     ``y``: what the gain multiplies when ``has_y`` (a consensus error), else the model state
     (``x``, or the plant's compiled preparation of it); ``budget_ns`` .. ``anytime``: the
     budget's plan (:func:`planned_terms`; ``per_term_ns`` 0: every term); ``fixed``: the
     integers :data:`FIXED` (``prepare``: the address of the plant's compiled prepare, 0:
-    none); ``block`` .. ``cwork``: the law's arrays
-    (:attr:`fsw.laws.thetad.ThetaDLaw.compiled_tick_parts`); ``prep_params``, ``prepared``:
-    the compiled prepare's constants and output (:class:`fsw.native_sdc.NativePrepare`: the
-    model state, then the feed-forward the command gets); ``sizes``: the kernels' n and m
+    none), then the addresses and sizes of the :data:`BOUND` arrays (the law's; the compiled
+    prepare's constants and output: the model state, then the feed-forward the command
+    gets), which it views there (:func:`_bound_views`); ``sizes``: the kernels' n and m
     (:func:`fsw.laws.thetad_kernel.sizes_of`: the loop bounds of this version; ``fixed``
     holds the same n and m).
     Returns (status, frame event, invalid streak, mode, reason, gain row, terms planned,
@@ -130,6 +152,8 @@ def flight_tick(t_ns, schedule, has_schedule, valid, x, y, has_y, last_ns, has_l
         n_req = planned if planned > 1 else 1
         if exact_togo == 0:
             s_ns = k * dt_ns
+        block, ctx, t0_rows, lyap, cyc, cwork, prep_params, prepared = _bound_views(fixed, n,
+                                                                                    n_t)
         a0, g0w, q, mats, terms, work, a_x, t0_work, head, theta_pow, out, b_x = block_views(
             block, n, m, n_t)
         state = x
@@ -157,9 +181,6 @@ class CompiledTick:
         self._fsw, self._modes = fsw, executive.modes
         law_fixed, arrays, sizes = fsw.law.compiled_tick_parts
         prep = fsw.native_prepare
-        fixed = np.array((*law_fixed, fsw._last_row, fsw._tf_ns, int(fsw._exact_togo),
-                          executive.modes.tf_ns, executive.modes.safe_after_invalid,
-                          0 if prep is None else prep.address), dtype=np.int64)
         #: the compiled prepare's output (None: no prepare)
         self.prepared = None if prep is None else np.zeros(prep.out_size)
         self._measured = fsw.plant.n if prep is None else prep.measured
@@ -167,8 +188,14 @@ class CompiledTick:
         self._x_shape, self._y_shape = (self._measured,), (fsw.plant.n,)
         prep_arrays = ((np.zeros(1), np.zeros(1)) if prep is None
                        else (np.ascontiguousarray(prep.params, dtype=float), self.prepared))
+        #: the arrays the call reads by address, kept alive here for the tick's life
+        self.bound = BoundArrays(tuple(zip(BOUND, (*arrays, *prep_arrays))))
+        fixed = np.array((*law_fixed, fsw._last_row, fsw._tf_ns, int(fsw._exact_togo),
+                          executive.modes.tf_ns, executive.modes.safe_after_invalid,
+                          0 if prep is None else prep.address, *self.bound.words),
+                         dtype=np.int64)
         # the call's last arguments, bound once
-        self._bound = (fixed, *arrays, *prep_arrays, sizes)
+        self._bound = (fixed, sizes)
         self._mode_divisor = executive.scheduler.group("modes").divisor
         self._budget, self._budget_planned = None, True
         #: the compiled version's entry point, taken at the first call (fsw/native_entry.py)
