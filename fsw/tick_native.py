@@ -43,6 +43,8 @@ _NO_BUDGET = (0, 0, 0, 1.0, False)   # the plan's arguments without a budget: ev
 _PLAN_TERMS = CycleBudget.plan_terms  # the plan :func:`planned_terms` is the twin of
 _BOOT, _ACTIVE, _SAFE, _COMPLETE = (modes.MODES.index(m) for m in
                                     (modes.BOOT, modes.ACTIVE, modes.SAFE, modes.COMPLETE))
+_MODE_CODES = {mode: code for code, mode in enumerate(modes.MODES)}   # mode -> its code
+_contiguous, _F64 = np.ascontiguousarray, np.dtype(np.float64)        # (looked up once)
 
 
 @njit(cache=True, fastmath=False)
@@ -233,11 +235,11 @@ class CompiledTick:
             return None
         # the kernels read the vectors by the plant's sizes: a vector of another shape (or
         # dimension: the entry point below would read it as memory) goes to the readable tick
-        x = np.ascontiguousarray(frame.x, dtype=float)
+        x = _contiguous(frame.x, _F64)
         if x.shape != self._x_shape:
             return None
         has_y = feedback is not None
-        y = np.ascontiguousarray(feedback, dtype=float) if has_y else x
+        y = _contiguous(feedback, _F64) if has_y else x
         if has_y and y.shape != self._y_shape:
             return None
         t_ns, last, schedule = frame.t_ns, fsw._last_frame_ns, frame.schedule
@@ -257,7 +259,7 @@ class CompiledTick:
         call = entry if typed and entry is not None else flight_tick
         args = (t_ns, 0.0 if schedule is None else float(schedule), schedule is not None,
                 bool(frame.valid), x, y, has_y, 0 if last is None else last, last is not None,
-                mode_logic.invalid_streak, modes.MODES.index(mode_logic.mode),
+                mode_logic.invalid_streak, _MODE_CODES[mode_logic.mode],
                 tick % self._mode_divisor == 0, *plan, *self._bound)
         status, event, streak, mode, reason, k, planned, used, code, finite = call(*args)
         if entry is None and typed:         # the first call of the usual types
