@@ -258,7 +258,7 @@ class FlightSoftware:
         if prepared is not None:
             # what the plant keeps of the frame, before the cycle's time is taken (as its
             # readable prepare's bookkeeping is), and the model state the law ran on (a view:
-            # the buffer is written again only by the next tick, and _finish reads it in this one)
+            # the buffer is written again only by the next tick, and _account reads it in this one)
             self.plant.adopt_prepared(prepared, frame.t_ns * 1e-9)
             if self._prepared[0] is not prepared:    # the tick's buffer is its own for its life
                 self._prepared = (prepared, prepared[:self.plant.n])

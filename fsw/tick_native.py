@@ -197,7 +197,7 @@ class CompiledTick:
                           0 if prep is None else prep.address, *self.bound.words),
                          dtype=np.int64)
         # the call's last arguments, bound once
-        self._bound = (fixed, sizes)
+        self._last_args = (fixed, sizes)
         self._mode_divisor = executive.scheduler.group("modes").divisor
         self._budget, self._budget_planned = None, True
         #: the compiled version's entry point, taken at the first call (fsw/native_entry.py)
@@ -260,7 +260,7 @@ class CompiledTick:
         args = (t_ns, 0.0 if schedule is None else float(schedule), schedule is not None,
                 bool(frame.valid), x, y, has_y, 0 if last is None else last, last is not None,
                 mode_logic.invalid_streak, _MODE_CODES[mode_logic.mode],
-                tick % self._mode_divisor == 0, *plan, *self._bound)
+                tick % self._mode_divisor == 0, *plan, *self._last_args)
         status, event, streak, mode, reason, k, planned, used, code, finite = call(*args)
         if entry is None and typed:         # the first call of the usual types
             self._entry = entry_for(flight_tick, args)

@@ -60,6 +60,6 @@ def test_the_compiled_tick_binds_the_laws_arrays_by_address():
     lyap, cyc, _ = law._packed
     laws = (law._block, law._native.ctx, law._t0_rows, lyap, cyc, law._cwork)
     assert all(kept is own for kept, own in zip(tick.bound.arrays[:6], laws, strict=True))
-    fixed = tick._bound[0]
+    fixed = tick._last_args[0]
     at = len(tick_native.FIXED)
     assert tuple(fixed[at:].tolist()) == tick.bound.words
