@@ -7,7 +7,9 @@ start-up excluded), the flight software's share (the sum of the measured control
 the per-cycle median and p99 of the control step, and which truth path ran; then the FSDRE/θ-D
 ratios of the loop walls and of the step medians. Targets (issue): loop ≥ 20×, step ≥ 100×
 (the seed shows 4.5–14.7× on whole runs). Each figure is the median of ``--repeats`` runs,
-the two laws' runs alternated (this machine's speed drifts by tens of percent over minutes).
+the two laws' runs alternated (this machine's speed drifts by tens of percent over minutes);
+beside the ratio of the medians, the median of the ratios of each alternated pair (a θ-D run
+and the FSDRE run after it: a drift over minutes moves both of a pair alike).
 
 Usage: python bench/bench_scenarios.py [--scenarios benchmark2d,rlv,rlv5,consensus,j2formation]
        [--repeats 3] [--no-log]
@@ -70,8 +72,12 @@ def main() -> None:
                       f"{np.median(steps) / 1e3:>11.1f} {np.percentile(steps, 99) / 1e3:>11.1f}  "
                       f"{runs[0][2]}")
             (w_t, s_t), (w_f, s_f) = figures["thetad"], figures["fsdre"]
+            pairs = list(zip(by_law["thetad"], by_law["fsdre"]))
+            wall_pairs = np.median([f[0] / t[0] for t, f in pairs])
+            step_pairs = np.median([np.median(f[1]) / np.median(t[1]) for t, f in pairs])
             print(f"{name:<12} FSDRE/theta-D: loop wall {w_f / w_t:.1f}x, step median "
-                  f"{s_f / s_t:.1f}x")
+                  f"{s_f / s_t:.1f}x (median of the {len(pairs)} pairs' ratios: loop wall "
+                  f"{wall_pairs:.1f}x, step median {step_pairs:.1f}x)")
 
 
 if __name__ == "__main__":
