@@ -188,6 +188,35 @@ def test_a_compiled_command_is_its_own_array_and_the_records(designed):
         assert u.tobytes() == kept.tobytes() and shares.tobytes() == kept_shares.tobytes()
 
 
+def test_the_compiled_steps_time_ends_at_the_commands_copy(designed, monkeypatch):
+    """The step's time is taken once the command is copied out of the block: work in that
+    copy is in it, the record's copies of the shares and norms after it are not (50 ms of
+    spinning in one or the other, against a step of microseconds)."""
+    import time
+
+    from fsw.laws.thetad import ThetaDLaw
+
+    def spin(method):
+        def slow(self, *args):
+            end = time.perf_counter_ns() + 50_000_000
+            while time.perf_counter_ns() < end:
+                pass
+            return method(self, *args)
+        return slow
+
+    ex = _executive(designed, "benchmark2d", True)
+    period = ex.scheduler.base_tick_ns
+    x = np.array([0.3, -0.2])
+    ex.tick(SensorFrame(0, x))
+    monkeypatch.setattr(ThetaDLaw, "compiled_result", spin(ThetaDLaw.compiled_result))
+    ex.tick(SensorFrame(period, x))
+    assert ex.last_record.event == "none" and ex.last_record.step_ns < 50_000_000
+    monkeypatch.undo()
+    monkeypatch.setattr(ThetaDLaw, "compiled_command", spin(ThetaDLaw.compiled_command))
+    ex.tick(SensorFrame(2 * period, x))
+    assert ex.last_record.step_ns >= 50_000_000
+
+
 def test_a_consensus_follower_takes_the_compiled_tick_with_the_same_bits(tmp_path):
     from fsw.gains import table as gain_table
     from sim.engine.formation_run import run_consensus
