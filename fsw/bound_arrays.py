@@ -10,6 +10,8 @@ The caller owns the arrays' life: :class:`BoundArrays` keeps a reference to each
 the address of, and the arrays must not be resized in place (``ndarray.resize``) or rebound by
 their owner while it lives (the compiled call would read the old memory). Only C-contiguous
 float64 and complex128 arrays are taken, so a view of the address by its size is the array.
+A :class:`BoundArrays` cannot be copied or pickled, since a copy's addresses would be the
+original's arrays.
 """
 
 from __future__ import annotations
@@ -41,6 +43,12 @@ class BoundArrays:
         self.names = tuple(name for name, _ in arrays)
         #: [address, size] of each array, flattened (int64 each)
         self.words = tuple(w for a in self.arrays for w in (a.ctypes.data, a.size))
+
+    def __reduce_ex__(self, protocol):
+        """Refused: the addresses are this object's arrays' in this process; a copy (or an
+        unpickled one) would hand a compiled call another object's memory, or none."""
+        raise TypeError(f"bound arrays {', '.join(self.names)}: their addresses cannot be "
+                        "copied or pickled; build the object that binds them anew")
 
 
 def _pointer_intrinsic(dtype):

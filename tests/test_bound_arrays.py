@@ -63,3 +63,15 @@ def test_the_compiled_tick_binds_the_laws_arrays_by_address():
     fixed = tick._last_args[0]
     at = len(tick_native.FIXED)
     assert tuple(fixed[at:].tolist()) == tick.bound.words
+
+
+def test_bound_addresses_are_neither_copied_nor_pickled():
+    """A copy would hand a compiled call the original's arrays (or, unpickled elsewhere, no
+    memory of its own)."""
+    import copy
+    import pickle
+
+    bound = BoundArrays((("block", np.zeros(3)),))
+    for action in (copy.copy, copy.deepcopy, pickle.dumps):
+        with pytest.raises(TypeError, match="bound arrays block: their addresses cannot be"):
+            action(bound)
