@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import os
+import fsw  # noqa: F401  first: pins the numeric kernels before numpy loads (fsw.portable_kernels)
+from fsw.blas import pin_single_thread
 
 # one BLAS thread in every test process and the processes the tests start, as in the flight
-# process, set before numpy loads BLAS: with a worker per core (pytest-xdist) BLAS's own threads
+# process, before numpy loads BLAS: with a worker per core (pytest-xdist) BLAS's own threads
 # oversubscribe the cores (the 2-D benchmark's FSDRE test: 22 s in the suite, 6 s so)
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
-import fsw  # noqa: E402,F401  first: pins the numeric kernels before numpy loads (fsw.portable_kernels)
+pin_single_thread()
 
 import numpy as np
 import pytest

@@ -17,11 +17,29 @@ def test_the_suites_processes_run_one_blas_thread():
     assert pools and all(threads == 1 for _, threads in pools), pools
 
 
-def test_pin_single_thread_pins_every_blas_pool_loaded_before_it():
-    code = ("import numpy, scipy.linalg\n"
-            "from fsw.blas import pin_single_thread\n"
-            "print(sorted(set(pin_single_thread().values())))\n")
+def _pools_in_a_child(code: str) -> str:
     env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                          check=True, timeout=120)
-    assert out.stdout.strip() == "[1]", out.stdout + out.stderr
+    return out.stdout.strip()
+
+
+_POOLS = ("from threadpoolctl import threadpool_info\n"
+          "print(sorted({(p['filepath'].rsplit('/', 1)[-1], p['num_threads'])"
+          " for p in threadpool_info() if p['user_api'] == 'blas'}))\n")
+
+
+def test_pin_single_thread_pins_the_blas_loaded_before_it_and_after_it():
+    """numpy's OpenBLAS is loaded when the flight process pins; scipy's loads later (a
+    campaign worker's first case): both run one thread, and so does a child process."""
+    code = ("import numpy\n"
+            "from fsw.blas import pin_single_thread\n"
+            "pin_single_thread()\n"
+            "import scipy.linalg\n" + _POOLS +
+            "import subprocess, sys\n"
+            "print(subprocess.run([sys.executable, '-c', 'import numpy, scipy.linalg\\n'"
+            " + " + repr(_POOLS) + "], capture_output=True, text=True).stdout.strip())\n")
+    own, child = _pools_in_a_child(code).splitlines()
+    for pools in (own, child):
+        threads = [t for _, t in eval(pools)]        # noqa: S307  (our own printout)
+        assert len(threads) == 2 and threads == [1, 1], pools
