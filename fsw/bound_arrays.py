@@ -26,23 +26,32 @@ _TAKEN = (np.dtype(np.float64), np.dtype(np.complex128))
 
 
 class BoundArrays:
-    """The addresses and sizes of ``arrays`` (by name, in order), with a reference to each.
+    """The addresses, sizes and last dimensions of ``arrays`` ((name, array, dtype) each, in
+    order), with a reference to each.
 
-    Raises ValueError naming an array that is not C-contiguous float64 or complex128."""
+    Raises ValueError naming an array that is not a C-contiguous array of its dtype (float64 or
+    complex128): a view by the wrong item size would read past its end."""
 
-    def __init__(self, arrays: Sequence[tuple[str, np.ndarray]]) -> None:
-        for name, a in arrays:
-            if not isinstance(a, np.ndarray) or a.dtype not in _TAKEN \
-                    or not a.flags.c_contiguous:
-                raise ValueError(f"bound array '{name}': expected a C-contiguous float64 or "
-                                 f"complex128 array, got {type(a).__name__} "
+    #: words a bound array takes in :attr:`words`: address, size, last dimension
+    WORDS = 3
+
+    def __init__(self, arrays: Sequence[tuple[str, np.ndarray, np.dtype]]) -> None:
+        for name, a, dtype in arrays:
+            if np.dtype(dtype) not in _TAKEN:
+                raise ValueError(f"bound array '{name}': dtype {np.dtype(dtype)} is not one a view "
+                                 f"takes (float64, complex128)")
+            if not isinstance(a, np.ndarray) or a.dtype != dtype or not a.flags.c_contiguous:
+                raise ValueError(f"bound array '{name}': expected a C-contiguous "
+                                 f"{np.dtype(dtype)} array, got {type(a).__name__} "
                                  f"{getattr(a, 'dtype', '')} of shape {np.shape(a)}")
         #: the arrays, kept alive while their addresses are in use
-        self.arrays = tuple(a for _, a in arrays)
+        self.arrays = tuple(a for _, a, _ in arrays)
         #: the names, in order
-        self.names = tuple(name for name, _ in arrays)
-        #: [address, size] of each array, flattened (int64 each)
-        self.words = tuple(w for a in self.arrays for w in (a.ctypes.data, a.size))
+        self.names = tuple(name for name, _, _ in arrays)
+        #: [address, size, last dimension] of each array, flattened (int64 each; the last
+        #: dimension of a 0-d array is 1)
+        self.words = tuple(w for a in self.arrays
+                           for w in (a.ctypes.data, a.size, a.shape[-1] if a.ndim else 1))
 
     def __reduce_ex__(self, protocol):
         """Refused: the addresses are this object's arrays' in this process; a copy (or an
@@ -73,7 +82,7 @@ _complex_pointer = _pointer_intrinsic(types.complex128)
 @njit(cache=True, fastmath=False)
 def float_view(address, size):
     """In compiled code: the (size,) float64 array at ``address`` (a :class:`BoundArrays`
-    word pair); reshape it to the array's own shape."""
+    array's address and size); reshape it to the array's own shape."""
     return carray(_float_pointer(address), (size,))
 
 

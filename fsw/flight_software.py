@@ -49,8 +49,10 @@ class CycleRecord(NamedTuple):
         The law's output (command, per-term contributions, guard code).
     step_ns : int
         Measured control-step time, nanoseconds: from the cycle's start (the executive's tick
-        start) to the command being ready; on the compiled tick, once the command is copied
-        out of the law's output block (the step's shares and norms are copied after).
+        start) to the command being ready; on the compiled tick, for a command issued as the
+        law left it (finite, no command limit), once it is copied out of the law's output
+        block (the step's shares and norms are copied after; a limited or held command is
+        ready after the whole result is built and checked).
     event : str
         ``EVENT_*`` code of what the flight software did about bad input or output.
     """

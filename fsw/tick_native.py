@@ -91,8 +91,9 @@ def planned_terms(n_terms, budget_ns, base_ns, per_term_ns, inflation, anytime):
 
 
 #: the compiled tick's fixed integers (``fixed``): the law's (n, m, n_terms, the addresses of the
-#: plant's compiled A and B, dt_ns, the guard mode) then the executive's, then the address and
-#: size of each of the :data:`BOUND` arrays (:class:`fsw.bound_arrays.BoundArrays`)
+#: plant's compiled A and B, dt_ns, the guard mode) then the executive's, then the address,
+#: size and last dimension of each of the :data:`BOUND` arrays
+#: (:class:`fsw.bound_arrays.BoundArrays`)
 FIXED = ("n", "m", "n_terms", "sdc_a", "sdc_b", "dt_ns", "guard_mode", "last_row", "tf_ns",
          "exact_togo", "modes_tf_ns", "safe_after_invalid", "prepare")
 #: the arrays the compiled tick reads by address, in ``fixed``'s order after :data:`FIXED`: the
@@ -100,23 +101,44 @@ FIXED = ("n", "m", "n_terms", "sdc_a", "sdc_b", "dt_ns", "guard_mode", "last_row
 #: the T0 rows, the Lyapunov factors, the rows' usability and ε, the complex work buffer), then
 #: the compiled prepare's constants and output (:class:`fsw.native_sdc.NativePrepare`)
 BOUND = ("block", "ctx", "t0_rows", "lyap", "cyc", "cwork", "prep_params", "prepared")
-_AT = len(FIXED)                      # fixed[_AT + 2i], fixed[_AT + 2i + 1]: BOUND[i]'s words
+#: their dtypes (their shapes: :func:`_check_bound`; ``cyc`` has a column for each of the
+#: table's terms, which the law may use fewer of, so its view takes its own last dimension)
+_BOUND_DTYPES = (np.float64, np.float64, np.float64, np.complex128, np.float64, np.complex128,
+                 np.float64, np.float64)
+_AT = len(FIXED)           # fixed[_AT + 3i .. _AT + 3i + 2]: BOUND[i]'s address, size, last dim
 
 
 @njit(cache=True, fastmath=False)
-def _bound_views(fixed, n, n_t):
-    """The :data:`BOUND` arrays in their shapes, viewed at their addresses in ``fixed``."""
+def _bound_views(fixed, n):
+    """The :data:`BOUND` arrays in their shapes (:func:`_check_bound`), viewed at their
+    addresses in ``fixed``."""
     block = float_view(fixed[_AT], fixed[_AT + 1])
-    ctx = float_view(fixed[_AT + 2], fixed[_AT + 3])
-    t0_rows = float_view(fixed[_AT + 4], fixed[_AT + 5]).reshape(
-        (fixed[_AT + 5] // (n * n), n, n))
-    lyap = complex_view(fixed[_AT + 6], fixed[_AT + 7]).reshape(
-        (fixed[_AT + 7] // (3 * n * n), 3, n, n))
-    cyc = float_view(fixed[_AT + 8], fixed[_AT + 9]).reshape((fixed[_AT + 9] // n_t, n_t))
-    cwork = complex_view(fixed[_AT + 10], fixed[_AT + 11]).reshape((2, n, n))
-    prep_params = float_view(fixed[_AT + 12], fixed[_AT + 13])
-    prepared = float_view(fixed[_AT + 14], fixed[_AT + 15])
+    ctx = float_view(fixed[_AT + 3], fixed[_AT + 4])
+    t0_rows = float_view(fixed[_AT + 6], fixed[_AT + 7]).reshape(
+        (fixed[_AT + 7] // (n * n), n, n))
+    lyap = complex_view(fixed[_AT + 9], fixed[_AT + 10]).reshape(
+        (fixed[_AT + 10] // (3 * n * n), 3, n, n))
+    columns = fixed[_AT + 14]
+    cyc = float_view(fixed[_AT + 12], fixed[_AT + 13]).reshape((fixed[_AT + 13] // columns,
+                                                                 columns))
+    cwork = complex_view(fixed[_AT + 15], fixed[_AT + 16]).reshape((2, n, n))
+    prep_params = float_view(fixed[_AT + 18], fixed[_AT + 19])
+    prepared = float_view(fixed[_AT + 21], fixed[_AT + 22])
     return block, ctx, t0_rows, lyap, cyc, cwork, prep_params, prepared
+
+
+def _check_bound(arrays: tuple[np.ndarray, ...], n: int) -> None:
+    """Refuse, by name, a :data:`BOUND` array whose shape its view in :func:`_bound_views`
+    would not give back (the views are made by n and by the sizes alone)."""
+    block, _, t0_rows, lyap, cyc, cwork, _, _ = arrays
+    expected = {"block": block.ndim == 1, "t0_rows": t0_rows.shape[1:] == (n, n),
+                "lyap": lyap.shape[1:] == (3, n, n), "cyc": cyc.ndim == 2,
+                "cwork": cwork.shape == (2, n, n)}
+    for name, fits in expected.items():
+        if not fits:
+            shape = arrays[BOUND.index(name)].shape
+            raise ValueError(f"compiled tick: bound array '{name}' of shape {shape} does not "
+                             f"fit n = {n}")
 
 
 @njit(cache=True, fastmath=False)
@@ -154,8 +176,7 @@ def flight_tick(t_ns, schedule, has_schedule, valid, x, y, has_y, last_ns, has_l
         n_req = planned if planned > 1 else 1
         if exact_togo == 0:
             s_ns = k * dt_ns
-        block, ctx, t0_rows, lyap, cyc, cwork, prep_params, prepared = _bound_views(fixed, n,
-                                                                                    n_t)
+        block, ctx, t0_rows, lyap, cyc, cwork, prep_params, prepared = _bound_views(fixed, n)
         a0, g0w, q, mats, terms, work, a_x, t0_work, head, theta_pow, out, b_x = block_views(
             block, n, m, n_t)
         state = x
@@ -191,7 +212,8 @@ class CompiledTick:
         prep_arrays = ((np.zeros(1), np.zeros(1)) if prep is None
                        else (np.ascontiguousarray(prep.params, dtype=float), self.prepared))
         #: the arrays the call reads by address, kept alive here for the tick's life
-        self.bound = BoundArrays(tuple(zip(BOUND, (*arrays, *prep_arrays))))
+        _check_bound((*arrays, *prep_arrays), fsw.plant.n)
+        self.bound = BoundArrays(tuple(zip(BOUND, (*arrays, *prep_arrays), _BOUND_DTYPES)))
         fixed = np.array((*law_fixed, fsw._last_row, fsw._tf_ns, int(fsw._exact_togo),
                           executive.modes.tf_ns, executive.modes.safe_after_invalid,
                           0 if prep is None else prep.address, *self.bound.words),

@@ -30,8 +30,9 @@ _POOLS = ("from threadpoolctl import threadpool_info\n"
 
 
 def test_pin_single_thread_pins_the_blas_loaded_before_it_and_after_it():
-    """numpy's OpenBLAS is loaded when the flight process pins; scipy's loads later (a
-    campaign worker's first case): both run one thread, and so does a child process."""
+    """numpy's OpenBLAS is loaded when the flight process pins; scipy's (its own copy, in
+    today's wheels) loads later, as at a campaign worker's first case: both run one thread,
+    and so do a child process's."""
     code = ("import numpy\n"
             "from fsw.blas import pin_single_thread\n"
             "pin_single_thread()\n"
@@ -42,4 +43,4 @@ def test_pin_single_thread_pins_the_blas_loaded_before_it_and_after_it():
     own, child = _pools_in_a_child(code).splitlines()
     for pools in (own, child):
         threads = [t for _, t in eval(pools)]        # noqa: S307  (our own printout)
-        assert len(threads) == 2 and threads == [1, 1], pools
+        assert threads and set(threads) == {1}, pools

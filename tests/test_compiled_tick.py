@@ -217,6 +217,30 @@ def test_the_compiled_steps_time_ends_at_the_commands_copy(designed, monkeypatch
     assert ex.last_record.step_ns >= 50_000_000
 
 
+@pytest.mark.parametrize("n_terms", [2, 3])
+def test_a_law_of_fewer_terms_than_its_table_ticks_to_the_readable_bits(n_terms):
+    """A table designed with four terms (D terms on: ε and usability per term) flown with
+    fewer: the compiled tick reads the table's per-row columns by the table's own count."""
+    sets = {"n_terms": 4, "d_terms": True, "d_k": 0.5}
+    table = design_for(load_scenario("benchmark2d", sets))
+    assert table.arrays["eps"].shape[1] == 3 and len(set(table.arrays["eps"].ravel())) > 1
+    runs = []
+    for compiled in (True, False):
+        ex = build_executive(load_scenario("benchmark2d", {**sets, "n_terms": n_terms}), table)
+        assert ex.tick_path == "numba"
+        if not compiled:
+            ex._compiled = None
+        period = ex.scheduler.base_tick_ns
+        for i in range(60):
+            ex.tick(SensorFrame(i * period, np.array([0.9, -0.7]) * (1 - 0.01 * i)))
+        runs.append(ex)
+    fast, slow = runs
+    assert set(fast.records.column("event")) == {"none"}
+    for column in ("u", "contributions", "term_norms", "terms_used"):
+        assert np.asarray(fast.records.column(column)).tobytes() == \
+            np.asarray(slow.records.column(column)).tobytes(), column
+
+
 def test_a_consensus_follower_takes_the_compiled_tick_with_the_same_bits(tmp_path):
     from fsw.gains import table as gain_table
     from sim.engine.formation_run import run_consensus
