@@ -32,9 +32,6 @@ class BoundArrays:
     Raises ValueError naming an array that is not a C-contiguous array of its dtype (float64 or
     complex128): a view by the wrong item size would read past its end."""
 
-    #: words a bound array takes in :attr:`words`: address, size, last dimension
-    WORDS = 3
-
     def __init__(self, arrays: Sequence[tuple[str, np.ndarray, np.dtype]]) -> None:
         for name, a, dtype in arrays:
             if np.dtype(dtype) not in _TAKEN:

@@ -150,9 +150,9 @@ def flight_tick(t_ns, schedule, has_schedule, valid, x, y, has_y, last_ns, has_l
     (``x``, or the plant's compiled preparation of it); ``budget_ns`` .. ``anytime``: the
     budget's plan (:func:`planned_terms`; ``per_term_ns`` 0: every term); ``fixed``: the
     integers :data:`FIXED` (``prepare``: the address of the plant's compiled prepare, 0:
-    none), then the addresses and sizes of the :data:`BOUND` arrays (the law's; the compiled
-    prepare's constants and output: the model state, then the feed-forward the command
-    gets), which it views there (:func:`_bound_views`); ``sizes``: the kernels' n and m
+    none), then the address, size and last dimension of each :data:`BOUND` array (the law's;
+    the compiled prepare's constants and output: the model state, then the feed-forward the
+    command gets), which it views there (:func:`_bound_views`); ``sizes``: the kernels' n and m
     (:func:`fsw.laws.thetad_kernel.sizes_of`: the loop bounds of this version; ``fixed``
     holds the same n and m).
     Returns (status, frame event, invalid streak, mode, reason, gain row, terms planned,
