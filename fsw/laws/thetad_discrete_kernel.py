@@ -393,88 +393,6 @@ def command_into(p_hat, phi, gamma, r_d, m_d, y, pg, sm, rhs):
 
 
 @njit(cache=True, fastmath=False)
-def discrete_series(a_x, b_x, a_ref, b_ref, reference, h, p_next, phi0, gam0, q_d, m_d, r_d,
-                    lyap_v, lyap_w, lyap_m, eps, usable, theta, theta_pow, n_req, guard_on, y,
-                    contributions, norms):
-    """One discrete θ-D step (the reference path's arithmetic, compiled). Fills
-    ``contributions`` (n_terms, m) and ``norms`` (n_terms,); returns (terms_used, code):
-    0 none, 1 truncated, 2 unusable. The last partial sum P̂ is returned too.
-
-    The series coefficients are built order by order (:func:`series_index`): the pieces of
-    F(P; θ) at order i are computed once with P_i = 0 for C_i, and once more with the solved
-    P_i for the orders after it, into arrays allocated once per step."""
-    n = p_next.shape[0]
-    m = b_x.shape[1]
-    phi, gamma = zoh(a_x, b_x, h)
-    if reference:
-        phi_r, gamma_r = zoh(a_ref, b_ref, h)
-        phi = phi0 + (phi - phi_r)
-        gamma = gam0 + (gamma - gamma_r)
-    n_terms = contributions.shape[0]
-    contributions[:] = 0.0
-    norms[:] = 0.0
-    pg, sm, rhs = np.zeros((n, m)), np.zeros((m, m)), np.zeros((m, 1))
-    s = 0.0
-    for i in range(n):
-        for j in range(n):
-            s += p_next[i, j] * p_next[i, j]
-    norms[0] = np.sqrt(s)
-    u_prev = command_into(p_next, phi, gamma, r_d, m_d, y, pg, sm, rhs)
-    contributions[0] = u_prev
-    partial = p_next.copy()
-    code, used = 0, 1
-    if n_req > 1 and not usable:
-        code, n_req = 2, 1
-    if n_req > 1:
-        phi_s = np.empty((2, n, n))
-        phi_s[0] = phi0
-        phi_s[1] = (phi - phi0) / theta
-        gam_s = np.empty((2, n, m))
-        gam_s[0] = gam0
-        gam_s[1] = (gamma - gam0) / theta
-        p = np.zeros((n_terms, n, n))
-        p[0] = p_next
-        pphi, pgam = np.empty((n_terms, n, n)), np.empty((n_terms, n, m))
-        sw, xw = np.empty((n_terms, m, m)), np.empty((n_terms, m, n))
-        yw, gw = np.empty((n_terms, m, m)), np.empty((n_terms, m, n))
-        s0 = r_d.copy()                                # S_0 = R_d + Γ0ᵀ P0 Γ0, Y_0 = S_0⁻¹
-        pg[:] = 0.0
-        _acc(pg, p_next, gam0, 1.0)
-        _tacc(s0, gam0, pg, 1.0)
-        y0 = solve_small(s0, np.eye(m))
-        series_index(0, p, phi_s, gam_s, r_d, m_d, y0, pphi, pgam, sw, xw, yw, gw)
-        rhs_i, sym, term = np.empty((n, n)), np.empty((n, n)), np.empty((n, n))
-        cwork = np.empty((3, n, n), dtype=np.complex128)
-        for i in range(1, n_req):
-            series_index(i, p, phi_s, gam_s, r_d, m_d, y0, pphi, pgam, sw, xw, yw, gw)
-            coefficient_from(i, phi_s, q_d, pphi, xw, gw, rhs_i)
-            scale = eps[i - 1] * 0.5
-            for a in range(n):
-                for b in range(n):
-                    sym[a, b] = scale * (rhs_i[a, b] + rhs_i[b, a])
-            stein_solve_into(lyap_v, lyap_w, lyap_m, sym, cwork, term)
-            s = 0.0
-            for a in range(n):
-                for b in range(n):
-                    s += (theta_pow[i] * term[a, b]) ** 2
-            norms[i] = np.sqrt(s)
-            if guard_on and not (norms[i] <= norms[i - 1]):
-                code = 1
-                break
-            p[i] = term
-            for a in range(n):
-                for b in range(n):
-                    partial[a, b] += theta_pow[i] * term[a, b]
-            u_next = command_into(partial, phi, gamma, r_d, m_d, y, pg, sm, rhs)
-            contributions[i] = u_next - u_prev
-            u_prev = u_next
-            used = i + 1
-            if i + 1 < n_req:                          # P_i known: its pieces, for order i + 1
-                series_index(i, p, phi_s, gam_s, r_d, m_d, y0, pphi, pgam, sw, xw, yw, gw)
-    return used, code, partial
-
-
-@njit(cache=True, fastmath=False)
 def held_state(a, b, x, u, h):
     """Φ x + Γ u, (Φ, Γ) = :func:`zoh` of (A, B) over h: the frozen model's state after h with u
     held (:mod:`fsw.laws.sample_point`'s prediction; the readable one is
@@ -561,27 +479,101 @@ def pack_rows(tab) -> tuple[np.ndarray, np.ndarray]:
 @njit(cache=True, fastmath=False)
 def discrete_step(a_x, b_x, a_ref, b_ref, p_next, real_rows, cplx_rows, k, flags, params,
                   theta_pow, y, contributions, norms):
-    """:func:`discrete_series` on row ``k`` of the stacks of :func:`pack_rows`; ``flags`` =
-    [reference, n_req, guard_on], ``params`` = [h, θ]."""
+    """One discrete θ-D step (the reference path's arithmetic, compiled) on row ``k`` of the
+    stacks of :func:`pack_rows`; ``flags`` = [reference, n_req, guard_on], ``params`` = [h, θ].
+    Fills ``contributions`` (n_terms, m) and ``norms`` (n_terms,); returns (terms_used, code,
+    P̂): code 0 none, 1 truncated, 2 unusable; P̂ the last partial sum.
+
+    The series coefficients are built order by order (:func:`series_index`): the pieces of
+    F(P; θ) at order i are computed once with P_i = 0 for C_i, and once more with the solved
+    P_i for the orders after it, into arrays allocated once per step.
+
+    One function, not a row-unpacking wrapper around the series: numba re-optimizes a
+    callee's whole code in every compiled caller, so each layer costs a cold cache the
+    series' compile time again (~9 s at n = 6)."""
     n, m = b_x.shape
     row = real_rows[k]
     o = 0
-    phi0 = row[o:o + n * n].reshape(n, n)
+    phi0 = np.ascontiguousarray(row[o:o + n * n].reshape(n, n))
     o += n * n
-    gam0 = row[o:o + n * m].reshape(n, m)
+    gam0 = np.ascontiguousarray(row[o:o + n * m].reshape(n, m))
     o += n * m
-    q_d = row[o:o + n * n].reshape(n, n)
+    q_d = np.ascontiguousarray(row[o:o + n * n].reshape(n, n))
     o += n * n
-    m_d = row[o:o + n * m].reshape(n, m)
+    m_d = np.ascontiguousarray(row[o:o + n * m].reshape(n, m))
     o += n * m
-    r_d = row[o:o + m * m].reshape(m, m)
+    r_d = np.ascontiguousarray(row[o:o + m * m].reshape(m, m))
     o += m * m
     n_eps = row.shape[0] - o - 1
     eps = row[o:o + n_eps]
     usable = row[o + n_eps] != 0.0
-    return discrete_series(a_x, b_x, a_ref, b_ref, flags[0] != 0, params[0], p_next,
-                           np.ascontiguousarray(phi0), np.ascontiguousarray(gam0),
-                           np.ascontiguousarray(q_d), np.ascontiguousarray(m_d),
-                           np.ascontiguousarray(r_d), cplx_rows[k, 0], cplx_rows[k, 1],
-                           cplx_rows[k, 2], eps, usable, params[1], theta_pow, flags[1],
-                           flags[2] != 0, y, contributions, norms)
+    lyap_v, lyap_w, lyap_m = cplx_rows[k, 0], cplx_rows[k, 1], cplx_rows[k, 2]
+    reference, h, theta = flags[0] != 0, params[0], params[1]
+    n_req, guard_on = flags[1], flags[2] != 0
+    phi, gamma = zoh(a_x, b_x, h)
+    if reference:
+        phi_r, gamma_r = zoh(a_ref, b_ref, h)
+        phi = phi0 + (phi - phi_r)
+        gamma = gam0 + (gamma - gamma_r)
+    n_terms = contributions.shape[0]
+    contributions[:] = 0.0
+    norms[:] = 0.0
+    pg, sm, rhs = np.zeros((n, m)), np.zeros((m, m)), np.zeros((m, 1))
+    s = 0.0
+    for i in range(n):
+        for j in range(n):
+            s += p_next[i, j] * p_next[i, j]
+    norms[0] = np.sqrt(s)
+    u_prev = command_into(p_next, phi, gamma, r_d, m_d, y, pg, sm, rhs)
+    contributions[0] = u_prev
+    partial = p_next.copy()
+    code, used = 0, 1
+    if n_req > 1 and not usable:
+        code, n_req = 2, 1
+    if n_req > 1:
+        phi_s = np.empty((2, n, n))
+        phi_s[0] = phi0
+        phi_s[1] = (phi - phi0) / theta
+        gam_s = np.empty((2, n, m))
+        gam_s[0] = gam0
+        gam_s[1] = (gamma - gam0) / theta
+        p = np.zeros((n_terms, n, n))
+        p[0] = p_next
+        pphi, pgam = np.empty((n_terms, n, n)), np.empty((n_terms, n, m))
+        sw, xw = np.empty((n_terms, m, m)), np.empty((n_terms, m, n))
+        yw, gw = np.empty((n_terms, m, m)), np.empty((n_terms, m, n))
+        s0 = r_d.copy()                                # S_0 = R_d + Γ0ᵀ P0 Γ0, Y_0 = S_0⁻¹
+        pg[:] = 0.0
+        _acc(pg, p_next, gam0, 1.0)
+        _tacc(s0, gam0, pg, 1.0)
+        y0 = solve_small(s0, np.eye(m))
+        series_index(0, p, phi_s, gam_s, r_d, m_d, y0, pphi, pgam, sw, xw, yw, gw)
+        rhs_i, sym, term = np.empty((n, n)), np.empty((n, n)), np.empty((n, n))
+        cwork = np.empty((3, n, n), dtype=np.complex128)
+        for i in range(1, n_req):
+            series_index(i, p, phi_s, gam_s, r_d, m_d, y0, pphi, pgam, sw, xw, yw, gw)
+            coefficient_from(i, phi_s, q_d, pphi, xw, gw, rhs_i)
+            scale = eps[i - 1] * 0.5
+            for a in range(n):
+                for b in range(n):
+                    sym[a, b] = scale * (rhs_i[a, b] + rhs_i[b, a])
+            stein_solve_into(lyap_v, lyap_w, lyap_m, sym, cwork, term)
+            s = 0.0
+            for a in range(n):
+                for b in range(n):
+                    s += (theta_pow[i] * term[a, b]) ** 2
+            norms[i] = np.sqrt(s)
+            if guard_on and not (norms[i] <= norms[i - 1]):
+                code = 1
+                break
+            p[i] = term
+            for a in range(n):
+                for b in range(n):
+                    partial[a, b] += theta_pow[i] * term[a, b]
+            u_next = command_into(partial, phi, gamma, r_d, m_d, y, pg, sm, rhs)
+            contributions[i] = u_next - u_prev
+            u_prev = u_next
+            used = i + 1
+            if i + 1 < n_req:                          # P_i known: its pieces, for order i + 1
+                series_index(i, p, phi_s, gam_s, r_d, m_d, y0, pphi, pgam, sw, xw, yw, gw)
+    return used, code, partial
