@@ -269,20 +269,6 @@ def thetad_series(sizes, k, x, y, a_x, b_x, t0, lyap, cyc, mats, theta, theta_po
 
 
 @njit(cache=True, fastmath=False)
-def thetad_series_native(sizes, sdc, ctx, k, x, y, t0, lyap, cyc, mats, theta, theta_pow,
-                         n_req, guard_mode, terms, out, work, cwork, a_x, b_x):
-    """:func:`thetad_series` with B(x), and A(x) when a term beyond T0 is asked for, evaluated
-    here by the plant's compiled functions (:mod:`fsw.native_sdc`: ``sdc`` = their addresses
-    [A, B], over the context ``ctx``) into the caller's buffers ``a_x`` (n, n), ``b_x`` (n, m):
-    one compiled call from state to command."""
-    call_sdc(sdc[1], x, ctx, b_x)
-    if n_req > 1:
-        call_sdc(sdc[0], x, ctx, a_x)
-    return thetad_series(sizes, k, x, y, a_x, b_x, t0, lyap, cyc, mats, theta, theta_pow, n_req,
-                         guard_mode, terms, out, work, cwork)
-
-
-@njit(cache=True, fastmath=False)
 def _dre_slope(sizes, p, a0, g0w, q, out, tmp):
     """out = dT0/ds = −(P A0 + A0ᵀ P − P G0 P + Q) (the design's Riccati equation)."""
     n = len(sizes[0])
@@ -350,11 +336,19 @@ def thetad_step_native(sizes, sdc, ctx, k, s_ns, x, y, t0_rows, dt_ns, h_max, a0
                        cyc, mats, theta, theta_pow, n_req, guard_mode, terms, out, work, cwork,
                        a_x, b_x, t0_work):
     """The whole law step in one compiled call: T0 at the time-to-go (:func:`t0_at_grid`; row
-    k's at s_ns = k·dt), then :func:`thetad_series_native` (the plant's compiled A and B, the
-    series, the command)."""
+    k's at s_ns = k·dt); B(x), and A(x) when a term beyond T0 is asked for, by the plant's
+    compiled functions (:mod:`fsw.native_sdc`: ``sdc`` = their addresses [A, B], over the
+    context ``ctx``) into the caller's buffers ``a_x`` (n, n), ``b_x`` (n, m); then
+    :func:`thetad_series` (the series, the command).
+
+    The plant's calls are here, not in a wrapper of the series: numba re-optimizes a callee's
+    code in each compiled caller, so every layer costs a cold cache the series' compile again."""
     t0 = t0_at_grid(sizes, s_ns, t0_rows, dt_ns, h_max, a0, g0w, q, t0_work)
-    return thetad_series_native(sizes, sdc, ctx, k, x, y, t0, lyap, cyc, mats, theta, theta_pow,
-                                n_req, guard_mode, terms, out, work, cwork, a_x, b_x)
+    call_sdc(sdc[1], x, ctx, b_x)
+    if n_req > 1:
+        call_sdc(sdc[0], x, ctx, a_x)
+    return thetad_series(sizes, k, x, y, a_x, b_x, t0, lyap, cyc, mats, theta, theta_pow, n_req,
+                         guard_mode, terms, out, work, cwork)
 
 
 #: :func:`grid_position`'s status: the position is on the grid / the schedule value is not finite
