@@ -436,8 +436,8 @@ def discrete_step_native(sdc, ctx, x, u_prev, half, p_next, real_rows, cplx_rows
         a_ref, b_ref = np.empty((n, n)), np.empty((n, m))
         call_sdc(sdc[0], zero, ctx, a_ref)
         call_sdc(sdc[1], zero, ctx, b_ref)
-    return discrete_step(a_x, b_x, a_ref, b_ref, p_next, real_rows, cplx_rows, k, flags, params,
-                         theta_pow, y, contributions, norms)
+    return _discrete_step(a_x, b_x, a_ref, b_ref, p_next, real_rows, cplx_rows, k, flags, params,
+                          theta_pow, y, contributions, norms)
 
 
 @njit(cache=True, fastmath=False)
@@ -479,6 +479,15 @@ def pack_rows(tab) -> tuple[np.ndarray, np.ndarray]:
 @njit(cache=True, fastmath=False)
 def discrete_step(a_x, b_x, a_ref, b_ref, p_next, real_rows, cplx_rows, k, flags, params,
                   theta_pow, y, contributions, norms):
+    """:func:`_discrete_step` as its own compiled function (the callback path's entry: A and B
+    evaluated by the caller)."""
+    return _discrete_step(a_x, b_x, a_ref, b_ref, p_next, real_rows, cplx_rows, k, flags, params,
+                          theta_pow, y, contributions, norms)
+
+
+@njit(inline="always", cache=True, fastmath=False)
+def _discrete_step(a_x, b_x, a_ref, b_ref, p_next, real_rows, cplx_rows, k, flags, params,
+                   theta_pow, y, contributions, norms):
     """One discrete θ-D step (the reference path's arithmetic, compiled) on row ``k`` of the
     stacks of :func:`pack_rows`; ``flags`` = [reference, n_req, guard_on], ``params`` = [h, θ].
     Fills ``contributions`` (n_terms, m) and ``norms`` (n_terms,); returns (terms_used, code,
@@ -488,9 +497,11 @@ def discrete_step(a_x, b_x, a_ref, b_ref, p_next, real_rows, cplx_rows, k, flags
     F(P; θ) at order i are computed once with P_i = 0 for C_i, and once more with the solved
     P_i for the orders after it, into arrays allocated once per step.
 
-    One function, not a row-unpacking wrapper around the series: numba re-optimizes a
-    callee's whole code in every compiled caller, so each layer costs a cold cache the
-    series' compile time again (~9 s at n = 6)."""
+    One function, not a row-unpacking wrapper around the series, and inlined in numba's IR
+    into its two entries (:func:`discrete_step`, the callback path's; :func:`discrete_step_native`):
+    numba compiles a called function on its own and re-optimizes its whole code in every
+    compiled caller, so each layer costs a cold cache the series' compile again (~9 s at
+    n = 6); inlined, a run compiles the step once, in the entry it calls."""
     n, m = b_x.shape
     row = real_rows[k]
     o = 0
