@@ -42,6 +42,7 @@ from fsw.interfaces import ActuatorCommand, SensorFrame
 from fsw.scheduler import Scheduler
 
 EVENT_MODE_COMMAND = "mode_command"   # the mode (boot/safe/complete) set the command, law not run
+_ACTIVE_CODE = modes.MODES.index(modes.ACTIVE)   # the compiled tick's code of the active mode
 
 
 @dataclass(frozen=True, slots=True)
@@ -141,26 +142,37 @@ class FlightExecutive:
         """The tick with its work up to the command in one compiled call (module docstring);
         None when the compiled call does not take the frame (it changed nothing: the readable
         tick takes the frame, as it always has)."""
-        tick, fsw, mode_logic = self.scheduler.tick, self.fsw, self.modes
-        placed = self._compiled(frame, feedback, tick)
+        tick, compiled = self.scheduler.tick, self._compiled
+        placed = compiled(frame, feedback, tick)
         if placed is None:
             return None
-        event, streak, mode, reason, k, planned, used, guard_code, finite = placed
-        self._frame = frame                 # (the telemetry task reads its time)
-        mode_logic.invalid_streak = streak
-        if reason:
-            mode_logic.change_to(tick, frame.t_ns, mode, reason)
-        if mode == modes.ACTIVE:
-            command, record = fsw.on_compiled_step(frame, self._tick_start_ns, tick, k, event,
-                                                   planned, used, guard_code, finite,
-                                                   self._compiled.prepared)
+        _, event, streak, mode, reason, k, planned, used, guard_code, finite = placed
+        if mode == _ACTIVE_CODE:
+            # the command first (the step's time is taken once it is ready), the mode logic's
+            # bookkeeping after it
+            command, record = self.fsw.on_compiled_step(
+                frame, self._tick_start_ns, tick, k, tick_native.FRAME_EVENTS[event], planned,
+                used, guard_code, finite, compiled.prepared)
+            self._keep_modes(frame, tick, streak, mode, reason)
         else:
+            self._keep_modes(frame, tick, streak, mode, reason)
             command, record = self._mode_command(frame, tick, k)
         self._issue(command, record)
         if tick % self._telemetry_divisor == 0:
             self._telemetry_task(tick, tick * self.scheduler.base_tick_ns)
         self.scheduler.advance()
         return command
+
+    def _keep_modes(self, frame: SensorFrame, tick: int, streak: int, mode: int,
+                    reason: int) -> None:
+        """What the compiled tick made of the frame for the mode logic, kept: the frame (the
+        telemetry task reads its time), the invalid streak and a mode change (``mode``, the
+        mode's code; ``reason``: the change's, 0 for none)."""
+        self._frame = frame
+        mode_logic = self.modes
+        mode_logic.invalid_streak = streak
+        if reason:
+            mode_logic.change_to(tick, frame.t_ns, modes.MODES[mode], reason)
 
     def _modes_task(self, tick: int, _t_ns: int) -> None:
         frame = self._frame

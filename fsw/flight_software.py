@@ -255,7 +255,6 @@ class FlightSoftware:
         if event != EVENT_NONE:
             return self._finish(frame, cycle_start_ns, k, hold_step(self._last_u, self.law.n_terms),
                                 event, 0, frame.x)
-        self._last_frame_ns = int(frame.t_ns)
         x = frame.x
         if prepared is not None:
             # what the plant keeps of the frame, before the cycle's time is taken (as its
@@ -266,12 +265,17 @@ class FlightSoftware:
                 self._prepared = (prepared, prepared[:self.plant.n])
             x = self._prepared[1]
         if not finite or self.command_limit is not None:    # the command is not issued as it is
+            self._last_frame_ns = int(frame.t_ns)
             step, event = self._issuable(self.law.compiled_result(used, guard_code), finite)
             return self._finish(frame, cycle_start_ns, k, step, event, planned, x)
         # the command as the law left it: its copy is what is issued, so the step's time is
-        # taken there; the step's shares and norms (telemetry of the step) are copied after
+        # taken there (as _step_time takes it, without its call); the frame's bookkeeping and
+        # the step's shares and norms (telemetry of the step) come after
         u = self.law.compiled_command()
-        step_ns = self._step_time(cycle_start_ns)
+        if self.injected_load_ns:
+            _busy_wait(self.injected_load_ns)
+        step_ns = time.perf_counter_ns() - cycle_start_ns
+        self._last_frame_ns = int(frame.t_ns)
         return self._account(frame, step_ns, k, self.law.compiled_result(used, guard_code, u),
                              event, planned, x)
 

@@ -244,10 +244,12 @@ class CompiledTick:
         self(SensorFrame(0, x, False), None, 1)
 
     def __call__(self, frame: SensorFrame, feedback: np.ndarray | None, tick: int):
-        """The compiled part of tick ``tick`` on ``frame``: (frame event, invalid streak, mode,
-        reason code, gain row, terms planned, terms used, guard code, command finite), or None
-        (nothing done) when the frame cannot be placed on the grid, its vector or ``feedback``
-        is not of the plant's shape, or the budget plans its own way (a subclass overriding
+        """The compiled part of tick ``tick`` on ``frame``: :func:`flight_tick`'s result as it
+        returns it, by codes (status ``GRID_OK``, frame event, invalid streak, mode, reason
+        code, gain row, terms planned, terms used, guard code, command finite: the executive
+        turns the codes it needs into names, after the step's time), or None (nothing done)
+        when the frame cannot be placed on the grid, its vector or ``feedback`` is not of the
+        plant's shape, or the budget plans its own way (a subclass overriding
         ``plan_terms``)."""
         fsw, mode_logic, budget = self._fsw, self._modes, self._fsw.budget
         if budget is not self._budget:      # a budget set since: is its plan the compiled one's?
@@ -283,10 +285,7 @@ class CompiledTick:
                 bool(frame.valid), x, y, has_y, 0 if last is None else last, last is not None,
                 mode_logic.invalid_streak, _MODE_CODES[mode_logic.mode],
                 tick % self._mode_divisor == 0, *plan, *self._last_args)
-        status, event, streak, mode, reason, k, planned, used, code, finite = call(*args)
+        placed = call(*args)
         if entry is None and typed:         # the first call of the usual types
             self._entry = entry_for(flight_tick, args)
-        if status != GRID_OK:
-            return None
-        return (FRAME_EVENTS[event], streak, modes.MODES[mode], reason, k, planned, used, code,
-                finite)
+        return placed if placed[0] == GRID_OK else None

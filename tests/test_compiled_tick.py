@@ -217,6 +217,33 @@ def test_the_compiled_steps_time_ends_at_the_commands_copy(designed, monkeypatch
     assert ex.last_record.step_ns >= 50_000_000
 
 
+def test_the_mode_logics_bookkeeping_comes_after_the_compiled_steps_time(designed,
+                                                                          monkeypatch):
+    """The mode change the compiled call decided (boot to active on the first valid frame) is
+    written back to the mode manager after the step's time is taken: 50 ms of spinning in it
+    are not in the step, and the change is still recorded, with the law's command issued."""
+    import time
+
+    from fsw.modes import ModeManager
+
+    change_to = ModeManager.change_to
+
+    def slow(self, *args):
+        end = time.perf_counter_ns() + 50_000_000
+        while time.perf_counter_ns() < end:
+            pass
+        return change_to(self, *args)
+
+    ex = _executive(designed, "benchmark2d", True)
+    monkeypatch.setattr(ModeManager, "change_to", slow)
+    t0 = time.perf_counter_ns()
+    command = ex.tick(SensorFrame(0, np.array([0.3, -0.2])))
+    assert time.perf_counter_ns() - t0 >= 50_000_000          # the spinning ran in the tick
+    assert ex.last_record.event == "none" and ex.last_record.step_ns < 50_000_000
+    assert ex.modes.mode == "active" and [c.new for c in ex.modes.changes] == ["active"]
+    assert np.any(command.u != 0.0)
+
+
 @pytest.mark.parametrize("n_terms", [2, 3])
 def test_a_law_of_fewer_terms_than_its_table_ticks_to_the_readable_bits(n_terms):
     """A table designed with four terms (D terms on: ε and usability per term) flown with
