@@ -116,3 +116,41 @@ def test_compiled_sdc_entries_are_refused_when_they_do_not_fit():
     with pytest.raises(TypingError, match="C-contiguous float64"):
         evaluate(sdc.addresses[0], np.arange(4.0)[::2], sdc.ctx, np.empty((2, 2)))
     assert isinstance(sdc, NativeSdc)
+
+
+def test_the_one_call_step_takes_its_entry_point_for_integers_with_the_same_bits(rng):
+    """From its first call on, the law's one-call compiled step (the plant's compiled A and B)
+    calls the compiled version's entry point (no dispatcher search, fsw/native_entry.py) for
+    rows and positions given as Python or numpy integers, with the dispatcher's bits; any
+    other number goes through the dispatcher."""
+    from fsw.laws import thetad_kernel
+
+    plant = Benchmark2D()
+    plant.defaults = dict(plant.defaults, tf=1.0)
+    plant.select_model_kernel("numba")
+    table = design_for_plant(plant, n_terms=4)
+    settings = ThetaDSettings(n_terms=4, guard="truncate", kernel="numba")
+    fast, slow = ThetaDLaw(plant, table, settings), ThetaDLaw(plant, table, settings)
+    assert fast._series == fast._series_native
+    fast.step(0, np.array([0.5, -0.5]))
+    entry = fast._native_entry
+    assert entry is not None and entry is not thetad_kernel.thetad_step_native
+    calls = []
+    fast._native_entry = lambda *a: calls.append(type(a[3])) or entry(*a)
+    slow._native_entry = thetad_kernel.thetad_step_native          # the dispatcher, always
+    dt = table.dt_ns
+    for i in range(40):
+        k = int(rng.integers(0, table.cycles))
+        x = rng.uniform(-1.5, 1.5, plant.n)
+        s_ns = k * dt + int(rng.integers(-dt // 2, dt // 2)) if 0 < k < table.cycles - 1 else None
+        key = np.int64(k) if i % 2 else k
+        a, b = fast.step(key, x, s_ns=s_ns), slow.step(k, x, s_ns=s_ns)
+        assert (a.terms_used, a.guard) == (b.terms_used, b.guard)
+        for got, want in ((a.u, b.u), (a.contributions, b.contributions),
+                          (a.term_norms, b.term_norms)):
+            assert got.tobytes() == want.tobytes()
+    assert calls == [int, np.int64] * 20
+    routed = []                              # a float term count: to the dispatcher (a spy)
+    fast._kernel = lambda *a: routed.append(type(a[-9])) or (1, 0)
+    fast.step(3, np.array([0.5, -0.5]), max_terms=2.0)
+    assert routed == [float] and len(calls) == 40

@@ -35,6 +35,7 @@ from fsw.laws.base import (GUARD_HELD, GUARD_NONE, GUARD_TRUNCATED, GUARD_UNUSAB
                            GUARD_UNUSABLE_HELD,
                            StepResult)
 from fsw.laws.sample_point import FREEZE_POINTS
+from fsw.native_entry import entry_for
 from fsw.plant import Plant
 
 GUARD_POLICIES = ("truncate", "hold", "off")
@@ -176,6 +177,8 @@ class ThetaDLaw:
                 self._sdc = self._native.addresses
                 self._a_x, self._b_x = np.zeros((n, n)), np.zeros((n, m))
                 self._series = self._series_native
+                #: the compiled step's entry point, taken at its first call (_series_native)
+                self._native_entry = None
             else:
                 self._series = self._series_numba
             self._t0_from_row = thetad_kernel.t0_from_row
@@ -356,8 +359,19 @@ class ThetaDLaw:
             s_ns = k * self._dt_ns                  # row k's grid point: row k's T0
         elif s_ns < 0:
             raise ValueError(f"time-to-go position s_ns = {s_ns}: expected 0 ... tf")
-        used, code = self._kernel(*self._native_head, k, s_ns, x_c, y_c, *self._native_grid,
-                                  n_req, *self._native_tail)
+        args = (*self._native_head, k, s_ns, x_c, y_c, *self._native_grid, n_req,
+                *self._native_tail)
+        # the compiled version's entry point (fsw/native_entry.py), for calls of the types it
+        # was made for: every argument is bound at boot or made here (the vectors float64,
+        # C-contiguous, of the plant's shape: step checks it), but the three integers, which
+        # a caller may hand in as other numbers (a float row would be truncated by the entry
+        # point, not refused): those calls go through the dispatcher
+        typed = (type(k) in _INTEGERS and type(s_ns) in _INTEGERS
+                 and type(n_req) in _INTEGERS)
+        entry = self._native_entry
+        used, code = (entry if typed and entry is not None else self._kernel)(*args)
+        if entry is None and typed:         # the first call of the usual types
+            self._native_entry = entry_for(self._kernel, args)
         return used, GUARD_OF_CODE[code]
 
     def _series_numba(self, k: int, s_ns: int | None, x: np.ndarray, y: np.ndarray,
@@ -423,6 +437,9 @@ class ThetaDLaw:
 
 
 GUARD_OF_CODE = {0: GUARD_NONE, 1: GUARD_TRUNCATED, 2: GUARD_UNUSABLE}
+#: the integer types the compiled step's entry point takes as its int64 arguments as they are
+#: (numba types both as int64; any other number goes through the dispatcher)
+_INTEGERS = (int, np.int64)
 _new_tuple = tuple.__new__            # a NamedTuple built from its fields' tuple
 
 
