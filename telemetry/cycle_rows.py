@@ -9,6 +9,7 @@ log-writer process use these same two classes, so both write the same bytes.
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any, Callable, NamedTuple, Sequence
 
 from telemetry import messages as msg
@@ -113,7 +114,9 @@ class CycleMessages:
                            "event": event}))
         if state_cost is not None:
             add((_COST, {**head, "state": state_cost, "control": control_cost}))
-        self.sink.write_cycle(k, t_ns, messages)
+        self.sink.write_cycle(k, t_ns, messages, _all_finite(truth, x, schedule, u, u_applied,
+                                                            contributions, term_norms,
+                                                            state_cost, control_cost))
         if self._bodies and truth is not None and u is not None:
             self.sink.publish_bodies(t_ns, {body: truth[i:i + 3]
                                             for body, i in self._bodies.items()})
@@ -126,6 +129,25 @@ class CycleMessages:
     def outcome(self, k: int, t_ns: int, summary: dict) -> None:
         """The run's summary and outcomes for this vehicle (once, at the end)."""
         self.sink.publish(msg.OUTCOME, k, t_ns, {"summary": summary}, self._names.vehicle)
+
+
+def _all_finite(truth, x, schedule, u, u_applied, contributions, norms, state_cost,
+                control_cost) -> bool:
+    """Whether every number of a row's messages is finite (then they are encoded without
+    looking for the ``null`` a non-finite float becomes): a sum is finite only when each of
+    its terms is (a NaN or an infinity makes it NaN or infinite), so one sum per field
+    decides; a sum that overflows says no, and its messages take the full check (the same
+    bytes, :func:`telemetry.jsonsafe.encode_message`). The names are strings (the run's)."""
+    total = sum(x) + sum(norms)
+    for values in (truth, u, u_applied):
+        if values is not None:
+            total += sum(values)
+    for share in contributions:
+        total += sum(share)
+    for value in (schedule, state_cost, control_cost):
+        if value is not None:
+            total += value
+    return math.isfinite(total)
 
 
 def named_fields(names: Sequence[str]) -> Callable[[Sequence[float]], dict[str, float]]:

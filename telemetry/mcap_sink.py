@@ -30,7 +30,7 @@ from foxglove.mcap import MCAPWriteOptions
 from foxglove.messages import (FrameTransform, FrameTransforms, Pose, PoseInFrame, Quaternion,
                                Timestamp, Vector3)
 
-from telemetry.jsonsafe import encode_message
+from telemetry.jsonsafe import encode_finite, encode_message
 from telemetry.log_errors import LogWriteError
 from telemetry.messages import ALL_TYPES, SCHEMA_VERSION, MessageType
 
@@ -104,13 +104,17 @@ class McapSink:
         self.write_cycle(cycle, t_ns, ((topic, message),))
 
     def write_cycle(self, cycle: int, t_ns: int,
-                    messages: Sequence[tuple[str, dict[str, Any]]]) -> None:
+                    messages: Sequence[tuple[str, dict[str, Any]]],
+                    finite: bool = False) -> None:
         """Serialize and write, in order, messages of cycle ``cycle`` at simulation time
         ``t_ns`` that carry their head already (:meth:`write`): (topic, message) pairs. One
-        call a cycle: the checks and the flush cadence are paid once, not per message."""
+        call a cycle: the checks and the flush cadence are paid once, not per message.
+        ``finite``: the caller has checked that every float in them is finite and every key a
+        string (:func:`telemetry.jsonsafe.encode_finite`; the same bytes)."""
         if self._closed:
             raise LogWriteError(f"MCAP log '{self.path}': already closed")
-        log, encode, log_time = self._log, encode_message, self.epoch_ns + t_ns
+        log, log_time = self._log, self.epoch_ns + t_ns
+        encode = encode_finite if finite else encode_message
         for topic, message in messages:
             log[topic](encode(message), log_time)
         self.messages += len(messages)

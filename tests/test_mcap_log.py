@@ -62,6 +62,45 @@ def test_non_finite_values_are_null_with_a_flag():
     assert data["_nonfinite"] == ["u.a", "v[0]"]
 
 
+def test_a_rows_messages_skip_the_null_search_only_when_every_number_is_finite(tmp_path):
+    """A row whose numbers are all finite is encoded without the search for null, to the
+    same bytes; a NaN or an infinity in any of its fields (or a sum that overflows) sends
+    its messages through the full check, which flags the non-finite value."""
+    from telemetry import cycle_rows
+    from telemetry.jsonsafe import encode_finite
+    from telemetry.log_writer import InlineLog, LogSpec
+
+    fields = dict(truth=[1.0, 2.0], x=[0.5, -0.5], schedule=3.0, u=[0.1], u_applied=[0.1],
+                  contributions=[[0.05], [0.05]], norms=[0.05, 0.01], state_cost=1.0,
+                  control_cost=2.0)
+    assert cycle_rows._all_finite(**fields)
+    for name, value in fields.items():
+        for bad in (float("nan"), float("inf"), -float("inf")):
+            if isinstance(value, list):
+                broken = ([[bad]] + value[1:] if name == "contributions"
+                          else [bad] + value[1:])
+            else:
+                broken = bad
+            assert not cycle_rows._all_finite(**{**fields, name: broken}), (name, bad)
+    assert not cycle_rows._all_finite(**{**fields, "x": [1.7e308, 1.7e308]})   # overflow
+    assert cycle_rows._all_finite(**{**fields, "truth": None, "u": None, "u_applied": None,
+                                     "schedule": None, "state_cost": None,
+                                     "control_cost": None})
+    message = {"cycle": 3, "t_ns": 30, "x": {"x1": 0.1, "x2": -2.5e-300}, "u": [1.0, 2.0]}
+    assert encode_finite(message) == encode_message(message)
+
+    names = cycle_rows.VehicleNames(None, ("x1", "x2"), ("x1", "x2"), ("u1",), "plant", 0)
+    log = InlineLog(LogSpec(str(tmp_path / "r.mcap"), {}, 10, 0, (), (names,)))
+    row = (None, 0, 0, [1.0, 2.0], True, [0.5, -0.5], None, [0.1], [0.1], 0, 2, 2, "none",
+           [[0.05], [0.05]], [0.05, 0.01], 1000, "none", 1.0, 2.0)
+    log.row(row)
+    log.row((None, 1, 10, [1.0, 2.0], False, [float("nan"), -0.5], *row[6:]))
+    log.close()
+    sensed = [b for topic, _, _, _, b in _read(tmp_path / "r.mcap")[1] if topic == "/fsw/sensor"]
+    assert sensed[0]["x"] == {"x1": 0.5, "x2": -0.5} and "_nonfinite" not in sensed[0]
+    assert sensed[1]["x"]["x1"] is None and sensed[1]["_nonfinite"] == ["x.x1"]
+
+
 def test_an_unwritable_output_path_is_refused_before_the_run(capsys, tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("x")
