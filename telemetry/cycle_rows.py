@@ -80,6 +80,10 @@ class CycleMessages:
             sink.register_bodies(tuple(self._bodies))
         self._state, self._x, self._u = (named_fields(n) for n in (
             names.truth_names, names.measurement_names, names.control_names))
+        #: whether the names (the named fields' keys) are all strings: a row's messages are
+        #: encoded by the finite path only then (it takes string keys only)
+        self._string_keys = all(isinstance(name, str) for name in (
+            *names.truth_names, *names.measurement_names, *names.control_names))
 
     def row(self, r: CycleRow | tuple) -> None:
         """The row's messages, in this order: truth state, sensor frame, command, terms, timing,
@@ -114,9 +118,9 @@ class CycleMessages:
                            "event": event}))
         if state_cost is not None:
             add((_COST, {**head, "state": state_cost, "control": control_cost}))
-        self.sink.write_cycle(k, t_ns, messages, _all_finite(truth, x, schedule, u, u_applied,
-                                                            contributions, term_norms,
-                                                            state_cost, control_cost))
+        self.sink.write_cycle(k, t_ns, messages, self._string_keys and _all_finite(
+            truth, x, schedule, u, u_applied, contributions, term_norms, state_cost,
+            control_cost))
         if self._bodies and truth is not None and u is not None:
             self.sink.publish_bodies(t_ns, {body: truth[i:i + 3]
                                             for body, i in self._bodies.items()})
