@@ -80,9 +80,10 @@ class CycleMessages:
             sink.register_bodies(tuple(self._bodies))
         self._state, self._x, self._u = (named_fields(n) for n in (
             names.truth_names, names.measurement_names, names.control_names))
-        #: whether the names (the named fields' keys) are all strings: a row's messages are
-        #: encoded by the finite path only then (it takes string keys only)
-        self._string_keys = all(isinstance(name, str) for name in (
+        #: whether the names (the named fields' keys) are all plain strings: a row's messages
+        #: are encoded by the finite path only then (orjson takes keys of exactly ``str`` there,
+        #: not numpy's strings or a ``StrEnum``)
+        self._string_keys = all(type(name) is str for name in (
             *names.truth_names, *names.measurement_names, *names.control_names))
 
     def row(self, r: CycleRow | tuple) -> None:

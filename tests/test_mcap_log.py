@@ -99,13 +99,17 @@ def test_a_rows_messages_skip_the_null_search_only_when_every_number_is_finite(t
     sensed = [b for topic, _, _, _, b in _read(tmp_path / "r.mcap")[1] if topic == "/fsw/sensor"]
     assert sensed[0]["x"] == {"x1": 0.5, "x2": -0.5} and "_nonfinite" not in sensed[0]
     assert sensed[1]["x"]["x1"] is None and sensed[1]["_nonfinite"] == ["x.x1"]
-    # names that are not strings (a user plant's) take the full path, which writes them as text
-    numbered = names._replace(measurement_names=(1, 2))
-    log = InlineLog(LogSpec(str(tmp_path / "n.mcap"), {}, 10, 0, (), (numbered,)))
-    log.row(row)
-    log.close()
-    sensed = [b for topic, _, _, _, b in _read(tmp_path / "n.mcap")[1] if topic == "/fsw/sensor"]
-    assert sensed == [{"cycle": 0, "t_ns": 0, "valid": True, "x": {"1": 0.5, "2": -0.5}}]
+    # names that are not plain strings (a user plant's numbers, numpy's strings) take the full
+    # path, which writes them as text
+    for i, given in enumerate([(1, 2), tuple(np.array(["x1", "x2"]))]):
+        other = names._replace(measurement_names=given)
+        log = InlineLog(LogSpec(str(tmp_path / f"n{i}.mcap"), {}, 10, 0, (), (other,)))
+        log.row(row)
+        log.close()
+        sensed = [b for topic, _, _, _, b in _read(tmp_path / f"n{i}.mcap")[1]
+                  if topic == "/fsw/sensor"]
+        assert sensed == [{"cycle": 0, "t_ns": 0, "valid": True,
+                           "x": {str(given[0]): 0.5, str(given[1]): -0.5}}]
 
 
 def test_an_unwritable_output_path_is_refused_before_the_run(capsys, tmp_path):
