@@ -50,7 +50,12 @@ class NativeSdc(NamedTuple):
 
     def check(self, plant) -> "NativeSdc":
         """This, after checking it is sized for ``plant`` and its context is C-contiguous
-        float64 (a mis-sized entry would write out of bounds); ConfigError otherwise."""
+        float64 (a mis-sized entry would write out of bounds; ConfigError otherwise), with its
+        context as one flat view of the plant's array (the same memory, which the plant
+        updates in place): the entries read it by its pointer alone, and an array's dimensions
+        are part of its numba type, so a compiled step that takes the context is then one
+        version for every plant's (the J2 model's is 3-D: the discrete one-call step compiled
+        once more for it, ~15 s)."""
         from fsw.errors import ConfigError
 
         if (self.n, self.m) != (plant.n, plant.m):
@@ -59,7 +64,7 @@ class NativeSdc(NamedTuple):
         if self.ctx.dtype != np.float64 or not self.ctx.flags.c_contiguous:
             raise ConfigError(f"plant '{plant.name}': the compiled A, B context must be a "
                               f"C-contiguous float64 array, got {self.ctx.dtype}")
-        return self
+        return self._replace(ctx=self.ctx.reshape(-1))
 
     @property
     def addresses(self) -> np.ndarray:

@@ -118,6 +118,22 @@ def test_compiled_sdc_entries_are_refused_when_they_do_not_fit():
     assert isinstance(sdc, NativeSdc)
 
 
+def test_a_checked_context_is_a_flat_view_of_the_plants_own():
+    """The checked entries' context is the plant's context array viewed flat (one numba type
+    for every plant's): the same memory, so what the plant writes into its own (the J2
+    chief's frames, at every prepared frame) is what the compiled step reads."""
+    from config.scenario import load_scenario
+
+    plant = load_scenario("j2formation", {}).plant
+    given = plant.native_sdc()
+    checked = given.check(plant)
+    assert given.ctx.ndim == 3 and checked.ctx.ndim == 1
+    assert checked.ctx.size == given.ctx.size and np.shares_memory(checked.ctx, given.ctx)
+    before = checked.ctx.copy()
+    given.ctx[...] += 1.0
+    assert np.array_equal(checked.ctx, before + 1.0)
+
+
 def test_the_one_call_step_takes_its_entry_point_for_integers_with_the_same_bits(rng):
     """From its first call on, the law's one-call compiled step (the plant's compiled A and B)
     calls the compiled version's entry point (no dispatcher search, fsw/native_entry.py) for
