@@ -269,12 +269,10 @@ class FlightSoftware:
             step, event = self._issuable(self.law.compiled_result(used, guard_code), finite)
             return self._finish(frame, cycle_start_ns, k, step, event, planned, x)
         # the command as the law left it: its copy is what is issued, so the step's time is
-        # taken there (as _step_time takes it, without its call); the frame's bookkeeping and
-        # the step's shares and norms (telemetry of the step) come after
+        # taken there; the frame's bookkeeping and the step's shares and norms (telemetry of
+        # the step) come after
         u = self.law.compiled_command()
-        if self.injected_load_ns:
-            _busy_wait(self.injected_load_ns)
-        step_ns = time.perf_counter_ns() - cycle_start_ns
+        step_ns = self._step_time(cycle_start_ns)
         self._last_frame_ns = int(frame.t_ns)
         return self._account(frame, step_ns, k, self.law.compiled_result(used, guard_code, u),
                              event, planned, x)
