@@ -142,7 +142,8 @@ def _all_finite(truth, x, schedule, u, u_applied, contributions, norms, state_co
     looking for the ``null`` a non-finite float becomes): a sum is finite only when each of
     its terms is (a NaN or an infinity makes it NaN or infinite), so one sum per field
     decides; a sum that overflows says no, and its messages take the full check (the same
-    bytes, :func:`telemetry.jsonsafe.encode_message`). The names are strings (the run's)."""
+    bytes, :func:`telemetry.jsonsafe.encode_message`). The keys are the caller's to check
+    (:class:`CycleMessages` takes this path only for names of exactly ``str``)."""
     total = sum(x) + sum(norms)
     for values in (truth, u, u_applied):
         if values is not None:
