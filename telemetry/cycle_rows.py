@@ -78,50 +78,26 @@ class CycleMessages:
                         if name.endswith("_rx")}
         if self._bodies:
             sink.register_bodies(tuple(self._bodies))
-        self._state, self._x, self._u = (named_fields(n) for n in (
-            names.truth_names, names.measurement_names, names.control_names))
+        #: the row → messages function of this vehicle's (:func:`message_builder`)
+        self._messages = message_builder(names)
         #: whether the names (the named fields' keys) are all plain strings: a row's messages
         #: are encoded by the finite path only then (orjson takes keys of exactly ``str`` there,
         #: not numpy's strings or a ``StrEnum``)
         self._string_keys = all(type(name) is str for name in (
             *names.truth_names, *names.measurement_names, *names.control_names))
 
-    def row(self, r: CycleRow | tuple) -> None:
+    def row(self, r: CycleRow | tuple, finite: bool | None = None) -> None:
         """The row's messages, in this order: truth state, sensor frame, command, terms, timing,
         cost, poses (each when the row has it; poses for controlled vehicles). ``r`` may be a
-        plain tuple in :class:`CycleRow`'s order (as rows cross the pipe: cheaper to pickle)."""
-        (vehicle, k, t_ns, truth, valid, x, schedule, u, u_applied, gain_cycle, terms_used,
-         terms_planned, guard, contributions, term_norms, step_ns, event, state_cost,
-         control_cost) = r
-        names = self._names
-        # every message is its head, then its payload (McapSink.publish's order, built once)
-        head = {"cycle": k, "t_ns": t_ns} if vehicle is None else {"cycle": k, "t_ns": t_ns,
-                                                                    "vehicle": vehicle}
-        messages: list[tuple[str, dict[str, Any]]] = []
-        add = messages.append
-        if truth is not None:
-            add((_TRUTH, {**head, "frame": names.truth_frame,
-                          "state": self._state(truth)}))
-        sensed: dict[str, Any] = {**head, "valid": valid,
-                                  "x": self._x(x)}
-        if schedule is not None:          # absent for time-scheduled plants
-            sensed["schedule"] = schedule
-        add((_SENSOR, sensed))
-        if u is not None:
-            command: dict[str, Any] = {**head, "u": self._u(u)}
-            if u_applied is not None:
-                command["u_applied"] = self._u(u_applied)
-            add((_COMMAND, command))
-            add((_TERMS, {**head, "gain_cycle": gain_cycle, "terms_used": terms_used,
-                          "terms_planned": terms_planned, "guard": guard,
-                          "contributions": contributions, "term_norms": term_norms}))
-            add((_TIMING, {**head, "step_ns": step_ns, "budget_ns": names.budget_ns,
-                           "event": event}))
-        if state_cost is not None:
-            add((_COST, {**head, "state": state_cost, "control": control_cost}))
-        self.sink.write_cycle(k, t_ns, messages, self._string_keys and _all_finite(
-            truth, x, schedule, u, u_applied, contributions, term_norms, state_cost,
-            control_cost))
+        plain tuple in :class:`CycleRow`'s order (as rows cross the pipe: cheaper to pickle).
+        ``finite``: whether every number of the row is known to be finite (True: the caller
+        checked its whole window, :func:`window_finite`); None: checked here."""
+        (_, k, t_ns, truth, _, x, schedule, u, u_applied, _, _, _, _, contributions, term_norms,
+         _, _, state_cost, control_cost) = r
+        if finite is None:
+            finite = _all_finite(truth, x, schedule, u, u_applied, contributions, term_norms,
+                                 state_cost, control_cost)
+        self.sink.write_cycle(k, t_ns, self._messages(r), self._string_keys and finite)
         if self._bodies and truth is not None and u is not None:
             self.sink.publish_bodies(t_ns, {body: truth[i:i + 3]
                                             for body, i in self._bodies.items()})
@@ -167,6 +143,59 @@ def named_fields(names: Sequence[str]) -> Callable[[Sequence[float]], dict[str, 
     keys = {f"_k{i}": name for i, name in enumerate(names)}     # the names as given, unread
     body = ", ".join(f"{key}: v[{i}]" for i, key in enumerate(keys))
     return eval(f"lambda v: {{{body}}}", keys)      # noqa: S307  (no text from the names)
+
+
+#: the text of a vehicle's row → messages function (:func:`message_builder`): HEAD stands for
+#: every message's head, which the builder spells out; the other capitals are its globals
+_MESSAGES_OF_ROW = """
+def messages(r):
+    (_, k, t_ns, truth, valid, x, schedule, u, u_applied, gain_cycle, terms_used,
+     terms_planned, guard, contributions, term_norms, step_ns, event, state_cost,
+     control_cost) = r
+    out = []
+    if truth is not None:
+        out.append((TRUTH, {HEAD, "frame": FRAME, "state": STATE(truth)}))
+    sensed = {HEAD, "valid": valid, "x": MEASURED(x)}
+    if schedule is not None:          # absent for time-scheduled plants
+        sensed["schedule"] = schedule
+    out.append((SENSOR, sensed))
+    if u is not None:
+        if u_applied is None:
+            out.append((COMMAND, {HEAD, "u": CONTROL(u)}))
+        else:
+            out.append((COMMAND, {HEAD, "u": CONTROL(u), "u_applied": CONTROL(u_applied)}))
+        out.append((TERMS, {HEAD, "gain_cycle": gain_cycle, "terms_used": terms_used,
+                            "terms_planned": terms_planned, "guard": guard,
+                            "contributions": contributions, "term_norms": term_norms}))
+        out.append((TIMING, {HEAD, "step_ns": step_ns, "budget_ns": BUDGET_NS,
+                             "event": event}))
+    if state_cost is not None:
+        out.append((COST, {HEAD, "state": state_cost, "control": control_cost}))
+    return out
+"""
+
+
+def message_builder(names: VehicleNames) -> Callable[[CycleRow | tuple], list]:
+    """The function ``row → [(topic, message), …]`` of one vehicle's: the messages of
+    :meth:`CycleMessages.row`, each its head (``cycle``, ``t_ns`` and, in multi-vehicle runs,
+    ``vehicle``: :meth:`~telemetry.mcap_sink.McapSink.publish`'s order), then its payload.
+
+    Made once per vehicle from one fixed text (:data:`_MESSAGES_OF_ROW`), as
+    :func:`named_fields` is: the head is spelled out in each message's dict display rather
+    than merged into it from a head dict (a J2 row's six messages: 9.1 µs instead of 12.9
+    here); the vehicle's name, frame and budget are the function's globals (no text of theirs
+    is code)."""
+    head = '"cycle": k, "t_ns": t_ns'
+    if names.vehicle is not None:
+        head += ', "vehicle": VEHICLE'
+    scope = {"TRUTH": _TRUTH, "SENSOR": _SENSOR, "COMMAND": _COMMAND, "TERMS": _TERMS,
+             "TIMING": _TIMING, "COST": _COST, "VEHICLE": names.vehicle,
+             "FRAME": names.truth_frame, "BUDGET_NS": names.budget_ns,
+             "STATE": named_fields(names.truth_names),
+             "MEASURED": named_fields(names.measurement_names),
+             "CONTROL": named_fields(names.control_names)}
+    exec(_MESSAGES_OF_ROW.replace("HEAD", head), scope)     # noqa: S102  (our text only)
+    return scope["messages"]
 
 
 def rows_of_columns(window: dict[str, Any]) -> list[tuple]:
@@ -231,6 +260,31 @@ def rows_of_columns(window: dict[str, Any]) -> list[tuple]:
     if len(columns) == 1:
         return list(columns[0])
     return [row for rows in zip(*columns, strict=True) for row in rows]   # cycle, then vehicle
+
+
+def window_finite(window: dict[str, Any]) -> bool:
+    """Whether every number of a column window's rows (:func:`rows_of_columns`) is finite:
+    one sum a column (as :func:`_all_finite` decides a row), so that its rows skip their own
+    check (:meth:`CycleMessages.row`'s ``finite``). The flight software's floats are summed
+    whole, logged or not, and a sum that overflows says no: a False sends every row of the
+    window through its own check, which decides the same messages."""
+    from array import array
+
+    def column_sum(data) -> float:
+        if isinstance(data, list):
+            return sum(sum(values) for values in data if values is not None)
+        return sum(array("d", data))
+
+    total = 0.0
+    for v in window["vehicles"]:
+        total += column_sum(v["truth"][0]) + column_sum(v["x"][0])
+        total += sum(value for value in v["schedule"] if value is not None)
+        f = v.get("flight")
+        if f is not None:
+            total += sum(array("d", f["floats"])) + column_sum(f["u_applied"][0])
+            for costs in (f["state_cost"], f["control_cost"]):
+                total += sum(value for value in costs if value is not None)
+    return math.isfinite(total)
 
 
 def _size(shape: tuple[int, ...]) -> int:

@@ -40,7 +40,8 @@ import threading
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from telemetry.cycle_rows import CycleMessages, CycleRow, VehicleNames, rows_of_columns
+from telemetry.cycle_rows import (CycleMessages, CycleRow, VehicleNames, rows_of_columns,
+                                  window_finite)
 from telemetry.log_errors import LogWriteError
 from telemetry.messages import EVENT
 
@@ -114,8 +115,9 @@ class InlineLog:
     def columns(self, window: dict) -> None:
         """The rows of a column window (:func:`~telemetry.cycle_rows.rows_of_columns`)."""
         rows, vehicles = rows_of_columns(window), self._vehicles
+        finite = True if window_finite(window) else None      # else each row checks its own
         for r in rows:                  # (:meth:`row`, one call less a row)
-            vehicles[r[0]].row(r)
+            vehicles[r[0]].row(r, finite)
         if rows:
             self._last_k = rows[-1][1]
 

@@ -303,7 +303,7 @@ def test_the_column_windows_are_the_rows(tmp_path, name, sets, monkeypatch):
     import sim.engine.observers.mcap as mcap_observer
     import telemetry.log_writer as lw
     from sim.engine.log_rows import cycle_row
-    from telemetry.cycle_rows import rows_of_columns
+    from telemetry.cycle_rows import _all_finite, rows_of_columns, window_finite
 
     made, windows = [], []
     on_cycle = mcap_observer.McapObserver.on_cycle
@@ -328,6 +328,46 @@ def test_the_column_windows_are_the_rows(tmp_path, name, sets, monkeypatch):
     read = [r for w in windows for r in rows_of_columns(w)]
     assert len(read) == len(made) > 20
     assert repr(read) == repr(made)
+    # a window is finite (its rows skip their own check) only when every number of it is:
+    # one NaN or infinity in any of its columns, and the window is not
+    assert all(window_finite(w) for w in windows)
+    poisoned_windows = list(_with_one_non_finite_number(windows[1]))
+    assert len(poisoned_windows) >= 6
+    for poisoned in poisoned_windows:
+        assert not window_finite(poisoned)
+        assert not all(_all_finite(*(r[i] for i in (3, 5, 6, 7, 8, 13, 14, 17, 18)))
+                       for r in rows_of_columns(poisoned))
+
+
+def _with_one_non_finite_number(window):
+    """Copies of a column window, each with one NaN or infinity in one of its columns."""
+    import copy
+    import struct
+
+    bad = struct.pack("<d", float("nan"))
+    for v_index, v in enumerate(window["vehicles"]):
+        places = [("truth",), ("x",), ("schedule",)]
+        if "flight" in v:
+            places += [("flight", "floats"), ("flight", "u_applied"), ("flight", "state_cost"),
+                       ("flight", "control_cost")]
+        for place in places:
+            out = copy.deepcopy(window)
+            holder = out["vehicles"][v_index]
+            for key in place[:-1]:
+                holder = holder[key]
+            value = holder[place[-1]]
+            if isinstance(value, tuple) and isinstance(value[0], bytes):     # (bytes, width)
+                holder[place[-1]] = (bad + value[0][8:], value[1])
+            elif isinstance(value, bytes):
+                holder[place[-1]] = value[:-8] + bad
+            elif isinstance(value, tuple):                                   # (rows, 0)
+                value[0][-1][0] = float("inf")
+            elif any(x is not None for x in value):
+                at = max(i for i, x in enumerate(value) if x is not None)
+                value[at] = -float("inf")
+            else:
+                continue                    # a column of None (no schedule): nothing to break
+            yield out
 
 
 def test_a_run_of_known_length_hands_its_last_window_over_in_fifths(tmp_path, monkeypatch):
