@@ -303,7 +303,8 @@ def test_the_column_windows_are_the_rows(tmp_path, name, sets, monkeypatch):
     import sim.engine.observers.mcap as mcap_observer
     import telemetry.log_writer as lw
     from sim.engine.log_rows import cycle_row
-    from telemetry.cycle_rows import _all_finite, rows_of_columns, window_finite
+    from telemetry import cycle_rows
+    from telemetry.cycle_rows import rows_of_columns, window_finite
 
     made, windows = [], []
     on_cycle = mcap_observer.McapObserver.on_cycle
@@ -333,9 +334,10 @@ def test_the_column_windows_are_the_rows(tmp_path, name, sets, monkeypatch):
     assert all(window_finite(w) for w in windows)
     poisoned_windows = list(_with_one_non_finite_number(windows[1]))
     assert len(poisoned_windows) >= 6
+    numbers = (3, 5, 6, 7, 8, 13, 14, 17, 18)         # a row's fields that hold its numbers
     for poisoned in poisoned_windows:
         assert not window_finite(poisoned)
-        assert not all(_all_finite(*(r[i] for i in (3, 5, 6, 7, 8, 13, 14, 17, 18)))
+        assert not all(cycle_rows._all_finite(*(r[i] for i in numbers))
                        for r in rows_of_columns(poisoned))
 
 
