@@ -16,9 +16,7 @@ from typing import Any
 
 from mcap.reader import NonSeekingReader, make_reader
 
-
-class LogError(ValueError):
-    """The file is not a readable thetad log (not MCAP, or no thetad run metadata)."""
+from replay.log_errors import LogError
 
 
 @dataclass

@@ -160,3 +160,24 @@ def test_the_progress_bar_draws_from_the_callers_thread_only():
         assert bar._progress is not None and threading.active_count() == before
     finally:
         bar.close()
+
+
+def test_a_run_and_help_load_only_what_they_use(tmp_path):
+    """`thetad --help` loads none of numpy and the laws; a 2-D run loads neither the log reader
+    (mcap's), the campaign's modules nor the other scenarios' truth models (each costs the
+    main job's start-up tens of milliseconds)."""
+    probe = ("import sys\nfrom sim.app.main import main\n"
+             "try:\n    main(sys.argv[1:])\nexcept SystemExit:\n    pass\n"
+             "print(' '.join(sorted(sys.modules)), file=sys.stderr)\n")
+
+    def loaded(*argv):
+        proc = subprocess.run([sys.executable, "-c", probe, *argv], cwd=REPO, text=True,
+                              capture_output=True, timeout=300)
+        return set(proc.stderr.split("\n")[-2].split())
+
+    helped = loaded("--help")
+    assert "sim.app.main" in helped and not {"numpy", "numba", "fsw.laws.thetad"} & helped
+    ran = loaded("run", "benchmark2d", "--no-log", "--set", "tf=0.05", "--out-dir", str(tmp_path))
+    assert {"numpy", "sim.truth.plant_truth", "fsw.laws.thetad"} <= ran
+    assert not {"replay.log_reader", "mcap.reader", "sim.studies.campaign", "sim.truth.formation",
+                "sim.truth.rlv"} & ran

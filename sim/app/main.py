@@ -27,10 +27,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     # imported after parsing: --help and usage errors load none of numpy, mcap or the laws
     from fsw.blas import pin_single_thread
-    from replay.log_reader import LogError
+    from replay.log_errors import LogError
     from sim.app.commands import hil, logs, run, studies
     from sim.engine.links import LockstepTimeout
-    from sim.studies.campaign import CampaignInterrupted
+    from sim.studies.interruptions import CampaignInterrupted
     from telemetry.log_errors import LogWriteError
 
     pin_single_thread()

@@ -34,6 +34,7 @@ import numpy as np
 
 from fsw.errors import ConfigError
 from config.scenario import load_scenario
+from sim.studies.interruptions import CampaignInterrupted
 from sim.studies.sweep import Axis, apply_axis, parse_vary
 
 _DIST = re.compile(r"^\s*(uniform|normal)\s*\(([^)]*)\)\s*$")
@@ -207,11 +208,6 @@ def nominal_table(spec: CampaignSpec) -> bytes:
         path = Path(tmp) / "gains.npz"
         gain_table.save(design_for(load_scenario(spec.scenario, spec.overrides)), path)
         return path.read_bytes()
-
-
-class CampaignInterrupted(RuntimeError):
-    """The campaign stopped before its last case (the Dask cluster was lost); the rows that
-    finished are in the journal, and ``--resume`` finishes the rest."""
 
 
 #: The journal of finished rows in a campaign directory: one JSON object a line, appended and

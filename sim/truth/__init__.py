@@ -24,6 +24,7 @@ else):
 
 from __future__ import annotations
 
+import importlib
 from typing import Any, Protocol
 
 import numpy as np
@@ -69,11 +70,12 @@ class TruthModel(Protocol):
 
 def truth_class(name: str):
     """The truth model called ``name`` (``plant``: the plant's own f(x); ``rlv``; ``formation``)."""
-    from sim.truth.formation import FormationTruth
-    from sim.truth.plant_truth import PlantTruth
-    from sim.truth.rlv import RlvTruth
+    if name not in _MODELS:
+        raise ConfigError(f"key 'truth': {name!r}, expected one of {sorted(_MODELS)}")
+    module, cls = _MODELS[name]
+    return getattr(importlib.import_module(module), cls)       # only the run's own model's
 
-    models = {"plant": PlantTruth, "rlv": RlvTruth, "formation": FormationTruth}
-    if name not in models:
-        raise ConfigError(f"key 'truth': {name!r}, expected one of {sorted(models)}")
-    return models[name]
+
+#: the truth models by name: (module, class)
+_MODELS = {"plant": ("sim.truth.plant_truth", "PlantTruth"), "rlv": ("sim.truth.rlv", "RlvTruth"),
+           "formation": ("sim.truth.formation", "FormationTruth")}
