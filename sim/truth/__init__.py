@@ -24,7 +24,6 @@ else):
 
 from __future__ import annotations
 
-import importlib
 from typing import Any, Protocol
 
 import numpy as np
@@ -69,13 +68,22 @@ class TruthModel(Protocol):
 
 
 def truth_class(name: str):
-    """The truth model called ``name`` (``plant``: the plant's own f(x); ``rlv``; ``formation``)."""
-    if name not in _MODELS:
-        raise ConfigError(f"key 'truth': {name!r}, expected one of {sorted(_MODELS)}")
-    module, cls = _MODELS[name]
-    return getattr(importlib.import_module(module), cls)       # only the run's own model's
+    """The truth model called ``name`` (``plant``: the plant's own f(x); ``rlv``; ``formation``);
+    only its own module is imported (a run does not load the other scenarios' truths)."""
+    if name == "plant":
+        from sim.truth.plant_truth import PlantTruth
+
+        return PlantTruth
+    if name == "rlv":
+        from sim.truth.rlv import RlvTruth
+
+        return RlvTruth
+    if name == "formation":
+        from sim.truth.formation import FormationTruth
+
+        return FormationTruth
+    raise ConfigError(f"key 'truth': {name!r}, expected one of {sorted(TRUTH_MODELS)}")
 
 
-#: the truth models by name: (module, class)
-_MODELS = {"plant": ("sim.truth.plant_truth", "PlantTruth"), "rlv": ("sim.truth.rlv", "RlvTruth"),
-           "formation": ("sim.truth.formation", "FormationTruth")}
+#: the names of the truth models (:func:`truth_class`)
+TRUTH_MODELS = ("formation", "plant", "rlv")
