@@ -5,9 +5,14 @@ Prints median and p99 (µs) of:
   θ-D with the compiled kernel, θ-D with the numpy reference path, and FSDRE;
 * the θ-D compiled kernel alone (A(x), B(x) precomputed), to show what the Python callbacks cost;
 and the FSDRE/θ-D ratio of medians. BLAS is pinned to one thread. Targets (issue): θ-D n = 6
-median ≤ 5 µs and ≥ 100× faster than FSDRE.
+median ≤ 5 µs and ≥ 100× faster than FSDRE; the full θ-D step within 2× of the kernel alone.
 
-Usage: python bench/bench_step.py [--steps N] [--terms K]
+The full step and the kernel alone are timed once more in alternated blocks (``--blocks`` of
+each, the same states): this machine's speed drifts by tens of percent within a minute, so
+their ratio is taken from blocks that ran side by side (the median of the blocks' ratios),
+not from two figures taken a FSDRE run apart.
+
+Usage: python bench/bench_step.py [--steps N] [--terms K] [--blocks B]
 """
 
 from __future__ import annotations
@@ -52,6 +57,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--terms", type=int, default=3)
+    parser.add_argument("--blocks", type=int, default=6,
+                        help="alternated blocks of the full step and the kernel alone")
     args = parser.parse_args()
     pools = pin_single_thread()
     print(f"BLAS pools pinned: {pools}; {args.steps} steps per row, {args.terms} terms")
@@ -92,6 +99,19 @@ def main() -> None:
 
         med, p99 = _stats(_time(kernel_only, range(args.steps), xs))
         print(f"{n:>2} {'theta-D kernel alone (A, B given)':<34} {med:>10.2f} {p99:>10.2f}")
+        full_step = laws["theta-D step (numba kernel)"].step
+        size = max(1, args.steps // args.blocks)
+        pairs = []
+        for b in range(args.blocks):            # alternated: a drift hits both alike
+            span = slice(b * size, (b + 1) * size)
+            full = float(np.median(_time(full_step, ks[span], xs[span])))
+            alone = float(np.median(_time(kernel_only, range(span.start, span.stop), xs[span])))
+            pairs.append((full, alone))
+        full, alone = np.median(pairs, axis=0)
+        ratios = [f / a for f, a in pairs]
+        print(f"{n:>2} full step / kernel alone, {args.blocks} alternated blocks: "
+              f"{full:.2f} / {alone:.2f} us (medians), blocks' ratios median "
+              f"{np.median(ratios):.2f}x (range {min(ratios):.2f}-{max(ratios):.2f}x)")
         ratio = medians["FSDRE step"] / medians["theta-D step (numba kernel)"]
         ratio_np = medians["FSDRE step"] / medians["theta-D step (numpy reference)"]
         print(f"{n:>2} FSDRE / theta-D median ratio: {ratio:.1f}x (numba), {ratio_np:.1f}x (numpy)")
