@@ -60,6 +60,8 @@ def main() -> None:
     parser.add_argument("--blocks", type=int, default=6,
                         help="alternated blocks of the full step and the kernel alone")
     args = parser.parse_args()
+    if not 1 <= args.blocks <= args.steps:
+        parser.error(f"--blocks {args.blocks}: expected 1 to --steps ({args.steps})")
     pools = pin_single_thread()
     print(f"BLAS pools pinned: {pools}; {args.steps} steps per row, {args.terms} terms")
     rng = np.random.default_rng(1)
@@ -104,8 +106,18 @@ def main() -> None:
         pairs = []
         for b in range(args.blocks):            # alternated: a drift hits both alike
             span = slice(b * size, (b + 1) * size)
-            full = float(np.median(_time(full_step, ks[span], xs[span])))
-            alone = float(np.median(_time(kernel_only, range(span.start, span.stop), xs[span])))
+
+            def timed_full():
+                return float(np.median(_time(full_step, ks[span], xs[span])))
+
+            def timed_alone():
+                return float(np.median(_time(kernel_only, range(span.start, span.stop),
+                                             xs[span])))
+
+            if b % 2 == 0:                      # each first in every other block (the second
+                full, alone = timed_full(), timed_alone()      # meets the first's warm lines)
+            else:
+                alone, full = timed_alone(), timed_full()
             pairs.append((full, alone))
         full, alone = np.median(pairs, axis=0)
         ratios = [f / a for f, a in pairs]

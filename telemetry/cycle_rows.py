@@ -194,7 +194,9 @@ def message_builder(names: VehicleNames) -> Callable[[CycleRow | tuple], list]:
              "STATE": named_fields(names.truth_names),
              "MEASURED": named_fields(names.measurement_names),
              "CONTROL": named_fields(names.control_names)}
-    exec(_MESSAGES_OF_ROW.replace("HEAD", head), scope)     # noqa: S102  (our text only)
+    code = compile(_MESSAGES_OF_ROW.replace("HEAD", head), "<cycle_rows.message_builder>",
+                   "exec")
+    exec(code, scope)                                       # noqa: S102  (our text only)
     return scope["messages"]
 
 

@@ -314,14 +314,19 @@ def test_the_column_windows_are_the_rows(tmp_path, name, sets, monkeypatch):
         assert self._columns is not None and self._columns.ready
         on_cycle(self, k, t_ns, cycle)
 
-    real_columns = lw.ProcessLog.columns
+    real_columns, real_init, specs = lw.ProcessLog.columns, lw.ProcessLog.__init__, []
 
     def hand(self, window):
         windows.append(window)
         real_columns(self, window)
 
+    def opened(self, spec):
+        specs.append(spec)
+        real_init(self, spec)
+
     monkeypatch.setattr(mcap_observer.McapObserver, "on_cycle", keep)
     monkeypatch.setattr(lw.ProcessLog, "columns", hand)
+    monkeypatch.setattr(lw.ProcessLog, "__init__", opened)
     (run_consensus if name == "consensus" else run_scenario)(
         load_scenario(name, sets), tmp_path / "g.npz",
         outputs=outputs_of(tmp_path / "p.mcap", flush_every=10, log_writer="process"))
@@ -339,6 +344,16 @@ def test_the_column_windows_are_the_rows(tmp_path, name, sets, monkeypatch):
         assert not window_finite(poisoned)
         assert not all(cycle_rows._all_finite(*(r[i] for i in numbers))
                        for r in rows_of_columns(poisoned))
+    # and the writer flags it: each poisoned window written as the log-writer process writes
+    # one has exactly one message that names its non-finite value
+    for i, poisoned in enumerate(poisoned_windows):
+        path = tmp_path / f"poisoned{i}.mcap"
+        log = lw.InlineLog(specs[0]._replace(path=str(path), attachments=()))
+        log.columns(poisoned)
+        log.close()
+        flagged = [body for _, _, body in _messages(path)
+                   if isinstance(body, dict) and "_nonfinite" in body]
+        assert len(flagged) == 1, (i, flagged)
 
 
 def _with_one_non_finite_number(window):

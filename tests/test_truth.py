@@ -167,3 +167,16 @@ def test_a_compiled_truth_is_warmed_at_construction_without_moving(scenario, mod
     assert calls[0] is not fresh._y and calls[0].shape == fresh._y.shape
     assert fresh.state.tobytes() == readable.state.tobytes()
     assert (fresh.t_ns, fresh.state_cost, fresh.control_cost) == (0, 0.0, 0.0)
+
+
+def test_every_named_truth_model_resolves_and_an_unknown_name_is_refused():
+    from fsw.errors import ConfigError
+    from sim.truth import TRUTH_MODELS, truth_class
+
+    for name in TRUTH_MODELS:
+        model = truth_class(name)
+        assert all(hasattr(model, member) for member in (
+            "from_scenario", "measurement", "propagate", "outcome")), name
+    with pytest.raises(ConfigError, match=r"key 'truth': 'orbit', expected one of \['formation', "
+                                          r"'plant', 'rlv'\]"):
+        truth_class("orbit")
