@@ -54,8 +54,8 @@ _OPTIONS = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
 
 def encode_finite(payload: dict[str, Any]) -> bytes:
     """:func:`encode_message` of a message whose caller knows every float in it to be finite
-    and every key to be a string (the log's cycle messages, checked a row at a time:
-    :class:`telemetry.cycle_rows.CycleMessages`): the same bytes, without the search for
+    and every key to be a string (the log's cycle messages, checked a column window or a row
+    at a time: :class:`telemetry.cycle_rows.CycleMessages`): the same bytes, without the search for
     ``null`` (~0.6–0.9 µs on a 400-byte message here) and the non-string keys' option (~0.5 µs)."""
     return orjson.dumps(payload, option=orjson.OPT_SERIALIZE_NUMPY)
 
