@@ -15,12 +15,6 @@ import pytest
 
 from fsw.plant import Plant
 
-#: the pytest-xdist group of the tests that run the compiled discrete θ-D law (the suite runs
-#: with ``--dist loadgroup``, pyproject.toml): its kernels are the suite's largest compile on a
-#: cold numba cache (~70 s of CPU), and two workers reaching them at once would both compile
-#: them (the disk cache is written at the end of a compile); in one group, one worker does
-DISCRETE_LAW = pytest.mark.xdist_group("discrete_law")
-
 
 class LinearPlant(Plant):
     """ẋ = A x + B u with a declared split A0 ≠ A, g0 ≠ B (constant ΔA, Δg): exercises G1, G2."""

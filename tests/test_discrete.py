@@ -15,9 +15,7 @@ from fsw.gains.sampling import sample
 from fsw.laws.fsdre_discrete import DiscreteFsdreLaw
 from fsw.laws.thetad import ThetaDSettings
 from fsw.laws.thetad_discrete import DiscreteThetaDLaw, series_inv, series_mul
-from tests.conftest import DISCRETE_LAW, LinearPlant, design_for_plant
-
-pytestmark = DISCRETE_LAW
+from tests.conftest import LinearPlant, design_for_plant
 
 
 def test_sampling_is_the_held_input_integral_of_plant_and_cost(rng):

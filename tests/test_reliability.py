@@ -13,7 +13,6 @@ from fsw.errors import DesignError
 from sim.app.main import EXIT_BAD_INPUT, main
 from sim.engine.run import run_scenario
 from config.scenario import load_scenario
-from tests.conftest import DISCRETE_LAW
 
 
 def _error(capsys, *argv) -> str:
@@ -207,7 +206,6 @@ def test_a_law_producing_a_non_finite_command_holds_the_last_one(tmp_path, monke
     assert res.events.count("nonfinite_command") == 1 and np.all(np.isfinite(res.u))
 
 
-@DISCRETE_LAW
 @pytest.mark.parametrize("kernel", ["numba", "numpy"])
 def test_a_discrete_law_recovers_from_a_non_finite_command_of_its_own(tmp_path, monkeypatch,
                                                                      kernel):
@@ -229,7 +227,6 @@ def test_a_discrete_law_recovers_from_a_non_finite_command_of_its_own(tmp_path, 
     assert res.events.count("nonfinite_command") == 1 and np.all(np.isfinite(res.u))
 
 
-@DISCRETE_LAW
 def test_an_overflowing_sample_point_falls_back_to_the_sample_start():
     from config.assembly import settings_of
     from sim.engine.run import design_for

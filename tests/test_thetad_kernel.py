@@ -5,7 +5,7 @@ import pytest
 
 from fsw.laws.thetad import ThetaDLaw, ThetaDSettings
 from fsw.plants.benchmark2d import Benchmark2D
-from tests.conftest import DISCRETE_LAW, LinearPlant, StateDependentB, design_for_plant
+from tests.conftest import LinearPlant, StateDependentB, design_for_plant
 
 
 @pytest.mark.parametrize("plant_cls", [Benchmark2D, LinearPlant, StateDependentB])
@@ -38,9 +38,8 @@ def test_kernel_is_deterministic():
     assert all(np.array_equal(r.contributions, runs[0].contributions) for r in runs)
 
 
-@pytest.mark.parametrize("scenario, extra", [
-    ("benchmark2d", []), ("rlv", []),
-    pytest.param("benchmark2d", ["--set", "discrete=true"], marks=DISCRETE_LAW)])
+@pytest.mark.parametrize("scenario, extra", [("benchmark2d", []), ("rlv", []),
+                                             ("benchmark2d", ["--set", "discrete=true"])])
 def test_a_whole_run_is_the_same_to_the_bit_with_the_sdc_compiled_or_called(capsys, tmp_path,
                                                                               scenario, extra):
     """paths.sdc says where A(x), B(x) were evaluated; the run's cost and final state do not
