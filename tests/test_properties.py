@@ -16,25 +16,12 @@ SETTINGS = settings(max_examples=25, deadline=None,
                     suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 
-#: the (n, m) of the suite's plants: the built-in scenarios' (2-D benchmark, RLV, RLV 5-state,
-#: J2 and consensus), the example user plant's (scenarios/van_der_pol.py) and the tests' linear
-#: plant's (tests/conftest.py). The compiled θ-D law is specialized to its (n, m)
-#: (fsw/laws/thetad_kernel.py), so each new shape costs a cold cache ~8 s of compile: the
-#: step's property test draws its systems' shapes from these (m = 1, m = n, 1 < m < n; n even
-#: and odd)
-SUITE_SHAPES = ((2, 1), (2, 2), (3, 2), (4, 1), (5, 1), (6, 3))
-
-
 @st.composite
-def stabilizable_systems(draw, max_n=4, shapes=None):
+def stabilizable_systems(draw, max_n=4):
     """(A, B) with B of full column rank drawn from a seed; (A, B) stabilizable by construction
-    (checked with the ARE: it has a stabilizing solution). Of any n in 2..``max_n`` and m up to
-    2, or of one of ``shapes`` ((n, m) pairs) when given."""
-    if shapes is None:
-        n = draw(st.integers(2, max_n))
-        m = draw(st.integers(1, min(2, n)))
-    else:
-        n, m = draw(st.sampled_from(shapes))
+    (checked with the ARE: it has a stabilizing solution)."""
+    n = draw(st.integers(2, max_n))
+    m = draw(st.integers(1, min(2, n)))
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
     a = rng.normal(scale=draw(st.floats(0.1, 3.0)), size=(n, n))
     b = rng.normal(size=(n, m))
@@ -97,7 +84,7 @@ class RandomPlant(Plant):
 
 
 @SETTINGS
-@given(stabilizable_systems(shapes=SUITE_SHAPES), st.floats(0.0, 0.5), st.integers(0, 2**32 - 1),
+@given(stabilizable_systems(), st.floats(0.0, 0.5), st.integers(0, 2**32 - 1),
        st.sampled_from(["matrix", "control"]))
 def test_thetad_step_is_finite_sums_its_terms_and_respects_the_series_bound(
         system, c, seed, guard_measure):
