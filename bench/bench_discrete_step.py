@@ -22,7 +22,7 @@ from numba import njit
 
 from fsw.blas import pin_single_thread
 from fsw.laws.factory import make_law
-from fsw.laws.thetad_discrete_kernel import discrete_step, zoh
+from fsw.laws.thetad_discrete_kernel import discrete_step_native, zoh
 from config.assembly import settings_of
 from config.scenario import load_scenario
 from sim.engine.run import design_for, initial_state
@@ -53,14 +53,12 @@ def _holds(a, b, h, count):
 
 
 @njit(cache=True)
-def _native_steps(sdc, ctx, x, u_prev, half, ab, p_next, real_rows, cplx_rows, k, flags,
-                  params, theta_pow, contributions, norms, count):
+def _native_steps(sdc, ctx, x, u_prev, half, p_next, real_rows, cplx_rows, k, flags, params,
+                  theta_pow, contributions, norms, count):
     used = 0
-    a_x, b_x, a_ref, b_ref = ab
     for _ in range(count):
-        used += discrete_step(sdc, ctx, x, u_prev, half, a_x, b_x, a_ref, b_ref, p_next,
-                              real_rows, cplx_rows, k, flags, params, theta_pow, x,
-                              contributions, norms)[0]
+        used += discrete_step_native(sdc, ctx, x, u_prev, half, p_next, real_rows, cplx_rows, k,
+                                     flags, params, theta_pow, x, contributions, norms)[0]
     return used
 
 
@@ -90,8 +88,8 @@ def inside_the_compiled_call(label: str, law, x0: np.ndarray) -> None:
     for n_req in (1, law.n_terms):
         law._flags[1] = n_req
         ns = _per_call_ns(lambda c: _native_steps(
-            law._sdc, law._native.ctx, x0, law._point.u_prev, law._point.half_step, law._ab,
-            p_next, law._real_rows, law._cplx_rows, k, law._flags, law._params, law._theta_pow,
+            law._sdc, law._native.ctx, x0, law._point.u_prev, law._point.half_step, p_next,
+            law._real_rows, law._cplx_rows, k, law._flags, law._params, law._theta_pow,
             law._contrib, law._norms, c))
         print(f"{label:<28} {f'one call, {n_req} term(s)':<24} {ns / 1e3:>10.2f}")
 

@@ -12,7 +12,7 @@ are passed by address under one signature, one compiled step serves every plant 
 disk (a numba function passed as an ordinary argument would be compiled again for each plant, in
 every process). A law whose kernel finds them evaluates A and B inside its compiled call: the
 discrete θ-D predicts its linearization point, evaluates A(x̄), B(x̄) and the reference's, and
-runs its series in one call (:func:`fsw.laws.thetad_discrete_kernel.discrete_step`).
+runs its series in one call (:func:`fsw.laws.thetad_discrete_kernel.discrete_step_native`).
 
 A plant module writes each as a module-level cfunc that views the pointers as arrays (module
 level, so that numba caches it; :mod:`fsw.plants.benchmark2d_native`)::

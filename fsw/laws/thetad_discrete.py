@@ -126,23 +126,18 @@ class DiscreteThetaDLaw:
         self._held: np.ndarray | None = None
         self._last_good: np.ndarray | None = None
         if settings.kernel == "numba":
-            from fsw.laws.thetad_discrete_kernel import (carried_p0, discrete_step, held_state,
+            from fsw.laws.thetad_discrete_kernel import (carried_p0, discrete_step,
+                                                         discrete_step_native, held_state,
                                                          pack_rows)
 
             self._point = SamplePoint(plant, self._h, settings.discrete_freeze, held_state)
             self._native = native_sdc_of(plant, settings)
-            self._kernel = discrete_step
-            n, m = plant.n, plant.m
             if self._native is not None:
                 self._sdc = self._native.addresses            # state to command in one compiled call
-                self._ctx = self._native.ctx
+                self._kernel = discrete_step_native
                 self._series = self._series_native
-                # A and B are evaluated into these by the compiled step
-                self._ab = (np.empty((n, n)), np.empty((n, m)), np.empty((n, n)),
-                            np.empty((n, m)))
             else:                                   # A(x), B(x) called from here
-                self._sdc = np.zeros(2, dtype=np.int64)       # (the step reads A, B as given)
-                self._ctx = np.zeros(0)
+                self._kernel = discrete_step
                 self._series = self._series_numba
             self._carry = carried_p0
             self._real_rows, self._cplx_rows = pack_rows(tab)
@@ -246,9 +241,14 @@ class DiscreteThetaDLaw:
                        p_next: np.ndarray):
         """The compiled twin of :meth:`_series_numpy` with the plant's compiled A and B
         (:mod:`fsw.native_sdc`): the sample point, A, B and the series in one call."""
-        return self._compiled_series(k, np.ascontiguousarray(x, dtype=float),
-                                     self._point.u_prev, self._point.half_step, *self._ab, y,
-                                     n_req, p_next)
+        native = self._native
+        self._flags[1] = n_req
+        used, code, partial = self._kernel(
+            self._sdc, native.ctx, np.ascontiguousarray(x, dtype=float),
+            self._point.u_prev, self._point.half_step, np.ascontiguousarray(p_next),
+            self._real_rows, self._cplx_rows, k, self._flags, self._params, self._theta_pow,
+            np.ascontiguousarray(y, dtype=float), self._contrib, self._norms)
+        return self._contrib.copy(), self._norms.copy(), used, GUARD_OF_CODE[code], partial
 
     def _series_numba(self, k: int, x: np.ndarray, y: np.ndarray, n_req: int,
                       p_next: np.ndarray):
@@ -262,18 +262,11 @@ class DiscreteThetaDLaw:
             b_ref = np.ascontiguousarray(self.plant.B(zero), dtype=float)
         else:
             a_ref, b_ref = a_x, b_x
-        return self._compiled_series(k, self._ctx, self._ctx, 0.0, a_x, b_x, a_ref, b_ref, y,
-                                     n_req, p_next)
-
-    def _compiled_series(self, k, x, u_prev, half, a_x, b_x, a_ref, b_ref, y, n_req, p_next):
-        """The compiled step (:func:`~fsw.laws.thetad_discrete_kernel.discrete_step`) on row
-        ``k``: (contributions, norms, terms used, guard code, P̂) as :meth:`_series_numpy`."""
         self._flags[1] = n_req
         used, code, partial = self._kernel(
-            self._sdc, self._ctx, x, u_prev, half, a_x, b_x, a_ref, b_ref,
-            np.ascontiguousarray(p_next), self._real_rows, self._cplx_rows, k, self._flags,
-            self._params, self._theta_pow, np.ascontiguousarray(y, dtype=float), self._contrib,
-            self._norms)
+            a_x, b_x, a_ref, b_ref, np.ascontiguousarray(p_next), self._real_rows,
+            self._cplx_rows, k, self._flags, self._params, self._theta_pow,
+            np.ascontiguousarray(y, dtype=float), self._contrib, self._norms)
         return self._contrib.copy(), self._norms.copy(), used, GUARD_OF_CODE[code], partial
 
     def _series_numpy(self, k: int, x: np.ndarray, y: np.ndarray, n_req: int,

@@ -411,37 +411,31 @@ def held_state(a, b, x, u, h):
 
 
 @njit(cache=True, fastmath=False)
-def discrete_step(sdc, ctx, x, u_prev, half, a_x, b_x, a_ref, b_ref, p_next, real_rows,
-                  cplx_rows, k, flags, params, theta_pow, y, contributions, norms):
-    """One discrete θ-D step (:func:`_discrete_step`), the law's one compiled entry for both
-    of its paths.
-
-    - The plant's compiled A and B (:mod:`fsw.native_sdc`: ``sdc`` = their addresses [A, B],
-      over the context ``ctx``): they are evaluated here, into ``a_x``, ``b_x`` (n × n, n × m,
-      the caller's scratch), at the linearization point — x itself when ``half`` is 0, else
-      :func:`held_state` over ``half`` from A(x), B(x) with ``u_prev``
-      (:mod:`fsw.laws.sample_point`) — and, with a reference model (``flags[0]``), into
-      ``a_ref``, ``b_ref`` at the reference (state 0). One compiled call from state to command.
-    - ``sdc`` = [0, 0] (the plant's A and B are Python): ``a_x``, ``b_x``, ``a_ref``,
-      ``b_ref`` are those the caller evaluated; ``x``, ``u_prev``, ``half`` and ``ctx`` are
-      not read.
-
-    One entry, not one per path: numba compiles the inlined series in every entry that calls
-    it (~15–20 s of a cold cache's compile each)."""
-    if sdc[0] != 0:
-        point = x
-        if half > 0.0:
-            call_sdc(sdc[0], x, ctx, a_x)
-            call_sdc(sdc[1], x, ctx, b_x)
-            point = held_state(a_x, b_x, x, u_prev, half)
-            if not np.all(np.isfinite(point)):      # an overflow: the sample's start instead
-                point = x
-        call_sdc(sdc[0], point, ctx, a_x)
-        call_sdc(sdc[1], point, ctx, b_x)
-        if flags[0] != 0:
-            zero = np.zeros(x.shape[0])
-            call_sdc(sdc[0], zero, ctx, a_ref)
-            call_sdc(sdc[1], zero, ctx, b_ref)
+def discrete_step_native(sdc, ctx, x, u_prev, half, p_next, real_rows, cplx_rows, k,
+                         flags, params, theta_pow, y, contributions, norms):
+    """:func:`discrete_step` with A and B evaluated here by the plant's compiled functions
+    (:mod:`fsw.native_sdc`: ``sdc`` = their addresses [A, B], over the context ``ctx``): at the linearization
+    point — x itself when ``half`` is 0, else :func:`held_state` over ``half`` from A(x), B(x)
+    with ``u_prev`` (:mod:`fsw.laws.sample_point`) — and, with a reference model
+    (``flags[0]``), at the reference (state 0). One compiled call from state to command."""
+    n = x.shape[0]
+    m = contributions.shape[1]
+    a_x, b_x = np.empty((n, n)), np.empty((n, m))
+    point = x
+    if half > 0.0:
+        call_sdc(sdc[0], x, ctx, a_x)
+        call_sdc(sdc[1], x, ctx, b_x)
+        point = held_state(a_x, b_x, x, u_prev, half)
+        if not np.all(np.isfinite(point)):      # an overflow: the sample's start instead
+            point = x
+    call_sdc(sdc[0], point, ctx, a_x)
+    call_sdc(sdc[1], point, ctx, b_x)
+    a_ref, b_ref = a_x, b_x
+    if flags[0] != 0:
+        zero = np.zeros(n)
+        a_ref, b_ref = np.empty((n, n)), np.empty((n, m))
+        call_sdc(sdc[0], zero, ctx, a_ref)
+        call_sdc(sdc[1], zero, ctx, b_ref)
     return _discrete_step(a_x, b_x, a_ref, b_ref, p_next, real_rows, cplx_rows, k, flags, params,
                           theta_pow, y, contributions, norms)
 
@@ -482,6 +476,15 @@ def pack_rows(tab) -> tuple[np.ndarray, np.ndarray]:
     return real, cplx
 
 
+@njit(cache=True, fastmath=False)
+def discrete_step(a_x, b_x, a_ref, b_ref, p_next, real_rows, cplx_rows, k, flags, params,
+                  theta_pow, y, contributions, norms):
+    """:func:`_discrete_step` as its own compiled function (the callback path's entry: A and B
+    evaluated by the caller)."""
+    return _discrete_step(a_x, b_x, a_ref, b_ref, p_next, real_rows, cplx_rows, k, flags, params,
+                          theta_pow, y, contributions, norms)
+
+
 @njit(inline="always", cache=True, fastmath=False)
 def _discrete_step(a_x, b_x, a_ref, b_ref, p_next, real_rows, cplx_rows, k, flags, params,
                    theta_pow, y, contributions, norms):
@@ -495,9 +498,10 @@ def _discrete_step(a_x, b_x, a_ref, b_ref, p_next, real_rows, cplx_rows, k, flag
     P_i for the orders after it, into arrays allocated once per step.
 
     One function, not a row-unpacking wrapper around the series, and inlined in numba's IR
-    into its one entry (:func:`discrete_step`): numba compiles a called function on its own
-    and re-optimizes its whole code in every compiled caller, so each layer costs a cold cache
-    the series' compile again (~9 s at n = 6); inlined, it is compiled once, in the entry."""
+    into its two entries (:func:`discrete_step`, the callback path's; :func:`discrete_step_native`):
+    numba compiles a called function on its own and re-optimizes its whole code in every
+    compiled caller, so each layer costs a cold cache the series' compile again (~9 s at
+    n = 6); inlined, a run compiles the step once, in the entry it calls."""
     n, m = b_x.shape
     row = real_rows[k]
     o = 0
