@@ -20,7 +20,15 @@ in a loop on the other core (as a log writer does), alternated with the same loo
 idle core: how much work on the other core slows this one on the machine at hand (the cores
 share caches and memory; on a virtual machine they may be siblings of one physical core).
 
+``--capture-floor`` adds, per scenario, the loop with the log opened (by the writer process) but
+the loop's per-cycle capture for it made a no-op (``ColumnWindow.add``: no cycle kept, no window
+cut or handed over, nothing for the writer to write), alternated with the loop without a log and
+with the whole log: what the log costs the loop beyond its capture and hand-over (the observer's
+dispatch, the open log and its writer waiting). A diagnostic: the file it writes is empty of
+cycles.
+
 Usage: python bench/bench_logging.py [--scenarios benchmark2d,rlv] [--repeats 5] [--other-core]
+       [--capture-floor]
 """
 
 from __future__ import annotations
@@ -39,6 +47,7 @@ from fsw.gains import table as gain_table
 from sim.engine.formation_run import run_consensus
 from sim.engine.run import design_for, outputs_of, run_scenario
 from config.scenario import load_scenario
+from sim.engine.log_rows import ColumnWindow
 from sim.engine.observers.mcap import McapObserver
 
 #: ns the loop's thread spent in the MCAP observer since the last reset (the timed methods below)
@@ -98,13 +107,33 @@ def _other_core(scenario, gains: Path, repeats: int) -> tuple[float, float, floa
             float(np.median([s for _, s in idle])), float(np.median([s for _, s in busy])))
 
 
+def _capture_floor(scenario, gains: Path, path: Path, repeats: int) -> tuple[float, float, float]:
+    """(loop s without a log, with it, with it but the capture a no-op): medians of ``repeats``
+    alternated rounds of the three."""
+    capture = ColumnWindow.add
+    walls: dict[str, list[float]] = {"none": [], "log": [], "floor": []}
+    for _ in range(repeats):
+        for mode in walls:
+            ColumnWindow.add = (lambda self, k, t_ns, cycle: False) if mode == "floor" else capture
+            try:
+                walls[mode].append(_run(scenario, gains, None if mode == "none" else path,
+                                        "process")[0])
+            finally:
+                ColumnWindow.add = capture
+    return tuple(float(np.median(walls[m])) for m in ("none", "log", "floor"))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenarios", default="benchmark2d,rlv,j2formation,consensus")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--other-core", action="store_true",
                         help="also time the no-log loop beside a busy other core")
+    parser.add_argument("--capture-floor", action="store_true",
+                        help="also time the logged loop with its per-cycle capture a no-op")
     args = parser.parse_args()
+    if args.repeats < 1:
+        parser.error(f"--repeats {args.repeats}: expected an integer >= 1")
     pin_single_thread()
     _time_the_log()
     print(f"{'scenario':<12} {'writer':<8} {'cycles':>6} {'loop no log s':>13} {'loop log s':>10} "
@@ -146,6 +175,12 @@ def main() -> None:
                       f"{w_idle:.3f} / {w_busy:.3f} s ({100 * (w_busy / w_idle - 1):+.1f} %), "
                       f"step median {s_idle:.1f} / {s_busy:.1f} us "
                       f"({100 * (s_busy / s_idle - 1):+.1f} %)")
+            if args.capture_floor:
+                w_none, w_log, w_floor = _capture_floor(scenario, gains, Path(tmp) / "floor.mcap",
+                                                        args.repeats)
+                print(f"{name:<12} no log / log / log with the capture a no-op (writer process): "
+                      f"loop {w_none:.3f} / {w_log:.3f} / {w_floor:.3f} s "
+                      f"({100 * (w_log / w_none - 1):+.1f} % / {100 * (w_floor / w_none - 1):+.1f} %)")
 
 
 if __name__ == "__main__":
