@@ -21,8 +21,8 @@ idle core: how much work on the other core slows this one on the machine at hand
 share caches and memory; on a virtual machine they may be siblings of one physical core).
 
 ``--capture-floor`` adds, per scenario, the loop with the log opened (by the writer process) but
-the loop's per-cycle capture for it made a no-op (``ColumnWindow.add``: no cycle kept, no window
-cut or handed over, nothing for the writer to write), alternated with the loop without a log and
+the loop's per-cycle capture for it made a no-op (``Track.keep_frames`` and ``ColumnWindow.add``:
+no frame or cost kept, no window cut or handed over, nothing for the writer to write), alternated with the loop without a log and
 with the whole log: what the log costs the loop beyond its capture and hand-over (the observer's
 dispatch, the open log and its writer waiting). A diagnostic: the file it writes is empty of
 cycles.
@@ -48,6 +48,7 @@ from sim.engine.formation_run import run_consensus
 from sim.engine.run import design_for, outputs_of, run_scenario
 from config.scenario import load_scenario
 from sim.engine.log_rows import ColumnWindow
+from sim.engine.loop import Track
 from sim.engine.observers.mcap import McapObserver
 
 #: ns the loop's thread spent in the MCAP observer since the last reset (the timed methods below)
@@ -110,16 +111,18 @@ def _other_core(scenario, gains: Path, repeats: int) -> tuple[float, float, floa
 def _capture_floor(scenario, gains: Path, path: Path, repeats: int) -> tuple[float, float, float]:
     """(loop s without a log, with it, with it but the capture a no-op): medians of ``repeats``
     alternated rounds of the three."""
-    capture = ColumnWindow.add
+    add, keep = ColumnWindow.add, Track.keep_frames
     walls: dict[str, list[float]] = {"none": [], "log": [], "floor": []}
     for _ in range(repeats):
         for mode in walls:
-            ColumnWindow.add = (lambda self, k, t_ns, cycle: False) if mode == "floor" else capture
+            if mode == "floor":
+                ColumnWindow.add = lambda self, k: False
+                Track.keep_frames = lambda self: None
             try:
                 walls[mode].append(_run(scenario, gains, None if mode == "none" else path,
                                         "process")[0])
             finally:
-                ColumnWindow.add = capture
+                ColumnWindow.add, Track.keep_frames = add, keep
     return tuple(float(np.median(walls[m])) for m in ("none", "log", "floor"))
 
 

@@ -207,29 +207,29 @@ def rows_of_columns(window: dict[str, Any]) -> list[tuple]:
     vehicle, as the rows were made: the same values (float64 bytes read back as Python floats,
     as ``tolist`` gives them), so the same messages.
 
-    ``window``: ``k0`` (the first cycle), ``t_ns`` (one per cycle) and ``vehicles`` (in row
-    order), each with ``name``, ``truth`` and ``x`` ((float64 bytes, values a row) or a list of
-    rows), ``valid``, ``schedule`` and, for a controlled vehicle, ``flight``: its cycle log's
-    window (``ints`` and ``floats`` bytes in the log's layout: ``scalars``, ``vectors``,
-    ``texts``), ``u_applied`` and the running costs."""
+    ``window``: ``k0`` (the first cycle), ``t_ns`` (int64 bytes, one per cycle) and
+    ``vehicles`` (in row order), each with ``name``, ``truth`` and ``x`` ((float64 bytes,
+    values a row)), ``kinds`` (a byte a cycle: bit 1 the frame is valid, bit 2 it has a
+    schedule value), ``schedule`` (float64 bytes, one per cycle) and, for a controlled
+    vehicle, ``flight``: its cycle log's window (``ints`` and ``floats`` bytes in the log's
+    layout: ``scalars``, ``vectors``, ``texts``), ``u_applied`` and ``costs`` (float64 bytes:
+    each cycle's state and control cost in turn)."""
     from array import array
 
-    def rows_of(data, width):
-        if isinstance(data, list):
-            return data
-        flat = array("d", data).tolist()
-        return [flat[i:i + width] for i in range(0, len(flat), width)]
-
-    k0, t_ns = window["k0"], window["t_ns"]
+    k0, t_ns = window["k0"], array("q", window["t_ns"]).tolist()
     n = len(t_ns)
     cycles = range(k0, k0 + n)
     columns = []                    # per vehicle: the row's fields after (vehicle, k, t), by cycle
     for v in window["vehicles"]:
-        name, truth, x = v["name"], rows_of(*v["truth"]), rows_of(*v["x"])
+        name, truth, x = v["name"], _rows(*v["truth"]), _rows(*v["x"])
+        kinds = v["kinds"]
+        valid = [bool(kind & 1) for kind in kinds]
+        schedule = [value if kind & 2 else None
+                    for kind, value in zip(kinds, array("d", v["schedule"]).tolist())]
         f = v.get("flight")
         if f is None:               # not controlled: no command, terms, timing or cost
             shares, norms = ([[] for _ in range(n)] for _ in range(2))    # each row's own
-            columns.append(zip([name] * n, cycles, t_ns, truth, v["valid"], x, v["schedule"],
+            columns.append(zip([name] * n, cycles, t_ns, truth, valid, x, schedule,
                                [None] * n, [None] * n, [0] * n, [0] * n, [0] * n, [""] * n,
                                shares, norms, [0] * n, [""] * n, [None] * n, [None] * n,
                                strict=True))
@@ -254,14 +254,23 @@ def rows_of_columns(window: dict[str, Any]) -> list[tuple]:
             vectors.append(parts)
             at += size
         u, shares, norms = vectors
-        columns.append(zip([name] * n, cycles, t_ns, truth, v["valid"], x, v["schedule"], u,
-                           rows_of(*f["u_applied"]), scalar["gain_cycle"],
+        costs = array("d", f["costs"]).tolist()
+        columns.append(zip([name] * n, cycles, t_ns, truth, valid, x, schedule, u,
+                           _rows(*f["u_applied"]), scalar["gain_cycle"],
                            scalar["terms_used"], scalar["terms_planned"], scalar["guard"],
                            shares, norms, scalar["step_ns"], scalar["event"],
-                           f["state_cost"], f["control_cost"], strict=True))
+                           costs[0::2], costs[1::2], strict=True))
     if len(columns) == 1:
         return list(columns[0])
     return [row for rows in zip(*columns, strict=True) for row in rows]   # cycle, then vehicle
+
+
+def _rows(data: bytes, width: int) -> list[list[float]]:
+    """Float64 bytes as rows of ``width`` Python floats."""
+    from array import array
+
+    flat = array("d", data).tolist()
+    return [flat[i:i + width] for i in range(0, len(flat), width)]
 
 
 def window_finite(window: dict[str, Any]) -> bool:
@@ -269,23 +278,18 @@ def window_finite(window: dict[str, Any]) -> bool:
     one sum a column (as :func:`_all_finite` decides a row), so that its rows skip their own
     check (:meth:`CycleMessages.row`'s ``finite``). The flight software's floats are summed
     whole, logged or not, and a sum that overflows says no: a False sends every row of the
-    window through its own check, which decides the same messages."""
+    window through its own check, which decides the same messages. A frame's schedule slot
+    holds 0 where the frame has none, so the column is summed whole too."""
     from array import array
-
-    def column_sum(data) -> float:
-        if isinstance(data, list):
-            return sum(sum(values) for values in data if values is not None)
-        return sum(array("d", data))
 
     total = 0.0
     for v in window["vehicles"]:
-        total += column_sum(v["truth"][0]) + column_sum(v["x"][0])
-        total += sum(value for value in v["schedule"] if value is not None)
+        total += sum(array("d", v["truth"][0])) + sum(array("d", v["x"][0]))
+        total += sum(array("d", v["schedule"]))
         f = v.get("flight")
         if f is not None:
-            total += sum(array("d", f["floats"])) + column_sum(f["u_applied"][0])
-            for costs in (f["state_cost"], f["control_cost"]):
-                total += sum(value for value in costs if value is not None)
+            total += (sum(array("d", f["floats"])) + sum(array("d", f["u_applied"][0]))
+                      + sum(array("d", f["costs"])))
     return math.isfinite(total)
 
 

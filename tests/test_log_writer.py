@@ -295,6 +295,9 @@ def test_auto_takes_a_waiting_writer_even_for_a_short_run(tmp_path):
                                              "end_s": 0.07}]}),
     ("consensus", {"tf": 0.2}),                                  # a leader the log only sees
     ("rlv", {"tf": 1000.0}),                                     # schedule values
+    ("rlv", {"tf": 1000.0, "sensor.bias": 0.25}),               # frames remade with a bias
+    ("benchmark2d", {"tf": 0.2, "sensor.noise_std": 0.01,        # frames kept a cycle, the
+                     "sensor.delay_cycles": 3}),                 # first three invalid
 ])
 def test_the_column_windows_are_the_rows(tmp_path, name, sets, monkeypatch):
     """What the loop hands the writer process (windows of the run's own columns, read back by
@@ -363,28 +366,27 @@ def _with_one_non_finite_number(window):
 
     bad = struct.pack("<d", float("nan"))
     for v_index, v in enumerate(window["vehicles"]):
-        places = [("truth",), ("x",), ("schedule",)]
+        places = [("truth",), ("x",)]
+        if v["kinds"][-1] & 2:              # the last frame has a schedule value to break
+            places.append(("schedule",))
         if "flight" in v:
-            places += [("flight", "floats"), ("flight", "u_applied"), ("flight", "state_cost"),
-                       ("flight", "control_cost")]
+            places += [("flight", "floats"), ("flight", "u_applied"), ("flight", "costs")]
         for place in places:
             out = copy.deepcopy(window)
             holder = out["vehicles"][v_index]
             for key in place[:-1]:
                 holder = holder[key]
             value = holder[place[-1]]
-            if isinstance(value, tuple) and isinstance(value[0], bytes):     # (bytes, width)
+            if isinstance(value, tuple):                                     # (bytes, width)
                 holder[place[-1]] = (bad + value[0][8:], value[1])
-            elif isinstance(value, bytes):
-                holder[place[-1]] = value[:-8] + bad
-            elif isinstance(value, tuple):                                   # (rows, 0)
-                value[0][-1][0] = float("inf")
-            elif any(x is not None for x in value):
-                at = max(i for i, x in enumerate(value) if x is not None)
-                value[at] = -float("inf")
             else:
-                continue                    # a column of None (no schedule): nothing to break
+                holder[place[-1]] = value[:-8] + bad
             yield out
+            if place == ("flight", "costs"):        # the last cycle's state cost, too
+                out = copy.deepcopy(window)
+                flight = out["vehicles"][v_index]["flight"]
+                flight["costs"] = value[:-16] + bad + value[-8:]
+                yield out
 
 
 def test_a_run_of_known_length_hands_its_last_window_over_in_fifths(tmp_path, monkeypatch):
@@ -396,7 +398,7 @@ def test_a_run_of_known_length_hands_its_last_window_over_in_fifths(tmp_path, mo
     real_columns = lw.ProcessLog.columns
 
     def hand(self, window):
-        sizes.append((window["k0"], len(window["t_ns"])))
+        sizes.append((window["k0"], len(window["t_ns"]) // 8))   # int64 bytes
         real_columns(self, window)
 
     monkeypatch.setattr(lw.ProcessLog, "columns", hand)

@@ -28,6 +28,26 @@ def test_delay_delivers_the_state_of_k_cycles_ago():
     assert frames[5].t_ns == 50
 
 
+def test_a_pure_sensor_remakes_its_frames_values_to_the_bit():
+    """A sensor without delay, noise or dropout (``pure``) makes each frame of its measurement
+    alone, and ``values_of`` remakes a run's frames' values from its measurements in one sum:
+    the same bits (signed zeros, NaN and infinities included); any of the three makes it not
+    pure."""
+    rng = np.random.default_rng(3)
+    xs = rng.normal(size=(50, 3)) * 10.0 ** rng.integers(-300, 300, size=(50, 3))
+    xs[0] = [-0.0, 0.0, np.nan]
+    xs[1] = [np.inf, -np.inf, -0.0]
+    for bias in (0.0, [0.5, -0.0, 1e-300]):
+        sensor = SensorModel(3, bias=bias)
+        assert sensor.pure
+        frames = [sensor.measure(i, x, 2.5) for i, x in enumerate(xs)]
+        assert all(f.valid and f.schedule == 2.5 for f in frames)
+        made = np.array([f.x for f in frames])
+        assert made.tobytes() == sensor.values_of(xs).tobytes()
+    for impure in ({"noise_std": 0.1}, {"delay_cycles": 1}, {"dropout": 0.1}):
+        assert not SensorModel(3, **impure).pure
+
+
 def test_dropout_rate():
     sensor = SensorModel(1, dropout=0.2, seed=1)
     valid = np.array([sensor.measure(i, np.zeros(1)).valid for i in range(20000)])

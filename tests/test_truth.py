@@ -180,3 +180,22 @@ def test_every_named_truth_model_resolves_and_an_unknown_name_is_refused():
     with pytest.raises(ConfigError, match=r"key 'truth': 'orbit', expected one of \['formation', "
                                           r"'plant', 'rlv'\]"):
         truth_class("orbit")
+
+
+@pytest.mark.parametrize("scenario", ["benchmark2d", "rlv", "j2formation"])
+def test_state_and_costs_is_the_state_then_the_running_costs(scenario):
+    """What the loop's track keeps a cycle: the truth's state, then its two running costs, as
+    the separate properties give them (one new array, not a view of the truth's)."""
+    from config.scenario import load_scenario
+    from sim.engine.run import make_truth
+
+    truth = make_truth(sc := load_scenario(scenario))
+    u = np.full(sc.plant.m, 1e-3)
+    for _ in range(3):
+        truth.propagate(u, 10_000_000)
+    values = truth.state_and_costs
+    assert values.tobytes() == np.concatenate(
+        [truth.state, [truth.state_cost, truth.control_cost]]).tobytes()
+    assert truth.control_cost > 0.0
+    values[:] = np.nan                      # the caller's own copy
+    assert np.all(np.isfinite(truth.state_and_costs))

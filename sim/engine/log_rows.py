@@ -46,12 +46,13 @@ def _controlled_row(vehicle, k: int, t_ns: int, truth: list | None, frame: Senso
 
 
 class ColumnWindow:
-    """The log's cycles where the run keeps them in columns already: the truth's states and the
-    applied inputs in the loop's tracks, the flight software's records in each executive's
-    cycle log. A cycle adds only what is kept nowhere else (the frame's values, validity and
-    schedule value, the running costs: ~1 µs a vehicle, against ~4 µs for a row); every
-    ``every`` cycles :meth:`take` cuts the window out of the columns (bytes) for the log-writer
-    process, which turns it back into the same rows (``telemetry.cycle_rows.rows_of_columns``).
+    """The log's cycles where the run keeps them in columns already: the truth's states, the
+    frames, the applied inputs and the running costs in the loop's tracks (which keep the
+    frames and costs for it: :meth:`sim.engine.loop.Track.keep_frames`), the flight
+    software's records in each executive's cycle log. A cycle costs the window nothing but
+    the count of its cycles; every ``every`` cycles :meth:`take` cuts the window out of the
+    columns (bytes) for the log-writer process, which turns it back into the same rows
+    (``telemetry.cycle_rows.rows_of_columns``).
 
     Parameters
     ----------
@@ -74,64 +75,46 @@ class ColumnWindow:
         self._tail_from = cycles - every if cycles is not None else None
         self._tail_every = max(1, -(-every // self.TAIL_WINDOWS))
         self._tracks = None
-        self._order: list | None = None    # the vehicles, in the order of the cycles' rows
-        self._reset(0)
+        self._k0 = self._k1 = 0          # the window: cycles k0 … k1 − 1
 
     def start(self, tracks) -> None:
-        """The loop's tracks (by vehicle), read from here on."""
+        """The loop's tracks (by vehicle, in the order of the cycles' rows), read from here
+        on: each keeps its frames and costs from the first cycle."""
         self._tracks = tracks
+        for track in tracks.values():
+            track.keep_frames()
 
     @property
     def ready(self) -> bool:
         """Whether the loop's tracks are known (:meth:`start`)."""
         return self._tracks is not None
 
-    def _reset(self, k0: int) -> None:
-        self._k0, self._t_ns = k0, []
-        self._frames: dict = {}
-
-    def add(self, k: int, t_ns: int, cycle) -> bool:
-        """Keep cycle ``k``'s values found nowhere else; True when the window is full."""
-        if self._order is None:
-            self._order = [c.name for c in cycle]
-        self._t_ns.append(t_ns)
-        frames = self._frames
-        for c in cycle:
-            kept = frames.get(c.name)
-            if kept is None:
-                kept = frames[c.name] = ([], [], [], [], [])
-            frame = c.frame
-            kept[0].append(frame.x.tolist())
-            kept[1].append(bool(frame.valid))
-            kept[2].append(frame.schedule)
-            if c.command is not None:
-                truth = c.truth
-                kept[3].append(truth.state_cost)
-                kept[4].append(truth.control_cost)
+    def add(self, k: int) -> bool:
+        """Cycle ``k`` is in the tracks and the cycle logs; True when the window is full."""
+        self._k1 = k + 1
         held = k + 1 - self._k0
         return held >= self.every or (self._tail_from is not None and k >= self._tail_from
                                       and held >= self._tail_every)
 
     @property
     def pending(self) -> bool:
-        return bool(self._t_ns)
+        return self._k1 > self._k0
 
     def take(self) -> dict:
         """The window of the cycles added since the last take (plain values and bytes)."""
-        k0, k1 = self._k0, self._k0 + len(self._t_ns)
+        k0, k1 = self._k0, self._k1
         vehicles = []
-        for name in self._order:
-            x, valid, schedule, state_cost, control_cost = self._frames[name]
-            track = self._tracks[name]
+        for name, track in self._tracks.items():
             truth = track.truth_state[k0:k1]
-            v = {"name": name, "truth": (truth.tobytes(), truth.shape[1]), "x": (x, 0),
-                 "valid": valid, "schedule": schedule}
+            x, kinds, schedule = track.frames(k0, k1)
+            v = {"name": name, "truth": (truth.tobytes(), truth.shape[1]),
+                 "x": (x.tobytes(), x.shape[1]), "kinds": kinds, "schedule": schedule}
             if name in self._records:
                 applied = track.u_applied[k0:k1]
                 v["flight"] = {**self._records[name].window(k0, k1),
                                "u_applied": (applied.tobytes(), applied.shape[1]),
-                               "state_cost": state_cost, "control_cost": control_cost}
+                               "costs": track.costs_after(k0, k1)}
             vehicles.append(v)
-        window = {"k0": k0, "t_ns": self._t_ns, "vehicles": vehicles}
-        self._reset(k1)
-        return window
+        t_ns = next(iter(self._tracks.values())).t_ns[k0:k1]
+        self._k0 = k1
+        return {"k0": k0, "t_ns": t_ns.tobytes(), "vehicles": vehicles}

@@ -160,6 +160,10 @@ class FaultPlan:
         self.events += [(cycle, t_ns, detail) for detail in out]
         return out
 
+    def changes_frames(self, vehicle: str | None = None) -> bool:
+        """Whether a sensor fault of the plan may change ``vehicle``'s frames."""
+        return any(f.kind.startswith("sensor_") and f.vehicle == vehicle for f in self.faults)
+
     def sensor(self, frame: SensorFrame, vehicle: str | None = None) -> SensorFrame:
         """The frame (of ``vehicle``, in multi-vehicle runs) after the active sensor faults."""
         for f in self.faults:

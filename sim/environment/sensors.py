@@ -72,6 +72,18 @@ class SensorModel:
             raise ConfigError(f"key 'sensor': unknown entries {unknown}; known: {list(SENSOR_KEYS)}")
         return cls(n, **table)
 
+    @property
+    def pure(self) -> bool:
+        """Whether each frame is a function of its own measurement alone (no delay, noise or
+        dropout): its values ``x + bias``, valid, with the schedule value as measured; then
+        :meth:`values_of` remakes a run's frames' values from its measurements, to the bit."""
+        return not (self.delay_cycles or self._noisy or self.dropout > 0.0)
+
+    def values_of(self, x_true: np.ndarray) -> np.ndarray:
+        """The values of the frames a :attr:`pure` sensor makes of the measurements ``x_true``
+        (rows, state units): the same sum :meth:`measure` takes, entry by entry."""
+        return x_true + self.bias
+
     def measure(self, t_ns: int, x_true: np.ndarray, schedule: float | None = None) -> SensorFrame:
         """The frame delivered at ``t_ns`` (ns) for the true flight-model state ``x_true`` and
         gain-schedule value ``schedule`` (delayed together; no noise on the schedule value)."""

@@ -17,6 +17,9 @@ else):
     the truth's own state (logged);
 ``state_cost``, ``control_cost``, ``terminal_state()``
     the running-cost integrals and the flight-model state for the terminal cost;
+``state_and_costs``
+    ``state`` followed by ``state_cost`` and ``control_cost``, one new array (what the loop's
+    track keeps a cycle);
 ``outcome() -> dict``
     scenario outcomes for the summary (``touchdown`` …), of the kind ``OUTCOME`` names
     (:mod:`sim.truth.outcomes`: how generic code reads and accepts them).
@@ -48,6 +51,9 @@ class TruthModel(Protocol):
 
     @property
     def state(self) -> np.ndarray: ...
+
+    @property
+    def state_and_costs(self) -> np.ndarray: ...
 
     @property
     def done(self) -> bool: ...

@@ -153,6 +153,12 @@ class FormationTruth:
         return self._y[:12].copy()
 
     @property
+    def state_and_costs(self) -> np.ndarray:
+        """:attr:`state`, then the two running costs so far (one new array: what the loop's
+        track keeps a cycle)."""
+        return self._y.copy()
+
+    @property
     def done(self) -> bool:
         return self.t_ns >= self._tf_ns or bool(self.envelope_exit)
 

@@ -88,6 +88,12 @@ class PlantTruth:
         return self.x
 
     @property
+    def state_and_costs(self) -> np.ndarray:
+        """The state, then ½ ∫ xᵀ Q x dt and ½ ∫ uᵀ R u dt so far (one new array: what the
+        loop's track keeps a cycle)."""
+        return self._y.copy()
+
+    @property
     def done(self) -> bool:
         """True once t has reached tf."""
         return self.t_ns >= self._tf_ns

@@ -37,6 +37,8 @@ from sim.truth.integrators import half_quadratic, rk4_step
 TRUTH_STATE_NAMES = ("v", "gamma", "h", "X", "alpha")
 TRUTH_STATE_UNITS = ("ft/s", "rad", "ft", "ft", "rad")
 RLV_TRUTH_KEYS = ("X0", "h_tol_ft", "gamma_tol_deg", "sink_max_ftps")
+#: the integrated vector [v, γ, h, X, α, t, ½∫xᵀQx, ½∫uᵀRu]'s entries of the state and the costs
+_STATE_AND_COSTS = np.array([0, 1, 2, 3, 4, 6, 7])
 
 
 class RlvTruth:
@@ -147,6 +149,13 @@ class RlvTruth:
     def state(self) -> np.ndarray:
         """Truth state [v, γ, h, X, α] (copy)."""
         return self._y[:5].copy()
+
+    @property
+    def state_and_costs(self) -> np.ndarray:
+        """:attr:`state`, then the two running costs so far (one new array: what the loop's
+        track keeps a cycle; the integration's time, between them in the integrated vector,
+        left out)."""
+        return self._y[_STATE_AND_COSTS]
 
     @property
     def goal_limits(self) -> dict:

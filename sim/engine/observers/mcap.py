@@ -112,7 +112,7 @@ class McapObserver:
     def on_cycle(self, k: int, t_ns: int, cycle: Sequence[VehicleCycle]) -> None:
         columns = self._columns
         if columns is not None and columns.ready:
-            if columns.add(k, t_ns, cycle):
+            if columns.add(k):
                 self.log.columns(columns.take())
             return
         for c in cycle:
