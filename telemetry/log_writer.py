@@ -54,11 +54,16 @@ _EVENT, _OUTCOME, _SETTLE, _CLOSE, _COLUMNS = 1, 2, 3, 4, 5
 _READY = "ready"
 _UNASKED = (_READY, "opened")
 #: the loop hands its rows to the child every this many cycles (or every flush window, when
-#: shorter): the child writes while the loop runs, and what it still has to write after the last
-#: cycle, which the loop waits for (``settle``), is at most this many cycles' rows. Measured
-#: (settle, medians of 5): J2 default run 7.2 ms at 100 cycles, 2.8 at 25, 1.3 at 10; the 2-D
-#: benchmark 4.3, 1.1, 0.4 ms. The file's chunks are still closed every flush window.
-HAND_OVER_CYCLES = 25
+#: shorter: by default the flush window, 100 cycles, so that a run killed hard still loses at
+#: most one flush window): the child writes while the loop runs. A run of known length hands
+#: its last window's worth of cycles over in fifths (``sim.engine.log_rows.ColumnWindow``), so
+#: what the child still has to write after the last cycle, which the loop waits for
+#: (``settle``), is a fifth of a window. Measured with the windows cut from the run's columns,
+#: alternated seven times in one process (the loop's wall over no log): at 100 cycles against
+#: 25, the 2-D benchmark +8.2 % against +12.6 %, the RLV +6.4 against +11.0 %, the J2 default
+#: run +13.1 against +14.2 % (there the shorter cut is won back by a longer wait at the end:
+#: its writer needs ~44 µs a cycle against its loop's ~50).
+HAND_OVER_CYCLES = 100
 
 
 class LogSpec(NamedTuple):
