@@ -8,12 +8,14 @@ the logging's cost per cycle (µs), the file size per 1000 cycles, and the contr
 (it must not include serialization).
 
 The overhead is the difference of two runs' walls, so this machine's drift (tens of percent over
-minutes) moves it by as much as it measures. The last two columns are measured inside the
-logged runs themselves: the time the loop's thread spends in the log's observer (its per-cycle
-call, its events and its wait for the writer at the end; the flight software's events, handed
-over after the loop, count here too: a handful a run), per cycle and as a share of the same
-run's loop wall (medians over the repeats): what logging costs the loop, without the other
-core's work on the shared cache and memory.
+minutes) moves it by as much as it measures. The last two columns are measured inside logged
+runs of their own (alternated with the others; their walls are not the overhead's, since the
+timing adds ~0.3 µs a cycle): the time the loop's thread spends in the log's observer (its
+per-cycle call, its events and its wait for the writer at the end; the flight software's
+events, handed over after the loop, count here too: a handful a run), per cycle and as a share
+of the same run's loop wall (medians over the repeats): what logging costs the loop in its own
+calls, without what they leave the rest of the cycle (colder caches) or the other core's work
+on the shared cache and memory.
 
 ``--other-core`` adds, per scenario, the loop without a log beside a process that encodes JSON
 in a loop on the other core (as a log writer does), alternated with the same loop beside an
@@ -21,8 +23,9 @@ idle core: how much work on the other core slows this one on the machine at hand
 share caches and memory; on a virtual machine they may be siblings of one physical core).
 
 ``--capture-floor`` adds, per scenario, the loop with the log opened (by the writer process) but
-the loop's per-cycle capture for it made a no-op (``Track.keep_frames`` and ``ColumnWindow.add``:
-no frame or cost kept, no window cut or handed over, nothing for the writer to write), alternated with the loop without a log and
+the loop's per-cycle calls into it made no-ops (``Track.keep_frames`` and the observer's
+``on_cycle``: no frame kept, no window cut or handed over, nothing for the writer to write),
+alternated with the loop without a log and
 with the whole log: what the log costs the loop beyond its capture and hand-over (the observer's
 dispatch, the open log and its writer waiting). A diagnostic: the file it writes is empty of
 cycles.
@@ -47,7 +50,6 @@ from fsw.gains import table as gain_table
 from sim.engine.formation_run import run_consensus
 from sim.engine.run import design_for, outputs_of, run_scenario
 from config.scenario import load_scenario
-from sim.engine.log_rows import ColumnWindow
 from sim.engine.loop import Track
 from sim.engine.observers.mcap import McapObserver
 
@@ -65,10 +67,13 @@ def _timed(method):
     return timed
 
 
-def _time_the_log() -> None:
-    """Time the observer's calls (per cycle, events, the settle at the loop's end)."""
-    for name in ("on_cycle", "on_event", "settle"):
-        setattr(McapObserver, name, _timed(getattr(McapObserver, name)))
+_UNTIMED = {name: getattr(McapObserver, name) for name in ("on_cycle", "on_event", "settle")}
+
+
+def _time_the_log(on: bool) -> None:
+    """Time the observer's calls (per cycle, events, the settle at the loop's end), or not."""
+    for name, method in _UNTIMED.items():
+        setattr(McapObserver, name, _timed(method) if on else method)
 
 
 def _run(scenario, gains: Path, path: Path | None, writer: str):
@@ -111,18 +116,18 @@ def _other_core(scenario, gains: Path, repeats: int) -> tuple[float, float, floa
 def _capture_floor(scenario, gains: Path, path: Path, repeats: int) -> tuple[float, float, float]:
     """(loop s without a log, with it, with it but the capture a no-op): medians of ``repeats``
     alternated rounds of the three."""
-    add, keep = ColumnWindow.add, Track.keep_frames
+    keep = Track.keep_frames
     walls: dict[str, list[float]] = {"none": [], "log": [], "floor": []}
     for _ in range(repeats):
         for mode in walls:
             if mode == "floor":
-                ColumnWindow.add = lambda self, k: False
+                McapObserver.on_cycle = lambda self, k, t_ns, cycle: None
                 Track.keep_frames = lambda self: None
             try:
                 walls[mode].append(_run(scenario, gains, None if mode == "none" else path,
                                         "process")[0])
             finally:
-                ColumnWindow.add, Track.keep_frames = add, keep
+                McapObserver.on_cycle, Track.keep_frames = _UNTIMED["on_cycle"], keep
     return tuple(float(np.median(walls[m])) for m in ("none", "log", "floor"))
 
 
@@ -138,7 +143,6 @@ def main() -> None:
     if args.repeats < 1:
         parser.error(f"--repeats {args.repeats}: expected an integer >= 1")
     pin_single_thread()
-    _time_the_log()
     print(f"{'scenario':<12} {'writer':<8} {'cycles':>6} {'loop no log s':>13} {'loop log s':>10} "
           f"{'overhead':>8} {'log us/cyc':>10} {'kB/1000 cyc':>11} {'step med us (no log / log)':>27}"
           f" {'in loop us/cyc':>14} {'in-loop share':>13}")
@@ -156,13 +160,18 @@ def main() -> None:
             for _ in range(args.repeats):
                 for mode in modes:
                     path = Path(tmp) / f"{name}.mcap" if mode else None
-                    _in_log[0] = 0
                     wall, step_ns, cycles = _run(scenario, gains, path, mode or "auto")
                     walls[mode].append(wall)
-                    inside[mode].append((_in_log[0] * 1e-9, wall))
                     steps[mode].append(float(np.median(step_ns)) / 1e3)
                     if mode:
                         size[mode] = path.stat().st_size
+                        _in_log[0] = 0
+                        _time_the_log(True)
+                        try:
+                            wall = _run(scenario, gains, path, mode)[0]
+                        finally:
+                            _time_the_log(False)
+                        inside[mode].append((_in_log[0] * 1e-9, wall))
             w0 = np.median(walls[None])
             for mode in modes[1:]:
                 w1 = np.median(walls[mode])

@@ -46,13 +46,13 @@ def _controlled_row(vehicle, k: int, t_ns: int, truth: list | None, frame: Senso
 
 
 class ColumnWindow:
-    """The log's cycles where the run keeps them in columns already: the truth's states, the
-    frames, the applied inputs and the running costs in the loop's tracks (which keep the
-    frames and costs for it: :meth:`sim.engine.loop.Track.keep_frames`), the flight
+    """The log's cycles where the run keeps them in columns already: the truth's states and
+    running costs, the frames (remade or kept) and the applied inputs in the loop's tracks
+    (which keep the frames for it: :meth:`sim.engine.loop.Track.keep_frames`), the flight
     software's records in each executive's cycle log. A cycle costs the window nothing but
-    the count of its cycles; every ``every`` cycles :meth:`take` cuts the window out of the
-    columns (bytes) for the log-writer process, which turns it back into the same rows
-    (``telemetry.cycle_rows.rows_of_columns``).
+    the count of its cycles (:attr:`added`); every ``every`` cycles :meth:`take` cuts the
+    window out of the columns (bytes) for the log-writer process, which turns it back into
+    the same rows (``telemetry.cycle_rows.rows_of_columns``).
 
     Parameters
     ----------
@@ -75,11 +75,24 @@ class ColumnWindow:
         self._tail_from = cycles - every if cycles is not None else None
         self._tail_every = max(1, -(-every // self.TAIL_WINDOWS))
         self._tracks = None
-        self._k0 = self._k1 = 0          # the window: cycles k0 … k1 − 1
+        self._k0 = 0                     # the window's first cycle
+        #: the cycles handed to the observers so far: the window is cycles k0 … added − 1 (the
+        #: observer sets it each cycle, and compares the cycle with :attr:`cut_at`: no call)
+        self.added = 0
+        #: the window's last cycle (it is cut at that cycle's end)
+        self.cut_at = self._last_of(0)
+
+    def _last_of(self, k0: int) -> int:
+        """The last cycle of the window that starts at cycle ``k0``: ``every`` cycles, or in
+        the run's last ``every`` cycles its fifths."""
+        last = k0 + self.every - 1
+        if self._tail_from is not None:
+            last = min(last, max(self._tail_from, k0 + self._tail_every - 1))
+        return last
 
     def start(self, tracks) -> None:
         """The loop's tracks (by vehicle, in the order of the cycles' rows), read from here
-        on: each keeps its frames and costs from the first cycle."""
+        on: each keeps its frames from the first cycle."""
         self._tracks = tracks
         for track in tracks.values():
             track.keep_frames()
@@ -89,20 +102,13 @@ class ColumnWindow:
         """Whether the loop's tracks are known (:meth:`start`)."""
         return self._tracks is not None
 
-    def add(self, k: int) -> bool:
-        """Cycle ``k`` is in the tracks and the cycle logs; True when the window is full."""
-        self._k1 = k + 1
-        held = k + 1 - self._k0
-        return held >= self.every or (self._tail_from is not None and k >= self._tail_from
-                                      and held >= self._tail_every)
-
     @property
     def pending(self) -> bool:
-        return self._k1 > self._k0
+        return self.added > self._k0
 
     def take(self) -> dict:
         """The window of the cycles added since the last take (plain values and bytes)."""
-        k0, k1 = self._k0, self._k1
+        k0, k1 = self._k0, self.added
         vehicles = []
         for name, track in self._tracks.items():
             truth = track.truth_state[k0:k1]
@@ -117,4 +123,5 @@ class ColumnWindow:
             vehicles.append(v)
         t_ns = next(iter(self._tracks.values())).t_ns[k0:k1]
         self._k0 = k1
+        self.cut_at = self._last_of(k1)
         return {"k0": k0, "t_ns": t_ns.tobytes(), "vehicles": vehicles}

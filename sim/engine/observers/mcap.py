@@ -112,7 +112,8 @@ class McapObserver:
     def on_cycle(self, k: int, t_ns: int, cycle: Sequence[VehicleCycle]) -> None:
         columns = self._columns
         if columns is not None and columns.ready:
-            if columns.add(k):
+            columns.added = k + 1            # the window's cycles so far, and at its last cycle
+            if k >= columns.cut_at:          # it goes over (no call a cycle: ~0.4 µs in the loop)
                 self.log.columns(columns.take())
             return
         for c in cycle:
