@@ -9,6 +9,7 @@ log-writer process use these same two classes, so both write the same bytes.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import TYPE_CHECKING, Any, Callable, NamedTuple, Sequence
 
@@ -223,9 +224,10 @@ def rows_of_columns(window: dict[str, Any]) -> list[tuple]:
     for v in window["vehicles"]:
         name, truth, x = v["name"], _rows(*v["truth"]), _rows(*v["x"])
         kinds = v["kinds"]
-        valid = [bool(kind & 1) for kind in kinds]
-        schedule = [value if kind & 2 else None
-                    for kind, value in zip(kinds, array("d", v["schedule"]).tolist())]
+        valid = list(map(_VALID_OF_KIND.__getitem__, kinds))
+        schedule = array("d", v["schedule"]).tolist()
+        if kinds.count(3) + kinds.count(2) != n:          # frames without a schedule value
+            schedule = [value if kind & 2 else None for kind, value in zip(kinds, schedule)]
         f = v.get("flight")
         if f is None:               # not controlled: no command, terms, timing or cost
             shares, norms = ([[] for _ in range(n)] for _ in range(2))    # each row's own
@@ -246,13 +248,13 @@ def rows_of_columns(window: dict[str, Any]) -> list[tuple]:
         stride = sum(_size(shape) for shape in shapes)
         vectors, at = [], 0
         for shape in shapes:
-            size = _size(shape)
-            parts = [floats[i + at:i + at + size] for i in range(0, n * stride, stride)]
-            if len(shape) == 2:
-                parts = [[part[j:j + shape[1]] for j in range(0, size, shape[1])]
-                         for part in parts]
+            if len(shape) == 2:     # each cycle's rows of the matrix, then grouped by cycle
+                parts = _cut(floats, _slices(n * shape[0], shape[1], stride, at, shape[0]))
+                parts = _cut(parts, _slices(n, shape[0]))
+            else:
+                parts = _cut(floats, _slices(n, _size(shape), stride, at))
             vectors.append(parts)
-            at += size
+            at += _size(shape)
         u, shares, norms = vectors
         costs = array("d", f["costs"]).tolist()
         columns.append(zip([name] * n, cycles, t_ns, truth, valid, x, schedule, u,
@@ -265,12 +267,34 @@ def rows_of_columns(window: dict[str, Any]) -> list[tuple]:
     return [row for rows in zip(*columns, strict=True) for row in rows]   # cycle, then vehicle
 
 
+#: a kept frame's kind (bit 1: valid, bit 2: it has a schedule value) → its validity
+_VALID_OF_KIND = (False, True, False, True)
+
+
 def _rows(data: bytes, width: int) -> list[list[float]]:
     """Float64 bytes as rows of ``width`` Python floats."""
     from array import array
 
     flat = array("d", data).tolist()
-    return [flat[i:i + width] for i in range(0, len(flat), width)]
+    return _cut(flat, _slices(len(flat) // width, width))
+
+
+def _cut(values: list, slices: tuple[slice, ...]) -> list[list]:
+    """The pieces of ``values`` the slices name, in their order (one C-level pass)."""
+    return list(map(values.__getitem__, slices))
+
+
+@functools.lru_cache(maxsize=256)
+def _slices(count: int, width: int, stride: int | None = None, offset: int = 0,
+            per_block: int = 1) -> tuple[slice, ...]:
+    """``count`` slices of ``width`` values: the ``per_block`` consecutive pieces of each
+    block of ``stride`` values (default ``width``) from ``offset`` on (a window's layouts
+    repeat: made once each)."""
+    stride = width * per_block if stride is None else stride
+    return tuple(slice(start, start + width)
+                 for block in range(count // per_block)
+                 for start in range(block * stride + offset,
+                                    block * stride + offset + per_block * width, width))
 
 
 def window_finite(window: dict[str, Any]) -> bool:
