@@ -8,9 +8,9 @@ owns the file, every :data:`HAND_OVER_CYCLES` cycles (or every flush window, whe
 pickled through a pipe; the loop's own cost is building the rows. Where the run keeps its cycles
 in columns already (the engine's tracks, the executives' cycle logs), the loop hands windows of
 those columns instead (:meth:`ProcessLog.columns`; the child reads them back into the same
-rows, :func:`~telemetry.cycle_rows.rows_of_columns`): ~1 µs a vehicle and cycle in the loop
-instead of ~4 for a row. :class:`InlineLog` writes in the caller's thread (the reference path, and the HIL flight
-process's). Both run the same :class:`~telemetry.cycle_rows.CycleMessages` over the same
+rows, :func:`~telemetry.cycle_rows.rows_of_columns`): nothing a cycle in the loop but the
+window's count, instead of ~4 µs a vehicle and cycle for a row. :class:`InlineLog` writes in
+the caller's thread (the reference path, and the HIL flight process's). Both run the same :class:`~telemetry.cycle_rows.CycleMessages` over the same
 :class:`~telemetry.mcap_sink.McapSink` with the same flush cadence, so both write the same bytes.
 
 The child's contract:
