@@ -50,7 +50,7 @@ from fsw.gains import table as gain_table
 from sim.engine.formation_run import run_consensus
 from sim.engine.run import design_for, outputs_of, run_scenario
 from config.scenario import load_scenario
-from sim.engine.loop import Track
+from sim.engine.track import Track
 from sim.engine.observers.mcap import McapObserver
 
 #: ns the loop's thread spent in the MCAP observer since the last reset (the timed methods below)

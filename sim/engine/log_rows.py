@@ -48,7 +48,7 @@ def _controlled_row(vehicle, k: int, t_ns: int, truth: list | None, frame: Senso
 class ColumnWindow:
     """The log's cycles where the run keeps them in columns already: the truth's states and
     running costs, the frames (remade or kept) and the applied inputs in the loop's tracks
-    (which keep the frames for it: :meth:`sim.engine.loop.Track.keep_frames`), the flight
+    (which keep the frames for it: :meth:`sim.engine.track.Track.keep_frames`), the flight
     software's records in each executive's cycle log. A cycle costs the window nothing but
     the count of its cycles (:attr:`added`); every ``every`` cycles :meth:`take` cuts the
     window out of the columns (bytes) for the log-writer process, which turns it back into
