@@ -22,11 +22,10 @@ class Track:
     the inputs its truth integrated (``u``, ``u_applied``: K rows for a controlled vehicle,
     else 0).
 
-    For an observer that reads the cycles' frames and costs from here (:meth:`keep_frames`:
-    the MCAP log's windows) the track keeps those too: each cycle's running costs after it are
-    the next row's (the last one's the truth's now: :meth:`costs_after`), and the frames are
-    remade from the measurements where they are a function of them alone, else kept a cycle
-    (:meth:`frame`)."""
+    The running costs after each cycle are the next row's (the last cycle's the truth's now:
+    :meth:`costs_after`). For an observer that reads the frames from here (:meth:`keep_frames`:
+    the MCAP log's windows) the track has them too: remade from the measurements where they are
+    a function of them alone, else kept a cycle (:meth:`frame`)."""
 
     def __init__(self, capacity: int) -> None:
         self._cap = capacity + 1
