@@ -210,11 +210,11 @@ def rows_of_columns(window: dict[str, Any]) -> list[tuple]:
 
     ``window``: ``k0`` (the first cycle), ``t_ns`` (int64 bytes, one per cycle) and
     ``vehicles`` (in row order), each with ``name``, ``truth`` and ``x`` ((float64 bytes,
-    values a row)), ``kinds`` (a byte a cycle: bit 1 the frame is valid, bit 2 it has a
-    schedule value), ``schedule`` (float64 bytes, one per cycle) and, for a controlled
-    vehicle, ``flight``: its cycle log's window (``ints`` and ``floats`` bytes in the log's
-    layout: ``scalars``, ``vectors``, ``texts``), ``u_applied`` and ``costs`` (float64 bytes:
-    each cycle's state and control cost in turn)."""
+    values a row)), ``kinds`` (a byte a cycle: :data:`FRAME_VALID`, :data:`FRAME_SCHEDULED`),
+    ``schedule`` (float64 bytes, one per cycle) and, for a controlled vehicle, ``flight``: its
+    cycle log's window (``ints`` and ``floats`` bytes in the log's layout: ``scalars``,
+    ``vectors``, ``texts``), ``u_applied`` and ``costs`` (float64 bytes: each cycle's state
+    and control cost in turn)."""
     from array import array
 
     k0, t_ns = window["k0"], array("q", window["t_ns"]).tolist()
@@ -226,8 +226,9 @@ def rows_of_columns(window: dict[str, Any]) -> list[tuple]:
         kinds = v["kinds"]
         valid = list(map(_VALID_OF_KIND.__getitem__, kinds))
         schedule = array("d", v["schedule"]).tolist()
-        if kinds.count(3) + kinds.count(2) != n:          # frames without a schedule value
-            schedule = [value if kind & 2 else None for kind, value in zip(kinds, schedule)]
+        if any(not kind & FRAME_SCHEDULED for kind in kinds):   # frames without a value
+            schedule = [value if kind & FRAME_SCHEDULED else None
+                        for kind, value in zip(kinds, schedule)]
         f = v.get("flight")
         if f is None:               # not controlled: no command, terms, timing or cost
             shares, norms = ([[] for _ in range(n)] for _ in range(2))    # each row's own
@@ -267,8 +268,10 @@ def rows_of_columns(window: dict[str, Any]) -> list[tuple]:
     return [row for rows in zip(*columns, strict=True) for row in rows]   # cycle, then vehicle
 
 
-#: a kept frame's kind (bit 1: valid, bit 2: it has a schedule value) → its validity
-_VALID_OF_KIND = (False, True, False, True)
+#: a frame's kind in a column window (a byte a cycle): its bits
+FRAME_VALID, FRAME_SCHEDULED = 1, 2
+#: a frame's kind → its validity
+_VALID_OF_KIND = tuple(bool(kind & FRAME_VALID) for kind in range(4))
 
 
 def _rows(data: bytes, width: int) -> list[list[float]]:

@@ -12,7 +12,7 @@ from fsw.errors import ConfigError
 from sim.engine.formation_run import run_consensus
 from sim.engine.run import outputs_of, run_scenario
 from telemetry import log_writer
-from telemetry.cycle_rows import CycleRow, VehicleNames
+from telemetry.cycle_rows import FRAME_SCHEDULED, CycleRow, VehicleNames
 from telemetry.log_writer import LogSpec, ProcessLog
 from telemetry.mcap_sink import LogWriteError
 
@@ -367,7 +367,7 @@ def _with_one_non_finite_number(window):
     bad = struct.pack("<d", float("nan"))
     for v_index, v in enumerate(window["vehicles"]):
         places = [("truth",), ("x",)]
-        if v["kinds"][-1] & 2:              # the last frame has a schedule value to break
+        if v["kinds"][-1] & FRAME_SCHEDULED:   # the last frame has a schedule value to break
             places.append(("schedule",))
         if "flight" in v:
             places += [("flight", "floats"), ("flight", "u_applied"), ("flight", "costs")]

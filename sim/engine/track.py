@@ -10,9 +10,7 @@ from typing import Callable
 import numpy as np
 
 from fsw.interfaces import SensorFrame
-
-#: a kept frame's kind (:meth:`Track.frame`): its bits
-FRAME_VALID, FRAME_SCHEDULED = 1, 2
+from telemetry.cycle_rows import FRAME_SCHEDULED, FRAME_VALID   # the windows' frame kinds
 
 
 class Track:

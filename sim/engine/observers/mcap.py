@@ -99,19 +99,22 @@ class McapObserver:
         self._closed = False
         # the log-writer process takes the cycles as windows of the run's own columns where
         # the flight software keeps its records in this process (every controlled vehicle's)
+        # (from the loop's start on, when it hands over its tracks: until then, rows)
         controlled = [v.name for v in ctx.vehicles if v.controlled]
-        self._columns = (ColumnWindow(ctx.records, self.log.hand_over_every,
-                                      _cycles_of(ctx.scenario))
-                         if self.writer == "process" and controlled
-                         and all(name in ctx.records for name in controlled) else None)
+        self._window = (ColumnWindow(ctx.records, self.log.hand_over_every,
+                                     _cycles_of(ctx.scenario))
+                        if self.writer == "process" and controlled
+                        and all(name in ctx.records for name in controlled) else None)
+        self._columns: ColumnWindow | None = None
 
     def start(self, tracks) -> None:
-        if self._columns is not None:
-            self._columns.start(tracks)
+        if self._window is not None:
+            self._window.start(tracks)
+            self._columns = self._window
 
     def on_cycle(self, k: int, t_ns: int, cycle: Sequence[VehicleCycle]) -> None:
         columns = self._columns
-        if columns is not None and columns.ready:
+        if columns is not None:
             columns.added = k + 1            # the window's cycles so far, and at its last cycle
             if k >= columns.cut_at:          # it goes over (no call a cycle: ~0.4 µs in the loop)
                 self.log.columns(columns.take())
