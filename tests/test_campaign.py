@@ -204,11 +204,27 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_3(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_a_killed_worker_costs_no_rows(tmp_path):
+def _held_results(cluster) -> int:
+    """How many of the campaign's chunks the scheduler holds finished (in a worker's memory)."""
+    return sum(1 for key, task in list(cluster.scheduler.tasks.items())
+               if "_run_chunk" in str(key) and task.state == "memory")
+
+
+@pytest.mark.parametrize("hold_an_unfetched_result", [False, True])
+def test_a_killed_worker_costs_no_rows(tmp_path, hold_an_unfetched_result):
     """The only worker is SIGKILLed mid-run: its nanny restarts it, the lost chunk is re-run
-    (Dask retries), and every row is the uninterrupted run's."""
+    (Dask retries), and every row is the uninterrupted run's.
+
+    The campaign runs inside the caller's own ``with Client(...)`` (so that client is Dask's
+    current one). With ``hold_an_unfetched_result`` the kill waits until the worker holds a
+    finished chunk the campaign has not fetched yet: the kill loses that result, and fetching
+    it again waits on it from the campaign client's loop. Tracking the futures on the caller's
+    loop instead (``as_completed`` without ``loop``) then fails every time with "Event ... is
+    bound to a different event loop", the cold-suite failure this test once showed at random.
+    """
     import os
     import signal
+    import time
 
     from dask.distributed import Client, LocalCluster
 
@@ -222,6 +238,11 @@ def test_a_killed_worker_costs_no_rows(tmp_path):
         def kill_once(done, total, killed=[]):
             if done == 2 and not killed:
                 killed.append(True)
+                deadline = time.monotonic() + 60.0
+                while (hold_an_unfetched_result and _held_results(cluster) <= done
+                       and time.monotonic() < deadline):
+                    time.sleep(0.01)
+                assert not hold_an_unfetched_result or _held_results(cluster) > done
                 os.kill(pids[0], signal.SIGKILL)
 
         rows = run_campaign(spec, scheduler=cluster.scheduler_address, progress=kill_once,

@@ -342,7 +342,11 @@ def _run_on_dask(spec: CampaignSpec, gains: bytes | None, chunks: list[list[int]
         table = client.submit(_given, gains, pure=False) if gains is not None else None
         futures = [client.submit(_run_chunk, spec, chunk, table, batched, pure=False,
                                  retries=DASK_RETRIES) for chunk in chunks]
-        for future in as_completed(futures):
+        # tracked on this client's own loop: without ``loop`` Dask takes the caller's current
+        # client (a ``with Client(...)`` around the campaign), whose loop then waits on these
+        # futures' events; a result lost with a worker and fetched again here fails with
+        # "Event ... is bound to a different event loop"
+        for future in as_completed(futures, loop=client.loop):
             for row in future.result():
                 journal.add(row)
             if progress is not None:
