@@ -52,13 +52,26 @@ def settings_of(scenario: Scenario) -> ThetaDSettings:
 def design_inputs_of(scenario: Scenario, x0: np.ndarray) -> DesignInputs:
     """The gain-table design inputs of a scenario from the initial flight-model state ``x0``
     (constant split per its ``split`` key)."""
-    plant = scenario.plant
-    _, a_x0, b_x0 = evaluate_checked(plant, x0)
-    check_factorization(plant, x0, float(scenario.cfg.factorization_tol))
+    check_factorization(scenario.plant, x0, float(scenario.cfg.factorization_tol))
+    return _design_inputs(scenario, *_split_of(scenario, x0))
+
+
+def _split_of(scenario: Scenario, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The constant split (A0, g0) per the ``split`` key: the plant's declared one (else its
+    A, B at x0), or A(x0), B(x0)."""
     if scenario.cfg.split == "declared":
-        a0, g0 = constant_split(plant, x0)
-    else:
-        a0, g0 = a_x0, b_x0
+        return constant_split(scenario.plant, x0)
+    _, a_x0, b_x0 = evaluate_checked(scenario.plant, x0)
+    return a_x0, b_x0
+
+
+def _split_needs_x0(scenario: Scenario) -> bool:
+    plant = scenario.plant
+    return (scenario.cfg.split != "declared" or plant.A0() is None or plant.g0() is None)
+
+
+def _design_inputs(scenario: Scenario, a0: np.ndarray, g0: np.ndarray) -> DesignInputs:
+    plant = scenario.plant
     return DesignInputs(
         plant_name=plant.name, plant_params=dict(plant.p), a0=a0, g0=g0,
         weights=weights_of(scenario), dt_ns=scenario.dt_ns, tf_ns=scenario.tf_ns,
@@ -198,13 +211,45 @@ def run_metadata(scenario: Scenario, table: GainTable) -> dict[str, dict[str, st
     }
 
 
-def load_table_for(scenario: Scenario, gains_path: str | os.PathLike[str]) -> GainTable:
-    """Load the gain table the flight software boots from; its grid must be the scenario's."""
+def load_table_for(scenario: Scenario, gains_path: str | os.PathLike[str],
+                   x0: np.ndarray | None = None) -> GainTable:
+    """Load the gain table the flight software boots from, refusing one not designed for what
+    it flies: the scenario's design basis (:attr:`Scenario.nominal`: a campaign case flies its
+    campaign's nominal table; otherwise the scenario itself), compared input by input
+    (:func:`fsw.gains.match.first_difference`).
+
+    ``x0`` is the basis's initial flight-model state (:func:`sim.engine.run.initial_state`); None
+    uses the configured one, and where that is the truth's first measurement (``x0 =
+    "measured"``) and the split depends on it, the split is not compared.
+
+    Raises
+    ------
+    ConfigError
+        The table differs from what this scenario would design (the first difference named).
+    GainTableError
+        The file is unreadable, damaged or altered.
+    """
+    from fsw.gains.match import first_difference
+
     table = gain_table.load(Path(gains_path))
-    if table.dt_ns != scenario.dt_ns or table.tf_ns != scenario.tf_ns:
+    basis = scenario.nominal or scenario
+    if table.dt_ns != basis.dt_ns or table.tf_ns != basis.tf_ns:
         raise ConfigError(f"gain table '{gains_path}': grid dt={table.dt_ns}, tf={table.tf_ns} "
-                          f"(nano-units) does not match the scenario's dt={scenario.dt_ns}, "
-                          f"tf={scenario.tf_ns}")
+                          f"(nano-units) does not match the scenario's dt={basis.dt_ns}, "
+                          f"tf={basis.tf_ns}")
+    x0 = basis.x0 if x0 is None else np.asarray(x0, dtype=float)
+    plant, split_known = basis.plant, True
+    if not _split_needs_x0(basis):
+        a0, g0 = np.asarray(plant.A0(), dtype=float), np.asarray(plant.g0(), dtype=float)
+    elif x0 is not None:
+        a0, g0 = _split_of(basis, x0)
+    else:
+        split_known = False
+        a0, g0 = np.zeros((plant.n, plant.n)), np.zeros((plant.n, plant.m))
+    reason = first_difference(table, _design_inputs(basis, a0, g0), basis.cfg.d_terms, split_known)
+    if reason is not None:
+        raise ConfigError(f"gain table '{gains_path}' was not designed for this scenario: "
+                          f"{reason}; design one for it (thetad design, or run without --gains)")
     return table
 
 

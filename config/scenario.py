@@ -224,6 +224,9 @@ class Scenario:
     plant: Plant
     source: str
     overrides: dict[str, Any] = field(default_factory=dict)
+    #: The scenario whose design the flight software's gain table must be (a campaign case:
+    #: its campaign's nominal scenario, whose table every case shares); None: this one.
+    nominal: "Scenario | None" = field(default=None, repr=False, compare=False)
     #: The same values, typed (``scenario.cfg.n_terms``); built once from ``values``.
     cfg: ScenarioConfig = field(init=False, repr=False, compare=False)
 

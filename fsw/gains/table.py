@@ -53,6 +53,79 @@ def array_names(meta: dict[str, Any]) -> tuple[str, ...]:
     return ARRAY_NAMES + (DISCRETE_ARRAY_NAMES if meta.get("form") == "discrete" else ())
 
 
+#: Largest table accepted, elements of all its arrays together (J2 at 10 Hz over four orbits,
+#: the largest figure measured, is ~5e7): a header beyond it is a crafted or damaged file, not a
+#: design, refused before anything is allocated for it.
+MAX_TABLE_ELEMENTS = 2_000_000_000
+
+
+def expected_layout(meta: dict[str, Any]) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """Each array's shape and dtype as the metadata implies them (``n``, ``m``, ``n_terms``,
+    ``dt_ns``, ``tf_ns``: N = tf/dt rows).
+
+    Raises
+    ------
+    GainTableError
+        When those metadata entries are missing or not positive integers that fit together.
+    """
+    dims = {}
+    for key in ("n", "m", "n_terms", "dt_ns", "tf_ns"):
+        value = meta.get(key)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise GainTableError(f"metadata '{key}' is {value!r}, expected a positive integer")
+        dims[key] = value
+    if dims["tf_ns"] % dims["dt_ns"]:
+        raise GainTableError(f"metadata dt_ns = {dims['dt_ns']} does not divide tf_ns = "
+                             f"{dims['tf_ns']}")
+    n, m, rows = dims["n"], dims["m"], dims["tf_ns"] // dims["dt_ns"]
+    f8, c16 = np.dtype(np.float64), np.dtype(np.complex128)
+    layout = {
+        "t_ns": ((rows + 1,), np.dtype(np.int64)), "T0": ((rows + 1, n, n), f8),
+        "lyap_v": ((rows, n, n), c16), "lyap_w": ((rows, n, n), c16),
+        "lyap_m": ((rows, n, n), c16), "lyap_cond": ((rows,), f8),
+        "lyap_kappa_v": ((rows,), f8), "usable": ((rows,), np.dtype(np.bool_)),
+        "eps": ((rows, dims["n_terms"] - 1), f8), "a0": ((n, n), f8), "g0": ((n, m), f8),
+        "r_inv": ((m, m), f8), "q": ((n, n), f8), "s_f": ((n, n), f8),
+    }
+    if meta.get("form") == "discrete":
+        layout.update({"phi0": ((rows, n, n), f8), "gamma0": ((rows, n, m), f8),
+                       "q_d": ((rows, n, n), f8), "m_d": ((rows, n, m), f8),
+                       "r_d": ((rows, m, m), f8), "du_ff": ((rows, m), f8)})
+    total = sum(int(np.prod(shape, dtype=object)) for shape, _ in layout.values())
+    if total > MAX_TABLE_ELEMENTS:
+        raise GainTableError(f"metadata n = {n}, m = {m}, {rows} rows imply {total} elements, "
+                             f"beyond the {MAX_TABLE_ELEMENTS} any design makes")
+    return layout
+
+
+def check_layout(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
+    """Every array has the shape and dtype the metadata implies, and the grid times are the
+    grid's (k·dt): what the compiled kernels index without bounds checks.
+
+    Raises
+    ------
+    GainTableError
+        Naming the first array that differs, with what it is and what was expected.
+    """
+    for name, (shape, dtype) in expected_layout(meta).items():
+        arr = arrays.get(name)
+        if arr is None:
+            raise GainTableError(f"it has no '{name}' array")
+        if arr.shape != shape or arr.dtype != dtype:
+            raise GainTableError(f"array '{name}' is {arr.dtype} {arr.shape}, expected {dtype} "
+                                 f"{shape} from its metadata (n = {meta['n']}, m = {meta['m']}, "
+                                 f"n_terms = {meta['n_terms']}, {expected_rows(meta)} rows)")
+    t_ns = arrays["t_ns"]
+    if t_ns[0] != 0 or np.any(np.diff(t_ns) != int(meta["dt_ns"])):
+        raise GainTableError(f"array 't_ns' is not the grid 0, dt, 2 dt, … (dt = "
+                             f"{meta['dt_ns']} nano-units)")
+
+
+def expected_rows(meta: dict[str, Any]) -> int:
+    """Rows N of the table's grid (tf/dt)."""
+    return int(meta["tf_ns"]) // int(meta["dt_ns"])
+
+
 @dataclass(frozen=True)
 class GainTable:
     """A designed gain table. See the module docstring for the arrays."""
@@ -65,6 +138,7 @@ class GainTable:
         missing = [name for name in ARRAY_NAMES if name not in self.arrays]
         if missing:
             raise GainTableError(f"gain table is missing arrays {missing}")
+        check_layout(self.meta, self.arrays)
         if not self.content_hash:
             object.__setattr__(self, "content_hash", compute_hash(self.meta, self.arrays))
         # V, W, M of every cycle adjacent in memory (the compiled kernel's layout), once: the
@@ -201,8 +275,17 @@ def load(path: str | os.PathLike[str], expected_hash: str | None = None) -> Gain
     try:
         with np.load(path, allow_pickle=False) as data:
             meta = json.loads(str(data["meta_json"]))
+            if not isinstance(meta, dict):
+                raise GainTableError(f"gain table '{path}': its metadata is a "
+                                     f"{type(meta).__name__}, expected a JSON object")
+            if meta.get("format_version") != FORMAT_VERSION:
+                raise GainTableError(f"gain table '{path}': format_version "
+                                     f"{meta.get('format_version')!r}, expected {FORMAT_VERSION}")
+            _check_headers(data, meta, path)
             arrays = _read_arrays(data, array_names(meta))
             stored = str(data["content_hash"])
+    except GainTableError:
+        raise
     except OSError as exc:
         raise GainTableError(f"gain table '{path}': cannot be read ({exc.strerror or exc})") from exc
     except KeyError as exc:
@@ -211,9 +294,6 @@ def load(path: str | os.PathLike[str], expected_hash: str | None = None) -> Gain
     except (ValueError, zipfile.BadZipFile) as exc:
         raise GainTableError(f"gain table '{path}': not a gain-table file (expected the .npz "
                              f"that 'thetad design' or a run writes)") from exc
-    if meta.get("format_version") != FORMAT_VERSION:
-        raise GainTableError(f"gain table '{path}': format_version {meta.get('format_version')!r}, "
-                             f"expected {FORMAT_VERSION}")
     actual = compute_hash(meta, arrays)
     if actual != stored:
         raise GainTableError(f"gain table '{path}': content hash {actual[:16]}… does not match the "
@@ -221,4 +301,33 @@ def load(path: str | os.PathLike[str], expected_hash: str | None = None) -> Gain
     if expected_hash is not None and actual != expected_hash:
         raise GainTableError(f"gain table '{path}': hash {actual[:16]}… differs from the expected "
                              f"{expected_hash[:16]}…")
-    return GainTable(meta=meta, arrays=arrays, content_hash=actual)
+    try:
+        return GainTable(meta=meta, arrays=arrays, content_hash=actual)
+    except GainTableError as exc:
+        raise GainTableError(f"gain table '{path}': {exc}") from None
+
+
+def _check_headers(data, meta: dict[str, Any], path) -> None:
+    """Every array's stored shape and dtype (its .npy header, read without its data) is what
+    the metadata implies: a crafted header claiming billions of elements is refused before
+    anything is allocated, and no kernel ever sees an array of another shape."""
+    try:
+        layout = expected_layout(meta)
+    except GainTableError as exc:
+        raise GainTableError(f"gain table '{path}': {exc}") from None
+    for name, (shape, dtype) in layout.items():
+        member = f"{name}.npy"
+        if member not in data.zip.namelist():
+            raise GainTableError(f"gain table '{path}': incomplete, it has no '{name}' array (a "
+                                 f"file from another program, or damaged)")
+        with data.zip.open(member) as fh:
+            version = np.lib.format.read_magic(fh)
+            read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                    else np.lib.format.read_array_header_2_0)
+            stored_shape, _, stored_dtype = read(fh)
+        if tuple(stored_shape) != shape or stored_dtype != dtype:
+            raise GainTableError(f"gain table '{path}': array '{name}' is {stored_dtype} "
+                                 f"{tuple(stored_shape)}, "
+                                 f"expected {dtype} {shape} from its metadata (n = {meta['n']}, "
+                                 f"m = {meta['m']}, n_terms = {meta['n_terms']}, "
+                                 f"{expected_rows(meta)} rows)")

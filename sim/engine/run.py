@@ -209,7 +209,7 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
         t0 = time.perf_counter()
         gain_table.save(design_for(scenario), gains_path)
         design_s = time.perf_counter() - t0
-    table = load_table_for(scenario, gains_path)
+    table = load_table_for(scenario, gains_path, initial_state(scenario.nominal or scenario))
     segment = build_flight(scenario, table)
     vehicles = vehicles_of(scenario)
     max_cycles = max_cycles_of(scenario, period_ns)

@@ -26,7 +26,7 @@ import math
 import os
 import re
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -170,6 +170,8 @@ def run_case(spec: CampaignSpec, case: int, gains: bytes | None,
         return row
     try:
         scenario = load_scenario(spec.scenario, overrides)
+        if gains is not None:           # the case flies the nominal table, checked as that
+            scenario = replace(scenario, nominal=load_scenario(spec.scenario, spec.overrides))
         with tempfile.TemporaryDirectory() as tmp:
             table = Path(tmp) / "gains.npz"
             if gains is not None:
@@ -189,7 +191,9 @@ def run_batch_of_cases(spec: CampaignSpec, cases: Sequence[int], gains: bytes) -
     pin_single_thread()
     dispersions = spec.parsed()
     prepared = [_case_row(spec, dispersions, c) for c in cases]
-    runnable = [(row, load_scenario(spec.scenario, o)) for row, o in prepared if o is not None]
+    nominal = load_scenario(spec.scenario, spec.overrides)     # the table's design basis
+    runnable = [(row, replace(load_scenario(spec.scenario, o), nominal=nominal))
+                for row, o in prepared if o is not None]
     with tempfile.TemporaryDirectory() as tmp:
         table = Path(tmp) / "gains.npz"
         table.write_bytes(gains)
