@@ -20,6 +20,14 @@ messages from another system id than the peer's are dropped and counted; with a 
 An abort is its own message: STATUSTEXT (critical) with the reason, then a HEARTBEAT with
 MAV_STATE_FLIGHT_TERMINATION; either side exits non-zero on it.
 
+Signing (:class:`SignedStreams`, as MAVLink 2 signing intends): each side signs with the current
+time (10-µs ticks since 2015) and accepts a signed frame only when its signature is the key's,
+its timestamp is newer than the last one of its stream (link, system, component), and a new
+stream starts no earlier than this side's own session began (less :data:`CLOCK_SKEW_S`): a
+frame captured in an earlier session and replayed is refused (``dropped.before_session``); a
+duplicate or an old frame of this session is dropped as ``replayed_or_duplicate`` (a benign
+UDP duplicate is one), neither counted as a bad frame.
+
 All payload floats are float32: the flight software computes on the float32-rounded state and the
 truth integrates the float32-rounded command (docs/telemetry.md gives the measured effect); a
 value beyond the float32 range is sent as ±inf (the flight side then holds: invalid input).
@@ -73,6 +81,58 @@ class StateMessage:
 #: Seconds from the Unix epoch to the MAVLink signing epoch (2015-01-01 00:00 UTC).
 _SIGNING_EPOCH_S = 1420070400
 
+#: The clock difference tolerated between the two sides' signing timestamps, s: a new stream
+#: may start this much before this side's session did (two machines' clocks; loopback: 0).
+CLOCK_SKEW_S = 1.0
+
+#: MAVLink 2's incompatibility flag of a signed frame, and its signature block's length.
+_SIGNED_FLAG = 0x01
+_SIGNATURE_LEN = 13
+
+
+def signing_now() -> int:
+    """The current time as a MAVLink 2 signing timestamp (10-µs ticks since 2015-01-01 UTC)."""
+    return int((time.time() - _SIGNING_EPOCH_S) * 1e5)
+
+
+class SignedStreams:
+    """The receiving side of MAVLink 2 signing, per the protocol's rules, with this side's
+    session as the floor of every new stream.
+
+    Parameters
+    ----------
+    key : bytes
+        The 32-byte shared key.
+    session_start : int
+        The session's start as a signing timestamp (:func:`signing_now` when this side came up).
+    skew_s : float
+        How much earlier than ``session_start`` a new stream may start.
+    """
+
+    def __init__(self, key: bytes, session_start: int, skew_s: float = CLOCK_SKEW_S) -> None:
+        self.key = key
+        self.floor = session_start - int(skew_s * 1e5)
+        self.last: dict[tuple[int, int, int], int] = {}
+
+    def verdict(self, message) -> str | None:
+        """None when ``message`` is to be taken, else why not: ``unsigned``, ``bad_signature``,
+        ``replayed_or_duplicate`` (not newer than its stream's last) or ``before_session``."""
+        header = message.get_header()
+        buf = bytes(message.get_msgbuf())
+        if not header.incompat_flags & _SIGNED_FLAG or len(buf) < _SIGNATURE_LEN:
+            return "unsigned"
+        if hashlib.sha256(self.key + buf[:-6]).digest()[:6] != buf[-6:]:
+            return "bad_signature"
+        stamp = int.from_bytes(buf[-12:-6], "little")
+        stream = (buf[-13], header.srcSystem, header.srcComponent)
+        last = self.last.get(stream)
+        if last is None and stamp < self.floor:
+            return "before_session"
+        if last is not None and stamp <= last:
+            return "replayed_or_duplicate"
+        self.last[stream] = stamp
+        return None
+
 
 def load_key(path: str | os.PathLike[str]) -> bytes:
     """The 32-byte MAVLink 2 signing key of a key file: SHA-256 of the file's bytes (any
@@ -113,31 +173,37 @@ class HilCodec:
     """
 
     def __init__(self, system_id: int, peer_system: int | None = None,
-                 key: bytes | None = None) -> None:
+                 key: bytes | None = None, session_start: int | None = None) -> None:
         self._out = _Buffer()
         self._mav = mavlink2.MAVLink(self._out, srcSystem=system_id, srcComponent=1)
         self.peer_system = (peer_system if peer_system is not None else
                             FSW_SYSTEM_ID if system_id == SIM_SYSTEM_ID else SIM_SYSTEM_ID)
         self.key = key
         self._rx = self._receiver()
+        #: the signatures of what arrives (None: an unsigned link)
+        self.streams = None if key is None else SignedStreams(
+            key, signing_now() if session_start is None else session_start)
         if key is not None:
             sign = self._mav.signing
             sign.secret_key = key
             sign.link_id = 0
             sign.sign_outgoing = True
-            sign.timestamp = int((time.time() - _SIGNING_EPOCH_S) * 1e5)   # 10-µs ticks
+            sign.timestamp = signing_now()
         self.bad_frames = 0
         self.unexpected = 0
         self.dropped: Counter[str] = Counter()
 
     def _receiver(self):
-        rx = mavlink2.MAVLink(None)
-        rx.robust_parsing = True
-        if self.key is not None:
-            rx.signing.secret_key = self.key           # unsigned frames: rejected (no callback)
-            # frames signed more than a minute before now (a replay of an old session) refused
-            rx.signing.timestamp = int((time.time() - _SIGNING_EPOCH_S) * 1e5)
+        rx = mavlink2.MAVLink(None)        # signatures are checked by self.streams, which
+        rx.robust_parsing = True           # outlives a parser reset
         return rx
+
+    def _send(self, message) -> None:
+        """Send ``message``, signed with the current time when the link is signed."""
+        if self.key is not None:
+            sign = self._mav.signing
+            sign.timestamp = max(sign.timestamp, signing_now())
+        self._mav.send(message)
 
     def _take(self) -> bytes:
         data = bytes(self._out.data)
@@ -146,7 +212,7 @@ class HilCodec:
 
     def heartbeat(self, running: bool = True) -> bytes:
         """A HEARTBEAT datagram: ACTIVE while running, POWEROFF to end the run."""
-        self._mav.send(self._mav.heartbeat_encode(
+        self._send(self._mav.heartbeat_encode(
             mavlink2.MAV_TYPE_GENERIC, mavlink2.MAV_AUTOPILOT_GENERIC,
             mavlink2.MAV_MODE_FLAG_HIL_ENABLED, 0,
             mavlink2.MAV_STATE_ACTIVE if running else mavlink2.MAV_STATE_POWEROFF))
@@ -160,9 +226,9 @@ class HilCodec:
                              f"(at most {MAX_STATE})")
         values = float32_list(x, MAX_STATE)
         if schedule is not None:
-            self._mav.send(self._mav.named_value_float_encode(
+            self._send(self._mav.named_value_float_encode(
                 int(t_ns // 1_000_000) & 0xFFFFFFFF, SCHEDULE_NAME, float32_list([schedule], 1)[0]))
-        self._mav.send(self._mav.odometry_encode(
+        self._send(self._mav.odometry_encode(
             int(t_ns) // 1000, mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_LOCAL_NED,
             values[0], values[1], values[2], [1.0, 0.0, 0.0, 0.0], values[3], values[4],
             values[5], values[6], values[7], values[8], _UNKNOWN_COVARIANCE,
@@ -171,16 +237,16 @@ class HilCodec:
 
     def command(self, t_usec: int, u: np.ndarray) -> bytes:
         """The flight → truth datagram answering the state of time ``t_usec``."""
-        self._mav.send(self._mav.hil_actuator_controls_encode(
+        self._send(self._mav.hil_actuator_controls_encode(
             int(t_usec), float32_list(u, 16), mavlink2.MAV_MODE_FLAG_HIL_ENABLED, LOCKSTEP_FLAG))
         return self._take()
 
     def abort(self, reason: str) -> bytes:
         """The abort datagram: STATUSTEXT (critical) with ``reason``, then a HEARTBEAT with
         MAV_STATE_FLIGHT_TERMINATION."""
-        self._mav.send(self._mav.statustext_encode(
+        self._send(self._mav.statustext_encode(
             mavlink2.MAV_SEVERITY_CRITICAL, ("abort: " + reason)[:50].encode()))
-        self._mav.send(self._mav.heartbeat_encode(
+        self._send(self._mav.heartbeat_encode(
             mavlink2.MAV_TYPE_GENERIC, mavlink2.MAV_AUTOPILOT_GENERIC,
             mavlink2.MAV_MODE_FLAG_HIL_ENABLED, 0, mavlink2.MAV_STATE_FLIGHT_TERMINATION))
         return self._take()
@@ -206,6 +272,12 @@ class HilCodec:
                 self.dropped["bad_frame"] += 1
             elif m.get_srcSystem() != self.peer_system or m.get_srcComponent() != 1:
                 self.dropped["foreign_system"] += 1
+            elif self.streams is not None and (why := self.streams.verdict(m)) is not None:
+                if why in ("unsigned", "bad_signature"):
+                    self.bad_frames += 1
+                    self.dropped["bad_frame"] += 1
+                else:
+                    self.dropped[why] += 1
             else:
                 good.append(m)
         return good
@@ -227,6 +299,13 @@ class HilCodec:
         x = np.array([float(getattr(state, f)) for f in STATE_FIELDS[:n]])
         return StateMessage(int(state.time_usec), int(state.reset_counter), x,
                             state.quality > 0, schedule)
+
+
+def is_heartbeat(message) -> bool:
+    """Whether ``message`` is a running HEARTBEAT (what opens a session; not POWEROFF nor an
+    abort's FLIGHT_TERMINATION)."""
+    return (message.get_type() == "HEARTBEAT"
+            and message.system_status == mavlink2.MAV_STATE_ACTIVE)
 
 
 def is_poweroff(message) -> bool:

@@ -65,6 +65,7 @@ def test_repeated_stale_and_corrupted_frames_have_defined_answers(short_run):
     first = codec.state(0, 0, np.array([10.0, 10.0]), True, None)
     second = codec.state(1_000_000, 1, np.array([9.9, 9.9]), True, None)
     truth = HilCodec(SIM_SYSTEM_ID)
+    assert server.handle(codec.heartbeat()) is not None      # the session opens
 
     def answer(datagram):
         (msg,) = truth.parse(datagram)

@@ -68,10 +68,16 @@ def test_a_thousand_random_datagrams_change_nothing(rlv):
     assert server.stats()["cycles"] == cycles
 
 
+def _opened(server, codec):
+    """``server`` after the truth's handshake heartbeat (what opens its session)."""
+    assert server.handle(codec.heartbeat()) is not None
+    return server
+
+
 def test_a_frame_set_without_its_schedule_value_is_never_stepped_on(rlv):
     scenario, gains, _ = rlv
-    server = loopback_flight(scenario, gains)
     codec = HilCodec(SIM_SYSTEM_ID)
+    server = _opened(loopback_flight(scenario, gains), codec)
     assert server.handle(codec.state(0, 0, np.ones(4), True, None)) is None
     assert server.stats()["dropped"] == {"incomplete_frame_set": 1}
     assert not server.executive.records
@@ -79,8 +85,8 @@ def test_a_frame_set_without_its_schedule_value_is_never_stepped_on(rlv):
 
 def test_far_future_and_skipped_frames_are_refused_not_stepped_on(rlv):
     scenario, gains, _ = rlv
-    server = loopback_flight(scenario, gains)
     codec = HilCodec(SIM_SYSTEM_ID)
+    server = _opened(loopback_flight(scenario, gains), codec)
     x = np.array([300.0, -0.5, 10000.0, 0.17])
     assert server.handle(codec.state(10**15, 0, x, True, 0.0)) is None      # t = 1e12 µs
     assert server.handle(codec.state(0, 0, x, True, 0.0)) is not None      # the real cycle 0
@@ -197,11 +203,69 @@ def test_five_percent_loss_duplicates_and_reorders_give_the_loss_free_outcome(rl
 
 def test_a_replayed_signed_frame_is_refused_even_after_a_partial_one(rlv):
     scenario, gains, _ = rlv
-    server = loopback_flight(scenario, gains, key=KEY)
     truth = HilCodec(SIM_SYSTEM_ID, key=KEY)
+    server = _opened(loopback_flight(scenario, gains, key=KEY), truth)
     x = np.array([300.0, -0.5, 10000.0, 0.17])
     first = truth.state(0, 0, x, True, 0.0)
     assert server.handle(first) is not None
     server.handle(b"junk\xfd\xff")                      # a partial frame in between
+    bad = server.stats()["bad_frames"]
     assert server.handle(first) is None                 # the same signed bytes again: refused
-    assert server.stats()["cycles"] == 1 and server.stats()["dropped"]["bad_frame"] >= 1
+    stats = server.stats()
+    assert stats["cycles"] == 1 and stats["dropped"]["replayed_or_duplicate"] == 2
+    assert stats["bad_frames"] == bad                   # a duplicate is not a bad frame
+
+
+@pytest.fixture(scope="module")
+def benchmark(tmp_path_factory):
+    scenario = load_scenario("benchmark2d", {"tf": 0.5, "dt": 0.01})
+    gains = tmp_path_factory.mktemp("b2d") / "g.npz"
+    gain_table.save(design_for(scenario), gains)
+    reference = run_truth(scenario, LoopbackLink(loopback_flight(scenario, gains)))
+    return scenario, gains, reference
+
+
+def test_a_frame_before_the_handshake_changes_nothing(benchmark):
+    """One datagram from any local socket before the truth's heartbeat (the issue's
+    ``HilCodec(1).state(0, 0, [5, 5], …)``): dropped, never stepped on, the run's bits the
+    same."""
+    scenario, gains, reference = benchmark
+    server = loopback_flight(scenario, gains)
+    stray = HilCodec(SIM_SYSTEM_ID)
+    assert server.handle(stray.state(0, 0, np.array([5.0, 5.0]), True, None)) is None
+    assert not server.executive.records
+    _same(run_truth(scenario, LoopbackLink(server)), reference)
+    assert server.stats()["dropped"] == {"before_handshake": 1}
+
+
+@pytest.mark.parametrize("forged", ["poweroff", "abort"])
+def test_a_poweroff_or_abort_before_the_handshake_is_ignored(benchmark, forged):
+    scenario, gains, reference = benchmark
+    server = loopback_flight(scenario, gains)
+    stray = HilCodec(SIM_SYSTEM_ID)
+    datagram = stray.heartbeat(running=False) if forged == "poweroff" else stray.abort("forged")
+    assert server.handle(datagram) is None and not server.finished and not server.aborted
+    _same(run_truth(scenario, LoopbackLink(server)), reference)
+    assert server.stats()["cycles"] == reference.u.shape[0]
+
+
+def test_a_signed_session_replayed_into_a_later_flight_process_is_refused(benchmark,
+                                                                          monkeypatch):
+    """Frames captured from an earlier signed session (its heartbeat and its first frame) sent
+    to a flight process that came up later: refused as ``before_session``, never stepped on,
+    not counted as bad frames; the real session then runs bit for bit."""
+    import telemetry.mavlink_hil as mavlink_hil
+
+    scenario, gains, reference = benchmark
+    earlier = HilCodec(SIM_SYSTEM_ID, key=KEY)
+    captured = [earlier.heartbeat(), earlier.state(0, 0, np.array([5.0, 5.0]), True, None)]
+    now = mavlink_hil.signing_now()
+    later = now + int(3 * mavlink_hil.CLOCK_SKEW_S * 1e5)      # booted 3 skews later
+    monkeypatch.setattr(mavlink_hil, "signing_now", lambda: later)
+    server = loopback_flight(scenario, gains, key=KEY)
+    for datagram in captured:
+        assert server.handle(datagram) is None
+    assert not server.session_open and not server.executive.records
+    stats = server.stats()
+    assert stats["dropped"] == {"before_session": 2} and stats["bad_frames"] == 0
+    _same(run_truth(scenario, LoopbackLink(server), key=KEY), reference)

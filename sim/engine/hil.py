@@ -46,7 +46,7 @@ from sim.engine.log_rows import flight_row
 from sim.engine.run import vehicles_of
 from sim.environment.faults import FaultPlan
 from telemetry.mavlink_hil import (FSW_SYSTEM_ID, MAX_STATE, SIM_SYSTEM_ID, HilCodec,
-                                   abort_reason, is_poweroff, load_key)
+                                   abort_reason, is_heartbeat, is_poweroff, load_key)
 
 
 class HilAborted(LockstepTimeout):
@@ -71,8 +71,10 @@ class FlightServer:
         The plant is scheduled on a measured variable: a frame set without its schedule value
         is incomplete and never stepped on.
 
-    A frame is stepped on only when it is the next cycle's (its time one period after the
-    last, or 0 at the start); the same time again is answered with the command already
+    Nothing is acted on before the session opens, with the truth's first running HEARTBEAT
+    (frames, POWEROFF and aborts before it are dropped as ``before_handshake``). A frame is
+    stepped on only when it is the next cycle's (its time one period after the last, or 0 at
+    the start); the same time again is answered with the command already
     computed (re-signed), an older one is stale, a time further ahead is refused. Everything
     dropped is counted (:meth:`stats`) and, with a flight log, logged as a ``link`` event.
     """
@@ -87,6 +89,9 @@ class FlightServer:
         self.needs_schedule = needs_schedule
         self.period_usec = executive.scheduler.base_tick_ns // 1000
         self.finished = False
+        #: whether the truth's running heartbeat has opened the session: until it has, every
+        #: frame, POWEROFF and abort is dropped (``before_handshake``), never acted on
+        self.session_open = False
         self.aborted: str | None = None
         self.counts: Counter[str] = Counter()
         self._last_t_usec = -1
@@ -109,6 +114,12 @@ class FlightServer:
             grown = sorted((self.codec.dropped - before).items())
             self.log.event(None, self.counts["cycles"], max(self._last_t_usec, 0) * 1000, "link",
                            "dropped: " + ", ".join(f"{k} {v}" for k, v in grown))
+        if not self.session_open:
+            if not any(is_heartbeat(m) for m in messages):
+                if messages:
+                    self.drop("before_handshake")
+                return None
+            self.session_open = True         # the truth's heartbeat: the session begins
         reason = abort_reason(messages)
         if reason is not None:
             self.finished, self.aborted = True, f"the truth aborted: {reason}"
