@@ -180,7 +180,7 @@ def test_a_lost_cluster_keeps_the_finished_rows_and_resume_finishes_them(tmp_pat
         run_campaign(spec, scheduler=cluster.scheduler_address, progress=lose_the_cluster,
                      out_dir=out)
     journal = [json.loads(line) for line in (out / "rows.jsonl").read_text().splitlines()]
-    assert len(journal) == 3
+    assert "journal" in journal[0] and len(journal[1:]) == 3      # the header, three rows
     assert main(["campaign", "--resume", str(out), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["samples"] == 8
@@ -260,3 +260,75 @@ def test_a_journal_line_cut_by_a_crash_does_not_swallow_the_next_row(tmp_path):
     rows.add({"case": 1, "cost": 2.5})
     rows.close()
     assert sorted(RowJournal(tmp_path).rows) == [0, 1]
+
+
+def _started_campaign(tmp_path, samples=3):
+    out = tmp_path / "mc"
+    argv = ["campaign", "benchmark2d", "--samples", str(samples), "--seed", "7",
+            "--set", "tf=0.3", "--out", str(out), "--json"]
+    for d in DISPERSE:
+        argv += ["--disperse", d]
+    assert main(argv) == 0
+    return out
+
+
+@pytest.mark.parametrize("edit, words", [
+    ({"seed": 8}, "seed 8, but its rows were run with 7"),
+    ({"scenario": "rlv"}, "scenario 'rlv', but its rows were run with 'benchmark2d'"),
+    ({"dispersions": ["x0[0]=uniform(0.5,1.0)"]}, "dispersions"),
+])
+def test_resume_refuses_a_campaign_json_edited_after_the_rows_were_run(tmp_path, capsys, edit,
+                                                                        words):
+    out = _started_campaign(tmp_path)
+    spec_file = out / "campaign.json"
+    spec = json.loads(spec_file.read_text())
+    spec_file.write_text(json.dumps({**spec, **edit, "samples": 5}))
+    rows_before = (out / "rows.jsonl").read_text()
+    capsys.readouterr()
+    assert main(["campaign", "--resume", str(out)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert "edited after the campaign began" in err and words in err and "Traceback" not in err
+    assert (out / "rows.jsonl").read_text() == rows_before       # nothing run, nothing added
+
+
+def test_resume_may_add_samples_to_the_same_spec(tmp_path, capsys):
+    out = _started_campaign(tmp_path, samples=2)
+    spec_file = out / "campaign.json"
+    spec_file.write_text(json.dumps({**json.loads(spec_file.read_text()), "samples": 3}))
+    capsys.readouterr()
+    assert main(["campaign", "--resume", str(out), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["samples"] == 3
+    rows = [json.loads(x) for x in (out / "rows.jsonl").read_text().splitlines()]
+    assert [r["case"] for r in rows if "case" in r] == [0, 1, 2]     # the first two not re-run
+
+
+def test_a_second_process_cannot_run_a_campaign_directory_being_run(tmp_path, capsys):
+    """The lock a running campaign holds (an flock another open file description cannot take:
+    what a second ``--resume`` in another process meets)."""
+    import fcntl
+
+    from sim.studies.campaign import LOCK
+
+    out = _started_campaign(tmp_path, samples=2)
+    with open(out / LOCK, "a+") as other:
+        fcntl.flock(other, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        other.truncate(0)
+        other.write("4242\n")
+        other.flush()
+        capsys.readouterr()
+        assert main(["campaign", "--resume", str(out)]) == EXIT_BAD_INPUT
+        err = capsys.readouterr().err
+    assert "another process (pid 4242) is running it" in err
+    assert main(["campaign", "--resume", str(out), "--json"]) == 0      # released: it runs
+
+
+@pytest.mark.parametrize("text", ["not json", "[1, 2]", '{"scenario": "benchmark2d"}',
+                                  '{"scenario": 3, "samples": 2, "seed": 1, "dispersions": [], '
+                                  '"overrides": {}}'])
+def test_a_bad_campaign_json_is_one_line(tmp_path, capsys, text):
+    out = tmp_path / "mc"
+    out.mkdir()
+    (out / "campaign.json").write_text(text)
+    assert main(["campaign", "--resume", str(out)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "campaign.json" in err and "Traceback" not in err

@@ -20,6 +20,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import json
 import math
@@ -215,25 +216,121 @@ def nominal_table(spec: CampaignSpec) -> bytes:
 
 
 #: The journal of finished rows in a campaign directory: one JSON object a line, appended and
-#: flushed as each case finishes (``--resume`` reads it).
+#: flushed as each case finishes (``--resume`` reads it). Its first line is its header: the
+#: spec its rows were run with and that spec's fingerprint (:func:`spec_fingerprint`).
 JOURNAL = "rows.jsonl"
+
+#: The file a running campaign holds locked (an exclusive ``flock``), with its process id.
+LOCK = "campaign.lock"
+
+
+def spec_fingerprint(spec: CampaignSpec) -> str:
+    """SHA-256 (hex) of everything that decides a case's row: the scenario, its overrides, the
+    seed, the dispersions and whether each case designs its own table (not ``samples``: a case's
+    row does not depend on how many there are)."""
+    import hashlib
+    from dataclasses import asdict
+
+    identity = {k: v for k, v in asdict(spec).items() if k != "samples"}
+    return hashlib.sha256(json.dumps(identity, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def _first_spec_difference(ran: dict[str, Any], now: CampaignSpec) -> str:
+    from dataclasses import asdict
+
+    current = json.loads(json.dumps(asdict(now), default=str))
+    for key in sorted(set(ran) | set(current)):
+        if key != "samples" and ran.get(key) != current.get(key):
+            return f"{key} {current.get(key)!r}, but its rows were run with {ran.get(key)!r}"
+    return "a spec of another fingerprint"
+
+
+_held_locks: dict[Path, list] = {}
+
+
+class CampaignLock:
+    """An exclusive lock on a campaign directory while a campaign runs in it, re-entrant in
+    one process (the command holds it, and the run it starts takes it again).
+
+    Raises
+    ------
+    ConfigError
+        Another process holds it (two resumes of one campaign would run its cases twice).
+    """
+
+    def __init__(self, out_dir: Path) -> None:
+        self.path = (Path(out_dir) / LOCK).resolve()
+
+    def __enter__(self) -> "CampaignLock":
+        import fcntl
+
+        held = _held_locks.get(self.path)
+        if held is not None:
+            held[1] += 1
+            return self
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fh = open(self.path, "a+")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.seek(0)
+            pid = fh.read().strip() or "?"
+            fh.close()
+            raise ConfigError(f"campaign '{self.path.parent}': another process (pid {pid}) is "
+                              f"running it; wait for it to end or stop it first") from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"{os.getpid()}\n")
+        fh.flush()
+        _held_locks[self.path] = [fh, 1]
+        return self
+
+    def __exit__(self, *exc) -> None:
+        held = _held_locks[self.path]
+        held[1] -= 1
+        if held[1] == 0:
+            del _held_locks[self.path]
+            held[0].close()               # closing the file releases the lock
 
 
 class RowJournal:
-    """Finished rows, appended to ``out_dir/rows.jsonl`` as they come (None: kept in memory)."""
+    """Finished rows, appended to ``out_dir/rows.jsonl`` as they come (None: kept in memory).
 
-    def __init__(self, out_dir: Path | None) -> None:
+    With ``spec``, a journal begun for another spec (``campaign.json`` edited after the rows
+    were run) is refused, naming the first difference; a new journal starts with the spec's
+    header. Journals written before headers existed are read as they are.
+    """
+
+    def __init__(self, out_dir: Path | None, spec: CampaignSpec | None = None) -> None:
         self.path = None if out_dir is None else Path(out_dir) / JOURNAL
         self.rows: dict[int, dict[str, Any]] = {}
+        header = None
         if self.path is not None and self.path.exists():
             for line in self.path.read_text().splitlines():
                 if line.strip():
                     try:
                         row = json.loads(line)
-                    except ValueError:            # a line cut by a crash: the case runs again
-                        continue
-                    self.rows[int(row["case"])] = row
+                        case = int(row["case"]) if "journal" not in row else None
+                    except (ValueError, TypeError, KeyError):   # a line cut by a crash: the
+                        continue                                # case runs again
+                    if case is None:
+                        header = header or row
+                    else:
+                        self.rows[case] = row
+        if spec is not None and header is not None and (
+                header.get("fingerprint") != spec_fingerprint(spec)):
+            raise ConfigError(f"campaign '{self.path.parent}': campaign.json says "
+                              f"{_first_spec_difference(header.get('spec', {}), spec)} "
+                              f"({JOURNAL}); it was edited after the campaign began: restore "
+                              f"it, or start a new campaign in another folder")
         self._fh = None if self.path is None else open(self.path, "a")
+        if self._fh is not None and spec is not None and header is None and not self.rows:
+            from dataclasses import asdict
+            from telemetry.jsonsafe import dumps
+
+            self._fh.write(dumps({"journal": "thetad campaign rows", "spec": asdict(spec),
+                                  "fingerprint": spec_fingerprint(spec)}) + "\n")
+            self._fh.flush()
         if self._fh is not None and self.path.stat().st_size:
             with open(self.path, "rb") as fh:            # a line cut by a crash: end it, so
                 fh.seek(-1, os.SEEK_END)                 # the next row starts on its own line
@@ -287,23 +384,25 @@ def run_campaign(spec: CampaignSpec, workers: int = 0, scheduler: str | None = N
         The Dask cluster was lost (scheduler or every worker gone): the finished rows are in
         the journal.
     """
-    check_campaign(spec, batch)
-    journal = RowJournal(out_dir)
-    try:
-        missing = [c for c in range(spec.samples) if c not in journal.rows]
-        chunks = [missing[i:i + batch] for i in range(0, len(missing), batch)]
-        gains = None if spec.design_per_case or not chunks else nominal_table(spec)
-        if chunks and workers == 0 and scheduler is None:
-            for chunk in chunks:
-                for row in _run_chunk(spec, chunk, gains, batch > 1):
-                    journal.add(row)
-                if progress is not None:
-                    progress(len(journal.rows), spec.samples)
-        elif chunks:
-            _run_on_dask(spec, gains, chunks, batch > 1, workers, scheduler, progress, journal)
-        return [journal.rows[i] for i in range(spec.samples)]
-    finally:
-        journal.close()
+    with CampaignLock(out_dir) if out_dir is not None else contextlib.nullcontext():
+        journal = RowJournal(out_dir, spec)        # an edited spec: refused before its checks
+        try:
+            check_campaign(spec, batch)
+            missing = [c for c in range(spec.samples) if c not in journal.rows]
+            chunks = [missing[i:i + batch] for i in range(0, len(missing), batch)]
+            gains = None if spec.design_per_case or not chunks else nominal_table(spec)
+            if chunks and workers == 0 and scheduler is None:
+                for chunk in chunks:
+                    for row in _run_chunk(spec, chunk, gains, batch > 1):
+                        journal.add(row)
+                    if progress is not None:
+                        progress(len(journal.rows), spec.samples)
+            elif chunks:
+                _run_on_dask(spec, gains, chunks, batch > 1, workers, scheduler, progress,
+                             journal)
+            return [journal.rows[i] for i in range(spec.samples)]
+        finally:
+            journal.close()
 
 
 def _run_chunk(spec: CampaignSpec, chunk: list[int], gains: bytes | None,
@@ -471,7 +570,17 @@ def spec_of(out_dir: Path) -> CampaignSpec:
     path = out_dir / "campaign.json"
     if not path.is_file():
         raise ConfigError(f"'{out_dir}': no campaign.json (not a campaign output directory)")
-    return CampaignSpec(**json.loads(path.read_text()))
+    try:
+        spec = CampaignSpec(**json.loads(path.read_text()))
+    except (ValueError, TypeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"'{path}': not a campaign spec ({str(exc).splitlines()[0]})") from None
+    checks = [("scenario", str), ("samples", int), ("seed", int), ("dispersions", list),
+              ("overrides", dict), ("design_per_case", bool)]
+    for key, kind in checks:
+        value = getattr(spec, key)
+        if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
+            raise ConfigError(f"'{path}': {key} is {value!r}, expected {kind.__name__}")
+    return spec
 
 
 def save_spec(out_dir: Path, spec: CampaignSpec) -> None:

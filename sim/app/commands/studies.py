@@ -62,8 +62,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:
-    from sim.studies.campaign import (CampaignSpec, check_campaign, run_campaign, save_spec,
-                                      spec_of, summarize_campaign, write_products)
+    from sim.studies.campaign import (CampaignLock, CampaignSpec, check_campaign, run_campaign,
+                                      save_spec, spec_of, summarize_campaign, write_products)
     from sim.app.progress import LazyProgress
     from telemetry.jsonsafe import dumps
 
@@ -86,18 +86,20 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         out_dir = args.out or Path("runs") / f"campaign-{Path(args.scenario).stem}"
         check_campaign(spec, args.batch)     # before anything of an earlier campaign is touched
         check_writable(out_dir / "summary.json")
-        journal = out_dir / "rows.jsonl"
-        if journal.exists():                 # a new campaign starts from no rows
-            journal.unlink()
-    save_spec(out_dir, spec)                 # first: an interrupted campaign can be resumed
-    progress = None if args.json else LazyProgress(f"campaign {spec.scenario}")
-    try:
-        rows = run_campaign(spec, args.workers, args.scheduler, progress, args.batch, out_dir)
-    finally:
-        if progress is not None:
-            progress.close()
-    summary = summarize_campaign(spec, rows)
-    summary["products"] = [str(p) for p in write_products(out_dir, spec, rows, summary)]
+    with CampaignLock(out_dir):              # one process runs a campaign directory at a time
+        if args.resume is None:
+            journal = out_dir / "rows.jsonl"
+            if journal.exists():             # a new campaign starts from no rows
+                journal.unlink()
+            save_spec(out_dir, spec)         # first: an interrupted campaign can be resumed
+        progress = None if args.json else LazyProgress(f"campaign {spec.scenario}")
+        try:
+            rows = run_campaign(spec, args.workers, args.scheduler, progress, args.batch, out_dir)
+        finally:
+            if progress is not None:
+                progress.close()
+        summary = summarize_campaign(spec, rows)
+        summary["products"] = [str(p) for p in write_products(out_dir, spec, rows, summary)]
     if args.json:
         print(dumps(summary))
     else:
