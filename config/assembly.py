@@ -190,6 +190,7 @@ def run_metadata(scenario: Scenario, table: GainTable) -> dict[str, dict[str, st
 
     import fsw
     from fsw.portable_kernels import kernel_report
+    from telemetry.run_end import LOG_FORMAT
 
     try:
         revision = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
@@ -207,8 +208,28 @@ def run_metadata(scenario: Scenario, table: GainTable) -> dict[str, dict[str, st
                 "command_line": " ".join(sys.argv),
                 "sensor_seed": str(scenario.cfg.sensor.get("seed", 0)),
                 "model_path": scenario.plant.model_kernel, "sdc_path": sdc_path(scenario),
-                "numerics": json.dumps(kernel_report(), sort_keys=True)},
+                "numerics": json.dumps(kernel_report(), sort_keys=True),
+                "log_format": LOG_FORMAT,           # the log ends with its run_end record
+                **plant_file_record(scenario)},
     }
+
+
+def plant_file_record(scenario: Scenario) -> dict[str, str]:
+    """A user plant's file and its SHA-256 (``plant_file``, ``plant_sha256``), for the log:
+    replay loads a user plant only from a file given explicitly and with this hash
+    (:mod:`replay.log_scenario`); nothing for thetad's built-in plants."""
+    import hashlib
+    import inspect
+
+    cls = type(scenario.plant)
+    if cls.__module__.startswith("fsw.plants."):
+        return {}
+    try:
+        path = Path(getattr(cls, "source_file", None) or inspect.getfile(cls))
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    except (OSError, TypeError):
+        return {}
+    return {"plant_file": str(path), "plant_sha256": digest}
 
 
 def load_table_for(scenario: Scenario, gains_path: str | os.PathLike[str],

@@ -339,8 +339,10 @@ def resolve_plant_class(spec: str, base_dir: Path | None = None) -> type[Plant]:
             path = base_dir / path
         if not path.is_file():
             raise ConfigError(f"key 'plant': file '{path_part}' not found")
-        return _plant_class_from_module(_load_module_from_file(path), f"plant file '{path}'",
-                                        class_name or None)
+        cls = _plant_class_from_module(_load_module_from_file(path), f"plant file '{path}'",
+                                       class_name or None)
+        cls.source_file = str(path.resolve())     # what the log fingerprints (run.plant_sha256)
+        return cls
     try:
         module = importlib.import_module(path_part)
     except ImportError as exc:
@@ -374,6 +376,18 @@ def load_scenario(name_or_path: str, overrides: dict[str, Any] | None = None) ->
         Naming the bad key or value and where it came from.
     """
     overrides = _fold_dotted(dict(overrides or {}))
+    return _resolve(*_base_of(name_or_path), overrides, "--set")
+
+
+def scenario_of_values(values: dict[str, Any], source: str) -> Scenario:
+    """A scenario from resolved values alone (a logged run's ``config``): no scenario file is
+    read; the plant is what ``values["plant"]`` names (the caller decides whether that may be
+    loaded: :mod:`replay.log_scenario`). Errors name ``source``."""
+    return _resolve(source, {}, None, _fold_dotted(dict(values)), source)
+
+
+def _base_of(name_or_path: str) -> tuple[str, dict[str, Any], Path | None]:
+    """(source, base values, folder for relative plant paths) of a scenario argument."""
     base_values: dict[str, Any]
     if name_or_path.endswith(".py"):
         path = Path(name_or_path)
@@ -398,9 +412,16 @@ def load_scenario(name_or_path: str, overrides: dict[str, Any] | None = None) ->
         source = f"{name_or_path}.toml"
         base_values = tomllib.loads(res.read_text())
         base_dir = None
+    return source, base_values, base_dir
+
+
+def _resolve(source: str, base_values: dict[str, Any], base_dir: Path | None,
+             overrides: dict[str, Any], override_origin: str) -> Scenario:
+    """The validated scenario of ``base_values`` (from ``source``) with ``overrides`` (from
+    ``override_origin``) over them."""
     dotted = overrides.pop(_DOTTED, {})
     _check_keys(base_values, source)
-    _check_keys(overrides, "--set")
+    _check_keys(overrides, override_origin)
 
     plant_spec = overrides.get("plant", base_values.get("plant"))
     if plant_spec is None:
@@ -424,7 +445,7 @@ def load_scenario(name_or_path: str, overrides: dict[str, Any] | None = None) ->
         if value is None:
             raise ConfigError(f"{source}: key '{key}' is required ({expect}); the plant "
                               f"'{plant_cls.name}' gives no default")
-        origin = "--set" if key in overrides else source
+        origin = override_origin if key in overrides else source
         if not check(value):
             raise ConfigError(f"{origin}: key '{key}': expected {expect}, got {value!r}")
 

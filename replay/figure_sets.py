@@ -123,7 +123,6 @@ def j2_position_error(logs: list[RunLog], plt):
 
 
 def _plant_of(log: RunLog):
-    from config.scenario import load_scenario
-    from replay.verify import scenario_source
+    from replay.log_scenario import scenario_of
 
-    return load_scenario(scenario_source(log.run), _config(log)).plant
+    return scenario_of(log).plant

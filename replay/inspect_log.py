@@ -30,7 +30,8 @@ def inspect_log(log: RunLog) -> dict[str, Any]:
     dt = (command_times[1] - command_times[0]) / 1e9 if cycles > 1 else None
     summary: dict[str, Any] = {
         "log": {"path": str(log.path), "complete": log.complete, "messages": log.count(),
-                "recovered_cycles": cycles, "error": log.error or None},
+                "recovered_cycles": cycles, "error": log.error or None,
+                "ended": log.ending},
         "channels": {topic: {"schema": log.schemas.get(topic, ""), "messages": count}
                      for topic, count in sorted({**{t: len(m) for t, m in log.messages.items()},
                                                  **log.standard}.items())},
@@ -80,8 +81,7 @@ def inspect_log(log: RunLog) -> dict[str, Any]:
 
 def format_inspect(summary: dict[str, Any]) -> str:
     """A readable rendering of :func:`inspect_log`."""
-    lines = [f"log        {summary['log']['path']} "
-             f"({'complete' if summary['log']['complete'] else 'INCOMPLETE: recovered'}, "
+    lines = [f"log        {summary['log']['path']} ({_state(summary['log'])}, "
              f"{_count(summary['log']['messages'], 'message')}, "
              f"{_count(summary['cycles'], 'cycle')})",
              f"run        {summary['scenario']} / {summary['controller']}, gain table "
@@ -109,8 +109,19 @@ def format_inspect(summary: dict[str, Any]) -> str:
     for f in summary["fault_events"]:
         lines.append(f"fault      cycle {f['cycle']} (t = {f['t']:.6g} s): {f['detail']}")
     if summary["log"]["error"]:
-        lines.append(f"stopped at: {summary['log']['error']}")
+        lines.append(f"INCOMPLETE: {summary['log']['error']}")
     return "\n".join(lines)
+
+
+def _state(log: dict[str, Any]) -> str:
+    """The log's state in a word or two: complete, a whole file of a run that did not complete
+    (interrupted, aborted), or a cut or damaged one (recovered)."""
+    ended = log.get("ended") or {}
+    if log["complete"]:
+        return "complete" if ended else "complete, a log from before end-of-run records"
+    if ended.get("status") in ("interrupted", "aborted"):
+        return f"INCOMPLETE: the whole file of a run {ended['status']}"
+    return "INCOMPLETE: recovered"
 
 
 def _d_terms_of(run: dict[str, Any]) -> dict[str, Any]:

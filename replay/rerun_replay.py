@@ -35,13 +35,9 @@ def _by_cycle(log: RunLog, topic: str, vehicle: str | None) -> dict[int, dict[st
 
 
 def _plant(log: RunLog):
-    from config.scenario import load_scenario
-    from replay.verify import scenario_source
+    from replay.log_scenario import scenario_of
 
-    run = log.run
-    if "config" not in run:
-        raise LogError(f"log '{log.path}': run metadata has no 'config'")
-    return load_scenario(scenario_source(run), json.loads(run["config"])).plant
+    return scenario_of(log).plant
 
 
 def log_rows(log: RunLog) -> tuple[Layout, np.ndarray, np.ndarray, np.ndarray]:

@@ -18,11 +18,11 @@ from typing import Any
 import numpy as np
 
 from config.assembly import build_flight
-from config.scenario import builtin_names, legacy_values, load_scenario
 from fsw.budget import CycleBudget
 from fsw.gains import table as gain_table
 from fsw.interfaces import SensorFrame
 from replay.log_reader import LogError, RunLog
+from replay.log_scenario import scenario_of
 
 
 @dataclass
@@ -56,14 +56,6 @@ class ReplayBudget(CycleBudget):
         return held
 
 
-def scenario_source(run: dict[str, str]) -> str:
-    """The scenario argument that reproduces a logged run's ``source``."""
-    source = run.get("source", "")
-    if source.endswith(".toml") and "/" not in source and source[:-5] in builtin_names():
-        return source[:-5]
-    return source
-
-
 def verify_log(log: RunLog, rtol: float = 0.0) -> tuple[int, Mismatch | None, dict[str, Any]]:
     """Re-execute the logged run; returns (cycles compared, first mismatch or None, details).
 
@@ -91,8 +83,7 @@ def verify_log(log: RunLog, rtol: float = 0.0) -> tuple[int, Mismatch | None, di
     for topic in ("/fsw/sensor", "/fsw/command", "/fsw/terms", "/fsw/timing"):
         if not log.messages.get(topic):
             raise LogError(f"log '{log.path}': channel {topic} missing or empty")
-    config = legacy_values(json.loads(run["config"]))   # keys added since run at their old values
-    scenario = load_scenario(scenario_source(run), config)
+    scenario = scenario_of(log)         # no code the log names is run (replay.log_scenario)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "gains.npz"
         path.write_bytes(log.attachments["gains.npz"])

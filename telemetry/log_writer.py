@@ -97,6 +97,7 @@ class InlineLog:
                 self.sink.attach(name, data)
             self._vehicles = {v.vehicle: CycleMessages(self.sink, v) for v in spec.vehicles}
             self._last_k = 0
+            self._cycles = 0                # cycles written: the last row's cycle + 1
         except BaseException:
             self.sink.close()
             raise
@@ -105,6 +106,7 @@ class InlineLog:
         """One vehicle's cycle (a :class:`CycleRow`, or a plain tuple in its order)."""
         self._vehicles[r[0]].row(r)
         self._last_k = r[1]
+        self._cycles = r[1] + 1
 
     def event(self, vehicle: str | None, k: int, t_ns: int, kind: str, detail: str) -> None:
         """An event of one vehicle's, or of the run's (``vehicle`` None in a multi-vehicle run)."""
@@ -125,15 +127,20 @@ class InlineLog:
             vehicles[r[0]].row(r, finite)
         if rows:
             self._last_k = rows[-1][1]
+            self._cycles = self._last_k + 1
 
     def settle(self) -> None:
         """Everything handed over is written (nothing to wait for here)."""
 
-    def close(self) -> dict[str, Any]:
-        """Write the summary section and close the file; what the run summary's ``log`` gets."""
-        self.sink.close()
+    def close(self, ending: dict[str, Any] | None = None) -> dict[str, Any]:
+        """Write the end-of-run record (``ending``: :func:`telemetry.run_end.ending`, with the
+        cycles written added), the summary section, and close the file; what the run summary's
+        ``log`` gets. Without ``ending`` the log reads back as incomplete."""
+        record = None if ending is None else {**ending, "cycles": self._cycles}
+        self.sink.close(record)
         return {"path": str(self.path), "messages": self.sink.messages,
-                "bytes": self.path.stat().st_size}
+                "bytes": self.path.stat().st_size,
+                **({"ended": record["status"]} if record else {})}
 
     def abandon(self) -> None:
         """The loop's process is going away unexpectedly: write what was handed over, without
@@ -300,14 +307,14 @@ class ProcessLog:
         self._hand_over()
         self._expect("settled")
 
-    def close(self) -> dict[str, Any]:
+    def close(self, ending: dict[str, Any] | None = None) -> dict[str, Any]:
         if self._closed:
             return {}
         if self._broken:            # the child writes what it was handed, without the summary
             self._closed = True
             self._end()
             return {}
-        self._pending.append((_CLOSE,))
+        self._pending.append((_CLOSE, ending))
         self._hand_over()
         info = self._expect("closed")
         self._closed = True
@@ -493,7 +500,7 @@ def _write_log(log: InlineLog, inp: int, out) -> int | None:
                 elif tag == _SETTLE:
                     _reply(out, "settled")
                 elif tag == _CLOSE:
-                    info = log.close()
+                    info = log.close(item[1])
                     info["writer_peak_rss_mb"] = _peak_rss_mb()
                     _reply(out, "closed", info)
                     return None

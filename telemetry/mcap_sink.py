@@ -33,6 +33,7 @@ from foxglove.messages import (FrameTransform, FrameTransforms, Pose, PoseInFram
 from telemetry.jsonsafe import encode_finite, encode_message
 from telemetry.log_errors import LogWriteError
 from telemetry.messages import ALL_TYPES, SCHEMA_VERSION, MessageType
+from telemetry.run_end import RUN_END
 
 #: the frame every body's pose is given in (orbit scenarios)
 BODY_FRAME = "eci"
@@ -177,12 +178,17 @@ class McapSink:
             raise self._failed(exc, cycle) from exc
         self._last_flush_cycle = int(cycle)
 
-    def close(self) -> None:
-        """Write the summary section and close the file (idempotent)."""
+    def close(self, ending: Mapping[str, Any] | None = None) -> None:
+        """Write the end-of-run record (``ending``: how the run ended, the ``run_end``
+        metadata record of :mod:`telemetry.run_end`), then the summary section, and close the
+        file (idempotent). Without ``ending`` the file has no end-of-run record: readers call it
+        incomplete."""
         if self._closed:
             return
         self._closed = True
         try:
+            if ending is not None:
+                self._writer.write_metadata(RUN_END, {k: str(v) for k, v in ending.items()})
             self._writer.close()
         except RuntimeError as exc:
             raise self._failed(exc, self._last_flush_cycle, closing=True) from exc

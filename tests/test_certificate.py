@@ -154,7 +154,8 @@ def test_a_campaign_counts_its_guard_trips_against_the_certificate(case3, capsys
                  "--json"])
     capsys.readouterr()
     assert code == 0
-    rows = [json.loads(line) for line in (tmp_path / "c" / "rows.jsonl").read_text().splitlines()]
+    rows = [json.loads(line) for line in (tmp_path / "c" / "rows.jsonl").read_text().splitlines()
+            if '"case"' in line]                             # (the header line holds none)
     assert len(rows) == 6 and sum(r["guard_trips"] for r in rows) > 0
     assert all(r["trips_in_certified"] == 0 for r in rows)
 

@@ -102,6 +102,10 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
     ver.add_argument("--rtol", type=float, default=0.0, metavar="X",
                      help="compare to a relative tolerance X (a log made by another software "
                           "version); default 0: bit for bit")
+    ver.add_argument("--plant", type=Path, metavar="FILE",
+                     help="the user plant file of a log whose plant is not built in (checked "
+                          "against the SHA-256 the log recorded; a log's own plant path is "
+                          "never loaded)")
     ver.add_argument("--json", action="store_true")
 
     rep = sub.add_parser("replay", help="re-stream a log into Rerun (file or live viewer)")
@@ -115,17 +119,29 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
                      help="live replay at X times simulated time (0: as fast as possible)")
     rep.add_argument("--rerun-every", type=int, default=1, metavar="N",
                      help="live replay: every N-th cycle")
+    rep.add_argument("--plant", type=Path, metavar="FILE",
+                     help="the user plant file of a log whose plant is not built in (checked "
+                          "against the SHA-256 the log recorded; a log's own plant path is "
+                          "never loaded)")
     rep.add_argument("--json", action="store_true")
 
     plot = sub.add_parser("plot", help="PNG figures of one or more logs (and their differences)")
     plot.add_argument("logs", type=Path, nargs="+", help="one or more MCAP logs (overlaid when "
                                                           "they are of the same plant)")
     plot.add_argument("--out", type=Path, required=True, help="output directory")
+    plot.add_argument("--plant", type=Path, metavar="FILE",
+                     help="the user plant file of a log whose plant is not built in (checked "
+                          "against the SHA-256 the log recorded; a log's own plant path is "
+                          "never loaded)")
 
     cmp_ = sub.add_parser("compare", help="side-by-side table of two logs")
     cmp_.add_argument("log_a", type=Path, help="the first MCAP log (column A)")
     cmp_.add_argument("log_b", type=Path, help="the second MCAP log (column B)")
     cmp_.add_argument("--plot", type=Path, metavar="DIR", help="also plot the differences into DIR")
+    cmp_.add_argument("--plant", type=Path, metavar="FILE",
+                     help="the user plant file of a log whose plant is not built in (checked "
+                          "against the SHA-256 the log recorded; a log's own plant path is "
+                          "never loaded)")
     cmp_.add_argument("--json", action="store_true")
 
     lay = sub.add_parser("layout", help="a Foxglove layout (states, commands, terms, timing) "

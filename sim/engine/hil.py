@@ -45,6 +45,7 @@ from sim.engine.loop import run_loop
 from sim.engine.log_rows import flight_row
 from sim.engine.run import vehicles_of
 from sim.environment.faults import FaultPlan
+from telemetry.run_end import ending, ending_of
 from telemetry.mavlink_hil import (FSW_SYSTEM_ID, MAX_STATE, SIM_SYSTEM_ID, HilCodec,
                                    abort_reason, is_heartbeat, is_poweroff, load_key)
 
@@ -485,6 +486,7 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
             raise
         server.log = log
     failure: str | None = None
+    record = None                            # how the run ended, for the flight log
     try:
         if ready is not None:
             ready(sock.getsockname()[1])
@@ -506,16 +508,21 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
                     peer_addr = sender                # the first accepted heartbeat's sender drives
                 if reply:
                     sock.sendto(reply, sender)
+        failure = failure or (f"hil-fsw: {server.aborted}" if server.aborted else None)
+        record = (ending("completed") if failure is None
+                  else ending("aborted", failure.removeprefix("hil-fsw: ")))
+    except BaseException as exc:
+        record = ending_of(exc)
+        raise
     finally:
         sock.close()
         if log is not None:
             for cycle, t_ns, kind, detail in server.executive.events():
                 log.event(None, cycle, t_ns, kind, detail)
-            log_info = log.close()
+            log_info = log.close(record)
     stats = server.stats()
     if log is not None:
         stats["log"] = log_info
-    failure = failure or (f"hil-fsw: {server.aborted}" if server.aborted else None)
     if failure is not None:
         stats["aborted"] = failure.removeprefix("hil-fsw: ")
         raise HilAborted(failure, stats)

@@ -122,6 +122,10 @@ class Observer(Protocol):
     # time, waits until everything handed over is written (a writer on another core that fell
     # behind is the loop's cost too)
 
+    # optional: ``on_stop(self, ending: dict) -> None``, called when the run stops early (an
+    # exception, an interrupt) before ``close``, with how it ended
+    # (:func:`telemetry.run_end.ending_of`)
+
     def finish(self, run: "LoopRun", outcomes: Mapping[Vehicle, dict]) -> dict[str, Any]:
         """After the last cycle: publish the outcomes; returns what the summary's ``log`` gets."""
         ...

@@ -38,6 +38,7 @@ from sim.engine.observers import RunContext, build_observers, prepare_observers
 from sim.engine.pacing import Pacer
 from sim.environment.actuators import ActuatorModel
 from sim.environment.faults import FaultPlan
+from telemetry.run_end import ending_of
 from sim.environment.sensors import SensorModel
 from sim.truth import truth_class
 
@@ -234,6 +235,13 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
         by_vehicle = outcomes(loop, vehicles) if outcomes is not None else {}
         for obs in observers:
             log.update(obs.finish(loop, by_vehicle))
+    except BaseException as exc:           # the run stopped early: the logs say how
+        record = ending_of(exc)
+        for obs in observers:
+            stop = getattr(obs, "on_stop", None)
+            if stop is not None:
+                stop(record)
+        raise
     finally:
         link.close()
         for obs in observers:

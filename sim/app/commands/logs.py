@@ -30,6 +30,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
         raise ConfigError(f"--rtol {args.rtol:g}: expected a finite number >= 0")
     t0 = __import__("time").perf_counter()
     log = read_log(args.log)
+    log.plant_file = args.plant
     try:
         compared, mismatch, details = verify_log(log, rtol=args.rtol)
     except LogError as exc:
@@ -91,6 +92,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if args.rrd is not None:
         check_writable(args.rrd)
     logs = [read_log(path) for path in args.log]
+    for log in logs:
+        log.plant_file = args.plant
     complete = all(log.complete for log in logs)
     report: dict[str, Any] = {"log": str(args.log[0]), "complete": complete,
                               "logs": [{"path": str(p), "complete": lg.complete,
@@ -132,6 +135,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from replay.plots import plot_logs
 
     logs = [read_log(p) for p in args.logs]
+    for log in logs:
+        log.plant_file = args.plant
     for path in plot_logs(logs, args.out):
         print(path)
     return _incomplete(logs)
@@ -153,6 +158,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from telemetry.jsonsafe import dumps
 
     a, b = read_log(args.log_a), read_log(args.log_b)
+    a.plant_file = b.plant_file = args.plant
     rows = compare_logs(a, b)
     if args.json:
         print(dumps({"a": str(args.log_a), "b": str(args.log_b),

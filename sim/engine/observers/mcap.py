@@ -15,6 +15,7 @@ from sim.engine.loop import LoopRun, Vehicle, VehicleCycle
 from sim.engine.log_rows import ColumnWindow, cycle_row
 from telemetry.cycle_rows import VehicleNames
 from telemetry.log_writer import WRITERS, LogSpec, open_log, prestart_writer
+from telemetry.run_end import ending
 
 
 #: ``writer = "auto"`` hands the log to a writer process still starting from this many rows
@@ -97,6 +98,8 @@ class McapObserver:
         self.writer = writer_for(cfg, ctx.scenario)
         self.log = open_log(spec, self.writer)
         self._closed = False
+        #: how the run ended, when it stopped early (None: it did not say, the log is cut)
+        self._ending: dict | None = None
         # the log-writer process takes the cycles as windows of the run's own columns where
         # the flight software keeps its records in this process (every controlled vehicle's)
         # (from the loop's start on, when it hands over its tracks: until then, rows)
@@ -140,7 +143,11 @@ class McapObserver:
         for vehicle, outcome in outcomes.items():
             self.log.outcome(vehicle, run.cycles, run.cycles * run.period_ns, outcome)
         self._closed = True
-        return {**self.log.close(), "writer": self.writer}
+        return {**self.log.close(ending("completed")), "writer": self.writer}
+
+    def on_stop(self, record: dict) -> None:
+        """The run stopped early (:func:`telemetry.run_end.ending_of`): the log ends with it."""
+        self._ending = record
 
     def close(self) -> None:
         if not self._closed:
@@ -148,4 +155,4 @@ class McapObserver:
             try:                         # a run that stopped early: its last cycles too
                 self._hand_over_columns()
             finally:
-                self.log.close()
+                self.log.close(self._ending)
