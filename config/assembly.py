@@ -166,7 +166,11 @@ def default_out_dir(scenario: Scenario, name: str | None = None, suffix: str = "
     """Where a run's products go by default: ``runs/NAME`` with ``--name``, else
     ``runs/<scenario>-<controller>-<8 digits of its config id>`` (every ``--set`` variant its
     own folder)."""
-    if name:
+    from config.scenario import SAFE_NAME_WORDS, is_safe_name
+
+    if name is not None:
+        if not is_safe_name(name):
+            raise ConfigError(f"--name {name!r}: expected {SAFE_NAME_WORDS}, not a path")
         return Path("runs") / name
     return Path("runs") / (f"{scenario.cfg.scenario}-{scenario.cfg.controller}-"
                            f"{config_id(config_json(scenario))[:8]}{suffix}")

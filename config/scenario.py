@@ -12,6 +12,7 @@ import difflib
 import importlib
 import importlib.util
 import inspect
+import math
 import re
 import tomllib
 from dataclasses import MISSING, dataclass, field, fields
@@ -43,6 +44,33 @@ def _is_int(v: Any) -> bool:
 
 def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+#: What names a folder under runs/ (a scenario's name, a run's ``--name``): one folder name,
+#: never a path.
+_SAFE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+=,@-]{0,99}")
+SAFE_NAME_WORDS = ("a name (letters, digits and _ . + = , @ -, at most 100, not starting with . "
+                   "or -, no ..)")
+
+
+def is_safe_name(name: Any) -> bool:
+    """Whether ``name`` can name a folder under runs/ without leaving it."""
+    return isinstance(name, str) and bool(_SAFE_NAME.fullmatch(name)) and ".." not in name
+
+
+def _in(lo: float, hi: float, lo_open: bool = False) -> Callable[[Any], bool]:
+    """A check: a finite number in [lo, hi] (``lo_open``: in (lo, hi])."""
+    return lambda v: (_is_number(v) and math.isfinite(v) and (v > lo if lo_open else v >= lo)
+                      and v <= hi)
+
+
+#: Longest horizon, run time or grid step accepted, s (or the schedule's unit): ~3 years, far
+#: beyond any mission here, well inside the int64 nanoseconds every time is kept in.
+MAX_SECONDS = 1e8
+#: Fastest rate accepted, Hz (a 100 ns period).
+MAX_RATE_HZ = 1e7
+#: Most RK4 truth steps per flight cycle.
+MAX_TRUTH_SUBSTEPS = 10_000
 
 
 def _is_numeric_array(v: Any) -> bool:
@@ -97,7 +125,7 @@ class ScenarioConfig:
     """Every scenario key, typed, with its check and default: the one place defaults live (None
     means "from the plant's defaults, or required"; values are plain TOML: numbers, strings,
     tables, lists). Built once by :func:`load_scenario` after validation; ``Scenario.cfg``."""
-    scenario: str = _key(lambda v: isinstance(v, str) and bool(v), "a non-empty string", None)
+    scenario: str = _key(is_safe_name, SAFE_NAME_WORDS + ": it names the run's folder", None)
     description: str = _key(lambda v: isinstance(v, str), "a string", "")
     plant: str = _key(lambda v: isinstance(v, str) and bool(v), "'module:Class' or a .py path",
                       None)
@@ -111,8 +139,10 @@ class ScenarioConfig:
     Q: float | list = _key(_is_numeric_array, "a number, a diagonal list or a matrix", None)
     R: float | list = _key(_is_numeric_array, "a number, a diagonal list or a matrix", None)
     S_f: float | list = _key(_is_numeric_array, "a number, a diagonal list or a matrix", None)
-    tf: float = _key(lambda v: _is_number(v) and v > 0, "a positive number of seconds", None)
-    dt: float = _key(lambda v: _is_number(v) and v > 0, "a positive number of seconds", None)
+    tf: float = _key(_in(0, MAX_SECONDS, lo_open=True),
+                     f"a positive number of seconds up to {MAX_SECONDS:g}", None)
+    dt: float = _key(_in(0, MAX_SECONDS, lo_open=True),
+                     f"a positive number of seconds up to {MAX_SECONDS:g}", None)
     controller: str = _key(_choice(CONTROLLERS), default="thetad")
     n_terms: int = _key(lambda v: _is_int(v) and v >= 1, "an integer >= 1", 3)
     theta: float = _key(lambda v: _is_number(v) and v != 0 and np.isfinite(v),
@@ -133,7 +163,7 @@ class ScenarioConfig:
                                "the actuator limit and x0_envelope)", False)
     d_k: str | float = _key(lambda v: v == "auto" or (_is_number(v) and 0 <= v < 1),
                             "\"auto\" or a number in [0, 1)", "auto")
-    d_l: float = _key(lambda v: _is_number(v) and v >= 0, "a number >= 0 (1/s)", 0.1)
+    d_l: float = _key(_in(0, 1e9), "a finite number >= 0 (1/s)", 0.1)
     split: str = _key(_choice(("declared", "initial")), default="declared")
     cond_max: float = _key(lambda v: _is_number(v) and v > 1, "a number > 1", 1e12)
     kappa_max: float = _key(lambda v: _is_number(v) and v >= 1, "a number >= 1", 1e8)
@@ -144,17 +174,21 @@ class ScenarioConfig:
     factorization_tol: float = _key(lambda v: _is_number(v) and v >= 0,
                                     "a relative residual >= 0 (design refuses a plant whose "
                                     "A(x)x differs more from f(x))", 1e-6)
-    truth_substeps: int = _key(lambda v: _is_int(v) and v >= 1, "an integer >= 1", 4)
-    budget_us: float = _key(lambda v: _is_number(v) and v >= 0,
-                            "a number of microseconds >= 0 (0: the cycle period)", 0)
+    truth_substeps: int = _key(lambda v: _is_int(v) and 1 <= v <= MAX_TRUTH_SUBSTEPS,
+                               f"an integer from 1 to {MAX_TRUTH_SUBSTEPS}", 4)
+    budget_us: float = _key(_in(0, MAX_SECONDS * 1e6),
+                            f"a number of microseconds from 0 to {MAX_SECONDS * 1e6:g} (0: the "
+                            f"cycle period)", 0)
     overrun: str = _key(_choice(OVERRUN_POLICIES), default="anytime")
     sensor: dict = _key(lambda v: isinstance(v, dict),
                         "a table (noise_std, bias, delay_cycles, dropout, seed)", {})
     actuator: dict = _key(lambda v: isinstance(v, dict), "a table (saturation, rate_limit)", {})
-    truth_rate: float = _key(lambda v: _is_number(v) and v >= 0,
-                             "a rate in Hz >= 0 (0: truth_substeps)", 0)
-    rate: float = _key(lambda v: _is_number(v) and v >= 0, "a flight rate in Hz >= 0 (0: 1/dt)", 0)
-    t_max: float = _key(lambda v: _is_number(v) and v >= 0, "a number of seconds >= 0", 0)
+    truth_rate: float = _key(_in(0, MAX_RATE_HZ),
+                             f"a rate in Hz from 0 to {MAX_RATE_HZ:g} (0: truth_substeps)", 0)
+    rate: float = _key(_in(0, MAX_RATE_HZ),
+                       f"a flight rate in Hz from 0 to {MAX_RATE_HZ:g} (0: 1/dt)", 0)
+    t_max: float = _key(_in(0, MAX_SECONDS), f"a number of seconds from 0 to {MAX_SECONDS:g}",
+                        0)
     truth: str = _key(lambda v: isinstance(v, str) and bool(v), "a truth model name", "plant")
     truth_params: dict = _key(lambda v: isinstance(v, dict), "a table of truth-model parameters",
                               {})
@@ -166,15 +200,15 @@ class ScenarioConfig:
                            "adjacency, pinning, coupling, delay_cycles)", {})
     sweep_plot: dict = _key(lambda v: isinstance(v, dict), "a table {x = NAME, y = [NAMES]}", {})
     pacing: str = _key(_choice(PACING_MODES), default="fast")
-    accel: float = _key(lambda v: _is_number(v) and v > 0, "a positive acceleration factor", 1.0)
-    late_fraction: float = _key(lambda v: _is_number(v) and v > 0,
-                                "a positive fraction of the period", 0.1)
-    lockstep_timeout_s: float = _key(lambda v: _is_number(v) and v > 0,
-                                     "a positive number of seconds", 1.0)
-    telemetry_rate: float = _key(lambda v: _is_number(v) and v >= 0,
-                                 "a rate in Hz >= 0 (0: every cycle)", 0)
-    mode_rate: float = _key(lambda v: _is_number(v) and v >= 0,
-                            "a rate in Hz >= 0 (0: every cycle)", 0)
+    accel: float = _key(_in(1e-3, 1e6), "an acceleration factor from 0.001 to 1e6", 1.0)
+    late_fraction: float = _key(_in(0, 1e3, lo_open=True),
+                                "a positive fraction of the period (finite)", 0.1)
+    lockstep_timeout_s: float = _key(_in(0, 3600, lo_open=True),
+                                     "a positive number of seconds up to 3600", 1.0)
+    telemetry_rate: float = _key(_in(0, MAX_RATE_HZ),
+                                 f"a rate in Hz from 0 to {MAX_RATE_HZ:g} (0: every cycle)", 0)
+    mode_rate: float = _key(_in(0, MAX_RATE_HZ),
+                            f"a rate in Hz from 0 to {MAX_RATE_HZ:g} (0: every cycle)", 0)
     safe_after_invalid: int = _key(lambda v: _is_int(v) and v >= 1, "an integer >= 1", 10)
     envelope: dict = _key(lambda v: isinstance(v, dict) and all(
         isinstance(b, list) and len(b) == 2 and _is_numeric_array(b) for b in v.values()),
@@ -290,6 +324,8 @@ def parse_override(text: str) -> tuple[str, Any]:
         raise ConfigError(f"--set {text!r}: bad key {key!r}")
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
+    except RecursionError:
+        raise ConfigError(f"--set {key}: the value is nested too deeply") from None
     except tomllib.TOMLDecodeError:
         if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_\-]*", raw.strip()):
             value = raw.strip()
@@ -356,6 +392,11 @@ def _read_toml(path: Path) -> dict[str, Any]:
             return tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"scenario file '{path}': invalid TOML: {exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"scenario file '{path}': not UTF-8 text (byte {exc.start}); TOML is "
+                          f"UTF-8") from None
+    except RecursionError:
+        raise ConfigError(f"scenario file '{path}': its values are nested too deeply") from None
     except OSError as exc:
         raise ConfigError(f"scenario file '{path}': unreadable: {exc}") from exc
 

@@ -101,8 +101,11 @@ def read_log(path: str | os.PathLike[str]) -> RunLog:
         raise LogError(f"log '{path}': unreadable: {exc.strerror}") from exc
     except Exception as exc:   # any damage (mcap, zstd, JSON, CRC, struct errors): what is whole
         log.complete, log.error = False, damage_reason(exc)
-    if not log.messages and not log.metadata:
-        raise LogError(f"log '{path}': no readable MCAP record ({log.error or 'empty'})")
+    if "run" not in log.metadata and not log.messages:
+        if log.error or not (log.metadata or log.standard or footer):
+            raise LogError(f"log '{path}': no readable MCAP record ({log.error or 'empty'})")
+        raise LogError(f"log '{path}': an MCAP file, but not a thetad run log (no run metadata, "
+                       f"no thetad channel)")
     if log.complete and not footer:
         log.complete, log.error = False, damage_reason(EOFError())
     elif log.complete:
@@ -203,10 +206,15 @@ def _keep(log: RunLog, schema, channel, message) -> None:
         log.schemas[channel.topic] = schema.name if schema else ""
         if schema is not None and schema.name.startswith("thetad."):
             log.versions[channel.topic] = channel.metadata.get("schema_version", "")
-    if channel.message_encoding == "json":
+    if channel.message_encoding == "json" and schema is not None and schema.name.startswith(
+            "thetad."):
         value = json.loads(message.data)
         if not isinstance(value, dict):
             raise LogDamage(f"a message on {channel.topic} that is not a JSON object")
+        for key in ("cycle", "t_ns"):
+            if isinstance(value.get(key), bool) or not isinstance(value.get(key), int):
+                raise LogDamage(f"a message on {channel.topic} whose '{key}' is "
+                                f"{value.get(key)!r}, not an integer")
         log.messages[channel.topic].append(value)
     else:       # standard Foxglove messages (protobuf): for viewers; counted, not decoded
         log.standard[channel.topic] += 1

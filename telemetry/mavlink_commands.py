@@ -88,6 +88,14 @@ def parse_output(spec: str) -> tuple[str, str | tuple[str, int]]:
     if kind == "udp":
         host, _, port = target.rpartition(":")
         if host and port.isdigit() and 0 < int(port) < 65536:
+            import socket
+
+            try:                    # an address no datagram can reach: refused, not dropped
+                socket.getaddrinfo(host, int(port), type=socket.SOCK_DGRAM)
+            except (OSError, UnicodeError) as exc:
+                raise ValueError(f"--mavlink {spec!r}: the host {host!r} is not an address "
+                                 f"this machine can send to ({getattr(exc, 'strerror', None) or exc})"
+                                 ) from None
             return "udp", (host, int(port))
     raise ValueError(f"--mavlink {spec!r}: expected tlog:PATH or udp:HOST:PORT (port 1-65535)")
 

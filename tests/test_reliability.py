@@ -26,7 +26,7 @@ def _error(capsys, *argv) -> str:
 
 CONFIG_CASES = {
     "unknown key": (["--set", "bogus=1"], "unknown key 'bogus'"),
-    "wrong type": (["--set", 'tf="abc"'], "key 'tf': expected a positive number of seconds, got 'abc'"),
+    "wrong type": (["--set", 'tf="abc"'], "key 'tf': expected a positive number of seconds up to 1e+08, got 'abc'"),
     "wrong shape": (["--set", "x0=[1,2,3]"], "key 'x0': 3 entries [1, 2, 3], expected 2"),
     "Q not symmetric": (["--set", "Q=[[1,2],[3,4]]"], "key 'Q': matrix is not symmetric"),
     "Q not PSD": (["--set", "Q=[-1,1]"], "key 'Q': not positive semidefinite (smallest eigenvalue -1)"),
@@ -35,8 +35,8 @@ CONFIG_CASES = {
     "rate not dividing the base tick": (["--set", "telemetry_rate=7"],
                                         "key 'telemetry_rate': rate group 'telemetry' at 7.0 Hz does not divide"),
     "dt not dividing tf": (["--set", "dt=0.0003"], "dt = 0.0003 s does not divide tf = 4.0 s"),
-    "non-positive horizon": (["--set", "tf=0"], "key 'tf': expected a positive number of seconds, got 0"),
-    "negative horizon": (["--set", "tf=-1"], "key 'tf': expected a positive number of seconds, got -1"),
+    "non-positive horizon": (["--set", "tf=0"], "key 'tf': expected a positive number of seconds up to 1e+08, got 0"),
+    "negative horizon": (["--set", "tf=-1"], "key 'tf': expected a positive number of seconds up to 1e+08, got -1"),
     "non-finite initial state": (["--set", "x0=[1,nan]"], "f(x) at x=[1.0, nan]: contains a non-finite entry"),
     "unknown fault kind": (["--set", 'faults=[{kind="meteor"}]'], "key 'faults[0].kind': 'meteor'"),
     "fault window reversed": (["--set", 'faults=[{kind="sensor_nan", start_s=2, end_s=1}]'],
@@ -44,14 +44,104 @@ CONFIG_CASES = {
     "fault bias of the wrong size": (["--set", 'faults=[{kind="sensor_bias", bias=[1,2,3]}]'],
                                      "key 'faults[0].bias': [1, 2, 3], expected a finite number or 2"),
     "bad MAVLink target": (["--mavlink", "udp:localhost"], "expected tlog:PATH or udp:HOST:PORT"),
+    # unbounded values (each used to end in a traceback or to run for ever)
+    "infinite horizon": (["--set", "tf=inf"], "key 'tf': expected a positive number of seconds "
+                                              "up to 1e+08, got inf"),
+    "infinite step": (["--set", "dt=inf"], "key 'dt': expected a positive number"),
+    "a budget beyond any": (["--set", "budget_us=1e30"], "key 'budget_us': expected a number of "
+                                                         "microseconds from 0 to 1e+14"),
+    "infinite truth rate": (["--set", "truth_rate=inf"], "key 'truth_rate': expected a rate in Hz"),
+    "a million truth substeps": (["--set", "truth_substeps=1000000"],
+                                 "key 'truth_substeps': expected an integer from 1 to 10000"),
+    "a vanishing acceleration": (["--set", 'pacing="realtime"', "--accel", "1e-300"],
+                                 "key 'accel': expected an acceleration factor from 0.001"),
+    "a negative sensor seed": (["--set", "sensor.seed=-1"],
+                               "key 'sensor.seed': expected an integer from 0 to 2**63 - 1"),
+    "another plant's truth": (["--set", 'truth="rlv"'], "key 'truth': \"rlv\" flies the RLV's"),
+    "a formation truth for a 2-D plant": (["--set", 'truth="formation"'],
+                                          "key 'truth': \"formation\" flies a chief"),
+    "an unreachable MAVLink host": (["--mavlink", "udp:999.1.1.1:5"],
+                                    "the host '999.1.1.1' is not an address"),
+    "a scenario name that is a path": (["--set", 'scenario="../../x"'],
+                                       "key 'scenario': expected a name"),
+    "a run name that leaves runs/": (["--name", "../victim"], "--name '../victim': expected a name"),
+    "an absolute run name": (["--name", "/tmp/x"], "--name '/tmp/x': expected a name"),
+    "a value nested too deeply": (["--set", "Q=" + "[" * 3000 + "]" * 3000],
+                                  "--set Q: the value is nested too deeply"),
 }
 
 
 @pytest.mark.parametrize("case", sorted(CONFIG_CASES))
 def test_configuration_errors_name_the_value_and_exit_2(capsys, tmp_path, case):
     argv, expected = CONFIG_CASES[case]
-    err = _error(capsys, "run", "benchmark2d", "--no-log", "--out-dir", str(tmp_path), *argv)
+    out = [] if "--name" in argv else ["--out-dir", str(tmp_path)]
+    err = _error(capsys, "run", "benchmark2d", "--no-log", *out, *argv)
     assert expected in err, err
+
+
+@pytest.mark.parametrize("flag, make, words", [
+    ("--rrd", lambda d: d / "missing" / "x.rrd", "the folder"),
+    ("--out", lambda d: d / ("x" * 300) / "run.mcap", "File name too long"),
+    ("--out", lambda d: d, "not a writable file path"),
+])
+def test_bad_output_paths_are_refused_naming_their_flag(capsys, tmp_path, flag, make, words):
+    path = make(tmp_path)
+    err = _error(capsys, "run", "benchmark2d", "--set", "tf=0.1", "--out-dir",
+                 str(tmp_path / "products"), flag, str(path))
+    assert err.startswith(f"thetad: error: {flag} ") and words in err
+    assert not (tmp_path / "missing").exists()              # nothing created for it
+
+
+def test_a_symlink_in_place_of_a_product_is_never_written_through(capsys, tmp_path):
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "run.mcap").symlink_to(victim)
+    err = _error(capsys, "run", "benchmark2d", "--set", "tf=0.1", "--out-dir", str(out))
+    assert "a symbolic link" in err and victim.read_text() == "precious"
+    (out / "run.mcap").unlink()
+    (out / "gains.npz").symlink_to(victim)
+    err = _error(capsys, "run", "benchmark2d", "--set", "tf=0.1", "--out-dir", str(out))
+    assert "--out-dir" in err and "a symbolic link" in err and victim.read_text() == "precious"
+
+
+@pytest.mark.parametrize("content, words", [
+    (b'plant = "\xff\xfe"\n', "not UTF-8 text"),
+    (b"x = " + b"[" * 5000 + b"]" * 5000 + b"\n", "nested too deeply"),
+])
+def test_a_scenario_file_that_is_not_toml_text_is_one_line(capsys, tmp_path, content, words):
+    path = tmp_path / "bad.toml"
+    path.write_bytes(content)
+    assert words in _error(capsys, "run", str(path))
+
+
+def test_an_empty_gain_table_file_is_one_line(capsys, tmp_path):
+    empty = tmp_path / "zero.npz"
+    empty.write_bytes(b"")
+    assert "not a gain-table file" in _error(capsys, "run", "benchmark2d", "--gains", str(empty),
+                                             "--out-dir", str(tmp_path))
+
+
+def test_a_foreign_mcap_is_named_not_a_thetad_log(capsys, tmp_path):
+    from mcap.writer import Writer
+
+    path = tmp_path / "foreign.mcap"
+    with open(path, "wb") as fh:
+        w = Writer(fh)
+        w.start()
+        channel = w.register_channel("/x", "json", w.register_schema("x", "jsonschema", b"{}"))
+        w.add_message(channel, 0, b'{"a": 1}', 0)
+        w.finish()
+    for command in ("inspect", "verify"):
+        assert "not a thetad run log" in _error(capsys, command, str(path))
+
+
+def test_a_garbage_scheduler_address_is_one_line_before_anything(capsys, tmp_path):
+    err = _error(capsys, "campaign", "benchmark2d", "--samples", "2", "--scheduler", "garbage",
+                 "--out", str(tmp_path / "mc"))
+    assert "--scheduler 'garbage': not a Dask scheduler address" in err
+    assert not (tmp_path / "mc").exists()
 
 
 def test_a_consensus_graph_without_spanning_tree_exits_2(capsys, tmp_path):

@@ -291,7 +291,7 @@ def load(path: str | os.PathLike[str], expected_hash: str | None = None) -> Gain
     except KeyError as exc:
         raise GainTableError(f"gain table '{path}': incomplete, it has no {exc} array (a file "
                              f"from another program, or damaged)") from exc
-    except (ValueError, zipfile.BadZipFile) as exc:
+    except (ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise GainTableError(f"gain table '{path}': not a gain-table file (expected the .npz "
                              f"that 'thetad design' or a run writes)") from exc
     actual = compute_hash(meta, arrays)

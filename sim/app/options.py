@@ -44,17 +44,41 @@ def overrides_of(items: Sequence[str], controller: str | None = None, rate_hz: f
     return out
 
 
-def check_writable(path: Path) -> None:
-    """Refuse an output path that cannot be written, before the run starts."""
+def check_writable(path: Path, flag: str = "--out", create: bool = False) -> None:
+    """Refuse an output path that cannot be written, before the run starts: a folder, a
+    symbolic link (products are never written through one), an unwritable or missing folder,
+    a name the file system refuses. ``create``: the folder is the command's own default
+    (``runs/…``) and is created; a folder the user named must exist."""
     import os
 
     parent = path.parent if str(path.parent) else Path(".")
     try:
-        parent.mkdir(parents=True, exist_ok=True)
+        if create:
+            parent.mkdir(parents=True, exist_ok=True)
+        elif not parent.is_dir():
+            raise ConfigError(f"{flag} {path}: the folder '{parent}' does not exist")
+        if path.is_symlink():
+            raise ConfigError(f"{flag} {path}: a symbolic link (to '{os.readlink(path)}'); "
+                              f"products are never written through one: remove it or choose "
+                              f"another path")
+        if path.is_dir() or not os.access(parent, os.W_OK) or (path.exists()
+                                                              and not os.access(path, os.W_OK)):
+            raise ConfigError(f"{flag} {path}: not a writable file path")
+        os.stat(parent / (path.name + ".probe"), follow_symlinks=False)   # the name's own check
+    except FileNotFoundError:
+        pass                                              # (the probe name does not exist: fine)
     except OSError as exc:
-        raise ConfigError(f"--out {path}: cannot create the folder '{parent}': {exc.strerror}") from exc
-    if path.is_dir() or not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
-        raise ConfigError(f"--out {path}: not a writable file path")
+        raise ConfigError(f"{flag} {path}: {exc.strerror or exc}") from None
+
+
+def check_name(flag: str, name: str) -> str:
+    """``name`` when it is a single folder name (:func:`config.scenario.is_safe_name`), else a
+    ConfigError naming it."""
+    from config.scenario import SAFE_NAME_WORDS, is_safe_name
+
+    if not is_safe_name(name):
+        raise ConfigError(f"{flag} {name!r}: expected {SAFE_NAME_WORDS}, not a path")
+    return name
 
 
 def host_port(flag: str, value: str) -> tuple[str, int]:

@@ -56,8 +56,9 @@ class SensorModel:
             raise ConfigError(f"key 'sensor.delay_cycles': expected an integer >= 0, got {delay_cycles!r}")
         if not (isinstance(dropout, (int, float)) and 0.0 <= dropout < 1.0):
             raise ConfigError(f"key 'sensor.dropout': expected a probability in [0, 1), got {dropout!r}")
-        if isinstance(seed, bool) or not isinstance(seed, int):
-            raise ConfigError(f"key 'sensor.seed': expected an integer, got {seed!r}")
+        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
+            raise ConfigError(f"key 'sensor.seed': expected an integer from 0 to 2**63 - 1, "
+                              f"got {seed!r}")
         self.delay_cycles = delay_cycles
         self.dropout = float(dropout)
         self._rng = np.random.Generator(np.random.PCG64(seed))

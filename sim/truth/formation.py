@@ -94,6 +94,11 @@ class FormationTruth:
         """Build from ``truth_params`` = {chief = {elements}, deputy = {elements}}; the compiled
         path when ``kernel = "numba"`` and the plant's reference is a PCO
         (``plant.pco_parameters()``)."""
+        if not hasattr(plant, "reference") or getattr(plant, "n", None) != 6:
+            raise ConfigError(f"key 'truth': \"formation\" flies a chief and a deputy in ECI "
+                              f"and needs a relative-motion plant (6 states, a reference orbit); "
+                              f"plant '{getattr(plant, 'name', plant)}' is not one (truth = "
+                              f"\"plant\" flies its own f(x))")
         unknown = sorted(set(params) - set(FORMATION_KEYS))
         if unknown or set(params) != set(FORMATION_KEYS):
             raise ConfigError(f"key 'truth_params': expected {list(FORMATION_KEYS)} element tables, "

@@ -114,6 +114,12 @@ class RlvTruth:
         if unknown:
             raise ConfigError(f"key 'truth_params': unknown entries {unknown} for the RLV truth; "
                               f"known: {list(RLV_TRUTH_KEYS)}")
+        needed = ("rho0", "H", "CL0", "CD0", "K", "S_over_m", "g")
+        if any(k not in plant.p for k in needed) or plant.n not in (4, 5):
+            raise ConfigError(f"key 'truth': \"rlv\" flies the RLV's point-mass aerodynamics and "
+                              f"needs an RLV plant (4 or 5 states, parameters {list(needed)}); "
+                              f"plant '{plant.name}' is not one (truth = \"plant\" flies its "
+                              f"own f(x))")
         return cls(plant, x0, tf, substeps, q, r, **{k: float(v) for k, v in params.items()},
                    kernel=kernel)
 

@@ -102,7 +102,7 @@ def cmd_hil(args: argparse.Namespace) -> int:
 
     out_dir = args.out_dir or default_out_dir(scenario, args.name, suffix="-hil")
     gains = out_dir / "gains.npz"
-    check_writable(gains)
+    check_writable(gains, "--out-dir", create=True)
     save(design_for(scenario), gains)
     overrides = list(args.overrides) + ([f'controller="{args.controller}"'] if args.controller else [])
     flight_log = None if args.no_log else out_dir / "flight.mcap"

@@ -22,12 +22,12 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     out_dir = args.out_dir or default_out_dir(scenario, args.name)
     log_path = None if args.no_log else (args.out or out_dir / "run.mcap")
-    if log_path is not None:
-        check_writable(log_path)
+    if log_path is not None:            # the products folder is created; a named file's is not
+        check_writable(log_path, "--out", create=args.out is None)
     if args.flush_every < 1:
         raise ConfigError(f"--flush-every {args.flush_every}: expected an integer >= 1")
     if args.rrd is not None:
-        check_writable(args.rrd)
+        check_writable(args.rrd, "--rrd")
     mavlink = args.mavlink
     if mavlink is not None:
         from telemetry.mavlink_commands import parse_output
@@ -37,10 +37,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
         if kind == "tlog":
-            check_writable(Path(target))
+            check_writable(Path(target), "--mavlink")
     outputs = outputs_of(log_path, args.flush_every, mavlink, args.rerun_connect,
                          args.rerun_every, args.rrd, args.log_writer)
     gains = args.gains or out_dir / "gains.npz"
+    if args.gains is None:
+        check_writable(gains, "--out-dir", create=True)
     progress = None if args.json else LazyProgress(f"{scenario['scenario']}")
     try:
         summary = run_and_summarize(scenario, gains, design=args.gains is None,

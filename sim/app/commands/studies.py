@@ -69,6 +69,8 @@ def cmd_campaign(args: argparse.Namespace) -> int:
 
     if args.workers < 0:
         raise ConfigError(f"--workers {args.workers}: expected an integer >= 0")
+    if args.scheduler is not None:
+        check_scheduler(args.scheduler)
     if args.resume is not None:
         if (args.scenario is not None or args.samples is not None or args.disperse
                 or args.overrides or args.controller or args.seed or args.design_per_case):
@@ -85,7 +87,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
                             overrides, args.design_per_case)
         out_dir = args.out or Path("runs") / f"campaign-{Path(args.scenario).stem}"
         check_campaign(spec, args.batch)     # before anything of an earlier campaign is touched
-        check_writable(out_dir / "summary.json")
+        check_writable(out_dir / "summary.json", "--out", create=True)
     with CampaignLock(out_dir):              # one process runs a campaign directory at a time
         if args.resume is None:
             journal = out_dir / "rows.jsonl"
@@ -112,6 +114,20 @@ def cmd_campaign(args: argparse.Namespace) -> int:
             print(f"  {key:<12} " + "  ".join(f"{k} {v:.4g}" for k, v in p.items()))
         print(f"  products in {out_dir}/")
     return EXIT_OK
+
+
+def check_scheduler(address: str) -> None:
+    """Refuse a Dask scheduler address that is not one (before anything is written)."""
+    from distributed.comm import parse_address
+    from distributed.comm.addressing import parse_host_port
+
+    try:
+        scheme, location = parse_address(address)
+        if scheme in ("tcp", "tls", "ws", "wss"):
+            parse_host_port(location)
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(f"--scheduler {address!r}: not a Dask scheduler address ({exc}); "
+                          f"expected e.g. tcp://HOST:8786") from None
 
 
 def cmd_campaign_case(args: argparse.Namespace) -> int:
@@ -161,7 +177,7 @@ def cmd_certify(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario, overrides_of(args.overrides))
     out_dir = args.out_dir or Path("runs") / f"certify-{scenario['scenario']}"
-    check_writable(out_dir / "certificate.npz")
+    check_writable(out_dir / "certificate.npz", "--out-dir", create=True)
     progress = None if args.json else LazyProgress(f"certify {scenario['scenario']}")
     try:
         summary = certify_scenario(scenario, out_dir, args.box, args.points, progress)
