@@ -16,3 +16,8 @@ class DesignError(ConfigError):
 
 class GainTableError(ValueError):
     """A gain-table file is unreadable, incomplete, or its content hash does not match."""
+
+
+class PlantError(ConfigError):
+    """A user plant's method failed (raised, or wrote into its read-only argument): the message
+    names the plant, the method and the state, with the plant's own words."""

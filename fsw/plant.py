@@ -251,6 +251,11 @@ def validate_plant_class(plant: Plant) -> None:
     """
     if plant.n == 0 or plant.m == 0:
         raise ConfigError(f"plant '{plant.name}': state_names and control_names must be non-empty")
+    for what, names in (("state_names", plant.state_names), ("control_names", plant.control_names)):
+        repeated = sorted({n for n in names if list(names).count(n) > 1})
+        if repeated:
+            raise ConfigError(f"plant '{plant.name}': {what} repeats {repeated} (every value is "
+                              f"logged and read back by its name)")
     if len(plant.state_units) != plant.n:
         raise ConfigError(
             f"plant '{plant.name}': {len(plant.state_units)} state_units for {plant.n} states"

@@ -373,3 +373,91 @@ def test_a_small_campaign_gives_one_row_per_pair_with_its_degradation():
     assert re.fullmatch(r"-|slips \d+", rows[0]["degradation"]), rows[0]["degradation"]
     assert rows[1]["degradation"].split(", slips ")[0] == "invalid_input 9, mode_command 391"
     assert rows[2]["degradation"].startswith("slips ")
+
+
+# --- user plants: read-only arguments, their own errors, their own output ------------------
+
+PLANT = """
+import numpy as np
+from fsw.plant import Plant
+
+class P(Plant):
+    name = "user"
+    state_names = {names}
+    state_units = ("1", "1")
+    control_names = ("u",)
+    control_units = ("1",)
+    defaults = {{"x0": [1.0, -1.0], "Q": [1.0, 1.0], "R": [1.0], "S_f": [1.0, 1.0], "tf": 1.0,
+                "dt": 0.01}}
+
+    def f(self, x):
+        return np.array([x[1], -x[0] + {gain} * x[1] ** 5])
+
+    def A(self, x):
+        return np.array([[0.0, 1.0], [-1.0, {gain} * x[1] ** 4]])
+
+    def B(self, x):
+{b_body}
+        return np.array([[0.0], [1.0]])
+
+    def A0(self):
+{a0_body}
+        return None
+"""
+
+
+def _plant_file(tmp_path, b_body="        pass", a0_body="        pass", gain=0.1,
+                names='("a", "b")'):
+    path = tmp_path / "user_plant.py"
+    path.write_text(PLANT.format(b_body=b_body, a0_body=a0_body, gain=gain, names=names))
+    return str(path)
+
+
+def test_a_plant_writing_into_its_argument_is_named_not_flown(capsys, tmp_path):
+    """B(x) that zeroes x[0] used to change the truth (cost 8.7e-07 against 4.97, exit 0)."""
+    plant = _plant_file(tmp_path, b_body="        x[0] = 0.0")
+    err = _error(capsys, "run", plant, "--out-dir", str(tmp_path / "run"))
+    assert "plant 'user': B(x=" in err and "must not write into its argument" in err
+
+
+def test_a_plant_raising_mid_run_is_one_line_and_its_log_says_aborted(capsys, tmp_path):
+    from replay.log_reader import read_log
+
+    plant = _plant_file(tmp_path, b_body="        if abs(x[0]) < 0.5:\n"
+                                         "            raise RuntimeError('out of my range')")
+    err = _error(capsys, "run", plant, "--out-dir", str(tmp_path / "run"))
+    assert "raised RuntimeError: out of my range" in err
+    log = read_log(tmp_path / "run" / "run.mcap")
+    assert log.ending["status"] == "aborted" and "out of my range" in log.ending["reason"]
+    assert 0 < int(log.ending["cycles"]) < 100
+
+
+@pytest.mark.parametrize("a0_body, names, words", [
+    ("        raise ValueError('no split here')", '("a", "b")', "A0() raised ValueError"),
+    ("        pass", '("a", "a")', "state_names repeats ['a']"),
+])
+def test_plant_definitions_that_fail_at_load_are_one_line(capsys, tmp_path, a0_body, names,
+                                                          words):
+    plant = _plant_file(tmp_path, a0_body=a0_body, names=names)
+    assert words in _error(capsys, "run", plant, "--out-dir", str(tmp_path / "run"))
+
+
+def test_a_truth_that_diverges_is_an_abort_naming_the_cycle(capsys, tmp_path):
+    """A truth driven to overflow used to end with exit 0 and a null cost."""
+    from replay.log_reader import read_log
+    from sim.app.main import EXIT_RUN_ABORTED
+
+    plant = _plant_file(tmp_path, gain=10.0)
+    argv = ["run", plant, "--set", "x0=[1.0, -3.0]", "--out-dir", str(tmp_path / "run")]
+    with np.errstate(all="ignore"):
+        assert main(argv) == EXIT_RUN_ABORTED
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert re.search(r"the truth diverged: state is not finite from cycle \d+", err)
+    assert read_log(tmp_path / "run" / "run.mcap").ending["status"] == "aborted"
+
+
+def test_a_plant_that_prints_does_not_break_the_json_object(capsys, tmp_path):
+    plant = _plant_file(tmp_path, b_body="        print('hello from B')")
+    assert main(["run", plant, "--set", "tf=0.1", "--json", "--out-dir", str(tmp_path / "r")]) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)["scenario"] == "user_plant" and "hello from B" in err

@@ -30,6 +30,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from replay.log_errors import LogError
     from sim.app.commands import hil, logs, run, studies
     from sim.engine.links import LockstepTimeout
+    from sim.engine.loop import TruthDiverged
     from sim.studies.interruptions import CampaignInterrupted
     from telemetry.log_errors import LogWriteError
 
@@ -41,17 +42,30 @@ def main(argv: Sequence[str] | None = None) -> int:
                 "fault-campaign": studies.cmd_fault_campaign, "campaign": studies.cmd_campaign,
                 "campaign-case": studies.cmd_campaign_case, "scenarios": run.cmd_scenarios,
                 "certify": studies.cmd_certify}
+    import contextlib
+
+    from sim.app import options
+
+    machine = getattr(args, "json", False) or args.command == "hil-fsw"
     try:
-        return handlers[args.command](args)
+        if not machine:
+            return handlers[args.command](args)
+        # one JSON object on stdout: whatever else the command's code prints (a user plant's
+        # print) goes to stderr; the handlers' own output goes through options.emit
+        options._OUT = sys.stdout
+        with contextlib.redirect_stdout(sys.stderr):
+            return handlers[args.command](args)
     except (ConfigError, GainTableError, LogError) as exc:
         print(f"thetad: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except (LockstepTimeout, LogWriteError) as exc:
+    except (LockstepTimeout, LogWriteError, TruthDiverged) as exc:
         print(f"thetad: run aborted: {exc}", file=sys.stderr)
         return EXIT_RUN_ABORTED
     except CampaignInterrupted as exc:
         print(f"thetad: {exc}; finish it with 'thetad campaign --resume DIR'", file=sys.stderr)
         return EXIT_RUN_ABORTED
+    finally:
+        options._OUT = None
 
 
 if __name__ == "__main__":

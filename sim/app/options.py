@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -13,6 +14,17 @@ EXIT_BAD_INPUT = 2
 EXIT_RUN_ABORTED = 3
 EXIT_VERIFY_MISMATCH = 4
 EXIT_LOG_DAMAGED = 5
+
+
+#: Where machine-readable output goes (``--json`` objects, hil-fsw's ``listening on`` line):
+#: the real standard output, saved by :func:`sim.app.main.main` while everything else a
+#: command's code prints (a user plant's ``print``) goes to standard error.
+_OUT = None
+
+
+def emit(text: str, flush: bool = False) -> None:
+    """Print ``text`` on the command's standard output (see :data:`_OUT`)."""
+    print(text, file=_OUT or sys.stdout, flush=flush)
 
 
 def overrides_of(items: Sequence[str], controller: str | None = None, rate_hz: float | None = None,

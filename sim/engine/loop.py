@@ -135,6 +135,21 @@ class Observer(Protocol):
         ...
 
 
+class TruthDiverged(RuntimeError):
+    """The truth's state became non-finite (the law or the plant drove it to overflow): the
+    run's numbers mean nothing past that cycle, so the run is aborted, naming it."""
+
+
+def first_divergence(run: "LoopRun") -> tuple[Any, int, int] | None:
+    """(vehicle, cycle, t_ns) of the first cycle whose truth state is not finite, or None."""
+    for vehicle, track in run.tracks.items():
+        state = track.truth_state
+        if state.size and not np.isfinite(state).all():
+            bad = int(np.argmin(np.isfinite(state).all(axis=1)))
+            return vehicle, bad, int(track.t_ns[bad])
+    return None
+
+
 @dataclass
 class LoopRun:
     """What the loop measured."""

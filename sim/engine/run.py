@@ -33,7 +33,7 @@ from fsw.modes import ModeChange
 from fsw.segment import FlightSegment
 from sim.engine.costs import cost_terms_of
 from sim.engine.links import DirectLink, ThreadLockstep
-from sim.engine.loop import LoopRun, VehicleModels, run_loop
+from sim.engine.loop import LoopRun, TruthDiverged, VehicleModels, first_divergence, run_loop
 from sim.engine.observers import RunContext, build_observers, prepare_observers
 from sim.engine.pacing import Pacer
 from sim.environment.actuators import ActuatorModel
@@ -228,6 +228,13 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
     log: dict[str, Any] = {}
     try:
         loop = run_loop(vehicles, link, period_ns, max_cycles, faults, pacer, observers, progress)
+        diverged = first_divergence(loop)
+        if diverged is not None:
+            vehicle, cycle, t_ns = diverged
+            who = f"{vehicle}'s " if vehicle is not None else ""
+            raise TruthDiverged(f"the truth diverged: {who}state is not finite from cycle {cycle} "
+                                f"(t = {t_ns / 1e9:g} s) on; the run's numbers mean nothing past "
+                                f"it (the log holds every cycle)")
         for vehicle in segment.controlled:
             for cycle, t_ns, kind, detail in segment.executives[vehicle].events():
                 for obs in observers:

@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 
 from fsw.errors import ConfigError
-from sim.app.options import EXIT_OK, check_link_times, check_writable, host_port, overrides_of
+from sim.app.options import (EXIT_OK, check_link_times, check_writable, emit, host_port,
+                             overrides_of)
 
 
 def _key(args: argparse.Namespace) -> bytes | None:
@@ -24,7 +25,7 @@ def _hil_output(args: argparse.Namespace, summary: dict) -> int:
     from telemetry.jsonsafe import dumps
 
     if args.json:
-        print(dumps(summary))
+        emit(dumps(summary))
     else:
         h = summary["hil"]
         print(f"hil {summary['scenario']} / {summary['controller']}: {h['cycles']} cycles, "
@@ -56,12 +57,12 @@ def cmd_hil_fsw(args: argparse.Namespace) -> int:
     key = _key(args)
     try:
         stats = serve_flight(scenario, args.gains, host, port, args.idle_timeout,
-                             ready=lambda p: print(f"listening on {host}:{p}", flush=True),
+                             ready=lambda p: emit(f"listening on {host}:{p}", flush=True),
                              log_path=args.out, key=key, peer=peer)
     except HilAborted as exc:             # the counts are printed on every exit
-        print(dumps(exc.stats) if args.json else f"hil-fsw: {exc.stats}", flush=True)
+        emit(dumps(exc.stats) if args.json else f"hil-fsw: {exc.stats}", flush=True)
         raise
-    print(dumps(stats) if args.json else f"hil-fsw: {stats}", flush=True)
+    emit(dumps(stats) if args.json else f"hil-fsw: {stats}", flush=True)
     return EXIT_OK
 
 
@@ -80,7 +81,7 @@ def cmd_hil_sim(args: argparse.Namespace) -> int:
         run = run_truth(scenario, link, args.timeout, args.retries, key=key)
     except HilAborted as exc:             # the counts are printed on every exit
         if args.json:
-            print(dumps({"aborted": str(exc), "hil": exc.stats}), flush=True)
+            emit(dumps({"aborted": str(exc), "hil": exc.stats}), flush=True)
         raise
     finally:
         link.close()

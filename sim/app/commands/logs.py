@@ -7,7 +7,8 @@ import argparse
 from typing import Any
 
 from fsw.errors import ConfigError
-from sim.app.options import EXIT_LOG_DAMAGED, EXIT_OK, EXIT_VERIFY_MISMATCH, check_writable
+from sim.app.options import (EXIT_LOG_DAMAGED, EXIT_OK, EXIT_VERIFY_MISMATCH, check_writable,
+                             emit)
 
 
 def cmd_inspect(args: argparse.Namespace) -> int:
@@ -17,7 +18,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 
     log = read_log(args.log)
     summary = inspect_log(log)
-    print(dumps(summary) if args.json else format_inspect(summary))
+    emit(dumps(summary) if args.json else format_inspect(summary))
     return EXIT_OK if log.complete else EXIT_LOG_DAMAGED
 
 
@@ -52,7 +53,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
               "rtol": args.rtol, "max_rel_diff": details.get("max_rel_diff"),
               "numerics_differ": numerics}
     if args.json:
-        print(dumps(report))
+        emit(dumps(report))
     elif mismatch is None:
         how = ("bit for bit" if args.rtol == 0 else
                f"to rtol {args.rtol:g} (largest relative difference "
@@ -113,7 +114,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
                                                                 "cycles", "wall_s")},
             "error": next((r["error"] for r in runs if r["error"]), None)}
     if args.json:
-        print(dumps(report))
+        emit(dumps(report))
     else:
         if "rrd" in report:
             r = report["rrd"]
@@ -161,7 +162,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     a.plant_file = b.plant_file = args.plant
     rows = compare_logs(a, b)
     if args.json:
-        print(dumps({"a": str(args.log_a), "b": str(args.log_b),
+        emit(dumps({"a": str(args.log_a), "b": str(args.log_b),
                      "rows": [{"quantity": k, "a": va, "b": vb} for k, va, vb in rows]}))
     else:
         print(format_compare(rows, _column_names(args.log_a, args.log_b)))

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from fsw.errors import ConfigError
-from sim.app.options import EXIT_OK, check_writable, overrides_of
+from sim.app.options import EXIT_OK, check_writable, emit, overrides_of
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -53,7 +53,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.rrd is not None:
         summary["rrd"] = {"path": str(args.rrd), "bytes": args.rrd.stat().st_size,
                           "every": summary.get("log", {}).get("rrd", {}).get("every", 1)}
-    print(dumps(summary) if args.json else format_summary(scenario, summary))
+    emit(dumps(summary) if args.json else format_summary(scenario, summary))
     return EXIT_OK
 
 

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from fsw.errors import ConfigError
-from sim.app.options import EXIT_OK, check_writable, overrides_of
+from sim.app.options import EXIT_OK, check_writable, emit, overrides_of
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
@@ -49,7 +49,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                                if rows and "ok" in rows[0] else None)}
     (out_dir / "sweep.json").write_text(_json.dumps(to_jsonable(report), indent=1))
     if args.json:
-        print(dumps(report))
+        emit(dumps(report))
         return EXIT_OK
     table = Table(title=f"sweep {base['scenario']} / {base['controller']} ({len(rows)} cases)")
     for col in rows[0]:
@@ -103,7 +103,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         summary = summarize_campaign(spec, rows)
         summary["products"] = [str(p) for p in write_products(out_dir, spec, rows, summary)]
     if args.json:
-        print(dumps(summary))
+        emit(dumps(summary))
     else:
         failed = summary["failed_cases"]
         failed_text = ("none failed" if not failed else "failed cases: "
@@ -138,7 +138,7 @@ def cmd_campaign_case(args: argparse.Namespace) -> int:
     check_writable(log)
     row = rerun_case(args.campaign_dir, args.case, log)
     row["log"] = str(log)
-    print(dumps(row) if args.json else "\n".join(f"{k}: {v}" for k, v in row.items()))
+    emit(dumps(row) if args.json else "\n".join(f"{k}: {v}" for k, v in row.items()))
     return EXIT_OK
 
 
@@ -158,7 +158,7 @@ def cmd_fault_campaign(args: argparse.Namespace) -> int:
     progress = None if args.json else (lambda s, f: print(f"  running {s} / {f}", file=sys.stderr))
     rows = run_campaign(scenarios, faults, progress)
     if args.json:
-        print(dumps({"rows": rows}))
+        emit(dumps({"rows": rows}))
         return EXIT_OK
     print("| scenario | fault | window s | accepted | outcome | degradation (cycles) |")
     print("|---|---|---|---|---|---|")
@@ -184,5 +184,5 @@ def cmd_certify(args: argparse.Namespace) -> int:
     finally:
         if progress is not None:
             progress.close()
-    print(dumps(summary) if args.json else format_certificate(summary))
+    emit(dumps(summary) if args.json else format_certificate(summary))
     return EXIT_OK
