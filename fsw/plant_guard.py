@@ -12,8 +12,9 @@ plant instance:
   method, the state and the plant's own message (exit code 2 on the command line; a run that
   was going ends with its log marked ``aborted``).
 
-The cost is one Python call and one view per array argument (~1 µs a call), paid by user plants
-only.
+The cost is one Python call and one read-only view per call (~0.4 µs), paid by user plants
+only: the van der Pol example's whole loop (~35 plant calls a cycle, most of them the truth's
+RK4 stages) is ~11 % slower (median of five alternated runs, 0.250 against 0.224 s).
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ GUARDED = ("f", "A", "B", "A0", "g0", "prepare")
 def _read_only(value: Any) -> Any:
     if isinstance(value, np.ndarray):
         view = value.view()
-        view.flags.writeable = False
+        view.setflags(write=False)
         return view
     if isinstance(value, SensorFrame) and isinstance(value.x, np.ndarray):
         return value._replace(x=_read_only(value.x))
@@ -62,18 +63,28 @@ def guard(plant: Any) -> Any:
     return plant
 
 
+def _failure(plant: Any, name: str, args: tuple, exc: Exception) -> PlantError:
+    at = f"x={_shown(args[0])}" if args else ""
+    text = str(exc).splitlines()[0] if str(exc) else ""
+    hint = (" (a plant method must not write into its argument: copy it first)"
+            if "read-only" in text else "")
+    return PlantError(f"plant '{plant.name}': {name}({at}) raised {type(exc).__name__}: "
+                      f"{text}{hint}")
+
+
 def _wrapped(plant: Any, name: str, method):
+    ndarray = np.ndarray
+
     @functools.wraps(method)
     def call(*args):
         try:
-            return method(*(_read_only(a) for a in args))
+            if len(args) == 1 and type(args[0]) is ndarray:     # the state: the common call
+                view = args[0].view()
+                view.setflags(write=False)          # (the cheapest way: ~0.3 µs)
+                return method(view)
+            return method(*[_read_only(a) for a in args])
         except PlantError:
             raise
         except Exception as exc:                      # the plant's own failure, named
-            at = f"x={_shown(args[0])}" if args else ""
-            text = str(exc).splitlines()[0] if str(exc) else ""
-            hint = (" (a plant method must not write into its argument: copy it first)"
-                    if "read-only" in text else "")
-            raise PlantError(f"plant '{plant.name}': {name}({at}) raised "
-                             f"{type(exc).__name__}: {text}{hint}") from None
+            raise _failure(plant, name, args, exc) from None
     return call
