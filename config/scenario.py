@@ -70,6 +70,9 @@ def _in(lo: float, hi: float, lo_open: bool = False) -> Callable[[Any], bool]:
 MAX_SECONDS = 1e8
 #: Fastest rate accepted, Hz (a 100 ns period).
 MAX_RATE_HZ = 1e7
+#: Latest log epoch, ns since 1970 (2500-01-01): with a run of up to :data:`MAX_SECONDS` after
+#: it, every MCAP log time (uint64 ns) fits.
+MAX_EPOCH_NS = 16_725_225_600 * NS_PER_S
 #: Most RK4 truth steps per flight cycle.
 MAX_TRUTH_SUBSTEPS = 10_000
 
@@ -169,8 +172,10 @@ class ScenarioConfig:
     cond_max: float = _key(lambda v: _is_number(v) and v > 1, "a number > 1", 1e12)
     kappa_max: float = _key(lambda v: _is_number(v) and v >= 1, "a number >= 1", 1e8)
     ill_conditioned: str = _key(_choice(ILL_CONDITIONED_POLICIES), default="t0_only")
-    log_epoch: str = _key(lambda v: isinstance(v, str) and _parse_epoch(v) is not None,
-                          "a UTC date and time such as \"2000-01-01T12:00:00Z\"",
+    log_epoch: str = _key(lambda v: isinstance(v, str) and _parse_epoch(v) is not None
+                          and 0 <= epoch_ns(v) <= MAX_EPOCH_NS,
+                          "a UTC date and time from 1970 to 2500 such as "
+                          "\"2000-01-01T12:00:00Z\" (MCAP log times are uint64 ns)",
                           "2000-01-01T12:00:00Z")
     factorization_tol: float = _key(lambda v: _is_number(v) and v >= 0,
                                     "a relative residual >= 0 (design refuses a plant whose "
@@ -418,7 +423,24 @@ def load_scenario(name_or_path: str, overrides: dict[str, Any] | None = None) ->
         Naming the bad key or value and where it came from.
     """
     overrides = _fold_dotted(dict(overrides or {}))
-    return _resolve(*_base_of(name_or_path), overrides, "--set")
+    source, base_values, base_dir = _base_of(name_or_path)
+    _check_truth_steps(source, base_values, overrides)
+    return _resolve(source, base_values, base_dir, overrides, "--set")
+
+
+def _check_truth_steps(source: str, base: dict[str, Any], overrides: dict[str, Any]) -> None:
+    """``truth_rate`` (non-zero) sets the truth's steps a cycle and ``truth_substeps`` is then
+    unused: refuse the two given together (one source), and a ``--set truth_substeps`` that a
+    scenario's own truth_rate would silently override."""
+    for where, values in ((source, base), ("--set", overrides)):
+        if values.get("truth_rate", 0) != 0 and "truth_substeps" in values:
+            raise ConfigError(f"{where}: keys 'truth_rate' and 'truth_substeps' both given: a "
+                              f"truth rate sets the truth's steps a cycle; give one of them")
+    if ("truth_substeps" in overrides and "truth_rate" not in overrides
+            and base.get("truth_rate", 0) != 0):
+        raise ConfigError(f"--set truth_substeps: {source} sets truth_rate = {base['truth_rate']} "
+                          f"Hz, which decides the truth's steps; add --set truth_rate=0 to use "
+                          f"truth_substeps, or change truth_rate")
 
 
 def scenario_of_values(values: dict[str, Any], source: str) -> Scenario:

@@ -220,9 +220,25 @@ def _keep(log: RunLog, schema, channel, message) -> None:
         log.standard[channel.topic] += 1
 
 
+#: The ``run`` metadata entries that hold JSON objects (what every reader parses).
+RUN_JSON_KEYS = ("config", "gain_table_meta", "gain_table_grid", "units", "goal_limits",
+                 "numerics")
+
+
 def _checked(log: RunLog) -> RunLog:
-    """Refuse channels written with a schema version this reader does not know."""
+    """Refuse channels written with a schema version this reader does not know, and run
+    metadata whose JSON entries are not JSON objects (a crafted or foreign file)."""
     from telemetry.messages import SCHEMA_VERSION
+
+    for key in RUN_JSON_KEYS:
+        if key in log.run:
+            try:
+                value = json.loads(log.run[key])
+            except ValueError:
+                value = None
+            if not isinstance(value, dict):
+                raise LogError(f"log '{log.path}': run metadata '{key}' is not a JSON object "
+                               f"(a crafted or foreign file)")
 
     for topic, version in sorted(log.versions.items()):
         if version != str(SCHEMA_VERSION):

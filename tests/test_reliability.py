@@ -68,6 +68,16 @@ CONFIG_CASES = {
     "an absolute run name": (["--name", "/tmp/x"], "--name '/tmp/x': expected a name"),
     "a value nested too deeply": (["--set", "Q=" + "[" * 3000 + "]" * 3000],
                                   "--set Q: the value is nested too deeply"),
+    "a busy wait that never ends": (
+        ["--set", 'faults=[{kind="cpu_overload", start_s=0.0, end_s=0.05, extra_us=1e12}]'],
+        "key 'faults[0].extra_us': 1000000000000.0, expected a positive number of µs up to"),
+    "a fault window past any run": (["--set", 'faults=[{kind="sensor_nan", start_s=1e300}]'],
+                                    "key 'faults[0].start_s': 1e+300, expected seconds from 0"),
+    "a log epoch past MCAP's range": (["--set", 'log_epoch="9999-12-31T23:59:59Z"'],
+                                      "key 'log_epoch': expected a UTC date and time from 1970"),
+    "truth_rate and truth_substeps together": (["--set", "truth_rate=1000",
+                                                "--set", "truth_substeps=8"],
+                                               "keys 'truth_rate' and 'truth_substeps' both given"),
 }
 
 
@@ -461,3 +471,37 @@ def test_a_plant_that_prints_does_not_break_the_json_object(capsys, tmp_path):
     assert main(["run", plant, "--set", "tf=0.1", "--json", "--out-dir", str(tmp_path / "r")]) == 0
     out, err = capsys.readouterr()
     assert json.loads(out)["scenario"] == "user_plant" and "hello from B" in err
+
+
+def test_truth_substeps_a_scenarios_truth_rate_would_override_is_refused(capsys, tmp_path):
+    """The RLV's own truth_rate decides its steps: a --set truth_substeps used to be ignored
+    without a word."""
+    err = _error(capsys, "run", "rlv", "--set", "truth_substeps=8", "--no-log",
+                 "--out-dir", str(tmp_path))
+    assert "rlv.toml sets truth_rate = 1000.0 Hz" in err and "truth_rate=0" in err
+
+
+def test_a_log_whose_run_config_is_not_json_is_one_line(capsys, tmp_path):
+    from tests.test_log_trust import _rewritten
+
+    src = tmp_path / "run.mcap"
+    run_scenario(load_scenario("benchmark2d", {"tf": 0.1}), tmp_path / "g.npz", log_path=src,
+                 log_writer="inline")
+    bad = _rewritten(src, tmp_path / "bad.mcap", metadata=lambda name, rec: {
+        **rec, "config": "{not json"} if name == "run" else rec)
+    for command in ("inspect", "verify"):
+        assert "run metadata 'config' is not a JSON object" in _error(capsys, command, str(bad))
+
+
+def test_a_table_write_that_fails_leaves_no_tmp_file(tmp_path, monkeypatch):
+    from fsw.gains import table as gain_table
+    from sim.engine.run import design_for
+
+    table = design_for(load_scenario("benchmark2d", {"tf": 0.1}))
+
+    def full_disk(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+    monkeypatch.setattr(np, "savez", full_disk)
+    with pytest.raises(OSError):
+        gain_table.save(table, tmp_path / "g.npz")
+    assert list(tmp_path.iterdir()) == []

@@ -231,9 +231,14 @@ def save(table: GainTable, path: str | os.PathLike[str]) -> Path:
     payload = {name: table.arrays[name] for name in array_names(table.meta)}
     payload["meta_json"] = np.array(json.dumps(table.meta, sort_keys=True))
     payload["content_hash"] = np.array(table.content_hash)
-    with open(tmp, "wb") as fh:
-        np.savez(fh, **payload)
-    os.replace(tmp, path)
+    tmp.unlink(missing_ok=True)                # a symbolic link left there is not followed
+    try:
+        with open(tmp, "xb") as fh:
+            np.savez(fh, **payload)
+        os.replace(tmp, path)
+    except BaseException:                      # a full disk, an interrupt: no .tmp left behind
+        tmp.unlink(missing_ok=True)
+        raise
     return path
 
 

@@ -69,11 +69,18 @@ class Fault:
         return out
 
 
+#: Longest busy wait a cpu_overload fault adds to a step, µs (one second).
+MAX_EXTRA_US = 1e6
+#: Latest fault window bound, s (beyond it: "to the end of the run", as for no end_s).
+MAX_FAULT_S = 1e8
+
+
 def _seconds(fault: dict[str, Any], i: int, key: str, default: float) -> float:
     value = fault.get(key, default)
     if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value) \
-            or value < 0:
-        raise ConfigError(f"key 'faults[{i}].{key}': {value!r}, expected seconds >= 0")
+            or value < 0 or (value > MAX_FAULT_S and value != default):
+        raise ConfigError(f"key 'faults[{i}].{key}': {value!r}, expected seconds from 0 to "
+                          f"{MAX_FAULT_S:g}")
     return float(value)
 
 
@@ -122,9 +129,10 @@ class FaultPlan:
             if kind == "cpu_overload":
                 extra = fault.get("extra_us")
                 if isinstance(extra, bool) or not isinstance(extra, (int, float)) \
-                        or not extra > 0 or math.isinf(extra):
+                        or not 0 < extra <= MAX_EXTRA_US:
                     raise ConfigError(f"key 'faults[{i}].extra_us': {extra!r}, expected a "
-                                      f"positive number of µs")
+                                      f"positive number of µs up to {MAX_EXTRA_US:g} (a busy "
+                                      f"wait each cycle: 1e12 µs would run for ever)")
                 f.extra_ns = round(extra * 1e3)
             self.faults.append(f)
         self._was_active = [False] * len(self.faults)
