@@ -44,6 +44,7 @@ from telemetry.cycle_rows import (CycleMessages, CycleRow, VehicleNames, rows_of
                                   window_finite)
 from telemetry.log_errors import LogWriteError
 from telemetry.messages import EVENT
+from telemetry.signals import deferred
 
 _HEADER = struct.Struct("<Q")       # the byte length of the pickled item list that follows
 # on the work pipe, rows are plain tuples in CycleRow's order (pickled 6x cheaper than the named
@@ -345,18 +346,21 @@ class ProcessLog:
     # -- the pipes -------------------------------------------------------------------------------
 
     def _hand_over(self) -> None:
-        try:
-            while self._said.poll(0):                      # the child said something unasked
-                reply = _receive(self._status)
-                if reply is None or reply[0] not in _UNASKED:
-                    raise self._failure(reply)
-            items, self._pending = self._pending, []
-            self._send(items)
-        except LogWriteError:
-            raise
-        except BaseException:       # Ctrl-C mid-frame: no further frame may follow this one
-            self._broken = True
-            raise
+        # a Ctrl-C waits until the exchange and its frame are whole (raised on leaving, with the
+        # pipe in order: the log is then closed normally, marked interrupted)
+        with deferred():
+            try:
+                while self._said.poll(0):                  # the child said something unasked
+                    reply = _receive(self._status)
+                    if reply is None or reply[0] not in _UNASKED:
+                        raise self._failure(reply)
+                items, self._pending = self._pending, []
+                self._send(items)
+            except LogWriteError:
+                raise
+            except BaseException:   # a failure mid-frame: no further frame may follow this one
+                self._broken = True
+                raise
 
     def _send(self, items: list[Any]) -> None:
         """Frame ``items`` onto the work pipe: the header and the payload in one system call

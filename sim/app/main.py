@@ -44,8 +44,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                 "certify": studies.cmd_certify}
     import contextlib
 
-    from sim.app import options
+    from sim.app import interrupt, options
+    from sim.engine.interrupts import raise_on_sigterm
+    from telemetry.run_end import Interrupted
 
+    raise_on_sigterm()
+    interrupt.reset()
     machine = getattr(args, "json", False) or args.command == "hil-fsw"
     try:
         if not machine:
@@ -64,6 +68,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CampaignInterrupted as exc:
         print(f"thetad: {exc}; finish it with 'thetad campaign --resume DIR'", file=sys.stderr)
         return EXIT_RUN_ABORTED
+    except (KeyboardInterrupt, Interrupted) as exc:
+        line, code = interrupt.one_line(exc)
+        print(line, file=sys.stderr)
+        return code
     finally:
         options._OUT = None
 

@@ -377,7 +377,9 @@ def run_truth(scenario: Scenario, link, timeout_s: float = hil_policy.TIMEOUT_S,
         mav.close(abort=str(exc).removeprefix("hil-sim: "))
         raise HilAborted(str(exc), mav.stats()) from None
     except BaseException as exc:
-        mav.close(abort=f"{type(exc).__name__}: {exc}")
+        record = ending_of(exc)               # an interrupt says so to the flight side
+        mav.close(abort=record["reason"] if record["status"] == "aborted"
+                  else f"interrupted ({record['reason']})")
         raise
     mav.close()
     truth = vehicles[0].truth
@@ -509,8 +511,10 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
                 if reply:
                     sock.sendto(reply, sender)
         failure = failure or (f"hil-fsw: {server.aborted}" if server.aborted else None)
-        record = (ending("completed") if failure is None
-                  else ending("aborted", failure.removeprefix("hil-fsw: ")))
+        reason = "" if failure is None else failure.removeprefix("hil-fsw: ")
+        record = (ending("completed") if failure is None else
+                  ending("interrupted" if "aborted: interrupted (SIG" in reason else "aborted",
+                         reason))
     except BaseException as exc:
         record = ending_of(exc)
         raise
@@ -551,7 +555,10 @@ def run_two_process(scenario: Scenario, scenario_arg: str, gains_path: Path,
         cmd += ["--set", item]
     if flight_log is not None:
         cmd += ["--out", str(flight_log)]
-    child = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # its own session: a Ctrl-C in the terminal reaches the truth's process alone, which tells
+    # the flight process (an abort saying "interrupted") and so ends both with one line
+    child = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             start_new_session=True)
     link = between = None
     try:
         port = _read_port(child, startup_s)
@@ -576,9 +583,12 @@ def run_two_process(scenario: Scenario, scenario_arg: str, gains_path: Path,
             link.close()
         if between is not None:
             between.close()
-        if child.poll() is None:
-            child.kill()
-            child.wait(timeout=10)
+        if child.poll() is None:       # told to stop (POWEROFF or an abort): let it close its log
+            try:
+                child.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                child.kill()
+                child.wait(timeout=10)
 
 
 def _read_port(child: subprocess.Popen, startup_s: float) -> int:

@@ -206,52 +206,58 @@ def _cycles(vehicles: Sequence[VehicleModels], link: Link, period_ns: int, max_c
     t_start = time.perf_counter()
     k = 0
     done = _any_done(vehicles)
-    while k < max_cycles and not done:
-        if pacer is not None:
-            pacer.wait(k)
-        t_k = k * period_ns
-        for detail in (faults.transitions(k, t_k) if windowed else ()):
+    if progress is not None:
+        progress(0, max_cycles)
+    try:
+        while k < max_cycles and not done:
+            if pacer is not None:
+                pacer.wait(k)
+            t_k = k * period_ns
+            for detail in (faults.transitions(k, t_k) if windowed else ()):
+                for obs in observers:
+                    obs.on_event(k, t_k, "fault", detail)
+            frames: dict[Vehicle, SensorFrame] = {}
+            starts = []
+            for v in vehicles:
+                x_meas, schedule = v.truth.measurement()
+                values = v.truth.state_and_costs
+                tr = tracks[v.name]
+                tr.start(t_k, x_meas, values, schedule)
+                frame = v.sensor.measure(t_k, x_meas, schedule)
+                if v.actuator is not None and windowed:
+                    frame = faults.sensor(frame, v.name)
+                    link.inject_load(v.name, faults.load_ns(t_k, v.name))
+                if tr.keeps_frames:
+                    tr.frame(frame)
+                frames[v.name] = frame
+                starts.append((values[:-2], x_meas))
+            commands = link.exchange(frames, k)
+            cycle = []
+            for v, (state, x_meas) in zip(vehicles, starts):
+                tr = tracks[v.name]
+                if v.actuator is None:
+                    command = u_k = None
+                    v.truth.propagate(zeros[v.name], period_ns)
+                else:
+                    command = commands[v.name]
+                    u_k = v.actuator.apply(command.u, period_ns)
+                    if windowed:
+                        before = tr.last_applied if tr.last_applied is not None else zeros[v.name]
+                        u_k = faults.actuator(t_k, u_k, before, v.name)
+                    tr.command(command.u, u_k)
+                    v.truth.propagate(u_k, period_ns)
+                cycle.append(VehicleCycle(v.name, v.truth, state, x_meas, frames[v.name], command, u_k,
+                                          link.record(v.name) if command is not None else None))
             for obs in observers:
-                obs.on_event(k, t_k, "fault", detail)
-        frames: dict[Vehicle, SensorFrame] = {}
-        starts = []
-        for v in vehicles:
-            x_meas, schedule = v.truth.measurement()
-            values = v.truth.state_and_costs
-            tr = tracks[v.name]
-            tr.start(t_k, x_meas, values, schedule)
-            frame = v.sensor.measure(t_k, x_meas, schedule)
-            if v.actuator is not None and windowed:
-                frame = faults.sensor(frame, v.name)
-                link.inject_load(v.name, faults.load_ns(t_k, v.name))
-            if tr.keeps_frames:
-                tr.frame(frame)
-            frames[v.name] = frame
-            starts.append((values[:-2], x_meas))
-        commands = link.exchange(frames, k)
-        cycle = []
-        for v, (state, x_meas) in zip(vehicles, starts):
-            tr = tracks[v.name]
-            if v.actuator is None:
-                command = u_k = None
-                v.truth.propagate(zeros[v.name], period_ns)
-            else:
-                command = commands[v.name]
-                u_k = v.actuator.apply(command.u, period_ns)
-                if windowed:
-                    before = tr.last_applied if tr.last_applied is not None else zeros[v.name]
-                    u_k = faults.actuator(t_k, u_k, before, v.name)
-                tr.command(command.u, u_k)
-                v.truth.propagate(u_k, period_ns)
-            cycle.append(VehicleCycle(v.name, v.truth, state, x_meas, frames[v.name], command, u_k,
-                                      link.record(v.name) if command is not None else None))
-        for obs in observers:
-            obs.on_cycle(k, t_k, cycle)
-        faults.after_cycle(k)
-        k += 1
-        done = _any_done(vehicles)
-        if progress is not None and (k % every == 0 or k == max_cycles or done):
-            progress(k, max_cycles)
+                obs.on_cycle(k, t_k, cycle)
+            faults.after_cycle(k)
+            k += 1
+            done = _any_done(vehicles)
+            if progress is not None and (k % every == 0 or k == max_cycles or done):
+                progress(k, max_cycles)
+    except BaseException as exc:    # where the run stopped, for the interrupt's one line
+        exc.stopped_at_cycle = k
+        raise
     for obs in observers:
         settle = getattr(obs, "settle", None)      # optional: observers that write behind
         if settle is not None:

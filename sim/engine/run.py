@@ -32,6 +32,7 @@ from fsw.interfaces import SensorFrame
 from fsw.modes import ModeChange
 from fsw.segment import FlightSegment
 from sim.engine.costs import cost_terms_of
+from sim.engine.interrupts import deferred
 from sim.engine.links import DirectLink, ThreadLockstep
 from sim.engine.loop import LoopRun, TruthDiverged, VehicleModels, first_divergence, run_loop
 from sim.engine.observers import RunContext, build_observers, prepare_observers
@@ -240,8 +241,9 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
                 for obs in observers:
                     obs.on_event(cycle, t_ns, kind, detail, vehicle)
         by_vehicle = outcomes(loop, vehicles) if outcomes is not None else {}
-        for obs in observers:
-            log.update(obs.finish(loop, by_vehicle))
+        with deferred():                   # an interrupt now waits until the logs are whole
+            for obs in observers:
+                log.update(obs.finish(loop, by_vehicle))
     except BaseException as exc:           # the run stopped early: the logs say how
         record = ending_of(exc)
         for obs in observers:
@@ -250,9 +252,10 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
                 stop(record)
         raise
     finally:
-        link.close()
-        for obs in observers:
-            obs.close()
+        with deferred():
+            link.close()
+            for obs in observers:
+                obs.close()
     return Execution(scenario, table, loop, segment, vehicles, faults, log, design_s,
                      str(gains_path))
 

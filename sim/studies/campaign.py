@@ -417,6 +417,24 @@ def _given(value):
     return value
 
 
+@contextlib.contextmanager
+def _workers_ignore_sigint():
+    """SIGINT ignored while the local cluster's processes start: they inherit it (an ignored
+    signal stays ignored across exec), so a Ctrl-C reaches this process alone, which stops the
+    campaign and closes the cluster, instead of every worker printing its own traceback."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 #: How often a chunk is re-run on another worker when its worker dies (Dask ``retries``).
 DASK_RETRIES = 2
 
@@ -429,8 +447,9 @@ def _run_on_dask(spec: CampaignSpec, gains: bytes | None, chunks: list[list[int]
     cluster = None
     try:
         if scheduler is None:
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=":0", silence_logs=40)
+            with _workers_ignore_sigint():
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                       dashboard_address=":0", silence_logs=40)
             client = Client(cluster)
         else:
             client = Client(scheduler, timeout="5s")

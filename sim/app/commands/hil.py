@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from fsw.errors import ConfigError
+from sim.app import interrupt
 from sim.app.options import (EXIT_OK, check_link_times, check_writable, emit, host_port,
                              overrides_of)
 
@@ -104,9 +105,12 @@ def cmd_hil(args: argparse.Namespace) -> int:
     out_dir = args.out_dir or default_out_dir(scenario, args.name, suffix="-hil")
     gains = out_dir / "gains.npz"
     check_writable(gains, "--out-dir", create=True)
+    interrupt.doing("the gain-table design")
     save(design_for(scenario), gains)
     overrides = list(args.overrides) + ([f'controller="{args.controller}"'] if args.controller else [])
     flight_log = None if args.no_log else out_dir / "flight.mcap"
+    interrupt.doing("the HIL run")
+    interrupt.products(flight_log or out_dir, resume="both processes stopped")
     run = run_two_process(scenario, args.scenario, gains, overrides, args.timeout, args.retries,
                           flight_log=flight_log, key_file=args.mavlink_key)
     summary = summarize_hil(scenario, run)

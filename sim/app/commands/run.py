@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from fsw.errors import ConfigError
+from sim.app import interrupt
 from sim.app.options import EXIT_OK, check_writable, emit, overrides_of
 
 
@@ -43,13 +44,17 @@ def cmd_run(args: argparse.Namespace) -> int:
     gains = args.gains or out_dir / "gains.npz"
     if args.gains is None:
         check_writable(gains, "--out-dir", create=True)
-    progress = None if args.json else LazyProgress(f"{scenario['scenario']}")
+    bar = None if args.json else LazyProgress(f"{scenario['scenario']}")
+    logs = [p for p in (log_path, args.rrd) if p is not None]
+    progress = interrupt.LoopProgress(bar, logs)
+    interrupt.doing("the gain-table design and boot" if args.gains is None else "the boot")
     try:
         summary = run_and_summarize(scenario, gains, design=args.gains is None,
                                     progress=progress, outputs=outputs)
     finally:
-        if progress is not None:
-            progress.close()
+        if bar is not None:
+            bar.close()
+    interrupt.doing("the summary")
     if args.rrd is not None:
         summary["rrd"] = {"path": str(args.rrd), "bytes": args.rrd.stat().st_size,
                           "every": summary.get("log", {}).get("rrd", {}).get("every", 1)}

@@ -4,10 +4,12 @@
 from __future__ import annotations
 
 import argparse
+import itertools
 import sys
 from pathlib import Path
 
 from fsw.errors import ConfigError
+from sim.app import interrupt
 from sim.app.options import EXIT_OK, check_writable, emit, overrides_of
 
 
@@ -27,12 +29,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     axes = [parse_vary(text, base["sweep_aliases"]) for text in args.vary]
     out_dir = args.out or Path("runs") / f"sweep-{base['scenario']}"
     out_dir.mkdir(parents=True, exist_ok=True)
-    progress = None if args.json else LazyProgress(f"sweep {base['scenario']}", after_s=0.0)
+    bar = None if args.json else LazyProgress(f"sweep {base['scenario']}", after_s=0.0)
+    progress = interrupt.StudyProgress(bar)
+    progress(0, len(list(itertools.product(*(a.values for a in axes)))))
+    interrupt.products(out_dir)
     try:
         cases = run_sweep(args.scenario, axes, overrides, out_dir, progress)
     finally:
-        if progress is not None:
-            progress.close()
+        if bar is not None:
+            bar.close()
     rows = [{**case.inputs, **outcome_columns(case.summary)} for case in cases]
     plot_cfg = base["sweep_plot"]
     figure = None
@@ -94,12 +99,15 @@ def cmd_campaign(args: argparse.Namespace) -> int:
             if journal.exists():             # a new campaign starts from no rows
                 journal.unlink()
             save_spec(out_dir, spec)         # first: an interrupted campaign can be resumed
-        progress = None if args.json else LazyProgress(f"campaign {spec.scenario}")
+        bar = None if args.json else LazyProgress(f"campaign {spec.scenario}")
+        progress = interrupt.StudyProgress(bar)
+        interrupt.doing("the nominal design and the first cases")
+        interrupt.products(out_dir, resume=f"finish it with 'thetad campaign --resume {out_dir}'")
         try:
             rows = run_campaign(spec, args.workers, args.scheduler, progress, args.batch, out_dir)
         finally:
-            if progress is not None:
-                progress.close()
+            if bar is not None:
+                bar.close()
         summary = summarize_campaign(spec, rows)
         summary["products"] = [str(p) for p in write_products(out_dir, spec, rows, summary)]
     if args.json:
