@@ -4,6 +4,7 @@ fast path, the summary, the products and re-running one case."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -150,10 +151,26 @@ def test_a_small_campaign_end_to_end_and_one_case_re_run_with_its_log(capsys, tm
     assert main(["inspect", rerun["log"]]) == 0                # the case's full MCAP log
 
 
-def test_a_case_that_cannot_be_built_is_a_row_with_its_error():
-    spec = CampaignSpec("benchmark2d", 2, 1, ["x0[7]=uniform(0,1)"], dict(SHORT))
+@pytest.mark.parametrize("dispersion, words", [
+    ("x0[7]=uniform(0,1)", "index 7 outside 'x0'"),
+    ("h00=normal(10000,300)", "unknown scenario key 'h00'"),        # a mistyped alias
+    ("tf=uniform(-2,-1)", "key 'tf': expected a positive number"),
+])
+def test_a_dispersion_that_cannot_be_built_is_refused_before_any_case(dispersion, words):
+    spec = CampaignSpec("benchmark2d", 2, 1, [dispersion], dict(SHORT))
+    with pytest.raises(ConfigError, match="before any case|at their centres") as err:
+        run_campaign(spec)
+    assert words in str(err.value)
+
+
+def test_a_case_whose_draw_cannot_run_is_a_row_with_its_error():
+    """A draw the scenario refuses for some cases only (a dropout probability of 1 or more):
+    those cases are rows with their errors, the others run."""
+    spec = CampaignSpec("benchmark2d", 8, 1, ["sensor.dropout=uniform(0.0,3.0)"], dict(SHORT))
     rows = run_campaign(spec)
-    assert all(not r["accepted"] and "index 7 outside 'x0'" in r["error"] for r in rows)
+    failed = [r for r in rows if r["error"]]
+    assert failed and len(failed) < len(rows)
+    assert all("sensor.dropout" in r["error"] for r in failed)
 
 
 @pytest.mark.slow
@@ -332,3 +349,84 @@ def test_a_bad_campaign_json_is_one_line(tmp_path, capsys, text):
     assert main(["campaign", "--resume", str(out)]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "campaign.json" in err and "Traceback" not in err
+
+
+def _campaign_argv(out, *extra, disperse=DISPERSE):
+    argv = ["campaign", "benchmark2d", "--samples", "3", "--seed", "2", "--set", "tf=0.3",
+            "--out", str(out), "--json", *extra]
+    for d in disperse:
+        argv += ["--disperse", d]
+    return argv
+
+
+def _snapshot(folder):
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file()}
+
+
+def test_a_mistyped_dispersion_is_one_line_and_leaves_the_earlier_campaign(tmp_path, capsys):
+    out = tmp_path / "mc"
+    assert main(_campaign_argv(out)) == 0
+    before = _snapshot(out)
+    capsys.readouterr()
+    code = main(_campaign_argv(out, "--force", disperse=["h00=normal(10000,300)"]))
+    err = capsys.readouterr().err
+    assert code == EXIT_BAD_INPUT and err.count("\n") == 1
+    assert "unknown scenario key 'h00'" in err and "before any case" in err
+    assert _snapshot(out) == before                         # untouched, byte for byte
+
+
+def test_a_campaign_into_an_earlier_ones_folder_needs_force_and_then_replaces_it_whole(
+        tmp_path, capsys):
+    out = tmp_path / "mc"
+    assert main(_campaign_argv(out)) == 0
+    before = _snapshot(out)
+    capsys.readouterr()
+    assert main(_campaign_argv(out, "--seed", "9")) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert "holds an earlier campaign" in err and "--force" in err
+    assert _snapshot(out) == before
+    assert main(_campaign_argv(out, "--seed", "9", "--force")) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["seed"] == 9 and "cases.parquet" in summary["replaced"]
+    journal = [json.loads(x) for x in (out / "rows.jsonl").read_text().splitlines()]
+    assert journal[0]["spec"]["seed"] == 9 and len(journal) == 4
+
+
+def test_products_that_fail_to_be_written_leave_no_mix(tmp_path, capsys, monkeypatch):
+    """A figure that fails mid-way: none of the new products land (the rows are kept, so the
+    campaign can be resumed), and none of the earlier campaign's products remain beside them."""
+    import sim.studies.campaign as campaign
+
+    out = tmp_path / "mc"
+    assert main(_campaign_argv(out)) == 0
+    capsys.readouterr()
+
+    def broken_plot(*args, **kwargs):
+        raise RuntimeError("the figure failed")
+    monkeypatch.setattr(campaign, "plot_campaign", broken_plot)
+    with pytest.raises(RuntimeError, match="the figure failed"):
+        main(_campaign_argv(out, "--seed", "9", "--force"))
+    names = {p.name for p in out.iterdir()}
+    assert {"rows.jsonl", "campaign.json"} <= names
+    assert not names & {"cases.parquet", "summary.json", "histograms.png", "scatter.png"}
+    assert not any(n.startswith(".products") for n in names)
+
+
+def test_a_sweep_into_an_earlier_ones_folder_needs_force(tmp_path, capsys):
+    argv = ["sweep", "benchmark2d", "--set", "tf=0.2", "--vary", "x0[0]=0.5:1.5:2",
+            "--out", str(tmp_path / "sw"), "--json"]
+    assert main(argv) == 0
+    capsys.readouterr()
+    assert main(argv) == EXIT_BAD_INPUT
+    assert "holds an earlier sweep" in capsys.readouterr().err
+    assert main(argv + ["--force"]) == 0
+    assert "sweep.json" in json.loads(capsys.readouterr().out)["replaced"]
+
+
+def test_a_run_says_which_earlier_products_it_replaced(tmp_path, capsys):
+    argv = ["run", "benchmark2d", "--set", "tf=0.2", "--out-dir", str(tmp_path / "r"), "--json"]
+    assert main(argv) == 0
+    assert json.loads(capsys.readouterr().out)["replaced"] == []
+    assert main(argv) == 0
+    replaced = json.loads(capsys.readouterr().out)["replaced"]
+    assert sorted(Path(p).name for p in replaced) == ["gains.npz", "run.mcap"]

@@ -107,3 +107,13 @@ def test_ctrl_c_to_a_real_run_process(tmp_path):
     log = read_log(out / "run.mcap")
     assert log.ending is not None, (lines, log.error)
     assert log.ending["status"] == "interrupted" and not log.complete
+
+
+def test_a_closed_pipe_ends_quietly(tmp_path):
+    """`thetad run … --json | true`: the reader is gone before the summary is written; the
+    command ends with the shell's SIGPIPE code and no traceback."""
+    cmd = (f"{sys.executable} -m sim.app.main run benchmark2d --set tf=0.1 --json "
+           f"--out-dir {tmp_path / 'r'} | true; echo ${{PIPESTATUS[0]}}")
+    done = subprocess.run(["bash", "-c", cmd], capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "PYTHONPATH": os.getcwd()})
+    assert done.stdout.strip() == "141" and "Traceback" not in done.stderr, done.stderr

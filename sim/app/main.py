@@ -72,8 +72,26 @@ def main(argv: Sequence[str] | None = None) -> int:
         line, code = interrupt.one_line(exc)
         print(line, file=sys.stderr)
         return code
+    except BrokenPipeError:            # `thetad inspect LOG | head -1`: end quietly, as Unix
+        _quiet_stdout()                # tools do (the shell's 141, SIGPIPE's)
+        return EXIT_BROKEN_PIPE
     finally:
         options._OUT = None
+
+
+#: Exit code of a command whose reader closed the pipe (128 + SIGPIPE).
+EXIT_BROKEN_PIPE = 141
+
+
+def _quiet_stdout() -> None:
+    """Point stdout at /dev/null: the interpreter's last flush at exit must not fail again."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
 
 
 if __name__ == "__main__":

@@ -91,6 +91,8 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
     sweep.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     sweep.add_argument("--out", type=Path, default=None,
                        help="output directory (default: runs/sweep-<scenario>)")
+    sweep.add_argument("--force", action="store_true",
+                       help="replace an earlier sweep's products in the output directory")
     sweep.add_argument("--json", action="store_true", help="print the table as one JSON object")
 
     insp = sub.add_parser("inspect", help="what a run log holds (channels, timing, outcomes)")
@@ -204,6 +206,9 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
                     help="finish an interrupted campaign: run only the cases missing from "
                          "DIR/rows.jsonl, with DIR's campaign.json, then write the products")
     mc.add_argument("--seed", type=int, default=0, metavar="S", help="campaign seed (default 0)")
+    mc.add_argument("--force", action="store_true",
+                    help="replace an earlier campaign in the output directory (its rows and "
+                         "products are removed before the first case)")
     mc.add_argument("--disperse", action="append", default=[], metavar="KEY=DIST",
                     help="uniform(lo,hi), normal(mean,std) or normal(mean,std,lo,hi) (repeatable)")
     mc.add_argument("--workers", type=int, default=0, metavar="K",

@@ -50,6 +50,16 @@ class Dispersion:
     kind: str                     # "uniform" or "normal"
     params: tuple[float, ...]     # (lo, hi) or (mean, std[, lo, hi])
 
+    def centre(self) -> float:
+        """The distribution's centre (uniform: the midpoint; normal: the mean, or the midpoint
+        of its bounds when the mean lies outside them)."""
+        if self.kind == "uniform":
+            return 0.5 * (self.params[0] + self.params[1])
+        mean = self.params[0]
+        if len(self.params) == 4 and not self.params[2] <= mean <= self.params[3]:
+            return 0.5 * (self.params[2] + self.params[3])
+        return mean
+
     def draw(self, rng: np.random.Generator) -> float:
         if self.kind == "uniform":
             return float(rng.uniform(self.params[0], self.params[1]))
@@ -113,7 +123,9 @@ def case_overrides(scenario_name: str, base_overrides: dict[str, Any],
             raise ConfigError(f"--disperse {d.axis.name}: unknown scenario key '{head}'")
         values.setdefault(head, copy.deepcopy(base.values[head]))
         apply_axis(values, d.axis, inputs[d.axis.name])
-    values["sensor"] = {**base.values["sensor"], "seed": sensor_seed}
+    # the case's sensor seed, over the sensor table as dispersed (a dispersed sensor.* key
+    # used to be replaced here by the nominal one)
+    values["sensor"] = {**values.get("sensor", base.values["sensor"]), "seed": sensor_seed}
     return values
 
 
@@ -359,7 +371,16 @@ def check_campaign(spec: CampaignSpec, batch: int = 1) -> None:
         raise ConfigError(f"--samples {spec.samples}: expected an integer >= 1")
     if batch < 1:
         raise ConfigError(f"--batch {batch}: expected an integer >= 1")
-    spec.parsed()                                           # bad dispersions
+    dispersions = spec.parsed()                             # bad dispersions
+    centre = {d.axis.name: d.centre() for d in dispersions}
+    try:                    # every dispersed key exists and takes a value: before any case runs
+        load_scenario(spec.scenario, case_overrides(spec.scenario, spec.overrides, dispersions,
+                                                    centre, 0))
+    except ConfigError as exc:
+        raise ConfigError(f"{exc} (checked at each distribution's centre, before any case)"
+                          if str(exc).startswith("--disperse") else
+                          f"--disperse {', '.join(spec.dispersions)}: the scenario with the "
+                          f"dispersed keys at their centres is refused: {exc}") from None
     if batch > 1:
         from sim.studies.batch import unsupported_reason
 
@@ -550,6 +571,8 @@ def plot_campaign(out_dir: Path, spec: CampaignSpec, rows: list[dict[str, Any]])
     outcomes = [k for k in KEY_OUTCOMES if any(k in r for r in rows)]
     ok = np.array([bool(r["accepted"]) for r in rows])
     written = []
+    if not outcomes or not rows:        # every case failed: nothing to draw (the table says why)
+        return written
     fig, axes = plt.subplots(1, len(outcomes), figsize=(3.6 * len(outcomes), 3.4), squeeze=False)
     for ax, key in zip(axes[0], outcomes):
         values = np.array([r.get(key, np.nan) for r in rows], dtype=float)

@@ -46,6 +46,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         check_writable(gains, "--out-dir", create=True)
     bar = None if args.json else LazyProgress(f"{scenario['scenario']}")
     logs = [p for p in (log_path, args.rrd) if p is not None]
+    replaced = [str(p) for p in logs + ([] if args.gains else [gains]) if p.is_file()]
     progress = interrupt.LoopProgress(bar, logs)
     interrupt.doing("the gain-table design and boot" if args.gains is None else "the boot")
     try:
@@ -58,7 +59,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.rrd is not None:
         summary["rrd"] = {"path": str(args.rrd), "bytes": args.rrd.stat().st_size,
                           "every": summary.get("log", {}).get("rrd", {}).get("every", 1)}
-    emit(dumps(summary) if args.json else format_summary(scenario, summary))
+    summary["replaced"] = replaced              # an earlier run's products, now this run's
+    emit(dumps(summary) if args.json else format_summary(scenario, summary)
+         + (f"\nreplaced an earlier run's {', '.join(replaced)}" if replaced else ""))
     return EXIT_OK
 
 

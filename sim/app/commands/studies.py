@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from fsw.errors import ConfigError
-from sim.app import interrupt
+from sim.app import interrupt, products
 from sim.app.options import EXIT_OK, check_writable, emit, overrides_of
 
 
@@ -28,7 +28,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     base = load_scenario(args.scenario, overrides)
     axes = [parse_vary(text, base["sweep_aliases"]) for text in args.vary]
     out_dir = args.out or Path("runs") / f"sweep-{base['scenario']}"
-    out_dir.mkdir(parents=True, exist_ok=True)
+    check_writable(out_dir / "sweep.json", "--out", create=True)
+    replaced = products.clear_or_refuse(out_dir, SWEEP_PRODUCTS, args.force, "sweep")
     bar = None if args.json else LazyProgress(f"sweep {base['scenario']}", after_s=0.0)
     progress = interrupt.StudyProgress(bar)
     progress(0, len(list(itertools.product(*(a.values for a in axes)))))
@@ -40,19 +41,21 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             bar.close()
     rows = [{**case.inputs, **outcome_columns(case.summary)} for case in cases]
     plot_cfg = base["sweep_plot"]
-    figure = None
-    if plot_cfg:
-        figure = plot_sweep(cases, out_dir / "sweep.png", plot_cfg.get("x", "t"),
-                            list(plot_cfg.get("y", [])),
-                            f"{base['scenario']} / {base['controller']}: " +
-                            ", ".join(f"{a.name} swept" for a in axes))
+    figure = out_dir / "sweep.png" if plot_cfg else None
     report = {"scenario": base["scenario"], "controller": base["controller"],
               "axes": [{"name": a.name, "key": a.key, "index": a.index, "unit": a.unit,
                         "values": list(a.values)} for a in axes],
               "cases": rows, "figure": str(figure) if figure else None,
               "success_rate": (sum(bool(r.get("ok")) for r in rows) / len(rows)
-                               if rows and "ok" in rows[0] else None)}
-    (out_dir / "sweep.json").write_text(_json.dumps(to_jsonable(report), indent=1))
+                               if rows and "ok" in rows[0] else None),
+              "replaced": replaced}
+    with products.written_together(out_dir) as staging:      # the table and figure together
+        if plot_cfg:
+            plot_sweep(cases, staging / "sweep.png", plot_cfg.get("x", "t"),
+                       list(plot_cfg.get("y", [])),
+                       f"{base['scenario']} / {base['controller']}: " +
+                       ", ".join(f"{a.name} swept" for a in axes))
+        (staging / "sweep.json").write_text(_json.dumps(to_jsonable(report), indent=1))
     if args.json:
         emit(dumps(report))
         return EXIT_OK
@@ -62,8 +65,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     for row in rows:
         table.add_row(*(f"{v:.6g}" if isinstance(v, float) else str(v) for v in row.values()))
     Console(highlight=False).print(table)
-    print(f"written: {out_dir / 'sweep.json'}" + (f", {figure}" if figure else ""))
+    print(f"written: {out_dir / 'sweep.json'}" + (f", {figure}" if figure else "")
+          + (f" (replaced an earlier sweep's {len(replaced)} files)" if replaced else ""))
     return EXIT_OK
+
+
+#: What a sweep writes in its folder (and what ``--force`` replaces).
+SWEEP_PRODUCTS = ("gains-*.npz", "sweep.json", "sweep.png")
+#: What a campaign writes in its folder.
+CAMPAIGN_PRODUCTS = ("rows.jsonl", "campaign.json", "cases.parquet", "summary.json", "*.png")
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:
@@ -93,11 +103,12 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         out_dir = args.out or Path("runs") / f"campaign-{Path(args.scenario).stem}"
         check_campaign(spec, args.batch)     # before anything of an earlier campaign is touched
         check_writable(out_dir / "summary.json", "--out", create=True)
+        if not args.force:                   # an earlier campaign there: refused, untouched
+            products.clear_or_refuse(out_dir, CAMPAIGN_PRODUCTS, False, "campaign")
+    replaced: list[str] = []
     with CampaignLock(out_dir):              # one process runs a campaign directory at a time
-        if args.resume is None:
-            journal = out_dir / "rows.jsonl"
-            if journal.exists():             # a new campaign starts from no rows
-                journal.unlink()
+        if args.resume is None:             # a new campaign starts from no rows, no products
+            replaced = products.clear_or_refuse(out_dir, CAMPAIGN_PRODUCTS, True, "campaign")
             save_spec(out_dir, spec)         # first: an interrupted campaign can be resumed
         bar = None if args.json else LazyProgress(f"campaign {spec.scenario}")
         progress = interrupt.StudyProgress(bar)
@@ -109,7 +120,10 @@ def cmd_campaign(args: argparse.Namespace) -> int:
             if bar is not None:
                 bar.close()
         summary = summarize_campaign(spec, rows)
-        summary["products"] = [str(p) for p in write_products(out_dir, spec, rows, summary)]
+        summary["replaced"] = replaced
+        with products.written_together(out_dir) as staging:   # every product, or none
+            written = write_products(staging, spec, rows, summary)
+        summary["products"] = [str(out_dir / p.name) for p in written]
     if args.json:
         emit(dumps(summary))
     else:
