@@ -72,8 +72,13 @@ def inspect_log(log: RunLog) -> dict[str, Any]:
         for key in tables:                  # the scenario's outcome (touchdown, tracking …)
             summary[key] = outcome[key]
         summary["outcome_tables"] = tables
-        summary["cost_terms"] = {"state": outcome.get("state_cost"),
+        if "cost" in outcome:               # logs from before the outcome held J: absent
+            summary["cost"] = outcome["cost"]
+        summary["cost_terms"] = {"terminal": outcome.get("terminal_cost"),
+                                 "state": outcome.get("state_cost"),
                                  "control": outcome.get("control_cost")}
+        if "final_state" in outcome:
+            summary["final_state"] = outcome["final_state"]
     elif cost_msgs:
         summary["cost_terms"] = {"state": cost_msgs[-1]["state"], "control": cost_msgs[-1]["control"]}
     return summary

@@ -62,8 +62,11 @@ def test_a_new_sink_is_attached_by_configuration_and_sees_every_cycle(tmp_path):
     assert len(obs.cycles) == res.u.shape[0] == 50 and obs.closed
     assert [k for k, *_ in obs.cycles] == list(range(50))
     assert all(np.array_equal(u[0], res.u[k]) for k, _, _, u in obs.cycles)
-    assert ("mode" in [kind for _, kind, _ in obs.events]) and obs.outcomes == {
-        None: {"state_cost": res.state_cost, "control_cost": res.control_cost}}
+    outcome = obs.outcomes[None]
+    assert "mode" in [kind for _, kind, _ in obs.events] and set(obs.outcomes) == {None}
+    assert (outcome["state_cost"], outcome["control_cost"]) == (res.state_cost, res.control_cost)
+    assert outcome["terminal_cost"] == res.terminal_cost and outcome["cost"] == res.cost
+    assert list(outcome["final_state"].values()) == list(res.x_final)
     assert res.log == {"counted": 50}
     # the cycles ran with the boot's heap frozen out of the collector, handed back after
     assert min(obs.frozen) > 0 and gc.get_freeze_count() == 0

@@ -16,12 +16,13 @@ processes over MAVLink, and read its logs back (inspect, verify, replay, plot, c
 
 EPILOG = """examples:
   thetad run benchmark2d                 the seed's 2-D benchmark, Case I (θ-D)
-  thetad run rlv --controller fsdre      the RLV landing with the baseline law
-  thetad inspect runs/rlv-thetad/run.mcap
+  thetad run rlv --controller fsdre --name landing   the RLV landing, baseline law
+  thetad inspect runs/landing/run.mcap   what that run's log holds
   thetad <command> --help                the options of one command
 
 exit codes: 0 success, 2 bad input, 3 run aborted, 4 verify found a difference,
-5 a damaged or incomplete log (what it holds is still reported)."""
+5 a damaged or incomplete log (what it holds is still reported), 130 / 143
+interrupted (SIGINT / SIGTERM), 141 the output pipe was closed."""
 
 
 class OneLineParser(argparse.ArgumentParser):

@@ -260,10 +260,20 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
                      str(gains_path))
 
 
-def _single_outcome(loop: LoopRun, vehicles: list[VehicleModels]) -> dict:
-    truth = vehicles[0].truth
-    return {None: {**truth.outcome(), "state_cost": truth.state_cost,
-                   "control_cost": truth.control_cost}}
+def _single_outcome(scenario: Scenario):
+    """The one vehicle's outcome as the log records it: the truth's outcome, J and its parts,
+    and the final flight-model state (what ``inspect`` and ``compare`` print)."""
+    s_f = weights_of(scenario).S_f
+    names = scenario.plant.state_names
+
+    def outcome(loop: LoopRun, vehicles: list[VehicleModels]) -> dict:
+        truth = vehicles[0].truth
+        costs = cost_terms_of(truth, s_f)
+        return {None: {**truth.outcome(), "state_cost": truth.state_cost,
+                       "control_cost": truth.control_cost, "terminal_cost": costs.terminal,
+                       "cost": costs.terminal + costs.state + costs.control,
+                       "final_state": dict(zip(names, map(float, truth.terminal_state())))}}
+    return outcome
 
 
 def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
@@ -324,7 +334,7 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
     if outputs is None:
         outputs = outputs_of(log_path, flush_every, mavlink, rerun_connect, rerun_every, rrd_path,
                              log_writer)
-    run = execute(scenario, gains_path, design, progress, outputs, _single_outcome)
+    run = execute(scenario, gains_path, design, progress, outputs, _single_outcome(scenario))
     return result_of(run)
 
 

@@ -193,6 +193,14 @@ def summarize(result: RunResult) -> dict[str, Any]:
     }
 
 
+def text_width() -> int:
+    """Columns the text summaries are laid out in: the terminal's, or 80 when the output is not
+    a terminal (a pipe, a file; ``COLUMNS`` overrides both), never fewer than 60."""
+    import shutil
+
+    return max(60, shutil.get_terminal_size((80, 24)).columns)
+
+
 def format_text(summary: dict[str, Any]) -> str:
     """A readable table of :func:`summarize`'s output (plain text, no colour codes)."""
     import io
@@ -241,12 +249,14 @@ def format_text(summary: dict[str, Any]) -> str:
     outcome_row = outcome_of(summary).text_row(summary)
     if outcome_row is not None:
         rows.insert(4, outcome_row)
-    rows += [(f"{name}", path) for name, path in products_of(summary)]
     rows += [("WARNING", w) for w in warnings_of(summary)]
     for key, value in rows:
         table.add_row(key, value)
     buf = io.StringIO()
-    Console(file=buf, width=110, no_color=True, highlight=False).print(table)
+    console = Console(file=buf, width=text_width(), no_color=True, highlight=False)
+    console.print(table)
+    for name, path in products_of(summary):       # below the table: a path is never wrapped
+        console.print(f"{name}: {path}", soft_wrap=True)
     return buf.getvalue().rstrip("\n")
 
 
@@ -325,13 +335,13 @@ def format_consensus_text(summary: dict[str, Any]) -> str:
                       f"{d['velocity_error'][i]:.3g}", f"{summary['u_max_abs'][i]:.4g}")
     t = summary["timing"]
     buf = io.StringIO()
-    console = Console(file=buf, width=120, no_color=True, highlight=False)
+    console = Console(file=buf, width=text_width(), no_color=True, highlight=False)
     console.print(table)
     guard = ", ".join(f"{k} {v}" for k, v in summary["guard"].items())
     console.print(f"step time median {t['median_us']:.1f} us, p99 {t['p99_us']:.1f} us; "
                   f"wall time {_wall_text(t)}; guard {guard}")
     for name, path in products_of(summary):
-        console.print(f"{name}: {path}")
+        console.print(f"{name}: {path}", soft_wrap=True)
     for warning in warnings_of(summary):
         console.print(f"WARNING: {warning}")
     return buf.getvalue().rstrip("\n")

@@ -30,16 +30,25 @@ def _hil_output(args: argparse.Namespace, summary: dict) -> int:
     else:
         h = summary["hil"]
         print(f"hil {summary['scenario']} / {summary['controller']}: {h['cycles']} cycles, "
-              f"J = {summary['cost']:.6g}, {h['cycles_per_s']:.0f} cycles/s, round trip median "
-              f"{h['rtt_median_us']:.0f} us (p99 {h['rtt_p99_us']:.0f}, max {h['rtt_max_us']:.0f}), "
-              f"{h['retransmits']} re-sends")
+              f"J = {summary['cost']:.6g}, {h['cycles_per_s']:.0f} cycles/s")
+        print(f"  round trip median {h['rtt_median_us']:.0f} us (p99 {h['rtt_p99_us']:.0f}, "
+              f"max {h['rtt_max_us']:.0f}), {h['retransmits']} re-sends")
         from sim.truth.outcomes import outcome_of
 
         row = outcome_of(summary).text_row(summary)
         if row is not None:
             print(f"  {row[0]}: {row[1]}")
-        if "vs_in_process" in summary:
-            print(f"  vs in-process: {summary['vs_in_process']}")
+        print(f"  link: {'MAVLink 2 signed (--mavlink-key)' if summary.get('signed') else 'unsigned'}"
+              f" UDP on loopback, float32 fields")
+        v = summary.get("vs_in_process")
+        if v is not None:
+            print(f"  vs in-process (float64): J {v['cost']:.6g}, relative difference "
+                  f"{v['cost_rel_diff']:.2g}")
+            print(f"    largest command difference {v['u_max_abs_diff']:.3g} "
+                  f"({v['u_max_rel_diff']:.2g} relative), final state "
+                  f"{v['final_state_max_abs_diff']:.3g}")
+        for name, path in summary.get("products", {}).items():
+            print(f"  {name}: {path}")
     return EXIT_OK
 
 
@@ -114,6 +123,9 @@ def cmd_hil(args: argparse.Namespace) -> int:
     run = run_two_process(scenario, args.scenario, gains, overrides, args.timeout, args.retries,
                           flight_log=flight_log, key_file=args.mavlink_key)
     summary = summarize_hil(scenario, run)
+    summary["signed"] = args.mavlink_key is not None
+    summary["products"] = {"gain table": str(gains),
+                           **({"flight log": str(flight_log)} if flight_log else {})}
     if args.compare:
         summary["vs_in_process"] = compare_in_process(run, run_scenario(scenario, gains, design=False))
     return _hil_output(args, summary)

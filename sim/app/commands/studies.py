@@ -59,12 +59,17 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.json:
         emit(dumps(report))
         return EXIT_OK
-    table = Table(title=f"sweep {base['scenario']} / {base['controller']} ({len(rows)} cases)")
-    for col in rows[0]:
-        table.add_column(col, justify="right")
+    from rich import box
+
+    from sim.engine.summary import text_width
+
+    table = Table(title=f"sweep {base['scenario']} / {base['controller']} ({len(rows)} cases)",
+                  box=box.SIMPLE_HEAD)
+    for col in rows[0]:                  # a narrow terminal folds a cell, never cuts it
+        table.add_column(col, justify="right", overflow="fold")
     for row in rows:
-        table.add_row(*(f"{v:.6g}" if isinstance(v, float) else str(v) for v in row.values()))
-    Console(highlight=False).print(table)
+        table.add_row(*(f"{v:.5g}" if isinstance(v, float) else str(v) for v in row.values()))
+    Console(highlight=False, width=text_width()).print(table)
     print(f"written: {out_dir / 'sweep.json'}" + (f", {figure}" if figure else "")
           + (f" (replaced an earlier sweep's {len(replaced)} files)" if replaced else ""))
     return EXIT_OK

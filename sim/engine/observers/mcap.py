@@ -143,7 +143,9 @@ class McapObserver:
         for vehicle, outcome in outcomes.items():
             self.log.outcome(vehicle, run.cycles, run.cycles * run.period_ns, outcome)
         self._closed = True
-        return {**self.log.close(ending("completed")), "writer": self.writer}
+        # the path as the user gave it (the writer process was handed an absolute one)
+        return {**self.log.close(ending("completed")), "path": str(self.path),
+                "writer": self.writer}
 
     def on_stop(self, record: dict) -> None:
         """The run stopped early (:func:`telemetry.run_end.ending_of`): the log ends with it."""
