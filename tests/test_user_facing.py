@@ -294,3 +294,24 @@ def test_the_rlv_gain_grid_is_named_in_feet_not_nanoseconds(tmp_path, capsys):
     assert grid == {"variable": "X", "unit": "ft", "step": 20.0, "end": 20000.0, "cycles": 1000}
     assert main(["inspect", str(tmp_path / "r" / "run.mcap")]) == 0
     assert "grid X = 0 … 20000 ft, step 20 ft" in capsys.readouterr().out
+
+
+def test_the_summary_names_commands_budgets_and_faults_in_their_units(tmp_path, capsys):
+    """Commands with their names and units, a budget in the unit that reads (J2's 10 s, not
+    1e+07 us), a fault row for every planned fault, one that never fires said so."""
+    faults = ('faults=[{kind="sensor_dropout", start_s=10, end_s=12}, '
+              '{kind="sensor_nan", start_s=500, end_s=600}]')
+    assert main(["run", "rlv", "--no-log", "--out-dir", str(tmp_path), "--set", faults]) == 0
+    out = capsys.readouterr().out
+    assert "alpha_rate = " in out and " rad/s" in out and "budget     │ 20 ms:" in out
+    assert "sensor_dropout 10 s to 12 s: 100 cycles" in out
+    assert "never active: its window lies outside the run" in out
+    table = [line for line in out.splitlines() if ": " not in line[:20]]   # (paths below it)
+    assert table and all(len(line) <= 80 for line in table)
+
+
+def test_scenarios_lists_each_with_what_it_is(capsys):
+    assert main(["scenarios"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 5 and all(len(line.split(maxsplit=1)) == 2 for line in lines)
+    assert lines[0].startswith("benchmark2d") and "Seed 2.4" in lines[0]

@@ -27,7 +27,7 @@ def run_and_summarize(scenario: Scenario, gains_path: str | os.PathLike[str], de
 
 def format_summary(scenario: Scenario, summary: dict[str, Any]) -> str:
     """The human-readable table of a summary of this scenario's kind."""
-    return _kind(scenario)[2](summary)
+    return _kind(scenario)[2](summary, scenario.plant)
 
 
 def _kind(scenario: Scenario):

@@ -201,8 +201,39 @@ def text_width() -> int:
     return max(60, shutil.get_terminal_size((80, 24)).columns)
 
 
-def format_text(summary: dict[str, Any]) -> str:
-    """A readable table of :func:`summarize`'s output (plain text, no colour codes)."""
+def _duration_us(us: float) -> str:
+    """A duration given in µs, in the unit that reads best (``200 us``, ``1 ms``, ``10 s``)."""
+    if us >= 1e6:
+        return f"{us / 1e6:g} s"
+    if us >= 1e3:
+        return f"{us / 1e3:g} ms"
+    return f"{us:g} us"
+
+
+def _controls(values, plant) -> str:
+    """A command vector with its controls' names and units (``u1 = 0.61 1``), or the bare list
+    without a plant."""
+    if plant is None:
+        return str([float(f"{v:.5g}") for v in values])
+    return ", ".join(f"{name} = {v:.5g} {unit}" for name, unit, v in
+                     zip(plant.control_names, plant.control_units, values))
+
+
+def _faults_text(faults: list[dict]) -> str:
+    """Each planned fault: its window and the cycles it touched, or that it never fired."""
+    parts = []
+    for f in faults:
+        end = "end" if f["end_s"] is None else f"{f['end_s']:g} s"
+        where = f" on {f['vehicle']}" if f.get("vehicle") else ""
+        touched = (f"{f['cycles_affected']} cycles" if f["cycles_affected"]
+                   else "never active: its window lies outside the run")
+        parts.append(f"{f['kind']}{where} {f['start_s']:g} s to {end}: {touched}")
+    return "; ".join(parts)
+
+
+def format_text(summary: dict[str, Any], plant=None) -> str:
+    """A readable table of :func:`summarize`'s output (plain text, no colour codes); with the
+    run's ``plant``, commands carry their names and units."""
     import io
 
     from rich.console import Console
@@ -226,11 +257,12 @@ def format_text(summary: dict[str, Any]) -> str:
         ("cost J", f"{summary['cost']:.6g} (terminal {ct['terminal']:.4g}, state {ct['state']:.4g}, "
                    f"control {ct['control']:.4g})"),
         ("final x", f"{fs} (|x| = {summary['final_state_norm']:.3g})"),
-        ("u(0)", str([float(f"{v:.5g}") for v in summary["u0"]])),
-        ("max |u|", str([float(f"{v:.5g}") for v in summary["u_max_abs"]])),
+        ("u(0)", _controls(summary["u0"], plant)),
+        ("max |u|", _controls(summary["u_max_abs"], plant)),
         ("step time", f"median {t['median_us']:.1f} us, p99 {t['p99_us']:.1f} us, "
                       f"max {t['max_us']:.1f} us"),
-        ("budget", f"{t['budget_us']:g} us: {t['slips']} slips, {t['degraded_cycles']} degraded"),
+        ("budget", f"{_duration_us(t['budget_us'])}: {t['slips']} slips, "
+                   f"{t['degraded_cycles']} degraded"),
         ("pacing", pacing),
         ("wall time", _wall_text(t)),
         ("code paths", ", ".join(f"{k} {v}" for k, v in summary["paths"].items())),
@@ -249,6 +281,8 @@ def format_text(summary: dict[str, Any]) -> str:
     outcome_row = outcome_of(summary).text_row(summary)
     if outcome_row is not None:
         rows.insert(4, outcome_row)
+    if summary.get("faults"):
+        rows.append(("faults", _faults_text(summary["faults"])))
     rows += [("WARNING", w) for w in warnings_of(summary)]
     for key, value in rows:
         table.add_row(key, value)
@@ -316,7 +350,7 @@ def summarize_consensus(result: "ConsensusResult") -> dict[str, Any]:
     }
 
 
-def format_consensus_text(summary: dict[str, Any]) -> str:
+def format_consensus_text(summary: dict[str, Any], plant=None) -> str:
     """A readable table of :func:`summarize_consensus`'s output."""
     import io
 
@@ -325,8 +359,12 @@ def format_consensus_text(summary: dict[str, Any]) -> str:
 
     table = Table(title=f"thetad run: {summary['scenario']} / {summary['controller']} "
                         f"({summary['cycles']} cycles x {summary['dt']:g} TU)", title_justify="left")
-    for col in ("follower", "cost J (eq. 4.6)", "J on docking error", "position error",
-                "position error km", "velocity error", "max |u|"):
+    units = ({"r": plant.state_units[0], "v": plant.state_units[3], "u": plant.control_units[0]}
+             if plant is not None and plant.n >= 4 else {"r": "", "v": "", "u": ""})
+    label = lambda name, unit: f"{name} [{unit}]" if unit else name       # noqa: E731
+    for col in ("follower", "cost J (eq. 4.6)", "J on docking error",
+                label("position error", units["r"]), "position error km",
+                label("velocity error", units["v"]), label("max |u|", units["u"])):
         table.add_column(col, justify="right")
     d = summary["docking"]
     for i, name in enumerate(summary["followers"]):

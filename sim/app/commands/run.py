@@ -79,8 +79,10 @@ def cmd_design(args: argparse.Namespace) -> int:
 
 
 def cmd_scenarios(_args: argparse.Namespace) -> int:
-    from config.scenario import builtin_names
+    from config.scenario import builtin_names, load_scenario
 
-    for name in builtin_names():
-        print(name)
+    names = builtin_names()
+    width = max(len(n) for n in names)
+    for name in names:                       # the name, then what it is (its description)
+        print(f"{name:<{width}}  {load_scenario(name)['description']}")
     return EXIT_OK
