@@ -559,8 +559,36 @@ def write_products(out_dir: Path, spec: CampaignSpec, rows: list[dict[str, Any]]
             *plot_campaign(out_dir, spec, rows)]
 
 
+#: What each outcome column is, with its unit (the figures' axis labels).
+OUTCOME_LABELS = {"sink_ftps": "sink rate at touchdown [ft/s]",
+                  "h_ft": "altitude at X_f [ft]", "gamma_deg": "flight-path angle at X_f [deg]",
+                  "tracking_mm": "tracking error at tf [mm]",
+                  "docking_max": "largest docking error [R]", "final_norm": "|x(tf)|",
+                  "cost": "cost J", "u_max": "peak |u| (control units)"}
+
+
+def requirement_lines(spec: CampaignSpec) -> dict[str, list[float]]:
+    """Each outcome's acceptance limits, as the values to draw (the scenario's own: the RLV's
+    touchdown tolerances from its truth, the others' from :mod:`sim.truth.outcomes`)."""
+    from sim.truth import outcomes
+
+    lines = {"final_norm": [outcomes.FINAL_NORM_MAX],
+             "tracking_mm": [outcomes.TRACKING_MAX_M * 1e3],
+             "docking_max": [outcomes.DOCKING_MAX]}
+    scenario = load_scenario(spec.scenario, spec.overrides)
+    if scenario.cfg.truth == "rlv":
+        from sim.engine.run import make_truth
+
+        tol = make_truth(scenario, substeps=1).tol
+        lines.update(h_ft=[-tol["h_ft"], tol["h_ft"]],
+                     gamma_deg=[-tol["gamma_deg"], tol["gamma_deg"]],
+                     sink_ftps=[tol["sink_ftps"]])
+    return lines
+
+
 def plot_campaign(out_dir: Path, spec: CampaignSpec, rows: list[dict[str, Any]]) -> list[Path]:
-    """Histograms of the key outcomes and scatters of each outcome against each input."""
+    """Histograms of the key outcomes (labelled with their units, the acceptance limits drawn)
+    and scatters of each outcome against each input (one dispersion: a grid of panels)."""
     import matplotlib
     import matplotlib.ticker
 
@@ -573,31 +601,66 @@ def plot_campaign(out_dir: Path, spec: CampaignSpec, rows: list[dict[str, Any]])
     written = []
     if not outcomes or not rows:        # every case failed: nothing to draw (the table says why)
         return written
-    fig, axes = plt.subplots(1, len(outcomes), figsize=(3.6 * len(outcomes), 3.4), squeeze=False)
-    for ax, key in zip(axes[0], outcomes):
+    limits = requirement_lines(spec)
+    plant = load_scenario(spec.scenario, spec.overrides).plant
+    labels = dict(OUTCOME_LABELS)
+    if plant.m == 1:
+        labels["u_max"] = f"peak |{plant.control_names[0]}| [{plant.control_units[0]}]"
+
+    def mark_limits(ax, key, values, vertical: bool) -> None:
+        """The limits near the data drawn (dashed); one far off scale named instead (drawing
+        it would squash the distribution into a line)."""
+        finite = values[np.isfinite(values)]
+        if not finite.size:
+            return
+        lo, hi = float(finite.min()), float(finite.max())
+        span = max(hi - lo, 1e-12 * max(abs(lo), abs(hi), 1.0))
+        far = []
+        for value in limits.get(key, []):
+            if lo - 3 * span <= value <= hi + 3 * span:
+                (ax.axvline if vertical else ax.axhline)(value, color="tab:red", ls="--", lw=1)
+            else:
+                far.append(f"{value:g}")
+        if far:
+            ax.text(0.98, 0.95, "limit " + ", ".join(far) + " (off scale)", ha="right",
+                    va="top", transform=ax.transAxes, fontsize=7, color="tab:red")
+
+    cols = min(len(outcomes), 4)
+    nrows = -(-len(outcomes) // cols)
+    fig, axes = plt.subplots(nrows, cols, figsize=(3.6 * cols, 3.0 * nrows), squeeze=False)
+    for ax, key in zip(axes.flat, outcomes):
         values = np.array([r.get(key, np.nan) for r in rows], dtype=float)
         ax.hist(values[np.isfinite(values)], bins=30, color="tab:blue")
-        ax.set(xlabel=key, ylabel="cases", title=key)
+        mark_limits(ax, key, values, vertical=True)
+        ax.set(xlabel=labels.get(key, key), ylabel="cases")
         ax.yaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))   # whole cases
         ax.grid(alpha=0.3)
-    fig.suptitle(f"{spec.scenario}: {len(rows)} cases, {ok.mean():.1%} accepted")
+    for ax in list(axes.flat)[len(outcomes):]:
+        ax.set_visible(False)
+    fig.suptitle(f"{spec.scenario}: {len(rows)} cases, {ok.mean():.1%} accepted "
+                 f"(red: the acceptance limits)")
     fig.tight_layout()
     path = out_dir / "histograms.png"
     fig.savefig(path, dpi=100)
     plt.close(fig)
     written.append(path)
     if inputs:
-        fig, axes = plt.subplots(len(outcomes), len(inputs),
-                                 figsize=(3.8 * len(inputs), 2.8 * len(outcomes)), squeeze=False)
-        for i, key in enumerate(outcomes):
+        pairs = [(key, axis) for key in outcomes for axis in inputs]
+        cols = len(inputs) if len(inputs) > 1 else min(len(outcomes), 3)
+        nrows = -(-len(pairs) // cols)
+        fig, axes = plt.subplots(nrows, cols, figsize=(3.8 * cols, 3.0 * nrows), squeeze=False)
+        for ax, (key, axis) in zip(axes.flat, pairs):
             y = np.array([r.get(key, np.nan) for r in rows], dtype=float)
-            for j, axis in enumerate(inputs):
-                x = np.array([r[axis.name] for r in rows], dtype=float)
-                ax = axes[i, j]
-                ax.scatter(x[ok], y[ok], s=6, label="accepted")
-                ax.scatter(x[~ok], y[~ok], s=10, color="tab:red", label="not accepted")
-                ax.set(xlabel=f"{axis.name} [{axis.unit}]" if axis.unit else axis.name, ylabel=key)
-                ax.grid(alpha=0.3)
+            x = np.array([r[axis.name] for r in rows], dtype=float)
+            ax.scatter(x[ok], y[ok], s=6, label="accepted")
+            ax.scatter(x[~ok], y[~ok], s=10, color="tab:red", label="not accepted")
+            mark_limits(ax, key, y, vertical=False)
+            ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(5))
+            ax.set(xlabel=f"{axis.name} [{axis.unit}]" if axis.unit else axis.name,
+                   ylabel=labels.get(key, key))
+            ax.grid(alpha=0.3)
+        for ax in list(axes.flat)[len(pairs):]:
+            ax.set_visible(False)
         axes[0, 0].legend(fontsize=7)
         fig.tight_layout()
         path = out_dir / "scatter.png"
