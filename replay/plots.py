@@ -129,19 +129,41 @@ def plot_logs(logs: list[RunLog], out_dir: Path) -> list[Path]:
             if set(u) != set(base_u):                 # different plants: nothing to subtract
                 continue
             n = min(len(base_t), *(len(v) for v in u.values()))
-            fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-            for name in base_u:
-                axes[0].plot(base_t[:n], u[name][:n] - base_u[name][:n], label=name)
-            for name in base_x:
-                if name in x:
-                    axes[1].plot(base_t[:n], x[name][:n] - base_x[name][:n], label=name)
-            axes[0].set(ylabel="command difference", title=f"{_label(other)} − {_label(logs[0])}")
-            axes[1].set(xlabel="simulation time [s]", ylabel="state difference")
-            for ax in axes:
+            units = _units(logs[0])
+            signals = ([("control", name, u[name], base_u[name]) for name in base_u]
+                       + [("truth_state", name, x[name], base_x[name]) for name in base_x
+                          if name in x])
+            # one axis per signal, in its own unit (ft, ft/s and rad never share an axis)
+            fig, axes = plt.subplots(len(signals), 1, figsize=(9, 1.5 * len(signals) + 1.0),
+                                     sharex=True, squeeze=False)
+            for ax, (group, name, mine, base) in zip(axes[:, 0], signals):
+                diff = np.asarray(mine[:n]) - np.asarray(base[:n])
+                ax.plot(base_t[:n], diff, lw=1.0)
+                unit = units.get(group, {}).get(name, "")
+                ax.set_ylabel(f"Δ{name} [{unit}]" if unit else f"Δ{name}", fontsize=8)
+                scale_for_spikes(ax, diff)
                 ax.grid(alpha=0.3)
-                ax.legend(fontsize=7, ncol=3)
+            axes[0, 0].set_title(f"{_label(other)} − {_label(logs[0])}: commands, then states")
+            axes[-1, 0].set_xlabel("simulation time [s]")
             save(fig, f"diff_{j}_vs_0.png")
     return written
+
+
+#: A signal whose peak is this many times its 95th percentile (the RLV's α̇ at the pull-up) is
+#: drawn on a symmetric-log axis, linear up to that percentile: a linear one would flatten the
+#: rest of the run into a line.
+SPIKE_RATIO = 20.0
+
+
+def scale_for_spikes(ax, values) -> None:
+    """A symmetric-log y axis for a signal with a spike (:data:`SPIKE_RATIO`), else linear."""
+    v = np.abs(np.asarray(values, dtype=float))
+    v = v[np.isfinite(v)]
+    if v.size < 10:
+        return
+    typical = float(np.percentile(v, 95))
+    if typical > 0 and float(v.max()) > SPIKE_RATIO * typical:
+        ax.set_yscale("symlog", linthresh=typical)
 
 
 def _units(log: RunLog) -> dict[str, dict[str, str]]:
@@ -171,6 +193,7 @@ def states_commands_figure(logs: list[RunLog], plt):
             values = (states if is_state else commands).get(name)
             if values is not None:
                 ax.plot(t, values, lw=1.0, label=_label(log))
+                scale_for_spikes(ax, values)
         ax.set_ylabel(f"{name} [{unit}]" if unit else name, fontsize=8)
         ax.grid(alpha=0.3)
     axes[0, 0].set_title(" vs ".join(_label(lg) for lg in logs) + ": states and commands")

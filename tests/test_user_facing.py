@@ -315,3 +315,34 @@ def test_scenarios_lists_each_with_what_it_is(capsys):
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == 5 and all(len(line.split(maxsplit=1)) == 2 for line in lines)
     assert lines[0].startswith("benchmark2d") and "Seed 2.4" in lines[0]
+
+
+def test_a_spike_gets_a_symlog_axis_and_differences_one_axis_per_signal(tmp_path, capsys):
+    """The RLV's α̇ spike at the pull-up used to flatten its panel; compare's state-difference
+    axis mixed ft, ft/s and rad."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from replay.plots import scale_for_spikes
+
+    fig, (calm, spiky) = plt.subplots(2)
+    t = np.linspace(0, 1, 500)
+    scale_for_spikes(calm, np.sin(6 * t))
+    scale_for_spikes(spiky, np.where(t > 0.99, 50.0, 0.01 * np.sin(6 * t)))
+    assert calm.get_yscale() == "linear" and spiky.get_yscale() == "symlog"
+    plt.close(fig)
+    logs = []
+    for law in ("thetad", "fsdre"):
+        path = tmp_path / f"{law}.mcap"
+        assert main(["run", "benchmark2d", "--set", "tf=0.5", "--controller", law,
+                     "--out", str(path), "--out-dir", str(tmp_path / law)]) == 0
+        logs.append(str(path))
+    capsys.readouterr()
+    assert main(["plot", *logs, "--out", str(tmp_path / "figs")]) == 0
+    from PIL import Image
+
+    _, height = Image.open(tmp_path / "figs" / "diff_1_vs_0.png").size
+    assert height == round(100 * (1.5 * 4 + 1))   # u1, u2, x1, x2: four axes (it was two, 600)
