@@ -165,9 +165,14 @@ def test_a_spoofed_poweroff_and_a_far_future_frame_from_another_socket_are_ignor
     assert [e["detail"] for e in events] == ["dropped: foreign_address"] * 2   # in the log
 
 
-def test_a_truth_abort_ends_the_flight_process_as_an_abort(rlv):
+def test_a_truth_abort_ends_the_flight_process_as_an_abort(rlv, tmp_path):
+    """The flight process exits as aborted, and its flight log is whole and says ``aborted``
+    with the truth's reason (it used to read complete)."""
+    from replay.log_reader import read_log
+
     scenario, gains, _ = rlv
-    port, out, thread = _flight_thread(scenario, gains)
+    flight_log = tmp_path / "flight.mcap"
+    port, out, thread = _flight_thread(scenario, gains, log_path=flight_log)
     link = UdpLink("127.0.0.1", port)
     mav = MavlinkLink(link, scenario.plant.m)
     try:
@@ -178,6 +183,9 @@ def test_a_truth_abort_ends_the_flight_process_as_an_abort(rlv):
     thread.join(10)
     assert out["aborted"] == "hil-fsw: the truth aborted: stopped by the operator"
     assert out["stats"]["aborted"] == "the truth aborted: stopped by the operator"
+    log = read_log(flight_log)
+    assert log.ending["status"] == "aborted" and not log.complete
+    assert log.ending["reason"] == "the truth aborted: stopped by the operator"
 
 
 def test_five_percent_loss_duplicates_and_reorders_give_the_loss_free_outcome(rlv):

@@ -180,43 +180,6 @@ def test_an_interrupted_run_is_a_whole_file_marked_interrupted(tmp_path, capsys)
     assert main(["verify", str(path)]) == EXIT_LOG_DAMAGED
 
 
-def test_an_aborted_hil_flight_log_says_aborted(tmp_path):
-    """The flight process of a HIL run the truth aborts: its log is whole, ``aborted`` with
-    the truth's reason (it used to read complete)."""
-    import threading
-
-    from fsw.gains import table as gain_table
-    from sim.engine.hil import HilAborted, MavlinkLink, UdpLink, serve_flight
-    from sim.engine.run import design_for
-
-    scenario = load_scenario("benchmark2d", SHORT)
-    gains = tmp_path / "g.npz"
-    gain_table.save(design_for(scenario), gains)
-    flight_log = tmp_path / "flight.mcap"
-    ready, out = threading.Event(), {}
-
-    def serve():
-        try:
-            serve_flight(scenario, gains, port=0, idle_timeout_s=5.0, log_path=flight_log,
-                         ready=lambda p: (out.update(port=p), ready.set()))
-        except HilAborted as exc:
-            out["aborted"] = str(exc)
-    thread = threading.Thread(target=serve, daemon=True)
-    thread.start()
-    assert ready.wait(10)
-    link = UdpLink("127.0.0.1", out["port"])
-    mav = MavlinkLink(link, scenario.plant.m)
-    try:
-        mav.handshake(5.0)
-        mav.close(abort="stopped by the operator")
-    finally:
-        link.close()
-    thread.join(10)
-    log = read_log(flight_log)
-    assert log.ending["status"] == "aborted"
-    assert "stopped by the operator" in log.ending["reason"] and not log.complete
-
-
 def test_random_byte_mutations_never_raise_anything_but_a_log_error(logged, tmp_path):
     """A byte-mutation fuzz of the reader (overwrites, insertions, deletions, truncations):
     every outcome is a LogError or a log marked incomplete, never another exception or a
