@@ -25,7 +25,8 @@ from fsw.gains import table as gain_table
 from fsw.gains.design import DesignInputs
 from fsw.gains.table import GainTable
 from fsw.laws.thetad import ThetaDSettings, native_sdc_of
-from fsw.plant import check_factorization, constant_split, evaluate_checked
+from fsw.plant import (check_factorization, constant_split, evaluate_checked,
+                       is_builtin_plant)
 from fsw.segment import FlightSegment, SingleVehicle
 from fsw.weights import Weights
 
@@ -226,7 +227,7 @@ def plant_file_record(scenario: Scenario) -> dict[str, str]:
     import inspect
 
     cls = type(scenario.plant)
-    if cls.__module__.startswith("fsw.plants."):
+    if is_builtin_plant(cls):
         return {}
     try:
         path = Path(getattr(cls, "source_file", None) or inspect.getfile(cls))

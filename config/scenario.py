@@ -30,7 +30,7 @@ from fsw.laws.factory import CONTROLLERS
 from fsw.laws.sample_point import FREEZE_POINTS
 from fsw.laws.thetad import (GUARD_MEASURES, GUARD_POLICIES, KERNELS, TIME_TO_GO,
                               UNUSABLE_POLICIES)
-from fsw.plant import Plant, validate_plant_class
+from fsw.plant import Plant, is_builtin_plant, validate_plant_class
 from fsw.plant_guard import guard
 
 NS_PER_S = 1_000_000_000
@@ -520,7 +520,7 @@ def _resolve(source: str, base_values: dict[str, Any], base_dir: Path | None,
     except Exception as exc:                        # a user plant's own __init__ failing
         raise ConfigError(f"{source}: plant '{plant_cls.name}' raised {type(exc).__name__} "
                           f"when built: {exc}") from None
-    if not plant_cls.__module__.startswith("fsw.plants."):
+    if not is_builtin_plant(plant_cls):
         plant = guard(plant)                        # read-only arguments, its own errors
     validate_plant_class(plant)
     plant.select_model_kernel(values["model_kernel"])

@@ -241,6 +241,15 @@ def evaluate_checked(plant: Plant, x: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return out[0], out[1], out[2]
 
 
+#: The package of thetad's own plants (every other plant is a user's: guarded, fingerprinted).
+BUILTIN_PLANTS = "fsw.plants"
+
+
+def is_builtin_plant(cls: type) -> bool:
+    """Whether a plant class is one of thetad's own (a module of :data:`BUILTIN_PLANTS`)."""
+    return cls.__module__.startswith(BUILTIN_PLANTS + ".")
+
+
 def validate_plant_class(plant: Plant) -> None:
     """Check the declared names/units and the optional constant split of a plant.
 

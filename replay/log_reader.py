@@ -167,8 +167,10 @@ def _check_cycles(log: RunLog) -> None:
             want = nxt.get(vehicle, 0)
             if isinstance(cycle, bool) or not isinstance(cycle, int) or cycle != want:
                 who = f" ({vehicle})" if vehicle is not None else ""
-                _incomplete(log, f"channel {topic}{who} jumps from cycle {want - 1} to "
-                                 f"{cycle!r}: cycles are missing, repeated or out of order")
+                where = (f"starts at cycle {cycle!r}, not 0" if want == 0 else
+                         f"jumps from cycle {want - 1} to {cycle!r}")
+                _incomplete(log, f"channel {topic}{who} {where}: cycles are missing, repeated "
+                                 f"or out of order")
                 return
             nxt[vehicle] = want + 1
         counts.update({(topic, v): n for v, n in nxt.items()})

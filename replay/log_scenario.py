@@ -22,14 +22,17 @@ from pathlib import Path
 
 from config.scenario import Scenario, builtin_names, legacy_values, scenario_of_values
 from fsw.errors import ConfigError
+from fsw.plant import BUILTIN_PLANTS
 from replay.log_errors import LogError
 from replay.log_reader import RunLog
 
-_BUILTIN_SPEC = re.compile(r"fsw\.plants\.([A-Za-z_][A-Za-z0-9_]*):[A-Za-z_][A-Za-z0-9_]*")
+_BUILTIN_SPEC = re.compile(re.escape(BUILTIN_PLANTS)
+                           + r"\.([A-Za-z_][A-Za-z0-9_]*):[A-Za-z_][A-Za-z0-9_]*")
 
 
 def builtin_plant(spec: object) -> bool:
-    """Whether a plant spec names one of thetad's own plants (a module of ``fsw.plants``)."""
+    """Whether a plant spec names one of thetad's own plants (a module of
+    :data:`fsw.plant.BUILTIN_PLANTS`), judged from the text alone: nothing is imported."""
     import fsw.plants
 
     match = _BUILTIN_SPEC.fullmatch(spec) if isinstance(spec, str) else None
@@ -94,7 +97,9 @@ def scenario_of(log: RunLog) -> Scenario:
     if logged is not None and actual != logged:
         raise ConfigError(f"--plant {plant_file}: its SHA-256 {actual[:16]}… is not the logged "
                           f"plant's {logged[:16]}… (another version of the plant file)")
-    return scenario_of_values({**config, "plant": str(plant_file)}, source)
+    _, _, class_name = str(spec).partition(".py:")     # the class that flew, when named
+    plant = f"{plant_file}:{class_name}" if class_name else str(plant_file)
+    return scenario_of_values({**config, "plant": plant}, source)
 
 
 def _source_name(log: RunLog) -> str:

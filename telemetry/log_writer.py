@@ -97,8 +97,7 @@ class InlineLog:
                                         f"'{file}' ({exc.strerror or exc})") from None
                 self.sink.attach(name, data)
             self._vehicles = {v.vehicle: CycleMessages(self.sink, v) for v in spec.vehicles}
-            self._last_k = 0
-            self._cycles = 0                # cycles written: the last row's cycle + 1
+            self._last_k = -1               # the last row's cycle (-1: none yet)
         except BaseException:
             self.sink.close()
             raise
@@ -107,7 +106,6 @@ class InlineLog:
         """One vehicle's cycle (a :class:`CycleRow`, or a plain tuple in its order)."""
         self._vehicles[r[0]].row(r)
         self._last_k = r[1]
-        self._cycles = r[1] + 1
 
     def event(self, vehicle: str | None, k: int, t_ns: int, kind: str, detail: str) -> None:
         """An event of one vehicle's, or of the run's (``vehicle`` None in a multi-vehicle run)."""
@@ -128,7 +126,6 @@ class InlineLog:
             vehicles[r[0]].row(r, finite)
         if rows:
             self._last_k = rows[-1][1]
-            self._cycles = self._last_k + 1
 
     def settle(self) -> None:
         """Everything handed over is written (nothing to wait for here)."""
@@ -137,7 +134,7 @@ class InlineLog:
         """Write the end-of-run record (``ending``: :func:`telemetry.run_end.ending`, with the
         cycles written added), the summary section, and close the file; what the run summary's
         ``log`` gets. Without ``ending`` the log reads back as incomplete."""
-        record = None if ending is None else {**ending, "cycles": self._cycles}
+        record = None if ending is None else {**ending, "cycles": self._last_k + 1}
         self.sink.close(record)
         return {"path": str(self.path), "messages": self.sink.messages,
                 "bytes": self.path.stat().st_size,
@@ -146,7 +143,7 @@ class InlineLog:
     def abandon(self) -> None:
         """The loop's process is going away unexpectedly: write what was handed over, without
         the summary section (the file reads back as incomplete)."""
-        self.sink.flush(self._last_k)
+        self.sink.flush(max(self._last_k, 0))
 
 
 def _start_writer() -> subprocess.Popen:

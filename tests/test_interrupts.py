@@ -117,3 +117,25 @@ def test_a_closed_pipe_ends_quietly(tmp_path):
     done = subprocess.run(["bash", "-c", cmd], capture_output=True, text=True, timeout=300,
                           env={**os.environ, "PYTHONPATH": os.getcwd()})
     assert done.stdout.strip() == "141" and "Traceback" not in done.stderr, done.stderr
+
+
+def test_deferred_blocks_nest_and_a_second_ctrl_c_escapes():
+    """Nested blocks (a close inside a close) raise once, when the outermost ends; a second
+    SIGINT while one is held raises at once."""
+    from telemetry.signals import deferred
+
+    done = []
+    with pytest.raises(KeyboardInterrupt):
+        with deferred():
+            with deferred():
+                os.kill(os.getpid(), signal.SIGINT)
+                done.append("inner")
+            done.append("outer")                   # the inner block did not raise
+    assert done == ["inner", "outer"]
+    with pytest.raises(KeyboardInterrupt):
+        with deferred():
+            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), signal.SIGINT)    # raises here
+            done.append("never")
+    assert "never" not in done
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

@@ -268,6 +268,23 @@ def test_a_given_plant_file_must_be_the_logged_one(crafted, tmp_path, capsys):
     assert not evil.with_suffix(".ran").exists()
 
 
+def test_a_given_plant_file_keeps_the_class_the_log_names(tmp_path):
+    """``--plant FILE`` replaces the logged path, not the class that flew (``file.py:Class``)."""
+    from pathlib import Path
+
+    from replay.log_scenario import scenario_of
+
+    src = Path(__file__).resolve().parents[1] / "scenarios" / "van_der_pol.py"
+    plant = tmp_path / "two.py"
+    plant.write_text(src.read_text() + "\n\nclass Other(VanDerPol):\n    name = 'other'\n")
+    log = tmp_path / "run.mcap"
+    run_scenario(load_scenario(f"{plant}", {"tf": 0.2, "plant": f"{plant}:Other"}),
+                 tmp_path / "g.npz", log_path=log, log_writer="inline")
+    read = read_log(log)
+    read.plant_file = plant
+    assert scenario_of(read).plant.name == "other"
+
+
 def test_a_user_plant_log_verifies_with_its_plant_file(tmp_path, capsys):
     from pathlib import Path
 

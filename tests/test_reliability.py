@@ -505,3 +505,13 @@ def test_a_table_write_that_fails_leaves_no_tmp_file(tmp_path, monkeypatch):
     with pytest.raises(OSError):
         gain_table.save(table, tmp_path / "g.npz")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_diverging_campaign_case_is_a_row_not_an_abort(tmp_path):
+    from sim.studies.campaign import CampaignSpec, run_campaign
+
+    plant = _plant_file(tmp_path, gain=10.0)
+    spec = CampaignSpec(plant, 2, 1, ["x0[1]=uniform(-3.1,-2.9)"], {"tf": 0.5})
+    with np.errstate(all="ignore"):
+        rows = run_campaign(spec)
+    assert all(not r["accepted"] and r["error"].startswith("TruthDiverged") for r in rows)

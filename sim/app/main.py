@@ -48,7 +48,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from sim.engine.interrupts import raise_on_sigterm
     from telemetry.run_end import Interrupted
 
-    raise_on_sigterm()
+    previous_sigterm = raise_on_sigterm()
     interrupt.reset()
     machine = getattr(args, "json", False) or args.command == "hil-fsw"
     try:
@@ -77,6 +77,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BROKEN_PIPE
     finally:
         options._OUT = None
+        if previous_sigterm is not None:      # an embedding program's own handler back
+            import signal
+
+            signal.signal(signal.SIGTERM, previous_sigterm)
 
 
 #: Exit code of a command whose reader closed the pipe (128 + SIGPIPE).

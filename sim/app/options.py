@@ -76,10 +76,7 @@ def check_writable(path: Path, flag: str = "--out", create: bool = False) -> Non
         if path.is_dir() or not os.access(parent, os.W_OK) or (path.exists()
                                                               and not os.access(path, os.W_OK)):
             raise ConfigError(f"{flag} {path}: not a writable file path")
-        os.stat(parent / (path.name + ".probe"), follow_symlinks=False)   # the name's own check
-    except FileNotFoundError:
-        pass                                              # (the probe name does not exist: fine)
-    except OSError as exc:
+    except OSError as exc:                 # a name the file system refuses (too long …)
         raise ConfigError(f"{flag} {path}: {exc.strerror or exc}") from None
 
 

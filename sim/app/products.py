@@ -5,7 +5,7 @@
 - :func:`clear_or_refuse`: a study (sweep, campaign) into a folder holding an earlier study's
   products is refused (exit 2, naming them) unless ``--force``; with it, the earlier products
   are removed before the study starts, so the folder never holds a mix of the two;
-- :func:`written_together` writes a set of products into a hidden sibling folder and moves them
+- :func:`written_together` writes a set of products into a hidden subfolder and moves them
   into place only when every one of them is written: a product that fails (a plot, a full disk)
   leaves the folder as it was.
 A single run's products (its log, table, recording) are replaced by its next run and the run
@@ -49,7 +49,7 @@ def clear_or_refuse(folder: Path, patterns: tuple[str, ...], force: bool, what: 
 
 @contextlib.contextmanager
 def written_together(folder: Path) -> Iterator[Path]:
-    """A hidden sibling folder to write products into; on leaving without an error each file
+    """A hidden subfolder of ``folder`` to write products into; on leaving without an error each file
     in it is moved into ``folder`` (replacing one of the same name), else it is removed."""
     folder.mkdir(parents=True, exist_ok=True)
     staging = folder / f".products-{os.getpid()}"

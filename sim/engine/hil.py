@@ -560,12 +560,14 @@ def run_two_process(scenario: Scenario, scenario_arg: str, gains_path: Path,
     child = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                              start_new_session=True)
     link = between = None
+    told = False                         # whether the flight process was told to stop
     try:
         port = _read_port(child, startup_s)
         if relay is not None:
             between = relay(port)
             port = between.port
         link = UdpLink("127.0.0.1", port)
+        told = True                      # run_truth ends with POWEROFF or an abort, always
         run = run_truth(scenario, link, timeout_s, retries, handshake_s=startup_s, key=key)
         try:
             out, err = child.communicate(timeout=max(10.0, 5 * timeout_s))
@@ -583,10 +585,10 @@ def run_two_process(scenario: Scenario, scenario_arg: str, gains_path: Path,
             link.close()
         if between is not None:
             between.close()
-        if child.poll() is None:       # told to stop (POWEROFF or an abort): let it close its log
-            try:
-                child.wait(timeout=5)
-            except subprocess.TimeoutExpired:
+        if child.poll() is None:
+            try:                         # told to stop (POWEROFF, an abort): it closes its log
+                child.wait(timeout=5 if told else 0.01)
+            except BaseException:        # not in time, or a second Ctrl-C: ended now
                 child.kill()
                 child.wait(timeout=10)
 

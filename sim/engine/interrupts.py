@@ -23,7 +23,9 @@ def _raise_sigterm(signum, frame) -> None:
     raise Interrupted("SIGTERM")
 
 
-def raise_on_sigterm() -> None:
-    """SIGTERM raises :class:`Interrupted` in the main thread from now on (a no-op elsewhere)."""
+def raise_on_sigterm():
+    """SIGTERM raises :class:`Interrupted` in the main thread from now on; returns the handler
+    it replaced (None outside the main thread, where it does nothing)."""
     if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _raise_sigterm)
+        return signal.signal(signal.SIGTERM, _raise_sigterm)
+    return None

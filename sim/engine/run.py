@@ -11,6 +11,7 @@ shape its result.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 from dataclasses import dataclass, field
@@ -252,10 +253,11 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
                 stop(record)
         raise
     finally:
-        with deferred():
-            link.close()
-            for obs in observers:
-                obs.close()
+        with deferred():              # every observer closed, whatever one of them raises
+            with contextlib.ExitStack() as closing:
+                for obs in reversed(observers):
+                    closing.callback(obs.close)
+                closing.callback(link.close)
     return Execution(scenario, table, loop, segment, vehicles, faults, log, design_s,
                      str(gains_path))
 

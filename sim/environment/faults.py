@@ -71,7 +71,7 @@ class Fault:
 
 #: Longest busy wait a cpu_overload fault adds to a step, µs (one second).
 MAX_EXTRA_US = 1e6
-#: Latest fault window bound, s (beyond it: "to the end of the run", as for no end_s).
+#: Latest fault window bound accepted, s (no end_s: to the end of the run).
 MAX_FAULT_S = 1e8
 
 

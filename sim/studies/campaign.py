@@ -35,6 +35,7 @@ import numpy as np
 
 from fsw.errors import ConfigError
 from config.scenario import load_scenario
+from sim.engine.loop import TruthDiverged
 from sim.studies.interruptions import CampaignInterrupted
 from sim.studies.sweep import Axis, apply_axis, parse_vary
 
@@ -160,12 +161,26 @@ def _case_row(spec: CampaignSpec, dispersions: Sequence[Dispersion],
     return row, overrides
 
 
+def _numbers(value: Any):
+    """The numbers in a (nested) dict or list of them: a final state, by vehicle or not."""
+    if isinstance(value, dict):
+        for v in value.values():
+            yield from _numbers(v)
+    elif isinstance(value, (list, tuple)):
+        for v in value:
+            yield from _numbers(v)
+    elif value is None or isinstance(value, (int, float)):
+        yield value
+
+
 def _finish(row: dict[str, Any], summary: dict[str, Any]) -> dict[str, Any]:
     from sim.studies.outcomes import accepted, key_outcomes
 
     row.update(key_outcomes(summary))
-    row["accepted"] = accepted(summary)
-    row["error"] = ""
+    finite = all(v is not None and math.isfinite(v) for v in _numbers(summary.get("final_state")))
+    row["accepted"] = finite and accepted(summary)
+    # the batched path's word for what the one-case engine raises as TruthDiverged
+    row["error"] = "" if finite else "TruthDiverged: the truth's final state is not finite"
     return row
 
 
@@ -184,14 +199,14 @@ def run_case(spec: CampaignSpec, case: int, gains: bytes | None,
     try:
         scenario = load_scenario(spec.scenario, overrides)
         if gains is not None:           # the case flies the nominal table, checked as that
-            scenario = replace(scenario, nominal=load_scenario(spec.scenario, spec.overrides))
+            scenario = replace(scenario, nominal=nominal_scenario(spec))
         with tempfile.TemporaryDirectory() as tmp:
             table = Path(tmp) / "gains.npz"
             if gains is not None:
                 table.write_bytes(gains)
             return _finish(row, run_summary(scenario, table, design=gains is None,
                                             log_path=log_path))
-    except (ConfigError, ValueError, ArithmeticError) as exc:
+    except (ConfigError, ValueError, ArithmeticError, TruthDiverged) as exc:
         row.update(accepted=False, error=f"{type(exc).__name__}: {exc}")
         return row
 
@@ -204,7 +219,7 @@ def run_batch_of_cases(spec: CampaignSpec, cases: Sequence[int], gains: bytes) -
     pin_single_thread()
     dispersions = spec.parsed()
     prepared = [_case_row(spec, dispersions, c) for c in cases]
-    nominal = load_scenario(spec.scenario, spec.overrides)     # the table's design basis
+    nominal = nominal_scenario(spec)                         # the table's design basis
     runnable = [(row, replace(load_scenario(spec.scenario, o), nominal=nominal))
                 for row, o in prepared if o is not None]
     with tempfile.TemporaryDirectory() as tmp:
@@ -214,6 +229,19 @@ def run_batch_of_cases(spec: CampaignSpec, cases: Sequence[int], gains: bytes) -
     for (row, _), summary in zip(runnable, summaries):
         _finish(row, summary)
     return [row for row, _ in prepared]
+
+
+_nominal: dict[str, Any] = {}
+
+
+def nominal_scenario(spec: CampaignSpec):
+    """The campaign's scenario without dispersions (loaded once a process: a user plant file
+    is not run again for every case)."""
+    key = json.dumps([spec.scenario, spec.overrides], sort_keys=True, default=str)
+    if key not in _nominal:
+        _nominal.clear()
+        _nominal[key] = load_scenario(spec.scenario, spec.overrides)
+    return _nominal[key]
 
 
 def nominal_table(spec: CampaignSpec) -> bytes:
@@ -336,6 +364,11 @@ class RowJournal:
                               f"({JOURNAL}); it was edited after the campaign began: restore "
                               f"it, or start a new campaign in another folder")
         self._fh = None if self.path is None else open(self.path, "a")
+        if self._fh is not None and self.path.stat().st_size:
+            with open(self.path, "rb") as fh:            # a line cut by a crash: end it, so
+                fh.seek(-1, os.SEEK_END)                 # the next line starts on its own
+                if fh.read(1) != b"\n":
+                    self._fh.write("\n")
         if self._fh is not None and spec is not None and header is None and not self.rows:
             from dataclasses import asdict
             from telemetry.jsonsafe import dumps
@@ -343,11 +376,6 @@ class RowJournal:
             self._fh.write(dumps({"journal": "thetad campaign rows", "spec": asdict(spec),
                                   "fingerprint": spec_fingerprint(spec)}) + "\n")
             self._fh.flush()
-        if self._fh is not None and self.path.stat().st_size:
-            with open(self.path, "rb") as fh:            # a line cut by a crash: end it, so
-                fh.seek(-1, os.SEEK_END)                 # the next row starts on its own line
-                if fh.read(1) != b"\n":
-                    self._fh.write("\n")
 
     def add(self, row: dict[str, Any]) -> None:
         self.rows[int(row["case"])] = row
@@ -575,7 +603,7 @@ def requirement_lines(spec: CampaignSpec) -> dict[str, list[float]]:
     lines = {"final_norm": [outcomes.FINAL_NORM_MAX],
              "tracking_mm": [outcomes.TRACKING_MAX_M * 1e3],
              "docking_max": [outcomes.DOCKING_MAX]}
-    scenario = load_scenario(spec.scenario, spec.overrides)
+    scenario = nominal_scenario(spec)
     if scenario.cfg.truth == "rlv":
         from sim.engine.run import make_truth
 
@@ -602,7 +630,7 @@ def plot_campaign(out_dir: Path, spec: CampaignSpec, rows: list[dict[str, Any]])
     if not outcomes or not rows:        # every case failed: nothing to draw (the table says why)
         return written
     limits = requirement_lines(spec)
-    plant = load_scenario(spec.scenario, spec.overrides).plant
+    plant = nominal_scenario(spec).plant
     labels = dict(OUTCOME_LABELS)
     if plant.m == 1:
         labels["u_max"] = f"peak |{plant.control_names[0]}| [{plant.control_units[0]}]"

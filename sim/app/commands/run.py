@@ -24,7 +24,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     out_dir = args.out_dir or default_out_dir(scenario, args.name)
     log_path = None if args.no_log else (args.out or out_dir / "run.mcap")
     if log_path is not None:            # the products folder is created; a named file's is not
-        check_writable(log_path, "--out", create=args.out is None)
+        check_writable(log_path, "--out" if args.out else "--out-dir", create=args.out is None)
     if args.flush_every < 1:
         raise ConfigError(f"--flush-every {args.flush_every}: expected an integer >= 1")
     if args.rrd is not None:

@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 import argparse
-import itertools
+import math
 import sys
 from pathlib import Path
 
@@ -32,7 +32,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     replaced = products.clear_or_refuse(out_dir, SWEEP_PRODUCTS, args.force, "sweep")
     bar = None if args.json else LazyProgress(f"sweep {base['scenario']}", after_s=0.0)
     progress = interrupt.StudyProgress(bar)
-    progress(0, len(list(itertools.product(*(a.values for a in axes)))))
+    progress(0, math.prod(len(a.values) for a in axes))
     interrupt.products(out_dir)
     try:
         cases = run_sweep(args.scenario, axes, overrides, out_dir, progress)
