@@ -45,10 +45,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     import contextlib
 
     from sim.app import interrupt, options
-    from sim.engine.interrupts import raise_on_sigterm
+    from sim.engine import interrupts
     from telemetry.run_end import Interrupted
 
-    previous_sigterm = raise_on_sigterm()
+    previous_handlers = interrupts.install()      # SIGINT and SIGTERM raise, held in closes
     interrupt.reset()
     machine = getattr(args, "json", False) or args.command == "hil-fsw"
     try:
@@ -77,10 +77,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BROKEN_PIPE
     finally:
         options._OUT = None
-        if previous_sigterm is not None:      # an embedding program's own handler back
-            import signal
-
-            signal.signal(signal.SIGTERM, previous_sigterm)
+        interrupts.restore(previous_handlers)    # an embedding program's own handlers back
 
 
 #: Exit code of a command whose reader closed the pipe (128 + SIGPIPE).

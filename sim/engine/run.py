@@ -33,7 +33,7 @@ from fsw.interfaces import SensorFrame
 from fsw.modes import ModeChange
 from fsw.segment import FlightSegment
 from sim.engine.costs import cost_terms_of
-from sim.engine.interrupts import deferred
+from sim.engine.interrupts import deferred, install, restore
 from sim.engine.links import DirectLink, ThreadLockstep
 from sim.engine.loop import LoopRun, TruthDiverged, VehicleModels, first_divergence, run_loop
 from sim.engine.observers import RunContext, build_observers, prepare_observers
@@ -193,7 +193,9 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
     """Run a scenario through the engine: design (or load) the gain table, build the flight
     segment, the vehicles, the link (per ``pacing``) and the observers (per ``outputs``), run
     the cycles, publish the flight software's events and the ``outcomes(loop, vehicles)`` (by
-    vehicle), and close everything.
+    vehicle), and close everything. While it runs (in the main thread), SIGINT and SIGTERM raise
+    (:func:`telemetry.signals.install`; the caller's handlers are put back at the end) and are
+    held while the logs close, so an interrupted run's logs are whole and say so.
 
     Raises
     ------
@@ -228,6 +230,7 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
     link = (ThreadLockstep(segment, float(scenario.cfg.lockstep_timeout_s))
             if scenario.cfg.pacing == "lockstep" else DirectLink(segment))
     log: dict[str, Any] = {}
+    handlers = install()                   # SIGINT, SIGTERM raise; closes hold them (restored)
     try:
         loop = run_loop(vehicles, link, period_ns, max_cycles, faults, pacer, observers, progress)
         diverged = first_divergence(loop)
@@ -255,6 +258,7 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
     finally:
         with deferred():              # every observer closed, whatever one of them raises
             with contextlib.ExitStack() as closing:
+                closing.callback(restore, handlers)
                 for obs in reversed(observers):
                     closing.callback(obs.close)
                 closing.callback(link.close)
