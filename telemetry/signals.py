@@ -49,9 +49,15 @@ def install() -> dict:
     global _installed
     if threading.current_thread() is not threading.main_thread():
         return {}
-    previous = {s: signal.signal(s, _handler) for s in _SIGNALS}
+    previous = {s: signal.signal(s, _handler) for s in _owned()}
     _installed = True
     return previous
+
+
+def _owned() -> tuple[int, ...]:
+    """The signals to handle: those not ignored (a shell starting a job in the background, or
+    nohup, ignores SIGINT for it; that stays so)."""
+    return tuple(s for s in _SIGNALS if signal.getsignal(s) is not signal.SIG_IGN)
 
 
 def restore(previous: dict) -> None:
@@ -60,7 +66,7 @@ def restore(previous: dict) -> None:
     for s, handler in previous.items():
         signal.signal(s, handler)
     if previous:                        # still ours when an outer install() put them there
-        _installed = all(signal.getsignal(s) is _handler for s in _SIGNALS)
+        _installed = all(signal.getsignal(s) is _handler for s in _owned())
 
 
 class deferred:
@@ -79,7 +85,7 @@ class deferred:
         if not _depth:
             _noted.clear()
             if not _installed:                   # nobody owns the signals: ours for the block
-                self._swapped = {s: signal.signal(s, _handler) for s in _SIGNALS}
+                self._swapped = {s: signal.signal(s, _handler) for s in _owned()}
         _depth += 1
         return self
 

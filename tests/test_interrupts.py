@@ -17,6 +17,15 @@ from sim.app import interrupt
 from sim.app.main import main
 
 
+@pytest.fixture(autouse=True)
+def interruptible():
+    """SIGINT as an interactive shell leaves it (a background or nohup start ignores it, and
+    an ignored SIGINT stays ignored, by design), put back after the test."""
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, before)
+
+
 def _interrupt_at(monkeypatch, cls, at, signum=signal.SIGINT):
     """``cls.__call__`` (a progress callback) sends ``signum`` to this process once ``done``
     reaches ``at``: the signal arrives as it would from a terminal or a ``kill``."""
@@ -92,7 +101,8 @@ def test_ctrl_c_to_a_real_run_process(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "sim.app.main", "run", "benchmark2d", "--set",
                              "tf=400", "--out-dir", str(out)], stderr=subprocess.PIPE, text=True,
-                            cwd=tmp_path, env={**os.environ, "PYTHONPATH": os.getcwd()})
+                            cwd=tmp_path, env={**os.environ, "PYTHONPATH": os.getcwd()},
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
         log = out / "run.mcap"
@@ -138,4 +148,18 @@ def test_deferred_blocks_nest_and_a_second_ctrl_c_escapes():
             os.kill(os.getpid(), signal.SIGINT)    # raises here
             done.append("never")
     assert "never" not in done
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler     # put back
+
+
+def test_an_ignored_sigint_stays_ignored():
+    """A command started with SIGINT ignored (``nohup``, a background job) does not take it
+    over: the shell's choice holds."""
+    from telemetry import signals
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    previous = signals.install()
+    try:
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        assert signal.getsignal(signal.SIGTERM) is signals._handler
+    finally:
+        signals.restore(previous)
