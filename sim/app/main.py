@@ -45,7 +45,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     import contextlib
 
     from sim.app import interrupt, options
-    from sim.engine import interrupts
+    from telemetry import signals as interrupts
     from telemetry.run_end import Interrupted
 
     previous_handlers = interrupts.install()      # SIGINT and SIGTERM raise, held in closes

@@ -33,7 +33,6 @@ from fsw.interfaces import SensorFrame
 from fsw.modes import ModeChange
 from fsw.segment import FlightSegment
 from sim.engine.costs import cost_terms_of
-from sim.engine.interrupts import deferred, install, restore
 from sim.engine.links import DirectLink, ThreadLockstep
 from sim.engine.loop import LoopRun, TruthDiverged, VehicleModels, first_divergence, run_loop
 from sim.engine.observers import RunContext, build_observers, prepare_observers
@@ -41,6 +40,7 @@ from sim.engine.pacing import Pacer
 from sim.environment.actuators import ActuatorModel
 from sim.environment.faults import FaultPlan
 from telemetry.run_end import ending_of
+from telemetry.signals import deferred, install, restore
 from sim.environment.sensors import SensorModel
 from sim.truth import truth_class
 
