@@ -27,6 +27,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from fsw.errors import ConfigError
+from fsw.rules import planned_terms
 
 OVERRUN_POLICIES = ("anytime", "hold", "none")
 MAX_INFLATION = 4.0
@@ -90,15 +91,10 @@ class CycleBudget:
         self.inflation = 1.0
 
     def plan_terms(self, n_terms: int) -> int:
-        """Terms to evaluate this cycle (``anytime``: those that fit; otherwise all)."""
-        per_term, inflation = self.per_term_ns, self.inflation
-        if per_term <= 0 or self.overrun != "anytime":
-            return n_terms
-        room = self.budget_ns - inflation * self.base_ns
-        if room <= 0:
-            return 1
-        fit = 1 + int(room // (inflation * per_term))       # ≥ 1: room > 0
-        return fit if fit < n_terms else n_terms
+        """Terms to evaluate this cycle (``anytime``: those that fit; otherwise all): the rule
+        :func:`fsw.rules.planned_terms`, which the compiled tick runs too."""
+        return planned_terms(n_terms, self.budget_ns, self.base_ns, self.per_term_ns,
+                             self.inflation, self.overrun == "anytime")
 
     def record(self, cycle: int, step_ns: int, terms_planned: int, terms_configured: int) -> bool:
         """Account for one cycle; returns True when the command must be held (``hold`` policy)."""

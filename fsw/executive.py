@@ -21,7 +21,8 @@ compiled A, B), a tick's work up to the command (the frame's classification, the
 gain row, the law) is one compiled call (:mod:`fsw.tick_native`, the twin of the groups' tasks
 below, the same bits: tests/test_compiled_tick.py), and the cycle is recorded by the same code
 as here; :attr:`FlightExecutive.tick_path` says which tick the executive runs ("numba" or
-"numpy"; the compiled tick hands a frame it cannot place on the grid to the readable one). Tasks
+"numpy"; the compiled tick hands a frame whose vector is not of the plant's shape to the
+readable one). Tasks
 added to the scheduler's groups after the executive is built send every later tick down the
 readable path, and so does a budget whose plan is not :class:`~fsw.budget.CycleBudget`'s. The
 flight software, its law and the mode manager (with its horizon and ``safe_after_invalid``) are
@@ -37,7 +38,7 @@ import numpy as np
 
 from fsw import modes, tick_native
 from fsw.cycle_log import CycleLog, TelemetryLog
-from fsw.flight_software import EVENT_NONE, CycleRecord, FlightSoftware, hold_step
+from fsw.flight_software import EVENT_NONE, FRAME_EVENTS, CycleRecord, FlightSoftware, hold_step
 from fsw.interfaces import ActuatorCommand, SensorFrame
 from fsw.scheduler import Scheduler
 
@@ -146,12 +147,12 @@ class FlightExecutive:
         placed = compiled(frame, feedback, tick)
         if placed is None:
             return None
-        _, event, streak, mode, reason, k, planned, used, guard_code, finite = placed
+        event, streak, mode, reason, k, planned, used, guard_code, finite = placed
         if mode == _ACTIVE_CODE:
             # the command first (the step's time is taken once it is ready), the mode logic's
             # bookkeeping after it
             command, record = self.fsw.on_compiled_step(
-                frame, self._tick_start_ns, tick, k, tick_native.FRAME_EVENTS[event], planned,
+                frame, self._tick_start_ns, tick, k, FRAME_EVENTS[event], planned,
                 used, guard_code, finite, compiled.prepared)
             self._keep_modes(frame, tick, streak, mode, reason)
         else:

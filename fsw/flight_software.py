@@ -8,6 +8,7 @@ state) and a non-finite command both hold the last command and are reported in t
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from typing import NamedTuple
@@ -24,6 +25,7 @@ from fsw.laws.base import GUARD_HELD, GUARD_TRUNCATED, ControlLaw, StepResult
 from fsw.laws.factory import make_law
 from fsw.laws.thetad import ThetaDSettings
 from fsw.plant import Plant
+from fsw.rules import FRAME_INVALID, FRAME_STALE, FRAME_USABLE, frame_code, grid_position
 
 EVENT_NONE = "none"
 EVENT_INVALID_INPUT = "invalid_input"        # frame flagged invalid or state not finite
@@ -34,6 +36,10 @@ EVENT_STALE_INPUT = "stale_input"            # the frame is not newer than the l
 EVENT_TRIP_IN_CERTIFIED = "guard_trip_in_certified_region"
 #: the command exceeded the actuator's saturation and the flight software limited it
 EVENT_COMMAND_LIMITED = "command_limited"
+#: the frame events by :func:`fsw.rules.frame_code`'s code
+FRAME_EVENTS = tuple(event for _, event in sorted({
+    FRAME_USABLE: EVENT_NONE, FRAME_INVALID: EVENT_INVALID_INPUT,
+    FRAME_STALE: EVENT_STALE_INPUT}.items()))
 
 
 class CycleRecord(NamedTuple):
@@ -176,26 +182,24 @@ class FlightSoftware:
 
     def grid_of(self, frame: SensorFrame) -> tuple[int, int]:
         """(:meth:`gain_cycle`, :meth:`schedule_position_ns`) of a frame, in one call (the
-        flight path's)."""
-        dt, schedule = self._dt_ns, frame.schedule
+        flight path's): the rule :func:`fsw.rules.grid_position`, which the compiled tick runs
+        too."""
+        schedule = frame.schedule
         if schedule is None:
-            s = int(frame.t_ns)
-            k = (s + dt // 2) // dt
-        else:
-            k = int(round(schedule * 1e9 / dt))
-            s = int(round(schedule * 1e9))
-        return (0 if k < 0 else self._last_row if k > self._last_row else k,
-                0 if s < 0 else self._tf_ns if s > self._tf_ns else s)
+            return grid_position(int(frame.t_ns), 0.0, False, self._dt_ns, self._last_row,
+                                 self._tf_ns)
+        return grid_position(0, float(schedule), True, self._dt_ns, self._last_row, self._tf_ns)
 
     def frame_event(self, frame: SensorFrame) -> str:
         """What the flight software makes of a frame before running the law: ``none`` (usable),
-        ``invalid_input`` (flagged invalid, or a non-finite value), ``stale_input`` (its time is
-        not after the last frame's: a repeated or reordered frame)."""
-        if not frame.valid or not all_finite(frame.x):
-            return EVENT_INVALID_INPUT
-        if self._last_frame_ns is not None and frame.t_ns <= self._last_frame_ns:
-            return EVENT_STALE_INPUT
-        return EVENT_NONE
+        ``invalid_input`` (flagged invalid, or a value or the schedule value not finite: no
+        gain row can be trusted for it), ``stale_input`` (its time is not after the last
+        frame's: a repeated or reordered frame). The rule: :func:`fsw.rules.frame_code`, which
+        the compiled tick runs too."""
+        last, schedule = self._last_frame_ns, frame.schedule
+        finite = all_finite(frame.x) and (schedule is None or math.isfinite(schedule))
+        return FRAME_EVENTS[frame_code(bool(frame.valid), finite, int(frame.t_ns),
+                                       0 if last is None else last, last is not None)]
 
     def on_sensor(self, frame: SensorFrame, cycle_start_ns: int | None = None,
                   cycle: int | None = None,

@@ -18,13 +18,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from fsw.errors import ConfigError
+from fsw.rules import (MODE_ACTIVE, MODE_BOOT, MODE_COMPLETE, MODE_SAFE, REASON_FIRST_VALID,
+                       REASON_HORIZON, REASON_INVALID_STREAK, REASON_VALID_AGAIN, mode_transition)
 
 BOOT, ACTIVE, SAFE, COMPLETE = "boot", "active", "safe", "complete"
-#: the modes by number (the compiled tick's codes: :mod:`fsw.tick_native`)
-MODES = (BOOT, ACTIVE, SAFE, COMPLETE)
-#: why a mode changes, by number (0: it does not); ``{streak}``: the invalid frames counted
-REASONS = ("", "end of horizon", "first valid frame", "{streak} consecutive invalid frames",
-           "valid frames again")
+#: the modes by code (the codes of :mod:`fsw.rules`)
+MODES = tuple(name for _, name in sorted({MODE_BOOT: BOOT, MODE_ACTIVE: ACTIVE, MODE_SAFE: SAFE,
+                                          MODE_COMPLETE: COMPLETE}.items()))
+_CODE = {name: code for code, name in enumerate(MODES)}
+#: why a mode changes, by reason code (0: it does not); ``{streak}``: the invalid frames counted
+REASONS = tuple(why for _, why in sorted({
+    0: "", REASON_HORIZON: "end of horizon", REASON_FIRST_VALID: "first valid frame",
+    REASON_INVALID_STREAK: "{streak} consecutive invalid frames",
+    REASON_VALID_AGAIN: "valid frames again"}.items()))
 
 
 @dataclass(frozen=True)
@@ -65,19 +71,12 @@ class ModeManager:
         self.invalid_streak = 0 if valid else self.invalid_streak + 1
 
     def update(self, cycle: int, t_ns: int, frame_valid: bool) -> str:
-        """Evaluate the transitions; returns the (possibly new) mode. (The compiled tick's
-        twin of these rules: :func:`fsw.tick_native.mode_transition`.)"""
-        new, reason = self.mode, 0
-        if t_ns >= self.tf_ns:
-            new, reason = COMPLETE, 1
-        elif self.mode == BOOT and frame_valid:
-            new, reason = ACTIVE, 2
-        elif self.mode == ACTIVE and self.invalid_streak >= self.safe_after_invalid:
-            new, reason = SAFE, 3
-        elif self.mode == SAFE and frame_valid:
-            new, reason = ACTIVE, 4
-        if new != self.mode:
-            self.change_to(cycle, t_ns, new, reason)
+        """Evaluate the transitions (:func:`fsw.rules.mode_transition`, the rule the compiled
+        tick runs too); returns the (possibly new) mode."""
+        new, reason = mode_transition(_CODE[self.mode], t_ns, self.tf_ns, frame_valid,
+                                      self.invalid_streak, self.safe_after_invalid)
+        if reason:
+            self.change_to(cycle, t_ns, MODES[new], reason)
         return self.mode
 
     def change_to(self, cycle: int, t_ns: int, new: str, reason: int) -> None:

@@ -1,23 +1,23 @@
-"""The flight executive's tick in one compiled call (the twin of :meth:`FlightExecutive.tick
-<fsw.executive.FlightExecutive.tick>`'s readable path, up to the command being ready).
+"""The flight executive's tick in one compiled call, up to the command being ready (the same
+work as the groups' tasks of :class:`fsw.executive.FlightExecutive`, the same bits).
 
 For a θ-D flight software whose law steps in one compiled call with the plant's compiled A and
-B (:attr:`fsw.flight_software.FlightSoftware.compiled_tick_ready`), one call here does what the executive's
-tick does before the command is ready: the frame's classification (:func:`frame_event`, the
-twin of :meth:`fsw.flight_software.FlightSoftware.frame_event`), the count of consecutive
-unusable frames, the mode logic when the mode group is due (:func:`mode_transition`, the twin of
-:meth:`fsw.modes.ModeManager.update`'s rules), the frame's gain row
-(:func:`fsw.laws.thetad_kernel.grid_position`) and, in ``active`` mode on a usable frame, the
-law's compiled step and the check that its command is finite (for a plant with a compiled
-prepare, :class:`fsw.native_sdc.NativePrepare`, that prepare first and its feed-forward added
-to the command). The call keeps no state of the executive's: the executive hands in the modes'
-and the flight software's state and writes back what it gets, then records the cycle with the
-same Python code as its readable path (the budget, the certificate, the command limit, the
-records, the telemetry group). It writes, in place, the law's buffers and, for a plant with a
-compiled prepare, the plant's context and the prepare's output, which the plant adopts.
+B (:attr:`fsw.flight_software.FlightSoftware.compiled_tick_ready`), one call here does what the
+executive's tick does before the command is ready, with the decision rules of
+:mod:`fsw.rules` compiled from their one source: the frame's gain row
+(:func:`~fsw.rules.grid_position`), its classification (:func:`~fsw.rules.frame_code`), the
+count of consecutive unusable frames, the mode logic when the mode group is due
+(:func:`~fsw.rules.mode_transition`) and, in ``active`` mode on a usable frame, the budget's
+plan (:func:`~fsw.rules.planned_terms`), the law's compiled step and the check that its
+command is finite (for a plant with a compiled prepare, :class:`fsw.native_sdc.NativePrepare`,
+that prepare first and its feed-forward added to the command). The call keeps no state of the
+executive's: the executive hands in the modes' and the flight software's state and writes back
+what it gets, then records the cycle with the same Python code as its readable path (the
+budget, the certificate, the command limit, the records, the telemetry group). It writes, in
+place, the law's buffers and, for a plant with a compiled prepare, the plant's context and the
+prepare's output, which the plant adopts.
 
-Codes: frame events are indices into :data:`FRAME_EVENTS`; modes into
-:data:`fsw.modes.MODES`; mode-change reasons into :data:`fsw.modes.REASONS` (0: no change).
+Codes: frame events, modes and mode-change reasons are :mod:`fsw.rules`' codes.
 """
 
 from __future__ import annotations
@@ -28,66 +28,28 @@ from numba import njit
 from fsw import modes
 from fsw.bound_arrays import BoundArrays, complex_view, float_view
 from fsw.budget import CycleBudget
-from fsw.flight_software import EVENT_INVALID_INPUT, EVENT_NONE, EVENT_STALE_INPUT
+from fsw.flight_software import FRAME_EVENTS
 from fsw.interfaces import SensorFrame
 from fsw.laws.thetad import ThetaDLaw
-from fsw.laws.thetad_kernel import (GRID_OK, GUARD_CODE_NONE, block_views, grid_position,
-                                    thetad_step_native)
+from fsw.laws.thetad_kernel import GUARD_CODE_NONE, block_views, thetad_step_native
+from fsw.rules import (FRAME_USABLE, MODE_ACTIVE, frame_code_native, grid_position_native,
+                       mode_transition_native, planned_terms_native)
 from fsw.native_entry import entry_for
 from fsw.native_sdc import call_prepare
 
-#: the frame events by code (what :func:`frame_event` returns)
-FRAME_EVENTS = (EVENT_NONE, EVENT_INVALID_INPUT, EVENT_STALE_INPUT)
-_NONE, _INVALID, _STALE = 0, 1, 2
 _NO_BUDGET = (0, 0, 0, 1.0, False)   # the plan's arguments without a budget: every term
-_PLAN_TERMS = CycleBudget.plan_terms  # the plan :func:`planned_terms` is the twin of
-_BOOT, _ACTIVE, _SAFE, _COMPLETE = (modes.MODES.index(m) for m in
-                                    (modes.BOOT, modes.ACTIVE, modes.SAFE, modes.COMPLETE))
+_PLAN_TERMS = CycleBudget.plan_terms  # the plan the compiled rule is the one of
 _MODE_CODES = {mode: code for code, mode in enumerate(modes.MODES)}   # mode -> its code
 _contiguous, _F64 = np.ascontiguousarray, np.dtype(np.float64)        # (looked up once)
 
 
 @njit(cache=True, fastmath=False)
-def frame_event(x, t_ns, valid, last_ns, has_last):
-    """What the flight software makes of a frame: 0 usable, 1 invalid (flagged, or a value
-    not finite), 2 stale (not after the last usable frame ``last_ns``, when ``has_last``)."""
-    if not valid:
-        return _INVALID
+def _all_finite(x):
+    """Whether every value of ``x`` is finite."""
     for i in range(x.shape[0]):
         if not np.isfinite(x[i]):
-            return _INVALID
-    if has_last and t_ns <= last_ns:
-        return _STALE
-    return _NONE
-
-
-@njit(cache=True, fastmath=False)
-def mode_transition(mode, t_ns, tf_ns, frame_valid, invalid_streak, safe_after_invalid):
-    """The mode logic's rules: (new mode, reason code; 0 when the mode stays)."""
-    if t_ns >= tf_ns:
-        new, reason = _COMPLETE, 1
-    elif mode == _BOOT and frame_valid:
-        new, reason = _ACTIVE, 2
-    elif mode == _ACTIVE and invalid_streak >= safe_after_invalid:
-        new, reason = _SAFE, 3
-    elif mode == _SAFE and frame_valid:
-        new, reason = _ACTIVE, 4
-    else:
-        new, reason = mode, 0
-    return (new, reason) if new != mode else (mode, 0)
-
-
-@njit(cache=True, fastmath=False)
-def planned_terms(n_terms, budget_ns, base_ns, per_term_ns, inflation, anytime):
-    """The terms the budget lets this cycle evaluate: the twin of
-    :meth:`fsw.budget.CycleBudget.plan_terms` (``anytime``: its policy is ``anytime``)."""
-    if per_term_ns <= 0 or not anytime:
-        return n_terms
-    room = budget_ns - inflation * base_ns
-    if room <= 0:
-        return 1
-    fit = 1 + int(room // (inflation * per_term_ns))
-    return fit if fit < n_terms else n_terms
+            return False
+    return True
 
 
 #: the compiled tick's fixed integers (``fixed``): the law's (n, m, n_terms, the addresses of the
@@ -148,31 +110,29 @@ def flight_tick(t_ns, schedule, has_schedule, valid, x, y, has_y, last_ns, has_l
     """One tick up to the command (module docstring). ``x``: the frame's measured values;
     ``y``: what the gain multiplies when ``has_y`` (a consensus error), else the model state
     (``x``, or the plant's compiled preparation of it); ``budget_ns`` .. ``anytime``: the
-    budget's plan (:func:`planned_terms`; ``per_term_ns`` 0: every term); ``fixed``: the
+    budget's plan (:func:`fsw.rules.planned_terms`; ``per_term_ns`` 0: every term); ``fixed``: the
     integers :data:`FIXED` (``prepare``: the address of the plant's compiled prepare, 0:
     none), then the address, size and last dimension of each :data:`BOUND` array (the law's;
     the compiled prepare's constants and output: the model state, then the feed-forward the
     command gets), which it views there (:func:`_bound_views`); ``sizes``: the kernels' n and m
     (:func:`fsw.laws.thetad_kernel.sizes_of`: the loop bounds of this version; ``fixed``
     holds the same n and m).
-    Returns (status, frame event, invalid streak, mode, reason, gain row, terms planned,
-    terms used, guard code, command finite); status other than ``GRID_OK``: the frame cannot
-    be placed on the grid, nothing was evaluated and the caller's readable tick takes it."""
+    Returns (frame event, invalid streak, mode, reason, gain row, terms planned, terms used,
+    guard code, command finite), by :mod:`fsw.rules`' codes."""
     n, m, n_t, dt_ns, guard_mode = len(sizes[0]), len(sizes[1]), fixed[2], fixed[5], fixed[6]
     last_row, tf_ns, exact_togo, modes_tf_ns, safe_after = (fixed[7], fixed[8], fixed[9],
                                                             fixed[10], fixed[11])
-    status, k, s_ns = grid_position(t_ns, schedule, has_schedule, dt_ns, last_row, tf_ns)
-    if status != GRID_OK:
-        return status, _NONE, invalid_streak, mode, 0, 0, 0, 0, GUARD_CODE_NONE, False
-    event = frame_event(x, t_ns, valid, last_ns, has_last)
-    invalid_streak = 0 if event == _NONE else invalid_streak + 1
+    k, s_ns = grid_position_native(t_ns, schedule, has_schedule, dt_ns, last_row, tf_ns)
+    finite = _all_finite(x) and (not has_schedule or np.isfinite(schedule))
+    event = frame_code_native(valid, finite, t_ns, last_ns, has_last)
+    invalid_streak = 0 if event == FRAME_USABLE else invalid_streak + 1
     reason = 0
     if run_modes:
-        mode, reason = mode_transition(mode, t_ns, modes_tf_ns, event == _NONE, invalid_streak,
-                                       safe_after)
+        mode, reason = mode_transition_native(mode, t_ns, modes_tf_ns, event == FRAME_USABLE,
+                                              invalid_streak, safe_after)
     planned, used, code, finite = 0, 0, GUARD_CODE_NONE, True
-    if mode == _ACTIVE and event == _NONE:
-        planned = planned_terms(n_t, budget_ns, base_ns, per_term_ns, inflation, anytime)
+    if mode == MODE_ACTIVE and event == FRAME_USABLE:
+        planned = planned_terms_native(n_t, budget_ns, base_ns, per_term_ns, inflation, anytime)
         n_req = planned if planned > 1 else 1
         if exact_togo == 0:
             s_ns = k * dt_ns
@@ -192,7 +152,7 @@ def flight_tick(t_ns, schedule, has_schedule, valid, x, y, has_y, last_ns, has_l
                 out[n_t, j] = out[n_t, j] + prepared[n + j]
         for j in range(m):
             finite = finite and np.isfinite(out[n_t, j])
-    return GRID_OK, event, invalid_streak, mode, reason, k, planned, used, code, finite
+    return event, invalid_streak, mode, reason, k, planned, used, code, finite
 
 
 class CompiledTick:
@@ -245,11 +205,11 @@ class CompiledTick:
 
     def __call__(self, frame: SensorFrame, feedback: np.ndarray | None, tick: int):
         """The compiled part of tick ``tick`` on ``frame``: :func:`flight_tick`'s result as it
-        returns it, by codes (status ``GRID_OK``, frame event, invalid streak, mode, reason
+        returns it, by codes (frame event, invalid streak, mode, reason
         code, gain row, terms planned, terms used, guard code, command finite: the executive
         turns the codes it needs into names, after the step's time), or None (nothing done)
-        when the frame cannot be placed on the grid, its vector or ``feedback`` is not of the
-        plant's shape, or the budget plans its own way (a subclass overriding
+        when the frame's vector or ``feedback`` is not of the plant's shape, or the budget
+        plans its own way (a subclass overriding
         ``plan_terms``)."""
         fsw, mode_logic, budget = self._fsw, self._modes, self._fsw.budget
         if budget is not self._budget:      # a budget set since: is its plan the compiled one's?
@@ -288,4 +248,4 @@ class CompiledTick:
         placed = call(*args)
         if entry is None and typed:         # the first call of the usual types
             self._entry = entry_for(flight_tick, args)
-        return placed if placed[0] == GRID_OK else None
+        return placed

@@ -31,30 +31,6 @@ def _executive(designed, name, compiled, **sets):
     return ex
 
 
-def test_the_compiled_grid_position_is_grid_of_to_the_integer(designed):
-    """Times and schedule values (random, on rows, half-way between rows, off the grid): the
-    compiled row and position are grid_of's (Python's round of a float is rint, half to even)."""
-    from fsw.laws import thetad_kernel
-
-    rng = np.random.default_rng(11)
-    for name in ("benchmark2d", "rlv"):
-        fsw = _executive(designed, name, True).fsw
-        dt, last, tf = fsw._dt_ns, fsw._last_row, fsw._tf_ns
-        for _ in range(2000):
-            if name == "rlv":
-                s = float(rng.uniform(-0.1, 1.1) * tf * 1e-9)
-                if rng.random() < 0.3:
-                    s = (int(rng.integers(-2, last + 3)) + rng.choice([0.0, 0.5])) * dt * 1e-9
-                frame = SensorFrame(int(rng.integers(0, 10**12)), np.zeros(4), True, s)
-            else:
-                frame = SensorFrame(int(rng.integers(-dt, tf + 3 * dt)), np.zeros(2), True)
-            has = frame.schedule is not None
-            status, k, s_ns = thetad_kernel.grid_position(
-                frame.t_ns, frame.schedule if has else 0.0, has, dt, last, tf)
-            assert status == thetad_kernel.GRID_OK
-            assert (k, s_ns) == fsw.grid_of(frame), frame
-
-
 def test_the_compiled_tick_serves_where_the_law_and_the_plant_allow(designed):
     sc, table = designed["benchmark2d"]
     for sets, path in (({}, "numba"), ({"guard": "hold"}, "numpy"),
@@ -63,49 +39,6 @@ def test_the_compiled_tick_serves_where_the_law_and_the_plant_allow(designed):
     j2 = load_scenario("j2formation", {"horizon": "", "tf": 100.0})
     ex = build_executive(j2, design_for(j2))           # its prepare has a compiled twin
     assert ex.tick_path == "numba" and ex.fsw.native_prepare is not None
-
-
-def test_the_frame_check_and_the_mode_rules_are_their_readable_twins(designed):
-    rng = np.random.default_rng(2)
-    fsw = _executive(designed, "benchmark2d", True).fsw
-    for _ in range(500):
-        x = rng.standard_normal(2)
-        if rng.random() < 0.2:
-            x[rng.integers(2)] = rng.choice([np.nan, np.inf, -np.inf])
-        last = None if rng.random() < 0.3 else int(rng.integers(0, 100))
-        frame = SensorFrame(int(rng.integers(0, 100)), x, bool(rng.random() < 0.8))
-        fsw._last_frame_ns = last
-        code = tick_native.frame_event(x, frame.t_ns, frame.valid, last or 0, last is not None)
-        assert tick_native.FRAME_EVENTS[code] == fsw.frame_event(frame)
-    for _ in range(2000):
-        mode = modes.MODES[int(rng.integers(4))]
-        logic = modes.ModeManager(int(rng.integers(50, 150)), int(rng.integers(1, 4)))
-        logic.mode, logic.invalid_streak = mode, int(rng.integers(0, 5))
-        t_ns, valid = int(rng.integers(0, 200)), bool(rng.random() < 0.5)
-        new, reason = tick_native.mode_transition(modes.MODES.index(mode), t_ns, logic.tf_ns,
-                                                  valid, logic.invalid_streak,
-                                                  logic.safe_after_invalid)
-        logic.update(0, t_ns, valid)
-        assert modes.MODES[new] == logic.mode
-        assert (reason == 0) == (not logic.changes)
-        if reason:
-            assert logic.changes[0].reason == modes.REASONS[reason].format(
-                streak=logic.invalid_streak)
-
-
-def test_the_compiled_plan_is_the_budgets_to_the_term():
-    rng = np.random.default_rng(4)
-    for _ in range(20000):
-        b = CycleBudget(int(rng.integers(1, 10**6)), str(rng.choice(["anytime", "hold", "none"])),
-                        base_ns=int(rng.integers(0, 10**5)),
-                        per_term_ns=int(rng.choice([0, rng.integers(1, 10**5)])))
-        b.inflation = float(rng.choice([1.0, rng.uniform(1.0, 4.0)]))
-        n_terms = int(rng.integers(1, 8))
-        if rng.random() < 0.2:                     # on an exact multiple of a term's cost
-            b.budget_ns = int(b.inflation * b.base_ns + b.inflation * b.per_term_ns * 3) + 1
-        assert tick_native.planned_terms(n_terms, b.budget_ns, b.base_ns, b.per_term_ns,
-                                         b.inflation, b.overrun == "anytime") == \
-            b.plan_terms(n_terms)
 
 
 def _fly(ex, name, x0, rng):
@@ -300,22 +233,24 @@ def test_a_task_added_to_a_group_sends_the_ticks_to_the_readable_path(designed):
     assert seen == [0, 1, 2] and len(ex.records) == 3
 
 
-def test_a_frame_the_grid_cannot_place_changes_nothing_and_is_reported(designed):
-    """A non-finite schedule value: the compiled call does nothing with it (no state written
-    back), the readable tick reports it, and the flight software's last usable frame is still
-    the one before (the next frame is not stale because of it), as before the compiled tick."""
-    ex = _executive(designed, "rlv", True)
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_frame_with_a_schedule_value_not_finite_is_invalid_input(designed, compiled):
+    """A NaN or infinite schedule value (the RLV's downrange): no gain row can be trusted, so
+    the frame is invalid input on both paths (the command held, the invalid streak counted),
+    and the flight software's last usable frame is still the one before: the next frame is not
+    stale because of it. (It used to raise ValueError from deep in the readable tick.)"""
+    ex = _executive(designed, "rlv", compiled)
     x = np.asarray(designed["rlv"][0].plant.defaults["x0"], float)
     ex.tick(SensorFrame(0, x, True, 1.0))
-    before = (ex.modes.mode, ex.modes.invalid_streak, ex.fsw._last_frame_ns)
-    assert ex._compiled(SensorFrame(20_000_000, x, True, float("nan")), None, 1) is None
-    assert (ex.modes.mode, ex.modes.invalid_streak, ex.fsw._last_frame_ns) == before
-    with pytest.raises(ValueError, match="NaN"):
-        ex.tick(SensorFrame(20_000_000, x, True, float("nan")))
-    assert ex.fsw._last_frame_ns == 0 and len(ex.records) == 1
-    ex.scheduler.advance()                       # the tick that raised
-    ex.tick(SensorFrame(20_000_000, x, True, 2.0))
+    u = ex.last_record.step.u.copy()
+    for i, bad in enumerate((float("nan"), float("inf"), -float("inf")), start=1):
+        ex.tick(SensorFrame(i * 20_000_000, x, True, bad))
+        assert ex.last_record.event == "invalid_input", bad
+        assert np.array_equal(ex.last_record.step.u, u)
+        assert ex.modes.invalid_streak == i and ex.fsw._last_frame_ns == 0
+    ex.tick(SensorFrame(80_000_000, x, True, 2.0))
     assert ex.last_record.event == "none" and ex.modes.mode == "active"
+    assert ex.modes.invalid_streak == 0
 
 
 def test_the_tick_calls_its_compiled_entry_point_only_with_the_types_it_was_warmed_with(

@@ -37,6 +37,7 @@ from fsw.laws.base import (GUARD_HELD, GUARD_NONE, GUARD_TRUNCATED, GUARD_UNUSAB
 from fsw.laws.sample_point import FREEZE_POINTS
 from fsw.native_entry import entry_for
 from fsw.plant import Plant
+from fsw.rules import t0_origin
 
 GUARD_POLICIES = ("truncate", "hold", "off")
 GUARD_MEASURES = ("matrix", "control")
@@ -327,9 +328,7 @@ class ThetaDLaw:
             return t0[k]
         if s_ns < 0:
             raise ValueError(f"time-to-go position s_ns = {s_ns}: expected 0 ... tf")
-        dt = self._dt_ns
-        row = min((s_ns + dt // 2) // dt, self._cycles)    # the nearest row, tf included
-        rest_ns = s_ns - row * dt
+        row, rest_ns = t0_origin(s_ns, self._dt_ns, self._cycles)   # the nearest row, tf included
         if rest_ns == 0:
             return t0[row]
         ds, h_max = rest_ns * 1e-9, self._row_substep

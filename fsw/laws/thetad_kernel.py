@@ -27,6 +27,7 @@ import numpy as np
 from numba import njit
 
 from fsw.native_sdc import call_sdc
+from fsw.rules import t0_origin_native
 
 GUARD_CODE_NONE = 0
 GUARD_CODE_TRUNCATED = 1
@@ -322,9 +323,9 @@ def t0_from_row(sizes, p_row, ds, h_max, a0, g0w, q, out, work):
 def t0_at_grid(sizes, s_ns, t0_rows, dt_ns, h_max, a0, g0w, q, work):
     """T0 at grid position ``s_ns`` (grid units, 0 ≤ s_ns ≤ tf), as
     :meth:`fsw.laws.thetad.ThetaDLaw.t0_at`: the nearest row's (tf included) when on a grid
-    point, else carried from it by :func:`t0_from_row` into ``work[6]`` (``work``: (7, n, n))."""
-    row = min((s_ns + dt_ns // 2) // dt_ns, t0_rows.shape[0] - 1)
-    rest = s_ns - row * dt_ns
+    point, else carried from it by :func:`t0_from_row` into ``work[6]`` (``work``: (7, n, n));
+    the row and the distance: the rule :func:`fsw.rules.t0_origin`."""
+    row, rest = t0_origin_native(s_ns, dt_ns, t0_rows.shape[0] - 1)
     if rest == 0:
         return t0_rows[row]
     t0_from_row(sizes, t0_rows[row], rest * 1e-9, h_max, a0, g0w, q, work[6], work[:6])
@@ -349,35 +350,6 @@ def thetad_step_native(sizes, sdc, ctx, k, s_ns, x, y, t0_rows, dt_ns, h_max, a0
         call_sdc(sdc[0], x, ctx, a_x)
     return thetad_series(sizes, k, x, y, a_x, b_x, t0, lyap, cyc, mats, theta, theta_pow, n_req,
                          guard_mode, terms, out, work, cwork)
-
-
-#: :func:`grid_position`'s status: the position is on the grid / the schedule value is not finite
-#: or too large for integer grid units (the caller takes the readable path, which says so)
-GRID_OK = 0
-GRID_UNREPRESENTABLE = 1
-_GRID_UNITS_MAX = 2.0 ** 62          # grid positions beyond this are not integers here
-
-
-@njit(cache=True, fastmath=False)
-def grid_position(t_ns, schedule, has_schedule, dt_ns, last_row, tf_ns):
-    """The frame's gain row and exact grid position, as
-    :meth:`fsw.flight_software.FlightSoftware.grid_of` (its compiled twin, the same integers):
-    the row nearest the schedule value (the frame's time ``t_ns``, or ``schedule`` × 10⁹ grid
-    units when ``has_schedule``), both clamped to the grid. Returns (status, row, position);
-    Python's ``round`` of a float is numpy's ``rint`` (half to even) below 2⁶²."""
-    if has_schedule:
-        units = schedule * 1e9
-        rows = units / dt_ns
-        if not (abs(units) < _GRID_UNITS_MAX and abs(rows) < _GRID_UNITS_MAX):
-            return GRID_UNREPRESENTABLE, 0, 0
-        k = int(np.rint(rows))
-        s = int(np.rint(units))
-    else:
-        s = t_ns
-        k = (s + dt_ns // 2) // dt_ns
-    k = 0 if k < 0 else (last_row if k > last_row else k)
-    s = 0 if s < 0 else (tf_ns if s > tf_ns else s)
-    return GRID_OK, k, s
 
 
 def block_layout(n: int, m: int, n_terms: int) -> tuple[tuple[str, tuple[int, ...]], ...]:
