@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fsw import modes, tick_native
+from fsw.capabilities import Mirrors
 from fsw.cycle_log import CycleLog, TelemetryLog
 from fsw.flight_software import EVENT_NONE, FRAME_EVENTS, CycleRecord, FlightSoftware, hold_step
 from fsw.interfaces import ActuatorCommand, SensorFrame
@@ -104,22 +105,25 @@ class FlightExecutive:
         self._last_u = np.zeros(fsw.plant.m)
         #: the compiled tick (None: every tick takes the groups' tasks), valid while the
         #: scheduler's tasks are the executive's own (its revision when built)
-        self._compiled = (tick_native.CompiledTick.of(self) if self._tasks_are_its_own()
-                          else None)
+        why = TASKS.why_not(self)
+        self._compiled, self._tick_reason = ((None, why) if why is not None
+                                             else tick_native.CompiledTick.of(self))
         self._revision = self.scheduler.revision
         self._telemetry_divisor = self.scheduler.group("telemetry").divisor
-
-    def _tasks_are_its_own(self) -> bool:
-        """Whether the groups' tasks are this class's (not a subclass's overrides), the ones
-        the compiled tick is the twin of."""
-        return all(getattr(type(self), name) is getattr(FlightExecutive, name)
-                   for name in ("_modes_task", "_control_task", "_telemetry_task"))
 
     @property
     def tick_path(self) -> str:
         """Which tick runs: "numba" (the compiled tick) or "numpy" (the groups' tasks)."""
         return ("numba" if self._compiled is not None
                 and self.scheduler.revision == self._revision else "numpy")
+
+    @property
+    def tick_reason(self) -> str | None:
+        """Why the groups' tasks run rather than the compiled tick (None: the compiled tick
+        runs)."""
+        if self._compiled is not None and self.scheduler.revision != self._revision:
+            return "a task was added to the scheduler's groups"
+        return self._tick_reason
 
     def tick(self, frame: SensorFrame, feedback: np.ndarray | None = None) -> ActuatorCommand:
         """Run one base tick on ``frame``; return the command for the next period. ``feedback``
@@ -225,3 +229,9 @@ class FlightExecutive:
         return ([(e.cycle, e.cycle * period, e.kind, e.detail) for e in budget]
                 + [(c.cycle, c.t_ns, "mode", f"{c.old} -> {c.new}: {c.reason}")
                    for c in self.modes.changes])
+
+
+#: the groups' tasks the compiled tick does the work of (fsw/capabilities.py): a subclass that
+#: redefines one runs the groups' tasks, and says so (:attr:`FlightExecutive.tick_reason`)
+TASKS = Mirrors(FlightExecutive, ("_modes_task", "_control_task", "_telemetry_task"),
+                "the compiled tick")

@@ -16,6 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from fsw.budget import CycleBudget
+from fsw.capabilities import provides
 from fsw.gains import table as gain_table
 from fsw.gains.certificate import Certificate
 from fsw.gains.table import GainTable
@@ -96,22 +97,29 @@ class FlightSoftware:
         # a discrete table's feed-forward correction per interval (None: none to add)
         du_ff = table.arrays.get("du_ff") if table.form == "discrete" else None
         self._du_ff = du_ff if du_ff is not None and np.any(du_ff) else None
-        # the plant's feed-forward, when it has one (the base class adds none: not called)
-        self._feedforward = (None if type(plant).feedforward is Plant.feedforward
-                             else plant.feedforward)
-        # the plant's own preparation of a frame, when it has one (the base class's is the
-        # frame's vector itself: not called)
-        self._prepare = None if type(plant).prepare is Plant.prepare else plant.prepare
+        # the plant's feed-forward and preparation of a frame, when it has them (the base
+        # class's are none: not called)
+        self._feedforward = plant.feedforward if provides(plant, Plant, "feedforward") else None
+        self._prepare = plant.prepare if provides(plant, Plant, "prepare") else None
         # the executive's compiled tick (fsw/tick_native.py) serves where the law steps compiled
         # and nothing of the plant's runs between frame and law, or its compiled twin does
         # (the law, the plant and the table are this flight software's for its life)
-        law_ready = getattr(self.law, "compiled_tick_ready", False) and self._du_ff is None
+        law_reason = getattr(self.law, "compiled_tick_reason",
+                             f"{type(self.law).__name__} has no compiled step")
+        if law_reason is None and self._du_ff is not None:
+            law_reason = "a discrete table's feed-forward correction is added in Python"
         plain = self._prepare is None and self._feedforward is None
-        prepare = plant.native_prepare() if law_ready and not plain else None
+        prepare = plant.native_prepare() if law_reason is None and not plain else None
         #: the plant's compiled prepare and feed-forward, for the compiled tick (None: none)
         self.native_prepare = None if prepare is None else prepare.check(plant)
+        if law_reason is None and not plain and self.native_prepare is None:
+            law_reason = (f"{type(plant).__name__}'s prepare or feed-forward has no compiled "
+                          f"twin")
+        #: why the executive's compiled tick may not run this flight software's cycles (None:
+        #: it may)
+        self.compiled_tick_reason = law_reason
         #: whether the executive's compiled tick may run this flight software's cycles
-        self.compiled_tick_ready = law_ready and (plain or self.native_prepare is not None)
+        self.compiled_tick_ready = law_reason is None
         self._warm_up()
         self._cycle = 0
         self._last_u = np.zeros(plant.m)

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Mapping
 
 import numpy as np
 
+from fsw.capabilities import Mirrors
 from fsw.errors import ConfigError
 from fsw.interfaces import SensorFrame
 
@@ -142,8 +143,8 @@ class Plant:
         """Whether A and B are ``owner``'s own (not overridden by a subclass, whose compiled
         entries would then be another model's): a plant's :meth:`native_sdc` offers its
         compiled entries only then, and only on the compiled model."""
-        cls = type(self)
-        return self.model_kernel == "numba" and cls.A is owner.A and cls.B is owner.B
+        return (self.model_kernel == "numba"
+                and Mirrors(owner, ("A", "B"), "the compiled A(x), B(x)").why_not(self) is None)
 
     # --- batched evaluation (K states at once; override with vectorized code for speed) ----
     def f_batch(self, xs: np.ndarray) -> np.ndarray:

@@ -28,6 +28,7 @@ from numba import njit
 from fsw import modes
 from fsw.bound_arrays import BoundArrays, complex_view, float_view
 from fsw.budget import CycleBudget
+from fsw.capabilities import Mirrors
 from fsw.flight_software import FRAME_EVENTS
 from fsw.interfaces import SensorFrame
 from fsw.laws.thetad import ThetaDLaw
@@ -38,7 +39,11 @@ from fsw.native_entry import entry_for
 from fsw.native_sdc import call_prepare
 
 _NO_BUDGET = (0, 0, 0, 1.0, False)   # the plan's arguments without a budget: every term
-_PLAN_TERMS = CycleBudget.plan_terms  # the plan the compiled rule is the one of
+#: what the compiled tick computes in place of Python methods (fsw/capabilities.py): the law's
+#: step, and the budget's plan (a budget that plans otherwise sends its ticks to the readable
+#: path)
+LAW_STEP = Mirrors(ThetaDLaw, ("step",), "the compiled tick")
+BUDGET_PLAN = Mirrors(CycleBudget, ("plan_terms",), "the compiled tick")
 _MODE_CODES = {mode: code for code, mode in enumerate(modes.MODES)}   # mode -> its code
 _contiguous, _F64 = np.ascontiguousarray, np.dtype(np.float64)        # (looked up once)
 
@@ -187,15 +192,14 @@ class CompiledTick:
         self._warm_up(np.asarray(fsw.plant.defaults.get("x0", ()), float))
 
     @classmethod
-    def of(cls, executive) -> "CompiledTick | None":
-        """The compiled tick of ``executive``, or None where it does not serve: a flight
-        software that says it may not take it (``compiled_tick_ready``) or a law whose ``step``
-        is not the θ-D law's own (a subclass that overrides it). (The executive asks only when
-        its tasks are its class's own.)"""
+    def of(cls, executive) -> "tuple[CompiledTick | None, str | None]":
+        """The compiled tick of ``executive`` and None, or None and why it does not serve: a
+        flight software that says it may not take it (``compiled_tick_reason``) or a law
+        whose ``step`` is not the θ-D law's own (:data:`LAW_STEP`). (The executive asks only
+        when its tasks are its class's own.)"""
         fsw = executive.fsw
-        if not fsw.compiled_tick_ready or type(fsw.law).step is not ThetaDLaw.step:
-            return None
-        return cls(executive)
+        why = fsw.compiled_tick_reason or LAW_STEP.why_not(fsw.law)
+        return (None, why) if why is not None else (cls(executive), None)
 
     def _warm_up(self, x: np.ndarray) -> None:
         """One call at boot on an invalid frame (the first call of a compiled function loads it
@@ -214,7 +218,7 @@ class CompiledTick:
         fsw, mode_logic, budget = self._fsw, self._modes, self._fsw.budget
         if budget is not self._budget:      # a budget set since: is its plan the compiled one's?
             self._budget = budget
-            self._budget_planned = budget is None or type(budget).plan_terms is _PLAN_TERMS
+            self._budget_planned = budget is None or BUDGET_PLAN.why_not(budget) is None
         if not self._budget_planned:
             return None
         # the kernels read the vectors by the plant's sizes: a vector of another shape (or

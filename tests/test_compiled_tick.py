@@ -33,9 +33,13 @@ def _executive(designed, name, compiled, **sets):
 
 def test_the_compiled_tick_serves_where_the_law_and_the_plant_allow(designed):
     sc, table = designed["benchmark2d"]
-    for sets, path in (({}, "numba"), ({"guard": "hold"}, "numpy"),
-                       ({"sdc_kernel": "numpy"}, "numpy"), ({"model_kernel": "numpy"}, "numpy")):
-        assert build_executive(load_scenario("benchmark2d", sets), table).tick_path == path, sets
+    for sets, reason in (({}, None), ({"guard": "hold"}, "guard 'hold'"),
+                         ({"sdc_kernel": "numpy"}, "not one compiled call"),
+                         ({"model_kernel": "numpy"}, "not one compiled call"),
+                         ({"controller": "fsdre"}, "FsdreLaw has no compiled step")):
+        ex = build_executive(load_scenario("benchmark2d", sets), table)
+        assert ex.tick_path == ("numba" if reason is None else "numpy"), sets
+        assert (ex.tick_reason is None) if reason is None else (reason in ex.tick_reason), sets
     j2 = load_scenario("j2formation", {"horizon": "", "tf": 100.0})
     ex = build_executive(j2, design_for(j2))           # its prepare has a compiled twin
     assert ex.tick_path == "numba" and ex.fsw.native_prepare is not None
@@ -212,7 +216,7 @@ def test_a_consensus_follower_takes_the_compiled_tick_with_the_same_bits(tmp_pat
         import fsw.tick_native as tn
         original = tn.CompiledTick.of
         if not compiled:
-            tn.CompiledTick.of = classmethod(lambda cls, ex: None)
+            tn.CompiledTick.of = classmethod(lambda cls, ex: (None, "test"))
         try:
             runs.append(run_consensus(load_scenario("consensus", {"tf": 2.0}), tmp_path / "g.npz",
                                       design=False, outputs={}))
@@ -341,7 +345,10 @@ def test_what_the_compiled_tick_is_not_the_twin_of_takes_the_readable_tick(desig
         def _modes_task(self, tick, t_ns):
             super()._modes_task(tick, t_ns)
 
-    assert Logging(ex.fsw).tick_path == "numpy"
+    logging = Logging(ex.fsw)
+    assert logging.tick_path == "numpy"
+    assert logging.tick_reason == ("Logging._modes_task is not FlightExecutive._modes_task, "
+                                   "which the compiled tick mirrors")
 
     class Stepping(ThetaDLaw):
         def step(self, *args, **kwargs):
@@ -349,7 +356,10 @@ def test_what_the_compiled_tick_is_not_the_twin_of_takes_the_readable_tick(desig
 
     fsw = ex.fsw
     fsw.law = Stepping(fsw.plant, fsw.table, fsw.law.settings)
-    assert tick_native.CompiledTick.of(FlightExecutive(fsw)) is None
+    stepping = FlightExecutive(fsw)
+    assert tick_native.CompiledTick.of(stepping)[0] is None
+    assert stepping.tick_path == "numpy" and "Stepping.step is not ThetaDLaw.step" in \
+        stepping.tick_reason
 
 
 @pytest.mark.parametrize("compiled", [True, False])

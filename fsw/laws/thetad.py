@@ -208,8 +208,15 @@ class ThetaDLaw:
         #: whether a compiled caller may run the compiled step inside its own call
         #: (:attr:`compiled_tick_parts`: the plant's compiled A, B, under a guard and an
         #: unusable-row policy that keep no gain across cycles)
-        self.compiled_tick_ready = (self._native is not None and settings.guard != "hold"
-                                and not self._hold_gain)
+        self.compiled_tick_reason = next((why for ok, why in (
+            (self._native is not None, "the law's step is not one compiled call (the kernel, "
+                                       "sdc_kernel or model_kernel is 'numpy', or the plant "
+                                       "has no compiled A(x), B(x))"),
+            (settings.guard != "hold", "guard 'hold' keeps a gain across cycles"),
+            (not self._hold_gain, "unusable 'hold_gain' keeps a gain across cycles"))
+            if not ok), None)
+        #: (the reason it may not: None when it may)
+        self.compiled_tick_ready = self.compiled_tick_reason is None
 
     def _pack_block(self) -> None:
         """Move the small fixed arrays and the buffers into one block

@@ -29,6 +29,7 @@ from contextlib import contextmanager
 
 import numpy as np
 
+from fsw.capabilities import Mirrors
 from fsw.interfaces import SensorFrame
 from fsw.orbital import (MU_KM3_S2, chief_rates, cross_matrix, frame_rates, gravity,
                          gravity_gradient, lvlh_polar_axis, mean_gravity_gradient,
@@ -91,10 +92,7 @@ class J2Tracking(Plant):
         """:meth:`prepare` and :meth:`feedforward` compiled (``j2_native.prepare_native``, the
         same :func:`~fsw.plants.j2_native.flight_cycle`), with :meth:`native_sdc`; only when
         they are this class's own."""
-        cls = type(self)
-        if (cls.native_sdc is not J2Tracking.native_sdc or self.native_sdc() is None
-                or cls.prepare is not J2Tracking.prepare
-                or cls.feedforward is not J2Tracking.feedforward):
+        if _PREPARE.why_not(self) is not None or self.native_sdc() is None:
             return None                        # (its context is this class's (4, 3, 3) one)
         from fsw.native_sdc import NativePrepare
 
@@ -267,3 +265,7 @@ class J2Tracking(Plant):
 
     def B(self, x: np.ndarray) -> np.ndarray:
         return _B
+
+
+#: what the compiled prepare computes in place of Python methods (fsw/capabilities.py)
+_PREPARE = Mirrors(J2Tracking, ("native_sdc", "prepare", "feedforward"), "the compiled prepare")

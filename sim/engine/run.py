@@ -118,6 +118,8 @@ class RunResult:
     truth_path: str = "numpy"
     #: which executive tick ran: "numba" (the compiled tick, fsw/tick_native.py) or "numpy"
     tick_path: str = "numpy"
+    #: why the readable tick ran (None: the compiled tick ran)
+    tick_reason: str | None = None
     gains_path: str = ""
 
     @property
@@ -391,7 +393,7 @@ def result_of(run: Execution) -> RunResult:
         truth_state_names=tuple(truth.state_names), truth_state_units=tuple(truth.state_units),
         schedule=np.asarray(track.schedule[:loop.cycles]),
         outcome=truth.outcome(), outcome_kind=truth.OUTCOME, truth_path=truth.path,
-        tick_path=executive.tick_path,
+        tick_path=executive.tick_path, tick_reason=executive.tick_reason,
         x_final=np.asarray(truth.terminal_state()),
         faults=run.faults.summary(), fault_events=run.faults.events, log=run.log,
         loop_wall_s=loop.wall_s, design_s=run.design_s, gains_path=run.gains_path)

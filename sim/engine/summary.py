@@ -42,21 +42,31 @@ def _fault_keys(faults: list[dict], events: list[tuple[int, int, str]]) -> dict[
 
 
 
-def _paths(scenario: "Scenario", truth_path: str, tick_path: str | None = None
-           ) -> dict[str, str]:
+def _paths(scenario: "Scenario", truth_path: str, tick_path: str | None = None,
+           tick_reason: str | None = None) -> dict[str, str]:
     """Which code paths ran: ``truth`` ("numba": compiled, "numpy": the readable reference),
     the θ-D ``law`` kernel, the flight ``model`` (the plant's compiled model or its numpy
     methods), ``sdc`` (A(x), B(x) evaluated inside the law's compiled step, "numba", or by
     calls of the plant's methods, "numpy": :func:`config.assembly.sdc_path`) and ``tick``
     (the executive's compiled tick, "numba", or its groups' tasks, "numpy"; absent where the
-    flight software ran in another process)."""
+    flight software ran in another process), with ``tick_reason``, why the readable tick ran,
+    when it did and a reason is known."""
     from config.assembly import sdc_path
 
     paths = {"truth": truth_path, "law": scenario.cfg.kernel,
              "model": scenario.plant.model_kernel, "sdc": sdc_path(scenario)}
     if tick_path is not None:
         paths["tick"] = tick_path
+        if tick_path == "numpy" and tick_reason:
+            paths["tick_reason"] = tick_reason
     return paths
+
+
+def _paths_text(paths: dict[str, str]) -> str:
+    """``truth numba, law numba, ...``, with why the readable tick ran after its path."""
+    why = paths.get("tick_reason")
+    return ", ".join(f"{k} {v}" + (f" ({why})" if k == "tick" and why else "")
+                     for k, v in paths.items() if k != "tick_reason")
 
 
 def _grid_text(summary: dict[str, Any]) -> str:
@@ -186,7 +196,7 @@ def summarize(result: RunResult) -> dict[str, Any]:
                        **_d_terms_keys(result.table_meta)},
         **result.outcome,
         "outcome_kind": result.outcome_kind,
-        "paths": _paths(sc, result.truth_path, result.tick_path),
+        "paths": _paths(sc, result.truth_path, result.tick_path, result.tick_reason),
         **_fault_keys(result.faults, result.fault_events),
         "log": result.log,
         "config": sc.values,
@@ -265,7 +275,7 @@ def format_text(summary: dict[str, Any], plant=None) -> str:
                    f"{t['degraded_cycles']} degraded"),
         ("pacing", pacing),
         ("wall time", _wall_text(t)),
-        ("code paths", ", ".join(f"{k} {v}" for k, v in summary["paths"].items())),
+        ("code paths", _paths_text(summary["paths"])),
         ("guard", ", ".join(f"{k} {v}" for k, v in summary["guard"].items())),
         ("modes", " -> ".join([summary["modes"][0]["from"]] + [m["to"] for m in summary["modes"]])
          if summary["modes"] else "-"),
@@ -324,7 +334,7 @@ def summarize_consensus(result: "ConsensusResult") -> dict[str, Any]:
         "cost_docking": result.cost_docking,
         "outcome_kind": "docking",
         "paths": _paths(sc, result.extra.get("truth_path", "numpy"),
-                        result.extra.get("tick_path", "numpy")),
+                        result.extra.get("tick_path", "numpy"), result.extra.get("tick_reason")),
         "docking": {"position_error": pos_err, "velocity_error": vel_err,
                     "position_error_km": [e * result.length_km for e in pos_err]},
         "final_state": {name: dict(zip(plant.state_names, x_f[i + 1].tolist()))

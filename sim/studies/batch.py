@@ -24,6 +24,7 @@ import numpy as np
 from config.assembly import (flight_period_ns, load_table_for, settings_of, truth_substeps_of,
                              vehicle_plan, weights_of)
 from config.scenario import Scenario
+from fsw.capabilities import provides
 from fsw.laws.thetad_batch import BatchedThetaD
 from fsw.plant import Plant
 from sim.engine.costs import CostTerms, terminal_cost
@@ -45,7 +46,7 @@ def unsupported_reason(scenario: Scenario) -> str | None:
         (not {k for k in scenario.cfg.sensor if k != "seed"}, "a sensor model"),
         (not scenario.cfg.actuator, "an actuator model"),
         (not scenario.cfg.certificate, "a convergence certificate (its trips are cycle events)"),
-        (type(plant).prepare is Plant.prepare and plant.feedforward() is None,
+        (not provides(plant, Plant, "prepare") and plant.feedforward() is None,
          "plants with a flight-model context or feed-forward"),
     ]
     for ok, what in checks:

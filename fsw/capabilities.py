@@ -1,0 +1,42 @@
+"""What an object's class declares it can do, for the choice between a compiled and a readable path.
+
+Two questions, each answered here and nowhere else:
+
+* **Which optional hooks an object has** (:func:`provides`): a plant opts into a hook of
+  :class:`fsw.plant.Plant` (``prepare``, ``feedforward``) by defining it; the base class's
+  version is the "none" that the flight path skips.
+* **Whether a compiled twin still serves** (:class:`Mirrors`): a compiled twin is written for
+  the Python methods of one class, and declares which (``Mirrors(owner, names, what)``). A
+  subclass that redefines one of them would be flown by a twin of another model, so the twin is
+  refused, and the refusal says why (:meth:`Mirrors.why_not`): the reason is reported with the
+  path that runs (``FlightExecutive.tick_reason``; a run's ``paths.tick_reason``), never taken
+  silently.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+def provides(obj: object, base: type, name: str) -> bool:
+    """Whether ``obj``'s class defines the hook ``name`` otherwise than ``base`` does."""
+    return getattr(type(obj), name) is not getattr(base, name)
+
+
+@dataclass(frozen=True)
+class Mirrors:
+    """A compiled twin's declaration: it computes what ``owner``'s methods ``names`` compute,
+    for objects whose class has those very methods. ``what`` names the twin in a refusal."""
+
+    owner: type
+    names: tuple[str, ...]
+    what: str
+
+    def why_not(self, obj: object) -> str | None:
+        """None when the twin serves ``obj``; else which method of its class departs."""
+        cls = type(obj)
+        for name in self.names:
+            if getattr(cls, name, None) is not getattr(self.owner, name):
+                return (f"{cls.__name__}.{name} is not {self.owner.__name__}.{name}, which "
+                        f"{self.what} mirrors")
+        return None
