@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from fsw.blas import pin_single_thread
+from fsw.runtime.blas import pin_single_thread
 from sim.studies.campaign import CampaignSpec, run_campaign
 
 DISPERSE = ["x0[0]=uniform(-1.5,1.5)", "x0[1]=uniform(-1.5,1.5)"]

@@ -20,7 +20,7 @@ import time
 import numpy as np
 from numba import njit
 
-from fsw.blas import pin_single_thread
+from fsw.runtime.blas import pin_single_thread
 from fsw.laws.factory import make_law
 from fsw.laws.thetad_discrete_kernel import discrete_step_native, zoh
 from config.assembly import settings_of

@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from config.scenario import load_scenario
-from fsw.blas import pin_single_thread
+from fsw.runtime.blas import pin_single_thread
 from fsw.gains import table as gain_table
 from sim.engine.hil import HilAborted, compare_in_process, run_two_process
 from sim.engine.run import design_for, run_scenario

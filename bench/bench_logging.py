@@ -45,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fsw.blas import pin_single_thread
+from fsw.runtime.blas import pin_single_thread
 from fsw.gains import table as gain_table
 from sim.engine.formation_run import run_consensus
 from sim.engine.run import design_for, outputs_of, run_scenario

@@ -13,7 +13,7 @@ import argparse
 import tempfile
 from pathlib import Path
 
-from fsw.blas import pin_single_thread
+from fsw.runtime.blas import pin_single_thread
 from sim.engine.run import run_scenario
 from config.scenario import load_scenario
 from sim.engine.summary import summarize

@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from fsw.blas import pin_single_thread
+from fsw.runtime.blas import pin_single_thread
 from fsw.laws.fsdre import FsdreLaw
 from fsw.laws.thetad import ThetaDLaw, ThetaDSettings
 from fsw.laws.thetad_kernel import thetad_series

@@ -17,17 +17,17 @@ from typing import Callable
 import numpy as np
 
 from config.scenario import Scenario
-from fsw.budget import CycleBudget
+from fsw.executive.budget import CycleBudget
 from fsw.errors import ConfigError
-from fsw.executive import FlightExecutive
-from fsw.flight_software import FlightSoftware
+from fsw.executive.flight_executive import FlightExecutive
+from fsw.executive.flight_software import FlightSoftware
 from fsw.gains import table as gain_table
 from fsw.gains.design import DesignInputs
 from fsw.gains.table import GainTable
 from fsw.laws.thetad import ThetaDSettings, native_sdc_of
 from fsw.plant import (check_factorization, constant_split, evaluate_checked,
                        is_builtin_plant)
-from fsw.segment import FlightSegment, SingleVehicle
+from fsw.executive.segment import FlightSegment, SingleVehicle
 from fsw.weights import Weights
 
 #: Builds the budget of one vehicle's flight software: ``budget_for(vehicle, budget_ns)``.
@@ -194,7 +194,7 @@ def run_metadata(scenario: Scenario, table: GainTable) -> dict[str, dict[str, st
     import sys
 
     import fsw
-    from fsw.portable_kernels import kernel_report
+    from fsw.runtime.portable_kernels import kernel_report
     from telemetry.run_end import LOG_FORMAT
 
     try:
@@ -291,7 +291,7 @@ def _default_budget(scenario: Scenario) -> BudgetFactory:
 def limits_of(scenario: Scenario):
     """The actuator's limits as the flight side knows them (``actuator.saturation`` and
     ``actuator.rate_limit``, per control), for the law's own limit and the D-term design."""
-    from fsw.gains.d_terms_auto import Limits
+    from fsw.analysis.d_terms_auto import Limits
 
     m = scenario.plant.m
 
@@ -324,7 +324,7 @@ def command_limit_of(scenario: Scenario) -> np.ndarray | None:
 
 
 def with_auto_d_terms(scenario: Scenario, table: GainTable, x0: np.ndarray) -> GainTable:
-    """``table`` with D terms chosen by :mod:`fsw.gains.d_terms_auto` when the scenario asks
+    """``table`` with D terms chosen by :mod:`fsw.analysis.d_terms_auto` when the scenario asks
     (``d_terms = "auto"``); otherwise ``table`` itself."""
     if scenario.cfg.d_terms != "auto":
         return table
@@ -332,7 +332,7 @@ def with_auto_d_terms(scenario: Scenario, table: GainTable, x0: np.ndarray) -> G
         raise ConfigError(f"key 'd_terms': \"auto\" predicts one vehicle's θ-D closed loop "
                           f"(kind {scenario.cfg.kind!r}, controller {scenario.cfg.controller!r} "
                           f"given); set d_terms = true or false")
-    from fsw.gains import d_terms_auto
+    from fsw.analysis import d_terms_auto
 
     states = d_terms_auto.initial_states(tuple(scenario.plant.state_names), x0,
                                          dict(scenario.cfg.x0_envelope))
@@ -346,7 +346,7 @@ def certificate_of(scenario: Scenario):
     or None."""
     if not scenario.cfg.certificate:
         return None
-    from fsw.gains.certificate import Certificate
+    from fsw.analysis.certificate import Certificate
 
     return Certificate.load(scenario.cfg.certificate)
 

@@ -8,9 +8,9 @@ from typing import Any, Callable
 import numpy as np
 
 from config.scenario import Scenario
-from fsw.consensus import ConsensusFollower, ConsensusGraph, Formation
+from fsw.formation.consensus import ConsensusFollower, ConsensusGraph, Formation
 from fsw.errors import ConfigError
-from fsw.executive import FlightExecutive
+from fsw.executive.flight_executive import FlightExecutive
 
 CONSENSUS_KEYS = ("followers", "names", "adjacency", "pinning", "coupling", "delay_cycles",
                   "length_km", "time_unit_s")

@@ -23,7 +23,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from fsw.budget import OVERRUN_POLICIES
+from fsw.executive.budget import OVERRUN_POLICIES
 from fsw.errors import ConfigError
 from fsw.gains.design import ILL_CONDITIONED_POLICIES
 from fsw.laws.factory import CONTROLLERS

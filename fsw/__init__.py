@@ -5,7 +5,7 @@ step that turns a sensor frame into an actuator command. Nothing here imports ``
 code never sees the truth.
 """
 
-from fsw.portable_kernels import pin_portable_kernels
+from fsw.runtime.portable_kernels import pin_portable_kernels
 
 pin_portable_kernels()     # before numpy loads: same bits on every x86-64 machine
 

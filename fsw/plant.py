@@ -27,7 +27,7 @@ from fsw.errors import ConfigError
 from fsw.interfaces import SensorFrame
 
 if TYPE_CHECKING:                       # numba is imported only by a plant that has them
-    from fsw.native_sdc import NativeSdc
+    from fsw.native.sdc import NativeSdc
 
 
 class Plant:
@@ -124,13 +124,13 @@ class Plant:
 
     def native_sdc(self) -> NativeSdc | None:
         """A(x) and B(x) as compiled functions a compiled law step calls itself
-        (:mod:`fsw.native_sdc`), or None (default): the law then calls :meth:`A` and :meth:`B`.
+        (:mod:`fsw.native.sdc`), or None (default): the law then calls :meth:`A` and :meth:`B`.
         Only when ``model_kernel`` is "numba"; the compiled entries equal A and B to rounding."""
         return None
 
     def native_prepare(self):
         """The compiled twin of :meth:`prepare` and :meth:`feedforward`
-        (:class:`fsw.native_sdc.NativePrepare`), for the executive's compiled tick, or None
+        (:class:`fsw.native.sdc.NativePrepare`), for the executive's compiled tick, or None
         (default): a plant with a ``prepare`` or a feed-forward and no compiled twin keeps the
         readable tick. Only with :meth:`native_sdc` (its context is the one it updates)."""
         return None

@@ -96,7 +96,7 @@ def format_inspect(summary: dict[str, Any]) -> str:
                      f"message{'' if info['messages'] == 1 else 's'}")
     auto = summary["gain_table"].get("d_terms_auto")
     if auto is not None:
-        from fsw.gains.d_terms_auto import describe
+        from fsw.analysis.d_terms_auto import describe
 
         lines.append(f"D terms    auto: {describe(auto)}")
     t = summary["timing"]

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from config.assembly import build_flight
-from fsw.budget import CycleBudget
+from fsw.executive.budget import CycleBudget
 from fsw.gains import table as gain_table
 from fsw.interfaces import SensorFrame
 from replay.log_reader import LogError, RunLog
@@ -142,7 +142,7 @@ def _frame(f: dict[str, Any]) -> SensorFrame:
     return SensorFrame(int(f["t_ns"]), x, bool(f["valid"]), f.get("schedule"))
 
 
-#: the kernel-report entries that decide a run's last bits (:func:`fsw.portable_kernels.kernel_report`)
+#: the kernel-report entries that decide a run's last bits (:func:`fsw.runtime.portable_kernels.kernel_report`)
 NUMERIC_KEYS = ("machine", "blas", "numpy", "scipy", "numba", "numpy_disabled")
 
 
@@ -150,7 +150,7 @@ def numerics_differences(log: RunLog) -> dict[str, tuple[str, str]] | None:
     """Where the numeric kernels the log was recorded with differ from this process's: entry →
     (logged, here); None when the log does not say (recorded before ``run.numerics`` existed).
     Any difference can change the last bits of a command: compare such a log with ``rtol``."""
-    from fsw.portable_kernels import kernel_report
+    from fsw.runtime.portable_kernels import kernel_report
 
     logged = log.run.get("numerics")
     if not logged:

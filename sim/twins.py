@@ -3,7 +3,7 @@ path, in one table.
 
 A twin exists for speed alone: the reference (numpy, scipy) says what is computed, the compiled
 path (numba) computes it on the flight or truth path. Decision rules are never twins: they are
-written once and compiled from their one source (:mod:`fsw.rules`). Each entry names both
+written once and compiled from their one source (:mod:`fsw.executive.rules`). Each entry names both
 functions by their dotted paths, the switch that chooses between them, the built-in scenarios
 that fly it, and its contract:
 
@@ -15,7 +15,7 @@ that fly it, and its contract:
 contract; a twin added to the code without an entry here has no such test.
 
 Switches: a scenario key with its (reference, compiled) values, or ``"compiled_tick"``: the
-executive's compiled tick (:mod:`fsw.tick_native`) against its rate groups' tasks, which no key
+executive's compiled tick (:mod:`fsw.executive.compiled_tick`) against its rate groups' tasks, which no key
 chooses (the executive takes the compiled tick wherever it serves).
 """
 
@@ -73,7 +73,7 @@ TWINS: tuple[Twin, ...] = (
           ("fsw.plants.j2_formation.J2Tracking.A", "fsw.plants.j2_native.a_matrix")),
          "model_kernel", _NUMPY_NUMBA, (_2D, _RLV, _J2), "rtol", 1e-12),
     Twin("A(x), B(x) evaluated inside the law's compiled step",
-         (("fsw.plant.Plant.A", "fsw.native_sdc.call_sdc"),),
+         (("fsw.plant.Plant.A", "fsw.native.sdc.call_sdc"),),
          "sdc_kernel", _NUMPY_NUMBA, (_2D, _RLV, _J2), "rtol", 1e-12),
     Twin("the truth's integration: RK4 substeps and the running cost",
          (("sim.truth.plant_truth.PlantTruth.propagate", "sim.truth.plant_native.cycle_for"),
@@ -82,6 +82,6 @@ TWINS: tuple[Twin, ...] = (
            "sim.truth.formation_native.formation_cycle")),
          "truth_kernel", _NUMPY_NUMBA, (_2D, _RLV, _J2, _CONSENSUS), "rtol", 1e-12),
     Twin("the executive's tick up to the command: the groups' tasks and the compiled tick",
-         (("fsw.executive.FlightExecutive._control_task", "fsw.tick_native.flight_tick"),),
+         (("fsw.executive.flight_executive.FlightExecutive._control_task", "fsw.executive.compiled_tick.flight_tick"),),
          "compiled_tick", ("off", "on"), (_2D, _RLV, _J2, _CONSENSUS), "bits"),
 )

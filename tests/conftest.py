@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import fsw  # noqa: F401  first: pins the numeric kernels before numpy loads (fsw.portable_kernels)
-from fsw.blas import pin_single_thread
+import fsw  # noqa: F401  first: pins the numeric kernels before numpy loads (fsw.runtime.portable_kernels)
+from fsw.runtime.blas import pin_single_thread
 
 # one BLAS thread in every test process and the processes the tests start, as in the flight
 # process, before numpy loads BLAS: with a worker per core (pytest-xdist) BLAS's own threads

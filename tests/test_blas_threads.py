@@ -1,4 +1,4 @@
-"""One BLAS thread: in the flight process (fsw.blas.pin_single_thread, what the CLI calls) and
+"""One BLAS thread: in the flight process (fsw.runtime.blas.pin_single_thread, what the CLI calls) and
 in the suite's processes (tests/conftest.py sets it before numpy loads)."""
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ def test_pin_single_thread_pins_the_blas_loaded_before_it_and_after_it():
     today's wheels) loads later, as at a campaign worker's first case: both run one thread,
     and so do a child process's."""
     code = ("import numpy\n"
-            "from fsw.blas import pin_single_thread\n"
+            "from fsw.runtime.blas import pin_single_thread\n"
             "pin_single_thread()\n"
             "import scipy.linalg\n" + _POOLS +
             "import subprocess, sys\n"

@@ -1,4 +1,4 @@
-"""Arrays a compiled call reads by address (fsw/bound_arrays.py): the views are the arrays'
+"""Arrays a compiled call reads by address (fsw/native/bound_arrays.py): the views are the arrays'
 memory, read and written; arrays a view by size would misread are refused, by name."""
 
 from __future__ import annotations
@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from numba import njit
 
-from fsw import tick_native
-from fsw.bound_arrays import BoundArrays, complex_view, float_view
+from fsw.executive import compiled_tick
+from fsw.native.bound_arrays import BoundArrays, complex_view, float_view
 
 
 @njit(cache=False)
@@ -57,13 +57,13 @@ def test_the_compiled_tick_binds_the_laws_arrays_by_address():
     sc = load_scenario("benchmark2d", {})
     ex = build_executive(sc, design_for(sc))
     tick = ex._compiled
-    assert tick.bound.names == tick_native.BOUND
+    assert tick.bound.names == compiled_tick.BOUND
     law = ex.fsw.law
     lyap, cyc, _ = law._packed
     laws = (law._block, law._native.ctx, law._t0_rows, lyap, cyc, law._cwork)
     assert all(kept is own for kept, own in zip(tick.bound.arrays[:6], laws, strict=True))
     fixed = tick._last_args[0]
-    at = len(tick_native.FIXED)
+    at = len(compiled_tick.FIXED)
     assert tuple(fixed[at:].tolist()) == tick.bound.words
 
 
@@ -83,11 +83,11 @@ def test_a_bound_array_its_view_would_not_give_back_is_refused_by_name():
     n = 2
     good = (np.zeros(10), np.zeros(3), np.zeros((5, n, n)), np.zeros((5, 3, n, n), complex),
             np.zeros((5, 4)), np.zeros((2, n, n), complex), np.zeros(1), np.zeros(1))
-    tick_native._check_bound(good, n)
+    compiled_tick._check_bound(good, n)
     for name, bad in (("t0_rows", np.zeros((5, n, n + 1))), ("lyap", np.zeros((5, 2, n, n))),
                       ("cyc", np.zeros(20)), ("cwork", np.zeros((3, n, n))),
                       ("block", np.zeros((2, 5)))):
         arrays = list(good)
-        arrays[tick_native.BOUND.index(name)] = bad
+        arrays[compiled_tick.BOUND.index(name)] = bad
         with pytest.raises(ValueError, match=f"bound array '{name}' of shape"):
-            tick_native._check_bound(tuple(arrays), n)
+            compiled_tick._check_bound(tuple(arrays), n)

@@ -5,9 +5,9 @@ import time
 import numpy as np
 import pytest
 
-from fsw.budget import CycleBudget
+from fsw.executive.budget import CycleBudget
 from fsw.errors import ConfigError
-from fsw.flight_software import FlightSoftware
+from fsw.executive.flight_software import FlightSoftware
 from fsw.interfaces import SensorFrame
 from fsw.laws.base import GUARD_NONE, StepResult
 from fsw.laws.thetad import ThetaDSettings

@@ -9,7 +9,7 @@ import pytest
 from config.assembly import settings_of
 from config.scenario import load_scenario
 from fsw.errors import ConfigError
-from fsw.gains.certificate import Certificate, Envelope, certify, envelope_of, parse_box
+from fsw.analysis.certificate import Certificate, Envelope, certify, envelope_of, parse_box
 from fsw.laws.thetad import ThetaDLaw
 from fsw.laws.base import GUARD_NONE
 from sim.app.main import main
@@ -127,7 +127,7 @@ def test_certify_command_json_and_figure(capsys, tmp_path):
 def test_a_plant_context_is_predicted_along_the_rows_and_restored():
     """J2: A(e) at each row is the model's at that row's predicted chief; the plant's own
     context is back afterwards."""
-    from fsw.gains.certificate import predicted_contexts
+    from fsw.analysis.certificate import predicted_contexts
 
     scenario = load_scenario("j2formation", {"horizon": "", "tf": 100.0})
     initial_state(scenario)

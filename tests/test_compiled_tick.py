@@ -1,4 +1,4 @@
-"""The executive's compiled tick (fsw/tick_native.py): the twin of its groups' tasks up to the
+"""The executive's compiled tick (fsw/executive/compiled_tick.py): the twin of its groups' tasks up to the
 command, the same bits, events and mode changes as the readable tick, and out of the way when
 the scheduler's tasks are no longer the executive's own."""
 
@@ -9,8 +9,8 @@ import pytest
 
 from config.assembly import build_executive
 from config.scenario import load_scenario
-from fsw import modes, tick_native
-from fsw.budget import CycleBudget
+from fsw.executive import compiled_tick, modes
+from fsw.executive.budget import CycleBudget
 from fsw.interfaces import SensorFrame
 from sim.engine.run import design_for
 
@@ -161,7 +161,7 @@ def test_the_mode_logics_bookkeeping_comes_after_the_compiled_steps_time(designe
     are not in the step, and the change is still recorded, with the law's command issued."""
     import time
 
-    from fsw.modes import ModeManager
+    from fsw.executive.modes import ModeManager
 
     change_to = ModeManager.change_to
 
@@ -213,7 +213,7 @@ def test_a_consensus_follower_takes_the_compiled_tick_with_the_same_bits(tmp_pat
     gain_table.save(design_for(sc), tmp_path / "g.npz")
     runs = []
     for compiled in (True, False):
-        import fsw.tick_native as tn
+        import fsw.executive.compiled_tick as tn
         original = tn.CompiledTick.of
         if not compiled:
             tn.CompiledTick.of = classmethod(lambda cls, ex: (None, "test"))
@@ -260,27 +260,27 @@ def test_a_frame_with_a_schedule_value_not_finite_is_invalid_input(designed, com
 def test_the_tick_calls_its_compiled_entry_point_only_with_the_types_it_was_warmed_with(
         designed):
     """After the warm-up the tick calls the compiled version's entry point (no dispatcher
-    search, fsw/native_entry.py); frame times of another type (numpy's int64) go through the
+    search, fsw/native/entry.py); frame times of another type (numpy's int64) go through the
     dispatcher, to the same bits, and a frame whose vector is not 1-D is left to the readable
     tick before any compiled call (the entry point would read it as memory)."""
     ex = _executive(designed, "benchmark2d", True)
     tick = ex._compiled
-    assert tick._entry is not tick_native.flight_tick
-    assert tick._entry in [c.entry_point for c in tick_native.flight_tick.overloads.values()]
+    assert tick._entry is not compiled_tick.flight_tick
+    assert tick._entry in [c.entry_point for c in compiled_tick.flight_tick.overloads.values()]
     x0 = np.asarray(designed["benchmark2d"][0].plant.defaults["x0"], float)
     period = ex.scheduler.base_tick_ns
-    original = tick_native.flight_tick
+    original = compiled_tick.flight_tick
     runs = []
     for as_time in (int, np.int64):
         fly, calls = _executive(designed, "benchmark2d", True), []
         entry = fly._compiled._entry
         fly._compiled._entry = lambda *a, e=entry: calls.append("entry") or e(*a)
         try:
-            tick_native.flight_tick = lambda *a: calls.append("dispatcher") or original(*a)
+            compiled_tick.flight_tick = lambda *a: calls.append("dispatcher") or original(*a)
             for i in range(30):
                 fly.tick(SensorFrame(as_time(i * period), x0 * (1 + 0.01 * i), True))
         finally:
-            tick_native.flight_tick = original
+            compiled_tick.flight_tick = original
         runs.append((fly, calls))
     (by_entry, entry_calls), (by_dispatch, dispatch_calls) = runs
     assert entry_calls == ["entry"] * 30 and dispatch_calls == ["dispatcher"] * 30
@@ -300,7 +300,7 @@ def test_a_budget_whose_numbers_are_set_to_floats_goes_through_the_dispatcher(de
     through the dispatcher and plan what the readable budget plans."""
     x0 = np.asarray(designed["benchmark2d"][0].plant.defaults["x0"], float)
     period = 10**7
-    original = tick_native.flight_tick
+    original = compiled_tick.flight_tick
     planned, calls = [], []
     for compiled in (True, False):
         ex = _executive(designed, "benchmark2d", compiled)
@@ -309,14 +309,14 @@ def test_a_budget_whose_numbers_are_set_to_floats_goes_through_the_dispatcher(de
             entry = ex._compiled._entry
             ex._compiled._entry = lambda *a, e=entry: calls.append("entry") or e(*a)
         try:
-            tick_native.flight_tick = lambda *a: calls.append("dispatcher") or original(*a)
+            compiled_tick.flight_tick = lambda *a: calls.append("dispatcher") or original(*a)
             for i in range(6):
                 if i == 3:    # room 10⁸ + 0.5 ns, a term 10⁸ + 0.7 ns: 1 term (truncated: 2)
                     ex.fsw.budget.budget_ns = 200_000_000.5
                     ex.fsw.budget.per_term_ns = 100_000_000.7
                 ex.tick(SensorFrame(i * period, x0 * (1 + 0.01 * i), True))
         finally:
-            tick_native.flight_tick = original
+            compiled_tick.flight_tick = original
         planned.append(list(ex.records.column("terms_planned")))
     assert calls == ["entry"] * 3 + ["dispatcher"] * 3
     assert planned[0] == planned[1] and planned[0][3:] == [1, 1, 1]
@@ -325,7 +325,7 @@ def test_a_budget_whose_numbers_are_set_to_floats_goes_through_the_dispatcher(de
 def test_what_the_compiled_tick_is_not_the_twin_of_takes_the_readable_tick(designed):
     """A budget whose plan is its own, an executive whose tasks are its own, a law whose step is
     its own: the readable tick runs them (the compiled one would skip them)."""
-    from fsw.executive import FlightExecutive
+    from fsw.executive.flight_executive import FlightExecutive
     from fsw.laws.thetad import ThetaDLaw
 
     class Generous(CycleBudget):
@@ -357,7 +357,7 @@ def test_what_the_compiled_tick_is_not_the_twin_of_takes_the_readable_tick(desig
     fsw = ex.fsw
     fsw.law = Stepping(fsw.plant, fsw.table, fsw.law.settings)
     stepping = FlightExecutive(fsw)
-    assert tick_native.CompiledTick.of(stepping)[0] is None
+    assert compiled_tick.CompiledTick.of(stepping)[0] is None
     assert stepping.tick_path == "numpy" and "Stepping.step is not ThetaDLaw.step" in \
         stepping.tick_reason
 
@@ -459,7 +459,7 @@ def test_the_j2_model_prepares_inside_the_compiled_tick_with_the_same_bits():
 
 def test_a_compiled_prepare_that_does_not_fit_the_plant_is_refused():
     from fsw.errors import ConfigError
-    from fsw.native_sdc import NativePrepare
+    from fsw.native.sdc import NativePrepare
     from fsw.plants import j2_native
 
     plant = load_scenario("j2formation", {}).plant        # on its compiled model

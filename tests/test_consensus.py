@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from fsw.consensus import ConsensusGraph
+from fsw.formation.consensus import ConsensusGraph
 from fsw.errors import ConfigError
 from sim.app.main import main
 
@@ -21,7 +21,7 @@ def test_the_decided_graph_is_accepted_and_errors_follow_eq_4_5():
 
 
 def test_the_compiled_error_is_the_readable_one_to_the_bit():
-    from fsw.consensus_native import consensus_error
+    from fsw.formation.consensus_native import consensus_error
 
     rng = np.random.default_rng(7)
     for _ in range(50):

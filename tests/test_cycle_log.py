@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fsw.cycle_log import CycleLog, TelemetryLog
-from fsw.executive import TelemetrySample
-from fsw.flight_software import CycleRecord
+from fsw.executive.cycle_log import CycleLog, TelemetryLog
+from fsw.executive.flight_executive import TelemetrySample
+from fsw.executive.flight_software import CycleRecord
 from fsw.laws.base import StepResult
 
 

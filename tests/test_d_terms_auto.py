@@ -6,7 +6,7 @@ import pytest
 from config.scenario import load_scenario
 from fsw.errors import ConfigError
 from fsw.gains import table as gain_table
-from fsw.gains.d_terms_auto import candidates, initial_states
+from fsw.analysis.d_terms_auto import candidates, initial_states
 from sim.engine.run import design_for, run_scenario
 from sim.engine.summary import format_text, summarize
 
@@ -107,7 +107,7 @@ def test_one_term_needs_no_d_terms_and_emphasis_counts_as_d_terms():
                                                    "n_terms": 1, "d_terms": "auto"}))
     assert one.meta["d_k"] == 0.0 and not one.meta["d_terms"]
     assert one.meta["d_terms_auto"]["chosen"] is None
-    from fsw.gains.d_terms_auto import with_d_terms
+    from fsw.analysis.d_terms_auto import with_d_terms
 
     three = design_for(load_scenario("benchmark2d", {"tf": 0.1}))
     emphasis = with_d_terms(three, -0.1, 4.0, {"rule": "test"})

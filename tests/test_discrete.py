@@ -293,7 +293,7 @@ def test_the_compiled_step_is_the_readable_one(scenario, overrides):
     ("j2formation", {"discrete": True, "dt": 100.0, "horizon": "0.2T"}),   # reference model
 ])
 def test_the_one_call_native_step_is_the_callback_step_to_the_bit(scenario, overrides):
-    """With the plant's compiled A and B (fsw.native_sdc) the sample point, A, B and the
+    """With the plant's compiled A and B (fsw.native.sdc) the sample point, A, B and the
     series run in one compiled call; the commands equal the path that calls plant.A and
     plant.B from Python, bit for bit, cycle after cycle (the prediction holds each law's own
     last command)."""
@@ -329,7 +329,7 @@ def test_the_compiled_sdc_entries_are_the_plants_a_and_b(scenario, overrides):
     """Bit for bit, on states around the scenario's start (and at γ = 0, h = 0 for the RLV's
     removable singularities); on the numpy model there is none."""
     from config.scenario import load_scenario
-    from fsw.native_sdc import call_sdc
+    from fsw.native.sdc import call_sdc
     from numba import njit
     from sim.engine.run import initial_state
 
@@ -408,7 +408,7 @@ def test_every_pade_degree_of_the_compiled_hold_matches_scipy(rng):
 def test_the_two_body_compiled_entries_agree_with_numpy_to_rounding():
     """Its numpy A takes |r| from np.linalg.norm (a BLAS sum), the compiled one from a loop:
     equal to a few ulps, not to the bit (docs/plant_api.md)."""
-    from fsw.native_sdc import call_sdc
+    from fsw.native.sdc import call_sdc
     from fsw.plants.two_body import TwoBody
     from numba import njit
 

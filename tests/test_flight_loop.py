@@ -5,10 +5,10 @@ import time
 import numpy as np
 import pytest
 
-from fsw.budget import CycleBudget
+from fsw.executive.budget import CycleBudget
 from fsw.errors import ConfigError
-from fsw.executive import FlightExecutive
-from fsw.flight_software import FlightSoftware
+from fsw.executive.flight_executive import FlightExecutive
+from fsw.executive.flight_software import FlightSoftware
 from fsw.interfaces import SensorFrame
 from fsw.laws.thetad import ThetaDSettings
 from sim.engine.run import run_scenario

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from fsw.errors import DesignError, GainTableError
-from fsw.flight_software import FlightSoftware
+from fsw.executive.flight_software import FlightSoftware
 from fsw.gains import table as gain_table
 from fsw.interfaces import SensorFrame
 from fsw.laws.thetad import ThetaDLaw, ThetaDSettings

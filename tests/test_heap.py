@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import gc
 
-from fsw.heap import frozen_heap
+from fsw.runtime.heap import frozen_heap
 
 
 def test_the_heap_is_frozen_inside_and_handed_back_after() -> None:

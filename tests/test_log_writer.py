@@ -411,7 +411,7 @@ def test_a_run_that_stops_early_logs_the_same_cycles_either_way(tmp_path, monkey
     """The flight software fails at cycle 60 (flush window 100): the process log still gets
     the cycles its column window held (handed over when the log closes), as the inline log
     has them: 60 cycles each."""
-    from fsw.executive import FlightExecutive
+    from fsw.executive.flight_executive import FlightExecutive
 
     tick = FlightExecutive.tick
 

@@ -10,12 +10,12 @@ import sys
 
 import pytest
 
-from fsw.portable_kernels import BLAS_CORE, cpu_flags, numpy_avx512_names, pin_portable_kernels
+from fsw.runtime.portable_kernels import BLAS_CORE, cpu_flags, numpy_avx512_names, pin_portable_kernels
 
 AVX2 = {"avx2", "fma"} <= cpu_flags()
 needs_avx2 = pytest.mark.skipif(not AVX2, reason="the pins apply to x86-64 CPUs with AVX2 + FMA")
 
-REPORT = ("import {first}, json; from fsw.portable_kernels import kernel_report; import scipy.linalg; "
+REPORT = ("import {first}, json; from fsw.runtime.portable_kernels import kernel_report; import scipy.linalg; "
           "print(json.dumps(kernel_report()))")
 
 

@@ -1,4 +1,4 @@
-"""The decision rules (fsw/rules.py): what each decides, and that its compiled form (numba's
+"""The decision rules (fsw/executive/rules.py): what each decides, and that its compiled form (numba's
 compilation of the same source, which the compiled tick and kernels call) gives the same answer
 as the plain function (which the readable path calls) on random and edge inputs."""
 
@@ -7,8 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fsw import modes, rules
-from fsw.budget import CycleBudget
+from fsw.executive import modes, rules
+from fsw.laws import rules as law_rules
+from fsw.executive.budget import CycleBudget
 
 INF, NAN = float("inf"), float("nan")
 
@@ -52,24 +53,29 @@ def _origin_args(rng):
     return int(rng.integers(0, dt * last + 1)), dt, last
 
 
-CASES = {"frame_code": _frame_args, "mode_transition": _mode_args,
-         "planned_terms": _plan_args, "grid_position": _grid_args, "t0_origin": _origin_args}
+#: every rule: its module and the draw of its arguments
+CASES = {"frame_code": (rules, _frame_args), "mode_transition": (rules, _mode_args),
+         "planned_terms": (rules, _plan_args), "grid_position": (rules, _grid_args),
+         "t0_origin": (law_rules, _origin_args)}
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_each_rule_compiled_is_the_plain_rule(name):
-    plain, compiled = getattr(rules, name), getattr(rules, f"{name}_native")
+    module, draw = CASES[name]
+    plain, compiled = getattr(module, name), getattr(module, f"{name}_native")
     rng = np.random.default_rng(sorted(CASES).index(name))
     for _ in range(3000):
-        args = CASES[name](rng)
+        args = draw(rng)
         assert compiled(*args) == plain(*args), (name, args)
 
 
-def test_every_rule_has_its_compiled_form_and_a_case_here():
-    names = {n for n, f in vars(rules).items() if not n.startswith("_")
-             and getattr(f, "__module__", None) == rules.__name__ and not n.endswith("_native")}
-    assert {f"{n}_native" for n in CASES} <= set(vars(rules))
-    assert names == set(CASES), "a rule without a case in tests/test_rules.py"
+@pytest.mark.parametrize("module", [rules, law_rules])
+def test_every_rule_has_its_compiled_form_and_a_case_here(module):
+    names = {n for n, f in vars(module).items() if not n.startswith("_")
+             and getattr(f, "__module__", None) == module.__name__ and not n.endswith("_native")}
+    assert {f"{n}_native" for n in names} <= set(vars(module))
+    assert names == {n for n, (m, _) in CASES.items() if m is module}, \
+        "a rule without a case in tests/test_rules.py"
 
 
 def test_the_frame_codes():
@@ -137,8 +143,8 @@ def test_the_grid_row_is_the_nearest_and_clamped():
 
 
 def test_t0_is_carried_from_the_nearest_row_horizon_included():
-    assert rules.t0_origin(0, 10, 5) == (0, 0)
-    assert rules.t0_origin(14, 10, 5) == (1, 4)
-    assert rules.t0_origin(16, 10, 5) == (2, -4)
-    assert rules.t0_origin(50, 10, 5) == (5, 0)
-    assert rules.t0_origin(49, 10, 5) == (5, -1)
+    assert law_rules.t0_origin(0, 10, 5) == (0, 0)
+    assert law_rules.t0_origin(14, 10, 5) == (1, 4)
+    assert law_rules.t0_origin(16, 10, 5) == (2, -4)
+    assert law_rules.t0_origin(50, 10, 5) == (5, 0)
+    assert law_rules.t0_origin(49, 10, 5) == (5, -1)

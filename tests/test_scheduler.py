@@ -3,7 +3,7 @@
 import pytest
 
 from fsw.errors import ConfigError
-from fsw.scheduler import RateGroup, Scheduler
+from fsw.executive.scheduler import RateGroup, Scheduler
 
 
 def test_rates_become_divisors_of_the_base_tick():

@@ -93,7 +93,7 @@ def test_compiled_sdc_entries_are_refused_when_they_do_not_fit():
 
     from fsw.errors import ConfigError
     from fsw.laws.thetad import native_sdc_of
-    from fsw.native_sdc import NativeSdc, call_sdc
+    from fsw.native.sdc import NativeSdc, call_sdc
 
     class Tweaked(Benchmark2D):
         def A(self, x):
@@ -136,7 +136,7 @@ def test_a_checked_context_is_a_flat_view_of_the_plants_own():
 
 def test_the_one_call_step_takes_its_entry_point_for_integers_with_the_same_bits(rng):
     """From its first call on, the law's one-call compiled step (the plant's compiled A and B)
-    calls the compiled version's entry point (no dispatcher search, fsw/native_entry.py) for
+    calls the compiled version's entry point (no dispatcher search, fsw/native/entry.py) for
     rows and positions given as Python or numpy integers, with the dispatcher's bits; any
     other number goes through the dispatcher."""
     from fsw.laws import thetad_kernel

@@ -140,7 +140,7 @@ def test_the_boot_warms_the_carry_of_t0_between_rows(monkeypatch, time_to_go, of
     """The first frame between two rows pays no compilation: the boot's warm-up steps once
     half a row past row 0, where the law carries T0 from the row (a kernel of its own on the
     path without compiled A, B: compiled per (n, m), ~4–6 s the first time on a machine)."""
-    from fsw.flight_software import FlightSoftware
+    from fsw.executive.flight_software import FlightSoftware
     from fsw.laws.thetad import ThetaDSettings
     from tests.conftest import LinearPlant, design_for_plant
 

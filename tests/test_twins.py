@@ -11,7 +11,7 @@ import math
 import pytest
 
 from config.scenario import load_scenario
-from fsw import tick_native
+from fsw.executive import compiled_tick
 from fsw.gains import table as gain_table
 from sim.engine.kinds import run_and_summarize
 from sim.engine.run import design_for
@@ -65,7 +65,7 @@ def _run(twin, scenario, tables, compiled: bool, monkeypatch) -> dict:
     overrides = {**dict(sets), "overrun": "none"}   # a full series every cycle: no timing
     if twin.switch == "compiled_tick":
         if not compiled:
-            monkeypatch.setattr(tick_native.CompiledTick, "of",
+            monkeypatch.setattr(compiled_tick.CompiledTick, "of",
                                 classmethod(lambda cls, ex: (None, "the twin test")))
     else:
         overrides[twin.switch] = twin.values[1 if compiled else 0]

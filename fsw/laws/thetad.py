@@ -35,9 +35,9 @@ from fsw.laws.base import (GUARD_HELD, GUARD_NONE, GUARD_TRUNCATED, GUARD_UNUSAB
                            GUARD_UNUSABLE_HELD,
                            StepResult)
 from fsw.laws.sample_point import FREEZE_POINTS
-from fsw.native_entry import entry_for
+from fsw.native.entry import entry_for
 from fsw.plant import Plant
-from fsw.rules import t0_origin
+from fsw.laws.rules import t0_origin
 
 GUARD_POLICIES = ("truncate", "hold", "off")
 GUARD_MEASURES = ("matrix", "control")
@@ -113,7 +113,7 @@ class ThetaDSettings:
 
 
 def native_sdc_of(plant: Plant, settings: ThetaDSettings):
-    """The plant's compiled A, B for a compiled θ-D step (:mod:`fsw.native_sdc`), checked
+    """The plant's compiled A, B for a compiled θ-D step (:mod:`fsw.native.sdc`), checked
     against the plant's sizes, or None: with ``sdc_kernel = "numpy"``, or for a plant without
     them on its current model."""
     if settings.sdc_kernel != "numba":
@@ -244,7 +244,7 @@ class ThetaDLaw:
     @property
     def compiled_tick_parts(self) -> tuple[tuple[int, ...], tuple[np.ndarray, ...], tuple]:
         """What a compiled caller needs to run :func:`fsw.laws.thetad_kernel.thetad_step_native`
-        inside its own call (:mod:`fsw.tick_native`): (the integers n, m, n_terms, the addresses
+        inside its own call (:mod:`fsw.executive.compiled_tick`): (the integers n, m, n_terms, the addresses
         of the plant's compiled A and B, dt_ns, the guard mode; the arrays: the block of
         :func:`~fsw.laws.thetad_kernel.block_layout`, the plant's context, the T0 rows, the
         Lyapunov factors, the rows' usability and ε, the complex work buffer; the kernels'
@@ -358,7 +358,7 @@ class ThetaDLaw:
     def _series_native(self, k: int, s_ns: int | None, x: np.ndarray, y: np.ndarray,
                        n_req: int) -> tuple[int, str]:
         """T0 (:meth:`t0_at`'s, compiled) and the compiled series with the plant's compiled A
-        and B (:mod:`fsw.native_sdc`), in one call."""
+        and B (:mod:`fsw.native.sdc`), in one call."""
         x_c = np.ascontiguousarray(x, dtype=float)
         y_c = x_c if y is x else np.ascontiguousarray(y, dtype=float)
         if s_ns is None:
@@ -367,7 +367,7 @@ class ThetaDLaw:
             raise ValueError(f"time-to-go position s_ns = {s_ns}: expected 0 ... tf")
         args = (*self._native_head, k, s_ns, x_c, y_c, *self._native_grid, n_req,
                 *self._native_tail)
-        # the compiled version's entry point (fsw/native_entry.py), for calls of the types it
+        # the compiled version's entry point (fsw/native/entry.py), for calls of the types it
         # was made for: every argument is bound at boot or made here (the vectors float64,
         # C-contiguous, of the plant's shape: step checks it), but the three integers, which
         # a caller may hand in as other numbers (a float row would be truncated by the entry

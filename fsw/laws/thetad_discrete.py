@@ -240,7 +240,7 @@ class DiscreteThetaDLaw:
     def _series_native(self, k: int, x: np.ndarray, y: np.ndarray, n_req: int,
                        p_next: np.ndarray):
         """The compiled twin of :meth:`_series_numpy` with the plant's compiled A and B
-        (:mod:`fsw.native_sdc`): the sample point, A, B and the series in one call."""
+        (:mod:`fsw.native.sdc`): the sample point, A, B and the series in one call."""
         native = self._native
         self._flags[1] = n_req
         used, code, partial = self._kernel(

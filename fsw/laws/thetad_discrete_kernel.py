@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from fsw.native_sdc import call_sdc
+from fsw.native.sdc import call_sdc
 
 #: Padé-13 coefficients and the 1-norm bound below which no scaling is needed (Higham 2005)
 _B13 = np.array([64764752532480000.0, 32382376266240000.0, 7771770303897600.0,
@@ -414,7 +414,7 @@ def held_state(a, b, x, u, h):
 def discrete_step_native(sdc, ctx, x, u_prev, half, p_next, real_rows, cplx_rows, k,
                          flags, params, theta_pow, y, contributions, norms):
     """:func:`discrete_step` with A and B evaluated here by the plant's compiled functions
-    (:mod:`fsw.native_sdc`: ``sdc`` = their addresses [A, B], over the context ``ctx``): at the linearization
+    (:mod:`fsw.native.sdc`: ``sdc`` = their addresses [A, B], over the context ``ctx``): at the linearization
     point — x itself when ``half`` is 0, else :func:`held_state` over ``half`` from A(x), B(x)
     with ``u_prev`` (:mod:`fsw.laws.sample_point`) — and, with a reference model
     (``flags[0]``), at the reference (state 0). One compiled call from state to command."""

@@ -26,8 +26,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from fsw.native_sdc import call_sdc
-from fsw.rules import t0_origin_native
+from fsw.native.sdc import call_sdc
+from fsw.laws.rules import t0_origin_native
 
 GUARD_CODE_NONE = 0
 GUARD_CODE_TRUNCATED = 1
@@ -324,7 +324,7 @@ def t0_at_grid(sizes, s_ns, t0_rows, dt_ns, h_max, a0, g0w, q, work):
     """T0 at grid position ``s_ns`` (grid units, 0 ≤ s_ns ≤ tf), as
     :meth:`fsw.laws.thetad.ThetaDLaw.t0_at`: the nearest row's (tf included) when on a grid
     point, else carried from it by :func:`t0_from_row` into ``work[6]`` (``work``: (7, n, n));
-    the row and the distance: the rule :func:`fsw.rules.t0_origin`."""
+    the row and the distance: the rule :func:`fsw.executive.rules.t0_origin`."""
     row, rest = t0_origin_native(s_ns, dt_ns, t0_rows.shape[0] - 1)
     if rest == 0:
         return t0_rows[row]
@@ -338,7 +338,7 @@ def thetad_step_native(sizes, sdc, ctx, k, s_ns, x, y, t0_rows, dt_ns, h_max, a0
                        a_x, b_x, t0_work):
     """The whole law step in one compiled call: T0 at the time-to-go (:func:`t0_at_grid`; row
     k's at s_ns = k·dt); B(x), and A(x) when a term beyond T0 is asked for, by the plant's
-    compiled functions (:mod:`fsw.native_sdc`: ``sdc`` = their addresses [A, B], over the
+    compiled functions (:mod:`fsw.native.sdc`: ``sdc`` = their addresses [A, B], over the
     context ``ctx``) into the caller's buffers ``a_x`` (n, n), ``b_x`` (n, m); then
     :func:`thetad_series` (the series, the command).
 

@@ -1,11 +1,11 @@
-"""B = [0; I] (6 × 3) compiled (:mod:`fsw.native_sdc`): a three-axis acceleration input on a
+"""B = [0; I] (6 × 3) compiled (:mod:`fsw.native.sdc`): a three-axis acceleration input on a
 position–velocity state, the input matrix of the two-body plant and of the J2 tracking model."""
 
 from __future__ import annotations
 
 from numba import carray, cfunc
 
-from fsw.native_sdc import SIGNATURE
+from fsw.native.sdc import SIGNATURE
 
 
 @cfunc(SIGNATURE, cache=True)

@@ -64,7 +64,7 @@ class Benchmark2D(Plant):
     def native_sdc(self):
         if not self._sdc_methods_of(Benchmark2D):
             return None
-        from fsw.native_sdc import NativeSdc
+        from fsw.native.sdc import NativeSdc
         from fsw.plants import benchmark2d_native as native
 
         return NativeSdc(native.a_native, native.b_native, np.zeros(1), 2, 2)

@@ -1,4 +1,4 @@
-"""The 2-D benchmark's A(x) and B(x) compiled (:mod:`fsw.native_sdc`): the same entries as
+"""The 2-D benchmark's A(x) and B(x) compiled (:mod:`fsw.native.sdc`): the same entries as
 :class:`fsw.plants.benchmark2d.Benchmark2D`'s A and B (A = [[1 − x1², 1], [1, −1 + x1²]],
 B = I), for a compiled law step to call without the interpreter. No context (ctx unused)."""
 
@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from numba import carray, cfunc
 
-from fsw.native_sdc import SIGNATURE
+from fsw.native.sdc import SIGNATURE
 
 
 @cfunc(SIGNATURE, cache=True)

@@ -78,11 +78,11 @@ class J2Tracking(Plant):
         self._set_context(np.array(self.chief), 0.0)
 
     def native_sdc(self):
-        """A(e), B compiled (:mod:`fsw.native_sdc`) over this plant's context array, which
+        """A(e), B compiled (:mod:`fsw.native.sdc`) over this plant's context array, which
         :meth:`prepare` and :meth:`held_context` update in place; on the compiled model only."""
         if not self._sdc_methods_of(J2Tracking):
             return None
-        from fsw.native_sdc import NativeSdc
+        from fsw.native.sdc import NativeSdc
         from fsw.plants.acceleration_input_native import b_acceleration_input
 
         a = j2_native.a_native_rank_one if self.p["rank_one"] != 0.0 else j2_native.a_native_mean
@@ -94,7 +94,7 @@ class J2Tracking(Plant):
         they are this class's own."""
         if _PREPARE.why_not(self) is not None or self.native_sdc() is None:
             return None                        # (its context is this class's (4, 3, 3) one)
-        from fsw.native_sdc import NativePrepare
+        from fsw.native.sdc import NativePrepare
 
         return NativePrepare(j2_native.prepare_native, np.array(self._pco, dtype=float),
                              j2_native.PREPARED_SIZE, j2_native.MEASURED_SIZE)

@@ -14,7 +14,7 @@ import math
 import numpy as np
 from numba import carray, cfunc, njit
 
-from fsw.native_sdc import PREPARE_SIGNATURE, SIGNATURE
+from fsw.native.sdc import PREPARE_SIGNATURE, SIGNATURE
 from fsw.orbital import K_J2, MU_KM3_S2
 from fsw.orbital_native import gravity as _gravity
 
@@ -157,7 +157,7 @@ def flight_cycle(measured, t_s, rd, n, phi, ctx, ref, chief, e, u_ff):
     return ax, az, wx, wz
 
 
-# --- A(e) and B as C-callable functions (fsw.native_sdc): ctx is the (4, 3, 3) context flat ---
+# --- A(e) and B as C-callable functions (fsw.native.sdc): ctx is the (4, 3, 3) context flat ---
 
 
 @cfunc(SIGNATURE, cache=True)
@@ -181,7 +181,7 @@ MEASURED_SIZE = 12
 
 @cfunc(PREPARE_SIGNATURE, cache=True)
 def prepare_native(mp, t_s, pp, cp, op):
-    """:func:`flight_cycle` as a C-callable function (:class:`fsw.native_sdc.NativePrepare`):
+    """:func:`flight_cycle` as a C-callable function (:class:`fsw.native.sdc.NativePrepare`):
     the 12-value measurement at ``mp``, t (s), the PCO's (r_d, n, φ_d) at ``pp``, the context
     at ``cp`` (updated), and ``op``: e, u_ff, the reference, the chief, the rates."""
     out = carray(op, (PREPARED_SIZE,))

@@ -78,7 +78,7 @@ class RlvDownrange(Plant):
         """A(x), B(x) compiled (:mod:`fsw.plants.rlv_native`); on the compiled model only."""
         if not self._sdc_methods_of(RlvDownrange):
             return None
-        from fsw.native_sdc import NativeSdc
+        from fsw.native.sdc import NativeSdc
         from fsw.plants import rlv_native as native
 
         if self.n == 5:

@@ -1,4 +1,4 @@
-"""The RLV flight model's A(x) and B(x) compiled (:mod:`fsw.native_sdc`), four- and five-state:
+"""The RLV flight model's A(x) and B(x) compiled (:mod:`fsw.native.sdc`), four- and five-state:
 the same expressions, in the same order, as :class:`fsw.plants.rlv.RlvDownrange`'s A and B
 (x = [v, γ, h, (t,) α]; downrange units, per ft). ``ctx`` = [S/m, ρ0, CL0, CD0, K, g, H] of the
 plant's parameters (:func:`context_of`)."""
@@ -10,7 +10,7 @@ import math
 import numpy as np
 from numba import carray, cfunc, njit
 
-from fsw.native_sdc import SIGNATURE
+from fsw.native.sdc import SIGNATURE
 
 #: the parameters in ``ctx``, in order
 CONTEXT_KEYS = ("S_over_m", "rho0", "CL0", "CD0", "K", "g", "H")

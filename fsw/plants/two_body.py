@@ -40,7 +40,7 @@ class TwoBody(Plant):
         """A(x), B compiled (:mod:`fsw.plants.two_body_native`); on the compiled model only."""
         if not self._sdc_methods_of(TwoBody):
             return None
-        from fsw.native_sdc import NativeSdc
+        from fsw.native.sdc import NativeSdc
         from fsw.plants.acceleration_input_native import b_acceleration_input
         from fsw.plants.two_body_native import a_native
 

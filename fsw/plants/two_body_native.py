@@ -1,4 +1,4 @@
-"""The normalized two-body plant's A(x) compiled (:mod:`fsw.native_sdc`): A = [[0, I],
+"""The normalized two-body plant's A(x) compiled (:mod:`fsw.native.sdc`): A = [[0, I],
 [−I/|r|³, 0]] (its B = [0; I] is :mod:`fsw.plants.acceleration_input_native`'s). |r| is summed
 here in a loop, where the numpy method takes it from ``np.linalg.norm`` (a BLAS sum): the two
 agree to the last bit or a few ulps, so runs on the compiled model agree with the numpy model
@@ -10,7 +10,7 @@ import math
 
 from numba import carray, cfunc
 
-from fsw.native_sdc import SIGNATURE
+from fsw.native.sdc import SIGNATURE
 
 
 @cfunc(SIGNATURE, cache=True)

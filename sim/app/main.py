@@ -26,7 +26,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``thetad`` console script; returns the exit code."""
     args = build_parser().parse_args(argv)
     # imported after parsing: --help and usage errors load none of numpy, mcap or the laws
-    from fsw.blas import pin_single_thread
+    from fsw.runtime.blas import pin_single_thread
     from replay.log_errors import LogError
     from sim.app.commands import hil, logs, run, studies
     from sim.engine.links import LockstepTimeout

@@ -25,7 +25,7 @@ import numpy as np
 from config.assembly import weights_of
 from config.consensus import LEADER, consensus_config
 from config.scenario import Scenario
-from fsw.cycle_log import CycleLog
+from fsw.executive.cycle_log import CycleLog
 from sim.engine.costs import cost_terms_of, terminal_cost
 from sim.engine.loop import LoopRun, VehicleModels
 from sim.engine.run import execute, outputs_of

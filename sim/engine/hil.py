@@ -35,8 +35,8 @@ from config.assembly import (build_executive, flight_period_ns, load_table_for, 
                              measured_size, vehicle_plan, weights_of)
 from config.scenario import Scenario
 from fsw.errors import ConfigError
-from fsw.executive import FlightExecutive
-from fsw.heap import frozen_heap
+from fsw.executive.flight_executive import FlightExecutive
+from fsw.runtime.heap import frozen_heap
 from fsw.interfaces import ActuatorCommand, SensorFrame
 from sim.engine import hil_policy
 from sim.engine.costs import cost_terms_of

@@ -17,9 +17,9 @@ from typing import Mapping
 
 import numpy as np
 
-from fsw.flight_software import CycleRecord
+from fsw.executive.flight_software import CycleRecord
 from fsw.interfaces import ActuatorCommand, SensorFrame
-from fsw.segment import FlightSegment, Vehicle
+from fsw.executive.segment import FlightSegment, Vehicle
 
 
 class LockstepTimeout(RuntimeError):

@@ -9,7 +9,7 @@ the log's cost in the loop.
 
 from __future__ import annotations
 
-from fsw.flight_software import CycleRecord
+from fsw.executive.flight_software import CycleRecord
 from fsw.interfaces import ActuatorCommand, SensorFrame
 from sim.engine.loop import VehicleCycle
 
@@ -57,7 +57,7 @@ class ColumnWindow:
     Parameters
     ----------
     records : mapping of vehicle → cycle log
-        Each controlled vehicle's (:class:`fsw.cycle_log.CycleLog`).
+        Each controlled vehicle's (:class:`fsw.executive.cycle_log.CycleLog`).
     every : int
         Cycles a window holds at most.
     cycles : int, optional

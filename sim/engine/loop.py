@@ -19,7 +19,7 @@ Per cycle k (t_k = k·period, integer ns), for every vehicle in order:
 The run ends after ``max_cycles`` or when any truth is done (touchdown, envelope exit). The loop
 keeps, per vehicle, what the run summary needs (:class:`Track`); what the flight software did is
 in its executives' records. For the loop's duration the objects made before it are frozen out
-of Python's garbage collector (:func:`fsw.heap.frozen_heap`), so a full collection does not
+of Python's garbage collector (:func:`fsw.runtime.heap.frozen_heap`), so a full collection does not
 pause a control step for tens of milliseconds; no thread of the run's own runs beside the loop
 (the log writer is a process, the progress bar is drawn from the loop).
 """
@@ -32,8 +32,8 @@ from typing import Any, Callable, Mapping, NamedTuple, Protocol, Sequence
 
 import numpy as np
 
-from fsw.flight_software import CycleRecord
-from fsw.heap import frozen_heap
+from fsw.executive.flight_software import CycleRecord
+from fsw.runtime.heap import frozen_heap
 from fsw.interfaces import ActuatorCommand, SensorFrame
 from sim.engine.pacing import Pacer
 from sim.engine.track import Track

@@ -23,15 +23,15 @@ from config.assembly import (build_flight, design_inputs_of, flight_period_ns, l
                              max_cycles_of, measured_size, truth_substeps_of, vehicle_plan,
                              weights_of, with_auto_d_terms)
 from config.scenario import Scenario
-from fsw.budget import BudgetCounters, BudgetEvent
+from fsw.executive.budget import BudgetCounters, BudgetEvent
 from fsw.errors import ConfigError
-from fsw.executive import TelemetrySample
+from fsw.executive.flight_executive import TelemetrySample
 from fsw.gains import table as gain_table
 from fsw.gains.design import design_gain_table
 from fsw.gains.table import GainTable
 from fsw.interfaces import SensorFrame
-from fsw.modes import ModeChange
-from fsw.segment import FlightSegment
+from fsw.executive.modes import ModeChange
+from fsw.executive.segment import FlightSegment
 from sim.engine.costs import cost_terms_of
 from sim.engine.links import DirectLink, ThreadLockstep
 from sim.engine.loop import LoopRun, TruthDiverged, VehicleModels, first_divergence, run_loop
@@ -116,7 +116,7 @@ class RunResult:
     design_s: float | None = None
     outcome_kind: str = "final_state"
     truth_path: str = "numpy"
-    #: which executive tick ran: "numba" (the compiled tick, fsw/tick_native.py) or "numpy"
+    #: which executive tick ran: "numba" (the compiled tick, fsw/executive/compiled_tick.py) or "numpy"
     tick_path: str = "numpy"
     #: why the readable tick ran (None: the compiled tick ran)
     tick_reason: str | None = None

@@ -127,7 +127,7 @@ def _wall_text(timing: dict[str, Any]) -> str:
 
 
 def _mode(c) -> dict[str, Any]:
-    """One mode change (:class:`fsw.modes.ModeChange`) as the summary lists it."""
+    """One mode change (:class:`fsw.executive.modes.ModeChange`) as the summary lists it."""
     return {"cycle": c.cycle, "t": c.t_ns / 1e9, "from": c.old, "to": c.new, "reason": c.reason}
 
 
@@ -285,7 +285,7 @@ def format_text(summary: dict[str, Any], plant=None) -> str:
     ]
     auto = summary["gain_table"].get("d_terms_auto")
     if auto is not None:
-        from fsw.gains.d_terms_auto import describe
+        from fsw.analysis.d_terms_auto import describe
 
         rows.append(("D terms (auto)", describe(auto)))
     outcome_row = outcome_of(summary).text_row(summary)

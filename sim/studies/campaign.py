@@ -189,7 +189,7 @@ def run_case(spec: CampaignSpec, case: int, gains: bytes | None,
     """Run case ``case`` of ``spec`` (booting from the nominal table ``gains`` unless the spec
     designs per case); returns its row: ``case``, ``sensor_seed``, inputs, outcomes,
     ``accepted``, ``error`` (a refused or failed case is a row too)."""
-    from fsw.blas import pin_single_thread
+    from fsw.runtime.blas import pin_single_thread
     from sim.studies.outcomes import run_summary
 
     pin_single_thread()
@@ -213,7 +213,7 @@ def run_case(spec: CampaignSpec, case: int, gains: bytes | None,
 
 def run_batch_of_cases(spec: CampaignSpec, cases: Sequence[int], gains: bytes) -> list[dict[str, Any]]:
     """Run ``cases`` together on the batched fast path (:mod:`sim.studies.batch`)."""
-    from fsw.blas import pin_single_thread
+    from fsw.runtime.blas import pin_single_thread
     from sim.studies.batch import run_batch
 
     pin_single_thread()

@@ -1,5 +1,5 @@
 """``thetad certify``: the convergence certificate of a scenario's gain table, its summary,
-the region in words and a figure (:mod:`fsw.gains.certificate`)."""
+the region in words and a figure (:mod:`fsw.analysis.certificate`)."""
 
 from __future__ import annotations
 
@@ -10,13 +10,13 @@ import numpy as np
 
 from config.scenario import Scenario
 from fsw.errors import ConfigError
-from fsw.gains.certificate import Certificate, Envelope, certify, envelope_of, parse_box
+from fsw.analysis.certificate import Certificate, Envelope, certify, envelope_of, parse_box
 
 
 def envelope_for(scenario: Scenario, x0: np.ndarray, box_text: str | None,
                  points: int | None) -> Envelope:
     """The envelope: ``--box`` when given, else the scenario's ``envelope`` table, else the
-    default box around x0 (:func:`fsw.gains.certificate.envelope_of`)."""
+    default box around x0 (:func:`fsw.analysis.certificate.envelope_of`)."""
     names = scenario.plant.state_names
     if box_text and box_text.strip(" ,"):
         box: dict[str, Any] | None = parse_box(box_text, names)

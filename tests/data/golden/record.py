@@ -9,7 +9,7 @@ History: recorded first by the code before the one-engine refactor, on an AVX-51
 (OpenBLAS ``SkylakeX`` kernels), and verified bit for bit there until 2026-12-16. On an AVX2
 machine those logs replay within 2.7e-15 relative (``thetad verify --rtol``; the FSDRE, consensus
 and J2 commands differ in their last bits) and the RLV's ill-conditioned gain design moves its
-first command by 2.7e-9 relative. The numeric kernels are pinned since (fsw/portable_kernels.py)
+first command by 2.7e-9 relative. The numeric kernels are pinned since (fsw/runtime/portable_kernels.py)
 and the runs below were re-recorded with the pins, by the code that had verified the originals,
 with the settings the originals were made with (:data:`LEGACY_SETS`); the HIL flight log
 (``rlv-hil-flight``) still verified bit for bit and was kept.

@@ -2,7 +2,7 @@
 
 Per base tick (one control period), in this fixed order:
 
-1. ``modes`` (every ``mode_divisor`` ticks): the mode logic (:mod:`fsw.modes`) on the latest frame;
+1. ``modes`` (every ``mode_divisor`` ticks): the mode logic (:mod:`fsw.executive.modes`) on the latest frame;
 2. ``control`` (every tick): the control law on the latest frame, or the mode's command; the
    step time is measured from the tick's start to the command being ready, so it contains
    neither telemetry nor mode work of later groups;
@@ -10,7 +10,7 @@ Per base tick (one control period), in this fixed order:
    (appended to :attr:`FlightExecutive.telemetry`; sinks serialize it off the flight path).
 
 Every cycle's record goes to :attr:`FlightExecutive.records` (a compact
-:class:`~fsw.cycle_log.CycleLog`, no per-cycle objects kept); the latest one is also
+:class:`~fsw.executive.cycle_log.CycleLog`, no per-cycle objects kept); the latest one is also
 :attr:`FlightExecutive.last_record`, what the engine's observers are handed.
 
 The executive talks to the outside through two ports only: :meth:`tick` takes a sensor frame and
@@ -18,13 +18,13 @@ returns the actuator command.
 
 Where the law steps with the frame's grid position in one compiled call (θ-D with the plant's
 compiled A, B), a tick's work up to the command (the frame's classification, the mode logic, the
-gain row, the law) is one compiled call (:mod:`fsw.tick_native`, the twin of the groups' tasks
+gain row, the law) is one compiled call (:mod:`fsw.executive.compiled_tick`, the twin of the groups' tasks
 below, the same bits: tests/test_compiled_tick.py), and the cycle is recorded by the same code
 as here; :attr:`FlightExecutive.tick_path` says which tick the executive runs ("numba" or
 "numpy"; the compiled tick hands a frame whose vector is not of the plant's shape to the
 readable one). Tasks
 added to the scheduler's groups after the executive is built send every later tick down the
-readable path, and so does a budget whose plan is not :class:`~fsw.budget.CycleBudget`'s. The
+readable path, and so does a budget whose plan is not :class:`~fsw.executive.budget.CycleBudget`'s. The
 flight software, its law and the mode manager (with its horizon and ``safe_after_invalid``) are
 the executive's for its life: the compiled tick is bound to them when the executive is built.
 """
@@ -36,12 +36,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fsw import modes, tick_native
+from fsw.executive import compiled_tick, modes
 from fsw.capabilities import Mirrors
-from fsw.cycle_log import CycleLog, TelemetryLog
-from fsw.flight_software import EVENT_NONE, FRAME_EVENTS, CycleRecord, FlightSoftware, hold_step
+from fsw.executive.cycle_log import CycleLog, TelemetryLog
+from fsw.executive.flight_software import EVENT_NONE, FRAME_EVENTS, CycleRecord, FlightSoftware, hold_step
 from fsw.interfaces import ActuatorCommand, SensorFrame
-from fsw.scheduler import Scheduler
+from fsw.executive.scheduler import Scheduler
 
 EVENT_MODE_COMMAND = "mode_command"   # the mode (boot/safe/complete) set the command, law not run
 _ACTIVE_CODE = modes.MODES.index(modes.ACTIVE)   # the compiled tick's code of the active mode
@@ -107,7 +107,7 @@ class FlightExecutive:
         #: scheduler's tasks are the executive's own (its revision when built)
         why = TASKS.why_not(self)
         self._compiled, self._tick_reason = ((None, why) if why is not None
-                                             else tick_native.CompiledTick.of(self))
+                                             else compiled_tick.CompiledTick.of(self))
         self._revision = self.scheduler.revision
         self._telemetry_divisor = self.scheduler.group("telemetry").divisor
 

@@ -1,15 +1,15 @@
 """The flight executive's tick in one compiled call, up to the command being ready (the same
-work as the groups' tasks of :class:`fsw.executive.FlightExecutive`, the same bits).
+work as the groups' tasks of :class:`fsw.executive.flight_executive.FlightExecutive`, the same bits).
 
 For a θ-D flight software whose law steps in one compiled call with the plant's compiled A and
-B (:attr:`fsw.flight_software.FlightSoftware.compiled_tick_ready`), one call here does what the
+B (:attr:`fsw.executive.flight_software.FlightSoftware.compiled_tick_ready`), one call here does what the
 executive's tick does before the command is ready, with the decision rules of
-:mod:`fsw.rules` compiled from their one source: the frame's gain row
-(:func:`~fsw.rules.grid_position`), its classification (:func:`~fsw.rules.frame_code`), the
+:mod:`fsw.executive.rules` compiled from their one source: the frame's gain row
+(:func:`~fsw.executive.rules.grid_position`), its classification (:func:`~fsw.executive.rules.frame_code`), the
 count of consecutive unusable frames, the mode logic when the mode group is due
-(:func:`~fsw.rules.mode_transition`) and, in ``active`` mode on a usable frame, the budget's
-plan (:func:`~fsw.rules.planned_terms`), the law's compiled step and the check that its
-command is finite (for a plant with a compiled prepare, :class:`fsw.native_sdc.NativePrepare`,
+(:func:`~fsw.executive.rules.mode_transition`) and, in ``active`` mode on a usable frame, the budget's
+plan (:func:`~fsw.executive.rules.planned_terms`), the law's compiled step and the check that its
+command is finite (for a plant with a compiled prepare, :class:`fsw.native.sdc.NativePrepare`,
 that prepare first and its feed-forward added to the command). The call keeps no state of the
 executive's: the executive hands in the modes' and the flight software's state and writes back
 what it gets, then records the cycle with the same Python code as its readable path (the
@@ -17,7 +17,7 @@ budget, the certificate, the command limit, the records, the telemetry group). I
 place, the law's buffers and, for a plant with a compiled prepare, the plant's context and the
 prepare's output, which the plant adopts.
 
-Codes: frame events, modes and mode-change reasons are :mod:`fsw.rules`' codes.
+Codes: frame events, modes and mode-change reasons are :mod:`fsw.executive.rules`' codes.
 """
 
 from __future__ import annotations
@@ -25,18 +25,18 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from fsw import modes
-from fsw.bound_arrays import BoundArrays, complex_view, float_view
-from fsw.budget import CycleBudget
+from fsw.executive import modes
+from fsw.native.bound_arrays import BoundArrays, complex_view, float_view
+from fsw.executive.budget import CycleBudget
 from fsw.capabilities import Mirrors
-from fsw.flight_software import FRAME_EVENTS
+from fsw.executive.flight_software import FRAME_EVENTS
 from fsw.interfaces import SensorFrame
 from fsw.laws.thetad import ThetaDLaw
 from fsw.laws.thetad_kernel import GUARD_CODE_NONE, block_views, thetad_step_native
-from fsw.rules import (FRAME_USABLE, MODE_ACTIVE, frame_code_native, grid_position_native,
+from fsw.executive.rules import (FRAME_USABLE, MODE_ACTIVE, frame_code_native, grid_position_native,
                        mode_transition_native, planned_terms_native)
-from fsw.native_entry import entry_for
-from fsw.native_sdc import call_prepare
+from fsw.native.entry import entry_for
+from fsw.native.sdc import call_prepare
 
 _NO_BUDGET = (0, 0, 0, 1.0, False)   # the plan's arguments without a budget: every term
 #: what the compiled tick computes in place of Python methods (fsw/capabilities.py): the law's
@@ -60,13 +60,13 @@ def _all_finite(x):
 #: the compiled tick's fixed integers (``fixed``): the law's (n, m, n_terms, the addresses of the
 #: plant's compiled A and B, dt_ns, the guard mode) then the executive's, then the address,
 #: size and last dimension of each of the :data:`BOUND` arrays
-#: (:class:`fsw.bound_arrays.BoundArrays`)
+#: (:class:`fsw.native.bound_arrays.BoundArrays`)
 FIXED = ("n", "m", "n_terms", "sdc_a", "sdc_b", "dt_ns", "guard_mode", "last_row", "tf_ns",
          "exact_togo", "modes_tf_ns", "safe_after_invalid", "prepare")
 #: the arrays the compiled tick reads by address, in ``fixed``'s order after :data:`FIXED`: the
 #: law's (:attr:`fsw.laws.thetad.ThetaDLaw.compiled_tick_parts`: its block, the plant's context,
 #: the T0 rows, the Lyapunov factors, the rows' usability and ε, the complex work buffer), then
-#: the compiled prepare's constants and output (:class:`fsw.native_sdc.NativePrepare`)
+#: the compiled prepare's constants and output (:class:`fsw.native.sdc.NativePrepare`)
 BOUND = ("block", "ctx", "t0_rows", "lyap", "cyc", "cwork", "prep_params", "prepared")
 #: their dtypes (their shapes: :func:`_check_bound`; ``cyc`` has a column for each of the
 #: table's terms, which the law may use fewer of, so its view takes its own last dimension)
@@ -115,7 +115,7 @@ def flight_tick(t_ns, schedule, has_schedule, valid, x, y, has_y, last_ns, has_l
     """One tick up to the command (module docstring). ``x``: the frame's measured values;
     ``y``: what the gain multiplies when ``has_y`` (a consensus error), else the model state
     (``x``, or the plant's compiled preparation of it); ``budget_ns`` .. ``anytime``: the
-    budget's plan (:func:`fsw.rules.planned_terms`; ``per_term_ns`` 0: every term); ``fixed``: the
+    budget's plan (:func:`fsw.executive.rules.planned_terms`; ``per_term_ns`` 0: every term); ``fixed``: the
     integers :data:`FIXED` (``prepare``: the address of the plant's compiled prepare, 0:
     none), then the address, size and last dimension of each :data:`BOUND` array (the law's;
     the compiled prepare's constants and output: the model state, then the feed-forward the
@@ -123,7 +123,7 @@ def flight_tick(t_ns, schedule, has_schedule, valid, x, y, has_y, last_ns, has_l
     (:func:`fsw.laws.thetad_kernel.sizes_of`: the loop bounds of this version; ``fixed``
     holds the same n and m).
     Returns (frame event, invalid streak, mode, reason, gain row, terms planned, terms used,
-    guard code, command finite), by :mod:`fsw.rules`' codes."""
+    guard code, command finite), by :mod:`fsw.executive.rules`' codes."""
     n, m, n_t, dt_ns, guard_mode = len(sizes[0]), len(sizes[1]), fixed[2], fixed[5], fixed[6]
     last_row, tf_ns, exact_togo, modes_tf_ns, safe_after = (fixed[7], fixed[8], fixed[9],
                                                             fixed[10], fixed[11])
@@ -187,7 +187,7 @@ class CompiledTick:
         self._last_args = (fixed, sizes)
         self._mode_divisor = executive.scheduler.group("modes").divisor
         self._budget, self._budget_planned = None, True
-        #: the compiled version's entry point, taken at the first call (fsw/native_entry.py)
+        #: the compiled version's entry point, taken at the first call (fsw/native/entry.py)
         self._entry = None
         self._warm_up(np.asarray(fsw.plant.defaults.get("x0", ()), float))
 
@@ -234,7 +234,7 @@ class CompiledTick:
         plan = (_NO_BUDGET if budget is None else
                 (budget.budget_ns, budget.base_ns, budget.per_term_ns, budget.inflation,
                  budget.overrun == "anytime"))
-        # the compiled version's entry point (fsw/native_entry.py) converts its arguments
+        # the compiled version's entry point (fsw/native/entry.py) converts its arguments
         # without asking, so it takes only calls whose types are the ones it was made for:
         # every type is made here or bound once, but the frame's time (an int; the last one
         # is kept as int(t_ns)), the budget's (ns ints and a float inflation: CycleBudget

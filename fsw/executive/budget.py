@@ -27,7 +27,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from fsw.errors import ConfigError
-from fsw.rules import planned_terms
+from fsw.executive.rules import planned_terms
 
 OVERRUN_POLICIES = ("anytime", "hold", "none")
 MAX_INFLATION = 4.0
@@ -92,7 +92,7 @@ class CycleBudget:
 
     def plan_terms(self, n_terms: int) -> int:
         """Terms to evaluate this cycle (``anytime``: those that fit; otherwise all): the rule
-        :func:`fsw.rules.planned_terms`, which the compiled tick runs too."""
+        :func:`fsw.executive.rules.planned_terms`, which the compiled tick runs too."""
         return planned_terms(n_terms, self.budget_ns, self.base_ns, self.per_term_ns,
                              self.inflation, self.overrun == "anytime")
 

@@ -15,10 +15,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fsw.budget import CycleBudget
+from fsw.executive.budget import CycleBudget
 from fsw.capabilities import provides
 from fsw.gains import table as gain_table
-from fsw.gains.certificate import Certificate
+from fsw.analysis.certificate import Certificate
 from fsw.gains.table import GainTable
 from fsw.interfaces import ActuatorCommand, SensorFrame, all_finite
 from fsw.errors import ConfigError
@@ -26,7 +26,7 @@ from fsw.laws.base import GUARD_HELD, GUARD_TRUNCATED, ControlLaw, StepResult
 from fsw.laws.factory import make_law
 from fsw.laws.thetad import ThetaDSettings
 from fsw.plant import Plant
-from fsw.rules import FRAME_INVALID, FRAME_STALE, FRAME_USABLE, frame_code, grid_position
+from fsw.executive.rules import FRAME_INVALID, FRAME_STALE, FRAME_USABLE, frame_code, grid_position
 
 EVENT_NONE = "none"
 EVENT_INVALID_INPUT = "invalid_input"        # frame flagged invalid or state not finite
@@ -37,7 +37,7 @@ EVENT_STALE_INPUT = "stale_input"            # the frame is not newer than the l
 EVENT_TRIP_IN_CERTIFIED = "guard_trip_in_certified_region"
 #: the command exceeded the actuator's saturation and the flight software limited it
 EVENT_COMMAND_LIMITED = "command_limited"
-#: the frame events by :func:`fsw.rules.frame_code`'s code
+#: the frame events by :func:`fsw.executive.rules.frame_code`'s code
 FRAME_EVENTS = tuple(event for _, event in sorted({
     FRAME_USABLE: EVENT_NONE, FRAME_INVALID: EVENT_INVALID_INPUT,
     FRAME_STALE: EVENT_STALE_INPUT}.items()))
@@ -101,7 +101,7 @@ class FlightSoftware:
         # class's are none: not called)
         self._feedforward = plant.feedforward if provides(plant, Plant, "feedforward") else None
         self._prepare = plant.prepare if provides(plant, Plant, "prepare") else None
-        # the executive's compiled tick (fsw/tick_native.py) serves where the law steps compiled
+        # the executive's compiled tick (fsw/executive/compiled_tick.py) serves where the law steps compiled
         # and nothing of the plant's runs between frame and law, or its compiled twin does
         # (the law, the plant and the table are this flight software's for its life)
         law_reason = getattr(self.law, "compiled_tick_reason",
@@ -190,7 +190,7 @@ class FlightSoftware:
 
     def grid_of(self, frame: SensorFrame) -> tuple[int, int]:
         """(:meth:`gain_cycle`, :meth:`schedule_position_ns`) of a frame, in one call (the
-        flight path's): the rule :func:`fsw.rules.grid_position`, which the compiled tick runs
+        flight path's): the rule :func:`fsw.executive.rules.grid_position`, which the compiled tick runs
         too."""
         schedule = frame.schedule
         if schedule is None:
@@ -202,7 +202,7 @@ class FlightSoftware:
         """What the flight software makes of a frame before running the law: ``none`` (usable),
         ``invalid_input`` (flagged invalid, or a value or the schedule value not finite: no
         gain row can be trusted for it), ``stale_input`` (its time is not after the last
-        frame's: a repeated or reordered frame). The rule: :func:`fsw.rules.frame_code`, which
+        frame's: a repeated or reordered frame). The rule: :func:`fsw.executive.rules.frame_code`, which
         the compiled tick runs too."""
         last, schedule = self._last_frame_ns, frame.schedule
         finite = all_finite(frame.x) and (schedule is None or math.isfinite(schedule))
@@ -258,7 +258,7 @@ class FlightSoftware:
                          event: str, planned: int, used: int, guard_code: int,
                          finite: bool, prepared: np.ndarray | None = None
                          ) -> tuple[ActuatorCommand, CycleRecord]:
-        """:meth:`on_sensor` after a compiled tick (:mod:`fsw.tick_native`) has classified the
+        """:meth:`on_sensor` after a compiled tick (:mod:`fsw.executive.compiled_tick`) has classified the
         frame (``event``), placed it on gain row ``k`` and, for a usable frame, run the law's
         compiled step (``used`` terms of ``planned``, guard ``guard_code``, the command
         ``finite`` or not; ``prepared``: what the plant's compiled prepare wrote, when it ran,

@@ -1,7 +1,7 @@
 """The flight segment: all the flight software of a run behind one port.
 
 A segment takes one cycle's sensor frames (by vehicle name) and returns the commands of the
-vehicles it controls. Every controlled vehicle runs its own :class:`~fsw.executive.FlightExecutive`
+vehicles it controls. Every controlled vehicle runs its own :class:`~fsw.executive.flight_executive.FlightExecutive`
 (modes, rate groups, budget); the engine, a link or ``thetad verify`` only ever call
 :meth:`FlightSegment.step`. Single-vehicle runs name their one vehicle ``None`` (their logs carry
 no ``vehicle`` field).
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Mapping, Protocol
 
-from fsw.executive import FlightExecutive
+from fsw.executive.flight_executive import FlightExecutive
 from fsw.interfaces import ActuatorCommand, SensorFrame
 
 Vehicle = str | None

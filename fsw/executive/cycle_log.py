@@ -1,6 +1,6 @@
 """The executive's per-cycle history kept compact: rows of fixed-shape fields in two flat arrays.
 
-A run of N cycles used to keep N :class:`~fsw.flight_software.CycleRecord` objects, each with
+A run of N cycles used to keep N :class:`~fsw.executive.flight_software.CycleRecord` objects, each with
 three small numpy arrays (~1 KB a cycle: 60 MB over one J2 orbit at 10 Hz). A
 :class:`ColumnLog` keeps each row's integers (strings as the code of their first appearance)
 packed in one :class:`array.array` of int64 and its float arrays' values in one of float64
@@ -182,7 +182,7 @@ class _Rows(ColumnLog, Sequence):
 
 
 class CycleLog(_Rows):
-    """The flight software's cycle records (:class:`~fsw.flight_software.CycleRecord`), for a
+    """The flight software's cycle records (:class:`~fsw.executive.flight_software.CycleRecord`), for a
     law of ``n_terms`` series terms and ``m`` controls."""
 
     def __init__(self, n_terms: int, m: int) -> None:
@@ -194,7 +194,7 @@ class CycleLog(_Rows):
         self._event_codes, self._guard_codes = self._codes["event"], self._codes["guard"]
 
     def add(self, record) -> None:
-        """Append one :class:`~fsw.flight_software.CycleRecord` (every cycle: its fields checked
+        """Append one :class:`~fsw.executive.flight_software.CycleRecord` (every cycle: its fields checked
         here at once rather than by :meth:`push`'s loop; anything unusual goes through
         :meth:`push`, which names it)."""
         step = record.step
@@ -216,7 +216,7 @@ class CycleLog(_Rows):
                        self.code("guard", step.guard)), u, shares, norms)
 
     def _make(self, i: int):
-        from fsw.flight_software import CycleRecord, StepResult
+        from fsw.executive.flight_software import CycleRecord, StepResult
 
         r = self.row(i)
         return CycleRecord(r["cycle"], r["gain_cycle"],
@@ -226,7 +226,7 @@ class CycleLog(_Rows):
 
 
 class TelemetryLog(_Rows):
-    """The telemetry rate group's counter samples (:class:`~fsw.executive.TelemetrySample`,
+    """The telemetry rate group's counter samples (:class:`~fsw.executive.flight_executive.TelemetrySample`,
     whose fields are all integers but ``mode``)."""
 
     def __init__(self, row_type: type) -> None:

@@ -1,4 +1,4 @@
-"""Compiled (numba) consensus error of one follower (:meth:`fsw.consensus.ConsensusGraph.error`,
+"""Compiled (numba) consensus error of one follower (:meth:`fsw.formation.consensus.ConsensusGraph.error`,
 the readable path, in the same operations in the same order: the same bits, tested)."""
 
 from __future__ import annotations

@@ -106,7 +106,7 @@ PREPARE_SIGNATURE = types.void(types.CPointer(types.float64), types.float64,
 
 class NativePrepare(NamedTuple):
     """A plant's compiled :meth:`~fsw.plant.Plant.prepare` and feed-forward, for a compiled
-    tick (:mod:`fsw.tick_native`): a cfunc of :data:`PREPARE_SIGNATURE` that reads the frame's
+    tick (:mod:`fsw.executive.compiled_tick`): a cfunc of :data:`PREPARE_SIGNATURE` that reads the frame's
     measured values at time t_s (s) with the plant's constant ``params``, updates the context
     of its compiled A, B (``ctx``, the :class:`NativeSdc`'s) and writes into ``out``: the model
     state (n values), the feed-forward (m values), then what the plant keeps of the cycle

@@ -10,7 +10,7 @@ The entry point trusts its caller: it converts every argument to the type it was
 without asking (a float handed to an ``int64`` argument is truncated; of an array it checks
 only the item size, and an array of other dimensions is memory corruption). So a caller takes
 it only for arguments whose types it makes itself, and guards the others (see
-:class:`fsw.tick_native.CompiledTick`); the dispatcher stays the way for anything else.
+:class:`fsw.executive.compiled_tick.CompiledTick`); the dispatcher stays the way for anything else.
 """
 
 from __future__ import annotations

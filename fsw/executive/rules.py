@@ -1,26 +1,28 @@
 """The flight executive's decision rules, each written once.
 
 Every rule here is a plain function of scalars (ints, floats, bools) that returns scalars. The
-readable path calls it as it is; the compiled tick (:mod:`fsw.tick_native`) and the compiled
-law step (:mod:`fsw.laws.thetad_kernel`) call the same function compiled by numba
-(``*_native`` below: ``njit`` of this very source), so the two paths cannot drift apart. A rule
-therefore uses only what both Python and numba give the same meaning: integer ``//`` floors
-in both, ``round`` of a float is half to even in both (tests/test_rules.py holds the pairs
-together on random and edge inputs).
+readable path calls it as it is; the compiled tick (:mod:`fsw.executive.compiled_tick`) calls
+the same function compiled by numba (``*_native`` below: ``njit`` of this very source), so the
+two paths cannot drift apart. A rule therefore uses only what both Python and numba give the
+same meaning: integer ``//`` floors in both, ``round`` of a float is half to even in both
+(tests/test_rules.py holds the pairs together on random and edge inputs).
 
-=====================  ===================================================================
-rule                   decides
-=====================  ===================================================================
-:func:`frame_code`     what a sensor frame is: usable, invalid or stale
-:func:`mode_transition`  the flight mode after a frame (:mod:`fsw.modes`)
-:func:`planned_terms`  how many θ-D terms the cycle's budget lets run (:mod:`fsw.budget`)
-:func:`grid_position`  the frame's gain-table row and exact grid position
-:func:`t0_origin`      the row T0 is carried from to the exact time-to-go, and how far
-=====================  ===================================================================
+========================  ================================================================
+rule                      decides
+========================  ================================================================
+:func:`frame_code`        what a sensor frame is: usable, invalid or stale
+:func:`mode_transition`   the flight mode after a frame (:mod:`fsw.executive.modes`)
+:func:`planned_terms`     how many θ-D terms the cycle's budget lets run
+                          (:mod:`fsw.executive.budget`)
+:func:`grid_position`     the frame's gain-table row and exact grid position
+========================  ================================================================
+
+The θ-D law's own rule (the row T0 is carried from, :func:`fsw.laws.rules.t0_origin`) lives
+below the laws, in :mod:`fsw.laws.rules`.
 
 Codes: frames :data:`FRAME_USABLE`, :data:`FRAME_INVALID`, :data:`FRAME_STALE`; modes are
-indices into :data:`fsw.modes.MODES` (:data:`MODE_BOOT` ...); a mode change's reason is an
-index into :data:`fsw.modes.REASONS` (0: the mode stays).
+indices into :data:`fsw.executive.modes.MODES` (:data:`MODE_BOOT` ...); a mode change's reason
+is an index into :data:`fsw.executive.modes.REASONS` (0: the mode stays).
 """
 
 from __future__ import annotations
@@ -29,9 +31,9 @@ from numba import njit
 
 #: what :func:`frame_code` returns
 FRAME_USABLE, FRAME_INVALID, FRAME_STALE = 0, 1, 2
-#: the modes' codes (the order of :data:`fsw.modes.MODES`)
+#: the modes' codes (the order of :data:`fsw.executive.modes.MODES`)
 MODE_BOOT, MODE_ACTIVE, MODE_SAFE, MODE_COMPLETE = 0, 1, 2, 3
-#: mode-change reasons (indices into :data:`fsw.modes.REASONS`)
+#: mode-change reasons (indices into :data:`fsw.executive.modes.REASONS`)
 REASON_NONE, REASON_HORIZON, REASON_FIRST_VALID, REASON_INVALID_STREAK, REASON_VALID_AGAIN = (
     0, 1, 2, 3, 4)
 
@@ -119,19 +121,8 @@ def grid_position(t_ns: int, schedule: float, has_schedule: bool, dt_ns: int, la
     return k, s
 
 
-def t0_origin(s_ns: int, dt_ns: int, last_row: int) -> tuple[int, int]:
-    """Where T0 at grid position ``s_ns`` (0 … tf, grid units) is carried from: (row, rest),
-    the nearest row (the horizon's row ``last_row`` included) and the distance from it to
-    ``s_ns`` in grid units (0: on the row; negative: before it)."""
-    row = (s_ns + dt_ns // 2) // dt_ns
-    if row > last_row:
-        row = last_row
-    return row, s_ns - row * dt_ns
-
-
 # The same rules compiled (one source: numba compiles the functions above).
 frame_code_native = njit(cache=True)(frame_code)
 mode_transition_native = njit(cache=True)(mode_transition)
 planned_terms_native = njit(cache=True)(planned_terms)
 grid_position_native = njit(cache=True)(grid_position)
-t0_origin_native = njit(cache=True)(t0_origin)

@@ -21,10 +21,10 @@ import numpy as np
 
 from typing import Mapping
 
-from fsw.consensus_native import consensus_error
+from fsw.formation.consensus_native import consensus_error
 from fsw.errors import ConfigError
-from fsw.executive import FlightExecutive
-from fsw.flight_software import CycleRecord
+from fsw.executive.flight_executive import FlightExecutive
+from fsw.executive.flight_software import CycleRecord
 from fsw.interfaces import ActuatorCommand, SensorFrame
 
 
@@ -89,7 +89,7 @@ class ConsensusGraph:
     @cached_property
     def _in_edge_arrays(self) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
         """:attr:`_in_edges` as arrays (neighbour indices int64, weights float64) per follower,
-        for :func:`fsw.consensus_native.consensus_error`."""
+        for :func:`fsw.formation.consensus_native.consensus_error`."""
         return tuple((np.array([j for j, _ in edges], dtype=np.int64),
                       np.array([w for _, w in edges], dtype=float)) for edges in self._in_edges)
 
@@ -97,7 +97,7 @@ class ConsensusGraph:
               x_leader: np.ndarray | None) -> np.ndarray:
         """Consensus error e_i from follower i's state, its neighbours' (``peers[j]``: follower
         j's state) and (if pinned) the leader's: the readable path
-        (:func:`fsw.consensus_native.consensus_error` is its compiled twin)."""
+        (:func:`fsw.formation.consensus_native.consensus_error` is its compiled twin)."""
         e = np.zeros(x_i.shape)
         for j, w_ij in self._in_edges[i]:
             e += w_ij * (x_i - peers[j])
@@ -167,7 +167,7 @@ class ConsensusFollower:
 
 
 class Formation:
-    """The flight segment of a leader–follower run (:class:`fsw.segment.FlightSegment`): the
+    """The flight segment of a leader–follower run (:class:`fsw.executive.segment.FlightSegment`): the
     leader is observed (its broadcast state), every follower is controlled. The states each
     follower broadcasts are its measured states of the same cycle."""
 

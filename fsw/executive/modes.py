@@ -18,11 +18,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from fsw.errors import ConfigError
-from fsw.rules import (MODE_ACTIVE, MODE_BOOT, MODE_COMPLETE, MODE_SAFE, REASON_FIRST_VALID,
+from fsw.executive.rules import (MODE_ACTIVE, MODE_BOOT, MODE_COMPLETE, MODE_SAFE, REASON_FIRST_VALID,
                        REASON_HORIZON, REASON_INVALID_STREAK, REASON_VALID_AGAIN, mode_transition)
 
 BOOT, ACTIVE, SAFE, COMPLETE = "boot", "active", "safe", "complete"
-#: the modes by code (the codes of :mod:`fsw.rules`)
+#: the modes by code (the codes of :mod:`fsw.executive.rules`)
 MODES = tuple(name for _, name in sorted({MODE_BOOT: BOOT, MODE_ACTIVE: ACTIVE, MODE_SAFE: SAFE,
                                           MODE_COMPLETE: COMPLETE}.items()))
 _CODE = {name: code for code, name in enumerate(MODES)}
@@ -71,7 +71,7 @@ class ModeManager:
         self.invalid_streak = 0 if valid else self.invalid_streak + 1
 
     def update(self, cycle: int, t_ns: int, frame_valid: bool) -> str:
-        """Evaluate the transitions (:func:`fsw.rules.mode_transition`, the rule the compiled
+        """Evaluate the transitions (:func:`fsw.executive.rules.mode_transition`, the rule the compiled
         tick runs too); returns the (possibly new) mode."""
         new, reason = mode_transition(_CODE[self.mode], t_ns, self.tf_ns, frame_valid,
                                       self.invalid_streak, self.safe_after_invalid)

@@ -1,0 +1,1 @@
+"""Cooperative flight software: the consensus graph and the follower that flies on it."""
