@@ -106,6 +106,9 @@ def test_compiled_sdc_entries_are_refused_when_they_do_not_fit():
     wrong = plant.native_sdc()._replace(n=3)
     with pytest.raises(ConfigError, match="n = 3"):
         wrong.check(plant)
+    from fsw.plants import j2_native                    # a cfunc of the prepare's signature
+    with pytest.raises(ConfigError, match="compiled B's signature"):
+        plant.native_sdc()._replace(b=j2_native.prepare_native).check(plant)
     assert native_sdc_of(plant, ThetaDSettings(sdc_kernel="numpy")) is None
 
     @njit

@@ -72,25 +72,49 @@ BOUND = ("block", "ctx", "t0_rows", "lyap", "cyc", "cwork", "prep_params", "prep
 #: table's terms, which the law may use fewer of, so its view takes its own last dimension)
 _BOUND_DTYPES = (np.float64, np.float64, np.float64, np.complex128, np.float64, np.complex128,
                  np.float64, np.float64)
-_AT = len(FIXED)           # fixed[_AT + 3i .. _AT + 3i + 2]: BOUND[i]'s address, size, last dim
+#: where each :data:`FIXED` integer is in ``fixed`` (module constants: numba folds them)
+_N_TERMS, _SDC_A, _SDC_B, _DT_NS, _GUARD_MODE, _LAST_ROW, _TF_NS, _EXACT_TOGO, _MODES_TF_NS, \
+    _SAFE_AFTER_INVALID, _PREPARE = (FIXED.index(name) for name in (
+        "n_terms", "sdc_a", "sdc_b", "dt_ns", "guard_mode", "last_row", "tf_ns", "exact_togo",
+        "modes_tf_ns", "safe_after_invalid", "prepare"))
+
+
+def _words_of(name: str) -> int:
+    """Where the :data:`BOUND` array ``name``'s three words start in ``fixed``."""
+    return len(FIXED) + 3 * BOUND.index(name)
+
+
+#: where each :data:`BOUND` array's words start in ``fixed``: its address, then its size, then
+#: its last dimension (:data:`_ADDRESS`, :data:`_SIZE`, :data:`_LAST_DIM` added)
+_BLOCK, _CTX, _T0_ROWS, _LYAP, _CYC, _CWORK, _PREP_PARAMS, _PREPARED = (
+    _words_of(name) for name in ("block", "ctx", "t0_rows", "lyap", "cyc", "cwork",
+                                 "prep_params", "prepared"))
+_ADDRESS, _SIZE, _LAST_DIM = 0, 1, 2
+
+
+@njit(cache=True, fastmath=False)
+def _float_at(fixed, at):
+    """The float64 :data:`BOUND` array whose words start at ``fixed[at]``, flat."""
+    return float_view(fixed[at + _ADDRESS], fixed[at + _SIZE])
+
+
+@njit(cache=True, fastmath=False)
+def _complex_at(fixed, at):
+    """The complex128 :data:`BOUND` array whose words start at ``fixed[at]``, flat."""
+    return complex_view(fixed[at + _ADDRESS], fixed[at + _SIZE])
 
 
 @njit(cache=True, fastmath=False)
 def _bound_views(fixed, n):
     """The :data:`BOUND` arrays in their shapes (:func:`_check_bound`), viewed at their
     addresses in ``fixed``."""
-    block = float_view(fixed[_AT], fixed[_AT + 1])
-    ctx = float_view(fixed[_AT + 3], fixed[_AT + 4])
-    t0_rows = float_view(fixed[_AT + 6], fixed[_AT + 7]).reshape(
-        (fixed[_AT + 7] // (n * n), n, n))
-    lyap = complex_view(fixed[_AT + 9], fixed[_AT + 10]).reshape(
-        (fixed[_AT + 10] // (3 * n * n), 3, n, n))
-    columns = fixed[_AT + 14]
-    cyc = float_view(fixed[_AT + 12], fixed[_AT + 13]).reshape((fixed[_AT + 13] // columns,
-                                                                 columns))
-    cwork = complex_view(fixed[_AT + 15], fixed[_AT + 16]).reshape((2, n, n))
-    prep_params = float_view(fixed[_AT + 18], fixed[_AT + 19])
-    prepared = float_view(fixed[_AT + 21], fixed[_AT + 22])
+    block, ctx = _float_at(fixed, _BLOCK), _float_at(fixed, _CTX)
+    t0_rows = _float_at(fixed, _T0_ROWS).reshape((fixed[_T0_ROWS + _SIZE] // (n * n), n, n))
+    lyap = _complex_at(fixed, _LYAP).reshape((fixed[_LYAP + _SIZE] // (3 * n * n), 3, n, n))
+    columns = fixed[_CYC + _LAST_DIM]
+    cyc = _float_at(fixed, _CYC).reshape((fixed[_CYC + _SIZE] // columns, columns))
+    cwork = _complex_at(fixed, _CWORK).reshape((2, n, n))
+    prep_params, prepared = _float_at(fixed, _PREP_PARAMS), _float_at(fixed, _PREPARED)
     return block, ctx, t0_rows, lyap, cyc, cwork, prep_params, prepared
 
 
@@ -124,9 +148,11 @@ def flight_tick(t_ns, schedule, has_schedule, valid, x, y, has_y, last_ns, has_l
     holds the same n and m).
     Returns (frame event, invalid streak, mode, reason, gain row, terms planned, terms used,
     guard code, command finite), by :mod:`fsw.executive.rules`' codes."""
-    n, m, n_t, dt_ns, guard_mode = len(sizes[0]), len(sizes[1]), fixed[2], fixed[5], fixed[6]
-    last_row, tf_ns, exact_togo, modes_tf_ns, safe_after = (fixed[7], fixed[8], fixed[9],
-                                                            fixed[10], fixed[11])
+    n, m, n_t, dt_ns = len(sizes[0]), len(sizes[1]), fixed[_N_TERMS], fixed[_DT_NS]
+    guard_mode, last_row, tf_ns = fixed[_GUARD_MODE], fixed[_LAST_ROW], fixed[_TF_NS]
+    exact_togo, modes_tf_ns, safe_after = (fixed[_EXACT_TOGO], fixed[_MODES_TF_NS],
+                                           fixed[_SAFE_AFTER_INVALID])
+    prepare = fixed[_PREPARE]
     k, s_ns = grid_position_native(t_ns, schedule, has_schedule, dt_ns, last_row, tf_ns)
     finite = _all_finite(x) and (not has_schedule or np.isfinite(schedule))
     event = frame_code_native(valid, finite, t_ns, last_ns, has_last)
@@ -145,14 +171,14 @@ def flight_tick(t_ns, schedule, has_schedule, valid, x, y, has_y, last_ns, has_l
         a0, g0w, q, mats, terms, work, a_x, t0_work, head, theta_pow, out, b_x = block_views(
             block, n, m, n_t)
         state = x
-        if fixed[12] != 0:                       # the plant's compiled prepare: e, u_ff
-            call_prepare(fixed[12], x, t_ns * 1e-9, prep_params, ctx, prepared)
+        if prepare != 0:                         # the plant's compiled prepare: e, u_ff
+            call_prepare(prepare, x, t_ns * 1e-9, prep_params, ctx, prepared)
             state = prepared[:n]
-        used, code = thetad_step_native(sizes, fixed[3:5], ctx, k, s_ns, state,
+        used, code = thetad_step_native(sizes, fixed[_SDC_A:_SDC_B + 1], ctx, k, s_ns, state,
                                         y if has_y else state, t0_rows, dt_ns, head[0], a0, g0w,
                                         q, lyap, cyc, mats, head[1], theta_pow, n_req,
                                         guard_mode, terms, out, work, cwork, a_x, b_x, t0_work)
-        if fixed[12] != 0:                       # u = Σ contributions + feed-forward
+        if prepare != 0:                         # u = Σ contributions + feed-forward
             for j in range(m):
                 out[n_t, j] = out[n_t, j] + prepared[n + j]
         for j in range(m):

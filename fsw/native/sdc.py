@@ -49,7 +49,8 @@ class NativeSdc(NamedTuple):
     m: int
 
     def check(self, plant) -> "NativeSdc":
-        """This, after checking it is sized for ``plant`` and its context is C-contiguous
+        """This, after checking its functions are cfuncs of :data:`SIGNATURE`, it is sized for
+        ``plant`` and its context is C-contiguous
         float64 (a mis-sized entry would write out of bounds; ConfigError otherwise), with its
         context as one flat view of the plant's array (the same memory, which the plant
         updates in place): the entries read it by its pointer alone, and an array's dimensions
@@ -58,6 +59,11 @@ class NativeSdc(NamedTuple):
         once more for it, ~15 s)."""
         from fsw.errors import ConfigError
 
+        for which, function in (("A", self.a), ("B", self.b)):
+            sig = getattr(function, "_sig", None)
+            if sig != SIGNATURE:                # called by address: a wrong one is a crash
+                raise ConfigError(f"plant '{plant.name}': its compiled {which}'s signature is "
+                                  f"{sig}, expected {SIGNATURE}")
         if (self.n, self.m) != (plant.n, plant.m):
             raise ConfigError(f"plant '{plant.name}': its compiled A, B are for n = {self.n}, "
                               f"m = {self.m}, the plant has n = {plant.n}, m = {plant.m}")
