@@ -1,21 +1,22 @@
 """Assembling a run from a scenario: what both the simulator (``sim/``) and replay use.
 
-Everything here reads a validated :class:`~config.scenario.Scenario` and builds flight-side
-objects (weights, θ-D settings, the budget, the executive, the flight segment) or derives the
-run's clock (flight period, cycle count, truth sub-steps). Nothing here touches a truth model:
-that is the simulator's side.
+Everything here reads a validated :class:`~config.scenario.Scenario` and derives one part of a
+run, checking the keys that part is made of (each key is checked in one place): the weights,
+the θ-D settings, the design inputs, the actuator limits, the vehicles (for
+:func:`config.plan.plan_of`, which resolves them once into a run's plan), and the builders of
+the flight side from a plan (the executive, the flight segment). Nothing here touches a truth
+model: that is the simulator's side.
 """
 
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
-from fractions import Fraction
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
+from config.plan import RunPlan, VehiclePlan
 from config.scenario import Scenario
 from fsw.executive.budget import CycleBudget
 from fsw.errors import ConfigError
@@ -97,54 +98,6 @@ def form_of(scenario: Scenario) -> str:
     """The gain table's form: "discrete" (``discrete = true``: sampled at the grid step, the
     flight period for time-scheduled plants, the row step in X for the RLV) or "continuous"."""
     return "discrete" if scenario.cfg.discrete else "continuous"
-
-
-def flight_period_ns(scenario: Scenario) -> int:
-    """The flight cycle period, integer ns: 1/``rate``, or the table's dt for time-scheduled
-    plants without a rate (then the two must agree)."""
-    rate = scenario.cfg.rate
-    time_scheduled = scenario.plant.schedule[0] == "t"
-    if rate == 0:
-        if not time_scheduled:
-            raise ConfigError(f"key 'rate': the plant '{scenario.plant.name}' is scheduled on "
-                              f"{scenario.plant.schedule[0]}; give the flight rate (--rate HZ)")
-        return scenario.dt_ns
-    period = Fraction(10**9) / Fraction(str(rate))
-    if period.denominator != 1:
-        raise ConfigError(f"key 'rate': {rate} Hz has a period of {float(period)} ns, not a whole "
-                          f"number of nanoseconds")
-    if time_scheduled and int(period) != scenario.dt_ns:
-        raise ConfigError(f"key 'rate': {rate} Hz does not match dt = {scenario['dt']} s of the "
-                          f"time-scheduled gain table")
-    return int(period)
-
-
-def max_cycles_of(scenario: Scenario, period_ns: int) -> int:
-    """Cycles to run at most: tf/dt for time-scheduled plants, else ``t_max``/period."""
-    if scenario.plant.schedule[0] == "t":
-        return scenario.tf_ns // period_ns
-    if scenario.cfg.t_max == 0:
-        raise ConfigError(f"key 't_max': the plant '{scenario.plant.name}' is scheduled on "
-                          f"{scenario.plant.schedule[0]}; give the longest run time in seconds")
-    return int(np.ceil(scenario.cfg.t_max * 1e9 / period_ns))
-
-
-def truth_substeps_of(scenario: Scenario) -> int:
-    """RK4 steps of the truth per flight cycle: ``truth_rate`` / flight rate when a truth rate is
-    given (it must be an integer multiple of the flight rate), else ``truth_substeps``."""
-    rate = scenario.cfg.truth_rate
-    if rate == 0:
-        return int(scenario.cfg.truth_substeps)
-    ratio = Fraction(str(rate)) * Fraction(flight_period_ns(scenario), 10**9)
-    if ratio.denominator != 1 or ratio < 1:
-        raise ConfigError(f"key 'truth_rate': {rate} Hz is not an integer multiple of the flight "
-                          f"rate {1e9 / flight_period_ns(scenario):g} Hz")
-    return int(ratio)
-
-
-def optional_rate(scenario: Scenario, key: str) -> float | None:
-    """A rate key in Hz, None for 0 (every cycle)."""
-    return None if scenario[key] == 0 else float(scenario[key])
 
 
 def config_json(scenario: Scenario) -> str:
@@ -351,20 +304,19 @@ def certificate_of(scenario: Scenario):
     return Certificate.load(scenario.cfg.certificate)
 
 
-def build_executive(scenario: Scenario, table: GainTable, budget: CycleBudget | None = None
+def build_executive(plan: RunPlan, table: GainTable, budget: CycleBudget | None = None
                     ) -> FlightExecutive:
     """One vehicle's flight side: flight software (law, budget) under its executive, built from
-    the scenario's configuration and the loaded gain table (``budget``: default the scenario's)."""
-    period_ns = flight_period_ns(scenario)
+    the run's plan and the loaded gain table (``budget``: default the plan's)."""
+    scenario, clock = plan.scenario, plan.clock
     if budget is None:
-        budget = CycleBudget(scenario.budget_ns_for(period_ns), scenario.cfg.overrun)
-    fsw = FlightSoftware(scenario.plant, table, scenario.cfg.controller, settings_of(scenario),
+        budget = CycleBudget(clock.budget_ns, scenario.cfg.overrun)
+    fsw = FlightSoftware(scenario.plant, table, scenario.cfg.controller, plan.settings,
                          budget=budget, certificate=certificate_of(scenario),
-                         command_limit=command_limit_of(scenario))
+                         command_limit=plan.command_limit)
     try:
-        return FlightExecutive(fsw, optional_rate(scenario, "telemetry_rate"),
-                               optional_rate(scenario, "mode_rate"),
-                               scenario.cfg.safe_after_invalid, period_ns=period_ns)
+        return FlightExecutive(fsw, clock.telemetry_rate_hz, clock.mode_rate_hz,
+                               scenario.cfg.safe_after_invalid, period_ns=clock.period_ns)
     except ConfigError as exc:             # name the scenario key behind the rate group
         text = str(exc).removeprefix("scheduler: ")
         key = ("telemetry_rate" if "'telemetry'" in text else
@@ -372,17 +324,6 @@ def build_executive(scenario: Scenario, table: GainTable, budget: CycleBudget | 
         if key is None:
             raise
         raise ConfigError(f"key '{key}': {text}") from None
-
-
-@dataclass(frozen=True)
-class VehiclePlan:
-    """One vehicle of a run: its name (None for the one vehicle of a plant scenario), its
-    initial state (None: the truth's own, e.g. ``x0 = "measured"``) and whether the flight
-    software commands it."""
-
-    name: str | None
-    x0: np.ndarray | None
-    controlled: bool
 
 
 def vehicle_plan(scenario: Scenario) -> list[VehiclePlan]:
@@ -398,16 +339,16 @@ def vehicle_plan(scenario: Scenario) -> list[VehiclePlan]:
     return [VehiclePlan(None, scenario.x0, True)]
 
 
-def build_flight(scenario: Scenario, table: GainTable,
+def build_flight(plan: RunPlan, table: GainTable,
                  budget_for: BudgetFactory | None = None) -> FlightSegment:
     """The whole flight side of a run: one vehicle, or a formation (``kind = "consensus"``),
     every vehicle's flight software under its own executive. ``budget_for(vehicle, budget_ns)``
-    builds each vehicle's budget (default: the scenario's); verify passes one that replays."""
+    builds each vehicle's budget (default: the plan's); verify passes one that replays."""
+    scenario, budget_ns = plan.scenario, plan.clock.budget_ns
     budget_for = budget_for or _default_budget(scenario)
-    budget_ns = scenario.budget_ns_for(flight_period_ns(scenario))
     if scenario.cfg.kind == "consensus":
         from config.consensus import build_formation
 
         return build_formation(scenario, lambda name: build_executive(
-            scenario, table, budget_for(name, budget_ns)))
-    return SingleVehicle(build_executive(scenario, table, budget_for(None, budget_ns)))
+            plan, table, budget_for(name, budget_ns)))
+    return SingleVehicle(build_executive(plan, table, budget_for(None, budget_ns)))

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from config.assembly import build_flight
+from config.plan import plan_of
 from fsw.executive.budget import CycleBudget
 from fsw.gains import table as gain_table
 from fsw.interfaces import SensorFrame
@@ -89,7 +90,7 @@ def verify_log(log: RunLog, rtol: float = 0.0) -> tuple[int, Mismatch | None, di
         path.write_bytes(log.attachments["gains.npz"])
         table = gain_table.load(path, expected_hash=run["gain_table_hash"])
     streams = _by_vehicle(log)
-    segment = build_flight(scenario, table, lambda vehicle, budget_ns: ReplayBudget(
+    segment = build_flight(plan_of(scenario), table, lambda vehicle, budget_ns: ReplayBudget(
         budget_ns, *_replayed_decisions(streams.get(vehicle, {}))))
     controlled, observed = list(segment.controlled), list(segment.observed)
     u_names = list(scenario.plant.control_names)

@@ -51,11 +51,12 @@ def test_an_array_a_view_would_misread_is_refused_by_name(bad, dtype, what):
 
 def test_the_compiled_tick_binds_the_laws_arrays_by_address():
     from config.assembly import build_executive
+    from config.plan import plan_of
     from config.scenario import load_scenario
     from sim.engine.run import design_for
 
     sc = load_scenario("benchmark2d", {})
-    ex = build_executive(sc, design_for(sc))
+    ex = build_executive(plan_of(sc), design_for(sc))
     tick = ex._compiled
     assert tick.bound.names == compiled_tick.BOUND
     law = ex.fsw.law

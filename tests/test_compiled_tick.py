@@ -8,11 +8,17 @@ import numpy as np
 import pytest
 
 from config.assembly import build_executive
+from config.plan import plan_of
 from config.scenario import load_scenario
 from fsw.executive import compiled_tick, modes
 from fsw.executive.budget import CycleBudget
 from fsw.interfaces import SensorFrame
 from sim.engine.run import design_for
+
+
+def build_executive_of(scenario, table):
+    """The executive of ``scenario``'s run on ``table``."""
+    return build_executive(plan_of(scenario), table)
 
 
 @pytest.fixture(scope="module")
@@ -23,7 +29,7 @@ def designed():
 
 def _executive(designed, name, compiled, **sets):
     sc, table = designed[name]
-    ex = build_executive(load_scenario(name, sets) if sets else sc, table)
+    ex = build_executive_of(load_scenario(name, sets) if sets else sc, table)
     assert ex.tick_path == "numba"
     if not compiled:                    # the readable path: grid_of, law.step
         ex._compiled = None
@@ -37,11 +43,11 @@ def test_the_compiled_tick_serves_where_the_law_and_the_plant_allow(designed):
                          ({"sdc_kernel": "numpy"}, "not one compiled call"),
                          ({"model_kernel": "numpy"}, "not one compiled call"),
                          ({"controller": "fsdre"}, "FsdreLaw has no compiled step")):
-        ex = build_executive(load_scenario("benchmark2d", sets), table)
+        ex = build_executive_of(load_scenario("benchmark2d", sets), table)
         assert ex.tick_path == ("numba" if reason is None else "numpy"), sets
         assert (ex.tick_reason is None) if reason is None else (reason in ex.tick_reason), sets
     j2 = load_scenario("j2formation", {"horizon": "", "tf": 100.0})
-    ex = build_executive(j2, design_for(j2))           # its prepare has a compiled twin
+    ex = build_executive_of(j2, design_for(j2))           # its prepare has a compiled twin
     assert ex.tick_path == "numba" and ex.fsw.native_prepare is not None
 
 
@@ -190,7 +196,7 @@ def test_a_law_of_fewer_terms_than_its_table_ticks_to_the_readable_bits(n_terms)
     assert table.arrays["eps"].shape[1] == 3 and len(set(table.arrays["eps"].ravel())) > 1
     runs = []
     for compiled in (True, False):
-        ex = build_executive(load_scenario("benchmark2d", {**sets, "n_terms": n_terms}), table)
+        ex = build_executive_of(load_scenario("benchmark2d", {**sets, "n_terms": n_terms}), table)
         assert ex.tick_path == "numba"
         if not compiled:
             ex._compiled = None
@@ -411,7 +417,7 @@ def test_the_j2_model_prepares_inside_the_compiled_tick_with_the_same_bits():
     sc = load_scenario("j2formation", {"horizon": "", "tf": 400.0})
     table = design_for(sc)
     rng = np.random.default_rng(12)
-    truth = make_truth(sc)
+    truth = make_truth(plan_of(sc))
     period = 10_000_000_000
     frames = []
     for i in range(60):
@@ -424,7 +430,7 @@ def test_the_j2_model_prepares_inside_the_compiled_tick_with_the_same_bits():
         truth.propagate(np.zeros(3), period)
     runs = []
     for compiled in (True, False):
-        ex = build_executive(load_scenario("j2formation", {"horizon": "", "tf": 400.0}), table)
+        ex = build_executive_of(load_scenario("j2formation", {"horizon": "", "tf": 400.0}), table)
         assert ex.tick_path == "numba" and ex.fsw.native_prepare is not None
         if not compiled:
             ex._compiled = None

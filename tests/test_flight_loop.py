@@ -94,7 +94,7 @@ def test_lockstep_times_out_cleanly():
 
 
 def test_truth_rate_must_be_a_multiple_of_the_flight_rate(tmp_path):
-    from config.assembly import truth_substeps_of
-    assert truth_substeps_of(load_scenario("benchmark2d", {"truth_rate": 8000})) == 8
+    from config.plan import plan_of
+    assert plan_of(load_scenario("benchmark2d", {"truth_rate": 8000})).clock.truth_substeps == 8
     with pytest.raises(ConfigError, match="not an integer multiple"):
-        truth_substeps_of(load_scenario("benchmark2d", {"truth_rate": 1500}))
+        plan_of(load_scenario("benchmark2d", {"truth_rate": 1500}))

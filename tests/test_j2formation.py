@@ -108,6 +108,7 @@ def test_the_compiled_flight_model_is_the_readable_one_to_rounding():
     the same frames (rank-one and mean-value Γ)."""
     import numpy as np
 
+    from config.plan import plan_of
     from config.scenario import load_scenario
     from fsw.interfaces import SensorFrame
     from sim.engine.run import make_truth
@@ -119,7 +120,7 @@ def test_the_compiled_flight_model_is_the_readable_one_to_rounding():
                   for k in ("numba", "numpy")}
         assert {k: p.model_kernel for k, p in plants.items()} == {"numba": "numba",
                                                                   "numpy": "numpy"}
-        truth = make_truth(load_scenario("j2formation", {}))
+        truth = make_truth(plan_of(load_scenario("j2formation", {})))
         for cycle in range(20):
             truth.propagate(1e-6 * rng.standard_normal(3), 10_000_000_000)
             frame = SensorFrame((cycle + 1) * 10_000_000_000, truth.measurement()[0])
@@ -136,11 +137,12 @@ def test_the_one_call_flight_cycle_is_the_calls_made_one_by_one():
     call) gives the same bits as setting the context, subtracting the reference and asking
     for the feed-forward, and a context set afterwards (held_context) is not served a stale
     feed-forward."""
+    from config.plan import plan_of
     from config.scenario import load_scenario
     from sim.engine.run import make_truth
 
     plant = load_scenario("j2formation", {"model_kernel": "numba"}).plant
-    truth = make_truth(load_scenario("j2formation", {}))
+    truth = make_truth(plan_of(load_scenario("j2formation", {})))
     rng = np.random.default_rng(12)
     for cycle in range(10):
         truth.propagate(1e-6 * rng.standard_normal(3), 10_000_000_000)

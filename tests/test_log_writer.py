@@ -267,7 +267,10 @@ def test_auto_takes_a_waiting_writer_even_for_a_short_run(tmp_path):
     import telemetry.log_writer as lw
     from sim.engine.observers.mcap import writer_for
 
-    short = load_scenario("benchmark2d", {"tf": 0.1})
+    from config.plan import plan_of
+
+    scenario = load_scenario("benchmark2d", {"tf": 0.1})
+    short = plan_of(scenario)
     if lw._spare is not None:
         lw._spare.kill()
         lw._spare.wait()
@@ -286,7 +289,7 @@ def test_auto_takes_a_waiting_writer_even_for_a_short_run(tmp_path):
     log.close()
     assert lw.writer_waiting() and writer_for({}, short) == "process"
     assert writer_for({"writer": "inline"}, short) == "inline"
-    summary = run_scenario(short, tmp_path / "g.npz", log_path=tmp_path / "short.mcap")
+    summary = run_scenario(scenario, tmp_path / "g.npz", log_path=tmp_path / "short.mcap")
     assert summary.log["writer"] == "process" and summary.log["messages"] > 0
 
 

@@ -49,16 +49,16 @@ def test_benchmark_truth_matches_a_tight_reference_with_held_command():
 def test_the_compiled_truth_is_the_readable_one_to_rounding(scenario, overrides, cycles, rtol):
     """Same inputs into both paths, cycle by cycle: states, costs and measurements agree to
     rounding (the compiled path is not another model)."""
-    from config.assembly import flight_period_ns
+    from config.plan import plan_of
     from config.scenario import load_scenario
     from sim.engine.run import make_truth
 
     sc = load_scenario(scenario, overrides)
-    fast, slow = (make_truth(load_scenario(scenario, {**overrides, "truth_kernel": k}))
+    fast, slow = (make_truth(plan_of(load_scenario(scenario, {**overrides, "truth_kernel": k})))
                   for k in ("numba", "numpy"))
     assert (fast.path, slow.path) == ("numba", "numpy")
     rng = np.random.default_rng(7)
-    period = flight_period_ns(sc)
+    period = plan_of(sc).clock.period_ns
     scale = {"j2formation": 1e-6, "rlv": 0.01, "rlv5": 0.01}.get(scenario, 0.1)
     for _ in range(cycles):
         u = scale * rng.standard_normal(sc.plant.m)
@@ -145,6 +145,7 @@ def test_a_compiled_truth_is_warmed_at_construction_without_moving(scenario, mod
     cycle 0); the truth's state, time and costs are those it was built with."""
     import importlib
 
+    from config.plan import plan_of
     from config.scenario import load_scenario
     from sim.engine.run import make_truth
 
@@ -161,8 +162,8 @@ def test_a_compiled_truth_is_warmed_at_construction_without_moving(scenario, mod
         monkeypatch.setattr(mod, name, lambda plant: recorder(real(plant)))
     else:
         monkeypatch.setattr(mod, name, recorder(real))
-    fresh = make_truth(load_scenario(scenario, {}))
-    readable = make_truth(load_scenario(scenario, {"truth_kernel": "numpy"}))
+    fresh = make_truth(plan_of(load_scenario(scenario, {})))
+    readable = make_truth(plan_of(load_scenario(scenario, {"truth_kernel": "numpy"})))
     assert fresh.path == "numba" and len(calls) == 1
     assert calls[0] is not fresh._y and calls[0].shape == fresh._y.shape
     assert fresh.state.tobytes() == readable.state.tobytes()
@@ -186,10 +187,11 @@ def test_every_named_truth_model_resolves_and_an_unknown_name_is_refused():
 def test_state_and_costs_is_the_state_then_the_running_costs(scenario):
     """What the loop's track keeps a cycle: the truth's state, then its two running costs, as
     the separate properties give them (one new array, not a view of the truth's)."""
+    from config.plan import plan_of
     from config.scenario import load_scenario
     from sim.engine.run import make_truth
 
-    truth = make_truth(sc := load_scenario(scenario))
+    truth = make_truth(plan_of(sc := load_scenario(scenario)))
     u = np.full(sc.plant.m, 1e-3)
     for _ in range(3):
         truth.propagate(u, 10_000_000)

@@ -22,7 +22,7 @@ from typing import Callable
 
 import numpy as np
 
-from config.assembly import weights_of
+from fsw.weights import Weights
 from config.consensus import LEADER, consensus_config
 from config.scenario import Scenario
 from fsw.executive.cycle_log import CycleLog
@@ -52,11 +52,10 @@ class ConsensusResult:
     extra: dict = field(default_factory=dict)
 
 
-def _docking(loop: LoopRun, vehicles: list[VehicleModels], scenario: Scenario
+def _docking(loop: LoopRun, vehicles: list[VehicleModels], w: Weights
              ) -> tuple[list[dict[str, float]], list[float], np.ndarray]:
     """Per follower: J's parts (eq. 4.6 on x_i), J on the docking error x_i − x_0, and the
-    (K+1, N+1, n) states."""
-    w = weights_of(scenario)
+    (K+1, N+1, n) states, with the plan's weights ``w``."""
     xs = np.stack([np.asarray(loop.tracks[v.name].truth_state) for v in vehicles], axis=1)
     dt_s = loop.period_ns * 1e-9
     terms, docking = [], []
@@ -83,8 +82,8 @@ def run_consensus(scenario: Scenario, gains_path: str | os.PathLike[str], design
 
     computed: dict = {}
 
-    def outcomes(loop: LoopRun, vehicles: list[VehicleModels]) -> dict:
-        terms, docking, xs = computed["docking"] = _docking(loop, vehicles, scenario)
+    def outcomes(loop: LoopRun, vehicles: list[VehicleModels], plan) -> dict:
+        terms, docking, xs = computed["docking"] = _docking(loop, vehicles, plan.weights)
         pos, vel = docking_errors(xs[-1])
         return {v.name: {"docking": {"position_error": pos[i], "velocity_error": vel[i],
                                      "position_error_km": pos[i] * length_km},

@@ -31,8 +31,8 @@ from typing import Sequence
 
 import numpy as np
 
-from config.assembly import (build_executive, flight_period_ns, load_table_for, max_cycles_of,
-                             measured_size, vehicle_plan, weights_of)
+from config.assembly import build_executive, load_table_for
+from config.plan import RunPlan, plan_of
 from config.scenario import Scenario
 from fsw.errors import ConfigError
 from fsw.executive.flight_executive import FlightExecutive
@@ -256,23 +256,26 @@ class HilRun:
                 "retransmits": self.retransmits, "bad_frames": self.bad_frames}
 
 
-def check_hil_scenario(scenario: Scenario) -> None:
-    """Refuse, before anything starts, a scenario the HIL link cannot carry."""
-    if len(vehicle_plan(scenario)) > 1:
-        raise ConfigError(f"scenario '{scenario['scenario']}': the HIL mode runs one vehicle; "
+def check_hil_scenario(scenario: Scenario) -> RunPlan:
+    """The run's plan (:func:`config.plan.plan_of`), after refusing, before anything starts, a
+    scenario the HIL link cannot carry."""
+    plan = plan_of(scenario)
+    if len(plan.vehicles) > 1:
+        raise ConfigError(f"scenario '{scenario.cfg.scenario}': the HIL mode runs one vehicle; "
                           f"consensus runs are in-process only")
-    n = measured_size(scenario)
+    n = plan.measured_size
     if n > MAX_STATE:
-        raise ConfigError(f"scenario '{scenario['scenario']}': {n} measured values do not fit "
+        raise ConfigError(f"scenario '{scenario.cfg.scenario}': {n} measured values do not fit "
                           f"one ODOMETRY message (at most {MAX_STATE}); the HIL mode is for "
                           f"plants with at most {MAX_STATE}")
     if any(f.get("kind") == "cpu_overload" for f in scenario.cfg.faults):
         raise ConfigError("key 'faults': cpu_overload cannot be injected into the flight "
                           "process of a HIL run")
-    period_ns = flight_period_ns(scenario)
+    period_ns = plan.clock.period_ns
     if period_ns % 1000:
         raise ConfigError(f"key 'rate': a period of {period_ns} ns is not a whole number of µs, "
                           f"which MAVLink time stamps need")
+    return plan
 
 
 class MavlinkLink:
@@ -364,15 +367,13 @@ def run_truth(scenario: Scenario, link, timeout_s: float = hil_policy.TIMEOUT_S,
         ``retries`` re-sends of ``timeout_s`` each, or an abort from the flight side. The flight
         side is sent the abort with its reason first; ``stats`` has the link's counts.
     """
-    check_hil_scenario(scenario)
-    period_ns = flight_period_ns(scenario)
-    vehicles = vehicles_of(scenario)
-    mav = MavlinkLink(link, scenario.plant.m, timeout_s, retries, key)
-    faults = FaultPlan(scenario.cfg.faults, measured_size(scenario))
+    plan = check_hil_scenario(scenario)
+    vehicles = vehicles_of(plan)
+    mav = MavlinkLink(link, plan.plant.m, timeout_s, retries, key)
+    faults = FaultPlan(scenario.cfg.faults, plan.measured_size)
     try:
         mav.handshake(handshake_s)
-        loop = run_loop(vehicles, mav, period_ns, max_cycles_of(scenario, period_ns), faults,
-                        None)
+        loop = run_loop(vehicles, mav, plan.clock.period_ns, plan.clock.cycles, faults, None)
     except LockstepTimeout as exc:
         mav.close(abort=str(exc).removeprefix("hil-sim: "))
         raise HilAborted(str(exc), mav.stats()) from None
@@ -384,7 +385,7 @@ def run_truth(scenario: Scenario, link, timeout_s: float = hil_policy.TIMEOUT_S,
     mav.close()
     truth = vehicles[0].truth
     track = loop.tracks[None]
-    costs = cost_terms_of(truth, weights_of(scenario).S_f)
+    costs = cost_terms_of(truth, plan.weights.S_f)
     return HilRun(t_ns=np.asarray(track.t_ns[:-1], dtype=np.int64), x=np.asarray(track.x[:-1]),
                   u=np.asarray(track.u), state_cost=costs.state, control_cost=costs.control,
                   terminal_cost=costs.terminal, outcome=truth.outcome(),
@@ -430,9 +431,9 @@ def _await_command(link, codec: HilCodec, t_usec: int, m: int, timeout_s: float)
 def loopback_flight(scenario: Scenario, gains_path: str | os.PathLike[str],
                     key: bytes | None = None) -> FlightServer:
     """A flight server in this process, booted from ``gains_path``."""
-    check_hil_scenario(scenario)
-    executive = build_executive(scenario, load_table_for(scenario, gains_path))
-    return FlightServer(executive, measured_size(scenario), key=key,
+    plan = check_hil_scenario(scenario)
+    executive = build_executive(plan, load_table_for(scenario, gains_path))
+    return FlightServer(executive, plan.measured_size, key=key,
                         needs_schedule=scenario.plant.schedule[0] != "t")
 
 

@@ -19,9 +19,8 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from config.assembly import (build_flight, design_inputs_of, flight_period_ns, load_table_for,
-                             max_cycles_of, measured_size, truth_substeps_of, vehicle_plan,
-                             weights_of, with_auto_d_terms)
+from config.assembly import build_flight, design_inputs_of, load_table_for, with_auto_d_terms
+from config.plan import RunPlan, plan_of
 from config.scenario import Scenario
 from fsw.executive.budget import BudgetCounters, BudgetEvent
 from fsw.errors import ConfigError
@@ -128,13 +127,13 @@ class RunResult:
         return self.terminal_cost + self.state_cost + self.control_cost
 
 
-def make_truth(scenario: Scenario, substeps: int | None = None, x0: np.ndarray | None = None):
-    """The scenario's truth model, built from its configuration (``x0``: another initial state,
-    for a formation's followers)."""
-    w = weights_of(scenario)
+def make_truth(plan: RunPlan, x0: np.ndarray | None = None, substeps: int | None = None):
+    """The run's truth model, built from its plan (``x0``: another initial state, for a
+    formation's followers; ``substeps``: other than the plan's RK4 steps per cycle)."""
+    scenario, w = plan.scenario, plan.weights
     return truth_class(scenario.cfg.truth).from_scenario(
         scenario.plant, scenario.x0 if x0 is None else x0, float(scenario.cfg.tf),
-        truth_substeps_of(scenario) if substeps is None else substeps, w.Q, w.R,
+        plan.clock.truth_substeps if substeps is None else substeps, w.Q, w.R,
         scenario.cfg.truth_params, kernel=scenario.cfg.truth_kernel)
 
 
@@ -143,7 +142,7 @@ def initial_state(scenario: Scenario) -> np.ndarray:
     the truth's first, noise-free measurement (what Algorithm 1's x_initial is at t0)."""
     if scenario.x0 is not None:
         return scenario.x0
-    measured, schedule = make_truth(scenario, substeps=1).measurement()
+    measured, schedule = make_truth(plan_of(scenario), substeps=1).measurement()
     return np.asarray(scenario.plant.prepare(SensorFrame(0, measured, True, schedule)), dtype=float)
 
 
@@ -154,20 +153,19 @@ def design_for(scenario: Scenario) -> GainTable:
     return with_auto_d_terms(scenario, design_gain_table(design_inputs_of(scenario, x0)), x0)
 
 
-def vehicles_of(scenario: Scenario) -> list[VehicleModels]:
-    """Every vehicle's truth, sensor and actuator (:func:`config.assembly.vehicle_plan`: the one
-    vehicle of a plant scenario, or a formation's leader and followers). Sensor seeds are
-    ``sensor.seed + i`` for vehicle i (the one vehicle, or the leader, is 0)."""
-    plant = scenario.plant
-    substeps = truth_substeps_of(scenario)
+def vehicles_of(plan: RunPlan) -> list[VehicleModels]:
+    """Every vehicle's truth, sensor and actuator (the plan's vehicles: the one vehicle of a
+    plant scenario, or a formation's leader and followers). Sensor seeds are ``sensor.seed + i``
+    for vehicle i (the one vehicle, or the leader, is 0)."""
+    scenario, m = plan.scenario, plan.plant.m
     sensor_cfg = dict(scenario.cfg.sensor)
     seed = int(sensor_cfg.pop("seed", 0))
-    return [VehicleModels(v.name, make_truth(scenario, substeps, v.x0),
-                          SensorModel.from_config(measured_size(scenario),
+    return [VehicleModels(v.name, make_truth(plan, v.x0),
+                          SensorModel.from_config(plan.measured_size,
                                                   {**sensor_cfg, "seed": seed + i}),
-                          ActuatorModel.from_config(plant.m, scenario.cfg.actuator)
-                          if v.controlled else None, plant.m)
-            for i, v in enumerate(vehicle_plan(scenario))]
+                          ActuatorModel.from_config(m, scenario.cfg.actuator)
+                          if v.controlled else None, m)
+            for i, v in enumerate(plan.vehicles)]
 
 
 @dataclass
@@ -175,7 +173,7 @@ class Execution:
     """What :func:`execute` ran: the loop's tracks, the flight segment (its executives hold the
     records), the truths, the faults and what each observer reported (``log``)."""
 
-    scenario: Scenario
+    plan: RunPlan
     table: GainTable
     loop: LoopRun
     segment: FlightSegment
@@ -187,15 +185,22 @@ class Execution:
     #: The gain-table file the flight software booted from.
     gains_path: str = ""
 
+    @property
+    def scenario(self) -> Scenario:
+        """The scenario the run's plan was resolved from."""
+        return self.plan.scenario
+
 
 def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool = True,
             progress: Callable[[int, int], None] | None = None,
             outputs: Mapping[str, Mapping[str, Any]] | None = None,
-            outcomes: Callable[[LoopRun, list[VehicleModels]], dict] | None = None) -> Execution:
+            outcomes: Callable[[LoopRun, list[VehicleModels], RunPlan], dict] | None = None
+            ) -> Execution:
     """Run a scenario through the engine: design (or load) the gain table, build the flight
     segment, the vehicles, the link (per ``pacing``) and the observers (per ``outputs``), run
-    the cycles, publish the flight software's events and the ``outcomes(loop, vehicles)`` (by
-    vehicle), and close everything. While it runs (in the main thread), SIGINT and SIGTERM raise
+    the cycles, publish the flight software's events and the ``outcomes(loop, vehicles, plan)``
+    (by vehicle), and close everything. The scenario is resolved into the run's plan once
+    (:func:`config.plan.plan_of`); everything after reads the plan. While it runs (in the main thread), SIGINT and SIGTERM raise
     (:func:`telemetry.signals.install`; the caller's handlers are put back at the end) and are
     held while the logs close, so an interrupted run's logs are whole and say so.
 
@@ -207,8 +212,9 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
         In lockstep pacing, when the flight side does not answer in time (the run is aborted).
     """
     outputs = dict(outputs or {})
-    period_ns = flight_period_ns(scenario)
-    prepare_observers(outputs, scenario)   # what takes long to start, before the design
+    plan = plan_of(scenario)               # every key checked, the clock resolved: once
+    clock = plan.clock
+    prepare_observers(outputs, plan)       # what takes long to start, before the design
     design_s = None
     if design:
         import fsw.gains.riccati  # noqa: F401  the design's ODE solver (scipy.integrate, ~0.15 s
@@ -217,15 +223,13 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
         gain_table.save(design_for(scenario), gains_path)
         design_s = time.perf_counter() - t0
     table = load_table_for(scenario, gains_path, initial_state(scenario.nominal or scenario))
-    segment = build_flight(scenario, table)
-    vehicles = vehicles_of(scenario)
-    max_cycles = max_cycles_of(scenario, period_ns)
-    pacer = Pacer(scenario.cfg.pacing, period_ns, float(scenario.cfg.accel),
-                  float(scenario.cfg.late_fraction), max_cycles)
-    faults = FaultPlan(scenario.cfg.faults, measured_size(scenario),
+    segment = build_flight(plan, table)
+    vehicles = vehicles_of(plan)
+    pacer = Pacer(scenario.cfg.pacing, clock.period_ns, float(scenario.cfg.accel),
+                  float(scenario.cfg.late_fraction), clock.cycles)
+    faults = FaultPlan(scenario.cfg.faults, plan.measured_size,
                        None if segment.controlled == (None,) else list(segment.controlled))
-    ctx = RunContext.of(scenario, table, gains_path, vehicles,
-                        scenario.budget_ns_for(period_ns), outputs,
+    ctx = RunContext.of(plan, table, gains_path, vehicles, outputs,
                         segment.executives[segment.controlled[0]].tick_path,
                         {v: segment.executives[v].records for v in segment.controlled})
     observers = build_observers(ctx)       # every check before the first file, socket or thread
@@ -234,7 +238,8 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
     log: dict[str, Any] = {}
     handlers = install()                   # SIGINT, SIGTERM raise; closes hold them (restored)
     try:
-        loop = run_loop(vehicles, link, period_ns, max_cycles, faults, pacer, observers, progress)
+        loop = run_loop(vehicles, link, clock.period_ns, clock.cycles, faults, pacer, observers,
+                        progress)
         diverged = first_divergence(loop)
         if diverged is not None:
             vehicle, cycle, t_ns = diverged
@@ -246,7 +251,7 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
             for cycle, t_ns, kind, detail in segment.executives[vehicle].events():
                 for obs in observers:
                     obs.on_event(cycle, t_ns, kind, detail, vehicle)
-        by_vehicle = outcomes(loop, vehicles) if outcomes is not None else {}
+        by_vehicle = outcomes(loop, vehicles, plan) if outcomes is not None else {}
         with deferred():                   # an interrupt now waits until the logs are whole
             for obs in observers:
                 log.update(obs.finish(loop, by_vehicle))
@@ -264,19 +269,18 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
                 for obs in reversed(observers):
                     closing.callback(obs.close)
                 closing.callback(link.close)
-    return Execution(scenario, table, loop, segment, vehicles, faults, log, design_s,
+    return Execution(plan, table, loop, segment, vehicles, faults, log, design_s,
                      str(gains_path))
 
 
 def _single_outcome(scenario: Scenario):
     """The one vehicle's outcome as the log records it: the truth's outcome, J and its parts,
     and the final flight-model state (what ``inspect`` and ``compare`` print)."""
-    s_f = weights_of(scenario).S_f
     names = scenario.plant.state_names
 
-    def outcome(loop: LoopRun, vehicles: list[VehicleModels]) -> dict:
+    def outcome(loop: LoopRun, vehicles: list[VehicleModels], plan: RunPlan) -> dict:
         truth = vehicles[0].truth
-        costs = cost_terms_of(truth, s_f)
+        costs = cost_terms_of(truth, plan.weights.S_f)
         return {None: {**truth.outcome(), "state_cost": truth.state_cost,
                        "control_cost": truth.control_cost, "terminal_cost": costs.terminal,
                        "cost": costs.terminal + costs.state + costs.control,
@@ -366,13 +370,14 @@ def outputs_of(log_path=None, flush_every: int = 100, mavlink: str | None = None
 
 def result_of(run: Execution) -> RunResult:
     """The :class:`RunResult` of a single-vehicle execution."""
-    scenario, table, loop = run.scenario, run.table, run.loop
+    plan, table, loop = run.plan, run.table, run.loop
+    scenario = plan.scenario
     executive = run.segment.executives[None]
     budget = executive.fsw.budget
     truth = run.vehicles[0].truth
     track = loop.tracks[None]
     records = executive.records
-    costs = cost_terms_of(truth, weights_of(scenario).S_f)
+    costs = cost_terms_of(truth, plan.weights.S_f)
     finite_cond = table.lyap_cond[np.isfinite(table.lyap_cond)]
     return RunResult(
         scenario=scenario, table_hash=table.content_hash, table_meta=dict(table.meta),
@@ -388,7 +393,7 @@ def result_of(run: Execution) -> RunResult:
         u_applied=np.asarray(track.u_applied), pacing=scenario.cfg.pacing,
         pacing_stats={**loop.pacing_stats, **loop.link_stats},
         mode_changes=list(executive.modes.changes), telemetry=executive.telemetry,
-        truth_substeps=truth_substeps_of(scenario), period_ns=loop.period_ns,
+        truth_substeps=plan.clock.truth_substeps, period_ns=loop.period_ns,
         truth_state=np.asarray(track.truth_state),
         truth_state_names=tuple(truth.state_names), truth_state_units=tuple(truth.state_units),
         schedule=np.asarray(track.schedule[:loop.cycles]),

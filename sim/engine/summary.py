@@ -397,11 +397,11 @@ def format_consensus_text(summary: dict[str, Any], plant=None) -> str:
 
 def summarize_hil(scenario: "Scenario", run: "HilRun") -> dict:
     """The JSON summary of a HIL run (keys shared with ``thetad run --json`` mean the same)."""
-    from config.assembly import flight_period_ns
+    from config.plan import plan_of
 
     plant = scenario.plant
     return {
-        **_header(scenario, run.u.shape[0], flight_period_ns(scenario) / 1e9),
+        **_header(scenario, run.u.shape[0], plan_of(scenario).clock.period_s),
         "cost": run.cost,
         "cost_terms": {"terminal": run.terminal_cost, "state": run.state_cost,
                        "control": run.control_cost},

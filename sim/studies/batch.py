@@ -21,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from config.assembly import (flight_period_ns, load_table_for, settings_of, truth_substeps_of,
-                             vehicle_plan, weights_of)
+from config.assembly import load_table_for, vehicle_plan
+from config.plan import plan_of
 from config.scenario import Scenario
 from fsw.capabilities import provides
 from fsw.laws.thetad_batch import BatchedThetaD
@@ -62,18 +62,16 @@ def run_batch(scenarios: list[Scenario], gains_path: str | os.PathLike[str]) -> 
     reason = unsupported_reason(first)
     if reason is not None:
         raise ValueError(reason)
-    plant = first.plant
+    plan = plan_of(first)                  # the cases differ in their initial states alone
+    plant, clock, w = plan.plant, plan.clock, plan.weights
     table = load_table_for(first, gains_path)
-    law = BatchedThetaD(plant, table, settings_of(first))
-    w = weights_of(first)
-    period_ns = flight_period_ns(first)
-    substeps = truth_substeps_of(first)
-    cycles = first.tf_ns // period_ns
+    law = BatchedThetaD(plant, table, plan.settings)
+    period_ns = clock.period_ns
     truth = PlantTruthBatch(plant, np.stack([np.asarray(s.x0, dtype=float) for s in scenarios]),
-                            substeps, w.Q, w.R)
+                            clock.truth_substeps, w.Q, w.R)
     u_max = np.zeros((len(scenarios), plant.m))
     rows = np.empty(len(scenarios), dtype=np.int64)
-    for k in range(cycles):
+    for k in range(clock.cycles):
         rows.fill(min(k, table.cycles - 1))
         u, _ = law.step(rows, truth.x)
         np.maximum(u_max, np.abs(u), out=u_max)

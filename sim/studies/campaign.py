@@ -605,9 +605,10 @@ def requirement_lines(spec: CampaignSpec) -> dict[str, list[float]]:
              "docking_max": [outcomes.DOCKING_MAX]}
     scenario = nominal_scenario(spec)
     if scenario.cfg.truth == "rlv":
+        from config.plan import plan_of
         from sim.engine.run import make_truth
 
-        tol = make_truth(scenario, substeps=1).tol
+        tol = make_truth(plan_of(scenario), substeps=1).tol
         lines.update(h_ft=[-tol["h_ft"], tol["h_ft"]],
                      gamma_deg=[-tol["gamma_deg"], tol["gamma_deg"]],
                      sink_ftps=[tol["sink_ftps"]])

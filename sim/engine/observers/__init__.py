@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
+from config.plan import RunPlan
 from config.scenario import Scenario
 from fsw.errors import ConfigError
 from fsw.gains.table import GainTable
@@ -43,11 +44,10 @@ class VehicleInfo:
 class RunContext:
     """What an observer is opened with."""
 
-    scenario: Scenario
+    plan: RunPlan
     table: GainTable
     gains_path: Path
     vehicles: tuple[VehicleInfo, ...]
-    budget_ns: int
     outputs: Mapping[str, Mapping[str, Any]]
     #: Which path integrates the truth ("numba" or "numpy"; the log's run metadata says it).
     truth_path: str = "numpy"
@@ -59,18 +59,28 @@ class RunContext:
     records: Mapping[Any, Any] = field(default_factory=dict)
 
     @property
+    def scenario(self) -> Scenario:
+        """The scenario the run's plan was resolved from (its keys, for the log)."""
+        return self.plan.scenario
+
+    @property
+    def budget_ns(self) -> int:
+        """The control step's budget per cycle, ns."""
+        return self.plan.clock.budget_ns
+
+    @property
     def multi_vehicle(self) -> bool:
         return len(self.vehicles) > 1
 
     @classmethod
-    def of(cls, scenario: Scenario, table: GainTable, gains_path, vehicles: list[VehicleModels],
-           budget_ns: int, outputs: Mapping[str, Mapping[str, Any]],
+    def of(cls, plan: RunPlan, table: GainTable, gains_path, vehicles: list[VehicleModels],
+           outputs: Mapping[str, Mapping[str, Any]],
            tick_path: str = "", records: Mapping[Any, Any] | None = None) -> "RunContext":
         info = tuple(VehicleInfo(v.name, v.actuator is not None, tuple(v.truth.state_names),
                                  getattr(v.truth, "frame", "plant"),
                                  tuple(getattr(v.truth, "state_units", ())),
                                  getattr(v.truth, "goal_limits", None)) for v in vehicles)
-        return cls(scenario, table, Path(gains_path), info, budget_ns, outputs,
+        return cls(plan, table, Path(gains_path), info, outputs,
                    getattr(vehicles[0].truth, "path", "numpy"), tick_path, dict(records or {}))
 
 
@@ -101,15 +111,15 @@ def _observer_class(key: str) -> type:
     return cls
 
 
-def prepare_observers(outputs: Mapping[str, Mapping[str, Any]], scenario: Scenario) -> None:
+def prepare_observers(outputs: Mapping[str, Mapping[str, Any]], plan: RunPlan) -> None:
     """Before the gain-table design: let each requested observer start what takes long to start
-    (its optional ``prepare(cfg, scenario)``: the MCAP log's writer process), unknown keys
+    (its optional ``prepare(cfg, plan)``: the MCAP log's writer process), unknown keys
     skipped (:func:`build_observers` refuses them)."""
     for key in OBSERVERS:
         if key in outputs:
             prepare = getattr(_observer_class(key), "prepare", None)
             if prepare is not None:
-                prepare(outputs[key], scenario)
+                prepare(outputs[key], plan)
 
 
 def build_observers(ctx: RunContext) -> list[Observer]:

@@ -25,9 +25,9 @@ from telemetry.run_end import ending
 PROCESS_FROM_ROWS = 2000
 
 
-def writer_for(cfg: Mapping[str, Any], scenario) -> str:
+def writer_for(cfg: Mapping[str, Any], plan) -> str:
     """Who writes the log: ``process`` or ``inline`` (``auto``: the process when a writer whose
-    start is paid waits, else by the run's rows)."""
+    start is paid waits, else by the run's rows, its cycles × vehicles if it runs to its end)."""
     writer = cfg.get("writer", "auto")
     if writer != "auto":
         return writer
@@ -37,17 +37,8 @@ def writer_for(cfg: Mapping[str, Any], scenario) -> str:
         return "inline"
     if writer_waiting():
         return "process"
-    from config.assembly import vehicle_plan
-
-    rows = _cycles_of(scenario) * len(vehicle_plan(scenario))
+    rows = plan.clock.cycles * len(plan.vehicles)
     return "process" if rows >= PROCESS_FROM_ROWS else "inline"
-
-
-def _cycles_of(scenario) -> int:
-    """The run's cycles if it runs to its end (a truth may end it before: a touchdown)."""
-    from config.assembly import flight_period_ns, max_cycles_of
-
-    return max_cycles_of(scenario, flight_period_ns(scenario))
 
 
 class McapObserver:
@@ -56,7 +47,7 @@ class McapObserver:
     multi-vehicle runs), events as they happen, and the outcomes at the end."""
 
     @staticmethod
-    def prepare(cfg: Mapping[str, Any], scenario) -> None:
+    def prepare(cfg: Mapping[str, Any], plan) -> None:
         """Start the writer process now, when it may write this run's log (``process``, or
         ``auto``): its interpreter starts on the other core while the gain table is designed
         and the flight software boots, and ``auto`` takes it for a short run too when it is
@@ -95,7 +86,7 @@ class McapObserver:
                        tuple(VehicleNames(v.name, tuple(v.truth_names), measured,
                                           tuple(plant.control_names), v.truth_frame, ctx.budget_ns)
                              for v in ctx.vehicles))
-        self.writer = writer_for(cfg, ctx.scenario)
+        self.writer = writer_for(cfg, ctx.plan)
         self.log = open_log(spec, self.writer)
         self._closed = False
         #: how the run ended, when it stopped early (None: it did not say, the log is cut)
@@ -105,7 +96,7 @@ class McapObserver:
         # (from the loop's start on, when it hands over its tracks: until then, rows)
         controlled = [v.name for v in ctx.vehicles if v.controlled]
         self._window = (ColumnWindow(ctx.records, self.log.hand_over_every,
-                                     _cycles_of(ctx.scenario))
+                                     ctx.plan.clock.cycles)
                         if self.writer == "process" and controlled
                         and all(name in ctx.records for name in controlled) else None)
         self._columns: ColumnWindow | None = None
