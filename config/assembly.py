@@ -17,7 +17,7 @@ from typing import Callable
 import numpy as np
 
 from config.plan import RunPlan, VehiclePlan
-from config.scenario import Scenario
+from config.scenario import CONFIG_VERSION, Scenario
 from fsw.executive.budget import CycleBudget
 from fsw.errors import ConfigError
 from fsw.executive.flight_executive import FlightExecutive
@@ -168,6 +168,7 @@ def run_metadata(scenario: Scenario, table: GainTable) -> dict[str, dict[str, st
                 "model_path": scenario.plant.model_kernel, "sdc_path": sdc_path(scenario),
                 "numerics": json.dumps(kernel_report(), sort_keys=True),
                 "log_format": LOG_FORMAT,           # the log ends with its run_end record
+                "config_version": str(CONFIG_VERSION),   # replay/migrations.py reads it
                 **plant_file_record(scenario)},
     }
 

@@ -109,19 +109,25 @@ def _choice(options: tuple[str, ...]) -> tuple[Callable[[Any], bool], str]:
 
 
 def _key(check_and_expect: tuple[Callable[[Any], bool], str] | Any, expect: str | None = None,
-         default: Any = None, legacy: Any = None):
+         default: Any = None):
     """A :class:`ScenarioConfig` field with its check and expectation (``_key(check, expect,
-    default)`` or ``_key(_choice(...), default=...)``). ``legacy``: the value that reproduces
-    what runs did before the key existed (a log recorded then is replayed with it)."""
+    default)`` or ``_key(_choice(...), default=...)``)."""
     if expect is None:
         check, expect = check_and_expect
     else:
         check = check_and_expect
     factory = (lambda d=default: type(d)(d)) if isinstance(default, (dict, list)) else None
-    meta = {"check": check, "expect": expect, "legacy": legacy}
+    meta = {"check": check, "expect": expect}
     if factory is not None:
         return field(default_factory=factory, metadata=meta)
     return field(default=default, metadata=meta)
+
+
+#: The version of the scenario's keys, recorded in every log (``run.config_version``). Raise it
+#: when a key is added whose default changes what a run does, and enter the key, with the value
+#: that reproduces runs made before it, in :data:`replay.migrations.ADDED`: older logs replay
+#: with that value.
+CONFIG_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -155,13 +161,13 @@ class ScenarioConfig:
     guard_measure: str = _key(_choice(GUARD_MEASURES), default="matrix")
     unusable: str = _key(_choice(UNUSABLE_POLICIES), default="t0_only")
     kernel: str = _key(_choice(KERNELS), default="numba")
-    time_to_go: str = _key(_choice(TIME_TO_GO), default="exact", legacy="row")
+    time_to_go: str = _key(_choice(TIME_TO_GO), default="exact")
     discrete: bool = _key(lambda v: isinstance(v, bool), "true or false (true: both laws designed "
                           "for the plant sampled at the flight rate)", False)
-    discrete_freeze: str = _key(_choice(FREEZE_POINTS), default="midpoint", legacy="start")
-    truth_kernel: str = _key(_choice(("numba", "numpy")), default="numba", legacy="numpy")
-    model_kernel: str = _key(_choice(("numba", "numpy")), default="numba", legacy="numpy")
-    sdc_kernel: str = _key(_choice(("numba", "numpy")), default="numba", legacy="numpy")
+    discrete_freeze: str = _key(_choice(FREEZE_POINTS), default="midpoint")
+    truth_kernel: str = _key(_choice(("numba", "numpy")), default="numba")
+    model_kernel: str = _key(_choice(("numba", "numpy")), default="numba")
+    sdc_kernel: str = _key(_choice(("numba", "numpy")), default="numba")
     d_terms: bool | str = _key(lambda v: isinstance(v, bool) or v == "auto",
                                "true, false or \"auto\" (k and l chosen at design time from "
                                "the actuator limit and x0_envelope)", False)
@@ -226,14 +232,6 @@ class ScenarioConfig:
     input_limit: str = _key(_choice(("none", "saturate")), default="none")
     certificate: str = _key(lambda v: isinstance(v, str), "a path to a 'thetad certify' "
                             "certificate.npz (\"\": none)", "")
-
-
-def legacy_values(config: dict[str, Any]) -> dict[str, Any]:
-    """``config`` (a logged run's resolved keys) completed with the legacy value of every key
-    it lacks that has one: the settings the run was made with before those keys existed."""
-    missing = {f.name: f.metadata["legacy"] for f in fields(ScenarioConfig)
-               if f.name not in config and f.metadata.get("legacy") is not None}
-    return {**config, **missing}
 
 
 #: key -> (check, expectation, default), derived from :class:`ScenarioConfig`.

@@ -20,11 +20,12 @@ import pkgutil
 import re
 from pathlib import Path
 
-from config.scenario import Scenario, builtin_names, legacy_values, scenario_of_values
+from config.scenario import Scenario, builtin_names, scenario_of_values
 from fsw.errors import ConfigError
 from fsw.plant import BUILTIN_PLANTS
 from replay.log_errors import LogError
 from replay.log_reader import RunLog
+from replay.migrations import MigrationError, migrated, version_of
 
 _BUILTIN_SPEC = re.compile(re.escape(BUILTIN_PLANTS)
                            + r"\.([A-Za-z_][A-Za-z0-9_]*):[A-Za-z_][A-Za-z0-9_]*")
@@ -46,12 +47,14 @@ def file_sha256(path: str | Path) -> str:
 
 
 def logged_config(log: RunLog) -> dict:
-    """The log's resolved configuration, with the legacy value of every key added since.
+    """The log's resolved configuration, migrated to this thetad's keys
+    (:mod:`replay.migrations`: a key added since the log's config version takes the value
+    that reproduces the run).
 
     Raises
     ------
     LogError
-        When the log has none, or it is not a JSON object.
+        When the log has none, it is not a JSON object, or no migration makes it whole.
     """
     run = log.run
     if "config" not in run:
@@ -63,7 +66,10 @@ def logged_config(log: RunLog) -> dict:
     if not isinstance(config, dict):
         raise LogError(f"log '{log.path}': its run config is a {type(config).__name__}, "
                        f"expected a JSON object")
-    return legacy_values(config)
+    try:
+        return migrated(config, version_of(run.get("config_version")))
+    except MigrationError as exc:
+        raise LogError(f"log '{log.path}': {exc}") from None
 
 
 def scenario_of(log: RunLog) -> Scenario:

@@ -5,7 +5,7 @@ the same settings must print the same numbers (costs, final states, commands, gu
 counts, modes, outcomes): to the bit with the readable truth and flight model
 (``truth_kernel = model_kernel = "numpy"``, the paths the logs were recorded with), and to
 rounding (relative 1e-9, or 1e-9 absolute) with the compiled ones, the default. Logs recorded
-before those keys existed replay with their legacy values (``numpy``; ``time_to_go = "row"``, the
+before those keys existed replay with the values of their time (replay/migrations.py) (``numpy``; ``time_to_go = "row"``, the
 nearest row's time-to-go, which the runs here set too: the default since is the exact one, which
 changes the RLV's numbers on purpose, tests/test_time_to_go.py). See tests/data/golden/record.py
 for how they were made.

@@ -70,10 +70,10 @@ def test_logs_from_before_the_compiled_sdc_replay_with_the_python_calls(capsys, 
     logs of either path verify bit for bit."""
     import json
 
-    from config.scenario import legacy_values
+    from replay.migrations import migrated
     from sim.app.main import main
 
-    assert legacy_values({"model_kernel": "numba"})["sdc_kernel"] == "numpy"
+    assert migrated({"model_kernel": "numba"}, 1)["sdc_kernel"] == "numpy"
     for sdc in ("numba", "numpy"):
         out = tmp_path / sdc
         assert main(["run", "consensus", "--json", "--out-dir", str(out), "--set", "tf=0.3",
