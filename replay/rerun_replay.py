@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -40,16 +41,33 @@ def _plant(log: RunLog):
     return scenario_of(log).plant
 
 
-def log_rows(log: RunLog) -> tuple[Layout, np.ndarray, np.ndarray, np.ndarray]:
-    """(layout, cycles, sim times ns, rows) of a log, one row per cycle with a command.
+@dataclass(frozen=True)
+class _Streams:
+    """A log's per-vehicle messages by cycle, on the cycles every vehicle has a command and a
+    state for: what :func:`log_rows` makes rows of."""
 
-    Raises LogError when the log has no commands, or no states (truth or sensor)."""
-    from telemetry.rerun_layout import display_parts, layout_for, model_names_of, relative_unit_of
+    vehicles: list           # the commanded vehicles (None: the one vehicle of a plant run)
+    observed: list           # the vehicles with a state (a formation's leader first)
+    cycles: list[int]
+    commands: dict           # vehicle -> cycle -> /fsw/command message
+    states: dict             # vehicle -> cycle -> the state (name -> value)
+    timing: dict             # cycle -> the first vehicle's /fsw/timing message
+    sensor: dict             # cycle -> the first vehicle's /fsw/sensor message
 
+    @property
+    def truth_names(self) -> list[str]:
+        return list(self.states[self.observed[0]][self.cycles[0]])
+
+    def step_ns(self, k: int) -> float:
+        return self.timing.get(k, {}).get("step_ns", np.nan)
+
+
+def _streams(log: RunLog) -> _Streams:
+    """The log's streams (:class:`_Streams`). Raises LogError when the log has no commands, or
+    no states (truth or sensor)."""
     vehicles = list(dict.fromkeys(m.get("vehicle") for m in log.messages.get("/fsw/command", [])))
     if not vehicles:
         raise LogError(f"log '{log.path}': no /fsw/command messages to replay")
-    plant = _plant(log)
     # the truth's state; a flight process's own log (hil-fsw) has none: its frames stand in
     state_topic, field = (("/truth/state", "state") if log.messages.get("/truth/state")
                           else ("/fsw/sensor", "x"))
@@ -57,68 +75,95 @@ def log_rows(log: RunLog) -> tuple[Layout, np.ndarray, np.ndarray, np.ndarray]:
     if not observed:
         raise LogError(f"log '{log.path}': no /truth/state or /fsw/sensor messages to replay")
     commands = {v: _by_cycle(log, "/fsw/command", v) for v in vehicles}
-    cycles = sorted(set.intersection(*(set(c) for c in commands.values())))
-    truths = {v: {k: {"state": m[field]} for k, m in _by_cycle(log, state_topic, v).items()}
+    states = {v: {k: m[field] for k, m in _by_cycle(log, state_topic, v).items()}
               for v in observed}
-    cycles = [k for k in cycles if all(k in truths[v] for v in observed)]
-    timing = _by_cycle(log, "/fsw/timing", vehicles[0])
-    sensor = _by_cycle(log, "/fsw/sensor", vehicles[0])
-    first_truth = truths[observed[0]][cycles[0]]["state"]
-    truth_names = list(first_truth)
-    if vehicles == [None]:
-        model = model_names_of(plant.state_names, truth_names)
-        terms = _by_cycle(log, "/fsw/terms", None)
-        n_terms = (len(terms[cycles[0]]["term_norms"])
-                   if log.run.get("controller") == "thetad" and cycles[0] in terms else 1)
-        if n_terms > 1 and not all(k in terms for k in cycles):
-            cycles = [k for k in cycles if k in terms]
-        relative = relative_unit_of(plant) if model else None
-        goal = json.loads(log.run["goal_limits"]) if "goal_limits" in log.run else None
-        frame = (log.messages.get("/truth/state") or [{}])[0].get("frame")
-        layout = layout_for(truth_names, plant.control_names, model, _units(log), n_terms,
-                            relative, goal, central_radius=_central_radius(frame))
-        table = []
-        for k in cycles:
-            shown, rel = (display_parts(plant, np.array(_values(sensor[k]["x"])),
-                                        sensor[k]["t_ns"] * 1e-9, relative)
-                          if model else (None, None))
-            table.append(_values(truths[None][k]["state"]) + _values(commands[None][k]["u"])
-                         + [timing.get(k, {}).get("step_ns", np.nan) / 1e3]
-                         + (list(shown[: len(model)]) if model else [])
-                         + (_terms_values(terms[k]) if n_terms > 1 else [])
-                         + (list(rel) if rel is not None else []))
-    else:
-        units = _units(log)
-        prefixed = {"truth_state": {f"{v}/{n}": u for v in observed
-                                    for n, u in units.get("truth_state", {}).items()},
-                    "control": {f"{v}/{n}": u for v in vehicles
-                                for n, u in units.get("control", {}).items()}}
-        leader = observed[0]
-        followers = [v for v in vehicles if v != leader]
-        layout = layout_for([f"{v}/{n}" for v in observed for n in truth_names],
-                            [f"{v}/{n}" for v in vehicles for n in plant.control_names], (),
-                            prefixed, docking=followers)
+    cycles = [k for k in sorted(set.intersection(*(set(c) for c in commands.values())))
+              if all(k in states[v] for v in observed)]
+    return _Streams(vehicles, observed, cycles, commands, states,
+                    _by_cycle(log, "/fsw/timing", vehicles[0]),
+                    _by_cycle(log, "/fsw/sensor", vehicles[0]))
 
-        def distance(v, k):
-            r = np.array(_values(truths[v][k]["state"])[:3])
-            return float(np.linalg.norm(r - np.array(_values(truths[leader][k]["state"])[:3])))
-        table = [sum((_values(truths[v][k]["state"]) for v in observed), [])
-                 + sum((_values(commands[v][k]["u"]) for v in vehicles), [])
-                 + [timing.get(k, {}).get("step_ns", np.nan) / 1e3]
-                 + [distance(v, k) for v in followers] for k in cycles]
+
+def log_rows(log: RunLog) -> tuple[Layout, np.ndarray, np.ndarray, np.ndarray]:
+    """(layout, cycles, sim times ns, rows) of a log, one row per cycle with a command: a plant
+    run's rows as its live run makes them (:class:`telemetry.rerun_layout.RunRows`, from the
+    logged truth state, command, step time, frame and terms), a formation's one entity per
+    vehicle and name.
+
+    Raises LogError when the log has no commands, or no states (truth or sensor)."""
+    streams = _streams(log)
+    plant = _plant(log)
+    if streams.vehicles == [None]:
+        layout, cycles, table = _plant_rows(log, streams, plant)
+    else:
+        layout, cycles, table = _formation_rows(log, streams, plant)
     rows = np.array(table, dtype=float)
-    t_ns = np.array([commands[vehicles[0]][k]["t_ns"] for k in cycles], dtype=np.int64)
+    first = streams.commands[streams.vehicles[0]]
+    t_ns = np.array([first[k]["t_ns"] for k in cycles], dtype=np.int64)
     return layout, np.asarray(cycles, dtype=np.int64), t_ns, rows
+
+
+def _plant_rows(log: RunLog, streams: _Streams, plant):
+    """(layout, cycles, rows) of a one-vehicle log."""
+    from telemetry.rerun_layout import RunRows
+
+    cycles, terms = streams.cycles, _by_cycle(log, "/fsw/terms", None)
+    n_terms = (len(terms[cycles[0]]["term_norms"])
+               if log.run.get("controller") == "thetad" and cycles[0] in terms else 1)
+    if n_terms > 1:
+        cycles = [k for k in cycles if k in terms]
+    goal = json.loads(log.run["goal_limits"]) if "goal_limits" in log.run else None
+    frame = (log.messages.get("/truth/state") or [{}])[0].get("frame")
+    rows_of = RunRows(plant, streams.truth_names, _units(log), n_terms, goal,
+                      _central_radius(frame))
+    shown, sensor = rows_of.n_model > 0, streams.sensor    # frames feed the flight-model group
+    table = [rows_of.row(_values(streams.states[None][k]), _values(streams.commands[None][k]["u"]),
+                         streams.step_ns(k),
+                         np.array(_values(sensor[k]["x"])) if shown else None,
+                         sensor[k]["t_ns"] * 1e-9 if shown else 0.0,
+                         *(_terms_of(terms[k]) if n_terms > 1 else (None, None)))
+             for k in cycles]
+    return rows_of.layout, cycles, table
+
+
+def _formation_rows(log: RunLog, streams: _Streams, plant):
+    """(layout, cycles, rows) of a formation's log: every vehicle's state and command, the
+    step time, each follower's distance to the leader."""
+    from telemetry.rerun_layout import layout_for
+
+    units, observed, vehicles = _units(log), streams.observed, streams.vehicles
+    prefixed = {"truth_state": {f"{v}/{n}": u for v in observed
+                                for n, u in units.get("truth_state", {}).items()},
+                "control": {f"{v}/{n}": u for v in vehicles
+                            for n, u in units.get("control", {}).items()}}
+    leader = observed[0]
+    followers = [v for v in vehicles if v != leader]
+    layout = layout_for([f"{v}/{n}" for v in observed for n in streams.truth_names],
+                        [f"{v}/{n}" for v in vehicles for n in plant.control_names], (),
+                        prefixed, docking=followers)
+
+    def position(v, k):
+        return np.array(_values(streams.states[v][k])[:3])
+
+    table = [sum((_values(streams.states[v][k]) for v in observed), [])
+             + sum((_values(streams.commands[v][k]["u"]) for v in vehicles), [])
+             + [streams.step_ns(k) / 1e3]
+             + [float(np.linalg.norm(position(v, k) - position(leader, k))) for v in followers]
+             for k in streams.cycles]
+    return layout, streams.cycles, table
 
 
 def _values(named: dict[str, Any]) -> list[float]:
     return [np.nan if v is None else float(v) for v in named.values()]
 
 
-def _terms_values(message: dict[str, Any]) -> list[float]:
-    """‖θⁿTn‖ per term, then each term's share of each command, from a /fsw/terms message."""
-    flat = [v for row in message["contributions"] for v in row]
-    return [np.nan if v is None else float(v) for v in list(message["term_norms"]) + flat]
+def _terms_of(message: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """(‖θⁿTn‖ per term, each term's share of each command) of a /fsw/terms message (a
+    non-finite number logged as null: NaN)."""
+    def floats(values):
+        return np.array([np.nan if v is None else float(v) for v in values], dtype=float)
+    return (floats(message["term_norms"]),
+            np.array([floats(row) for row in message["contributions"]], dtype=float))
 
 
 def _central_radius(frame: str | None) -> float | None:

@@ -186,3 +186,34 @@ def display_parts(plant, x_measured, t_s: float, relative_unit: str | None):
     rho_d = np.asarray(plant.reference(t_s)[:3], dtype=float)
     scale = 1e3 if relative_unit == "km" else 1.0
     return model, np.concatenate([rho, rho_d, [float(np.linalg.norm(rho - rho_d)) * scale]])
+
+
+class RunRows:
+    """One vehicle's Rerun rows, the one source for a live run, its saved recording and its
+    replay from the log: the layout (:func:`layout_for`) and each cycle's row (:func:`row_of`),
+    from the same inputs whichever side has them (the engine's cycle, or the logged messages).
+
+    ``plant`` is duck-typed (its state and control names, ``model_state``, ``reference``);
+    ``units`` maps ``truth_state``, ``control`` and ``state`` to name → unit; ``n_terms`` is how
+    many θ-D terms the rows show (1: none); ``goal`` the truth's goal bands, or None;
+    ``central_radius`` the central body's radius (km) for an orbit view, or None."""
+
+    def __init__(self, plant, truth_names: Sequence[str],
+                 units: Mapping[str, Mapping[str, str]] | None, n_terms: int,
+                 goal: Mapping | None = None, central_radius: float | None = None) -> None:
+        self.plant = plant
+        model = model_names_of(plant.state_names, truth_names)
+        self.n_model, self.n_terms = len(model), n_terms
+        self.relative = relative_unit_of(plant) if model else None
+        self.layout = layout_for(truth_names, plant.control_names, model, units, n_terms,
+                                 self.relative, goal, central_radius=central_radius)
+
+    def row(self, truth_state, u, step_ns: float, x_measured, t_s: float,
+            term_norms=None, contributions=None) -> np.ndarray:
+        """The row of one cycle: the truth's state, the command ``u``, the step's time (ns),
+        the frame's measured values at ``t_s`` (s) for the flight-model group, and the terms'
+        norms (n_terms,) and shares (n_terms, m) when the rows show them."""
+        model, relative = (display_parts(self.plant, x_measured, t_s, self.relative)
+                           if self.n_model else (None, None))
+        terms = (term_norms, contributions) if self.n_terms > 1 else (None, None)
+        return row_of(truth_state, u, step_ns, model, self.n_model, *terms, relative)

@@ -11,8 +11,7 @@ import numpy as np
 from config.assembly import config_id, config_json
 from fsw.errors import ConfigError
 from sim.engine.loop import LoopRun, Vehicle, VehicleCycle
-from telemetry.rerun_layout import (cycle_events, display_parts, layout_for, model_names_of,
-                                    relative_unit_of, row_of)
+from telemetry.rerun_layout import RunRows, cycle_events
 from telemetry.rerun_sink import write_rrd
 
 
@@ -44,6 +43,14 @@ def units_of(vehicle, plant) -> dict[str, dict[str, str]]:
             "state": dict(zip(plant.state_names, plant.state_units))}
 
 
+def rows_of(ctx) -> RunRows:
+    """The rows of a single-vehicle run's recording, live or saved (its replay from the log
+    builds the same, :func:`replay.rerun_replay.log_rows`)."""
+    vehicle, plant = ctx.vehicles[0], ctx.scenario.plant
+    return RunRows(plant, vehicle.truth_names, units_of(vehicle, plant), terms_shown(ctx.scenario),
+                   vehicle.goal_limits, central_radius_of(vehicle))
+
+
 class RrdObserver:
     """Collects one row per cycle and writes the file at the end. A multi-vehicle run's
     recording is made from its MCAP log (one entity per vehicle, as ``thetad replay`` makes it),
@@ -58,16 +65,8 @@ class RrdObserver:
     def __init__(self, cfg: Mapping[str, Any], ctx) -> None:
         self.path = Path(cfg["path"])
         self.ctx = ctx
-        plant = ctx.scenario.plant
-        truth_names = ctx.vehicles[0].truth_names
-        model = model_names_of(plant.state_names, truth_names)
-        self.n_model = len(model)
-        self.n_terms = terms_shown(ctx.scenario)
-        self.relative = relative_unit_of(plant) if model else None
-        self.layout = layout_for(truth_names, plant.control_names, model,
-                                 units_of(ctx.vehicles[0], plant), self.n_terms, self.relative,
-                                 ctx.vehicles[0].goal_limits,
-                                 central_radius=central_radius_of(ctx.vehicles[0]))
+        self.rows_of = rows_of(ctx)
+        self.layout = self.rows_of.layout
         self.cycles: list[int] = []
         self.t_ns: list[int] = []
         self.rows: list[np.ndarray] = []
@@ -83,11 +82,9 @@ class RrdObserver:
         self.cycles.append(k)
         self.t_ns.append(t_ns)
         step = c.record.step
-        terms = (step.term_norms, step.contributions) if self.n_terms > 1 else (None, None)
-        model, relative = display_parts(self.ctx.scenario.plant, c.x_measured, t_ns * 1e-9,
-                                        self.relative)
-        self.rows.append(row_of(c.truth_state, c.command.u, c.record.step_ns, model,
-                                self.n_model, *terms, relative))
+        self.rows.append(self.rows_of.row(c.truth_state, c.command.u, c.record.step_ns,
+                                          c.x_measured, t_ns * 1e-9, step.term_norms,
+                                          step.contributions))
         self.guards.append(step.guard)
         self.step_events.append(c.record.event)
 
