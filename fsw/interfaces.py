@@ -1,7 +1,7 @@
 """The flight/truth boundary: what the flight software receives and what it returns.
 
-Small immutable records (NamedTuples: built every cycle, ~4× cheaper than frozen dataclasses),
-the only things that cross between ``sim`` and ``fsw``.
+Small immutable records (NamedTuples: built every cycle, and cheaper to build than frozen
+dataclasses), the only things that cross between ``sim`` and ``fsw``.
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ import numpy as np
 def all_finite(values: np.ndarray) -> bool:
     """True when every entry of a small 1-D array is finite (no NaN, no ±inf).
 
-    For the few entries of a state or command vector this is ~4× cheaper than
-    ``np.all(np.isfinite(values))``, which matters on the per-cycle path.
+    For the few entries of a state or command vector this is cheaper than
+    ``np.all(np.isfinite(values))`` (no temporary array), which matters on the per-cycle path.
     """
     return all(map(math.isfinite, values.tolist()))
 

@@ -106,7 +106,7 @@ def chief_rates(chief: np.ndarray) -> np.ndarray:
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a × b of two 3-vectors: the same products and differences as ``np.cross`` (the same
-    bits), without its general-axis machinery (~10 µs a call on the flight path)."""
+    bits), without its general-axis machinery, which the flight path would pay at every call."""
     a0, a1, a2 = a[0], a[1], a[2]
     b0, b1, b2 = b[0], b[1], b[2]
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])

@@ -2,8 +2,8 @@
 
 thetad's built-in plants are its own code. A plant from a user's file is not: a method that
 writes into the state it is given would change the truth or the flight software's copy of it
-(a ``B(x)`` that did ``x[0] = 0`` once turned a cost of 4.97 into 8.7e-07 without a word), and
-an exception from deep inside it would surface as a traceback from wherever it was called.
+without a word, and with it the run's results; an exception from deep inside it would surface
+as a traceback from wherever it was called.
 :func:`guard` wraps the methods the flight software and the truth call (:data:`GUARDED`) on the
 plant instance:
 
@@ -12,9 +12,9 @@ plant instance:
   method, the state and the plant's own message (exit code 2 on the command line; a run that
   was going ends with its log marked ``aborted``).
 
-The cost is one Python call and one read-only view per call (~0.4 µs), paid by user plants
-only: the van der Pol example's whole loop (~35 plant calls a cycle, most of them the truth's
-RK4 stages) is ~11 % slower (median of five alternated runs, 0.250 against 0.224 s).
+The cost is one Python call and one read-only view per call, paid by user plants only, at
+every plant call of a cycle (the van der Pol example makes ~35, most of them the truth's RK4
+stages; docs/performance.md).
 """
 
 from __future__ import annotations
@@ -80,7 +80,7 @@ def _wrapped(plant: Any, name: str, method):
         try:
             if len(args) == 1 and type(args[0]) is ndarray:     # the state: the common call
                 view = args[0].view()
-                view.setflags(write=False)          # (the cheapest way: ~0.3 µs)
+                view.setflags(write=False)          # (the cheapest way)
                 return method(view)
             return method(*[_read_only(a) for a in args])
         except PlantError:

@@ -50,10 +50,10 @@ _J2 = ("j2formation", (("horizon", ""), ("tf", 600.0)))
 _CONSENSUS = ("consensus", (("tf", 2.0),))
 _NUMPY_NUMBA = ("numpy", "numba")
 
-#: Measured (tests/test_twins.py's runs, every key else its default, overrun "none"): the law's
-#: kernels differ by ≤ 1.5e-11 relative on a run's numbers (the RLV's final γ), the truth's by
-#: ≤ 6.1e-14 (J2); the flight model and the law's own A(x), B(x) gave the same bits on these
-#: runs, and are held to 1e-12 (their libm calls are numpy's on one side, LLVM's on the other).
+#: The contracts tests/test_twins.py holds on each entry's scenarios (every key else its
+#: default, overrun "none"): the law's kernels to rtol 1e-9; the flight model's A(x), B(x), the
+#: law's own and the truth's integration to rtol 1e-12 (their libm calls are numpy's on one
+#: side, LLVM's on the other, so the same bits are not promised); the compiled tick bit for bit.
 TWINS: tuple[Twin, ...] = (
     Twin("the continuous θ-D step: T0 carried to the exact time-to-go, T1 ... Tn, the command",
          (("fsw.laws.thetad.ThetaDLaw._series_numpy", "fsw.laws.thetad_kernel.thetad_series"),

@@ -138,7 +138,7 @@ def named_fields(names: Sequence[str]) -> Callable[[Sequence[float]], dict[str, 
     message's named fields (``state``, ``x``, ``u``) from a vector with one value per name.
 
     It is made once per vehicle from its names, as :func:`collections.namedtuple` makes its
-    classes (the names are the function's globals, so no text of theirs is code): ~3x faster than
+    classes (the names are the function's globals, so no text of theirs is code): faster than
     ``dict(zip(names, values))`` on these short vectors, of which the log writer makes four
     or more every cycle. A vector shorter than the names raises IndexError."""
     keys = {f"_k{i}": name for i, name in enumerate(names)}     # the names as given, unread
@@ -183,8 +183,8 @@ def message_builder(names: VehicleNames) -> Callable[[CycleRow | tuple], list]:
 
     Made once per vehicle from one fixed text (:data:`_MESSAGES_OF_ROW`), as
     :func:`named_fields` is: the head is spelled out in each message's dict display rather
-    than merged into it from a head dict (a J2 row's six messages: 9.1 µs instead of 12.9
-    here); the vehicle's name, frame and budget are the function's globals (no text of theirs
+    than merged into it from a head dict, which would cost a merge for every message; the
+    vehicle's name, frame and budget are the function's globals (no text of theirs
     is code)."""
     head = '"cycle": k, "t_ns": t_ns'
     if names.vehicle is not None:

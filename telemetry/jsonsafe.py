@@ -55,8 +55,8 @@ _OPTIONS = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
 def encode_finite(payload: dict[str, Any]) -> bytes:
     """:func:`encode_message` of a message whose caller knows every float in it to be finite
     and every key to be a string (the log's cycle messages, checked a column window or a row
-    at a time: :class:`telemetry.cycle_rows.CycleMessages`): the same bytes, without the search for
-    ``null`` (~0.6–0.9 µs on a 400-byte message here) and the non-string keys' option (~0.5 µs)."""
+    at a time: :class:`telemetry.cycle_rows.CycleMessages`): the same bytes, without the search
+    for ``null`` and the non-string keys' option, each a cost on every message."""
     return orjson.dumps(payload, option=orjson.OPT_SERIALIZE_NUMPY)
 
 
@@ -69,7 +69,7 @@ def encode_message(payload: dict[str, Any]) -> bytes:
     re-encoded through the walk, which records the paths of the non-finite floats (a genuine
     ``None`` in the payload takes the slow path too, and gets no flag)."""
     data = orjson.dumps(payload, option=_OPTIONS)
-    if data.find(b"null") < 0:         # (``in`` first tries the needle as an int: 1.7x slower)
+    if data.find(b"null") < 0:         # (not ``in``: it first tries the needle as an int)
         return data
     bad: list[str] = []
     obj = _walk(payload, "", bad)

@@ -1,7 +1,7 @@
 """The run's MCAP log, written in this process or by a log-writer process on the other core.
 
-Serializing a cycle's messages (JSON, Foxglove protobuf, zstd) costs 10–60 µs of interpreted
-work a cycle, as much as the truth and the flight software together on the larger scenarios. On
+Serializing a cycle's messages (JSON, Foxglove protobuf, zstd) is interpreted work that weighs
+as much a cycle as the truth and the flight software together on the larger scenarios. On
 a machine with a second core that work need not be on the flight loop's: :class:`ProcessLog`
 hands the loop's rows (:class:`~telemetry.cycle_rows.CycleRow`) to a child Python process that
 owns the file, every :data:`HAND_OVER_CYCLES` cycles (or every flush window, when shorter),
@@ -9,17 +9,18 @@ pickled through a pipe; the loop's own cost is building the rows. Where the run 
 in columns already (the engine's tracks, the executives' cycle logs), the loop hands windows of
 those columns instead (:meth:`ProcessLog.columns`; the child reads them back into the same
 rows, :func:`~telemetry.cycle_rows.rows_of_columns`): nothing a cycle in the loop but the
-window's count, instead of ~4 µs a vehicle and cycle for a row. :class:`InlineLog` writes in
-the caller's thread (the reference path, and the HIL flight process's). Both run the same :class:`~telemetry.cycle_rows.CycleMessages` over the same
+window's count, instead of a row built for every vehicle and cycle. :class:`InlineLog` writes in
+the caller's thread (the reference path, and the HIL flight process's). Both run the same
+:class:`~telemetry.cycle_rows.CycleMessages` over the same
 :class:`~telemetry.mcap_sink.McapSink` with the same flush cadence, so both write the same bytes.
 
 The child's contract:
 
 - It flushes a chunk every ``flush_every`` cycles, like the in-process log, and it is handed the
-  rows at least once a window: a run killed hard (SIGKILL) loses at most one flush window, as
-  before. When the loop's process dies, the child writes what it was handed, flushes,
-  and exits without the summary section (the log reads back as incomplete, as an in-process log
-  killed after a flush).
+  rows at least once a window: a run killed hard (SIGKILL) loses at most one flush window.
+  When the loop's process dies, the child writes what it was handed, flushes, and exits
+  without the summary section (the log reads back as incomplete, as an in-process log killed
+  after a flush).
 - A write that fails (disk full, file-size limit) is reported on the child's status pipe; the
   loop's next hand-over raises :class:`~telemetry.log_errors.LogWriteError` with the child's words.
 - :meth:`ProcessLog.settle` waits until the child has written everything handed to it: the run
@@ -47,7 +48,7 @@ from telemetry.messages import EVENT
 from telemetry.signals import deferred
 
 _HEADER = struct.Struct("<Q")       # the byte length of the pickled item list that follows
-# on the work pipe, rows are plain tuples in CycleRow's order (pickled 6x cheaper than the named
+# on the work pipe, rows are plain tuples in CycleRow's order (cheaper to pickle than the named
 # tuple), led by the vehicle (a str or None); every other item is led by an int tag
 _EVENT, _OUTCOME, _SETTLE, _CLOSE, _COLUMNS = 1, 2, 3, 4, 5
 #: what the child says unasked: ``ready`` once its imports are done (before its first spec),
@@ -59,11 +60,8 @@ _UNASKED = (_READY, "opened")
 #: most one flush window): the child writes while the loop runs. A run of known length hands
 #: its last window's worth of cycles over in fifths (``sim.engine.log_rows.ColumnWindow``), so
 #: what the child still has to write after the last cycle, which the loop waits for
-#: (``settle``), is a fifth of a window. Measured with the windows cut from the run's columns,
-#: alternated seven times in one process (the loop's wall over no log): at 100 cycles against
-#: 25, the 2-D benchmark +8.2 % against +12.6 %, the RLV +6.4 against +11.0 %, the J2 default
-#: run +13.1 against +14.2 % (there the shorter cut is won back by a longer wait at the end:
-#: its writer needs ~44 µs a cycle against its loop's ~50).
+#: (``settle``), is a fifth of a window. Windows of 100 cycles load the loop less than windows
+#: of 25 on every scenario (docs/performance.md, docs/telemetry.md).
 HAND_OVER_CYCLES = 100
 
 
@@ -184,7 +182,7 @@ SUPPORTED = os.name == "posix"
 
 
 def prestart_writer() -> None:
-    """Start a log-writer process now (its interpreter takes ~0.1 s to start, on the other core),
+    """Start a log-writer process now (its interpreter's start is paid on the other core),
     for the next :class:`ProcessLog` of this process to take: call it before the work that
     precedes the log (the gain-table design). One spare at most; an unused one ends with the
     process (it exits when its pipe closes)."""
@@ -473,7 +471,7 @@ def _write_log(log: InlineLog, inp: int, out) -> int | None:
     another log) or a failure (the exit code); the end of the pipe (the loop's process is
     gone) keeps what was handed over and exits."""
     # what the writer builds is acyclic and freed by reference counting: the automatic
-    # collector would only walk the rows being unpickled (it doubled their unpickling). The
+    # collector would only walk the rows being unpickled, slowing their unpickling. The
     # start-up heap is frozen (never walked) and a full collection runs between two windows
     # instead, when only the writer's own few objects are alive, in case something cyclic
     # does turn up

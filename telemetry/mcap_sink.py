@@ -6,11 +6,11 @@ written by one process). thetad's own messages are strict JSON (:mod:`telemetry.
 on ``/tf``, ``foxglove.PoseInFrame`` on ``/poses/<body>``), protobuf-encoded by the SDK.
 
 Messages are serialized and written by the caller's thread *after* the cycle's control step,
-never inside it. A writer thread was tried first: with the GIL it preempts the control step and
-doubled its measured median on the 2-D benchmark (11.5 → 25 µs), so writing happens in the
-cycle's slack instead. The file is flushed (the current chunk closed and written) every
-``flush_every`` cycles, so a hard crash loses at most that window; a write that fails is seen at
-the next flush at the latest, and everything up to the previous flush reads back.
+never inside it. A writer thread would, with the GIL, preempt the control step and lengthen it,
+so writing happens in the cycle's slack instead. The file is flushed (the current chunk closed
+and written) every ``flush_every`` cycles, so a hard crash loses at most that window; a write
+that fails is seen at the next flush at the latest, and everything up to the previous flush
+reads back.
 
 MCAP fields: log time = ``epoch_ns`` + the exact integer simulation time in ns; publish time =
 log time; sequence = the message's number on its channel (1, 2, …). The cycle is the ``cycle``
@@ -77,7 +77,7 @@ class McapSink:
                                        data=mtype.schema_json()),
                 metadata={"schema_version": str(SCHEMA_VERSION)}, context=self._context)
         # the SDK's compiled channel takes (bytes, log_time): its Python wrapper only re-checks
-        # the type of what thetad has already encoded (it costs 1 µs a message)
+        # the type of what thetad has already encoded (a cost on every message, skipped here)
         self._log = {topic: channel.base.log for topic, channel in self._channels.items()}
         for name, record in metadata.items():
             self._writer.write_metadata(name, {k: str(v) for k, v in record.items()})
@@ -130,7 +130,7 @@ class McapSink:
 
         The channels are the SDK's plain channels with the types' own protobuf schemas, written
         with each message's own ``encode()``: the file is the typed channels' to the byte
-        (tested), and a message costs ~0.7 µs less than through a typed channel's ``log``."""
+        (tested), and a message costs less than through a typed channel's ``log``."""
         self._bodies = tuple(bodies)
 
         def protobuf_log(topic: str, message_type: Any):

@@ -8,9 +8,9 @@ nest: only the outermost one raises, once everything inside it is done. A second
 one is held raises at once (the way out of a write that never ends).
 
 A program that owns its signals (the ``thetad`` command) calls :func:`install` once: its
-handlers raise those exceptions and hold them inside a block, so a block costs a counter
-(~0.5 µs; the loop opens one at every hand-over to the log writer). Without it, a block swaps
-the handlers in and out (~20 µs).
+handlers raise those exceptions and hold them inside a block, so a block costs a counter (the
+loop opens one at every hand-over to the log writer). Without it, a block swaps the handlers in
+and out, at a far higher cost.
 """
 
 from __future__ import annotations

@@ -1,17 +1,17 @@
 """The executive's per-cycle history kept compact: rows of fixed-shape fields in two flat arrays.
 
-A run of N cycles used to keep N :class:`~fsw.executive.flight_software.CycleRecord` objects, each with
+Kept as objects, each cycle's :class:`~fsw.executive.flight_software.CycleRecord` would hold
 three small numpy arrays (~1 KB a cycle: 60 MB over one J2 orbit at 10 Hz). A
 :class:`ColumnLog` keeps each row's integers (strings as the code of their first appearance)
 packed in one :class:`array.array` of int64 and its float arrays' values in one of float64
 (8 bytes a value, amortized growth, no per-cycle objects kept). A row is appended as one
-packed struct and one raw copy per float array (~2–3 µs on this project's 2-core machine,
-outside the measured control step).
+packed struct and one raw copy per float array, outside the measured control step.
 
 :class:`CycleLog` holds the flight software's cycle records and :class:`TelemetryLog` the
-telemetry rate group's counter samples. Both are read-only sequences of the same row types as
-before (``log[i]``, ``log[-1]``, ``log[a:b]``, iteration: each row rebuilt on demand) and give
-whole columns (:meth:`ColumnLog.column`), which is what the run summaries use. A log is the
+telemetry rate group's counter samples. Both are read-only sequences of row objects (a
+:class:`~fsw.executive.flight_software.CycleRecord`, a sample of the telemetry's row type:
+``log[i]``, ``log[-1]``, ``log[a:b]``, iteration; each row rebuilt on demand) and give whole
+columns (:meth:`ColumnLog.column`), which is what the run summaries use. A log is the
 executive's own: a run's result holds the executive's logs, not copies.
 """
 

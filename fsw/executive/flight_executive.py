@@ -2,11 +2,12 @@
 
 Per base tick (one control period), in this fixed order:
 
-1. ``modes`` (every ``mode_divisor`` ticks): the mode logic (:mod:`fsw.executive.modes`) on the latest frame;
+1. ``modes`` (every ``divisor`` ticks of the mode group): the mode logic
+   (:mod:`fsw.executive.modes`) on the latest frame;
 2. ``control`` (every tick): the control law on the latest frame, or the mode's command; the
    step time is measured from the tick's start to the command being ready, so it contains
    neither telemetry nor mode work of later groups;
-3. ``telemetry`` (every ``telemetry_divisor`` ticks): a snapshot of the counters is published
+3. ``telemetry`` (every ``divisor`` ticks of the telemetry group): a snapshot of the counters is published
    (appended to :attr:`FlightExecutive.telemetry`; sinks serialize it off the flight path).
 
 Every cycle's record goes to :attr:`FlightExecutive.records` (a compact

@@ -1,9 +1,12 @@
 """The flight-software step: a sensor frame in, an actuator command out, with per-cycle records.
 
 The flight software boots from a gain-table file (:meth:`FlightSoftware.boot`), looks the gain
-cycle up from the frame time, runs the selected law, and measures the control step's own time
-(``perf_counter_ns`` around the law alone). Input it cannot use (an invalid frame, a non-finite
-state) and a non-finite command both hold the last command and are reported in the record.
+row up from the frame's time or its schedule value (:func:`fsw.executive.rules.grid_position`),
+runs the selected law, and measures the control step from the cycle's start (the executive's
+tick start, or ``cycle_start_ns``) to the command being ready (``perf_counter_ns``). An
+invalid or stale frame, a non-finite command and an overrun under the ``hold`` policy keep the
+last command; a command beyond the actuator's saturation is limited (``command_limit``); each
+is reported in the cycle's record.
 """
 
 from __future__ import annotations

@@ -67,7 +67,8 @@ class ModeManager:
         self.changes: list[ModeChange] = []
 
     def observe_frame(self, valid: bool) -> None:
-        """Count consecutive invalid frames (called by the control task for every frame)."""
+        """Count consecutive invalid frames (called by the executive's readable tick for every
+        frame, before its rate groups run; the compiled tick counts them itself)."""
         self.invalid_streak = 0 if valid else self.invalid_streak + 1
 
     def update(self, cycle: int, t_ns: int, frame_valid: bool) -> str:

@@ -132,7 +132,7 @@ class ConsensusFollower:
 
     def _warm_compiled(self, n: int) -> None:
         """Call the compiled error once on zero states: numba loads a compiled function from
-        its cache at its first call (about 5 ms measured), paid here at boot, not in cycle 0."""
+        its cache at its first call, paid here at boot, not in cycle 0."""
         x, scratch = np.zeros(n), np.zeros((2, n))
         neighbours, weights = self._edges
         consensus_error(x, np.zeros((len(self.graph.names), n)), neighbours, weights, self._g,

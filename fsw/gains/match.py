@@ -8,7 +8,7 @@ the scenario it flies would design before it boots (:func:`first_difference`): a
 another plant, other weights, another split, horizon or D-term choice is refused with the first
 difference named, not flown.
 
-Tables written before this check hold the same entries, so they are compared the same way.
+Every table holds these entries, so every table is compared the same way.
 """
 
 from __future__ import annotations

@@ -54,7 +54,7 @@ def array_names(meta: dict[str, Any]) -> tuple[str, ...]:
 
 
 #: Largest table accepted, elements of all its arrays together (J2 at 10 Hz over four orbits,
-#: the largest figure measured, is ~5e7): a header beyond it is a crafted or damaged file, not a
+#: the largest shipped design, is ~5e7): a header beyond it is a crafted or damaged file, not a
 #: design, refused before anything is allocated for it.
 MAX_TABLE_ELEMENTS = 2_000_000_000
 

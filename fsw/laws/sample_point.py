@@ -3,9 +3,9 @@
 
 Both discrete laws sample A(x), B(x) frozen over a sample of length h (the table's
 ``sample_step``, in the schedule's unit: s, or ft of downrange for the RLV). Frozen at the
-sample's start x_k (``"start"``, the first version), the sampled model's one-sample prediction
-is first-order accurate: its local error is O(h²). Frozen at the state predicted half a sample
-ahead (``"midpoint"``, default),
+sample's start x_k (``"start"``), the sampled model's one-sample prediction is first-order
+accurate: its local error is O(h²). Frozen at the state predicted half a sample ahead
+(``"midpoint"``, default),
 
     x̄ = Φ½ x_k + Γ½ u_prev,   (Φ½, Γ½) = the ZOH of (A(x_k), B(x_k)) over h/2,
 
@@ -14,13 +14,12 @@ O(h³): with f(x, u) = A(x)x + B(x)u, h·A(x̄)x_k and h·B(x̄)u supply the h²
 h²/2·(∂B/∂x·f)u parts of the exact flow's h²/2·(∂f/∂x)f that a frozen A(x_k) leaves out, and
 x̄ is off the true midpoint by O(h²) (the frozen model, and u_prev for u_k). The prediction is
 an exponential rather than an Euler half-step because at large states h·‖A‖ is not small (the
-2-D benchmark from x0 = (10, 10) at 20 Hz: h/2·‖A‖ ≈ 2.5, where an Euler half-step overshoots
-and the run's J came out 4× the start-frozen law's). It costs one more evaluation of A and B and
-one more exponential per cycle. ``u_prev`` is the law's own last finite command (zero after a
-reset), before any feed-forward or limiting the flight software adds: the input of the model the
-law is designed on (also when the flight software does not fly it: an overrun hold, a mode
-without the law). A prediction that is not finite (an overflow at an extreme state) falls back
-to the sample's start.
+2-D benchmark from x0 = (10, 10) at 20 Hz: h/2·‖A‖ ≈ 2.5, where an Euler half-step
+overshoots). It costs one more evaluation of A and B and one more exponential per cycle.
+``u_prev`` is the law's own last finite command (zero after a reset), before any feed-forward
+or limiting the flight software adds: the input of the model the law is designed on (also when
+the flight software does not fly it: an overrun hold, a mode without the law). A prediction
+that is not finite (an overflow at an extreme state) falls back to the sample's start.
 """
 
 from __future__ import annotations
@@ -34,8 +33,8 @@ from fsw.gains import sampling
 from fsw.interfaces import all_finite
 from fsw.plant import Plant
 
-#: Where a discrete law freezes A(x), B(x) over a sample; "start" is what logs recorded before
-#: the key existed replay with.
+#: Where a discrete law freezes A(x), B(x) over a sample; "start" is what logs recorded without
+#: the key replay with.
 FREEZE_POINTS = ("midpoint", "start")
 
 

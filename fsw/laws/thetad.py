@@ -44,8 +44,8 @@ GUARD_MEASURES = ("matrix", "control")
 UNUSABLE_POLICIES = ("t0_only", "hold_gain")
 KERNELS = ("numba", "numpy")
 #: Where between gain rows the law takes its time-to-go (docs/method.md, "Time-to-go"): at the
-#: frame's exact schedule position ("exact", default), or at the nearest row's grid point ("row",
-#: the behaviour before; what logs recorded without the key replay with).
+#: frame's exact schedule position ("exact", default), or at the nearest row's grid point ("row":
+#: what logs recorded without the key replay with).
 TIME_TO_GO = ("exact", "row")
 
 
@@ -81,7 +81,7 @@ class ThetaDSettings:
         "numba" (default): the plant's compiled A(x), B(x) (:meth:`fsw.plant.Plant.native_sdc`)
         evaluated inside the compiled step, where the plant has them on its compiled model;
         "numpy": the plant's A and B methods called around the step (what logs recorded
-        before the key replay with).
+        without the key replay with).
     """
 
     n_terms: int = 3
@@ -320,8 +320,8 @@ class ThetaDLaw:
         """The kernel's output block as a result: copies of its command (or ``u``, one made
         already), shares and norms (views of the block, made once). Built from its fields'
         tuple, as the NamedTuple's ``_make`` builds it but without its length check and the
-        Python frame of its ``__new__`` (~0.15 µs of the step's time): the five fields, in
-        :class:`StepResult`'s order."""
+        Python frame of its ``__new__``, which would be paid inside the step's time: the five
+        fields, in :class:`StepResult`'s order."""
         command, shares, norms = self._block_parts
         return _new_tuple(StepResult, (command.copy() if u is None else u, shares.copy(), used,
                                        norms.copy(), guard))
@@ -452,7 +452,7 @@ _new_tuple = tuple.__new__            # a NamedTuple built from its fields' tupl
 #: RK4 substeps per gain row when T0 is carried from a row to the exact time-to-go (so at most
 #: ROW_SUBSTEPS // 2 of them: the nearest row is at most half a row away). On the RLV, 4 gives
 #: T0 to ≤ 5e-5 relative in the last rows (where it changes by 15–35 % a row) and ≤ 1e-9 before
-#: them, for ~2 µs a cycle; 8 gives ≤ 3e-6 for ~4 µs.
+#: them; 8 gives ≤ 3e-6 for twice the substeps a cycle.
 ROW_SUBSTEPS = 4
 
 

@@ -500,8 +500,8 @@ def _discrete_step(a_x, b_x, a_ref, b_ref, p_next, real_rows, cplx_rows, k, flag
     One function, not a row-unpacking wrapper around the series, and inlined in numba's IR
     into its two entries (:func:`discrete_step`, the callback path's; :func:`discrete_step_native`):
     numba compiles a called function on its own and re-optimizes its whole code in every
-    compiled caller, so each layer costs a cold cache the series' compile again (~9 s at
-    n = 6); inlined, a run compiles the step once, in the entry it calls."""
+    compiled caller, so each layer costs a cold cache the series' compile again; inlined, a
+    run compiles the step once, in the entry it calls."""
     n, m = b_x.shape
     row = real_rows[k]
     o = 0

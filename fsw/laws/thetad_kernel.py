@@ -1,8 +1,8 @@
 """Compiled (numba) kernel of the θ-D online step: the same recursion as
 :meth:`fsw.laws.thetad.ThetaDLaw._series_numpy`, in explicit loops over preallocated buffers.
 
-Why: for n ≤ 10 the numpy path is dominated by per-call overhead (~1 µs per small product, ~40
-products a step). The kernel does the same arithmetic with no allocation and no Python dispatch
+Why: for n ≤ 10 the numpy path is dominated by per-call overhead, which each of a step's many
+small products pays. The kernel does the same arithmetic with no allocation and no Python dispatch
 inside the step. Its loops sum in a fixed order, so it is deterministic (same inputs, same bits),
 but that order differs from BLAS's: kernel and numpy results agree to ~1e-15 relative, not
 bit for bit (tests/test_thetad_kernel.py measures it; docs/method.md states it).
@@ -10,12 +10,11 @@ bit for bit (tests/test_thetad_kernel.py measures it; docs/method.md states it).
 Every kernel takes ``sizes`` first: a tuple of two tuples whose *lengths* are the plant's n
 states and m controls (:func:`sizes_of`). A tuple's length is part of its numba type, so numba
 compiles (and caches) one version of the kernels for each (n, m), in which every loop bound is
-a constant: the compiler unrolls and schedules the small loops it could not when n was read
-from an array's shape (measured alone: the carry of T0 at n = 4 took 1.6 µs and takes 1.0; at
-n = 2, 0.52 and 0.18 µs). The arithmetic and its order are the same, so are the bits. The
+a constant: the compiler unrolls and schedules the small loops, which it cannot do with a bound
+read from an array's shape. The arithmetic and its order are the same, so are the bits. The
 kernels trust that the vectors and matrices they are given have those sizes (callers check:
-``ThetaDLaw.step``, the compiled tick); each new (n, m) costs a first compile (~4–6 s, once
-per machine: cached on disk).
+``ThetaDLaw.step``, the compiled tick); each new (n, m) costs a first compile, once per machine
+(cached on disk).
 
 Guard codes returned: 0 none, 1 truncated (series stopped decreasing or not finite),
 2 cycle unusable (T0 only).
@@ -125,8 +124,8 @@ def pack_table(tab: dict, m: int, lyap: np.ndarray | None = None
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Repack gain-table arrays for the kernel (once, at law construction).
 
-    Numba pays ~100 ns per array argument on each call through its dispatcher, so the kernel
-    takes few, packed arrays:
+    Numba's dispatcher converts every array argument at every call, so the kernel takes few,
+    packed arrays:
 
     * ``lyap`` (N, 3, n, n) complex: V, W, M of each cycle, adjacent in memory;
     * ``cyc`` (N, 1 + n_terms−1): column 0 = usable (1.0/0.0), then ε_1 … ε_(n_terms−1);
@@ -324,7 +323,7 @@ def t0_at_grid(sizes, s_ns, t0_rows, dt_ns, h_max, a0, g0w, q, work):
     """T0 at grid position ``s_ns`` (grid units, 0 ≤ s_ns ≤ tf), as
     :meth:`fsw.laws.thetad.ThetaDLaw.t0_at`: the nearest row's (tf included) when on a grid
     point, else carried from it by :func:`t0_from_row` into ``work[6]`` (``work``: (7, n, n));
-    the row and the distance: the rule :func:`fsw.executive.rules.t0_origin`."""
+    the row and the distance: the rule :func:`fsw.laws.rules.t0_origin`."""
     row, rest = t0_origin_native(s_ns, dt_ns, t0_rows.shape[0] - 1)
     if rest == 0:
         return t0_rows[row]
@@ -357,9 +356,9 @@ def block_layout(n: int, m: int, n_terms: int) -> tuple[tuple[str, tuple[int, ..
     for ``n`` states, ``m`` controls and ``n_terms`` terms: first the n × n matrices (the
     fixed ones, then the step's buffers), then ``head`` = [h_max, θ], the θ powers, the output
     block and B(x). A compiled caller takes the block as one argument and views its parts
-    (:func:`block_views`): numba pays ~40 ns a call for each array argument, and these are a
-    dozen; the n × n parts are one (K, n, n) stack, so that their views are indexing, not
-    reshapes (a reshape calls a helper, ~20 ns each)."""
+    (:func:`block_views`): numba's dispatcher converts each array argument at every call, and
+    these are a dozen; the n × n parts are one (K, n, n) stack, so that their views are
+    indexing, not reshapes (a reshape calls a helper)."""
     return (("a0", (n, n)), ("g0w", (n, n)), ("q", (n, n)), ("mats", (5, n, n)),
             ("terms", (n_terms, n, n)), ("work", (8, n, n)), ("a_x", (n, n)),
             ("t0_work", (7, n, n)), ("head", (2,)), ("theta_pow", (n_terms,)),

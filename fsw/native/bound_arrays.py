@@ -1,7 +1,7 @@
 """Arrays a compiled call reads by address: bound once, not converted at every call.
 
-Numba converts every array argument of a call from its Python object (~70 ns warm, several
-hundred at the cold caches of a flight cycle, docs/performance.md). A compiled call made every
+Numba converts every array argument of a call from its Python object at every call, the more
+slowly at the cold caches of a flight cycle (docs/performance.md). A compiled call made every
 cycle on arrays fixed for its life (the law's buffers and tables, the plant's context) can take
 their addresses instead, as integers, and view them inside (:func:`float_view`,
 :func:`complex_view`): an integer costs nothing to convert.

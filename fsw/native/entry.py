@@ -1,8 +1,7 @@
 """A compiled function's entry point for one fixed set of argument types.
 
-Calling a numba function through its dispatcher costs ~0.1 µs plus ~40 ns an argument to type
-the arguments and pick the compiled version (docs/performance.md): on the flight tick's 22
-arguments (27 since) that was ~0.9 µs of a ~4 µs call. Where a caller's argument types are fixed by
+Calling a numba function through its dispatcher types every argument at every call to pick the
+compiled version (its cost: docs/performance.md). Where a caller's argument types are fixed by
 construction, it may call the compiled version's own entry point instead (numba's wrapper that
 converts the arguments and calls the machine code), which skips that search.
 

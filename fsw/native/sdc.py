@@ -55,8 +55,8 @@ class NativeSdc(NamedTuple):
         context as one flat view of the plant's array (the same memory, which the plant
         updates in place): the entries read it by its pointer alone, and an array's dimensions
         are part of its numba type, so a compiled step that takes the context is then one
-        version for every plant's (the J2 model's is 3-D: the discrete one-call step compiled
-        once more for it, ~15 s)."""
+        version for every plant's (the J2 model's is 3-D, which would otherwise cost the discrete
+        one-call step a compile of its own)."""
         from fsw.errors import ConfigError
 
         for which, function in (("A", self.a), ("B", self.b)):
@@ -82,9 +82,10 @@ class NativeSdc(NamedTuple):
 def call_sdc(typingctx, address, x, ctx, out):
     """In compiled code: call the :data:`SIGNATURE` function at ``address`` (int64, a cfunc's
     ``.address``) on the data of the C-contiguous float64 arrays ``x``, ``ctx``, ``out``.
-    An address, not the cfunc object, crosses into the compiled step: typing a cfunc argument
-    costs ~5 µs a call, an integer nothing. Arrays that are not C-contiguous float64 are refused
-    when the caller is compiled (raw pointers would read them wrongly)."""
+    An address, not the cfunc object, crosses into the compiled step: the dispatcher types a
+    cfunc argument anew at every call, and an integer at no cost. Arrays that are not
+    C-contiguous float64 are refused when the caller is compiled (raw pointers would read them
+    wrongly)."""
     for name, arg in (("x", x), ("ctx", ctx), ("out", out)):
         if not (isinstance(arg, types.Array) and arg.dtype == types.float64
                 and arg.layout == "C"):

@@ -40,8 +40,8 @@ from fsw.plants import j2_native
 _GL_S, _GL_W = j2_native.GL_S, j2_native.GL_W   # 8-point Gauss–Legendre on [0, 1]
 #: B(e) = [0; I], the same array at every call (callers read it, never write it). Not marked
 #: read-only: the kernels are compiled per argument type, read-only arrays being a type of
-#: their own, so a read-only B compiled each kernel it reaches once more beside the other
-#: plants' writable B (~20 s of the test suite's compile on a cold cache)
+#: their own, so a read-only B would compile each kernel it reaches once more beside the other
+#: plants' writable B (on a cold cache, in the test suite's compile too)
 _B = np.vstack([np.zeros((3, 3)), np.eye(3)])
 
 

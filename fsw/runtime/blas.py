@@ -7,11 +7,12 @@ OpenBLAS reads its thread count when it loads, and numpy and scipy each load the
 (scipy's often later, at the first ``scipy.linalg`` import). So the pin is two things: the
 libraries loaded already are limited now (threadpoolctl), and ``OPENBLAS_NUM_THREADS=1`` is set
 in the environment for those that load later in this process and for the processes it starts
-(the log writer, the HIL flight process, campaign workers). Limiting only the loaded ones left
-a copy loaded afterwards on every core: a campaign worker's scipy, the suite's workers'. The
-variable is set to 1 whatever it held (the flight process runs one thread), and stays set for
-the rest of the process: a program that calls this, as a library user might through a
-campaign case run in its own process, starts its later children with one BLAS thread too.
+(the log writer, the HIL flight process, campaign workers). The limit alone reaches only the
+copies loaded already; the variable covers copies loaded later: a campaign worker's scipy, the
+suite's workers'. The variable is set to 1 whatever it held (the flight process runs one
+thread), and stays set for the rest of the process: a program that calls this, as a library
+user might through a campaign case run in its own process, starts its later children with one
+BLAS thread too.
 """
 
 from __future__ import annotations

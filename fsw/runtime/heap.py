@@ -2,12 +2,11 @@
 Python's garbage collector.
 
 A full (generation-2) collection walks every tracked object of the process: after the imports
-(numpy, scipy, numba), the models and the gain table that is ~10⁶ objects and ~44 ms, long
-enough to make a control step slip when it lands inside one (measured on the J2 orbit at
-10 Hz). Inside :func:`frozen_heap` those objects are in the permanent generation: a full
-collection walks only what the run made (~0.15 ms), and the young generations are collected as
-before, so cyclic garbage made by the run is still freed. On exit they are handed back to the
-collector.
+(numpy, scipy, numba), the models and the gain table, those are so many that one collection is
+long enough to make a control step slip when it lands inside one. Inside :func:`frozen_heap`
+those objects are in the permanent generation: a full collection walks only what the run made,
+and the young generations are collected as usual, so cyclic garbage made by the run is still
+freed. On exit they are handed back to the collector.
 """
 
 from __future__ import annotations

@@ -2,22 +2,21 @@
 
 OpenBLAS (numpy's and scipy's copies) picks its kernels for the CPU it finds at load time, and
 numpy dispatches its ufunc loops the same way. On a machine with AVX-512 both pick code whose
-results differ in the last bits from an AVX2 machine's. Measured (2026-12): the golden logs of
-``tests/data/golden``, recorded on an AVX-512 machine (OpenBLAS ``SkylakeX``), replayed on an
-AVX2 one (``Haswell``) differ by up to 2.7e-15 relative in the FSDRE's and the consensus's
-commands, and the RLV's ill-conditioned gain design by 3e-9 relative in its first command. A log
-must verify bit for bit on whatever machine replays it, so on x86-64 CPUs that have AVX2 and FMA
-(every server CPU since 2013) :func:`pin_portable_kernels` pins both libraries to their AVX2
-code: OpenBLAS's ``Haswell`` kernels and numpy without its AVX-512 loops. The matrices here have a
-few rows: the wider kernels bring them no speed.
+results differ in the last bits from an AVX2 machine's, in a law's commands and more in an
+ill-conditioned gain design (docs/replay.md). A log must verify bit for bit on whatever machine
+replays it, so on x86-64 CPUs that have AVX2 and FMA (every current server CPU)
+:func:`pin_portable_kernels` pins both libraries to their AVX2 code: OpenBLAS's ``Haswell``
+kernels and numpy without its AVX-512 loops. The matrices here have a few rows: the wider
+kernels bring them no speed.
 
 The pins are environment variables read when the libraries load, so they must be set before
 numpy is first imported: the ``fsw`` package calls :func:`pin_portable_kernels` on import, the
 ``sim``, ``replay``, ``config`` and ``thetad`` packages import ``fsw`` first, and child processes
-(the HIL flight process, campaign workers, the log writer) inherit the pins. A value the user set is kept. Other machines (aarch64, CPUs without AVX2)
-keep their libraries' own choice, as does ``THETAD_NATIVE_KERNELS=1``; :func:`kernel_report`
-says what is in force, and the run's log records it (``run.numerics``) so that ``thetad verify``
-can say why a log from another machine differs.
+(the HIL flight process, campaign workers, the log writer) inherit the pins. A value the user
+set is kept. Other machines (aarch64, CPUs without AVX2) keep their libraries' own choice, as
+does ``THETAD_NATIVE_KERNELS=1``; :func:`kernel_report` says what is in force, and the run's
+log records it (``run.numerics``) so that ``thetad verify`` can say why a log from another
+machine differs.
 """
 
 from __future__ import annotations

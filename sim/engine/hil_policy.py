@@ -5,12 +5,13 @@ The truth waits for each cycle's command and re-sends the frame (re-signed) up t
 min(:data:`TIMEOUT_S`, b · 2^i) with b = max(:data:`MIN_WAIT_S`, :data:`RTT_FACTOR` × the
 median round trip of the last :data:`RTT_WINDOW` cycles) (b = TIMEOUT_S before the first
 answer): a lost datagram costs a few round trips, not a full timeout, and a stalled flight side
-still gets about (RETRIES − 5) · TIMEOUT_S before the run is aborted. With independent losses of probability p on each
-leg, one attempt fails with q = 1 − (1 − p)²; a cycle aborts with q^(RETRIES + 1): at 5 % loss
-q ≈ 0.098 and q²¹ ≈ 5e-22 a cycle (with the former 1 s × 3 re-sends, q⁴ ≈ 9e-5 a cycle:
-25 % of 3169-cycle RLV runs aborted); at 20 % loss q = 0.36 and q²¹ ≈ 5e-10. The worst case before an abort is at most
-(RETRIES + 1) · TIMEOUT_S = 2.1 s for one cycle (about 1.7 s with the back-off's first waits). Late and duplicated
-answers are told apart by the time they answer and skipped without waiting.
+still gets about (RETRIES − 5) · TIMEOUT_S before the run is aborted. With independent losses
+of probability p on each leg, one attempt fails with q = 1 − (1 − p)²; a cycle aborts with
+q^(RETRIES + 1): at 5 % loss q ≈ 0.098 and q²¹ ≈ 5e-22 a cycle; at 20 % loss q = 0.36 and
+q²¹ ≈ 5e-10. Many short re-sends, not a few long ones, are what keep these small enough for a
+run of thousands of cycles to finish. The worst case before an abort is at most
+(RETRIES + 1) · TIMEOUT_S = 2.1 s for one cycle (about 1.7 s with the back-off's first waits).
+Late and duplicated answers are told apart by the time they answer and skipped without waiting.
 """
 
 TIMEOUT_S = 0.1

@@ -3,8 +3,7 @@ nothing here is inside the measured control step.
 
 A row is a plain tuple in :class:`telemetry.cycle_rows.CycleRow`'s field order (what the logs
 take, and what crosses the pipe to the log-writer process): building the named tuple itself
-cost 1.4 µs a row more (4.8 against 3.4 µs, the 2-D benchmark's rows measured alone), a fifth of
-the log's cost in the loop.
+would add to every row a sizeable part of the log's cost in the loop.
 """
 
 from __future__ import annotations

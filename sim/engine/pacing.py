@@ -2,7 +2,7 @@
 
 * ``fast``: no waiting; as fast as possible; deterministic (same inputs, same bits).
 * ``realtime``: cycle k starts at wall time start + k·dt/accel. The engine sleeps until shortly
-  before that instant and spins for the rest (sleep alone overshoots by ~50–100 µs). Lateness,
+  before that instant and spins for the rest (sleep alone overshoots the instant). Lateness,
   the start's delay past its scheduled instant, is measured every cycle; a cycle is *late* when
   its lateness exceeds ``late_fraction`` of the (accelerated) period. Like Basilisk's clock
   synchronisation, a late loop does not try to catch up by skipping: it runs every cycle, late.

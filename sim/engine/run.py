@@ -217,8 +217,8 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
     prepare_observers(outputs, plan)       # what takes long to start, before the design
     design_s = None
     if design:
-        import fsw.gains.riccati  # noqa: F401  the design's ODE solver (scipy.integrate, ~0.15 s
-        #                            to import) is start-up, as for the loop: design_s is the design
+        import fsw.gains.riccati  # noqa: F401  the design's ODE solver (scipy.integrate), imported
+        #                            here so that design_s excludes it: start-up, as for the loop
         t0 = time.perf_counter()
         gain_table.save(design_for(scenario), gains_path)
         design_s = time.perf_counter() - t0

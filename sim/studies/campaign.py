@@ -125,7 +125,7 @@ def case_overrides(scenario_name: str, base_overrides: dict[str, Any],
         values.setdefault(head, copy.deepcopy(base.values[head]))
         apply_axis(values, d.axis, inputs[d.axis.name])
     # the case's sensor seed, over the sensor table as dispersed (a dispersed sensor.* key
-    # used to be replaced here by the nominal one)
+    # is kept)
     values["sensor"] = {**values.get("sensor", base.values["sensor"]), "seed": sensor_seed}
     return values
 

@@ -80,8 +80,8 @@ class FormationTruth:
 
     def _warm_compiled(self) -> None:
         """Run the compiled cycle and measurement once on scratch copies (zero input, zero
-        step): numba loads a compiled function from its cache at its first call (5–15 ms
-        measured), which is paid here, at construction, and not inside the first flight cycle."""
+        step): numba loads a compiled function from its cache at its first call, which is paid
+        here, at construction, and not inside the first flight cycle."""
         u = np.zeros(3)
         native.formation_cycle(self._y.copy(), u, self._q, plant_native.half_quadratic(u, self._r),
                                0.0, 0.0, 1, *self._native)
@@ -145,7 +145,7 @@ class FormationTruth:
         self._y = y
         self.t_ns += int(dt_ns)
         for name, i in (("chief", 0), ("deputy", 6)):
-            radius = math.hypot(*y[i:i + 3].tolist())     # (np.linalg.norm: 3 µs a call)
+            radius = math.hypot(*y[i:i + 3].tolist())     # (cheaper than np.linalg.norm)
             if radius <= RE_KM and not self.envelope_exit:
                 self.envelope_exit = (f"left the envelope at t = {self.t_ns * 1e-9:g} s: the "
                                       f"{name} is at |r| = {radius:.1f} km, below the Earth's "

@@ -104,7 +104,7 @@ def _deriv(y, u, q, half_uru, t_s, rd, n, phi, out, c, e, ref):
 @njit(cache=True)
 def formation_cycle(y, u, q, half_uru, t0_s, h, substeps, rd, n, phi):
     """``substeps`` RK4 steps of size h (s) from t0 (s) with the LVLH command u (km/s²) held,
-    the state ``y`` (14) advanced in place (a returned array would cost ~0.5 µs to box)."""
+    the state ``y`` (14) advanced in place (no array is returned, so none is boxed)."""
     k1, k2, k3, k4 = np.empty(14), np.empty(14), np.empty(14), np.empty(14)
     tmp = np.empty(14)
     c, e, ref = np.empty((3, 3)), np.empty(6), np.empty(6)

@@ -43,7 +43,6 @@ def half_quadratic(v: np.ndarray, w: np.ndarray) -> float:
     """½ vᵀ W v, the running cost's integrand (½ uᵀ R u of a held command, once a cycle).
 
     Written ``v.dot(w).dot(v)``: the same BLAS products as ``v @ w @ v`` (the same bits, tested
-    for 1 to 6 controls), in half its time on a few values (1.1 against 2.2 µs for m = 2 on this
-    project's machine). The
-    readable paths'; the compiled truths take :func:`sim.truth.plant_native.half_quadratic`."""
+    for 1 to 6 controls), with less call overhead on a few values. This is the readable paths';
+    the compiled truths take :func:`sim.truth.plant_native.half_quadratic`."""
     return 0.5 * float(v.dot(w).dot(v))

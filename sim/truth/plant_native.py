@@ -81,8 +81,8 @@ def _cycle(plant, y, u, q, half_uru, h, substeps):
 
 @njit(cache=True)
 def _cycle_into(plant, y, u, q, half_uru, h, substeps):
-    """``substeps`` RK4 steps of plant number ``plant``, ``y`` advanced in place (a compiled
-    call that returns an array pays ~0.4–0.7 µs to box it; one that returns nothing does not)."""
+    """``substeps`` RK4 steps of plant number ``plant``, ``y`` advanced in place (no array is
+    returned, so none is boxed on the way out of the compiled call)."""
     size = y.shape[0]
     k1, k2, k3, k4, tmp = (np.empty(size), np.empty(size), np.empty(size), np.empty(size),
                            np.empty(size))

@@ -60,10 +60,10 @@ class PlantTruth:
 
     def _warm_compiled(self) -> None:
         """Run a built-in plant's compiled cycle once on a scratch copy of the state (zero
-        input, zero step): numba loads a compiled function from its cache at its first call
-        (5–15 ms measured), which is paid here, at construction, and not inside the first
-        flight cycle. A user plant's own ``native_truth_cycle`` is not called before the run
-        (it need not accept a zero step)."""
+        input, zero step): numba loads a compiled function from its cache at its first call,
+        which is paid here, at construction, and not inside the first flight cycle. A user
+        plant's own ``native_truth_cycle`` is not called before the run (it need not accept a
+        zero step)."""
         u = np.zeros(self.plant.m)
         self._cycle_into(self._y.copy(), u, self._q, plant_native.half_quadratic(u, self._r),
                          0.0, 1)

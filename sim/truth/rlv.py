@@ -99,8 +99,8 @@ class RlvTruth:
 
     def _warm_compiled(self) -> None:
         """Run the compiled cycle once on a scratch copy of the state (zero input, zero step):
-        numba loads a compiled function from its cache at its first call (5–15 ms measured),
-        which is paid here, at construction, and not inside the first flight cycle."""
+        numba loads a compiled function from its cache at its first call, which is paid here,
+        at construction, and not inside the first flight cycle."""
         half_uru = plant_native.half_quadratic(np.zeros(self._r.shape[0]), self._r)
         rlv_native.rlv_cycle(self._y.copy(), 0.0, half_uru, self._p_native, self._q, self.has_t,
                              0.0, 1, self.x_final_ft, self.tol["h_ft"], self.h_min_ft)

@@ -46,8 +46,8 @@ def _deriv(y, u, half_uru, p, q, has_t, out, xf):
 
 @njit(cache=True)
 def rlv_cycle(y, u, half_uru, p, q, has_t, h_s, substeps, x_final, h_tol, h_min):
-    """Up to ``substeps`` RK4 steps of h_s (s) with α̇ = u held, ``y`` advanced in place (a
-    returned array would cost ~0.5 µs to box). Returns (status, h_min): status CONTINUE (all
+    """Up to ``substeps`` RK4 steps of h_s (s) with α̇ = u held, ``y`` advanced in place (no
+    array is returned, so none is boxed). Returns (status, h_min): status CONTINUE (all
     steps taken), TOUCHDOWN (y interpolated to X = X_f) or ENVELOPE_EXIT (y the first state
     outside: v ≤ 0, |γ| ≥ 90°, h ≤ −h_tol or not finite)."""
     n_flight = 5 if has_t else 4

@@ -19,9 +19,9 @@ from telemetry.run_end import ending
 
 
 #: ``writer = "auto"`` hands the log to a writer process still starting from this many rows
-#: (cycles × vehicles): a new process costs ~0.1–0.2 s of start-up on the other core, which a
-#: shorter run does not win back. A writer whose start is paid (started before the design and
-#: ready by the loop, or one that has written a log of this process already) is taken for any run.
+#: (cycles × vehicles): a shorter run does not win back a new process's start-up on the other
+#: core. A writer whose start is paid (started before the design and ready by the loop, or one
+#: that has written a log of this process already) is taken for any run.
 PROCESS_FROM_ROWS = 2000
 
 
@@ -51,7 +51,7 @@ class McapObserver:
         """Start the writer process now, when it may write this run's log (``process``, or
         ``auto``): its interpreter starts on the other core while the gain table is designed
         and the flight software boots, and ``auto`` takes it for a short run too when it is
-        ready by then (the J2 default run's loop: 0.054 s on it against 0.085 s inline)."""
+        ready by then (the J2 default run's loop is then shorter than with the inline writer)."""
         if cfg.get("writer", "auto") in ("auto", "process"):
             prestart_writer()
 
@@ -110,7 +110,7 @@ class McapObserver:
         columns = self._columns
         if columns is not None:
             columns.added = k + 1            # the window's cycles so far, and at its last cycle
-            if k >= columns.cut_at:          # it goes over (no call a cycle: ~0.4 µs in the loop)
+            if k >= columns.cut_at:          # it goes over (tested here: no call a cycle)
                 self.log.columns(columns.take())
             return
         for c in cycle:
