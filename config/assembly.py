@@ -26,8 +26,8 @@ from fsw.gains import table as gain_table
 from fsw.gains.design import DesignInputs
 from fsw.gains.table import GainTable
 from fsw.laws.thetad import ThetaDSettings, native_sdc_of
-from fsw.plant import (check_factorization, constant_split, evaluate_checked,
-                       is_builtin_plant)
+from fsw.plant import (check_factorization, constant_split, declared_split, evaluate_checked,
+                       is_builtin_plant, reference_context_of)
 from fsw.executive.segment import FlightSegment, SingleVehicle
 from fsw.weights import Weights
 
@@ -69,7 +69,7 @@ def _split_of(scenario: Scenario, x0: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 def _split_needs_x0(scenario: Scenario) -> bool:
     plant = scenario.plant
-    return (scenario.cfg.split != "declared" or plant.A0() is None or plant.g0() is None)
+    return scenario.cfg.split != "declared" or any(v is None for v in declared_split(plant))
 
 
 def _design_inputs(scenario: Scenario, a0: np.ndarray, g0: np.ndarray) -> DesignInputs:
@@ -88,7 +88,7 @@ def _reference_model_of(scenario: Scenario) -> dict:
     """The plant's time-varying reference model for a discrete design (J2: the linearization on
     the PCO along the predicted chief), or nothing (the constant split is sampled)."""
     plant = scenario.plant
-    z0 = plant.reference_context() if form_of(scenario) == "discrete" else None
+    z0 = reference_context_of(plant) if form_of(scenario) == "discrete" else None
     if z0 is None:
         return {}
     return {"reference_dynamics": plant.reference_dynamics, "reference_z0": z0}
@@ -133,7 +133,7 @@ def default_out_dir(scenario: Scenario, name: str | None = None, suffix: str = "
 def sdc_path(scenario: Scenario) -> str:
     """Where the law evaluates the plant's A(x), B(x): "numba", inside its compiled step (θ-D,
     either form, ``kernel`` and ``sdc_kernel`` "numba", over a plant with
-    :meth:`fsw.plant.Plant.native_sdc` on its compiled model), or "numpy", the plant's methods
+    :meth:`fsw.plant.CompiledModel.native_sdc` on its compiled model), or "numpy", the plant's methods
     called around the step (the FSDRE, the numpy kernel, plants without compiled entries)."""
     cfg = scenario.cfg
     native = cfg.kernel == "numba" and native_sdc_of(scenario.plant, settings_of(scenario))
@@ -220,7 +220,7 @@ def load_table_for(scenario: Scenario, gains_path: str | os.PathLike[str],
     x0 = basis.x0 if x0 is None else np.asarray(x0, dtype=float)
     plant, split_known = basis.plant, True
     if not _split_needs_x0(basis):
-        a0, g0 = np.asarray(plant.A0(), dtype=float), np.asarray(plant.g0(), dtype=float)
+        a0, g0 = (np.asarray(v, dtype=float) for v in declared_split(plant))
     elif x0 is not None:
         a0, g0 = _split_of(basis, x0)
     else:

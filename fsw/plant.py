@@ -5,10 +5,16 @@ A plant is written once, in one Python file, as a subclass of :class:`Plant`:
 * ``f(x)``: the plant's own drift dynamics, ẋ = f(x) + B(x) u (used by the truth simulator of
   plants that have no separate truth model, and by the factorization check);
 * ``A(x)``, ``B(x)``: the SDC factorization, f(x) = A(x) x;
-* optionally ``A0()``, ``g0()``: a declared constant split A(x) = A0 + ΔA(x), B(x) = g0 + Δg(x);
-  without one, Algorithm 1 of the seed takes A0 = A(x_initial), g0 = B(x_initial);
 * names and units of states and controls, and ``defaults``: the scenario values (x0, weights
   Q, R, S_f, horizon tf, cycle dt) that a run uses unless the scenario overrides them.
+
+That is the core. Each optional part is a protocol a plant declares by inheriting it
+(:data:`PROTOCOLS`): :class:`DeclaredSplit` (A0, g0: a constant split A(x) = A0 + ΔA(x),
+B(x) = g0 + Δg(x); without one, the seed's Algorithm 1 takes A(x_initial), B(x_initial)),
+:class:`FrameModel`, :class:`ReferenceModel`, :class:`CompiledModel`, :class:`BatchedModel`.
+The code that needs a part asks for its protocol (:func:`declared_split`,
+:func:`prepared_state`, :func:`compiled_sdc_of`, :func:`f_batch` ...), never whether a method
+was overridden.
 
 Removable singularities of A(x) (tan γ / γ at γ = 0, say) must be evaluated by their limits.
 """
@@ -118,91 +124,193 @@ class Plant:
         """Input matrix B(x), shape (n, m)."""
         raise NotImplementedError
 
-    def A0(self) -> np.ndarray | None:
-        """Declared constant part of A(x), or None to use A(x_initial) (Algorithm 1)."""
-        return None
-
-    def native_sdc(self) -> NativeSdc | None:
-        """A(x) and B(x) as compiled functions a compiled law step calls itself
-        (:mod:`fsw.native.sdc`), or None (default): the law then calls :meth:`A` and :meth:`B`.
-        Only when ``model_kernel`` is "numba"; the compiled entries equal A and B to rounding."""
-        return None
-
-    def native_prepare(self):
-        """The compiled twin of :meth:`prepare` and :meth:`feedforward`
-        (:class:`fsw.native.sdc.NativePrepare`), for the executive's compiled tick, or None
-        (default): a plant with a ``prepare`` or a feed-forward and no compiled twin keeps the
-        readable tick. Only with :meth:`native_sdc` (its context is the one it updates)."""
-        return None
-
-    def adopt_prepared(self, prepared: np.ndarray, t_s: float) -> None:
-        """Keep what the compiled preparation of a frame at ``t_s`` (s) wrote (``prepared``,
-        :meth:`native_prepare`'s ``out``), as :meth:`prepare` keeps it (default: nothing)."""
-
-    def _sdc_methods_of(self, owner: type) -> bool:
-        """Whether A and B are ``owner``'s own (not overridden by a subclass, whose compiled
-        entries would then be another model's): a plant's :meth:`native_sdc` offers its
-        compiled entries only then, and only on the compiled model."""
-        return (self.model_kernel == "numba"
-                and Mirrors(owner, ("A", "B"), "the compiled A(x), B(x)").why_not(self) is None)
-
-    # --- batched evaluation (K states at once; override with vectorized code for speed) ----
-    def f_batch(self, xs: np.ndarray) -> np.ndarray:
-        """f at each row of ``xs`` (K, n): (K, n). Default: one call of :meth:`f` per row."""
-        return np.stack([self.f(x) for x in xs])
-
-    def A_batch(self, xs: np.ndarray) -> np.ndarray:
-        """A at each row of ``xs`` (K, n): (K, n, n). Default: one call of :meth:`A` per row."""
-        return np.stack([self.A(x) for x in xs])
-
-    def B_batch(self, xs: np.ndarray) -> np.ndarray:
-        """B at each row of ``xs`` (K, n): (K, n, m). Default: one call of :meth:`B` per row."""
-        return np.stack([self.B(x) for x in xs])
-
-    def prepare(self, frame: SensorFrame) -> np.ndarray:
-        """The flight-model state for a sensor frame (default: the measured vector itself).
-
-        Plants whose model has context (a reference trajectory, the chief's orbit) override this
-        to update it from the frame and return the state the law uses."""
-        return frame.x
-
     def measured_names(self) -> tuple[str, ...]:
         """Names of the values a sensor frame carries: ``measurement_names``, else the state's."""
         return tuple(self.measurement_names or self.state_names)
 
     def model_state(self, measured: np.ndarray, t_s: float) -> np.ndarray:
         """The flight-model state of a measurement at time ``t_s``, without touching the plant's
-        context (for displays and replays; :meth:`prepare` is what flies). Default: the measured
-        vector's first n values."""
+        context (for displays and replays; :meth:`FrameModel.prepare` is what flies). Default:
+        the measured vector's first n values."""
         return np.asarray(measured, dtype=float)[: self.n]
 
-    def feedforward(self) -> np.ndarray | None:
-        """A known input added to the law's command (default: none), control units."""
+
+# --- opt-in protocols: a plant declares each by inheriting it (class P(Plant, DeclaredSplit)) --
+
+class DeclaredSplit:
+    """A declared constant split A(x) = A0 + ΔA(x), B(x) = g0 + Δg(x). A plant without one
+    (or whose A0 or g0 is None) is split at its initial state, as the seed's Algorithm 1 does:
+    A0 = A(x_initial), g0 = B(x_initial)."""
+
+    def A0(self) -> np.ndarray | None:
+        """The constant part of A(x), (n, n), or None (A(x_initial))."""
         return None
 
     def g0(self) -> np.ndarray | None:
-        """Declared constant part of B(x), or None to use B(x_initial) (Algorithm 1)."""
+        """The constant part of B(x), (n, m), or None (B(x_initial))."""
         return None
 
-    # --- a time-varying reference model (optional; the discrete law's sampled design) -------
-    def reference_context(self) -> np.ndarray | None:
-        """The model's time-varying context now (e.g. the chief's orbit parameters), as a
-        vector the design can predict ahead with :meth:`reference_dynamics`; None (default)
-        when the flight model has none: the discrete design then samples the constant split."""
+
+class FrameModel:
+    """A flight model whose state is made from the sensor frame with context of its own (a
+    reference trajectory, the chief's orbit): :meth:`prepare` updates the context and returns
+    the state the law flies on; the model may add a known input to the command
+    (:meth:`feedforward`)."""
+
+    def prepare(self, frame: SensorFrame) -> np.ndarray:
+        """The flight-model state for ``frame`` (its context updated from it)."""
+        return frame.x
+
+    def adopt_prepared(self, prepared: np.ndarray, t_s: float) -> None:
+        """Keep what the compiled preparation of a frame at ``t_s`` (s) wrote (``prepared``,
+        :meth:`CompiledModel.native_prepare`'s ``out``), as :meth:`prepare` keeps it."""
+
+    def feedforward(self) -> np.ndarray | None:
+        """A known input added to the law's command, control units (None: none)."""
         return None
+
+
+class ReferenceModel:
+    """A flight model with a time-varying context the design can predict ahead (the discrete
+    law's sampled design along the reference, the certificate's rows): the J2 chief's orbit."""
+
+    def reference_context(self) -> np.ndarray | None:
+        """The model's context now, as a vector :meth:`reference_dynamics` predicts ahead."""
+        raise NotImplementedError
 
     def reference_dynamics(self, t_s: float, z: np.ndarray
                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(A(0), B(0), u_ff, ż) at time ``t_s`` (schedule units) in context ``z``: the flight
         model linearized on its reference (state 0), the feed-forward there, and the context's
-        rate. Only for plants whose :meth:`reference_context` is not None."""
+        rate."""
         raise NotImplementedError
 
     def held_context(self, t_s: float, z: np.ndarray | None):
         """A context manager under which A(x), B(x), f(x) are the model's at time ``t_s`` in
-        context ``z`` (a :meth:`reference_context` vector); the plant's own context is restored
-        on exit. Default (no context): nothing to hold."""
-        return nullcontext()
+        context ``z``; the plant's own context is restored on exit."""
+        raise NotImplementedError
+
+
+class CompiledModel:
+    """A(x), B(x) (and, with a :class:`FrameModel`, the frame's preparation) as compiled
+    functions a compiled law step and the compiled tick call themselves
+    (:mod:`fsw.native.sdc`; the contract: docs/native.md)."""
+
+    def native_sdc(self) -> NativeSdc | None:
+        """The compiled A(x), B(x), or None: the law then calls :meth:`Plant.A` and
+        :meth:`Plant.B`. Only when ``model_kernel`` is "numba"; the compiled entries equal A
+        and B to rounding."""
+        return None
+
+    def native_prepare(self):
+        """The compiled :meth:`FrameModel.prepare` and feed-forward
+        (:class:`fsw.native.sdc.NativePrepare`), for the executive's compiled tick, or None:
+        a frame model without one keeps the readable tick. Only with :meth:`native_sdc` (its
+        context is the one it updates)."""
+        return None
+
+    def _sdc_methods_of(self, owner: type) -> bool:
+        """Whether A and B are ``owner``'s own (not overridden by a subclass, whose compiled
+        entries would then be another model's): :meth:`native_sdc` offers its compiled entries
+        only then, and only on the compiled model."""
+        return (self.model_kernel == "numba"
+                and Mirrors(owner, ("A", "B"), "the compiled A(x), B(x)").why_not(self) is None)
+
+
+class BatchedModel:
+    """f, A and B evaluated at K states at once by vectorized code (the batched campaign path,
+    the certificate, the automatic D terms); a plant without it is evaluated state by state."""
+
+    def f_batch(self, xs: np.ndarray) -> np.ndarray:
+        """f at each row of ``xs`` (K, n): (K, n)."""
+        raise NotImplementedError
+
+    def A_batch(self, xs: np.ndarray) -> np.ndarray:
+        """A at each row of ``xs`` (K, n): (K, n, n)."""
+        raise NotImplementedError
+
+    def B_batch(self, xs: np.ndarray) -> np.ndarray:
+        """B at each row of ``xs`` (K, n): (K, n, m)."""
+        raise NotImplementedError
+
+
+#: every opt-in protocol and the hooks it declares (a plant defining a hook declares its
+#: protocol: :func:`validate_plant_class`)
+PROTOCOLS: dict[type, tuple[str, ...]] = {
+    DeclaredSplit: ("A0", "g0"),
+    FrameModel: ("prepare", "adopt_prepared", "feedforward"),
+    ReferenceModel: ("reference_context", "reference_dynamics", "held_context"),
+    CompiledModel: ("native_sdc", "native_prepare"),
+    BatchedModel: ("f_batch", "A_batch", "B_batch"),
+}
+
+
+# --- what the flight software and the design ask of any plant, protocol or not -------------
+
+def declared_split(plant: Plant) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """(A0, g0) as the plant declares them (None for either it does not)."""
+    if isinstance(plant, DeclaredSplit):
+        return plant.A0(), plant.g0()
+    return None, None
+
+
+def prepared_state(plant: Plant, frame: SensorFrame) -> np.ndarray:
+    """The flight-model state of ``frame``: a :class:`FrameModel`'s preparation (its context
+    updated), else the frame's measured vector."""
+    return plant.prepare(frame) if isinstance(plant, FrameModel) else frame.x
+
+
+def reference_context_of(plant: Plant) -> np.ndarray | None:
+    """A :class:`ReferenceModel`'s context now, else None (no time-varying context)."""
+    return plant.reference_context() if isinstance(plant, ReferenceModel) else None
+
+
+def held_context_of(plant: Plant, t_s: float, z: np.ndarray | None):
+    """A :class:`ReferenceModel` held at ``t_s`` in context ``z``; nothing to hold for any
+    other plant."""
+    return plant.held_context(t_s, z) if isinstance(plant, ReferenceModel) else nullcontext()
+
+
+def compiled_sdc_of(plant: Plant) -> NativeSdc | None:
+    """A :class:`CompiledModel`'s compiled A(x), B(x), else None."""
+    return plant.native_sdc() if isinstance(plant, CompiledModel) else None
+
+
+def compiled_prepare_of(plant: Plant):
+    """A :class:`CompiledModel`'s compiled prepare, else None."""
+    return plant.native_prepare() if isinstance(plant, CompiledModel) else None
+
+
+def f_batch(plant: Plant, xs: np.ndarray) -> np.ndarray:
+    """f at each row of ``xs`` (K, n): a :class:`BatchedModel`'s vectorized one, else row by
+    row."""
+    return plant.f_batch(xs) if isinstance(plant, BatchedModel) else np.stack(
+        [plant.f(x) for x in xs])
+
+
+def A_batch(plant: Plant, xs: np.ndarray) -> np.ndarray:
+    """A at each row of ``xs`` (K, n): (K, n, n), as :func:`f_batch`."""
+    return plant.A_batch(xs) if isinstance(plant, BatchedModel) else np.stack(
+        [plant.A(x) for x in xs])
+
+
+def B_batch(plant: Plant, xs: np.ndarray) -> np.ndarray:
+    """B at each row of ``xs`` (K, n): (K, n, m), as :func:`f_batch`."""
+    return plant.B_batch(xs) if isinstance(plant, BatchedModel) else np.stack(
+        [plant.B(x) for x in xs])
+
+
+def undeclared_hooks(cls: type) -> list[tuple[str, type]]:
+    """The hooks ``cls`` defines of protocols it does not declare, with their protocol: such
+    a hook would never be called."""
+    out = []
+    for protocol, hooks in PROTOCOLS.items():
+        if issubclass(cls, protocol):
+            continue
+        for hook in hooks:
+            if any(hook in vars(k) for k in cls.__mro__ if k is not object):
+                out.append((hook, protocol))
+    return out
 
 
 def _as_matrix(value: Any, shape: tuple[int, ...], where: str) -> np.ndarray:
@@ -274,7 +382,14 @@ def validate_plant_class(plant: Plant) -> None:
         raise ConfigError(
             f"plant '{plant.name}': {len(plant.control_units)} control_units for {plant.m} controls"
         )
-    a0, g0 = plant.A0(), plant.g0()
+    undeclared = undeclared_hooks(type(plant))
+    if undeclared:
+        hooks = ", ".join(sorted({h for h, _ in undeclared}))
+        protocols = ", ".join(sorted({p.__name__ for _, p in undeclared}))
+        raise ConfigError(f"plant '{plant.name}': it defines {hooks} but does not declare "
+                          f"{protocols} (fsw.plant), so they would never be called; declare "
+                          f"it: class {type(plant).__name__}(Plant, {protocols.split(', ')[0]})")
+    a0, g0 = declared_split(plant)
     if a0 is not None:
         _as_matrix(a0, (plant.n, plant.n), f"plant '{plant.name}': A0()")
     if g0 is not None:
@@ -284,8 +399,7 @@ def validate_plant_class(plant: Plant) -> None:
 def constant_split(plant: Plant, x_initial: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The constant pair (A0, g0): the plant's declared split, else A(x_initial), B(x_initial)."""
     _, a_init, b_init = evaluate_checked(plant, x_initial)
-    a0 = plant.A0()
-    g0 = plant.g0()
+    a0, g0 = declared_split(plant)
     a0 = a_init if a0 is None else np.asarray(a0, dtype=float)
     g0 = b_init if g0 is None else np.asarray(g0, dtype=float)
     return a0.copy(), g0.copy()

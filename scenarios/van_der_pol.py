@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from fsw.plant import Plant
+from fsw.plant import DeclaredSplit, Plant
 
 
-class VanDerPol(Plant):
+class VanDerPol(Plant, DeclaredSplit):
     """Van der Pol oscillator with a force input on the velocity equation."""
 
     name = "van_der_pol"

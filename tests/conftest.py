@@ -13,10 +13,10 @@ pin_single_thread()
 import numpy as np
 import pytest
 
-from fsw.plant import Plant
+from fsw.plant import DeclaredSplit, Plant
 
 
-class LinearPlant(Plant):
+class LinearPlant(Plant, DeclaredSplit):
     """ẋ = A x + B u with a declared split A0 ≠ A, g0 ≠ B (constant ΔA, Δg): exercises G1, G2."""
 
     name = "linear_test"

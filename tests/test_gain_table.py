@@ -8,11 +8,11 @@ from fsw.executive.flight_software import FlightSoftware
 from fsw.gains import table as gain_table
 from fsw.interfaces import SensorFrame
 from fsw.laws.thetad import ThetaDLaw, ThetaDSettings
-from fsw.plant import Plant
+from fsw.plant import DeclaredSplit, Plant
 from tests.conftest import StateDependentB, design_for_plant
 
 
-class EndSingular(Plant):
+class EndSingular(Plant, DeclaredSplit):
     """S_f = 0 and A0 = diag(1, -1): at tf, Acl = A0 has λ1 + λ2 = 0 (singular operator)."""
 
     name = "end_singular"

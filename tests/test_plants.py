@@ -57,9 +57,10 @@ def test_factorization_is_exact(name, rng):
 
 @pytest.mark.parametrize("name", sorted(PLANTS))
 def test_declared_split_is_consistent(name):
+    from fsw.plant import declared_split
+
     plant = PLANTS[name]()
-    for method, shape in (("A0", (plant.n, plant.n)), ("g0", (plant.n, plant.m))):
-        value = getattr(plant, method)()
+    for value, shape in zip(declared_split(plant), ((plant.n, plant.n), (plant.n, plant.m))):
         if value is not None:
             assert np.asarray(value).shape == shape
 
@@ -87,3 +88,44 @@ def test_rlv_batched_model_equals_the_one_state_model(cls_name):
     for name in ("f", "A", "B"):
         one = np.stack([getattr(plant, name)(x) for x in xs])
         assert np.allclose(getattr(plant, f"{name}_batch")(xs), one, rtol=1e-13, atol=1e-300)
+
+
+def test_the_plant_core_and_its_opt_in_protocols():
+    """The core is what every plant writes; each optional part is a protocol a plant declares by
+    inheriting it, and a hook defined without its protocol is refused by name (it would never be
+    called)."""
+    from fsw.errors import ConfigError
+    from fsw.plant import (PROTOCOLS, BatchedModel, CompiledModel, DeclaredSplit, FrameModel,
+                           Plant, ReferenceModel, validate_plant_class)
+    from fsw.plants.j2_formation import J2Tracking
+
+    core = {n for n in vars(Plant) if not n.startswith("_") and callable(vars(Plant)[n])}
+    assert core == {"select_model_kernel", "f", "A", "B", "measured_names", "model_state"}
+    hooks = [h for names in PROTOCOLS.values() for h in names]
+    assert len(hooks) == len(set(hooks)) and not set(hooks) & set(vars(Plant))
+    assert all(issubclass(J2Tracking, p) for p in (FrameModel, ReferenceModel, CompiledModel))
+    assert not issubclass(J2Tracking, (DeclaredSplit, BatchedModel))
+
+    class Forgot(Plant):                                    # the core alone, no protocol
+        name = "forgot"
+        state_names, state_units = ("x",), ("1",)
+        control_names, control_units = ("u",), ("1",)
+
+        def f(self, x):
+            return -x
+
+        def A(self, x):
+            return -np.eye(1)
+
+        def B(self, x):
+            return np.eye(1)
+
+        def A0(self):
+            return -np.eye(1)
+
+        def prepare(self, frame):
+            return frame.x
+
+    with pytest.raises(ConfigError, match=r"defines A0, prepare but does not declare "
+                                          r"DeclaredSplit, FrameModel"):
+        validate_plant_class(Forgot())

@@ -389,9 +389,9 @@ def test_a_small_campaign_gives_one_row_per_pair_with_its_degradation():
 
 PLANT = """
 import numpy as np
-from fsw.plant import Plant
+from fsw.plant import DeclaredSplit, Plant
 
-class P(Plant):
+class P(Plant, DeclaredSplit):
     name = "user"
     state_names = {names}
     state_units = ("1", "1")

@@ -37,7 +37,7 @@ import numpy as np
 from fsw.errors import ConfigError
 from fsw.gains.table import GainTable
 from fsw.laws.thetad import ThetaDSettings
-from fsw.plant import Plant
+from fsw.plant import A_batch, B_batch, Plant, held_context_of, reference_context_of
 from fsw.rk4 import rk4_step
 
 #: Grid points aimed at over the envelope when none are given: per varying axis TARGET_POINTS^(1/d)
@@ -299,10 +299,10 @@ class Certificate:
 
 
 def predicted_contexts(plant: Plant, t_rows: np.ndarray) -> Iterator[np.ndarray | None]:
-    """The plant's context (:meth:`~fsw.plant.Plant.reference_context`) at each row time,
-    predicted from the current one with its :meth:`~fsw.plant.Plant.reference_dynamics` rate
+    """The plant's context (:meth:`~fsw.plant.ReferenceModel.reference_context`) at each row time,
+    predicted from the current one with its :meth:`~fsw.plant.ReferenceModel.reference_dynamics` rate
     (RK4, :data:`CONTEXT_SUBSTEPS` per row); None at every row for a plant without one."""
-    z = plant.reference_context()
+    z = reference_context_of(plant)
     if z is None:
         for _ in t_rows:
             yield None
@@ -362,14 +362,14 @@ def certify(plant: Plant, table: GainTable, settings: ThetaDSettings, envelope: 
     ratio = np.zeros((rows, n_points), dtype=np.float32)
     t_rows = table.arrays["t_ns"][:rows] * 1e-9
     usable = np.asarray(table.arrays["usable"], dtype=bool)
-    fixed = plant.reference_context() is None     # A(x), B(x) the same at every row
+    fixed = reference_context_of(plant) is None     # A(x), B(x) the same at every row
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        a_x, b_x = (plant.A_batch(xs), plant.B_batch(xs)) if fixed else (None, None)
+        a_x, b_x = (A_batch(plant, xs), B_batch(plant, xs)) if fixed else (None, None)
     for k, z in enumerate(predicted_contexts(plant, t_rows)):
         # a state where the model is singular (r = 0 of a two-body plant) gives non-finite
         # terms: not converged, and counted (``nonfinite_pairs``), not warned about per row
-        with plant.held_context(float(t_rows[k]), z), np.errstate(all="ignore"), \
+        with held_context_of(plant, float(t_rows[k]), z), np.errstate(all="ignore"), \
                 warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             _, _, sizes = law.evaluate(k, xs, a_x, b_x)

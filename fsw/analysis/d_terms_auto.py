@@ -32,7 +32,7 @@ from fsw.errors import ConfigError, DesignError
 from fsw.gains.design import eps_column
 from fsw.gains.table import GainTable
 from fsw.laws.thetad import ThetaDSettings
-from fsw.plant import Plant
+from fsw.plant import B_batch, Plant, f_batch, reference_context_of
 from fsw.rk4 import rk4_step
 
 #: k candidates besides 0 (no D terms): damping (0 < k < 1: the series faded in) and, as the
@@ -129,7 +129,7 @@ def predict(plant: Plant, table: GainTable, settings: ThetaDSettings, eps: np.nd
 def _rk4(plant: Plant, x: np.ndarray, u: np.ndarray, h: float) -> np.ndarray:
     """x after h of ẋ = f(x) + B(x) u with u held, :data:`SUBSTEPS` RK4 steps (batched)."""
     def rate(_s: float, y: np.ndarray) -> np.ndarray:
-        return plant.f_batch(y) + np.einsum("kij,kj->ki", plant.B_batch(y), u)
+        return f_batch(plant, y) + np.einsum("kij,kj->ki", B_batch(plant, y), u)
 
     for i in range(SUBSTEPS):
         x = rk4_step(rate, i * h / SUBSTEPS, x, h / SUBSTEPS)
@@ -151,7 +151,7 @@ def choose(plant: Plant, table: GainTable, settings: ThetaDSettings, states: np.
     if settings.guard == "hold":
         raise ConfigError("key 'd_terms': \"auto\" predicts the closed loop with the batched "
                           "law, which has no 'hold' guard; use guard = \"truncate\" or \"off\"")
-    if plant.reference_context() is not None:
+    if reference_context_of(plant) is not None:
         raise ConfigError(f"key 'd_terms': \"auto\" is not available for plant "
                           f"'{plant.name}' (its model has a time-varying context)")
     if table.form != "continuous":

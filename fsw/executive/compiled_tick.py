@@ -29,7 +29,6 @@ from fsw.executive import modes
 from fsw.native.bound_arrays import BoundArrays, complex_view, float_view
 from fsw.executive.budget import CycleBudget
 from fsw.capabilities import Mirrors
-from fsw.executive.flight_software import FRAME_EVENTS
 from fsw.interfaces import SensorFrame
 from fsw.laws.thetad import ThetaDLaw
 from fsw.laws.thetad_kernel import GUARD_CODE_NONE, block_views, thetad_step_native

@@ -19,16 +19,14 @@ from typing import NamedTuple
 import numpy as np
 
 from fsw.executive.budget import CycleBudget
-from fsw.capabilities import provides
 from fsw.gains import table as gain_table
 from fsw.analysis.certificate import Certificate
 from fsw.gains.table import GainTable
 from fsw.interfaces import ActuatorCommand, SensorFrame, all_finite
-from fsw.errors import ConfigError
 from fsw.laws.base import GUARD_HELD, GUARD_TRUNCATED, ControlLaw, StepResult
 from fsw.laws.factory import make_law
 from fsw.laws.thetad import ThetaDSettings
-from fsw.plant import Plant
+from fsw.plant import FrameModel, Plant, compiled_prepare_of
 from fsw.executive.rules import FRAME_INVALID, FRAME_STALE, FRAME_USABLE, frame_code, grid_position
 
 EVENT_NONE = "none"
@@ -102,8 +100,9 @@ class FlightSoftware:
         self._du_ff = du_ff if du_ff is not None and np.any(du_ff) else None
         # the plant's feed-forward and preparation of a frame, when it has them (the base
         # class's are none: not called)
-        self._feedforward = plant.feedforward if provides(plant, Plant, "feedforward") else None
-        self._prepare = plant.prepare if provides(plant, Plant, "prepare") else None
+        framed = isinstance(plant, FrameModel)
+        self._feedforward = plant.feedforward if framed else None
+        self._prepare = plant.prepare if framed else None
         # the executive's compiled tick (fsw/executive/compiled_tick.py) serves where the law steps compiled
         # and nothing of the plant's runs between frame and law, or its compiled twin does
         # (the law, the plant and the table are this flight software's for its life)
@@ -112,7 +111,7 @@ class FlightSoftware:
         if law_reason is None and self._du_ff is not None:
             law_reason = "a discrete table's feed-forward correction is added in Python"
         plain = self._prepare is None and self._feedforward is None
-        prepare = plant.native_prepare() if law_reason is None and not plain else None
+        prepare = compiled_prepare_of(plant) if law_reason is None and not plain else None
         #: the plant's compiled prepare and feed-forward, for the compiled tick (None: none)
         self.native_prepare = None if prepare is None else prepare.check(plant)
         if law_reason is None and not plain and self.native_prepare is None:

@@ -2,7 +2,7 @@
 
 * :func:`constant_rows`: the constant split (A0, g0) sampled exactly over h (the same every row).
 * :func:`reference_rows`: for a plant with a time-varying reference model
-  (:meth:`fsw.plant.Plant.reference_context`): over each interval [t_k, t_k + h] the model
+  (:meth:`fsw.plant.ReferenceModel.reference_context`): over each interval [t_k, t_k + h] the model
   linearized on its reference, ė = A(t) e + B(t) u, is integrated with its context predicted
   ahead (the J2 chief's Xu–Wang parameters), by classical RK4 in ``substeps`` steps, together
   with everything the design needs:

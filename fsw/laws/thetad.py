@@ -36,7 +36,7 @@ from fsw.laws.base import (GUARD_HELD, GUARD_NONE, GUARD_TRUNCATED, GUARD_UNUSAB
                            StepResult)
 from fsw.laws.sample_point import FREEZE_POINTS
 from fsw.native.entry import entry_for
-from fsw.plant import Plant
+from fsw.plant import Plant, compiled_sdc_of
 from fsw.laws.rules import t0_origin
 
 GUARD_POLICIES = ("truncate", "hold", "off")
@@ -78,7 +78,7 @@ class ThetaDSettings:
         the state predicted half a sample ahead) or "start" (the sample's first state); see
         :mod:`fsw.laws.sample_point`.
     sdc_kernel : str
-        "numba" (default): the plant's compiled A(x), B(x) (:meth:`fsw.plant.Plant.native_sdc`)
+        "numba" (default): the plant's compiled A(x), B(x) (:meth:`fsw.plant.CompiledModel.native_sdc`)
         evaluated inside the compiled step, where the plant has them on its compiled model;
         "numpy": the plant's A and B methods called around the step (what logs recorded
         without the key replay with).
@@ -118,7 +118,7 @@ def native_sdc_of(plant: Plant, settings: ThetaDSettings):
     them on its current model."""
     if settings.sdc_kernel != "numba":
         return None
-    native = plant.native_sdc()
+    native = compiled_sdc_of(plant)
     return None if native is None else native.check(plant)
 
 

@@ -17,7 +17,7 @@ import numpy as np
 from fsw.errors import ConfigError
 from fsw.gains.table import GainTable
 from fsw.laws.thetad import ThetaDSettings, series_rhs
-from fsw.plant import Plant
+from fsw.plant import A_batch, B_batch, Plant
 
 
 class BatchedThetaD:
@@ -67,7 +67,7 @@ class BatchedThetaD:
         D-term design compares candidates this way)."""
         tab = self._tab
         n_cases, n = xs.shape
-        b = self.plant.B_batch(xs) if b_x is None else b_x           # (K, n, m)
+        b = B_batch(self.plant, xs) if b_x is None else b_x           # (K, n, m)
         rb = np.einsum("ij,knj->kin", self._r_inv, b)                # R⁻¹ Bᵀ, (K, m, n)
         terms = np.zeros((self.n_terms, n_cases, n, n))
         terms[0] = tab["T0"][k]
@@ -80,7 +80,7 @@ class BatchedThetaD:
         alive = np.broadcast_to(usable & (self.n_terms > 1), (n_cases,)).copy()
         used = np.ones(n_cases, dtype=np.int64)
         if self.n_terms > 1 and alive.any():
-            d_a = ((self.plant.A_batch(xs) if a_x is None else a_x) - self._a0) / self._theta
+            d_a = ((A_batch(self.plant, xs) if a_x is None else a_x) - self._a0) / self._theta
             d_g = (b - self._g0) / self._theta
             has_dg = bool(np.any(d_g))
             if has_dg:

@@ -1,6 +1,6 @@
 """A plant's SDC matrices A(x), B(x) as compiled functions a compiled law step calls itself.
 
-A plant that has them returns a :class:`NativeSdc` from :meth:`fsw.plant.Plant.native_sdc`: two
+A plant that has them returns a :class:`NativeSdc` from :meth:`fsw.plant.CompiledModel.native_sdc`: two
 C-callable functions (numba ``cfunc``) of one signature,
 
     void a(const double* x, const double* ctx, double* out)     out: A(x), n × n, row-major
@@ -112,12 +112,12 @@ PREPARE_SIGNATURE = types.void(types.CPointer(types.float64), types.float64,
 
 
 class NativePrepare(NamedTuple):
-    """A plant's compiled :meth:`~fsw.plant.Plant.prepare` and feed-forward, for a compiled
+    """A plant's compiled :meth:`~fsw.plant.FrameModel.prepare` and feed-forward, for a compiled
     tick (:mod:`fsw.executive.compiled_tick`): a cfunc of :data:`PREPARE_SIGNATURE` that reads the frame's
     measured values at time t_s (s) with the plant's constant ``params``, updates the context
     of its compiled A, B (``ctx``, the :class:`NativeSdc`'s) and writes into ``out``: the model
     state (n values), the feed-forward (m values), then what the plant keeps of the cycle
-    (:meth:`~fsw.plant.Plant.adopt_prepared` reads it back). ``out_size`` values in all."""
+    (:meth:`~fsw.plant.FrameModel.adopt_prepared` reads it back). ``out_size`` values in all."""
 
     function: object
     params: np.ndarray

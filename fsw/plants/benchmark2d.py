@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from fsw.plant import Plant
+from fsw.plant import BatchedModel, CompiledModel, DeclaredSplit, Plant
 
 
-class Benchmark2D(Plant):
+class Benchmark2D(Plant, DeclaredSplit, CompiledModel, BatchedModel):
     """The 2-D benchmark of seed section 2.4, with its declared constant split."""
 
     name = "benchmark2d"

@@ -34,7 +34,7 @@ from fsw.interfaces import SensorFrame
 from fsw.orbital import (MU_KM3_S2, chief_rates, cross_matrix, frame_rates, gravity,
                          gravity_gradient, lvlh_polar_axis, mean_gravity_gradient,
                          relative_acceleration)
-from fsw.plant import Plant
+from fsw.plant import CompiledModel, FrameModel, Plant, ReferenceModel
 from fsw.plants import j2_native
 
 _GL_S, _GL_W = j2_native.GL_S, j2_native.GL_W   # 8-point Gauss–Legendre on [0, 1]
@@ -45,7 +45,7 @@ _GL_S, _GL_W = j2_native.GL_S, j2_native.GL_W   # 8-point Gauss–Legendre on [0
 _B = np.vstack([np.zeros((3, 3)), np.eye(3)])
 
 
-class J2Tracking(Plant):
+class J2Tracking(Plant, FrameModel, ReferenceModel, CompiledModel):
     """Tracking error of a deputy about a PCO reference, Xu–Wang J2 relative dynamics."""
 
     name = "j2formation"

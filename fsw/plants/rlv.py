@@ -30,7 +30,7 @@ import math
 
 import numpy as np
 
-from fsw.plant import Plant
+from fsw.plant import BatchedModel, CompiledModel, Plant
 
 RLV_PARAMS = {
     "rho0": 0.0027,        # slug/ft³, sea-level density
@@ -53,7 +53,7 @@ def _one_minus_exp_over(h: float, scale: float) -> float:
     return 1.0 / scale if h == 0.0 else -math.expm1(-h / scale) / h
 
 
-class RlvDownrange(Plant):
+class RlvDownrange(Plant, CompiledModel, BatchedModel):
     """Five-state RLV flight model in downrange: [v, γ, h, t, α], u = α̇."""
 
     name = "rlv"

@@ -13,10 +13,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from fsw.plant import Plant
+from fsw.plant import CompiledModel, Plant
 
 
-class TwoBody(Plant):
+class TwoBody(Plant, CompiledModel):
     """One satellite in normalized two-body motion, thrust-controlled."""
 
     name = "two_body"

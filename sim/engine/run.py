@@ -29,6 +29,7 @@ from fsw.gains import table as gain_table
 from fsw.gains.design import design_gain_table
 from fsw.gains.table import GainTable
 from fsw.interfaces import SensorFrame
+from fsw.plant import prepared_state
 from fsw.executive.modes import ModeChange
 from fsw.executive.segment import FlightSegment
 from sim.engine.costs import cost_terms_of
@@ -143,7 +144,8 @@ def initial_state(scenario: Scenario) -> np.ndarray:
     if scenario.x0 is not None:
         return scenario.x0
     measured, schedule = make_truth(plan_of(scenario), substeps=1).measurement()
-    return np.asarray(scenario.plant.prepare(SensorFrame(0, measured, True, schedule)), dtype=float)
+    return np.asarray(prepared_state(scenario.plant, SensorFrame(0, measured, True, schedule)),
+                      dtype=float)
 
 
 def design_for(scenario: Scenario) -> GainTable:

@@ -24,9 +24,8 @@ import numpy as np
 from config.assembly import load_table_for, vehicle_plan
 from config.plan import plan_of
 from config.scenario import Scenario
-from fsw.capabilities import provides
 from fsw.laws.thetad_batch import BatchedThetaD
-from fsw.plant import Plant
+from fsw.plant import FrameModel
 from sim.engine.costs import CostTerms, terminal_cost
 from sim.truth.plant_truth import PlantTruthBatch
 
@@ -46,7 +45,7 @@ def unsupported_reason(scenario: Scenario) -> str | None:
         (not {k for k in scenario.cfg.sensor if k != "seed"}, "a sensor model"),
         (not scenario.cfg.actuator, "an actuator model"),
         (not scenario.cfg.certificate, "a convergence certificate (its trips are cycle events)"),
-        (not provides(plant, Plant, "prepare") and plant.feedforward() is None,
+        (not isinstance(plant, FrameModel),
          "plants with a flight-model context or feed-forward"),
     ]
     for ok, what in checks:

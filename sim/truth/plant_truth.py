@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from fsw.errors import ConfigError
-from fsw.plant import Plant
+from fsw.plant import B_batch, Plant, f_batch
 from sim.truth import plant_native
 from sim.truth.integrators import half_quadratic, rk4_cycle
 
@@ -197,7 +197,7 @@ class PlantTruthBatch:
         def deriv(y: np.ndarray) -> np.ndarray:
             x = y[:, :n]
             out = np.empty_like(y)
-            out[:, :n] = plant.f_batch(x) + np.einsum("kij,kj->ki", plant.B_batch(x), u)
+            out[:, :n] = f_batch(plant, x) + np.einsum("kij,kj->ki", B_batch(plant, x), u)
             out[:, n] = 0.5 * np.einsum("ki,ij,kj->k", x, q, x)
             out[:, n + 1] = half_uru
             return out
