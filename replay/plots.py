@@ -55,98 +55,150 @@ def plot_logs(logs: list[RunLog], out_dir: Path) -> list[Path]:
 
     for i, log in enumerate(logs):
         tag = f"{i}_{log.run.get('scenario', 'run')}_{log.run.get('controller', '')}"
-        label = _label(log)
-        vehicles = _vehicles(log)
-        if vehicles:
-            for fig, name in _consensus_figures(log, vehicles, label, plt):
-                save(fig, f"{tag}_{name}.png")
-            continue
-        t, states, commands = aligned_series(log)
-        if "X" in states and "h" in states:                     # RLV: the seed's Figures 3.2–3.5
-            fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
-            x_ft = states["X"]
-            panels = [(axes[0, 0], states["h"], "altitude h [ft]"),
-                      (axes[0, 1], np.degrees(states["gamma"]), "flight-path angle γ [deg]"),
-                      (axes[1, 0], np.degrees(states["alpha"]), "angle of attack α [deg]")]
-            if commands:
-                rate = next(iter(commands.values()))
-                panels.append((axes[1, 1], np.degrees(rate), "α rate command [deg/s]"))
-            for ax, values, ylabel in panels:
-                ax.plot(x_ft, values, label=label)
-                ax.set(ylabel=ylabel)
-                ax.grid(alpha=0.3)
-                ax.legend(fontsize=7)
-            for ax in axes[1]:
-                ax.set_xlabel("downrange X [ft]")
-            fig.suptitle(f"{label}: over downrange")
-            save(fig, f"{tag}_trajectory.png")
-        if "chief_rx" in states:                                # orbits in 3-D (ECI, km)
-            fig = plt.figure(figsize=(6, 6))
-            ax = fig.add_subplot(projection="3d")
-            for body in ("chief", "deputy"):
-                ax.plot(states[f"{body}_rx"], states[f"{body}_ry"], states[f"{body}_rz"], label=body)
-            ax.set(xlabel="X [km]", ylabel="Y [km]", zlabel="Z [km]", title=f"{label}: ECI orbits")
-            ax.legend()
-            save(fig, f"{tag}_orbits.png")
-        fig = states_commands_figure([log], plt)
-        if fig is not None:
-            save(fig, f"{tag}_states_commands.png")
-        rows = sorted(log.messages.get("/fsw/terms", []), key=lambda m: m["cycle"])
-        if rows and len(rows[0]["contributions"]) > 1:
-            contrib = np.array([m["contributions"] for m in rows], dtype=float)   # (K, terms, m)
-            fig, ax = plt.subplots(figsize=(9, 4))
-            for n in range(contrib.shape[1]):
-                ax.plot(t[: len(contrib)], contrib[:, n, 0], label=f"T{n} share of u[0]")
-            ax.set(xlabel="simulation time [s]", ylabel="control units",
-                   title=f"{label}: θ-D terms' shares of the first command")
-            ax.grid(alpha=0.3)
-            ax.legend()
-            save(fig, f"{tag}_terms.png")
-        timing = sorted(log.messages.get("/fsw/timing", []), key=lambda m: m["cycle"])
-        if timing:
-            fig, ax = plt.subplots(figsize=(9, 3.5))
-            ax.plot([m["step_ns"] / 1e3 for m in timing], lw=0.6, label="control step")
-            ax.axhline(timing[0]["budget_ns"] / 1e3, color="r", ls="--", label="budget")
-            ax.set(xlabel="cycle", ylabel="µs", yscale="log", title=f"{label}: control-step time")
-            ax.legend()
-            save(fig, f"{tag}_timing.png")
+        for fig, name in _log_figures(log, plt):
+            save(fig, f"{tag}_{name}.png")
+    for fig, name in _figures_across_logs(logs, plt):
+        save(fig, f"{name}.png")
+    return written
+
+
+def _log_figures(log: RunLog, plt):
+    """(figure, name) of each of one log's own figures: a formation's (:func:`_consensus_figures`),
+    else the trajectory over downrange (RLV), the orbits (a chief and a deputy), the states and
+    commands, the θ-D terms' shares (a law of several terms) and the control-step time."""
+    label = _label(log)
+    vehicles = _vehicles(log)
+    if vehicles:
+        yield from _consensus_figures(log, vehicles, label, plt)
+        return
+    t, states, commands = aligned_series(log)
+    if "X" in states and "h" in states:                     # RLV: the seed's Figures 3.2–3.5
+        yield _trajectory_figure(states, commands, label, plt), "trajectory"
+    if "chief_rx" in states:                                # orbits in 3-D (ECI, km)
+        yield _orbits_figure(states, label, plt), "orbits"
+    fig = states_commands_figure([log], plt)
+    if fig is not None:
+        yield fig, "states_commands"
+    rows = sorted(log.messages.get("/fsw/terms", []), key=lambda m: m["cycle"])
+    if rows and len(rows[0]["contributions"]) > 1:
+        yield _terms_figure(t, rows, label, plt), "terms"
+    timing = sorted(log.messages.get("/fsw/timing", []), key=lambda m: m["cycle"])
+    if timing:
+        yield _timing_figure(timing, label, plt), "timing"
+
+
+def _trajectory_figure(states: dict[str, np.ndarray], commands: dict[str, np.ndarray],
+                       label: str, plt):
+    """The RLV over downrange X (ft), as the seed's Figures 3.2–3.5: altitude h (ft), flight-path
+    angle γ and angle of attack α (deg), and the α rate command (deg/s) when there is one."""
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
+    x_ft = states["X"]
+    panels = [(axes[0, 0], states["h"], "altitude h [ft]"),
+              (axes[0, 1], np.degrees(states["gamma"]), "flight-path angle γ [deg]"),
+              (axes[1, 0], np.degrees(states["alpha"]), "angle of attack α [deg]")]
+    if commands:
+        rate = next(iter(commands.values()))
+        panels.append((axes[1, 1], np.degrees(rate), "α rate command [deg/s]"))
+    for ax, values, ylabel in panels:
+        ax.plot(x_ft, values, label=label)
+        ax.set(ylabel=ylabel)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    for ax in axes[1]:
+        ax.set_xlabel("downrange X [ft]")
+    fig.suptitle(f"{label}: over downrange")
+    return fig
+
+
+def _orbits_figure(states: dict[str, np.ndarray], label: str, plt):
+    """The chief's and the deputy's orbits in 3-D (ECI, km)."""
+    fig = plt.figure(figsize=(6, 6))
+    ax = fig.add_subplot(projection="3d")
+    for body in ("chief", "deputy"):
+        ax.plot(states[f"{body}_rx"], states[f"{body}_ry"], states[f"{body}_rz"],
+                label=body)
+    ax.set(xlabel="X [km]", ylabel="Y [km]", zlabel="Z [km]", title=f"{label}: ECI orbits")
+    ax.legend()
+    return fig
+
+
+def _terms_figure(t: np.ndarray, rows: list[dict], label: str, plt):
+    """Each θ-D term's share of the first command (control units) over the simulation time
+    ``t`` (s), from the cycles' ``/fsw/terms`` messages."""
+    contrib = np.array([m["contributions"] for m in rows], dtype=float)   # (K, terms, m)
+    fig, ax = plt.subplots(figsize=(9, 4))
+    for n in range(contrib.shape[1]):
+        ax.plot(t[: len(contrib)], contrib[:, n, 0], label=f"T{n} share of u[0]")
+    ax.set(xlabel="simulation time [s]", ylabel="control units",
+           title=f"{label}: θ-D terms' shares of the first command")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    return fig
+
+
+def _timing_figure(timing: list[dict], label: str, plt):
+    """The control-step time (µs, log scale) per cycle, and the first cycle's budget."""
+    fig, ax = plt.subplots(figsize=(9, 3.5))
+    ax.plot([m["step_ns"] / 1e3 for m in timing], lw=0.6, label="control step")
+    ax.axhline(timing[0]["budget_ns"] / 1e3, color="r", ls="--", label="budget")
+    ax.set(xlabel="cycle", ylabel="µs", yscale="log", title=f"{label}: control-step time")
+    ax.legend()
+    return fig
+
+
+def _figures_across_logs(logs: list[RunLog], plt):
+    """(figure, name) of each figure across logs: the seed's figure sets
+    (:mod:`replay.figure_sets`), every log of the first's plant overlaid, and each later log's
+    differences against the first."""
     from replay.figure_sets import figure_sets
 
-    for fig, name in figure_sets([lg for lg in logs if not _vehicles(lg)], plt):
-        save(fig, f"{name}.png")
+    yield from figure_sets([lg for lg in logs if not _vehicles(lg)], plt)
     same_plant = [lg for lg in logs if not _vehicles(lg)
                   and _units(lg) and _units(lg) == _units(logs[0])]
     if len(logs) > 1 and len(same_plant) > 1:
         fig = states_commands_figure(same_plant, plt)
         if fig is not None:
-            save(fig, "overlay_states_commands.png")
+            yield fig, "overlay_states_commands"
     if len(logs) > 1:
-        base_t, base_u = _series(logs[0], "/fsw/command", "u")
-        _, base_x = _series(logs[0], "/truth/state", "state")
-        for j, other in enumerate(logs[1:], start=1):
-            _, u = _series(other, "/fsw/command", "u")
-            _, x = _series(other, "/truth/state", "state")
-            if set(u) != set(base_u):                 # different plants: nothing to subtract
-                continue
-            n = min(len(base_t), *(len(v) for v in u.values()))
-            units = _units(logs[0])
-            signals = ([("control", name, u[name], base_u[name]) for name in base_u]
-                       + [("truth_state", name, x[name], base_x[name]) for name in base_x
-                          if name in x])
-            # one axis per signal, in its own unit (ft, ft/s and rad never share an axis)
-            fig, axes = plt.subplots(len(signals), 1, figsize=(9, 1.5 * len(signals) + 1.0),
-                                     sharex=True, squeeze=False)
-            for ax, (group, name, mine, base) in zip(axes[:, 0], signals):
-                diff = np.asarray(mine[:n]) - np.asarray(base[:n])
-                ax.plot(base_t[:n], diff, lw=1.0)
-                unit = units.get(group, {}).get(name, "")
-                ax.set_ylabel(f"Δ{name} [{unit}]" if unit else f"Δ{name}", fontsize=8)
-                scale_for_spikes(ax, diff)
-                ax.grid(alpha=0.3)
-            axes[0, 0].set_title(f"{_label(other)} − {_label(logs[0])}: commands, then states")
-            axes[-1, 0].set_xlabel("simulation time [s]")
-            save(fig, f"diff_{j}_vs_0.png")
-    return written
+        yield from _difference_figures(logs, plt)
+
+
+def _difference_figures(logs: list[RunLog], plt):
+    """(figure, ``diff_<j>_vs_0``) of each later log of the first's plant (the same commands):
+    its commands, then its states, minus the first log's, cycle by cycle."""
+    base_t, base_u = _series(logs[0], "/fsw/command", "u")
+    _, base_x = _series(logs[0], "/truth/state", "state")
+    for j, other in enumerate(logs[1:], start=1):
+        _, u = _series(other, "/fsw/command", "u")
+        _, x = _series(other, "/truth/state", "state")
+        if set(u) != set(base_u):                 # different plants: nothing to subtract
+            continue
+        n = min(len(base_t), *(len(v) for v in u.values()))
+        units = _units(logs[0])
+        signals = ([("control", name, u[name], base_u[name]) for name in base_u]
+                   + [("truth_state", name, x[name], base_x[name]) for name in base_x
+                      if name in x])
+        title = f"{_label(other)} − {_label(logs[0])}: commands, then states"
+        yield _difference_figure(base_t, signals, n, units, title, plt), f"diff_{j}_vs_0"
+
+
+def _difference_figure(t: np.ndarray, signals: list[tuple], n: int,
+                       units: dict[str, dict[str, str]], title: str, plt):
+    """One axis per signal (group, name, values, the first log's values), in its own unit (ft,
+    ft/s and rad never share an axis): the first ``n`` cycles' difference over the first log's
+    time ``t`` (s)."""
+    fig, axes = plt.subplots(len(signals), 1, figsize=(9, 1.5 * len(signals) + 1.0),
+                             sharex=True, squeeze=False)
+    for ax, (group, name, mine, base) in zip(axes[:, 0], signals):
+        diff = np.asarray(mine[:n]) - np.asarray(base[:n])
+        ax.plot(t[:n], diff, lw=1.0)
+        unit = units.get(group, {}).get(name, "")
+        ax.set_ylabel(f"Δ{name} [{unit}]" if unit else f"Δ{name}", fontsize=8)
+        scale_for_spikes(ax, diff)
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_title(title)
+    axes[-1, 0].set_xlabel("simulation time [s]")
+    return fig
 
 
 #: A signal whose peak is this many times its 95th percentile (the RLV's α̇ at the pull-up) is

@@ -42,7 +42,32 @@ def layout_for(truth_names: Sequence[str], control_names: Sequence[str],
     columns, in the position unit). ``central_radius``: the central body drawn to scale in the
     orbits' view (the Earth's radius in km for an ECI formation)."""
     truth_names, control_names = list(truth_names), list(control_names)
-    units = units or {}
+    series, col = _plant_series(truth_names, control_names, model_names)
+    unit_of = _plant_units(units or {})
+    if n_terms > 1:
+        col = _add_terms(series, unit_of, col, n_terms, control_names)
+    relative = None
+    if relative_unit is not None:
+        relative = (col, col + 3)
+        col = _add_tracking_error(series, unit_of, col, relative_unit)
+    if docking:
+        _add_docking(series, unit_of, col, docking)
+    plots = _plots_2d(truth_names)
+    bodies = _bodies(truth_names)
+    views = _views(series, unit_of, tuple(bodies))
+    downrange, bands = None, {}
+    if goal and "X" in goal.get("at", {}) and "X" in truth_names:
+        downrange = truth_names.index("X")
+        bands = _goal_bands(goal, truth_names)
+        views = _with_bands(_over_downrange(views), bands)
+    return Layout(series, plots, bodies, views=views, relative=relative, downrange=downrange,
+                  bands=bands, central_radius=central_radius if bodies else None)
+
+
+def _plant_series(truth_names: list[str], control_names: list[str],
+                  model_names: Sequence[str]) -> tuple[dict[str, dict[str, int]], int]:
+    """(group → name → column, the first column after them) of the groups every row has: the
+    truth's state, the command, the step time (µs), and the flight model's state when given."""
     nt, nu = len(truth_names), len(control_names)
     series = {"state": {n: i for i, n in enumerate(truth_names)},
               "command": {n: nt + i for i, n in enumerate(control_names)},
@@ -51,48 +76,99 @@ def layout_for(truth_names: Sequence[str], control_names: Sequence[str],
     if model_names:
         series["model"] = {n: col + i for i, n in enumerate(model_names)}
         col += len(model_names)
-    unit_of = {"state": dict(units.get("truth_state", {})), "command": dict(units.get("control", {})),
-               "model": dict(units.get("state", {})), "timing": {"step_us": "µs"}}
-    if n_terms > 1:
-        series["terms_norm"] = {f"T{i}": col + i for i in range(n_terms)}
-        col += n_terms
-        series["terms_share"] = {f"T{i}/{u}": col + i * nu + j for i in range(n_terms)
-                                 for j, u in enumerate(control_names)}
-        unit_of["terms_share"] = {f"T{i}/{u}": unit_of["command"].get(u, "")
-                                  for i in range(n_terms) for u in control_names}
-        col += n_terms * nu
-    relative = None
-    if relative_unit is not None:
-        relative = (col, col + 3)
-        series["error"] = {"position": col + 6}
-        unit_of["error"] = {"position": "m" if relative_unit == "km" else relative_unit}
-        col += 7
-    if docking:
-        series["docking"] = {f: col + i for i, f in enumerate(docking)}
-        position_unit = unit_of["state"].get(f"{docking[0]}/rx", "")
-        unit_of["docking"] = {f: position_unit for f in docking}
-        col += len(docking)
-    plots = ({"altitude_over_downrange": (truth_names.index("X"), truth_names.index("h"))}
-             if "X" in truth_names and "h" in truth_names else {})
+    return series, col
+
+
+def _plant_units(units: Mapping[str, Mapping[str, str]]) -> dict[str, dict[str, str]]:
+    """group → name → unit of the groups every row has, from a log's ``run.units`` (a name it
+    does not give has no unit); the step time in µs."""
+    return {"state": dict(units.get("truth_state", {})),
+            "command": dict(units.get("control", {})),
+            "model": dict(units.get("state", {})), "timing": {"step_us": "µs"}}
+
+
+def _add_terms(series: dict[str, dict[str, int]], unit_of: dict[str, dict[str, str]], col: int,
+               n_terms: int, control_names: list[str]) -> int:
+    """Adds the θ-D terms' norms ``T<i>`` and each term's share of each command ``T<i>/<u>`` (in
+    the command's unit) from column ``col``; returns the first column after them."""
+    nu = len(control_names)
+    series["terms_norm"] = {f"T{i}": col + i for i in range(n_terms)}
+    col += n_terms
+    series["terms_share"] = {f"T{i}/{u}": col + i * nu + j for i in range(n_terms)
+                             for j, u in enumerate(control_names)}
+    unit_of["terms_share"] = {f"T{i}/{u}": unit_of["command"].get(u, "")
+                              for i in range(n_terms) for u in control_names}
+    return col + n_terms * nu
+
+
+def _add_tracking_error(series: dict[str, dict[str, int]], unit_of: dict[str, dict[str, str]],
+                        col: int, relative_unit: str) -> int:
+    """Adds the position-error norm ‖ρ − ρ_d‖ (in m when the position unit is km), the column
+    after the relative position ρ and its reference ρ_d at ``col`` (3 each); returns the first
+    column after the seven."""
+    series["error"] = {"position": col + 6}
+    unit_of["error"] = {"position": "m" if relative_unit == "km" else relative_unit}
+    return col + 7
+
+
+def _add_docking(series: dict[str, dict[str, int]], unit_of: dict[str, dict[str, str]], col: int,
+                 docking: Sequence[str]) -> None:
+    """Adds each follower's distance to the leader from column ``col``, in the unit of the first
+    follower's position."""
+    series["docking"] = {f: col + i for i, f in enumerate(docking)}
+    position_unit = unit_of["state"].get(f"{docking[0]}/rx", "")
+    unit_of["docking"] = {f: position_unit for f in docking}
+
+
+def _plots_2d(truth_names: list[str]) -> dict[str, tuple[int, int]]:
+    """The altitude over downrange (columns of X and h) when the truth has both, else none."""
+    if "X" in truth_names and "h" in truth_names:
+        return {"altitude_over_downrange": (truth_names.index("X"), truth_names.index("h"))}
+    return {}
+
+
+def _bodies(truth_names: list[str]) -> dict[str, int]:
+    """body → column of its x position: the chief and deputy of an orbit pair (``chief_rx``),
+    then each vehicle of a formation (``<vehicle>/rx``)."""
     bodies = {b: truth_names.index(f"{b}_rx") for b in ("chief", "deputy")
               if f"{b}_rx" in truth_names}
     bodies.update({name[:-3]: i for i, name in enumerate(truth_names)    # formation vehicles
                    if name.endswith("/rx")})
-    views = _views(series, unit_of, tuple(bodies))
-    downrange, bands = None, {}
-    if goal and "X" in goal.get("at", {}) and "X" in truth_names:
-        downrange = truth_names.index("X")
-        bands = {name: (tuple(band), float(goal["at"]["X"]))
-                 for name, band in goal.get("bands", {}).items() if name in truth_names}
-        views = tuple((title.replace(", X [", " [").replace("h, X", "h"), tuple(
-            p for p in paths if p != "/state/X")) for title, paths in views)    # X: the timeline
-        views = tuple((f"{title} with the touchdown band" if any(
-            p == f"/state/{n}" for n in bands for p in paths) else title,
-            paths + tuple(f"/goal/{n}/{side}" for n in bands if f"/state/{n}" in paths
-                          for side in ("low", "high")))
-            for title, paths in views)
-    return Layout(series, plots, bodies, views=views, relative=relative, downrange=downrange,
-                  bands=bands, central_radius=central_radius if bodies else None)
+    return bodies
+
+
+def _goal_bands(goal: Mapping, truth_names: list[str]) -> dict[str, tuple[tuple, float]]:
+    """state name → ((low, high), the downrange X_f where the band applies) of the goal's bands
+    on states the truth has."""
+    return {name: (tuple(band), float(goal["at"]["X"]))
+            for name, band in goal.get("bands", {}).items() if name in truth_names}
+
+
+def _over_downrange(views: tuple[tuple[str, tuple[str, ...]], ...]
+                    ) -> tuple[tuple[str, tuple[str, ...]], ...]:
+    """The views without the downrange X, which is their timeline (out of their paths and
+    titles)."""
+    return tuple((title.replace(", X [", " [").replace("h, X", "h"),
+                  tuple(p for p in paths if p != "/state/X")) for title, paths in views)
+
+
+def _with_bands(views: tuple[tuple[str, tuple[str, ...]], ...],
+                bands: Mapping[str, object]) -> tuple[tuple[str, tuple[str, ...]], ...]:
+    """The views with a banded state titled so and given the band's low and high paths."""
+    return tuple((_band_title(title, paths, bands), paths + _band_paths(paths, bands))
+                 for title, paths in views)
+
+
+def _band_title(title: str, paths: tuple[str, ...], bands: Mapping[str, object]) -> str:
+    """A view's title, naming the touchdown band when it shows a banded state."""
+    shows_band = any(p == f"/state/{n}" for n in bands for p in paths)
+    return f"{title} with the touchdown band" if shows_band else title
+
+
+def _band_paths(paths: tuple[str, ...], bands: Mapping[str, object]) -> tuple[str, ...]:
+    """The goal's low and high paths of each banded state a view shows."""
+    return tuple(f"/goal/{n}/{side}" for n in bands if f"/state/{n}" in paths
+                 for side in ("low", "high"))
 
 
 def _views(series: dict[str, dict[str, int]], unit_of: dict[str, dict[str, str]],
@@ -101,30 +177,58 @@ def _views(series: dict[str, dict[str, int]], unit_of: dict[str, dict[str, str]]
     states of different bodies (chief, deputy) in views of their own."""
     views = []
     for group, named in series.items():
-        by_unit: dict[str, list[str]] = {}
-        for name in named:
-            body = next((b for b in bodies if name.startswith(f"{b}_")), "")
-            unit = unit_of.get(group, {}).get(name, "")
-            by_unit.setdefault(f"{body} {unit}".strip() if body else unit, []).append(name)
         if group == "error":
-            unit = unit_of[group]["position"]
-            views.append((f"{GROUP_TITLES[group]} [{unit}]", ("/error/position",)))
-            continue
-        if group == "terms_share":               # one view per command: the terms side by side
-            by_command: dict[str, list[str]] = {}
-            for name in named:
-                by_command.setdefault(name.split("/", 1)[1], []).append(name)
-            for command, names in by_command.items():
-                unit = unit_of[group].get(names[0], "")
-                views.append((f"{GROUP_TITLES[group]}: {command}" + (f" [{unit}]" if unit else ""),
-                              tuple(f"/{group}/{n}" for n in names)))
-            continue
-        for key, names in by_unit.items():
-            unit = unit_of.get(group, {}).get(names[0], "")
-            label = ", ".join(names) if len(names) <= 4 else f"{len(names)} signals"
-            title = f"{GROUP_TITLES.get(group, group)}: {label}" + (f" [{unit}]" if unit else "")
-            views.append((title, tuple(f"/{group}/{n}" for n in names)))
+            views.append(_error_view(unit_of))
+        elif group == "terms_share":             # one view per command: the terms side by side
+            views.extend(_share_views(named, unit_of))
+        else:
+            views.extend(_unit_views(group, named, unit_of.get(group, {}), bodies))
     return tuple(views)
+
+
+def _error_view(unit_of: dict[str, dict[str, str]]) -> tuple[str, tuple[str, ...]]:
+    """The view of the position-error norm, titled with its unit."""
+    unit = unit_of["error"]["position"]
+    return f"{GROUP_TITLES['error']} [{unit}]", ("/error/position",)
+
+
+def _share_views(named: Mapping[str, int], unit_of: dict[str, dict[str, str]]
+                 ) -> list[tuple[str, tuple[str, ...]]]:
+    """One view per command of the terms' shares ``T<i>/<command>``, titled with the command and
+    its unit."""
+    by_command: dict[str, list[str]] = {}
+    for name in named:
+        by_command.setdefault(name.split("/", 1)[1], []).append(name)
+    views = []
+    for command, names in by_command.items():
+        unit = unit_of["terms_share"].get(names[0], "")
+        views.append((f"{GROUP_TITLES['terms_share']}: {command}" + (f" [{unit}]" if unit else ""),
+                      tuple(f"/terms_share/{n}" for n in names)))
+    return views
+
+
+def _unit_views(group: str, named: Mapping[str, int], units: Mapping[str, str],
+                bodies: tuple[str, ...]) -> list[tuple[str, tuple[str, ...]]]:
+    """One view per body and unit of a group's names, titled with the names (their count past
+    four) and the unit."""
+    views = []
+    for names in _by_body_and_unit(named, units, bodies).values():
+        unit = units.get(names[0], "")
+        label = ", ".join(names) if len(names) <= 4 else f"{len(names)} signals"
+        title = f"{GROUP_TITLES.get(group, group)}: {label}" + (f" [{unit}]" if unit else "")
+        views.append((title, tuple(f"/{group}/{n}" for n in names)))
+    return views
+
+
+def _by_body_and_unit(named: Mapping[str, int], units: Mapping[str, str],
+                      bodies: tuple[str, ...]) -> dict[str, list[str]]:
+    """"<body> <unit>" (or the unit alone, for a name of no body) → the names, in their order."""
+    by_unit: dict[str, list[str]] = {}
+    for name in named:
+        body = next((b for b in bodies if name.startswith(f"{b}_")), "")
+        unit = units.get(name, "")
+        by_unit.setdefault(f"{body} {unit}".strip() if body else unit, []).append(name)
+    return by_unit
 
 
 def model_names_of(model_names: Sequence[str], truth_names: Sequence[str]) -> tuple[str, ...]:
