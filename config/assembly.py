@@ -24,12 +24,13 @@ from fsw.executive.flight_executive import FlightExecutive
 from fsw.executive.flight_software import FlightSoftware
 from fsw.gains import table as gain_table
 from fsw.gains.design import DesignInputs
+from fsw.estimation.base import NavigationSettings
 from fsw.gains.table import GainTable
 from fsw.laws.thetad import ThetaDSettings, native_sdc_of
-from fsw.plant import (check_factorization, constant_split, declared_split, evaluate_checked,
-                       is_builtin_plant, reference_context_of)
+from fsw.plant import (FrameModel, check_factorization, constant_split, declared_split,
+                       evaluate_checked, is_builtin_plant, reference_context_of)
 from fsw.executive.segment import FlightSegment, SingleVehicle
-from fsw.weights import Weights
+from fsw.weights import Weights, matrix_from_config
 
 #: Builds the budget of one vehicle's flight software: ``budget_for(vehicle, budget_ns)``.
 BudgetFactory = Callable[[str | None, int], CycleBudget]
@@ -295,6 +296,83 @@ def with_auto_d_terms(scenario: Scenario, table: GainTable, x0: np.ndarray) -> G
     return d_terms_auto.with_d_terms(table, k, l, report)
 
 
+#: the ``navigation`` table's keys
+NAVIGATION_KEYS = ("x0", "P0", "W", "V", "substeps")
+
+
+def navigation_of(scenario: Scenario) -> NavigationSettings | None:
+    """The estimator's settings (the ``navigation`` table), or None when ``estimator`` is
+    ``none``. Defaults: ``x0`` the scenario's; ``V`` the sensor's declared noise squared
+    (``sensor.noise_std``); ``P0`` = V; ``W`` = V / tf (over the whole horizon the process noise
+    adds one measurement variance); every state measured (H = I); 4 RK4 substeps a cycle.
+
+    Raises
+    ------
+    ConfigError
+        An unknown entry, a matrix of the wrong shape or not symmetric positive (semi)definite,
+        no V where the sensor declares no noise, or a plant or run kind the estimators do not
+        take yet (named).
+    """
+    cfg, plant = scenario.cfg, scenario.plant
+    if cfg.estimator == "none":
+        return None
+    nav = dict(cfg.navigation)
+    unknown = sorted(set(nav) - set(NAVIGATION_KEYS))
+    if unknown:
+        raise ConfigError(f"key 'navigation': unknown entries {unknown}; known: "
+                          f"{list(NAVIGATION_KEYS)}")
+    if isinstance(plant, FrameModel) or cfg.kind != "single":
+        raise ConfigError(f"key 'estimator': {cfg.estimator!r} flies on plants whose frame "
+                          f"carries the flight-model state, one vehicle (not the plant "
+                          f"'{plant.name}', kind {cfg.kind!r}, yet)")
+    n = plant.n
+    if measured_size(scenario) != n:
+        raise ConfigError(f"key 'estimator': the frame carries {measured_size(scenario)} values "
+                          f"for {n} states; a partial measurement is not taken yet")
+    x0 = scenario.x0 if "x0" not in nav else np.asarray(nav["x0"], dtype=float)
+    if x0 is None or np.shape(x0) != (n,) or not np.all(np.isfinite(x0)):
+        raise ConfigError(f"key 'navigation.x0': expected {n} finite numbers "
+                          f"({', '.join(plant.state_names)}), got {nav.get('x0', scenario.cfg.x0)!r}")
+    if "V" in nav:
+        V = matrix_from_config(nav["V"], n, "navigation.V")
+    else:
+        std = np.broadcast_to(np.asarray(cfg.sensor.get("noise_std", 0.0), dtype=float), (n,))
+        if not np.all(std > 0):
+            raise ConfigError("key 'navigation.V': the sensor declares no noise on every state "
+                              "(sensor.noise_std); give the measurement noise covariance V")
+        V = np.diag(std ** 2)
+    P0 = matrix_from_config(nav["P0"], n, "navigation.P0") if "P0" in nav else V.copy()
+    W = (matrix_from_config(nav["W"], n, "navigation.W") if "W" in nav
+         else V / float(cfg.tf))
+    for name, value, definite in (("V", V, True), ("P0", P0, False), ("W", W, False)):
+        _check_covariance(value, f"navigation.{name}", definite)
+    substeps = nav.get("substeps", 4)
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or not 1 <= substeps <= 1000:
+        raise ConfigError(f"key 'navigation.substeps': expected an integer 1 ... 1000, got "
+                          f"{substeps!r}")
+    return NavigationSettings(x0=np.array(x0, dtype=float), P0=P0, W=W, V=V, H=np.eye(n),
+                              substeps=substeps)
+
+
+def _check_covariance(value: np.ndarray, key: str, definite: bool) -> None:
+    """Refuse a covariance that is not symmetric and positive (semi)definite, naming ``key``."""
+    if not np.allclose(value, value.T, rtol=1e-12, atol=0.0):
+        raise ConfigError(f"key '{key}': not symmetric")
+    low = float(np.linalg.eigvalsh(0.5 * (value + value.T)).min())
+    if low < 0 or (definite and low <= 0):
+        raise ConfigError(f"key '{key}': not positive {'definite' if definite else 'semidefinite'}"
+                          f" (smallest eigenvalue {low:.3g})")
+
+
+def estimator_of(plan: RunPlan):
+    """The run's estimator (:mod:`fsw.estimation`), or None (``estimator = "none"``)."""
+    from fsw.estimation.factory import make_estimator
+
+    if plan.navigation is None:
+        return None
+    return make_estimator(plan.cfg.estimator, plan.plant, plan.navigation)
+
+
 def certificate_of(scenario: Scenario):
     """The convergence certificate a run checks its guard trips against (key ``certificate``),
     or None."""
@@ -314,7 +392,7 @@ def build_executive(plan: RunPlan, table: GainTable, budget: CycleBudget | None 
         budget = CycleBudget(clock.budget_ns, scenario.cfg.overrun)
     fsw = FlightSoftware(scenario.plant, table, scenario.cfg.controller, plan.settings,
                          budget=budget, certificate=certificate_of(scenario),
-                         command_limit=plan.command_limit)
+                         command_limit=plan.command_limit, estimator=estimator_of(plan))
     try:
         return FlightExecutive(fsw, clock.telemetry_rate_hz, clock.mode_rate_hz,
                                scenario.cfg.safe_after_invalid, period_ns=clock.period_ns)

@@ -18,6 +18,7 @@ import numpy as np
 
 from config.scenario import Scenario
 from fsw.errors import ConfigError
+from fsw.estimation.base import NavigationSettings
 from fsw.laws.thetad import ThetaDSettings
 from fsw.weights import Weights
 
@@ -83,6 +84,8 @@ class RunPlan:
         Length of the measured vector a sensor frame carries.
     command_limit : (m,) array or None
         The saturation the flight software applies to its own command (None: none).
+    navigation : NavigationSettings or None
+        The estimator's settings (None: ``estimator = "none"``, the law flies on the frame).
     """
 
     scenario: Scenario
@@ -92,6 +95,7 @@ class RunPlan:
     vehicles: tuple[VehiclePlan, ...]
     measured_size: int
     command_limit: np.ndarray | None
+    navigation: NavigationSettings | None = None
 
     @property
     def plant(self):
@@ -112,8 +116,8 @@ def plan_of(scenario: Scenario) -> RunPlan:
     ConfigError
         A key, or a combination of keys, that no run can be made of (named).
     """
-    from config.assembly import (command_limit_of, measured_size, settings_of, vehicle_plan,
-                                 weights_of)
+    from config.assembly import (command_limit_of, measured_size, navigation_of, settings_of,
+                                 vehicle_plan, weights_of)
 
     period_ns = _period_ns(scenario)
     clock = Clock(period_ns=period_ns, cycles=_cycles(scenario, period_ns),
@@ -124,7 +128,7 @@ def plan_of(scenario: Scenario) -> RunPlan:
     return RunPlan(scenario=scenario, clock=clock, settings=settings_of(scenario),
                    weights=weights_of(scenario), vehicles=tuple(vehicle_plan(scenario)),
                    measured_size=measured_size(scenario),
-                   command_limit=command_limit_of(scenario))
+                   command_limit=command_limit_of(scenario), navigation=navigation_of(scenario))
 
 
 def _period_ns(scenario: Scenario) -> int:

@@ -25,6 +25,7 @@ import numpy as np
 
 from fsw.executive.budget import OVERRUN_POLICIES
 from fsw.errors import ConfigError
+from fsw.estimation.factory import ESTIMATOR_NAMES
 from fsw.gains.design import ILL_CONDITIONED_POLICIES
 from fsw.laws.factory import CONTROLLERS
 from fsw.laws.sample_point import FREEZE_POINTS
@@ -195,6 +196,9 @@ class ScenarioConfig:
     sensor: dict = _key(lambda v: isinstance(v, dict),
                         "a table (noise_std, bias, delay_cycles, dropout, seed)", {})
     actuator: dict = _key(lambda v: isinstance(v, dict), "a table (saturation, rate_limit)", {})
+    estimator: str = _key(_choice(ESTIMATOR_NAMES), default="none")
+    navigation: dict = _key(lambda v: isinstance(v, dict), "a table (x0, P0, W, V, substeps)",
+                            {})
     truth_rate: float = _key(_in(0, MAX_RATE_HZ),
                              f"a rate in Hz from 0 to {MAX_RATE_HZ:g} (0: truth_substeps)", 0)
     rate: float = _key(_in(0, MAX_RATE_HZ),
@@ -544,7 +548,7 @@ def _resolve(source: str, base_values: dict[str, Any], base_dir: Path | None,
 
 
 #: Table-valued keys whose entries ``--set TABLE.NAME=VALUE`` may set one at a time.
-TABLE_KEYS = ("plant_params", "truth_params", "sensor", "actuator", "consensus")
+TABLE_KEYS = ("plant_params", "truth_params", "sensor", "actuator", "consensus", "navigation")
 
 
 def _fold_dotted(overrides: dict[str, Any]) -> dict[str, Any]:

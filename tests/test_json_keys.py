@@ -16,7 +16,9 @@ from sim.app.main import main
 DOC = Path(__file__).resolve().parents[1] / "docs" / "cli.md"
 
 RUNS = {"benchmark2d": ["--set", "tf=0.2"], "rlv": ["--set", "t_max=1"],
-        "consensus": ["--set", "tf=0.2"], "j2formation": ["--set", 'horizon="0.01T"']}
+        "consensus": ["--set", "tf=0.2"], "j2formation": ["--set", 'horizon="0.01T"'],
+        "rlv+ekf": ["--set", "t_max=0.2", "--set", 'estimator="ekf"',
+                    "--set", "sensor={noise_std=[1.0, 0.002, 2.0, 0.002]}"]}
 
 
 def _table() -> dict[str, str]:
@@ -37,13 +39,14 @@ def _table() -> dict[str, str]:
 def summaries(tmp_path_factory):
     out = {}
     for name, extra in RUNS.items():
-        folder = tmp_path_factory.mktemp(name)
+        folder = tmp_path_factory.mktemp(name.replace("+", "-"))
         import contextlib
         import io
 
         buf = io.StringIO()
         with contextlib.redirect_stdout(buf):
-            assert main(["run", name, "--json", "--out-dir", str(folder), *extra]) == 0
+            assert main(["run", name.split("+")[0], "--json", "--out-dir", str(folder),
+                         *extra]) == 0
         out[name] = json.loads(buf.getvalue())
     return out
 

@@ -41,7 +41,7 @@ SUB_LAYERS = {
         {"fsw/native"},                              # the compiled layer's plumbing
         {"fsw/plant.py", "fsw/plant_guard.py"},      # the plant interface
         {"fsw/plants", "fsw/gains"},                 # the models; the offline design
-        {"fsw/laws"},                                # the control laws
+        {"fsw/laws", "fsw/estimation"},              # the control laws; the estimators
         {"fsw/analysis"},                            # closed-loop analyses (need the laws)
         {"fsw/executive"},                           # the flight executive and its parts
         {"fsw/formation"},                           # cooperative flight software

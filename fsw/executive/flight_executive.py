@@ -138,6 +138,8 @@ class FlightExecutive:
         self._frame = frame
         self._feedback = feedback
         self._frame_event = self.fsw.frame_event(frame)
+        if self.fsw.estimator is not None:      # the law flies on the estimate
+            self._frame = self.fsw.navigate(frame, self._frame_event, self._last_u)
         self.modes.observe_frame(self._frame_event == EVENT_NONE)
         self.scheduler.run_tick()
         assert self._command is not None

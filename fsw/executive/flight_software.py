@@ -18,6 +18,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from fsw.estimation.base import Estimate, Estimator
 from fsw.executive.budget import CycleBudget
 from fsw.gains import table as gain_table
 from fsw.analysis.certificate import Certificate
@@ -79,7 +80,8 @@ class FlightSoftware:
     def __init__(self, plant: Plant, table: GainTable, controller: str,
                  settings: ThetaDSettings, budget: CycleBudget | None = None,
                  law: ControlLaw | None = None, certificate: Certificate | None = None,
-                 command_limit: np.ndarray | None = None) -> None:
+                 command_limit: np.ndarray | None = None, estimator: Estimator | None = None
+                 ) -> None:
         if certificate is not None:
             certificate.check_against(tuple(plant.state_names), table.cycles, settings,
                                       table.content_hash)
@@ -114,6 +116,8 @@ class FlightSoftware:
         prepare = compiled_prepare_of(plant) if law_reason is None and not plain else None
         #: the plant's compiled prepare and feed-forward, for the compiled tick (None: none)
         self.native_prepare = None if prepare is None else prepare.check(plant)
+        if law_reason is None and estimator is not None:
+            law_reason = f"the {estimator.name} estimator runs before the law, in Python"
         if law_reason is None and not plain and self.native_prepare is None:
             law_reason = (f"{type(plant).__name__}'s prepare or feed-forward has no compiled "
                           f"twin")
@@ -129,6 +133,11 @@ class FlightSoftware:
         self._last_guard = ""
         #: the compiled prepare's buffer last seen and the view of its model state (made once)
         self._prepared: tuple[np.ndarray | None, np.ndarray | None] = (None, None)
+        #: the navigation filter the law flies on (None: the law flies on the frame)
+        self.estimator = estimator
+        #: every tick's estimate, in order (an estimator's run; empty without one)
+        self.estimates: list[Estimate] = []
+        self._nav_s = 0.0
         #: Fault injection point (CPU overload): busy time added inside the measured step, ns.
         #: Zero in flight; the engine sets it from the scenario's ``cpu_overload`` faults.
         self.injected_load_ns = 0
@@ -210,6 +219,26 @@ class FlightSoftware:
         finite = all_finite(frame.x) and (schedule is None or math.isfinite(schedule))
         return FRAME_EVENTS[frame_code(bool(frame.valid), finite, int(frame.t_ns),
                                        0 if last is None else last, last is not None)]
+
+    def navigate(self, frame: SensorFrame, event: str, u_prev: np.ndarray) -> SensorFrame:
+        """The frame the law flies on: ``frame`` with the estimator's estimate in place of its
+        measured vector (docs/estimation.md). The estimator predicts from the last frame's
+        independent variable (the schedule value, else the time in s) to this frame's with
+        ``u_prev``, the command issued over the interval, and updates with the frame when it
+        is usable (``event`` none); an unusable frame is predicted through. A frame whose
+        independent variable is not finite or not after the last one changes nothing (the
+        last estimate stands)."""
+        s = float(frame.t_ns) * 1e-9 if frame.schedule is None else float(frame.schedule)
+        last = self.estimates[-1] if self.estimates else None
+        if not math.isfinite(s) or (last is not None and s <= self._nav_s):
+            if last is None:
+                return frame
+            self.estimates.append(last)
+            return frame._replace(x=last.x)
+        estimate = self.estimator.step(frame.x if event == EVENT_NONE else None, s, u_prev)
+        self._nav_s = s
+        self.estimates.append(estimate)
+        return frame._replace(x=estimate.x)
 
     def on_sensor(self, frame: SensorFrame, cycle_start_ns: int | None = None,
                   cycle: int | None = None,

@@ -33,6 +33,7 @@ from fsw.plant import prepared_state
 from fsw.executive.modes import ModeChange
 from fsw.executive.segment import FlightSegment
 from sim.engine.costs import cost_terms_of
+from sim.engine.estimation_error import estimation_summary
 from sim.engine.links import DirectLink, ThreadLockstep
 from sim.engine.loop import LoopRun, TruthDiverged, VehicleModels, first_divergence, run_loop
 from sim.engine.observers import RunContext, build_observers, prepare_observers
@@ -121,6 +122,8 @@ class RunResult:
     #: why the readable tick ran (None: the compiled tick ran)
     tick_reason: str | None = None
     gains_path: str = ""
+    #: the estimator's error and consistency (sim/engine/estimation_error.py; empty: none)
+    estimation: dict = field(default_factory=dict)
 
     @property
     def cost(self) -> float:
@@ -403,4 +406,7 @@ def result_of(run: Execution) -> RunResult:
         tick_path=executive.tick_path, tick_reason=executive.tick_reason,
         x_final=np.asarray(truth.terminal_state()),
         faults=run.faults.summary(), fault_events=run.faults.events, log=run.log,
-        loop_wall_s=loop.wall_s, design_s=run.design_s, gains_path=run.gains_path)
+        loop_wall_s=loop.wall_s, design_s=run.design_s, gains_path=run.gains_path,
+        estimation=estimation_summary(scenario.cfg.estimator, executive.fsw.estimates,
+                                      np.asarray(track.x)[:loop.cycles],
+                                      scenario.plant.state_names))

@@ -198,6 +198,7 @@ def summarize(result: RunResult) -> dict[str, Any]:
         "outcome_kind": result.outcome_kind,
         "paths": _paths(sc, result.truth_path, result.tick_path, result.tick_reason),
         **_fault_keys(result.faults, result.fault_events),
+        **({"estimation": result.estimation} if result.estimation else {}),
         "log": result.log,
         "config": sc.values,
     }

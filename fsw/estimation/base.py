@@ -1,0 +1,80 @@
+"""The estimator interface, its settings and what one step returns.
+
+The model (docs/estimation.md): ẋ = f(x) + B(x) u + w, y_k = H x(s_k) + v_k, with w white of
+intensity W (per unit of the plant's independent variable s: seconds, or the RLV's ft of
+downrange) and v_k ~ N(0, V). Frames arrive once a flight cycle; the estimator predicts from the
+last frame's s to this one's with the command issued over the interval, then updates with the
+frame (continuous-discrete form).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple, Protocol
+
+import numpy as np
+
+
+class Estimate(NamedTuple):
+    """One estimator step's output (a NamedTuple: cheap on the flight path).
+
+    Attributes
+    ----------
+    x : (n,) array
+        The estimate after this frame's update (x̂⁺), state units.
+    P : (n, n) array
+        Its covariance (P⁺), state units squared.
+    innovation : (p,) array
+        y − H x̂⁻ of this frame (NaN entries: the frame was not used).
+    updated : bool
+        Whether the frame was used (False: predicted through an unusable frame).
+    """
+
+    x: np.ndarray
+    P: np.ndarray
+    innovation: np.ndarray
+    updated: bool
+
+
+@dataclass(frozen=True)
+class NavigationSettings:
+    """An estimator's settings (the scenario's ``navigation`` table, resolved).
+
+    Attributes
+    ----------
+    x0 : (n,) array
+        The estimator's own initial estimate x̂⁻_0 (default: the scenario's x0).
+    P0 : (n, n) array
+        Its covariance P⁻_0 (default: V for a full-state measurement).
+    W : (n, n) array
+        Process noise intensity, state units squared per unit of the independent variable.
+    V : (p, p) array
+        Measurement noise covariance (default: the sensor's declared noise, squared).
+    H : (p, n) array
+        The measurement matrix: y = H x (default: the identity, every state measured).
+    substeps : int
+        RK4 steps of the mean's propagation per cycle (nonlinear estimators).
+    """
+
+    x0: np.ndarray
+    P0: np.ndarray
+    W: np.ndarray
+    V: np.ndarray
+    H: np.ndarray
+    substeps: int = 4
+
+
+class Estimator(Protocol):
+    """A navigation filter run once a flight cycle."""
+
+    name: str
+
+    def step(self, y: np.ndarray | None, s: float, u_prev: np.ndarray) -> Estimate:
+        """Predict from the last frame's independent variable to ``s`` with the command
+        ``u_prev`` held, then update with the measurement ``y`` (None: an unusable frame,
+        predicted through)."""
+        ...
+
+    def reset(self) -> None:
+        """Back to x̂⁻_0, P⁻_0, before the first frame."""
+        ...

@@ -1,0 +1,72 @@
+"""The continuous-discrete Kalman filter's two steps, exactly as docs/estimation.md states them:
+the zero-order-hold discretization with Van Loan's process noise, and the measurement update.
+Every estimator of this package propagates and updates its covariance with these."""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sla
+
+
+def discretized(F: np.ndarray, B: np.ndarray, GWG: np.ndarray, h: float
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(Φ, Γ, Q_d) of ẋ = F x + B u + w over an interval ``h`` (the independent variable's
+    unit) with u held: Φ = e^{Fh}, Γ = ∫₀ʰ e^{Fs} ds B, Q_d = ∫₀ʰ e^{Fs} GWGᵀ e^{Fᵀs} ds, from two
+    matrix exponentials (Van Loan, 1978)."""
+    n, m = B.shape
+    hold = np.zeros((n + m, n + m))
+    hold[:n, :n], hold[:n, n:] = F, B
+    e = sla.expm(hold * h)
+    phi, gamma = e[:n, :n], e[:n, n:]
+    van_loan = np.zeros((2 * n, 2 * n))
+    van_loan[:n, :n], van_loan[:n, n:], van_loan[n:, n:] = -F, GWG, F.T
+    v = sla.expm(van_loan * h)
+    q_d = phi @ v[:n, n:]
+    return phi, gamma, 0.5 * (q_d + q_d.T)
+
+
+def predicted_covariance(P: np.ndarray, phi: np.ndarray, q_d: np.ndarray) -> np.ndarray:
+    """P⁻ = Φ P⁺ Φᵀ + Q_d."""
+    return phi @ P @ phi.T + q_d
+
+
+def updated(x: np.ndarray, P: np.ndarray, y: np.ndarray, H: np.ndarray, V: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x̂⁺, P⁺, innovation) of the update with ``y``: L = P⁻Hᵀ(HP⁻Hᵀ + V)⁻¹,
+    x̂⁺ = x̂⁻ + L(y − Hx̂⁻), P⁺ = (I − LH)P⁻."""
+    innovation = y - H @ x
+    s = H @ P @ H.T + V
+    gain = np.linalg.solve(s, H @ P).T          # P Hᵀ S⁻¹ (S and P symmetric)
+    return x + gain @ innovation, (np.eye(P.shape[0]) - gain @ H) @ P, innovation
+
+
+class LinearKalman:
+    """The continuous-discrete Kalman filter of a linear plant ẋ = F x + B u + w, y = H x + v:
+    the reference every estimator reduces to on such a plant (docs/estimation.md)."""
+
+    name = "kalman"
+
+    def __init__(self, F: np.ndarray, B: np.ndarray, settings) -> None:
+        self.F, self.B, self.settings = np.asarray(F, float), np.asarray(B, float), settings
+        self.reset()
+
+    def reset(self) -> None:
+        self._x = np.array(self.settings.x0, dtype=float)
+        self._P = np.array(self.settings.P0, dtype=float)
+        self._s: float | None = None
+
+    def step(self, y, s: float, u_prev):
+        from fsw.estimation.base import Estimate
+
+        cfg = self.settings
+        if self._s is not None and s != self._s:
+            phi, gamma, q_d = discretized(self.F, self.B, cfg.W, s - self._s)
+            self._x = phi @ self._x + gamma @ np.asarray(u_prev, float)
+            self._P = predicted_covariance(self._P, phi, q_d)
+        self._s = s
+        if y is None:
+            return Estimate(self._x.copy(), self._P.copy(), np.full(cfg.H.shape[0], np.nan),
+                            False)
+        self._x, self._P, innovation = updated(self._x, self._P, np.asarray(y, float), cfg.H,
+                                               cfg.V)
+        return Estimate(self._x.copy(), self._P.copy(), innovation, True)

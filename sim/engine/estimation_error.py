@@ -1,0 +1,38 @@
+"""How well a run's estimator did: its error against the truth, and its consistency.
+
+The error at cycle k is x̂⁺_k − x(t_k), x the truth's noise-free measurement of the flight-model
+state (what a perfect sensor would have delivered). Consistency is the normalized estimation
+error squared, NEES_k = e_kᵀ P_k⁻¹ e_k: for a consistent filter its mean over N cycles lies in
+the two-sided 95 % band of χ²(N·n)/N (the cycles' errors taken as independent, the usual test).
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from scipy import stats
+
+
+def estimation_summary(name: str, estimates: Sequence, truth: np.ndarray,
+                       state_names: Sequence[str]) -> dict:
+    """The ``estimation`` summary of a run: ``estimator``, ``cycles``, ``rms_error`` and
+    ``max_abs_error`` (state name → state units), ``nees_mean`` and ``nees_band_95`` ([low,
+    high] for n states), ``frames_used`` (updates; the others were predicted through).
+    Empty when there are no estimates."""
+    if not estimates:
+        return {}
+    n_cycles = min(len(estimates), truth.shape[0])
+    x_hat = np.array([e.x for e in estimates[:n_cycles]])
+    error = x_hat - np.asarray(truth[:n_cycles], dtype=float)
+    nees = np.array([float(err @ np.linalg.solve(e.P, err))
+                     for err, e in zip(error, estimates[:n_cycles])])
+    n = x_hat.shape[1]
+    dof = n_cycles * n
+    return {"estimator": name, "cycles": int(n_cycles),
+            "frames_used": int(sum(bool(e.updated) for e in estimates[:n_cycles])),
+            "rms_error": dict(zip(state_names, np.sqrt(np.mean(error ** 2, axis=0)).tolist())),
+            "max_abs_error": dict(zip(state_names, np.max(np.abs(error), axis=0).tolist())),
+            "nees_mean": float(np.mean(nees)),
+            "nees_band_95": [float(stats.chi2.ppf(0.025, dof) / n_cycles),
+                             float(stats.chi2.ppf(0.975, dof) / n_cycles)]}
