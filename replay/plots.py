@@ -171,8 +171,8 @@ def _difference_figures(logs: list[RunLog], plt):
     for j, other in enumerate(logs[1:], start=1):
         _, u = _series(other, "/fsw/command", "u")
         _, x = _series(other, "/truth/state", "state")
-        if set(u) != set(base_u):                 # different plants: nothing to subtract
-            continue
+        if not u or set(u) != set(base_u):        # a formation's, or different plants:
+            continue                              # no one command to subtract
         n = min(len(base_t), *(len(v) for v in u.values()))
         units = _units(logs[0])
         signals = ([("control", name, u[name], base_u[name]) for name in base_u]

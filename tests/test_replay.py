@@ -134,6 +134,10 @@ def test_plots_for_a_consensus_log(capsys, tmp_path):
     assert names == [f"0_consensus_thetad_{n}.png"
                      for n in ("commands", "docking_error", "timing", "trajectories")]
     assert all((tmp_path / "fig" / n).stat().st_size > 10_000 for n in names)
+    # two formation logs together: each log's figures (no command difference to draw; it
+    # raised TypeError from the difference loop)
+    assert main(["plot", str(log), str(log), "--out", str(tmp_path / "two")]) == 0
+    assert len(list((tmp_path / "two").glob("1_consensus_thetad_*.png"))) == 4
 
 
 def test_inspect_recovers_a_truncated_log_with_a_distinct_exit_code(capsys, tmp_path):
