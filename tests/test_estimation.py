@@ -156,3 +156,19 @@ def test_a_log_flown_on_the_ekf_estimate_verifies_bit_for_bit(tmp_path):
     run_scenario(scenario, tmp_path / "g.npz", log_path=tmp_path / "ekf.mcap")
     compared, mismatch, _ = verify_log(read_log(tmp_path / "ekf.mcap"))
     assert mismatch is None and compared == 200
+
+
+def test_the_sdre_filter_on_a_linear_plant_is_the_kalman_filter():
+    """Frozen at the estimate, a linear plant's SDC matrices are the plant's: the SDRE filter's
+    zero-order-hold propagation is the Kalman filter's, to rounding."""
+    from fsw.estimation.sdre_filter import SdreFilter
+
+    rng = np.random.default_rng(9)
+    settings = _settings()
+    kf = LinearKalman([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]], settings)
+    sdre = SdreFilter(DoubleIntegrator(), settings)
+    for k in range(60):
+        y, u = rng.normal(size=2), [float(rng.normal())]
+        a, b = kf.step(y, k * 0.1, u), sdre.step(y, k * 0.1, u)
+        assert np.allclose(b.x, a.x, rtol=1e-13, atol=1e-14)
+        assert np.allclose(b.P, a.P, rtol=1e-13, atol=1e-16)

@@ -15,6 +15,7 @@ from fsw.errors import ConfigError
 ESTIMATORS: dict[str, str | None] = {
     "none": None,
     "ekf": "fsw.estimation.ekf:ExtendedKalman",     # the extended Kalman filter (baseline)
+    "fsdre": "fsw.estimation.sdre_filter:SdreFilter",  # the SDRE filter (the FSDRE's dual)
 }
 
 ESTIMATOR_NAMES = tuple(ESTIMATORS)
