@@ -15,7 +15,7 @@ from fsw.errors import ConfigError
 ESTIMATORS: dict[str, str | None] = {
     "none": None,
     "ekf": "fsw.estimation.ekf:ExtendedKalman",     # the extended Kalman filter (baseline)
-    "fsdre": "fsw.estimation.sdre_filter:SdreFilter",  # the SDRE filter (the FSDRE's dual)
+    "sdre": "fsw.estimation.sdre_filter:SdreFilter",   # the recursive SDRE filter
 }
 
 ESTIMATOR_NAMES = tuple(ESTIMATORS)

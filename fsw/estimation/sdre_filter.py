@@ -1,6 +1,7 @@
-"""The SDRE filter: the dual of the FSDRE law, the covariance recursion with the plant's SDC
-matrices frozen at the estimate and solved online every cycle (the cost the θ-D filter is there
-to avoid; docs/estimation.md).
+"""The recursive SDRE filter: the covariance carried from frame to frame with the plant's SDC
+matrices frozen at the estimate over each interval (the SDRE filter of the literature; the
+finite-horizon dual of the FSDRE law, which would re-solve the recursion from the start at every
+frame, is not this: docs/estimation.md).
 
 Continuous-discrete: over each interval the model is frozen at the last estimate x̂⁺, ẋ =
 A(x̂⁺) x + B(x̂⁺) u, and both the mean and the covariance are propagated with its exact
@@ -21,7 +22,7 @@ from fsw.plant import Plant
 class SdreFilter:
     """The SDRE filter of ``plant`` with ``settings``."""
 
-    name = "fsdre"
+    name = "sdre"
 
     def __init__(self, plant: Plant, settings: NavigationSettings) -> None:
         self.plant, self.settings = plant, settings
