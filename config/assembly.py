@@ -54,8 +54,15 @@ def settings_of(scenario: Scenario) -> ThetaDSettings:
 
 def design_inputs_of(scenario: Scenario, x0: np.ndarray) -> DesignInputs:
     """The gain-table design inputs of a scenario from the initial flight-model state ``x0``
-    (constant split per its ``split`` key)."""
+    (constant split per its ``split`` key), after checking the plant's SDC factorization
+    around ``x0`` (``factorization_tol``)."""
     check_factorization(scenario.plant, x0, float(scenario.cfg.factorization_tol))
+    return design_inputs_unchecked(scenario, x0)
+
+
+def design_inputs_unchecked(scenario: Scenario, x0: np.ndarray) -> DesignInputs:
+    """:func:`design_inputs_of` without the factorization check (the design cache's key: a
+    cached design was checked when it was made, and its key holds the plant's code)."""
     return _design_inputs(scenario, *_split_of(scenario, x0))
 
 

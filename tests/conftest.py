@@ -10,6 +10,12 @@ from fsw.runtime.blas import pin_single_thread
 # oversubscribe the cores (the 2-D benchmark's FSDRE test: 22 s in the suite, 6 s so)
 pin_single_thread()
 
+import os
+
+# the design cache off for the suite (each test designs what it flies, as it always has; the
+# cache's own tests turn it on in a folder of their own), and for the processes tests start
+os.environ["THETAD_DESIGN_CACHE"] = "off"
+
 import numpy as np
 import pytest
 

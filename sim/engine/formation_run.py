@@ -112,6 +112,7 @@ def run_consensus(scenario: Scenario, gains_path: str | os.PathLike[str], design
                "slips": sum(b.counters.slips for b in budgets),
                "budget_us": budgets[0].budget_ns / 1e3, "log": run.log,
                "pacing": scenario.cfg.pacing, "design_s": run.design_s,
+               "design_cached": run.design_cached,
                "truth_path": run.vehicles[0].truth.path, "gains_path": run.gains_path,
                "tick_path": executives[0].tick_path, "tick_reason": executives[0].tick_reason,
                "modes": {name: list(e.modes.changes) for name, e in zip(names, executives)}})

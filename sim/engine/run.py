@@ -23,7 +23,7 @@ from config.assembly import build_flight, design_inputs_of, load_table_for, with
 from config.plan import RunPlan, plan_of
 from config.scenario import Scenario
 from fsw.executive.budget import BudgetCounters, BudgetEvent
-from fsw.errors import ConfigError
+from fsw.errors import ConfigError, GainTableError
 from fsw.executive.flight_executive import TelemetrySample
 from fsw.gains import table as gain_table
 from fsw.gains.design import design_gain_table
@@ -124,6 +124,8 @@ class RunResult:
     gains_path: str = ""
     #: the estimator's error and consistency (sim/engine/estimation_error.py; empty: none)
     estimation: dict = field(default_factory=dict)
+    #: whether the gain table was the design cache's (nothing designed)
+    design_cached: bool = False
 
     @property
     def cost(self) -> float:
@@ -158,6 +160,23 @@ def design_for(scenario: Scenario) -> GainTable:
     return with_auto_d_terms(scenario, design_gain_table(design_inputs_of(scenario, x0)), x0)
 
 
+def design_or_fetch(scenario: Scenario, gains_path: str | os.PathLike[str],
+                    use_cache: bool = True) -> str | None:
+    """Write the scenario's gain table to ``gains_path``: the design cache's copy when it holds
+    this design (its key returned; :mod:`sim.engine.design_cache`: the copy is checked as any
+    table is when the flight software boots from it), else designed now and kept there (None;
+    ``use_cache`` false: designed whatever the cache holds)."""
+    from sim.engine import design_cache
+
+    x0 = initial_state(scenario)
+    key = design_cache.design_key(scenario, x0)
+    if use_cache and design_cache.fetch(key, gains_path):
+        return key
+    gain_table.save(design_for(scenario), gains_path)
+    design_cache.store(key, gains_path)
+    return None
+
+
 def vehicles_of(plan: RunPlan) -> list[VehicleModels]:
     """Every vehicle's truth, sensor and actuator (the plan's vehicles: the one vehicle of a
     plant scenario, or a formation's leader and followers). Sensor seeds are ``sensor.seed + i``
@@ -189,6 +208,8 @@ class Execution:
     design_s: float | None = None
     #: The gain-table file the flight software booted from.
     gains_path: str = ""
+    #: Whether the design was the cache's (sim/engine/design_cache.py): nothing was designed.
+    design_cached: bool = False
 
     @property
     def scenario(self) -> Scenario:
@@ -220,14 +241,26 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
     plan = plan_of(scenario)               # every key checked, the clock resolved: once
     clock = plan.clock
     prepare_observers(outputs, plan)       # what takes long to start, before the design
-    design_s = None
+    design_s, cached = None, None
     if design:
         import fsw.gains.riccati  # noqa: F401  the design's ODE solver (scipy.integrate), imported
         #                            here so that design_s excludes it: start-up, as for the loop
         t0 = time.perf_counter()
-        gain_table.save(design_for(scenario), gains_path)
+        cached = design_or_fetch(scenario, gains_path)
         design_s = time.perf_counter() - t0
-    table = load_table_for(scenario, gains_path, initial_state(scenario.nominal or scenario))
+    x0_basis = initial_state(scenario.nominal or scenario)
+    try:
+        table = load_table_for(scenario, gains_path, x0_basis)
+    except GainTableError:
+        if cached is None:
+            raise
+        from sim.engine import design_cache      # a damaged cache entry: forgotten, designed
+        design_cache.forget(cached)
+        t0 = time.perf_counter()
+        cached = design_or_fetch(scenario, gains_path, use_cache=False)
+        design_s = time.perf_counter() - t0
+        table = load_table_for(scenario, gains_path, x0_basis)
+    design_cached = cached is not None
     segment = build_flight(plan, table)
     vehicles = vehicles_of(plan)
     pacer = Pacer(scenario.cfg.pacing, clock.period_ns, float(scenario.cfg.accel),
@@ -275,7 +308,7 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
                     closing.callback(obs.close)
                 closing.callback(link.close)
     return Execution(plan, table, loop, segment, vehicles, faults, log, design_s,
-                     str(gains_path))
+                     str(gains_path), design_cached)
 
 
 def _single_outcome(scenario: Scenario):
@@ -407,6 +440,7 @@ def result_of(run: Execution) -> RunResult:
         x_final=np.asarray(truth.terminal_state()),
         faults=run.faults.summary(), fault_events=run.faults.events, log=run.log,
         loop_wall_s=loop.wall_s, design_s=run.design_s, gains_path=run.gains_path,
+        design_cached=run.design_cached,
         estimation=estimation_summary(scenario.cfg.estimator, executive.fsw.estimates,
                                       np.asarray(track.x)[:loop.cycles],
                                       scenario.plant.state_names))

@@ -120,10 +120,16 @@ def warnings_of(summary: dict[str, Any]) -> list[str]:
 
 
 def _wall_text(timing: dict[str, Any]) -> str:
-    """``loop 1.23 s, design 0.05 s`` (design: "booted from a table" when not designed)."""
+    """``loop 1.23 s, design 0.05 s`` (design: "booted from a table" when not designed, "the
+    design cache's table" when the cache held it)."""
     design = timing.get("design_s")
-    return (f"loop {timing['loop_wall_s']:.3g} s, "
-            + ("booted from a table" if design is None else f"design {design:.3g} s"))
+    if design is None:
+        told = "booted from a table"
+    elif timing.get("design_cached"):
+        told = f"design {design:.3g} s (the design cache's table: nothing designed)"
+    else:
+        told = f"design {design:.3g} s"
+    return f"loop {timing['loop_wall_s']:.3g} s, " + told
 
 
 def _mode(c) -> dict[str, Any]:
@@ -182,6 +188,7 @@ def summarize(result: RunResult) -> dict[str, Any]:
             "pacing": result.pacing,
             "loop_wall_s": result.loop_wall_s,
             "design_s": result.design_s,
+            "design_cached": result.design_cached,
             **result.pacing_stats,
         },
         "modes": [_mode(c) for c in result.mode_changes],
@@ -347,6 +354,7 @@ def summarize_consensus(result: "ConsensusResult") -> dict[str, Any]:
                    "budget_us": result.extra.get("budget_us"),
                    "loop_wall_s": result.wall_s,
                    "design_s": result.extra.get("design_s"),
+                   "design_cached": result.extra.get("design_cached", False),
                    "pacing": result.extra.get("pacing", "fast")},
         "guard": dict(sorted(guards.items())),
         "gain_table": {"hash": result.table_hash, "path": result.extra.get("gains_path", ""),

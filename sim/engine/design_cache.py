@@ -1,0 +1,132 @@
+"""Gain tables designed once: a content-addressed cache of designs.
+
+A run that designs its gain table first asks the cache for a table of the same design: the key
+is the SHA-256 of everything the design reads (:func:`design_key`: the design inputs, with the
+split's A0 and g0 and the weights to the bit; for ``d_terms = "auto"`` the initial state, its
+envelope, the actuator limits and the law's settings the choice predicts with; a user plant's
+file by its SHA-256) and of the design code itself (every module of ``fsw/gains``,
+``fsw/analysis`` and ``fsw/plants``, and ``fsw/plant.py``, by content), so a table of another
+design, another plant model or other design code is never taken. A hit is copied to the run's gains file and loaded through the same checks as any table
+(``config.assembly.load_table_for``: its content hash, its layout, its design inputs).
+
+Where: ``$THETAD_DESIGN_CACHE`` (a folder; ``off`` turns the cache off), else
+``$XDG_CACHE_HOME/thetad/designs``, else ``~/.cache/thetad/designs``. Entries are written
+whole (a temporary file renamed into place), so a cut write leaves no entry; a damaged entry
+is refused by the table's own hash check and designed anew.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from config.assembly import design_inputs_unchecked, plant_file_record, settings_of
+from config.scenario import Scenario
+
+#: the environment variable naming the cache folder (or "off")
+ENV = "THETAD_DESIGN_CACHE"
+
+
+def cache_dir() -> Path | None:
+    """The cache folder, or None when the cache is off."""
+    chosen = os.environ.get(ENV)
+    if chosen is not None:
+        return None if chosen.strip().lower() == "off" else Path(chosen)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "thetad" / "designs"
+
+
+@lru_cache(maxsize=1)
+def _code_digest() -> str:
+    """SHA-256 of the design code's and the built-in plants' sources (fsw/gains, fsw/analysis,
+    fsw/plants, fsw/plant.py), in name order."""
+    import fsw.analysis
+    import fsw.gains
+    import fsw.plants
+
+    digest = hashlib.sha256()
+    digest.update((Path(fsw.__file__).parent / "plant.py").read_bytes())
+    for package in (fsw.gains, fsw.analysis, fsw.plants):
+        for path in sorted(Path(package.__file__).parent.glob("*.py")):
+            digest.update(path.name.encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def _exact(value):
+    """``value`` in JSON with every float exact (its hex form) and arrays as nested lists."""
+    if isinstance(value, np.ndarray):
+        return {"shape": list(value.shape), "hex": [float(v).hex() for v in value.ravel()]}
+    if isinstance(value, float):
+        return float(value).hex()
+    if isinstance(value, dict):
+        return {str(k): _exact(v) for k, v in sorted(value.items(), key=lambda kv: str(kv[0]))}
+    if isinstance(value, (list, tuple)):
+        return [_exact(v) for v in value]
+    return value
+
+
+def design_key(scenario: Scenario, x0: np.ndarray) -> str:
+    """The cache key of the design :func:`sim.engine.run.design_for` makes of ``scenario`` from
+    the initial flight-model state ``x0`` (module docstring)."""
+    inputs = design_inputs_unchecked(scenario, x0)
+    w = inputs.weights
+    material = {
+        "code": _code_digest(), "plant": inputs.plant_name, "params": inputs.plant_params,
+        "plant_file": plant_file_record(scenario).get("plant_sha256"),
+        "a0": inputs.a0, "g0": inputs.g0, "Q": w.Q, "R": w.R, "S_f": w.S_f,
+        "grid": [inputs.dt_ns, inputs.tf_ns], "n_terms": inputs.n_terms,
+        "d_terms": scenario.cfg.d_terms, "d_k": inputs.d_k, "d_l": inputs.d_l,
+        "limits": [inputs.cond_max, inputs.kappa_max, inputs.ill_conditioned],
+        "schedule": list(inputs.schedule), "form": inputs.form,
+        "reference": (None if inputs.reference_z0 is None
+                      else [type(scenario.plant).__qualname__, inputs.reference_z0]),
+    }
+    if scenario.cfg.d_terms == "auto":         # what the automatic choice predicts with
+        material["auto"] = {"x0": np.asarray(x0, dtype=float),
+                            "envelope": dict(scenario.cfg.x0_envelope),
+                            "actuator": dict(scenario.cfg.actuator),
+                            "settings": repr(settings_of(scenario))}
+    text = json.dumps(_exact(material), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def fetch(key: str, gains_path: str | os.PathLike[str]) -> bool:
+    """Copy the cached table of ``key`` to ``gains_path``; False when there is none (or the
+    cache is off)."""
+    folder = cache_dir()
+    entry = None if folder is None else folder / f"{key}.npz"
+    if entry is None or not entry.is_file():
+        return False
+    shutil.copyfile(entry, gains_path)
+    return True
+
+
+def store(key: str, gains_path: str | os.PathLike[str]) -> None:
+    """Keep the table at ``gains_path`` as the design of ``key`` (whole or not at all; a
+    cache folder that cannot be written is passed over: the run has its table)."""
+    folder = cache_dir()
+    if folder is None:
+        return
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        handle, tmp = tempfile.mkstemp(dir=folder, suffix=".part")
+        os.close(handle)
+        shutil.copyfile(gains_path, tmp)
+        os.replace(tmp, folder / f"{key}.npz")
+    except OSError:
+        return
+
+
+def forget(key: str) -> None:
+    """Remove the entry of ``key`` (a damaged one: the run designs anew)."""
+    folder = cache_dir()
+    if folder is not None:
+        (folder / f"{key}.npz").unlink(missing_ok=True)
