@@ -52,6 +52,11 @@ class Layout:
 EVENTS = "events"
 #: colors of the orbit paths that must be told apart (RGB)
 BODY_COLORS = {"chief": [255, 170, 60], "deputy": [80, 210, 255]}
+#: the blueprint's tabs: entity group -> the tab its views are in (the vehicle's signals
+#: first, with its trajectory; then the law's terms; then the flight software's timing)
+TABS = {"state": "vehicle", "command": "vehicle", "model": "vehicle", "error": "vehicle",
+        "docking": "vehicle", "plots": "vehicle", "terms_norm": "θ-D terms",
+        "terms_share": "θ-D terms", "timing": "flight software"}
 #: the downrange timeline of a run scheduled on X (ft)
 DOWNRANGE = "downrange_ft"
 #: how far before the point where a goal applies its band is drawn (the goal's unit: ft)
@@ -59,9 +64,10 @@ BAND_LEAD = 2000.0
 
 
 def blueprint(layout: Layout):
-    """The default blueprint: one time series per physical group, titled with its unit, each
-    showing the whole run (the current cycle is the time cursor); the 2-D and 3-D views; the
-    run's events as a log under the plots."""
+    """The default blueprint: tabs by kind of signal (:data:`TABS`: the vehicle's states and
+    commands beside its 2-D and 3-D views, the θ-D terms, the flight software's timing), in
+    each one time series per physical group, titled with its unit and showing the whole run
+    (the current cycle is the time cursor); the run's events as a log under the tabs."""
     import rerun.blueprint as rrb
 
     timelines = ("sim_time", "cycle") + ((DOWNRANGE,) if layout.downrange is not None else ())
@@ -72,9 +78,12 @@ def blueprint(layout: Layout):
     # the x axis spans the whole run too (its default view follows a window around the cursor)
     whole_axis = rrb.TimeAxis(view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(),
                                                        end=rrb.TimeRangeBoundary.infinite()))
-    series = [rrb.TimeSeriesView(origin="/", contents=list(paths), name=title,
-                                 time_ranges=whole_run, axis_x=whole_axis)
-              for title, paths in views]
+    tabs: dict[str, list] = {}          # one tab a kind of signal, in the order of TABS
+    for title, paths in views:
+        tab = TABS.get(paths[0].strip("/").split("/")[0], "vehicle")
+        tabs.setdefault(tab, []).append(rrb.TimeSeriesView(
+            origin="/", contents=list(paths), name=title, time_ranges=whole_run,
+            axis_x=whole_axis))
     extra = []
     if layout.plots_2d:
         extra.append(rrb.Spatial2DView(origin="/plots", name="trajectory"))
@@ -85,7 +94,12 @@ def blueprint(layout: Layout):
         formation = any(b not in ("chief", "deputy") for b in layout.bodies)
         extra.append(rrb.Spatial3DView(origin="/orbits", name=(
             "the formation converging on the leader (3-D)" if formation else "ECI orbits")))
-    main = rrb.Horizontal(rrb.Grid(*series), *extra) if extra else rrb.Grid(*series)
+    order = [t for t in dict.fromkeys(TABS.values()) if t in tabs]
+    pages = [rrb.Grid(*tabs[t], name=t) for t in order]
+    if extra:                           # the trajectory beside the vehicle's signals
+        first = rrb.Horizontal(pages[0], *extra, name=order[0]) if pages else None
+        pages = [first, *pages[1:]] if first is not None else list(extra)
+    main = rrb.Tabs(*pages, active_tab=0) if len(pages) > 1 else pages[0]
     events = rrb.TextLogView(origin=f"/{EVENTS}", name="events (guard, budget, modes, faults)")
     parts = [rrb.Vertical(main, events, row_shares=[5, 1])]
     if layout.downrange is not None:          # open over downrange, as the seed's figures are

@@ -236,6 +236,14 @@ def test_views_are_physical_groups_with_units_over_the_whole_run_and_events_are_
         assert title in titles, title
     series_views = [t for t in titles if ":" in t]
     assert ranged >= len(series_views)               # every time series shows the whole run
+    reader = RrdReader(str(path))                    # the views in tabs by kind of signal
+    containers = set()
+    for chunk in reader.stream(store=reader.blueprints()[0]):
+        batch = chunk.to_record_batch()
+        if "ContainerBlueprint:display_name" in batch.schema.names:
+            containers |= {v[0] for v in batch.column("ContainerBlueprint:display_name")
+                           .to_pylist() if v}
+    assert {"vehicle", "θ-D terms", "flight software"} <= containers
     entities, timelines = _entities_and_timelines(path)
     assert {"/terms_norm/T1", "/terms_share/T2/alpha_rate", "/events"} <= entities
     # over downrange, as the seed's figures: a timeline of its own, the default one, and the
