@@ -97,9 +97,18 @@ def verify_log(log: RunLog, rtol: float = 0.0) -> tuple[int, Mismatch | None, di
     n = min(min(len(streams.get(v, {}).get("/fsw/sensor", [])) for v in observed),
             min(len(streams.get(v, {}).get("/fsw/command", [])) for v in controlled))
     worst = 0.0
+    estimated = [v for v in controlled if streams.get(v, {}).get("/fsw/estimate")
+                 and segment.executives[v].fsw.estimator is not None]
     for i in range(n):
         frames = {v: _frame(streams[v]["/fsw/sensor"][i]) for v in observed}
         replayed = {v: c.u for v, c in segment.step(frames).items()}
+        for v in estimated:                      # the estimate the law flew on, to the bit
+            logged_est = streams[v]["/fsw/estimate"]
+            if i < len(logged_est):
+                mismatch = _estimate_mismatch(logged_est[i],
+                                              segment.executives[v].fsw.estimates[-1].x, v)
+                if mismatch is not None:
+                    return i, mismatch, {}
         for v in controlled:
             logged_msg = streams[v]["/fsw/command"][i]
             for j, name in enumerate(u_names):
@@ -116,13 +125,25 @@ def verify_log(log: RunLog, rtol: float = 0.0) -> tuple[int, Mismatch | None, di
                     return i, Mismatch(int(logged_msg["cycle"]), field, logged, again), {}
     return n, None, {"gain_table_hash": table.content_hash, "vehicles": len(controlled),
                      "commands_compared": n * len(controlled), "rtol": rtol,
-                     "max_rel_diff": worst}
+                     "max_rel_diff": worst,
+                     "estimates_compared": sum(min(n, len(streams[v]["/fsw/estimate"]))
+                                               for v in estimated)}
+
+
+def _estimate_mismatch(logged: dict[str, Any], again: np.ndarray, vehicle) -> Mismatch | None:
+    """The first entry of a re-executed estimate that is not the logged one's bits, or None."""
+    for j, (name, value) in enumerate(logged["x"].items()):
+        here = float(again[j])
+        if value is None or np.float64(value).tobytes() != np.float64(here).tobytes():
+            field = f"x_hat.{name}" if vehicle is None else f"{vehicle}.x_hat.{name}"
+            return Mismatch(int(logged["cycle"]), field, value, here)
+    return None
 
 
 def _by_vehicle(log: RunLog) -> dict[str | None, dict[str, list[dict[str, Any]]]]:
     """Messages of the flight channels by vehicle (None for single-vehicle runs), cycle order."""
     out: dict[str | None, dict[str, list[dict[str, Any]]]] = {}
-    for topic in ("/fsw/sensor", "/fsw/command", "/fsw/terms", "/fsw/timing"):
+    for topic in ("/fsw/sensor", "/fsw/command", "/fsw/terms", "/fsw/timing", "/fsw/estimate"):
         for m in log.messages.get(topic, []):
             out.setdefault(m.get("vehicle"), {}).setdefault(topic, []).append(m)
     for streams in out.values():

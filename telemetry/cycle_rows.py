@@ -108,6 +108,19 @@ class CycleMessages:
         self.sink.publish(msg.EVENT, k, t_ns, {"kind": kind, "detail": detail},
                           self._names.vehicle)
 
+    def estimate(self, k: int, t_ns: int, x: list, P: list, innovation: list,
+                 updated: bool) -> None:
+        """The estimator's estimate of cycle ``k`` (x̂, its covariance P as rows, the frame's
+        innovation; :mod:`fsw.estimation`'s, as plain lists)."""
+        names = self._names
+        sigma = [float(P[i][i]) ** 0.5 if P[i][i] >= 0 else float("nan")
+                 for i in range(len(x))]
+        state_names = names.measurement_names[:len(x)]
+        self.sink.publish(msg.ESTIMATE, k, t_ns, {
+            "x": dict(zip(state_names, x)), "sigma": dict(zip(state_names, sigma)), "P": P,
+            "innovation": dict(zip(names.measurement_names, innovation)),
+            "updated": bool(updated)}, names.vehicle)
+
     def outcome(self, k: int, t_ns: int, summary: dict) -> None:
         """The run's summary and outcomes for this vehicle (once, at the end)."""
         self.sink.publish(msg.OUTCOME, k, t_ns, {"summary": summary}, self._names.vehicle)

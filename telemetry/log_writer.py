@@ -50,7 +50,7 @@ from telemetry.signals import deferred
 _HEADER = struct.Struct("<Q")       # the byte length of the pickled item list that follows
 # on the work pipe, rows are plain tuples in CycleRow's order (cheaper to pickle than the named
 # tuple), led by the vehicle (a str or None); every other item is led by an int tag
-_EVENT, _OUTCOME, _SETTLE, _CLOSE, _COLUMNS = 1, 2, 3, 4, 5
+_EVENT, _OUTCOME, _SETTLE, _CLOSE, _COLUMNS, _ESTIMATE = 1, 2, 3, 4, 5, 6
 #: what the child says unasked: ``ready`` once its imports are done (before its first spec),
 #: ``opened`` once it has opened a log
 _READY = "ready"
@@ -115,6 +115,11 @@ class InlineLog:
     def outcome(self, vehicle: str | None, k: int, t_ns: int, summary: dict) -> None:
         """A vehicle's outcome (once, at the end)."""
         self._vehicles[vehicle].outcome(k, t_ns, summary)
+
+    def estimate(self, vehicle: str | None, k: int, t_ns: int, x: list, P: list,
+                 innovation: list, updated: bool) -> None:
+        """A vehicle's estimate of cycle ``k`` (:meth:`CycleMessages.estimate`)."""
+        self._vehicles[vehicle].estimate(k, t_ns, x, P, innovation, updated)
 
     def columns(self, window: dict) -> None:
         """The rows of a column window (:func:`~telemetry.cycle_rows.rows_of_columns`)."""
@@ -291,6 +296,12 @@ class ProcessLog:
         if self._closed:
             raise self._after_close()
         self._pending.append((_OUTCOME, vehicle, k, t_ns, summary))
+
+    def estimate(self, vehicle: str | None, k: int, t_ns: int, x: list, P: list,
+                 innovation: list, updated: bool) -> None:
+        if self._closed:
+            raise self._after_close()
+        self._pending.append((_ESTIMATE, vehicle, k, t_ns, x, P, innovation, updated))
 
     def _after_close(self) -> LogWriteError:
         """A write to a closed log: refused here (its child may be writing another log now)."""
@@ -496,6 +507,8 @@ def _write_log(log: InlineLog, inp: int, out) -> int | None:
                     log.event(*item[1:])
                 elif tag == _OUTCOME:
                     log.outcome(*item[1:])
+                elif tag == _ESTIMATE:
+                    log.estimate(*item[1:])
                 elif tag == _SETTLE:
                     _reply(out, "settled")
                 elif tag == _CLOSE:

@@ -77,9 +77,18 @@ COST = MessageType("thetad.Cost", "/sim/cost", "running cost integrals so far",
 TIMING = MessageType("thetad.Timing", "/fsw/timing", "control-step time and budget counters",
                      {"step_ns": {"type": "integer"}, "budget_ns": {"type": "integer"},
                       "event": {"type": "string"}})
+ESTIMATE = MessageType("thetad.Estimate", "/fsw/estimate",
+                       "the estimator's estimate after this frame (the law flew on it)",
+                       {"x": _named("the estimate x̂ by state name, state units"),
+                        "sigma": _named("√diag P by state name (one standard deviation)"),
+                        "P": {"type": "array", "description": "the covariance P, rows"},
+                        "innovation": _named("y − H x̂⁻ by measured name (null: not used)"),
+                        "updated": {"type": "boolean",
+                                    "description": "false: predicted through the frame"}})
 EVENT = MessageType("thetad.Event", "/fsw/events", "slips, degradations, mode changes",
                     {"kind": {"type": "string"}, "detail": {"type": "string"}})
 OUTCOME = MessageType("thetad.Outcome", "/sim/outcome", "scenario outcomes and the run summary",
                       {"summary": {"type": "object"}})
 
-ALL_TYPES = (TRUTH_STATE, SENSOR_FRAME, COMMAND, THETAD_TERMS, COST, TIMING, EVENT, OUTCOME)
+ALL_TYPES = (TRUTH_STATE, SENSOR_FRAME, COMMAND, THETAD_TERMS, COST, TIMING, ESTIMATE, EVENT,
+             OUTCOME)

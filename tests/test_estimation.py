@@ -146,7 +146,8 @@ def test_the_rlv_flies_on_the_ekf_estimate_through_a_noisy_sensor(tmp_path):
 
 def test_a_log_flown_on_the_ekf_estimate_verifies_bit_for_bit(tmp_path):
     """thetad verify rebuilds the flight software with its estimator and feeds it the logged
-    raw frames: the estimator runs again, and every command is the logged one to the bit."""
+    raw frames: the estimator runs again, and every estimate and every command is the logged
+    one to the bit; an estimate that is not the one flown is a mismatch, named."""
     from config.scenario import parse_override
     from replay.log_reader import read_log
     from replay.verify import verify_log
@@ -154,8 +155,17 @@ def test_a_log_flown_on_the_ekf_estimate_verifies_bit_for_bit(tmp_path):
     scenario = load_scenario("rlv", {**dict([parse_override(NOISE)]), "estimator": "ekf",
                                      "t_max": 4.0})
     run_scenario(scenario, tmp_path / "g.npz", log_path=tmp_path / "ekf.mcap")
-    compared, mismatch, _ = verify_log(read_log(tmp_path / "ekf.mcap"))
-    assert mismatch is None and compared == 200
+    log = read_log(tmp_path / "ekf.mcap")
+    compared, mismatch, details = verify_log(log)
+    assert mismatch is None and compared == 200 and details["estimates_compared"] == 200
+    logged = log.messages["/fsw/estimate"]                  # every cycle's estimate, its P
+    assert len(logged) == 200 and logged[0]["updated"]
+    assert list(logged[0]["x"]) == list(scenario.plant.state_names)
+    assert np.array(logged[0]["P"]).shape == (4, 4)
+    assert logged[0]["sigma"]["h"] == pytest.approx(np.sqrt(logged[0]["P"][2][2]))
+    logged[57]["x"]["h"] += 1e-9                            # an estimate not the one flown
+    _, mismatch, _ = verify_log(log)
+    assert mismatch is not None and (mismatch.cycle, mismatch.field) == (57, "x_hat.h")
 
 
 def test_the_sdre_filter_on_a_linear_plant_is_the_kalman_filter():

@@ -267,9 +267,12 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
                   float(scenario.cfg.late_fraction), clock.cycles)
     faults = FaultPlan(scenario.cfg.faults, plan.measured_size,
                        None if segment.controlled == (None,) else list(segment.controlled))
+    executives = segment.executives
     ctx = RunContext.of(plan, table, gains_path, vehicles, outputs,
-                        segment.executives[segment.controlled[0]].tick_path,
-                        {v: segment.executives[v].records for v in segment.controlled})
+                        executives[segment.controlled[0]].tick_path,
+                        {v: executives[v].records for v in segment.controlled},
+                        {v: executives[v].fsw.estimates for v in segment.controlled
+                         if executives[v].fsw.estimator is not None})
     observers = build_observers(ctx)       # every check before the first file, socket or thread
     link = (ThreadLockstep(segment, float(scenario.cfg.lockstep_timeout_s))
             if scenario.cfg.pacing == "lockstep" else DirectLink(segment))

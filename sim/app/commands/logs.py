@@ -46,6 +46,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
     report = {"log": str(args.log), "cycles_compared": compared, "ok": mismatch is None,
               "complete": log.complete,
               "commands_compared": details.get("commands_compared", compared),
+              "estimates_compared": details.get("estimates_compared", 0),
               "cycles_per_second": compared / seconds if seconds > 0 else None,
               "first_mismatch": None if mismatch is None else {
                   "cycle": mismatch.cycle, "field": mismatch.field, "logged": mismatch.logged,
@@ -58,8 +59,10 @@ def cmd_verify(args: argparse.Namespace) -> int:
         how = ("bit for bit" if args.rtol == 0 else
                f"to rtol {args.rtol:g} (largest relative difference "
                f"{report['max_rel_diff']:.3g})")
-        print(f"verified: {report['commands_compared']} commands of {compared} cycles identical, "
-              f"{how} ({report['cycles_per_second']:.0f} cycles/s)")
+        estimates = (f" (and {report['estimates_compared']} estimates)"
+                     if report["estimates_compared"] else "")
+        print(f"verified: {report['commands_compared']} commands{estimates} of {compared} cycles "
+              f"identical, {how} ({report['cycles_per_second']:.0f} cycles/s)")
         if not log.complete:
             print(f"INCOMPLETE log: only the {compared} cycles it still holds were verified "
                   f"({log.error})")

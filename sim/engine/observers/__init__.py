@@ -57,6 +57,9 @@ class RunContext:
     #: each controlled vehicle's cycle log (its executive's ``records``) where the flight
     #: software runs in this process; empty otherwise
     records: Mapping[Any, Any] = field(default_factory=dict)
+    #: each estimating vehicle's estimates (its flight software's ``estimates`` list, one a
+    #: cycle as the run goes) where the flight software runs in this process; empty otherwise
+    estimates: Mapping[Any, Any] = field(default_factory=dict)
 
     @property
     def scenario(self) -> Scenario:
@@ -75,13 +78,15 @@ class RunContext:
     @classmethod
     def of(cls, plan: RunPlan, table: GainTable, gains_path, vehicles: list[VehicleModels],
            outputs: Mapping[str, Mapping[str, Any]],
-           tick_path: str = "", records: Mapping[Any, Any] | None = None) -> "RunContext":
+           tick_path: str = "", records: Mapping[Any, Any] | None = None,
+           estimates: Mapping[Any, Any] | None = None) -> "RunContext":
         info = tuple(VehicleInfo(v.name, v.actuator is not None, tuple(v.truth.state_names),
                                  getattr(v.truth, "frame", "plant"),
                                  tuple(getattr(v.truth, "state_units", ())),
                                  getattr(v.truth, "goal_limits", None)) for v in vehicles)
         return cls(plan, table, Path(gains_path), info, outputs,
-                   getattr(vehicles[0].truth, "path", "numpy"), tick_path, dict(records or {}))
+                   getattr(vehicles[0].truth, "path", "numpy"), tick_path, dict(records or {}),
+                   dict(estimates or {}))
 
 
 #: Observer keys -> class ("module:Class", imported on first use), in the order observers are

@@ -100,6 +100,8 @@ class McapObserver:
                         if self.writer == "process" and controlled
                         and all(name in ctx.records for name in controlled) else None)
         self._columns: ColumnWindow | None = None
+        #: each estimating vehicle's estimates (its flight software's list; empty: none)
+        self._estimates = dict(ctx.estimates)
 
     def start(self, tracks) -> None:
         if self._window is not None:
@@ -107,6 +109,8 @@ class McapObserver:
             self._columns = self._window
 
     def on_cycle(self, k: int, t_ns: int, cycle: Sequence[VehicleCycle]) -> None:
+        if self._estimates:
+            self._write_estimates(k, t_ns)
         columns = self._columns
         if columns is not None:
             columns.added = k + 1            # the window's cycles so far, and at its last cycle
@@ -115,6 +119,14 @@ class McapObserver:
             return
         for c in cycle:
             self.log.row(cycle_row(k, t_ns, c))
+
+    def _write_estimates(self, k: int, t_ns: int) -> None:
+        """Cycle ``k``'s estimate of every estimating vehicle (``/fsw/estimate``)."""
+        for vehicle, estimates in self._estimates.items():
+            if k < len(estimates):
+                e = estimates[k]
+                self.log.estimate(vehicle, k, t_ns, e.x.tolist(), e.P.tolist(),
+                                  e.innovation.tolist(), e.updated)
 
     def _hand_over_columns(self) -> None:
         """The cycles kept in the window so far, handed over (before an event or the end)."""
