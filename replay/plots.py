@@ -3,7 +3,8 @@
 Per log: truth states and commands over time, one axis each with its name and unit (the RLV
 also altitude, flight-path angle, angle of attack and its rate command over downrange, as the
 seed's Figures 3.2–3.5; orbits: both bodies in 3-D), each θ-D term's
-share of the command, and the control-step time. With several logs of the same plant: one
+share of the command, the control-step time, and for a run flown on an estimator each state's
+estimation error inside its ±3σ band. With several logs of the same plant: one
 figure with every run overlaid on the same axes (``overlay_states_commands.png``, e.g. θ-D and
 FSDRE), and the differences of commands and states against the first; the seed's figure sets
 across runs of one scenario (:mod:`replay.figure_sets`: the 2-D benchmark's Cases I–III side by
@@ -85,6 +86,40 @@ def _log_figures(log: RunLog, plt):
     timing = sorted(log.messages.get("/fsw/timing", []), key=lambda m: m["cycle"])
     if timing:
         yield _timing_figure(timing, label, plt), "timing"
+    if log.messages.get("/fsw/estimate"):
+        fig = _estimate_figure(log, label, plt)
+        if fig is not None:
+            yield fig, "estimate"
+
+
+def _estimate_figure(log: RunLog, label: str, plt):
+    """Per state the estimator's error x̂ − x against the truth, inside its ±3σ band, with the
+    frame's own error y − x faint behind it (None when the truth holds none of the states)."""
+    t, x_hat = _series(log, "/fsw/estimate", "x")
+    _, sigma = _series(log, "/fsw/estimate", "sigma")
+    t_truth, truth = _series(log, "/truth/state", "state")
+    t_frame, measured = _series(log, "/fsw/sensor", "x")
+    names = [n for n in x_hat if n in truth]
+    n = min(len(t), len(t_truth), len(t_frame))
+    if not names or n == 0:
+        return None
+    units = _units(log).get("state", {})
+    fig, axes = plt.subplots(len(names), 1, figsize=(9, 2.2 * len(names) + 0.6), sharex=True,
+                             squeeze=False)
+    for ax, name in zip(axes[:, 0], names):
+        band = 3.0 * sigma[name][:n]
+        ax.fill_between(t[:n], -band, band, color="tab:blue", alpha=0.15, lw=0, label="±3σ")
+        if name in measured:
+            ax.plot(t[:n], measured[name][:n] - truth[name][:n], ".", ms=1, color="0.6",
+                    label="frame − truth")
+        ax.plot(t[:n], x_hat[name][:n] - truth[name][:n], lw=0.8, color="tab:blue",
+                label="estimate − truth")
+        unit = units.get(name, "")
+        ax.set_ylabel(f"{name}" + (f" [{unit}]" if unit else ""))
+    axes[0, 0].legend(loc="upper right", fontsize=7, ncol=3)
+    axes[0, 0].set_title(f"{label}: estimation error with its ±3σ band")
+    axes[-1, 0].set_xlabel("t [s]")
+    return fig
 
 
 def _trajectory_figure(states: dict[str, np.ndarray], commands: dict[str, np.ndarray],
