@@ -185,3 +185,14 @@ def test_the_sdre_filter_on_a_linear_plant_is_the_kalman_filter():
         a, b = kf.step(y, k * 0.1, u), sdre.step(y, k * 0.1, u)
         assert np.allclose(b.x, a.x, rtol=1e-13, atol=1e-14)
         assert np.allclose(b.P, a.P, rtol=1e-13, atol=1e-16)
+
+
+def test_a_campaign_row_carries_its_estimation_error():
+    from sim.studies.outcomes import estimation_figures, key_outcomes
+
+    summary = {"cost": 1.0, "u_max_abs": [0.5], "outcome_kind": "final_state",
+               "final_state_norm": 0.1,
+               "estimation": {"rms_error": {"v": 0.1, "h": 0.2}, "nees_mean": 3.9}}
+    assert estimation_figures(summary) == {"rms_err_v": 0.1, "rms_err_h": 0.2, "nees_mean": 3.9}
+    assert key_outcomes(summary)["rms_err_h"] == 0.2
+    assert estimation_figures({"cost": 1.0}) == {}

@@ -11,13 +11,24 @@ from sim.truth.outcomes import outcome_of
 
 
 def key_outcomes(summary: dict[str, Any]) -> dict[str, float]:
-    """``cost`` (the sum over followers for consensus), ``u_max`` (peak |command|), and the
+    """``cost`` (the sum over followers for consensus), ``u_max`` (peak |command|), the
     outcome kind's own figures: ``sink_ftps``, ``h_ft``, ``gamma_deg`` (RLV), ``tracking_mm``
-    (J2), ``docking_max`` (consensus), ``final_norm`` (others)."""
+    (J2), ``docking_max`` (consensus), ``final_norm`` (others); and for a run flown on an
+    estimator its estimation error, ``rms_err_<state>`` (state units), and ``nees_mean``."""
     cost = summary["cost"]
     return {"cost": float(sum(cost) if isinstance(cost, list) else cost),
             "u_max": float(max(summary["u_max_abs"])), **outcome_of(summary).figures(summary),
-            **trip_counts(summary)}
+            **trip_counts(summary), **estimation_figures(summary)}
+
+
+def estimation_figures(summary: dict[str, Any]) -> dict[str, float]:
+    """``rms_err_<state>`` per state and ``nees_mean`` of a run's ``estimation`` (none without
+    an estimator)."""
+    estimation = summary.get("estimation")
+    if not estimation:
+        return {}
+    return {**{f"rms_err_{name}": float(v) for name, v in estimation["rms_error"].items()},
+            "nees_mean": float(estimation["nees_mean"])}
 
 
 def trip_counts(summary: dict[str, Any]) -> dict[str, int]:
