@@ -15,28 +15,22 @@ from __future__ import annotations
 
 import numpy as np
 
-from fsw.estimation.base import Estimate, NavigationSettings
-from fsw.estimation.kalman import discretized, predicted_covariance, updated
+from fsw.estimation.base import NavigationSettings
+from fsw.estimation.kalman import ContinuousDiscreteFilter, discretized, predicted_covariance
 from fsw.plant import Plant
 
 #: the relative step of the finite-difference Jacobian (module docstring)
 JACOBIAN_STEP = 1e-6
 
 
-class ExtendedKalman:
+class ExtendedKalman(ContinuousDiscreteFilter):
     """The EKF of ``plant`` with ``settings`` (:class:`~fsw.estimation.base.NavigationSettings`)."""
 
     name = "ekf"
 
     def __init__(self, plant: Plant, settings: NavigationSettings) -> None:
-        self.plant, self.settings = plant, settings
-        self._no_innovation = np.full(settings.H.shape[0], np.nan)
-        self.reset()
-
-    def reset(self) -> None:
-        self._x = np.array(self.settings.x0, dtype=float)
-        self._P = np.array(self.settings.P0, dtype=float)
-        self._s: float | None = None
+        self.plant = plant
+        super().__init__(settings)
 
     def _rate(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """ẋ = f(x) + B(x) u (per unit of the independent variable)."""
@@ -54,7 +48,7 @@ class ExtendedKalman:
             out[:, i] = (self._rate(up, u) - self._rate(down, u)) / (2.0 * delta)
         return out
 
-    def _propagated(self, x: np.ndarray, u: np.ndarray, h: float) -> np.ndarray:
+    def _mean_after(self, x: np.ndarray, u: np.ndarray, h: float) -> np.ndarray:
         """The mean after ``h`` (RK4, ``substeps`` equal steps, ``u`` held)."""
         steps = self.settings.substeps
         dh = h / steps
@@ -66,18 +60,7 @@ class ExtendedKalman:
             x = x + (dh / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         return x
 
-    def step(self, y: np.ndarray | None, s: float, u_prev: np.ndarray) -> Estimate:
-        cfg = self.settings
-        u = np.asarray(u_prev, dtype=float)
-        if self._s is not None and s != self._s:
-            h = s - self._s
-            F = self.jacobian(self._x, u)
-            phi, _, q_d = discretized(F, self.plant.B(self._x), cfg.W, h)
-            self._x = self._propagated(self._x, u, h)
-            self._P = predicted_covariance(self._P, phi, q_d)
-        self._s = s
-        if y is None:
-            return Estimate(self._x.copy(), self._P.copy(), self._no_innovation, False)
-        self._x, self._P, innovation = updated(self._x, self._P, np.asarray(y, dtype=float),
-                                               cfg.H, cfg.V)
-        return Estimate(self._x.copy(), self._P.copy(), innovation, True)
+    def propagated(self, x, P, u, h):
+        """The mean by the nonlinear model, the covariance by its linearization at ``x``."""
+        phi, _, q_d = discretized(self.jacobian(x, u), self.plant.B(x), self.settings.W, h)
+        return self._mean_after(x, u, h), predicted_covariance(P, phi, q_d)

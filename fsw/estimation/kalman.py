@@ -40,14 +40,18 @@ def updated(x: np.ndarray, P: np.ndarray, y: np.ndarray, H: np.ndarray, V: np.nd
     return x + gain @ innovation, (np.eye(P.shape[0]) - gain @ H) @ P, innovation
 
 
-class LinearKalman:
-    """The continuous-discrete Kalman filter of a linear plant ẋ = F x + B u + w, y = H x + v:
-    the reference every estimator reduces to on such a plant (docs/estimation.md)."""
+class ContinuousDiscreteFilter:
+    """The continuous-discrete cycle every estimator of this package runs: from the last
+    frame's independent variable to this one's, :meth:`propagated` moves the mean and the
+    covariance over the interval with the command held (each estimator its own way); then a
+    usable frame updates both (:func:`updated`). Subclasses set ``name`` and define
+    :meth:`propagated`; ``settings`` is a :class:`fsw.estimation.base.NavigationSettings`."""
 
-    name = "kalman"
+    name = ""
 
-    def __init__(self, F: np.ndarray, B: np.ndarray, settings) -> None:
-        self.F, self.B, self.settings = np.asarray(F, float), np.asarray(B, float), settings
+    def __init__(self, settings) -> None:
+        self.settings = settings
+        self._no_innovation = np.full(settings.H.shape[0], np.nan)
         self.reset()
 
     def reset(self) -> None:
@@ -55,18 +59,37 @@ class LinearKalman:
         self._P = np.array(self.settings.P0, dtype=float)
         self._s: float | None = None
 
+    def propagated(self, x: np.ndarray, P: np.ndarray, u: np.ndarray, h: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """(x̂⁻, P⁻) an interval ``h`` after (``x``, ``P``) with ``u`` held."""
+        raise NotImplementedError
+
     def step(self, y, s: float, u_prev):
+        """Predict to ``s`` with ``u_prev`` held, then update with ``y`` (None: predicted
+        through, the estimate marked not updated)."""
         from fsw.estimation.base import Estimate
 
-        cfg = self.settings
         if self._s is not None and s != self._s:
-            phi, gamma, q_d = discretized(self.F, self.B, cfg.W, s - self._s)
-            self._x = phi @ self._x + gamma @ np.asarray(u_prev, float)
-            self._P = predicted_covariance(self._P, phi, q_d)
+            self._x, self._P = self.propagated(self._x, self._P,
+                                               np.asarray(u_prev, dtype=float), s - self._s)
         self._s = s
         if y is None:
-            return Estimate(self._x.copy(), self._P.copy(), np.full(cfg.H.shape[0], np.nan),
-                            False)
-        self._x, self._P, innovation = updated(self._x, self._P, np.asarray(y, float), cfg.H,
-                                               cfg.V)
+            return Estimate(self._x.copy(), self._P.copy(), self._no_innovation, False)
+        self._x, self._P, innovation = updated(self._x, self._P, np.asarray(y, dtype=float),
+                                               self.settings.H, self.settings.V)
         return Estimate(self._x.copy(), self._P.copy(), innovation, True)
+
+
+class LinearKalman(ContinuousDiscreteFilter):
+    """The continuous-discrete Kalman filter of a linear plant ẋ = F x + B u + w, y = H x + v:
+    the reference every estimator reduces to on such a plant (docs/estimation.md)."""
+
+    name = "kalman"
+
+    def __init__(self, F: np.ndarray, B: np.ndarray, settings) -> None:
+        self.F, self.B = np.asarray(F, float), np.asarray(B, float)
+        super().__init__(settings)
+
+    def propagated(self, x, P, u, h):
+        phi, gamma, q_d = discretized(self.F, self.B, self.settings.W, h)
+        return phi @ x + gamma @ u, predicted_covariance(P, phi, q_d)
