@@ -12,7 +12,6 @@ filter exactly (tests/test_estimation.py).
 
 from __future__ import annotations
 
-
 from fsw.estimation.base import NavigationSettings
 from fsw.estimation.kalman import ContinuousDiscreteFilter, discretized, predicted_covariance
 from fsw.plant import Plant
