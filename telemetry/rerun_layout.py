@@ -259,16 +259,30 @@ def cycle_events(cycles: Sequence[int], t_ns: Sequence[int], guards: Sequence[st
     """The per-cycle events a developer of the law looks for, as (cycle, t ns, level, text):
     every change of the guard's code (``truncated``, ``unusable``, … and back to ``none``) and
     every cycle whose step was not a plain one (a budget slip, a degraded or held step)."""
-    out = []
-    previous = "none"
+    watch, out = CycleEvents(), []
     for k, t, guard, event in zip(cycles, t_ns, guards, step_events):
-        if guard != previous:
-            level = "INFO" if guard == "none" else "WARN"
-            out.append((int(k), int(t), level, f"guard: {previous} → {guard}"))
-            previous = guard
-        if event and event != "none":
-            out.append((int(k), int(t), "WARN", f"step: {event}"))
+        out += watch.of(k, t, guard, event)
     return out
+
+
+class CycleEvents:
+    """:func:`cycle_events` one cycle at a time (a live stream's): it keeps the guard's last
+    code."""
+
+    def __init__(self) -> None:
+        self.previous = "none"
+
+    def of(self, k: int, t_ns: int, guard: str, event: str) -> list[tuple[int, int, str, str]]:
+        """The events of cycle ``k`` (time ``t_ns``, guard code ``guard``, step event
+        ``event``)."""
+        out = []
+        if guard != self.previous:
+            level = "INFO" if guard == "none" else "WARN"
+            out.append((int(k), int(t_ns), level, f"guard: {self.previous} → {guard}"))
+            self.previous = guard
+        if event and event != "none":
+            out.append((int(k), int(t_ns), "WARN", f"step: {event}"))
+        return out
 
 
 def relative_unit_of(plant) -> str | None:

@@ -251,6 +251,13 @@ def write_rrd(path: str | os.PathLike[str], layout: Layout, cycles: np.ndarray,
     return every
 
 
+class _Event(tuple):
+    """An event in the live stream's queue: (cycle, sim time ns, level, text)."""
+
+    def __new__(cls, cycle: int, t_ns: int, level: str, text: str) -> "_Event":
+        return super().__new__(cls, (cycle, t_ns, level, text))
+
+
 class LiveStream:
     """Stream rows to a running Rerun viewer (gRPC ``url``) from a background thread.
 
@@ -276,6 +283,9 @@ class LiveStream:
         self.layout = layout
         self.every = int(every)
         self.offered = self.sent = self.dropped = self.decimated = 0
+        self.events_sent = self.dropped_events = 0
+        #: cycle → downrange (ft) of the rows sent, for the events on that timeline
+        self._downrange: dict[int, int] = {}
         self.error: str | None = None
         self._queue: queue.Queue = queue.Queue(maxsize=capacity)
         self._rec = _recording(application_id, recording_id)
@@ -283,6 +293,15 @@ class LiveStream:
         self._connected = False
         self._thread = threading.Thread(target=self._run, name="rerun-live", daemon=True)
         self._thread.start()
+
+    def event(self, cycle: int, t_ns: int, level: str, text: str) -> None:
+        """Hand one event — (cycle, sim time ns, level, text), as :func:`send_events` takes
+        them — to the sender, for the events log; never blocks (dropped and counted when the
+        queue is full)."""
+        try:
+            self._queue.put_nowait(_Event(int(cycle), int(t_ns), level, text))
+        except queue.Full:
+            self.dropped_events += 1
 
     def offer(self, cycle: int, t_ns: int, row: np.ndarray) -> None:
         """Hand one cycle's row to the sender; never blocks."""
@@ -327,12 +346,22 @@ class LiveStream:
                 except queue.Empty:
                     break
             stop = batch[-1] is self._STOP
-            rows = [b for b in batch if b is not self._STOP]
+            events = [b for b in batch if isinstance(b, _Event)]
+            rows = [b for b in batch if b is not self._STOP and not isinstance(b, _Event)]
+            if events and self.error is None and self._connected:
+                try:
+                    send_events(self._rec, events, self._downrange or None)
+                    self.events_sent += len(events)
+                except Exception as exc:
+                    self.error = f"{type(exc).__name__}: {exc}"
             if rows and self.error is None:
                 try:
-                    send_rows(self._rec, self.layout, np.array([r[0] for r in rows]),
-                              np.array([r[1] for r in rows]), np.array([r[2] for r in rows]))
+                    cycles, rows_of = np.array([r[0] for r in rows]), np.array([r[2] for r in rows])
+                    send_rows(self._rec, self.layout, cycles, np.array([r[1] for r in rows]),
+                              rows_of)
                     self.sent += len(rows)
+                    if self.layout.downrange is not None:
+                        self._downrange.update(_downrange_of(self.layout, cycles, rows_of))
                 except Exception as exc:
                     self.error = f"{type(exc).__name__}: {exc}"
                     self.dropped += len(rows)
@@ -358,6 +387,9 @@ class LiveStream:
 
     def stats(self) -> dict:
         """``offered``, ``sent`` (handed to the Rerun SDK), ``dropped``, ``decimated`` rows,
-        ``every``, ``error`` (None when the viewer took everything)."""
+        ``every``, ``events`` sent and ``events_dropped``, ``error`` (None when the viewer took
+        everything)."""
         return {"url": self.url, "every": self.every, "offered": self.offered, "sent": self.sent,
-                "dropped": self.dropped, "decimated": self.decimated, "error": self.error}
+                "dropped": self.dropped, "decimated": self.decimated,
+                "events": self.events_sent, "events_dropped": self.dropped_events,
+                "error": self.error}

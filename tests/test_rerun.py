@@ -112,15 +112,28 @@ def test_live_stream_reaches_a_viewer_decimated(tmp_path, headless_viewer):
                        rerun_connect=url, rerun_every=5)
     live = res.log["rerun_live"]
     assert live == {"url": url, "every": 5, "offered": 500, "sent": 100, "dropped": 0,
-                    "decimated": 400, "error": None}
-    time.sleep(1.0)
+                    "decimated": 400, "events": 1, "events_dropped": 0, "error": None}
+
+    def seen():
+        """(rows of /command/u1, whether the mode change is in the events) the viewer saved."""
+        rows, texts = 0, []
+        try:
+            for chunk in RrdReader(str(received)).stream():
+                if str(chunk.entity_path) == "/command/u1":
+                    rows += chunk.to_record_batch().num_rows
+            texts = _texts(received)
+        except Exception:                         # the file still being written
+            return 0, False
+        return rows, any("boot -> active" in t for t in texts)
+
+    # the viewer saves what it receives as it arrives: wait for it (a loaded machine is slow)
+    deadline = time.monotonic() + 30
+    while seen() != (100, True) and time.monotonic() < deadline:
+        time.sleep(0.25)
     proc.terminate()
     proc.wait(timeout=20)
-    rows = {}
-    for chunk in RrdReader(str(received)).stream():
-        if str(chunk.entity_path) == "/command/u1":
-            rows["u1"] = rows.get("u1", 0) + chunk.to_record_batch().num_rows
-    assert rows == {"u1": 100}
+    # every kept cycle's row, and the events log as the recording has it (the mode change)
+    assert seen() == (100, True)
 
 
 def test_an_unreachable_viewer_costs_drops_not_the_run(tmp_path):

@@ -10,6 +10,7 @@ from config.assembly import config_id, config_json
 from fsw.errors import ConfigError
 from sim.engine.loop import LoopRun, Vehicle, VehicleCycle
 from sim.engine.observers.rerun_file import recording_name_of, rows_of
+from telemetry.rerun_layout import CycleEvents
 from telemetry.rerun_sink import LiveStream
 
 
@@ -31,19 +32,25 @@ class RerunLiveObserver:
                                recording_id=config_id(config_json(ctx.scenario)),
                                name=recording_name_of(ctx.scenario))
         self._stats: dict | None = None
+        #: the guard changes and unusual steps as they happen (the recording's events)
+        self._cycle_events = CycleEvents()
 
     def on_cycle(self, k: int, t_ns: int, cycle: Sequence[VehicleCycle]) -> None:
+        c = cycle[0]
+        record = c.record                    # the events of every cycle, decimated or not
+        for event in self._cycle_events.of(k, t_ns, record.step.guard, record.event):
+            self.live.event(*event)
         if k % self.live.every:              # decimated: counted, and no row is built for it
             self.live.offer(k, t_ns, None)
             return
-        c = cycle[0]
-        step = c.record.step
-        self.live.offer(k, t_ns, self.rows_of.row(c.truth_state, c.command.u, c.record.step_ns,
+        step = record.step
+        self.live.offer(k, t_ns, self.rows_of.row(c.truth_state, c.command.u, record.step_ns,
                                                   c.x_measured, t_ns * 1e-9, step.term_norms,
                                                   step.contributions))
 
     def on_event(self, k: int, t_ns: int, kind: str, detail: str, vehicle: Vehicle = None) -> None:
-        pass
+        """The flight software's events (budget, modes) and faults, as the recording's."""
+        self.live.event(k, t_ns, "INFO" if kind == "mode" else "WARN", f"{kind}: {detail}")
 
     def finish(self, run: LoopRun, outcomes: Mapping[Vehicle, dict]) -> dict[str, Any]:
         self.close()
