@@ -196,3 +196,13 @@ def test_a_campaign_row_carries_its_estimation_error():
     assert estimation_figures(summary) == {"rms_err_v": 0.1, "rms_err_h": 0.2, "nees_mean": 3.9}
     assert key_outcomes(summary)["rms_err_h"] == 0.2
     assert estimation_figures({"cost": 1.0}) == {}
+
+
+def test_the_run_summary_has_an_estimator_row(capsys, tmp_path):
+    from sim.app.main import main
+
+    assert main(["run", "rlv", "--set", "t_max=1", "--set", 'estimator="ekf"', "--set",
+                 "sensor={noise_std=[1.0, 0.002, 2.0, 0.002]}", "--no-log", "--out-dir",
+                 str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "ekf: RMS error v" in out and "mean NEES" in out and "frames used 50 of 50" in out

@@ -62,6 +62,18 @@ def _paths(scenario: "Scenario", truth_path: str, tick_path: str | None = None,
     return paths
 
 
+def _estimation_text(estimation: dict[str, Any], plant) -> str:
+    """``ekf: RMS error v 0.087 ft/s, … ; NEES 1.78 (95 % band 3.90–4.10)``."""
+    units = dict(zip(plant.state_names, plant.state_units))
+    errors = ", ".join(f"{name} {value:.3g} {units.get(name, '')}".rstrip()
+                       for name, value in estimation["rms_error"].items())
+    low, high = estimation["nees_band_95"]
+    used = estimation["frames_used"], estimation["cycles"]
+    return (f"{estimation['estimator']}: RMS error {errors}; mean NEES "
+            f"{estimation['nees_mean']:.3g} (95 % band {low:.3g}–{high:.3g}); frames used "
+            f"{used[0]} of {used[1]}")
+
+
 def _paths_text(paths: dict[str, str]) -> str:
     """``truth numba, law numba, ...``, with why the readable tick ran after its path."""
     why = paths.get("tick_reason")
@@ -301,6 +313,8 @@ def format_text(summary: dict[str, Any], plant=None) -> str:
         rows.insert(4, outcome_row)
     if summary.get("faults"):
         rows.append(("faults", _faults_text(summary["faults"])))
+    if summary.get("estimation"):
+        rows.append(("estimator", _estimation_text(summary["estimation"], plant)))
     rows += [("WARNING", w) for w in warnings_of(summary)]
     for key, value in rows:
         table.add_row(key, value)
