@@ -102,13 +102,9 @@ def verify_log(log: RunLog, rtol: float = 0.0) -> tuple[int, Mismatch | None, di
     for i in range(n):
         frames = {v: _frame(streams[v]["/fsw/sensor"][i]) for v in observed}
         replayed = {v: c.u for v, c in segment.step(frames).items()}
-        for v in estimated:                      # the estimate the law flew on, to the bit
-            logged_est = streams[v]["/fsw/estimate"]
-            if i < len(logged_est):
-                mismatch = _estimate_mismatch(logged_est[i],
-                                              segment.executives[v].fsw.estimates[-1].x, v)
-                if mismatch is not None:
-                    return i, mismatch, {}
+        mismatch = _estimates_mismatch(streams, segment, estimated, i)
+        if mismatch is not None:                 # the estimate the law flew on, to the bit
+            return i, mismatch, {}
         for v in controlled:
             logged_msg = streams[v]["/fsw/command"][i]
             for j, name in enumerate(u_names):
@@ -128,6 +124,18 @@ def verify_log(log: RunLog, rtol: float = 0.0) -> tuple[int, Mismatch | None, di
                      "max_rel_diff": worst,
                      "estimates_compared": sum(min(n, len(streams[v]["/fsw/estimate"]))
                                                for v in estimated)}
+
+
+def _estimates_mismatch(streams, segment, estimated: list, i: int) -> Mismatch | None:
+    """The first of cycle ``i``'s logged estimates (of the vehicles ``estimated``) that the
+    re-executed estimator did not give to the bit, or None."""
+    for v in estimated:
+        logged = streams[v]["/fsw/estimate"]
+        if i < len(logged):
+            mismatch = _estimate_mismatch(logged[i], segment.executives[v].fsw.estimates[-1].x, v)
+            if mismatch is not None:
+                return mismatch
+    return None
 
 
 def _estimate_mismatch(logged: dict[str, Any], again: np.ndarray, vehicle) -> Mismatch | None:

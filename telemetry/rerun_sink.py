@@ -346,29 +346,38 @@ class LiveStream:
                 except queue.Empty:
                     break
             stop = batch[-1] is self._STOP
-            events = [b for b in batch if isinstance(b, _Event)]
-            rows = [b for b in batch if b is not self._STOP and not isinstance(b, _Event)]
-            if events and self.error is None and self._connected:
-                try:
-                    send_events(self._rec, events, self._downrange or None)
-                    self.events_sent += len(events)
-                except Exception as exc:
-                    self.error = f"{type(exc).__name__}: {exc}"
-            if rows and self.error is None:
-                try:
-                    cycles, rows_of = np.array([r[0] for r in rows]), np.array([r[2] for r in rows])
-                    send_rows(self._rec, self.layout, cycles, np.array([r[1] for r in rows]),
-                              rows_of)
-                    self.sent += len(rows)
-                    if self.layout.downrange is not None:
-                        self._downrange.update(_downrange_of(self.layout, cycles, rows_of))
-                except Exception as exc:
-                    self.error = f"{type(exc).__name__}: {exc}"
-                    self.dropped += len(rows)
-            elif rows:
-                self.dropped += len(rows)
+            self._send_events([b for b in batch if isinstance(b, _Event)])
+            self._send_rows([b for b in batch if b is not self._STOP
+                             and not isinstance(b, _Event)])
             if stop:
                 return
+
+    def _send_events(self, events: list) -> None:
+        """The batch's events to the viewer (none sent after an error, or unconnected)."""
+        if not events or self.error is not None or not self._connected:
+            return
+        try:
+            send_events(self._rec, events, self._downrange or None)
+            self.events_sent += len(events)
+        except Exception as exc:
+            self.error = f"{type(exc).__name__}: {exc}"
+
+    def _send_rows(self, rows: list) -> None:
+        """The batch's rows to the viewer; after an error they are dropped and counted."""
+        if not rows:
+            return
+        if self.error is not None:
+            self.dropped += len(rows)
+            return
+        try:
+            cycles, table = np.array([r[0] for r in rows]), np.array([r[2] for r in rows])
+            send_rows(self._rec, self.layout, cycles, np.array([r[1] for r in rows]), table)
+            self.sent += len(rows)
+            if self.layout.downrange is not None:
+                self._downrange.update(_downrange_of(self.layout, cycles, table))
+        except Exception as exc:
+            self.error = f"{type(exc).__name__}: {exc}"
+            self.dropped += len(rows)
 
     def close(self, timeout_s: float = 5.0) -> dict:
         """Send what is queued (waiting at most ``timeout_s``), disconnect; return the counters."""
