@@ -351,7 +351,7 @@ def navigation_of(scenario: Scenario) -> NavigationSettings | None:
     P0 = matrix_from_config(nav["P0"], n, "navigation.P0") if "P0" in nav else V.copy()
     W = (matrix_from_config(nav["W"], n, "navigation.W") if "W" in nav
          else V / float(cfg.tf))
-    for name, value, definite in (("V", V, True), ("P0", P0, False), ("W", W, False)):
+    for name, value, definite in (("V", V, True), ("P0", P0, True), ("W", W, False)):
         _check_covariance(value, f"navigation.{name}", definite)
     substeps = nav.get("substeps", 4)
     if isinstance(substeps, bool) or not isinstance(substeps, int) or not 1 <= substeps <= 1000:

@@ -1,10 +1,7 @@
 """What an object's class declares it can do, for the choice between a compiled and a readable path.
 
-Two questions, each answered here and nowhere else:
+(Which optional parts a plant has is the protocols it declares: :mod:`fsw.plant`.)
 
-* **Which optional hooks an object has** (:func:`provides`): a plant opts into a hook of
-  :class:`fsw.plant.Plant` (``prepare``, ``feedforward``) by defining it; the base class's
-  version is the "none" that the flight path skips.
 * **Whether a compiled twin still serves** (:class:`Mirrors`): a compiled twin is written for
   the Python methods of one class, and declares which (``Mirrors(owner, names, what)``). A
   subclass that redefines one of them would be flown by a twin of another model, so the twin is
@@ -16,11 +13,6 @@ Two questions, each answered here and nowhere else:
 from __future__ import annotations
 
 from dataclasses import dataclass
-
-
-def provides(obj: object, base: type, name: str) -> bool:
-    """Whether ``obj``'s class defines the hook ``name`` otherwise than ``base`` does."""
-    return getattr(type(obj), name) is not getattr(base, name)
 
 
 @dataclass(frozen=True)

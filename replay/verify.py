@@ -102,7 +102,7 @@ def verify_log(log: RunLog, rtol: float = 0.0) -> tuple[int, Mismatch | None, di
     for i in range(n):
         frames = {v: _frame(streams[v]["/fsw/sensor"][i]) for v in observed}
         replayed = {v: c.u for v, c in segment.step(frames).items()}
-        mismatch = _estimates_mismatch(streams, segment, estimated, i)
+        mismatch = _estimates_mismatch(streams, segment, estimated, i, rtol)
         if mismatch is not None:                 # the estimate the law flew on, to the bit
             return i, mismatch, {}
         for v in controlled:
@@ -126,23 +126,30 @@ def verify_log(log: RunLog, rtol: float = 0.0) -> tuple[int, Mismatch | None, di
                                                for v in estimated)}
 
 
-def _estimates_mismatch(streams, segment, estimated: list, i: int) -> Mismatch | None:
+def _estimates_mismatch(streams, segment, estimated: list, i: int,
+                        rtol: float) -> Mismatch | None:
     """The first of cycle ``i``'s logged estimates (of the vehicles ``estimated``) that the
-    re-executed estimator did not give to the bit, or None."""
+    re-executed estimator did not give (to the bit, or to ``rtol`` when it is positive)."""
     for v in estimated:
         logged = streams[v]["/fsw/estimate"]
         if i < len(logged):
-            mismatch = _estimate_mismatch(logged[i], segment.executives[v].fsw.estimates[-1].x, v)
+            mismatch = _estimate_mismatch(logged[i], segment.executives[v].fsw.estimates[-1].x,
+                                          v, rtol)
             if mismatch is not None:
                 return mismatch
     return None
 
 
-def _estimate_mismatch(logged: dict[str, Any], again: np.ndarray, vehicle) -> Mismatch | None:
-    """The first entry of a re-executed estimate that is not the logged one's bits, or None."""
+def _estimate_mismatch(logged: dict[str, Any], again: np.ndarray, vehicle,
+                       rtol: float) -> Mismatch | None:
+    """The first entry of a re-executed estimate that is not the logged one's, or None."""
     for j, (name, value) in enumerate(logged["x"].items()):
         here = float(again[j])
-        if value is None or np.float64(value).tobytes() != np.float64(here).tobytes():
+        same = value is not None and np.float64(value).tobytes() == np.float64(here).tobytes()
+        if not same and value is not None and rtol > 0.0:
+            scale = max(abs(value), abs(here))
+            same = bool((abs(value - here) / scale if scale > 0 else 0.0) <= rtol)
+        if not same:
             field = f"x_hat.{name}" if vehicle is None else f"{vehicle}.x_hat.{name}"
             return Mismatch(int(logged["cycle"]), field, value, here)
     return None
@@ -168,8 +175,13 @@ def _replayed_decisions(streams: dict[str, list[dict[str, Any]]]
 
 
 def _frame(f: dict[str, Any]) -> SensorFrame:
+    """The logged frame (a schedule value logged as null was not finite: NaN; absent: a
+    time-scheduled plant's, None)."""
     x = np.array([np.nan if v is None else v for v in f["x"].values()], dtype=float)
-    return SensorFrame(int(f["t_ns"]), x, bool(f["valid"]), f.get("schedule"))
+    schedule = f.get("schedule")
+    if "schedule" in f and schedule is None:
+        schedule = float("nan")
+    return SensorFrame(int(f["t_ns"]), x, bool(f["valid"]), schedule)
 
 
 #: the kernel-report entries that decide a run's last bits (:func:`fsw.runtime.portable_kernels.kernel_report`)

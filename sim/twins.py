@@ -12,7 +12,9 @@ that fly it, and its contract:
   final state; they differ by rounding (a compiled loop sums in another order than BLAS).
 
 ``tests/test_twins.py`` flies each entry both ways on each of its scenarios and holds the
-contract; a twin added to the code without an entry here has no such test.
+contract; a twin added to the code without an entry here has no such test. (The consensus
+error's compiled form, ``fsw.formation.consensus_native.consensus_error``, has no switch: every
+run takes it; ``tests/test_consensus.py`` holds it to its readable definition.)
 
 Switches: a scenario key with its (reference, compiled) values, or ``"compiled_tick"``: the
 executive's compiled tick (:mod:`fsw.executive.compiled_tick`) against its rate groups' tasks, which no key

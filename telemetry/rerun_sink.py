@@ -346,9 +346,9 @@ class LiveStream:
                 except queue.Empty:
                     break
             stop = batch[-1] is self._STOP
-            self._send_events([b for b in batch if isinstance(b, _Event)])
             self._send_rows([b for b in batch if b is not self._STOP
                              and not isinstance(b, _Event)])
+            self._send_events([b for b in batch if isinstance(b, _Event)])  # (after: downrange)
             if stop:
                 return
 

@@ -206,3 +206,24 @@ def test_the_run_summary_has_an_estimator_row(capsys, tmp_path):
                  str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "ekf: RMS error v" in out and "mean NEES" in out and "frames used 50 of 50" in out
+
+
+def test_the_first_usable_frame_at_an_unusable_frames_time_is_used():
+    """A sensor's start-up (delay, dropout): invalid frames, then the first valid one at a time
+    the estimator has stepped to already. It is used (an update at h = 0); one estimate a
+    tick; a P0 that is not positive definite is refused."""
+    from config.assembly import build_executive
+    from fsw.interfaces import SensorFrame
+    from sim.engine.run import design_for
+
+    sc = load_scenario("benchmark2d", {"estimator": "ekf", "sensor": {"noise_std": 0.01}})
+    ex = build_executive(plan_of(sc), design_for(sc))
+    x0 = np.array([1.0, -1.0])
+    ex.tick(SensorFrame(0, x0, False))
+    ex.tick(SensorFrame(0, x0 + 0.01, True))
+    ex.tick(SensorFrame(1_000_000, x0, True))
+    flags = [e.updated for e in ex.fsw.estimates]
+    assert flags == [False, True, True]
+    with pytest.raises(ConfigError, match="navigation.P0': not positive definite"):
+        plan_of(load_scenario("benchmark2d", {"estimator": "ekf", "sensor": {"noise_std": 0.01},
+                                              "navigation": {"P0": 0.0}}))

@@ -111,8 +111,14 @@ def test_live_stream_reaches_a_viewer_decimated(tmp_path, headless_viewer):
     res = run_scenario(load_scenario("benchmark2d", {"tf": 0.5}), tmp_path / "g.npz",
                        rerun_connect=url, rerun_every=5)
     live = res.log["rerun_live"]
+    # every event of the run: its mode change, and on a loaded machine its budget's (a slip
+    # of the 1 ms step budget is an event too), and the cycles' own (none here)
+    from telemetry.rerun_layout import cycle_events
+    published = (len(res.mode_changes) + len(res.budget_events or [])
+                 + len(cycle_events(range(len(res.guard)), res.t_ns, res.guard, res.events)))
     assert live == {"url": url, "every": 5, "offered": 500, "sent": 100, "dropped": 0,
-                    "decimated": 400, "events": 1, "events_dropped": 0, "error": None}
+                    "decimated": 400, "events": published, "events_dropped": 0, "error": None}
+    assert published >= 1
 
     def seen():
         """(rows of /command/u1, whether the mode change is in the events) the viewer saved."""

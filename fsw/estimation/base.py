@@ -78,3 +78,12 @@ class Estimator(Protocol):
     def reset(self) -> None:
         """Back to x̂⁻_0, P⁻_0, before the first frame."""
         ...
+
+    @property
+    def s(self) -> float | None:
+        """The independent variable of the last frame stepped to (None: none yet)."""
+        ...
+
+    def current(self) -> Estimate:
+        """The estimate as it stands (not stepped, not updated)."""
+        ...

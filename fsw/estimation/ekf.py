@@ -3,7 +3,7 @@
 Continuous-discrete (docs/estimation.md): between frames the mean follows the nonlinear model
 ẋ = f(x) + B(x) u (classical RK4, ``substeps`` steps over the interval, the command held) and
 the covariance the model linearized at the last estimate, F = ∂(f(x) + B(x)u)/∂x, discretized
-with Van Loan's process noise (:func:`fsw.estimation.kalman.discretized`); each usable frame
+with Van Loan's process noise (:func:`fsw.estimation.kalman.transition_and_noise`); each usable frame
 updates both (:func:`fsw.estimation.kalman.updated`).
 
 F is a central finite difference: column i from x ± δ_i e_i with δ_i = 1e-6 · max(|x_i|, 1)
@@ -16,7 +16,8 @@ from __future__ import annotations
 import numpy as np
 
 from fsw.estimation.base import NavigationSettings
-from fsw.estimation.kalman import ContinuousDiscreteFilter, discretized, predicted_covariance
+from fsw.estimation.kalman import (ContinuousDiscreteFilter, predicted_covariance,
+                                   transition_and_noise)
 from fsw.plant import Plant
 
 #: the relative step of the finite-difference Jacobian (module docstring)
@@ -62,5 +63,5 @@ class ExtendedKalman(ContinuousDiscreteFilter):
 
     def propagated(self, x, P, u, h):
         """The mean by the nonlinear model, the covariance by its linearization at ``x``."""
-        phi, _, q_d = discretized(self.jacobian(x, u), self.plant.B(x), self.settings.W, h)
+        phi, q_d = transition_and_noise(self.jacobian(x, u), self.settings.W, h)
         return self._mean_after(x, u, h), predicted_covariance(P, phi, q_d)

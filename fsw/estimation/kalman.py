@@ -25,6 +25,19 @@ def discretized(F: np.ndarray, B: np.ndarray, GWG: np.ndarray, h: float
     return phi, gamma, 0.5 * (q_d + q_d.T)
 
 
+def transition_and_noise(F: np.ndarray, GWG: np.ndarray, h: float
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """(Φ, Q_d) of :func:`discretized` from Van Loan's exponential alone (Φ is its lower-right
+    block transposed): for an estimator that propagates its mean otherwise and needs no Γ."""
+    n = F.shape[0]
+    van_loan = np.zeros((2 * n, 2 * n))
+    van_loan[:n, :n], van_loan[:n, n:], van_loan[n:, n:] = -F, GWG, F.T
+    v = sla.expm(van_loan * h)
+    phi = v[n:, n:].T
+    q_d = phi @ v[:n, n:]
+    return phi, 0.5 * (q_d + q_d.T)
+
+
 def predicted_covariance(P: np.ndarray, phi: np.ndarray, q_d: np.ndarray) -> np.ndarray:
     """P⁻ = Φ P⁺ Φᵀ + Q_d."""
     return phi @ P @ phi.T + q_d
@@ -58,6 +71,17 @@ class ContinuousDiscreteFilter:
         self._x = np.array(self.settings.x0, dtype=float)
         self._P = np.array(self.settings.P0, dtype=float)
         self._s: float | None = None
+
+    @property
+    def s(self) -> float | None:
+        """The independent variable of the last frame stepped to (None: none yet)."""
+        return self._s
+
+    def current(self):
+        """The estimate as it stands, not stepped (predicted through nothing, not updated)."""
+        from fsw.estimation.base import Estimate
+
+        return Estimate(self._x.copy(), self._P.copy(), self._no_innovation, False)
 
     def propagated(self, x: np.ndarray, P: np.ndarray, u: np.ndarray, h: float
                    ) -> tuple[np.ndarray, np.ndarray]:

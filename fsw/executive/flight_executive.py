@@ -1,6 +1,8 @@
 """The flight executive: the flight software's main loop, a scheduler with three rate groups.
 
-Per base tick (one control period), in this fixed order:
+Per base tick (one control period), in this fixed order, after the frame's check and, with an
+estimator on, its estimate (:meth:`FlightSoftware.navigate <fsw.executive.flight_software.
+FlightSoftware.navigate>`: the groups see the estimate, not the raw frame):
 
 1. ``modes`` (every ``divisor`` ticks of the mode group): the mode logic
    (:mod:`fsw.executive.modes`) on the latest frame;
@@ -40,12 +42,13 @@ import numpy as np
 from fsw.executive import compiled_tick, modes
 from fsw.capabilities import Mirrors
 from fsw.executive.cycle_log import CycleLog, TelemetryLog
+from fsw.executive.rules import MODE_ACTIVE
 from fsw.executive.flight_software import EVENT_NONE, FRAME_EVENTS, CycleRecord, FlightSoftware, hold_step
 from fsw.interfaces import ActuatorCommand, SensorFrame
 from fsw.executive.scheduler import Scheduler
 
 EVENT_MODE_COMMAND = "mode_command"   # the mode (boot/safe/complete) set the command, law not run
-_ACTIVE_CODE = modes.MODES.index(modes.ACTIVE)   # the compiled tick's code of the active mode
+_ACTIVE_CODE = MODE_ACTIVE   # the compiled tick's code of the active mode (fsw/executive/rules.py)
 
 
 @dataclass(frozen=True, slots=True)

@@ -137,7 +137,8 @@ class FlightSoftware:
         self.estimator = estimator
         #: every tick's estimate, in order (an estimator's run; empty without one)
         self.estimates: list[Estimate] = []
-        self._nav_s = 0.0
+        self._used_last = False              # whether the last frame stepped to was used
+        self._time_scheduled = plant.schedule[0] == "t"
         #: Fault injection point (CPU overload): busy time added inside the measured step, ns.
         #: Zero in flight; the engine sets it from the scenario's ``cpu_overload`` faults.
         self.injected_load_ns = 0
@@ -213,7 +214,7 @@ class FlightSoftware:
         """What the flight software makes of a frame before running the law: ``none`` (usable),
         ``invalid_input`` (flagged invalid, or a value or the schedule value not finite: no
         gain row can be trusted for it), ``stale_input`` (its time is not after the last
-        frame's: a repeated or reordered frame). The rule: :func:`fsw.executive.rules.frame_code`, which
+        usable frame's: a repeated or reordered frame). The rule: :func:`fsw.executive.rules.frame_code`, which
         the compiled tick runs too."""
         last, schedule = self._last_frame_ns, frame.schedule
         finite = all_finite(frame.x) and (schedule is None or math.isfinite(schedule))
@@ -222,23 +223,29 @@ class FlightSoftware:
 
     def navigate(self, frame: SensorFrame, event: str, u_prev: np.ndarray) -> SensorFrame:
         """The frame the law flies on: ``frame`` with the estimator's estimate in place of its
-        measured vector (docs/estimation.md). The estimator predicts from the last frame's
-        independent variable (the schedule value, else the time in s) to this frame's with
-        ``u_prev``, the command issued over the interval, and updates with the frame when it
-        is usable (``event`` none); an unusable frame is predicted through. A frame whose
-        independent variable is not finite or not after the last one changes nothing (the
-        last estimate stands)."""
-        s = float(frame.t_ns) * 1e-9 if frame.schedule is None else float(frame.schedule)
-        last = self.estimates[-1] if self.estimates else None
-        if not math.isfinite(s) or (last is not None and s <= self._nav_s):
-            if last is None:
-                return frame
-            self.estimates.append(last)
-            return frame._replace(x=last.x)
-        estimate = self.estimator.step(frame.x if event == EVENT_NONE else None, s, u_prev)
-        self._nav_s = s
+        measured vector (docs/estimation.md); one estimate a tick, kept in :attr:`estimates`.
+        The estimator predicts from the last frame's independent variable (the plant's: the
+        time in s, or the schedule value) to this frame's with ``u_prev``, the command issued
+        over the interval, and updates with the frame when it is usable (``event`` none); an
+        unusable frame is predicted through. A frame whose independent variable is not finite,
+        or before the last one's, or the same as a frame already used, moves nothing: the
+        estimate stands."""
+        estimator = self.estimator
+        if self._time_scheduled:
+            s = float(frame.t_ns) * 1e-9
+        else:
+            s = float("nan") if frame.schedule is None else float(frame.schedule)
+        last = estimator.s
+        usable = event == EVENT_NONE
+        standing = (not math.isfinite(s) or (last is not None and s < last)
+                    or (last is not None and s == last and (not usable or self._used_last)))
+        if standing:
+            estimate = estimator.current()
+        else:
+            estimate = estimator.step(frame.x if usable else None, s, u_prev)
+            self._used_last = estimate.updated
         self.estimates.append(estimate)
-        return frame._replace(x=estimate.x)
+        return SensorFrame(frame.t_ns, estimate.x, frame.valid, frame.schedule)
 
     def on_sensor(self, frame: SensorFrame, cycle_start_ns: int | None = None,
                   cycle: int | None = None,
@@ -279,8 +286,7 @@ class FlightSoftware:
             if u_ff is not None:                     # u = Σ contributions + feed-forward
                 step = _with_u(step, step.u + u_ff)
             finite = all_finite(step.u)
-            # the frame is the last usable one once it is placed (a frame grid_of refuses
-            # leaves the one before: the next frame is not stale because of it)
+            # the frame is the last usable one once the law has run on it
             self._last_frame_ns = int(frame.t_ns)
             step, event = self._issuable(step, finite)
         return self._finish(frame, t_start, k, step, event, planned, x)

@@ -5,7 +5,7 @@ commands (sim/app/commands/) and maps errors to exit codes. Every command and fl
 Exit codes: 0 success, 2 bad input (configuration, plant file, gain table), 3 run aborted by a
 fault (a lockstep peer that stopped answering, an abort from the other HIL process, a truth
 that diverged, a log that could not be written, a campaign whose Dask cluster was lost), 4
-verify found a differing command, 5 a log read short of a completed run (inspect, verify,
+verify found a differing command or estimate, 5 a log read short of a completed run (inspect, verify,
 replay, plot, compare, export: what was complete is reported), 130 / 143 interrupted by SIGINT
 / SIGTERM, 141 the reader of stdout went away, 1 anything else (docs/cli.md).
 """

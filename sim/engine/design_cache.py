@@ -4,9 +4,10 @@ A run that designs its gain table first asks the cache for a table of the same d
 is the SHA-256 of everything the design reads (:func:`design_key`: the design inputs, with the
 split's A0 and g0 and the weights to the bit; for ``d_terms = "auto"`` the initial state, its
 envelope, the actuator limits and the law's settings the choice predicts with; a user plant's
-file by its SHA-256) and of the design code itself (every module of ``fsw/gains``,
-``fsw/analysis`` and ``fsw/plants``, and ``fsw/plant.py``, by content), so a table of another
-design, another plant model or other design code is never taken. A hit is copied to the run's gains file and loaded through the same checks as any table
+file by its SHA-256) and of the flight software's code itself (every module of ``fsw``, by
+content), so a table of another design, another plant model or other design code is never
+taken. The design's own checks run on a hit too (the plant's factorization, the automatic D
+terms' conditions), and a user plant whose file cannot be read is never cached. A hit is copied to the run's gains file and loaded through the same checks as any table
 (``config.assembly.load_table_for``: its content hash, its layout, its design inputs).
 
 Where: ``$THETAD_DESIGN_CACHE`` (a folder; ``off`` turns the cache off), else
@@ -29,6 +30,7 @@ import numpy as np
 
 from config.assembly import design_inputs_unchecked, plant_file_record, settings_of
 from config.scenario import Scenario
+from fsw.plant import is_builtin_plant
 
 #: the environment variable naming the cache folder (or "off")
 ENV = "THETAD_DESIGN_CACHE"
@@ -36,27 +38,24 @@ ENV = "THETAD_DESIGN_CACHE"
 
 def cache_dir() -> Path | None:
     """The cache folder, or None when the cache is off."""
-    chosen = os.environ.get(ENV)
-    if chosen is not None:
-        return None if chosen.strip().lower() == "off" else Path(chosen)
+    chosen = (os.environ.get(ENV) or "").strip()
+    if chosen:
+        return None if chosen.lower() == "off" else Path(chosen)
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
     return Path(base) / "thetad" / "designs"
 
 
 @lru_cache(maxsize=1)
 def _code_digest() -> str:
-    """SHA-256 of the design code's and the built-in plants' sources (fsw/gains, fsw/analysis,
-    fsw/plants, fsw/plant.py), in name order."""
-    import fsw.analysis
-    import fsw.gains
-    import fsw.plants
+    """SHA-256 of every source of the flight software (``fsw/**/*.py``: the design, the plants,
+    the laws the automatic D terms predict with, what they import), by path, in path order."""
+    import fsw
 
+    root = Path(fsw.__file__).parent
     digest = hashlib.sha256()
-    digest.update((Path(fsw.__file__).parent / "plant.py").read_bytes())
-    for package in (fsw.gains, fsw.analysis, fsw.plants):
-        for path in sorted(Path(package.__file__).parent.glob("*.py")):
-            digest.update(path.name.encode())
-            digest.update(path.read_bytes())
+    for path in sorted(root.rglob("*.py")):
+        digest.update(str(path.relative_to(root)).encode())
+        digest.update(path.read_bytes())
     return digest.hexdigest()
 
 
@@ -73,14 +72,18 @@ def _exact(value):
     return value
 
 
-def design_key(scenario: Scenario, x0: np.ndarray) -> str:
+def design_key(scenario: Scenario, x0: np.ndarray) -> str | None:
     """The cache key of the design :func:`sim.engine.run.design_for` makes of ``scenario`` from
-    the initial flight-model state ``x0`` (module docstring)."""
+    the initial flight-model state ``x0`` (module docstring); None for a user plant whose file
+    cannot be read (its code cannot be in the key: not cached)."""
+    plant_file = plant_file_record(scenario)
+    if not is_builtin_plant(type(scenario.plant)) and "plant_sha256" not in plant_file:
+        return None
     inputs = design_inputs_unchecked(scenario, x0)
     w = inputs.weights
     material = {
         "code": _code_digest(), "plant": inputs.plant_name, "params": inputs.plant_params,
-        "plant_file": plant_file_record(scenario).get("plant_sha256"),
+        "plant_file": plant_file.get("plant_sha256"),
         "a0": inputs.a0, "g0": inputs.g0, "Q": w.Q, "R": w.R, "S_f": w.S_f,
         "grid": [inputs.dt_ns, inputs.tf_ns], "n_terms": inputs.n_terms,
         "d_terms": scenario.cfg.d_terms, "d_k": inputs.d_k, "d_l": inputs.d_l,
@@ -90,7 +93,8 @@ def design_key(scenario: Scenario, x0: np.ndarray) -> str:
                       else [type(scenario.plant).__qualname__, inputs.reference_z0]),
     }
     if scenario.cfg.d_terms == "auto":         # what the automatic choice predicts with
-        material["auto"] = {"x0": np.asarray(x0, dtype=float),
+        material["auto"] = {"x0": np.asarray(x0, dtype=float), "kind": scenario.cfg.kind,
+                            "controller": scenario.cfg.controller,
                             "envelope": dict(scenario.cfg.x0_envelope),
                             "actuator": dict(scenario.cfg.actuator),
                             "settings": repr(settings_of(scenario))}

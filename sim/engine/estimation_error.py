@@ -14,6 +14,14 @@ import numpy as np
 from scipy import stats
 
 
+def _nees(error: np.ndarray, P: np.ndarray) -> float:
+    """eᵀP⁻¹e, NaN where P is singular (no consistency to judge)."""
+    try:
+        return float(error @ np.linalg.solve(P, error))
+    except np.linalg.LinAlgError:
+        return float("nan")
+
+
 def estimation_summary(name: str, estimates: Sequence, truth: np.ndarray,
                        state_names: Sequence[str]) -> dict:
     """The ``estimation`` summary of a run: ``estimator``, ``cycles``, ``rms_error`` and
@@ -25,14 +33,13 @@ def estimation_summary(name: str, estimates: Sequence, truth: np.ndarray,
     n_cycles = min(len(estimates), truth.shape[0])
     x_hat = np.array([e.x for e in estimates[:n_cycles]])
     error = x_hat - np.asarray(truth[:n_cycles], dtype=float)
-    nees = np.array([float(err @ np.linalg.solve(e.P, err))
-                     for err, e in zip(error, estimates[:n_cycles])])
+    nees = np.array([_nees(err, e.P) for err, e in zip(error, estimates[:n_cycles])])
     n = x_hat.shape[1]
     dof = n_cycles * n
     return {"estimator": name, "cycles": int(n_cycles),
             "frames_used": int(sum(bool(e.updated) for e in estimates[:n_cycles])),
             "rms_error": dict(zip(state_names, np.sqrt(np.mean(error ** 2, axis=0)).tolist())),
             "max_abs_error": dict(zip(state_names, np.max(np.abs(error), axis=0).tolist())),
-            "nees_mean": float(np.mean(nees)),
+            "nees_mean": float(np.nanmean(nees)) if np.isfinite(nees).any() else float("nan"),
             "nees_band_95": [float(stats.chi2.ppf(0.025, dof) / n_cycles),
                              float(stats.chi2.ppf(0.975, dof) / n_cycles)]}

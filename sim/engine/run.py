@@ -170,10 +170,13 @@ def design_or_fetch(scenario: Scenario, gains_path: str | os.PathLike[str],
 
     x0 = initial_state(scenario)
     key = design_cache.design_key(scenario, x0)
-    if use_cache and design_cache.fetch(key, gains_path):
-        return key
+    if use_cache and key is not None:
+        design_inputs_of(scenario, x0)          # the design's checks, on a hit too
+        if design_cache.fetch(key, gains_path):
+            return key
     gain_table.save(design_for(scenario), gains_path)
-    design_cache.store(key, gains_path)
+    if key is not None:
+        design_cache.store(key, gains_path)
     return None
 
 

@@ -64,7 +64,7 @@ def _paths(scenario: "Scenario", truth_path: str, tick_path: str | None = None,
 
 def _estimation_text(estimation: dict[str, Any], plant) -> str:
     """``ekf: RMS error v 0.087 ft/s, … ; NEES 1.78 (95 % band 3.90–4.10)``."""
-    units = dict(zip(plant.state_names, plant.state_units))
+    units = {} if plant is None else dict(zip(plant.state_names, plant.state_units))
     errors = ", ".join(f"{name} {value:.3g} {units.get(name, '')}".rstrip()
                        for name, value in estimation["rms_error"].items())
     low, high = estimation["nees_band_95"]
