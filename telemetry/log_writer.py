@@ -12,7 +12,9 @@ rows, :func:`~telemetry.cycle_rows.rows_of_columns`): nothing a cycle in the loo
 window's count, instead of a row built for every vehicle and cycle. :class:`InlineLog` writes in
 the caller's thread (the reference path, and the HIL flight process's). Both run the same
 :class:`~telemetry.cycle_rows.CycleMessages` over the same
-:class:`~telemetry.mcap_sink.McapSink` with the same flush cadence, so both write the same bytes.
+:class:`~telemetry.mcap_sink.McapSink` with the same flush cadence, so both write the same bytes
+(a run flown on an estimator: the same messages, its ``/fsw/estimate`` ones handed over cycle by
+cycle ahead of the process's column windows, so placed otherwise in the file).
 
 The child's contract:
 

@@ -363,7 +363,7 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
         (:mod:`telemetry.log_writer`); ``auto``: the process for runs of 2000 rows (cycles ×
         vehicles) or more, and for any run when a writer whose start is paid waits (one started
         before the design that has said it is ready, or one that wrote an earlier log of this
-        process). The file's bytes are the same.
+        process). The file's bytes are the same (with an estimator, the same messages).
     mavlink_tlog : path-like, optional
         Frame every command as MAVLink 2 HIL_ACTUATOR_CONTROLS into this .tlog.
     mavlink : str, optional
