@@ -75,7 +75,7 @@ TWINS: tuple[Twin, ...] = (
           ("fsw.plants.j2_formation.J2Tracking.A", "fsw.plants.j2_native.a_matrix")),
          "model_kernel", _NUMPY_NUMBA, (_2D, _RLV, _J2), "rtol", 1e-12),
     Twin("A(x), B(x) evaluated inside the law's compiled step",
-         (("fsw.plant.Plant.A", "fsw.native.sdc.call_sdc"),),
+         (("fsw.plants.rlv.RlvDownrange.A", "fsw.native.sdc.call_sdc"),),
          "sdc_kernel", _NUMPY_NUMBA, (_2D, _RLV, _J2), "rtol", 1e-12),
     Twin("the truth's integration: RK4 substeps and the running cost",
          (("sim.truth.plant_truth.PlantTruth.propagate", "sim.truth.plant_native.cycle_for"),

@@ -43,7 +43,6 @@ _NO_BUDGET = (0, 0, 0, 1.0, False)   # the plan's arguments without a budget: ev
 #: path)
 LAW_STEP = Mirrors(ThetaDLaw, ("step",), "the compiled tick")
 BUDGET_PLAN = Mirrors(CycleBudget, ("plan_terms",), "the compiled tick")
-_MODE_CODES = {mode: code for code, mode in enumerate(modes.MODES)}   # mode -> its code
 _contiguous, _F64 = np.ascontiguousarray, np.dtype(np.float64)        # (looked up once)
 
 
@@ -272,7 +271,7 @@ class CompiledTick:
         call = entry if typed and entry is not None else flight_tick
         args = (t_ns, 0.0 if schedule is None else float(schedule), schedule is not None,
                 bool(frame.valid), x, y, has_y, 0 if last is None else last, last is not None,
-                mode_logic.invalid_streak, _MODE_CODES[mode_logic.mode],
+                mode_logic.invalid_streak, modes.CODES[mode_logic.mode],
                 tick % self._mode_divisor == 0, *plan, *self._last_args)
         placed = call(*args)
         if entry is None and typed:         # the first call of the usual types

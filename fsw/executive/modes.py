@@ -25,7 +25,8 @@ BOOT, ACTIVE, SAFE, COMPLETE = "boot", "active", "safe", "complete"
 #: the modes by code (the codes of :mod:`fsw.executive.rules`)
 MODES = tuple(name for _, name in sorted({MODE_BOOT: BOOT, MODE_ACTIVE: ACTIVE, MODE_SAFE: SAFE,
                                           MODE_COMPLETE: COMPLETE}.items()))
-_CODE = {name: code for code, name in enumerate(MODES)}
+#: each mode's code (the compiled tick hands the mode in by it)
+CODES = {name: code for code, name in enumerate(MODES)}
 #: why a mode changes, by reason code (0: it does not); ``{streak}``: the invalid frames counted
 REASONS = tuple(why for _, why in sorted({
     0: "", REASON_HORIZON: "end of horizon", REASON_FIRST_VALID: "first valid frame",
@@ -74,7 +75,7 @@ class ModeManager:
     def update(self, cycle: int, t_ns: int, frame_valid: bool) -> str:
         """Evaluate the transitions (:func:`fsw.executive.rules.mode_transition`, the rule the compiled
         tick runs too); returns the (possibly new) mode."""
-        new, reason = mode_transition(_CODE[self.mode], t_ns, self.tf_ns, frame_valid,
+        new, reason = mode_transition(CODES[self.mode], t_ns, self.tf_ns, frame_valid,
                                       self.invalid_streak, self.safe_after_invalid)
         if reason:
             self.change_to(cycle, t_ns, MODES[new], reason)
