@@ -23,9 +23,11 @@ from numba import njit
 from fsw.runtime.blas import pin_single_thread
 from fsw.laws.factory import make_law
 from fsw.laws.thetad_discrete_kernel import discrete_step_native, zoh
-from config.assembly import settings_of
+from config.plan import settings_of
 from config.scenario import load_scenario
-from sim.engine.run import design_for, initial_state
+from config.plan import plan_of
+from sim.engine.boot import initial_state
+from sim.engine.run import design_for
 
 CASES = {
     "benchmark2d (n = 2, 1 kHz)": ("benchmark2d", {}),
@@ -107,7 +109,7 @@ def main() -> None:
                                  ("discrete", "fsdre")):
             scenario = load_scenario(name, {**extra, "discrete": form == "discrete",
                                             "controller": controller})
-            x0 = initial_state(scenario)                 # J2: sets the chief context
+            x0 = initial_state(plan_of(scenario))                 # J2: sets the chief context
             table = design_for(scenario)
             law = make_law(controller, scenario.plant, table, settings_of(scenario))
             ks = rng.integers(0, table.cycles, args.steps)
@@ -122,7 +124,7 @@ def main() -> None:
         ratio = medians["discrete θ-D"] / medians["continuous θ-D"]
         print(f"{label:<28} discrete / continuous θ-D median: {ratio:.2f}x (target ≤ 1)")
         scenario = load_scenario(name, {**extra, "discrete": True})
-        x0 = initial_state(scenario)
+        x0 = initial_state(plan_of(scenario))
         law = make_law("thetad", scenario.plant, design_for(scenario), settings_of(scenario))
         inside_the_compiled_call(label, law, x0)
 

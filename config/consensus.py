@@ -1,9 +1,11 @@
-"""The ``[consensus]`` table of a leader–follower scenario (seed 4.1): validated once, and the
-formation's flight side built from it."""
+"""The ``[consensus]`` table of a leader–follower scenario (seed 4.1): resolved once into a
+:class:`FormationPlan` (:func:`formation_of`, for the run's plan), and the formation's flight
+side built from that plan (:func:`build_formation`)."""
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -19,8 +21,36 @@ CONSENSUS_KEYS = ("followers", "names", "adjacency", "pinning", "coupling", "del
 LEADER = "leader"
 
 
-def consensus_config(scenario: Scenario) -> dict[str, Any]:
-    """The scenario's ``consensus`` table, its keys checked."""
+@dataclass(frozen=True)
+class FormationPlan:
+    """A formation as its run flies it.
+
+    Attributes
+    ----------
+    names : tuple of str
+        The followers' names (``consensus.names``, default follower1 … followerN).
+    states : tuple of (n,) arrays
+        The followers' initial states, state units, one per name.
+    graph : ConsensusGraph
+        The validated communication graph (a spanning tree rooted at the leader).
+    coupling : float
+        The consensus coupling gain.
+    delay_cycles : int
+        Cycles a neighbour's broadcast takes to arrive.
+    length_km : float
+        The length unit in km (for docking errors in km).
+    """
+
+    names: tuple[str, ...]
+    states: tuple[np.ndarray, ...]
+    graph: ConsensusGraph
+    coupling: float
+    delay_cycles: int
+    length_km: float
+
+
+def formation_of(scenario: Scenario) -> FormationPlan:
+    """The scenario's ``consensus`` table, every key checked, resolved."""
     cfg = scenario.cfg.consensus
     unknown = sorted(set(cfg) - set(CONSENSUS_KEYS))
     if unknown:
@@ -28,39 +58,25 @@ def consensus_config(scenario: Scenario) -> dict[str, Any]:
     for key in ("followers", "adjacency", "pinning", "coupling"):
         if key not in cfg:
             raise ConfigError(f"key 'consensus.{key}' is required")
-    return cfg
-
-
-def follower_names(scenario: Scenario) -> list[str]:
-    """The followers' names (``consensus.names``, default follower1 … followerN)."""
-    cfg = consensus_config(scenario)
-    return list(cfg.get("names", [f"follower{i + 1}" for i in range(len(cfg["followers"]))]))
-
-
-def follower_states(scenario: Scenario) -> list[np.ndarray]:
-    """The followers' initial states (state units), one per name."""
-    cfg = consensus_config(scenario)
-    plant = scenario.plant
+    n = scenario.plant.n
     states = [np.asarray(f, dtype=float) for f in cfg["followers"]]
-    names = follower_names(scenario)
-    if len(names) != len(states) or any(f.shape != (plant.n,) for f in states):
-        raise ConfigError(f"key 'consensus.followers': expected {len(names)} states of {plant.n} "
+    names = list(cfg.get("names", [f"follower{i + 1}" for i in range(len(states))]))
+    if len(names) != len(states) or any(f.shape != (n,) for f in states):
+        raise ConfigError(f"key 'consensus.followers': expected {len(names)} states of {n} "
                           f"entries")
-    return states
+    graph = ConsensusGraph.from_config(cfg["adjacency"], cfg["pinning"], names)
+    return FormationPlan(names=tuple(names), states=tuple(states), graph=graph,
+                         coupling=float(cfg["coupling"]),
+                         delay_cycles=int(cfg.get("delay_cycles", 0)),
+                         length_km=float(cfg.get("length_km", 9000.0)))
 
 
-def graph_of(scenario: Scenario) -> ConsensusGraph:
-    """The validated communication graph."""
-    cfg = consensus_config(scenario)
-    return ConsensusGraph.from_config(cfg["adjacency"], cfg["pinning"], follower_names(scenario))
-
-
-def build_formation(scenario: Scenario,
+def build_formation(formation: FormationPlan,
                     executive_for: Callable[[str], FlightExecutive]) -> Formation:
-    """Every follower's flight software (one executive each, from ``executive_for(name)``)."""
-    cfg = consensus_config(scenario)
-    graph = graph_of(scenario)
-    followers = [ConsensusFollower(i, graph, executive_for(name), float(cfg["coupling"]),
-                                   int(cfg.get("delay_cycles", 0)))
+    """Every follower's flight software (one executive each, from ``executive_for(name)``)
+    over the formation's communication graph."""
+    graph = formation.graph
+    followers = [ConsensusFollower(i, graph, executive_for(name), formation.coupling,
+                                   formation.delay_cycles)
                  for i, name in enumerate(graph.names)]
     return Formation(LEADER, followers)

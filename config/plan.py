@@ -1,26 +1,35 @@
 """A scenario resolved once into the plan of a run: its clock, the law's settings, the cost
-weights, the vehicles, the flight software's command limit.
+weights, the vehicles, the flight software's command limit, the estimator's settings and the
+gain table's design.
 
 :func:`plan_of` is called once at a run's entry (the engine's :func:`sim.engine.run.execute`,
 the HIL run and flight process, the batched studies, ``thetad verify``); everything after it
-reads the plan's fields, not the scenario's keys. Each derived value is computed, and its keys
-checked, in exactly one function: the clock's here (:func:`_period_ns`, :func:`_cycles`,
-:func:`_truth_substeps`, :func:`_rate_or_every_tick`), the law's, the weights' and the limits'
-in :mod:`config.assembly`.
+reads the plan's fields, not the scenario's keys. Each scenario key is read and checked in
+exactly one function of this module (the formation's in :func:`config.consensus.formation_of`);
+the builders of the flight side (:mod:`config.assembly`) read the plan only.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from fractions import Fraction
+from typing import TYPE_CHECKING
+from pathlib import Path
 
 import numpy as np
 
+from config.consensus import LEADER, FormationPlan, formation_of
 from config.scenario import Scenario
+from fsw.analysis.d_terms_auto import AutoChoice, Limits
 from fsw.errors import ConfigError
 from fsw.estimation.base import NavigationSettings
+from fsw.gains.spec import DesignSpec
 from fsw.laws.thetad import ThetaDSettings
-from fsw.weights import Weights
+from fsw.plant import FrameModel, is_builtin_plant
+from fsw.weights import Weights, matrix_from_config
+
+if TYPE_CHECKING:
+    from fsw.analysis.certificate import Certificate
 
 
 @dataclass(frozen=True)
@@ -86,6 +95,21 @@ class RunPlan:
         The saturation the flight software applies to its own command (None: none).
     navigation : NavigationSettings or None
         The estimator's settings (None: ``estimator = "none"``, the law flies on the frame).
+    design : DesignSpec
+        The gain table's design, completed about the initial state when it is known.
+    auto_d : AutoChoice or None
+        What the automatic D terms predict with (``d_terms = "auto"``), else None.
+    formation : FormationPlan or None
+        A formation's followers and graph (``kind = "consensus"``), else None.
+    plant_file : dict
+        A user plant's file and SHA-256 (``plant_file``, ``plant_sha256``); empty for thetad's
+        built-in plants.
+    certificate : Certificate or None
+        The convergence certificate the flight software checks its guard trips against (key
+        ``certificate``, read when the plan is made), else None.
+    basis : RunPlan or None
+        The plan of the scenario whose table this run flies when it is not its own (a campaign
+        case flies its nominal's, :attr:`Scenario.nominal`); None: its own.
     """
 
     scenario: Scenario
@@ -95,7 +119,13 @@ class RunPlan:
     vehicles: tuple[VehiclePlan, ...]
     measured_size: int
     command_limit: np.ndarray | None
+    design: DesignSpec
     navigation: NavigationSettings | None = None
+    auto_d: AutoChoice | None = None
+    formation: FormationPlan | None = None
+    plant_file: dict | None = None
+    certificate: "Certificate | None" = None
+    basis: "RunPlan | None" = None
 
     @property
     def plant(self):
@@ -107,6 +137,11 @@ class RunPlan:
         """The scenario's typed keys (what has no field of its own here)."""
         return self.scenario.cfg
 
+    @property
+    def table_basis(self) -> "RunPlan":
+        """The plan whose design the flown table must be (:attr:`basis`, else this one)."""
+        return self.basis or self
+
 
 def plan_of(scenario: Scenario) -> RunPlan:
     """The plan of a run of ``scenario``: every derived value computed and checked once.
@@ -116,19 +151,23 @@ def plan_of(scenario: Scenario) -> RunPlan:
     ConfigError
         A key, or a combination of keys, that no run can be made of (named).
     """
-    from config.assembly import (command_limit_of, measured_size, navigation_of, settings_of,
-                                 vehicle_plan, weights_of)
-
     period_ns = _period_ns(scenario)
     clock = Clock(period_ns=period_ns, cycles=_cycles(scenario, period_ns),
                   truth_substeps=_truth_substeps(scenario, period_ns),
-                  budget_ns=scenario.budget_ns_for(period_ns),
+                  budget_ns=_budget_ns(scenario, period_ns),
                   telemetry_rate_hz=_rate_or_every_tick(scenario, "telemetry_rate"),
                   mode_rate_hz=_rate_or_every_tick(scenario, "mode_rate"))
-    return RunPlan(scenario=scenario, clock=clock, settings=settings_of(scenario),
-                   weights=weights_of(scenario), vehicles=tuple(vehicle_plan(scenario)),
+    formation = formation_of(scenario) if scenario.cfg.kind == "consensus" else None
+    settings, weights = settings_of(scenario), weights_of(scenario)
+    return RunPlan(scenario=scenario, clock=clock, settings=settings, weights=weights,
+                   vehicles=tuple(_vehicles(scenario, formation)),
                    measured_size=measured_size(scenario),
-                   command_limit=command_limit_of(scenario), navigation=navigation_of(scenario))
+                   command_limit=command_limit_of(scenario),
+                   design=design_spec_of(scenario, weights),
+                   navigation=navigation_of(scenario),
+                   auto_d=auto_choice_of(scenario, settings), formation=formation,
+                   plant_file=plant_file_record(scenario), certificate=certificate_of(scenario),
+                   basis=None if scenario.nominal is None else plan_of(scenario.nominal))
 
 
 def _period_ns(scenario: Scenario) -> int:
@@ -178,3 +217,204 @@ def _rate_or_every_tick(scenario: Scenario, key: str) -> float | None:
     """A rate group's key in Hz, None for 0 (every tick)."""
     value = getattr(scenario.cfg, key)
     return None if value == 0 else float(value)
+
+
+def certificate_of(scenario: Scenario) -> "Certificate | None":
+    """The convergence certificate named by the key ``certificate`` (read and checked), or
+    None."""
+    if not scenario.cfg.certificate:
+        return None
+    from fsw.analysis.certificate import Certificate
+
+    return Certificate.load(scenario.cfg.certificate)
+
+
+def _budget_ns(scenario: Scenario, period_ns: int) -> int:
+    """The control step's budget per cycle, integer ns (``budget_us``; 0 means the period)."""
+    us = scenario.cfg.budget_us
+    return period_ns if us == 0 else max(1, int(round(us * 1000)))
+
+
+def weights_of(scenario: Scenario) -> Weights:
+    """The validated cost weights of a scenario."""
+    p = scenario.plant
+    return Weights.from_config(scenario.cfg.Q, scenario.cfg.R, scenario.cfg.S_f, p.n, p.m)
+
+
+def settings_of(scenario: Scenario) -> ThetaDSettings:
+    """Online θ-D settings of a scenario."""
+    return ThetaDSettings(n_terms=scenario.cfg.n_terms, theta=float(scenario.cfg.theta),
+                          guard=scenario.cfg.guard, kernel=scenario.cfg.kernel,
+                          guard_measure=scenario.cfg.guard_measure, unusable=scenario.cfg.unusable,
+                          time_to_go=scenario.cfg.time_to_go,
+                          discrete_freeze=scenario.cfg.discrete_freeze,
+                          sdc_kernel=scenario.cfg.sdc_kernel)
+
+
+def design_spec_of(scenario: Scenario, weights: Weights) -> DesignSpec:
+    """The gain table's design as the scenario's keys give it (the split per ``split``, the
+    factorization checked to ``factorization_tol`` before a design)."""
+    cfg = scenario.cfg
+    return DesignSpec(plant=scenario.plant, weights=weights, dt_ns=scenario.dt_ns,
+                      tf_ns=scenario.tf_ns, n_terms=cfg.n_terms, d_terms=cfg.d_terms,
+                      d_k=cfg.d_k, d_l=float(cfg.d_l), cond_max=float(cfg.cond_max),
+                      kappa_max=float(cfg.kappa_max), ill_conditioned=cfg.ill_conditioned,
+                      form=form_of(scenario), split=cfg.split,
+                      factorization_tol=float(cfg.factorization_tol), x0=scenario.x0)
+
+
+def form_of(scenario: Scenario) -> str:
+    """The gain table's form: "discrete" (``discrete = true``: sampled at the grid step, the
+    flight period for time-scheduled plants, the row step in X for the RLV) or "continuous"."""
+    return "discrete" if scenario.cfg.discrete else "continuous"
+
+
+def auto_choice_of(scenario: Scenario, settings: ThetaDSettings) -> AutoChoice | None:
+    """What the automatic D terms predict with (``d_terms = "auto"``), else None.
+
+    Raises
+    ------
+    ConfigError
+        ``"auto"`` for a run that is not one vehicle's θ-D closed loop.
+    """
+    cfg = scenario.cfg
+    if cfg.d_terms != "auto":
+        return None
+    if cfg.kind != "single" or cfg.controller != "thetad":
+        raise ConfigError(f"key 'd_terms': \"auto\" predicts one vehicle's θ-D closed loop "
+                          f"(kind {cfg.kind!r}, controller {cfg.controller!r} "
+                          f"given); set d_terms = true or false")
+    return AutoChoice(settings, limits_of(scenario), dict(cfg.x0_envelope))
+
+
+def limits_of(scenario: Scenario) -> Limits:
+    """The actuator's limits as the flight side knows them (``actuator.saturation`` and
+    ``actuator.rate_limit``, per control), for the law's own limit and the D-term design."""
+    m = scenario.plant.m
+
+    def per_control(key: str) -> np.ndarray | None:
+        value = scenario.cfg.actuator.get(key)
+        if value is None:
+            return None
+        try:
+            arr = np.asarray(value, dtype=float)
+            arr = np.broadcast_to(arr, (m,)).copy() if arr.ndim <= 1 else None
+        except (TypeError, ValueError):
+            arr = None
+        if arr is None or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+            raise ConfigError(f"key 'actuator.{key}': expected a positive number or {m} "
+                              f"positive numbers (one per control), got {value!r}")
+        return arr
+
+    return Limits(per_control("saturation"), per_control("rate_limit"))
+
+
+def command_limit_of(scenario: Scenario) -> np.ndarray | None:
+    """The saturation the flight software applies to its own command (``input_limit =
+    "saturate"``), or None (the law does not limit; the actuator still does)."""
+    if scenario.cfg.input_limit == "none":
+        return None
+    saturation = limits_of(scenario).saturation
+    if saturation is None:
+        raise ConfigError("key 'input_limit': \"saturate\" needs actuator.saturation")
+    return saturation
+
+
+def measured_size(scenario: Scenario) -> int:
+    """Length of the measured vector the flight software receives."""
+    return scenario.plant.measurement_size or scenario.plant.n
+
+
+def _vehicles(scenario: Scenario, formation: FormationPlan | None) -> list[VehiclePlan]:
+    """The vehicles of a run, in order: the one vehicle, or a formation's leader
+    (uncontrolled) and its followers."""
+    if formation is None:
+        return [VehiclePlan(None, scenario.x0, True)]
+    return [VehiclePlan(LEADER, scenario.x0, False)] + [
+        VehiclePlan(name, x, True) for name, x in zip(formation.names, formation.states)]
+
+
+#: the ``navigation`` table's keys
+NAVIGATION_KEYS = ("x0", "P0", "W", "V", "substeps")
+
+
+def navigation_of(scenario: Scenario) -> NavigationSettings | None:
+    """The estimator's settings (the ``navigation`` table), or None when ``estimator`` is
+    ``none``. Defaults: ``x0`` the scenario's; ``V`` the sensor's declared noise squared
+    (``sensor.noise_std``); ``P0`` = V; ``W`` = V / tf (over the whole horizon the process noise
+    adds one measurement variance); every state measured (H = I); 4 RK4 substeps a cycle.
+
+    Raises
+    ------
+    ConfigError
+        An unknown entry, a matrix of the wrong shape or not symmetric positive (semi)definite,
+        no V where the sensor declares no noise, or a plant or run kind the estimators do not
+        take yet (named).
+    """
+    cfg, plant = scenario.cfg, scenario.plant
+    if cfg.estimator == "none":
+        return None
+    nav = dict(cfg.navigation)
+    unknown = sorted(set(nav) - set(NAVIGATION_KEYS))
+    if unknown:
+        raise ConfigError(f"key 'navigation': unknown entries {unknown}; known: "
+                          f"{list(NAVIGATION_KEYS)}")
+    if isinstance(plant, FrameModel) or cfg.kind != "single":
+        raise ConfigError(f"key 'estimator': {cfg.estimator!r} flies on plants whose frame "
+                          f"carries the flight-model state, one vehicle (not the plant "
+                          f"'{plant.name}', kind {cfg.kind!r}, yet)")
+    n = plant.n
+    if measured_size(scenario) != n:
+        raise ConfigError(f"key 'estimator': the frame carries {measured_size(scenario)} values "
+                          f"for {n} states; a partial measurement is not taken yet")
+    x0 = scenario.x0 if "x0" not in nav else np.asarray(nav["x0"], dtype=float)
+    if x0 is None or np.shape(x0) != (n,) or not np.all(np.isfinite(x0)):
+        raise ConfigError(f"key 'navigation.x0': expected {n} finite numbers "
+                          f"({', '.join(plant.state_names)}), got {nav.get('x0', scenario.cfg.x0)!r}")
+    if "V" in nav:
+        V = matrix_from_config(nav["V"], n, "navigation.V")
+    else:
+        std = np.broadcast_to(np.asarray(cfg.sensor.get("noise_std", 0.0), dtype=float), (n,))
+        if not np.all(std > 0):
+            raise ConfigError("key 'navigation.V': the sensor declares no noise on every state "
+                              "(sensor.noise_std); give the measurement noise covariance V")
+        V = np.diag(std ** 2)
+    P0 = matrix_from_config(nav["P0"], n, "navigation.P0") if "P0" in nav else V.copy()
+    W = (matrix_from_config(nav["W"], n, "navigation.W") if "W" in nav
+         else V / float(cfg.tf))
+    for name, value, definite in (("V", V, True), ("P0", P0, True), ("W", W, False)):
+        _check_covariance(value, f"navigation.{name}", definite)
+    substeps = nav.get("substeps", 4)
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or not 1 <= substeps <= 1000:
+        raise ConfigError(f"key 'navigation.substeps': expected an integer 1 ... 1000, got "
+                          f"{substeps!r}")
+    return NavigationSettings(x0=np.array(x0, dtype=float), P0=P0, W=W, V=V, H=np.eye(n),
+                              substeps=substeps)
+
+
+def _check_covariance(value: np.ndarray, key: str, definite: bool) -> None:
+    """Refuse a covariance that is not symmetric and positive (semi)definite, naming ``key``."""
+    if not np.allclose(value, value.T, rtol=1e-12, atol=0.0):
+        raise ConfigError(f"key '{key}': not symmetric")
+    low = float(np.linalg.eigvalsh(0.5 * (value + value.T)).min())
+    if low < 0 or (definite and low <= 0):
+        raise ConfigError(f"key '{key}': not positive {'definite' if definite else 'semidefinite'}"
+                          f" (smallest eigenvalue {low:.3g})")
+
+
+def plant_file_record(scenario: Scenario) -> dict[str, str]:
+    """A user plant's file and its SHA-256 (``plant_file``, ``plant_sha256``), for the log:
+    replay loads a user plant only from a file given explicitly and with this hash
+    (:mod:`replay.log_scenario`); nothing for thetad's built-in plants."""
+    import hashlib
+    import inspect
+
+    cls = type(scenario.plant)
+    if is_builtin_plant(cls):
+        return {}
+    try:
+        path = Path(getattr(cls, "source_file", None) or inspect.getfile(cls))
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    except (OSError, TypeError):
+        return {}
+    return {"plant_file": str(path), "plant_sha256": digest}

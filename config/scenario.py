@@ -289,15 +289,10 @@ class Scenario:
         """Horizon, integer nanoseconds."""
         return _seconds_to_ns(self.values["tf"], "tf")
 
-    def budget_ns_for(self, period_ns: int) -> int:
-        """Control-step budget per cycle, integer ns (``budget_us``; 0 means the cycle period)."""
-        us = self.values["budget_us"]
-        return period_ns if us == 0 else max(1, int(round(us * 1000)))
-
     @property
     def x0(self) -> np.ndarray | None:
         """Initial state (n,), state units; None when ``x0 = "measured"`` (see
-        :func:`sim.engine.run.initial_state`)."""
+        :func:`sim.engine.boot.initial_state`)."""
         if self.values["x0"] == "measured":
             return None
         return np.asarray(self.values["x0"], dtype=float)

@@ -6,14 +6,16 @@ import json
 import numpy as np
 import pytest
 
-from config.assembly import settings_of
+from config.plan import settings_of
 from config.scenario import load_scenario
 from fsw.errors import ConfigError
 from fsw.analysis.certificate import Certificate, Envelope, certify, envelope_of, parse_box
 from fsw.laws.thetad import ThetaDLaw
 from fsw.laws.base import GUARD_NONE
 from sim.app.main import main
-from sim.engine.run import design_for, initial_state, run_scenario
+from config.plan import plan_of
+from sim.engine.boot import initial_state
+from sim.engine.run import design_for, run_scenario
 
 CASE3 = {"x0": [10.0, 10.0], "tf": 0.3}
 
@@ -23,7 +25,7 @@ def case3():
     """Case III's table over a short horizon, and its certificate over x ∈ [-3, 3]²."""
     scenario = load_scenario("benchmark2d", CASE3)
     table = design_for(scenario)
-    env = envelope_of(scenario.plant.state_names, initial_state(scenario),
+    env = envelope_of(scenario.plant.state_names, initial_state(plan_of(scenario)),
                       {"x1": [-3.0, 3.0], "x2": [-3.0, 3.0]}, points=13)
     return scenario, table, certify(scenario.plant, table, settings_of(scenario), env)
 
@@ -130,7 +132,7 @@ def test_a_plant_context_is_predicted_along_the_rows_and_restored():
     from fsw.analysis.certificate import predicted_contexts
 
     scenario = load_scenario("j2formation", {"horizon": "", "tf": 100.0})
-    initial_state(scenario)
+    initial_state(plan_of(scenario))
     plant = scenario.plant
     z0 = plant.reference_context()
     zs = list(predicted_contexts(plant, np.array([0.0, 50.0, 100.0])))

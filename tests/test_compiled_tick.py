@@ -412,7 +412,7 @@ def test_the_j2_model_prepares_inside_the_compiled_tick_with_the_same_bits():
     SAFE and back, anytime plans of 1, 2 and all terms and frames past the horizon, the
     records, the commands (feed-forward included), the mode changes and what the plant keeps
     of each frame are the readable path's bits."""
-    from sim.engine.run import make_truth
+    from sim.engine.vehicles import make_truth
 
     sc = load_scenario("j2formation", {"horizon": "", "tf": 400.0})
     table = design_for(sc)

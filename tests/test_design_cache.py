@@ -10,7 +10,9 @@ import pytest
 from config.scenario import load_scenario
 from fsw.gains import table as gain_table
 from sim.engine import design_cache
-from sim.engine.run import initial_state, run_scenario
+from config.plan import plan_of
+from sim.engine.boot import initial_state
+from sim.engine.run import run_scenario
 
 
 @pytest.fixture
@@ -20,8 +22,14 @@ def cache(tmp_path, monkeypatch):
     return folder
 
 
+def _key(scenario):
+    plan = plan_of(scenario)
+    x0 = initial_state(plan)
+    return design_cache.design_key(plan, plan.design.inputs(x0), x0)
+
+
 def test_a_second_run_of_the_same_design_designs_nothing(cache, tmp_path, monkeypatch):
-    import sim.engine.run as run
+    import sim.engine.boot as boot
 
     sc = load_scenario("rlv", {"t_max": 2.0})
     first = run_scenario(sc, tmp_path / "a.npz")
@@ -29,7 +37,7 @@ def test_a_second_run_of_the_same_design_designs_nothing(cache, tmp_path, monkey
     def no_design(*args, **kwargs):
         raise AssertionError("designed although the cache holds the design")
 
-    monkeypatch.setattr(run, "design_for", no_design)
+    monkeypatch.setattr(boot, "design_table", no_design)
     second = run_scenario(sc, tmp_path / "b.npz")
     assert not first.design_cached and second.design_cached
     assert second.table_hash == first.table_hash
@@ -40,7 +48,7 @@ def test_a_second_run_of_the_same_design_designs_nothing(cache, tmp_path, monkey
 
 def test_another_design_is_another_entry(cache):
     base = load_scenario("benchmark2d", {})
-    keys = {design_cache.design_key(s, initial_state(s)) for s in (
+    keys = {_key(s) for s in (
         base, load_scenario("benchmark2d", {"Q": [10.0, 1.0]}),
         load_scenario("benchmark2d", {"split": "initial"}),         # A0 = A(x0), g0 = B(x0)
         load_scenario("benchmark2d", {"n_terms": 4}),
@@ -50,7 +58,7 @@ def test_another_design_is_another_entry(cache):
     for sets in ({"pacing": "realtime", "kernel": "numpy"}, {"x0": [1.0, -0.9]},
                  {"sensor": {"noise_std": 0.1}}):
         same = load_scenario("benchmark2d", sets)
-        assert design_cache.design_key(same, initial_state(same)) in keys, sets
+        assert _key(same) in keys, sets
 
 
 def test_a_damaged_entry_is_forgotten_and_designed_anew(cache, tmp_path):

@@ -241,7 +241,7 @@ def test_the_rlv_lands_without_chatter_with_both_discrete_laws(tmp_path, rate):
 
 
 def test_between_rows_p0_is_carried_continuously_and_both_paths_agree():
-    from config.assembly import settings_of
+    from config.plan import settings_of
     from config.scenario import load_scenario
     from sim.engine.run import design_for
 
@@ -267,13 +267,15 @@ def test_between_rows_p0_is_carried_continuously_and_both_paths_agree():
 def test_the_compiled_step_is_the_readable_one(scenario, overrides):
     """The compiled discrete step gives the reference path's command, shares and norms to
     ≤ 1e-9 relative on the rows and states of a run."""
-    from config.assembly import settings_of
+    from config.plan import settings_of
     from config.scenario import load_scenario
-    from sim.engine.run import design_for, initial_state
+    from config.plan import plan_of
+    from sim.engine.boot import initial_state
+    from sim.engine.run import design_for
 
     sc = load_scenario(scenario, overrides)
     table = design_for(sc)
-    x0 = initial_state(sc)
+    x0 = initial_state(plan_of(sc))
     laws = {kernel: DiscreteThetaDLaw(sc.plant, table, settings_of(
         load_scenario(scenario, {**overrides, "kernel": kernel}))) for kernel in ("numba", "numpy")}
     rng = np.random.default_rng(5)
@@ -297,13 +299,15 @@ def test_the_one_call_native_step_is_the_callback_step_to_the_bit(scenario, over
     series run in one compiled call; the commands equal the path that calls plant.A and
     plant.B from Python, bit for bit, cycle after cycle (the prediction holds each law's own
     last command)."""
-    from config.assembly import settings_of
+    from config.plan import settings_of
     from config.scenario import load_scenario
-    from sim.engine.run import design_for, initial_state
+    from config.plan import plan_of
+    from sim.engine.boot import initial_state
+    from sim.engine.run import design_for
 
     sc = load_scenario(scenario, overrides)
     table = design_for(sc)
-    x0 = initial_state(sc)
+    x0 = initial_state(plan_of(sc))
     assert sc.plant.native_sdc() is not None
     native = DiscreteThetaDLaw(sc.plant, table, settings_of(sc))
     original = type(sc.plant).native_sdc
@@ -331,7 +335,8 @@ def test_the_compiled_sdc_entries_are_the_plants_a_and_b(scenario, overrides):
     from config.scenario import load_scenario
     from fsw.native.sdc import call_sdc
     from numba import njit
-    from sim.engine.run import initial_state
+    from config.plan import plan_of
+    from sim.engine.boot import initial_state
 
     @njit
     def evaluate(address, x, ctx, out):
@@ -339,7 +344,7 @@ def test_the_compiled_sdc_entries_are_the_plants_a_and_b(scenario, overrides):
 
     sc = load_scenario(scenario, overrides)
     plant = sc.plant
-    x0 = initial_state(sc)
+    x0 = initial_state(plan_of(sc))
     plant.select_model_kernel("numba")
     sdc = plant.native_sdc()
     rng = np.random.default_rng(1)

@@ -54,11 +54,11 @@ def test_a_run_interrupted_in_its_loop(monkeypatch, capsys, tmp_path, signum, co
 
 
 def test_a_run_interrupted_in_its_design_writes_nothing(monkeypatch, capsys, tmp_path):
-    import sim.engine.run as run_module
+    import sim.engine.boot as boot
 
-    def design_interrupted(scenario):
+    def design_interrupted(plan, x0):
         raise KeyboardInterrupt
-    monkeypatch.setattr(run_module, "design_for", design_interrupted)
+    monkeypatch.setattr(boot, "design_table", design_interrupted)
     out = tmp_path / "run"
     assert main(["run", "benchmark2d", "--out-dir", str(out)]) == 130
     err = capsys.readouterr().err

@@ -111,7 +111,7 @@ def test_the_compiled_flight_model_is_the_readable_one_to_rounding():
     from config.plan import plan_of
     from config.scenario import load_scenario
     from fsw.interfaces import SensorFrame
-    from sim.engine.run import make_truth
+    from sim.engine.vehicles import make_truth
 
     rng = np.random.default_rng(11)
     for rank_one in (0.0, 1.0):
@@ -139,7 +139,7 @@ def test_the_one_call_flight_cycle_is_the_calls_made_one_by_one():
     feed-forward."""
     from config.plan import plan_of
     from config.scenario import load_scenario
-    from sim.engine.run import make_truth
+    from sim.engine.vehicles import make_truth
 
     plant = load_scenario("j2formation", {"model_kernel": "numba"}).plant
     truth = make_truth(plan_of(load_scenario("j2formation", {})))

@@ -328,7 +328,7 @@ def test_a_discrete_law_recovers_from_a_non_finite_command_of_its_own(tmp_path, 
 
 
 def test_an_overflowing_sample_point_falls_back_to_the_sample_start():
-    from config.assembly import settings_of
+    from config.plan import settings_of
     from sim.engine.run import design_for
 
     sc = load_scenario("benchmark2d", {"discrete": True, "dt": 0.05})

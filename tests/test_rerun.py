@@ -322,7 +322,9 @@ def test_the_j2_recording_shows_the_formation_in_lvlh_beside_its_reference(tmp_p
     position-error norm in m (Figs. 4.27–4.29), the flight model's state as the tracking error."""
     import numpy as np
 
-    from sim.engine.run import initial_state
+    from config.plan import plan_of
+
+    from sim.engine.boot import initial_state
 
     path = tmp_path / "j2.rrd"
     scenario = load_scenario("j2formation", {"horizon": "0.05T"})
@@ -338,7 +340,7 @@ def test_the_j2_recording_shows_the_formation_in_lvlh_beside_its_reference(tmp_p
         name = str(chunk.entity_path)
         if name in ("/error/position", "/model/ex") and name not in first:
             first[name] = chunk.to_record_batch().to_pydict()["Scalars:scalars"][0][0]
-    e0 = initial_state(load_scenario("j2formation", {"horizon": "0.05T"}))
+    e0 = initial_state(plan_of(load_scenario("j2formation", {"horizon": "0.05T"})))
     assert abs(first["/error/position"] - np.linalg.norm(e0[:3]) * 1e3) < 1e-6   # 81.5 km
     assert abs(first["/model/ex"] - e0[0]) < 1e-9                                # e, not ρ
 

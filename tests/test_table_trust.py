@@ -11,7 +11,8 @@ import zipfile
 import numpy as np
 import pytest
 
-from config.assembly import load_table_for
+from config.plan import plan_of
+from fsw.gains.match import load_matching
 from config.scenario import load_scenario
 from fsw.errors import ConfigError, GainTableError
 from fsw.gains import table as gain_table
@@ -41,9 +42,14 @@ def _forged(path, out, meta=None, **arrays):
     return out
 
 
+def _basis(name, sets):
+    """The design a run of scenario ``name`` with ``sets`` must boot from."""
+    return plan_of(load_scenario(name, sets)).table_basis.design
+
+
 def test_its_own_table_is_accepted(tmp_path):
     path = _designed(tmp_path)
-    assert load_table_for(load_scenario("benchmark2d", SHORT), path).cycles == 50
+    assert load_matching(path, _basis("benchmark2d", SHORT)).cycles == 50
 
 
 @pytest.mark.parametrize("designed, flown, words", [
@@ -66,7 +72,7 @@ def test_a_table_for_another_design_is_refused_naming_the_difference(tmp_path, d
     else:
         path = _designed(tmp_path)
     with pytest.raises(ConfigError, match="was not designed for this scenario") as err:
-        load_table_for(load_scenario("benchmark2d", {**SHORT, **flown}), path)
+        load_matching(path, _basis("benchmark2d", {**SHORT, **flown}))
     assert words in str(err.value)
 
 
@@ -75,7 +81,7 @@ def test_a_forged_plant_name_is_refused_by_what_it_holds(tmp_path):
     path = _designed(tmp_path, Q=[10.0, 10.0])
     forged = _forged(path, tmp_path / "forged.npz", meta={"plant": "benchmark2d"})
     with pytest.raises(ConfigError, match="Q differs"):
-        load_table_for(load_scenario("benchmark2d", SHORT), forged)
+        load_matching(forged, _basis("benchmark2d", SHORT))
 
 
 def test_a_forged_plant_parameter_is_named(tmp_path):
@@ -85,7 +91,7 @@ def test_a_forged_plant_parameter_is_named(tmp_path):
     params = {**meta["plant_params"], key: "forged"}
     forged = _forged(path, tmp_path / "forged.npz", meta={"plant_params": params})
     with pytest.raises(ConfigError, match=f"plant parameter '{key}' = 'forged'"):
-        load_table_for(load_scenario("rlv", {"tf": 1000.0, "dt": 20.0}), forged)
+        load_matching(forged, _basis("rlv", {"tf": 1000.0, "dt": 20.0}))
 
 
 @pytest.mark.parametrize("name, shape", [("T0", (1, 2, 2)), ("eps", (50, 1)), ("eps", (50, 5)),

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from config.assembly import settings_of
+from config.plan import settings_of
 from config.scenario import load_scenario
 from fsw.gains import table as gain_table
 from fsw.laws.thetad import ROW_SUBSTEPS, ThetaDLaw, t0_from_row

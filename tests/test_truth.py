@@ -51,7 +51,7 @@ def test_the_compiled_truth_is_the_readable_one_to_rounding(scenario, overrides,
     rounding (the compiled path is not another model)."""
     from config.plan import plan_of
     from config.scenario import load_scenario
-    from sim.engine.run import make_truth
+    from sim.engine.vehicles import make_truth
 
     sc = load_scenario(scenario, overrides)
     fast, slow = (make_truth(plan_of(load_scenario(scenario, {**overrides, "truth_kernel": k})))
@@ -147,7 +147,7 @@ def test_a_compiled_truth_is_warmed_at_construction_without_moving(scenario, mod
 
     from config.plan import plan_of
     from config.scenario import load_scenario
-    from sim.engine.run import make_truth
+    from sim.engine.vehicles import make_truth
 
     mod = importlib.import_module(f"sim.truth.{module}")
     real, calls = getattr(mod, name), []
@@ -189,7 +189,7 @@ def test_state_and_costs_is_the_state_then_the_running_costs(scenario):
     the separate properties give them (one new array, not a view of the truth's)."""
     from config.plan import plan_of
     from config.scenario import load_scenario
-    from sim.engine.run import make_truth
+    from sim.engine.vehicles import make_truth
 
     truth = make_truth(plan_of(sc := load_scenario(scenario)))
     u = np.full(sc.plant.m, 1e-3)

@@ -104,10 +104,11 @@ def test_a_plant_whose_factorization_is_wrong_is_refused_at_design(tmp_path, cap
 def test_every_built_in_plant_passes_the_factorization_check(scenario):
     from config.scenario import load_scenario
     from fsw.plant import check_factorization
-    from sim.engine.run import initial_state
+    from config.plan import plan_of
+    from sim.engine.boot import initial_state
 
     sc = load_scenario(scenario)
-    assert check_factorization(sc.plant, initial_state(sc), 1e-12) < 1e-12
+    assert check_factorization(sc.plant, initial_state(plan_of(sc)), 1e-12) < 1e-12
 
 
 def test_the_human_summary_names_its_products_units_and_drops(tmp_path, capsys):

@@ -56,6 +56,25 @@ class Limits:
     rate_limit: np.ndarray | None = None
 
 
+@dataclass(frozen=True)
+class AutoChoice:
+    """What the automatic choice predicts with (``d_terms = "auto"``): the online law's
+    settings, the actuator's limits and the initial-state envelope (``x0_envelope``: per state
+    name, a half-width about x0)."""
+
+    settings: ThetaDSettings
+    limits: Limits
+    envelope: dict[str, Any]
+
+
+def with_chosen_d_terms(table: GainTable, plant: Plant, x0: np.ndarray,
+                        auto: AutoChoice) -> GainTable:
+    """``table`` with the D terms :func:`choose` picks over the envelope about ``x0``."""
+    states = initial_states(tuple(plant.state_names), x0, dict(auto.envelope))
+    k, l, report = choose(plant, table, auto.settings, states, auto.limits)
+    return with_d_terms(table, k, l, report)
+
+
 def candidates(tf: float) -> list[tuple[float, float]]:
     """The (k, l) ladder: (0, 0) first, then every k of :data:`K_LADDER` with every l."""
     return [(0.0, 0.0)] + [(k, c / tf) for k in K_LADDER for c in L_TIMES_TF]

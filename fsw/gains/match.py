@@ -14,11 +14,16 @@ Every table holds these entries, so every table is compared the same way.
 from __future__ import annotations
 
 import json
+import os
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from fsw.errors import ConfigError
+from fsw.gains import table as gain_table
 from fsw.gains.design import DesignInputs
+from fsw.gains.spec import DesignSpec
 from fsw.gains.table import GainTable
 
 #: Relative tolerance of the array comparison (the split and the weights): the scenario's
@@ -112,6 +117,33 @@ def first_difference(table: GainTable, expected: DesignInputs, d_terms_mode: Any
             return (f"{words} differs: the table's {np.asarray(table.arrays[name]).tolist()}, "
                     f"this scenario's {np.asarray(value).tolist()}")
     return None
+
+
+def load_matching(gains_path: str | os.PathLike[str], spec: DesignSpec,
+                  x0: np.ndarray | None = None) -> GainTable:
+    """Load the gain table the flight software boots from, refusing one not designed for
+    ``spec`` (the run's design basis: a campaign case flies its campaign's nominal table),
+    compared input by input (:func:`first_difference`) about ``x0``, the basis's initial
+    flight-model state (None: :meth:`DesignSpec.expected`'s rule).
+
+    Raises
+    ------
+    ConfigError
+        The table differs from what ``spec`` designs (the first difference named).
+    GainTableError
+        The file is unreadable, damaged or altered.
+    """
+    table = gain_table.load(Path(gains_path))
+    if table.dt_ns != spec.dt_ns or table.tf_ns != spec.tf_ns:
+        raise ConfigError(f"gain table '{gains_path}': grid dt={table.dt_ns}, tf={table.tf_ns} "
+                          f"(nano-units) does not match the scenario's dt={spec.dt_ns}, "
+                          f"tf={spec.tf_ns}")
+    expected, split_known = spec.expected(x0)
+    reason = first_difference(table, expected, spec.d_terms, split_known)
+    if reason is not None:
+        raise ConfigError(f"gain table '{gains_path}' was not designed for this scenario: "
+                          f"{reason}; design one for it (thetad design, or run without --gains)")
+    return table
 
 
 def _d_terms_difference(table: GainTable, expected: DesignInputs, mode: Any) -> str | None:

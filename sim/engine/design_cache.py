@@ -6,9 +6,10 @@ split's A0 and g0 and the weights to the bit; for ``d_terms = "auto"`` the initi
 envelope, the actuator limits and the law's settings the choice predicts with; a user plant's
 file by its SHA-256) and of the flight software's code itself (every module of ``fsw``, by
 content), so a table of another design, another plant model or other design code is never
-taken. The design's own checks run on a hit too (the plant's factorization, the automatic D
-terms' conditions), and a user plant whose file cannot be read is never cached. A hit is copied to the run's gains file and loaded through the same checks as any table
-(``config.assembly.load_table_for``: its content hash, its layout, its design inputs).
+taken. The plant's factorization is checked on a hit too (the inputs the key is made of are the
+checked ones); a user plant whose file cannot be read is never cached. A hit is copied to the
+run's gains file and loaded through the same checks as any table
+(:func:`fsw.gains.match.load_matching`: its content hash, its layout, its design inputs).
 
 Where: ``$THETAD_DESIGN_CACHE`` (a folder; ``off`` turns the cache off), else
 ``$XDG_CACHE_HOME/thetad/designs``, else ``~/.cache/thetad/designs``. Entries are written
@@ -28,8 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from config.assembly import design_inputs_unchecked, plant_file_record, settings_of
-from config.scenario import Scenario
+from config.plan import RunPlan
+from fsw.gains.design import DesignInputs
 from fsw.plant import is_builtin_plant
 
 #: the environment variable naming the cache folder (or "off")
@@ -72,32 +73,32 @@ def _exact(value):
     return value
 
 
-def design_key(scenario: Scenario, x0: np.ndarray) -> str | None:
-    """The cache key of the design :func:`sim.engine.run.design_for` makes of ``scenario`` from
-    the initial flight-model state ``x0`` (module docstring); None for a user plant whose file
-    cannot be read (its code cannot be in the key: not cached)."""
-    plant_file = plant_file_record(scenario)
-    if not is_builtin_plant(type(scenario.plant)) and "plant_sha256" not in plant_file:
+def design_key(plan: RunPlan, inputs: DesignInputs, x0: np.ndarray) -> str | None:
+    """The cache key of the design :func:`sim.engine.boot.design_table` makes of ``plan`` from
+    ``inputs``, its design completed about the initial flight-model state ``x0`` (module
+    docstring); None for a user plant whose file cannot be read (its code cannot be in the
+    key: not cached)."""
+    plant_file = plan.plant_file or {}
+    if not is_builtin_plant(type(plan.plant)) and "plant_sha256" not in plant_file:
         return None
-    inputs = design_inputs_unchecked(scenario, x0)
     w = inputs.weights
     material = {
         "code": _code_digest(), "plant": inputs.plant_name, "params": inputs.plant_params,
         "plant_file": plant_file.get("plant_sha256"),
         "a0": inputs.a0, "g0": inputs.g0, "Q": w.Q, "R": w.R, "S_f": w.S_f,
         "grid": [inputs.dt_ns, inputs.tf_ns], "n_terms": inputs.n_terms,
-        "d_terms": scenario.cfg.d_terms, "d_k": inputs.d_k, "d_l": inputs.d_l,
+        "d_terms": plan.design.d_terms, "d_k": inputs.d_k, "d_l": inputs.d_l,
         "limits": [inputs.cond_max, inputs.kappa_max, inputs.ill_conditioned],
         "schedule": list(inputs.schedule), "form": inputs.form,
         "reference": (None if inputs.reference_z0 is None
-                      else [type(scenario.plant).__qualname__, inputs.reference_z0]),
+                      else [type(plan.plant).__qualname__, inputs.reference_z0]),
     }
-    if scenario.cfg.d_terms == "auto":         # what the automatic choice predicts with
-        material["auto"] = {"x0": np.asarray(x0, dtype=float), "kind": scenario.cfg.kind,
-                            "controller": scenario.cfg.controller,
-                            "envelope": dict(scenario.cfg.x0_envelope),
-                            "actuator": dict(scenario.cfg.actuator),
-                            "settings": repr(settings_of(scenario))}
+    auto = plan.auto_d
+    if auto is not None:                       # what the automatic choice predicts with
+        material["auto"] = {"x0": np.asarray(x0, dtype=float), "envelope": auto.envelope,
+                            "saturation": auto.limits.saturation,
+                            "rate_limit": auto.limits.rate_limit,
+                            "settings": repr(auto.settings)}
     text = json.dumps(_exact(material), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
 

@@ -23,7 +23,7 @@ from typing import Callable
 import numpy as np
 
 from fsw.weights import Weights
-from config.consensus import LEADER, consensus_config
+from config.consensus import LEADER
 from config.scenario import Scenario
 from fsw.executive.cycle_log import CycleLog
 from sim.engine.costs import cost_terms_of, terminal_cost
@@ -77,12 +77,10 @@ def run_consensus(scenario: Scenario, gains_path: str | os.PathLike[str], design
                   outputs: dict | None = None) -> ConsensusResult:
     """Run the leader–follower scenario end to end; with ``log_path``, every cycle of every
     vehicle goes to that MCAP file (messages carry ``vehicle``)."""
-    cfg = consensus_config(scenario)
-    length_km = float(cfg.get("length_km", 9000.0))
-
     computed: dict = {}
 
     def outcomes(loop: LoopRun, vehicles: list[VehicleModels], plan) -> dict:
+        length_km = plan.formation.length_km
         terms, docking, xs = computed["docking"] = _docking(loop, vehicles, plan.weights)
         pos, vel = docking_errors(xs[-1])
         return {v.name: {"docking": {"position_error": pos[i], "velocity_error": vel[i],
@@ -107,7 +105,7 @@ def run_consensus(scenario: Scenario, gains_path: str | os.PathLike[str], design
         records=[e.records for e in executives],
         cost=[t["terminal"] + t["state"] + t["control"] for t in terms], cost_terms=terms,
         cost_docking=docking, table_hash=run.table.content_hash, table_meta=dict(run.table.meta),
-        length_km=length_km, wall_s=loop.wall_s,
+        length_km=run.plan.formation.length_km, wall_s=loop.wall_s,
         extra={"faults": run.faults.summary(), "fault_events": run.faults.events,
                "slips": sum(b.counters.slips for b in budgets),
                "budget_us": budgets[0].budget_ns / 1e3, "log": run.log,

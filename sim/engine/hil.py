@@ -31,11 +31,12 @@ from typing import Sequence
 
 import numpy as np
 
-from config.assembly import build_executive, load_table_for
+from config.assembly import build_executive
 from config.plan import RunPlan, plan_of
 from config.scenario import Scenario
 from fsw.errors import ConfigError
 from fsw.executive.flight_executive import FlightExecutive
+from fsw.gains.match import load_matching
 from fsw.runtime.heap import frozen_heap
 from fsw.interfaces import ActuatorCommand, SensorFrame
 from sim.engine import hil_policy
@@ -43,7 +44,7 @@ from sim.engine.costs import cost_terms_of
 from sim.engine.links import LockstepTimeout
 from sim.engine.loop import run_loop
 from sim.engine.log_rows import flight_row
-from sim.engine.run import vehicles_of
+from sim.engine.vehicles import vehicles_of
 from sim.environment.faults import FaultPlan
 from telemetry.run_end import ending, ending_of
 from telemetry.mavlink_hil import (FSW_SYSTEM_ID, MAX_STATE, SIM_SYSTEM_ID, HilCodec,
@@ -432,7 +433,7 @@ def loopback_flight(scenario: Scenario, gains_path: str | os.PathLike[str],
                     key: bytes | None = None) -> FlightServer:
     """A flight server in this process, booted from ``gains_path``."""
     plan = check_hil_scenario(scenario)
-    executive = build_executive(plan, load_table_for(scenario, gains_path))
+    executive = build_executive(plan, load_matching(gains_path, plan.table_basis.design))
     return FlightServer(executive, plan.measured_size, key=key,
                         needs_schedule=scenario.plant.schedule[0] != "t")
 

@@ -1,6 +1,7 @@
 """Run kinds: how a scenario's ``kind`` is run, summarized and printed. With
-:func:`config.assembly.vehicle_plan` (the vehicles) and :func:`config.assembly.build_flight`
-(the flight side), these are the only places that tell single-vehicle runs from formations.
+:func:`config.plan.plan_of` (the vehicles and the formation's plan) and
+:func:`config.assembly.build_flight` (the flight side), these are the only places that tell
+single-vehicle runs from formations.
 
 | kind | runner | summary | text |
 |---|---|---|---|

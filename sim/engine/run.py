@@ -13,37 +13,31 @@ from __future__ import annotations
 
 import contextlib
 import os
-import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from config.assembly import build_flight, design_inputs_of, load_table_for, with_auto_d_terms
+from config.assembly import build_flight
 from config.plan import RunPlan, plan_of
 from config.scenario import Scenario
 from fsw.executive.budget import BudgetCounters, BudgetEvent
-from fsw.errors import ConfigError, GainTableError
+from fsw.errors import ConfigError
 from fsw.executive.flight_executive import TelemetrySample
-from fsw.gains import table as gain_table
-from fsw.gains.design import design_gain_table
 from fsw.gains.table import GainTable
-from fsw.interfaces import SensorFrame
-from fsw.plant import prepared_state
 from fsw.executive.modes import ModeChange
 from fsw.executive.segment import FlightSegment
+from sim.engine.boot import boot_table, design_table, initial_state
 from sim.engine.costs import cost_terms_of
 from sim.engine.estimation_error import estimation_summary
 from sim.engine.links import DirectLink, ThreadLockstep
 from sim.engine.loop import LoopRun, TruthDiverged, VehicleModels, first_divergence, run_loop
 from sim.engine.observers import RunContext, build_observers, prepare_observers
 from sim.engine.pacing import Pacer
-from sim.environment.actuators import ActuatorModel
+from sim.engine.vehicles import vehicles_of
 from sim.environment.faults import FaultPlan
 from telemetry.run_end import ending_of
 from telemetry.signals import deferred, install, restore
-from sim.environment.sensors import SensorModel
-from sim.truth import truth_class
 
 @dataclass
 class RunResult:
@@ -133,66 +127,11 @@ class RunResult:
         return self.terminal_cost + self.state_cost + self.control_cost
 
 
-def make_truth(plan: RunPlan, x0: np.ndarray | None = None, substeps: int | None = None):
-    """The run's truth model, built from its plan (``x0``: another initial state, for a
-    formation's followers; ``substeps``: other than the plan's RK4 steps per cycle)."""
-    scenario, w = plan.scenario, plan.weights
-    return truth_class(scenario.cfg.truth).from_scenario(
-        scenario.plant, scenario.x0 if x0 is None else x0, float(scenario.cfg.tf),
-        plan.clock.truth_substeps if substeps is None else substeps, w.Q, w.R,
-        scenario.cfg.truth_params, kernel=scenario.cfg.truth_kernel)
-
-
-def initial_state(scenario: Scenario) -> np.ndarray:
-    """x0 of the flight model: the configured one, or (``x0 = "measured"``) the plant's state for
-    the truth's first, noise-free measurement (what Algorithm 1's x_initial is at t0)."""
-    if scenario.x0 is not None:
-        return scenario.x0
-    measured, schedule = make_truth(plan_of(scenario), substeps=1).measurement()
-    return np.asarray(prepared_state(scenario.plant, SensorFrame(0, measured, True, schedule)),
-                      dtype=float)
-
-
 def design_for(scenario: Scenario) -> GainTable:
-    """Design the scenario's gain table (offline), with its D terms chosen at design time when
-    ``d_terms = "auto"``."""
-    x0 = initial_state(scenario)
-    return with_auto_d_terms(scenario, design_gain_table(design_inputs_of(scenario, x0)), x0)
-
-
-def design_or_fetch(scenario: Scenario, gains_path: str | os.PathLike[str],
-                    use_cache: bool = True) -> str | None:
-    """Write the scenario's gain table to ``gains_path``: the design cache's copy when it holds
-    this design (its key returned; :mod:`sim.engine.design_cache`: the copy is checked as any
-    table is when the flight software boots from it), else designed now and kept there (None;
-    ``use_cache`` false: designed whatever the cache holds)."""
-    from sim.engine import design_cache
-
-    x0 = initial_state(scenario)
-    key = design_cache.design_key(scenario, x0)
-    if use_cache and key is not None:
-        design_inputs_of(scenario, x0)          # the design's checks, on a hit too
-        if design_cache.fetch(key, gains_path):
-            return key
-    gain_table.save(design_for(scenario), gains_path)
-    if key is not None:
-        design_cache.store(key, gains_path)
-    return None
-
-
-def vehicles_of(plan: RunPlan) -> list[VehicleModels]:
-    """Every vehicle's truth, sensor and actuator (the plan's vehicles: the one vehicle of a
-    plant scenario, or a formation's leader and followers). Sensor seeds are ``sensor.seed + i``
-    for vehicle i (the one vehicle, or the leader, is 0)."""
-    scenario, m = plan.scenario, plan.plant.m
-    sensor_cfg = dict(scenario.cfg.sensor)
-    seed = int(sensor_cfg.pop("seed", 0))
-    return [VehicleModels(v.name, make_truth(plan, v.x0),
-                          SensorModel.from_config(plan.measured_size,
-                                                  {**sensor_cfg, "seed": seed + i}),
-                          ActuatorModel.from_config(m, scenario.cfg.actuator)
-                          if v.controlled else None, m)
-            for i, v in enumerate(plan.vehicles)]
+    """The scenario's gain table, designed offline (its plan resolved, its initial state
+    resolved, :func:`sim.engine.boot.design_table`): for studies, benches and ``thetad design``."""
+    plan = plan_of(scenario)
+    return design_table(plan, initial_state(plan))
 
 
 @dataclass
@@ -244,31 +183,14 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
     plan = plan_of(scenario)               # every key checked, the clock resolved: once
     clock = plan.clock
     prepare_observers(outputs, plan)       # what takes long to start, before the design
-    design_s, cached = None, None
-    if design:
-        import fsw.gains.riccati  # noqa: F401  the design's ODE solver (scipy.integrate), imported
-        #                            here so that design_s excludes it: start-up, as for the loop
-        t0 = time.perf_counter()
-        cached = design_or_fetch(scenario, gains_path)
-        design_s = time.perf_counter() - t0
-    x0_basis = initial_state(scenario.nominal or scenario)
-    try:
-        table = load_table_for(scenario, gains_path, x0_basis)
-    except GainTableError:
-        if cached is None:
-            raise
-        from sim.engine import design_cache      # a damaged cache entry: forgotten, designed
-        design_cache.forget(cached)
-        t0 = time.perf_counter()
-        cached = design_or_fetch(scenario, gains_path, use_cache=False)
-        design_s = time.perf_counter() - t0
-        table = load_table_for(scenario, gains_path, x0_basis)
-    design_cached = cached is not None
+    booted = boot_table(plan, gains_path, design)
+    table = booted.table
     segment = build_flight(plan, table)
     vehicles = vehicles_of(plan)
-    pacer = Pacer(scenario.cfg.pacing, clock.period_ns, float(scenario.cfg.accel),
-                  float(scenario.cfg.late_fraction), clock.cycles)
-    faults = FaultPlan(scenario.cfg.faults, plan.measured_size,
+    cfg = plan.cfg
+    pacer = Pacer(cfg.pacing, clock.period_ns, float(cfg.accel), float(cfg.late_fraction),
+                  clock.cycles)
+    faults = FaultPlan(cfg.faults, plan.measured_size,
                        None if segment.controlled == (None,) else list(segment.controlled))
     executives = segment.executives
     ctx = RunContext.of(plan, table, gains_path, vehicles, outputs,
@@ -277,8 +199,8 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
                         {v: executives[v].fsw.estimates for v in segment.controlled
                          if executives[v].fsw.estimator is not None})
     observers = build_observers(ctx)       # every check before the first file, socket or thread
-    link = (ThreadLockstep(segment, float(scenario.cfg.lockstep_timeout_s))
-            if scenario.cfg.pacing == "lockstep" else DirectLink(segment))
+    link = (ThreadLockstep(segment, float(cfg.lockstep_timeout_s))
+            if cfg.pacing == "lockstep" else DirectLink(segment))
     log: dict[str, Any] = {}
     handlers = install()                   # SIGINT, SIGTERM raise; closes hold them (restored)
     try:
@@ -313,8 +235,8 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
                 for obs in reversed(observers):
                     closing.callback(obs.close)
                 closing.callback(link.close)
-    return Execution(plan, table, loop, segment, vehicles, faults, log, design_s,
-                     str(gains_path), design_cached)
+    return Execution(plan, table, loop, segment, vehicles, faults, log, booted.design_s,
+                     str(gains_path), booted.cached)
 
 
 def _single_outcome(scenario: Scenario):

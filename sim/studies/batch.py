@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from config.assembly import load_table_for, vehicle_plan
+from fsw.gains.match import load_matching
 from config.plan import plan_of
 from config.scenario import Scenario
 from fsw.laws.thetad_batch import BatchedThetaD
@@ -34,7 +34,7 @@ def unsupported_reason(scenario: Scenario) -> str | None:
     """Why ``scenario`` cannot take the batched path (None when it can)."""
     plant = scenario.plant
     checks = [
-        (len(vehicle_plan(scenario)) == 1, "multi-vehicle (consensus) runs"),
+        (scenario.cfg.kind != "consensus", "multi-vehicle (consensus) runs"),
         (scenario.cfg.truth == "plant", f"truth '{scenario['truth']}' (only the plant's own)"),
         (plant.schedule[0] == "t", f"plants scheduled on '{plant.schedule[0]}'"),
         (scenario.cfg.controller == "thetad", f"controller '{scenario['controller']}'"),
@@ -64,7 +64,7 @@ def run_batch(scenarios: list[Scenario], gains_path: str | os.PathLike[str]) -> 
         raise ValueError(reason)
     plan = plan_of(first)                  # the cases differ in their initial states alone
     plant, clock, w = plan.plant, plan.clock, plan.weights
-    table = load_table_for(first, gains_path)
+    table = load_matching(gains_path, plan.table_basis.design)
     law = BatchedThetaD(plant, table, plan.settings)
     period_ns = clock.period_ns
     truth = PlantTruthBatch(plant, np.stack([np.asarray(s.x0, dtype=float) for s in scenarios]),

@@ -606,7 +606,7 @@ def requirement_lines(spec: CampaignSpec) -> dict[str, list[float]]:
     scenario = nominal_scenario(spec)
     if scenario.cfg.truth == "rlv":
         from config.plan import plan_of
-        from sim.engine.run import make_truth
+        from sim.engine.vehicles import make_truth
 
         tol = make_truth(plan_of(scenario), substeps=1).tol
         lines.update(h_ft=[-tol["h_ft"], tol["h_ft"]],

@@ -29,13 +29,15 @@ def certify_scenario(scenario: Scenario, out_dir: Path, box_text: str | None = N
                      points: int | None = None, progress=None) -> dict[str, Any]:
     """Design the scenario's table, certify it over the envelope, write ``certificate.npz``
     and ``certificate.png`` into ``out_dir``; returns the JSON summary."""
-    from config.assembly import settings_of
-    from sim.engine.run import design_for, initial_state
+    from config.plan import settings_of
+    from config.plan import plan_of
+    from sim.engine.boot import initial_state
+    from sim.engine.run import design_for
 
     if scenario.cfg.controller != "thetad":
         raise ConfigError(f"certify: controller {scenario.cfg.controller!r} has no series to "
                           f"certify (the certificate is of the θ-D law's)")
-    x0 = initial_state(scenario)                 # sets a context-carrying plant's t = 0 context
+    x0 = initial_state(plan_of(scenario))                 # sets a context-carrying plant's t = 0 context
     table = design_for(scenario)
     envelope = envelope_for(scenario, x0, box_text, points)
     cert = certify(scenario.plant, table, settings_of(scenario), envelope, progress)

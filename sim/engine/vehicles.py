@@ -1,0 +1,37 @@
+"""A run's vehicles as the truth side holds them: each one's truth model, sensor and actuator,
+built from the run's plan."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from config.plan import RunPlan
+from sim.engine.loop import VehicleModels
+from sim.environment.actuators import ActuatorModel
+from sim.environment.sensors import SensorModel
+from sim.truth import truth_class
+
+
+def make_truth(plan: RunPlan, x0: np.ndarray | None = None, substeps: int | None = None):
+    """The run's truth model, built from its plan (``x0``: another initial state, for a
+    formation's followers; ``substeps``: other than the plan's RK4 steps per cycle)."""
+    scenario, w = plan.scenario, plan.weights
+    return truth_class(scenario.cfg.truth).from_scenario(
+        scenario.plant, scenario.x0 if x0 is None else x0, float(scenario.cfg.tf),
+        plan.clock.truth_substeps if substeps is None else substeps, w.Q, w.R,
+        scenario.cfg.truth_params, kernel=scenario.cfg.truth_kernel)
+
+
+def vehicles_of(plan: RunPlan) -> list[VehicleModels]:
+    """Every vehicle's truth, sensor and actuator (the plan's vehicles: the one vehicle of a
+    plant scenario, or a formation's leader and followers). Sensor seeds are ``sensor.seed + i``
+    for vehicle i (the one vehicle, or the leader, is 0)."""
+    cfg, m = plan.cfg, plan.plant.m
+    sensor_cfg = dict(cfg.sensor)
+    seed = int(sensor_cfg.pop("seed", 0))
+    return [VehicleModels(v.name, make_truth(plan, v.x0),
+                          SensorModel.from_config(plan.measured_size,
+                                                  {**sensor_cfg, "seed": seed + i}),
+                          ActuatorModel.from_config(m, cfg.actuator)
+                          if v.controlled else None, m)
+            for i, v in enumerate(plan.vehicles)]
