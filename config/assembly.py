@@ -102,13 +102,15 @@ def _default_budget(plan: RunPlan) -> BudgetFactory:
     return lambda _vehicle, budget_ns: CycleBudget(budget_ns, plan.cfg.overrun)
 
 
-def estimator_of(plan: RunPlan):
-    """The run's estimator (:mod:`fsw.estimation`), or None (``estimator = "none"``)."""
+def estimator_of(plan: RunPlan, table: GainTable):
+    """The run's estimator (:mod:`fsw.estimation`), or None (``estimator = "none"``); the θ-D
+    filter is designed about the gain table's split A0."""
     from fsw.estimation.factory import make_estimator
 
     if plan.navigation is None:
         return None
-    return make_estimator(plan.cfg.estimator, plan.plant, plan.navigation)
+    return make_estimator(plan.cfg.estimator, plan.plant, plan.navigation,
+                          split=table.arrays["a0"])
 
 
 def build_executive(plan: RunPlan, table: GainTable, budget: CycleBudget | None = None
@@ -120,7 +122,7 @@ def build_executive(plan: RunPlan, table: GainTable, budget: CycleBudget | None 
         budget = CycleBudget(clock.budget_ns, cfg.overrun)
     fsw = FlightSoftware(plan.plant, table, cfg.controller, plan.settings,
                          budget=budget, certificate=plan.certificate,
-                         command_limit=plan.command_limit, estimator=estimator_of(plan))
+                         command_limit=plan.command_limit, estimator=estimator_of(plan, table))
     try:
         return FlightExecutive(fsw, clock.telemetry_rate_hz, clock.mode_rate_hz,
                                cfg.safe_after_invalid, period_ns=clock.period_ns)

@@ -25,7 +25,7 @@ from fsw.errors import ConfigError
 from fsw.estimation.base import NavigationSettings
 from fsw.gains.spec import DesignSpec
 from fsw.laws.thetad import ThetaDSettings
-from fsw.plant import FrameModel, is_builtin_plant
+from fsw.plant import FrameModel, ScheduleRate, is_builtin_plant
 from fsw.weights import Weights, matrix_from_config
 
 if TYPE_CHECKING:
@@ -164,7 +164,7 @@ def plan_of(scenario: Scenario) -> RunPlan:
                    measured_size=measured_size(scenario),
                    command_limit=command_limit_of(scenario),
                    design=design_spec_of(scenario, weights),
-                   navigation=navigation_of(scenario),
+                   navigation=navigation_of(scenario, clock),
                    auto_d=auto_choice_of(scenario, settings), formation=formation,
                    plant_file=plant_file_record(scenario), certificate=certificate_of(scenario),
                    basis=None if scenario.nominal is None else plan_of(scenario.nominal))
@@ -335,10 +335,10 @@ def _vehicles(scenario: Scenario, formation: FormationPlan | None) -> list[Vehic
 
 
 #: the ``navigation`` table's keys
-NAVIGATION_KEYS = ("x0", "P0", "W", "V", "substeps")
+NAVIGATION_KEYS = ("x0", "P0", "W", "V", "substeps", "h", "n_terms", "guard")
 
 
-def navigation_of(scenario: Scenario) -> NavigationSettings | None:
+def navigation_of(scenario: Scenario, clock: Clock) -> NavigationSettings | None:
     """The estimator's settings (the ``navigation`` table), or None when ``estimator`` is
     ``none``. Defaults: ``x0`` the scenario's; ``V`` the sensor's declared noise squared
     (``sensor.noise_std``); ``P0`` = V; ``W`` = V / tf (over the whole horizon the process noise
@@ -388,8 +388,40 @@ def navigation_of(scenario: Scenario) -> NavigationSettings | None:
     if isinstance(substeps, bool) or not isinstance(substeps, int) or not 1 <= substeps <= 1000:
         raise ConfigError(f"key 'navigation.substeps': expected an integer 1 ... 1000, got "
                           f"{substeps!r}")
+    n_terms = nav.get("n_terms", 3)
+    if isinstance(n_terms, bool) or not isinstance(n_terms, int) or not 1 <= n_terms <= 10:
+        raise ConfigError(f"key 'navigation.n_terms': expected an integer 1 ... 10, got "
+                          f"{n_terms!r}")
+    guard = nav.get("guard", "truncate")
+    if guard not in ("truncate", "off"):
+        raise ConfigError(f"key 'navigation.guard': expected \"truncate\" or \"off\", got "
+                          f"{guard!r}")
     return NavigationSettings(x0=np.array(x0, dtype=float), P0=P0, W=W, V=V, H=np.eye(n),
-                              substeps=substeps)
+                              substeps=substeps, h=_nominal_interval(scenario, nav, clock),
+                              rows=clock.cycles + 1, n_terms=n_terms, guard=guard)
+
+
+def _nominal_interval(scenario: Scenario, nav: dict, clock: Clock) -> float:
+    """The independent variable's advance over one flight cycle (``navigation.h``; default:
+    the period for time-scheduled plants, ds/dt at x0 times the period for a
+    :class:`~fsw.plant.ScheduleRate` plant; NaN when neither: only the θ-D filter needs it)."""
+    plant = scenario.plant
+    if "h" in nav:
+        h = nav["h"]
+        if isinstance(h, bool) or not isinstance(h, (int, float)) or not 0 < h < float("inf"):
+            raise ConfigError(f"key 'navigation.h': expected a positive number (the "
+                              f"{plant.schedule[0]} advance of one cycle, {plant.schedule[1]}), "
+                              f"got {h!r}")
+        return float(h)
+    if plant.schedule[0] == "t":
+        return clock.period_s
+    if isinstance(plant, ScheduleRate) and scenario.x0 is not None:
+        return float(plant.schedule_rate(scenario.x0)) * clock.period_s
+    if scenario.cfg.estimator == "thetad":
+        raise ConfigError(f"key 'navigation.h': the θ-D filter's table is sampled over one "
+                          f"cycle's advance of {plant.schedule[0]}; give it "
+                          f"({plant.schedule[1]})")
+    return float("nan")
 
 
 def _check_covariance(value: np.ndarray, key: str, definite: bool) -> None:

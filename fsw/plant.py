@@ -11,7 +11,8 @@ A plant is written once, in one Python file, as a subclass of :class:`Plant`:
 That is the core. Each optional part is a protocol a plant declares by inheriting it
 (:data:`PROTOCOLS`): :class:`DeclaredSplit` (A0, g0: a constant split A(x) = A0 + ΔA(x),
 B(x) = g0 + Δg(x); without one, the seed's Algorithm 1 takes A(x_initial), B(x_initial)),
-:class:`FrameModel`, :class:`ReferenceModel`, :class:`CompiledModel`, :class:`BatchedModel`.
+:class:`FrameModel`, :class:`ReferenceModel`, :class:`CompiledModel`, :class:`BatchedModel`,
+:class:`ScheduleRate`.
 The code that needs a part asks for its protocol (:func:`declared_split`,
 :func:`prepared_state`, :func:`compiled_sdc_of`, :func:`f_batch` ...), never whether a method
 was overridden.
@@ -234,6 +235,16 @@ class BatchedModel:
         raise NotImplementedError
 
 
+class ScheduleRate:
+    """A plant scheduled on a variable other than time declares how fast that variable runs:
+    ds/dt at a state (the RLV: dX/dt = v cos γ), so that the flight software can size what it
+    designs per flight cycle (the θ-D filter's nominal interval, docs/estimation.md)."""
+
+    def schedule_rate(self, x: np.ndarray) -> float:
+        """ds/dt at ``x``: schedule units per second."""
+        raise NotImplementedError
+
+
 #: every opt-in protocol and the hooks it declares (a plant defining a hook declares its
 #: protocol: :func:`validate_plant_class`)
 PROTOCOLS: dict[type, tuple[str, ...]] = {
@@ -242,6 +253,7 @@ PROTOCOLS: dict[type, tuple[str, ...]] = {
     ReferenceModel: ("reference_context", "reference_dynamics", "held_context"),
     CompiledModel: ("native_sdc", "native_prepare"),
     BatchedModel: ("f_batch", "A_batch", "B_batch"),
+    ScheduleRate: ("schedule_rate",),
 }
 
 

@@ -54,6 +54,17 @@ class NavigationSettings:
         The measurement matrix: y = H x (default: the identity, every state measured).
     substeps : int
         RK4 steps of the mean's propagation per cycle (nonlinear estimators).
+    h : float
+        The nominal interval of one flight cycle in the independent variable (the θ-D filter's
+        table is sampled over it): the period for time-scheduled plants, else ds/dt at x0 times
+        the period (:class:`fsw.plant.ScheduleRate`) or the ``navigation.h`` key.
+    rows : int
+        Rows the θ-D filter's table may hold at most (the run's cycles and one).
+    n_terms : int
+        Series terms of the θ-D filter (1: the table's row alone).
+    guard : str
+        The θ-D filter's series guard: "truncate" (a term whose norm does not decrease is not
+        used) or "off".
     """
 
     x0: np.ndarray
@@ -62,6 +73,10 @@ class NavigationSettings:
     V: np.ndarray
     H: np.ndarray
     substeps: int = 4
+    h: float = float("nan")
+    rows: int = 1
+    n_terms: int = 3
+    guard: str = "truncate"
 
 
 class Estimator(Protocol):

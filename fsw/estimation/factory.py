@@ -16,13 +16,19 @@ ESTIMATORS: dict[str, str | None] = {
     "none": None,
     "ekf": "fsw.estimation.ekf:ExtendedKalman",     # the extended Kalman filter (baseline)
     "sdre": "fsw.estimation.sdre_filter:SdreFilter",   # the recursive SDRE filter
+    "thetad": "fsw.estimation.thetad_filter:ThetaDFilter",   # the θ-D filter (needs the split)
+    "fsdre": "fsw.estimation.fsdre_filter:FsdreFilter",      # the finite-horizon SDRE filter
 }
+
+#: estimators built about the gain table's split A0 (``Estimator(plant, settings, split)``)
+NEEDS_SPLIT = ("thetad",)
 
 ESTIMATOR_NAMES = tuple(ESTIMATORS)
 
 
-def make_estimator(name: str, plant, settings):
-    """The estimator named ``name`` for ``plant``, or None for ``none``.
+def make_estimator(name: str, plant, settings, split=None):
+    """The estimator named ``name`` for ``plant``, or None for ``none`` (``split``: the gain
+    table's A0, for the estimators of :data:`NEEDS_SPLIT`).
 
     Raises
     ------
@@ -35,4 +41,7 @@ def make_estimator(name: str, plant, settings):
     if target is None:
         return None
     module, _, cls = target.partition(":")
-    return getattr(importlib.import_module(module), cls)(plant, settings)
+    built = getattr(importlib.import_module(module), cls)
+    if name in NEEDS_SPLIT:
+        return built(plant, settings, split)
+    return built(plant, settings)

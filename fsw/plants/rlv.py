@@ -30,7 +30,7 @@ import math
 
 import numpy as np
 
-from fsw.plant import BatchedModel, CompiledModel, Plant
+from fsw.plant import BatchedModel, CompiledModel, Plant, ScheduleRate
 
 RLV_PARAMS = {
     "rho0": 0.0027,        # slug/ft³, sea-level density
@@ -53,7 +53,7 @@ def _one_minus_exp_over(h: float, scale: float) -> float:
     return 1.0 / scale if h == 0.0 else -math.expm1(-h / scale) / h
 
 
-class RlvDownrange(Plant, CompiledModel, BatchedModel):
+class RlvDownrange(Plant, CompiledModel, BatchedModel, ScheduleRate):
     """Five-state RLV flight model in downrange: [v, γ, h, t, α], u = α̇."""
 
     name = "rlv"
@@ -85,6 +85,10 @@ class RlvDownrange(Plant, CompiledModel, BatchedModel):
             return NativeSdc(native.a_native_5, native.b_native_5, native.context_of(self.p),
                              5, 1)
         return NativeSdc(native.a_native_4, native.b_native_4, native.context_of(self.p), 4, 1)
+
+    def schedule_rate(self, x: np.ndarray) -> float:
+        """dX/dt = v cos γ, ft/s."""
+        return float(x[0] * math.cos(x[1]))
 
     def _aero(self, x: np.ndarray) -> tuple[float, ...]:
         p = self.p

@@ -1,0 +1,112 @@
+"""The θ-D filter's table: the dual of the discrete law's design, run forward (docs/estimation.md,
+"The θ-D filter").
+
+For the split F0 (the gain table's A0) and a full-rank measurement y = H x + v, sampled over the
+nominal interval h0 of one flight cycle (Φ0 = e^{F0 h0}; Q_d = ∫₀^h0 e^{F0 s} W e^{F0ᵀ s} ds,
+Van Loan), the a-priori covariance recursion of the continuous-discrete Kalman filter, from
+P⁻_0 = P0,
+
+    P0⁻_{j+1} = Φ0 P0⁻_j Φ0ᵀ + Q_d − Φ0 P0⁻_j Hᵀ (V + H P0⁻_j Hᵀ)⁻¹ H P0⁻_j Φ0ᵀ,
+
+is the discrete law's Riccati map (:func:`fsw.gains.discrete_riccati.riccati_step`) with Φ → Φ0ᵀ,
+Γ → Hᵀ, M_d → 0, R_d → V, run forward: a row per flight cycle, by elapsed cycles, until the
+rows stop changing (relative change ≤ :data:`CONVERGED` in the Frobenius norm: the filter's
+steady state, held from there) or the run's cycles are covered. Per row, the Stein operator
+S_j(P) = P − Φclᵀ P Φcl of the dual closed loop Φcl = Φ0ᵀ − Hᵀ K_j, K_j = (V + H P0⁻_j Hᵀ)⁻¹ H
+P0⁻_j Φ0ᵀ (the error dynamics Φ0 − Φ0 L_j H transposed), factorized as the law's
+(:func:`fsw.gains.lyapunov.factorize_stack`, ``operator = "stein"``); rows beyond the
+conditioning limits are marked unusable (the filter flies P0⁻_j alone there).
+
+The design runs once, when the flight software is built (before its first cycle).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fsw.errors import DesignError
+from fsw.estimation.kalman import transition_and_noise
+from fsw.gains.discrete_riccati import riccati_step
+from fsw.gains.lyapunov import factorize_stack
+
+#: relative change of a row below which the recursion has converged (its rows held after)
+CONVERGED = 1e-13
+#: the conditioning limits of a row's Stein operator (the gain table's defaults)
+COND_MAX, KAPPA_MAX = 1e12, 1e8
+
+
+@dataclass(frozen=True)
+class FilterTable:
+    """The θ-D filter's offline part.
+
+    Attributes
+    ----------
+    p0 : (N + 1, n, n)
+        P0⁻_j, the a-priori covariance of the split's filter after j cycles.
+    phi0, q_d : (n, n)
+        The split's transition and process noise over the nominal interval ``h0``.
+    h0 : float
+        The nominal interval of one cycle, in the plant's independent variable.
+    lyap_v, lyap_w, lyap_m : (N + 1, n, n) complex
+        Each row's Stein factors.
+    usable : (N + 1,) bool
+        Rows whose operator is within the conditioning limits.
+    converged : bool
+        Whether the recursion reached its steady state within the rows (the last row held).
+    """
+
+    p0: np.ndarray
+    phi0: np.ndarray
+    q_d: np.ndarray
+    h0: float
+    lyap_v: np.ndarray
+    lyap_w: np.ndarray
+    lyap_m: np.ndarray
+    usable: np.ndarray
+    converged: bool
+
+    @property
+    def rows(self) -> int:
+        """Rows designed (the last one is held beyond)."""
+        return self.p0.shape[0]
+
+
+def design_filter_table(split: np.ndarray, W: np.ndarray, V: np.ndarray, H: np.ndarray,
+                        P0: np.ndarray, h0: float, max_rows: int) -> FilterTable:
+    """The table of the module docstring for the split ``split`` (F0, (n, n)).
+
+    Raises
+    ------
+    DesignError
+        When a step's V + H P Hᵀ is singular or a row is not finite.
+    """
+    F0 = np.asarray(split, dtype=float)
+    n, p = F0.shape[0], H.shape[0]
+    phi0, q_d = transition_and_noise(F0, W, h0)
+    dual_phi, dual_gamma, no_cross = phi0.T, H.T, np.zeros((n, p))
+    rows = [0.5 * (P0 + P0.T)]
+    gains = []
+    converged = False
+    for j in range(max(1, int(max_rows)) - 1):
+        try:
+            nxt, gain = riccati_step(rows[-1], dual_phi, dual_gamma, q_d, no_cross, V)
+        except np.linalg.LinAlgError as exc:
+            raise DesignError(f"θ-D filter table: V + H P Hᵀ singular at row {j}") from exc
+        if not np.all(np.isfinite(nxt)):
+            raise DesignError(f"θ-D filter table: P not finite at row {j + 1}")
+        gains.append(gain)
+        change = float(np.linalg.norm(nxt - rows[-1]))
+        rows.append(nxt)
+        if change <= CONVERGED * float(np.linalg.norm(nxt)):
+            converged = True
+            break
+    last = rows[-1]
+    gains.append(np.linalg.solve(V + H @ last @ H.T, H @ last @ dual_phi))
+    p0 = np.stack(rows)
+    closed = dual_phi[None] - dual_gamma[None] @ np.stack(gains)
+    v, w, m, cond, kappa = factorize_stack(closed, workers=1, operator="stein")
+    usable = (np.isfinite(cond) & (cond <= COND_MAX) & np.isfinite(kappa) & (kappa <= KAPPA_MAX))
+    return FilterTable(p0=p0, phi0=phi0, q_d=q_d, h0=float(h0), lyap_v=v, lyap_w=w, lyap_m=m,
+                       usable=usable, converged=converged)

@@ -1,0 +1,158 @@
+"""The θ-D filter (fsw/estimation/thetad_filter.py, filter_table.py) and its reference, the
+finite-horizon SDRE filter (fsdre_filter.py): the exact linear limit against an independent
+Kalman filter, the series on a nonlinear plant, the settings, and the RLV flown on them."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from config.plan import plan_of
+from config.scenario import load_scenario
+from fsw.errors import ConfigError
+from fsw.estimation.base import NavigationSettings
+from fsw.estimation.filter_table import design_filter_table
+from fsw.estimation.fsdre_filter import FsdreFilter
+from fsw.estimation.kalman import LinearKalman
+from fsw.estimation.thetad_filter import ThetaDFilter
+from tests.test_estimation import NOISE, DoubleIntegrator, _independent_kalman
+
+H_STEP = 0.1
+
+
+def _settings(rows=80, q=0.3, r=(0.04, 0.01), **extra):
+    return NavigationSettings(x0=np.array([1.0, -0.5]), P0=np.diag([0.5, 0.2]),
+                              W=np.diag([0.0, q]), V=np.diag(r), H=np.eye(2), h=H_STEP,
+                              rows=rows, **extra)
+
+
+SPLIT = np.array([[0.0, 1.0], [0.0, 0.0]])
+
+
+def test_on_a_linear_plant_the_thetad_filter_is_the_kalman_filter_to_1e_10():
+    """ΔF = 0: every series term vanishes and the table's rows are the Kalman filter's a-priori
+    covariances; x̂ and P against the hand-written filter (no code shared) to 1e-10."""
+    rng = np.random.default_rng(11)
+    settings = _settings(80)
+    ys, us = rng.normal(size=(60, 2)), rng.normal(size=60)
+    reference = _independent_kalman(settings, ys, us, H_STEP, 0.3)
+    flt = ThetaDFilter(DoubleIntegrator(), settings, SPLIT)
+    for k, (y, (x_ref, p_ref)) in enumerate(zip(ys, reference)):
+        est = flt.step(y, k * H_STEP, [us[k - 1]] if k else [0.0])
+        assert np.allclose(est.x, x_ref, rtol=1e-10, atol=1e-12), k
+        assert np.allclose(est.P, p_ref, rtol=1e-10, atol=1e-14), k
+    assert flt.terms_used == 3                 # the series ran: its terms are zero
+
+def test_the_table_converges_to_the_steady_state_and_holds_it():
+    table = design_filter_table(SPLIT, np.diag([0.0, 0.3]), np.diag([0.04, 0.01]), np.eye(2),
+                                np.diag([0.5, 0.2]), H_STEP, 10_000)
+    assert table.converged and table.rows < 10_000
+    last, before = table.p0[-1], table.p0[-2]
+    assert np.linalg.norm(last - before) <= 1e-13 * np.linalg.norm(last)
+    assert table.usable.all()
+
+
+def test_the_fsdre_filter_on_a_linear_plant_is_the_kalman_filter():
+    """Frozen at the estimate, a linear plant is its own split: the recursion re-solved from P0
+    (closed form) is the filter's own recursion."""
+    rng = np.random.default_rng(12)
+    settings = _settings()
+    kf = LinearKalman(SPLIT, [[0.0], [1.0]], settings)
+    fsdre = FsdreFilter(DoubleIntegrator(), settings)
+    for k in range(60):
+        y, u = rng.normal(size=2), [float(rng.normal())]
+        a, b = kf.step(y, k * H_STEP, u), fsdre.step(y, k * H_STEP, u)
+        assert np.allclose(b.x, a.x, rtol=1e-9, atol=1e-11), k
+        assert np.allclose(b.P, a.P, rtol=1e-9, atol=1e-13), k
+
+
+class Pendulum(DoubleIntegrator):
+    """θ̈ = −sin θ + u: SDC A(x) = [[0, 1], [−sin θ / θ, 0]], a state-dependent part."""
+
+    name = "pendulum"
+
+    def f(self, x):
+        return np.array([x[1], -np.sin(x[0])])
+
+    def A(self, x):
+        s = 1.0 if x[0] == 0.0 else np.sin(x[0]) / x[0]
+        return np.array([[0.0, 1.0], [-s, 0.0]])
+
+
+def test_on_a_nonlinear_plant_the_series_moves_the_covariance_toward_the_frozen_recursion():
+    """About the split A(0) the table alone is the linear filter's; at a state far from it the
+    series terms move P⁻ toward the filter of the model frozen there (the FSDRE filter's P⁻,
+    the recursion re-solved at that state), and with the guard each term is smaller than the
+    one before."""
+    split = Pendulum().A(np.zeros(2))
+    settings = _settings(rows=400, q=0.05)
+    x = np.array([1.2, 0.0])
+    thetad = ThetaDFilter(Pendulum(), settings, split)
+    one = ThetaDFilter(Pendulum(), NavigationSettings(**{**settings.__dict__, "n_terms": 1}),
+                       split)
+    fsdre = FsdreFilter(Pendulum(), settings)
+    from fsw.estimation.thetad_filter import frozen_hold
+    phi, _ = frozen_hold(Pendulum(), x, H_STEP)
+    row = 30
+    p_series, p_table = thetad.covariance(row, phi), one.covariance(row, phi)
+    assert thetad.terms_used >= 2
+    fsdre._steps = row - 1
+    _, p_frozen = fsdre.propagated(x, None, np.zeros(1), H_STEP)
+    assert np.linalg.norm(p_series - p_frozen) < np.linalg.norm(p_table - p_frozen)
+    np.linalg.cholesky(p_series)
+
+
+def test_the_settings_name_a_bad_entry():
+    base = {"estimator": "thetad", "sensor": {"noise_std": [1.0, 0.002, 2.0, 0.002]}}
+    plan = plan_of(load_scenario("rlv", base))
+    nav = plan.navigation
+    assert nav.h == pytest.approx(300.0 * np.cos(np.radians(-30.0)) / 50.0)   # dX/dt · period
+    assert nav.rows == plan.clock.cycles + 1 and nav.n_terms == 3
+    assert plan_of(load_scenario("benchmark2d", {"estimator": "thetad", "navigation": {
+        "V": 0.01}})).navigation.h == pytest.approx(plan_of(load_scenario(
+            "benchmark2d", {})).clock.period_s)
+    for sets, words in (({"n_terms": 0}, "navigation.n_terms"),
+                        ({"guard": "hold"}, "navigation.guard"),
+                        ({"h": -1.0}, "navigation.h")):
+        with pytest.raises(ConfigError, match=words):
+            plan_of(load_scenario("rlv", {**base, "navigation": sets}))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller", ["thetad", "fsdre"])
+def test_the_rlv_lands_on_the_thetad_filter_through_a_noisy_sensor(tmp_path, controller):
+    """RLV, 50 Hz, the modest sensor, every state measured: on the θ-D filter's estimate the
+    θ-D law lands with J ≤ 1.5× its noise-free J and max |α̇| ≤ 1 rad/s; the FSDRE law lands."""
+    from config.scenario import parse_override
+
+    noisy = dict([parse_override(NOISE)])
+    sets = {"controller": controller}
+    clean = run_scenario_of(load_scenario("rlv", sets), tmp_path / "c.npz")
+    flown = run_scenario_of(load_scenario("rlv", {**sets, **noisy, "estimator": "thetad"}),
+                            tmp_path / "c.npz", design=False)
+    assert flown.outcome["touchdown"]["ok"]
+    if controller == "thetad":
+        assert flown.cost <= 1.5 * clean.cost and np.max(np.abs(flown.u)) <= 1.0
+    est = flown.estimation
+    assert est["estimator"] == "thetad" and est["frames_used"] == est["cycles"]
+    assert est["rms_error"]["h"] < 2.0 / 5
+
+
+def run_scenario_of(scenario, gains, design=True):
+    from sim.engine.run import run_scenario
+
+    return run_scenario(scenario, gains, design=design)
+
+
+def test_a_log_flown_on_the_thetad_filter_verifies_bit_for_bit(tmp_path):
+    from config.scenario import parse_override
+    from replay.log_reader import read_log
+    from replay.verify import verify_log
+
+    scenario = load_scenario("rlv", {**dict([parse_override(NOISE)]), "estimator": "thetad",
+                                     "t_max": 2.0})
+    from sim.engine.run import run_scenario
+
+    run_scenario(scenario, tmp_path / "g.npz", log_path=tmp_path / "f.mcap")
+    compared, mismatch, details = verify_log(read_log(tmp_path / "f.mcap"))
+    assert mismatch is None and compared == 100 and details["estimates_compared"] == 100
