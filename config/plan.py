@@ -335,14 +335,17 @@ def _vehicles(scenario: Scenario, formation: FormationPlan | None) -> list[Vehic
 
 
 #: the ``navigation`` table's keys
-NAVIGATION_KEYS = ("x0", "P0", "W", "V", "substeps", "h", "n_terms", "guard")
+NAVIGATION_KEYS = ("x0", "P0", "W", "V", "substeps", "h", "n_terms", "guard", "measured")
 
 
 def navigation_of(scenario: Scenario, clock: Clock) -> NavigationSettings | None:
     """The estimator's settings (the ``navigation`` table), or None when ``estimator`` is
-    ``none``. Defaults: ``x0`` the scenario's; ``V`` the sensor's declared noise squared
-    (``sensor.noise_std``); ``P0`` = V; ``W`` = V / tf (over the whole horizon the process noise
-    adds one measurement variance); every state measured (H = I); 4 RK4 substeps a cycle.
+    ``none``. Defaults: ``x0`` the scenario's; every state measured (``measured``: the state
+    names the estimator reads from the frame, H their rows of I); ``V`` the sensor's declared
+    noise squared on the measured states (``sensor.noise_std``); ``P0`` that noise squared on
+    every state (V when the sensor declares none and every state is measured); ``W`` = P0's
+    default / tf (over the whole horizon the process noise adds one
+    measurement variance); 4 RK4 substeps a cycle.
 
     Raises
     ------
@@ -371,17 +374,27 @@ def navigation_of(scenario: Scenario, clock: Clock) -> NavigationSettings | None
     if x0 is None or np.shape(x0) != (n,) or not np.all(np.isfinite(x0)):
         raise ConfigError(f"key 'navigation.x0': expected {n} finite numbers "
                           f"({', '.join(plant.state_names)}), got {nav.get('x0', scenario.cfg.x0)!r}")
+    measured = _measured_of(nav, plant)
+    p = n if measured is None else len(measured)
+    rows = slice(None) if measured is None else list(measured)
+    std = np.broadcast_to(np.asarray(cfg.sensor.get("noise_std", 0.0), dtype=float), (n,))
+    declared = bool(np.all(std > 0))
     if "V" in nav:
-        V = matrix_from_config(nav["V"], n, "navigation.V")
+        V = matrix_from_config(nav["V"], p, "navigation.V")
+    elif np.all(std[rows] > 0):
+        V = np.diag(std[rows] ** 2)
     else:
-        std = np.broadcast_to(np.asarray(cfg.sensor.get("noise_std", 0.0), dtype=float), (n,))
-        if not np.all(std > 0):
-            raise ConfigError("key 'navigation.V': the sensor declares no noise on every state "
-                              "(sensor.noise_std); give the measurement noise covariance V")
-        V = np.diag(std ** 2)
-    P0 = matrix_from_config(nav["P0"], n, "navigation.P0") if "P0" in nav else V.copy()
+        raise ConfigError("key 'navigation.V': the sensor declares no noise on every measured "
+                          "state (sensor.noise_std); give the measurement noise covariance V")
+    for key in ("P0", "W"):
+        if key not in nav and not declared and measured is not None:
+            raise ConfigError(f"key 'navigation.{key}': its default is the sensor's noise on "
+                              f"every state (sensor.noise_std), which the sensor does not "
+                              f"declare; give {key}")
+    every = np.diag(std ** 2) if declared else V       # V: every state measured
+    P0 = matrix_from_config(nav["P0"], n, "navigation.P0") if "P0" in nav else every.copy()
     W = (matrix_from_config(nav["W"], n, "navigation.W") if "W" in nav
-         else V / float(cfg.tf))
+         else every / float(cfg.tf))
     for name, value, definite in (("V", V, True), ("P0", P0, True), ("W", W, False)):
         _check_covariance(value, f"navigation.{name}", definite)
     substeps = nav.get("substeps", 4)
@@ -396,9 +409,23 @@ def navigation_of(scenario: Scenario, clock: Clock) -> NavigationSettings | None
     if guard not in ("truncate", "off"):
         raise ConfigError(f"key 'navigation.guard': expected \"truncate\" or \"off\", got "
                           f"{guard!r}")
-    return NavigationSettings(x0=np.array(x0, dtype=float), P0=P0, W=W, V=V, H=np.eye(n),
-                              substeps=substeps, h=_nominal_interval(scenario, nav, clock),
+    return NavigationSettings(x0=np.array(x0, dtype=float), P0=P0, W=W, V=V,
+                              H=np.eye(n)[rows], measured=measured, substeps=substeps, h=_nominal_interval(scenario, nav, clock),
                               rows=clock.cycles + 1, n_terms=n_terms, guard=guard)
+
+
+def _measured_of(nav: dict, plant) -> tuple[int, ...] | None:
+    """The states the estimator reads from the frame (``navigation.measured``: state names, in
+    the plant's order), None for every state."""
+    if "measured" not in nav:
+        return None
+    names = nav["measured"]
+    known = list(plant.state_names)
+    if (not isinstance(names, list) or not names or len(set(names)) != len(names)
+            or any(name not in known for name in names)):
+        raise ConfigError(f"key 'navigation.measured': expected distinct state names of "
+                          f"{known}, got {names!r}")
+    return tuple(sorted(known.index(name) for name in names))
 
 
 def _nominal_interval(scenario: Scenario, nav: dict, clock: Clock) -> float:

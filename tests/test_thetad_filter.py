@@ -156,3 +156,43 @@ def test_a_log_flown_on_the_thetad_filter_verifies_bit_for_bit(tmp_path):
     run_scenario(scenario, tmp_path / "g.npz", log_path=tmp_path / "f.mcap")
     compared, mismatch, details = verify_log(read_log(tmp_path / "f.mcap"))
     assert mismatch is None and compared == 100 and details["estimates_compared"] == 100
+
+
+def test_a_partial_measurement_reads_only_its_states_and_names_the_rest_unmeasured():
+    """``navigation.measured``: H is those rows of I, V their noise; the frame's other entries
+    are never read (a frame with garbage there gives the same estimate) and the innovation is
+    NaN at them."""
+    plan = plan_of(load_scenario("rlv", {"estimator": "thetad", "sensor": {
+        "noise_std": [1.0, 0.002, 2.0, 0.002]}, "navigation": {"measured": ["h", "v"]}}))
+    nav = plan.navigation
+    assert nav.measured == (0, 2) and np.array_equal(nav.H, np.eye(4)[[0, 2]])
+    assert np.allclose(np.diag(nav.V), [1.0, 4.0]) and nav.P0.shape == (4, 4)
+    split = plan.plant.A(plan.scenario.x0)
+    a, b = (ThetaDFilter(plan.plant, nav, split) for _ in range(2))
+    rng = np.random.default_rng(5)
+    x = plan.scenario.x0
+    for k in range(20):
+        y = x + rng.normal(size=4) * [1.0, 0.002, 2.0, 0.002]
+        garbage = y.copy()
+        garbage[[1, 3]] = rng.normal(size=2) * 1e3
+        ea, eb = a.step(y, k * nav.h, [0.0]), b.step(garbage, k * nav.h, [0.0])
+        assert np.array_equal(ea.x, eb.x) and np.array_equal(ea.P, eb.P)
+        assert np.isnan(ea.innovation[[1, 3]]).all() and np.isfinite(ea.innovation[[0, 2]]).all()
+    for sets, words in (({"measured": ["h", "q"]}, "navigation.measured"),
+                        ({"measured": []}, "navigation.measured"),
+                        ({"measured": ["h"], "V": [1.0, 1.0]}, "navigation.V")):
+        with pytest.raises(ConfigError, match=words):
+            plan_of(load_scenario("rlv", {"estimator": "thetad", "sensor": {
+                "noise_std": [1.0, 0.002, 2.0, 0.002]}, "navigation": sets}))
+
+
+@pytest.mark.slow
+def test_the_rlv_lands_measuring_h_and_v_only(tmp_path):
+    """A radar altimeter and air data: h and v measured, γ and α estimated from them."""
+    from config.scenario import parse_override
+
+    flown = run_scenario_of(load_scenario("rlv", {
+        **dict([parse_override(NOISE)]), "estimator": "thetad",
+        "navigation": {"measured": ["v", "h"]}}), tmp_path / "g.npz")
+    assert flown.outcome["touchdown"]["ok"] and np.max(np.abs(flown.u)) <= 1.0
+    assert flown.estimation["rms_error"]["gamma"] < 0.002       # under the unused γ noise

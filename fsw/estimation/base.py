@@ -24,8 +24,9 @@ class Estimate(NamedTuple):
         The estimate after this frame's update (x̂⁺), state units.
     P : (n, n) array
         Its covariance (P⁺), state units squared.
-    innovation : (p,) array
-        y − H x̂⁻ of this frame (NaN entries: the frame was not used).
+    innovation : (n_frame,) array
+        y − H x̂⁻ of this frame, at the frame's entries (NaN: the frame was not used, or the
+        entry is not measured).
     updated : bool
         Whether the frame was used (False: predicted through an unusable frame).
     """
@@ -51,7 +52,11 @@ class NavigationSettings:
     V : (p, p) array
         Measurement noise covariance (default: the sensor's declared noise, squared).
     H : (p, n) array
-        The measurement matrix: y = H x (default: the identity, every state measured).
+        The measurement matrix: y = H x (default: the identity, every state measured; rows of
+        the identity for the states of ``measured``).
+    measured : tuple of int or None
+        The indices of the frame's entries the estimator reads (None: every one): y is the
+        frame's measured vector at these indices.
     substeps : int
         RK4 steps of the mean's propagation per cycle (nonlinear estimators).
     h : float
@@ -72,6 +77,7 @@ class NavigationSettings:
     W: np.ndarray
     V: np.ndarray
     H: np.ndarray
+    measured: tuple[int, ...] | None = None
     substeps: int = 4
     h: float = float("nan")
     rows: int = 1

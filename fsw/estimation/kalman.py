@@ -64,7 +64,8 @@ class ContinuousDiscreteFilter:
 
     def __init__(self, settings) -> None:
         self.settings = settings
-        self._no_innovation = np.full(settings.H.shape[0], np.nan)
+        self._no_innovation = np.full(settings.H.shape[1], np.nan)
+        self._measured = None if settings.measured is None else list(settings.measured)
         self.reset()
 
     def reset(self) -> None:
@@ -89,8 +90,9 @@ class ContinuousDiscreteFilter:
         raise NotImplementedError
 
     def step(self, y, s: float, u_prev):
-        """Predict to ``s`` with ``u_prev`` held, then update with ``y`` (None: predicted
-        through, the estimate marked not updated)."""
+        """Predict to ``s`` with ``u_prev`` held, then update with the frame's measured vector
+        ``y`` (its entries ``settings.measured`` read; None: predicted through, the estimate
+        marked not updated)."""
         from fsw.estimation.base import Estimate
 
         if self._s is not None and s != self._s:
@@ -99,8 +101,15 @@ class ContinuousDiscreteFilter:
         self._s = s
         if y is None:
             return Estimate(self._x.copy(), self._P.copy(), self._no_innovation, False)
-        self._x, self._P, innovation = updated(self._x, self._P, np.asarray(y, dtype=float),
-                                               self.settings.H, self.settings.V)
+        y = np.asarray(y, dtype=float)
+        if self._measured is not None:
+            y = y[self._measured]
+        self._x, self._P, innovation = updated(self._x, self._P, y, self.settings.H,
+                                               self.settings.V)
+        if self._measured is not None:
+            full = self._no_innovation.copy()
+            full[self._measured] = innovation
+            innovation = full
         return Estimate(self._x.copy(), self._P.copy(), innovation, True)
 
 
