@@ -411,7 +411,8 @@ def navigation_of(scenario: Scenario, clock: Clock) -> NavigationSettings | None
                           f"{guard!r}")
     return NavigationSettings(x0=np.array(x0, dtype=float), P0=P0, W=W, V=V,
                               H=np.eye(n)[rows], measured=measured, substeps=substeps, h=_nominal_interval(scenario, nav, clock),
-                              rows=clock.cycles + 1, n_terms=n_terms, guard=guard)
+                              rows=clock.cycles + 1, n_terms=n_terms, guard=guard,
+                              kernel=cfg.kernel)
 
 
 def _measured_of(nav: dict, plant) -> tuple[int, ...] | None:

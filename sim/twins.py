@@ -55,7 +55,9 @@ _NUMPY_NUMBA = ("numpy", "numba")
 #: The contracts tests/test_twins.py holds on each entry's scenarios (every key else its
 #: default, overrun "none"): the law's kernels to rtol 1e-9; the flight model's A(x), B(x), the
 #: law's own and the truth's integration to rtol 1e-12 (their libm calls are numpy's on one
-#: side, LLVM's on the other, so the same bits are not promised); the compiled tick bit for bit.
+#: side, LLVM's on the other, so the same bits are not promised); the θ-D filter to rtol 1e-7
+#: (measured: commands and costs ≤ 5.5e-10 apart, the summary's NEES ≤ 8e-9: it divides by a P
+#: of condition ~1e8 when γ and α are not measured); the compiled tick bit for bit.
 TWINS: tuple[Twin, ...] = (
     Twin("the continuous θ-D step: T0 carried to the exact time-to-go, T1 ... Tn, the command",
          (("fsw.laws.thetad.ThetaDLaw._series_numpy", "fsw.laws.thetad_kernel.thetad_series"),
@@ -69,6 +71,16 @@ TWINS: tuple[Twin, ...] = (
          "kernel", _NUMPY_NUMBA,
          (("benchmark2d", (("tf", 1.0), ("discrete", True))),
           ("rlv", (("discrete", True), ("rate", 20.0)))), "rtol", 1e-9),
+    Twin("the θ-D filter's propagation: the frozen hold, the dual Riccati map's series",
+         (("fsw.estimation.thetad_filter.ThetaDFilter.covariance",
+           "fsw.estimation.thetad_filter_kernel.propagate"),
+          ("fsw.estimation.thetad_filter.frozen_hold", "fsw.laws.thetad_discrete_kernel.zoh")),
+         "kernel", _NUMPY_NUMBA,
+         (("rlv", (("estimator", "thetad"), ("t_max", 6.0),
+                   ("sensor", {"noise_std": [1.0, 0.002, 2.0, 0.002], "seed": 3}))),
+          ("rlv", (("estimator", "thetad"), ("t_max", 6.0), ("navigation", {"measured": ["v", "h"]}),
+                   ("sensor", {"noise_std": [1.0, 0.002, 2.0, 0.002], "seed": 3})))),
+         "rtol", 1e-7),
     Twin("the flight model's A(x), B(x)",
          (("fsw.plants.benchmark2d.Benchmark2D.A", "fsw.plants.benchmark2d_native.a_native"),
           ("fsw.plants.rlv.RlvDownrange.A", "fsw.plants.rlv_native.a_native_4"),

@@ -29,11 +29,13 @@ def _settings(rows=80, q=0.3, r=(0.04, 0.01), **extra):
 SPLIT = np.array([[0.0, 1.0], [0.0, 0.0]])
 
 
-def test_on_a_linear_plant_the_thetad_filter_is_the_kalman_filter_to_1e_10():
+@pytest.mark.parametrize("kernel", ["numpy", "numba"])
+def test_on_a_linear_plant_the_thetad_filter_is_the_kalman_filter_to_1e_10(kernel):
     """ΔF = 0: every series term vanishes and the table's rows are the Kalman filter's a-priori
-    covariances; x̂ and P against the hand-written filter (no code shared) to 1e-10."""
+    covariances; x̂ and P against the hand-written filter (no code shared) to 1e-10, by the
+    readable path and by its compiled twin."""
     rng = np.random.default_rng(11)
-    settings = _settings(80)
+    settings = _settings(80, kernel=kernel)
     ys, us = rng.normal(size=(60, 2)), rng.normal(size=60)
     reference = _independent_kalman(settings, ys, us, H_STEP, 0.3)
     flt = ThetaDFilter(DoubleIntegrator(), settings, SPLIT)

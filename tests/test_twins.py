@@ -19,7 +19,7 @@ from sim.twins import CONTRACTS, TWINS
 
 #: what is compared of a run's summary (its timing and paths are not numbers of the run)
 NUMBERS = ("cost", "cost_terms", "final_state", "u0", "u_max_abs", "guard", "events", "modes",
-           "outcome", "cycles", "docking", "vehicles")
+           "outcome", "cycles", "docking", "vehicles", "estimation")
 
 CASES = [(twin, scenario) for twin in TWINS for scenario in twin.scenarios]
 
@@ -51,7 +51,7 @@ def tables(tmp_path_factory):
     made = {}
 
     def table_for(name, sets):
-        key = (name, sets)
+        key = (name, repr(sets))
         if key not in made:
             path = tmp_path_factory.mktemp("twins") / "gains.npz"
             gain_table.save(design_for(load_scenario(name, dict(sets))), path)

@@ -70,6 +70,9 @@ class NavigationSettings:
     guard : str
         The θ-D filter's series guard: "truncate" (a term whose norm does not decrease is not
         used) or "off".
+    kernel : str
+        The θ-D filter's evaluation: "numba" (compiled) or "numpy" (the readable reference);
+        the scenario's ``kernel`` key.
     """
 
     x0: np.ndarray
@@ -83,6 +86,7 @@ class NavigationSettings:
     rows: int = 1
     n_terms: int = 3
     guard: str = "truncate"
+    kernel: str = "numpy"
 
 
 class Estimator(Protocol):

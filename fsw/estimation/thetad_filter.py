@@ -26,6 +26,9 @@ cycle, as the law's gain is. For a linear plant (F(x) = F0, H constant) and the 
 ΔΦ = 0, every Pn is zero, and the filter is the continuous-discrete Kalman filter exactly
 (tests/test_thetad_filter.py). Beyond the table's rows the last one (the filter's steady state,
 where it converged) is held.
+
+Two evaluations, as the laws have: ``kernel = "numpy"``, the readable reference here, and
+``"numba"`` (the default), the compiled twin :mod:`fsw.estimation.thetad_filter_kernel`.
 """
 
 from __future__ import annotations
@@ -64,6 +67,11 @@ class ThetaDFilter(ContinuousDiscreteFilter):
         n, p = settings.H.shape[1], settings.H.shape[0]
         self._no_cross = np.zeros((n, p))
         self._zero = np.zeros((n, n))
+        tab = self.table
+        #: the compiled twin's row stacks (:mod:`fsw.estimation.thetad_filter_kernel`)
+        self._lyap = np.ascontiguousarray(np.stack([tab.lyap_v, tab.lyap_w, tab.lyap_m], axis=1),
+                                          dtype=np.complex128)
+        self._p_out = np.zeros((n, n))
         super().__init__(settings)
 
     def reset(self) -> None:
@@ -104,7 +112,22 @@ class ThetaDFilter(ContinuousDiscreteFilter):
 
     def propagated(self, x, P, u, h):
         """The mean by the frozen model's hold; the covariance from the table and the series
-        (``P`` is not carried)."""
-        phi, gamma = frozen_hold(self.plant, x, h)
+        (``P`` is not carried). ``settings.kernel`` "numba": the compiled twin."""
         self._row += 1
+        if self.settings.kernel == "numba":
+            return self._propagated_numba(x, u, h)
+        phi, gamma = frozen_hold(self.plant, x, h)
         return phi @ x + gamma @ u, self.covariance(self._row, phi)
+
+    def _propagated_numba(self, x, u, h):
+        from fsw.estimation.thetad_filter_kernel import propagate
+
+        tab, st = self.table, self.settings
+        row = min(self._row, tab.rows - 1)
+        a_x = np.ascontiguousarray(self.plant.A(x), dtype=float)
+        b_x = np.ascontiguousarray(self.plant.B(x), dtype=float)
+        x_next, self.terms_used = propagate(
+            a_x, b_x, np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(u, dtype=float),
+            float(h), tab.phi0, tab.q_d, st.H, st.V, tab.p0[row], bool(tab.usable[row]),
+            self._lyap[row], st.n_terms, st.guard != "off", self._p_out)
+        return x_next, self._p_out.copy()
