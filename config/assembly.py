@@ -104,13 +104,18 @@ def _default_budget(plan: RunPlan) -> BudgetFactory:
 
 def estimator_of(plan: RunPlan, table: GainTable):
     """The run's estimator (:mod:`fsw.estimation`), or None (``estimator = "none"``); the θ-D
-    filter is designed about the gain table's split A0."""
+    filter is designed about the gain table's split A0 (with input-disturbance states: the
+    augmented plant about [[A0, g0], [0, 0]])."""
     from fsw.estimation.factory import make_estimator
 
     if plan.navigation is None:
         return None
-    return make_estimator(plan.cfg.estimator, plan.plant, plan.navigation,
-                          split=table.arrays["a0"])
+    plant, split = plan.plant, table.arrays["a0"]
+    if plan.navigation.disturbance:                 # the disturbance as more states
+        from fsw.estimation.augmented import InputDisturbed, augmented_split
+
+        plant, split = InputDisturbed(plant), augmented_split(split, table.arrays["g0"])
+    return make_estimator(plan.cfg.estimator, plant, plan.navigation, split=split)
 
 
 def build_executive(plan: RunPlan, table: GainTable, budget: CycleBudget | None = None

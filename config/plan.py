@@ -335,7 +335,8 @@ def _vehicles(scenario: Scenario, formation: FormationPlan | None) -> list[Vehic
 
 
 #: the ``navigation`` table's keys
-NAVIGATION_KEYS = ("x0", "P0", "W", "V", "substeps", "h", "n_terms", "guard", "measured")
+NAVIGATION_KEYS = ("x0", "P0", "W", "V", "substeps", "h", "n_terms", "guard", "measured",
+                   "disturbance")
 
 
 def navigation_of(scenario: Scenario, clock: Clock) -> NavigationSettings | None:
@@ -409,10 +410,56 @@ def navigation_of(scenario: Scenario, clock: Clock) -> NavigationSettings | None
     if guard not in ("truncate", "off"):
         raise ConfigError(f"key 'navigation.guard': expected \"truncate\" or \"off\", got "
                           f"{guard!r}")
-    return NavigationSettings(x0=np.array(x0, dtype=float), P0=P0, W=W, V=V,
-                              H=np.eye(n)[rows], measured=measured, substeps=substeps, h=_nominal_interval(scenario, nav, clock),
-                              rows=clock.cycles + 1, n_terms=n_terms, guard=guard,
-                              kernel=cfg.kernel)
+    x0, H = np.array(x0, dtype=float), np.eye(n)[rows]
+    extra = {}
+    if "disturbance" in nav:
+        d_p0, d_w, feedforward = _disturbance_of(nav["disturbance"], plant.m)
+        m = plant.m
+        x0 = np.concatenate([x0, np.zeros(m)])
+        P0, W = _block_diag(P0, d_p0), _block_diag(W, d_w)
+        H = np.hstack([H, np.zeros((H.shape[0], m))])
+        extra = {"disturbance": m, "feedforward": feedforward,
+                 "measured": tuple(range(n)) if measured is None else measured}
+    return NavigationSettings(**{
+        "x0": x0, "P0": P0, "W": W, "V": V, "H": H, "measured": measured, "substeps": substeps,
+        "h": _nominal_interval(scenario, nav, clock), "rows": clock.cycles + 1,
+        "n_terms": n_terms, "guard": guard, "kernel": cfg.kernel, **extra})
+
+
+#: the ``navigation.disturbance`` table's keys
+DISTURBANCE_KEYS = ("P0", "W", "feedforward")
+
+
+def _disturbance_of(table, m: int) -> tuple[np.ndarray, np.ndarray, bool]:
+    """(P0, W, feedforward) of the input-disturbance states (``navigation.disturbance``): P0
+    their prior covariance (control units squared; required), W their random walk's intensity
+    (per unit of the independent variable; default 0: a constant), ``feedforward`` whether the
+    flight software subtracts the estimate from its command (default true)."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"key 'navigation.disturbance': expected a table with "
+                          f"{list(DISTURBANCE_KEYS)}, got {table!r}")
+    unknown = sorted(set(table) - set(DISTURBANCE_KEYS))
+    if unknown:
+        raise ConfigError(f"key 'navigation.disturbance': unknown entries {unknown}; known: "
+                          f"{list(DISTURBANCE_KEYS)}")
+    if "P0" not in table:
+        raise ConfigError("key 'navigation.disturbance.P0' is required: the prior covariance of "
+                          "the disturbance, control units squared")
+    p0 = matrix_from_config(table["P0"], m, "navigation.disturbance.P0")
+    w = matrix_from_config(table.get("W", 0.0), m, "navigation.disturbance.W")
+    _check_covariance(p0, "navigation.disturbance.P0", True)
+    _check_covariance(w, "navigation.disturbance.W", False)
+    feedforward = table.get("feedforward", True)
+    if not isinstance(feedforward, bool):
+        raise ConfigError(f"key 'navigation.disturbance.feedforward': expected true or false, "
+                          f"got {feedforward!r}")
+    return p0, w, feedforward
+
+
+def _block_diag(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    out = np.zeros((a.shape[0] + b.shape[0],) * 2)
+    out[:a.shape[0], :a.shape[0]], out[a.shape[0]:, a.shape[0]:] = a, b
+    return out
 
 
 def _measured_of(nav: dict, plant) -> tuple[int, ...] | None:

@@ -37,6 +37,8 @@ class VehicleNames(NamedTuple):
     truth_frame: str
     #: the flight software's per-cycle budget, ns (0: none)
     budget_ns: int
+    #: the estimate's entries (empty: the measured vector's)
+    estimate_names: tuple[str, ...] = ()
 
 
 class CycleRow(NamedTuple):
@@ -115,7 +117,7 @@ class CycleMessages:
         names = self._names
         sigma = [float(P[i][i]) ** 0.5 if P[i][i] >= 0 else float("nan")
                  for i in range(len(x))]
-        state_names = names.measurement_names[:len(x)]
+        state_names = names.estimate_names or names.measurement_names[:len(x)]
         self.sink.publish(msg.ESTIMATE, k, t_ns, {
             "x": dict(zip(state_names, x)), "sigma": dict(zip(state_names, sigma)), "P": P,
             "innovation": dict(zip(names.measurement_names, innovation)),

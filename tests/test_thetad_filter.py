@@ -198,3 +198,78 @@ def test_the_rlv_lands_measuring_h_and_v_only(tmp_path):
         "navigation": {"measured": ["v", "h"]}}), tmp_path / "g.npz")
     assert flown.outcome["touchdown"]["ok"] and np.max(np.abs(flown.u)) <= 1.0
     assert flown.estimation["rms_error"]["gamma"] < 0.002       # under the unused γ noise
+
+
+def test_the_thetad_filter_predicts_through_dropped_and_non_finite_frames(tmp_path):
+    """A dropout and NaN frames (sensor faults): the filter predicts through each of them (its
+    estimate marked not updated) and the run ends near the clean one."""
+    fault = ('faults=[{kind="sensor_dropout", start_s=1.0, end_s=1.1}, '
+             '{kind="sensor_nan", start_s=2.0, end_s=2.05}]')
+    from config.scenario import parse_override
+
+    sets = {"tf": 2.5, "estimator": "thetad", "sensor": {"noise_std": [0.01, 0.01], "seed": 1}}
+    flown = run_scenario_of(load_scenario("benchmark2d", {**sets, **dict([parse_override(fault)])}),
+                            tmp_path / "g.npz")
+    est = flown.estimation
+    assert est["cycles"] - est["frames_used"] == 150            # 0.1 s + 0.05 s at 1 kHz
+    clean = run_scenario_of(load_scenario("benchmark2d", {"tf": 2.5}), tmp_path / "c.npz")
+    assert abs(flown.cost - clean.cost) < 0.05 * clean.cost
+
+
+def test_the_input_disturbed_plant_is_an_sdc_form_about_the_augmented_split():
+    from fsw.estimation.augmented import InputDisturbed, augmented_split
+
+    plant = load_scenario("rlv", {}).plant
+    aug = InputDisturbed(plant)
+    rng = np.random.default_rng(4)
+    z = np.concatenate([plant_x0 := load_scenario("rlv", {}).x0, [0.01]])
+    for _ in range(5):
+        zz = z * (1 + 0.05 * rng.standard_normal(5))
+        assert np.allclose(aug.A(zz) @ zz, aug.f(zz), rtol=1e-12, atol=1e-15)
+        assert np.array_equal(aug.B(zz)[:4], plant.B(zz[:4])) and not aug.B(zz)[4:].any()
+    split = augmented_split(plant.A(plant_x0), plant.B(plant_x0))
+    assert np.array_equal(split, aug.A(np.concatenate([plant_x0, [0.0]])))
+
+
+def test_the_disturbance_settings_are_checked_and_augment_the_filter():
+    base = {"estimator": "thetad", "sensor": {"noise_std": [1.0, 0.002, 2.0, 0.002]}}
+    nav = plan_of(load_scenario("rlv", {**base, "navigation": {"disturbance": {
+        "P0": 1e-3, "W": 1e-9}}})).navigation
+    assert nav.disturbance == 1 and nav.feedforward and nav.measured == (0, 1, 2, 3)
+    assert nav.x0.shape == (5,) and nav.P0[4, 4] == 1e-3 and nav.W[4, 4] == 1e-9
+    assert nav.H.shape == (4, 5) and not nav.H[:, 4].any()
+    for table, words in (({}, "disturbance.P0' is required"), ({"P0": 1.0, "Q": 1},
+                                                                r"unknown entries \['Q'\]"),
+                         ({"P0": -1.0}, "not positive definite"),
+                         ({"P0": 1.0, "feedforward": "yes"}, "feedforward")):
+        with pytest.raises(ConfigError, match=words):
+            plan_of(load_scenario("rlv", {**base, "navigation": {"disturbance": table}}))
+
+
+def test_an_actuator_bias_is_added_after_the_limits():
+    from sim.environment.actuators import ActuatorModel
+
+    act = ActuatorModel.from_config(2, {"saturation": 1.0, "bias": [0.5, -0.25]})
+    assert np.array_equal(act.apply(np.array([3.0, 0.1]), 10**7), [1.5, -0.15])
+    with pytest.raises(ConfigError, match="actuator.bias"):
+        ActuatorModel.from_config(2, {"bias": [1.0, float("nan")]})
+
+
+@pytest.mark.slow
+def test_an_unknown_actuator_bias_is_estimated_and_cancelled(tmp_path):
+    """α̇ biased by 0.02 rad/s, unknown to the flight software: even with a perfect sensor the
+    RLV misses its landing; on the θ-D filter with a disturbance state (fed forward) it lands,
+    its estimate within 1 % of the bias, with J within 10 % of the unbiased run's."""
+    from config.scenario import parse_override
+
+    noisy = dict([parse_override(NOISE)])
+    bias = {"actuator": {"bias": 0.02}}
+    blind = run_scenario_of(load_scenario("rlv", bias), tmp_path / "g.npz")
+    assert not blind.outcome["touchdown"]["ok"]
+    nav = {"estimator": "thetad", **noisy}
+    clean = run_scenario_of(load_scenario("rlv", nav), tmp_path / "g.npz", design=False)
+    flown = run_scenario_of(load_scenario("rlv", {**nav, **bias, "navigation": {
+        "disturbance": {"P0": 1e-3}}}), tmp_path / "g.npz", design=False)
+    assert flown.outcome["touchdown"]["ok"] and flown.cost <= 1.1 * clean.cost
+    d_hat = flown.estimation["disturbance"]["estimate"]["d_alpha_rate"]
+    assert d_hat == pytest.approx(0.02, rel=0.01)

@@ -73,6 +73,12 @@ class NavigationSettings:
     kernel : str
         The θ-D filter's evaluation: "numba" (compiled) or "numpy" (the readable reference);
         the scenario's ``kernel`` key.
+    disturbance : int
+        Input-disturbance states appended to the plant's (0: none; else m, one per control: a
+        constant d in control units with ẋ = f(x) + B(x)(u + d), ḋ = w_d; x0, P0, W and H above
+        then cover the augmented state, :mod:`fsw.estimation.augmented`).
+    feedforward : bool
+        Whether the flight software subtracts the disturbance estimate from its command.
     """
 
     x0: np.ndarray
@@ -87,6 +93,15 @@ class NavigationSettings:
     n_terms: int = 3
     guard: str = "truncate"
     kernel: str = "numpy"
+    disturbance: int = 0
+    feedforward: bool = False
+
+
+def estimate_names(state_names, control_names, settings: NavigationSettings) -> tuple[str, ...]:
+    """The names of an estimate's entries: the plant's states, then ``d_<control>`` for each
+    input-disturbance state."""
+    extra = tuple(f"d_{c}" for c in control_names) if settings.disturbance else ()
+    return tuple(state_names) + extra
 
 
 class Estimator(Protocol):

@@ -64,7 +64,8 @@ class ContinuousDiscreteFilter:
 
     def __init__(self, settings) -> None:
         self.settings = settings
-        self._no_innovation = np.full(settings.H.shape[1], np.nan)
+        frame = settings.H.shape[1] - settings.disturbance     # the frame's entries
+        self._no_innovation = np.full(frame, np.nan)
         self._measured = None if settings.measured is None else list(settings.measured)
         self.reset()
 

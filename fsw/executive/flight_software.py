@@ -139,6 +139,12 @@ class FlightSoftware:
         self.estimates: list[Estimate] = []
         self._used_last = False              # whether the last frame stepped to was used
         self._time_scheduled = plant.schedule[0] == "t"
+        nav = getattr(estimator, "settings", None)
+        #: input-disturbance states the estimate carries after the plant's (0: none)
+        self._disturbance = int(getattr(nav, "disturbance", 0) or 0)
+        self._feedforward_d = bool(getattr(nav, "feedforward", False))
+        #: the disturbance estimate the command cancels (None: none, or not fed forward)
+        self._d_hat: np.ndarray | None = None
         #: Fault injection point (CPU overload): busy time added inside the measured step, ns.
         #: Zero in flight; the engine sets it from the scenario's ``cpu_overload`` faults.
         self.injected_load_ns = 0
@@ -245,7 +251,13 @@ class FlightSoftware:
             estimate = estimator.step(frame.x if usable else None, s, u_prev)
             self._used_last = estimate.updated
         self.estimates.append(estimate)
-        return SensorFrame(frame.t_ns, estimate.x, frame.valid, frame.schedule)
+        x = estimate.x
+        if self._disturbance:                         # [x̂; d̂]: the law flies on x̂
+            n = x.shape[0] - self._disturbance
+            x = x[:n]
+            if self._feedforward_d:
+                self._d_hat = estimate.x[n:]
+        return SensorFrame(frame.t_ns, x, frame.valid, frame.schedule)
 
     def on_sensor(self, frame: SensorFrame, cycle_start_ns: int | None = None,
                   cycle: int | None = None,
@@ -283,6 +295,8 @@ class FlightSoftware:
             u_ff = None if self._feedforward is None else self._feedforward()
             if self._du_ff is not None:              # a discrete table's sampled correction
                 u_ff = self._du_ff[k] if u_ff is None else u_ff + self._du_ff[k]
+            if self._d_hat is not None:              # the estimated input disturbance
+                u_ff = -self._d_hat if u_ff is None else u_ff - self._d_hat
             if u_ff is not None:                     # u = Σ contributions + feed-forward
                 step = _with_u(step, step.u + u_ff)
             finite = all_finite(step.u)

@@ -23,18 +23,27 @@ def _nees(error: np.ndarray, P: np.ndarray) -> float:
 
 
 def estimation_summary(name: str, estimates: Sequence, truth: np.ndarray,
-                       state_names: Sequence[str]) -> dict:
+                       state_names: Sequence[str], disturbance_names: Sequence[str] = ()
+                       ) -> dict:
     """The ``estimation`` summary of a run: ``estimator``, ``cycles``, ``rms_error`` and
     ``max_abs_error`` (state name → state units), ``nees_mean`` and ``nees_band_95`` ([low,
-    high] for n states), ``frames_used`` (updates; the others were predicted through).
-    Empty when there are no estimates."""
+    high] for n states), ``frames_used`` (updates; the others were predicted through). With
+    input-disturbance states after the plant's (``disturbance_names``), the error and NEES are
+    the plant states' (their block of P) and ``disturbance`` holds the last estimate and its σ
+    by name. Empty when there are no estimates."""
     if not estimates:
         return {}
     n_cycles = min(len(estimates), truth.shape[0])
-    x_hat = np.array([e.x for e in estimates[:n_cycles]])
+    n = truth.shape[1]
+    x_hat = np.array([e.x[:n] for e in estimates[:n_cycles]])
     error = x_hat - np.asarray(truth[:n_cycles], dtype=float)
-    nees = np.array([_nees(err, e.P) for err, e in zip(error, estimates[:n_cycles])])
-    n = x_hat.shape[1]
+    nees = np.array([_nees(err, e.P[:n, :n]) for err, e in zip(error, estimates[:n_cycles])])
+    extra = {}
+    if len(disturbance_names):
+        last = estimates[n_cycles - 1]
+        extra = {"disturbance": {
+            "estimate": dict(zip(disturbance_names, last.x[n:].tolist())),
+            "sigma": dict(zip(disturbance_names, np.sqrt(np.diag(last.P)[n:]).tolist()))}}
     dof = n_cycles * n
     return {"estimator": name, "cycles": int(n_cycles),
             "frames_used": int(sum(bool(e.updated) for e in estimates[:n_cycles])),
@@ -42,4 +51,4 @@ def estimation_summary(name: str, estimates: Sequence, truth: np.ndarray,
             "max_abs_error": dict(zip(state_names, np.max(np.abs(error), axis=0).tolist())),
             "nees_mean": float(np.nanmean(nees)) if np.isfinite(nees).any() else float("nan"),
             "nees_band_95": [float(stats.chi2.ppf(0.025, dof) / n_cycles),
-                             float(stats.chi2.ppf(0.975, dof) / n_cycles)]}
+                             float(stats.chi2.ppf(0.975, dof) / n_cycles)], **extra}

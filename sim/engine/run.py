@@ -369,6 +369,8 @@ def result_of(run: Execution) -> RunResult:
         faults=run.faults.summary(), fault_events=run.faults.events, log=run.log,
         loop_wall_s=loop.wall_s, design_s=run.design_s, gains_path=run.gains_path,
         design_cached=run.design_cached,
-        estimation=estimation_summary(scenario.cfg.estimator, executive.fsw.estimates,
-                                      np.asarray(track.x)[:loop.cycles],
-                                      scenario.plant.state_names))
+        estimation=estimation_summary(
+            scenario.cfg.estimator, executive.fsw.estimates, np.asarray(track.x)[:loop.cycles],
+            scenario.plant.state_names,
+            tuple(f"d_{c}" for c in scenario.plant.control_names)
+            if plan.navigation is not None and plan.navigation.disturbance else ()))

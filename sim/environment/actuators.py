@@ -2,7 +2,9 @@
 
 :class:`ActuatorModel` holds each command over the cycle (zero-order hold), clips it to
 ±``saturation`` (control units) and limits its change to ``rate_limit`` (control units per second)
-times the cycle period. Defaults are ideal (no limits).
+times the cycle period, then adds its ``bias`` (control units: an offset of the actuator's
+output the flight software is not told about, an unknown input disturbance). Defaults are ideal
+(no limits, no bias).
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import numpy as np
 
 from fsw.errors import ConfigError
 
-ACTUATOR_KEYS = ("saturation", "rate_limit")
+ACTUATOR_KEYS = ("saturation", "rate_limit", "bias")
 
 
 def _limit(value: Any, m: int, key: str) -> np.ndarray:
@@ -26,6 +28,17 @@ def _limit(value: Any, m: int, key: str) -> np.ndarray:
     return arr
 
 
+def _bias(value: Any, m: int) -> np.ndarray:
+    try:
+        arr = np.broadcast_to(np.asarray(value, dtype=float), (m,)).copy()
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or not np.all(np.isfinite(arr)):
+        raise ConfigError(f"key 'actuator.bias': expected a finite number or {m} finite numbers, "
+                          f"got {value!r}")
+    return arr
+
+
 class ActuatorModel:
     """Zero-order hold with optional saturation and rate limit, per control.
 
@@ -35,11 +48,16 @@ class ActuatorModel:
         Number of controls.
     saturation, rate_limit : float or (m,) array, optional
         Magnitude limit (control units) and slew-rate limit (control units per second).
+    bias : float or (m,) array, optional
+        Added to the limited input (control units; the truth integrates it, the flight software
+        does not know it).
     """
 
-    def __init__(self, m: int, saturation: Any = None, rate_limit: Any = None) -> None:
+    def __init__(self, m: int, saturation: Any = None, rate_limit: Any = None,
+                 bias: Any = None) -> None:
         self.saturation = None if saturation is None else _limit(saturation, m, "saturation")
         self.rate_limit = None if rate_limit is None else _limit(rate_limit, m, "rate_limit")
+        self.bias = None if bias is None else _bias(bias, m)
         self._last = np.zeros(m)
         self._started = False
 
@@ -61,4 +79,4 @@ class ActuatorModel:
             u = self._last + np.clip(u - self._last, -step, step)
         self._last = u
         self._started = True
-        return u
+        return u if self.bias is None else u + self.bias

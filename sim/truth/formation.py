@@ -29,6 +29,9 @@ _Z = np.array([0.0, 0.0, 1.0])
 BODY_STATE_NAMES = tuple(f"{body}_{q}" for body in ("chief", "deputy")
                          for q in ("rx", "ry", "rz", "vx", "vy", "vz"))
 FORMATION_KEYS = ("chief", "deputy")
+#: optional: a constant differential acceleration on the deputy, LVLH km/s² (x radial, y along
+#: track, z cross track), that the flight software is not told about (e.g. differential drag)
+DISTURBANCE_KEY = "disturbance"
 ELEMENT_KEYS = ("a_km", "e", "i_deg", "raan_deg", "argp_deg", "f_deg")
 
 
@@ -63,8 +66,12 @@ class FormationTruth:
     def __init__(self, r_c: np.ndarray, v_c: np.ndarray, r_d: np.ndarray, v_d: np.ndarray,
                  tf_s: float, substeps: int, q: np.ndarray, r: np.ndarray,
                  reference: Callable[[float], np.ndarray],
-                 native_reference: tuple[float, float, float] | None = None) -> None:
+                 native_reference: tuple[float, float, float] | None = None,
+                 disturbance: np.ndarray | None = None) -> None:
         self._y = np.concatenate([r_c, v_c, r_d, v_d, [0.0, 0.0]])
+        #: the unmodelled LVLH acceleration added to the command's (km/s²; None: none)
+        self.disturbance = None if disturbance is None or not np.any(disturbance) else \
+            np.asarray(disturbance, dtype=float)
         #: (r_d km, n rad/s, φ_d rad) of a PCO reference: the compiled path runs
         #: (sim/truth/formation_native.py); None: the readable numpy path.
         self._native = native_reference
@@ -91,23 +98,26 @@ class FormationTruth:
     def from_scenario(cls, plant: Any, x0: Any, tf: float, substeps: int, q: np.ndarray,
                       r: np.ndarray, params: dict[str, Any], kernel: str = "numba"
                       ) -> "FormationTruth":
-        """Build from ``truth_params`` = {chief = {elements}, deputy = {elements}}; the compiled
-        path when ``kernel = "numba"`` and the plant's reference is a PCO
-        (``plant.pco_parameters()``)."""
+        """Build from ``truth_params`` = {chief = {elements}, deputy = {elements}} and optionally
+        ``disturbance`` = [a_x, a_y, a_z] (:data:`DISTURBANCE_KEY`); the compiled path when
+        ``kernel = "numba"`` and the plant's reference is a PCO (``plant.pco_parameters()``)."""
         if not hasattr(plant, "reference") or getattr(plant, "n", None) != 6:
             raise ConfigError(f"key 'truth': \"formation\" flies a chief and a deputy in ECI "
                               f"and needs a relative-motion plant (6 states, a reference orbit); "
                               f"plant '{getattr(plant, 'name', plant)}' is not one (truth = "
                               f"\"plant\" flies its own f(x))")
+        params = dict(params)
+        disturbance = _disturbance(params.pop(DISTURBANCE_KEY, None))
         unknown = sorted(set(params) - set(FORMATION_KEYS))
         if unknown or set(params) != set(FORMATION_KEYS):
-            raise ConfigError(f"key 'truth_params': expected {list(FORMATION_KEYS)} element tables, "
+            raise ConfigError(f"key 'truth_params': expected {list(FORMATION_KEYS)} element tables "
+                              f"(and optionally {DISTURBANCE_KEY!r}), "
                               f"got {sorted(params)}")
         r_c, v_c = _elements(params["chief"], "chief")
         r_d, v_d = _elements(params["deputy"], "deputy")
         native = (tuple(plant.pco_parameters()) if kernel == "numba"
                   and hasattr(plant, "pco_parameters") else None)
-        return cls(r_c, v_c, r_d, v_d, tf, substeps, q, r, plant.reference, native)
+        return cls(r_c, v_c, r_d, v_d, tf, substeps, q, r, plant.reference, native, disturbance)
 
     # --- dynamics -----------------------------------------------------------------------
     def _relative(self, y: np.ndarray) -> np.ndarray:
@@ -129,16 +139,17 @@ class FormationTruth:
         """Advance one flight cycle with the LVLH command ``u`` (km/s²) held."""
         h = dt_ns * 1e-9 / self.substeps
         u = np.asarray(u, dtype=float)
+        force = u if self.disturbance is None else u + self.disturbance   # the cost is u's
         y = self._y
         t0_s = self.t_ns * 1e-9
         if self._native is not None:                  # y advanced in place
-            native.formation_cycle(y, u, self._q, plant_native.half_quadratic(u, self._r),
+            native.formation_cycle(y, force, self._q, plant_native.half_quadratic(u, self._r),
                                    t0_s, h, self.substeps, *self._native)
         else:
             half_uru = half_quadratic(u, self._r)
 
             def deriv(t_s: float, yy: np.ndarray) -> np.ndarray:
-                return self._deriv(yy, u, half_uru, t_s)
+                return self._deriv(yy, force, half_uru, t_s)
 
             for i in range(self.substeps):
                 y = rk4_step_t(deriv, t0_s + i * h, y, h)
@@ -196,3 +207,17 @@ class FormationTruth:
                              "t_s": self.t_ns * 1e-9},
                 "envelope_exit": self.envelope_exit or None}
 
+
+def _disturbance(value: Any) -> np.ndarray | None:
+    """``truth_params.disturbance``: three finite LVLH accelerations (km/s²), or None."""
+    if value is None:
+        return None
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ConfigError(f"key 'truth_params.{DISTURBANCE_KEY}': expected three finite LVLH "
+                          f"accelerations [radial, along track, cross track] in km/s², got "
+                          f"{value!r}")
+    return arr

@@ -11,6 +11,7 @@ from typing import Any, Mapping, Sequence
 from config.assembly import run_metadata
 from config.scenario import epoch_ns
 from fsw.errors import ConfigError
+from fsw.estimation.base import estimate_names
 from sim.engine.loop import LoopRun, Vehicle, VehicleCycle
 from sim.engine.log_rows import ColumnWindow, cycle_row
 from telemetry.cycle_rows import VehicleNames
@@ -79,12 +80,16 @@ class McapObserver:
         if ctx.vehicles[0].goal_limits:
             metadata["run"]["goal_limits"] = json.dumps(ctx.vehicles[0].goal_limits)
         measured = plant.measured_names()
+        nav = ctx.plan.navigation
+        estimated = (() if nav is None else
+                     estimate_names(plant.state_names, plant.control_names, nav))
         # absolute paths: the writer process may have started in another working directory
         spec = LogSpec(os.path.abspath(self.path), metadata, cfg.get("flush_every", 100),
                        epoch_ns(ctx.scenario.cfg.log_epoch),
                        (("gains.npz", os.path.abspath(ctx.gains_path)),),
                        tuple(VehicleNames(v.name, tuple(v.truth_names), measured,
-                                          tuple(plant.control_names), v.truth_frame, ctx.budget_ns)
+                                          tuple(plant.control_names), v.truth_frame, ctx.budget_ns,
+                                          estimated)
                              for v in ctx.vehicles))
         self.writer = writer_for(cfg, ctx.plan)
         self.log = open_log(spec, self.writer)
