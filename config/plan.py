@@ -341,7 +341,8 @@ NAVIGATION_KEYS = ("x0", "P0", "W", "V", "substeps", "h", "n_terms", "guard", "m
 
 def navigation_of(scenario: Scenario, clock: Clock) -> NavigationSettings | None:
     """The estimator's settings (the ``navigation`` table), or None when ``estimator`` is
-    ``none``. Defaults: ``x0`` the scenario's; every state measured (``measured``: the state
+    ``none``. Defaults: ``x0`` the scenario's (with ``x0 = "measured"``: the first usable
+    frame's measured states, zero for the others); every state measured (``measured``: the state
     names the estimator reads from the frame, H their rows of I); ``V`` the sensor's declared
     noise squared on the measured states (``sensor.noise_std``); ``P0`` that noise squared on
     every state (V when the sensor declares none and every state is measured); ``W`` = P0's
@@ -363,22 +364,27 @@ def navigation_of(scenario: Scenario, clock: Clock) -> NavigationSettings | None
     if unknown:
         raise ConfigError(f"key 'navigation': unknown entries {unknown}; known: "
                           f"{list(NAVIGATION_KEYS)}")
-    if isinstance(plant, FrameModel) or cfg.kind != "single":
-        raise ConfigError(f"key 'estimator': {cfg.estimator!r} flies on plants whose frame "
-                          f"carries the flight-model state, one vehicle (not the plant "
-                          f"'{plant.name}', kind {cfg.kind!r}, yet)")
+    if cfg.kind != "single":
+        raise ConfigError(f"key 'estimator': {cfg.estimator!r} flies one vehicle (not kind "
+                          f"{cfg.kind!r}, yet)")
     n = plant.n
-    if measured_size(scenario) != n:
+    framed = isinstance(plant, FrameModel)      # the estimator reads its prepared state
+    if not framed and measured_size(scenario) != n:
         raise ConfigError(f"key 'estimator': the frame carries {measured_size(scenario)} values "
                           f"for {n} states; a partial measurement is not taken yet")
+    if framed and "V" not in nav:
+        raise ConfigError(f"key 'navigation.V': the plant '{plant.name}' prepares its "
+                          f"flight-model state from the frame, whose noise the sensor's does not "
+                          f"give; give the measurement noise covariance V of the measured states")
     x0 = scenario.x0 if "x0" not in nav else np.asarray(nav["x0"], dtype=float)
-    if x0 is None or np.shape(x0) != (n,) or not np.all(np.isfinite(x0)):
+    if x0 is not None and (np.shape(x0) != (n,) or not np.all(np.isfinite(x0))):
         raise ConfigError(f"key 'navigation.x0': expected {n} finite numbers "
                           f"({', '.join(plant.state_names)}), got {nav.get('x0', scenario.cfg.x0)!r}")
     measured = _measured_of(nav, plant)
     p = n if measured is None else len(measured)
     rows = slice(None) if measured is None else list(measured)
-    std = np.broadcast_to(np.asarray(cfg.sensor.get("noise_std", 0.0), dtype=float), (n,))
+    std = (np.zeros(n) if framed else
+           np.broadcast_to(np.asarray(cfg.sensor.get("noise_std", 0.0), dtype=float), (n,)))
     declared = bool(np.all(std > 0))
     if "V" in nav:
         V = matrix_from_config(nav["V"], p, "navigation.V")
@@ -410,12 +416,12 @@ def navigation_of(scenario: Scenario, clock: Clock) -> NavigationSettings | None
     if guard not in ("truncate", "off"):
         raise ConfigError(f"key 'navigation.guard': expected \"truncate\" or \"off\", got "
                           f"{guard!r}")
-    x0, H = np.array(x0, dtype=float), np.eye(n)[rows]
+    x0, H = None if x0 is None else np.array(x0, dtype=float), np.eye(n)[rows]
     extra = {}
     if "disturbance" in nav:
         d_p0, d_w, feedforward = _disturbance_of(nav["disturbance"], plant.m)
         m = plant.m
-        x0 = np.concatenate([x0, np.zeros(m)])
+        x0 = None if x0 is None else np.concatenate([x0, np.zeros(m)])
         P0, W = _block_diag(P0, d_p0), _block_diag(W, d_w)
         H = np.hstack([H, np.zeros((H.shape[0], m))])
         extra = {"disturbance": m, "feedforward": feedforward,

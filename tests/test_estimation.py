@@ -122,8 +122,10 @@ def test_the_navigation_defaults_come_from_the_sensor_and_bad_entries_are_named(
                         ({"navigation": {"V": 1.0, "substeps": 0}}, "navigation.substeps")):
         with pytest.raises(ConfigError, match=words):
             plan_of(load_scenario("rlv", {"estimator": "ekf", **sets}))
-    with pytest.raises(ConfigError, match="flies on plants whose frame"):
-        plan_of(load_scenario("j2formation", {"estimator": "ekf", "navigation": {"V": 1.0}}))
+    with pytest.raises(ConfigError, match="flies one vehicle"):
+        plan_of(load_scenario("consensus", {"estimator": "ekf", "navigation": {"V": 1.0}}))
+    with pytest.raises(ConfigError, match="prepares its flight-model state from the frame"):
+        plan_of(load_scenario("j2formation", {"estimator": "ekf"}))     # V: not the sensor's
 
 
 @pytest.mark.slow

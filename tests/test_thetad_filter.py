@@ -273,3 +273,32 @@ def test_an_unknown_actuator_bias_is_estimated_and_cancelled(tmp_path):
     assert flown.outcome["touchdown"]["ok"] and flown.cost <= 1.1 * clean.cost
     d_hat = flown.estimation["disturbance"]["estimate"]["d_alpha_rate"]
     assert d_hat == pytest.approx(0.02, rel=0.01)
+
+
+J2_NAV = {"sensor": {"noise_std": [1e-5] * 3 + [1e-8] * 3 + [0.0] * 6, "seed": 3},
+          "navigation": {"V": [1e-10] * 3 + [1e-16] * 3, "W": [1e-14] * 3 + [1e-17] * 3}}
+
+
+@pytest.mark.slow
+def test_j2_flies_on_its_prepared_state_estimate_and_estimates_differential_drag(tmp_path):
+    """J2 formation, 1 cm / 1 cm/s relative-state noise: on the θ-D filter (which reads the
+    frame's prepared tracking error, the chief's context set by the frame) the tracking error at
+    tf is under the raw frames' by half at least, with RMS errors within 10 % of the EKF's; an
+    along-track 1e-9 km/s² the truth applies and the flight software is not told of is
+    estimated within 10 % by a disturbance state."""
+    raw = run_scenario_of(load_scenario("j2formation", {"sensor": J2_NAV["sensor"]}),
+                          tmp_path / "g.npz")
+    runs = {e: run_scenario_of(load_scenario("j2formation", {**J2_NAV, "estimator": e}),
+                               tmp_path / "g.npz", design=False) for e in ("thetad", "ekf")}
+    error = {k: r.outcome["tracking"]["position_error_m"] for k, r in runs.items()}
+    assert error["thetad"] < 0.5 * raw.outcome["tracking"]["position_error_m"]
+    for state, rms in runs["thetad"].estimation["rms_error"].items():
+        assert rms <= 1.1 * runs["ekf"].estimation["rms_error"][state], state
+    nav = {**J2_NAV["navigation"], "disturbance": {"P0": 1e-16}}
+    disturbed = run_scenario_of(load_scenario("j2formation", {
+        **J2_NAV, "navigation": nav, "estimator": "thetad",
+        "truth_params": {**load_scenario("j2formation", {}).cfg.truth_params,
+                         "disturbance": [0.0, 1e-9, 0.0]}}), tmp_path / "g.npz", design=False)
+    d_hat = disturbed.estimation["disturbance"]["estimate"]["d_uy"]
+    assert d_hat == pytest.approx(1e-9, rel=0.1)
+    assert disturbed.outcome["tracking"]["position_error_m"] < 2 * error["thetad"]

@@ -43,8 +43,9 @@ class NavigationSettings:
 
     Attributes
     ----------
-    x0 : (n,) array
-        The estimator's own initial estimate x̂⁻_0 (default: the scenario's x0).
+    x0 : (n,) array or None
+        The estimator's own initial estimate x̂⁻_0 (default: the scenario's x0; None: the first
+        usable frame's measured states, zero for the others).
     P0 : (n, n) array
         Its covariance P⁻_0 (default: V for a full-state measurement).
     W : (n, n) array
@@ -81,7 +82,7 @@ class NavigationSettings:
         Whether the flight software subtracts the disturbance estimate from its command.
     """
 
-    x0: np.ndarray
+    x0: np.ndarray | None
     P0: np.ndarray
     W: np.ndarray
     V: np.ndarray
@@ -113,6 +114,15 @@ class Estimator(Protocol):
         """Predict from the last frame's independent variable to ``s`` with the command
         ``u_prev`` held, then update with the measurement ``y`` (None: an unusable frame,
         predicted through)."""
+        ...
+
+    def predict(self, s: float, u_prev: np.ndarray) -> None:
+        """:meth:`step`'s prediction alone (the flight software predicts before a frame
+        model's preparation sets its context to the new frame)."""
+        ...
+
+    def update(self, y: np.ndarray | None) -> Estimate:
+        """:meth:`step`'s update alone, after :meth:`predict`."""
         ...
 
     def reset(self) -> None:

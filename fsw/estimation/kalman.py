@@ -70,7 +70,9 @@ class ContinuousDiscreteFilter:
         self.reset()
 
     def reset(self) -> None:
-        self._x = np.array(self.settings.x0, dtype=float)
+        x0 = self.settings.x0
+        #: None until the first usable frame when the settings give no x0 (it seeds x̂)
+        self._x = None if x0 is None else np.array(x0, dtype=float)
         self._P = np.array(self.settings.P0, dtype=float)
         self._s: float | None = None
 
@@ -83,7 +85,8 @@ class ContinuousDiscreteFilter:
         """The estimate as it stands, not stepped (predicted through nothing, not updated)."""
         from fsw.estimation.base import Estimate
 
-        return Estimate(self._x.copy(), self._P.copy(), self._no_innovation, False)
+        x = np.full(self._P.shape[0], np.nan) if self._x is None else self._x.copy()
+        return Estimate(x, self._P.copy(), self._no_innovation, False)
 
     def propagated(self, x: np.ndarray, P: np.ndarray, u: np.ndarray, h: float
                    ) -> tuple[np.ndarray, np.ndarray]:
@@ -93,13 +96,32 @@ class ContinuousDiscreteFilter:
     def step(self, y, s: float, u_prev):
         """Predict to ``s`` with ``u_prev`` held, then update with the frame's measured vector
         ``y`` (its entries ``settings.measured`` read; None: predicted through, the estimate
-        marked not updated)."""
-        from fsw.estimation.base import Estimate
+        marked not updated): :meth:`predict`, then :meth:`update`."""
+        self.predict(s, u_prev)
+        return self.update(y)
 
-        if self._s is not None and s != self._s:
+    def predict(self, s: float, u_prev) -> None:
+        """Move the estimate from the last frame's independent variable to ``s`` with ``u_prev``
+        held (nothing before the first frame, or before x̂ is seeded)."""
+        if self._x is not None and self._s is not None and s != self._s:
             self._x, self._P = self.propagated(self._x, self._P,
                                                np.asarray(u_prev, dtype=float), s - self._s)
         self._s = s
+
+    def update(self, y):
+        """The estimate after the frame's measured vector ``y`` (None: not updated); without an
+        x0, the first usable frame seeds x̂ (its measured states; zero for the others)."""
+        from fsw.estimation.base import Estimate
+
+        if self._x is None:
+            if y is None:
+                return Estimate(np.full(self._P.shape[0], np.nan), self._P.copy(),
+                                self._no_innovation, False)
+            self._x = np.zeros(self._P.shape[0])
+            frame = np.asarray(y, dtype=float)
+            rows = range(frame.shape[0]) if self._measured is None else self._measured
+            for i in rows:
+                self._x[i] = frame[i]
         if y is None:
             return Estimate(self._x.copy(), self._P.copy(), self._no_innovation, False)
         y = np.asarray(y, dtype=float)

@@ -145,6 +145,9 @@ class FlightSoftware:
         self._feedforward_d = bool(getattr(nav, "feedforward", False))
         #: the disturbance estimate the command cancels (None: none, or not fed forward)
         self._d_hat: np.ndarray | None = None
+        #: a frame model's feed-forward in the last command (the estimator's model input is
+        #: the rest; None: none)
+        self._last_ff: np.ndarray | None = None
         #: Fault injection point (CPU overload): busy time added inside the measured step, ns.
         #: Zero in flight; the engine sets it from the scenario's ``cpu_overload`` faults.
         self.injected_load_ns = 0
@@ -235,7 +238,10 @@ class FlightSoftware:
         over the interval, and updates with the frame when it is usable (``event`` none); an
         unusable frame is predicted through. A frame whose independent variable is not finite,
         or before the last one's, or the same as a frame already used, moves nothing: the
-        estimate stands."""
+        estimate stands. For a :class:`~fsw.plant.FrameModel` (J2) the estimator reads the
+        frame's prepared flight-model state (the plant's context set from the frame on the way)
+        and its model's input is the command less the plant's feed-forward (the feedback part
+        the flight model's dynamics take)."""
         estimator = self.estimator
         if self._time_scheduled:
             s = float(frame.t_ns) * 1e-9
@@ -248,7 +254,13 @@ class FlightSoftware:
         if standing:
             estimate = estimator.current()
         else:
-            estimate = estimator.step(frame.x if usable else None, s, u_prev)
+            if self._last_ff is not None:             # the model's input: the feedback part
+                u_prev = u_prev - self._last_ff
+            estimator.predict(s, u_prev)              # (a frame model's context still the last)
+            y = None
+            if usable:                                # a frame model's: its prepared state
+                y = frame.x if self._prepare is None else self._prepare(frame)
+            estimate = estimator.update(y)
             self._used_last = estimate.updated
         self.estimates.append(estimate)
         x = estimate.x
@@ -289,12 +301,14 @@ class FlightSoftware:
             k, s_ns = self.grid_of(frame)
             if not self._exact_togo:
                 s_ns = None                          # T0 at the row (time_to_go "row")
-            if self._prepare is not None:
-                x = self._prepare(frame)
+            if self._prepare is not None and self.estimator is None:
+                x = self._prepare(frame)             # (with an estimator: navigate prepared it)
             step = self.law.step(k, x, planned, feedback, s_ns)
             u_ff = None if self._feedforward is None else self._feedforward()
             if self._du_ff is not None:              # a discrete table's sampled correction
                 u_ff = self._du_ff[k] if u_ff is None else u_ff + self._du_ff[k]
+            if self.estimator is not None and self._prepare is not None:
+                self._last_ff = None if u_ff is None else np.array(u_ff, dtype=float)
             if self._d_hat is not None:              # the estimated input disturbance
                 u_ff = -self._d_hat if u_ff is None else u_ff - self._d_hat
             if u_ff is not None:                     # u = Σ contributions + feed-forward

@@ -25,6 +25,7 @@ from fsw.executive.budget import BudgetCounters, BudgetEvent
 from fsw.errors import ConfigError
 from fsw.executive.flight_executive import TelemetrySample
 from fsw.gains.table import GainTable
+from fsw.plant import FrameModel
 from fsw.executive.modes import ModeChange
 from fsw.executive.segment import FlightSegment
 from sim.engine.boot import boot_table, design_table, initial_state
@@ -316,6 +317,17 @@ def run_scenario(scenario: Scenario, gains_path: str | os.PathLike[str],
     return result_of(run)
 
 
+def _model_truth(plan: RunPlan, track, loop: LoopRun) -> np.ndarray:
+    """The truth's flight-model state at each cycle: its noise-free measurement, or for a frame
+    model (J2) that measurement's flight-model state (:meth:`model_state`)."""
+    measured = np.asarray(track.x)[:loop.cycles]
+    model_state = getattr(plan.plant, "model_state", None)
+    if not isinstance(plan.plant, FrameModel) or model_state is None:
+        return measured
+    t_s = np.asarray(track.t_ns)[:loop.cycles] * 1e-9
+    return np.array([model_state(m, t) for m, t in zip(measured, t_s)])
+
+
 def outputs_of(log_path=None, flush_every: int = 100, mavlink: str | None = None,
                rerun_connect: str | None = None, rerun_every: int = 1,
                rrd_path=None, log_writer: str = "auto") -> dict[str, dict[str, Any]]:
@@ -370,7 +382,7 @@ def result_of(run: Execution) -> RunResult:
         loop_wall_s=loop.wall_s, design_s=run.design_s, gains_path=run.gains_path,
         design_cached=run.design_cached,
         estimation=estimation_summary(
-            scenario.cfg.estimator, executive.fsw.estimates, np.asarray(track.x)[:loop.cycles],
+            scenario.cfg.estimator, executive.fsw.estimates, _model_truth(plan, track, loop),
             scenario.plant.state_names,
             tuple(f"d_{c}" for c in scenario.plant.control_names)
             if plan.navigation is not None and plan.navigation.disturbance else ()))
