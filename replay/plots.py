@@ -90,6 +90,9 @@ def _log_figures(log: RunLog, plt):
         fig = _estimate_figure(log, label, plt)
         if fig is not None:
             yield fig, "estimate"
+        fig = _consistency_figure(log, label, plt)
+        if fig is not None:
+            yield fig, "consistency"
 
 
 def _estimate_figure(log: RunLog, label: str, plt):
@@ -119,6 +122,62 @@ def _estimate_figure(log: RunLog, label: str, plt):
     axes[0, 0].legend(loc="upper right", fontsize=7, ncol=3)
     axes[0, 0].set_title(f"{label}: estimation error with its ±3σ band")
     axes[-1, 0].set_xlabel("t [s]")
+    return fig
+
+
+def _consistency_figure(log: RunLog, label: str, plt):
+    """The estimator's consistency: each cycle's NEES (x − x̂)ᵀP⁻¹(x − x̂) over the states the
+    truth holds (P's block of them) against the two-sided 95 % band of χ²(n), its running mean
+    against the band of χ²(k·n)/k, and the innovations (None without estimates or truth)."""
+    from scipy import stats
+
+    rows = sorted((m for m in log.messages.get("/fsw/estimate", []) if m.get("vehicle") is None),
+                  key=lambda m: m["cycle"])
+    t_truth, truth = _series(log, "/truth/state", "state")
+    if not rows or not len(t_truth):
+        return None
+    names = [n for n in rows[0]["x"] if n in truth]
+    if not names:
+        return None
+    order = list(rows[0]["x"])
+    idx = [order.index(n) for n in names]
+    k = min(len(rows), len(t_truth))
+    t = np.array([m["t_ns"] for m in rows[:k]], dtype=float) / 1e9
+    nees = np.full(k, np.nan)
+    for i, m in enumerate(rows[:k]):
+        e = np.array([m["x"][n] - truth[n][i] for n in names])
+        P = np.asarray(m["P"], dtype=float)[np.ix_(idx, idx)]
+        try:
+            nees[i] = float(e @ np.linalg.solve(P, e))
+        except np.linalg.LinAlgError:
+            pass
+    dof = len(names)
+    fig, (ax0, ax1) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
+    ax0.semilogy(t, nees, ".", ms=1.5, color="0.5", label="NEES each cycle")
+    lo, hi = stats.chi2.ppf(0.025, dof), stats.chi2.ppf(0.975, dof)
+    ax0.axhspan(lo, hi, color="tab:green", alpha=0.12, lw=0, label=f"95 % band, χ²({dof})")
+    count = np.cumsum(np.isfinite(nees))
+    running = np.nancumsum(nees) / np.maximum(count, 1)
+    ax0.semilogy(t, running, color="tab:blue", lw=1.0, label="running mean")
+    band_k = np.maximum(count, 1)
+    ax0.fill_between(t, stats.chi2.ppf(0.025, band_k * dof) / band_k,
+                     stats.chi2.ppf(0.975, band_k * dof) / band_k, color="tab:blue", alpha=0.15,
+                     lw=0, label="its 95 % band")
+    ax0.set_ylabel("NEES")
+    ax0.legend(loc="upper right", fontsize=7, ncol=2)
+    ax0.set_title(f"{label}: estimator consistency")
+    units = _units(log).get("state", {})
+    innov = {n: np.array([np.nan if m["innovation"].get(n) is None else m["innovation"][n]
+                          for m in rows[:k]]) for n in rows[0]["innovation"]}
+    for name, values in innov.items():
+        if np.isfinite(values).any():
+            scale = np.nanmax(np.abs(values)) or 1.0
+            unit = units.get(name, "")
+            ax1.plot(t, values / scale, lw=0.6,
+                     label=f"{name} (÷ {scale:.3g}{' ' + unit if unit else ''})")
+    ax1.set_ylabel("innovation y − Hx̂⁻ (scaled)")
+    ax1.set_xlabel("t [s]")
+    ax1.legend(loc="upper right", fontsize=7, ncol=2)
     return fig
 
 

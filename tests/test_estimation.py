@@ -168,6 +168,7 @@ def test_a_log_flown_on_the_ekf_estimate_verifies_bit_for_bit(tmp_path):
     from replay.plots import plot_logs                      # the error inside its ±3σ band
     figures = plot_logs([log], tmp_path / "figs")
     assert any(p.name.endswith("_estimate.png") for p in figures)
+    assert any(p.name.endswith("_consistency.png") for p in figures)   # NEES, its band
     logged[57]["x"]["h"] += 1e-9                            # an estimate not the one flown
     _, mismatch, _ = verify_log(log)
     assert mismatch is not None and (mismatch.cycle, mismatch.field) == (57, "x_hat.h")
