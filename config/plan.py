@@ -371,20 +371,26 @@ def navigation_of(scenario: Scenario, clock: Clock) -> NavigationSettings | None
     framed = isinstance(plant, FrameModel)      # the estimator reads its prepared state
     if not framed and measured_size(scenario) != n:
         raise ConfigError(f"key 'estimator': the frame carries {measured_size(scenario)} values "
-                          f"for {n} states; a partial measurement is not taken yet")
+                          f"for {n} states, and the plant '{plant.name}' does not prepare its "
+                          f"state from it; its estimator is not taken yet")
     if framed and "V" not in nav:
         raise ConfigError(f"key 'navigation.V': the plant '{plant.name}' prepares its "
                           f"flight-model state from the frame, whose noise the sensor's does not "
                           f"give; give the measurement noise covariance V of the measured states")
-    x0 = scenario.x0 if "x0" not in nav else np.asarray(nav["x0"], dtype=float)
-    if x0 is not None and (np.shape(x0) != (n,) or not np.all(np.isfinite(x0))):
-        raise ConfigError(f"key 'navigation.x0': expected {n} finite numbers "
-                          f"({', '.join(plant.state_names)}), got {nav.get('x0', scenario.cfg.x0)!r}")
+    x0 = scenario.x0 if "x0" not in nav else _finite_vector(nav["x0"], n, "navigation.x0",
+                                                            plant.state_names)
     measured = _measured_of(nav, plant)
     p = n if measured is None else len(measured)
     rows = slice(None) if measured is None else list(measured)
-    std = (np.zeros(n) if framed else
-           np.broadcast_to(np.asarray(cfg.sensor.get("noise_std", 0.0), dtype=float), (n,)))
+    if x0 is None and measured is not None and "P0" not in nav:
+        raise ConfigError("key 'navigation.P0': with no x0 (x0 = \"measured\") the states not "
+                          "measured start at 0; give their covariance P0 (or navigation.x0)")
+    needs_std = "V" not in nav or (measured is not None and not {"P0", "W"} <= set(nav))
+    if framed or not needs_std:
+        std = np.zeros(n)                      # the sensor's noise is not needed
+    else:
+        std = _finite_vector(cfg.sensor.get("noise_std", 0.0), n, "sensor.noise_std",
+                             plant.state_names, broadcast=True)
     declared = bool(np.all(std > 0))
     if "V" in nav:
         V = matrix_from_config(nav["V"], p, "navigation.V")
@@ -393,12 +399,18 @@ def navigation_of(scenario: Scenario, clock: Clock) -> NavigationSettings | None
     else:
         raise ConfigError("key 'navigation.V': the sensor declares no noise on every measured "
                           "state (sensor.noise_std); give the measurement noise covariance V")
+    if measured is None:
+        every = V                              # every state measured: P0 = V, W = V / tf
+    elif declared:
+        every = np.diag(std ** 2)              # the sensor's noise on every state
+    else:
+        every = None
     for key in ("P0", "W"):
-        if key not in nav and not declared and measured is not None:
-            raise ConfigError(f"key 'navigation.{key}': its default is the sensor's noise on "
-                              f"every state (sensor.noise_std), which the sensor does not "
-                              f"declare; give {key}")
-    every = np.diag(std ** 2) if declared else V       # V: every state measured
+        if key not in nav and every is None:
+            raise ConfigError(f"key 'navigation.{key}': with a partial measurement its default "
+                              f"is the sensor's noise on every state, which is not declared"
+                              f"{' (a frame model prepares its state)' if framed else ''}; "
+                              f"give {key}")
     P0 = matrix_from_config(nav["P0"], n, "navigation.P0") if "P0" in nav else every.copy()
     W = (matrix_from_config(nav["W"], n, "navigation.W") if "W" in nav
          else every / float(cfg.tf))
@@ -468,6 +480,21 @@ def _block_diag(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+def _finite_vector(value, n: int, key: str, names, broadcast: bool = False) -> np.ndarray:
+    """``n`` finite numbers from a config value (``broadcast``: a scalar too), or a
+    ConfigError naming ``key``."""
+    try:
+        arr = np.asarray(value, dtype=float)
+        if broadcast:
+            arr = np.broadcast_to(arr, (n,))
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or arr.shape != (n,) or not np.all(np.isfinite(arr)):
+        raise ConfigError(f"key '{key}': expected {n} finite numbers ({', '.join(names)}), got "
+                          f"{value!r}")
+    return np.array(arr, dtype=float)
+
+
 def _measured_of(nav: dict, plant) -> tuple[int, ...] | None:
     """The states the estimator reads from the frame (``navigation.measured``: state names, in
     the plant's order), None for every state."""
@@ -497,7 +524,12 @@ def _nominal_interval(scenario: Scenario, nav: dict, clock: Clock) -> float:
     if plant.schedule[0] == "t":
         return clock.period_s
     if isinstance(plant, ScheduleRate) and scenario.x0 is not None:
-        return float(plant.schedule_rate(scenario.x0)) * clock.period_s
+        h = float(plant.schedule_rate(scenario.x0)) * clock.period_s
+        if not 0 < h < float("inf"):
+            raise ConfigError(f"key 'navigation.h': the default, d{plant.schedule[0]}/dt at x0 "
+                              f"times the period, is {h!r}, not a positive number; give it "
+                              f"({plant.schedule[1]})")
+        return h
     if scenario.cfg.estimator == "thetad":
         raise ConfigError(f"key 'navigation.h': the θ-D filter's table is sampled over one "
                           f"cycle's advance of {plant.schedule[0]}; give it "

@@ -145,8 +145,10 @@ def _consistency_figure(log: RunLog, label: str, plt):
     t = np.array([m["t_ns"] for m in rows[:k]], dtype=float) / 1e9
     nees = np.full(k, np.nan)
     for i, m in enumerate(rows[:k]):
-        e = np.array([m["x"][n] - truth[n][i] for n in names])
+        e = np.array([np.nan if m["x"][n] is None else m["x"][n] - truth[n][i] for n in names])
         P = np.asarray(m["P"], dtype=float)[np.ix_(idx, idx)]
+        if not np.all(np.isfinite(e)):
+            continue
         try:
             nees[i] = float(e @ np.linalg.solve(P, e))
         except np.linalg.LinAlgError:

@@ -145,7 +145,10 @@ def _estimate_mismatch(logged: dict[str, Any], again: np.ndarray, vehicle,
     """The first entry of a re-executed estimate that is not the logged one's, or None."""
     for j, (name, value) in enumerate(logged["x"].items()):
         here = float(again[j])
-        same = value is not None and np.float64(value).tobytes() == np.float64(here).tobytes()
+        if value is None:                       # the log's null: a NaN estimate (not seeded yet)
+            same = bool(np.isnan(here))
+        else:
+            same = np.float64(value).tobytes() == np.float64(here).tobytes()
         if not same and value is not None and rtol > 0.0:
             scale = max(abs(value), abs(here))
             same = bool((abs(value - here) / scale if scale > 0 else 0.0) <= rtol)

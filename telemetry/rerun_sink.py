@@ -157,6 +157,12 @@ def _recording(application_id: str, recording_id: str | None, name: str | None =
     return rec
 
 
+def upright(rows: np.ndarray, cx: int, cy: int) -> np.ndarray:
+    """(x, −y) of two columns: Rerun's 2-D space points y down, so a plot's y (the RLV's
+    altitude) is drawn negated to read upright (a descent as a descent)."""
+    return np.column_stack([rows[:, cx], -rows[:, cy]])
+
+
 def send_rows(rec, layout: Layout, cycles: np.ndarray, sim_time_ns: np.ndarray,
               rows: np.ndarray) -> None:
     """Send ``rows`` (K, C) at ``cycles``/``sim_time_ns`` (K,) to ``rec``, one call per entity."""
@@ -176,7 +182,8 @@ def send_rows(rec, layout: Layout, cycles: np.ndarray, sim_time_ns: np.ndarray,
     ones = [1] * len(rows)
     for name, (cx, cy) in layout.plots_2d.items():
         rec.send_columns(f"plots/{name}", indexes=indexes,
-                         columns=rr.Points2D.columns(positions=rows[:, [cx, cy]]).partition(ones))
+                         columns=rr.Points2D.columns(positions=upright(rows, cx, cy))
+                         .partition(ones))
     for body, c in layout.bodies.items():
         rec.send_columns(f"orbits/{body}/now", indexes=indexes,
                          columns=rr.Points3D.columns(positions=rows[:, c:c + 3]).partition(ones))
@@ -230,7 +237,7 @@ def write_rrd(path: str | os.PathLike[str], layout: Layout, cycles: np.ndarray,
     send_events(rec, events, downrange)
     send_bands(rec, layout)
     for name, (cx, cy) in layout.plots_2d.items():
-        rec.log(f"plots/{name}/path", rr.LineStrips2D([rows[:, [cx, cy]]]), static=True)
+        rec.log(f"plots/{name}/path", rr.LineStrips2D([upright(rows, cx, cy)]), static=True)
     for body, c in layout.bodies.items():
         color = BODY_COLORS.get(body)
         rec.log(f"orbits/{body}/path", rr.LineStrips3D([rows[:, c:c + 3]], labels=[body],

@@ -11,7 +11,7 @@ P⁻_0 = P0,
 is the discrete law's Riccati map (:func:`fsw.gains.discrete_riccati.riccati_step`) with Φ → Φ0ᵀ,
 Γ → Hᵀ, M_d → 0, R_d → V, run forward: a row per flight cycle, by elapsed cycles, until the
 rows stop changing (relative change ≤ :data:`CONVERGED` in the Frobenius norm: the filter's
-steady state, held from there) or the run's cycles are covered. Per row, the Stein operator
+steady state, held from there), the run's cycles are covered, or :data:`MAX_ROWS` are made. Per row, the Stein operator
 S_j(P) = P − Φclᵀ P Φcl of the dual closed loop Φcl = Φ0ᵀ − Hᵀ K_j, K_j = (V + H P0⁻_j Hᵀ)⁻¹ H
 P0⁻_j Φ0ᵀ (the error dynamics Φ0 − Φ0 L_j H transposed), factorized as the law's
 (:func:`fsw.gains.lyapunov.factorize_stack`, ``operator = "stein"``); rows beyond the
@@ -33,6 +33,9 @@ from fsw.gains.lyapunov import factorize_stack
 
 #: relative change of a row below which the recursion has converged (its rows held after)
 CONVERGED = 1e-13
+#: rows designed at most (a covariance that keeps shrinking, as a constant disturbance's with
+#: no process noise does, ~1/j, is held from there: a floor, slightly conservative)
+MAX_ROWS = 4096
 #: the conditioning limits of a row's Stein operator (the gain table's defaults)
 COND_MAX, KAPPA_MAX = 1e12, 1e8
 
@@ -89,7 +92,7 @@ def design_filter_table(split: np.ndarray, W: np.ndarray, V: np.ndarray, H: np.n
     rows = [0.5 * (P0 + P0.T)]
     gains = []
     converged = False
-    for j in range(max(1, int(max_rows)) - 1):
+    for j in range(min(max(1, int(max_rows)), MAX_ROWS) - 1):
         try:
             nxt, gain = riccati_step(rows[-1], dual_phi, dual_gamma, q_d, no_cross, V)
         except np.linalg.LinAlgError as exc:
@@ -103,7 +106,11 @@ def design_filter_table(split: np.ndarray, W: np.ndarray, V: np.ndarray, H: np.n
             converged = True
             break
     last = rows[-1]
-    gains.append(np.linalg.solve(V + H @ last @ H.T, H @ last @ dual_phi))
+    try:
+        gains.append(np.linalg.solve(V + H @ last @ H.T, H @ last @ dual_phi))
+    except np.linalg.LinAlgError as exc:
+        raise DesignError(f"θ-D filter table: V + H P Hᵀ singular at row {len(rows) - 1}") \
+            from exc
     p0 = np.stack(rows)
     closed = dual_phi[None] - dual_gamma[None] @ np.stack(gains)
     v, w, m, cond, kappa = factorize_stack(closed, workers=1, operator="stein")

@@ -73,6 +73,11 @@ class ThetaDFilter(ContinuousDiscreteFilter):
                                           dtype=np.complex128)
         self._p_out = np.zeros((n, n))
         super().__init__(settings)
+        if settings.kernel == "numba":            # its first call compiles or loads: at boot
+            x = np.zeros(n) if settings.x0 is None else np.array(settings.x0, dtype=float)
+            with np.errstate(all="ignore"):       # (a state of no meaning to the plant: zeros)
+                self._propagated_numba(x, np.zeros(plant.m), self.table.h0)
+            self.reset()
 
     def reset(self) -> None:
         super().reset()

@@ -146,8 +146,9 @@ class FlightSoftware:
         #: the disturbance estimate the command cancels (None: none, or not fed forward)
         self._d_hat: np.ndarray | None = None
         #: a frame model's feed-forward in the last command (the estimator's model input is
-        #: the rest; None: none)
+        #: the rest; None: none), and the one before (what an overrun hold issues again)
         self._last_ff: np.ndarray | None = None
+        self._ff_before: np.ndarray | None = None
         #: Fault injection point (CPU overload): busy time added inside the measured step, ns.
         #: Zero in flight; the engine sets it from the scenario's ``cpu_overload`` faults.
         self.injected_load_ns = 0
@@ -307,8 +308,7 @@ class FlightSoftware:
             u_ff = None if self._feedforward is None else self._feedforward()
             if self._du_ff is not None:              # a discrete table's sampled correction
                 u_ff = self._du_ff[k] if u_ff is None else u_ff + self._du_ff[k]
-            if self.estimator is not None and self._prepare is not None:
-                self._last_ff = None if u_ff is None else np.array(u_ff, dtype=float)
+            issued_ff = u_ff
             if self._d_hat is not None:              # the estimated input disturbance
                 u_ff = -self._d_hat if u_ff is None else u_ff - self._d_hat
             if u_ff is not None:                     # u = Σ contributions + feed-forward
@@ -317,6 +317,10 @@ class FlightSoftware:
             # the frame is the last usable one once the law has run on it
             self._last_frame_ns = int(frame.t_ns)
             step, event = self._issuable(step, finite)
+            if (self.estimator is not None and self._prepare is not None
+                    and event != EVENT_NONFINITE_COMMAND):    # (a hold keeps the last one's)
+                self._ff_before = self._last_ff               # an overrun hold puts it back
+                self._last_ff = None if issued_ff is None else np.array(issued_ff, dtype=float)
         return self._finish(frame, t_start, k, step, event, planned, x)
 
     def on_compiled_step(self, frame: SensorFrame, cycle_start_ns: int, cycle: int, k: int,
@@ -394,6 +398,7 @@ class FlightSoftware:
                                                           n_terms):
             step = hold_step(self._last_u, n_terms)
             event = EVENT_OVERRUN_HOLD
+            self._last_ff = self._ff_before           # the held command's feed-forward
         record = CycleRecord(self._cycle, k, step, step_ns, event, planned)
         self._last_u = step.u
         command = ActuatorCommand(frame.t_ns, step.u, self._cycle)
