@@ -24,8 +24,9 @@ class Estimate(NamedTuple):
         The estimate after this frame's update (x̂⁺), state units.
     P : (n, n) array
         Its covariance (P⁺), state units squared.
-    innovation : (n_frame,) array
-        y − H x̂⁻ of this frame, at the frame's entries (NaN: the frame was not used, or the
+    innovation : (n_y,) array
+        y − H x̂⁻ of this frame, at the entries of what the estimator reads (the frame's
+        measured vector, or a frame model's prepared state; NaN: the frame was not used, or the
         entry is not measured).
     updated : bool
         Whether the frame was used (False: predicted through an unusable frame).
@@ -47,7 +48,8 @@ class NavigationSettings:
         The estimator's own initial estimate x̂⁻_0 (default: the scenario's x0; None: the first
         usable frame's measured states, zero for the others).
     P0 : (n, n) array
-        Its covariance P⁻_0 (default: V for a full-state measurement).
+        Its covariance P⁻_0 (default: V when every state is measured, else the sensor's noise
+        squared on every state).
     W : (n, n) array
         Process noise intensity, state units squared per unit of the independent variable.
     V : (p, p) array

@@ -24,6 +24,7 @@ from config.scenario import Scenario
 from fsw.executive.budget import BudgetCounters, BudgetEvent
 from fsw.errors import ConfigError
 from fsw.executive.flight_executive import TelemetrySample
+from fsw.estimation.base import estimate_names
 from fsw.gains.table import GainTable
 from fsw.plant import FrameModel
 from fsw.executive.modes import ModeChange
@@ -184,10 +185,10 @@ def execute(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool
     plan = plan_of(scenario)               # every key checked, the clock resolved: once
     clock = plan.clock
     prepare_observers(outputs, plan)       # what takes long to start, before the design
+    vehicles = vehicles_of(plan)           # the truth side's keys checked before the design
     booted = boot_table(plan, gains_path, design)
     table = booted.table
     segment = build_flight(plan, table)
-    vehicles = vehicles_of(plan)
     cfg = plan.cfg
     pacer = Pacer(cfg.pacing, clock.period_ns, float(cfg.accel), float(cfg.late_fraction),
                   clock.cycles)
@@ -381,8 +382,7 @@ def result_of(run: Execution) -> RunResult:
         faults=run.faults.summary(), fault_events=run.faults.events, log=run.log,
         loop_wall_s=loop.wall_s, design_s=run.design_s, gains_path=run.gains_path,
         design_cached=run.design_cached,
-        estimation=estimation_summary(
+        estimation={} if plan.navigation is None else estimation_summary(
             scenario.cfg.estimator, executive.fsw.estimates, _model_truth(plan, track, loop),
             scenario.plant.state_names,
-            tuple(f"d_{c}" for c in scenario.plant.control_names)
-            if plan.navigation is not None and plan.navigation.disturbance else ()))
+            estimate_names((), scenario.plant.control_names, plan.navigation)))
