@@ -302,3 +302,20 @@ def test_j2_flies_on_its_prepared_state_estimate_and_estimates_differential_drag
     d_hat = disturbed.estimation["disturbance"]["estimate"]["d_uy"]
     assert d_hat == pytest.approx(1e-9, rel=0.1)
     assert disturbed.outcome["tracking"]["position_error_m"] < 2 * error["thetad"]
+
+
+def test_a_sweep_reports_each_case_estimation_error_and_nees(tmp_path, capsys):
+    import json
+
+    from sim.app.main import main
+
+    out = tmp_path / "sweep"
+    assert main(["sweep", "benchmark2d", "--vary", "x0[0]=0.5:1.5:2", "--set", "tf=0.5",
+                 "--set", 'estimator="thetad"', "--set", "sensor={noise_std=[0.01, 0.01], seed=1}",
+                 "--out", str(out)]) == 0
+    cases = json.loads((out / "sweep.json").read_text())["cases"]
+    assert len(cases) == 2 and all({"rms_err_x1", "rms_err_x2", "nees_mean"} <= set(c)
+                                   for c in cases)
+    assert all(0 < c["rms_err_x1"] < 0.01 for c in cases)      # under the sensor's 0.01
+    printed = capsys.readouterr().out
+    assert "nees_mean" in printed and "rms_err_x1" not in printed

@@ -124,13 +124,15 @@ def run_sweep(scenario_name: str, axes: list[Axis], overrides: dict[str, Any], o
 
 
 def outcome_columns(summary: dict[str, Any]) -> dict[str, Any]:
-    """The flat outcome figures shown for one case."""
+    """The flat outcome figures shown for one case (with an estimator: its RMS error per
+    state and mean NEES)."""
     from sim.truth.outcomes import outcome_of
 
-    from sim.studies.outcomes import trip_counts
+    from sim.studies.outcomes import estimation_figures, trip_counts
 
     return {"cost": summary["cost"], **outcome_of(summary).columns(summary),
-            "u_max": max(summary["u_max_abs"]), **trip_counts(summary)}
+            "u_max": max(summary["u_max_abs"]), **trip_counts(summary),
+            **estimation_figures(summary)}
 
 
 def plot_sweep(cases: list[SweepCase], path: Path, x_name: str, y_names: list[str],

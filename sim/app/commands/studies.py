@@ -65,10 +65,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     table = Table(title=f"sweep {base['scenario']} / {base['controller']} ({len(rows)} cases)",
                   box=box.SIMPLE_HEAD)
-    for col in rows[0]:                  # a narrow terminal folds a cell, never cuts it
+    shown = [c for c in rows[0] if not c.startswith("rms_err_")]   # (in sweep.json: too wide)
+    for col in shown:                    # a narrow terminal folds a cell, never cuts it
         table.add_column(col, justify="right", overflow="fold")
     for row in rows:
-        table.add_row(*(f"{v:.5g}" if isinstance(v, float) else str(v) for v in row.values()))
+        table.add_row(*(f"{row[c]:.5g}" if isinstance(row[c], float) else str(row[c])
+                        for c in shown))
     Console(highlight=False, width=text_width()).print(table)
     print(f"written: {out_dir / 'sweep.json'}" + (f", {figure}" if figure else "")
           + (f" (replaced an earlier sweep's {len(replaced)} files)" if replaced else ""))
