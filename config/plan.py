@@ -360,6 +360,36 @@ def navigation_of(scenario: Scenario, clock: Clock) -> NavigationSettings | None
     if cfg.estimator == "none":
         return None
     nav = dict(cfg.navigation)
+    framed = _estimable(scenario, nav)         # a frame model: its prepared state is read
+    n = plant.n
+    x0 = scenario.x0 if "x0" not in nav else _finite_vector(nav["x0"], n, "navigation.x0",
+                                                            plant.state_names)
+    measured = _measured_of(nav, plant)
+    if x0 is None and measured is not None and "P0" not in nav:
+        raise ConfigError("key 'navigation.P0': with no x0 (x0 = \"measured\") the states not "
+                          "measured start at 0; give their covariance P0 (or navigation.x0)")
+    V, P0, W = _covariances(scenario, nav, measured, framed)
+    rows = slice(None) if measured is None else list(measured)
+    x0, H = None if x0 is None else np.array(x0, dtype=float), np.eye(n)[rows]
+    extra = {}
+    if "disturbance" in nav:                  # the inputs' disturbance as more states
+        d_p0, d_w, feedforward = _disturbance_of(nav["disturbance"], plant.m)
+        m = plant.m
+        x0 = None if x0 is None else np.concatenate([x0, np.zeros(m)])
+        P0, W = _block_diag(P0, d_p0), _block_diag(W, d_w)
+        H = np.hstack([H, np.zeros((H.shape[0], m))])
+        extra = {"disturbance": m, "feedforward": feedforward,
+                 "measured": tuple(range(n)) if measured is None else measured}
+    return NavigationSettings(**{
+        "x0": x0, "P0": P0, "W": W, "V": V, "H": H, "measured": measured,
+        **_filter_options(nav), "h": _nominal_interval(scenario, nav, clock),
+        "rows": clock.cycles + 1, "kernel": cfg.kernel, **extra})
+
+
+def _estimable(scenario: Scenario, nav: dict) -> bool:
+    """Refuse a navigation table or a run the estimators do not take (named); whether the
+    plant is a frame model (the estimator reads its prepared state)."""
+    cfg, plant = scenario.cfg, scenario.plant
     unknown = sorted(set(nav) - set(NAVIGATION_KEYS))
     if unknown:
         raise ConfigError(f"key 'navigation': unknown entries {unknown}; known: "
@@ -367,31 +397,32 @@ def navigation_of(scenario: Scenario, clock: Clock) -> NavigationSettings | None
     if cfg.kind != "single":
         raise ConfigError(f"key 'estimator': {cfg.estimator!r} flies one vehicle (not kind "
                           f"{cfg.kind!r}, yet)")
-    n = plant.n
-    framed = isinstance(plant, FrameModel)      # the estimator reads its prepared state
-    if not framed and measured_size(scenario) != n:
+    framed = isinstance(plant, FrameModel)
+    if not framed and measured_size(scenario) != plant.n:
         raise ConfigError(f"key 'estimator': the frame carries {measured_size(scenario)} values "
-                          f"for {n} states, and the plant '{plant.name}' does not prepare its "
-                          f"state from it; its estimator is not taken yet")
+                          f"for {plant.n} states, and the plant '{plant.name}' does not prepare "
+                          f"its state from it; its estimator is not taken yet")
     if framed and "V" not in nav:
         raise ConfigError(f"key 'navigation.V': the plant '{plant.name}' prepares its "
                           f"flight-model state from the frame, whose noise the sensor's does not "
                           f"give; give the measurement noise covariance V of the measured states")
-    x0 = scenario.x0 if "x0" not in nav else _finite_vector(nav["x0"], n, "navigation.x0",
-                                                            plant.state_names)
-    measured = _measured_of(nav, plant)
+    return framed
+
+
+def _covariances(scenario: Scenario, nav: dict, measured: tuple[int, ...] | None,
+                 framed: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(V, P0, W) of the navigation table, each given or defaulted (:func:`navigation_of`) and
+    checked."""
+    cfg, plant = scenario.cfg, scenario.plant
+    n = plant.n
     p = n if measured is None else len(measured)
     rows = slice(None) if measured is None else list(measured)
-    if x0 is None and measured is not None and "P0" not in nav:
-        raise ConfigError("key 'navigation.P0': with no x0 (x0 = \"measured\") the states not "
-                          "measured start at 0; give their covariance P0 (or navigation.x0)")
     needs_std = "V" not in nav or (measured is not None and not {"P0", "W"} <= set(nav))
     if framed or not needs_std:
         std = np.zeros(n)                      # the sensor's noise is not needed
     else:
         std = _finite_vector(cfg.sensor.get("noise_std", 0.0), n, "sensor.noise_std",
                              plant.state_names, broadcast=True)
-    declared = bool(np.all(std > 0))
     if "V" in nav:
         V = matrix_from_config(nav["V"], p, "navigation.V")
     elif np.all(std[rows] > 0):
@@ -401,7 +432,7 @@ def navigation_of(scenario: Scenario, clock: Clock) -> NavigationSettings | None
                           "state (sensor.noise_std); give the measurement noise covariance V")
     if measured is None:
         every = V                              # every state measured: P0 = V, W = V / tf
-    elif declared:
+    elif np.all(std > 0):
         every = np.diag(std ** 2)              # the sensor's noise on every state
     else:
         every = None
@@ -416,6 +447,11 @@ def navigation_of(scenario: Scenario, clock: Clock) -> NavigationSettings | None
          else every / float(cfg.tf))
     for name, value, definite in (("V", V, True), ("P0", P0, True), ("W", W, False)):
         _check_covariance(value, f"navigation.{name}", definite)
+    return V, P0, W
+
+
+def _filter_options(nav: dict) -> dict:
+    """``substeps`` (EKF), ``n_terms`` and ``guard`` (θ-D filter), checked."""
     substeps = nav.get("substeps", 4)
     if isinstance(substeps, bool) or not isinstance(substeps, int) or not 1 <= substeps <= 1000:
         raise ConfigError(f"key 'navigation.substeps': expected an integer 1 ... 1000, got "
@@ -428,20 +464,7 @@ def navigation_of(scenario: Scenario, clock: Clock) -> NavigationSettings | None
     if guard not in ("truncate", "off"):
         raise ConfigError(f"key 'navigation.guard': expected \"truncate\" or \"off\", got "
                           f"{guard!r}")
-    x0, H = None if x0 is None else np.array(x0, dtype=float), np.eye(n)[rows]
-    extra = {}
-    if "disturbance" in nav:
-        d_p0, d_w, feedforward = _disturbance_of(nav["disturbance"], plant.m)
-        m = plant.m
-        x0 = None if x0 is None else np.concatenate([x0, np.zeros(m)])
-        P0, W = _block_diag(P0, d_p0), _block_diag(W, d_w)
-        H = np.hstack([H, np.zeros((H.shape[0], m))])
-        extra = {"disturbance": m, "feedforward": feedforward,
-                 "measured": tuple(range(n)) if measured is None else measured}
-    return NavigationSettings(**{
-        "x0": x0, "P0": P0, "W": W, "V": V, "H": H, "measured": measured, "substeps": substeps,
-        "h": _nominal_interval(scenario, nav, clock), "rows": clock.cycles + 1,
-        "n_terms": n_terms, "guard": guard, "kernel": cfg.kernel, **extra})
+    return {"substeps": substeps, "n_terms": n_terms, "guard": guard}
 
 
 #: the ``navigation.disturbance`` table's keys
