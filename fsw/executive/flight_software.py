@@ -145,10 +145,9 @@ class FlightSoftware:
         self._feedforward_d = bool(getattr(nav, "feedforward", False))
         #: the disturbance estimate the command cancels (None: none, or not fed forward)
         self._d_hat: np.ndarray | None = None
-        #: a frame model's feed-forward in the last command (the estimator's model input is
-        #: the rest; None: none), and the one before (what an overrun hold issues again)
-        self._last_ff: np.ndarray | None = None
-        self._ff_before: np.ndarray | None = None
+        #: a frame model's feed-forward u_ff(t) at the last two frames the law ran on, as
+        #: (t s, u_ff) (the estimator's model input is the command less u_ff over the interval)
+        self._ff_seen: list[tuple[float, np.ndarray]] = []
         #: Fault injection point (CPU overload): busy time added inside the measured step, ns.
         #: Zero in flight; the engine sets it from the scenario's ``cpu_overload`` faults.
         self.injected_load_ns = 0
@@ -255,8 +254,8 @@ class FlightSoftware:
         if standing:
             estimate = estimator.current()
         else:
-            if self._last_ff is not None:             # the model's input: the feedback part
-                u_prev = u_prev - self._last_ff
+            if self._ff_seen and last is not None:    # the model's input: the feedback part
+                u_prev = u_prev - self._mean_feedforward(last, s)
             estimator.predict(s, u_prev)              # (a frame model's context still the last)
             y = None
             if usable:                                # a frame model's: its prepared state
@@ -306,9 +305,10 @@ class FlightSoftware:
                 x = self._prepare(frame)             # (with an estimator: navigate prepared it)
             step = self.law.step(k, x, planned, feedback, s_ns)
             u_ff = None if self._feedforward is None else self._feedforward()
+            if self.estimator is not None and u_ff is not None:    # the reference's own
+                self._ff_seen = (self._ff_seen + [(frame.t_ns * 1e-9, u_ff.copy())])[-2:]
             if self._du_ff is not None:              # a discrete table's sampled correction
                 u_ff = self._du_ff[k] if u_ff is None else u_ff + self._du_ff[k]
-            issued_ff = u_ff
             if self._d_hat is not None:              # the estimated input disturbance
                 u_ff = -self._d_hat if u_ff is None else u_ff - self._d_hat
             if u_ff is not None:                     # u = Σ contributions + feed-forward
@@ -317,11 +317,21 @@ class FlightSoftware:
             # the frame is the last usable one once the law has run on it
             self._last_frame_ns = int(frame.t_ns)
             step, event = self._issuable(step, finite)
-            if (self.estimator is not None and self._prepare is not None
-                    and event != EVENT_NONFINITE_COMMAND):    # (a hold keeps the last one's)
-                self._ff_before = self._last_ff               # an overrun hold puts it back
-                self._last_ff = None if issued_ff is None else np.array(issued_ff, dtype=float)
         return self._finish(frame, t_start, k, step, event, planned, x)
+
+    def _mean_feedforward(self, t0: float, t1: float) -> np.ndarray:
+        """u_ff(t) averaged over [t0, t1] (s): the last one seen moved to the interval's middle
+        along the slope of the last two (a frame model's reference turns at the orbit's rate:
+        over a 10-s cycle u_ff moves by ~1 % of itself, ~1 cm of position if held). The
+        command is held over the interval; the tracking-error model takes u − u_ff(t)."""
+        t_last, ff_last = self._ff_seen[-1]
+        if len(self._ff_seen) < 2:
+            return ff_last
+        t_prev, ff_prev = self._ff_seen[0]
+        if not t_last > t_prev:
+            return ff_last
+        middle = 0.5 * (t0 + t1)
+        return ff_last + (ff_last - ff_prev) * ((middle - t_last) / (t_last - t_prev))
 
     def on_compiled_step(self, frame: SensorFrame, cycle_start_ns: int, cycle: int, k: int,
                          event: str, planned: int, used: int, guard_code: int,
@@ -398,7 +408,6 @@ class FlightSoftware:
                                                           n_terms):
             step = hold_step(self._last_u, n_terms)
             event = EVENT_OVERRUN_HOLD
-            self._last_ff = self._ff_before           # the held command's feed-forward
         record = CycleRecord(self._cycle, k, step, step_ns, event, planned)
         self._last_u = step.u
         command = ActuatorCommand(frame.t_ns, step.u, self._cycle)
