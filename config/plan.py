@@ -337,6 +337,8 @@ def _vehicles(scenario: Scenario, formation: FormationPlan | None) -> list[Vehic
 #: the ``navigation`` table's keys
 NAVIGATION_KEYS = ("x0", "P0", "W", "V", "substeps", "h", "n_terms", "guard", "measured",
                    "disturbance")
+#: the keys only the θ-D filter reads
+THETAD_FILTER_KEYS = ("h", "n_terms", "guard")
 
 
 def navigation_of(scenario: Scenario, clock: Clock) -> NavigationSettings | None:
@@ -397,6 +399,10 @@ def _estimable(scenario: Scenario, nav: dict) -> bool:
     if cfg.kind != "single":
         raise ConfigError(f"key 'estimator': {cfg.estimator!r} flies one vehicle (not kind "
                           f"{cfg.kind!r}, yet)")
+    unread = sorted(set(nav) & set(THETAD_FILTER_KEYS)) if cfg.estimator != "thetad" else []
+    if unread:
+        raise ConfigError(f"key 'navigation.{unread[0]}': only the θ-D filter reads it "
+                          f"(estimator = {cfg.estimator!r})")
     framed = isinstance(plant, FrameModel)
     if not framed and measured_size(scenario) != plant.n:
         raise ConfigError(f"key 'estimator': the frame carries {measured_size(scenario)} values "

@@ -118,6 +118,8 @@ def test_the_settings_name_a_bad_entry():
                         ({"h": -1.0}, "navigation.h")):
         with pytest.raises(ConfigError, match=words):
             plan_of(load_scenario("rlv", {**base, "navigation": sets}))
+    with pytest.raises(ConfigError, match="navigation.n_terms': only the θ-D filter reads it"):
+        plan_of(load_scenario("rlv", {**base, "estimator": "ekf", "navigation": {"n_terms": 2}}))
 
 
 @pytest.mark.slow
