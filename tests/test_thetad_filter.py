@@ -321,3 +321,20 @@ def test_a_sweep_reports_each_case_estimation_error_and_nees(tmp_path, capsys):
     assert all(0 < c["rms_err_x1"] < 0.01 for c in cases)      # under the sensor's 0.01
     printed = capsys.readouterr().out
     assert "nees_mean" in printed and "rms_err_x1" not in printed
+
+
+def test_with_a_partial_measurement_only_the_measured_entries_must_be_finite():
+    """The flight software never reads the frame's unmeasured entries: NaN there leaves the
+    frame usable (its estimate updated); NaN in a measured one makes it invalid, as before."""
+    from config.assembly import build_executive
+    from fsw.interfaces import SensorFrame
+    from sim.engine.run import design_for
+
+    sc = load_scenario("rlv", {"estimator": "thetad", "t_max": 1.0, "sensor": {
+        "noise_std": [1.0, 0.002, 2.0, 0.002]}, "navigation": {"measured": ["v", "h"]}})
+    fsw = build_executive(plan_of(sc), design_for(sc)).fsw
+    x = sc.x0.copy()
+    x[[1, 3]] = np.nan                                   # γ and α: not measured
+    assert fsw.frame_event(SensorFrame(0, x, True, 0.0)) == "none"
+    x[2] = np.nan                                        # h: measured
+    assert fsw.frame_event(SensorFrame(0, x, True, 0.0)) == "invalid_input"

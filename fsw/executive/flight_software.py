@@ -145,6 +145,11 @@ class FlightSoftware:
         self._feedforward_d = bool(getattr(nav, "feedforward", False))
         #: the disturbance estimate the command cancels (None: none, or not fed forward)
         self._d_hat: np.ndarray | None = None
+        read = getattr(nav, "measured", None)
+        #: the frame's entries the flight software reads (None: every one): with a partial
+        #: measurement the others are never read, so they need not be finite
+        self._read = (None if read is None or framed or len(read) == plant.n
+                      else np.asarray(read, dtype=np.intp))
         #: a frame model's feed-forward u_ff(t) at the last two frames the law ran on, as
         #: (t s, u_ff) (the estimator's model input is the command less u_ff over the interval)
         self._ff_seen: list[tuple[float, np.ndarray]] = []
@@ -226,7 +231,8 @@ class FlightSoftware:
         usable frame's: a repeated or reordered frame). The rule: :func:`fsw.executive.rules.frame_code`, which
         the compiled tick runs too."""
         last, schedule = self._last_frame_ns, frame.schedule
-        finite = all_finite(frame.x) and (schedule is None or math.isfinite(schedule))
+        x = frame.x if self._read is None else frame.x[self._read]
+        finite = all_finite(x) and (schedule is None or math.isfinite(schedule))
         return FRAME_EVENTS[frame_code(bool(frame.valid), finite, int(frame.t_ns),
                                        0 if last is None else last, last is not None)]
 
