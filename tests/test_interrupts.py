@@ -56,7 +56,7 @@ def test_a_run_interrupted_in_its_loop(monkeypatch, capsys, tmp_path, signum, co
 def test_a_run_interrupted_in_its_design_writes_nothing(monkeypatch, capsys, tmp_path):
     import sim.engine.boot as boot
 
-    def design_interrupted(plan, x0):
+    def design_interrupted(plan, x0, inputs=None):
         raise KeyboardInterrupt
     monkeypatch.setattr(boot, "design_table", design_interrupted)
     out = tmp_path / "run"

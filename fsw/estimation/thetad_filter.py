@@ -72,8 +72,13 @@ class ThetaDFilter(ContinuousDiscreteFilter):
         self._lyap = np.ascontiguousarray(np.stack([tab.lyap_v, tab.lyap_w, tab.lyap_m], axis=1),
                                           dtype=np.complex128)
         self._p_out = np.zeros((n, n))
+        self._kernel = None
+        if settings.kernel == "numba":
+            from fsw.estimation.thetad_filter_kernel import propagate
+
+            self._kernel = propagate
         super().__init__(settings)
-        if settings.kernel == "numba":            # its first call compiles or loads: at boot
+        if self._kernel is not None:            # its first call compiles or loads: at boot
             x = np.zeros(n) if settings.x0 is None else np.array(settings.x0, dtype=float)
             with np.errstate(all="ignore"):       # (a state of no meaning to the plant: zeros)
                 self._propagated_numba(x, np.zeros(plant.m), self.table.h0)
@@ -119,19 +124,17 @@ class ThetaDFilter(ContinuousDiscreteFilter):
         """The mean by the frozen model's hold; the covariance from the table and the series
         (``P`` is not carried). ``settings.kernel`` "numba": the compiled twin."""
         self._row += 1
-        if self.settings.kernel == "numba":
+        if self._kernel is not None:
             return self._propagated_numba(x, u, h)
         phi, gamma = frozen_hold(self.plant, x, h)
         return phi @ x + gamma @ u, self.covariance(self._row, phi)
 
     def _propagated_numba(self, x, u, h):
-        from fsw.estimation.thetad_filter_kernel import propagate
-
         tab, st = self.table, self.settings
         row = min(self._row, tab.rows - 1)
         a_x = np.ascontiguousarray(self.plant.A(x), dtype=float)
         b_x = np.ascontiguousarray(self.plant.B(x), dtype=float)
-        x_next, self.terms_used = propagate(
+        x_next, self.terms_used = self._kernel(
             a_x, b_x, np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(u, dtype=float),
             float(h), tab.phi0, tab.q_d, st.H, st.V, tab.p0[row], bool(tab.usable[row]),
             self._lyap[row], st.n_terms, st.guard != "off", self._p_out)

@@ -18,7 +18,7 @@ import numpy as np
 from config.plan import RunPlan
 from fsw.errors import GainTableError
 from fsw.gains import table as gain_table
-from fsw.gains.design import design_gain_table
+from fsw.gains.design import DesignInputs, design_gain_table
 from fsw.gains.match import load_matching
 from fsw.gains.table import GainTable
 from fsw.interfaces import SensorFrame
@@ -49,10 +49,12 @@ def initial_state(plan: RunPlan) -> np.ndarray:
                       dtype=float)
 
 
-def design_table(plan: RunPlan, x0: np.ndarray) -> GainTable:
-    """The plan's gain table designed about ``x0`` (offline), with its D terms chosen at design
-    time when ``d_terms = "auto"``."""
-    table = design_gain_table(plan.design.inputs(x0))
+def design_table(plan: RunPlan, x0: np.ndarray, inputs: DesignInputs | None = None
+                 ) -> GainTable:
+    """The plan's gain table designed about ``x0`` (offline; ``inputs``: its design inputs
+    about x0 when already made and checked), with its D terms chosen at design time when
+    ``d_terms = "auto"``."""
+    table = design_gain_table(plan.design.inputs(x0) if inputs is None else inputs)
     if plan.auto_d is None:
         return table
     from fsw.analysis.d_terms_auto import with_chosen_d_terms
@@ -64,10 +66,11 @@ def _design_into(plan: RunPlan, x0: np.ndarray, gains_path: str | os.PathLike[st
                  use_cache: bool) -> str | None:
     """Write the plan's table to ``gains_path``: the design cache's copy when it holds this
     design (its key returned), else designed now and kept there (None)."""
-    key = design_cache.design_key(plan, plan.design.inputs(x0), x0)   # the design's checks run
+    inputs = plan.design.inputs(x0)            # the design's checks, on a hit too
+    key = design_cache.design_key(plan, inputs, x0)
     if use_cache and key is not None and design_cache.fetch(key, gains_path):
         return key
-    gain_table.save(design_table(plan, x0), gains_path)
+    gain_table.save(design_table(plan, x0, inputs), gains_path)
     if key is not None:
         design_cache.store(key, gains_path)
     return None

@@ -29,18 +29,17 @@ def certify_scenario(scenario: Scenario, out_dir: Path, box_text: str | None = N
                      points: int | None = None, progress=None) -> dict[str, Any]:
     """Design the scenario's table, certify it over the envelope, write ``certificate.npz``
     and ``certificate.png`` into ``out_dir``; returns the JSON summary."""
-    from config.plan import settings_of
     from config.plan import plan_of
-    from sim.engine.boot import initial_state
-    from sim.engine.run import design_for
+    from sim.engine.boot import design_table, initial_state
 
     if scenario.cfg.controller != "thetad":
         raise ConfigError(f"certify: controller {scenario.cfg.controller!r} has no series to "
                           f"certify (the certificate is of the θ-D law's)")
-    x0 = initial_state(plan_of(scenario))                 # sets a context-carrying plant's t = 0 context
-    table = design_for(scenario)
+    plan = plan_of(scenario)
+    x0 = initial_state(plan)                     # sets a context-carrying plant's t = 0 context
+    table = design_table(plan, x0)
     envelope = envelope_for(scenario, x0, box_text, points)
-    cert = certify(scenario.plant, table, settings_of(scenario), envelope, progress)
+    cert = certify(scenario.plant, table, plan.settings, envelope, progress)
     out_dir.mkdir(parents=True, exist_ok=True)
     cert_path, fig_path = out_dir / "certificate.npz", out_dir / "certificate.png"
     cert.save(cert_path)
