@@ -196,6 +196,8 @@ class ScenarioConfig:
     sensor: dict = _key(lambda v: isinstance(v, dict),
                         "a table (noise_std, bias, delay_cycles, dropout, seed)", {})
     actuator: dict = _key(lambda v: isinstance(v, dict), "a table (saturation, rate_limit)", {})
+    process_noise: dict = _key(lambda v: isinstance(v, dict),
+                               "a table (W, seed): the truth's process noise", {})
     estimator: str = _key(_choice(ESTIMATOR_NAMES), default="none")
     navigation: dict = _key(lambda v: isinstance(v, dict), "a table (x0, P0, W, V, substeps)",
                             {})
@@ -543,7 +545,8 @@ def _resolve(source: str, base_values: dict[str, Any], base_dir: Path | None,
 
 
 #: Table-valued keys whose entries ``--set TABLE.NAME=VALUE`` may set one at a time.
-TABLE_KEYS = ("plant_params", "truth_params", "sensor", "actuator", "consensus", "navigation")
+TABLE_KEYS = ("plant_params", "truth_params", "sensor", "actuator", "consensus", "navigation",
+              "process_noise")
 
 
 def _fold_dotted(overrides: dict[str, Any]) -> dict[str, Any]:

@@ -19,11 +19,19 @@ from config.scenario import Scenario
 
 def run_and_summarize(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool = True,
                       progress: Callable[[int, int], None] | None = None,
-                      outputs: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, Any]:
-    """Run the scenario with the observers ``outputs`` and return its JSON summary."""
+                      outputs: Mapping[str, Mapping[str, Any]] | None = None,
+                      keep_nees: bool = False) -> dict[str, Any]:
+    """Run the scenario with the observers ``outputs`` and return its JSON summary; with
+    ``keep_nees``, a run flown on an estimator adds ``nees_per_cycle`` (its NEES at every cycle,
+    to 6 significant digits: what a campaign's consistency test averages over runs)."""
     run, summarize, _ = _kind(scenario)
-    return summarize(run(scenario, gains_path, design=design, progress=progress,
-                         outputs=dict(outputs or {})))
+    result = run(scenario, gains_path, design=design, progress=progress,
+                 outputs=dict(outputs or {}))
+    summary = summarize(result)
+    nees = getattr(result, "nees", None)
+    if keep_nees and nees is not None:
+        summary["nees_per_cycle"] = [float(f"{v:.6g}") for v in nees.tolist()]
+    return summary
 
 
 def format_summary(scenario: Scenario, summary: dict[str, Any]) -> str:

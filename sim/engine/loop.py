@@ -10,7 +10,8 @@ Per cycle k (t_k = k·period, integer ns), for every vehicle in order:
    a worker thread in lockstep, or MAVLink datagrams to another process);
 5. each controlled vehicle's actuator turns its command into the input the truth integrates
    (actuator faults applied); an uncontrolled vehicle integrates zero input; every truth
-   advances one period;
+   advances one period, then takes its process-noise kick if the scenario has process noise
+   (:mod:`sim.environment.process_noise`);
 6. the **observers** (MCAP log, Rerun file or live stream, MAVLink framing …) are handed the
    cycle, after the flight step: nothing they do is inside the measured control step. After
    the last cycle each observer settles (finishes what it was handed) inside the loop's wall
@@ -39,6 +40,7 @@ from sim.engine.pacing import Pacer
 from sim.engine.track import Track
 from sim.environment.actuators import ActuatorModel
 from sim.environment.faults import FaultPlan
+from sim.environment.process_noise import ProcessNoise
 from sim.environment.sensors import SensorModel
 from sim.truth import TruthModel
 
@@ -55,6 +57,8 @@ class VehicleModels:
     sensor: SensorModel
     actuator: ActuatorModel | None
     m: int
+    #: the truth's process noise (None: a deterministic truth), kicked after each cycle
+    process_noise: ProcessNoise | None = None
 
 
 class VehicleCycle(NamedTuple):
@@ -184,6 +188,14 @@ def _any_done(vehicles: Sequence[VehicleModels]) -> bool:
     return False
 
 
+def _kick(v: VehicleModels, schedule_before: float | None, period_ns: int) -> None:
+    """The truth's process-noise kick for the cycle just flown: over the cycle period (s), or
+    over the schedule variable's advance for a plant scheduled on one (the RLV: ft flown)."""
+    ds = (period_ns * 1e-9 if schedule_before is None
+          else v.truth.measurement()[1] - schedule_before)
+    v.truth.perturb(v.process_noise.kick(ds))
+
+
 def _cycles(vehicles: Sequence[VehicleModels], link: Link, period_ns: int, max_cycles: int,
             faults: FaultPlan, pacer: Pacer | None, observers: Sequence[Observer],
             progress: Callable[[int, int], None] | None) -> LoopRun:
@@ -230,10 +242,10 @@ def _cycles(vehicles: Sequence[VehicleModels], link: Link, period_ns: int, max_c
                 if tr.keeps_frames:
                     tr.frame(frame)
                 frames[v.name] = frame
-                starts.append((values[:-2], x_meas))
+                starts.append((values[:-2], x_meas, schedule))
             commands = link.exchange(frames, k)
             cycle = []
-            for v, (state, x_meas) in zip(vehicles, starts):
+            for v, (state, x_meas, schedule) in zip(vehicles, starts):
                 tr = tracks[v.name]
                 if v.actuator is None:
                     command = u_k = None
@@ -246,6 +258,8 @@ def _cycles(vehicles: Sequence[VehicleModels], link: Link, period_ns: int, max_c
                         u_k = faults.actuator(t_k, u_k, before, v.name)
                     tr.command(command.u, u_k)
                     v.truth.propagate(u_k, period_ns)
+                if v.process_noise is not None and not v.truth.done:
+                    _kick(v, schedule, period_ns)
                 cycle.append(VehicleCycle(v.name, v.truth, state, x_meas, frames[v.name], command, u_k,
                                           link.record(v.name) if command is not None else None))
             for obs in observers:

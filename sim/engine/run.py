@@ -31,7 +31,7 @@ from fsw.executive.modes import ModeChange
 from fsw.executive.segment import FlightSegment
 from sim.engine.boot import boot_table, design_table, initial_state
 from sim.engine.costs import cost_terms_of
-from sim.engine.estimation_error import estimation_summary
+from sim.engine.estimation_error import estimation_summary, nees_per_cycle
 from sim.engine.links import DirectLink, ThreadLockstep
 from sim.engine.loop import LoopRun, TruthDiverged, VehicleModels, first_divergence, run_loop
 from sim.engine.observers import RunContext, build_observers, prepare_observers
@@ -122,6 +122,8 @@ class RunResult:
     estimation: dict = field(default_factory=dict)
     #: whether the gain table was the design cache's (nothing designed)
     design_cached: bool = False
+    #: the estimator's NEES at every cycle (None: no estimator; a campaign's consistency test)
+    nees: np.ndarray | None = None
 
     @property
     def cost(self) -> float:
@@ -358,6 +360,10 @@ def result_of(run: Execution) -> RunResult:
     records = executive.records
     costs = cost_terms_of(truth, plan.weights.S_f)
     finite_cond = table.lyap_cond[np.isfinite(table.lyap_cond)]
+    nees = model_truth = None
+    if plan.navigation is not None:
+        model_truth = _model_truth(plan, track, loop)
+        nees = nees_per_cycle(executive.fsw.estimates, model_truth)
     return RunResult(
         scenario=scenario, table_hash=table.content_hash, table_meta=dict(table.meta),
         t_ns=np.asarray(track.t_ns, dtype=np.int64), x=np.asarray(track.x),
@@ -382,7 +388,8 @@ def result_of(run: Execution) -> RunResult:
         faults=run.faults.summary(), fault_events=run.faults.events, log=run.log,
         loop_wall_s=loop.wall_s, design_s=run.design_s, gains_path=run.gains_path,
         design_cached=run.design_cached,
-        estimation={} if plan.navigation is None else estimation_summary(
-            scenario.cfg.estimator, executive.fsw.estimates, _model_truth(plan, track, loop),
+        estimation={} if nees is None else estimation_summary(
+            scenario.cfg.estimator, executive.fsw.estimates, model_truth,
             scenario.plant.state_names,
-            estimate_names((), scenario.plant.control_names, plan.navigation)))
+            estimate_names((), scenario.plant.control_names, plan.navigation), nees),
+        nees=nees)

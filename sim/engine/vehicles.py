@@ -7,7 +7,9 @@ import numpy as np
 
 from config.plan import RunPlan
 from sim.engine.loop import VehicleModels
+from fsw.errors import ConfigError
 from sim.environment.actuators import ActuatorModel
+from sim.environment.process_noise import ProcessNoise, process_noise_density, process_noise_seed
 from sim.environment.sensors import SensorModel
 from sim.truth import truth_class
 
@@ -24,14 +26,28 @@ def make_truth(plan: RunPlan, x0: np.ndarray | None = None, substeps: int | None
 
 def vehicles_of(plan: RunPlan) -> list[VehicleModels]:
     """Every vehicle's truth, sensor and actuator (the plan's vehicles: the one vehicle of a
-    plant scenario, or a formation's leader and followers). Sensor seeds are ``sensor.seed + i``
-    for vehicle i (the one vehicle, or the leader, is 0)."""
+    plant scenario, or a formation's leader and followers), and the truth's process noise when
+    the scenario has one. Sensor seeds are ``sensor.seed + i`` for vehicle i (the one vehicle,
+    or the leader, is 0); process-noise seeds likewise (sim/environment/process_noise.py)."""
     cfg, m = plan.cfg, plan.plant.m
     sensor_cfg = dict(cfg.sensor)
     seed = int(sensor_cfg.pop("seed", 0))
-    return [VehicleModels(v.name, make_truth(plan, v.x0),
-                          SensorModel.from_config(plan.measured_size,
-                                                  {**sensor_cfg, "seed": seed + i}),
-                          ActuatorModel.from_config(m, cfg.actuator)
-                          if v.controlled else None, m)
-            for i, v in enumerate(plan.vehicles)]
+    W = process_noise_density(cfg.process_noise, plan.plant.n)
+    noise_seed = process_noise_seed(cfg.process_noise, seed)
+    F0 = None
+    if W is not None:            # the kicks' shaping: the split about x0 (boot imports this module)
+        from sim.engine.boot import initial_state
+
+        F0 = plan.design.split_at(initial_state(plan))[0]
+    vehicles = [VehicleModels(v.name, make_truth(plan, v.x0),
+                              SensorModel.from_config(plan.measured_size,
+                                                      {**sensor_cfg, "seed": seed + i}),
+                              ActuatorModel.from_config(m, cfg.actuator)
+                              if v.controlled else None, m,
+                              None if W is None else ProcessNoise(W, noise_seed + i, F0))
+                for i, v in enumerate(plan.vehicles)]
+    for v in vehicles:
+        if v.process_noise is not None and not hasattr(v.truth, "perturb"):
+            raise ConfigError(f"key 'process_noise': the truth '{cfg.truth}' takes no process "
+                              f"noise")
+    return vehicles

@@ -188,7 +188,8 @@ def run_case(spec: CampaignSpec, case: int, gains: bytes | None,
              log_path: str | None = None) -> dict[str, Any]:
     """Run case ``case`` of ``spec`` (booting from the nominal table ``gains`` unless the spec
     designs per case); returns its row: ``case``, ``sensor_seed``, inputs, outcomes,
-    ``accepted``, ``error`` (a refused or failed case is a row too)."""
+    ``accepted``, ``error`` (a refused or failed case is a row too); flown on an estimator, also
+    ``nees_per_cycle`` (the campaign's ``consistency``, :func:`summarize_campaign`)."""
     from fsw.runtime.blas import pin_single_thread
     from sim.studies.outcomes import run_summary
 
@@ -204,8 +205,11 @@ def run_case(spec: CampaignSpec, case: int, gains: bytes | None,
             table = Path(tmp) / "gains.npz"
             if gains is not None:
                 table.write_bytes(gains)
-            return _finish(row, run_summary(scenario, table, design=gains is None,
-                                            log_path=log_path))
+            summary = run_summary(scenario, table, design=gains is None, log_path=log_path,
+                                  keep_nees=True)
+            if "nees_per_cycle" in summary:       # the case's part of the consistency test
+                row["nees_per_cycle"] = summary.pop("nees_per_cycle")
+            return _finish(row, summary)
     except (ConfigError, ValueError, ArithmeticError, TruthDiverged) as exc:
         row.update(accepted=False, error=f"{type(exc).__name__}: {exc}")
         return row
@@ -567,7 +571,27 @@ def summarize_campaign(spec: CampaignSpec, rows: list[dict[str, Any]]) -> dict[s
             out["percentiles"][key] = {f"p{p}": float(np.percentile(values, p))
                                        for p in PERCENTILES}
             out["percentiles"][key]["max"] = float(values.max())
+    consistency = _consistency(rows)
+    if consistency:
+        out["consistency"] = consistency
     return out
+
+
+def _nees_series(rows: list[dict[str, Any]]) -> tuple[list[list[float]], int]:
+    """The cases' NEES series and the number of states they are over (the estimated states
+    named by the rows' ``rms_err_*``); none when the cases flew on no estimator."""
+    series = [r["nees_per_cycle"] for r in rows if r.get("nees_per_cycle")]
+    states = max((sum(1 for k in r if k.startswith("rms_err_")) for r in rows), default=0)
+    return series, states
+
+
+def _consistency(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The Monte Carlo NEES test over the cases (:func:`sim.engine.estimation_error.
+    ensemble_consistency`); empty when the cases flew on no estimator."""
+    from sim.engine.estimation_error import ensemble_consistency
+
+    series, states = _nees_series(rows)
+    return ensemble_consistency(series, states) if series and states else {}
 
 
 def write_products(out_dir: Path, spec: CampaignSpec, rows: list[dict[str, Any]],
@@ -584,7 +608,41 @@ def write_products(out_dir: Path, spec: CampaignSpec, rows: list[dict[str, Any]]
 
     (out_dir / "summary.json").write_text(dumps(summary, indent=1) + "\n")
     return [out_dir / "cases.parquet", out_dir / "summary.json",
-            *plot_campaign(out_dir, spec, rows)]
+            *plot_campaign(out_dir, spec, rows), *plot_consistency(out_dir, spec, rows)]
+
+
+def plot_consistency(out_dir: Path, spec: CampaignSpec, rows: list[dict[str, Any]]) -> list[Path]:
+    """``consistency.png``: the cases' mean NEES at each cycle against its 95 % χ² band (the
+    Monte Carlo test of the estimator; nothing when the cases flew on no estimator)."""
+    from sim.engine.estimation_error import ensemble_nees
+
+    series, states = _nees_series(rows)
+    if len(series) < 2 or not states:
+        return []
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cycles = ensemble_nees(series, states)
+    summary = _consistency(rows)
+    fig, ax = plt.subplots(figsize=(8.0, 3.6))
+    ax.fill_between(cycles["cycle"], cycles["low"], cycles["high"], color="tab:green", alpha=0.25,
+                    label=f"95 % band of χ²(N·{states})/N")
+    ax.plot(cycles["cycle"], cycles["mean"], lw=0.8, color="tab:blue",
+            label=f"mean NEES over the cases ({summary['runs']})")
+    ax.axhline(states, color="k", lw=0.6, ls=":")
+    ax.set_yscale("log")
+    ax.set(xlabel="cycle", ylabel="NEES (states² / σ²)",
+           title=f"{spec.scenario}: {summary['in_band']:.0%} of {summary['cycles']} cycles in "
+                 f"the band (below {summary['below_band']:.0%}, above {summary['above_band']:.0%})")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8, loc="upper left")
+    fig.tight_layout()
+    path = out_dir / "consistency.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return [path]
 
 
 #: What each outcome column is, with its unit (the figures' axis labels).

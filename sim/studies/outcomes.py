@@ -52,9 +52,12 @@ def accepted(summary: dict[str, Any]) -> bool:
     return outcome_of(summary).accepted(summary)
 
 
-def run_summary(scenario, gains_path, design: bool = False, log_path=None) -> dict[str, Any]:
-    """Run one scenario (single vehicle or consensus) and return its JSON summary."""
+def run_summary(scenario, gains_path, design: bool = False, log_path=None,
+                keep_nees: bool = False) -> dict[str, Any]:
+    """Run one scenario (single vehicle or consensus) and return its JSON summary (with
+    ``keep_nees``: and its ``nees_per_cycle``, :func:`sim.engine.kinds.run_and_summarize`)."""
     from sim.engine.kinds import run_and_summarize
     from sim.engine.run import outputs_of
 
-    return run_and_summarize(scenario, gains_path, design=design, outputs=outputs_of(log_path))
+    return run_and_summarize(scenario, gains_path, design=design, outputs=outputs_of(log_path),
+                             keep_nees=keep_nees)

@@ -23,7 +23,8 @@ from fsw.orbital import RE_KM, gravity
 from sim.truth import formation_native as native
 from sim.truth import plant_native
 from sim.truth.integrators import half_quadratic, rk4_step_t
-from sim.truth.orbit_frames import chief_parameters, elements_to_eci, lvlh_basis, relative_lvlh
+from sim.truth.orbit_frames import (chief_parameters, elements_to_eci, lvlh_basis,
+                                   lvlh_change_to_eci, relative_lvlh)
 
 _Z = np.array([0.0, 0.0, 1.0])
 BODY_STATE_NAMES = tuple(f"{body}_{q}" for body in ("chief", "deputy")
@@ -161,6 +162,14 @@ class FormationTruth:
                 self.envelope_exit = (f"left the envelope at t = {self.t_ns * 1e-9:g} s: the "
                                       f"{name} is at |r| = {radius:.1f} km, below the Earth's "
                                       f"surface (R_e = {RE_KM} km)")
+
+    def perturb(self, dx: np.ndarray) -> None:
+        """Move the deputy's LVLH relative state by ``dx`` = [Δρ, Δρ̇] (km, km/s), the chief
+        held: a process-noise kick (:mod:`sim.environment.process_noise`)."""
+        y = self._y
+        d_r, d_v = lvlh_change_to_eci(y[0:3], y[3:6], gravity(y[0:3], _Z), dx[0:3], dx[3:6])
+        y[6:9] += d_r
+        y[9:12] += d_v
 
     # --- the truth interface -------------------------------------------------------------
     @property

@@ -60,3 +60,15 @@ def relative_lvlh(r_c: np.ndarray, v_c: np.ndarray, a_c: np.ndarray, r_d: np.nda
     rho = c @ (r_d - r_c)
     rho_dot = c @ (v_d - v_c) - cross(omega, rho)
     return np.concatenate([rho, rho_dot])
+
+
+def lvlh_change_to_eci(r_c: np.ndarray, v_c: np.ndarray, a_c: np.ndarray, d_rho: np.ndarray,
+                       d_rho_dot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The deputy's ECI change (ΔR_d km, ΔV_d km/s) that moves its LVLH relative state
+    (:func:`relative_lvlh`) by [Δρ, Δρ̇] with the chief held: ΔR_d = Cᵀ Δρ,
+    ΔV_d = Cᵀ (Δρ̇ + ω × Δρ)."""
+    c = lvlh_basis(r_c, v_c)
+    r = float(np.linalg.norm(r_c))
+    h = float(np.linalg.norm(cross(r_c, v_c)))
+    omega = np.array([r * float(a_c @ c[2]) / h, 0.0, h / r**2])
+    return c.T @ d_rho, c.T @ (d_rho_dot + cross(omega, d_rho))

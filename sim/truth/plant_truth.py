@@ -120,6 +120,11 @@ class PlantTruth:
         """½ ∫ uᵀ R u dt so far."""
         return float(self._y[self._n + 1])
 
+    def perturb(self, dx: np.ndarray) -> None:
+        """Add ``dx`` (state units) to the state: a process-noise kick
+        (:mod:`sim.environment.process_noise`)."""
+        self._y[:self._n] += dx
+
     def propagate(self, u: np.ndarray, dt_ns: int) -> None:
         """Advance by one flight cycle of ``dt_ns`` nanoseconds with the command ``u`` held."""
         n = self._n

@@ -187,6 +187,16 @@ class RlvTruth:
         """Flight-model state at touchdown (X = X_f), or the current one if not reached."""
         return self._flight_state(self._y)
 
+    def perturb(self, dx: np.ndarray) -> None:
+        """Add ``dx`` (flight-model state units) to v, γ, h and α: a process-noise kick
+        (:mod:`sim.environment.process_noise`; a flight model holding t: its time entry takes
+        none, time is the clock's)."""
+        y = self._y
+        y[0] += dx[0]
+        y[1] += dx[1]
+        y[2] += dx[2]
+        y[4] += dx[-1]
+
     def propagate(self, u: np.ndarray, dt_ns: int) -> None:
         """Advance one flight cycle with α̇ = u held; stop at X_f or on leaving the envelope."""
         if self.done:

@@ -141,6 +141,13 @@ def cmd_campaign(args: argparse.Namespace) -> int:
               f"({summary['success_rate']:.1%}), {summary['errors']} errors; {failed_text}")
         for key, p in summary["percentiles"].items():
             print(f"  {key:<12} " + "  ".join(f"{k} {v:.4g}" for k, v in p.items()))
+        consistency = summary.get("consistency")
+        if consistency:
+            low, high = consistency["band_95"]
+            print(f"  consistency  mean NEES over the cases {consistency['nees_ensemble_mean']:.3g}"
+                  f" (band {low:.3g}–{high:.3g} for {consistency['states']} states): "
+                  f"{consistency['in_band']:.0%} of {consistency['cycles']} cycles in the band, "
+                  f"{consistency['below_band']:.0%} below, {consistency['above_band']:.0%} above")
         print(f"  products in {out_dir}/")
     return EXIT_OK
 
