@@ -114,16 +114,29 @@ def _plant_rows(log: RunLog, streams: _Streams, plant):
         cycles = [k for k in cycles if k in terms]
     goal = json.loads(log.run["goal_limits"]) if "goal_limits" in log.run else None
     frame = (log.messages.get("/truth/state") or [{}])[0].get("frame")
+    estimates = _by_cycle(log, "/fsw/estimate", None)
+    names = list(next(iter(estimates.values()))["x"]) if estimates else []
     rows_of = RunRows(plant, streams.truth_names, _units(log), n_terms, goal,
-                      _central_radius(frame))
+                      _central_radius(frame), names)
     shown, sensor = rows_of.n_model > 0, streams.sensor    # frames feed the flight-model group
     table = [rows_of.row(_values(streams.states[None][k]), _values(streams.commands[None][k]["u"]),
                          streams.step_ns(k),
                          np.array(_values(sensor[k]["x"])) if shown else None,
                          sensor[k]["t_ns"] * 1e-9 if shown else 0.0,
-                         *(_terms_of(terms[k]) if n_terms > 1 else (None, None)))
+                         *(_terms_of(terms[k]) if n_terms > 1 else (None, None)),
+                         _estimate_of(estimates.get(k)) if rows_of.shows_estimate else None)
              for k in cycles]
     return rows_of.layout, cycles, table
+
+
+def _estimate_of(message) -> tuple | None:
+    """(x̂, P, innovation) of a logged ``/fsw/estimate`` message (None: no message; a value the
+    log holds as null, NaN)."""
+    if message is None:
+        return None
+    P = np.array([[np.nan if v is None else float(v) for v in row] for row in message["P"]])
+    return (np.array(_values(message["x"]), dtype=float), P,
+            np.array(_values(message["innovation"]), dtype=float))
 
 
 def _formation_rows(log: RunLog, streams: _Streams, plant):

@@ -1,8 +1,12 @@
 """Rerun rows of a run (:mod:`telemetry.rerun_sink`): one layout for saved, live and replayed runs.
 
 A row is ``[truth state…, command…, step time (µs), flight-model state…, ‖θⁿTn‖ per term…,
-each term's share of each command…]``; the flight-model group is present only when the truth's
-state is not the flight model's (RLV, J2), the term groups only for a law with several terms.
+each term's share of each command…, (relative motion…), (estimator…)]``; the flight-model group
+is present only when the truth's state is not the flight model's (RLV, J2), the term groups
+only for a law with several terms, the estimator's only for a run flown on an estimator whose
+states the truth holds by name (the RLV, the plant truths; not the J2 formation's ECI truth):
+per state the estimation error x̂ − x with its ±3σ, the innovation, and the NEES over those
+states with the 95 % band of χ²(n).
 
 Views (the blueprint, :func:`telemetry.rerun_sink.blueprint`): one time series per physical
 group — the names of one entity group sharing a unit — titled with the unit, so that quantities
@@ -22,14 +26,15 @@ GROUP_TITLES = {"state": "truth", "command": "command", "model": "flight model",
                 "error": "tracking error ‖ρ − ρ_d‖",
                 "docking": "docking error ‖r_i − r_leader‖",
                 "timing": "control step", "terms_norm": "θ-D term size ‖θⁿTn‖_F",
-                "terms_share": "θ-D terms' shares of the command"}
+                "terms_share": "θ-D terms' shares of the command",
+                "innovation": "innovation y − Hx̂⁻"}
 
 
 def layout_for(truth_names: Sequence[str], control_names: Sequence[str],
                model_names: Sequence[str], units: Mapping[str, Mapping[str, str]] | None = None,
                n_terms: int = 0, relative_unit: str | None = None,
                goal: Mapping | None = None, docking: Sequence[str] = (),
-               central_radius: float | None = None) -> Layout:
+               central_radius: float | None = None, estimated: Sequence[str] = ()) -> Layout:
     """The layout of rows for these names (``model_names`` empty: no model group). ``units``:
     ``{"truth_state" | "control" | "state": {name: unit}}`` (a log's ``run.units``); ``n_terms``
     > 1 adds the θ-D terms' norms and shares; ``relative_unit`` (a tracking plant's position
@@ -40,7 +45,8 @@ def layout_for(truth_names: Sequence[str], control_names: Sequence[str],
     every view is over downrange as the seed's Figures 3.2–3.5) and draws the bands there.
     ``docking`` (a formation's followers) adds each one's distance to the leader (the last
     columns, in the position unit). ``central_radius``: the central body drawn to scale in the
-    orbits' view (the Earth's radius in km for an ECI formation)."""
+    orbits' view (the Earth's radius in km for an ECI formation). ``estimated``: the states of
+    the estimator's that the rows show (:class:`RunRows`), in the truth's state units."""
     truth_names, control_names = list(truth_names), list(control_names)
     series, col = _plant_series(truth_names, control_names, model_names)
     unit_of = _plant_units(units or {})
@@ -52,6 +58,8 @@ def layout_for(truth_names: Sequence[str], control_names: Sequence[str],
         col = _add_tracking_error(series, unit_of, col, relative_unit)
     if docking:
         _add_docking(series, unit_of, col, docking)
+    if estimated:
+        col = _add_estimation(series, unit_of, col, estimated)
     plots = _plots_2d(truth_names)
     bodies = _bodies(truth_names)
     views = _views(series, unit_of, tuple(bodies))
@@ -120,6 +128,24 @@ def _add_docking(series: dict[str, dict[str, int]], unit_of: dict[str, dict[str,
     unit_of["docking"] = {f: position_unit for f in docking}
 
 
+def _add_estimation(series: dict[str, dict[str, int]], unit_of: dict[str, dict[str, str]],
+                    col: int, names: Sequence[str]) -> int:
+    """Adds, from column ``col``, per estimated state its error x̂ − x, its +3σ and −3σ, its
+    innovation (in the state's unit), then the NEES and its band's low and high; returns the
+    first column after them."""
+    n = len(names)
+    state_units = unit_of["state"]
+    series["estimate_error"] = {name: col + i for i, name in enumerate(names)}
+    series["estimate_bound"] = {f"{name}/{side}": col + n * (1 + j) + i
+                                for i, name in enumerate(names)
+                                for j, side in enumerate(("high", "low"))}
+    series["innovation"] = {name: col + 3 * n + i for i, name in enumerate(names)}
+    series["nees"] = {"nees": col + 4 * n, "low": col + 4 * n + 1, "high": col + 4 * n + 2}
+    unit_of["estimate_error"] = {name: state_units.get(name, "") for name in names}
+    unit_of["innovation"] = dict(unit_of["estimate_error"])
+    return col + 4 * n + 3
+
+
 def _plots_2d(truth_names: list[str]) -> dict[str, tuple[int, int]]:
     """The altitude over downrange (columns of X and h) when the truth has both, else none."""
     if "X" in truth_names and "h" in truth_names:
@@ -179,6 +205,14 @@ def _views(series: dict[str, dict[str, int]], unit_of: dict[str, dict[str, str]]
     for group, named in series.items():
         if group == "error":
             views.append(_error_view(unit_of))
+        elif group == "estimate_error":          # each state's error inside its ±3σ
+            views.extend(_estimate_views(named, unit_of))
+        elif group == "estimate_bound":          # (in the error's views)
+            continue
+        elif group == "nees":
+            views.append((f"NEES over {len(series['estimate_error'])} states, with the 95 % band "
+                          f"of χ²({len(series['estimate_error'])})",
+                          ("/nees/nees", "/nees/low", "/nees/high")))
         elif group == "terms_share":             # one view per command: the terms side by side
             views.extend(_share_views(named, unit_of))
         else:
@@ -190,6 +224,19 @@ def _error_view(unit_of: dict[str, dict[str, str]]) -> tuple[str, tuple[str, ...
     """The view of the position-error norm, titled with its unit."""
     unit = unit_of["error"]["position"]
     return f"{GROUP_TITLES['error']} [{unit}]", ("/error/position",)
+
+
+def _estimate_views(named: Mapping[str, int], unit_of: dict[str, dict[str, str]]
+                    ) -> list[tuple[str, tuple[str, ...]]]:
+    """One view per estimated state: its error x̂ − x between its +3σ and −3σ, titled with the
+    state and its unit."""
+    views = []
+    for name in named:
+        unit = unit_of["estimate_error"].get(name, "")
+        views.append((f"estimation error {name}" + (f" [{unit}]" if unit else "") + ", ±3σ",
+                      (f"/estimate_error/{name}", f"/estimate_bound/{name}/high",
+                       f"/estimate_bound/{name}/low")))
+    return views
 
 
 def _share_views(named: Mapping[str, int], unit_of: dict[str, dict[str, str]]
@@ -318,20 +365,63 @@ class RunRows:
 
     def __init__(self, plant, truth_names: Sequence[str],
                  units: Mapping[str, Mapping[str, str]] | None, n_terms: int,
-                 goal: Mapping | None = None, central_radius: float | None = None) -> None:
+                 goal: Mapping | None = None, central_radius: float | None = None,
+                 estimate_names: Sequence[str] = ()) -> None:
         self.plant = plant
         model = model_names_of(plant.state_names, truth_names)
         self.n_model, self.n_terms = len(model), n_terms
         self.relative = relative_unit_of(plant) if model else None
+        shown = [n for n in estimate_names if n in truth_names]
+        #: (the estimate's indices, the truth state's) of the estimated states the rows show
+        self.estimated = ([list(estimate_names).index(n) for n in shown],
+                          [list(truth_names).index(n) for n in shown])
+        self._nees_band = _chi2_band(len(shown)) if shown else None
         self.layout = layout_for(truth_names, plant.control_names, model, units, n_terms,
-                                 self.relative, goal, central_radius=central_radius)
+                                 self.relative, goal, central_radius=central_radius,
+                                 estimated=shown)
+
+    @property
+    def shows_estimate(self) -> bool:
+        """Whether the rows have the estimator's group (then :meth:`row` takes ``estimate``)."""
+        return self._nees_band is not None
 
     def row(self, truth_state, u, step_ns: float, x_measured, t_s: float,
-            term_norms=None, contributions=None) -> np.ndarray:
+            term_norms=None, contributions=None, estimate=None) -> np.ndarray:
         """The row of one cycle: the truth's state, the command ``u``, the step's time (ns),
-        the frame's measured values at ``t_s`` (s) for the flight-model group, and the terms'
-        norms (n_terms,) and shares (n_terms, m) when the rows show them."""
+        the frame's measured values at ``t_s`` (s) for the flight-model group, the terms'
+        norms (n_terms,) and shares (n_terms, m) when the rows show them, and when they show
+        the estimator's group, ``estimate`` = (x̂, P, innovation) in the estimate's order
+        (None: the cycle has none, its columns NaN)."""
         model, relative = (display_parts(self.plant, x_measured, t_s, self.relative)
                            if self.n_model else (None, None))
         terms = (term_norms, contributions) if self.n_terms > 1 else (None, None)
-        return row_of(truth_state, u, step_ns, model, self.n_model, *terms, relative)
+        out = row_of(truth_state, u, step_ns, model, self.n_model, *terms, relative)
+        if self._nees_band is None:
+            return out
+        return np.concatenate([out, self._estimate_part(truth_state, estimate)])
+
+    def _estimate_part(self, truth_state, estimate) -> np.ndarray:
+        """[x̂ − x, +3σ, −3σ, innovation (per state), NEES, band low, band high]."""
+        mine, theirs = self.estimated
+        n = len(mine)
+        low, high = self._nees_band
+        if estimate is None:
+            return np.concatenate([np.full(4 * n + 1, np.nan), [low, high]])
+        x_hat, P, innovation = estimate
+        P = np.asarray(P, dtype=float)[np.ix_(mine, mine)]
+        error = (np.asarray(x_hat, dtype=float)[mine]
+                 - np.asarray(truth_state, dtype=float)[theirs])
+        bound = 3.0 * np.sqrt(np.clip(np.diag(P), 0.0, None))
+        try:
+            nees = float(error @ np.linalg.solve(P, error))
+        except np.linalg.LinAlgError:
+            nees = float("nan")
+        return np.concatenate([error, bound, -bound,
+                               np.asarray(innovation, dtype=float)[mine], [nees, low, high]])
+
+
+def _chi2_band(dof: int) -> tuple[float, float]:
+    """The two-sided 95 % band of χ²(dof)."""
+    from scipy import stats
+
+    return float(stats.chi2.ppf(0.025, dof)), float(stats.chi2.ppf(0.975, dof))

@@ -56,7 +56,8 @@ BODY_COLORS = {"chief": [255, 170, 60], "deputy": [80, 210, 255]}
 #: first, with its trajectory; then the law's terms; then the flight software's timing)
 TABS = {"state": "vehicle", "command": "vehicle", "model": "vehicle", "error": "vehicle",
         "docking": "vehicle", "plots": "vehicle", "terms_norm": "θ-D terms",
-        "terms_share": "θ-D terms", "timing": "flight software"}
+        "terms_share": "θ-D terms", "estimate_error": "estimator", "estimate_bound": "estimator",
+        "innovation": "estimator", "nees": "estimator", "timing": "flight software"}
 #: the downrange timeline of a run scheduled on X (ft)
 DOWNRANGE = "downrange_ft"
 #: how far before the point where a goal applies its band is drawn (the goal's unit: ft)
@@ -65,7 +66,8 @@ BAND_LEAD = 2000.0
 
 def blueprint(layout: Layout):
     """The default blueprint: tabs by kind of signal (:data:`TABS`: the vehicle's states and
-    commands beside its 2-D and 3-D views, the θ-D terms, the flight software's timing), in
+    commands beside its 2-D and 3-D views, the θ-D terms, the estimator, the flight software's
+    timing), in
     each one time series per physical group, titled with its unit and showing the whole run
     (the current cycle is the time cursor); the run's events as a log under the tabs."""
     import rerun.blueprint as rrb

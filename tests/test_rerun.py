@@ -364,3 +364,38 @@ def test_a_long_run_is_decimated_in_its_recording_and_says_so(tmp_path):
     assert values[:3] == [0.0, 3.0, 6.0] and values[-1] == n - 1     # every 3rd, and the last
     assert any(t.startswith("decimated: 1 cycle in 3 of 2501 shown") for t in
                _texts(tmp_path / "long.rrd"))
+
+
+def test_a_run_on_an_estimator_shows_its_error_bounds_innovation_and_nees(tmp_path, capsys):
+    """The estimator's tab: per state x̂ − x between ±3σ, the innovation, the NEES with its
+    χ²(n) band; live and replayed recordings have the same entities, and the replayed rows'
+    NEES is the run's (its mean the summary's ``nees_mean``)."""
+    import json
+
+    import numpy as np
+
+    from replay.log_reader import read_log
+    from replay.rerun_replay import log_rows
+    from sim.app.main import main
+
+    log, live, replayed = tmp_path / "run.mcap", tmp_path / "live.rrd", tmp_path / "replay.rrd"
+    assert main(["run", "rlv", "--set", "t_max=4.0", "--set", 'estimator="thetad"', "--set",
+                 "sensor={noise_std=[1.0, 0.002, 2.0, 0.002], seed=3}", "--out", str(log),
+                 "--rrd", str(live), "--out-dir", str(tmp_path), "--json"]) in (0, 1)
+    summary = json.loads(capsys.readouterr().out)
+    assert main(["replay", str(log), "--rrd", str(replayed), "--json"]) == 0
+    a, _ = _entities_and_timelines(live)
+    b, _ = _entities_and_timelines(replayed)
+    assert a == b
+    for name in ("v", "gamma", "h", "alpha"):
+        assert {f"/estimate_error/{name}", f"/estimate_bound/{name}/high",
+                f"/estimate_bound/{name}/low", f"/innovation/{name}"} <= a
+    assert {"/nees/nees", "/nees/low", "/nees/high"} <= a
+    layout, _, _, rows = log_rows(read_log(log))
+    nees = rows[:, layout.series["nees"]["nees"]]
+    low, high = rows[0, layout.series["nees"]["low"]], rows[0, layout.series["nees"]["high"]]
+    assert (low, high) == pytest.approx((0.4844, 11.1433), abs=1e-4)     # χ²(4), 95 %
+    assert np.mean(nees) == pytest.approx(summary["estimation"]["nees_mean"], rel=1e-9)
+    error = rows[:, layout.series["estimate_error"]["h"]]
+    bound = rows[:, layout.series["estimate_bound"]["h/high"]]
+    assert np.all(bound > 0) and np.mean(np.abs(error) < bound) > 0.95

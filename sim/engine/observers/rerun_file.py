@@ -10,6 +10,7 @@ import numpy as np
 
 from config.assembly import config_id, config_json
 from fsw.errors import ConfigError
+from fsw.estimation.base import estimate_names
 from sim.engine.loop import LoopRun, Vehicle, VehicleCycle
 from telemetry.rerun_layout import RunRows, cycle_events
 from telemetry.rerun_sink import write_rrd
@@ -45,10 +46,26 @@ def units_of(vehicle, plant) -> dict[str, dict[str, str]]:
 
 def rows_of(ctx) -> RunRows:
     """The rows of a single-vehicle run's recording, live or saved (its replay from the log
-    builds the same, :func:`replay.rerun_replay.log_rows`)."""
+    builds the same, :func:`replay.rerun_replay.log_rows`); with the estimator's group when the
+    flight software runs one here."""
     vehicle, plant = ctx.vehicles[0], ctx.scenario.plant
+    nav = ctx.plan.navigation
+    names = (estimate_names(plant.state_names, plant.control_names, nav)
+             if nav is not None and vehicle.name in ctx.estimates else ())
     return RunRows(plant, vehicle.truth_names, units_of(vehicle, plant), terms_shown(ctx.scenario),
-                   vehicle.goal_limits, central_radius_of(vehicle))
+                   vehicle.goal_limits, central_radius_of(vehicle), names)
+
+
+def estimate_of(rows: RunRows, ctx, k: int):
+    """Cycle ``k``'s (x̂, P, innovation) for the rows, or None (no estimator group, or no
+    estimate yet)."""
+    if not rows.shows_estimate:
+        return None
+    estimates = ctx.estimates[ctx.vehicles[0].name]
+    if k >= len(estimates):
+        return None
+    e = estimates[k]
+    return e.x, e.P, e.innovation
 
 
 class RrdObserver:
@@ -84,7 +101,8 @@ class RrdObserver:
         step = c.record.step
         self.rows.append(self.rows_of.row(c.truth_state, c.command.u, c.record.step_ns,
                                           c.x_measured, t_ns * 1e-9, step.term_norms,
-                                          step.contributions))
+                                          step.contributions,
+                                          estimate_of(self.rows_of, self.ctx, k)))
         self.guards.append(step.guard)
         self.step_events.append(c.record.event)
 

@@ -9,7 +9,7 @@ from typing import Any, Mapping, Sequence
 from config.assembly import config_id, config_json
 from fsw.errors import ConfigError
 from sim.engine.loop import LoopRun, Vehicle, VehicleCycle
-from sim.engine.observers.rerun_file import recording_name_of, rows_of
+from sim.engine.observers.rerun_file import estimate_of, recording_name_of, rows_of
 from telemetry.rerun_layout import CycleEvents
 from telemetry.rerun_sink import LiveStream
 
@@ -27,6 +27,7 @@ class RerunLiveObserver:
                               "or 'thetad replay LOG --rerun-connect URL' after the run")
 
     def __init__(self, cfg: Mapping[str, Any], ctx) -> None:
+        self.ctx = ctx
         self.rows_of = rows_of(ctx)
         self.live = LiveStream(cfg["url"], self.rows_of.layout, every=cfg.get("every", 1),
                                recording_id=config_id(config_json(ctx.scenario)),
@@ -46,7 +47,8 @@ class RerunLiveObserver:
         step = record.step
         self.live.offer(k, t_ns, self.rows_of.row(c.truth_state, c.command.u, record.step_ns,
                                                   c.x_measured, t_ns * 1e-9, step.term_norms,
-                                                  step.contributions))
+                                                  step.contributions,
+                                                  estimate_of(self.rows_of, self.ctx, k)))
 
     def on_event(self, k: int, t_ns: int, kind: str, detail: str, vehicle: Vehicle = None) -> None:
         """The flight software's events (budget, modes) and faults, as the recording's."""
