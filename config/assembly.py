@@ -103,19 +103,32 @@ def _default_budget(plan: RunPlan) -> BudgetFactory:
 
 
 def estimator_of(plan: RunPlan, table: GainTable):
-    """The run's estimator (:mod:`fsw.estimation`), or None (``estimator = "none"``); the θ-D
-    filter is designed about the gain table's split A0 (with input-disturbance states: the
-    augmented plant about [[A0, g0], [0, 0]])."""
+    """The run's estimator (:mod:`fsw.estimation`), or None (``estimator = "none"``). The θ-D
+    filter flies the filter table the gain table holds, once it is checked to be this run's
+    design (for a campaign case, its nominal's: the case flies the nominal table); a gain table
+    without one (an older file, or one designed for another estimator) makes the filter design
+    its table now, about the gain table's split A0 (with input-disturbance states: the
+    augmented plant about [[A0, g0], [0, 0]]), and its ``table_source`` says so."""
     from fsw.estimation.factory import make_estimator
 
     if plan.navigation is None:
         return None
-    plant, split = plan.plant, table.arrays["a0"]
+    plant = plan.plant
     if plan.navigation.disturbance:                 # the disturbance as more states
-        from fsw.estimation.augmented import InputDisturbed, augmented_split
+        from fsw.estimation.augmented import InputDisturbed
 
-        plant, split = InputDisturbed(plant), augmented_split(split, table.arrays["g0"])
-    return make_estimator(plan.cfg.estimator, plant, plan.navigation, split=split)
+        plant = InputDisturbed(plant)
+    if plan.cfg.estimator != "thetad":
+        return make_estimator(plan.cfg.estimator, plant, plan.navigation)
+    from fsw.estimation.filter_table import (check_inputs, filter_inputs, filter_split,
+                                             stored_filter)
+
+    split = filter_split(table.arrays["a0"], table.arrays["g0"], plan.navigation)
+    stored = stored_filter(table.meta, table.arrays)
+    if stored is not None:            # flown as designed: for this run's (or its nominal's) inputs
+        check_inputs(stored[1], filter_inputs(split, plan.table_basis.navigation))
+    return make_estimator("thetad", plant, plan.navigation, split=split,
+                          filter_table=None if stored is None else stored[0])
 
 
 def build_executive(plan: RunPlan, table: GainTable, budget: CycleBudget | None = None

@@ -178,3 +178,59 @@ def test_the_cli_refuses_a_table_of_another_plant_in_one_line(tmp_path, capsys):
     assert code == EXIT_BAD_INPUT
     assert err.count("\n") == 1 and "plant 'van_der_pol'" in err and "Traceback" not in err
     assert not (tmp_path / "run").exists()
+
+
+FILTERED = {**SHORT, "estimator": "thetad", "sensor": {"noise_std": [0.05, 0.05], "seed": 2}}
+
+
+def _flown_filter(tmp_path, path, **overrides):
+    """The θ-D filter a run of benchmark2d with ``overrides`` builds from the table at ``path``."""
+    from config.assembly import estimator_of
+
+    plan = plan_of(load_scenario("benchmark2d", {**FILTERED, **overrides}))
+    return estimator_of(plan, load_matching(path, plan.table_basis.design))
+
+
+def test_a_table_for_the_thetad_filter_holds_the_filters_rows_and_they_are_flown(tmp_path):
+    """Designed offline with the law's, under the same hash; the filter flies the stored rows,
+    the same bits as a design of its own."""
+    path = _designed(tmp_path, **FILTERED)
+    table = gain_table.load(path)
+    assert table.meta["filter"]["kind"] == "thetad_filter"
+    assert table.meta["filter"]["rows"] == table.arrays["filter_p0"].shape[0] > 1
+    flown = _flown_filter(tmp_path, path)
+    assert flown.table_source == "gain table"
+    own = _flown_filter(tmp_path, _designed(tmp_path, **SHORT))     # a table without the filter
+    assert own.table_source == "designed at boot"
+    assert np.array_equal(flown.table.p0, own.table.p0)
+    assert np.array_equal(flown.table.lyap_m, own.table.lyap_m)
+
+
+@pytest.mark.parametrize("flown, words", [
+    ({"navigation": {"W": [0.01, 0.02]}}, "navigation.W"),
+    ({"navigation": {"P0": [0.5, 0.5]}}, "navigation.P0"),
+    ({"navigation": {"V": [0.0025, 0.01], "W": [0.05**2 / 0.5] * 2}}, "navigation.V"),
+    ({"navigation": {"measured": ["x1"]}}, "navigation.H"),
+])
+def test_a_filter_table_for_other_navigation_settings_is_refused_naming_them(tmp_path, flown,
+                                                                             words):
+    path = _designed(tmp_path, **FILTERED)
+    with pytest.raises(ConfigError, match="θ-D filter table was designed for another") as err:
+        _flown_filter(tmp_path, path, **flown)
+    assert words in str(err.value)
+
+
+def test_an_altered_filter_row_is_refused_by_the_tables_hash(tmp_path):
+    path = _designed(tmp_path, **FILTERED)
+    with np.load(path) as data:
+        meta = json.loads(str(data["meta_json"]))
+        payload = {k: data[k] for k in gain_table.array_names(meta)}
+        stored = str(data["content_hash"])
+    payload["filter_p0"] = payload["filter_p0"] * (1 + 1e-12)
+    payload["meta_json"], payload["content_hash"] = np.array(json.dumps(meta)), np.array(stored)
+    np.savez(tmp_path / "altered.npz", **payload)
+    with pytest.raises(GainTableError, match="does not match the stored"):
+        gain_table.load(tmp_path / "altered.npz")
+    forged = _forged(path, tmp_path / "short.npz", filter_p0=payload["filter_p0"][:-1])
+    with pytest.raises(GainTableError, match="filter_p0"):
+        gain_table.load(forged)

@@ -26,9 +26,10 @@ NEEDS_SPLIT = ("thetad",)
 ESTIMATOR_NAMES = tuple(ESTIMATORS)
 
 
-def make_estimator(name: str, plant, settings, split=None):
+def make_estimator(name: str, plant, settings, split=None, filter_table=None):
     """The estimator named ``name`` for ``plant``, or None for ``none`` (``split``: the gain
-    table's A0, for the estimators of :data:`NEEDS_SPLIT`).
+    table's A0, for the estimators of :data:`NEEDS_SPLIT`; ``filter_table``: the θ-D filter's
+    stored table, None: it designs its own).
 
     Raises
     ------
@@ -43,5 +44,5 @@ def make_estimator(name: str, plant, settings, split=None):
     module, _, cls = target.partition(":")
     built = getattr(importlib.import_module(module), cls)
     if name in NEEDS_SPLIT:
-        return built(plant, settings, split)
+        return built(plant, settings, split, filter_table)
     return built(plant, settings)

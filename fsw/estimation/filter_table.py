@@ -17,7 +17,14 @@ P0⁻_j Φ0ᵀ (the error dynamics Φ0 − Φ0 L_j H transposed), factorized as 
 (:func:`fsw.gains.lyapunov.factorize_stack`, ``operator = "stein"``); rows beyond the
 conditioning limits are marked unusable (the filter flies P0⁻_j alone there).
 
-The design runs once, when the flight software is built (before its first cycle).
+The design runs offline, with the gain table's (:func:`filter_record`): the table holds it
+beside the law's rows, under its own metadata entry ``filter`` (``kind = "thetad_filter"``,
+the design's inputs, its rows) and arrays ``filter_*``, all under the table's content hash. The
+flight software flies the stored rows once the inputs they were designed from are this run's
+(:func:`stored_filter`, :func:`check_inputs`: a table designed for another W, V, H, P0, interval
+or split is refused, naming the first difference); a table without them (written before they
+were stored, or designed for a run without the θ-D filter) makes the flight software design
+them when it is built, and the run says so.
 """
 
 from __future__ import annotations
@@ -117,3 +124,90 @@ def design_filter_table(split: np.ndarray, W: np.ndarray, V: np.ndarray, H: np.n
     usable = (np.isfinite(cond) & (cond <= COND_MAX) & np.isfinite(kappa) & (kappa <= KAPPA_MAX))
     return FilterTable(p0=p0, phi0=phi0, q_d=q_d, h0=float(h0), lyap_v=v, lyap_w=w, lyap_m=m,
                        usable=usable, converged=converged)
+
+
+#: the gain table's metadata ``filter.kind`` of a θ-D filter table
+FILTER_KIND = "thetad_filter"
+#: a θ-D filter table's arrays in the gain table (fsw.gains.table.FILTER_ARRAY_NAMES) ->
+#: FilterTable field
+FILTER_ARRAYS = {"filter_p0": "p0", "filter_phi0": "phi0", "filter_q_d": "q_d",
+                 "filter_lyap_v": "lyap_v", "filter_lyap_w": "lyap_w",
+                 "filter_lyap_m": "lyap_m", "filter_usable": "usable"}
+
+
+def filter_inputs(split: np.ndarray, settings) -> dict:
+    """What a filter table is designed from, as JSON values: the split F0, W, V, H, P0 (lists),
+    the nominal interval ``h0`` and the rows it may hold (``settings``: the run's
+    :class:`~fsw.estimation.base.NavigationSettings`)."""
+    def listed(a):
+        return np.asarray(a, dtype=float).tolist()
+
+    return {"split": listed(split), "W": listed(settings.W), "V": listed(settings.V),
+            "H": listed(settings.H), "P0": listed(settings.P0), "h0": float(settings.h),
+            "max_rows": int(min(max(1, int(settings.rows)), MAX_ROWS))}
+
+
+def design_for(split: np.ndarray, settings) -> FilterTable:
+    """The table of :func:`design_filter_table` for ``settings`` about ``split``."""
+    return design_filter_table(split, settings.W, settings.V, settings.H, settings.P0,
+                               settings.h, settings.rows)
+
+
+def filter_record(table: FilterTable, inputs: dict) -> tuple[dict, dict[str, np.ndarray]]:
+    """(the gain table's ``filter`` metadata, its ``filter_*`` arrays) of ``table`` designed
+    from ``inputs`` (:func:`filter_inputs`)."""
+    meta = {"kind": FILTER_KIND, "rows": int(table.rows), "n": int(table.p0.shape[1]),
+            "h0": float(table.h0), "converged": bool(table.converged), "inputs": inputs}
+    arrays = {name: np.ascontiguousarray(getattr(table, field))
+              for name, field in FILTER_ARRAYS.items()}
+    return meta, arrays
+
+
+def stored_filter(meta: dict, arrays: dict[str, np.ndarray]) -> tuple[FilterTable, dict] | None:
+    """(the filter table, the inputs it was designed from) a gain table holds, or None."""
+    record = meta.get("filter")
+    if not record or record.get("kind") != FILTER_KIND:
+        return None
+    fields = {field: arrays[name] for name, field in FILTER_ARRAYS.items()}
+    return (FilterTable(h0=float(record["h0"]), converged=bool(record["converged"]), **fields),
+            record["inputs"])
+
+
+def check_inputs(stored: dict, wanted: dict) -> None:
+    """Refuse a stored filter table designed from other inputs than this run's, naming the
+    first that differs (exactly: a table is flown only for the design it is).
+
+    Raises
+    ------
+    ConfigError
+    """
+    from fsw.errors import ConfigError
+
+    for key in ("split", "H", "W", "V", "P0", "h0", "max_rows"):
+        if stored.get(key) != wanted[key]:
+            what = {"split": "the split F0 (the gain table's A0)", "h0": "the nominal interval",
+                    "max_rows": "the rows it may hold"}.get(key, f"navigation.{key}")
+            raise ConfigError(f"the gain table's θ-D filter table was designed for another "
+                              f"{what}: {stored.get(key)!r}, this run's is {wanted[key]!r}; "
+                              f"design the table again (drop --gains, or 'thetad design')")
+
+
+def filter_split(a0: np.ndarray, g0: np.ndarray, settings) -> np.ndarray:
+    """The split the filter table is designed about: the gain table's A0, or with input-
+    disturbance states the augmented plant's [[A0, g0], [0, 0]]
+    (:func:`fsw.estimation.augmented.augmented_split`)."""
+    if settings.disturbance:
+        from fsw.estimation.augmented import augmented_split
+
+        return augmented_split(a0, g0)
+    return np.asarray(a0, dtype=float)
+
+
+def with_filter_table(table, settings):
+    """The gain table ``table`` (:class:`fsw.gains.table.GainTable`) with the θ-D filter's
+    table for ``settings`` designed about its split and stored beside the law's rows."""
+    from fsw.gains.table import GainTable
+
+    split = filter_split(table.arrays["a0"], table.arrays["g0"], settings)
+    record, arrays = filter_record(design_for(split, settings), filter_inputs(split, settings))
+    return GainTable(meta={**table.meta, "filter": record}, arrays={**table.arrays, **arrays})

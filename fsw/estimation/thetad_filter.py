@@ -37,7 +37,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from fsw.estimation.base import NavigationSettings
-from fsw.estimation.filter_table import design_filter_table
+from fsw.estimation.filter_table import FilterTable, design_for
 from fsw.estimation.kalman import ContinuousDiscreteFilter
 from fsw.gains.lyapunov import solve as stein_solve
 from fsw.laws.thetad_discrete import riccati_map_series
@@ -56,14 +56,19 @@ def frozen_hold(plant: Plant, x: np.ndarray, h: float) -> tuple[np.ndarray, np.n
 
 class ThetaDFilter(ContinuousDiscreteFilter):
     """The θ-D filter of ``plant`` about the split ``split`` (F0, the gain table's A0), with
-    ``settings`` (its nominal interval ``h``, its rows, its series length and guard)."""
+    ``settings`` (its nominal interval ``h``, its rows, its series length and guard), flying
+    ``table`` (the gain table's filter table) or a table it designs."""
 
     name = "thetad"
 
-    def __init__(self, plant: Plant, settings: NavigationSettings, split: np.ndarray) -> None:
+    def __init__(self, plant: Plant, settings: NavigationSettings, split: np.ndarray,
+                 table: FilterTable | None = None) -> None:
         self.plant = plant
-        self.table = design_filter_table(split, settings.W, settings.V, settings.H,
-                                         settings.P0, settings.h, settings.rows)
+        #: the filter table: the gain table's (``table``, checked by the caller to be this
+        #: design's), or designed here
+        self.table = design_for(split, settings) if table is None else table
+        #: where the table came from: "gain table" or "designed at boot"
+        self.table_source = "designed at boot" if table is None else "gain table"
         n, p = settings.H.shape[1], settings.H.shape[0]
         self._no_cross = np.zeros((n, p))
         self._zero = np.zeros((n, n))

@@ -19,7 +19,11 @@ array                 shape                meaning
 ``q``, ``s_f``        (n, n)               weights (for the FSDRE law and the cost)
 ====================  ===================  ==================================================
 
-plus ``meta``: the design inputs (JSON). The file is a NumPy ``.npz``; its content hash (SHA-256
+plus ``meta``: the design inputs (JSON). A table designed for a run flown on the θ-D filter
+also holds the filter's table (metadata ``filter``: ``kind = "thetad_filter"``, its ``rows``
+R, its state count n′, its design ``inputs``; arrays ``filter_p0`` (R, n′, n′),
+``filter_phi0``, ``filter_q_d`` (n′, n′), ``filter_lyap_v|w|m`` (R, n′, n′) complex,
+``filter_usable`` (R,); :mod:`fsw.estimation.filter_table`). The file is a NumPy ``.npz``; its content hash (SHA-256
 over the metadata and every array's name, dtype, shape and bytes) is stored with it and checked
 on load.
 """
@@ -48,9 +52,37 @@ ARRAY_NAMES = ("t_ns", "T0", "lyap_v", "lyap_w", "lyap_m", "lyap_cond", "lyap_ka
 DISCRETE_ARRAY_NAMES = ("phi0", "gamma0", "q_d", "m_d", "r_d", "du_ff")
 
 
+#: a θ-D filter table's arrays (metadata ``filter``; :mod:`fsw.estimation.filter_table`): its
+#: rows P0⁻_j, the split's transition and process noise over the nominal interval, each row's
+#: Stein factors and usability
+FILTER_ARRAY_NAMES = ("filter_p0", "filter_phi0", "filter_q_d", "filter_lyap_v",
+                      "filter_lyap_w", "filter_lyap_m", "filter_usable")
+
+
 def array_names(meta: dict[str, Any]) -> tuple[str, ...]:
     """The arrays a table with this metadata holds (and its hash covers)."""
-    return ARRAY_NAMES + (DISCRETE_ARRAY_NAMES if meta.get("form") == "discrete" else ())
+    return (ARRAY_NAMES + (DISCRETE_ARRAY_NAMES if meta.get("form") == "discrete" else ())
+            + (FILTER_ARRAY_NAMES if meta.get("filter") else ()))
+
+
+def _filter_layout(record: Any) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """The ``filter_*`` arrays' shapes and dtypes from the metadata's ``filter`` (``rows``,
+    ``n``)."""
+    if not isinstance(record, dict):
+        raise GainTableError(f"metadata 'filter' is {record!r}, expected a table")
+    dims = []
+    for key in ("rows", "n"):
+        value = record.get(key)
+        if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 1 << 20:
+            raise GainTableError(f"metadata 'filter.{key}' is {value!r}, expected a positive "
+                                 f"integer")
+        dims.append(value)
+    rows, n = dims
+    f8, c16 = np.dtype(np.float64), np.dtype(np.complex128)
+    return {"filter_p0": ((rows, n, n), f8), "filter_phi0": ((n, n), f8),
+            "filter_q_d": ((n, n), f8), "filter_lyap_v": ((rows, n, n), c16),
+            "filter_lyap_w": ((rows, n, n), c16), "filter_lyap_m": ((rows, n, n), c16),
+            "filter_usable": ((rows,), np.dtype(np.bool_))}
 
 
 #: Largest table accepted, elements of all its arrays together (J2 at 10 Hz over four orbits,
@@ -91,6 +123,8 @@ def expected_layout(meta: dict[str, Any]) -> dict[str, tuple[tuple[int, ...], np
         layout.update({"phi0": ((rows, n, n), f8), "gamma0": ((rows, n, m), f8),
                        "q_d": ((rows, n, n), f8), "m_d": ((rows, n, m), f8),
                        "r_d": ((rows, m, m), f8), "du_ff": ((rows, m), f8)})
+    if meta.get("filter"):
+        layout.update(_filter_layout(meta["filter"]))
     total = sum(int(np.prod(shape, dtype=object)) for shape, _ in layout.values())
     if total > MAX_TABLE_ELEMENTS:
         raise GainTableError(f"metadata n = {n}, m = {m}, {rows} rows imply {total} elements, "

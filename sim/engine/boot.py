@@ -53,13 +53,18 @@ def design_table(plan: RunPlan, x0: np.ndarray, inputs: DesignInputs | None = No
                  ) -> GainTable:
     """The plan's gain table designed about ``x0`` (offline; ``inputs``: its design inputs
     about x0 when already made and checked), with its D terms chosen at design time when
-    ``d_terms = "auto"``."""
+    ``d_terms = "auto"``, and the θ-D filter's table beside it for a run flown on that filter
+    (:func:`fsw.estimation.filter_table.with_filter_table`)."""
     table = design_gain_table(plan.design.inputs(x0) if inputs is None else inputs)
-    if plan.auto_d is None:
-        return table
-    from fsw.analysis.d_terms_auto import with_chosen_d_terms
+    if plan.auto_d is not None:
+        from fsw.analysis.d_terms_auto import with_chosen_d_terms
 
-    return with_chosen_d_terms(table, plan.plant, x0, plan.auto_d)
+        table = with_chosen_d_terms(table, plan.plant, x0, plan.auto_d)
+    if plan.cfg.estimator == "thetad":
+        from fsw.estimation.filter_table import with_filter_table
+
+        table = with_filter_table(table, plan.navigation)
+    return table
 
 
 def _design_into(plan: RunPlan, x0: np.ndarray, gains_path: str | os.PathLike[str],

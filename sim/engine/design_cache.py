@@ -99,6 +99,11 @@ def design_key(plan: RunPlan, inputs: DesignInputs, x0: np.ndarray) -> str | Non
                             "saturation": auto.limits.saturation,
                             "rate_limit": auto.limits.rate_limit,
                             "settings": repr(auto.settings)}
+    if plan.cfg.estimator == "thetad":         # the filter's table is stored with the law's
+        from fsw.estimation.filter_table import filter_inputs, filter_split
+
+        material["filter"] = filter_inputs(filter_split(inputs.a0, inputs.g0, plan.navigation),
+                                           plan.navigation)
     text = json.dumps(_exact(material), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
 

@@ -111,3 +111,15 @@ def ensemble_consistency(series: Sequence[Sequence[float]], n: int) -> dict:
             "nees_ensemble_mean": float(mean.mean()),
             "in_band": float(np.mean((mean >= low) & (mean <= high))),
             "below_band": float(np.mean(mean < low)), "above_band": float(np.mean(mean > high))}
+
+
+def filter_table_summary(estimator) -> dict:
+    """``filter_table`` of a θ-D filter's run: its ``source`` ("gain table": the rows stored
+    with the law's, checked to be this design's; "designed at boot": the gain table held none),
+    its ``rows`` and whether they ``converged``; nothing for the other estimators."""
+    table = getattr(estimator, "table", None)
+    source = getattr(estimator, "table_source", None)
+    if table is None or source is None:
+        return {}
+    return {"filter_table": {"source": source, "rows": int(table.rows),
+                             "converged": bool(table.converged)}}

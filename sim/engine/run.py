@@ -31,7 +31,8 @@ from fsw.executive.modes import ModeChange
 from fsw.executive.segment import FlightSegment
 from sim.engine.boot import boot_table, design_table, initial_state
 from sim.engine.costs import cost_terms_of
-from sim.engine.estimation_error import estimation_summary, nees_per_cycle
+from sim.engine.estimation_error import (estimation_summary, filter_table_summary,
+                                         nees_per_cycle)
 from sim.engine.links import DirectLink, ThreadLockstep
 from sim.engine.loop import LoopRun, TruthDiverged, VehicleModels, first_divergence, run_loop
 from sim.engine.observers import RunContext, build_observers, prepare_observers
@@ -388,8 +389,9 @@ def result_of(run: Execution) -> RunResult:
         faults=run.faults.summary(), fault_events=run.faults.events, log=run.log,
         loop_wall_s=loop.wall_s, design_s=run.design_s, gains_path=run.gains_path,
         design_cached=run.design_cached,
-        estimation={} if nees is None else estimation_summary(
+        estimation={} if nees is None else {**estimation_summary(
             scenario.cfg.estimator, executive.fsw.estimates, model_truth,
             scenario.plant.state_names,
             estimate_names((), scenario.plant.control_names, plan.navigation), nees),
+            **filter_table_summary(executive.fsw.estimator)},
         nees=nees)

@@ -73,8 +73,12 @@ def cmd_design(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, overrides_of(args.overrides))
     table = design_for(scenario)
     save(table, args.out)
-    print(f"{args.out}: {table.describe_grid()}, {table.meta['unusable_cycles']} unusable, "
-          f"hash {table.content_hash}")
+    record = table.meta.get("filter")
+    with_filter = (f", with the θ-D filter's table ({record['rows']} rows, "
+                   f"{'converged' if record['converged'] else 'not converged'})"
+                   if record else "")
+    print(f"{args.out}: {table.describe_grid()}, {table.meta['unusable_cycles']} unusable"
+          f"{with_filter}, hash {table.content_hash}")
     return EXIT_OK
 
 
