@@ -209,3 +209,19 @@ def test_under_the_hold_guard_the_latch_is_the_one_trip(case3, tmp_path):
     summary = summarize(res)
     assert summary["guard"].get("held", 0) > 1
     assert trip_counts(summary) == {"guard_trips": 1, "trips_in_certified": 1}
+
+
+def test_certify_covers_the_thetad_filters_series_on_a_run_flown_on_it(tmp_path, capsys):
+    import json
+
+    from sim.app.main import main
+
+    code = main(["certify", "benchmark2d", "--set", "tf=0.05", "--set", 'estimator="thetad"',
+                 "--set", "sensor={noise_std=[0.05, 0.05]}", "--box", "x1=-2:2,x2=-2:2",
+                 "--points", "5", "--out-dir", str(tmp_path), "--json"])
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    flt = summary["filter"]
+    assert flt["rows"] >= 2 and flt["points"] == 25 and flt["pairs"] == 25 * flt["rows"]
+    assert 0.0 < flt["converged_fraction"] <= 1.0
+    assert (tmp_path / "filter_certificate.npz").is_file()

@@ -338,3 +338,28 @@ def test_with_a_partial_measurement_only_the_measured_entries_must_be_finite():
     assert fsw.frame_event(SensorFrame(0, x, True, 0.0)) == "none"
     x[2] = np.nan                                        # h: measured
     assert fsw.frame_event(SensorFrame(0, x, True, 0.0)) == "invalid_input"
+
+
+def test_the_filter_certificate_applies_the_guards_test_to_the_filters_own_terms():
+    """The certificate's term sizes at every row (all rows at once) are the norms of the terms
+    the filter adds (one row at a time, its readable path); the series converges at the split's
+    own state at every row, and the certificate says where over a box of states."""
+    from fsw.analysis.certificate import envelope_of
+    from fsw.analysis.filter_certificate import certify_filter, term_sizes
+    from fsw.estimation.thetad_filter import frozen_hold
+
+    split = Pendulum().A(np.zeros(2))
+    settings = _settings(rows=60, q=0.05, n_terms=2, guard="off")
+    flt = ThetaDFilter(Pendulum(), settings, split)
+    phi, _ = frozen_hold(Pendulum(), np.array([1.2, 0.3]), H_STEP)
+    sizes = term_sizes(flt.table, settings.H, settings.V, phi, 2)
+    for row in (0, 7, 59):
+        added = flt.covariance(row, phi) - flt.table.p0[row]
+        assert sizes[row, 1] == pytest.approx(np.linalg.norm(added), rel=1e-10)
+        assert sizes[row, 0] == pytest.approx(np.linalg.norm(flt.table.p0[row]), rel=1e-15)
+    env = envelope_of(("theta", "omega"), np.zeros(2), {"theta": (-3.0, 3.0),
+                                                          "omega": (-1.0, 1.0)}, 7)
+    cert = certify_filter(Pendulum(), flt.table, settings.H, settings.V, 3, env, "hash")
+    assert cert.rows == flt.table.rows and cert.certifies(0, np.zeros(2))
+    assert 0.0 < cert.converged_fraction() <= 1.0
+    assert cert.meta["kind"] == "thetad_filter"

@@ -51,14 +51,14 @@ from fsw.plant import Plant
 
 def series_mul(a: list[np.ndarray], b: list[np.ndarray], order: int) -> list[np.ndarray]:
     """Coefficients 0 … ``order`` of the product of two matrix power series in θ (missing
-    coefficients are zero)."""
+    coefficients are zero; a coefficient may be a stack of matrices, the products broadcast)."""
     out = []
     for i in range(order + 1):
         acc = None
         for j in range(max(0, i - len(b) + 1), min(i, len(a) - 1) + 1):
             term = a[j] @ b[i - j]
             acc = term if acc is None else acc + term
-        out.append(acc if acc is not None else np.zeros((a[0].shape[0], b[0].shape[1])))
+        out.append(acc if acc is not None else np.zeros(a[0].shape[:-1] + b[0].shape[-1:]))
     return out
 
 
@@ -75,7 +75,9 @@ def series_inv(s: list[np.ndarray], order: int) -> list[np.ndarray]:
 
 
 def _t(a: list[np.ndarray]) -> list[np.ndarray]:
-    return [m.T for m in a]
+    """Each coefficient transposed (its last two axes: a stack of matrices stays a stack, as
+    the filter's certificate evaluates every table row at once)."""
+    return [np.swapaxes(m, -1, -2) for m in a]
 
 
 def _add(*series: list[np.ndarray]) -> list[np.ndarray]:

@@ -1,5 +1,6 @@
 """``thetad certify``: the convergence certificate of a scenario's gain table, its summary,
-the region in words and a figure (:mod:`fsw.analysis.certificate`)."""
+the region in words and a figure (:mod:`fsw.analysis.certificate`); for a run flown on the θ-D
+filter, its filter table's certificate too (:mod:`fsw.analysis.filter_certificate`)."""
 
 from __future__ import annotations
 
@@ -57,7 +58,31 @@ def certify_scenario(scenario: Scenario, out_dir: Path, box_text: str | None = N
         "certificate": str(cert_path), "figure": str(plot_certificate(cert, x0, fig_path,
                                                                       scenario["scenario"])),
     }
+    if plan.navigation is not None and scenario.cfg.estimator == "thetad":
+        summary["filter"] = certify_filter_of(plan, table, envelope, x0, out_dir)
     return summary
+
+
+def certify_filter_of(plan, table, envelope: Envelope, x0: np.ndarray, out_dir: Path
+                      ) -> dict[str, Any]:
+    """The θ-D filter's certificate (:mod:`fsw.analysis.filter_certificate`) over the same
+    envelope, from the filter table the gain table holds; written to
+    ``filter_certificate.npz``. Returns the summary's ``filter`` block."""
+    from fsw.analysis.filter_certificate import certify_filter
+    from fsw.estimation.filter_table import stored_filter
+
+    nav = plan.navigation
+    if nav.disturbance:
+        raise ConfigError("certify: the θ-D filter's certificate is over the plant's states; "
+                          "with navigation.disturbance its states are more (not built)")
+    filter_table, _ = stored_filter(table.meta, table.arrays)
+    cert = certify_filter(plan.plant, filter_table, nav.H, nav.V, nav.n_terms, envelope,
+                          table.content_hash)
+    path = out_dir / "filter_certificate.npz"
+    cert.save(path)
+    return {"n_terms": nav.n_terms, "guard": nav.guard, "rows": filter_table.rows,
+            "h0": float(filter_table.h0), **cert.summary(),
+            "x0": {"certified_at_row0": cert.certifies(0, x0)}, "certificate": str(path)}
 
 
 def _nearest_index(env: Envelope, x: np.ndarray) -> list[int]:
@@ -120,6 +145,16 @@ def format_certificate(summary: dict[str, Any]) -> str:
                            "may truncate the series from the first cycle",
                            None: "outside the envelope"}[state])
     lines.append(f"certificate: {summary['certificate']}  figure: {summary['figure']}")
+    flt = summary.get("filter")
+    if flt:
+        lines.append(f"θ-D filter: {flt['n_terms']} terms, {flt['rows']} filter rows: converged "
+                     f"{_percent(flt['converged_fraction'])} of {flt['pairs']} (row, state) "
+                     f"pairs; at every row for "
+                     f"{_percent(flt['states_converged_every_row_fraction'])} of states"
+                     + (f"; {flt['nonfinite_pairs']} pairs not finite"
+                        if flt.get("nonfinite_pairs") else "")
+                     + f"; x0 {'certified' if flt['x0']['certified_at_row0'] else 'NOT certified'}"
+                       f" at row 0  ({flt['certificate']})")
     return "\n".join(lines)
 
 
