@@ -526,15 +526,22 @@ def _finite_vector(value, n: int, key: str, names, broadcast: bool = False) -> n
 
 def _measured_of(nav: dict, plant) -> tuple[int, ...] | None:
     """The states the estimator reads from the frame (``navigation.measured``: state names, in
-    the plant's order), None for every state."""
+    the plant's order, or ``"declared"``: the plant's own :attr:`~fsw.plant.Plant.
+    measured_states`, what such a vehicle's sensors realistically measure), None for every
+    state."""
     if "measured" not in nav:
         return None
     names = nav["measured"]
+    if names == "declared":
+        names = list(getattr(plant, "measured_states", None) or ())
+        if not names:
+            raise ConfigError(f"key 'navigation.measured': \"declared\", but the plant "
+                              f"'{plant.name}' declares no measured_states; name the states")
     known = list(plant.state_names)
     if (not isinstance(names, list) or not names or len(set(names)) != len(names)
             or any(name not in known for name in names)):
-        raise ConfigError(f"key 'navigation.measured': expected distinct state names of "
-                          f"{known}, got {names!r}")
+        raise ConfigError(f"key 'navigation.measured': expected \"declared\" or distinct "
+                          f"state names of {known}, got {names!r}")
     return tuple(sorted(known.index(name) for name in names))
 
 

@@ -74,6 +74,10 @@ class Plant:
     measurement_size: ClassVar[int | None] = None
     #: Names of the measured values when they differ from the state's (see :meth:`measured_names`).
     measurement_names: ClassVar[tuple[str, ...] | None] = None
+    #: The flight-model states such a vehicle's sensors realistically measure, when not every
+    #: state (the RLV: a radar altimeter and air data, h and v): what ``navigation.measured =
+    #: "declared"`` gives its estimator (None: the plant declares none).
+    measured_states: ClassVar[tuple[str, ...] | None] = None
     #: Which path evaluates the flight model: "numpy" (the methods as written) or "numba"
     #: (compiled equivalents, for plants that have them; :meth:`select_model_kernel`).
     model_kernel: str = "numpy"

@@ -363,3 +363,27 @@ def test_the_filter_certificate_applies_the_guards_test_to_the_filters_own_terms
     assert cert.rows == flt.table.rows and cert.certifies(0, np.zeros(2))
     assert 0.0 < cert.converged_fraction() <= 1.0
     assert cert.meta["kind"] == "thetad_filter"
+
+
+@pytest.mark.parametrize("scenario, states", [("rlv", ("v", "h")), ("benchmark2d", ("x1",)),
+                                              ("j2formation", ("ex", "ey", "ez"))])
+def test_the_built_in_plants_declare_what_their_sensors_measure(scenario, states):
+    """``navigation.measured = "declared"``: the plant's own realistic set (the RLV's air data
+    and radar altimeter, the 2-D benchmark's position, the formation's relative position)."""
+    sets = {"estimator": "thetad", "navigation": {"measured": "declared", "P0": 1.0, "W": 0.0,
+                                                  "V": 1.0}}
+    if scenario == "j2formation":
+        sets["navigation"]["x0"] = [0.0] * 6
+    plan = plan_of(load_scenario(scenario, sets))
+    names = plan.plant.state_names
+    assert tuple(names[i] for i in plan.navigation.measured) == states
+    assert plan.navigation.H.shape == (len(states), len(names))
+
+
+def test_declared_on_a_plant_that_declares_nothing_is_refused_naming_it():
+    from pathlib import Path
+
+    plant_file = Path(__file__).resolve().parents[1] / "scenarios" / "van_der_pol.py"
+    with pytest.raises(ConfigError, match="declares no measured_states"):
+        plan_of(load_scenario(str(plant_file), {"estimator": "ekf", "navigation": {
+            "measured": "declared", "V": 1.0, "P0": 1.0, "W": 0.0}}))

@@ -19,6 +19,7 @@ class Benchmark2D(Plant, DeclaredSplit, CompiledModel, BatchedModel):
 
     name = "benchmark2d"
     state_names = ("x1", "x2")
+    measured_states = ("x1",)                 # a position sensor, no rate sensor
     state_units = ("1", "1")
     control_names = ("u1", "u2")
     control_units = ("1/s", "1/s")

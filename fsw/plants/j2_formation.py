@@ -50,6 +50,7 @@ class J2Tracking(Plant, FrameModel, ReferenceModel, CompiledModel):
 
     name = "j2formation"
     state_names = ("ex", "ey", "ez", "evx", "evy", "evz")
+    measured_states = ("ex", "ey", "ez")     # relative navigation: the relative position
     state_units = ("km", "km", "km", "km/s", "km/s", "km/s")
     control_names = ("ux", "uy", "uz")
     control_units = ("km/s^2",) * 3

@@ -58,6 +58,7 @@ class RlvDownrange(Plant, CompiledModel, BatchedModel, ScheduleRate):
 
     name = "rlv"
     state_names = ("v", "gamma", "h", "t", "alpha")
+    measured_states = ("v", "h")               # air data and a radar altimeter
     state_units = ("ft/s", "rad", "ft", "s", "rad")
     control_names = ("alpha_rate",)
     control_units = ("rad/s",)
@@ -189,6 +190,7 @@ class RlvDownrange4(RlvDownrange):
 
     name = "rlv4"
     state_names = ("v", "gamma", "h", "alpha")
+    measured_states = ("v", "h")               # air data and a radar altimeter
     state_units = ("ft/s", "rad", "ft", "rad")
     defaults = {
         "x0": [300.0, math.radians(-30.0), 10000.0, math.radians(10.0)],

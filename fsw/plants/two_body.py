@@ -21,6 +21,7 @@ class TwoBody(Plant, CompiledModel):
 
     name = "two_body"
     state_names = ("rx", "ry", "rz", "vx", "vy", "vz")
+    measured_states = ("rx", "ry", "rz")     # position fixes
     state_units = ("R", "R", "R", "R/TU", "R/TU", "R/TU")
     control_names = ("ax", "ay", "az")
     control_units = ("R/TU^2",) * 3
