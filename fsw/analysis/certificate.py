@@ -321,7 +321,7 @@ def predicted_contexts(plant: Plant, t_rows: np.ndarray) -> Iterator[np.ndarray 
         yield z
 
 
-def _ratio_test(sizes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def ratio_test(sizes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(converged, largest consecutive ratio) per case of term sizes (K, n_terms): the guard's
     test, every term no larger than the one before it, and every size finite."""
     finite = np.all(np.isfinite(sizes), axis=1)
@@ -373,7 +373,7 @@ def certify(plant: Plant, table: GainTable, settings: ThetaDSettings, envelope: 
                 warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             _, _, sizes = law.evaluate(k, xs, a_x, b_x)
-        ok, worst = _ratio_test(sizes)
+        ok, worst = ratio_test(sizes)
         # an unusable row runs T0 alone: no series, so no guard trip to certify against
         converged[k], ratio[k] = (ok, worst) if usable[k] else (True, np.nan)
         if progress is not None:

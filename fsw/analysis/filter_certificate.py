@@ -26,7 +26,7 @@ from typing import Callable
 
 import numpy as np
 
-from fsw.analysis.certificate import Certificate, Envelope, _ratio_test
+from fsw.analysis.certificate import Certificate, Envelope, ratio_test
 from fsw.estimation.filter_table import FilterTable
 from fsw.estimation.thetad_filter import frozen_hold
 from fsw.laws.thetad_discrete import riccati_map_series
@@ -77,7 +77,7 @@ def certify_filter(plant: Plant, table: FilterTable, H: np.ndarray, V: np.ndarra
                 sizes = term_sizes(table, H, V, phi, n_terms)
             except (np.linalg.LinAlgError, ValueError):
                 sizes = np.full((rows, n_terms), np.inf)
-        ok, worst = _ratio_test(sizes)
+        ok, worst = ratio_test(sizes)
         converged[:, g] = np.where(usable, ok, True)
         ratio[:, g] = np.where(usable, worst, np.nan)
         if progress is not None:
