@@ -140,3 +140,23 @@ def test_hil_refuses_plants_that_do_not_fit_odometry(capsys):
     assert "12 measured values do not fit one ODOMETRY" in capsys.readouterr().err
     assert main(["hil-sim", "benchmark2d", "--connect", "nowhere"]) == EXIT_BAD_INPUT
     assert "--connect 'nowhere': expected HOST:PORT" in capsys.readouterr().err
+
+
+def test_the_flight_side_runs_its_estimator_over_the_link(tmp_path):
+    """The θ-D filter runs in the flight software behind the link as it does in process (its
+    table the gain table's, an estimate every cycle), and the run is the in-process run's to
+    the float32 framing's rounding."""
+    scenario = load_scenario("benchmark2d", {"tf": 0.3, "estimator": "thetad",
+                                             "sensor": {"noise_std": [0.05, 0.05], "seed": 2}})
+    gains = tmp_path / "g.npz"
+    gain_table.save(design_for(scenario), gains)
+    flight = loopback_flight(scenario, gains)
+    run = run_truth(scenario, LoopbackLink(flight))
+    ref = run_scenario(scenario, gains, design=False)
+    diff = compare_in_process(run, ref)
+    assert run.u.shape == ref.u.shape == (300, 2)
+    fsw = flight.executive.fsw
+    assert fsw.estimator.name == "thetad" and fsw.estimator.table_source == "gain table"
+    assert len(fsw.estimates) == 300
+    assert diff["cost_rel_diff"] < 1e-5
+    assert diff["u_max_abs_diff"] <= 1e-5 * np.abs(ref.u).max()
