@@ -65,8 +65,10 @@ def process_noise_density(table: dict[str, Any], n: int) -> np.ndarray | None:
 
 
 def process_noise_seed(table: dict[str, Any], sensor_seed: int) -> int:
-    """The table's ``seed``, or the sensor's."""
-    seed = table.get("seed", sensor_seed)
+    """The table's ``seed`` (checked), or the sensor's (the sensor checks its own)."""
+    if "seed" not in table:
+        return sensor_seed
+    seed = table["seed"]
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
         raise ConfigError(f"key 'process_noise.seed': expected an integer from 0 to 2**63 - 1, "
                           f"got {seed!r}")
