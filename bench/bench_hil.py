@@ -1,10 +1,11 @@
-"""Two-process HIL mode: cycles per second, round-trip latency, and the distance to the in-process
-run, for the plants the link carries; then, on the RLV, the link under loss (a lossy UDP relay
-between the processes, default timeouts and retries): completion, re-sends and wall time at each
-loss rate (with as many duplicates and reorders as losses). One run each, printed as tables.
+"""Two-process HIL mode (the float64 wire): cycles per second, round-trip latency, and the
+distance to the in-process run, for the plants the link carries; then the link under loss (a
+lossy UDP relay between the processes, default timeouts and retries): completion, re-sends, wall
+time and whether the run is still the in-process run bit for bit, at each loss rate (with as many
+duplicates and reorders as losses). One run each, printed as tables.
 
-Usage: python bench/bench_hil.py [--scenarios benchmark2d,rlv,rlv5] [--loss 0,1,5,20]
-       [--loss-scenario rlv]
+Usage: python bench/bench_hil.py [--scenarios benchmark2d,rlv,rlv5,j2formation] [--loss 0,5,20]
+       [--loss-scenarios benchmark2d,rlv,j2formation]
 """
 
 from __future__ import annotations
@@ -42,48 +43,53 @@ def _clean(names: list[str], tmp: Path) -> None:
               f"{d['final_state_max_abs_diff']:>9.1e}")
 
 
-def _lossy(name: str, losses: list[float], tmp: Path) -> None:
-    scenario = load_scenario(name, {})
-    gains = tmp / f"{name}-loss.npz"
-    gain_table.save(design_for(scenario), gains)
-    print(f"\n{name} under loss (relay: loss = duplicates = reorders, each way)")
-    print(f"{'loss %':>6} {'completed':>9} {'cycles':>6} {'re-sends':>8} {'wall s':>7} "
-          f"{'same J as 0 %':>13} {'dropped':>7}")
-    base = None
-    for loss in losses:
-        p = loss / 100.0
-        relays = []
+def _lossy(names: list[str], losses: list[float], tmp: Path) -> None:
+    print("\nunder loss (relay: loss = duplicates = reorders, each way; default timeouts and "
+          "retries); 'bits' = the commands, cost and final state are the in-process run's")
+    print(f"{'scenario':<12} {'loss %':>6} {'completed':>9} {'cycles':>6} {'re-sends':>8} "
+          f"{'wall s':>7} {'bits':>5} {'dropped':>7}")
+    for name in names:
+        scenario = load_scenario(name, {})
+        gains = tmp / f"{name}-loss.npz"
+        gain_table.save(design_for(scenario), gains)
+        ref = run_scenario(scenario, gains, design=False)
+        for loss in losses:
+            p = loss / 100.0
+            relays = []
 
-        def relay(port, p=p):
-            relays.append(LossyRelay(port, loss=p, duplicate=p, reorder=p, seed=12))
-            return relays[-1]
+            def relay(port, p=p):
+                relays.append(LossyRelay(port, loss=p, duplicate=p, reorder=p, seed=12))
+                return relays[-1]
 
-        t0 = time.perf_counter()
-        try:
-            run = run_two_process(scenario, name, gains, [], relay=relay)
-            done, cycles, resends, cost = "yes", run.u.shape[0], run.retransmits, run.cost
-        except HilAborted as exc:
-            done, cycles, resends, cost = "NO", exc.stats.get("cycles", 0), \
-                exc.stats.get("retransmits", 0), None
-        wall = time.perf_counter() - t0
-        base = cost if loss == losses[0] else base
-        same = "-" if cost is None or base is None else ("yes" if cost == base else "NO")
-        print(f"{loss:>6g} {done:>9} {cycles:>6} {resends:>8} {wall:>7.2f} {same:>13} "
-              f"{relays[0].stats.dropped:>7}")
+            t0 = time.perf_counter()
+            try:
+                run = run_two_process(scenario, name, gains, [], relay=relay)
+                d = compare_in_process(run, ref)
+                same = all(d[k] == 0 for k in ("cost_rel_diff", "u_max_abs_diff",
+                                               "final_state_max_abs_diff"))
+                done, cycles, resends = "yes", run.u.shape[0], run.retransmits
+                bits = "yes" if same and cycles == ref.u.shape[0] else "NO"
+            except HilAborted as exc:
+                done, cycles, resends, bits = ("NO", exc.stats.get("cycles", 0),
+                                               exc.stats.get("retransmits", 0), "-")
+            wall = time.perf_counter() - t0
+            print(f"{name:<12} {loss:>6g} {done:>9} {cycles:>6} {resends:>8} {wall:>7.2f} "
+                  f"{bits:>5} {relays[0].stats.dropped:>7}")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--scenarios", default="benchmark2d,rlv,rlv5")
-    parser.add_argument("--loss", default="0,1,5,20", help="loss rates, percent")
-    parser.add_argument("--loss-scenario", default="rlv")
+    parser.add_argument("--scenarios", default="benchmark2d,rlv,rlv5,j2formation")
+    parser.add_argument("--loss", default="0,5,20", help="loss rates, percent")
+    parser.add_argument("--loss-scenarios", default="benchmark2d,rlv,j2formation")
     args = parser.parse_args()
     pin_single_thread()
     with tempfile.TemporaryDirectory() as tmp:
         if args.scenarios:
             _clean(args.scenarios.split(","), Path(tmp))
         if args.loss:
-            _lossy(args.loss_scenario, [float(x) for x in args.loss.split(",")], Path(tmp))
+            _lossy(args.loss_scenarios.split(","), [float(x) for x in args.loss.split(",")],
+                   Path(tmp))
 
 
 if __name__ == "__main__":

@@ -1,17 +1,30 @@
 """MAVLink 2 messages of the two-process HIL mode: state from the truth, commands from the flight.
 
-Truth → flight, one UDP datagram per cycle:
-  - NAMED_VALUE_FLOAT (251) ``name = "schedule"``, ``value`` = the gain-schedule value (RLV:
-    downrange, ft), only for plants scheduled on a state variable;
-  - ODOMETRY (331): ``time_usec`` = cycle time (µs), the measured vector in the fields
-    ``x, y, z, vx, vy, vz, rollspeed, pitchspeed, yawspeed`` in that order (at most
-    :data:`MAX_STATE` values, unused fields 0), ``q`` = identity, both covariances unknown
-    (first element NaN, as the message definition asks), ``frame_id`` = MAV_FRAME_LOCAL_NED,
-    ``quality`` = 100 for a valid frame and 0 for an invalid one, ``reset_counter`` = the cycle
-    number mod 256.
-Flight → truth: HIL_ACTUATOR_CONTROLS (93) with ``time_usec`` of the state it answers, the
-command in ``controls[0:m]`` (physical units), the LOCKSTEP flag set.
-Both sides: HEARTBEAT (system status ACTIVE while running; POWEROFF from the truth ends the run).
+Two wires (``wire``; both sides must use the same one, and say which in every HEARTBEAT's
+``custom_mode``: :data:`WIRE_IDS`):
+
+``"float64"`` (the default): thetad's own dialect (``telemetry/dialect/thetad_hil.xml``,
+generated with pymavlink's mavgen), everything at full precision, so that a HIL run is the
+in-process run bit for bit. Truth → flight, one datagram per cycle: THETAD_STATE (55000) per
+vehicle: ``time_usec``, ``cycle``, ``vehicle``, the measured vector in ``values[0:count]``
+(at most :data:`MAX_STATE_FLOAT64`), ``schedule`` (NaN when the plant is scheduled on time),
+``valid``. Flight → truth: THETAD_COMMAND (55001) per vehicle, ``controls[0:count]`` with the
+``time_usec`` of the state it answers.
+
+``"float32"``: the standard common messages, as a bench whose wire is narrower carries them.
+Truth → flight: NAMED_VALUE_FLOAT (251) ``name = "schedule"`` (only for plants scheduled on a
+state variable), then ODOMETRY (331): ``time_usec`` = cycle time (µs), the measured vector in
+``x, y, z, vx, vy, vz, rollspeed, pitchspeed, yawspeed`` (at most :data:`MAX_STATE` values,
+unused fields 0), ``q`` = identity, both covariances unknown (first element NaN, as the
+message definition asks), ``frame_id`` = MAV_FRAME_LOCAL_NED, ``quality`` = 100 for a valid
+frame and 0 for an invalid one, ``reset_counter`` = the cycle number mod 256. Flight → truth:
+HIL_ACTUATOR_CONTROLS (93) with ``time_usec`` of the state it answers, the command in
+``controls[0:m]`` (physical units), the LOCKSTEP flag set. All payload floats are float32: the
+flight software computes on the float32-rounded state and the truth integrates the
+float32-rounded command (docs/telemetry.md gives the measured effect); a value beyond the
+float32 range is sent as ±inf (the flight side then holds: invalid input).
+
+Both wires: HEARTBEAT (system status ACTIVE while running; POWEROFF from the truth ends the run).
 
 Trust (docs/reliability.md): every datagram is parsed on its own (a frame never spans two
 datagrams: the bytes a datagram leaves unparsed are dropped, counted as a partial frame);
@@ -28,9 +41,6 @@ frame captured in an earlier session and replayed is refused (``dropped.before_s
 duplicate or an old frame of this session is dropped as ``replayed_or_duplicate`` (a benign
 UDP duplicate is one), neither counted as a bad frame.
 
-All payload floats are float32: the flight software computes on the float32-rounded state and the
-truth integrates the float32-rounded command (docs/telemetry.md gives the measured effect); a
-value beyond the float32 range is sent as ±inf (the flight side then holds: invalid input).
 System ids: truth 1, flight 2 (component 1 on both).
 """
 
@@ -46,11 +56,29 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
+from telemetry.dialect import thetad_hil as dialect64
 from telemetry.mavlink_commands import LOCKSTEP_FLAG, float32_list
 
-#: ODOMETRY fields that carry the measured vector, in order.
+#: ODOMETRY fields that carry the measured vector, in order (the float32 wire).
 STATE_FIELDS = ("x", "y", "z", "vx", "vy", "vz", "rollspeed", "pitchspeed", "yawspeed")
 MAX_STATE = len(STATE_FIELDS)
+#: measured values and controls a THETAD_STATE and a THETAD_COMMAND carry (the float64 wire)
+MAX_STATE_FLOAT64, MAX_CONTROLS_FLOAT64 = 16, 8
+#: the wires, and the id each side's HEARTBEAT carries in ``custom_mode``
+WIRE_IDS = {"float32": dialect64.THETAD_WIRE_FLOAT32, "float64": dialect64.THETAD_WIRE_FLOAT64}
+WIRES = tuple(WIRE_IDS)
+
+
+def wire_limits(wire: str) -> tuple[int, int]:
+    """(measured values, controls) one vehicle's frame and command carry on ``wire``."""
+    return (MAX_STATE_FLOAT64, MAX_CONTROLS_FLOAT64) if wire == "float64" else (MAX_STATE, 16)
+
+
+def wire_of(message) -> str | None:
+    """The wire a HEARTBEAT says its sender uses (None: not a HEARTBEAT, or an id unknown)."""
+    if message.get_type() != "HEARTBEAT":
+        return None
+    return next((w for w, i in WIRE_IDS.items() if i == message.custom_mode), None)
 SIM_SYSTEM_ID = 1
 FSW_SYSTEM_ID = 2
 SCHEDULE_NAME = b"schedule"
@@ -72,7 +100,8 @@ class StateMessage:
     """What the flight side decodes from one truth datagram (float32 values as float64)."""
 
     t_usec: int
-    cycle_mod_256: int
+    #: the cycle number (mod 256 on the float32 wire)
+    cycle: int
     x: np.ndarray
     valid: bool
     schedule: float | None
@@ -173,9 +202,15 @@ class HilCodec:
     """
 
     def __init__(self, system_id: int, peer_system: int | None = None,
-                 key: bytes | None = None, session_start: int | None = None) -> None:
+                 key: bytes | None = None, session_start: int | None = None,
+                 wire: str = "float64") -> None:
+        if wire not in WIRE_IDS:
+            raise ValueError(f"--wire {wire!r}: expected one of {list(WIRES)}")
+        #: what the link carries: "float64" (thetad's dialect) or "float32" (common messages)
+        self.wire = wire
+        self._dialect = dialect64 if wire == "float64" else mavlink2
         self._out = _Buffer()
-        self._mav = mavlink2.MAVLink(self._out, srcSystem=system_id, srcComponent=1)
+        self._mav = self._dialect.MAVLink(self._out, srcSystem=system_id, srcComponent=1)
         self.peer_system = (peer_system if peer_system is not None else
                             FSW_SYSTEM_ID if system_id == SIM_SYSTEM_ID else SIM_SYSTEM_ID)
         self.key = key
@@ -194,7 +229,7 @@ class HilCodec:
         self.dropped: Counter[str] = Counter()
 
     def _receiver(self):
-        rx = mavlink2.MAVLink(None)        # signatures are checked by self.streams, which
+        rx = self._dialect.MAVLink(None)   # signatures are checked by self.streams, which
         rx.robust_parsing = True           # outlives a parser reset
         return rx
 
@@ -214,13 +249,36 @@ class HilCodec:
         """A HEARTBEAT datagram: ACTIVE while running, POWEROFF to end the run."""
         self._send(self._mav.heartbeat_encode(
             mavlink2.MAV_TYPE_GENERIC, mavlink2.MAV_AUTOPILOT_GENERIC,
-            mavlink2.MAV_MODE_FLAG_HIL_ENABLED, 0,
+            mavlink2.MAV_MODE_FLAG_HIL_ENABLED, WIRE_IDS[self.wire],
             mavlink2.MAV_STATE_ACTIVE if running else mavlink2.MAV_STATE_POWEROFF))
         return self._take()
 
     def state(self, t_ns: int, cycle: int, x: np.ndarray, valid: bool,
               schedule: float | None) -> bytes:
         """The truth → flight datagram of one cycle (see the module docstring)."""
+        return self.states(t_ns, cycle, [(x, valid, schedule)])
+
+    def states(self, t_ns: int, cycle: int, frames) -> bytes:
+        """The truth → flight datagram of one cycle with every vehicle's frame, ``frames`` =
+        [(x, valid, schedule)] in the vehicles' order (the float32 wire: one vehicle)."""
+        if self.wire == "float32":
+            if len(frames) != 1:
+                raise ValueError(f"HIL state: the float32 wire carries one vehicle, not "
+                                 f"{len(frames)} (use the float64 wire)")
+            return self._state32(t_ns, cycle, *frames[0])
+        for vehicle, (x, valid, schedule) in enumerate(frames):
+            if len(x) > MAX_STATE_FLOAT64:
+                raise ValueError(f"HIL state: {len(x)} measured values do not fit THETAD_STATE "
+                                 f"(at most {MAX_STATE_FLOAT64})")
+            values = [float(v) for v in x] + [0.0] * (MAX_STATE_FLOAT64 - len(x))
+            self._send(self._mav.thetad_state_encode(
+                int(t_ns) // 1000, math.nan if schedule is None else float(schedule), values,
+                int(cycle) & 0xFFFFFFFF, vehicle, len(x), 1 if valid else 0))
+        return self._take()
+
+    def _state32(self, t_ns: int, cycle: int, x: np.ndarray, valid: bool,
+                 schedule: float | None) -> bytes:
+        """One vehicle's frame as NAMED_VALUE_FLOAT and ODOMETRY (the float32 wire)."""
         if len(x) > MAX_STATE:
             raise ValueError(f"HIL state: {len(x)} measured values do not fit ODOMETRY "
                              f"(at most {MAX_STATE})")
@@ -237,9 +295,37 @@ class HilCodec:
 
     def command(self, t_usec: int, u: np.ndarray) -> bytes:
         """The flight → truth datagram answering the state of time ``t_usec``."""
-        self._send(self._mav.hil_actuator_controls_encode(
-            int(t_usec), float32_list(u, 16), mavlink2.MAV_MODE_FLAG_HIL_ENABLED, LOCKSTEP_FLAG))
+        return self.commands(t_usec, [u])
+
+    def commands(self, t_usec: int, us) -> bytes:
+        """The flight → truth datagram answering the state of time ``t_usec`` with every
+        vehicle's command, ``us`` in the vehicles' order (the float32 wire: one vehicle)."""
+        if self.wire == "float32":
+            self._send(self._mav.hil_actuator_controls_encode(
+                int(t_usec), float32_list(us[0], 16), mavlink2.MAV_MODE_FLAG_HIL_ENABLED,
+                LOCKSTEP_FLAG))
+            return self._take()
+        for vehicle, u in enumerate(us):
+            controls = [float(v) for v in u] + [0.0] * (MAX_CONTROLS_FLOAT64 - len(u))
+            self._send(self._mav.thetad_command_encode(int(t_usec), controls, vehicle, len(u)))
         return self._take()
+
+    def decode_commands(self, messages: list, t_usec: int, m: int) -> list[np.ndarray] | None:
+        """The commands (one per vehicle, in order) answering time ``t_usec`` in ``messages``,
+        or None when they are not all there (older answers are skipped)."""
+        if self.wire == "float32":
+            for msg in messages:
+                if msg.get_type() == "HIL_ACTUATOR_CONTROLS" and msg.time_usec == t_usec:
+                    return [np.array(msg.controls[:m], dtype=float)]
+            return None
+        found = {}
+        for msg in messages:
+            if (msg.get_type() == "THETAD_COMMAND" and msg.time_usec == t_usec
+                    and msg.count == m):
+                found[int(msg.vehicle)] = np.array(msg.controls[:m], dtype=float)
+        if not found or sorted(found) != list(range(len(found))):
+            return None
+        return [found[i] for i in range(len(found))]
 
     def abort(self, reason: str) -> bytes:
         """The abort datagram: STATUSTEXT (critical) with ``reason``, then a HEARTBEAT with
@@ -282,8 +368,38 @@ class HilCodec:
                 good.append(m)
         return good
 
+    def decode_states(self, messages: list, n: int) -> list[StateMessage] | None:
+        """Every vehicle's state in ``messages``, in the vehicles' order (None when the
+        datagram holds none; the float32 wire: the one ODOMETRY's)."""
+        if self.wire == "float32":
+            one = self._decode32(messages, n)
+            return None if one is None else [one]
+        states: dict[int, StateMessage] = {}
+        for msg in messages:
+            kind = msg.get_type()
+            if kind == "THETAD_STATE":
+                schedule = None if math.isnan(msg.schedule) else float(msg.schedule)
+                x = np.array(msg.values[:min(int(msg.count), n)], dtype=float)
+                if msg.count != n:                  # a frame for another plant: unusable
+                    x = np.full(n, np.nan)
+                states[int(msg.vehicle)] = StateMessage(int(msg.time_usec), int(msg.cycle), x,
+                                                        msg.valid > 0 and msg.count == n,
+                                                        schedule)
+            elif kind != "HEARTBEAT":
+                self.unexpected += 1
+        if not states:
+            return None
+        if sorted(states) != list(range(len(states))):
+            return None
+        return [states[i] for i in range(len(states))]
+
     def decode_state(self, messages: list, n: int) -> StateMessage | None:
-        """The state in ``messages`` (None when the datagram holds no ODOMETRY)."""
+        """The (one vehicle's) state in ``messages`` (None when the datagram holds none)."""
+        states = self.decode_states(messages, n)
+        return None if states is None else states[0]
+
+    def _decode32(self, messages: list, n: int) -> StateMessage | None:
+        """The state in ``messages`` of the float32 wire (None without an ODOMETRY)."""
         schedule = None
         state = None
         for m in messages:

@@ -25,9 +25,21 @@ def short_run(tmp_path):
     return scenario, gains
 
 
-def test_loopback_run_is_the_in_process_run_within_float32(short_run):
+def test_on_the_float64_wire_the_loopback_run_is_the_in_process_run_bit_for_bit(short_run):
     scenario, gains = short_run
     run = run_truth(scenario, LoopbackLink(loopback_flight(scenario, gains)))
+    ref = run_scenario(scenario, gains, design=False)
+    diff = compare_in_process(run, ref)
+    assert np.array_equal(run.u, ref.u) and run.cost == ref.cost
+    assert np.array_equal(run.x_final, ref.x_final)
+    assert all(diff[k] == 0 for k in ("cost_rel_diff", "u_max_abs_diff", "u_max_rel_diff",
+                                      "final_state_max_abs_diff")), diff
+
+
+def test_loopback_run_is_the_in_process_run_within_float32(short_run):
+    scenario, gains = short_run
+    run = run_truth(scenario, LoopbackLink(loopback_flight(scenario, gains, wire="float32")),
+                    wire="float32")
     ref = run_scenario(scenario, gains, design=False)
     diff = compare_in_process(run, ref)
     assert run.u.shape == ref.u.shape == (300, 2)
@@ -47,7 +59,7 @@ def test_two_processes_over_udp_give_the_loopback_bits(short_run):
     stats = run.link_stats()
     assert stats["cycles"] == 300 and stats["cycles_per_s"] > 0 and stats["rtt_median_us"] > 0
     assert run.flight["cycles"] == 300 and run.flight["bad_frames"] == 0
-    # the flight process's own log replays bit for bit, and holds the float32 frames it saw
+    # the flight process's own log replays bit for bit, and holds the frames it saw
     assert main(["verify", str(log)]) == 0
     assert main(["replay", str(log), "--rrd", str(gains.parent / "flight.rrd")]) == 0
     from replay.log_reader import read_log
@@ -55,7 +67,7 @@ def test_two_processes_over_udp_give_the_loopback_bits(short_run):
     frames = sorted(read_log(log).messages["/fsw/sensor"], key=lambda m: m["cycle"])
     assert len(frames) == 300
     x = np.array([list(f["x"].values()) for f in frames])
-    assert np.array_equal(x, x.astype(np.float32).astype(float))
+    assert np.array_equal(x, run.x)                # the float64 wire: the frames as measured
 
 
 def test_repeated_stale_and_corrupted_frames_have_defined_answers(short_run):
@@ -78,7 +90,7 @@ def test_repeated_stale_and_corrupted_frames_have_defined_answers(short_run):
     bad = bytearray(second)
     bad[-3] ^= 0xFF                                         # payload byte: the CRC fails
     assert server.handle(bytes(bad)) is None
-    other = codec._mav.command_long_encode(1, 1, 400, 0, 0, 0, 0, 0, 0, 0, 0).pack(codec._mav)
+    other = codec._mav.statustext_encode(2, b"not a frame").pack(codec._mav)
     assert answer(server.handle(bytes(other) + second)) == answer(server.handle(second))
     s = server.stats()
     assert (s["cycles"], s["repeated_frames"], s["stale_frames"]) == (2, 3, 1)
@@ -136,8 +148,10 @@ def test_hil_fsw_without_a_truth_exits_aborted(short_run, capsys):
 
 
 def test_hil_refuses_plants_that_do_not_fit_odometry(capsys):
-    assert main(["hil", "j2formation"]) == EXIT_BAD_INPUT
-    assert "12 measured values do not fit one ODOMETRY" in capsys.readouterr().err
+    assert main(["hil", "j2formation", "--wire", "float32"]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert "12 measured values do not fit one ODOMETRY message (at most 9 on the float32" in err
+    assert "--wire float64 carries up to 16" in err
     assert main(["hil-sim", "benchmark2d", "--connect", "nowhere"]) == EXIT_BAD_INPUT
     assert "--connect 'nowhere': expected HOST:PORT" in capsys.readouterr().err
 
@@ -160,3 +174,20 @@ def test_the_flight_side_runs_its_estimator_over_the_link(tmp_path):
     assert len(fsw.estimates) == 300
     assert diff["cost_rel_diff"] < 1e-5
     assert diff["u_max_abs_diff"] <= 1e-5 * np.abs(ref.u).max()
+
+
+@pytest.mark.parametrize("truth_wire, flight_wire", [("float32", "float64"),
+                                                     ("float64", "float32")])
+def test_the_two_sides_must_read_the_same_wire(short_run, truth_wire, flight_wire):
+    """Each HEARTBEAT says its sender's wire; a flight process of another wire aborts the run at
+    the handshake, naming both, before a frame is stepped on."""
+    from sim.engine.hil import HilAborted
+
+    scenario, gains = short_run
+    server = loopback_flight(scenario, gains, wire=flight_wire)
+    with pytest.raises(HilAborted, match=f"aborted: wire: truth {truth_wire}, flight "
+                                         f"{flight_wire}"):
+        run_truth(scenario, LoopbackLink(server), handshake_s=1.0, wire=truth_wire)
+    assert not server.executive.records
+    assert server.aborted == (f"the truth sends the {truth_wire} wire, this flight process "
+                              f"reads {flight_wire} (--wire)")

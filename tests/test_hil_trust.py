@@ -105,7 +105,8 @@ def test_signed_links_run_as_unsigned_ones_and_refuse_unsigned_frames(rlv):
     fresh = loopback_flight(scenario, gains, key=KEY)
     assert fresh.handle(unsigned.heartbeat()) is None
     assert fresh.handle(unsigned.state(0, 0, x, True, 0.0)) is None
-    assert fresh.stats()["dropped"]["bad_frame"] == 3 and not fresh.executive.records
+    # every unsigned frame is a bad one: the heartbeat and the state's THETAD_STATE
+    assert fresh.stats()["dropped"]["bad_frame"] == 2 and not fresh.executive.records
     wrong = HilCodec(SIM_SYSTEM_ID, key=bytes(32))
     assert fresh.handle(wrong.state(0, 0, x, True, 0.0)) is None
     with pytest.raises(HilAborted, match="no heartbeat"):       # an unsigned truth gets nowhere
@@ -220,7 +221,7 @@ def test_a_replayed_signed_frame_is_refused_even_after_a_partial_one(rlv):
     bad = server.stats()["bad_frames"]
     assert server.handle(first) is None                 # the same signed bytes again: refused
     stats = server.stats()
-    assert stats["cycles"] == 1 and stats["dropped"]["replayed_or_duplicate"] == 2
+    assert stats["cycles"] == 1 and stats["dropped"]["replayed_or_duplicate"] == 1
     assert stats["bad_frames"] == bad                   # a duplicate is not a bad frame
 
 

@@ -191,6 +191,10 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
         p.add_argument("--controller", choices=CONTROLLERS)
         p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
         p.add_argument("--json", action="store_true", help="print one JSON summary object")
+        p.add_argument("--wire", choices=("float64", "float32"), default="float64",
+                       help="what the link carries: float64 (thetad's MAVLink dialect: the run "
+                            "is the in-process run bit for bit; the default) or float32 (the "
+                            "standard ODOMETRY and HIL_ACTUATOR_CONTROLS); same on both sides")
     for p in (hil_sim, hil_demo):
         p.add_argument("--timeout", type=float, default=hil_policy.TIMEOUT_S, metavar="S",
                        help="lockstep: wait S seconds for each command before re-sending "

@@ -8,10 +8,11 @@ same frame (up to ``retries`` times, each waiting ``timeout_s``), then the run i
 software from the gain-table file, answers every new frame with one command, answers a repeated
 frame with the command it already computed (it never steps twice for one frame), ignores frames
 older than the last, and stops on the truth's POWEROFF heartbeat or after ``idle_timeout_s``
-without a frame. Everything crossing the link is float32.
+without a frame. What crosses the link is float64 (``wire = "float64"``, thetad's MAVLink
+dialect: a HIL run is the in-process run bit for bit) or float32 (the standard messages).
 
 :class:`FlightServer` is the flight side without its socket, so that the same exchange runs
-in-process (:class:`LoopbackLink`, the float32 reference of a two-process run) and over UDP
+in-process (:class:`LoopbackLink`, the reference of a two-process run, with its wire's rounding) and over UDP
 (:class:`UdpLink`). On the truth side, :class:`MavlinkLink` is the engine's link
 (:class:`sim.engine.loop.Link`) over either transport: the HIL truth side is the one cycle
 engine with another link.
@@ -47,8 +48,8 @@ from sim.engine.log_rows import flight_row
 from sim.engine.vehicles import vehicles_of
 from sim.environment.faults import FaultPlan
 from telemetry.run_end import ending, ending_of
-from telemetry.mavlink_hil import (FSW_SYSTEM_ID, MAX_STATE, SIM_SYSTEM_ID, HilCodec,
-                                   abort_reason, is_heartbeat, is_poweroff, load_key)
+from telemetry.mavlink_hil import (FSW_SYSTEM_ID, SIM_SYSTEM_ID, HilCodec, abort_reason,
+                                   is_heartbeat, is_poweroff, load_key, wire_limits, wire_of)
 
 
 class HilAborted(LockstepTimeout):
@@ -82,12 +83,13 @@ class FlightServer:
     """
 
     def __init__(self, executive: FlightExecutive, n_measured: int, log=None,
-                 key: bytes | None = None, needs_schedule: bool = False) -> None:
+                 key: bytes | None = None, needs_schedule: bool = False,
+                 wire: str = "float64") -> None:
         self.executive = executive
         self.n = n_measured
         #: the flight recorder (:class:`telemetry.log_writer.InlineLog`), or None
         self.log = log
-        self.codec = HilCodec(FSW_SYSTEM_ID, key=key)
+        self.codec = HilCodec(FSW_SYSTEM_ID, key=key, wire=wire)
         self.needs_schedule = needs_schedule
         self.period_usec = executive.scheduler.base_tick_ns // 1000
         self.finished = False
@@ -117,10 +119,17 @@ class FlightServer:
             self.log.event(None, self.counts["cycles"], max(self._last_t_usec, 0) * 1000, "link",
                            "dropped: " + ", ".join(f"{k} {v}" for k, v in grown))
         if not self.session_open:
-            if not any(is_heartbeat(m) for m in messages):
+            heartbeat = next((m for m in messages if is_heartbeat(m)), None)
+            if heartbeat is None:
                 if messages:
                     self.drop("before_handshake")
                 return None
+            theirs = wire_of(heartbeat)
+            if theirs != self.codec.wire:    # the two sides must read the same wire
+                self.finished = True
+                self.aborted = (f"the truth sends the {theirs or 'unknown'} wire, this flight "
+                                f"process reads {self.codec.wire} (--wire)")
+                return self.codec.abort(f"wire: truth {theirs}, flight {self.codec.wire}")
             self.session_open = True         # the truth's heartbeat: the session begins
         reason = abort_reason(messages)
         if reason is not None:
@@ -257,18 +266,23 @@ class HilRun:
                 "retransmits": self.retransmits, "bad_frames": self.bad_frames}
 
 
-def check_hil_scenario(scenario: Scenario) -> RunPlan:
+def check_hil_scenario(scenario: Scenario, wire: str = "float64") -> RunPlan:
     """The run's plan (:func:`config.plan.plan_of`), after refusing, before anything starts, a
-    scenario the HIL link cannot carry."""
+    scenario the HIL link (its ``wire``) cannot carry."""
     plan = plan_of(scenario)
     if len(plan.vehicles) > 1:
         raise ConfigError(f"scenario '{scenario.cfg.scenario}': the HIL mode runs one vehicle; "
                           f"consensus runs are in-process only")
-    n = plan.measured_size
-    if n > MAX_STATE:
+    n, m = plan.measured_size, plan.plant.m
+    most, controls = wire_limits(wire)
+    message = "THETAD_STATE" if wire == "float64" else "ODOMETRY"
+    if n > most:
         raise ConfigError(f"scenario '{scenario.cfg.scenario}': {n} measured values do not fit "
-                          f"one ODOMETRY message (at most {MAX_STATE}); the HIL mode is for "
-                          f"plants with at most {MAX_STATE}")
+                          f"one {message} message (at most {most} on the {wire} wire)"
+                          + ("; --wire float64 carries up to 16" if wire == "float32" else ""))
+    if m > controls:
+        raise ConfigError(f"scenario '{scenario.cfg.scenario}': {m} controls do not fit one "
+                          f"command (at most {controls} on the {wire} wire)")
     if any(f.get("kind") == "cpu_overload" for f in scenario.cfg.faults):
         raise ConfigError("key 'faults': cpu_overload cannot be injected into the flight "
                           "process of a HIL run")
@@ -281,18 +295,19 @@ def check_hil_scenario(scenario: Scenario) -> RunPlan:
 
 class MavlinkLink:
     """The engine's link to a flight side behind a datagram transport (:class:`LoopbackLink`
-    or :class:`UdpLink`): each cycle's frame goes out as ODOMETRY, the answering
+    or :class:`UdpLink`): each cycle's frame goes out (THETAD_STATE, or ODOMETRY on the float32 wire), the answering
     HIL_ACTUATOR_CONTROLS comes back; a missing answer is re-requested by re-sending the frame
     (re-encoded, so a signed frame gets a fresh signature) ``retries`` times, ``timeout_s``
     each, then the run is aborted. An abort from the flight side aborts the run at once."""
 
     def __init__(self, transport, m: int, timeout_s: float = hil_policy.TIMEOUT_S,
-                 retries: int = hil_policy.RETRIES, key: bytes | None = None) -> None:
+                 retries: int = hil_policy.RETRIES, key: bytes | None = None,
+                 wire: str = "float64") -> None:
         self.transport = transport
         self.m = m
         self.timeout_s = timeout_s
         self.retries = retries
-        self.codec = HilCodec(SIM_SYSTEM_ID, key=key)
+        self.codec = HilCodec(SIM_SYSTEM_ID, key=key, wire=wire)
         self.rtt_ns: list[int] = []
         self.retransmits = 0
         self._recent: deque[int] = deque(maxlen=hil_policy.RTT_WINDOW)
@@ -356,7 +371,7 @@ class MavlinkLink:
 
 def run_truth(scenario: Scenario, link, timeout_s: float = hil_policy.TIMEOUT_S,
               retries: int = hil_policy.RETRIES, handshake_s: float = 10.0,
-              key: bytes | None = None) -> HilRun:
+              key: bytes | None = None, wire: str = "float64") -> HilRun:
     """The truth side: run the scenario through the cycle engine against the flight side
     behind the transport ``link`` (:class:`LoopbackLink` or :class:`UdpLink`); ``key`` signs
     every frame and accepts only signed ones.
@@ -368,9 +383,9 @@ def run_truth(scenario: Scenario, link, timeout_s: float = hil_policy.TIMEOUT_S,
         ``retries`` re-sends of ``timeout_s`` each, or an abort from the flight side. The flight
         side is sent the abort with its reason first; ``stats`` has the link's counts.
     """
-    plan = check_hil_scenario(scenario)
+    plan = check_hil_scenario(scenario, wire)
     vehicles = vehicles_of(plan)
-    mav = MavlinkLink(link, plan.plant.m, timeout_s, retries, key)
+    mav = MavlinkLink(link, plan.plant.m, timeout_s, retries, key, wire)
     faults = FaultPlan(scenario.cfg.faults, plan.measured_size)
     try:
         mav.handshake(handshake_s)
@@ -401,7 +416,11 @@ def _handshake(link, codec: HilCodec, handshake_s: float) -> None:
     while time.monotonic() < deadline:
         link.send(codec.heartbeat())
         reply = link.recv(0.1)
-        if reply and any(m.get_type() == "HEARTBEAT" for m in codec.parse(reply)):
+        messages = codec.parse(reply) if reply else []
+        reason = abort_reason(messages)
+        if reason is not None:
+            raise LockstepTimeout(f"hil-sim: the flight side aborted: {reason}")
+        if any(m.get_type() == "HEARTBEAT" for m in messages):
             return
     raise LockstepTimeout(f"hil-sim: no heartbeat from the flight side within {handshake_s:g} s")
 
@@ -423,25 +442,26 @@ def _await_command(link, codec: HilCodec, t_usec: int, m: int, timeout_s: float)
         reason = abort_reason(messages)
         if reason is not None:
             raise LockstepTimeout(f"hil-sim: the flight side aborted: {reason}")
-        for msg in messages:
-            if msg.get_type() == "HIL_ACTUATOR_CONTROLS" and msg.time_usec == t_usec:
-                return np.array(msg.controls[:m], dtype=float)
+        commands = codec.decode_commands(messages, t_usec, m)
+        if commands is not None:
+            return commands[0]
     return None
 
 
 def loopback_flight(scenario: Scenario, gains_path: str | os.PathLike[str],
-                    key: bytes | None = None) -> FlightServer:
-    """A flight server in this process, booted from ``gains_path``."""
-    plan = check_hil_scenario(scenario)
+                    key: bytes | None = None, wire: str = "float64") -> FlightServer:
+    """A flight server in this process, booted from ``gains_path``, reading ``wire``."""
+    plan = check_hil_scenario(scenario, wire)
     executive = build_executive(plan, load_matching(gains_path, plan.table_basis.design))
     return FlightServer(executive, plan.measured_size, key=key,
-                        needs_schedule=scenario.plant.schedule[0] != "t")
+                        needs_schedule=scenario.plant.schedule[0] != "t", wire=wire)
 
 
 def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: str = "127.0.0.1",
                  port: int = 0, idle_timeout_s: float = 10.0, ready=None,
                  log_path: str | os.PathLike[str] | None = None, flush_every: int = 100,
-                 key: bytes | None = None, peer: tuple[str, int] | None = None) -> dict:
+                 key: bytes | None = None, peer: tuple[str, int] | None = None,
+                 wire: str = "float64") -> dict:
     """The flight process: answer frames on ``(host, port)`` until the truth powers off.
 
     ``ready(port)`` is called once the socket is bound (``port = 0`` picks a free one). With
@@ -458,7 +478,7 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
         No datagram for ``idle_timeout_s`` (the truth disappeared), or the truth's abort
         message; ``stats`` has the counts.
     """
-    server = loopback_flight(scenario, gains_path, key)
+    server = loopback_flight(scenario, gains_path, key, wire)
     try:
         peer_addr = None if peer is None else (socket.gethostbyname(peer[0]), int(peer[1]))
     except OSError as exc:
@@ -540,17 +560,17 @@ def run_two_process(scenario: Scenario, scenario_arg: str, gains_path: Path,
                     timeout_s: float = hil_policy.TIMEOUT_S, retries: int = hil_policy.RETRIES,
                     startup_s: float = 60.0,
                     flight_log: Path | None = None, key_file: Path | None = None,
-                    relay=None) -> HilRun:
+                    relay=None, wire: str = "float64") -> HilRun:
     """The demo: start ``thetad hil-fsw`` as a child process, run the truth here against it over
     UDP on loopback, and collect the flight side's statistics. The child is killed if anything
     fails. With ``key_file`` both sides sign every frame (``--mavlink-key``). ``relay(port)``,
     when given, puts something between the two (a :class:`sim.engine.udp_relay.LossyRelay`
     for tests and benchmarks): it gets the flight port and returns the object the truth
     connects to (its ``port``; ``close()`` is called at the end)."""
-    check_hil_scenario(scenario)
+    check_hil_scenario(scenario, wire)
     key = None if key_file is None else load_key(key_file)
     cmd = [sys.executable, "-m", "sim.app.main", "hil-fsw", scenario_arg, "--gains",
-           str(gains_path), "--listen", "127.0.0.1:0", "--json"]
+           str(gains_path), "--listen", "127.0.0.1:0", "--json", "--wire", wire]
     if key_file is not None:
         cmd += ["--mavlink-key", str(key_file)]
     for item in overrides:
@@ -570,7 +590,8 @@ def run_two_process(scenario: Scenario, scenario_arg: str, gains_path: Path,
             port = between.port
         link = UdpLink("127.0.0.1", port)
         told = True                      # run_truth ends with POWEROFF or an abort, always
-        run = run_truth(scenario, link, timeout_s, retries, handshake_s=startup_s, key=key)
+        run = run_truth(scenario, link, timeout_s, retries, handshake_s=startup_s, key=key,
+                        wire=wire)
         try:
             out, err = child.communicate(timeout=max(10.0, 5 * timeout_s))
         except subprocess.TimeoutExpired:

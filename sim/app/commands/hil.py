@@ -68,7 +68,7 @@ def cmd_hil_fsw(args: argparse.Namespace) -> int:
     try:
         stats = serve_flight(scenario, args.gains, host, port, args.idle_timeout,
                              ready=lambda p: emit(f"listening on {host}:{p}", flush=True),
-                             log_path=args.out, key=key, peer=peer)
+                             log_path=args.out, key=key, peer=peer, wire=args.wire)
     except HilAborted as exc:             # the counts are printed on every exit
         emit(dumps(exc.stats) if args.json else f"hil-fsw: {exc.stats}", flush=True)
         raise
@@ -88,7 +88,7 @@ def cmd_hil_sim(args: argparse.Namespace) -> int:
     key = _key(args)
     link = UdpLink(host, port)
     try:
-        run = run_truth(scenario, link, args.timeout, args.retries, key=key)
+        run = run_truth(scenario, link, args.timeout, args.retries, key=key, wire=args.wire)
     except HilAborted as exc:             # the counts are printed on every exit
         if args.json:
             emit(dumps({"aborted": str(exc), "hil": exc.stats}), flush=True)
@@ -108,7 +108,7 @@ def cmd_hil(args: argparse.Namespace) -> int:
     check_link_times(args)
     _key(args)                                # a bad key file is refused before any design
     scenario = load_scenario(args.scenario, overrides_of(args.overrides, args.controller))
-    check_hil_scenario(scenario)
+    check_hil_scenario(scenario, args.wire)
     from config.assembly import default_out_dir
 
     out_dir = args.out_dir or default_out_dir(scenario, args.name, suffix="-hil")
@@ -121,9 +121,10 @@ def cmd_hil(args: argparse.Namespace) -> int:
     interrupt.doing("the HIL run")
     interrupt.products(flight_log or out_dir, resume="both processes stopped")
     run = run_two_process(scenario, args.scenario, gains, overrides, args.timeout, args.retries,
-                          flight_log=flight_log, key_file=args.mavlink_key)
+                          flight_log=flight_log, key_file=args.mavlink_key, wire=args.wire)
     summary = summarize_hil(scenario, run)
     summary["signed"] = args.mavlink_key is not None
+    summary["wire"] = args.wire
     summary["products"] = {"gain table": str(gains),
                            **({"flight log": str(flight_log)} if flight_log else {})}
     if args.compare:
