@@ -4,8 +4,8 @@ lossy UDP relay between the processes, default timeouts and retries): completion
 time and whether the run is still the in-process run bit for bit, at each loss rate (with as many
 duplicates and reorders as losses). One run each, printed as tables.
 
-Usage: python bench/bench_hil.py [--scenarios benchmark2d,rlv,rlv5,j2formation] [--loss 0,5,20]
-       [--loss-scenarios benchmark2d,rlv,j2formation]
+Usage: python bench/bench_hil.py [--scenarios benchmark2d,rlv,rlv5,j2formation,consensus]
+       [--loss 0,5,20] [--loss-scenarios benchmark2d,rlv,j2formation,consensus]
 """
 
 from __future__ import annotations
@@ -23,6 +23,15 @@ from sim.engine.run import design_for, run_scenario
 from sim.engine.udp_relay import LossyRelay
 
 
+def _in_process(scenario, gains):
+    """The in-process run of ``scenario`` (a formation's by its own runner)."""
+    if scenario.cfg.kind == "consensus":
+        from sim.engine.formation_run import run_consensus
+
+        return run_consensus(scenario, gains, design=False, outputs={})
+    return run_scenario(scenario, gains, design=False)
+
+
 def _clean(names: list[str], tmp: Path) -> None:
     print(f"{'scenario':<12} {'cycles':>6} {'HIL cyc/s':>9} {'in-proc cyc/s':>13} "
           f"{'RTT med us':>10} {'RTT p99 us':>10} {'RTT max us':>10} {'re-sends':>8} "
@@ -33,7 +42,7 @@ def _clean(names: list[str], tmp: Path) -> None:
         gain_table.save(design_for(scenario), gains)
         run = run_two_process(scenario, name, gains, [])
         t0 = time.perf_counter()
-        ref = run_scenario(scenario, gains, design=False)
+        ref = _in_process(scenario, gains)
         in_proc = ref.u.shape[0] / (time.perf_counter() - t0)
         d = compare_in_process(run, ref)
         s = run.link_stats()
@@ -52,7 +61,7 @@ def _lossy(names: list[str], losses: list[float], tmp: Path) -> None:
         scenario = load_scenario(name, {})
         gains = tmp / f"{name}-loss.npz"
         gain_table.save(design_for(scenario), gains)
-        ref = run_scenario(scenario, gains, design=False)
+        ref = _in_process(scenario, gains)
         for loss in losses:
             p = loss / 100.0
             relays = []
@@ -79,9 +88,9 @@ def _lossy(names: list[str], losses: list[float], tmp: Path) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--scenarios", default="benchmark2d,rlv,rlv5,j2formation")
+    parser.add_argument("--scenarios", default="benchmark2d,rlv,rlv5,j2formation,consensus")
     parser.add_argument("--loss", default="0,5,20", help="loss rates, percent")
-    parser.add_argument("--loss-scenarios", default="benchmark2d,rlv,j2formation")
+    parser.add_argument("--loss-scenarios", default="benchmark2d,rlv,j2formation,consensus")
     args = parser.parse_args()
     pin_single_thread()
     with tempfile.TemporaryDirectory() as tmp:

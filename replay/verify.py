@@ -96,6 +96,11 @@ def verify_log(log: RunLog, rtol: float = 0.0) -> tuple[int, Mismatch | None, di
     u_names = list(scenario.plant.control_names)
     n = min(min(len(streams.get(v, {}).get("/fsw/sensor", [])) for v in observed),
             min(len(streams.get(v, {}).get("/fsw/command", [])) for v in controlled))
+    if n == 0:
+        missing = [v for v in observed if not streams.get(v, {}).get("/fsw/sensor")]
+        raise LogError(f"log '{log.path}': no cycle has every vehicle's frame and command "
+                       f"(no frames of {missing}): there is nothing to re-execute"
+                       if missing else f"log '{log.path}': no cycle to re-execute")
     worst = 0.0
     estimated = [v for v in controlled if streams.get(v, {}).get("/fsw/estimate")
                  and segment.executives[v].fsw.estimator is not None]

@@ -12,6 +12,7 @@ from sim.engine.hil import (FlightServer, LoopbackLink, UdpLink, compare_in_proc
                      run_truth, run_two_process)
 from sim.engine.links import LockstepTimeout
 from config.scenario import load_scenario
+from fsw.errors import ConfigError
 from telemetry.mavlink_hil import SIM_SYSTEM_ID, HilCodec, abort_reason
 
 SHORT = ["tf = 0.3"]
@@ -191,3 +192,37 @@ def test_the_two_sides_must_read_the_same_wire(short_run, truth_wire, flight_wir
     assert not server.executive.records
     assert server.aborted == (f"the truth sends the {truth_wire} wire, this flight process "
                               f"reads {flight_wire} (--wire)")
+
+
+def test_a_formation_flies_over_the_link_bit_for_bit(tmp_path):
+    """One flight process serves the formation: every observed vehicle's frame in one datagram,
+    every follower's command back; the run is the in-process consensus run to the bit, and the
+    float32 wire (one vehicle a message set) refuses it by name."""
+    from sim.engine.formation_run import run_consensus
+
+    scenario = load_scenario("consensus", {"tf": 2.0})
+    gains = tmp_path / "g.npz"
+    gain_table.save(design_for(scenario), gains)
+    server = loopback_flight(scenario, gains)
+    run = run_truth(scenario, LoopbackLink(server))
+    ref = run_consensus(scenario, gains, design=False, outputs={})
+    assert run.u.shape == ref.u.shape and run.u.shape[1] == len(ref.names) > 1
+    assert np.array_equal(run.u, ref.u) and np.array_equal(run.x_final, ref.x[-1])
+    assert run.cost == float(np.sum(ref.cost))
+    assert [run.by_vehicle[n]["cost"] for n in ref.names] == ref.cost
+    assert server.stats()["cycles"] == ref.u.shape[0]
+    with pytest.raises(ConfigError, match="the float32 wire carries one vehicle"):
+        loopback_flight(scenario, gains, wire="float32")
+
+
+@pytest.mark.slow
+def test_a_formation_over_udp_gives_the_loopback_bits_and_its_flight_log_verifies(tmp_path):
+    scenario = load_scenario("consensus", {"tf": 1.0})
+    gains = tmp_path / "g.npz"
+    gain_table.save(design_for(scenario), gains)
+    reference = run_truth(scenario, LoopbackLink(loopback_flight(scenario, gains)))
+    log = tmp_path / "flight.mcap"
+    run = run_two_process(scenario, "consensus", gains, ["tf = 1.0"], flight_log=log)
+    assert np.array_equal(run.u, reference.u) and run.cost == reference.cost
+    assert run.flight["cycles"] == reference.u.shape[0] and run.flight["bad_frames"] == 0
+    assert main(["verify", str(log)]) == 0

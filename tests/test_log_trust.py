@@ -297,3 +297,20 @@ def test_a_user_plant_log_verifies_with_its_plant_file(tmp_path, capsys):
     assert main(["verify", str(log)]) == 2
     assert main(["verify", str(log), "--plant", str(plant)]) == 0
     assert "bit for bit" in capsys.readouterr().out
+
+
+def test_a_log_with_a_vehicle_never_framed_is_not_verified_as_nothing(tmp_path):
+    """A formation's log whose leader frames are gone: nothing can be re-executed, and verify
+    says so by name instead of "0 commands of 0 cycles identical"."""
+    from replay.verify import verify_log
+    from sim.engine.formation_run import run_consensus
+
+    log_path = tmp_path / "c.mcap"
+    run_consensus(load_scenario("consensus", {"tf": 0.05}), tmp_path / "g.npz",
+                  log_path=log_path)
+    log = read_log(log_path)
+    assert verify_log(log)[1] is None                    # whole, it verifies
+    log.messages["/fsw/sensor"] = [m for m in log.messages["/fsw/sensor"]
+                                   if m.get("vehicle") != "leader"]
+    with pytest.raises(LogError, match=r"no cycle has every vehicle's frame.*\['leader'\]"):
+        verify_log(log)

@@ -69,6 +69,23 @@ def _docking(loop: LoopRun, vehicles: list[VehicleModels], w: Weights
     return terms, docking, xs
 
 
+def consensus_outcomes(loop: LoopRun, vehicles: list[VehicleModels], plan
+                       ) -> tuple[dict, tuple[list[dict[str, float]], list[float], np.ndarray]]:
+    """(each follower's outcome by name: its docking errors, J and its parts; and the
+    (terms, docking costs, states) they were computed from) of a formation's loop (in process
+    or over the HIL link)."""
+    length_km = plan.formation.length_km
+    terms, docking, xs = _docking(loop, vehicles, plan.weights)
+    pos, vel = docking_errors(xs[-1])
+    by_vehicle = {v.name: {"docking": {"position_error": pos[i], "velocity_error": vel[i],
+                                       "position_error_km": pos[i] * length_km},
+                           "cost": terms[i]["terminal"] + terms[i]["state"] + terms[i]["control"],
+                           "cost_docking": docking[i],
+                           "state_cost": terms[i]["state"], "control_cost": terms[i]["control"]}
+                  for i, v in enumerate(vehicles[1:])}
+    return by_vehicle, (terms, docking, xs)
+
+
 def run_consensus(scenario: Scenario, gains_path: str | os.PathLike[str], design: bool = True,
                   progress: Callable[[int, int], None] | None = None,
                   log_path: str | os.PathLike[str] | None = None,
@@ -80,15 +97,8 @@ def run_consensus(scenario: Scenario, gains_path: str | os.PathLike[str], design
     computed: dict = {}
 
     def outcomes(loop: LoopRun, vehicles: list[VehicleModels], plan) -> dict:
-        length_km = plan.formation.length_km
-        terms, docking, xs = computed["docking"] = _docking(loop, vehicles, plan.weights)
-        pos, vel = docking_errors(xs[-1])
-        return {v.name: {"docking": {"position_error": pos[i], "velocity_error": vel[i],
-                                     "position_error_km": pos[i] * length_km},
-                         "cost": terms[i]["terminal"] + terms[i]["state"] + terms[i]["control"],
-                         "cost_docking": docking[i],
-                         "state_cost": terms[i]["state"], "control_cost": terms[i]["control"]}
-                for i, v in enumerate(vehicles[1:])}
+        by_vehicle, computed["docking"] = consensus_outcomes(loop, vehicles, plan)
+        return by_vehicle
 
     if outputs is None:
         outputs = outputs_of(log_path, flush_every, rrd_path=rrd_path)

@@ -32,11 +32,11 @@ from typing import Sequence
 
 import numpy as np
 
-from config.assembly import build_executive
+from config.assembly import build_flight
 from config.plan import RunPlan, plan_of
 from config.scenario import Scenario
 from fsw.errors import ConfigError
-from fsw.executive.flight_executive import FlightExecutive
+from fsw.executive.segment import FlightSegment
 from fsw.gains.match import load_matching
 from fsw.runtime.heap import frozen_heap
 from fsw.interfaces import ActuatorCommand, SensorFrame
@@ -44,12 +44,16 @@ from sim.engine import hil_policy
 from sim.engine.costs import cost_terms_of
 from sim.engine.links import LockstepTimeout
 from sim.engine.loop import run_loop
-from sim.engine.log_rows import flight_row
+from sim.engine.log_rows import flight_row, observed_row
 from sim.engine.vehicles import vehicles_of
 from sim.environment.faults import FaultPlan
 from telemetry.run_end import ending, ending_of
 from telemetry.mavlink_hil import (FSW_SYSTEM_ID, SIM_SYSTEM_ID, HilCodec, abort_reason,
                                    is_heartbeat, is_poweroff, load_key, wire_limits, wire_of)
+
+#: vehicles one datagram carries (a signed THETAD_STATE is 176 bytes; a UDP datagram on a
+#: 1500-byte Ethernet path holds 1472)
+MAX_VEHICLES = 8
 
 
 class HilAborted(LockstepTimeout):
@@ -65,9 +69,11 @@ class FlightServer:
 
     Parameters
     ----------
-    executive : FlightExecutive
+    segment : FlightSegment
+        The flight software: one vehicle's, or a formation's (every follower's, one datagram
+        carrying every observed vehicle's frame and every follower's command).
     n_measured : int
-        Length of the measured vector the plant expects.
+        Length of the measured vector the plant expects (each vehicle's).
     key : bytes, optional
         The MAVLink 2 signing key (only signed frames are taken).
     needs_schedule : bool
@@ -82,10 +88,12 @@ class FlightServer:
     dropped is counted (:meth:`stats`) and, with a flight log, logged as a ``link`` event.
     """
 
-    def __init__(self, executive: FlightExecutive, n_measured: int, log=None,
+    def __init__(self, segment: FlightSegment, n_measured: int, log=None,
                  key: bytes | None = None, needs_schedule: bool = False,
                  wire: str = "float64") -> None:
-        self.executive = executive
+        self.segment = segment
+        #: the first commanded vehicle's executive (a one-vehicle run's own)
+        self.executive = executive = segment.executives[segment.controlled[0]]
         self.n = n_measured
         #: the flight recorder (:class:`telemetry.log_writer.InlineLog`), or None
         self.log = log
@@ -99,7 +107,7 @@ class FlightServer:
         self.aborted: str | None = None
         self.counts: Counter[str] = Counter()
         self._last_t_usec = -1
-        self._last_u: np.ndarray | None = None
+        self._last_u: list[np.ndarray] | None = None
 
     def drop(self, reason: str, t_usec: int | None = None) -> None:
         """Count a dropped frame by ``reason`` (and log it as a ``link`` event)."""
@@ -138,18 +146,21 @@ class FlightServer:
         if any(is_poweroff(m) for m in messages):
             self.finished = True
             return None
-        state = self.codec.decode_state(messages, self.n)
-        if state is None:
+        states = self.codec.decode_states(messages, self.n)
+        if states is None:
             if any(m.get_type() == "HEARTBEAT" for m in messages):
                 self.counts["heartbeats"] += 1
                 return self.codec.heartbeat()
             return None
-        if self.needs_schedule and state.schedule is None:
+        state = states[0]
+        if (len(states) != len(self.segment.observed)
+                or any(s.t_usec != state.t_usec for s in states)
+                or (self.needs_schedule and any(s.schedule is None for s in states))):
             self.drop("incomplete_frame_set", state.t_usec)
             return None
         if state.t_usec == self._last_t_usec:
             self.counts["repeated_frames"] += 1
-            return self.codec.command(state.t_usec, self._last_u)
+            return self.codec.commands(state.t_usec, self._last_u)
         if state.t_usec < self._last_t_usec:
             self.counts["stale_frames"] += 1
             return None
@@ -157,18 +168,25 @@ class FlightServer:
         if state.t_usec != expected:
             self.drop("unexpected_time", state.t_usec)
             return None
-        frame = SensorFrame(state.t_usec * 1000, state.x, state.valid, state.schedule)
-        command = self.executive.tick(frame)
+        frames = {name: SensorFrame(s.t_usec * 1000, s.x, s.valid, s.schedule)
+                  for name, s in zip(self.segment.observed, states)}
+        commands = self.segment.step(frames)
+        controlled = self.segment.controlled
         if self.log is not None:                # the flight recorder: what it saw and did
-            self.log.row(flight_row(frame, command, self.executive.last_record))
+            k = self.counts["cycles"]
+            for v in self.segment.observed:
+                self.log.row(flight_row(frames[v], commands[v],
+                                        self.segment.executives[v].last_record, v)
+                             if v in commands else observed_row(v, k, frames[v]))
         self.counts["cycles"] += 1
         self._last_t_usec = state.t_usec
-        self._last_u = command.u
-        return self.codec.command(state.t_usec, command.u)
+        self._last_u = [commands[v].u for v in controlled]
+        return self.codec.commands(state.t_usec, self._last_u)
 
     def stats(self) -> dict:
-        """Counters and the control step's timing on the flight side."""
-        step_us = self.executive.records.column("step_ns").astype(float) / 1e3
+        """Counters and the control step's timing on the flight side (every vehicle's)."""
+        step_us = np.concatenate([self.segment.executives[v].records.column("step_ns")
+                                  for v in self.segment.controlled]).astype(float) / 1e3
         timing = ({"step_median_us": float(np.median(step_us)),
                    "step_p99_us": float(np.percentile(step_us, 99)),
                    "step_max_us": float(step_us.max())} if step_us.size else {})
@@ -249,9 +267,12 @@ class HilRun:
     flight: dict = field(default_factory=dict)
     outcome_kind: str = "final_state"
     truth_path: str = "numpy"
+    #: a formation's outcome per follower (empty: one vehicle)
+    by_vehicle: dict = field(default_factory=dict)
 
     @property
     def cost(self) -> float:
+        """J (a formation's: summed over the followers)."""
         return self.terminal_cost + self.state_cost + self.control_cost
 
     def link_stats(self) -> dict:
@@ -270,9 +291,12 @@ def check_hil_scenario(scenario: Scenario, wire: str = "float64") -> RunPlan:
     """The run's plan (:func:`config.plan.plan_of`), after refusing, before anything starts, a
     scenario the HIL link (its ``wire``) cannot carry."""
     plan = plan_of(scenario)
-    if len(plan.vehicles) > 1:
-        raise ConfigError(f"scenario '{scenario.cfg.scenario}': the HIL mode runs one vehicle; "
-                          f"consensus runs are in-process only")
+    if len(plan.vehicles) > 1 and wire != "float64":
+        raise ConfigError(f"scenario '{scenario.cfg.scenario}': the {wire} wire carries one "
+                          f"vehicle; a formation's HIL run takes --wire float64")
+    if len(plan.vehicles) > MAX_VEHICLES:
+        raise ConfigError(f"scenario '{scenario.cfg.scenario}': {len(plan.vehicles)} vehicles; "
+                          f"one datagram carries at most {MAX_VEHICLES} frames")
     n, m = plan.measured_size, plan.plant.m
     most, controls = wire_limits(wire)
     message = "THETAD_STATE" if wire == "float64" else "ODOMETRY"
@@ -302,9 +326,12 @@ class MavlinkLink:
 
     def __init__(self, transport, m: int, timeout_s: float = hil_policy.TIMEOUT_S,
                  retries: int = hil_policy.RETRIES, key: bytes | None = None,
-                 wire: str = "float64") -> None:
+                 wire: str = "float64", observed: Sequence = (None,),
+                 controlled: Sequence = (None,)) -> None:
         self.transport = transport
         self.m = m
+        #: the vehicles whose frames go out and those whose commands come back, in order
+        self.observed, self.controlled = tuple(observed), tuple(controlled)
         self.timeout_s = timeout_s
         self.retries = retries
         self.codec = HilCodec(SIM_SYSTEM_ID, key=key, wire=wire)
@@ -326,14 +353,14 @@ class MavlinkLink:
         _handshake(self.transport, self.codec, handshake_s)
 
     def exchange(self, frames, k: int) -> dict:
-        frame = frames[None]
-        t_k = frame.t_ns
+        t_k = frames[self.observed[0]].t_ns
+        sent = [(frames[v].x, frames[v].valid, frames[v].schedule) for v in self.observed]
         t0 = time.perf_counter_ns()
         for attempt in range(self.retries + 1):
-            self.transport.send(self.codec.state(t_k, k, frame.x, frame.valid, frame.schedule))
-            u = _await_command(self.transport, self.codec, t_k // 1000, self.m,
-                               self._wait_s(attempt))
-            if u is not None:
+            self.transport.send(self.codec.states(t_k, k, sent))
+            us = _await_command(self.transport, self.codec, t_k // 1000, self.m,
+                                len(self.controlled), self._wait_s(attempt))
+            if us is not None:
                 break
             if attempt < self.retries:
                 self.retransmits += 1           # a re-send follows
@@ -345,7 +372,7 @@ class MavlinkLink:
         self.rtt_ns.append(time.perf_counter_ns() - t0)
         if attempt == 0:                  # a clean round trip: what the waits scale with
             self._recent.append(self.rtt_ns[-1])
-        return {None: ActuatorCommand(t_k, u, k)}
+        return {v: ActuatorCommand(t_k, u, k) for v, u in zip(self.controlled, us)}
 
     def record(self, vehicle) -> None:
         return None                     # the flight software's records are in its process
@@ -385,7 +412,9 @@ def run_truth(scenario: Scenario, link, timeout_s: float = hil_policy.TIMEOUT_S,
     """
     plan = check_hil_scenario(scenario, wire)
     vehicles = vehicles_of(plan)
-    mav = MavlinkLink(link, plan.plant.m, timeout_s, retries, key, wire)
+    mav = MavlinkLink(link, plan.plant.m, timeout_s, retries, key, wire,
+                      [v.name for v in plan.vehicles],
+                      [v.name for v in plan.vehicles if v.controlled])
     faults = FaultPlan(scenario.cfg.faults, plan.measured_size)
     try:
         mav.handshake(handshake_s)
@@ -399,6 +428,8 @@ def run_truth(scenario: Scenario, link, timeout_s: float = hil_policy.TIMEOUT_S,
                   else f"interrupted ({record['reason']})")
         raise
     mav.close()
+    if plan.formation is not None:
+        return _formation_run(loop, vehicles, plan, mav)
     truth = vehicles[0].truth
     track = loop.tracks[None]
     costs = cost_terms_of(truth, plan.weights.S_f)
@@ -409,6 +440,27 @@ def run_truth(scenario: Scenario, link, timeout_s: float = hil_policy.TIMEOUT_S,
                   rtt_ns=np.asarray(mav.rtt_ns, dtype=np.int64),
                   retransmits=mav.retransmits, bad_frames=mav.codec.bad_frames,
                   outcome_kind=truth.OUTCOME, truth_path=truth.path)
+
+
+def _formation_run(loop, vehicles, plan: RunPlan, mav: MavlinkLink) -> HilRun:
+    """A formation's HIL run, as :func:`sim.engine.formation_run.run_consensus` reports it:
+    ``u`` (K, N, m) the followers' commands, ``x_final`` (N + 1, n) every truth's final state
+    (the leader first), the costs summed over the followers and ``by_vehicle`` each one's
+    outcome (docking errors, J and its parts)."""
+    from sim.engine.formation_run import consensus_outcomes
+
+    by_vehicle, (terms, _, xs) = consensus_outcomes(loop, vehicles, plan)
+    followers = [v.name for v in vehicles if v.actuator is not None]
+    return HilRun(t_ns=np.asarray(loop.tracks[vehicles[0].name].t_ns[:-1], dtype=np.int64),
+                  x=xs[:-1], u=np.stack([np.asarray(loop.tracks[n].u) for n in followers],
+                                        axis=1),
+                  state_cost=sum(t["state"] for t in terms),
+                  control_cost=sum(t["control"] for t in terms),
+                  terminal_cost=sum(t["terminal"] for t in terms), outcome={},
+                  x_final=xs[-1], wall_s=loop.wall_s,
+                  rtt_ns=np.asarray(mav.rtt_ns, dtype=np.int64), retransmits=mav.retransmits,
+                  bad_frames=mav.codec.bad_frames, outcome_kind="docking",
+                  truth_path=vehicles[0].truth.path, by_vehicle=by_vehicle)
 
 
 def _handshake(link, codec: HilCodec, handshake_s: float) -> None:
@@ -425,8 +477,9 @@ def _handshake(link, codec: HilCodec, handshake_s: float) -> None:
     raise LockstepTimeout(f"hil-sim: no heartbeat from the flight side within {handshake_s:g} s")
 
 
-def _await_command(link, codec: HilCodec, t_usec: int, m: int, timeout_s: float):
-    """The command answering time ``t_usec`` (older answers are skipped), or None on timeout.
+def _await_command(link, codec: HilCodec, t_usec: int, m: int, vehicles: int, timeout_s: float):
+    """The commands (one per commanded vehicle, ``vehicles`` of them) answering time
+    ``t_usec`` (older answers are skipped), or None on timeout.
 
     Raises
     ------
@@ -443,8 +496,8 @@ def _await_command(link, codec: HilCodec, t_usec: int, m: int, timeout_s: float)
         if reason is not None:
             raise LockstepTimeout(f"hil-sim: the flight side aborted: {reason}")
         commands = codec.decode_commands(messages, t_usec, m)
-        if commands is not None:
-            return commands[0]
+        if commands is not None and len(commands) == vehicles:
+            return commands
     return None
 
 
@@ -452,8 +505,8 @@ def loopback_flight(scenario: Scenario, gains_path: str | os.PathLike[str],
                     key: bytes | None = None, wire: str = "float64") -> FlightServer:
     """A flight server in this process, booted from ``gains_path``, reading ``wire``."""
     plan = check_hil_scenario(scenario, wire)
-    executive = build_executive(plan, load_matching(gains_path, plan.table_basis.design))
-    return FlightServer(executive, plan.measured_size, key=key,
+    segment = build_flight(plan, load_matching(gains_path, plan.table_basis.design))
+    return FlightServer(segment, plan.measured_size, key=key,
                         needs_schedule=scenario.plant.schedule[0] != "t", wire=wire)
 
 
@@ -497,14 +550,16 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
         from telemetry.log_writer import InlineLog, LogSpec
 
         plant = scenario.plant
-        names = VehicleNames(None, (), plant.measured_names(), tuple(plant.control_names),
-                             "none", server.executive.fsw.budget.budget_ns)
+        budget_ns = server.executive.fsw.budget.budget_ns
+        names = tuple(VehicleNames(v, (), plant.measured_names(), tuple(plant.control_names),
+                                   "none", budget_ns)
+                      for v in server.segment.observed)
         # in this thread: the flight process shares the machine with the truth's process
         try:
             log = InlineLog(LogSpec(str(log_path),
                                     run_metadata(scenario, server.executive.fsw.table),
                                     flush_every, epoch_ns(scenario.cfg.log_epoch),
-                                    (("gains.npz", str(gains_path)),), (names,)))
+                                    (("gains.npz", str(gains_path)),), names))
         except BaseException:
             sock.close()
             raise
@@ -543,8 +598,9 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
     finally:
         sock.close()
         if log is not None:
-            for cycle, t_ns, kind, detail in server.executive.events():
-                log.event(None, cycle, t_ns, kind, detail)
+            for v in server.segment.controlled:
+                for cycle, t_ns, kind, detail in server.segment.executives[v].events():
+                    log.event(v, cycle, t_ns, kind, detail)
             log_info = log.close(record)
     stats = server.stats()
     if log is not None:
@@ -632,12 +688,17 @@ def _read_port(child: subprocess.Popen, startup_s: float) -> int:
 
 
 def compare_in_process(run: HilRun, reference) -> dict:
-    """How far a HIL run is from the in-process float64 run (``reference``: a RunResult)."""
+    """How far a HIL run is from the in-process run (``reference``: a RunResult, or a
+    formation's ConsensusResult: its costs summed over the followers, its final states every
+    truth's)."""
     k = min(run.u.shape[0], reference.u.shape[0])
     du = np.abs(run.u[:k] - reference.u[:k])
     scale = np.maximum(np.abs(reference.u[:k]), 1e-300)
-    return {"cycles": int(reference.u.shape[0]), "cost": reference.cost,
-            "cost_rel_diff": abs(run.cost - reference.cost) / max(abs(reference.cost), 1e-300),
+    cost = float(np.sum(reference.cost))
+    x_final = getattr(reference, "x_final", None)
+    x_final = reference.x[-1] if x_final is None else x_final
+    return {"cycles": int(reference.u.shape[0]), "cost": cost,
+            "cost_rel_diff": abs(run.cost - cost) / max(abs(cost), 1e-300),
             "u_max_abs_diff": float(du.max()) if du.size else 0.0,
             "u_max_rel_diff": float((du / scale).max()) if du.size else 0.0,
-            "final_state_max_abs_diff": float(np.max(np.abs(run.x_final - reference.x_final)))}
+            "final_state_max_abs_diff": float(np.max(np.abs(run.x_final - x_final)))}

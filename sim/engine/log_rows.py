@@ -25,11 +25,19 @@ def cycle_row(k: int, t_ns: int, c: VehicleCycle) -> tuple:
                            c.u_applied.tolist(), c.record, truth.state_cost, truth.control_cost)
 
 
-def flight_row(frame: SensorFrame, command: ActuatorCommand, record: CycleRecord) -> tuple:
-    """What a flight process alone (``hil-fsw``) saw and did: the frame, command, terms and
-    timing (no truth, no applied input, no cost)."""
-    return _controlled_row(None, record.cycle, frame.t_ns, None, frame, command, None, record,
-                           None, None)
+def flight_row(frame: SensorFrame, command: ActuatorCommand, record: CycleRecord,
+               vehicle=None) -> tuple:
+    """What a flight process alone (``hil-fsw``) saw and did for ``vehicle``: the frame,
+    command, terms and timing (no truth, no applied input, no cost)."""
+    return _controlled_row(vehicle, record.cycle, frame.t_ns, None, frame, command, None,
+                           record, None, None)
+
+
+def observed_row(vehicle, k: int, frame: SensorFrame) -> tuple:
+    """What a flight process (``hil-fsw``) received for a vehicle it observes and does not
+    command (a formation's leader): its frame of cycle ``k`` alone."""
+    return (vehicle, k, frame.t_ns, None, bool(frame.valid), frame.x.tolist(), frame.schedule,
+            None, None, 0, 0, 0, "", [], [], 0, "", None, None)
 
 
 def _controlled_row(vehicle, k: int, t_ns: int, truth: list | None, frame: SensorFrame,

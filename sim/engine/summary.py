@@ -336,6 +336,35 @@ def _d_terms_keys(meta: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def _summarize_hil_formation(scenario: "Scenario", run: "HilRun") -> dict:
+    """A formation's HIL summary: per follower its J, J's parts, docking errors and final state
+    (as :func:`summarize_consensus` names them), and the link's statistics."""
+    from config.plan import plan_of
+
+    names = list(run.by_vehicle)
+    outcome = run.by_vehicle
+    return {
+        **_header(scenario, run.u.shape[0], plan_of(scenario).clock.period_s),
+        "tf": scenario.tf_ns / 1e9, "followers": names,
+        "cost": [outcome[n]["cost"] for n in names],
+        "cost_terms": [{"terminal": outcome[n]["cost"] - outcome[n]["state_cost"]
+                        - outcome[n]["control_cost"], "state": outcome[n]["state_cost"],
+                        "control": outcome[n]["control_cost"]} for n in names],
+        "cost_docking": [outcome[n]["cost_docking"] for n in names],
+        "outcome_kind": "docking",
+        "docking": {key: [outcome[n]["docking"][key] for n in names]
+                    for key in ("position_error", "velocity_error", "position_error_km")},
+        "final_state": {n: dict(zip(scenario.plant.state_names, run.x_final[i + 1].tolist()))
+                        for i, n in enumerate(names)},
+        "u0": run.u[0].tolist() if run.u.size else [],
+        "u_max_abs": np.max(np.abs(run.u), axis=(0, 2)).tolist() if run.u.size else [],
+        "paths": _paths(scenario, run.truth_path),
+        "hil": run.link_stats(),
+        "flight": run.flight,
+        "config": scenario.values,
+    }
+
+
 def summarize_consensus(result: "ConsensusResult") -> dict[str, Any]:
     """The JSON summary of a consensus run (common keys as :func:`summarize`)."""
     sc = result.scenario
@@ -419,10 +448,13 @@ def format_consensus_text(summary: dict[str, Any], plant=None) -> str:
 
 
 def summarize_hil(scenario: "Scenario", run: "HilRun") -> dict:
-    """The JSON summary of a HIL run (keys shared with ``thetad run --json`` mean the same)."""
+    """The JSON summary of a HIL run (keys shared with ``thetad run --json`` mean the same; a
+    formation's with those of a consensus run's)."""
     from config.plan import plan_of
 
     plant = scenario.plant
+    if run.by_vehicle:
+        return _summarize_hil_formation(scenario, run)
     return {
         **_header(scenario, run.u.shape[0], plan_of(scenario).clock.period_s),
         "cost": run.cost,

@@ -128,5 +128,11 @@ def cmd_hil(args: argparse.Namespace) -> int:
     summary["products"] = {"gain table": str(gains),
                            **({"flight log": str(flight_log)} if flight_log else {})}
     if args.compare:
-        summary["vs_in_process"] = compare_in_process(run, run_scenario(scenario, gains, design=False))
+        if scenario.cfg.kind == "consensus":
+            from sim.engine.formation_run import run_consensus
+
+            reference = run_consensus(scenario, gains, design=False, outputs={})
+        else:
+            reference = run_scenario(scenario, gains, design=False)
+        summary["vs_in_process"] = compare_in_process(run, reference)
     return _hil_output(args, summary)
