@@ -128,6 +128,36 @@ class CycleMessages:
         self.sink.publish(msg.OUTCOME, k, t_ns, {"summary": summary}, self._names.vehicle)
 
 
+def controlled_row(vehicle, k: int, t_ns: int, truth: list | None, frame, command,
+                   u_applied: list | None, record, state_cost: float | None,
+                   control_cost: float | None) -> tuple:
+    """The :class:`CycleRow` (as a plain tuple) of a commanded vehicle: its frame
+    (``x``, ``valid``, ``schedule``, ``t_ns``), the flight software's command (``u``) and the
+    terms and timing of its cycle record (``record.step``: ``terms_used``, ``guard``,
+    ``contributions``, ``term_norms``; ``gain_cycle``, ``terms_planned``, ``step_ns``,
+    ``event``), with what the caller knows of the truth (duck-typed: nothing of the flight
+    software is imported here)."""
+    step = record.step
+    return (vehicle, k, t_ns, truth, bool(frame.valid), frame.x.tolist(), frame.schedule,
+            command.u.tolist(), u_applied, record.gain_cycle, step.terms_used,
+            record.terms_planned, step.guard, step.contributions.tolist(),
+            step.term_norms.tolist(), record.step_ns, record.event, state_cost, control_cost)
+
+
+def flight_row(frame, command, record, vehicle=None) -> tuple:
+    """What a flight process alone (``hil-fsw``) saw and did for ``vehicle``: the frame,
+    command, terms and timing (no truth, no applied input, no cost)."""
+    return controlled_row(vehicle, record.cycle, frame.t_ns, None, frame, command, None,
+                          record, None, None)
+
+
+def observed_row(vehicle, k: int, frame) -> tuple:
+    """What a flight process received for a vehicle it observes and does not command (a
+    formation's leader): its frame of cycle ``k`` alone."""
+    return (vehicle, k, frame.t_ns, None, bool(frame.valid), frame.x.tolist(), frame.schedule,
+            None, None, 0, 0, 0, "", [], [], 0, "", None, None)
+
+
 def _all_finite(truth, x, schedule, u, u_applied, contributions, norms, state_cost,
                 control_cost) -> bool:
     """Whether every number of a row's messages is finite (then they are encoded without

@@ -226,3 +226,44 @@ def test_a_formation_over_udp_gives_the_loopback_bits_and_its_flight_log_verifie
     assert np.array_equal(run.u, reference.u) and run.cost == reference.cost
     assert run.flight["cycles"] == reference.u.shape[0] and run.flight["bad_frames"] == 0
     assert main(["verify", str(log)]) == 0
+
+
+_FLIGHT_ALONE = """
+import sys
+import numpy as np
+from config.flight_process import flight_server
+from config.scenario import load_scenario
+from telemetry.mavlink_hil import SIM_SYSTEM_ID, HilCodec
+
+server = flight_server(load_scenario("benchmark2d", {"tf": 0.3}), sys.argv[1])
+truth = HilCodec(SIM_SYSTEM_ID)
+server.handle(truth.heartbeat())
+reply = server.handle(truth.state(0, 0, np.array([1.0, -1.0]), True, None))
+assert reply and server.stats()["cycles"] == 1
+print(sorted(m for m in sys.modules if m == "sim" or m.startswith("sim.")))
+"""
+
+
+def test_the_flight_process_is_a_program_of_its_own(short_run):
+    """Booting from the gain table and stepping on a frame, the flight process loads no module
+    of the simulator (the layer test checks its imports; this runs them, lazy ones too); on
+    its own (``python -m config.flight_cli``, the thetad-fsw script) a bad input is one line,
+    exit 2."""
+    import subprocess
+    import sys
+
+    _, gains = short_run
+    out = subprocess.run([sys.executable, "-c", _FLIGHT_ALONE, str(gains)], capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
+    bad = subprocess.run([sys.executable, "-m", "config.flight_cli", "benchmark2d", "--gains",
+                          str(gains), "--listen", "nowhere"], capture_output=True, text=True,
+                         timeout=120)
+    assert bad.returncode == EXIT_BAD_INPUT
+    assert bad.stderr.strip().splitlines() == [
+        "thetad-fsw: error: --listen 'nowhere': expected HOST:PORT (port 0-65535)"]
+    no_cpu = subprocess.run([sys.executable, "-m", "config.flight_cli", "benchmark2d", "--gains",
+                             str(gains), "--cpu", "4096"], capture_output=True, text=True,
+                            timeout=120)
+    assert no_cpu.returncode == EXIT_BAD_INPUT and "--cpu 4096: not one of" in no_cpu.stderr

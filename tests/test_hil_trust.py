@@ -11,8 +11,8 @@ import pytest
 
 from config.scenario import load_scenario
 from fsw.gains import table as gain_table
-from sim.engine.hil import (HilAborted, LoopbackLink, MavlinkLink, UdpLink, loopback_flight,
-                            run_truth, serve_flight)
+from sim.engine.hil import (FlightAborted, HilAborted, LoopbackLink, MavlinkLink, UdpLink,
+                            loopback_flight, run_truth, serve_flight)
 from sim.engine.run import design_for
 from telemetry.mavlink_hil import SIM_SYSTEM_ID, HilCodec
 
@@ -123,7 +123,7 @@ def _flight_thread(scenario, gains, **kwargs):
             out["stats"] = serve_flight(scenario, gains, port=0, idle_timeout_s=5.0,
                                         ready=lambda p: (out.update(port=p), ready.set()),
                                         **kwargs)
-        except HilAborted as exc:
+        except FlightAborted as exc:                 # the flight process's own end
             out["aborted"], out["stats"] = str(exc), exc.stats
     thread = threading.Thread(target=serve, daemon=True)
     thread.start()

@@ -14,7 +14,7 @@ from config.scenario import load_scenario
 from replay.log_errors import LogError
 from replay.log_reader import read_log
 from sim.app.main import main
-from sim.app.options import EXIT_LOG_DAMAGED
+from config.cli import EXIT_LOG_DAMAGED
 from sim.engine.run import run_scenario
 
 SHORT = {"tf": 1.0, "dt": 0.001}

@@ -16,7 +16,7 @@ import sys
 from typing import Sequence
 
 from fsw.errors import ConfigError, GainTableError
-from sim.app.options import (EXIT_BAD_INPUT, EXIT_LOG_DAMAGED, EXIT_OK, EXIT_RUN_ABORTED,
+from config.cli import (EXIT_BAD_INPUT, EXIT_LOG_DAMAGED, EXIT_OK, EXIT_RUN_ABORTED,
                              EXIT_VERIFY_MISMATCH)
 from sim.app.parser import build_parser
 
@@ -31,6 +31,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from fsw.runtime.blas import pin_single_thread
     from replay.log_errors import LogError
     from sim.app.commands import hil, logs, run, studies
+    from config.flight_process import FlightAborted
     from sim.engine.links import LockstepTimeout
     from sim.engine.loop import TruthDiverged
     from sim.studies.interruptions import CampaignInterrupted
@@ -46,7 +47,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 "certify": studies.cmd_certify}
     import contextlib
 
-    from sim.app import interrupt, options
+    from config import cli as options
+    from sim.app import interrupt
     from telemetry import signals as interrupts
     from telemetry.run_end import Interrupted
 
@@ -64,7 +66,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ConfigError, GainTableError, LogError) as exc:
         print(f"thetad: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except (LockstepTimeout, LogWriteError, TruthDiverged) as exc:
+    except (LockstepTimeout, LogWriteError, TruthDiverged, FlightAborted) as exc:
         print(f"thetad: run aborted: {exc}", file=sys.stderr)
         return EXIT_RUN_ABORTED
     except CampaignInterrupted as exc:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from config.flight_cli import add_flight_arguments, add_link_arguments
 from fsw.laws.factory import CONTROLLERS
 from sim.engine import hil_policy
 
@@ -158,14 +159,7 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
     exp.add_argument("--out", type=Path, required=True, help="output directory")
 
     hil_fsw = sub.add_parser("hil-fsw", help="HIL flight process: answer MAVLink frames over UDP")
-    hil_fsw.add_argument("scenario", help="the scenario the truth process runs")
-    hil_fsw.add_argument("--gains", type=Path, required=True, help="gain table to boot from")
-    hil_fsw.add_argument("--listen", default="127.0.0.1:14560", metavar="HOST:PORT",
-                         help="UDP address to bind (port 0: a free one, printed on stdout)")
-    hil_fsw.add_argument("--idle-timeout", type=float, default=10.0, metavar="S",
-                         help="abort when no frame arrives for S seconds")
-    hil_fsw.add_argument("--out", type=Path, default=None, metavar="FLIGHT.mcap",
-                         help="the flight process's own MCAP log (what it saw and did)")
+    add_flight_arguments(hil_fsw)
     hil_sim = sub.add_parser("hil-sim", help="HIL truth process: drive a hil-fsw over UDP in lockstep")
     hil_sim.add_argument("scenario", help="built-in name, a .toml or a plant .py")
     hil_sim.add_argument("--connect", default="127.0.0.1:14560", metavar="HOST:PORT",
@@ -181,20 +175,8 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
                           help="also run in-process and report the differences")
     hil_demo.add_argument("--no-log", action="store_true",
                           help="do not write the flight process's log (<out-dir>/flight.mcap)")
-    hil_fsw.add_argument("--peer", metavar="HOST:PORT", default=None,
-                         help="only this truth address drives the flight process (default: the "
-                              "first that completes the handshake)")
     for p in (hil_fsw, hil_sim, hil_demo):
-        p.add_argument("--mavlink-key", type=Path, default=None, metavar="FILE",
-                       help="sign every MAVLink frame with the key of FILE (SHA-256 of its "
-                            "bytes) and drop unsigned or badly signed ones; same file on both")
-        p.add_argument("--controller", choices=CONTROLLERS)
-        p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
-        p.add_argument("--json", action="store_true", help="print one JSON summary object")
-        p.add_argument("--wire", choices=("float64", "float32"), default="float64",
-                       help="what the link carries: float64 (thetad's MAVLink dialect: the run "
-                            "is the in-process run bit for bit; the default) or float32 (the "
-                            "standard ODOMETRY and HIL_ACTUATOR_CONTROLS); same on both sides")
+        add_link_arguments(p, CONTROLLERS)
     for p in (hil_sim, hil_demo):
         p.add_argument("--timeout", type=float, default=hil_policy.TIMEOUT_S, metavar="S",
                        help="lockstep: wait S seconds for each command before re-sending "

@@ -1,4 +1,6 @@
-"""The two-process HIL-style mode: truth and flight software in separate processes, MAVLink over UDP.
+"""The two-process HIL-style mode: truth and flight software in separate processes, MAVLink over UDP
+(this module is the truth's side and the demo; the flight process is :mod:`config.flight_process`,
+a program of its own).
 
 The truth side (``thetad hil-sim``) owns the truth, sensor and actuator models. Each cycle it
 sends the sensor frame as one datagram (:mod:`telemetry.mavlink_hil`) and waits, in lockstep, for
@@ -20,40 +22,39 @@ engine with another link.
 
 from __future__ import annotations
 
-import os
 import socket
 import subprocess
 import sys
 import time
-from collections import Counter, deque
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
-from config.assembly import build_flight
-from config.plan import RunPlan, plan_of
+from config.flight_process import (FlightAborted, FlightServer, check_link_scenario,
+                                   flight_server, serve_flight)
+from config.plan import RunPlan
 from config.scenario import Scenario
 from fsw.errors import ConfigError
-from fsw.executive.segment import FlightSegment
-from fsw.gains.match import load_matching
-from fsw.runtime.heap import frozen_heap
-from fsw.interfaces import ActuatorCommand, SensorFrame
+from fsw.interfaces import ActuatorCommand
 from sim.engine import hil_policy
 from sim.engine.costs import cost_terms_of
 from sim.engine.links import LockstepTimeout
 from sim.engine.loop import run_loop
-from sim.engine.log_rows import flight_row, observed_row
 from sim.engine.vehicles import vehicles_of
 from sim.environment.faults import FaultPlan
-from telemetry.run_end import ending, ending_of
-from telemetry.mavlink_hil import (FSW_SYSTEM_ID, SIM_SYSTEM_ID, HilCodec, abort_reason,
-                                   is_heartbeat, is_poweroff, load_key, wire_limits, wire_of)
+from telemetry.run_end import ending_of
+from telemetry.mavlink_hil import SIM_SYSTEM_ID, HilCodec, abort_reason, load_key
 
-#: vehicles one datagram carries (a signed THETAD_STATE is 176 bytes; a UDP datagram on a
-#: 1500-byte Ethernet path holds 1472)
-MAX_VEHICLES = 8
+#: the flight side of the link, as the truth's tests and the demo start it: the flight process
+#: (:mod:`config.flight_process`) in this process, and its checks of what the link carries
+loopback_flight = flight_server
+check_hil_scenario = check_link_scenario
+__all__ = ["FlightAborted", "FlightServer", "HilAborted", "HilRun", "LoopbackLink", "MavlinkLink",
+           "UdpLink", "check_hil_scenario", "compare_in_process", "loopback_flight",
+           "run_truth", "run_two_process", "serve_flight"]
 
 
 class HilAborted(LockstepTimeout):
@@ -62,139 +63,6 @@ class HilAborted(LockstepTimeout):
     def __init__(self, reason: str, stats: dict | None = None) -> None:
         super().__init__(reason)
         self.stats = stats or {}
-
-
-class FlightServer:
-    """The flight side of the link: one datagram in, at most one datagram out.
-
-    Parameters
-    ----------
-    segment : FlightSegment
-        The flight software: one vehicle's, or a formation's (every follower's, one datagram
-        carrying every observed vehicle's frame and every follower's command).
-    n_measured : int
-        Length of the measured vector the plant expects (each vehicle's).
-    key : bytes, optional
-        The MAVLink 2 signing key (only signed frames are taken).
-    needs_schedule : bool
-        The plant is scheduled on a measured variable: a frame set without its schedule value
-        is incomplete and never stepped on.
-
-    Nothing is acted on before the session opens, with the truth's first running HEARTBEAT
-    (frames, POWEROFF and aborts before it are dropped as ``before_handshake``). A frame is
-    stepped on only when it is the next cycle's (its time one period after the last, or 0 at
-    the start); the same time again is answered with the command already
-    computed (re-signed), an older one is stale, a time further ahead is refused. Everything
-    dropped is counted (:meth:`stats`) and, with a flight log, logged as a ``link`` event.
-    """
-
-    def __init__(self, segment: FlightSegment, n_measured: int, log=None,
-                 key: bytes | None = None, needs_schedule: bool = False,
-                 wire: str = "float64") -> None:
-        self.segment = segment
-        #: the first commanded vehicle's executive (a one-vehicle run's own)
-        self.executive = executive = segment.executives[segment.controlled[0]]
-        self.n = n_measured
-        #: the flight recorder (:class:`telemetry.log_writer.InlineLog`), or None
-        self.log = log
-        self.codec = HilCodec(FSW_SYSTEM_ID, key=key, wire=wire)
-        self.needs_schedule = needs_schedule
-        self.period_usec = executive.scheduler.base_tick_ns // 1000
-        self.finished = False
-        #: whether the truth's running heartbeat has opened the session: until it has, every
-        #: frame, POWEROFF and abort is dropped (``before_handshake``), never acted on
-        self.session_open = False
-        self.aborted: str | None = None
-        self.counts: Counter[str] = Counter()
-        self._last_t_usec = -1
-        self._last_u: list[np.ndarray] | None = None
-
-    def drop(self, reason: str, t_usec: int | None = None) -> None:
-        """Count a dropped frame by ``reason`` (and log it as a ``link`` event)."""
-        self.codec.dropped[reason] += 1
-        if self.log is not None:
-            cycle = self.counts["cycles"]
-            self.log.event(None, cycle, max(self._last_t_usec, 0) * 1000, "link",
-                                 f"dropped: {reason}" + ("" if t_usec is None
-                                                          else f" (time_usec {t_usec})"))
-
-    def handle(self, datagram: bytes) -> bytes | None:
-        """Process one datagram from the truth; return the reply to send (or None)."""
-        before = Counter(self.codec.dropped)
-        messages = self.codec.parse(datagram)
-        if self.log is not None and self.codec.dropped != before:
-            grown = sorted((self.codec.dropped - before).items())
-            self.log.event(None, self.counts["cycles"], max(self._last_t_usec, 0) * 1000, "link",
-                           "dropped: " + ", ".join(f"{k} {v}" for k, v in grown))
-        if not self.session_open:
-            heartbeat = next((m for m in messages if is_heartbeat(m)), None)
-            if heartbeat is None:
-                if messages:
-                    self.drop("before_handshake")
-                return None
-            theirs = wire_of(heartbeat)
-            if theirs != self.codec.wire:    # the two sides must read the same wire
-                self.finished = True
-                self.aborted = (f"the truth sends the {theirs or 'unknown'} wire, this flight "
-                                f"process reads {self.codec.wire} (--wire)")
-                return self.codec.abort(f"wire: truth {theirs}, flight {self.codec.wire}")
-            self.session_open = True         # the truth's heartbeat: the session begins
-        reason = abort_reason(messages)
-        if reason is not None:
-            self.finished, self.aborted = True, f"the truth aborted: {reason}"
-            return None
-        if any(is_poweroff(m) for m in messages):
-            self.finished = True
-            return None
-        states = self.codec.decode_states(messages, self.n)
-        if states is None:
-            if any(m.get_type() == "HEARTBEAT" for m in messages):
-                self.counts["heartbeats"] += 1
-                return self.codec.heartbeat()
-            return None
-        state = states[0]
-        if (len(states) != len(self.segment.observed)
-                or any(s.t_usec != state.t_usec for s in states)
-                or (self.needs_schedule and any(s.schedule is None for s in states))):
-            self.drop("incomplete_frame_set", state.t_usec)
-            return None
-        if state.t_usec == self._last_t_usec:
-            self.counts["repeated_frames"] += 1
-            return self.codec.commands(state.t_usec, self._last_u)
-        if state.t_usec < self._last_t_usec:
-            self.counts["stale_frames"] += 1
-            return None
-        expected = 0 if self._last_t_usec < 0 else self._last_t_usec + self.period_usec
-        if state.t_usec != expected:
-            self.drop("unexpected_time", state.t_usec)
-            return None
-        frames = {name: SensorFrame(s.t_usec * 1000, s.x, s.valid, s.schedule)
-                  for name, s in zip(self.segment.observed, states)}
-        commands = self.segment.step(frames)
-        controlled = self.segment.controlled
-        if self.log is not None:                # the flight recorder: what it saw and did
-            k = self.counts["cycles"]
-            for v in self.segment.observed:
-                self.log.row(flight_row(frames[v], commands[v],
-                                        self.segment.executives[v].last_record, v)
-                             if v in commands else observed_row(v, k, frames[v]))
-        self.counts["cycles"] += 1
-        self._last_t_usec = state.t_usec
-        self._last_u = [commands[v].u for v in controlled]
-        return self.codec.commands(state.t_usec, self._last_u)
-
-    def stats(self) -> dict:
-        """Counters and the control step's timing on the flight side (every vehicle's)."""
-        step_us = np.concatenate([self.segment.executives[v].records.column("step_ns")
-                                  for v in self.segment.controlled]).astype(float) / 1e3
-        timing = ({"step_median_us": float(np.median(step_us)),
-                   "step_p99_us": float(np.percentile(step_us, 99)),
-                   "step_max_us": float(step_us.max())} if step_us.size else {})
-        return {"cycles": self.counts["cycles"], "repeated_frames": self.counts["repeated_frames"],
-                "stale_frames": self.counts["stale_frames"], "bad_frames": self.codec.bad_frames,
-                "unexpected_messages": self.codec.unexpected,
-                "dropped": dict(sorted(self.codec.dropped.items())),
-                "aborted": self.aborted, **timing}
 
 
 class LoopbackLink:
@@ -285,36 +153,6 @@ class HilRun:
                 "rtt_p99_us": float(np.percentile(rtt, 99)) if rtt.size else 0.0,
                 "rtt_max_us": float(rtt.max()) if rtt.size else 0.0,
                 "retransmits": self.retransmits, "bad_frames": self.bad_frames}
-
-
-def check_hil_scenario(scenario: Scenario, wire: str = "float64") -> RunPlan:
-    """The run's plan (:func:`config.plan.plan_of`), after refusing, before anything starts, a
-    scenario the HIL link (its ``wire``) cannot carry."""
-    plan = plan_of(scenario)
-    if len(plan.vehicles) > 1 and wire != "float64":
-        raise ConfigError(f"scenario '{scenario.cfg.scenario}': the {wire} wire carries one "
-                          f"vehicle; a formation's HIL run takes --wire float64")
-    if len(plan.vehicles) > MAX_VEHICLES:
-        raise ConfigError(f"scenario '{scenario.cfg.scenario}': {len(plan.vehicles)} vehicles; "
-                          f"one datagram carries at most {MAX_VEHICLES} frames")
-    n, m = plan.measured_size, plan.plant.m
-    most, controls = wire_limits(wire)
-    message = "THETAD_STATE" if wire == "float64" else "ODOMETRY"
-    if n > most:
-        raise ConfigError(f"scenario '{scenario.cfg.scenario}': {n} measured values do not fit "
-                          f"one {message} message (at most {most} on the {wire} wire)"
-                          + ("; --wire float64 carries up to 16" if wire == "float32" else ""))
-    if m > controls:
-        raise ConfigError(f"scenario '{scenario.cfg.scenario}': {m} controls do not fit one "
-                          f"command (at most {controls} on the {wire} wire)")
-    if any(f.get("kind") == "cpu_overload" for f in scenario.cfg.faults):
-        raise ConfigError("key 'faults': cpu_overload cannot be injected into the flight "
-                          "process of a HIL run")
-    period_ns = plan.clock.period_ns
-    if period_ns % 1000:
-        raise ConfigError(f"key 'rate': a period of {period_ns} ns is not a whole number of µs, "
-                          f"which MAVLink time stamps need")
-    return plan
 
 
 class MavlinkLink:
@@ -501,116 +339,6 @@ def _await_command(link, codec: HilCodec, t_usec: int, m: int, vehicles: int, ti
     return None
 
 
-def loopback_flight(scenario: Scenario, gains_path: str | os.PathLike[str],
-                    key: bytes | None = None, wire: str = "float64") -> FlightServer:
-    """A flight server in this process, booted from ``gains_path``, reading ``wire``."""
-    plan = check_hil_scenario(scenario, wire)
-    segment = build_flight(plan, load_matching(gains_path, plan.table_basis.design))
-    return FlightServer(segment, plan.measured_size, key=key,
-                        needs_schedule=scenario.plant.schedule[0] != "t", wire=wire)
-
-
-def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: str = "127.0.0.1",
-                 port: int = 0, idle_timeout_s: float = 10.0, ready=None,
-                 log_path: str | os.PathLike[str] | None = None, flush_every: int = 100,
-                 key: bytes | None = None, peer: tuple[str, int] | None = None,
-                 wire: str = "float64") -> dict:
-    """The flight process: answer frames on ``(host, port)`` until the truth powers off.
-
-    ``ready(port)`` is called once the socket is bound (``port = 0`` picks a free one). With
-    ``log_path`` the flight process logs every cycle it ran (sensor frame, command, terms,
-    timing, events; no truth: it has none) with the run metadata and the gain table, so that
-    ``thetad verify`` replays it. Only one peer drives it: ``peer`` (host, port) when given,
-    else the first address whose datagram the link accepts (a heartbeat of the truth's system
-    id, signed with ``key`` when there is one); datagrams from any other address are dropped
-    and counted (``dropped.foreign_address``).
-
-    Raises
-    ------
-    HilAborted
-        No datagram for ``idle_timeout_s`` (the truth disappeared), or the truth's abort
-        message; ``stats`` has the counts.
-    """
-    server = loopback_flight(scenario, gains_path, key, wire)
-    try:
-        peer_addr = None if peer is None else (socket.gethostbyname(peer[0]), int(peer[1]))
-    except OSError as exc:
-        raise ConfigError(f"--peer {peer[0]}:{peer[1]}: {exc.strerror or exc}") from None
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        sock.bind((host, int(port)))
-    except OSError as exc:
-        sock.close()
-        raise ConfigError(f"--listen {host}:{port}: {exc.strerror or exc}") from None
-    log = None
-    if log_path is not None:
-        from config.assembly import run_metadata
-        from config.scenario import epoch_ns
-        from telemetry.cycle_rows import VehicleNames
-        from telemetry.log_writer import InlineLog, LogSpec
-
-        plant = scenario.plant
-        budget_ns = server.executive.fsw.budget.budget_ns
-        names = tuple(VehicleNames(v, (), plant.measured_names(), tuple(plant.control_names),
-                                   "none", budget_ns)
-                      for v in server.segment.observed)
-        # in this thread: the flight process shares the machine with the truth's process
-        try:
-            log = InlineLog(LogSpec(str(log_path),
-                                    run_metadata(scenario, server.executive.fsw.table),
-                                    flush_every, epoch_ns(scenario.cfg.log_epoch),
-                                    (("gains.npz", str(gains_path)),), names))
-        except BaseException:
-            sock.close()
-            raise
-        server.log = log
-    failure: str | None = None
-    record = None                            # how the run ended, for the flight log
-    try:
-        if ready is not None:
-            ready(sock.getsockname()[1])
-        sock.settimeout(idle_timeout_s)
-        with frozen_heap():             # no full collection walks the boot's heap mid-step
-            while not server.finished:
-                try:
-                    datagram, sender = sock.recvfrom(65536)
-                except socket.timeout:
-                    failure = (f"hil-fsw: no frame from the truth within {idle_timeout_s:g} s "
-                               f"after {server.counts['cycles']} cycles")
-                    break
-                if peer_addr is not None and sender != peer_addr:
-                    server.drop("foreign_address")
-                    continue
-                handshakes = server.counts["heartbeats"]
-                reply = server.handle(datagram)
-                if peer_addr is None and server.counts["heartbeats"] > handshakes:
-                    peer_addr = sender                # the first accepted heartbeat's sender drives
-                if reply:
-                    sock.sendto(reply, sender)
-        failure = failure or (f"hil-fsw: {server.aborted}" if server.aborted else None)
-        reason = "" if failure is None else failure.removeprefix("hil-fsw: ")
-        record = (ending("completed") if failure is None else
-                  ending("interrupted" if "aborted: interrupted (SIG" in reason else "aborted",
-                         reason))
-    except BaseException as exc:
-        record = ending_of(exc)
-        raise
-    finally:
-        sock.close()
-        if log is not None:
-            for v in server.segment.controlled:
-                for cycle, t_ns, kind, detail in server.segment.executives[v].events():
-                    log.event(v, cycle, t_ns, kind, detail)
-            log_info = log.close(record)
-    stats = server.stats()
-    if log is not None:
-        stats["log"] = log_info
-    if failure is not None:
-        stats["aborted"] = failure.removeprefix("hil-fsw: ")
-        raise HilAborted(failure, stats)
-    return stats
-
-
 def run_two_process(scenario: Scenario, scenario_arg: str, gains_path: Path,
                     overrides: Sequence[str],
                     timeout_s: float = hil_policy.TIMEOUT_S, retries: int = hil_policy.RETRIES,
@@ -625,7 +353,7 @@ def run_two_process(scenario: Scenario, scenario_arg: str, gains_path: Path,
     connects to (its ``port``; ``close()`` is called at the end)."""
     check_hil_scenario(scenario, wire)
     key = None if key_file is None else load_key(key_file)
-    cmd = [sys.executable, "-m", "sim.app.main", "hil-fsw", scenario_arg, "--gains",
+    cmd = [sys.executable, "-m", "config.flight_cli", scenario_arg, "--gains",
            str(gains_path), "--listen", "127.0.0.1:0", "--json", "--wire", wire]
     if key_file is not None:
         cmd += ["--mavlink-key", str(key_file)]

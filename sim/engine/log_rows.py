@@ -8,9 +8,8 @@ would add to every row a sizeable part of the log's cost in the loop.
 
 from __future__ import annotations
 
-from fsw.executive.flight_software import CycleRecord
-from fsw.interfaces import ActuatorCommand, SensorFrame
 from sim.engine.loop import VehicleCycle
+from telemetry.cycle_rows import controlled_row
 
 
 def cycle_row(k: int, t_ns: int, c: VehicleCycle) -> tuple:
@@ -21,35 +20,8 @@ def cycle_row(k: int, t_ns: int, c: VehicleCycle) -> tuple:
         return (c.name, k, t_ns, c.truth_state.tolist(), bool(frame.valid), frame.x.tolist(),
                 frame.schedule, None, None, 0, 0, 0, "", [], [], 0, "", None, None)
     truth = c.truth
-    return _controlled_row(c.name, k, t_ns, c.truth_state.tolist(), frame, c.command,
-                           c.u_applied.tolist(), c.record, truth.state_cost, truth.control_cost)
-
-
-def flight_row(frame: SensorFrame, command: ActuatorCommand, record: CycleRecord,
-               vehicle=None) -> tuple:
-    """What a flight process alone (``hil-fsw``) saw and did for ``vehicle``: the frame,
-    command, terms and timing (no truth, no applied input, no cost)."""
-    return _controlled_row(vehicle, record.cycle, frame.t_ns, None, frame, command, None,
-                           record, None, None)
-
-
-def observed_row(vehicle, k: int, frame: SensorFrame) -> tuple:
-    """What a flight process (``hil-fsw``) received for a vehicle it observes and does not
-    command (a formation's leader): its frame of cycle ``k`` alone."""
-    return (vehicle, k, frame.t_ns, None, bool(frame.valid), frame.x.tolist(), frame.schedule,
-            None, None, 0, 0, 0, "", [], [], 0, "", None, None)
-
-
-def _controlled_row(vehicle, k: int, t_ns: int, truth: list | None, frame: SensorFrame,
-                    command: ActuatorCommand, u_applied: list | None, record: CycleRecord,
-                    state_cost: float | None, control_cost: float | None) -> tuple:
-    """The row of a commanded vehicle: the frame and the flight software's command, terms and
-    timing from its record, with what the caller knows of the truth."""
-    step = record.step
-    return (vehicle, k, t_ns, truth, bool(frame.valid), frame.x.tolist(), frame.schedule,
-            command.u.tolist(), u_applied, record.gain_cycle, step.terms_used,
-            record.terms_planned, step.guard, step.contributions.tolist(),
-            step.term_norms.tolist(), record.step_ns, record.event, state_cost, control_cost)
+    return controlled_row(c.name, k, t_ns, c.truth_state.tolist(), frame, c.command,
+                          c.u_applied.tolist(), c.record, truth.state_cost, truth.control_cost)
 
 
 class ColumnWindow:

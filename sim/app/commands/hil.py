@@ -4,22 +4,16 @@ from __future__ import annotations
 
 import argparse
 
-from fsw.errors import ConfigError
 from sim.app import interrupt
-from sim.app.options import (EXIT_OK, check_link_times, check_writable, emit, host_port,
+from config.cli import (EXIT_OK, check_link_times, check_writable, emit, host_port,
                              overrides_of)
 
 
 def _key(args: argparse.Namespace) -> bytes | None:
     """The signing key of ``--mavlink-key`` (None without it)."""
-    from telemetry.mavlink_hil import load_key
+    from config.flight_cli import signing_key
 
-    if args.mavlink_key is None:
-        return None
-    try:
-        return load_key(args.mavlink_key)
-    except ValueError as exc:
-        raise ConfigError(str(exc)) from None
+    return signing_key(args.mavlink_key)
 
 
 def _hil_output(args: argparse.Namespace, summary: dict) -> int:
@@ -29,8 +23,11 @@ def _hil_output(args: argparse.Namespace, summary: dict) -> int:
         emit(dumps(summary))
     else:
         h = summary["hil"]
+        cost = summary["cost"]
+        cost_text = (f"J = {cost:.6g}" if not isinstance(cost, list) else
+                     "J = " + ", ".join(f"{c:.6g}" for c in cost) + " (per follower)")
         print(f"hil {summary['scenario']} / {summary['controller']}: {h['cycles']} cycles, "
-              f"J = {summary['cost']:.6g}, {h['cycles_per_s']:.0f} cycles/s")
+              f"{cost_text}, {h['cycles_per_s']:.0f} cycles/s")
         print(f"  round trip median {h['rtt_median_us']:.0f} us (p99 {h['rtt_p99_us']:.0f}, "
               f"max {h['rtt_max_us']:.0f}), {h['retransmits']} re-sends")
         from sim.truth.outcomes import outcome_of
@@ -39,7 +36,7 @@ def _hil_output(args: argparse.Namespace, summary: dict) -> int:
         if row is not None:
             print(f"  {row[0]}: {row[1]}")
         print(f"  link: {'MAVLink 2 signed (--mavlink-key)' if summary.get('signed') else 'unsigned'}"
-              f" UDP on loopback, float32 fields")
+              f" UDP on loopback, {summary.get('wire', 'float64')} fields")
         v = summary.get("vs_in_process")
         if v is not None:
             print(f"  vs in-process (float64): J {v['cost']:.6g}, relative difference "
@@ -53,27 +50,11 @@ def _hil_output(args: argparse.Namespace, summary: dict) -> int:
 
 
 def cmd_hil_fsw(args: argparse.Namespace) -> int:
-    from sim.engine.hil import HilAborted, serve_flight
-    from config.scenario import load_scenario
-    from telemetry.jsonsafe import dumps
+    """``thetad hil-fsw``: the flight process (:func:`config.flight_cli.run`, which
+    ``thetad-fsw`` runs on its own)."""
+    from config.flight_cli import run
 
-    host, port = host_port("--listen", args.listen)
-    if not args.idle_timeout > 0:
-        raise ConfigError(f"--idle-timeout {args.idle_timeout:g}: expected a positive number of s")
-    scenario = load_scenario(args.scenario, overrides_of(args.overrides, args.controller))
-    if args.out is not None:
-        check_writable(args.out)
-    peer = host_port("--peer", args.peer) if args.peer is not None else None
-    key = _key(args)
-    try:
-        stats = serve_flight(scenario, args.gains, host, port, args.idle_timeout,
-                             ready=lambda p: emit(f"listening on {host}:{p}", flush=True),
-                             log_path=args.out, key=key, peer=peer, wire=args.wire)
-    except HilAborted as exc:             # the counts are printed on every exit
-        emit(dumps(exc.stats) if args.json else f"hil-fsw: {exc.stats}", flush=True)
-        raise
-    emit(dumps(stats) if args.json else f"hil-fsw: {stats}", flush=True)
-    return EXIT_OK
+    return run(args)
 
 
 def cmd_hil_sim(args: argparse.Namespace) -> int:

@@ -7,7 +7,7 @@ import argparse
 from typing import Any
 
 from fsw.errors import ConfigError
-from sim.app.options import (EXIT_LOG_DAMAGED, EXIT_OK, EXIT_VERIFY_MISMATCH, check_writable,
+from config.cli import (EXIT_LOG_DAMAGED, EXIT_OK, EXIT_VERIFY_MISMATCH, check_writable,
                              emit)
 
 

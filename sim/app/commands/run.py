@@ -7,7 +7,7 @@ from pathlib import Path
 
 from fsw.errors import ConfigError
 from sim.app import interrupt
-from sim.app.options import EXIT_OK, check_writable, emit, overrides_of
+from config.cli import EXIT_OK, check_writable, emit, overrides_of
 
 
 def cmd_run(args: argparse.Namespace) -> int:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from fsw.errors import ConfigError
 from sim.app import interrupt, products
-from sim.app.options import EXIT_OK, check_writable, emit, overrides_of
+from config.cli import EXIT_OK, check_writable, emit, overrides_of
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:

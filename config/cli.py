@@ -1,4 +1,5 @@
-"""Argument checks and helpers shared by the ``thetad`` command handlers, and the exit codes."""
+"""Argument checks and helpers shared by the command handlers (``thetad`` and the flight
+process, :mod:`config.flight_process`), and the exit codes."""
 
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ EXIT_LOG_DAMAGED = 5
 
 
 #: Where machine-readable output goes (``--json`` objects, hil-fsw's ``listening on`` line):
-#: the real standard output, saved by :func:`sim.app.main.main` while everything else a
+#: the real standard output, saved by the command's main (:func:`sim.app.main.main`) while everything else a
 #: command's code prints (a user plant's ``print``) goes to standard error.
 _OUT = None
 
