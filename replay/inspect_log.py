@@ -127,7 +127,8 @@ def _follower_outcomes(vehicle_outcomes: dict[str, dict[str, Any]]) -> dict[str,
 def _run_outcome(outcome: dict[str, Any]) -> dict[str, Any]:
     """The scenario's outcome: each of its tables (touchdown, tracking …) and their names, the
     cost J (logs from before the outcome held J: absent), its terms and the final state."""
-    tables = [key for key, value in outcome.items() if isinstance(value, dict)]
+    tables = [key for key, value in outcome.items()        # (the loop's timing: thetad timing)
+              if isinstance(value, dict) and key != "timing"]
     keys = {key: outcome[key] for key in tables}
     keys["outcome_tables"] = tables
     if "cost" in outcome:

@@ -255,3 +255,38 @@ def test_a_corrupted_chunk_is_recovered_up_to_it(capsys, tmp_path):
     report = json.loads(capsys.readouterr().out)           # the log is said to be incomplete
     assert report["cycles_compared"] == info["cycles"] and report["ok"] is True
     assert report["complete"] is False
+
+
+def test_the_timing_report_reads_the_runs_control_steps_from_its_log(tmp_path, capsys):
+    """``thetad timing``: the step times the run measured (its summary's), against the budget,
+    per log side by side; the loop's lateness for a realtime run; a figure with --plot."""
+    import json
+
+    import numpy as np
+
+    from config.scenario import load_scenario
+    from replay.log_reader import read_log
+    from replay.timing import timing_report
+    from sim.app.main import main
+    from sim.engine.run import run_scenario
+
+    fast, paced = tmp_path / "fast.mcap", tmp_path / "paced.mcap"
+    res = run_scenario(load_scenario("benchmark2d", {"tf": 0.2}), tmp_path / "g.npz",
+                       log_path=fast)
+    run_scenario(load_scenario("benchmark2d", {"tf": 0.2, "pacing": "realtime"}),
+                 tmp_path / "g.npz", design=False, log_path=paced)
+    report = timing_report(read_log(fast))
+    steps = report["vehicles"][""]
+    assert steps["cycles"] == res.u.shape[0] == 200
+    assert steps["step_us"]["p50"] == np.median(res.step_ns / 1e3)
+    assert steps["budget_us"] == res.budget_ns / 1e3 and steps["over_budget"] == 0
+    assert sum(steps["step_hist_us"]["counts"]) == 200
+    assert report["pacing"] == "fast" and report["loop"] == {}
+    assert main(["timing", str(fast), str(paced), "--json", "--plot",
+                 str(tmp_path / "t.png")]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [r["pacing"] for r in out["logs"]] == ["fast", "realtime"]
+    assert {"late_cycles", "jitter_p99_us", "lateness_max_us"} <= set(out["logs"][1]["loop"])
+    assert (tmp_path / "t.png").stat().st_size > 10_000
+    assert main(["timing", str(fast)]) == 0
+    assert "step p99 [µs]" in capsys.readouterr().out

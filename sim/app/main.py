@@ -41,6 +41,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     handlers = {"run": run.cmd_run, "design": run.cmd_design, "sweep": studies.cmd_sweep,
                 "inspect": logs.cmd_inspect, "verify": logs.cmd_verify, "export": logs.cmd_export,
                 "plot": logs.cmd_plot, "layout": logs.cmd_layout, "replay": logs.cmd_replay, "compare": logs.cmd_compare,
+                "timing": logs.cmd_timing,
                 "hil-fsw": hil.cmd_hil_fsw, "hil-sim": hil.cmd_hil_sim, "hil": hil.cmd_hil,
                 "fault-campaign": studies.cmd_fault_campaign, "campaign": studies.cmd_campaign,
                 "campaign-case": studies.cmd_campaign_case, "scenarios": run.cmd_scenarios,

@@ -158,6 +158,14 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
     exp.add_argument("--format", choices=("csv", "parquet"), default="csv")
     exp.add_argument("--out", type=Path, required=True, help="output directory")
 
+    tim = sub.add_parser("timing", help="timing report of runs' logs: control steps against "
+                                        "the budget, slips, lateness, round trips")
+    tim.add_argument("logs", type=Path, nargs="+", metavar="LOG",
+                     help="MCAP logs (a run's, a HIL flight process's); side by side")
+    tim.add_argument("--plot", type=Path, default=None, metavar="FIG.png",
+                     help="also draw the step-time histograms, the budgets marked")
+    tim.add_argument("--json", action="store_true", help="print one JSON object")
+
     hil_fsw = sub.add_parser("hil-fsw", help="HIL flight process: answer MAVLink frames over UDP")
     add_flight_arguments(hil_fsw)
     hil_sim = sub.add_parser("hil-sim", help="HIL truth process: drive a hil-fsw over UDP in lockstep")

@@ -255,7 +255,8 @@ def _single_outcome(scenario: Scenario):
         return {None: {**truth.outcome(), "state_cost": truth.state_cost,
                        "control_cost": truth.control_cost, "terminal_cost": costs.terminal,
                        "cost": costs.terminal + costs.state + costs.control,
-                       "final_state": dict(zip(names, map(float, truth.terminal_state())))}}
+                       "final_state": dict(zip(names, map(float, truth.terminal_state()))),
+                       "timing": {"pacing": plan.cfg.pacing, **loop.pacing_stats}}}
     return outcome
 
 

@@ -204,3 +204,30 @@ def cmd_layout(args: argparse.Namespace) -> int:
     args.out.write_text(dumps(layout_of(log)))
     print(args.out)
     return EXIT_OK if log.complete else EXIT_LOG_DAMAGED
+
+
+def cmd_timing(args: argparse.Namespace) -> int:
+    from replay.log_reader import read_log
+    from replay.timing import format_timing, plot_timing, timing_report
+    from telemetry.jsonsafe import dumps
+
+    logs = [read_log(p) for p in args.logs]
+    reports = [timing_report(log) for log in logs]
+    names = _log_names(args.logs)
+    figure = plot_timing(reports, names, args.plot) if args.plot is not None else None
+    if args.json:
+        emit(dumps({"logs": reports, **({"figure": figure} if figure else {})}))
+    else:
+        print(format_timing(reports, names))
+        if figure:
+            print(f"figure: {figure}")
+    return _incomplete(logs)
+
+
+def _log_names(paths) -> list[str]:
+    """Short names that tell the logs apart: file names, or with their folders when two are
+    the same (two runs' ``run.mcap``)."""
+    names = [p.name for p in paths]
+    if len(set(names)) == len(names):
+        return names
+    return [f"{p.parent.name}/{p.name}" for p in paths]
