@@ -2,7 +2,9 @@
 distance to the in-process run, for the plants the link carries; then the link under loss (a
 lossy UDP relay between the processes, default timeouts and retries): completion, re-sends, wall
 time and whether the run is still the in-process run bit for bit, at each loss rate (with as many
-duplicates and reorders as losses). One run each, printed as tables.
+duplicates and reorders as losses); and realtime runs (the truth on the wall clock, not
+waiting): deadline misses, start lateness and the round trip's percentiles, with a flight
+process slowed on purpose. One run each, printed as tables.
 
 Usage: python bench/bench_hil.py [--scenarios benchmark2d,rlv,rlv5,j2formation,consensus]
        [--loss 0,5,20] [--loss-scenarios benchmark2d,rlv,j2formation,consensus]
@@ -86,16 +88,52 @@ def _lossy(names: list[str], losses: list[float], tmp: Path) -> None:
                   f"{bits:>5} {relays[0].stats.dropped:>7}")
 
 
+def _realtime(specs: list[str], tmp: Path) -> None:
+    """Realtime HIL runs (the truth on the wall clock, not waiting): ``specs`` are
+    SCENARIO@ACCEL or SCENARIO@ACCEL/SLOW_US (a flight process slowed by SLOW_US a step)."""
+    print("\nrealtime (--pacing realtime: the truth does not wait; deadline = half the wall "
+          "period; a miss flies the last command)")
+    print(f"{'scenario':<12} {'accel':>6} {'slow us':>7} {'period ms':>9} {'cycles':>6} "
+          f"{'misses':>6} {'late':>5} {'late max us':>11} {'jitter p99':>10} {'RTT p50':>7} "
+          f"{'RTT p90':>7} {'RTT p99':>7} {'outcome':>12}")
+    for spec in specs:
+        name, _, rest = spec.partition("@")
+        accel_text, _, slow = rest.partition("/")
+        accel, slow = float(accel_text or 1), slow or "0"
+        scenario = load_scenario(name, {"accel": accel})
+        gains = tmp / f"{name}-rt.npz"
+        gain_table.save(design_for(scenario), gains)
+        run = run_two_process(scenario, name, gains, [f"accel = {accel}"], pacing="realtime",
+                              flight_args=["--slow-us", slow])
+        s = run.link_stats()
+        touchdown = run.outcome.get("touchdown")
+        tracking = run.outcome.get("tracking")
+        outcome = ("lands" if touchdown and touchdown.get("ok") else "crashes" if touchdown
+                   else f"{tracking['position_error_m'] * 1e3:.1f} mm" if tracking
+                   else "ends")
+        period_ms = scenario.dt_ns / 1e6 / accel if scenario.cfg.rate == 0 else \
+            1e3 / scenario.cfg.rate / accel
+        print(f"{name:<12} {accel:>6g} {slow:>7} {period_ms:>9.2f} {run.u.shape[0]:>6} "
+              f"{s['deadline_misses']:>6} {s['late_cycles']:>5} {s['lateness_max_us']:>11.0f} "
+              f"{s['jitter_p99_us']:>10.1f} {s['rtt_median_us']:>7.0f} {s['rtt_p90_us']:>7.0f} "
+              f"{s['rtt_p99_us']:>7.0f} {outcome:>12}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenarios", default="benchmark2d,rlv,rlv5,j2formation,consensus")
     parser.add_argument("--loss", default="0,5,20", help="loss rates, percent")
     parser.add_argument("--loss-scenarios", default="benchmark2d,rlv,j2formation,consensus")
+    parser.add_argument("--realtime", default="rlv@5,rlv@5/1500,rlv@5/3000,j2formation@1000,"
+                                              "j2formation@5000,j2formation@20000,consensus@1",
+                        help="realtime runs, SCENARIO@ACCEL[/SLOW_US] (empty: none)")
     args = parser.parse_args()
     pin_single_thread()
     with tempfile.TemporaryDirectory() as tmp:
         if args.scenarios:
             _clean(args.scenarios.split(","), Path(tmp))
+        if args.realtime:
+            _realtime(args.realtime.split(","), Path(tmp))
         if args.loss:
             _lossy(args.loss_scenarios.split(","), [float(x) for x in args.loss.split(",")],
                    Path(tmp))

@@ -26,6 +26,10 @@ def add_link_arguments(p: argparse.ArgumentParser, controllers: Sequence[str]) -
     p.add_argument("--controller", choices=controllers)
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--json", action="store_true", help="print one JSON summary object")
+    p.add_argument("--pacing", choices=("lockstep", "realtime"), default="lockstep",
+                   help="lockstep (the truth waits for each command; the default) or realtime "
+                        "(the truth runs on the wall clock, at the scenario's accel, and does "
+                        "not wait: a late command is a deadline miss); same on both sides")
     p.add_argument("--wire", choices=WIRES, default="float64",
                    help="what the link carries: float64 (thetad's MAVLink dialect: the run "
                         "is the in-process run bit for bit; the default) or float32 (the "
@@ -47,6 +51,9 @@ def add_flight_arguments(p: argparse.ArgumentParser) -> None:
                         "first that completes the handshake)")
     p.add_argument("--cpu", type=int, default=None, metavar="N",
                    help="pin the flight process to CPU N (Linux: sched_setaffinity)")
+    p.add_argument("--slow-us", type=float, default=0.0, metavar="US",
+                   help="a deliberately slowed flight computer: busy-wait US µs inside every "
+                        "control step (to see a realtime run's deadline misses)")
 
 
 def signing_key(path: Path | None) -> bytes | None:
@@ -97,10 +104,14 @@ def run(args: argparse.Namespace) -> int:
     peer = host_port("--peer", args.peer) if args.peer is not None else None
     key = signing_key(args.mavlink_key)
     cpus = pin_to_cpu(args.cpu)
+    if not 0.0 <= args.slow_us <= 1e6:
+        raise ConfigError(f"--slow-us {args.slow_us:g}: expected 0 to 1e6 µs")
     try:
         stats = serve_flight(scenario, args.gains, host, port, args.idle_timeout,
                              ready=lambda p: emit(f"listening on {host}:{p}", flush=True),
-                             log_path=args.out, key=key, peer=peer, wire=args.wire)
+                             log_path=args.out, key=key, peer=peer, wire=args.wire,
+                             realtime=args.pacing == "realtime",
+                             slow_ns=int(args.slow_us * 1e3))
     except FlightAborted as exc:
         emit(dumps(exc.stats) if args.json else f"hil-fsw: {exc.stats}", flush=True)
         raise

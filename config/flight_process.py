@@ -75,8 +75,12 @@ class FlightServer:
 
     def __init__(self, segment: FlightSegment, n_measured: int, log=None,
                  key: bytes | None = None, needs_schedule: bool = False,
-                 wire: str = "float64") -> None:
+                 wire: str = "float64", realtime: bool = False) -> None:
         self.segment = segment
+        #: realtime (the truth does not wait): a frame further ahead than the next cycle's is
+        #: stepped on, the cycles between counted as skipped; a frame with a newer one queued
+        #: behind it is not stepped on (superseded)
+        self.realtime = realtime
         #: the first commanded vehicle's executive (a one-vehicle run's own)
         self.executive = executive = segment.executives[segment.controlled[0]]
         self.n = n_measured
@@ -103,8 +107,10 @@ class FlightServer:
                                  f"dropped: {reason}" + ("" if t_usec is None
                                                           else f" (time_usec {t_usec})"))
 
-    def handle(self, datagram: bytes) -> bytes | None:
-        """Process one datagram from the truth; return the reply to send (or None)."""
+    def handle(self, datagram: bytes, newest: bool = True) -> bytes | None:
+        """Process one datagram from the truth; return the reply to send (or None).
+        ``newest`` False (realtime): a newer datagram is queued behind it, so its frame is not
+        stepped on."""
         before = Counter(self.codec.dropped)
         messages = self.codec.parse(datagram)
         if self.log is not None and self.codec.dropped != before:
@@ -149,10 +155,16 @@ class FlightServer:
         if state.t_usec < self._last_t_usec:
             self.counts["stale_frames"] += 1
             return None
+        if not newest:
+            self.drop("superseded", state.t_usec)   # realtime: a newer frame is waiting
+            return None
         expected = 0 if self._last_t_usec < 0 else self._last_t_usec + self.period_usec
-        if state.t_usec != expected:
+        ahead = state.t_usec - expected
+        if ahead and not (self.realtime and ahead > 0 and ahead % self.period_usec == 0):
             self.drop("unexpected_time", state.t_usec)
             return None
+        if ahead:                                   # realtime: the truth went on without us
+            self.counts["skipped_cycles"] += ahead // self.period_usec
         frames = {name: SensorFrame(s.t_usec * 1000, s.x, s.valid, s.schedule)
                   for name, s in zip(self.segment.observed, states)}
         commands = self.segment.step(frames)
@@ -176,7 +188,9 @@ class FlightServer:
                    "step_p99_us": float(np.percentile(step_us, 99)),
                    "step_max_us": float(step_us.max())} if step_us.size else {})
         return {"cycles": self.counts["cycles"], "repeated_frames": self.counts["repeated_frames"],
-                "stale_frames": self.counts["stale_frames"], "bad_frames": self.codec.bad_frames,
+                "stale_frames": self.counts["stale_frames"],
+                **({"skipped_cycles": self.counts["skipped_cycles"]} if self.realtime else {}),
+                "bad_frames": self.codec.bad_frames,
                 "unexpected_messages": self.codec.unexpected,
                 "dropped": dict(sorted(self.codec.dropped.items())),
                 "aborted": self.aborted, **timing}
@@ -214,19 +228,25 @@ def check_link_scenario(scenario: Scenario, wire: str = "float64") -> RunPlan:
 
 
 def flight_server(scenario: Scenario, gains_path: str | os.PathLike[str],
-                    key: bytes | None = None, wire: str = "float64") -> FlightServer:
-    """A flight server in this process, booted from ``gains_path``, reading ``wire``."""
+                  key: bytes | None = None, wire: str = "float64",
+                  realtime: bool = False, slow_ns: int = 0) -> FlightServer:
+    """A flight server in this process, booted from ``gains_path``, reading ``wire``;
+    ``slow_ns``: busy time added inside every control step (a slowed flight computer, for a
+    realtime run's deadlines)."""
     plan = check_link_scenario(scenario, wire)
     segment = build_flight(plan, load_matching(gains_path, plan.table_basis.design))
+    for executive in segment.executives.values():     # a deliberately slowed flight computer
+        executive.fsw.injected_load_ns = int(slow_ns)
     return FlightServer(segment, plan.measured_size, key=key,
-                        needs_schedule=scenario.plant.schedule[0] != "t", wire=wire)
+                        needs_schedule=scenario.plant.schedule[0] != "t", wire=wire,
+                        realtime=realtime)
 
 
 def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: str = "127.0.0.1",
                  port: int = 0, idle_timeout_s: float = 10.0, ready=None,
                  log_path: str | os.PathLike[str] | None = None, flush_every: int = 100,
                  key: bytes | None = None, peer: tuple[str, int] | None = None,
-                 wire: str = "float64") -> dict:
+                 wire: str = "float64", realtime: bool = False, slow_ns: int = 0) -> dict:
     """The flight process: answer frames on ``(host, port)`` until the truth powers off.
 
     ``ready(port)`` is called once the socket is bound (``port = 0`` picks a free one). With
@@ -243,7 +263,7 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
         No datagram for ``idle_timeout_s`` (the truth disappeared), or the truth's abort
         message; ``stats`` has the counts.
     """
-    server = flight_server(scenario, gains_path, key, wire)
+    server = flight_server(scenario, gains_path, key, wire, realtime, slow_ns)
     try:
         peer_addr = None if peer is None else (socket.gethostbyname(peer[0]), int(peer[1]))
     except OSError as exc:
@@ -290,15 +310,17 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
                     failure = (f"hil-fsw: no frame from the truth within {idle_timeout_s:g} s "
                                f"after {server.counts['cycles']} cycles")
                     break
-                if peer_addr is not None and sender != peer_addr:
-                    server.drop("foreign_address")
-                    continue
-                handshakes = server.counts["heartbeats"]
-                reply = server.handle(datagram)
-                if peer_addr is None and server.counts["heartbeats"] > handshakes:
-                    peer_addr = sender                # the first accepted heartbeat's sender drives
-                if reply:
-                    sock.sendto(reply, sender)
+                queued = [(datagram, sender)] + (_queued(sock) if realtime else [])
+                for i, (datagram, sender) in enumerate(queued):
+                    if peer_addr is not None and sender != peer_addr:
+                        server.drop("foreign_address")
+                        continue
+                    handshakes = server.counts["heartbeats"]
+                    reply = server.handle(datagram, newest=i == len(queued) - 1)
+                    if peer_addr is None and server.counts["heartbeats"] > handshakes:
+                        peer_addr = sender            # the first accepted heartbeat's sender drives
+                    if reply:
+                        sock.sendto(reply, sender)
         failure = failure or (f"hil-fsw: {server.aborted}" if server.aborted else None)
         reason = "" if failure is None else failure.removeprefix("hil-fsw: ")
         record = (ending("completed") if failure is None else
@@ -323,3 +345,17 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
     return stats
 
 
+
+
+def _queued(sock: socket.socket) -> list[tuple[bytes, tuple]]:
+    """Every datagram already waiting on ``sock`` (none blocks)."""
+    out, timeout = [], sock.gettimeout()
+    sock.setblocking(False)
+    try:
+        while True:
+            try:
+                out.append(sock.recvfrom(65536))
+            except (BlockingIOError, InterruptedError):
+                return out
+    finally:
+        sock.settimeout(timeout)                # the idle timeout again

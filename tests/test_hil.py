@@ -267,3 +267,24 @@ def test_the_flight_process_is_a_program_of_its_own(short_run):
                              str(gains), "--cpu", "4096"], capture_output=True, text=True,
                             timeout=120)
     assert no_cpu.returncode == EXIT_BAD_INPUT and "--cpu 4096: not one of" in no_cpu.stderr
+
+
+@pytest.mark.slow
+def test_in_realtime_the_truth_does_not_wait_and_a_slow_flight_computer_misses_deadlines(
+        tmp_path):
+    """``--pacing realtime``: the truth runs on the wall clock; a command later than its
+    deadline (half the period) is a miss, counted, and the plant flies the last command; a
+    flight process slowed past the deadline misses (nearly) every cycle and the run still ends
+    with its outcome. Lockstep is untouched (the other tests)."""
+    scenario = load_scenario("benchmark2d", {"tf": 0.5})
+    gains = tmp_path / "g.npz"
+    gain_table.save(design_for(scenario), gains)
+    slowed = run_two_process(scenario, "benchmark2d", gains, ["tf = 0.5"], pacing="realtime",
+                             flight_args=["--slow-us", "2000"])
+    stats = slowed.link_stats()
+    assert stats["pacing"] == "realtime" and stats["deadline_us"] == 500.0
+    assert stats["deadline_misses"] >= 0.9 * slowed.u.shape[0] and slowed.u.shape[0] == 500
+    assert np.isfinite(slowed.cost) and np.all(np.isfinite(slowed.x_final))   # it ended
+    assert {"late_cycles", "jitter_p99_us", "lateness_max_us"} <= set(stats)
+    held = slowed.u[1:][np.all(slowed.u[1:] == slowed.u[:-1], axis=1)]
+    assert held.shape[0] >= 0.5 * slowed.u.shape[0]        # the last command, flown again

@@ -43,6 +43,7 @@ from sim.engine import hil_policy
 from sim.engine.costs import cost_terms_of
 from sim.engine.links import LockstepTimeout
 from sim.engine.loop import run_loop
+from sim.engine.pacing import Pacer
 from sim.engine.vehicles import vehicles_of
 from sim.environment.faults import FaultPlan
 from telemetry.run_end import ending_of
@@ -137,6 +138,10 @@ class HilRun:
     truth_path: str = "numpy"
     #: a formation's outcome per follower (empty: one vehicle)
     by_vehicle: dict = field(default_factory=dict)
+    #: how the truth was paced: ``pacing`` ("lockstep" or "realtime"), and in realtime the
+    #: deadline's ``deadline_us``, ``deadline_misses``, ``first_misses`` and the loop's start
+    #: lateness (``late_cycles``, ``jitter_p99_us``, ``lateness_max_us``)
+    pacing: dict = field(default_factory=dict)
 
     @property
     def cost(self) -> float:
@@ -152,7 +157,9 @@ class HilRun:
                 "rtt_median_us": float(np.median(rtt)) if rtt.size else 0.0,
                 "rtt_p99_us": float(np.percentile(rtt, 99)) if rtt.size else 0.0,
                 "rtt_max_us": float(rtt.max()) if rtt.size else 0.0,
-                "retransmits": self.retransmits, "bad_frames": self.bad_frames}
+                "rtt_p90_us": float(np.percentile(rtt, 90)) if rtt.size else 0.0,
+                "retransmits": self.retransmits, "bad_frames": self.bad_frames,
+                **self.pacing}
 
 
 class MavlinkLink:
@@ -165,9 +172,13 @@ class MavlinkLink:
     def __init__(self, transport, m: int, timeout_s: float = hil_policy.TIMEOUT_S,
                  retries: int = hil_policy.RETRIES, key: bytes | None = None,
                  wire: str = "float64", observed: Sequence = (None,),
-                 controlled: Sequence = (None,)) -> None:
+                 controlled: Sequence = (None,), deadline_s: float | None = None) -> None:
         self.transport = transport
         self.m = m
+        #: realtime: each command's deadline after its frame is sent, s (None: lockstep)
+        self.deadline_s = deadline_s
+        self.misses: list[int] = []            # the cycles whose command came too late
+        self._held: dict | None = None         # the commands the truth flies on a miss
         #: the vehicles whose frames go out and those whose commands come back, in order
         self.observed, self.controlled = tuple(observed), tuple(controlled)
         self.timeout_s = timeout_s
@@ -193,6 +204,8 @@ class MavlinkLink:
     def exchange(self, frames, k: int) -> dict:
         t_k = frames[self.observed[0]].t_ns
         sent = [(frames[v].x, frames[v].valid, frames[v].schedule) for v in self.observed]
+        if self.deadline_s is not None:
+            return self._exchange_realtime(sent, t_k, k)
         t0 = time.perf_counter_ns()
         for attempt in range(self.retries + 1):
             self.transport.send(self.codec.states(t_k, k, sent))
@@ -212,6 +225,27 @@ class MavlinkLink:
             self._recent.append(self.rtt_ns[-1])
         return {v: ActuatorCommand(t_k, u, k) for v, u in zip(self.controlled, us)}
 
+    def _exchange_realtime(self, sent, t_k: int, k: int) -> dict:
+        """Send the frame once and wait for its commands until the deadline; a miss flies the
+        last commands received (zero before the first) and is counted (the late answer is
+        skipped when it comes: it answers an older time)."""
+        t0 = time.perf_counter_ns()
+        self.transport.send(self.codec.states(t_k, k, sent))
+        sent_ns = time.perf_counter_ns()
+        us = _await_command(self.transport, self.codec, t_k // 1000, self.m,
+                            len(self.controlled), self.deadline_s)
+        if us is not None and time.perf_counter_ns() - sent_ns > self.deadline_s * 1e9:
+            us = None                  # in, but after the deadline (a socket waits ≥ 1 ms)
+        if us is None:
+            self.misses.append(k)
+            if self._held is None:
+                zero = np.zeros(self.m)
+                return {v: ActuatorCommand(t_k, zero.copy(), k) for v in self.controlled}
+            return {v: ActuatorCommand(t_k, c.u, k) for v, c in self._held.items()}
+        self.rtt_ns.append(time.perf_counter_ns() - t0)
+        self._held = {v: ActuatorCommand(t_k, u, k) for v, u in zip(self.controlled, us)}
+        return dict(self._held)
+
     def record(self, vehicle) -> None:
         return None                     # the flight software's records are in its process
 
@@ -221,10 +255,14 @@ class MavlinkLink:
 
     def stats(self) -> dict:
         rtt = np.asarray(self.rtt_ns, dtype=float) / 1e3
-        return {"cycles": int(rtt.size), "retransmits": self.retransmits,
-                "bad_frames": self.codec.bad_frames,
-                "dropped": dict(sorted(self.codec.dropped.items())),
-                "rtt_median_us": float(np.median(rtt)) if rtt.size else 0.0}
+        out = {"cycles": int(rtt.size), "retransmits": self.retransmits,
+               "bad_frames": self.codec.bad_frames,
+               "dropped": dict(sorted(self.codec.dropped.items())),
+               "rtt_median_us": float(np.median(rtt)) if rtt.size else 0.0}
+        if self.deadline_s is not None:
+            out.update(deadline_us=self.deadline_s * 1e6, deadline_misses=len(self.misses),
+                       first_misses=self.misses[:20])
+        return out
 
     def close(self, abort: str | None = None) -> None:
         """Tell the flight side the run is over: POWEROFF, or with ``abort`` the abort message
@@ -236,7 +274,8 @@ class MavlinkLink:
 
 def run_truth(scenario: Scenario, link, timeout_s: float = hil_policy.TIMEOUT_S,
               retries: int = hil_policy.RETRIES, handshake_s: float = 10.0,
-              key: bytes | None = None, wire: str = "float64") -> HilRun:
+              key: bytes | None = None, wire: str = "float64",
+              pacing: str = "lockstep") -> HilRun:
     """The truth side: run the scenario through the cycle engine against the flight side
     behind the transport ``link`` (:class:`LoopbackLink` or :class:`UdpLink`); ``key`` signs
     every frame and accepts only signed ones.
@@ -248,15 +287,24 @@ def run_truth(scenario: Scenario, link, timeout_s: float = hil_policy.TIMEOUT_S,
         ``retries`` re-sends of ``timeout_s`` each, or an abort from the flight side. The flight
         side is sent the abort with its reason first; ``stats`` has the link's counts.
     """
+    if pacing not in ("lockstep", "realtime"):
+        raise ConfigError(f"--pacing {pacing!r}: a HIL run is paced \"lockstep\" (the truth "
+                          f"waits for each command) or \"realtime\" (it does not)")
     plan = check_hil_scenario(scenario, wire)
     vehicles = vehicles_of(plan)
+    clock, cfg = plan.clock, plan.cfg
+    pacer = deadline_s = None
+    if pacing == "realtime":                   # the truth on the wall clock: it does not wait
+        pacer = Pacer("realtime", clock.period_ns, float(cfg.accel), float(cfg.late_fraction),
+                      clock.cycles)
+        deadline_s = hil_policy.DEADLINE_FRACTION * pacer.wall_period_ns / 1e9
     mav = MavlinkLink(link, plan.plant.m, timeout_s, retries, key, wire,
                       [v.name for v in plan.vehicles],
-                      [v.name for v in plan.vehicles if v.controlled])
+                      [v.name for v in plan.vehicles if v.controlled], deadline_s)
     faults = FaultPlan(scenario.cfg.faults, plan.measured_size)
     try:
         mav.handshake(handshake_s)
-        loop = run_loop(vehicles, mav, plan.clock.period_ns, plan.clock.cycles, faults, None)
+        loop = run_loop(vehicles, mav, clock.period_ns, clock.cycles, faults, pacer)
     except LockstepTimeout as exc:
         mav.close(abort=str(exc).removeprefix("hil-sim: "))
         raise HilAborted(str(exc), mav.stats()) from None
@@ -277,7 +325,18 @@ def run_truth(scenario: Scenario, link, timeout_s: float = hil_policy.TIMEOUT_S,
                   x_final=np.asarray(truth.terminal_state()), wall_s=loop.wall_s,
                   rtt_ns=np.asarray(mav.rtt_ns, dtype=np.int64),
                   retransmits=mav.retransmits, bad_frames=mav.codec.bad_frames,
-                  outcome_kind=truth.OUTCOME, truth_path=truth.path)
+                  outcome_kind=truth.OUTCOME, truth_path=truth.path,
+                  pacing=_pacing_of(loop, mav))
+
+
+def _pacing_of(loop, mav: MavlinkLink) -> dict:
+    """:attr:`HilRun.pacing` of a run."""
+    if mav.deadline_s is None:
+        return {"pacing": "lockstep"}
+    link = mav.stats()
+    return {"pacing": "realtime", **{k: link[k] for k in ("deadline_us", "deadline_misses",
+                                                         "first_misses")},
+            **loop.pacing_stats}
 
 
 def _formation_run(loop, vehicles, plan: RunPlan, mav: MavlinkLink) -> HilRun:
@@ -298,7 +357,8 @@ def _formation_run(loop, vehicles, plan: RunPlan, mav: MavlinkLink) -> HilRun:
                   x_final=xs[-1], wall_s=loop.wall_s,
                   rtt_ns=np.asarray(mav.rtt_ns, dtype=np.int64), retransmits=mav.retransmits,
                   bad_frames=mav.codec.bad_frames, outcome_kind="docking",
-                  truth_path=vehicles[0].truth.path, by_vehicle=by_vehicle)
+                  truth_path=vehicles[0].truth.path, by_vehicle=by_vehicle,
+                  pacing=_pacing_of(loop, mav))
 
 
 def _handshake(link, codec: HilCodec, handshake_s: float) -> None:
@@ -344,17 +404,21 @@ def run_two_process(scenario: Scenario, scenario_arg: str, gains_path: Path,
                     timeout_s: float = hil_policy.TIMEOUT_S, retries: int = hil_policy.RETRIES,
                     startup_s: float = 60.0,
                     flight_log: Path | None = None, key_file: Path | None = None,
-                    relay=None, wire: str = "float64") -> HilRun:
+                    relay=None, wire: str = "float64", pacing: str = "lockstep",
+                    flight_args: Sequence[str] = ()) -> HilRun:
     """The demo: start ``thetad hil-fsw`` as a child process, run the truth here against it over
     UDP on loopback, and collect the flight side's statistics. The child is killed if anything
     fails. With ``key_file`` both sides sign every frame (``--mavlink-key``). ``relay(port)``,
     when given, puts something between the two (a :class:`sim.engine.udp_relay.LossyRelay`
     for tests and benchmarks): it gets the flight port and returns the object the truth
-    connects to (its ``port``; ``close()`` is called at the end)."""
+    connects to (its ``port``; ``close()`` is called at the end). ``pacing`` "realtime": both
+    sides on the wall clock (the truth does not wait); ``flight_args``: more options of the
+    flight process (``--slow-us``, ``--cpu``)."""
     check_hil_scenario(scenario, wire)
     key = None if key_file is None else load_key(key_file)
     cmd = [sys.executable, "-m", "config.flight_cli", scenario_arg, "--gains",
-           str(gains_path), "--listen", "127.0.0.1:0", "--json", "--wire", wire]
+           str(gains_path), "--listen", "127.0.0.1:0", "--json", "--wire", wire,
+           "--pacing", pacing, *flight_args]
     if key_file is not None:
         cmd += ["--mavlink-key", str(key_file)]
     for item in overrides:
@@ -375,7 +439,7 @@ def run_two_process(scenario: Scenario, scenario_arg: str, gains_path: Path,
         link = UdpLink("127.0.0.1", port)
         told = True                      # run_truth ends with POWEROFF or an abort, always
         run = run_truth(scenario, link, timeout_s, retries, handshake_s=startup_s, key=key,
-                        wire=wire)
+                        wire=wire, pacing=pacing)
         try:
             out, err = child.communicate(timeout=max(10.0, 5 * timeout_s))
         except subprocess.TimeoutExpired:

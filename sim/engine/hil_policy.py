@@ -19,3 +19,10 @@ RETRIES = 20
 MIN_WAIT_S = 0.005
 RTT_FACTOR = 20.0
 RTT_WINDOW = 64
+
+#: Realtime HIL (``--pacing realtime``): the truth does not wait. A cycle's command must arrive
+#: within this fraction of the (accelerated) wall period after its frame is sent; one that does
+#: not is a deadline miss: the truth flies the last command it received (zero before the first)
+#: and the answer, when it comes, is discarded as late. The rest of the period is the truth's
+#: own propagation and the pacer's margin.
+DEADLINE_FRACTION = 0.5

@@ -69,7 +69,8 @@ def cmd_hil_sim(args: argparse.Namespace) -> int:
     key = _key(args)
     link = UdpLink(host, port)
     try:
-        run = run_truth(scenario, link, args.timeout, args.retries, key=key, wire=args.wire)
+        run = run_truth(scenario, link, args.timeout, args.retries, key=key, wire=args.wire,
+                        pacing=args.pacing)
     except HilAborted as exc:             # the counts are printed on every exit
         if args.json:
             emit(dumps({"aborted": str(exc), "hil": exc.stats}), flush=True)
@@ -102,7 +103,8 @@ def cmd_hil(args: argparse.Namespace) -> int:
     interrupt.doing("the HIL run")
     interrupt.products(flight_log or out_dir, resume="both processes stopped")
     run = run_two_process(scenario, args.scenario, gains, overrides, args.timeout, args.retries,
-                          flight_log=flight_log, key_file=args.mavlink_key, wire=args.wire)
+                          flight_log=flight_log, key_file=args.mavlink_key, wire=args.wire,
+                          pacing=args.pacing)
     summary = summarize_hil(scenario, run)
     summary["signed"] = args.mavlink_key is not None
     summary["wire"] = args.wire
