@@ -46,6 +46,8 @@ def add_flight_arguments(p: argparse.ArgumentParser) -> None:
                    help="abort when no frame arrives for S seconds")
     p.add_argument("--out", type=Path, default=None, metavar="FLIGHT.mcap",
                    help="the flight process's own MCAP log (what it saw and did)")
+    p.add_argument("--link", metavar="serial:PATH:BAUD", default=None,
+                   help="serve on a serial line instead of UDP (e.g. serial:/dev/ttyUSB0:921600)")
     p.add_argument("--peer", metavar="HOST:PORT", default=None,
                    help="only this truth address drives the flight process (default: the "
                         "first that completes the handshake)")
@@ -65,6 +67,19 @@ def signing_key(path: Path | None) -> bytes | None:
         return None
     try:
         return load_key(path)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+
+
+def serial_of(link: str | None) -> tuple[str, int] | None:
+    """(path, baud) of ``--link serial:PATH:BAUD`` (None: UDP); ConfigError naming it."""
+    from fsw.errors import ConfigError
+    from telemetry.mavlink_stream import parse_serial
+
+    if link is None:
+        return None
+    try:
+        return parse_serial(link)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
 
@@ -103,6 +118,7 @@ def run(args: argparse.Namespace) -> int:
         check_writable(args.out)
     peer = host_port("--peer", args.peer) if args.peer is not None else None
     key = signing_key(args.mavlink_key)
+    serial = serial_of(args.link)
     cpus = pin_to_cpu(args.cpu)
     if not 0.0 <= args.slow_us <= 1e6:
         raise ConfigError(f"--slow-us {args.slow_us:g}: expected 0 to 1e6 µs")
@@ -111,7 +127,7 @@ def run(args: argparse.Namespace) -> int:
                              ready=lambda p: emit(f"listening on {host}:{p}", flush=True),
                              log_path=args.out, key=key, peer=peer, wire=args.wire,
                              realtime=args.pacing == "realtime",
-                             slow_ns=int(args.slow_us * 1e3))
+                             slow_ns=int(args.slow_us * 1e3), serial=serial)
     except FlightAborted as exc:
         emit(dumps(exc.stats) if args.json else f"hil-fsw: {exc.stats}", flush=True)
         raise

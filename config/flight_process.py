@@ -242,20 +242,102 @@ def flight_server(scenario: Scenario, gains_path: str | os.PathLike[str],
                         realtime=realtime)
 
 
+class _UdpPort:
+    """The flight process's UDP socket: one peer drives it (``peer``, else the first address
+    whose heartbeat the link accepts); datagrams from others are dropped and counted."""
+
+    def __init__(self, host: str, port: int, peer: tuple[str, int] | None,
+                 realtime: bool) -> None:
+        try:
+            self.peer = None if peer is None else (socket.gethostbyname(peer[0]), int(peer[1]))
+        except OSError as exc:
+            raise ConfigError(f"--peer {peer[0]}:{peer[1]}: {exc.strerror or exc}") from None
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.bind((host, int(port)))
+        except OSError as exc:
+            self.sock.close()
+            raise ConfigError(f"--listen {host}:{port}: {exc.strerror or exc}") from None
+        self.realtime = realtime
+        self.port = self.sock.getsockname()[1]
+
+    def receive(self, timeout_s: float) -> list[tuple[bytes, tuple]] | None:
+        """The datagrams waiting (in realtime every one queued; else one), None on timeout."""
+        self.sock.settimeout(timeout_s)
+        try:
+            first = self.sock.recvfrom(65536)
+        except socket.timeout:
+            return None
+        return [first] + (_queued(self.sock) if self.realtime else [])
+
+    def accepts(self, sender, server: "FlightServer") -> bool:
+        if self.peer is not None and sender != self.peer:
+            server.drop("foreign_address")
+            return False
+        return True
+
+    def answered(self, sender, opened: bool) -> None:
+        """The first accepted heartbeat's sender drives from now on."""
+        if self.peer is None and opened:
+            self.peer = sender
+
+    def send(self, reply: bytes, sender) -> None:
+        self.sock.sendto(reply, sender)
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class _SerialPort:
+    """The flight process's serial line (:class:`telemetry.mavlink_stream.SerialTransport`):
+    one peer by construction."""
+
+    def __init__(self, path: str, baud: int, wire: str) -> None:
+        from telemetry.mavlink_stream import SerialTransport
+
+        dialect = None
+        if wire == "float32":
+            from pymavlink.dialects.v20 import common as dialect
+        try:
+            self.transport = (SerialTransport(path, baud) if dialect is None
+                              else SerialTransport(path, baud, dialect))
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+        self.port = self.transport.name
+
+    def receive(self, timeout_s: float) -> list[tuple[bytes, None]] | None:
+        chunk = self.transport.recv(timeout_s)
+        return None if chunk is None else [(chunk, None)]
+
+    def accepts(self, sender, server: "FlightServer") -> bool:
+        return True
+
+    def answered(self, sender, opened: bool) -> None:
+        pass
+
+    def send(self, reply: bytes, sender) -> None:
+        self.transport.send(reply)
+
+    def close(self) -> None:
+        self.transport.close()
+
+
 def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: str = "127.0.0.1",
                  port: int = 0, idle_timeout_s: float = 10.0, ready=None,
                  log_path: str | os.PathLike[str] | None = None, flush_every: int = 100,
                  key: bytes | None = None, peer: tuple[str, int] | None = None,
-                 wire: str = "float64", realtime: bool = False, slow_ns: int = 0) -> dict:
-    """The flight process: answer frames on ``(host, port)`` until the truth powers off.
+                 wire: str = "float64", realtime: bool = False, slow_ns: int = 0,
+                 serial: tuple[str, int] | None = None) -> dict:
+    """The flight process: answer frames on ``(host, port)`` (or on the serial line
+    ``serial`` = (path, baud)) until the truth powers off.
 
-    ``ready(port)`` is called once the socket is bound (``port = 0`` picks a free one). With
-    ``log_path`` the flight process logs every cycle it ran (sensor frame, command, terms,
-    timing, events; no truth: it has none) with the run metadata and the gain table, so that
-    ``thetad verify`` replays it. Only one peer drives it: ``peer`` (host, port) when given,
-    else the first address whose datagram the link accepts (a heartbeat of the truth's system
-    id, signed with ``key`` when there is one); datagrams from any other address are dropped
-    and counted (``dropped.foreign_address``).
+    ``ready(port)`` is called once the socket is bound (``port = 0`` picks a free one; a serial
+    line: its name). With ``log_path`` the flight process logs every cycle it ran (sensor
+    frame, command, terms, timing, events; no truth: it has none) with the run metadata and the
+    gain table, so that ``thetad verify`` replays it. Only one peer drives it: ``peer`` (host,
+    port) when given, else the first address whose datagram the link accepts (a heartbeat of
+    the truth's system id, signed with ``key`` when there is one); datagrams from any other
+    address are dropped and counted (``dropped.foreign_address``).
 
     Raises
     ------
@@ -264,63 +346,33 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
         message; ``stats`` has the counts.
     """
     server = flight_server(scenario, gains_path, key, wire, realtime, slow_ns)
+    link = (_SerialPort(*serial, wire) if serial is not None
+            else _UdpPort(host, port, peer, realtime))
     try:
-        peer_addr = None if peer is None else (socket.gethostbyname(peer[0]), int(peer[1]))
-    except OSError as exc:
-        raise ConfigError(f"--peer {peer[0]}:{peer[1]}: {exc.strerror or exc}") from None
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        sock.bind((host, int(port)))
-    except OSError as exc:
-        sock.close()
-        raise ConfigError(f"--listen {host}:{port}: {exc.strerror or exc}") from None
-    log = None
-    if log_path is not None:
-        from config.assembly import run_metadata
-        from config.scenario import epoch_ns
-        from telemetry.cycle_rows import VehicleNames
-        from telemetry.log_writer import InlineLog, LogSpec
-
-        plant = scenario.plant
-        budget_ns = server.executive.fsw.budget.budget_ns
-        names = tuple(VehicleNames(v, (), plant.measured_names(), tuple(plant.control_names),
-                                   "none", budget_ns)
-                      for v in server.segment.observed)
-        # in this thread: the flight process shares the machine with the truth's process
-        try:
-            log = InlineLog(LogSpec(str(log_path),
-                                    run_metadata(scenario, server.executive.fsw.table),
-                                    flush_every, epoch_ns(scenario.cfg.log_epoch),
-                                    (("gains.npz", str(gains_path)),), names))
-        except BaseException:
-            sock.close()
-            raise
-        server.log = log
+        log = _flight_log(scenario, server, gains_path, log_path, flush_every)
+    except BaseException:
+        link.close()
+        raise
     failure: str | None = None
     record = None                            # how the run ended, for the flight log
     try:
         if ready is not None:
-            ready(sock.getsockname()[1])
-        sock.settimeout(idle_timeout_s)
+            ready(link.port)
         with frozen_heap():             # no full collection walks the boot's heap mid-step
             while not server.finished:
-                try:
-                    datagram, sender = sock.recvfrom(65536)
-                except socket.timeout:
+                queued = link.receive(idle_timeout_s)
+                if queued is None:
                     failure = (f"hil-fsw: no frame from the truth within {idle_timeout_s:g} s "
                                f"after {server.counts['cycles']} cycles")
                     break
-                queued = [(datagram, sender)] + (_queued(sock) if realtime else [])
                 for i, (datagram, sender) in enumerate(queued):
-                    if peer_addr is not None and sender != peer_addr:
-                        server.drop("foreign_address")
+                    if not link.accepts(sender, server):
                         continue
                     handshakes = server.counts["heartbeats"]
                     reply = server.handle(datagram, newest=i == len(queued) - 1)
-                    if peer_addr is None and server.counts["heartbeats"] > handshakes:
-                        peer_addr = sender            # the first accepted heartbeat's sender drives
+                    link.answered(sender, server.counts["heartbeats"] > handshakes)
                     if reply:
-                        sock.sendto(reply, sender)
+                        link.send(reply, sender)
         failure = failure or (f"hil-fsw: {server.aborted}" if server.aborted else None)
         reason = "" if failure is None else failure.removeprefix("hil-fsw: ")
         record = (ending("completed") if failure is None else
@@ -330,7 +382,7 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
         record = ending_of(exc)
         raise
     finally:
-        sock.close()
+        link.close()
         if log is not None:
             for v in server.segment.controlled:
                 for cycle, t_ns, kind, detail in server.segment.executives[v].events():
@@ -345,6 +397,28 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
     return stats
 
 
+def _flight_log(scenario: Scenario, server: FlightServer, gains_path, log_path, flush_every):
+    """The flight recorder (:class:`telemetry.log_writer.InlineLog`) of ``server``, or None:
+    every vehicle's frames and every commanded one's commands, the run metadata and the gain
+    table."""
+    if log_path is None:
+        return None
+    from config.assembly import run_metadata
+    from config.scenario import epoch_ns
+    from telemetry.cycle_rows import VehicleNames
+    from telemetry.log_writer import InlineLog, LogSpec
+
+    plant = scenario.plant
+    budget_ns = server.executive.fsw.budget.budget_ns
+    names = tuple(VehicleNames(v, (), plant.measured_names(), tuple(plant.control_names),
+                               "none", budget_ns)
+                  for v in server.segment.observed)
+    # in this thread: the flight process shares the machine with the truth's process
+    log = InlineLog(LogSpec(str(log_path), run_metadata(scenario, server.executive.fsw.table),
+                            flush_every, epoch_ns(scenario.cfg.log_epoch),
+                            (("gains.npz", str(gains_path)),), names))
+    server.log = log
+    return log
 
 
 def _queued(sock: socket.socket) -> list[tuple[bytes, tuple]]:

@@ -288,3 +288,70 @@ def test_in_realtime_the_truth_does_not_wait_and_a_slow_flight_computer_misses_d
     assert {"late_cycles", "jitter_p99_us", "lateness_max_us"} <= set(stats)
     held = slowed.u[1:][np.all(slowed.u[1:] == slowed.u[:-1], axis=1)]
     assert held.shape[0] >= 0.5 * slowed.u.shape[0]        # the last command, flown again
+
+
+class _NullModem:
+    """Two pseudo-terminal pairs joined master to master by a thread: their two slave paths
+    are the two ends of one serial cable."""
+
+    def __init__(self) -> None:
+        import os
+        import threading
+
+        self.fds = [os.openpty() for _ in range(2)]
+        self.paths = [os.ttyname(slave) for _, slave in self.fds]
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._copy, daemon=True)
+        self._thread.start()
+
+    def _copy(self) -> None:
+        import os
+        import select
+
+        (m0, _), (m1, _) = self.fds
+        other = {m0: m1, m1: m0}
+        while not self._stop.is_set():
+            ready, _, _ = select.select([m0, m1], [], [], 0.05)
+            for fd in ready:
+                try:
+                    os.write(other[fd], os.read(fd, 65536))
+                except OSError:
+                    return
+
+    def close(self) -> None:
+        import os
+
+        self._stop.set()
+        self._thread.join(timeout=2)
+        for master, slave in self.fds:
+            os.close(master)
+            os.close(slave)
+
+
+def test_over_a_serial_line_the_run_is_the_udp_runs_bit_for_bit(tmp_path):
+    """``--link serial:PATH:BAUD`` on both sides, over a pseudo-terminal pair: the RLV at 50 Hz
+    gives the loopback (UDP-equivalent) run's bits."""
+    import threading
+
+    from config.flight_process import serve_flight
+    from sim.engine.hil import serial_link
+
+    scenario = load_scenario("rlv", {"t_max": 2.0})
+    gains = tmp_path / "g.npz"
+    gain_table.save(design_for(scenario), gains)
+    reference = run_truth(scenario, LoopbackLink(loopback_flight(scenario, gains)))
+    cable = _NullModem()
+    out = {}
+    flight = threading.Thread(target=lambda: out.update(stats=serve_flight(
+        scenario, gains, idle_timeout_s=10.0, serial=(cable.paths[1], 115200))), daemon=True)
+    flight.start()
+    link = serial_link((cable.paths[0], 115200))
+    try:
+        run = run_truth(scenario, link, handshake_s=10.0)
+    finally:
+        link.close()
+        flight.join(timeout=10)
+        cable.close()
+    assert np.array_equal(run.u, reference.u) and run.cost == reference.cost
+    assert run.u.shape[0] == reference.u.shape[0] > 50
+    assert out["stats"]["cycles"] == run.u.shape[0] and out["stats"]["bad_frames"] == 0

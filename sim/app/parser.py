@@ -172,6 +172,8 @@ def build_parser(description: str | None = None) -> argparse.ArgumentParser:
     hil_sim.add_argument("scenario", help="built-in name, a .toml or a plant .py")
     hil_sim.add_argument("--connect", default="127.0.0.1:14560", metavar="HOST:PORT",
                          help="the hil-fsw's UDP address")
+    hil_sim.add_argument("--link", metavar="serial:PATH:BAUD", default=None,
+                         help="drive the hil-fsw over a serial line instead of UDP")
     hil_demo = sub.add_parser("hil", help="demo: start hil-fsw and hil-sim on loopback, one command")
     hil_demo.add_argument("scenario", help="built-in name, a .toml or a plant .py")
     hil_demo.add_argument("--out-dir", type=Path, default=None,

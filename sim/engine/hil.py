@@ -117,6 +117,21 @@ class UdpLink:
         self._sock.close()
 
 
+def serial_link(serial: tuple[str, int], wire: str = "float64"):
+    """The truth's transport on the serial line ``serial`` = (path, baud)
+    (:class:`telemetry.mavlink_stream.SerialTransport`, framing the ``wire``'s dialect)."""
+    from telemetry.mavlink_stream import SerialTransport
+
+    try:
+        if wire == "float32":
+            from pymavlink.dialects.v20 import common
+
+            return SerialTransport(*serial, common)
+        return SerialTransport(*serial)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+
+
 @dataclass
 class HilRun:
     """What the truth side of a HIL run measured (arrays over cycles)."""

@@ -58,16 +58,19 @@ def cmd_hil_fsw(args: argparse.Namespace) -> int:
 
 
 def cmd_hil_sim(args: argparse.Namespace) -> int:
-    from sim.engine.hil import HilAborted, UdpLink, run_truth
+    from sim.engine.hil import HilAborted, UdpLink, run_truth, serial_link
     from telemetry.jsonsafe import dumps
     from sim.engine.summary import summarize_hil
     from config.scenario import load_scenario
+
+    from config.flight_cli import serial_of
 
     host, port = host_port("--connect", args.connect)
     check_link_times(args)
     scenario = load_scenario(args.scenario, overrides_of(args.overrides, args.controller))
     key = _key(args)
-    link = UdpLink(host, port)
+    serial = serial_of(args.link)
+    link = UdpLink(host, port) if serial is None else serial_link(serial, args.wire)
     try:
         run = run_truth(scenario, link, args.timeout, args.retries, key=key, wire=args.wire,
                         pacing=args.pacing)
