@@ -21,10 +21,8 @@ from fsw.gains import table as gain_table
 from fsw.gains.design import DesignInputs, design_gain_table
 from fsw.gains.match import load_matching
 from fsw.gains.table import GainTable
-from fsw.interfaces import SensorFrame
-from fsw.plant import prepared_state
 from sim.engine import design_cache
-from sim.engine.vehicles import make_truth
+from sim.engine.vehicles import initial_state
 
 
 @dataclass(frozen=True)
@@ -36,17 +34,6 @@ class BootedTable:
     design_s: float | None
     #: whether the design was the cache's (nothing designed)
     cached: bool
-
-
-def initial_state(plan: RunPlan) -> np.ndarray:
-    """x0 of the flight model: the configured one, or (``x0 = "measured"``) the plant's state for
-    the truth's first, noise-free measurement (what Algorithm 1's x_initial is at t0; a
-    context-carrying plant's t = 0 context is set on the way)."""
-    if plan.scenario.x0 is not None:
-        return plan.scenario.x0
-    measured, schedule = make_truth(plan, substeps=1).measurement()
-    return np.asarray(prepared_state(plan.plant, SensorFrame(0, measured, True, schedule)),
-                      dtype=float)
 
 
 def design_table(plan: RunPlan, x0: np.ndarray, inputs: DesignInputs | None = None

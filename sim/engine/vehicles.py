@@ -8,6 +8,8 @@ import numpy as np
 from config.plan import RunPlan
 from sim.engine.loop import VehicleModels
 from fsw.errors import ConfigError
+from fsw.interfaces import SensorFrame
+from fsw.plant import prepared_state
 from sim.environment.actuators import ActuatorModel
 from sim.environment.process_noise import ProcessNoise, process_noise_density, process_noise_seed
 from sim.environment.sensors import SensorModel
@@ -24,6 +26,17 @@ def make_truth(plan: RunPlan, x0: np.ndarray | None = None, substeps: int | None
         scenario.cfg.truth_params, kernel=scenario.cfg.truth_kernel)
 
 
+def initial_state(plan: RunPlan) -> np.ndarray:
+    """x0 of the flight model: the configured one, or (``x0 = "measured"``) the plant's state for
+    the truth's first, noise-free measurement (what Algorithm 1's x_initial is at t0; a
+    context-carrying plant's t = 0 context is set on the way)."""
+    if plan.scenario.x0 is not None:
+        return plan.scenario.x0
+    measured, schedule = make_truth(plan, substeps=1).measurement()
+    return np.asarray(prepared_state(plan.plant, SensorFrame(0, measured, True, schedule)),
+                      dtype=float)
+
+
 def vehicles_of(plan: RunPlan) -> list[VehicleModels]:
     """Every vehicle's truth, sensor and actuator (the plan's vehicles: the one vehicle of a
     plant scenario, or a formation's leader and followers), and the truth's process noise when
@@ -34,11 +47,7 @@ def vehicles_of(plan: RunPlan) -> list[VehicleModels]:
     seed = int(sensor_cfg.pop("seed", 0))
     W = process_noise_density(cfg.process_noise, plan.plant.n)
     noise_seed = process_noise_seed(cfg.process_noise, seed)
-    F0 = None
-    if W is not None:            # the kicks' shaping: the split about x0 (boot imports this module)
-        from sim.engine.boot import initial_state
-
-        F0 = plan.design.split_at(initial_state(plan))[0]
+    F0 = None if W is None else plan.design.split_at(initial_state(plan))[0]   # kicks' shaping
     vehicles = [VehicleModels(v.name, make_truth(plan, v.x0),
                               SensorModel.from_config(plan.measured_size,
                                                       {**sensor_cfg, "seed": seed + i}),
