@@ -336,7 +336,7 @@ def _vehicles(scenario: Scenario, formation: FormationPlan | None) -> list[Vehic
 
 #: the ``navigation`` table's keys
 NAVIGATION_KEYS = ("x0", "P0", "W", "V", "substeps", "h", "n_terms", "guard", "measured",
-                   "disturbance")
+                   "disturbance", "delay_cycles")
 #: the keys only the θ-D filter reads
 THETAD_FILTER_KEYS = ("h", "n_terms", "guard")
 
@@ -385,7 +385,22 @@ def navigation_of(scenario: Scenario, clock: Clock) -> NavigationSettings | None
     return NavigationSettings(**{
         "x0": x0, "P0": P0, "W": W, "V": V, "H": H, "measured": measured,
         **_filter_options(nav), "h": _nominal_interval(scenario, nav, clock),
-        "rows": clock.cycles + 1, "kernel": cfg.kernel, **extra})
+        "rows": clock.cycles + 1, "kernel": cfg.kernel, **extra,
+        "delay_cycles": _delay_of(scenario, nav, framed), "period_s": clock.period_s})
+
+
+def _delay_of(scenario: Scenario, nav: dict, framed: bool) -> int:
+    """``navigation.delay_cycles`` (default: the sensor's ``delay_cycles``), checked."""
+    delay = nav.get("delay_cycles", scenario.cfg.sensor.get("delay_cycles", 0))
+    if isinstance(delay, bool) or not isinstance(delay, int) or not 0 <= delay <= 100:
+        raise ConfigError(f"key 'navigation.delay_cycles': expected an integer 0 ... 100, got "
+                          f"{delay!r}")
+    if delay and framed:
+        raise ConfigError(f"key 'navigation.delay_cycles': {delay}: the plant "
+                          f"'{scenario.plant.name}' prepares its state from the frame (its "
+                          f"context is the frame's); a delayed frame's compensation is not "
+                          f"built for it: set navigation.delay_cycles = 0")
+    return delay
 
 
 def _estimable(scenario: Scenario, nav: dict) -> bool:

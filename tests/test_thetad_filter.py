@@ -387,3 +387,33 @@ def test_declared_on_a_plant_that_declares_nothing_is_refused_naming_it():
     with pytest.raises(ConfigError, match="declares no measured_states"):
         plan_of(load_scenario(str(plant_file), {"estimator": "ekf", "navigation": {
             "measured": "declared", "V": 1.0, "P0": 1.0, "W": 0.0}}))
+
+
+@pytest.mark.slow
+def test_a_delayed_sensor_is_compensated_and_the_log_still_verifies(tmp_path):
+    """A sensor 2 cycles late (``sensor.delay_cycles``; the flight software knows it,
+    ``navigation.delay_cycles``): the filter fuses each frame at its measurement's time and
+    the law flies on the estimate carried forward to now. Its NEES against the current truth is
+    the undelayed run's; not compensated (``navigation.delay_cycles = 0``) it is two orders of
+    magnitude above. The log re-executes bit for bit."""
+    from config.scenario import parse_override
+    from sim.app.main import main
+
+    noise = dict([parse_override("sensor={noise_std=[1.0, 0.002, 2.0, 0.002], seed=3}")])
+    late = {"sensor": {**noise["sensor"], "delay_cycles": 2}, "estimator": "thetad"}
+    prompt = run_scenario_of(load_scenario("rlv", {**noise, "estimator": "thetad"}),
+                             tmp_path / "p.npz")
+    log = tmp_path / "late.mcap"
+    from sim.engine.run import run_scenario
+
+    compensated = run_scenario(load_scenario("rlv", late), tmp_path / "c.npz", log_path=log)
+    ignored = run_scenario_of(load_scenario("rlv", {**late, "navigation": {"delay_cycles": 0}}),
+                              tmp_path / "i.npz")
+    ref = prompt.estimation["nees_mean"]
+    assert abs(compensated.estimation["nees_mean"] - ref) < 0.1 * ref
+    assert ignored.estimation["nees_mean"] > 100 * ref
+    assert compensated.outcome["touchdown"]["ok"]
+    assert main(["verify", str(log)]) == 0
+    with pytest.raises(ConfigError, match="delay_cycles.*prepares its state from the frame"):
+        plan_of(load_scenario("j2formation", {"estimator": "ekf", "sensor": {
+            "delay_cycles": 1}, "navigation": {"V": 1e-10}}))

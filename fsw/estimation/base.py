@@ -98,6 +98,13 @@ class NavigationSettings:
     kernel: str = "numpy"
     disturbance: int = 0
     feedforward: bool = False
+    #: The sensor's latency in flight cycles (``navigation.delay_cycles``, default the
+    #: sensor's ``delay_cycles``): a frame measures the state that many cycles back. The
+    #: filter runs at the measurement's time and the estimate the law flies on is predicted
+    #: forward to the frame's (:meth:`fsw.executive.flight_software.FlightSoftware.navigate`).
+    delay_cycles: int = 0
+    #: The flight cycle's period, s (the forward prediction's step).
+    period_s: float = 0.0
 
 
 def estimate_names(state_names, control_names, settings: NavigationSettings) -> tuple[str, ...]:

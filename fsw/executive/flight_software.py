@@ -11,6 +11,8 @@ is reported in the cycle's record.
 
 from __future__ import annotations
 
+from collections import deque
+
 import math
 import os
 import time
@@ -140,6 +142,11 @@ class FlightSoftware:
         self._used_last = False              # whether the last frame stepped to was used
         self._time_scheduled = plant.schedule[0] == "t"
         nav = getattr(estimator, "settings", None)
+        #: the sensor's latency the estimator compensates (cycles), the period (s), and the
+        #: commands issued since the oldest measurement still to come (docs/estimation.md)
+        self._delay = int(getattr(nav, "delay_cycles", 0) or 0)
+        self._period_s = float(getattr(nav, "period_s", 0.0) or 0.0)
+        self._issued: deque = deque(maxlen=self._delay + 1)
         #: input-disturbance states the estimate carries after the plant's (0: none)
         self._disturbance = int(getattr(nav, "disturbance", 0) or 0)
         self._feedforward_d = bool(getattr(nav, "feedforward", False))
@@ -249,10 +256,15 @@ class FlightSoftware:
         and its model's input is the command less the plant's feed-forward (the feedback part
         the flight model's dynamics take)."""
         estimator = self.estimator
+        delay = self._delay
+        if delay:                                     # the commands since the measurement
+            self._issued.append(np.array(u_prev, dtype=float))
         if self._time_scheduled:
-            s = float(frame.t_ns) * 1e-9
-        else:
+            s = float(frame.t_ns) * 1e-9 - delay * self._period_s   # the measurement's time
+        else:                                  # (a delayed frame's schedule value is its own)
             s = float("nan") if frame.schedule is None else float(frame.schedule)
+        if delay:
+            u_prev = self._issued[0] if len(self._issued) > delay else np.zeros_like(u_prev)
         last = estimator.s
         usable = event == EVENT_NONE
         standing = (not math.isfinite(s) or (last is not None and s < last)
@@ -268,6 +280,11 @@ class FlightSoftware:
                 y = frame.x if self._prepare is None else self._prepare(frame)
             estimate = estimator.update(y)
             self._used_last = estimate.updated
+        schedule = frame.schedule
+        if delay and np.all(np.isfinite(estimate.x)):
+            estimate, advance = self._carried_to_now(estimate)
+            if not self._time_scheduled and schedule is not None:
+                schedule = float(schedule) + advance   # the gains' row: now's, not the frame's
         self.estimates.append(estimate)
         x = estimate.x
         if self._disturbance:                         # [x̂; d̂]: the law flies on x̂
@@ -275,7 +292,25 @@ class FlightSoftware:
             x = x[:n]
             if self._feedforward_d:
                 self._d_hat = estimate.x[n:]
-        return SensorFrame(frame.t_ns, x, frame.valid, frame.schedule)
+        return SensorFrame(frame.t_ns, x, frame.valid, schedule)
+
+    def _carried_to_now(self, estimate: Estimate) -> tuple[Estimate, float]:
+        """A delayed frame's estimate carried over the ``delay`` intervals since its
+        measurement with the commands issued over them (zero before the first)
+        (:func:`fsw.estimation.latency.carried_forward`), and the independent variable's
+        advance over them (a schedule plant's: at the estimate's rate)."""
+        from fsw.estimation.latency import carried_forward
+
+        st, delay = self.estimator.settings, self._delay
+        issued = list(self._issued)[1:] if len(self._issued) > delay else list(self._issued)
+        commands = [np.zeros(self.plant.m)] * (delay - len(issued)) + issued
+        model = getattr(self.estimator, "plant", self.plant)
+        h = self._period_s
+        if not self._time_scheduled:                  # the schedule's advance, at the estimate
+            h = float(self.plant.schedule_rate(estimate.x[:self.plant.n])) * h
+        x, P = carried_forward(model, estimate.x, estimate.P, st.W, commands, [h] * delay,
+                               st.substeps)
+        return Estimate(x, P, estimate.innovation, estimate.updated), h * delay
 
     def on_sensor(self, frame: SensorFrame, cycle_start_ns: int | None = None,
                   cycle: int | None = None,
