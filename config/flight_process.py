@@ -32,6 +32,7 @@ from fsw.runtime.heap import frozen_heap
 from telemetry.cycle_rows import flight_row, observed_row
 from telemetry.mavlink_hil import (FSW_SYSTEM_ID, HilCodec, abort_reason, is_heartbeat,
                                    is_poweroff, wire_limits, wire_of)
+from telemetry.mavlink_stream import LinkLost
 from telemetry.run_end import ending, ending_of
 
 
@@ -109,14 +110,28 @@ class FlightServer:
 
     def handle(self, datagram: bytes, newest: bool = True) -> bytes | None:
         """Process one datagram from the truth; return the reply to send (or None).
-        ``newest`` False (realtime): a newer datagram is queued behind it, so its frame is not
-        stepped on."""
+        ``newest`` False (realtime): a newer frame is queued behind it, so its frame is not
+        stepped on. :meth:`parse` then :meth:`act`."""
+        return self.act(self.parse(datagram), newest)
+
+    def parse(self, datagram: bytes) -> list:
+        """The well-formed messages of the truth in ``datagram`` (what is dropped is counted,
+        and logged as a ``link`` event)."""
         before = Counter(self.codec.dropped)
         messages = self.codec.parse(datagram)
         if self.log is not None and self.codec.dropped != before:
             grown = sorted((self.codec.dropped - before).items())
             self.log.event(None, self.counts["cycles"], max(self._last_t_usec, 0) * 1000, "link",
                            "dropped: " + ", ".join(f"{k} {v}" for k, v in grown))
+        return messages
+
+    @staticmethod
+    def carries_frames(messages: list) -> bool:
+        """Whether parsed ``messages`` hold a frame (a state message of either wire)."""
+        return any(m.get_type() in ("THETAD_STATE", "ODOMETRY") for m in messages)
+
+    def act(self, messages: list, newest: bool = True) -> bytes | None:
+        """:meth:`handle` on messages already parsed."""
         if not self.session_open:
             heartbeat = next((m for m in messages if is_heartbeat(m)), None)
             if heartbeat is None:
@@ -365,11 +380,14 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
                     failure = (f"hil-fsw: no frame from the truth within {idle_timeout_s:g} s "
                                f"after {server.counts['cycles']} cycles")
                     break
-                for i, (datagram, sender) in enumerate(queued):
-                    if not link.accepts(sender, server):
-                        continue
+                parsed = [(server.parse(datagram), sender) for datagram, sender in queued
+                          if link.accepts(sender, server)]
+                # realtime: only the last datagram that carries a frame is stepped on
+                last = max((i for i, (m, _) in enumerate(parsed) if server.carries_frames(m)),
+                           default=-1)
+                for i, (messages, sender) in enumerate(parsed):
                     handshakes = server.counts["heartbeats"]
-                    reply = server.handle(datagram, newest=i == len(queued) - 1)
+                    reply = server.act(messages, newest=i >= last)
                     link.answered(sender, server.counts["heartbeats"] > handshakes)
                     if reply:
                         link.send(reply, sender)
@@ -378,6 +396,9 @@ def serve_flight(scenario: Scenario, gains_path: str | os.PathLike[str], host: s
         record = (ending("completed") if failure is None else
                   ending("interrupted" if "aborted: interrupted (SIG" in reason else "aborted",
                          reason))
+    except LinkLost as exc:                     # the serial line failed under the run
+        failure = f"hil-fsw: {exc}"
+        record = ending("aborted", str(exc))
     except BaseException as exc:
         record = ending_of(exc)
         raise

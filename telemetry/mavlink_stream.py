@@ -18,6 +18,11 @@ import time
 from telemetry.dialect import thetad_hil as dialect64
 
 
+class LinkLost(ConnectionError):
+    """The serial line failed (unplugged, a read or write that did not complete): the run
+    cannot go on over it."""
+
+
 def parse_serial(text: str) -> tuple[str, int]:
     """(path, baud) of ``serial:PATH:BAUD``.
 
@@ -68,10 +73,25 @@ class SerialTransport:
         self.name = f"serial:{path}:{baud}"
 
     def send(self, data: bytes) -> None:
-        self._port.write(data)
+        """Write ``data``; :class:`LinkLost` when the line fails (or does not take it in 1 s)."""
+        import serial
+
+        try:
+            self._port.write(data)
+        except (serial.SerialException, OSError) as exc:
+            raise LinkLost(f"{self.name}: the line failed on a write ({exc})") from None
 
     def recv(self, timeout_s: float) -> bytes | None:
-        """Every whole frame arrived within ``timeout_s`` as one chunk (None: none did)."""
+        """Every whole frame arrived within ``timeout_s`` as one chunk (None: none did);
+        :class:`LinkLost` when the line fails."""
+        import serial
+
+        try:
+            return self._recv(timeout_s)
+        except (serial.SerialException, OSError) as exc:
+            raise LinkLost(f"{self.name}: the line failed on a read ({exc})") from None
+
+    def _recv(self, timeout_s: float) -> bytes | None:
         deadline = time.monotonic() + max(timeout_s, 0.0)
         while not self._ready:
             waiting = self._port.in_waiting
@@ -90,4 +110,7 @@ class SerialTransport:
         return chunk
 
     def close(self) -> None:
-        self._port.close()
+        try:
+            self._port.close()
+        except (OSError, ValueError):        # a line already gone: nothing left to close
+            pass

@@ -268,7 +268,8 @@ class FlightSoftware:
         last = estimator.s
         usable = event == EVENT_NONE
         standing = (not math.isfinite(s) or (last is not None and s < last)
-                    or (last is not None and s == last and (not usable or self._used_last)))
+                    or (last is not None and s == last and (not usable or self._used_last))
+                    or (delay and self._time_scheduled and s < 0.0))   # before the first one
         if standing:
             estimate = estimator.current()
         else:
@@ -296,21 +297,22 @@ class FlightSoftware:
 
     def _carried_to_now(self, estimate: Estimate) -> tuple[Estimate, float]:
         """A delayed frame's estimate carried over the ``delay`` intervals since its
-        measurement with the commands issued over them (zero before the first)
+        measurement (fewer in the first cycles: none before the run began) with the commands
+        issued over them
         (:func:`fsw.estimation.latency.carried_forward`), and the independent variable's
         advance over them (a schedule plant's: at the estimate's rate)."""
         from fsw.estimation.latency import carried_forward
 
-        st, delay = self.estimator.settings, self._delay
-        issued = list(self._issued)[1:] if len(self._issued) > delay else list(self._issued)
-        commands = [np.zeros(self.plant.m)] * (delay - len(issued)) + issued
+        st = self.estimator.settings
+        steps = min(self._delay, len(self._issued) - 1)   # the intervals since (none before t0)
+        commands = list(self._issued)[len(self._issued) - steps:] if steps else []
         model = getattr(self.estimator, "plant", self.plant)
         h = self._period_s
         if not self._time_scheduled:                  # the schedule's advance, at the estimate
             h = float(self.plant.schedule_rate(estimate.x[:self.plant.n])) * h
-        x, P = carried_forward(model, estimate.x, estimate.P, st.W, commands, [h] * delay,
+        x, P = carried_forward(model, estimate.x, estimate.P, st.W, commands, [h] * steps,
                                st.substeps)
-        return Estimate(x, P, estimate.innovation, estimate.updated), h * delay
+        return Estimate(x, P, estimate.innovation, estimate.updated), h * steps
 
     def on_sensor(self, frame: SensorFrame, cycle_start_ns: int | None = None,
                   cycle: int | None = None,

@@ -31,6 +31,8 @@ def nees_per_cycle(estimates: Sequence, truth: np.ndarray) -> np.ndarray:
     block of P; NaN where P is singular): the series a Monte Carlo consistency test averages
     over runs (:func:`ensemble_consistency`)."""
     n_cycles = min(len(estimates), truth.shape[0])
+    if n_cycles == 0:
+        return np.empty(0)
     n = truth.shape[1]
     error = np.array([e.x[:n] for e in estimates[:n_cycles]]) - np.asarray(truth[:n_cycles],
                                                                             dtype=float)

@@ -48,6 +48,7 @@ from sim.engine.vehicles import vehicles_of
 from sim.environment.faults import FaultPlan
 from telemetry.run_end import ending_of
 from telemetry.mavlink_hil import SIM_SYSTEM_ID, HilCodec, abort_reason, load_key
+from telemetry.mavlink_stream import LinkLost
 
 #: the flight side of the link, as the truth's tests and the demo start it: the flight process
 #: (:mod:`config.flight_process`) in this process, and its checks of what the link carries
@@ -281,10 +282,16 @@ class MavlinkLink:
 
     def close(self, abort: str | None = None) -> None:
         """Tell the flight side the run is over: POWEROFF, or with ``abort`` the abort message
-        with its reason (three times each: datagrams may be lost)."""
+        with its reason (three times each: datagrams may be lost; a line already lost takes
+        none)."""
+        from telemetry.mavlink_stream import LinkLost
+
         for _ in range(3):
-            self.transport.send(self.codec.abort(abort) if abort is not None
-                                else self.codec.heartbeat(running=False))
+            try:
+                self.transport.send(self.codec.abort(abort) if abort is not None
+                                    else self.codec.heartbeat(running=False))
+            except LinkLost:
+                return
 
 
 def run_truth(scenario: Scenario, link, timeout_s: float = hil_policy.TIMEOUT_S,
@@ -323,6 +330,9 @@ def run_truth(scenario: Scenario, link, timeout_s: float = hil_policy.TIMEOUT_S,
     except LockstepTimeout as exc:
         mav.close(abort=str(exc).removeprefix("hil-sim: "))
         raise HilAborted(str(exc), mav.stats()) from None
+    except LinkLost as exc:                     # the serial line failed under the run
+        mav.close(abort="the link was lost")
+        raise HilAborted(f"hil-sim: {exc}", mav.stats()) from None
     except BaseException as exc:
         record = ending_of(exc)               # an interrupt says so to the flight side
         mav.close(abort=record["reason"] if record["status"] == "aborted"

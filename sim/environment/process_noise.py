@@ -7,7 +7,7 @@ per foot of downrange for the RLV), given as a full matrix, a diagonal list or a
 each flight cycle the truth's flight-model state takes a kick ξ ~ N(0, Q(Δs)), Δs the cycle's
 advance of the independent variable (the cycle period in s, or the downrange flown in ft): the
 white noise w of ẋ = f(x, u) + w, E[w wᵀ] = W δ(s − s'), integrated over the cycle through the
-flight model's constant split F0 (the gain table's A0),
+flight model's constant split F0 (taken about the run's own x0, as its gain table's A0 is),
 
     Q(Δs) = ∫₀^Δs e^{F0 σ} W e^{F0ᵀ σ} dσ   (Van Loan; W·Δs when F0 is not given),
 

@@ -44,6 +44,7 @@ def unsupported_reason(scenario: Scenario) -> str | None:
         (not scenario.cfg.faults, "faults"),
         (not {k for k in scenario.cfg.sensor if k != "seed"}, "a sensor model"),
         (not scenario.cfg.actuator, "an actuator model"),
+        (not scenario.cfg.process_noise, "process noise on the truth"),
         (not scenario.cfg.certificate, "a convergence certificate (its trips are cycle events)"),
         (scenario.cfg.estimator == "none", f"estimator '{scenario.cfg.estimator}'"),
         (not isinstance(plant, FrameModel),

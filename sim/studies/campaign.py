@@ -399,6 +399,11 @@ def check_campaign(spec: CampaignSpec, batch: int = 1) -> None:
     run (samples, batch size, dispersions, what the batched path does not take): the command
     calls it before it writes anything, so a refused campaign leaves an earlier one's
     directory as it was."""
+    noise = spec.overrides.get("process_noise")
+    if (isinstance(noise, dict) and "seed" in noise) or "process_noise.seed" in spec.overrides:
+        raise ConfigError("key 'process_noise.seed': a campaign draws every case's process "
+                          "noise from the case's own seed (its sensor seed's stream); an "
+                          "explicit seed would give every case the same noise: drop it")
     if spec.samples < 1:
         raise ConfigError(f"--samples {spec.samples}: expected an integer >= 1")
     if batch < 1:
@@ -626,6 +631,8 @@ def plot_consistency(out_dir: Path, spec: CampaignSpec, rows: list[dict[str, Any
 
     cycles = ensemble_nees(series, states)
     summary = _consistency(rows)
+    if not summary:                       # no cycle two cases reached with a finite NEES
+        return []
     fig, ax = plt.subplots(figsize=(8.0, 3.6))
     ax.fill_between(cycles["cycle"], cycles["low"], cycles["high"], color="tab:green", alpha=0.25,
                     label=f"95 % band of χ²(N·{states})/N")

@@ -153,8 +153,9 @@ def format_certificate(summary: dict[str, Any]) -> str:
                      f"{_percent(flt['states_converged_every_row_fraction'])} of states"
                      + (f"; {flt['nonfinite_pairs']} pairs not finite"
                         if flt.get("nonfinite_pairs") else "")
-                     + f"; x0 {'certified' if flt['x0']['certified_at_row0'] else 'NOT certified'}"
-                       f" at row 0  ({flt['certificate']})")
+                     + "; x0 " + {True: "certified at row 0", False: "NOT certified at row 0",
+                                  None: "outside the envelope"}[flt["x0"]["certified_at_row0"]]
+                     + f"  ({flt['certificate']})")
     return "\n".join(lines)
 
 
