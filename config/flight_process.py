@@ -31,7 +31,7 @@ from fsw.interfaces import SensorFrame
 from fsw.runtime.heap import frozen_heap
 from telemetry.cycle_rows import flight_row, observed_row
 from telemetry.mavlink_hil import (FSW_SYSTEM_ID, HilCodec, abort_reason, is_heartbeat,
-                                   is_poweroff, wire_limits, wire_of)
+                                   is_poweroff, pacing_of, wire_limits, wire_of)
 from telemetry.mavlink_stream import LinkLost
 from telemetry.run_end import ending, ending_of
 
@@ -87,7 +87,7 @@ class FlightServer:
         self.n = n_measured
         #: the flight recorder (:class:`telemetry.log_writer.InlineLog`), or None
         self.log = log
-        self.codec = HilCodec(FSW_SYSTEM_ID, key=key, wire=wire)
+        self.codec = HilCodec(FSW_SYSTEM_ID, key=key, wire=wire, realtime=realtime)
         self.needs_schedule = needs_schedule
         self.period_usec = executive.scheduler.base_tick_ns // 1000
         self.finished = False
@@ -144,6 +144,12 @@ class FlightServer:
                 self.aborted = (f"the truth sends the {theirs or 'unknown'} wire, this flight "
                                 f"process reads {self.codec.wire} (--wire)")
                 return self.codec.abort(f"wire: truth {theirs}, flight {self.codec.wire}")
+            pacing, mine = pacing_of(heartbeat), "realtime" if self.realtime else "lockstep"
+            if pacing != mine:               # ... and run at the same pacing
+                self.finished = True
+                self.aborted = (f"the truth runs {pacing}, this flight process {mine} "
+                                f"(--pacing)")
+                return self.codec.abort(f"pacing: truth {pacing}, flight {mine}")
             self.session_open = True         # the truth's heartbeat: the session begins
         reason = abort_reason(messages)
         if reason is not None:

@@ -1,7 +1,8 @@
 """MAVLink 2 messages of the two-process HIL mode: state from the truth, commands from the flight.
 
 Two wires (``wire``; both sides must use the same one, and say which in every HEARTBEAT's
-``custom_mode``: :data:`WIRE_IDS`):
+``custom_mode``: :data:`WIRE_IDS`, with :data:`REALTIME_BIT` set by a side that runs realtime,
+for the two pacings must agree too):
 
 ``"float64"`` (the default): thetad's own dialect (``telemetry/dialect/thetad_hil.xml``,
 generated with pymavlink's mavgen), everything at full precision, so that a HIL run is the
@@ -74,11 +75,25 @@ def wire_limits(wire: str) -> tuple[int, int]:
     return (MAX_STATE_FLOAT64, MAX_CONTROLS_FLOAT64) if wire == "float64" else (MAX_STATE, 16)
 
 
+#: the HEARTBEAT ``custom_mode`` bit that says its sender runs realtime (not lockstep)
+REALTIME_BIT = 1 << 8
+
+
 def wire_of(message) -> str | None:
     """The wire a HEARTBEAT says its sender uses (None: not a HEARTBEAT, or an id unknown)."""
     if message.get_type() != "HEARTBEAT":
         return None
-    return next((w for w, i in WIRE_IDS.items() if i == message.custom_mode), None)
+    mode = int(message.custom_mode) & ~REALTIME_BIT
+    return next((w for w, i in WIRE_IDS.items() if i == mode), None)
+
+
+def pacing_of(message) -> str | None:
+    """The pacing a HEARTBEAT says its sender runs ("realtime" or "lockstep"; None: not a
+    HEARTBEAT)."""
+    if message.get_type() != "HEARTBEAT":
+        return None
+    return "realtime" if int(message.custom_mode) & REALTIME_BIT else "lockstep"
+
 SIM_SYSTEM_ID = 1
 FSW_SYSTEM_ID = 2
 SCHEDULE_NAME = b"schedule"
@@ -203,11 +218,13 @@ class HilCodec:
 
     def __init__(self, system_id: int, peer_system: int | None = None,
                  key: bytes | None = None, session_start: int | None = None,
-                 wire: str = "float64") -> None:
+                 wire: str = "float64", realtime: bool = False) -> None:
         if wire not in WIRE_IDS:
             raise ValueError(f"--wire {wire!r}: expected one of {list(WIRES)}")
         #: what the link carries: "float64" (thetad's dialect) or "float32" (common messages)
         self.wire = wire
+        #: whether this side runs realtime (said in its HEARTBEAT, :data:`REALTIME_BIT`)
+        self.realtime = bool(realtime)
         self._dialect = dialect64 if wire == "float64" else mavlink2
         self._out = _Buffer()
         self._mav = self._dialect.MAVLink(self._out, srcSystem=system_id, srcComponent=1)
@@ -249,7 +266,8 @@ class HilCodec:
         """A HEARTBEAT datagram: ACTIVE while running, POWEROFF to end the run."""
         self._send(self._mav.heartbeat_encode(
             mavlink2.MAV_TYPE_GENERIC, mavlink2.MAV_AUTOPILOT_GENERIC,
-            mavlink2.MAV_MODE_FLAG_HIL_ENABLED, WIRE_IDS[self.wire],
+            mavlink2.MAV_MODE_FLAG_HIL_ENABLED,
+            WIRE_IDS[self.wire] | (REALTIME_BIT if self.realtime else 0),
             mavlink2.MAV_STATE_ACTIVE if running else mavlink2.MAV_STATE_POWEROFF))
         return self._take()
 

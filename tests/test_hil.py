@@ -355,3 +355,15 @@ def test_over_a_serial_line_the_run_is_the_udp_runs_bit_for_bit(tmp_path):
     assert np.array_equal(run.u, reference.u) and run.cost == reference.cost
     assert run.u.shape[0] == reference.u.shape[0] > 50
     assert out["stats"]["cycles"] == run.u.shape[0] and out["stats"]["bad_frames"] == 0
+
+
+def test_the_two_sides_must_run_at_the_same_pacing(short_run):
+    """A realtime truth against a lockstep flight process (or the other way) is refused at the
+    handshake, naming both, as a wire mismatch is."""
+    from sim.engine.hil import HilAborted
+
+    scenario, gains = short_run
+    server = loopback_flight(scenario, gains, realtime=True)
+    with pytest.raises(HilAborted, match="aborted: pacing: truth lockstep, flight realtime"):
+        run_truth(scenario, LoopbackLink(server), handshake_s=1.0)
+    assert not server.executive.records

@@ -323,6 +323,7 @@ def run_truth(scenario: Scenario, link, timeout_s: float = hil_policy.TIMEOUT_S,
     mav = MavlinkLink(link, plan.plant.m, timeout_s, retries, key, wire,
                       [v.name for v in plan.vehicles],
                       [v.name for v in plan.vehicles if v.controlled], deadline_s)
+    mav.codec.realtime = pacing == "realtime"          # said in its heartbeats
     faults = FaultPlan(scenario.cfg.faults, plan.measured_size)
     try:
         mav.handshake(handshake_s)
