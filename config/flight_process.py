@@ -314,14 +314,11 @@ class _SerialPort:
     one peer by construction."""
 
     def __init__(self, path: str, baud: int, wire: str) -> None:
+        from telemetry.mavlink_hil import dialect_of
         from telemetry.mavlink_stream import SerialTransport
 
-        dialect = None
-        if wire == "float32":
-            from pymavlink.dialects.v20 import common as dialect
         try:
-            self.transport = (SerialTransport(path, baud) if dialect is None
-                              else SerialTransport(path, baud, dialect))
+            self.transport = SerialTransport(path, baud, dialect_of(wire))
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
         self.port = self.transport.name

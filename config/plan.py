@@ -467,7 +467,7 @@ def _covariances(scenario: Scenario, nav: dict, measured: tuple[int, ...] | None
     W = (matrix_from_config(nav["W"], n, "navigation.W") if "W" in nav
          else every / float(cfg.tf))
     for name, value, definite in (("V", V, True), ("P0", P0, True), ("W", W, False)):
-        _check_covariance(value, f"navigation.{name}", definite)
+        check_covariance(value, f"navigation.{name}", definite)
     return V, P0, W
 
 
@@ -509,8 +509,8 @@ def _disturbance_of(table, m: int) -> tuple[np.ndarray, np.ndarray, bool]:
                           "the disturbance, control units squared")
     p0 = matrix_from_config(table["P0"], m, "navigation.disturbance.P0")
     w = matrix_from_config(table.get("W", 0.0), m, "navigation.disturbance.W")
-    _check_covariance(p0, "navigation.disturbance.P0", True)
-    _check_covariance(w, "navigation.disturbance.W", False)
+    check_covariance(p0, "navigation.disturbance.P0", True)
+    check_covariance(w, "navigation.disturbance.W", False)
     feedforward = table.get("feedforward", True)
     if not isinstance(feedforward, bool):
         raise ConfigError(f"key 'navigation.disturbance.feedforward': expected true or false, "
@@ -588,7 +588,7 @@ def _nominal_interval(scenario: Scenario, nav: dict, clock: Clock) -> float:
     return float("nan")
 
 
-def _check_covariance(value: np.ndarray, key: str, definite: bool) -> None:
+def check_covariance(value: np.ndarray, key: str, definite: bool) -> None:
     """Refuse a covariance that is not symmetric and positive (semi)definite, naming ``key``."""
     if not np.allclose(value, value.T, rtol=1e-12, atol=0.0):
         raise ConfigError(f"key '{key}': not symmetric")

@@ -70,6 +70,13 @@ WIRE_IDS = {"float32": dialect64.THETAD_WIRE_FLOAT32, "float64": dialect64.THETA
 WIRES = tuple(WIRE_IDS)
 
 
+def dialect_of(wire: str):
+    """The generated MAVLink module ``wire`` speaks: thetad's (float64) or common (float32)."""
+    if wire not in WIRE_IDS:
+        raise ValueError(f"--wire {wire!r}: expected one of {list(WIRES)}")
+    return dialect64 if wire == "float64" else mavlink2
+
+
 def wire_limits(wire: str) -> tuple[int, int]:
     """(measured values, controls) one vehicle's frame and command carry on ``wire``."""
     return (MAX_STATE_FLOAT64, MAX_CONTROLS_FLOAT64) if wire == "float64" else (MAX_STATE, 16)
@@ -219,13 +226,11 @@ class HilCodec:
     def __init__(self, system_id: int, peer_system: int | None = None,
                  key: bytes | None = None, session_start: int | None = None,
                  wire: str = "float64", realtime: bool = False) -> None:
-        if wire not in WIRE_IDS:
-            raise ValueError(f"--wire {wire!r}: expected one of {list(WIRES)}")
+        self._dialect = dialect_of(wire)
         #: what the link carries: "float64" (thetad's dialect) or "float32" (common messages)
         self.wire = wire
         #: whether this side runs realtime (said in its HEARTBEAT, :data:`REALTIME_BIT`)
         self.realtime = bool(realtime)
-        self._dialect = dialect64 if wire == "float64" else mavlink2
         self._out = _Buffer()
         self._mav = self._dialect.MAVLink(self._out, srcSystem=system_id, srcComponent=1)
         self.peer_system = (peer_system if peer_system is not None else

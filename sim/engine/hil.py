@@ -121,14 +121,11 @@ class UdpLink:
 def serial_link(serial: tuple[str, int], wire: str = "float64"):
     """The truth's transport on the serial line ``serial`` = (path, baud)
     (:class:`telemetry.mavlink_stream.SerialTransport`, framing the ``wire``'s dialect)."""
+    from telemetry.mavlink_hil import dialect_of
     from telemetry.mavlink_stream import SerialTransport
 
     try:
-        if wire == "float32":
-            from pymavlink.dialects.v20 import common
-
-            return SerialTransport(*serial, common)
-        return SerialTransport(*serial)
+        return SerialTransport(*serial, dialect_of(wire))
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
 

@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from config.plan import check_covariance
 from fsw.errors import ConfigError
 from fsw.estimation.kalman import transition_and_noise
 from fsw.weights import matrix_from_config
@@ -55,12 +56,7 @@ def process_noise_density(table: dict[str, Any], n: int) -> np.ndarray | None:
         raise ConfigError("key 'process_noise.W': missing (the process noise's power spectral "
                           "density on the flight-model state)")
     W = matrix_from_config(table["W"], n, "process_noise.W")
-    if not np.allclose(W, W.T, rtol=1e-12, atol=0.0):
-        raise ConfigError(f"key 'process_noise.W': not symmetric, got {W.tolist()}")
-    low = float(np.linalg.eigvalsh(0.5 * (W + W.T)).min())
-    if low < -1e-12 * max(1.0, float(np.abs(W).max())):
-        raise ConfigError(f"key 'process_noise.W': not positive semidefinite (smallest "
-                          f"eigenvalue {low:.3g})")
+    check_covariance(W, "process_noise.W", definite=False)     # as navigation.W is checked
     return None if not np.any(W) else W
 
 

@@ -177,11 +177,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _column_names(a, b) -> tuple[str, str]:
-    """Two tells-apart names of two log paths: the file names, or with their folders when the
-    names are the same (two runs' ``run.mcap``)."""
-    if a.name != b.name:
-        return a.name, b.name
-    return f"{a.parent.name}/{a.name}", f"{b.parent.name}/{b.name}"
+    """Two tells-apart names of two log paths (:func:`_log_names`)."""
+    first, second = _log_names([a, b])
+    return first, second
 
 
 def cmd_export(args: argparse.Namespace) -> int:
