@@ -101,6 +101,29 @@ def pin_to_cpu(cpu: int | None) -> list[int] | None:
     return sorted(os.sched_getaffinity(0))
 
 
+def format_stats(stats: dict) -> str:
+    """The flight process's counts in words (``--json`` prints them as one object)."""
+    lines = [f"hil-fsw: {stats.get('cycles', 0)} cycles stepped"
+             + (f", aborted: {stats['aborted']}" if stats.get("aborted") else "")]
+    if "step_median_us" in stats:
+        lines.append(f"  control step median {stats['step_median_us']:.1f} us, p99 "
+                     f"{stats['step_p99_us']:.1f} us, max {stats['step_max_us']:.1f} us")
+    lines.append(f"  repeated frames {stats.get('repeated_frames', 0)}, stale "
+                 f"{stats.get('stale_frames', 0)}, bad {stats.get('bad_frames', 0)}, "
+                 f"unexpected messages {stats.get('unexpected_messages', 0)}"
+                 + (f", skipped cycles {stats['skipped_cycles']}"
+                    if "skipped_cycles" in stats else ""))
+    dropped = stats.get("dropped") or {}
+    if dropped:
+        lines.append("  dropped: " + ", ".join(f"{k} {v}" for k, v in dropped.items()))
+    if stats.get("cpus"):
+        lines.append(f"  pinned to CPU {', '.join(map(str, stats['cpus']))}")
+    log = stats.get("log")
+    if isinstance(log, dict) and log.get("path"):
+        lines.append(f"  flight log: {log['path']}")
+    return "\n".join(lines)
+
+
 def run(args: argparse.Namespace) -> int:
     """Serve the truth until it powers off (:func:`config.flight_process.serve_flight`), then
     print the counts (``--json``: one object); the counts are printed on every exit."""
@@ -129,11 +152,11 @@ def run(args: argparse.Namespace) -> int:
                              realtime=args.pacing == "realtime",
                              slow_ns=int(args.slow_us * 1e3), serial=serial)
     except FlightAborted as exc:
-        emit(dumps(exc.stats) if args.json else f"hil-fsw: {exc.stats}", flush=True)
+        emit(dumps(exc.stats) if args.json else format_stats(exc.stats), flush=True)
         raise
     if cpus is not None:
         stats["cpus"] = cpus
-    emit(dumps(stats) if args.json else f"hil-fsw: {stats}", flush=True)
+    emit(dumps(stats) if args.json else format_stats(stats), flush=True)
     return EXIT_OK
 
 

@@ -367,3 +367,17 @@ def test_the_two_sides_must_run_at_the_same_pacing(short_run):
     with pytest.raises(HilAborted, match="aborted: pacing: truth lockstep, flight realtime"):
         run_truth(scenario, LoopbackLink(server), handshake_s=1.0)
     assert not server.executive.records
+
+
+def test_the_flight_processs_counts_read_as_words():
+    """Without --json the flight process says what it did in lines, not a Python dict."""
+    from config.flight_cli import format_stats
+
+    text = format_stats({"cycles": 12, "repeated_frames": 1, "stale_frames": 0, "bad_frames": 2,
+                         "unexpected_messages": 0, "dropped": {"superseded": 3},
+                         "aborted": "the truth aborted: x", "step_median_us": 15.0,
+                         "step_p99_us": 30.0, "step_max_us": 90.0,
+                         "log": {"path": "f.mcap"}})
+    assert text.splitlines()[0] == "hil-fsw: 12 cycles stepped, aborted: the truth aborted: x"
+    assert "dropped: superseded 3" in text and "flight log: f.mcap" in text
+    assert "{" not in text
