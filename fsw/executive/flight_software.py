@@ -257,14 +257,13 @@ class FlightSoftware:
         the flight model's dynamics take)."""
         estimator = self.estimator
         delay = self._delay
-        if delay:                                     # the commands since the measurement
+        if delay:             # the commands since the measurement; the one applied before it
             self._issued.append(np.array(u_prev, dtype=float))
+            u_prev = self._issued[0] if len(self._issued) > delay else np.zeros_like(u_prev)
         if self._time_scheduled:
             s = float(frame.t_ns) * 1e-9 - delay * self._period_s   # the measurement's time
         else:                                  # (a delayed frame's schedule value is its own)
             s = float("nan") if frame.schedule is None else float(frame.schedule)
-        if delay:
-            u_prev = self._issued[0] if len(self._issued) > delay else np.zeros_like(u_prev)
         last = estimator.s
         usable = event == EVENT_NONE
         standing = (not math.isfinite(s) or (last is not None and s < last)
